@@ -1,0 +1,1 @@
+"""thor_sim package."""

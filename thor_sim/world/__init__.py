@@ -1,0 +1,1 @@
+"""The warehouse world: layout, pymunk replay, rendering."""
