@@ -1,0 +1,88 @@
+"""Environment speed measurement used by ``thor-sim bench env`` and ``benchmarks/bench_env.py``."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from envs.config import EnvConfig
+from envs.warehouse_nav import WarehouseNavEnv
+
+BENCH_PREDICTORS: tuple[str, ...] = ("none", "cvm", "tf-agent-action", "oracle")
+
+
+def busiest_recording(env: WarehouseNavEnv) -> tuple[str, float]:
+    """Name and start time [s] of the 0.4 s window where most people are visible at once."""
+    best = ("", -1.0, -1)
+    for rec in env.recordings:
+        counts = rec.valid.sum(axis=0)
+        i = int(np.argmax(counts[7:])) + 7
+        if counts[i] > best[2]:
+            best = (rec.name, float(rec.times[i]), int(counts[i]))
+    return best[0], best[1]
+
+
+def env_steps_per_s(
+    predictor: str,
+    *,
+    n_steps: int = 2000,
+    seed: int = 0,
+    config: dict[str, Any] | None = None,
+) -> tuple[float, float]:
+    """Env steps per second with ``predictor`` (random actions, resets included).
+
+    Returns ``(steps_per_s, mean visible people per step)``.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    cfg = EnvConfig.from_kwargs(
+        **{"predictor": predictor, "terminate_on_collision": False, "time_limit": 120.0,
+           **(config or {})}
+    )
+    env = WarehouseNavEnv(config=cfg)
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1, 1, size=(n_steps, 2)).astype(np.float32)
+    obs, _ = env.reset(seed=seed)
+    people = 0.0
+    # Warm-up (first predictor call, caches).
+    for i in range(20):
+        env.step(actions[i])
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for i in range(n_steps):
+        obs, _, terminated, truncated, _ = env.step(actions[i])
+        people += float(obs["people_mask"].sum())
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    return n_steps / elapsed, people / n_steps
+
+
+def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """Env steps/s for every predictor in :data:`BENCH_PREDICTORS` and the bare replay loop,
+    measured in one run, single env, 1 torch thread."""
+    from thor_sim.world.replay import bare_replay_steps_per_s
+
+    probe = WarehouseNavEnv(config=EnvConfig(predictor="none"))
+    recording, start_time = busiest_recording(probe)
+    rec = next(r for r in probe.recordings if r.name == recording)
+    config = {"recording": recording}
+    steps: dict[str, float] = {}
+    people: dict[str, float] = {}
+    for name in BENCH_PREDICTORS:
+        steps[name], people[name] = env_steps_per_s(name, n_steps=n_steps, seed=seed, config=config)
+    bare = bare_replay_steps_per_s(
+        rec, probe.layout, physics_dt=probe.config.dt / probe.config.physics_substeps
+    )
+    return {
+        "steps_per_s": steps,
+        "bare_replay_steps_per_s": bare,
+        "ratio_to_bare": {k: v / bare for k, v in steps.items()},
+        "n_people": int(rec.valid.sum(axis=0).max()),
+        "mean_observed_people": people["cvm"],
+        "recording": recording,
+        "n_steps": n_steps,
+    }

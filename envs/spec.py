@@ -1,0 +1,250 @@
+"""Scripted episodes: a YAML/JSON spec pins one episode so it replays bit-for-bit.
+
+Spec fields (YAML or JSON mapping):
+
+- ``data``: recordings path, or null for the built-in synthetic warehouse.
+- ``layout``: layout file, or null for the shipped THÖR-MAGNI lab layout.
+- ``recording``: recording name (required).
+- ``start_time``: episode start on the recording clock [s] (required, on the 0.4 s grid).
+- ``duration``: episode time limit [s] (required).
+- ``robot_start``: [x, y, heading] [m, m, rad] (required).
+- ``goal``: [x, y] [m] (required).
+- ``predictor``: predictor registry name or checkpoint path (default ``cvm``).
+- exactly one of ``policy`` (``{name: ..., params: {...}}`` or a name) and ``actions``
+  (a list of [a0, a1] normalised actions, one per 0.4 s step). Out-of-range action values
+  are clipped to [-1, 1] by the environment; NaN/inf are an error. With ``actions`` the
+  episode also ends (truncated) when the list runs out.
+- ``seed``: integer seed (default 0).
+- ``env``: further :class:`envs.config.EnvConfig` keys (e.g. ``robot_model``, ``reward``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from envs.config import EnvConfig
+
+REQUIRED = ("recording", "start_time", "duration", "robot_start", "goal")
+KNOWN = (*REQUIRED, "data", "layout", "predictor", "policy", "actions", "seed", "env")
+
+
+class SpecError(ValueError):
+    """A bad episode spec; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One scripted episode (see the module docstring for the fields)."""
+
+    recording: str
+    start_time: float  # [s]
+    duration: float  # [s]
+    robot_start: tuple[float, float, float]  # [m, m, rad]
+    goal: tuple[float, float]  # [m]
+    data: str | None = None
+    layout: str | None = None
+    predictor: str = "cvm"
+    policy: str | None = None
+    policy_params: dict[str, Any] = field(default_factory=dict)
+    actions: tuple[tuple[float, float], ...] | None = None
+    seed: int = 0
+    env: dict[str, Any] = field(default_factory=dict)
+    source: str = "<spec>"
+
+    def __post_init__(self) -> None:
+        if (self.policy is None) == (self.actions is None):
+            raise SpecError(f"{self.source}: give exactly one of 'policy' and 'actions'")
+        if not math.isfinite(self.duration) or self.duration <= 0:
+            raise SpecError(f"{self.source}: duration must be a positive number of seconds")
+
+    def env_config(self) -> EnvConfig:
+        """The environment configuration this spec pins."""
+        overlap = set(self.env) & set(KNOWN)
+        if overlap:
+            raise SpecError(f"{self.source}: env: keys {sorted(overlap)} belong at the top level")
+        try:
+            return EnvConfig.from_kwargs(
+                **{
+                    **self.env,
+                    "data": self.data,
+                    "layout": self.layout,
+                    "recording": self.recording,
+                    "start_time": self.start_time,
+                    "robot_start": self.robot_start,
+                    "goal": self.goal,
+                    "time_limit": self.duration,
+                    "predictor": self.predictor,
+                }
+            )
+        except (TypeError, ValueError) as exc:
+            raise SpecError(f"{self.source}: env: {exc}") from None
+
+
+def _floats(value: Any, n: int, name: str, source: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise SpecError(f"{source}: {name} must be a list of {n} numbers, got {value!r}") from None
+    if len(out) != n:
+        raise SpecError(f"{source}: {name} must have {n} numbers, got {len(out)}")
+    if not all(math.isfinite(v) for v in out):
+        raise SpecError(f"{source}: {name} must be finite, got {list(out)}")
+    return out
+
+
+def parse_spec(raw: Any, source: str = "<spec>") -> EpisodeSpec:
+    """Validate a parsed YAML/JSON mapping into an :class:`EpisodeSpec`."""
+    if not isinstance(raw, dict):
+        raise SpecError(f"{source}: an episode spec must be a mapping, got {type(raw).__name__}")
+    unknown = set(raw) - set(KNOWN)
+    if unknown:
+        raise SpecError(f"{source}: unknown field(s) {sorted(unknown)}; known: {list(KNOWN)}")
+    missing = [k for k in REQUIRED if k not in raw]
+    if missing:
+        raise SpecError(f"{source}: missing required field(s) {missing}")
+    policy, params = raw.get("policy"), {}
+    if isinstance(policy, dict):
+        if "name" not in policy:
+            raise SpecError(f"{source}: policy: needs a 'name'")
+        params = dict(policy.get("params") or {})
+        policy = str(policy["name"])
+    actions = raw.get("actions")
+    if actions is not None:
+        if not isinstance(actions, list) or not actions:
+            raise SpecError(f"{source}: actions must be a non-empty list of [a0, a1] pairs")
+        parsed = []
+        for i, a in enumerate(actions):
+            try:
+                pair = tuple(float(v) for v in a)
+            except (TypeError, ValueError):
+                raise SpecError(f"{source}: actions[{i}] must be two numbers, got {a!r}") from None
+            if len(pair) != 2:
+                raise SpecError(f"{source}: actions[{i}] must be two numbers, got {a!r}")
+            if not all(math.isfinite(v) for v in pair):
+                raise SpecError(f"{source}: actions[{i}] must be finite, got {list(pair)}")
+            parsed.append(pair)
+        actions = tuple(parsed)
+    try:
+        start_time, duration = float(raw["start_time"]), float(raw["duration"])
+        seed = int(raw.get("seed", 0))
+    except (TypeError, ValueError) as exc:
+        raise SpecError(f"{source}: start_time/duration/seed must be numbers: {exc}") from None
+    if not math.isfinite(start_time):
+        raise SpecError(f"{source}: start_time must be finite")
+    env = raw.get("env") or {}
+    if not isinstance(env, dict):
+        raise SpecError(f"{source}: env must be a mapping of EnvConfig keys")
+    return EpisodeSpec(
+        recording=str(raw["recording"]),
+        start_time=start_time,
+        duration=duration,
+        robot_start=_floats(raw["robot_start"], 3, "robot_start", source),  # type: ignore[arg-type]
+        goal=_floats(raw["goal"], 2, "goal", source),  # type: ignore[arg-type]
+        data=raw.get("data"),
+        layout=raw.get("layout"),
+        predictor=str(raw.get("predictor", "cvm")),
+        policy=policy,
+        policy_params=params,
+        actions=actions,
+        seed=seed,
+        env=dict(env),
+        source=source,
+    )
+
+
+def load_spec(path: str | Path) -> EpisodeSpec:
+    """Read an episode spec file (``.yaml``/``.yml``/``.json``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"episode spec {path} not found")
+    text = path.read_text()
+    try:
+        raw = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        raise SpecError(f"{path}: not valid {path.suffix.lstrip('.') or 'YAML'}: {exc}") from None
+    return parse_spec(raw, source=str(path))
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Outcome of one scripted episode.
+
+    Attributes:
+        metrics: ``info["episode_metrics"]``.
+        total_reward: undiscounted return.
+        n_steps: policy steps taken.
+        frames: rendered RGB frames (H, W, 3) uint8 when rendering was asked for.
+    """
+
+    metrics: dict[str, Any]
+    total_reward: float
+    n_steps: int
+    frames: tuple[np.ndarray, ...] = ()
+
+
+def run_spec(
+    spec: EpisodeSpec,
+    *,
+    policy: Any = None,
+    render: bool = False,
+) -> EpisodeResult:
+    """Run one scripted episode.
+
+    Args:
+        spec: the episode.
+        policy: an object with SB3's ``predict(obs, state, episode_start, deterministic)``
+            when the spec names a policy (the command line resolves the name); ignored
+            for an ``actions`` spec.
+        render: collect ``rgb_array`` frames.
+    """
+    from envs.warehouse_nav import WarehouseNavEnv
+    from thor_sim.data.errors import DataError
+
+    if spec.policy is not None and policy is None:
+        raise SpecError(f"{spec.source}: policy {spec.policy!r} was not resolved")
+    try:
+        env = WarehouseNavEnv(config=spec.env_config(), render_mode="rgb_array" if render else None)
+        obs, _ = env.reset(seed=spec.seed)
+    except (KeyError, DataError, ValueError) as exc:
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        raise SpecError(f"{spec.source}: {msg}") from None
+    frames = [env.render()] if render else []
+    total, steps, state = 0.0, 0, None
+    act: Callable[[int], np.ndarray]
+    if spec.actions is not None:
+        actions = spec.actions
+
+        def act(i: int) -> np.ndarray:
+            return np.asarray(actions[i], dtype=np.float32)
+
+        n_max = len(actions)
+    else:
+
+        def act(i: int) -> np.ndarray:
+            nonlocal state
+            a, state = policy.predict(obs, state=state, episode_start=None, deterministic=True)
+            return np.asarray(a, dtype=np.float32)
+
+        n_max = env.config.max_steps
+    metrics: dict[str, Any] | None = None
+    for i in range(n_max):
+        obs, reward, terminated, truncated, info = env.step(act(i))
+        total += float(reward)
+        steps += 1
+        if render:
+            frames.append(env.render())
+        if terminated or truncated:
+            metrics = info["episode_metrics"]
+            break
+    if metrics is None:  # the action list ran out first
+        metrics = env.episode_metrics(success=False, timeout=True)
+    env.close()
+    return EpisodeResult(metrics=metrics, total_reward=total, n_steps=steps, frames=tuple(frames))

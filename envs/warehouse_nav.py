@@ -1,0 +1,638 @@
+"""``ThorSim/WarehouseNav-v0``: a mobile robot among replayed people, with a predictor in the loop."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Final
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envs.config import REWARD_TERMS, EnvConfig
+from envs.robot import RobotState, make_robot_model
+from envs.sources import find_recording, get_layout, get_recordings
+from predictors.base import Forecast, ObservedBatch, get_predictor
+from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
+from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
+from thor_sim.metrics import CollisionEvent, EpisodeLog, ForecastLog, compute_episode_metrics
+from thor_sim.world.layout import Layout
+from thor_sim.world.replay import STATIC_FILTER, ReplayWorld
+
+POSITION_BOUND: Final[float] = 50.0  # [m] observation bound on relative positions
+VELOCITY_BOUND: Final[float] = 10.0  # [m/s] observation bound on velocities
+PERSONAL_DISTANCE: Final[float] = 1.2  # [m] discomfort starts inside this surface distance
+ROUTE_NEAR: Final[float] = 1.0  # [m] a logged position this close to the route "crosses" it
+N_ACTIONS: Final[int] = len(ACTIONS)
+N_CLASSES: Final[int] = len(AGENT_CLASSES)
+
+
+def observation_layout(
+    n_people: int, n_rays: int, ray_range: float
+) -> dict[str, tuple[float, float, tuple[int, ...]]]:
+    """Name → (low, high, logical shape) of every observation entry."""
+    k, h, pb, vb = n_people, PREDICTION_LENGTH, POSITION_BOUND, VELOCITY_BOUND
+    return {
+        "robot": (-pb, pb, (5,)),
+        "people_position": (-pb, pb, (k, 2)),
+        "people_velocity": (-vb, vb, (k, 2)),
+        "people_class": (0.0, 1.0, (k, N_CLASSES)),
+        "people_action": (0.0, 1.0, (k, N_ACTIONS)),
+        "people_mask": (0.0, 1.0, (k,)),
+        "forecast": (-pb, pb, (k, h, 2)),
+        "forecast_mask": (0.0, 1.0, (k,)),
+        "forecast_action_probs": (0.0, 1.0, (k, h, N_ACTIONS)),
+        "ranges": (0.0, ray_range, (n_rays,)),
+    }
+
+
+def structured_observation(
+    obs: dict[str, np.ndarray], n_people: int, n_rays: int
+) -> dict[str, np.ndarray]:
+    """Reshape flat observation entries to their logical shapes.
+
+    Works on one observation or a batch (leading axes kept): ``forecast`` (..., K, 12, 2) etc.
+    """
+    out = {}
+    for name, (_, _, shape) in observation_layout(n_people, n_rays, 1.0).items():
+        v = np.asarray(obs[name])
+        out[name] = v.reshape(*v.shape[:-1], *shape)
+    return out
+
+
+def _rotate(vectors: np.ndarray, cos_h: float, sin_h: float) -> np.ndarray:
+    """World-frame vectors (..., 2) into the robot frame of heading h."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack([cos_h * x + sin_h * y, -sin_h * x + cos_h * y], axis=-1)
+
+
+class WarehouseNavEnv(gym.Env):
+    """A mobile robot crosses the THÖR-MAGNI warehouse among replayed people.
+
+    ## Description
+    People are replayed from a recording (the built-in synthetic warehouse by default) as
+    kinematic pymunk bodies; they do not react to the robot. Every 0.4 s step a trajectory
+    predictor forecasts every visible person with a full 3.2 s history in one batched call,
+    and the forecasts of the K nearest people are part of the robot's observation.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``. Unicycle (default): (forward speed, turn rate) scaled by
+    ``max_speed`` (``max_reverse_speed`` when negative) and ``max_turn_rate``. Holonomic:
+    (forward, left) velocity scaled by ``max_speed``. Out-of-range values are clipped to
+    [-1, 1]; NaN/inf raise ``ValueError``. Acceleration limits apply.
+
+    ## Observation Space
+    ``Dict`` of 1-D float32 ``Box`` entries (robot frame: x forward, y left). Each entry is
+    a C-order flattened array of the logical shape below (1-D because SB3 treats 3-D boxes
+    as images and warns on 2-D ones); :func:`structured_observation` restores the shapes.
+    - ``robot`` (5,): goal (x, y) [m], robot velocity (x, y) [m/s], turn rate [rad/s].
+    - ``people_position`` (K, 2) [m], ``people_velocity`` (K, 2) [m/s] of the K nearest
+      visible people, nearest first; ``people_class`` (K, 7) and ``people_action`` (K, 14)
+      one-hot (all zeros when unlabelled); ``people_mask`` (K,) 1 where a person is present.
+    - ``forecast`` (K, 12, 2) [m] forecast positions; ``forecast_mask`` (K,) 1 where a
+      forecast exists; ``forecast_action_probs`` (K, 12, 14) over the 14 actions, zeros
+      when the predictor forecasts no actions.
+    - ``ranges`` (R,) [m]: ray casts to static obstacles, angle ``2πi/R`` from the heading.
+
+    ## Rewards
+    ``sum(weight[name] * term[name])`` over the terms progress, goal, collision, discomfort,
+    predicted_collision (see :class:`envs.config.RewardWeights`); each step's terms and
+    weighted values are in ``info["rewards"]``.
+
+    ## Episode End
+    Terminated when the robot reaches the goal (centre within ``goal_radius``) or, with
+    ``terminate_on_collision``, at the first contact. Truncated at ``time_limit`` or when
+    the recording runs out. At episode end ``info["episode_metrics"]`` holds the
+    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics`.
+
+    ## Arguments
+    Every field of :class:`envs.config.EnvConfig` as a keyword, or ``config=EnvConfig(...)``;
+    ``scene_layout`` / ``scene_recordings`` give a Layout / Recordings directly instead of
+    the config's file paths.
+    ``reset(options=...)`` accepts ``recording``, ``start_time``, ``robot_start``, ``goal``
+    to pin one episode.
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        config: EnvConfig | None = None,
+        render_mode: str | None = None,
+        *,
+        scene_layout: Layout | None = None,
+        scene_recordings: Sequence[Recording] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if config is None:
+            config = EnvConfig.from_kwargs(**kwargs)
+        elif kwargs:
+            raise ValueError("pass either config= or keyword config, not both")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.config = config
+        self.render_mode = render_mode
+        # Programmatic scenes (tests, notebooks) override the config's file paths.
+        self.layout = scene_layout if scene_layout is not None else get_layout(config.layout)
+        self.recordings = (
+            tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
+        )
+        if config.recording is not None:
+            find_recording(self.recordings, config.recording)
+        self.predictor = get_predictor(config.predictor)
+        self.robot_model = make_robot_model(config)
+        k, r, h = config.n_people, config.n_rays, PREDICTION_LENGTH
+        self.ray_angles = 2 * np.pi * np.arange(r) / r
+        pb, vb = POSITION_BOUND, VELOCITY_BOUND
+
+        def box(low: float, high: float, shape: tuple[int, ...]) -> spaces.Box:
+            return spaces.Box(low=low, high=high, shape=shape, dtype=np.float32)
+
+        self.observation_space = spaces.Dict(
+            {
+                name: box(low, high, (int(np.prod(shape)),))
+                for name, (low, high, shape) in observation_layout(k, r, config.ray_range).items()
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._world: ReplayWorld | None = None
+        self._world_recording: Recording | None = None
+
+    # ------------------------------------------------------------------ episode sampling
+    def _free(self, point: np.ndarray, clearance: float) -> bool:
+        """True when a disc of ``clearance`` at ``point`` is inside the walls and off obstacles."""
+        xmin, ymin, xmax, ymax = self.layout.bounds
+        x, y = float(point[0]), float(point[1])
+        if not (xmin + clearance <= x <= xmax - clearance and ymin + clearance <= y <= ymax - clearance):
+            return False
+        assert self._world is not None
+        return self._world.static_distance(point) > clearance
+
+    def _route_clear(self, start: np.ndarray, goal: np.ndarray, clearance: float) -> bool:
+        assert self._world is not None
+        hit = self._world.space.segment_query_first(
+            (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), clearance, STATIC_FILTER
+        )
+        return hit is None
+
+    def _sample_episode(
+        self, options: dict[str, Any]
+    ) -> tuple[Recording, int, np.ndarray, float, np.ndarray]:
+        """Choose recording, start grid index, robot start pose and goal (from np_random)."""
+        c = self.config
+        rng = self.np_random
+        name = options.get("recording", c.recording)
+        rec = (
+            find_recording(self.recordings, name)
+            if name is not None
+            else self.recordings[int(rng.integers(len(self.recordings)))]
+        )
+        self._ensure_world(rec)
+        first = OBSERVATION_LENGTH - 1
+        start_time = options.get("start_time", c.start_time)
+        if start_time is None:
+            last = max(first, rec.n_steps - 1 - c.max_steps)
+            start_index = int(rng.integers(first, last + 1))
+        else:
+            start_index = int(round((float(start_time) - rec.times[0]) / rec.dt))
+            if not (0 <= start_index < rec.n_steps - 1) or abs(
+                rec.times[0] + start_index * rec.dt - float(start_time)
+            ) > rec.dt / 4:
+                raise ValueError(
+                    f"start_time {start_time} s is outside recording {rec.name!r} "
+                    f"({rec.times[0]:.1f}–{rec.times[-1]:.1f} s) or off its {rec.dt} s grid"
+                )
+        self._world.reset(float(rec.times[start_index]))
+        start_pose = options.get("robot_start", c.robot_start)
+        goal = options.get("goal", c.goal)
+        clearance = c.robot_radius + 0.05
+        if start_pose is not None:
+            start_pose = np.asarray(start_pose, dtype=np.float64)
+            if start_pose.shape != (3,) or not np.all(np.isfinite(start_pose)):
+                raise ValueError(f"robot_start must be finite (x, y, heading), got {start_pose}")
+            if not self._free(start_pose[:2], c.robot_radius):
+                raise ValueError(f"robot start {start_pose[:2].tolist()} is in collision with the layout")
+        if goal is not None:
+            goal = np.asarray(goal, dtype=np.float64)
+            if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+                raise ValueError(f"goal must be finite (x, y), got {goal}")
+            if not self._free(goal, 0.0):
+                raise ValueError(f"goal {goal.tolist()} is inside an obstacle or outside the walls")
+        if start_pose is None or goal is None:
+            start_pose, goal = self._sample_route(rec, start_index, start_pose, goal, clearance)
+        return rec, start_index, start_pose[:2].copy(), float(start_pose[2]), goal
+
+    def _sample_route(
+        self,
+        rec: Recording,
+        start_index: int,
+        fixed_start: np.ndarray | None,
+        fixed_goal: np.ndarray | None,
+        clearance: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Draw candidate routes; keep the one passing nearest to most logged positions."""
+        c = self.config
+        rng = self.np_random
+        xmin, ymin, xmax, ymax = self.layout.bounds
+        horizon = slice(start_index, min(rec.n_steps, start_index + c.max_steps))
+        logged = rec.positions[:, horizon][rec.valid[:, horizon]]  # (Q, 2)
+        present = rec.positions[:, start_index][rec.valid[:, start_index]]
+        best: tuple[int, np.ndarray, np.ndarray] | None = None
+        for _ in range(c.sampling_tries * 8):
+            if best is not None and _ >= c.sampling_tries:
+                break
+            start = fixed_start
+            if start is None:
+                xy = rng.uniform([xmin, ymin], [xmax, ymax])
+                if not self._free(xy, clearance):
+                    continue
+                if len(present) and np.min(np.hypot(*(present - xy).T)) < 1.0 + clearance:
+                    continue
+                start = np.array([xy[0], xy[1], 0.0])
+            goal = fixed_goal
+            if goal is None:
+                goal = rng.uniform([xmin, ymin], [xmax, ymax])
+                if not self._free(goal, clearance):
+                    continue
+            if np.hypot(*(goal - start[:2])) < c.min_route_length and (
+                fixed_start is None or fixed_goal is None
+            ):
+                continue
+            if not self._route_clear(start[:2], goal, clearance):
+                continue
+            score = _count_near_segment(logged, start[:2], goal, ROUTE_NEAR)
+            if best is None or score > best[0]:
+                best = (score, start, goal)
+        if best is None:
+            raise ValueError(
+                "could not sample a collision-free robot start and goal "
+                f"(min_route_length={c.min_route_length} m) in layout {self.layout.name!r}"
+            )
+        _, start, goal = best
+        if fixed_start is None:
+            d = goal - start[:2]
+            start = np.array([start[0], start[1], math.atan2(d[1], d[0])])
+        return start, np.asarray(goal, dtype=np.float64)
+
+    def _ensure_world(self, rec: Recording) -> None:
+        if self._world is None or self._world_recording is not rec:
+            self._world = ReplayWorld(
+                self.layout,
+                rec,
+                physics_dt=self.config.dt / self.config.physics_substeps,
+                person_radius=self.config.person_radius,
+            )
+            self._world_recording = rec
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"recording", "start_time", "robot_start", "goal"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
+        rec, start_index, position, heading, goal = self._sample_episode(options)
+        c = self.config
+        world = self._world
+        assert world is not None
+        world.add_robot(c.robot_radius, position, heading)
+        self.recording = rec
+        self.start_index = start_index
+        self.goal = goal
+        self.robot = RobotState(position=position.copy(), heading=heading, velocity=np.zeros(2))
+        self.steps = 0
+        self.n_contacts = 0
+        self._prev_goal_distance = float(np.hypot(*(goal - position)))
+        # Episode log (per recorded state, t = 0 at reset).
+        self._log_positions = [position.copy()]
+        self._log_velocities = [np.zeros(2)]
+        self._collisions: list[CollisionEvent] = []
+        self._forecast_steps: list[np.ndarray] = []
+        self._forecast_people: list[np.ndarray] = []
+        self._forecast_positions: list[np.ndarray] = []
+        self._forecast_probs: list[np.ndarray] = []
+        self._done = False
+        forecast, index = self._forecast()
+        obs = self._observe(forecast, index)
+        return obs, {"recording": rec.name, "start_time": float(rec.times[start_index])}
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """apply action → physics substeps (people replayed) → forecast → observe → reward →
+        terminated/truncated → info."""
+        self.advance(action)
+        batch, index = self.forecast_inputs()
+        forecast = self.predictor.predict(batch) if batch is not None else None
+        return self.finish_step(forecast, index)
+
+    # The three phases of step(), public so that a vectorised env can batch the forecasts
+    # of many envs into one predictor call (see agents.vec).
+    def advance(self, action: np.ndarray) -> None:
+        """Phase 1: apply the action and run the physics substeps with people replayed."""
+        if self._done:
+            raise RuntimeError("step() called after the episode ended; call reset()")
+        world = self._world
+        assert world is not None
+        velocity, turn, speed = self.robot_model.command(np.asarray(action), self.robot)
+        world.set_robot_velocity(velocity, turn)
+        world.advance(self.config.dt)
+        self.steps += 1
+        position, heading = world.robot_pose()
+        self.robot = RobotState(
+            position=position,
+            heading=heading,
+            velocity=world.robot_velocity(),
+            speed=speed,
+            turn_rate=turn,
+        )
+        self._log_positions.append(position.copy())
+        self._log_velocities.append(self.robot.velocity.copy())
+        self._new_contacts = world.pop_contacts()
+        for ev in self._new_contacts:
+            self._collisions.append(
+                CollisionEvent(
+                    step=self.steps,
+                    time=self.steps * self.config.dt,
+                    kind=ev.kind,
+                    person=ev.other,
+                    robot_speed=ev.robot_speed,
+                )
+            )
+
+    @property
+    def grid_index(self) -> int:
+        """Index of the current time on the recording's 0.4 s grid."""
+        return self.start_index + self.steps
+
+    def forecast_inputs(self) -> tuple[ObservedBatch | None, np.ndarray]:
+        """Phase 2 input: the observed batch of every visible person with a full history.
+
+        Returns ``(batch or None when nobody qualifies, person rows (M,))``.
+        """
+        rec = self.recording
+        g = self.grid_index
+        lo = g - OBSERVATION_LENGTH + 1
+        if lo < 0 or g >= rec.n_steps:
+            return None, np.zeros(0, dtype=np.int64)
+        full = rec.valid[:, lo : g + 1].all(axis=1)
+        index = np.flatnonzero(full)
+        if len(index) == 0:
+            return None, index
+        positions = rec.positions[index, lo : g + 1]
+        velocities = np.zeros_like(positions)
+        velocities[:, 1:] = np.diff(positions, axis=1) / rec.dt
+        if lo > 0:
+            prev_ok = rec.valid[index, lo - 1]
+            first = (positions[:, 0] - rec.positions[index, lo - 1]) / rec.dt
+            velocities[:, 0] = np.where(prev_ok[:, None], first, 0.0)
+        future_positions = future_actions = None
+        if self.predictor.needs_future:
+            hi = g + 1 + PREDICTION_LENGTH
+            fut = np.full((len(index), PREDICTION_LENGTH, 2), np.nan)
+            fut_a = np.full((len(index), PREDICTION_LENGTH), NO_ACTION, dtype=np.int64)
+            n = max(0, min(hi, rec.n_steps) - (g + 1))
+            if n:
+                fut[:, :n] = rec.positions[index, g + 1 : g + 1 + n]
+                fut_a[:, :n] = rec.actions[index, g + 1 : g + 1 + n]
+            # Hold the last logged sample beyond the end of the log.
+            if n < PREDICTION_LENGTH:
+                fut[:, n:] = fut[:, n - 1 : n] if n else positions[:, -1:]
+            future_positions, future_actions = fut, fut_a
+        batch = ObservedBatch(
+            positions=positions,
+            velocities=velocities,
+            actions=rec.actions[index, lo : g + 1],
+            agent_class=rec.agent_class[index],
+            dt=rec.dt,
+            future_positions=future_positions,
+            future_actions=future_actions,
+        )
+        return batch, index
+
+    def _forecast(self) -> tuple[Forecast | None, np.ndarray]:
+        batch, index = self.forecast_inputs()
+        return (self.predictor.predict(batch) if batch is not None else None), index
+
+    def finish_step(
+        self, forecast: Forecast | None, index: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Phase 3: observe, reward, terminated/truncated, info."""
+        c = self.config
+        obs = self._observe(forecast, index)
+        goal_distance = float(np.hypot(*(self.goal - self.robot.position)))
+        reached = goal_distance <= c.goal_radius
+        n_new = len(self._new_contacts)
+        self.n_contacts += n_new
+        terms = {
+            "progress": self._prev_goal_distance - goal_distance,
+            "goal": 1.0 if reached else 0.0,
+            "collision": float(n_new),
+            "discomfort": self._discomfort(),
+            "predicted_collision": self._predicted_collision(forecast),
+        }
+        self._prev_goal_distance = goal_distance
+        weights = c.reward
+        weighted = {name: getattr(weights, name) * terms[name] for name in REWARD_TERMS}
+        reward = float(sum(weighted.values()))
+        collided = n_new > 0 and c.terminate_on_collision
+        terminated = reached or collided
+        out_of_log = self.grid_index >= self.recording.n_steps - 1
+        truncated = not terminated and (self.steps >= c.max_steps or out_of_log)
+        info: dict[str, Any] = {
+            "rewards": {"terms": terms, "weighted": weighted},
+            "goal_distance": goal_distance,
+            "n_collisions": self.n_contacts,
+        }
+        if terminated or truncated:
+            self._done = True
+            info["episode_metrics"] = self.episode_metrics(success=reached, timeout=truncated)
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ observation
+    def _observe(self, forecast: Forecast | None, index: np.ndarray) -> dict[str, np.ndarray]:
+        c = self.config
+        rec = self.recording
+        g = min(self.grid_index, rec.n_steps - 1)
+        k, h = c.n_people, PREDICTION_LENGTH
+        pos, heading = self.robot.position, self.robot.heading
+        cos_h, sin_h = math.cos(heading), math.sin(heading)
+        visible = np.flatnonzero(rec.valid[:, g])
+        people_pos = rec.positions[visible, g]
+        rel = people_pos - pos
+        order = np.argsort(np.hypot(rel[:, 0], rel[:, 1]), kind="stable")[:k]
+        rows = visible[order]
+        m = len(rows)
+        vel = np.zeros((m, 2))
+        if g > 0:
+            prev_ok = rec.valid[rows, g - 1]
+            vel[prev_ok] = (rec.positions[rows[prev_ok], g] - rec.positions[rows[prev_ok], g - 1]) / rec.dt
+        obs_pos = np.zeros((k, 2), np.float32)
+        obs_vel = np.zeros((k, 2), np.float32)
+        obs_cls = np.zeros((k, N_CLASSES), np.float32)
+        obs_act = np.zeros((k, N_ACTIONS), np.float32)
+        mask = np.zeros(k, np.float32)
+        obs_pos[:m] = _rotate(rel[order], cos_h, sin_h)
+        obs_vel[:m] = _rotate(vel, cos_h, sin_h)
+        obs_cls[np.arange(m), rec.agent_class[rows]] = 1.0
+        acts = rec.actions[rows, g]
+        labelled = acts != NO_ACTION
+        obs_act[np.flatnonzero(labelled), acts[labelled]] = 1.0
+        mask[:m] = 1.0
+        fc = np.zeros((k, h, 2), np.float32)
+        fc_mask = np.zeros(k, np.float32)
+        fc_probs = np.zeros((k, h, N_ACTIONS), np.float32)
+        self._last_forecast_world: dict[int, np.ndarray] = {}
+        if forecast is not None and len(index):
+            self._record_forecast(forecast, index)
+            finite = np.all(np.isfinite(forecast.positions), axis=(1, 2))
+            slot = {int(r): i for i, r in enumerate(rows)}
+            for j, r in enumerate(index):
+                i = slot.get(int(r))
+                if i is None or not finite[j]:
+                    continue
+                fc[i] = _rotate(forecast.positions[j] - pos, cos_h, sin_h)
+                fc_mask[i] = 1.0
+                if forecast.action_probs is not None:
+                    fc_probs[i] = forecast.action_probs[j]
+            for j, r in enumerate(index):
+                if finite[j]:
+                    self._last_forecast_world[int(r)] = forecast.positions[j]
+        goal_rel = _rotate(self.goal - pos, cos_h, sin_h)
+        robot_vel = _rotate(self.robot.velocity, cos_h, sin_h)
+        robot = np.array([goal_rel[0], goal_rel[1], robot_vel[0], robot_vel[1], self.robot.turn_rate])
+        assert self._world is not None
+        ranges = self._world.ray_distances(pos, self.ray_angles + heading, c.ray_range)
+        pb, vb = POSITION_BOUND, VELOCITY_BOUND
+        parts = {
+            "robot": np.clip(robot, -pb, pb),
+            "people_position": np.clip(obs_pos, -pb, pb),
+            "people_velocity": np.clip(obs_vel, -vb, vb),
+            "people_class": obs_cls,
+            "people_action": obs_act,
+            "people_mask": mask,
+            "forecast": np.clip(fc, -pb, pb),
+            "forecast_mask": fc_mask,
+            "forecast_action_probs": np.clip(fc_probs, 0.0, 1.0),
+            "ranges": np.clip(ranges, 0.0, c.ray_range),
+        }
+        return {name: v.astype(np.float32).ravel() for name, v in parts.items()}
+
+    def _record_forecast(self, forecast: Forecast, index: np.ndarray) -> None:
+        finite = np.all(np.isfinite(forecast.positions), axis=(1, 2))
+        if not finite.any():
+            return
+        self._forecast_steps.append(np.full(int(finite.sum()), self.steps, dtype=np.int64))
+        self._forecast_people.append(index[finite])
+        self._forecast_positions.append(forecast.positions[finite])
+        if forecast.action_probs is not None:
+            self._forecast_probs.append(forecast.action_probs[finite])
+
+    # ------------------------------------------------------------------ reward pieces
+    def _surface_distances(self) -> np.ndarray:
+        """(M,) surface distances [m] from the robot to every visible person now."""
+        rec = self.recording
+        g = min(self.grid_index, rec.n_steps - 1)
+        people = rec.positions[rec.valid[:, g], g]
+        d = np.hypot(*(people - self.robot.position).T) if len(people) else np.zeros(0)
+        return d - self.config.robot_radius - self.config.person_radius
+
+    def _discomfort(self) -> float:
+        d = self._surface_distances()
+        return float(np.sum(np.maximum(0.0, PERSONAL_DISTANCE - d)))
+
+    def _predicted_collision(self, forecast: Forecast | None) -> float:
+        """1.0 when the robot's constant-velocity rollout meets a forecast position."""
+        if forecast is None or not self._last_forecast_world:
+            return 0.0
+        steps = np.arange(1, PREDICTION_LENGTH + 1)[:, None] * self.config.dt
+        rollout = self.robot.position + steps * self.robot.velocity  # (12, 2)
+        fc = np.stack(list(self._last_forecast_world.values()))  # (M, 12, 2)
+        d = np.hypot(*(fc - rollout).transpose(2, 0, 1))
+        return float(np.any(d < self.config.robot_radius + self.config.person_radius))
+
+    # ------------------------------------------------------------------ metrics, render
+    def episode_log(self, *, success: bool, timeout: bool) -> EpisodeLog:
+        """Everything recorded in the episode so far, for :mod:`thor_sim.metrics`."""
+        rec = self.recording
+        n = len(self._log_positions)
+        sl = slice(self.start_index, self.start_index + n)
+        positions = np.full((rec.n_agents, n, 2), np.nan)
+        valid = np.zeros((rec.n_agents, n), dtype=bool)
+        actions = np.full((rec.n_agents, n), NO_ACTION, dtype=np.int64)
+        m = min(n, rec.n_steps - self.start_index)
+        positions[:, :m] = rec.positions[:, sl][:, :m]
+        valid[:, :m] = rec.valid[:, sl][:, :m]
+        actions[:, :m] = rec.actions[:, sl][:, :m]
+        positions[~valid] = np.nan
+        velocities = np.full_like(positions, np.nan)
+        both = valid[:, 1:] & valid[:, :-1]
+        diff = np.diff(positions, axis=1) / rec.dt
+        velocities[:, 1:][both] = diff[both]
+        g0 = self.start_index
+        if g0 > 0:
+            first_ok = valid[:, 0] & rec.valid[:, g0 - 1]
+            velocities[first_ok, 0] = (positions[first_ok, 0] - rec.positions[first_ok, g0 - 1]) / rec.dt
+        forecasts = None
+        if self._forecast_steps:
+            forecasts = ForecastLog(
+                step=np.concatenate(self._forecast_steps),
+                person=np.concatenate(self._forecast_people),
+                positions=np.concatenate(self._forecast_positions),
+                action_probs=np.concatenate(self._forecast_probs) if self._forecast_probs else None,
+            )
+        return EpisodeLog(
+            dt=self.config.dt,
+            times=np.arange(n) * self.config.dt,
+            robot_positions=np.array(self._log_positions),
+            robot_velocities=np.array(self._log_velocities),
+            robot_radius=self.config.robot_radius,
+            goal=self.goal.copy(),
+            goal_radius=self.config.goal_radius,
+            people_positions=positions.transpose(1, 0, 2),
+            people_velocities=velocities.transpose(1, 0, 2),
+            people_radius=self.config.person_radius,
+            people_actions=actions.T,
+            people_agent_class=np.array(rec.agent_class),
+            collisions=tuple(self._collisions),
+            success=success,
+            timeout=timeout,
+            forecasts=forecasts,
+        )
+
+    def episode_metrics(self, *, success: bool, timeout: bool) -> dict[str, Any]:
+        """The per-episode report (see :func:`thor_sim.metrics.compute_episode_metrics`)."""
+        return compute_episode_metrics(self.episode_log(success=success, timeout=timeout))
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from thor_sim.world.render import render_frame
+
+        assert self._world is not None
+        forecasts = list(self._last_forecast_world.values()) if self._last_forecast_world else None
+        return render_frame(
+            self.layout,
+            self._world.people_state(),
+            robot=(self.robot.position, self.robot.heading, self.config.robot_radius),
+            goal=self.goal,
+            forecasts=forecasts,
+            time=self.steps * self.config.dt,
+        )
+
+
+def _count_near_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray, near: float) -> int:
+    """Number of points (Q, 2) within ``near`` [m] of the segment a→b."""
+    if len(points) == 0:
+        return 0
+    ab = b - a
+    denom = float(ab @ ab)
+    t = np.clip(((points - a) @ ab) / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(points))
+    closest = a + t[:, None] * ab
+    return int(np.sum(np.hypot(*(points - closest).T) < near))
