@@ -1,0 +1,17 @@
+"""File-format adapters, one module per format (see DESIGN.md §4).
+
+- :mod:`~thor_sim.data.formats.act` — format A, THÖR-MAGNI Act processed tracklets
+  (also written by :func:`write_act`);
+- :mod:`~thor_sim.data.formats.lhmp` — format B, LHMP-challenge tracklets;
+- :mod:`~thor_sim.data.formats.runs` — format C, per-run tracks + ``QTM_frames_actions.csv``.
+
+Each adapter exposes ``NAME``, ``LABEL``, ``REQUIRED_COLUMNS``, ``matches(header)``,
+``read_rows(path)`` and ``read_recordings(path)``; A and B also ``read_tracklets(path)``.
+Use :mod:`thor_sim.data.loaders` rather than the adapters directly.
+"""
+
+from __future__ import annotations
+
+from thor_sim.data.formats.act import write_act
+
+__all__ = ["write_act"]

@@ -1,0 +1,175 @@
+"""Load THÖR-MAGNI files of any supported format into tracklets or recordings.
+
+Formats (DESIGN.md §4): ``"act"`` (A, THÖR-MAGNI Act tracklets), ``"lhmp"`` (B,
+LHMP-challenge tracklets), ``"runs"`` (C, per-run 100 Hz tracks with an optional
+``QTM_frames_actions.csv``). ``format="auto"`` detects the format from the CSV header.
+A path is a file or a directory of CSV files (not searched recursively).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Final
+
+import numpy as np
+
+from thor_sim.data.errors import DataError
+from thor_sim.data.formats import act, lhmp, runs
+from thor_sim.data.formats._table import read_header
+from thor_sim.data.model import Recording, TrackletSet
+from thor_sim.data.processing import resample_recording
+from thor_sim.data.tracklets import ExtractionReport, extract_tracklets
+
+logger = logging.getLogger(__name__)
+
+FORMATS: Final[tuple[str, ...]] = ("act", "lhmp", "runs")
+"""Format names accepted by ``format=`` (besides ``"auto"``)."""
+_ADAPTERS: Final = {"act": act, "lhmp": lhmp, "runs": runs}
+
+
+@dataclass(frozen=True, eq=False)
+class LoadResult:
+    """Tracklets loaded from a path, with what was read to get them.
+
+    Attributes:
+        tracklets: the tracklets.
+        format: the format read (one of :data:`FORMATS`).
+        files: track files read, in order.
+        n_rows: data rows in those files.
+        extraction: the extraction counts for format C (tracklets cut from recordings),
+            else None.
+    """
+
+    tracklets: TrackletSet
+    format: str
+    files: tuple[str, ...]
+    n_rows: int
+    extraction: ExtractionReport | None = None
+
+
+def track_files(path: str | Path) -> list[Path]:
+    """The track CSV files at ``path``: the file itself, or a directory's ``*.csv`` (sorted),
+    leaving out the format-C action event file."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file or directory: {path}")
+    if path.is_dir():
+        files = sorted(p for p in path.glob("*.csv") if p.is_file() and not runs.is_action_file(p))
+        if not files:
+            raise DataError("no CSV track files in this directory", file=str(path))
+        return files
+    if runs.is_action_file(path):
+        raise DataError(
+            f"{runs.ACTIONS_FILE} is the action event file of format C; pass the run "
+            "file(s) or their directory",
+            file=str(path),
+        )
+    return [path]
+
+
+def _detect_file(path: Path) -> str:
+    header = read_header(path)
+    for name, adapter in _ADAPTERS.items():
+        if adapter.matches(header):
+            return name
+    expected = "; ".join(f"{a.LABEL}: {list(a.REQUIRED_COLUMNS)}" for a in _ADAPTERS.values())
+    raise DataError(
+        f"cannot tell the format from the header {header}; expected {expected}", file=str(path)
+    )
+
+
+def detect_format(path: str | Path) -> str:
+    """``"act"``, ``"lhmp"`` or ``"runs"`` from the CSV header of a file (or of every track
+    file in a directory, which must agree)."""
+    found = {str(f): _detect_file(f) for f in track_files(path)}
+    distinct = sorted(set(found.values()))
+    if len(distinct) > 1:
+        by_format = {fmt: [f for f, v in found.items() if v == fmt] for fmt in distinct}
+        raise DataError(f"files of different formats in one directory: {by_format}", file=str(path))
+    return distinct[0]
+
+
+def _resolve(path: str | Path, format: str) -> tuple[list[Path], str]:
+    if format != "auto" and format not in FORMATS:
+        raise DataError(f"unknown format {format!r}; expected 'auto' or one of {list(FORMATS)}")
+    files = track_files(path)
+    return files, detect_format(path) if format == "auto" else format
+
+
+def _read_runs(files: list[Path], unknown_class: str | None) -> tuple[list[Recording], int]:
+    """Format-C recordings of ``files``, actions from each directory's event file."""
+    events: dict[Path, runs.ActionEvents | None] = {}
+    recordings: list[Recording] = []
+    n_rows = 0
+    for file in files:
+        folder = file.parent
+        if folder not in events:
+            event_file = folder / runs.ACTIONS_FILE
+            events[folder] = runs.read_action_events(event_file) if event_file.is_file() else None
+            if events[folder] is None:
+                logger.info("%s: no %s, actions left unlabelled", folder, runs.ACTIONS_FILE)
+        found, n = runs.read_recordings(file, unknown_class=unknown_class, events=events[folder])
+        recordings.extend(found)
+        n_rows += n
+    return recordings, n_rows
+
+
+def _with_unique_ids(tracklets: TrackletSet) -> TrackletSet:
+    """Renumber tracklet ids 0..N-1 when they repeat (e.g. across scenarios or files)."""
+    if len(np.unique(tracklets.tracklet_id)) == len(tracklets):
+        return tracklets
+    logger.warning(
+        "tracklet ids repeat across scenarios/files; renumbered 0..%d", len(tracklets) - 1
+    )
+    return replace(tracklets, tracklet_id=np.arange(len(tracklets), dtype=np.int64))
+
+
+def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = None) -> LoadResult:
+    """Tracklets of ``path`` plus the format, files, row count and extraction counts.
+
+    Formats A and B: the tracklets in the file(s), validated. Format C: recordings →
+    :func:`~thor_sim.data.processing.resample_recording` (0.4 s) →
+    :func:`~thor_sim.data.tracklets.extract_tracklets`.
+    ``unknown_class`` maps unknown agent labels onto that canonical class instead of raising.
+    """
+    files, fmt = _resolve(path, format)
+    if fmt == "runs":
+        recordings, n_rows = _read_runs(files, unknown_class)
+        tracklets, report = extract_tracklets([resample_recording(r) for r in recordings])
+        return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report)
+    adapter = _ADAPTERS[fmt]
+    parts, n_rows = [], 0
+    for file in files:
+        part, n = adapter.read_tracklets(file, unknown_class=unknown_class)
+        parts.append(part)
+        n_rows += n
+    tracklets = _with_unique_ids(TrackletSet.concatenate(parts))
+    return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows)
+
+
+def load_tracklets(
+    path: str | Path, *, format: str = "auto", unknown_class: str | None = None
+) -> TrackletSet:
+    """Validated tracklets (N, 20) of a file or directory; see :func:`load`."""
+    return load(path, format=format, unknown_class=unknown_class).tracklets
+
+
+def load_recordings(
+    path: str | Path, *, format: str = "auto", unknown_class: str | None = None
+) -> list[Recording]:
+    """Recordings of a file or directory.
+
+    A: rebuilt per ``file_name`` (agents by ``ag_id``) on a 0.4 s grid, gaps invalid.
+    B: likewise per ``map_name``, without actions. C: each run file at its raw rate, with
+    actions from ``QTM_frames_actions.csv`` in the same directory when present.
+    """
+    files, fmt = _resolve(path, format)
+    if fmt == "runs":
+        return _read_runs(files, unknown_class)[0]
+    adapter = _ADAPTERS[fmt]
+    recordings: list[Recording] = []
+    for file in files:
+        recordings.extend(adapter.read_recordings(file, unknown_class=unknown_class)[0])
+    return recordings
