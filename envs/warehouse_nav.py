@@ -63,8 +63,7 @@ def structured_observation(
 
 def _rotate(vectors: np.ndarray, cos_h: float, sin_h: float) -> np.ndarray:
     """World-frame vectors (..., 2) into the robot frame of heading h."""
-    x, y = vectors[..., 0], vectors[..., 1]
-    return np.stack([cos_h * x + sin_h * y, -sin_h * x + cos_h * y], axis=-1)
+    return vectors @ np.array([[cos_h, -sin_h], [sin_h, cos_h]])
 
 
 class WarehouseNavEnv(gym.Env):

@@ -7,6 +7,7 @@ marks a step without a label.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Final
@@ -82,7 +83,7 @@ class Recording:
     def n_steps(self) -> int:
         return len(self.times)
 
-    @property
+    @functools.cached_property
     def dt(self) -> float:
         """Median sampling period [s]."""
         return float(np.median(np.diff(self.times))) if self.n_steps > 1 else 0.0

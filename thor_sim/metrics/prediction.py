@@ -1,0 +1,181 @@
+"""Closed-loop prediction metrics: forecasts scored against what each person actually did.
+
+A forecast made at state ``s`` for person ``p`` with horizon H is *realised* when states
+``s+1 .. s+H`` lie within the episode and ``p`` is visible at all of them; only realised
+forecasts are scored (positions and actions alike). Ground truth is the log itself:
+``people_positions[s+1 .. s+H, p]`` and ``people_actions[s+1 .. s+H, p]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
+from thor_sim.metrics.episode import EpisodeLog, per_log_cache
+from thor_sim.metrics.registry import register_metric
+
+
+@dataclass(frozen=True)
+class ForecastScores:
+    """Per-forecast scores of an episode's forecasts (F forecasts, horizon H).
+
+    Attributes:
+        realised: (F,) bool, the forecast's whole future was observed in the episode.
+        ade: (F,) mean displacement error over the horizon [m] (meaningful where realised).
+        fde: (F,) displacement error at the last horizon step [m] (where realised).
+        true_actions: (F, H) int, true action at each target state (NO_ACTION where none
+            or outside the episode).
+        predicted_actions: (F, H) int, argmax of the action probabilities (first index on
+            ties), or None when the predictor forecasts no actions.
+    """
+
+    realised: np.ndarray
+    ade: np.ndarray
+    fde: np.ndarray
+    true_actions: np.ndarray
+    predicted_actions: np.ndarray | None
+
+
+@per_log_cache
+def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
+    """Scores of ``log.forecasts``; None when the episode has no forecast log."""
+    fc = log.forecasts
+    if fc is None:
+        return None
+    target = fc.step[:, None] + np.arange(1, fc.horizon + 1)  # (F, H) state indices
+    inside = target < log.n_steps
+    target = np.minimum(target, log.n_steps - 1)
+    person = fc.person[:, None]
+    truth = log.people_positions[target, person]  # (F, H, 2)
+    realised = inside.all(axis=1) & np.isfinite(truth[..., 0]).all(axis=1)
+    error = np.linalg.norm(fc.positions - truth, axis=2)  # (F, H), NaN where unseen
+    true_actions = np.where(inside, log.people_actions[target, person], -1)
+    predicted = None
+    if fc.action_probs is not None:  # argmax over a 2-D view is ~2x faster than over axis 2
+        flat = fc.action_probs.reshape(-1, fc.action_probs.shape[2])
+        predicted = np.argmax(flat, axis=1).reshape(fc.n_forecasts, fc.horizon)
+    return ForecastScores(
+        realised=realised,
+        ade=error.mean(axis=1),
+        fde=error[:, -1],
+        true_actions=true_actions,
+        predicted_actions=predicted,
+    )
+
+
+def _action_pairs(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray] | None:
+    """(true, predicted) action labels over realised forecasts' labelled target states, each
+    (N,); None when no actions are forecast or no target state carries a label."""
+    scores = forecast_scores(log)
+    if scores is None or scores.predicted_actions is None:
+        return None
+    scored = scores.realised[:, None] & (scores.true_actions >= 0)
+    if not scored.any():
+        return None
+    return scores.true_actions[scored], scores.predicted_actions[scored]
+
+
+@register_metric("n_forecasts_total")
+def n_forecasts_total(log: EpisodeLog) -> int:
+    """Number of forecasts made (one per person per forecasting state)."""
+    return 0 if log.forecasts is None else log.forecasts.n_forecasts
+
+
+@register_metric("n_forecasts")
+def n_forecasts(log: EpisodeLog) -> int:
+    """Number of realised (scored) forecasts."""
+    scores = forecast_scores(log)
+    return 0 if scores is None else int(np.count_nonzero(scores.realised))
+
+
+@register_metric("ade")
+def ade(log: EpisodeLog) -> float | None:
+    """Average displacement error [m]: mean over realised forecasts of the mean over the
+    horizon of ``‖predicted - true position‖``; None without realised forecasts."""
+    scores = forecast_scores(log)
+    if scores is None or not scores.realised.any():
+        return None
+    return float(scores.ade[scores.realised].mean())
+
+
+@register_metric("fde")
+def fde(log: EpisodeLog) -> float | None:
+    """Final displacement error [m]: mean over realised forecasts of ``‖predicted - true
+    position‖`` at the last horizon step; None without realised forecasts."""
+    scores = forecast_scores(log)
+    if scores is None or not scores.realised.any():
+        return None
+    return float(scores.fde[scores.realised].mean())
+
+
+@register_metric("action_acc")
+def action_acc(log: EpisodeLog) -> float | None:
+    """Action accuracy: fraction of (realised forecast, horizon step) pairs with a true
+    action label whose most probable forecast action equals it; None when the predictor
+    forecasts no actions or nothing is labelled."""
+    pairs = _action_pairs(log)
+    if pairs is None:
+        return None
+    true, predicted = pairs
+    return float(np.count_nonzero(true == predicted) / len(true))
+
+
+@register_metric("action_f1")
+def action_f1(log: EpisodeLog) -> float | None:
+    """Support-weighted F1 over the same pairs as :func:`action_acc`: per true class c,
+    ``F1_c = 2·TP_c / (2·TP_c + FP_c + FN_c)``, averaged with weights = number of true
+    labels c (classes only ever predicted weigh 0, as in sklearn's ``average='weighted'``);
+    None when undefined like action_acc."""
+    pairs = _action_pairs(log)
+    if pairs is None:
+        return None
+    true, predicted = pairs
+    n = len(ACTIONS)
+    confusion = np.bincount(true * n + predicted, minlength=n * n).reshape(n, n)
+    tp = np.diag(confusion)
+    support = confusion.sum(axis=1)
+    predicted_count = confusion.sum(axis=0)
+    has = support > 0
+    f1 = 2.0 * tp[has] / (support[has] + predicted_count[has])
+    return float(np.sum(f1 * support[has]) / support.sum())
+
+
+def _breakdown(log: EpisodeLog, labels: np.ndarray, names: tuple[str, ...]) -> dict[str, dict]:
+    """name → {ade, fde, n} over realised forecasts grouped by ``labels`` (F,) (negative =
+    no group); only groups with at least one realised forecast."""
+    scores = forecast_scores(log)
+    if scores is None:
+        return {}
+    keep = scores.realised & (labels >= 0)
+    group = labels[keep]
+    count = np.bincount(group, minlength=len(names))
+    ade_sum = np.bincount(group, weights=scores.ade[keep], minlength=len(names))
+    fde_sum = np.bincount(group, weights=scores.fde[keep], minlength=len(names))
+    return {
+        names[i]: {
+            "ade": float(ade_sum[i] / count[i]),
+            "fde": float(fde_sum[i] / count[i]),
+            "n": int(count[i]),
+        }
+        for i in np.flatnonzero(count)
+    }
+
+
+@register_metric("prediction_by_agent_class")
+def prediction_by_agent_class(log: EpisodeLog) -> dict[str, dict]:
+    """Agent class name → {ade, fde, n} over the realised forecasts of people of that class."""
+    if log.forecasts is None:
+        return {}
+    return _breakdown(log, log.people_agent_class[log.forecasts.person], AGENT_CLASSES)
+
+
+@register_metric("prediction_by_action")
+def prediction_by_action(log: EpisodeLog) -> dict[str, dict]:
+    """Action name → {ade, fde, n} over the realised forecasts grouped by the person's
+    action at the forecasting state ``s``; forecasts made at an unlabelled state skipped."""
+    fc = log.forecasts
+    if fc is None:
+        return {}
+    return _breakdown(log, log.people_actions[fc.step, fc.person], ACTIONS)
