@@ -1,11 +1,111 @@
-"""`thor-sim data render`."""
+"""`thor-sim data render`: a recording replayed top-down, as a GIF/MP4 animation or a PNG."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
 import typer
 
+from thor_sim.cli.common import print_json, user_errors
 
-def render() -> None:
-    """Not implemented yet."""
-    typer.echo("error: 'data render' is not implemented yet", err=True)
-    raise typer.Exit(code=2)
+if TYPE_CHECKING:
+    import numpy as np
+
+    from thor_sim.data.model import Recording
+
+
+def select_recording(recordings: Sequence[Recording], ident: str | None) -> Recording:
+    """The recording named ``ident`` (or at index ``ident``; the first when None).
+
+    Raises DataError listing the available recordings when there is no match.
+    """
+    from thor_sim.data.errors import DataError
+
+    if not recordings:
+        raise DataError("no recordings found")
+    if ident is None:
+        return recordings[0]
+    for recording in recordings:
+        if recording.name == ident:
+            return recording
+    if ident.isdigit() and int(ident) < len(recordings):
+        return recordings[int(ident)]
+    names = ", ".join(f"{i}: {r.name}" for i, r in enumerate(recordings))
+    raise DataError(f"no recording {ident!r}; available (index: name): {names}")
+
+
+def render(
+    out: Annotated[
+        Path, typer.Option("--out", help="Output FILE.gif, FILE.mp4 or FILE.png (one frame).")
+    ],
+    data: Annotated[
+        Path | None,
+        typer.Argument(help="Tracklet/track CSV file or directory (default: the built-in data)."),
+    ] = None,
+    recording: Annotated[
+        str | None,
+        typer.Option("--recording", help="Recording name or index (default: the first)."),
+    ] = None,
+    start: Annotated[
+        float,
+        typer.Option("--start", min=0.0, help="Start (s after the recording's first sample)."),
+    ] = 0.0,
+    duration: Annotated[float, typer.Option("--duration", min=0.0, help="Length (s).")] = 20.0,
+    fps: Annotated[
+        float, typer.Option("--fps", min=0.1, help="Frames per second (real-time playback).")
+    ] = 5.0,
+    layout: Annotated[
+        Path | None, typer.Option("--layout", help="Layout YAML/JSON (default: the shipped one).")
+    ] = None,
+    width: Annotated[int, typer.Option("--width", min=160, help="Frame width (px).")] = 960,
+    json_output: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Replay a recording in the warehouse and write an animation or a still."""
+    with user_errors(ValueError):
+        from thor_sim.world.layout import default_layout, load_layout
+        from thor_sim.world.render import SUFFIXES, replay_frames, write_animation
+
+        if out.suffix.lower() not in SUFFIXES:
+            raise typer.BadParameter(
+                f"must end in one of {', '.join(SUFFIXES)}, got {out.name!r}", param_hint="--out"
+            )
+        if data is None:
+            from thor_sim.data.builtin import default_recordings
+
+            recordings = default_recordings()
+        else:
+            from thor_sim.data.loaders import load_recordings
+
+            recordings = load_recordings(data)
+        chosen = select_recording(recordings, recording)
+        world_layout = default_layout() if layout is None else load_layout(layout)
+        if out.suffix.lower() == ".png":
+            duration = 0.0
+        shapes: list[tuple[int, ...]] = []
+
+        def frames() -> Iterator[np.ndarray]:
+            for frame in replay_frames(
+                world_layout, chosen, start=start, duration=duration, fps=fps, width=width
+            ):
+                shapes.append(frame.shape)
+                yield frame
+
+        write_animation(frames(), out, fps=fps)
+        height, frame_width = shapes[0][:2]
+        summary = {
+            "out": str(out),
+            "recording": chosen.name,
+            "frames": len(shapes),
+            "start_s": start,
+            "end_s": start + (len(shapes) - 1) / fps,
+            "fps": fps,
+            "size": [frame_width, height],
+        }
+        if json_output:
+            print_json(summary)
+        else:
+            typer.echo(
+                f"wrote {out} ({len(shapes)} frames of {chosen.name}, {frame_width}x{height})"
+            )
