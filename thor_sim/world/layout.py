@@ -1,33 +1,234 @@
 """Warehouse layouts as data: walls, obstacle polygons, stations, goals, robot areas.
 
 A layout is a YAML/JSON file (see ``thor_sim/assets/layouts/thor_magni.yaml``) loaded into
-frozen dataclasses. All coordinates are metres in the recording frame.
+frozen dataclasses. All coordinates are metres in the recording frame (a file may declare
+``units: mm``; it is converted on load).
+
+File format::
+
+    name: thor_magni
+    units: m                       # optional: m (default) | mm
+    walls: [-9.5, -4.0, 9.5, 4.0]  # xmin, ymin, xmax, ymax
+    obstacles:
+      - {name: shelf_1, kind: shelf, polygon: [[-5.6, 0.5], [-3.8, 0.5], [-3.8, 1.3], [-5.6, 1.3]]}
+    stations:
+      - {name: goal_1, kind: goal, position: [8.868, 2.755]}
+    areas:
+      - {name: robot_start, kind: robot_start, bounds: [-0.6, -1.0, 0.6, -0.2]}
+
+Validation (in the dataclasses' ``__post_init__``, so hand-built layouts are checked too)
+raises :class:`~thor_sim.data.errors.DataError` naming the file and the element.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
+from typing import Any, Final
 
 import numpy as np
+import yaml
+
+from thor_sim.data.errors import DataError
+
+STATION_KINDS: Final[frozenset[str]] = frozenset(
+    {
+        "box_source",
+        "box_target",
+        "bucket_source",
+        "bucket_target",
+        "bin_source",
+        "bin_target",
+        "lo_source",
+        "lo_target",
+        "goal",
+        "card",
+        "hri",
+        "robot_start",
+        "robot_park",
+    }
+)
+"""Allowed ``Station.kind`` values."""
+
+AREA_KINDS: Final[frozenset[str]] = frozenset({"robot_start", "robot_park"})
+"""Allowed ``Area.kind`` values."""
+
+DEFAULT_LAYOUT_NAME: Final[str] = "thor_magni"
+"""The shipped layout (``thor_sim/assets/layouts/thor_magni.yaml``)."""
+
+_TOP_KEYS: Final[frozenset[str]] = frozenset(
+    {"name", "units", "walls", "obstacles", "stations", "areas"}
+)
+_UNIT_SCALE: Final[dict[str, float]] = {"m": 1.0, "mm": 0.001}
 
 
-@dataclass(frozen=True)
+def _fmt(point: np.ndarray) -> str:
+    return f"({point[0]:.3f}, {point[1]:.3f})"
+
+
+def _vertex_array(value: Any, what: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``value`` as a finite float array of ``shape`` (None = any length)."""
+    text = "(" + ", ".join("V" if n is None else str(n) for n in shape) + ")"
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataError(f"{what} must be numbers of shape {text}, got {value!r}") from None
+    if arr.ndim != len(shape) or any(
+        n is not None and m != n for m, n in zip(arr.shape, shape, strict=True)
+    ):
+        raise DataError(f"{what} must have shape {text}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise DataError(f"{what} holds non-finite values")
+    return arr
+
+
+def _check_name(name: Any, what: str) -> None:
+    if not isinstance(name, str) or not name.strip():
+        raise DataError(f"{what} needs a non-empty string name, got {name!r}")
+
+
+def signed_area(polygon: np.ndarray) -> float:
+    """Shoelace signed area of a (V, 2) polygon [m²]; positive when counter-clockwise."""
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _segments_intersect(
+    p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray
+) -> np.ndarray:
+    """Do segments p1-p2 and q1-q2 touch or cross? Broadcasts over leading axes of (..., 2)."""
+
+    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+            b[..., 0] - o[..., 0]
+        )
+
+    def on_segment(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return (
+            (np.minimum(o[..., 0], a[..., 0]) <= b[..., 0] + 1e-12)
+            & (b[..., 0] <= np.maximum(o[..., 0], a[..., 0]) + 1e-12)
+            & (np.minimum(o[..., 1], a[..., 1]) <= b[..., 1] + 1e-12)
+            & (b[..., 1] <= np.maximum(o[..., 1], a[..., 1]) + 1e-12)
+        )
+
+    d1, d2 = cross(q1, q2, p1), cross(q1, q2, p2)
+    d3, d4 = cross(p1, p2, q1), cross(p1, p2, q2)
+    eps = 1e-12
+    proper = (d1 * d2 < -eps) & (d3 * d4 < -eps)
+    touch = (
+        ((np.abs(d1) <= eps) & on_segment(q1, q2, p1))
+        | ((np.abs(d2) <= eps) & on_segment(q1, q2, p2))
+        | ((np.abs(d3) <= eps) & on_segment(p1, p2, q1))
+        | ((np.abs(d4) <= eps) & on_segment(p1, p2, q2))
+    )
+    return proper | touch
+
+
+def self_intersection(polygon: np.ndarray) -> tuple[int, int] | None:
+    """The first pair of non-adjacent crossing edges (i, j) of a (V, 2) polygon, or None.
+
+    Edge i runs from vertex i to vertex (i + 1) mod V.
+    """
+    v = len(polygon)
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    i, j = np.triu_indices(v, k=1)
+    adjacent = (j == i + 1) | ((i == 0) & (j == v - 1))
+    i, j = i[~adjacent], j[~adjacent]
+    hits = _segments_intersect(a[i], b[i], a[j], b[j])
+    if not np.any(hits):
+        return None
+    k = int(np.argmax(hits))
+    return int(i[k]), int(j[k])
+
+
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd test: (N,) bool, True for points strictly inside the (V, 2) polygon."""
+    pts = np.atleast_2d(points)
+    x, y = pts[:, 0:1], pts[:, 1:2]
+    ax, ay = polygon[:, 0], polygon[:, 1]
+    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    straddle = (ay > y) != (by > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = ax + (y - ay) * (bx - ax) / (by - ay)
+    return np.count_nonzero(straddle & (x < x_cross), axis=1) % 2 == 1
+
+
+def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(N,) distance [m] from each of (N, 2) points to the nearest of E segments (E, 2)-(E, 2)."""
+    pts = np.atleast_2d(points)[:, None, :]
+    seg = ends - starts
+    length2 = np.maximum(np.sum(seg * seg, axis=1), 1e-18)
+    t = np.clip(np.sum((pts - starts) * seg, axis=2) / length2, 0.0, 1.0)
+    nearest = starts + t[..., None] * seg
+    return np.sqrt(np.min(np.sum((pts - nearest) ** 2, axis=2), axis=1))
+
+
+def _rectangle(bounds: tuple[float, float, float, float]) -> np.ndarray:
+    x0, y0, x1, y1 = bounds
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+
+
+def _check_bounds(bounds: Any, what: str) -> tuple[float, float, float, float]:
+    try:
+        arr = np.array(bounds, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataError(
+            f"{what} must be 4 numbers (xmin, ymin, xmax, ymax), got {bounds!r}"
+        ) from None
+    if arr.shape != (4,) or not np.all(np.isfinite(arr)):
+        raise DataError(f"{what} must be 4 finite numbers (xmin, ymin, xmax, ymax), got {bounds!r}")
+    x0, y0, x1, y1 = (float(v) for v in arr)
+    if not (x0 < x1 and y0 < y1):
+        raise DataError(f"{what} must satisfy xmin < xmax and ymin < ymax, got {bounds!r}")
+    return x0, y0, x1, y1
+
+
+@dataclass(frozen=True, eq=False)
 class Obstacle:
     """A static obstacle polygon.
 
     Attributes:
         name: unique name, e.g. ``shelf_1``.
         kind: ``shelf`` | ``table`` | ``rack`` | ``wall`` | other free text.
-        polygon: (V, 2) vertices [m], counter-clockwise, not closed.
+        polygon: (V, 2) vertices [m], counter-clockwise, not closed (a clockwise input is
+            reversed; a repeated closing vertex is dropped).
     """
 
     name: str
     kind: str
     polygon: np.ndarray
 
+    def __post_init__(self) -> None:
+        _check_name(self.name, "obstacle")
+        what = f"obstacle {self.name!r}"
+        poly = _vertex_array(self.polygon, f"{what}: polygon", (None, 2))
+        if len(poly) > 1 and np.array_equal(poly[0], poly[-1]):
+            poly = poly[:-1]
+        if len(poly) < 3:
+            raise DataError(f"{what}: polygon needs at least 3 vertices, got {len(poly)}")
+        if np.any(np.all(np.diff(poly, axis=0, append=poly[:1]) == 0, axis=1)):
+            raise DataError(f"{what}: polygon repeats a vertex consecutively")
+        crossing = self_intersection(poly)
+        if crossing is not None:
+            raise DataError(
+                f"{what}: polygon is self-intersecting (edges {crossing[0]} and {crossing[1]} cross)"
+            )
+        area = signed_area(poly)
+        if abs(area) < 1e-9:
+            raise DataError(f"{what}: polygon has zero area")
+        if area < 0:
+            poly = poly[::-1].copy()
+        poly.setflags(write=False)
+        object.__setattr__(self, "polygon", poly)
 
-@dataclass(frozen=True)
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: points strictly inside the polygon."""
+        return points_in_polygon(points, self.polygon)
+
+
+@dataclass(frozen=True, eq=False)
 class Station:
     """A named point of interest.
 
@@ -35,13 +236,24 @@ class Station:
         name: unique name, e.g. ``box_source_1`` or ``goal_3``.
         kind: ``box_source`` | ``box_target`` | ``bucket_source`` | ``bucket_target`` |
             ``bin_source`` | ``bin_target`` | ``lo_source`` | ``lo_target`` | ``goal`` |
-            ``card`` | ``robot_start`` | ``robot_park``.
+            ``card`` | ``hri`` | ``robot_start`` | ``robot_park``.
         position: (2,) [m].
     """
 
     name: str
     kind: str
     position: np.ndarray
+
+    def __post_init__(self) -> None:
+        _check_name(self.name, "station")
+        what = f"station {self.name!r}"
+        if self.kind not in STATION_KINDS:
+            raise DataError(
+                f"{what}: unknown kind {self.kind!r}; expected one of {sorted(STATION_KINDS)}"
+            )
+        pos = _vertex_array(self.position, f"{what}: position", (2,))
+        pos.setflags(write=False)
+        object.__setattr__(self, "position", pos)
 
 
 @dataclass(frozen=True)
@@ -52,8 +264,23 @@ class Area:
     kind: str
     bounds: tuple[float, float, float, float]
 
+    def __post_init__(self) -> None:
+        _check_name(self.name, "area")
+        what = f"area {self.name!r}"
+        if self.kind not in AREA_KINDS:
+            raise DataError(
+                f"{what}: unknown kind {self.kind!r}; expected one of {sorted(AREA_KINDS)}"
+            )
+        object.__setattr__(self, "bounds", _check_bounds(self.bounds, f"{what}: bounds"))
 
-@dataclass(frozen=True)
+    @property
+    def center(self) -> np.ndarray:
+        """(2,) centre of the rectangle [m]."""
+        x0, y0, x1, y1 = self.bounds
+        return np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+
+
+@dataclass(frozen=True, eq=False)
 class Layout:
     """A warehouse layout.
 
@@ -71,6 +298,63 @@ class Layout:
     stations: tuple[Station, ...]
     areas: tuple[Area, ...] = ()
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bounds", _check_bounds(self.bounds, "walls"))
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        object.__setattr__(self, "stations", tuple(self.stations))
+        object.__setattr__(self, "areas", tuple(self.areas))
+        seen: dict[str, str] = {}
+        for kind, items in (
+            ("obstacle", self.obstacles),
+            ("station", self.stations),
+            ("area", self.areas),
+        ):
+            for item in items:
+                if item.name in seen:
+                    raise DataError(f"duplicate name {item.name!r} ({seen[item.name]} and {kind})")
+                seen[item.name] = kind
+        x0, y0, x1, y1 = self.bounds
+        for obs in self.obstacles:
+            outside = (
+                (obs.polygon[:, 0] < x0)
+                | (obs.polygon[:, 0] > x1)
+                | (obs.polygon[:, 1] < y0)
+                | (obs.polygon[:, 1] > y1)
+            )
+            if np.any(outside):
+                k = int(np.argmax(outside))
+                raise DataError(
+                    f"obstacle {obs.name!r} lies outside the walls: vertex {k} "
+                    f"{_fmt(obs.polygon[k])} is not within x {x0}..{x1}, y {y0}..{y1}"
+                )
+        for st in self.stations:
+            if not self.contains_point(st.position)[0]:
+                raise DataError(
+                    f"station {st.name!r} at {_fmt(st.position)} lies outside the walls "
+                    f"(x {x0}..{x1}, y {y0}..{y1})"
+                )
+            for obs in self.obstacles:
+                if obs.contains(st.position)[0]:
+                    raise DataError(
+                        f"station {st.name!r} at {_fmt(st.position)} lies inside obstacle {obs.name!r}"
+                    )
+        for area in self.areas:
+            a0, b0, a1, b1 = area.bounds
+            if a0 < x0 or b0 < y0 or a1 > x1 or b1 > y1:
+                raise DataError(f"area {area.name!r} {area.bounds} lies outside the walls")
+            rect = _rectangle(area.bounds)
+            for obs in self.obstacles:
+                if _polygons_overlap(rect, obs.polygon):
+                    raise DataError(f"area {area.name!r} overlaps obstacle {obs.name!r}")
+        if self.obstacles:
+            starts = np.concatenate([o.polygon for o in self.obstacles])
+            ends = np.concatenate([np.roll(o.polygon, -1, axis=0) for o in self.obstacles])
+        else:
+            starts = ends = np.zeros((0, 2))
+        object.__setattr__(self, "_edge_starts", starts)
+        object.__setattr__(self, "_edge_ends", ends)
+
+    # ------------------------------------------------------------------ lookups
     def stations_of(self, kind: str) -> tuple[Station, ...]:
         """All stations of one kind, in file order."""
         return tuple(s for s in self.stations if s.kind == kind)
@@ -82,12 +366,152 @@ class Layout:
                 return s
         raise KeyError(f"no station {name!r} in layout {self.name!r}")
 
+    def area(self, name: str) -> Area:
+        """The area called ``name``."""
+        for a in self.areas:
+            if a.name == name:
+                return a
+        raise KeyError(f"no area {name!r} in layout {self.name!r}")
+
+    def areas_of(self, kind: str) -> tuple[Area, ...]:
+        """All areas of one kind, in file order."""
+        return tuple(a for a in self.areas if a.kind == kind)
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def size(self) -> tuple[float, float]:
+        """Room width and depth [m]."""
+        x0, y0, x1, y1 = self.bounds
+        return x1 - x0, y1 - y0
+
+    def contains_point(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: points (N, 2) or (2,) [m] within the outer walls (boundary included)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        x0, y0, x1, y1 = self.bounds
+        return (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+
+    def inside_obstacle(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: points strictly inside any obstacle."""
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        inside = np.zeros(len(pts), dtype=bool)
+        for obs in self.obstacles:
+            inside |= obs.contains(pts)
+        return inside
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """(N,) signed distance [m] from points (N, 2) to the nearest wall or obstacle edge.
+
+        Negative inside an obstacle or outside the walls.
+        """
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        x0, y0, x1, y1 = self.bounds
+        wall = np.minimum.reduce([pts[:, 0] - x0, x1 - pts[:, 0], pts[:, 1] - y0, y1 - pts[:, 1]])
+        if not len(self._edge_starts):  # type: ignore[attr-defined]
+            return wall
+        dist = distance_to_segments(pts, self._edge_starts, self._edge_ends)  # type: ignore[attr-defined]
+        dist = np.where(self.inside_obstacle(pts), -dist, dist)
+        return np.minimum(wall, dist)
+
+    def is_free(self, points: np.ndarray, clearance: float = 0.0) -> np.ndarray:
+        """(N,) bool: points at least ``clearance`` [m] from every wall and obstacle."""
+        return self.clearance(points) >= clearance
+
+
+def _polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Do two simple polygons share interior points or cross (touching edges count)?"""
+    if np.any(points_in_polygon(a, b)) or np.any(points_in_polygon(b, a)):
+        return True
+    a1, a2 = a[:, None], np.roll(a, -1, axis=0)[:, None]
+    b1, b2 = b[None], np.roll(b, -1, axis=0)[None]
+    return bool(np.any(_segments_intersect(a1, a2, b1, b2)))
+
+
+def _expect_list(doc: dict[str, Any], key: str) -> list[Any]:
+    value = doc.get(key, [])
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise DataError(f"{key!r} must be a list, got {type(value).__name__}")
+    return value
+
+
+def _element(item: Any, index: int, section: str, keys: tuple[str, ...]) -> dict[str, Any]:
+    label = f"{section}[{index}]"
+    if not isinstance(item, dict):
+        raise DataError(f"{label} must be a mapping with keys {list(keys)}, got {item!r}")
+    name = item.get("name", f"#{index}")
+    missing = [k for k in keys if k not in item]
+    if missing:
+        raise DataError(f"{label} ({name!r}) is missing {missing}")
+    extra = sorted(set(item) - set(keys))
+    if extra:
+        raise DataError(f"{label} ({name!r}) has unknown keys {extra}; expected {list(keys)}")
+    return item
+
+
+def layout_from_dict(doc: Any) -> Layout:
+    """Build and validate a :class:`Layout` from a parsed YAML/JSON document."""
+    if not isinstance(doc, dict):
+        raise DataError(f"a layout file must hold a mapping, got {type(doc).__name__}")
+    unknown = sorted(set(doc) - _TOP_KEYS)
+    if unknown:
+        raise DataError(f"unknown top-level keys {unknown}; expected some of {sorted(_TOP_KEYS)}")
+    if "walls" not in doc:
+        raise DataError("missing 'walls' (xmin, ymin, xmax, ymax)")
+    units = doc.get("units", "m")
+    if units not in _UNIT_SCALE:
+        raise DataError(f"'units' must be one of {sorted(_UNIT_SCALE)}, got {units!r}")
+    scale = _UNIT_SCALE[units]
+    walls = _check_bounds(doc["walls"], "walls")
+    obstacles = []
+    for i, item in enumerate(_expect_list(doc, "obstacles")):
+        item = _element(item, i, "obstacles", ("name", "kind", "polygon"))
+        poly = _vertex_array(item["polygon"], f"obstacle {item['name']!r}: polygon", (None, 2))
+        obstacles.append(Obstacle(name=item["name"], kind=str(item["kind"]), polygon=poly * scale))
+    stations = []
+    for i, item in enumerate(_expect_list(doc, "stations")):
+        item = _element(item, i, "stations", ("name", "kind", "position"))
+        pos = _vertex_array(item["position"], f"station {item['name']!r}: position", (2,))
+        stations.append(Station(name=item["name"], kind=str(item["kind"]), position=pos * scale))
+    areas = []
+    for i, item in enumerate(_expect_list(doc, "areas")):
+        item = _element(item, i, "areas", ("name", "kind", "bounds"))
+        bounds = _check_bounds(item["bounds"], f"area {item['name']!r}: bounds")
+        areas.append(
+            Area(name=item["name"], kind=str(item["kind"]), bounds=tuple(b * scale for b in bounds))
+        )
+    return Layout(
+        name=str(doc.get("name", "layout")),
+        bounds=tuple(b * scale for b in walls),  # type: ignore[arg-type]
+        obstacles=tuple(obstacles),
+        stations=tuple(stations),
+        areas=tuple(areas),
+    )
+
 
 def load_layout(path: str | Path) -> Layout:
-    """Read and validate a layout YAML/JSON file."""
-    raise NotImplementedError  # filled in by the warehouse-world work
+    """Read and validate a layout YAML/JSON file; errors name the file and the element."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"layout file not found: {path}")
+    text = path.read_text(encoding="utf-8")
+    try:
+        doc = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        raise DataError(f"cannot parse layout: {exc}", file=str(path)) from None
+    try:
+        return layout_from_dict(doc)
+    except DataError as exc:
+        raise DataError(str(exc), file=str(path)) from None
+
+
+def layout_path(name: str = DEFAULT_LAYOUT_NAME) -> Path:
+    """Path of a shipped layout file ``thor_sim/assets/layouts/<name>.yaml``."""
+    ref = resources.files("thor_sim").joinpath("assets", "layouts", f"{name}.yaml")
+    with resources.as_file(ref) as p:
+        return Path(p)
 
 
 def default_layout() -> Layout:
     """The shipped layout modelled on the THÖR-MAGNI lab."""
-    raise NotImplementedError  # filled in by the warehouse-world work
+    return load_layout(layout_path(DEFAULT_LAYOUT_NAME))

@@ -1,0 +1,583 @@
+"""Vectorised crowd simulation of the synthetic warehouse at a high rate (default 20 Hz).
+
+All runs are simulated at once: agents live in (R, P) slots (R runs, up to P helmets each,
+unused slots inactive), so every per-step operation is one numpy call over all people;
+only discrete events (a leg ends, a pause ends) are handled per agent in Python.
+
+Motion model, per person and step:
+
+- desired velocity: along the planner polyline at the leg's preferred speed, with an
+  Ornstein–Uhlenbeck heading noise and speed noise, decelerating into pauses; while paused,
+  towards the standing point plus a slow OU sway; group members and the large-object
+  partner retrace the leader's trail at a fixed gap (and lateral offset);
+- social-force terms: anisotropic exponential repulsion from other people (with a small
+  sidestep to the right), from the robot and from walls/obstacles;
+- first-order relaxation to the desired velocity (time constant ``tau``) with bounded
+  acceleration and speed;
+- hard constraints after integration: overlapping people are pushed apart, people are
+  pushed out of the robot and out of obstacles (clearance ≥ radius).
+
+Tracking dropouts (occlusions) are drawn afterwards as Poisson gaps per helmet.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+
+from thor_sim.data.model import Recording
+from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, NO_ACTION
+from thor_sim.synthetic.behaviours import (
+    OBSERVE_SWAY,
+    SPEED_SPREAD,
+    Behaviour,
+    Leg,
+    behaviour_for,
+)
+from thor_sim.synthetic.scenarios import RunSpec
+from thor_sim.world.layout import Layout
+from thor_sim.world.planner import Planner, PlannerConfig, path_length, sample_path
+
+logger = logging.getLogger(__name__)
+
+MOVE: Final[int] = 0
+PAUSE: Final[int] = 1
+FOLLOW: Final[int] = 2
+OFF: Final[int] = 3
+
+_MAX_WAYPOINTS: Final[int] = 64
+_DRAW_CARD: Final[int] = ACTION_INDEX["DrawCard"]
+_OBSERVE: Final[int] = ACTION_INDEX["ObserveCardDraw"]
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Parameters of the crowd model.
+
+    Attributes:
+        rate: simulation rate [Hz].
+        radius: person radius [m]; people never come closer than two radii.
+        robot_radius: robot disc radius [m].
+        robot_speed: moving-robot speed [m/s].
+        robot_pause: moving-robot stop at each robot area [s].
+        clearance: planner clearance [m] of people's paths.
+        tau: velocity relaxation time [s].
+        max_accel: acceleration bound [m/s²].
+        max_speed: speed bound [m/s].
+        social_strength: person–person repulsion at contact [m/s²].
+        social_range: repulsion decay length [m].
+        obstacle_strength: wall/obstacle repulsion at contact [m/s²].
+        heading_noise: std of the OU heading perturbation [rad].
+        heading_tau: its correlation time [s].
+        speed_noise: relative std of the OU speed perturbation.
+        sway_tau: correlation time of the pause sway [s].
+        gap_rate: tracking dropouts per helmet per second [1/s].
+        gap_duration: (min, max) dropout length [s].
+    """
+
+    rate: float = 20.0
+    radius: float = 0.25
+    robot_radius: float = 0.45
+    robot_speed: float = 0.5
+    robot_pause: float = 8.0
+    clearance: float = 0.4
+    tau: float = 0.45
+    max_accel: float = 2.5
+    max_speed: float = 2.2
+    social_strength: float = 2.5
+    social_range: float = 0.3
+    obstacle_strength: float = 1.5
+    heading_noise: float = 0.08
+    heading_tau: float = 2.0
+    speed_noise: float = 0.05
+    sway_tau: float = 1.5
+    gap_rate: float = 1.0 / 9.0
+    gap_duration: tuple[float, float] = (0.2, 1.2)
+
+    def __post_init__(self) -> None:
+        positive = [
+            "rate",
+            "radius",
+            "robot_radius",
+            "robot_speed",
+            "clearance",
+            "tau",
+            "max_accel",
+            "max_speed",
+            "social_range",
+            "heading_tau",
+            "sway_tau",
+        ]
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SimulationConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.robot_pause < 0:
+            raise ValueError(f"SimulationConfig.robot_pause must be >= 0, got {self.robot_pause}")
+        if self.clearance < self.radius:
+            raise ValueError("SimulationConfig.clearance must be >= radius")
+        if self.gap_rate < 0 or not 0 < self.gap_duration[0] <= self.gap_duration[1]:
+            raise ValueError("SimulationConfig: gap_rate >= 0 and 0 < gap_duration min <= max")
+
+
+class _Field:
+    """Bilinear lookup of the planner's clearance grid and its gradient."""
+
+    def __init__(self, planner: Planner) -> None:
+        res = planner.config.resolution
+        self.res = res
+        self.origin = planner.origin + 0.5 * res  # first cell centre
+        value = planner.clearance_grid
+        gx, gy = np.gradient(value, res)
+        self.table = np.stack([value, gx, gy], axis=-1)  # (nx, ny, 3)
+        self.upper = np.array(value.shape) - 2
+
+    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clearance (N,) [m] and its unit gradient (N, 2) at points (N, 2)."""
+        u = (points - self.origin) / self.res
+        i0 = np.minimum(np.maximum(u.astype(np.int64), 0), self.upper)
+        f = np.minimum(np.maximum(u - i0, 0.0), 1.0)
+        ix, iy = i0[:, 0], i0[:, 1]
+        fx, fy = f[:, 0:1], f[:, 1:2]
+        tab = self.table
+        lower = tab[ix, iy] * (1 - fx) + tab[ix + 1, iy] * fx
+        upper = tab[ix, iy + 1] * (1 - fx) + tab[ix + 1, iy + 1] * fx
+        out = lower * (1 - fy) + upper * fy
+        grad = out[:, 1:]
+        norm = np.sqrt(grad[:, 0] ** 2 + grad[:, 1] ** 2)
+        return out[:, 0], grad / np.maximum(norm, 1e-9)[:, None]
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors (..., 2) and norms (...) of v; zero vectors stay zero."""
+    n = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
+    return v / np.maximum(n, 1e-9)[..., None], n
+
+
+def _robot_tracks(
+    runs: list[RunSpec],
+    layout: Layout,
+    config: SimulationConfig,
+    n_steps: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Robot positions (R, n_steps, 2) [m]: static, parked, or looping between its areas."""
+    start = layout.areas_of("robot_start")
+    park = layout.areas_of("robot_park")
+    if not start or not park:
+        raise ValueError(f"layout {layout.name!r} needs a robot_start and a robot_park area")
+    a, b = start[0].center, park[0].center
+    dt = 1.0 / config.rate
+    robot_planner = Planner(layout, PlannerConfig(clearance=config.robot_radius + 0.05))
+    there = sample_path(robot_planner.plan(a, b), config.robot_speed * dt)
+    back = there[::-1]
+    hold = int(round(config.robot_pause * config.rate))
+    loop = np.concatenate([there, np.repeat(b[None], hold, 0), back, np.repeat(a[None], hold, 0)])
+    tracks = np.empty((len(runs), n_steps, 2))
+    for r, run in enumerate(runs):
+        if run.robot == "moving":
+            phase = int(rng.integers(len(loop)))
+            idx = (phase + np.arange(n_steps)) % len(loop)
+            tracks[r] = loop[idx]
+        else:
+            tracks[r] = a if run.robot == "static" else b
+    return tracks
+
+
+class _Crowd:
+    """State of every agent of every run, as (A,) / (A, ...) arrays with A = R · P."""
+
+    def __init__(
+        self,
+        runs: list[RunSpec],
+        layout: Layout,
+        config: SimulationConfig,
+        rng: np.random.Generator,
+    ) -> None:
+        self.runs, self.layout, self.config, self.rng = runs, layout, config, rng
+        self.planner = Planner(layout, PlannerConfig(clearance=config.clearance))
+        self.field = _Field(self.planner)
+        self.n_runs = len(runs)
+        self.slots = max(len(r.agents) for r in runs)
+        n = self.n_runs * self.slots
+        self.n = n
+        self.dt = 1.0 / config.rate
+        self.active = np.zeros(n, dtype=bool)
+        self.agent_class = np.zeros(n, dtype=np.int64)
+        self.group_key = np.full(n, -1, dtype=np.int64)  # unique per run and group
+        self.lead = np.full(n, -1, dtype=np.int64)
+        self.gap = np.zeros(n)
+        self.lateral = np.zeros(n)
+        self.ptr = np.zeros(n, dtype=np.int64)
+        self.mode = np.full(n, OFF, dtype=np.int64)
+        self.pos = np.zeros((n, 2))
+        self.vel = np.zeros((n, 2))
+        self.path = np.zeros((n, _MAX_WAYPOINTS, 2))
+        self.remain_after = np.zeros((n, _MAX_WAYPOINTS))
+        self.wp = np.zeros(n, dtype=np.int64)
+        self.n_wp = np.ones(n, dtype=np.int64)
+        self.leg_speed = np.zeros(n)
+        self.leg_start = np.zeros(n)
+        self.deadline = np.zeros(n)
+        self.walk_label = np.full(n, NO_ACTION, dtype=np.int64)
+        self.pause_label = np.full(n, NO_ACTION, dtype=np.int64)
+        self.approach = np.zeros(n)
+        self.decel = np.ones(n)
+        self.dwell_left = np.zeros(n)
+        self.depart = np.zeros(n)
+        self.sway_amp = np.zeros(n)
+        self.anchor = np.zeros((n, 2))
+        self.prev_label = np.full(n, NO_ACTION, dtype=np.int64)
+        self.prev_until = np.full(n, -np.inf)
+        self.heading = np.zeros(n)
+        self.speed_dev = np.zeros(n)
+        self.sway = np.zeros((n, 2))
+        self.behaviours: dict[int, Behaviour] = {}
+        self.n_timeouts = 0
+        self._setup()
+
+    # ------------------------------------------------------------------ setup
+    def _free_point(self, near: np.ndarray | None, taken: list[np.ndarray]) -> np.ndarray:
+        """A random free cell centre (clearance ≥ 0.5 m), ≥ 0.9 m from ``taken``,
+        within 1.6 m of ``near`` when given."""
+        fx, fy = np.nonzero(self.planner.clearance_grid >= 0.5)
+        cells = self.planner.cell_centre(fx, fy)
+        if near is not None:
+            cells = cells[np.linalg.norm(cells - near, axis=1) <= 1.6]
+        if taken:
+            d = np.linalg.norm(cells[:, None] - np.array(taken)[None], axis=2).min(axis=1)
+            cells = cells[d >= 0.9]
+        if not len(cells):
+            raise ValueError(f"no room to place another person in layout {self.layout.name!r}")
+        return cells[int(self.rng.integers(len(cells)))]
+
+    def _setup(self) -> None:
+        rng = self.rng
+        for r, run in enumerate(self.runs):
+            taken: list[np.ndarray] = []
+            leaders: dict[int, int] = {}
+            ranks: dict[int, int] = {}
+            for k, spec in enumerate(run.agents):
+                a = r * self.slots + k
+                self.active[a] = True
+                self.agent_class[a] = AGENT_CLASS_INDEX[spec.agent_class]
+                factor = float(np.clip(1.0 + SPEED_SPREAD * rng.standard_normal(), 0.8, 1.2))
+                if spec.group >= 0:
+                    self.group_key[a] = r * 1000 + spec.group
+                if spec.group >= 0 and spec.group in leaders:
+                    leader = leaders[spec.group]
+                    ranks[spec.group] += 1
+                    self.lead[a] = leader
+                    self.mode[a] = FOLLOW
+                    if spec.agent_class == "Carrier-Large Object":
+                        self.gap[a], self.lateral[a] = 1.4, 0.0
+                    else:
+                        side = 1.0 if ranks[spec.group] % 2 else -1.0
+                        self.gap[a] = 0.55 + 0.6 * ((ranks[spec.group] - 1) // 2)
+                        self.lateral[a] = 0.45 * side
+                    self.pos[a] = self._free_point(self.pos[leader], taken)
+                else:
+                    if spec.group >= 0:
+                        leaders[spec.group] = a
+                        ranks[spec.group] = 0
+                    self.behaviours[a] = behaviour_for(spec.agent_class, self.layout, factor)
+                    self.pos[a] = self._free_point(None, taken)
+                taken.append(self.pos[a])
+        # inactive slots far outside the room, spread out so they never interact
+        idle = np.nonzero(~self.active)[0]
+        self.pos[idle] = np.stack([1e4 + 10.0 * idle, np.zeros(len(idle))], axis=1)
+        for a in sorted(self.behaviours):
+            self._start_leg(a, 0.0)
+
+    # ------------------------------------------------------------------ events
+    def _start_leg(self, a: int, now: float) -> None:
+        leg: Leg = self.behaviours[a].next_leg(self.rng)
+        path = self.planner.plan(self.pos[a], leg.target)
+        if len(path) > _MAX_WAYPOINTS:
+            path = np.concatenate([path[: _MAX_WAYPOINTS - 1], path[-1:]])
+        k = len(path)
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        self.path[a, :k] = path
+        self.path[a, k:] = path[-1]
+        self.remain_after[a] = 0.0
+        self.remain_after[a, : k - 1] = np.cumsum(seg[::-1])[::-1]
+        self.wp[a] = 1 if k > 1 else 0
+        self.n_wp[a] = k
+        self.mode[a] = MOVE
+        self.leg_speed[a] = leg.speed
+        self.leg_start[a] = now
+        self.deadline[a] = now + 2.0 * path_length(path) / leg.speed + 10.0
+        self.walk_label[a] = leg.walk_action
+        self.pause_label[a] = leg.pause_action
+        timing = leg.timing
+        self.approach[a] = timing.approach if timing is not None else 0.0
+        self.decel[a] = timing.decel if timing is not None else 1.0
+        self.depart[a] = timing.depart if timing is not None else 0.0
+        self.sway_amp[a] = timing.sway if timing is not None else 0.0
+        self.dwell_left[a] = leg.dwell
+
+    def _arrive(self, a: int, now: float) -> None:
+        if self.pause_label[a] == NO_ACTION:
+            self._start_leg(a, now)
+            return
+        self.mode[a] = PAUSE
+        self.anchor[a] = self.pos[a] if now > self.deadline[a] else self.path[a, self.n_wp[a] - 1]
+
+    def _end_pause(self, a: int, now: float) -> None:
+        self.prev_label[a] = self.pause_label[a]
+        self.prev_until[a] = now + self.depart[a]
+        self._start_leg(a, now)
+
+    # ------------------------------------------------------------------ step
+    def noise(self) -> None:
+        """Advance the OU heading, speed and sway processes by one step."""
+        cfg, dt, rng, n = self.config, self.dt, self.rng, self.n
+        a_h = dt / cfg.heading_tau
+        self.heading += -a_h * self.heading + cfg.heading_noise * np.sqrt(
+            2 * a_h
+        ) * rng.standard_normal(n)
+        a_s = dt / 3.0
+        self.speed_dev += -a_s * self.speed_dev + cfg.speed_noise * np.sqrt(
+            2 * a_s
+        ) * rng.standard_normal(n)
+        a_w = dt / cfg.sway_tau
+        self.sway += -a_w * self.sway + np.sqrt(2 * a_w) * rng.standard_normal((n, 2))
+
+    def desired_velocity(
+        self, t: int, hist: np.ndarray, cum: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Desired velocities (A, 2) [m/s] and remaining path length (A,) [m] of walkers."""
+        ar = np.arange(self.n)
+        moving = self.mode == MOVE
+        target = self.path[ar, self.wp]
+        dist = np.linalg.norm(target - self.pos, axis=1)
+        advance = moving & (dist < 0.5) & (self.wp < self.n_wp - 1)
+        self.wp += advance
+        target = self.path[ar, self.wp]
+        direction, dist = _unit(target - self.pos)
+        remaining = dist + self.remain_after[ar, self.wp]
+        c, s = np.cos(self.heading), np.sin(self.heading)
+        direction = np.stack(
+            [c * direction[:, 0] - s * direction[:, 1], s * direction[:, 0] + c * direction[:, 1]],
+            axis=1,
+        )
+        speed = self.leg_speed * (1.0 + self.speed_dev)
+        stopping = self.pause_label != NO_ACTION
+        braking = np.sqrt(2.0 * self.decel * np.maximum(remaining - 0.1, 0.0)) + 0.05
+        speed = np.where(stopping, np.minimum(speed, braking), speed)
+        v_des = direction * speed[:, None]
+
+        paused = self.mode == PAUSE
+        pull = (self.anchor + self.sway_amp[:, None] * self.sway - self.pos) * 1.5
+        v_des = np.where(paused[:, None], _clip_norm(pull, 0.6), v_des)
+
+        followers = np.nonzero(self.mode == FOLLOW)[0]
+        if len(followers):
+            leader = self.lead[followers]
+            now_cum = cum[leader, t - 1]
+            ptr = self.ptr[followers]
+            for _ in range(6):
+                nxt = np.minimum(ptr + 1, t - 1)
+                ptr = np.where(cum[leader, nxt] <= now_cum - self.gap[followers], nxt, ptr)
+            self.ptr[followers] = ptr
+            trail = hist[leader, ptr]
+            ahead, _ = _unit(self.pos[leader] - trail)
+            normal = np.stack([-ahead[:, 1], ahead[:, 0]], axis=1)
+            goal = trail + self.lateral[followers, None] * normal
+            leader_paused = self.mode[leader] == PAUSE
+            goal = goal + np.where(leader_paused, OBSERVE_SWAY, 0.0)[:, None] * self.sway[followers]
+            trail_dir, _ = _unit(hist[leader, np.minimum(ptr + 1, t - 1)] - trail)
+            lead_speed = np.linalg.norm(self.vel[leader], axis=1)
+            follow = trail_dir * lead_speed[:, None] + 1.2 * (goal - self.pos[followers])
+            v_des[followers] = _clip_norm(follow, 1.35 * self.leg_speed[leader] + 0.2)
+        v_des[~self.active] = 0.0
+        return v_des, np.where(moving, remaining, np.inf)
+
+    def forces(self, robot: np.ndarray) -> np.ndarray:
+        """Social, robot and obstacle accelerations (A, 2) [m/s²]; robot (R, 2) positions."""
+        cfg = self.config
+        pos = self.pos.reshape(self.n_runs, self.slots, 2)
+        vel = self.vel.reshape(self.n_runs, self.slots, 2)
+        heading, speed = _unit(vel)
+        diff = pos[:, :, None, :] - pos[:, None, :, :]  # i minus j
+        n_ij, d = _unit(diff)
+        mag = cfg.social_strength * np.exp((2 * cfg.radius - d) / cfg.social_range)
+        eye = np.eye(self.slots, dtype=bool)[None]
+        active = self.active.reshape(self.n_runs, self.slots)
+        pair = active[:, :, None] & active[:, None, :] & ~eye & (d < 3.0)
+        key = self.group_key.reshape(self.n_runs, self.slots)
+        same_group = (key[:, :, None] == key[:, None, :]) & (key[:, :, None] >= 0)
+        mag = np.where(pair, mag * np.where(same_group, 0.3, 1.0), 0.0)
+        ahead = np.clip(
+            -np.sum(n_ij * heading[:, :, None, :], axis=-1), -1.0, 1.0
+        )  # j in front of i
+        weight = 0.35 + 0.65 * 0.5 * (1.0 + ahead)
+        right = np.stack([heading[..., 1], -heading[..., 0]], axis=-1)
+        side = 0.4 * np.clip(ahead, 0.0, 1.0) * (speed > 0.2)[:, :, None]
+        social = np.sum(
+            (mag * weight)[..., None] * (n_ij + side[..., None] * right[:, :, None, :]), axis=2
+        )
+        to_robot, d_robot = _unit(pos - robot[:, None, :])
+        robot_mag = (
+            2.0
+            * cfg.social_strength
+            * np.exp((cfg.radius + cfg.robot_radius - d_robot) / cfg.social_range)
+        )
+        social = social + robot_mag[..., None] * to_robot
+        social = social.reshape(self.n, 2)
+        clearance, grad = self.field(self.pos)
+        wall = cfg.obstacle_strength * np.exp((cfg.radius - clearance) / 0.2)
+        return social + np.where(clearance < 1.2, wall, 0.0)[:, None] * grad
+
+    def constrain(self, robot: np.ndarray) -> None:
+        """Resolve overlaps: people apart (≥ 2 radii + 2 cm), out of the robot and obstacles."""
+        cfg = self.config
+        active = self.active.reshape(self.n_runs, self.slots)
+        pair = active[:, :, None] & active[:, None, :] & ~np.eye(self.slots, dtype=bool)[None]
+        min_d = 2 * cfg.radius + 0.02
+        for _ in range(2):
+            pos = self.pos.reshape(self.n_runs, self.slots, 2)
+            n_ij, d = _unit(pos[:, :, None, :] - pos[:, None, :, :])
+            overlap = np.where(pair, np.maximum(min_d - d, 0.0), 0.0)
+            pos = pos + 0.5 * np.sum(overlap[..., None] * n_ij, axis=2)
+            to_robot, d_robot = _unit(pos - robot[:, None, :])
+            push = np.maximum(cfg.radius + cfg.robot_radius + 0.02 - d_robot, 0.0)
+            pos = pos + push[..., None] * to_robot
+            self.pos = np.where(self.active[:, None], pos.reshape(self.n, 2), self.pos)
+            clearance, grad = self.field(self.pos)
+            deficit = np.where(self.active, np.maximum(cfg.radius + 0.01 - clearance, 0.0), 0.0)
+            self.pos = self.pos + deficit[:, None] * grad
+
+    def labels(self, now: float, remaining: np.ndarray) -> np.ndarray:
+        """Action index (A,) of every agent at time ``now`` [s]."""
+        label = self.walk_label.copy()
+        label = np.where(now < self.prev_until, self.prev_label, label)
+        approaching = (remaining < self.approach) & (self.pause_label != NO_ACTION)
+        label = np.where(approaching, self.pause_label, label)
+        label = np.where(self.mode == PAUSE, self.pause_label, label)
+        followers = self.mode == FOLLOW
+        # members observe while the leader stands drawing; they walk during its approach
+        from_leader = label[self.lead]
+        drawing = (from_leader == _DRAW_CARD) & (self.mode[self.lead] == PAUSE)
+        from_leader = np.where(
+            drawing,
+            _OBSERVE,
+            np.where(from_leader == _DRAW_CARD, self.walk_label[self.lead], from_leader),
+        )
+        label = np.where(followers, from_leader, label)
+        return np.where(self.active, label, NO_ACTION)
+
+    def events(self, now: float, remaining: np.ndarray) -> None:
+        """End legs (arrived, blocked near the target, or timed out) and pauses."""
+        speed = np.linalg.norm(self.vel, axis=1)
+        moving = self.mode == MOVE
+        blocked = (remaining < 1.0) & (speed < 0.2) & (now - self.leg_start > 1.5)
+        timeout = moving & (now > self.deadline)
+        arrived = moving & ((remaining < 0.3) | blocked | timeout)
+        self.n_timeouts += int(timeout.sum())
+        for a in np.nonzero(arrived)[0]:
+            self._arrive(int(a), now)
+        paused = self.mode == PAUSE
+        self.dwell_left = np.where(paused, self.dwell_left - self.dt, self.dwell_left)
+        for a in np.nonzero(paused & (self.dwell_left <= 0))[0]:
+            self._end_pause(int(a), now)
+
+
+def _clip_norm(v: np.ndarray, limit: np.ndarray | float) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    lim = np.asarray(limit, dtype=np.float64)
+    lim = lim[..., None] if lim.ndim else lim
+    return v * np.minimum(1.0, lim / np.maximum(n, 1e-9))
+
+
+def simulate_runs(
+    runs: list[RunSpec],
+    layout: Layout,
+    rng: np.random.Generator,
+    config: SimulationConfig | None = None,
+) -> tuple[list[Recording], dict[str, int]]:
+    """Simulate every run at ``config.rate``.
+
+    Returns:
+        One raw Recording per run (times from 0 s at 1/rate, positions (P, T, 2) [m], NaN
+        during tracking dropouts, per-step actions) and counters (``timeouts``: legs ended
+        by their deadline; ``steps``: simulated steps).
+    """
+    config = config or SimulationConfig()
+    if not runs:
+        raise ValueError("no runs to simulate")
+    dt = 1.0 / config.rate
+    n_steps = int(round(max(r.duration for r in runs) * config.rate)) + 1
+    crowd = _Crowd(runs, layout, config, rng)
+    robot = _robot_tracks(runs, layout, config, n_steps, rng)
+    hist = np.zeros((crowd.n, n_steps, 2))
+    cum = np.zeros((crowd.n, n_steps))
+    labels = np.full((crowd.n, n_steps), NO_ACTION, dtype=np.int64)
+    hist[:, 0] = crowd.pos
+    _, remaining0 = crowd.desired_velocity(1, hist, cum)
+    labels[:, 0] = crowd.labels(0.0, remaining0)
+    for t in range(1, n_steps):
+        now = t * dt
+        crowd.noise()
+        v_des, remaining = crowd.desired_velocity(t, hist, cum)
+        acc = (v_des - crowd.vel) / config.tau + crowd.forces(robot[:, t])
+        acc = _clip_norm(acc, config.max_accel)
+        vel = _clip_norm(crowd.vel + acc * dt, config.max_speed)
+        old = crowd.pos
+        crowd.pos = np.where(crowd.active[:, None], old + vel * dt, old)
+        crowd.constrain(robot[:, t])
+        crowd.vel = (crowd.pos - old) / dt
+        hist[:, t] = crowd.pos
+        cum[:, t] = cum[:, t - 1] + np.linalg.norm(crowd.pos - old, axis=1)
+        labels[:, t] = crowd.labels(now, remaining)
+        crowd.events(now, remaining)
+    valid = _tracking(crowd, n_steps, config, rng)
+    recordings = []
+    for r, run in enumerate(runs):
+        steps = int(round(run.duration * config.rate)) + 1
+        rows = np.arange(r * crowd.slots, r * crowd.slots + len(run.agents))
+        ok = valid[rows, :steps]
+        positions = np.where(ok[..., None], hist[rows, :steps], np.nan)
+        recordings.append(
+            Recording(
+                name=run.name,
+                scenario=run.scenario,
+                source=f"synthetic:{run.name}",
+                times=np.round(np.arange(steps) * dt, 6),
+                ag_ids=tuple(a.ag_id for a in run.agents),
+                agent_class=crowd.agent_class[rows].copy(),
+                positions=positions,
+                valid=ok,
+                actions=labels[rows, :steps].copy(),
+            )
+        )
+    logger.info(
+        "simulated %d runs, %d steps at %g Hz, %d leg timeouts",
+        len(runs),
+        n_steps,
+        config.rate,
+        crowd.n_timeouts,
+    )
+    return recordings, {"timeouts": crowd.n_timeouts, "steps": n_steps}
+
+
+def _tracking(
+    crowd: _Crowd, n_steps: int, config: SimulationConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Tracking validity (A, n_steps): Poisson dropouts of uniform length per helmet."""
+    duration = n_steps / config.rate
+    n_max = int(np.ceil(config.gap_rate * duration * 3 + 10))
+    starts = rng.uniform(0.0, duration, size=(crowd.n, n_max))
+    lengths = rng.uniform(*config.gap_duration, size=(crowd.n, n_max))
+    counts = rng.poisson(config.gap_rate * duration, size=crowd.n)
+    use = np.arange(n_max)[None, :] < np.minimum(counts, n_max)[:, None]
+    t = np.arange(n_steps) / config.rate
+    valid = np.ones((crowd.n, n_steps), dtype=bool)
+    for k in range(n_max):
+        inside = (t[None, :] >= starts[:, k, None]) & (
+            t[None, :] < (starts[:, k] + lengths[:, k])[:, None]
+        )
+        valid &= ~(inside & use[:, k, None])
+    return valid & crowd.active[:, None]
