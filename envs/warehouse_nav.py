@@ -158,8 +158,20 @@ class WarehouseNavEnv(gym.Env):
             }
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._obs_slices: dict[str, tuple[int, int, tuple[int, ...]]] = {}
+        offset = 0
+        for name, (_, _, shape) in observation_layout(k, r, config.ray_range).items():
+            size = int(np.prod(shape))
+            self._obs_slices[name] = (offset, offset + size, shape)
+            offset += size
+        self._obs_buffer = np.zeros(offset, dtype=np.float32)
+        self._obs_views = {
+            name: self._obs_buffer[a:b].reshape(shape) for name, (a, b, shape) in self._obs_slices.items()
+        }
+        self._horizon_times = np.arange(1, h + 1) * config.dt  # (12,) [s]
+        self._last_forecast_world: np.ndarray | None = None
         self._world: ReplayWorld | None = None
-        self._world_recording: Recording | None = None
+        self._worlds: dict[int, ReplayWorld] = {}
 
     # ------------------------------------------------------------------ episode sampling
     def _free(self, point: np.ndarray, clearance: float) -> bool:
@@ -203,7 +215,7 @@ class WarehouseNavEnv(gym.Env):
             ) > rec.dt / 4:
                 raise ValueError(
                     f"start_time {start_time} s is outside recording {rec.name!r} "
-                    f"({rec.times[0]:.1f}–{rec.times[-1]:.1f} s) or off its {rec.dt} s grid"
+                    f"({rec.times[0]:.1f}–{rec.times[-1]:.1f} s) or off its {rec.dt:.3g} s grid"
                 )
         self._world.reset(float(rec.times[start_index]))
         start_pose = options.get("robot_start", c.robot_start)
@@ -215,6 +227,13 @@ class WarehouseNavEnv(gym.Env):
                 raise ValueError(f"robot_start must be finite (x, y, heading), got {start_pose}")
             if not self._free(start_pose[:2], c.robot_radius):
                 raise ValueError(f"robot start {start_pose[:2].tolist()} is in collision with the layout")
+            people = rec.positions[rec.valid[:, start_index], start_index]
+            gap = np.hypot(*(people - start_pose[:2]).T) - c.robot_radius - c.person_radius
+            if len(gap) and gap.min() < 0:
+                raise ValueError(
+                    f"robot start {start_pose[:2].tolist()} overlaps a person at "
+                    f"t = {rec.times[start_index]:.1f} s"
+                )
         if goal is not None:
             goal = np.asarray(goal, dtype=np.float64)
             if goal.shape != (2,) or not np.all(np.isfinite(goal)):
@@ -278,14 +297,18 @@ class WarehouseNavEnv(gym.Env):
         return start, np.asarray(goal, dtype=np.float64)
 
     def _ensure_world(self, rec: Recording) -> None:
-        if self._world is None or self._world_recording is not rec:
-            self._world = ReplayWorld(
+        """Make ``self._world`` replay ``rec`` (one cached world per recording: building one
+        precomputes the whole log; ``ReplayWorld.reset`` gives a fresh space each episode)."""
+        world = self._worlds.get(id(rec))
+        if world is None:
+            world = ReplayWorld(
                 self.layout,
                 rec,
                 physics_dt=self.config.dt / self.config.physics_substeps,
                 person_radius=self.config.person_radius,
             )
-            self._world_recording = rec
+            self._worlds[id(rec)] = world
+        self._world = world
 
     # ------------------------------------------------------------------ gym API
     def reset(
@@ -456,75 +479,66 @@ class WarehouseNavEnv(gym.Env):
 
     # ------------------------------------------------------------------ observation
     def _observe(self, forecast: Forecast | None, index: np.ndarray) -> dict[str, np.ndarray]:
+        """Build the observation: one float32 buffer per step, returned as per-entry views."""
         c = self.config
         rec = self.recording
         g = min(self.grid_index, rec.n_steps - 1)
-        k, h = c.n_people, PREDICTION_LENGTH
+        k = c.n_people
         pos, heading = self.robot.position, self.robot.heading
         cos_h, sin_h = math.cos(heading), math.sin(heading)
+        rot = np.array([[cos_h, -sin_h], [sin_h, cos_h]])  # world → robot frame (row vectors)
+        buf, out = self._obs_buffer, self._obs_views
+        buf[:] = 0.0
         visible = np.flatnonzero(rec.valid[:, g])
-        people_pos = rec.positions[visible, g]
-        rel = people_pos - pos
-        order = np.argsort(np.hypot(rel[:, 0], rel[:, 1]), kind="stable")[:k]
+        rel = rec.positions[visible, g] - pos
+        order = np.argsort(rel[:, 0] ** 2 + rel[:, 1] ** 2, kind="stable")[:k]
         rows = visible[order]
         m = len(rows)
-        vel = np.zeros((m, 2))
-        if g > 0:
-            prev_ok = rec.valid[rows, g - 1]
-            vel[prev_ok] = (rec.positions[rows[prev_ok], g] - rec.positions[rows[prev_ok], g - 1]) / rec.dt
-        obs_pos = np.zeros((k, 2), np.float32)
-        obs_vel = np.zeros((k, 2), np.float32)
-        obs_cls = np.zeros((k, N_CLASSES), np.float32)
-        obs_act = np.zeros((k, N_ACTIONS), np.float32)
-        mask = np.zeros(k, np.float32)
-        obs_pos[:m] = _rotate(rel[order], cos_h, sin_h)
-        obs_vel[:m] = _rotate(vel, cos_h, sin_h)
-        obs_cls[np.arange(m), rec.agent_class[rows]] = 1.0
-        acts = rec.actions[rows, g]
-        labelled = acts != NO_ACTION
-        obs_act[np.flatnonzero(labelled), acts[labelled]] = 1.0
-        mask[:m] = 1.0
-        fc = np.zeros((k, h, 2), np.float32)
-        fc_mask = np.zeros(k, np.float32)
-        fc_probs = np.zeros((k, h, N_ACTIONS), np.float32)
-        self._last_forecast_world: dict[int, np.ndarray] = {}
+        if m:
+            vel = np.zeros((m, 2))
+            if g > 0:
+                prev_ok = rec.valid[rows, g - 1]
+                vel[prev_ok] = (
+                    rec.positions[rows[prev_ok], g] - rec.positions[rows[prev_ok], g - 1]
+                ) / rec.dt
+            out["people_position"][:m] = rel[order] @ rot
+            out["people_velocity"][:m] = vel @ rot
+            out["people_class"][np.arange(m), rec.agent_class[rows]] = 1.0
+            acts = rec.actions[rows, g]
+            labelled = np.flatnonzero(acts != NO_ACTION)
+            out["people_action"][labelled, acts[labelled]] = 1.0
+            out["people_mask"][:m] = 1.0
+        self._last_forecast_world = None
         if forecast is not None and len(index):
-            self._record_forecast(forecast, index)
             finite = np.all(np.isfinite(forecast.positions), axis=(1, 2))
-            slot = {int(r): i for i, r in enumerate(rows)}
-            for j, r in enumerate(index):
-                i = slot.get(int(r))
-                if i is None or not finite[j]:
-                    continue
-                fc[i] = _rotate(forecast.positions[j] - pos, cos_h, sin_h)
-                fc_mask[i] = 1.0
+            self._record_forecast(forecast, index, finite)
+            if finite.any():
+                self._last_forecast_world = forecast.positions[finite]
+            # Slot of each forecast person among the K observed (or -1).
+            slot_of = np.full(rec.n_agents, -1, dtype=np.int64)
+            slot_of[rows] = np.arange(m)
+            slots = slot_of[index]
+            use = np.flatnonzero((slots >= 0) & finite)
+            if len(use):
+                out["forecast"][slots[use]] = (forecast.positions[use] - pos) @ rot
+                out["forecast_mask"][slots[use]] = 1.0
                 if forecast.action_probs is not None:
-                    fc_probs[i] = forecast.action_probs[j]
-            for j, r in enumerate(index):
-                if finite[j]:
-                    self._last_forecast_world[int(r)] = forecast.positions[j]
-        goal_rel = _rotate(self.goal - pos, cos_h, sin_h)
-        robot_vel = _rotate(self.robot.velocity, cos_h, sin_h)
-        robot = np.array([goal_rel[0], goal_rel[1], robot_vel[0], robot_vel[1], self.robot.turn_rate])
+                    out["forecast_action_probs"][slots[use]] = forecast.action_probs[use]
+        out["robot"][:2] = (self.goal - pos) @ rot
+        out["robot"][2:4] = self.robot.velocity @ rot
+        out["robot"][4] = self.robot.turn_rate
         assert self._world is not None
-        ranges = self._world.ray_distances(pos, self.ray_angles + heading, c.ray_range)
-        pb, vb = POSITION_BOUND, VELOCITY_BOUND
-        parts = {
-            "robot": np.clip(robot, -pb, pb),
-            "people_position": np.clip(obs_pos, -pb, pb),
-            "people_velocity": np.clip(obs_vel, -vb, vb),
-            "people_class": obs_cls,
-            "people_action": obs_act,
-            "people_mask": mask,
-            "forecast": np.clip(fc, -pb, pb),
-            "forecast_mask": fc_mask,
-            "forecast_action_probs": np.clip(fc_probs, 0.0, 1.0),
-            "ranges": np.clip(ranges, 0.0, c.ray_range),
-        }
-        return {name: v.astype(np.float32).ravel() for name, v in parts.items()}
+        out["ranges"][:] = self._world.ray_distances(pos, self.ray_angles + heading, c.ray_range)
+        # Keep every entry inside its Box (positions far outside the lab are clipped).
+        for name in ("robot", "people_position", "forecast"):
+            np.clip(out[name], -POSITION_BOUND, POSITION_BOUND, out=out[name])
+        np.clip(out["people_velocity"], -VELOCITY_BOUND, VELOCITY_BOUND, out=out["people_velocity"])
+        np.clip(out["forecast_action_probs"], 0.0, 1.0, out=out["forecast_action_probs"])
+        np.clip(out["ranges"], 0.0, c.ray_range, out=out["ranges"])
+        fresh = buf.copy()
+        return {name: fresh[a:b] for name, (a, b, _) in self._obs_slices.items()}
 
-    def _record_forecast(self, forecast: Forecast, index: np.ndarray) -> None:
-        finite = np.all(np.isfinite(forecast.positions), axis=(1, 2))
+    def _record_forecast(self, forecast: Forecast, index: np.ndarray, finite: np.ndarray) -> None:
         if not finite.any():
             return
         self._forecast_steps.append(np.full(int(finite.sum()), self.steps, dtype=np.int64))
@@ -548,13 +562,13 @@ class WarehouseNavEnv(gym.Env):
 
     def _predicted_collision(self, forecast: Forecast | None) -> float:
         """1.0 when the robot's constant-velocity rollout meets a forecast position."""
-        if forecast is None or not self._last_forecast_world:
+        fc = self._last_forecast_world  # (M, 12, 2) or None
+        if forecast is None or fc is None:
             return 0.0
-        steps = np.arange(1, PREDICTION_LENGTH + 1)[:, None] * self.config.dt
-        rollout = self.robot.position + steps * self.robot.velocity  # (12, 2)
-        fc = np.stack(list(self._last_forecast_world.values()))  # (M, 12, 2)
-        d = np.hypot(*(fc - rollout).transpose(2, 0, 1))
-        return float(np.any(d < self.config.robot_radius + self.config.person_radius))
+        rollout = self.robot.position + self._horizon_times[:, None] * self.robot.velocity
+        diff = fc - rollout  # (M, 12, 2)
+        reach = self.config.robot_radius + self.config.person_radius
+        return float(np.any(diff[..., 0] ** 2 + diff[..., 1] ** 2 < reach * reach))
 
     # ------------------------------------------------------------------ metrics, render
     def episode_log(self, *, success: bool, timeout: bool) -> EpisodeLog:
@@ -615,7 +629,8 @@ class WarehouseNavEnv(gym.Env):
         from thor_sim.world.render import render_frame
 
         assert self._world is not None
-        forecasts = list(self._last_forecast_world.values()) if self._last_forecast_world else None
+        fc = self._last_forecast_world
+        forecasts = list(fc) if fc is not None else None
         return render_frame(
             self.layout,
             self._world.people_state(),

@@ -1,0 +1,13 @@
+# A robot crosses the lab right to left through visitors and carriers, driving straight
+# for its goal (goal-seeker ignores people). Forecasts come from constant velocity.
+data: null            # the built-in synthetic warehouse
+layout: null          # the shipped THÖR-MAGNI lab layout
+recording: THOR-Magni_SYN_SC3A_R1.csv
+start_time: 98.0      # [s] on the recording clock (0.4 s grid)
+duration: 30.0        # [s] episode time limit
+robot_start: [5.48, -1.57, -2.932]   # x [m], y [m], heading [rad]
+goal: [-0.88, -2.93]                 # x [m], y [m]
+predictor: cvm
+policy:
+  name: goal-seeker
+seed: 0

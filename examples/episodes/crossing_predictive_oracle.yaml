@@ -1,0 +1,13 @@
+# The same crossing as crossing_goal_seeker.yaml, with the predictive sampler planning
+# against the logged future of every person (the oracle predictor: an upper bound).
+data: null
+layout: null
+recording: THOR-Magni_SYN_SC3A_R1.csv
+start_time: 98.0
+duration: 30.0
+robot_start: [5.48, -1.57, -2.932]
+goal: [-0.88, -2.93]
+predictor: oracle
+policy:
+  name: predictive-sampler
+seed: 0

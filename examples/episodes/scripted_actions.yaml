@@ -1,0 +1,33 @@
+# A fixed list of normalised robot actions (unicycle: [speed, turn rate] in [-1, 1]),
+# one per 0.4 s step; values outside [-1, 1] are clipped by the environment. The episode
+# ends when the list runs out (truncated) unless the goal or a collision ends it first.
+data: null
+layout: null
+recording: THOR-Magni_SYN_SC3A_R1.csv
+start_time: 138.0
+duration: 20.0
+robot_start: [4.25, 2.47, -3.071]
+goal: [-6.6, 1.7]
+predictor: cvm
+actions:
+  - [0.5, 0.0]
+  - [1.0, 0.0]
+  - [1.0, 0.0]
+  - [1.0, 0.1]
+  - [1.0, 0.1]
+  - [1.0, 0.0]
+  - [1.0, -0.1]
+  - [1.0, -0.1]
+  - [1.0, 0.0]
+  - [1.0, 0.0]
+  - [0.5, 0.0]
+  - [0.0, 0.0]
+  - [0.0, 0.0]
+  - [1.0, 0.0]
+  - [1.0, 0.0]
+  - [1.0, 0.0]
+  - [1.5, 0.0]
+  - [1.0, 0.0]
+  - [1.0, 0.0]
+  - [1.0, 0.0]
+seed: 0

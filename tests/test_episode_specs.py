@@ -1,0 +1,111 @@
+"""Scripted episodes: the shipped example specs replay bit-for-bit with pinned metrics."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from thor_sim.cli.main import app
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "episodes"
+runner = CliRunner()
+
+# Golden values of the shipped examples on the built-in warehouse (regenerate with
+# `thor-sim episode run examples/episodes/NAME.yaml --json` after a deliberate change).
+GOLDEN: dict[str, dict[str, object]] = {}
+
+
+def run_json(spec: Path) -> tuple[str, dict]:
+    result = runner.invoke(app, ["episode", "run", str(spec), "--json"])
+    assert result.exit_code == 0, result.output
+    return result.stdout, json.loads(result.stdout)
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN))
+def test_example_matches_golden(name: str) -> None:
+    _, metrics = run_json(EXAMPLES / f"{name}.yaml")
+    for key, expected in GOLDEN[name].items():
+        got = metrics[key]
+        if isinstance(expected, float):
+            assert got == pytest.approx(expected, rel=1e-9, abs=1e-12), key
+        else:
+            assert got == expected, key
+
+
+def test_examples_all_pinned() -> None:
+    assert sorted(p.stem for p in EXAMPLES.glob("*.yaml")) == sorted(GOLDEN)
+
+
+def test_same_spec_twice_gives_identical_bytes() -> None:
+    spec = EXAMPLES / "scripted_actions.yaml"
+    first, metrics = run_json(spec)
+    second, _ = run_json(spec)
+    assert first == second
+    assert all(not isinstance(v, float) or math.isfinite(v) for v in metrics.values())
+
+
+def test_render_writes_gif(tmp_path: Path) -> None:
+    out = tmp_path / "episode.gif"
+    result = runner.invoke(app, ["episode", "run", str(EXAMPLES / "scripted_actions.yaml"), "--render", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.stat().st_size > 1000
+
+
+BASE = yaml.safe_load((EXAMPLES / "scripted_actions.yaml").read_text())
+NO_ACTIONS = {k: v for k, v in BASE.items() if k != "actions"}
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"predictor": "nope"}, "unknown predictor 'nope'"),
+        ({"recording": "nope.csv"}, "unknown recording 'nope.csv'"),
+        ({"robot_start": [0.0, 1.2, 0.0]}, "in collision with the layout"),
+        ({"goal": [0.0, 1.2]}, "inside an obstacle"),
+        ({"start_time": 9999.0}, "outside recording"),
+        ({"start_time": 138.15}, "off its 0.4 s grid"),
+        ({"actions": [[float("nan"), 0.0]]}, r"actions\[0\] must be finite"),
+        ({"actions": [[1.0]]}, r"actions\[0\] must be two numbers"),
+        ({"policy": "goal-seeker"}, "exactly one of 'policy' and 'actions'"),
+        ({"duration": -1}, "duration must be a positive"),
+        ({"speed": 3}, "unknown field"),
+        ({"env": {"robot_model": "tank"}}, "robot_model must be one of"),
+    ],
+)
+def test_bad_specs_get_clear_errors(tmp_path: Path, change: dict, message: str) -> None:
+    spec = tmp_path / "bad.yaml"
+    spec.write_text(yaml.safe_dump({**BASE, **change}))
+    result = runner.invoke(app, ["episode", "run", str(spec), "--json"])
+    assert result.exit_code == 2
+    assert str(spec) in result.stderr
+    assert re.search(message, result.stderr), result.stderr
+
+
+def test_unknown_policy_and_missing_field(tmp_path: Path) -> None:
+    spec = tmp_path / "bad.yaml"
+    spec.write_text(yaml.safe_dump({**NO_ACTIONS, "policy": {"name": "nope"}}))
+    result = runner.invoke(app, ["episode", "run", str(spec)])
+    assert result.exit_code == 2 and "unknown policy 'nope'" in result.stderr
+    spec.write_text(yaml.safe_dump({k: v for k, v in BASE.items() if k != "goal"}))
+    result = runner.invoke(app, ["episode", "run", str(spec)])
+    assert result.exit_code == 2 and "missing required field(s) ['goal']" in result.stderr
+
+
+def test_start_overlapping_a_person_is_refused(tmp_path: Path) -> None:
+    from envs.sources import find_recording, get_recordings
+
+    rec = find_recording(get_recordings(None), BASE["recording"])
+    g = int(round(BASE["start_time"] / 0.4))
+    row = int(rec.valid[:, g].argmax())
+    x, y = rec.positions[row, g]
+    spec = tmp_path / "bad.yaml"
+    spec.write_text(yaml.safe_dump({**BASE, "robot_start": [float(x), float(y), 0.0]}))
+    result = runner.invoke(app, ["episode", "run", str(spec)])
+    assert result.exit_code == 2
+    assert "overlaps a person" in result.stderr or "in collision" in result.stderr
