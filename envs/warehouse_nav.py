@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Final
 
 import gymnasium as gym
@@ -165,6 +166,9 @@ class WarehouseNavEnv(gym.Env):
             self._obs_slices[name] = (offset, offset + size, shape)
             offset += size
         self._obs_buffer = np.zeros(offset, dtype=np.float32)
+        entries = self.observation_space.spaces
+        self._obs_low = np.concatenate([entries[name].low for name in self._obs_slices])
+        self._obs_high = np.concatenate([entries[name].high for name in self._obs_slices])
         self._obs_views = {
             name: self._obs_buffer[a:b].reshape(shape) for name, (a, b, shape) in self._obs_slices.items()
         }
@@ -172,6 +176,7 @@ class WarehouseNavEnv(gym.Env):
         self._last_forecast_world: np.ndarray | None = None
         self._world: ReplayWorld | None = None
         self._worlds: dict[int, ReplayWorld] = {}
+        self._tables_cache: dict[int, _RecordingTables] = {}
 
     # ------------------------------------------------------------------ episode sampling
     def _free(self, point: np.ndarray, clearance: float) -> bool:
@@ -309,6 +314,10 @@ class WarehouseNavEnv(gym.Env):
             )
             self._worlds[id(rec)] = world
         self._world = world
+        tables = self._tables_cache.get(id(rec))
+        if tables is None:
+            tables = self._tables_cache[id(rec)] = _RecordingTables.build(rec)
+        self._tables = tables
 
     # ------------------------------------------------------------------ gym API
     def reset(
@@ -489,24 +498,17 @@ class WarehouseNavEnv(gym.Env):
         rot = np.array([[cos_h, -sin_h], [sin_h, cos_h]])  # world → robot frame (row vectors)
         buf, out = self._obs_buffer, self._obs_views
         buf[:] = 0.0
-        visible = np.flatnonzero(rec.valid[:, g])
-        rel = rec.positions[visible, g] - pos
+        tables = self._tables
+        visible = tables.visible[g]
+        rel = tables.positions[g, visible] - pos
         order = np.argsort(rel[:, 0] ** 2 + rel[:, 1] ** 2, kind="stable")[:k]
         rows = visible[order]
         m = len(rows)
         if m:
-            vel = np.zeros((m, 2))
-            if g > 0:
-                prev_ok = rec.valid[rows, g - 1]
-                vel[prev_ok] = (
-                    rec.positions[rows[prev_ok], g] - rec.positions[rows[prev_ok], g - 1]
-                ) / rec.dt
             out["people_position"][:m] = rel[order] @ rot
-            out["people_velocity"][:m] = vel @ rot
-            out["people_class"][np.arange(m), rec.agent_class[rows]] = 1.0
-            acts = rec.actions[rows, g]
-            labelled = np.flatnonzero(acts != NO_ACTION)
-            out["people_action"][labelled, acts[labelled]] = 1.0
+            out["people_velocity"][:m] = tables.velocities[g, rows] @ rot
+            out["people_class"][:m] = tables.class_onehot[rows]
+            out["people_action"][:m] = tables.action_onehot[rec.actions[rows, g]]
             out["people_mask"][:m] = 1.0
         self._last_forecast_world = None
         if forecast is not None and len(index):
@@ -530,12 +532,7 @@ class WarehouseNavEnv(gym.Env):
         assert self._world is not None
         out["ranges"][:] = self._world.ray_distances(pos, self.ray_angles + heading, c.ray_range)
         # Keep every entry inside its Box (positions far outside the lab are clipped).
-        for name in ("robot", "people_position", "forecast"):
-            np.clip(out[name], -POSITION_BOUND, POSITION_BOUND, out=out[name])
-        np.clip(out["people_velocity"], -VELOCITY_BOUND, VELOCITY_BOUND, out=out["people_velocity"])
-        np.clip(out["forecast_action_probs"], 0.0, 1.0, out=out["forecast_action_probs"])
-        np.clip(out["ranges"], 0.0, c.ray_range, out=out["ranges"])
-        fresh = buf.copy()
+        fresh = np.clip(buf, self._obs_low, self._obs_high)
         return {name: fresh[a:b] for name, (a, b, _) in self._obs_slices.items()}
 
     def _record_forecast(self, forecast: Forecast, index: np.ndarray, finite: np.ndarray) -> None:
@@ -639,6 +636,40 @@ class WarehouseNavEnv(gym.Env):
             forecasts=forecasts,
             time=self.steps * self.config.dt,
         )
+
+
+@dataclass(frozen=True)
+class _RecordingTables:
+    """Per-recording lookup tables for fast observations (built once per recording).
+
+    Attributes:
+        positions: (T, P, 2) [m] logged positions, time-major.
+        velocities: (T, P, 2) [m/s] backward differences, 0 where the previous sample is
+            missing.
+        visible: per grid step, the rows (M,) of the people tracked then.
+        class_onehot: (P, 7) float32 one-hot agent class.
+        action_onehot: (15, 14) float32 one-hot rows indexed by action; NO_ACTION (-1)
+            selects the last row, all zeros.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    visible: tuple[np.ndarray, ...]
+    class_onehot: np.ndarray
+    action_onehot: np.ndarray
+
+    @staticmethod
+    def build(rec: Recording) -> _RecordingTables:
+        positions = np.ascontiguousarray(rec.positions.transpose(1, 0, 2))
+        velocities = np.zeros_like(positions)
+        both = (rec.valid[:, 1:] & rec.valid[:, :-1]).T  # (T-1, P)
+        diff = np.diff(positions, axis=0) / rec.dt
+        velocities[1:][both] = diff[both]
+        class_onehot = np.eye(N_CLASSES, dtype=np.float32)[rec.agent_class]
+        # Index N_ACTIONS (reached by NO_ACTION = -1) is an all-zero row.
+        action_onehot = np.vstack([np.eye(N_ACTIONS, dtype=np.float32), np.zeros((1, N_ACTIONS), np.float32)])
+        visible = tuple(np.flatnonzero(rec.valid[:, g]) for g in range(rec.n_steps))
+        return _RecordingTables(positions, velocities, visible, class_onehot, action_onehot)
 
 
 def _count_near_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray, near: float) -> int:

@@ -221,6 +221,10 @@ class ReplayWorld:
             p for o in layout.obstacles for p in convex_parts(np.asarray(o.polygon))
         ]
         self._edges = static_edges(layout)
+        start, direction = self._edges[:, 0], self._edges[:, 1] - self._edges[:, 0]
+        self._edge_start = start  # (E, 2)
+        self._edge_normal = np.stack([direction[:, 1], -direction[:, 0]])  # (2, E): v·n = v × e
+        self._edge_offset = start[:, 0] * direction[:, 1] - start[:, 1] * direction[:, 0]  # a × e
         self._precompute()
         self.space: pymunk.Space
         self.time = float(recording.times[0])
@@ -668,16 +672,14 @@ class ReplayWorld:
         o = np.asarray(origin, dtype=np.float64)
         ang = np.asarray(angles, dtype=np.float64)
         d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (R, 2)
-        a = self._edges[:, 0]  # (E, 2)
-        e = self._edges[:, 1] - a
-        ao = a - o
-        denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]  # (R, E)
-        t_num = ao[:, 0] * e[:, 1] - ao[:, 1] * e[:, 0]  # (E,)
-        u_num = ao[None, :, 0] * d[:, None, 1] - ao[None, :, 1] * d[:, None, 0]  # (R, E)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = t_num[None, :] / denom
-            u = u_num / denom
-        hit = (denom != 0) & (t >= 0) & (u >= 0) & (u <= 1)
+        normal, offset = self._edge_normal, self._edge_offset  # (2, E), (E,)
+        # Ray o + t d meets edge a + u e where t = (ao × e) / (d × e), u = (ao × d) / (d × e).
+        denom = d @ normal  # (R, E): d × e
+        denom[denom == 0.0] = np.nan  # parallel: no hit (NaN compares False, no warning)
+        t = (offset - o @ normal) / denom  # (ao × e) = a × e - o × e
+        ao = self._edge_start - o  # (E, 2)
+        u = (d[:, 1:2] * ao[:, 0] - d[:, 0:1] * ao[:, 1]) / denom  # (R, E): ao × d
+        hit = (t >= 0) & (u >= 0) & (u <= 1)
         dist = np.where(hit, t, np.inf).min(axis=1, initial=np.inf)
         return np.minimum(dist, float(max_range))
 
