@@ -1,11 +1,86 @@
-"""`thor-sim evaluate`: predictors x policies sweeps."""
+"""`thor-sim evaluate`: predictors × policies sweeps over a fixed, seeded episode set."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
 
+from thor_sim.cli.common import print_json, user_errors
 
-def evaluate(sweep: str = typer.Argument(..., help="Sweep YAML file.")) -> None:
-    """Run an evaluation sweep (not implemented yet)."""
-    typer.echo("error: evaluation sweeps are not implemented yet", err=True)
-    raise typer.Exit(code=2)
+
+def evaluate(
+    sweep: Annotated[
+        Path, typer.Argument(help="Sweep YAML (predictors, policies, n_episodes, seed, env).")
+    ],
+    out: Annotated[
+        Path,
+        typer.Option("--out", help="Output directory (episodes.jsonl, summary.csv, report.md)."),
+    ],
+    backend: str = typer.Option("local", "--backend", help="local or ray."),
+    workers: int = typer.Option(1, "--workers", min=1, help="Parallel episodes."),
+    ray_address: str | None = typer.Option(
+        None, "--ray-address", help="Existing Ray cluster (default: RAY_ADDRESS, else a local Ray)."
+    ),
+    retry_errors: bool = typer.Option(False, "--retry-errors", help="Re-run episodes that failed."),
+    no_report: bool = typer.Option(
+        False, "--no-report", help="Only episodes.jsonl and summary.csv."
+    ),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Run (or resume) a sweep; writes episodes.jsonl, summary.csv, report.md, plots, a GIF."""
+    from agents.sweep import load_sweep, run_sweep
+
+    with user_errors(ValueError):
+        config = load_sweep(sweep)
+        result = run_sweep(
+            config,
+            out,
+            backend=backend,
+            workers=workers,
+            ray_address=ray_address,
+            retry_errors=retry_errors,
+            progress=not json_out,
+            report=not no_report,
+        )
+    if json_out:
+        print_json(
+            {
+                "out": str(result.out),
+                "n_tasks": result.n_tasks,
+                "n_run": result.n_run,
+                "n_skipped": result.n_skipped,
+                "n_errors": result.n_errors,
+                "files": result.files,
+                "summary": result.summary,
+            }
+        )
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    from agents.report import format_ci
+
+    shown = (
+        ("collision", "collision rate"),
+        ("min_distance_to_human", "min dist [m]"),
+        ("intrusion_ratio_personal", "personal intr."),
+        ("success", "success"),
+        ("ade", "ADE [m]"),
+    )
+    table = Table(
+        title=f"{sweep.name}: {result.n_run} run, {result.n_skipped} resumed, "
+        f"{result.n_errors} failed (mean [95% CI]; all metrics in summary.csv)"
+    )
+    for col in ("predictor", "policy", "n", *(label for _, label in shown)):
+        table.add_column(col, no_wrap=True)
+    for row in result.summary:
+        table.add_row(
+            row["predictor"],
+            row["policy"],
+            str(row["n_episodes"]),
+            *(format_ci(row["metrics"].get(name)) for name, _ in shown),
+        )
+    Console().print(table)
+    typer.echo(f"wrote {result.out}")

@@ -1,7 +1,193 @@
-"""`thor-sim policy` commands."""
+"""`thor-sim policy` commands: train robot policies with stable-baselines3, evaluate policies."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated, Any
+
 import typer
 
+from thor_sim.cli.common import print_json, user_errors
+
 app = typer.Typer(no_args_is_help=True)
+
+_HEADLINE = (
+    "episode_return",
+    "success",
+    "collision",
+    "time_to_goal",
+    "min_distance_to_human",
+    "intrusion_ratio_intimate",
+    "intrusion_ratio_personal",
+    "ade",
+    "fde",
+    "action_f1",
+)
+
+
+def parse_env_overrides(items: list[str] | None) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (values parsed as YAML scalars/lists) → EnvConfig overrides."""
+    import yaml
+
+    overrides: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--env expects KEY=VALUE, got {item!r}")
+        parsed = yaml.safe_load(value)
+        overrides[key.strip()] = tuple(parsed) if isinstance(parsed, list) else parsed
+    return overrides
+
+
+@app.command("train")
+def train(
+    out: Annotated[
+        Path, typer.Option("--out", help="Output directory (model.zip, logs, checkpoints).")
+    ],
+    algo: str = typer.Option("ppo", "--algo", help="ppo or a2c."),
+    predictor: str = typer.Option("cvm", "--predictor", help="Predictor in the loop."),
+    timesteps: int = typer.Option(100_000, "--timesteps", min=1, help="Total env steps."),
+    n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised envs (one predictor call)."),
+    seed: int = typer.Option(0, "--seed", min=0),
+    env: Annotated[
+        list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
+    ] = None,
+    n_steps: int = typer.Option(256, "--n-steps", min=1, help="Rollout steps per env per update."),
+    checkpoint_freq: int = typer.Option(
+        50_000, "--checkpoint-freq", min=0, help="Env steps; 0 = off."
+    ),
+    eval_freq: int = typer.Option(20_000, "--eval-freq", min=0, help="Env steps; 0 = off."),
+    eval_episodes: int = typer.Option(10, "--eval-episodes", min=1),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Train a policy with stable-baselines3; DIR/model.zip then loads by path as a policy."""
+    from agents.train import TrainConfig, train_policy
+
+    with user_errors(ValueError):
+        config = TrainConfig(
+            out=out,
+            algo=algo,
+            predictor=predictor,
+            timesteps=timesteps,
+            n_envs=n_envs,
+            seed=seed,
+            env=parse_env_overrides(env),
+            n_steps=n_steps,
+            checkpoint_freq=checkpoint_freq,
+            eval_freq=eval_freq,
+            eval_episodes=eval_episodes,
+        )
+        result = train_policy(config, callback=None if json_out else _progress_callback(timesteps))
+    figures = {
+        "out": str(result.out),
+        "model": str(result.model_path),
+        "timesteps": result.timesteps,
+        "wall_time_s": result.wall_time,
+        "steps_per_s": result.steps_per_s,
+        "best_eval_reward": result.best_eval_reward,
+        "last_eval_reward": result.last_eval_reward,
+    }
+    if json_out:
+        print_json(figures)
+        return
+    typer.echo(
+        f"trained {algo} for {result.timesteps} steps in {result.wall_time:.1f} s "
+        f"({result.steps_per_s:,.0f} steps/s) -> {result.model_path}"
+    )
+    if result.last_eval_reward is not None:
+        typer.echo(
+            f"eval reward: last {result.last_eval_reward:.3f}, best {result.best_eval_reward:.3f}"
+        )
+
+
+def _progress_callback(total: int) -> Any:
+    """An SB3 callback driving a rich progress bar (with ETA) on stderr."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class RichProgress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = Progress(
+                TextColumn("[bold]training"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                console=Console(stderr=True),
+            )
+            self.bar.start()
+            self.task = self.bar.add_task("train", total=total)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.task, completed=min(self.num_timesteps, total))
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.stop()
+
+    return RichProgress()
+
+
+@app.command("eval")
+def evaluate_policy(
+    policy: str = typer.Option(..., "--policy", help="Policy name or trained-policy DIR / .zip."),
+    predictor: str | None = typer.Option(
+        None, "--predictor", help="Predictor (default: cvm, or the one a trained policy used)."
+    ),
+    episodes: int = typer.Option(20, "--episodes", min=1, help="Episodes of the fixed set."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Episode i resets with seed + i."),
+    env: Annotated[
+        list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
+    ] = None,
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Evaluate one policy on a fixed seeded episode set: mean and 95% CI per metric."""
+    from agents.evaluation import EpisodeSet, evaluate_policy_on_set, summarise
+    from agents.policies import get_policy, is_policy_path, load_trained_policy
+
+    with user_errors(ValueError):
+        overrides: dict[str, Any] = {}
+        if is_policy_path(policy):
+            if not Path(policy).exists():
+                get_policy(policy)  # raises the unknown-policy error naming the valid names
+            overrides = load_trained_policy(policy).env_config
+        overrides.update(parse_env_overrides(env))
+        if predictor is not None:
+            overrides["predictor"] = predictor
+        overrides.setdefault("predictor", "cvm")
+        results = evaluate_policy_on_set(overrides, policy, EpisodeSet(episodes, seed))
+        summary = summarise(results)
+    if json_out:
+        print_json(
+            {
+                "policy": policy,
+                "predictor": overrides["predictor"],
+                "n_episodes": episodes,
+                "seed": seed,
+                "summary": summary,
+            }
+        )
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(
+        title=f"{policy} with {overrides['predictor']}: {episodes} episodes (seed {seed}+i)"
+    )
+    for col in ("metric", "mean", "95% CI"):
+        table.add_column(col, justify="left" if col == "metric" else "right")
+    for name in _HEADLINE:
+        agg = summary.get(name)
+        if not agg or agg["mean"] is None:
+            table.add_row(name, "–", "–")
+            continue
+        ci = "–" if agg["ci_low"] is None else f"[{agg['ci_low']:.3f}, {agg['ci_high']:.3f}]"
+        table.add_row(name, f"{agg['mean']:.3f}", ci)
+    Console().print(table)

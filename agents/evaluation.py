@@ -1,0 +1,227 @@
+"""Run policies on a fixed, seeded episode set of ``ThorSim/WarehouseNav-v0``.
+
+Episode ``i`` of an episode set with base seed ``s`` is ``env.reset(seed=s + i)``: the
+same start, goal and recording window for every predictor × policy, so comparisons are
+paired. Each episode is a pure function of (env config, policy, seed): the same inputs
+give bit-identical results in any process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import logging
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from agents.policies import Policy, get_policy, is_policy_path
+from envs.config import EnvConfig
+from envs.warehouse_nav import WarehouseNavEnv
+from predictors.base import Predictor, get_predictor
+
+logger = logging.getLogger(__name__)
+
+RETURN_KEY: Final[str] = "episode_return"
+STEPS_KEY: Final[str] = "episode_steps"
+"""Keys :func:`run_episode` adds to the episode metrics."""
+
+
+@dataclass(frozen=True)
+class EpisodeSet:
+    """``n_episodes`` episodes seeded ``base_seed + i``."""
+
+    n_episodes: int
+    base_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_episodes, int) or self.n_episodes < 1:
+            raise ValueError(f"n_episodes must be a positive integer, got {self.n_episodes!r}")
+        if not isinstance(self.base_seed, int) or self.base_seed < 0:
+            raise ValueError(f"base_seed must be an integer >= 0, got {self.base_seed!r}")
+
+    @property
+    def seeds(self) -> list[int]:
+        """Reset seed of every episode, in episode order."""
+        return [self.base_seed + i for i in range(self.n_episodes)]
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_predictor(spec: str) -> Predictor:
+    """One predictor instance per spec and process (checkpoints load once)."""
+    return get_predictor(spec)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_trained_policy(path: str, mtime: float) -> Policy:
+    return get_policy(Path(path))
+
+
+def make_env_config(env_config: Mapping[str, Any] | EnvConfig) -> EnvConfig:
+    """An :class:`EnvConfig` from keyword overrides (or as is)."""
+    if isinstance(env_config, EnvConfig):
+        return env_config
+    if not isinstance(env_config, Mapping):
+        raise ValueError(
+            f"env_config must be a dict of EnvConfig fields, got {type(env_config).__name__}"
+        )
+    return EnvConfig.from_kwargs(**dict(env_config))
+
+
+def make_env(
+    env_config: Mapping[str, Any] | EnvConfig, render_mode: str | None = None
+) -> WarehouseNavEnv:
+    """A WarehouseNavEnv; predictors given by name/path are loaded once per process."""
+    config = make_env_config(env_config)
+    if isinstance(config.predictor, str | Path):
+        config = dataclasses.replace(config, predictor=_cached_predictor(str(config.predictor)))
+    return WarehouseNavEnv(config, render_mode=render_mode)
+
+
+def resolve_policy(
+    policy_spec: str | Path | Policy, env_config: EnvConfig, params: Mapping[str, Any] | None = None
+) -> Policy:
+    """A policy object: instances as is, names via the registry, trained paths cached."""
+    if not isinstance(policy_spec, str | Path):
+        if params:
+            raise ValueError("policy parameters need a policy name, not an instance")
+        return policy_spec
+    if is_policy_path(policy_spec) and not params:
+        path = Path(policy_spec)
+        if path.exists():
+            resolved = path.resolve()
+            return _cached_trained_policy(str(resolved), resolved.stat().st_mtime)
+    return get_policy(policy_spec, env_config=env_config, **dict(params or {}))
+
+
+def rollout(
+    env: WarehouseNavEnv,
+    policy: Policy,
+    seed: int,
+    episode_options: Mapping[str, Any] | None = None,
+    on_frame: Callable[[np.ndarray], None] | None = None,
+) -> dict[str, Any]:
+    """Run one episode to its end with ``policy.predict(obs, deterministic=True)``.
+
+    Returns the episode metrics plus ``episode_return`` (sum of rewards) and
+    ``episode_steps``. ``on_frame`` receives every rendered frame (needs
+    ``render_mode="rgb_array"``).
+    """
+    obs, _ = env.reset(seed=seed, options=dict(episode_options) if episode_options else None)
+    if on_frame is not None:
+        on_frame(env.render())
+    total, steps, state = 0.0, 0, None
+    start = np.ones(1, dtype=bool)
+    while True:
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, dtype=bool)
+        obs, reward, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32))
+        total += float(reward)
+        steps += 1
+        if on_frame is not None:
+            on_frame(env.render())
+        if terminated or truncated:
+            break
+    metrics = dict(info["episode_metrics"])
+    for key in (RETURN_KEY, STEPS_KEY):
+        if key in metrics:
+            raise ValueError(f"episode metric {key!r} clashes with the key run_episode adds")
+    metrics[RETURN_KEY] = total
+    metrics[STEPS_KEY] = steps
+    return metrics
+
+
+def run_episode(
+    env_config: Mapping[str, Any] | EnvConfig,
+    policy_spec: str | Path | Policy,
+    seed: int,
+    episode_options: Mapping[str, Any] | None = None,
+    *,
+    policy_params: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """One episode: ``info["episode_metrics"]`` plus ``episode_return`` and ``episode_steps``.
+
+    Args:
+        env_config: :class:`EnvConfig` keyword overrides (or a config).
+        policy_spec: policy name, trained-policy path, or a policy object.
+        seed: the reset seed.
+        episode_options: ``reset(options=...)`` (recording, start_time, robot_start, goal).
+        policy_params: scripted-policy parameters.
+    """
+    env = make_env(env_config)
+    try:
+        policy = resolve_policy(policy_spec, env.config, policy_params)
+        return rollout(env, policy, seed, episode_options)
+    finally:
+        env.close()
+
+
+def render_episode(
+    env_config: Mapping[str, Any] | EnvConfig,
+    policy_spec: str | Path | Policy,
+    seed: int,
+    path: str | Path,
+    *,
+    policy_params: Mapping[str, Any] | None = None,
+    episode_options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Run one episode like :func:`run_episode` and write its animation (GIF/MP4) to ``path``."""
+    from thor_sim.world.render import write_animation
+
+    env = make_env(env_config, render_mode="rgb_array")
+    frames: list[np.ndarray] = []
+    try:
+        policy = resolve_policy(policy_spec, env.config, policy_params)
+        metrics = rollout(env, policy, seed, episode_options, on_frame=frames.append)
+    finally:
+        env.close()
+    write_animation(frames, Path(path))
+    return metrics
+
+
+def evaluate_policy_on_set(
+    env_config: Mapping[str, Any] | EnvConfig,
+    policy_spec: str | Path | Policy,
+    episodes: EpisodeSet,
+    *,
+    policy_params: Mapping[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`run_episode` for every episode of the set, in episode order."""
+    return [
+        run_episode(env_config, policy_spec, seed, policy_params=policy_params)
+        for seed in episodes.seeds
+    ]
+
+
+def summarise(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Mean and 95% CI of every scalar metric (``thor_sim.metrics.aggregate``)."""
+    from thor_sim.metrics import aggregate
+
+    return aggregate(results)
+
+
+def json_line(record: Mapping[str, Any]) -> str:
+    """One JSON line (sorted keys; non-finite floats → null) for ``episodes.jsonl``."""
+    return json.dumps(_jsonable(record), sort_keys=True, allow_nan=False)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value

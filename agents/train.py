@@ -1,0 +1,249 @@
+"""Train robot policies with stable-baselines3 on ``ThorSim/WarehouseNav-v0``.
+
+``train_policy`` builds a :class:`~agents.vec.BatchedForecastVecEnv` (one predictor call
+per step for all envs) of flattened observations, seeds everything from ``seed``, and
+writes into ``out``::
+
+    model.zip            the final model (loads by path: agents.policies.get_policy(out))
+    policy.json          algo, env config, observation key order, hyper-parameters
+    checkpoints/         periodic CheckpointCallback snapshots
+    logs/progress.csv    SB3 logger (plus TensorBoard event files when tensorboard is installed)
+    eval/evaluations.npz EvalCallback on the fixed episode set (seeds eval_seed + i)
+    best/best_model.zip  the best model on that set
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from agents.evaluation import EpisodeSet
+from agents.policies import METADATA_FILE, MODEL_FILE
+from agents.vec import make_vec_env
+from envs.config import EnvConfig
+
+logger = logging.getLogger(__name__)
+
+ALGOS: Final[tuple[str, ...]] = ("ppo", "a2c")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training run.
+
+    Attributes:
+        out: output directory.
+        algo: ``ppo`` or ``a2c``.
+        predictor: predictor in the loop (registry name or checkpoint path).
+        timesteps: total env steps.
+        n_envs: parallel in-process envs.
+        seed: seeds torch, numpy, the action space and env i's first reset (seed + i).
+        env: EnvConfig overrides (not ``predictor``).
+        n_steps: rollout length per env between updates.
+        batch_size, n_epochs, learning_rate, gamma: algorithm hyper-parameters
+            (``batch_size``/``n_epochs`` are PPO only).
+        net_arch: hidden layer sizes of the policy and value MLPs.
+        checkpoint_freq: env steps between checkpoints (0 = none).
+        eval_freq: env steps between evaluations on the fixed episode set (0 = none).
+        eval_episodes: episodes of that set.
+        eval_seed: its base seed (episode i resets with eval_seed + i).
+        torch_threads: torch intra-op threads (1 is fastest for small MLPs).
+    """
+
+    out: Path
+    algo: str = "ppo"
+    predictor: str = "cvm"
+    timesteps: int = 100_000
+    n_envs: int = 8
+    seed: int = 0
+    env: dict[str, Any] = field(default_factory=dict)
+    n_steps: int = 256
+    batch_size: int = 256
+    n_epochs: int = 5
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    net_arch: tuple[int, ...] = (64, 64)
+    checkpoint_freq: int = 50_000
+    eval_freq: int = 20_000
+    eval_episodes: int = 10
+    eval_seed: int = 10_000
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
+        for name in (
+            "timesteps",
+            "n_envs",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "eval_episodes",
+            "torch_threads",
+        ):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        for name in ("checkpoint_freq", "eval_freq", "seed", "eval_seed"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+        if not (self.learning_rate > 0 and 0 < self.gamma <= 1):
+            raise ValueError(
+                f"need learning_rate > 0 and 0 < gamma <= 1, got {self.learning_rate}, {self.gamma}"
+            )
+        if not self.net_arch or min(self.net_arch) < 1:
+            raise ValueError(f"net_arch must be positive layer sizes, got {self.net_arch}")
+        if "predictor" in self.env:
+            raise ValueError("set the predictor with TrainConfig.predictor, not env['predictor']")
+        EnvConfig.from_kwargs(**self.env)  # validates the overrides
+
+    @property
+    def env_config(self) -> EnvConfig:
+        """The training env's config."""
+        return EnvConfig.from_kwargs(**{**self.env, "predictor": self.predictor})
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run produced."""
+
+    out: Path
+    model_path: Path
+    timesteps: int
+    wall_time: float  # [s]
+    steps_per_s: float
+    best_eval_reward: float | None
+    last_eval_reward: float | None
+
+
+def build_model(config: TrainConfig, venv: Any) -> Any:
+    """An untrained SB3 model of ``config.algo`` on ``venv`` (seeded)."""
+    import torch
+    from stable_baselines3 import A2C, PPO
+
+    torch.set_num_threads(config.torch_threads)
+    policy_kwargs = {"net_arch": list(config.net_arch)}
+    common = {
+        "learning_rate": config.learning_rate,
+        "gamma": config.gamma,
+        "n_steps": config.n_steps,
+        "seed": config.seed,
+        "device": "cpu",
+        "policy_kwargs": policy_kwargs,
+        "verbose": 0,
+    }
+    if config.algo == "ppo":
+        batch = min(config.batch_size, config.n_steps * config.n_envs)
+        return PPO("MlpPolicy", venv, batch_size=batch, n_epochs=config.n_epochs, **common)
+    return A2C("MlpPolicy", venv, **common)
+
+
+def eval_env(config: TrainConfig) -> Any:
+    """A 1-env monitored VecEnv cycling through the fixed evaluation episode set."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    episodes = EpisodeSet(config.eval_episodes, config.eval_seed)
+    return VecMonitor(make_vec_env(config.env_config, 1, episode_seeds=episodes.seeds))
+
+
+def mean_reward_on_set(model: Any, config: TrainConfig) -> float:
+    """Mean undiscounted return of ``model`` (deterministic) on the fixed episode set."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    env = eval_env(config)
+    try:
+        mean, _ = evaluate_policy(
+            model, env, n_eval_episodes=config.eval_episodes, deterministic=True
+        )
+    finally:
+        env.close()
+    return float(mean)
+
+
+def _tensorboard_available() -> bool:
+    return importlib.util.find_spec("tensorboard") is not None
+
+
+def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
+    """Train, checkpoint, evaluate and save ``config.out/model.zip`` (+ ``policy.json``)."""
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    out = config.out
+    out.mkdir(parents=True, exist_ok=True)
+    venv = VecMonitor(make_vec_env(config.env_config, config.n_envs, seed=config.seed))
+    model = build_model(config, venv)
+    formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
+    model.set_logger(configure(str(out / "logs"), formats))
+    callbacks: list[Any] = []
+    if config.checkpoint_freq:
+        callbacks.append(
+            CheckpointCallback(
+                save_freq=max(1, config.checkpoint_freq // config.n_envs),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+            )
+        )
+    evaluator = None
+    if config.eval_freq:
+        evaluator = EvalCallback(
+            eval_env(config),
+            n_eval_episodes=config.eval_episodes,
+            eval_freq=max(1, config.eval_freq // config.n_envs),
+            log_path=str(out / "eval"),
+            best_model_save_path=str(out / "best"),
+            deterministic=True,
+            verbose=0,
+        )
+        callbacks.append(evaluator)
+    if callback is not None:
+        callbacks.append(callback)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=config.timesteps, callback=CallbackList(callbacks))
+    wall = time.perf_counter() - t0
+    model_path = out / MODEL_FILE
+    model.save(model_path)
+    observation_keys = list(venv.venv.envs[0].unwrapped.observation_space.spaces)  # type: ignore[attr-defined]
+    metadata = {
+        "algo": config.algo,
+        "observation_keys": observation_keys,
+        "env_config": {**config.env, "predictor": config.predictor},
+        "train_config": {
+            k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()
+        },
+        "timesteps": int(model.num_timesteps),
+    }
+    (out / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True) + "\n")
+    venv.close()
+    best = last = None
+    if evaluator is not None and evaluator.evaluations_results:
+        means = [float(np.mean(r)) for r in evaluator.evaluations_results]
+        best, last = max(means), means[-1]
+        evaluator.eval_env.close()
+    logger.info(
+        "trained %s for %d steps in %.1f s -> %s",
+        config.algo,
+        model.num_timesteps,
+        wall,
+        model_path,
+    )
+    return TrainResult(
+        out=out,
+        model_path=model_path,
+        timesteps=int(model.num_timesteps),
+        wall_time=wall,
+        steps_per_s=model.num_timesteps / wall if wall > 0 else float("nan"),
+        best_eval_reward=best,
+        last_eval_reward=last,
+    )

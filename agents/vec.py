@@ -1,0 +1,215 @@
+"""A stable-baselines3 VecEnv that forecasts for all its envs in ONE predictor call per step.
+
+``WarehouseNavEnv.step`` is split into three public phases (``advance``,
+``forecast_inputs``, ``finish_step``). :class:`BatchedForecastVecEnv` runs phase 1 in every
+env, concatenates their observed batches into one :class:`~predictors.base.ObservedBatch`,
+calls the (shared) predictor once, splits the :class:`~predictors.base.Forecast` back, and
+runs phase 3 in every env. Observation wrappers (e.g. ``FlattenObservation``) are applied
+on top of the inner env's observation, outermost last.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Callable, Sequence
+from typing import Any, Final
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.wrappers import FlattenObservation
+from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
+
+from agents.policies import flatten_observation
+from envs.config import EnvConfig
+from envs.warehouse_nav import WarehouseNavEnv
+from predictors.base import Forecast, ObservedBatch, get_predictor
+
+AUTO_RESET_TRIES: Final[int] = 5
+"""Unseeded auto-resets retried this many times when the env cannot sample an episode."""
+
+logger = logging.getLogger(__name__)
+
+_TRANSPARENT_WRAPPERS: tuple[type, ...] = (
+    gym.wrappers.OrderEnforcing,
+    gym.wrappers.PassiveEnvChecker,
+)
+
+
+def concat_batches(batches: Sequence[ObservedBatch]) -> tuple[ObservedBatch, np.ndarray]:
+    """One batch of all rows, and offsets (len + 1,) delimiting each input batch."""
+    if not batches:
+        raise ValueError("concat_batches needs at least one batch")
+    dts = {b.dt for b in batches}
+    if len(dts) != 1:
+        raise ValueError(f"cannot batch observations with different dt {sorted(dts)}")
+    has_future = [b.future_positions is not None for b in batches]
+    if any(has_future) and not all(has_future):
+        raise ValueError("either every batch or none carries the logged future")
+    offsets = np.concatenate([[0], np.cumsum([len(b) for b in batches])])
+    future = all(has_future)
+    batch = ObservedBatch(
+        positions=np.concatenate([b.positions for b in batches]),
+        velocities=np.concatenate([b.velocities for b in batches]),
+        actions=np.concatenate([b.actions for b in batches]),
+        agent_class=np.concatenate([b.agent_class for b in batches]),
+        dt=batches[0].dt,
+        future_positions=np.concatenate([b.future_positions for b in batches]) if future else None,
+        future_actions=np.concatenate([b.future_actions for b in batches]) if future else None,
+    )
+    return batch, offsets
+
+
+def split_forecast(forecast: Forecast, offsets: np.ndarray) -> list[Forecast]:
+    """Inverse of :func:`concat_batches` on the predictor's output."""
+    probs = forecast.action_probs
+    return [
+        Forecast(
+            positions=forecast.positions[lo:hi],
+            action_probs=None if probs is None else probs[lo:hi],
+        )
+        for lo, hi in zip(offsets[:-1], offsets[1:], strict=True)
+    ]
+
+
+def _observation_wrappers(env: gym.Env) -> list[gym.ObservationWrapper]:
+    """Observation wrappers between ``env`` and its WarehouseNavEnv, outermost first."""
+    chain: list[gym.ObservationWrapper] = []
+    current: gym.Env = env
+    while isinstance(current, gym.Wrapper):
+        if isinstance(current, gym.ObservationWrapper):
+            chain.append(current)
+        elif not isinstance(current, _TRANSPARENT_WRAPPERS):
+            raise ValueError(
+                f"BatchedForecastVecEnv supports only observation wrappers, got {type(current).__name__}"
+            )
+        current = current.env
+    if not isinstance(current, WarehouseNavEnv):
+        raise ValueError(
+            f"BatchedForecastVecEnv needs WarehouseNavEnv envs, got {type(current).__name__}"
+        )
+    return chain
+
+
+class BatchedForecastVecEnv(DummyVecEnv):
+    """In-process vectorised ``WarehouseNavEnv`` with one batched predictor call per step.
+
+    Behaves as :class:`stable_baselines3.common.vec_env.DummyVecEnv` (auto-reset,
+    ``terminal_observation``, ``TimeLimit.truncated`` in the infos, ``seed(s)`` → env i
+    resets with ``s + i``). The predictor of env 0 forecasts for all envs, so the envs
+    should share one predictor instance (:func:`make_vec_env` does).
+    """
+
+    def __init__(
+        self, env_fns: list[Callable[[], gym.Env]], episode_seeds: Sequence[int] | None = None
+    ) -> None:
+        super().__init__(env_fns)
+        self._wrappers = [_observation_wrappers(env) for env in self.envs]
+        self._bases: list[WarehouseNavEnv] = [env.unwrapped for env in self.envs]  # type: ignore[misc]
+        self.predictor = self._bases[0].predictor
+        self._flat_keys = tuple(self._bases[0].observation_space.spaces)
+        self.n_predictor_calls = 0
+        if episode_seeds is not None and (self.num_envs != 1 or len(episode_seeds) == 0):
+            raise ValueError("episode_seeds needs exactly one env and at least one seed")
+        self._schedule = None if episode_seeds is None else [int(s) for s in episode_seeds]
+        self._next_episode = 0
+
+    def reset(self) -> Any:
+        """Reset every env; with ``episode_seeds`` the schedule restarts at its first seed."""
+        if self._schedule is not None:
+            self._seeds = [self._schedule[0]]
+            self._next_episode = 1
+        return super().reset()
+
+    def _auto_reset(self, idx: int) -> Any:
+        if self._schedule is None:
+            # Unseeded resets continue the env's RNG; a rare failure to sample a route
+            # (ValueError) is retried with the next draws rather than ending training.
+            for attempt in range(AUTO_RESET_TRIES):
+                try:
+                    obs, self.reset_infos[idx] = self.envs[idx].reset()
+                    break
+                except ValueError as exc:
+                    if attempt == AUTO_RESET_TRIES - 1:
+                        raise
+                    logger.warning("env %d: auto-reset failed (%s); drawing again", idx, exc)
+        else:
+            seed = self._schedule[self._next_episode % len(self._schedule)]
+            self._next_episode += 1
+            obs, self.reset_infos[idx] = self.envs[idx].reset(seed=seed)
+        return obs
+
+    def step_wait(self) -> VecEnvStepReturn:
+        for base, action in zip(self._bases, self.actions, strict=True):
+            base.advance(action)
+        inputs = [base.forecast_inputs() for base in self._bases]
+        present = [i for i, (batch, _) in enumerate(inputs) if batch is not None]
+        forecasts: list[Forecast | None] = [None] * self.num_envs
+        if present:
+            batch, offsets = concat_batches([inputs[i][0] for i in present])  # type: ignore[misc]
+            self.n_predictor_calls += 1
+            for i, fc in zip(
+                present, split_forecast(self.predictor.predict(batch), offsets), strict=True
+            ):
+                forecasts[i] = fc
+        for idx in range(self.num_envs):
+            obs, reward, terminated, truncated, info = self._bases[idx].finish_step(
+                forecasts[idx], inputs[idx][1]
+            )
+            for wrapper in reversed(self._wrappers[idx]):
+                if type(wrapper) is FlattenObservation and wrapper.env is self._bases[idx]:
+                    obs = flatten_observation(obs, self._flat_keys)  # same layout, faster
+                else:
+                    obs = wrapper.observation(obs)
+            self.buf_rews[idx] = reward
+            self.buf_dones[idx] = terminated or truncated
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[idx]:
+                info["terminal_observation"] = obs
+                obs = self._auto_reset(idx)
+            self.buf_infos[idx] = info
+            self._save_obs(idx, obs)
+        return (
+            self._obs_from_buf(),
+            np.copy(self.buf_rews),
+            np.copy(self.buf_dones),
+            list(self.buf_infos),  # finish_step builds fresh info dicts: no deepcopy needed
+        )
+
+
+def make_vec_env(
+    env_config: EnvConfig | dict[str, Any],
+    n_envs: int,
+    *,
+    seed: int | None = None,
+    flatten: bool = True,
+    episode_seeds: Sequence[int] | None = None,
+) -> BatchedForecastVecEnv:
+    """``n_envs`` WarehouseNavEnvs sharing one predictor instance, optionally flattened.
+
+    Args:
+        env_config: an :class:`EnvConfig` or its keyword overrides.
+        n_envs: number of in-process envs (>= 1).
+        seed: when given, the first reset of env i uses ``seed + i``.
+        flatten: wrap each env in ``gymnasium.wrappers.FlattenObservation`` (MLP policies).
+        episode_seeds: (one env only) every reset — explicit or automatic — takes the next
+            seed of this list, and an explicit ``reset()`` restarts it: a fixed episode set
+            for evaluation callbacks.
+    """
+    if not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+    config = (
+        env_config if isinstance(env_config, EnvConfig) else EnvConfig.from_kwargs(**env_config)
+    )
+    predictor = get_predictor(config.predictor)
+    shared = dataclasses.replace(config, predictor=predictor)
+
+    def make() -> gym.Env:
+        env: gym.Env = WarehouseNavEnv(shared)
+        return FlattenObservation(env) if flatten else env
+
+    venv = BatchedForecastVecEnv([make for _ in range(n_envs)], episode_seeds=episode_seeds)
+    if seed is not None:
+        venv.seed(seed)
+    return venv

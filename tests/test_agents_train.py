@@ -1,0 +1,136 @@
+"""SB3 training on the warehouse env: learning happens, same seed → identical results."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from agents.evaluation import run_episode
+from agents.policies import TrainedPolicy, get_policy
+from agents.train import TrainConfig, build_model, mean_reward_on_set, train_policy
+from agents.vec import make_vec_env
+
+# A tiny, easy task: 8 s episodes on one recording, no predictor, progress-dominated reward.
+TINY_ENV = {
+    "time_limit": 8.0,
+    "n_people": 2,
+    "n_rays": 8,
+    "recording": "THOR-Magni_SYN_SC2_R1.csv",
+    "min_route_length": 4.0,
+    "reward": {"discomfort": 0.0, "predicted_collision": 0.0, "collision": -1.0, "goal": 1.0},
+}
+
+
+def tiny_config(out, **kw):
+    base = dict(
+        out=out,
+        predictor="none",
+        n_envs=4,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=10,
+        learning_rate=1e-3,
+        env=TINY_ENV,
+        checkpoint_freq=0,
+        eval_freq=0,
+        eval_episodes=10,
+        seed=0,
+    )
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_training_improves_reward_on_fixed_episode_set(tmp_path):
+    cfg = tiny_config(
+        tmp_path / "run", timesteps=4096, checkpoint_freq=2048, eval_freq=2048, eval_episodes=5
+    )
+    untrained = mean_reward_on_set(
+        build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0)), cfg
+    )
+    result = train_policy(cfg)
+    assert result.timesteps == 4096
+    policy = get_policy(result.model_path.parent)
+    assert isinstance(policy, TrainedPolicy)
+    trained = mean_reward_on_set(policy.model, cfg)
+    assert trained > untrained + 1.0, (untrained, trained)
+    out = tmp_path / "run"
+    assert (out / "logs" / "progress.csv").stat().st_size > 0
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == [
+        "model_2048_steps.zip",
+        "model_4096_steps.zip",
+    ]
+    assert np.load(out / "eval" / "evaluations.npz")["results"].shape == (2, 5)
+    assert (out / "best" / "best_model.zip").is_file()
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["algo"] == "ppo" and meta["env_config"]["predictor"] == "none"
+    assert meta["observation_keys"] == sorted(meta["observation_keys"])
+    # The trained policy runs through the same evaluation loop as scripted ones, by path,
+    # on Dict observations (single and batched).
+    metrics = run_episode({**TINY_ENV, "predictor": "none"}, str(out), seed=10_000)
+    assert metrics["episode_steps"] >= 1
+    from envs.warehouse_nav import WarehouseNavEnv
+
+    obs, _ = WarehouseNavEnv(**TINY_ENV, predictor="none").reset(seed=1)
+    single, _ = policy.predict(obs, deterministic=True)
+    batch, _ = policy.predict({k: np.stack([v, v]) for k, v in obs.items()}, deterministic=True)
+    assert single.shape == (2,) and batch.shape == (2, 2)
+    np.testing.assert_allclose(batch[0], single, atol=1e-6)  # batched matmul rounding
+
+
+def _cli_train(out, seed):
+    """`thor-sim policy train` in a fresh process (one training run per process, as users do)."""
+    cmd = [sys.executable, "-m", "thor_sim.cli.main", "policy", "train", "--out", str(out)]
+    cmd += ["--predictor", "none", "--timesteps", "512", "--n-envs", "4", "--n-steps", "64"]
+    cmd += ["--seed", str(seed), "--eval-freq", "256", "--eval-episodes", "2", "--json"]
+    for key, value in TINY_ENV.items():
+        cmd += ["--env", f"{key}={json.dumps(value)}"]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(done.stdout)
+
+
+def test_same_seed_gives_identical_weights_and_eval(tmp_path):
+    results = []
+    for name, seed in (("a", 0), ("b", 0), ("c", 1)):
+        report = _cli_train(tmp_path / name, seed)
+        assert report["timesteps"] == 512
+        policy = get_policy(tmp_path / name)
+        params = [p.detach().clone() for p in policy.model.policy.parameters()]
+        evals = np.load(tmp_path / name / "eval" / "evaluations.npz")["results"]
+        results.append((params, evals, report["last_eval_reward"]))
+    (pa, ea, ra), (pb, eb, rb), (pc, _, _) = results
+    assert all(torch.equal(x, y) for x, y in zip(pa, pb, strict=True))
+    np.testing.assert_array_equal(ea, eb)
+    assert ra == rb
+    assert not all(torch.equal(x, y) for x, y in zip(pa, pc, strict=True))
+
+
+def test_trained_policy_rejects_mismatched_observation(tmp_path):
+    cfg = tiny_config(tmp_path / "run", timesteps=256)
+    train_policy(cfg)
+    from envs.warehouse_nav import WarehouseNavEnv
+
+    obs, _ = WarehouseNavEnv(n_people=3, n_rays=8, predictor="none").reset(seed=0)
+    with pytest.raises(ValueError, match="expects"):
+        get_policy(tmp_path / "run").predict(obs)
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"algo": "dqn"}, "algo"),
+        ({"timesteps": 0}, "timesteps"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"net_arch": ()}, "net_arch"),
+        ({"env": {"predictor": "cvm"}}, "TrainConfig.predictor"),
+        ({"env": {"bogus": 1}}, "unknown env config key"),
+        ({"eval_freq": -1}, "eval_freq"),
+    ],
+)
+def test_train_config_errors(tmp_path, kw, message):
+    with pytest.raises(ValueError, match=message):
+        tiny_config(tmp_path, **{"timesteps": 10, **kw})

@@ -1,0 +1,104 @@
+"""BatchedForecastVecEnv: one predictor call per step, identical to stepping envs alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.wrappers import FlattenObservation
+
+from agents.vec import BatchedForecastVecEnv, concat_batches, make_vec_env, split_forecast
+from envs.warehouse_nav import WarehouseNavEnv
+from predictors.base import Forecast, ObservedBatch
+
+TINY = {"time_limit": 6.0, "n_people": 4, "n_rays": 8}
+
+
+def _batch(b: int, future: bool = False, dt: float = 0.4) -> ObservedBatch:
+    pos = np.arange(b * 8 * 2, dtype=float).reshape(b, 8, 2)
+    return ObservedBatch(
+        positions=pos,
+        velocities=pos * 0.1,
+        actions=np.zeros((b, 8), dtype=np.int64),
+        agent_class=np.arange(b),
+        dt=dt,
+        future_positions=np.zeros((b, 12, 2)) if future else None,
+        future_actions=np.zeros((b, 12), dtype=np.int64) if future else None,
+    )
+
+
+def test_concat_and_split_roundtrip():
+    a, b = _batch(2), _batch(3)
+    batch, offsets = concat_batches([a, b])
+    assert len(batch) == 5 and offsets.tolist() == [0, 2, 5]
+    np.testing.assert_array_equal(batch.positions[2:], b.positions)
+    fc = Forecast(positions=np.arange(5 * 12 * 2, dtype=float).reshape(5, 12, 2), action_probs=None)
+    parts = split_forecast(fc, offsets)
+    assert [len(p.positions) for p in parts] == [2, 3]
+    np.testing.assert_array_equal(parts[1].positions, fc.positions[2:])
+    assert parts[0].action_probs is None
+
+
+def test_concat_errors():
+    with pytest.raises(ValueError, match="at least one"):
+        concat_batches([])
+    with pytest.raises(ValueError, match="different dt"):
+        concat_batches([_batch(1), _batch(1, dt=0.5)])
+    with pytest.raises(ValueError, match="logged future"):
+        concat_batches([_batch(1, future=True), _batch(1)])
+
+
+def test_rejects_foreign_envs_and_wrappers():
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match="WarehouseNavEnv"):
+        BatchedForecastVecEnv([lambda: gym.make("CartPole-v1").unwrapped])
+    with pytest.raises(ValueError, match="only observation wrappers"):
+        BatchedForecastVecEnv([lambda: gym.wrappers.ClipReward(WarehouseNavEnv(**TINY), -1, 1)])
+    with pytest.raises(ValueError, match="n_envs"):
+        make_vec_env(TINY, 0)
+
+
+def test_vec_env_matches_single_envs_and_batches_predictor():
+    n, steps = 3, 20
+    venv = make_vec_env({**TINY, "predictor": "cvm"}, n, seed=5)
+    singles = [FlattenObservation(WarehouseNavEnv(**TINY, predictor="cvm")) for _ in range(n)]
+    obs = venv.reset()
+    single_obs = [env.reset(seed=5 + i)[0] for i, env in enumerate(singles)]
+    np.testing.assert_array_equal(obs, np.stack(single_obs))
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        actions = rng.uniform(-1, 1, size=(n, 2)).astype(np.float32)
+        obs, rewards, dones, infos = venv.step(actions)
+        for i, env in enumerate(singles):
+            o, r, term, trunc, info = env.step(actions[i])
+            assert rewards[i] == np.float32(r)
+            assert dones[i] == (term or trunc)
+            if term or trunc:
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], o)
+                assert infos[i]["TimeLimit.truncated"] == (trunc and not term)
+                assert "episode_metrics" in infos[i]
+                o, _ = env.reset()
+            np.testing.assert_array_equal(obs[i], o)
+    assert 0 < venv.n_predictor_calls <= steps
+
+
+def test_episode_seed_schedule_restarts_on_reset():
+    venv = make_vec_env(TINY, 1, episode_seeds=[3, 4])
+    first = venv.reset()
+    np.testing.assert_array_equal(
+        first[0], FlattenObservation(WarehouseNavEnv(**TINY)).reset(seed=3)[0]
+    )
+    seen = []
+    for _ in range(100):
+        obs, _, dones, _ = venv.step(np.zeros((1, 2), np.float32))
+        if dones[0]:
+            seen.append(obs[0])
+        if len(seen) == 2:
+            break
+    np.testing.assert_array_equal(
+        seen[0], FlattenObservation(WarehouseNavEnv(**TINY)).reset(seed=4)[0]
+    )
+    np.testing.assert_array_equal(seen[1], first[0])  # cycles back to seed 3
+    np.testing.assert_array_equal(venv.reset(), first)
+    with pytest.raises(ValueError, match="exactly one env"):
+        make_vec_env(TINY, 2, episode_seeds=[1])
