@@ -39,8 +39,12 @@ def env_steps_per_s(
 
     torch.set_num_threads(1)
     cfg = EnvConfig.from_kwargs(
-        **{"predictor": predictor, "terminate_on_collision": False, "time_limit": 120.0,
-           **(config or {})}
+        **{
+            "predictor": predictor,
+            "terminate_on_collision": False,
+            "time_limit": 120.0,
+            **(config or {}),
+        }
     )
     env = WarehouseNavEnv(config=cfg)
     rng = np.random.default_rng(seed)

@@ -170,7 +170,8 @@ class WarehouseNavEnv(gym.Env):
         self._obs_low = np.concatenate([entries[name].low for name in self._obs_slices])
         self._obs_high = np.concatenate([entries[name].high for name in self._obs_slices])
         self._obs_views = {
-            name: self._obs_buffer[a:b].reshape(shape) for name, (a, b, shape) in self._obs_slices.items()
+            name: self._obs_buffer[a:b].reshape(shape)
+            for name, (a, b, shape) in self._obs_slices.items()
         }
         self._horizon_times = np.arange(1, h + 1) * config.dt  # (12,) [s]
         self._last_forecast_world: np.ndarray | None = None
@@ -183,7 +184,9 @@ class WarehouseNavEnv(gym.Env):
         """True when a disc of ``clearance`` at ``point`` is inside the walls and off obstacles."""
         xmin, ymin, xmax, ymax = self.layout.bounds
         x, y = float(point[0]), float(point[1])
-        if not (xmin + clearance <= x <= xmax - clearance and ymin + clearance <= y <= ymax - clearance):
+        if not (
+            xmin + clearance <= x <= xmax - clearance and ymin + clearance <= y <= ymax - clearance
+        ):
             return False
         assert self._world is not None
         return self._world.static_distance(point) > clearance
@@ -191,7 +194,10 @@ class WarehouseNavEnv(gym.Env):
     def _route_clear(self, start: np.ndarray, goal: np.ndarray, clearance: float) -> bool:
         assert self._world is not None
         hit = self._world.space.segment_query_first(
-            (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), clearance, STATIC_FILTER
+            (float(start[0]), float(start[1])),
+            (float(goal[0]), float(goal[1])),
+            clearance,
+            STATIC_FILTER,
         )
         return hit is None
 
@@ -215,9 +221,10 @@ class WarehouseNavEnv(gym.Env):
             start_index = int(rng.integers(first, last + 1))
         else:
             start_index = int(round((float(start_time) - rec.times[0]) / rec.dt))
-            if not (0 <= start_index < rec.n_steps - 1) or abs(
-                rec.times[0] + start_index * rec.dt - float(start_time)
-            ) > rec.dt / 4:
+            if (
+                not (0 <= start_index < rec.n_steps - 1)
+                or abs(rec.times[0] + start_index * rec.dt - float(start_time)) > rec.dt / 4
+            ):
                 raise ValueError(
                     f"start_time {start_time} s is outside recording {rec.name!r} "
                     f"({rec.times[0]:.1f}–{rec.times[-1]:.1f} s) or off its {rec.dt:.3g} s grid"
@@ -231,7 +238,9 @@ class WarehouseNavEnv(gym.Env):
             if start_pose.shape != (3,) or not np.all(np.isfinite(start_pose)):
                 raise ValueError(f"robot_start must be finite (x, y, heading), got {start_pose}")
             if not self._free(start_pose[:2], c.robot_radius):
-                raise ValueError(f"robot start {start_pose[:2].tolist()} is in collision with the layout")
+                raise ValueError(
+                    f"robot start {start_pose[:2].tolist()} is in collision with the layout"
+                )
             people = rec.positions[rec.valid[:, start_index], start_index]
             gap = np.hypot(*(people - start_pose[:2]).T) - c.robot_radius - c.person_radius
             if len(gap) and gap.min() < 0:
@@ -257,49 +266,65 @@ class WarehouseNavEnv(gym.Env):
         fixed_goal: np.ndarray | None,
         clearance: float,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Draw candidate routes; keep the one passing nearest to most logged positions."""
+        """Draw candidate routes in batches until ``sampling_tries`` valid ones are found
+        (at most 50 batches); keep the one passing within 1 m of most logged positions.
+
+        A valid route starts and ends on free space (robot radius + 5 cm from walls and
+        obstacles), starts at least 1 m + that clearance from everyone visible, is at least
+        ``min_route_length`` long (unless both ends are fixed) and is straight-line clear of
+        static obstacles.
+        """
         c = self.config
         rng = self.np_random
         xmin, ymin, xmax, ymax = self.layout.bounds
+        low, high = np.array([xmin, ymin]), np.array([xmax, ymax])
         horizon = slice(start_index, min(rec.n_steps, start_index + c.max_steps))
         logged = rec.positions[:, horizon][rec.valid[:, horizon]]  # (Q, 2)
-        present = rec.positions[:, start_index][rec.valid[:, start_index]]
+        present = rec.positions[:, start_index][rec.valid[:, start_index]]  # (M, 2)
+        batch = 256  # candidates per draw (the checks cost per call, not per point)
         best: tuple[int, np.ndarray, np.ndarray] | None = None
-        for _ in range(c.sampling_tries * 8):
-            if best is not None and _ >= c.sampling_tries:
-                break
-            start = fixed_start
-            if start is None:
-                xy = rng.uniform([xmin, ymin], [xmax, ymax])
-                if not self._free(xy, clearance):
+        n_valid = 0
+        for _ in range(50):
+            starts = (
+                np.repeat(fixed_start[None, :2], batch, axis=0)
+                if fixed_start is not None
+                else rng.uniform(low, high, size=(batch, 2))
+            )
+            goals = (
+                np.repeat(fixed_goal[None], batch, axis=0)
+                if fixed_goal is not None
+                else rng.uniform(low, high, size=(batch, 2))
+            )
+            ok = self.layout.is_free(starts, clearance) & self.layout.is_free(goals, clearance)
+            if fixed_start is None and len(present):
+                gap = np.hypot(*(starts[:, None] - present[None]).transpose(2, 0, 1)).min(axis=1)
+                ok &= gap >= 1.0 + clearance
+            if fixed_start is None or fixed_goal is None:
+                ok &= np.hypot(*(goals - starts).T) >= c.min_route_length
+            for i in np.flatnonzero(ok):
+                if not self._route_clear(starts[i], goals[i], clearance):
                     continue
-                if len(present) and np.min(np.hypot(*(present - xy).T)) < 1.0 + clearance:
-                    continue
-                start = np.array([xy[0], xy[1], 0.0])
-            goal = fixed_goal
-            if goal is None:
-                goal = rng.uniform([xmin, ymin], [xmax, ymax])
-                if not self._free(goal, clearance):
-                    continue
-            if np.hypot(*(goal - start[:2])) < c.min_route_length and (
-                fixed_start is None or fixed_goal is None
+                n_valid += 1
+                score = _count_near_segment(logged, starts[i], goals[i], ROUTE_NEAR)
+                if best is None or score > best[0]:
+                    best = (score, starts[i], goals[i])
+                if n_valid >= c.sampling_tries:
+                    break
+            if n_valid >= c.sampling_tries or (
+                best is not None and fixed_start is not None and fixed_goal is not None
             ):
-                continue
-            if not self._route_clear(start[:2], goal, clearance):
-                continue
-            score = _count_near_segment(logged, start[:2], goal, ROUTE_NEAR)
-            if best is None or score > best[0]:
-                best = (score, start, goal)
+                break
         if best is None:
             raise ValueError(
                 "could not sample a collision-free robot start and goal "
                 f"(min_route_length={c.min_route_length} m) in layout {self.layout.name!r}"
             )
-        _, start, goal = best
-        if fixed_start is None:
-            d = goal - start[:2]
-            start = np.array([start[0], start[1], math.atan2(d[1], d[0])])
-        return start, np.asarray(goal, dtype=np.float64)
+        _, start_xy, goal = best
+        if fixed_start is not None:
+            return fixed_start, np.array(goal, dtype=np.float64)
+        d = goal - start_xy
+        start = np.array([start_xy[0], start_xy[1], math.atan2(d[1], d[0])])  # face the goal
+        return start, np.array(goal, dtype=np.float64)
 
     def _ensure_world(self, rec: Recording) -> None:
         """Make ``self._world`` replay ``rec`` (one cached world per recording: building one
@@ -588,7 +613,9 @@ class WarehouseNavEnv(gym.Env):
         g0 = self.start_index
         if g0 > 0:
             first_ok = valid[:, 0] & rec.valid[:, g0 - 1]
-            velocities[first_ok, 0] = (positions[first_ok, 0] - rec.positions[first_ok, g0 - 1]) / rec.dt
+            velocities[first_ok, 0] = (
+                positions[first_ok, 0] - rec.positions[first_ok, g0 - 1]
+            ) / rec.dt
         forecasts = None
         if self._forecast_steps:
             forecasts = ForecastLog(
@@ -667,7 +694,9 @@ class _RecordingTables:
         velocities[1:][both] = diff[both]
         class_onehot = np.eye(N_CLASSES, dtype=np.float32)[rec.agent_class]
         # Index N_ACTIONS (reached by NO_ACTION = -1) is an all-zero row.
-        action_onehot = np.vstack([np.eye(N_ACTIONS, dtype=np.float32), np.zeros((1, N_ACTIONS), np.float32)])
+        action_onehot = np.vstack(
+            [np.eye(N_ACTIONS, dtype=np.float32), np.zeros((1, N_ACTIONS), np.float32)]
+        )
         visible = tuple(np.flatnonzero(rec.valid[:, g]) for g in range(rec.n_steps))
         return _RecordingTables(positions, velocities, visible, class_onehot, action_onehot)
 

@@ -45,7 +45,9 @@ def run(
             from agents.policies import get_policy
 
             try:
-                policy = get_policy(episode.policy, **episode.policy_params)
+                policy = get_policy(
+                    episode.policy, env_config=episode.env_config(), **episode.policy_params
+                )
             except (KeyError, ValueError, TypeError) as exc:
                 raise SpecError(f"{spec}: policy: {exc}") from None
         if render is not None and render.suffix.lower() not in (".gif", ".mp4"):
