@@ -75,6 +75,9 @@ class EnvConfig:
         min_route_length: minimum start→goal distance when sampling [m].
         sampling_tries: candidate start/goal pairs drawn per episode; the one whose
             straight route passes closest to most people's logged paths wins.
+        safe_start_time: a sampled start stays at least 1 m (surface to surface) from
+            every logged person for this long after the episode start [s] (replayed people
+            do not react, so a start in someone's path would be an unavoidable collision).
     Timing:
         dt: policy step [s] (the processed data rate, 0.4 s).
         physics_substeps: pymunk substeps per policy step.
@@ -88,6 +91,8 @@ class EnvConfig:
     Perception:
         predictor: registry name, checkpoint path or a predictor instance; "none" allowed.
         n_people: K nearest visible people in the observation.
+        min_history: consecutive tracked steps (0.4 s each, up to now) a person needs to
+            be forecast; shorter histories are padded to the 8 observed steps.
         n_rays: range readings to static obstacles, evenly spread over 360°.
         ray_range: maximum range reading [m].
         person_radius [m].
@@ -104,6 +109,7 @@ class EnvConfig:
     goal: tuple[float, float] | None = None
     min_route_length: float = 6.0  # [m]
     sampling_tries: int = 16
+    safe_start_time: float = 3.0  # [s]
 
     dt: float = 0.4  # [s]
     physics_substeps: int = 4
@@ -120,6 +126,7 @@ class EnvConfig:
 
     predictor: Any = "cvm"
     n_people: int = 8
+    min_history: int = 2
     n_rays: int = 16
     ray_range: float = 5.0  # [m]
     person_radius: float = 0.27  # [m]
@@ -151,10 +158,14 @@ class EnvConfig:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
         if self.max_reverse_speed < 0:
             raise ValueError(f"max_reverse_speed must be >= 0, got {self.max_reverse_speed}")
+        if not isinstance(self.min_history, int) or not 1 <= self.min_history <= 8:
+            raise ValueError(f"min_history must be an integer in 1..8, got {self.min_history!r}")
         for name in ("physics_substeps", "n_people", "n_rays", "sampling_tries"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if self.safe_start_time < 0:
+            raise ValueError(f"safe_start_time must be >= 0, got {self.safe_start_time}")
         if self.min_route_length < 0:
             raise ValueError(f"min_route_length must be >= 0, got {self.min_route_length}")
         if self.robot_start is not None:

@@ -270,7 +270,8 @@ class WarehouseNavEnv(gym.Env):
         (at most 50 batches); keep the one passing within 1 m of most logged positions.
 
         A valid route starts and ends on free space (robot radius + 5 cm from walls and
-        obstacles), starts at least 1 m + that clearance from everyone visible, is at least
+        obstacles), starts at least 1 m (surface to surface) from every position logged in
+        the first ``safe_start_time`` seconds, is at least
         ``min_route_length`` long (unless both ends are fixed) and is straight-line clear of
         static obstacles.
         """
@@ -280,7 +281,12 @@ class WarehouseNavEnv(gym.Env):
         low, high = np.array([xmin, ymin]), np.array([xmax, ymax])
         horizon = slice(start_index, min(rec.n_steps, start_index + c.max_steps))
         logged = rec.positions[:, horizon][rec.valid[:, horizon]]  # (Q, 2)
-        present = rec.positions[:, start_index][rec.valid[:, start_index]]  # (M, 2)
+        # Everyone logged during the first safe_start_time seconds must stay 1 m away.
+        early = slice(
+            start_index, min(rec.n_steps, start_index + 1 + int(round(c.safe_start_time / rec.dt)))
+        )
+        present = rec.positions[:, early][rec.valid[:, early]]  # (M, 2)
+        start_gap = 1.0 + c.robot_radius + c.person_radius
         batch = 256  # candidates per draw (the checks cost per call, not per point)
         best: tuple[int, np.ndarray, np.ndarray] | None = None
         n_valid = 0
@@ -298,7 +304,7 @@ class WarehouseNavEnv(gym.Env):
             ok = self.layout.is_free(starts, clearance) & self.layout.is_free(goals, clearance)
             if fixed_start is None and len(present):
                 gap = np.hypot(*(starts[:, None] - present[None]).transpose(2, 0, 1)).min(axis=1)
-                ok &= gap >= 1.0 + clearance
+                ok &= gap >= start_gap
             if fixed_start is None or fixed_goal is None:
                 ok &= np.hypot(*(goals - starts).T) >= c.min_route_length
             for i in np.flatnonzero(ok):
@@ -428,43 +434,66 @@ class WarehouseNavEnv(gym.Env):
         return self.start_index + self.steps
 
     def forecast_inputs(self) -> tuple[ObservedBatch | None, np.ndarray]:
-        """Phase 2 input: the observed batch of every visible person with a full history.
+        """Phase 2 input: the observed batch of every visible person tracked for at least
+        ``min_history`` consecutive steps up to now.
+
+        A person tracked for fewer than the 8 observed steps (just appeared, or back from a
+        tracking gap) has the missing early steps padded with their first tracked position
+        (velocity 0) and first tracked action. The oracle's logged future holds the last
+        tracked position where the person is not tracked.
 
         Returns ``(batch or None when nobody qualifies, person rows (M,))``.
         """
         rec = self.recording
         g = self.grid_index
-        lo = g - OBSERVATION_LENGTH + 1
-        if lo < 0 or g >= rec.n_steps:
+        n_obs = OBSERVATION_LENGTH
+        if g >= rec.n_steps:
             return None, np.zeros(0, dtype=np.int64)
-        full = rec.valid[:, lo : g + 1].all(axis=1)
-        index = np.flatnonzero(full)
+        lo = max(0, g - n_obs + 1)
+        window = rec.valid[:, lo : g + 1]  # (P, W)
+        # Consecutive tracked steps ending now.
+        run = np.cumprod(window[:, ::-1], axis=1).sum(axis=1)
+        index = np.flatnonzero(run >= self.config.min_history)
         if len(index) == 0:
             return None, index
-        positions = rec.positions[index, lo : g + 1]
+        run = run[index]
+        positions = np.empty((len(index), n_obs, 2))
+        actions = np.empty((len(index), n_obs), dtype=np.int64)
+        positions[:, n_obs - (g + 1 - lo) :] = rec.positions[index, lo : g + 1]
+        actions[:, n_obs - (g + 1 - lo) :] = rec.actions[index, lo : g + 1]
+        first = n_obs - run  # (M,) index of the first tracked step in the window
+        steps = np.arange(n_obs)
+        pad = steps[None, :] < first[:, None]  # (M, 8)
+        source = np.maximum(steps[None, :], first[:, None])
+        positions = np.take_along_axis(positions, source[..., None], axis=1)
+        actions = np.take_along_axis(actions, source, axis=1)
         velocities = np.zeros_like(positions)
         velocities[:, 1:] = np.diff(positions, axis=1) / rec.dt
-        if lo > 0:
-            prev_ok = rec.valid[index, lo - 1]
-            first = (positions[:, 0] - rec.positions[index, lo - 1]) / rec.dt
-            velocities[:, 0] = np.where(prev_ok[:, None], first, 0.0)
+        if g - n_obs >= 0:
+            # Step 0 of a fully tracked window: difference to the sample before the window.
+            prev = g - n_obs
+            full = (run == n_obs) & rec.valid[index, prev]
+            velocities[full, 0] = (positions[full, 0] - rec.positions[index[full], prev]) / rec.dt
+        velocities[pad] = 0.0
         future_positions = future_actions = None
         if self.predictor.needs_future:
-            hi = g + 1 + PREDICTION_LENGTH
-            fut = np.full((len(index), PREDICTION_LENGTH, 2), np.nan)
-            fut_a = np.full((len(index), PREDICTION_LENGTH), NO_ACTION, dtype=np.int64)
-            n = max(0, min(hi, rec.n_steps) - (g + 1))
-            if n:
-                fut[:, :n] = rec.positions[index, g + 1 : g + 1 + n]
-                fut_a[:, :n] = rec.actions[index, g + 1 : g + 1 + n]
-            # Hold the last logged sample beyond the end of the log.
-            if n < PREDICTION_LENGTH:
-                fut[:, n:] = fut[:, n - 1 : n] if n else positions[:, -1:]
+            h = PREDICTION_LENGTH
+            n = max(0, min(h, rec.n_steps - (g + 1)))
+            fut = np.full((len(index), h, 2), np.nan)
+            fut_a = np.full((len(index), h), NO_ACTION, dtype=np.int64)
+            fut[:, :n] = rec.positions[index, g + 1 : g + 1 + n]
+            fut_a[:, :n] = rec.actions[index, g + 1 : g + 1 + n]
+            # Hold the last tracked position (the current one at first) where untracked.
+            last = positions[:, -1]
+            for j in range(h):
+                missing = np.isnan(fut[:, j, 0])
+                fut[missing, j] = last[missing]
+                last = fut[:, j]
             future_positions, future_actions = fut, fut_a
         batch = ObservedBatch(
             positions=positions,
             velocities=velocities,
-            actions=rec.actions[index, lo : g + 1],
+            actions=actions,
             agent_class=rec.agent_class[index],
             dt=rec.dt,
             future_positions=future_positions,

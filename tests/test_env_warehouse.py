@@ -159,3 +159,30 @@ def test_flatten_wrapper_for_mlp_policies() -> None:
     obs, _ = env.reset(seed=0, options=OPTIONS)
     k, r = 8, 16
     assert obs.shape == (5 + k * (2 + 2 + 7 + 14 + 1 + 24 + 1 + 12 * 14) + r,)
+
+
+def test_short_history_is_padded_and_forecast() -> None:
+    # At t = 1.2 s person 1 (tracked from t = 0.8 s) has 2 tracked steps: it is forecast
+    # from a history padded with its first position. With min_history=8 nobody is: only 4
+    # steps have been logged since the recording began.
+    options = {**OPTIONS, "start_time": 1.2}
+    env = make_env()
+    env.reset(seed=0, options=options)
+    batch, rows = env.forecast_inputs()
+    assert rows.tolist() == [0, 1]
+    walker = batch.positions[1]
+    assert walker[:7, 0] == pytest.approx([-3.6] * 7)  # padded with x at t = 0.8 s
+    assert walker[7] == pytest.approx([-3.4, -3.0])
+    assert batch.velocities[1, :7] == pytest.approx(np.zeros((7, 2)))
+    assert batch.velocities[1, 7] == pytest.approx([0.5, 0.0])
+    env = make_env(min_history=8)
+    env.reset(seed=0, options=options)
+    assert env.forecast_inputs()[1].tolist() == []
+
+
+def test_oracle_future_holds_last_tracked_position() -> None:
+    env = make_env(predictor="oracle")
+    obs, _ = env.reset(seed=0, options=OPTIONS)
+    forecast = structured_observation(obs, 8, 16)["forecast"]
+    # Person 1 (nearest) walks +x at 0.2 m per step: the oracle returns the logged future.
+    assert forecast[0, :, 0] == pytest.approx(1.0 + 0.2 * np.arange(1, 13))

@@ -1,7 +1,220 @@
-"""`thor-sim predictors` commands."""
+"""`thor-sim predictors` commands: list, train, eval, cv."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
 import typer
 
+from thor_sim.cli.common import print_json, user_errors
+
+if TYPE_CHECKING:
+    from thor_sim.data.model import TrackletSet
+
 app = typer.Typer(no_args_is_help=True)
+
+DataOption = Annotated[
+    Path | None,
+    typer.Option("--data", help="Tracklet file or directory (default: the built-in warehouse)."),
+]
+JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object.")]
+
+
+def _load(data: Path | None) -> TrackletSet:
+    """Tracklets of ``--data``, or the built-in ones."""
+    if data is not None:
+        from thor_sim.data.loaders import load_tracklets
+
+        return load_tracklets(data)
+    try:
+        from thor_sim.data.builtin import default_tracklets
+    except ModuleNotFoundError:
+        from thor_sim.data.errors import DataError
+
+        raise DataError("the built-in data is not available; pass --data PATH") from None
+    return default_tracklets()
+
+
+def _fmt(value: Any) -> str:
+    return "-" if value is None or value != value else f"{value:.3f}"
+
+
+@app.command(name="list")
+def list_models(json_out: JsonOption = False) -> None:
+    """Every predictor with its parameter count (5 agent classes, 10 actions)."""
+    with user_errors(ValueError):
+        from predictors.base import BUILTIN_PREDICTORS
+        from predictors.transformer import MODEL_SPECS, PAPER_PARAMS, parameter_count
+
+        models: dict[str, dict[str, Any]] = {}
+        for name, factory in BUILTIN_PREDICTORS.items():
+            p = factory()
+            models[name] = {
+                "params": 0,
+                "trainable": False,
+                "predicts_trajectory": p.predicts_trajectory,
+                "predicts_actions": p.predicts_actions,
+                "needs_actions": p.needs_actions,
+                "needs_agent_class": p.needs_agent_class,
+                "needs_future": p.needs_future,
+            }
+        for name, spec in MODEL_SPECS.items():
+            models[name] = {
+                "params": parameter_count(name),
+                "paper_params": PAPER_PARAMS[name],
+                "trainable": True,
+                "predicts_trajectory": spec.predicts_trajectory,
+                "predicts_actions": spec.predicts_actions,
+                "needs_actions": spec.uses_actions,
+                "needs_agent_class": spec.uses_agent_class,
+                "needs_future": False,
+            }
+        if json_out:
+            print_json({"models": models})
+            return
+        for name, m in models.items():
+            paper = f" (paper {m['paper_params'] / 1000:.1f}K)" if "paper_params" in m else ""
+            outputs = (
+                "+".join(k for k in ("trajectory", "actions") if m[f"predicts_{k}"]) or "nothing"
+            )
+            typer.echo(f"{name:<18} {m['params']:>6} params{paper:<18} predicts {outputs}")
+
+
+@app.command()
+def train(
+    model: Annotated[str, typer.Option("--model", help="Model name, e.g. tf-agent-action.")],
+    out: Annotated[Path, typer.Option("--out", help="Checkpoint file to write (.pt).")],
+    data: DataOption = None,
+    epochs: Annotated[int, typer.Option(help="Maximum epochs.")] = 250,
+    patience: Annotated[int, typer.Option(help="Early-stopping patience [epochs].")] = 20,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 42,
+    log: Annotated[
+        Path | None, typer.Option("--log", help="Per-epoch log (.csv or .json).")
+    ] = None,
+    progress: Annotated[bool, typer.Option(help="Progress bar on stderr.")] = True,
+    json_out: JsonOption = False,
+) -> None:
+    """Train one transformer model and write its checkpoint."""
+    with user_errors(ValueError):
+        from predictors.checkpoint import save_predictor
+        from predictors.training import TrainConfig, train_predictor
+
+        ts = _load(data)
+        config = TrainConfig(epochs=epochs, patience=patience, seed=seed, progress=progress)
+        result = train_predictor(model, ts, config, log_path=log)
+        save_predictor(result.predictor, out)
+        summary = {
+            "model": model,
+            "out": str(out),
+            "params": result.predictor.n_params,
+            "n_tracklets": len(ts),
+            **result.metrics(),
+        }
+        if json_out:
+            print_json(summary)
+        else:
+            typer.echo(
+                f"{model}: {summary['epochs_run']} epochs, best val loss "
+                f"{summary['best_val_loss']:.4f} (epoch {summary['best_epoch']}), "
+                f"{summary['train_seconds']:.1f} s → {out}"
+            )
+
+
+@app.command(name="eval")
+def eval_predictor(
+    predictor: Annotated[
+        str, typer.Option("--predictor", help="Registry name or checkpoint path.")
+    ],
+    data: DataOption = None,
+    json_out: JsonOption = False,
+) -> None:
+    """ADE/FDE (and action ACC/F1) of a predictor on tracklets."""
+    with user_errors(ValueError):
+        from predictors.base import get_predictor
+        from predictors.metrics import evaluate
+
+        ts = _load(data)
+        result = evaluate(get_predictor(predictor), ts)
+        if json_out:
+            print_json(result)
+            return
+        head = ", ".join(
+            f"{k.upper()} {_fmt(result[k])}" for k in ("ade", "fde", "acc", "f1") if k in result
+        )
+        typer.echo(f"{result['predictor']} on {result['n']} tracklets: {head or 'no metrics'}")
+        for name, row in result["per_class"].items():
+            cells = ", ".join(
+                f"{k} {_fmt(row[k])}" for k in ("ade", "fde", "acc", "f1") if k in row
+            )
+            typer.echo(f"  {name:<26} n {row['n']:>5}  {cells}")
+
+
+@app.command()
+def cv(
+    data: DataOption = None,
+    models: Annotated[
+        str | None, typer.Option(help="Comma-separated models (default: the paper's 8).")
+    ] = None,
+    folds: Annotated[int, typer.Option(help="Number of folds.")] = 5,
+    seed: Annotated[int, typer.Option(help="Split and training seed.")] = 42,
+    epochs: Annotated[int, typer.Option(help="Maximum epochs per fold.")] = 250,
+    patience: Annotated[int, typer.Option(help="Early-stopping patience [epochs].")] = 20,
+    jobs: Annotated[int, typer.Option(help="Worker processes (folds in parallel).")] = 1,
+    group_by_recording: Annotated[
+        bool, typer.Option(help="Keep each recording run inside one fold.")
+    ] = False,
+    json_out: JsonOption = False,
+) -> None:
+    """K-fold cross-validation, shaped like the paper's Tables I and II."""
+    with user_errors(ValueError):
+        from predictors.cv import PAPER_MODELS, CVConfig, cross_validate, format_table
+        from predictors.training import TrainConfig
+
+        names = [m.strip() for m in models.split(",") if m.strip()] if models else PAPER_MODELS
+        ts = _load(data)
+        config = CVConfig(
+            folds=folds,
+            seed=seed,
+            jobs=jobs,
+            group_by_recording=group_by_recording,
+            train=TrainConfig(epochs=epochs, patience=patience, seed=seed),
+        )
+        result = cross_validate(ts, names, config)
+        if json_out:
+            print_json(result)
+        else:
+            typer.echo(format_table(result))
+
+
+@app.command()
+def defaults(
+    models: Annotated[
+        str | None, typer.Option(help="Comma-separated models (default: the paper's 8).")
+    ] = None,
+    ship: Annotated[
+        bool, typer.Option(help="Also copy them into predictors/checkpoints/ (shipped files).")
+    ] = False,
+    json_out: JsonOption = False,
+) -> None:
+    """Make sure the default checkpoints for the built-in data exist (train missing ones)."""
+    with user_errors(ValueError):
+        import shutil
+        import time
+
+        from predictors.cv import PAPER_MODELS
+        from predictors.defaults import SHIPPED_DIR, default_checkpoint
+
+        names = [m.strip() for m in models.split(",") if m.strip()] if models else PAPER_MODELS
+        out: dict[str, dict[str, Any]] = {}
+        for name in names:
+            tick = time.perf_counter()
+            path = default_checkpoint(name)
+            if ship and path.parent != SHIPPED_DIR:
+                SHIPPED_DIR.mkdir(exist_ok=True)
+                path = Path(shutil.copyfile(path, SHIPPED_DIR / path.name))
+            out[name] = {"path": str(path), "seconds": time.perf_counter() - tick}
+            if not json_out:
+                typer.echo(f"{name:<18} {path} ({out[name]['seconds']:.1f} s)")
+        if json_out:
+            print_json({"checkpoints": out})

@@ -1,0 +1,78 @@
+"""Constant-velocity baselines (``cvm``, ``cvm-mean``, ``cvm-gauss``), pure numpy.
+
+Each extrapolates one per-step displacement ``d`` from the last observed position:
+``p[T_obs + k] = p[T_obs - 1] + (k + 1) * d`` for k = 0..T_pred-1. The displacement is
+
+* ``last``: the last observed displacement ``p[-1] - p[-2]``;
+* ``mean``: the mean displacement over the observation ``(p[-1] - p[0]) / (T_obs - 1)``;
+* ``gauss``: a Gaussian-weighted mean of the observed displacements, the weight of the
+  displacement ``j`` steps before the most recent one being ``exp(-j² / (2 σ²))``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+
+from predictors.base import Forecast, ObservedBatch
+from thor_sim.data.model import PREDICTION_LENGTH
+
+CVM_NAMES: Final[dict[str, str]] = {"last": "cvm", "mean": "cvm-mean", "gauss": "cvm-gauss"}
+
+
+def gaussian_weights(n_displacements: int, sigma: float) -> np.ndarray:
+    """(n,) weights of the displacements oldest→newest, summing to 1; newest weighs most."""
+    age = np.arange(n_displacements - 1, -1, -1, dtype=np.float64)
+    w = np.exp(-(age**2) / (2.0 * sigma**2))
+    return w / w.sum()
+
+
+@dataclass(frozen=True)
+class ConstantVelocityPredictor:
+    """Constant-velocity extrapolation.
+
+    Args:
+        mode: ``last``, ``mean`` or ``gauss``.
+        sigma: Gaussian width [steps] for ``gauss``.
+        pred_len: predicted steps.
+    """
+
+    mode: str = "last"
+    sigma: float = 2.0
+    pred_len: int = PREDICTION_LENGTH
+    predicts_trajectory: bool = True
+    predicts_actions: bool = False
+    needs_actions: bool = False
+    needs_agent_class: bool = False
+    needs_future: bool = False
+
+    def __post_init__(self) -> None:
+        if self.mode not in CVM_NAMES:
+            raise ValueError(f"cvm mode must be one of {list(CVM_NAMES)}, got {self.mode!r}")
+        if not self.sigma > 0:
+            raise ValueError(f"cvm sigma must be > 0 steps, got {self.sigma}")
+        if self.pred_len < 1:
+            raise ValueError(f"pred_len must be >= 1, got {self.pred_len}")
+
+    @property
+    def name(self) -> str:
+        return CVM_NAMES[self.mode]
+
+    def displacement(self, positions: np.ndarray) -> np.ndarray:
+        """(B, 2) per-step displacement [m] from observed positions (B, T_obs, 2)."""
+        if positions.shape[1] < 2:
+            raise ValueError("constant-velocity prediction needs at least 2 observed steps")
+        if self.mode == "last":
+            return positions[:, -1] - positions[:, -2]
+        if self.mode == "mean":
+            return (positions[:, -1] - positions[:, 0]) / (positions.shape[1] - 1)
+        steps = np.diff(positions, axis=1)
+        return np.einsum("btd,t->bd", steps, gaussian_weights(steps.shape[1], self.sigma))
+
+    def predict(self, batch: ObservedBatch) -> Forecast:
+        """(B, pred_len, 2) extrapolated positions [m]; no actions."""
+        d = self.displacement(batch.positions)
+        k = np.arange(1, self.pred_len + 1, dtype=np.float64)
+        return Forecast(positions=batch.positions[:, -1, None, :] + k[None, :, None] * d[:, None])

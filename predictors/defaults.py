@@ -1,0 +1,88 @@
+"""Default checkpoints for the built-in data, trained once and cached.
+
+:func:`default_checkpoint` looks for ``<name>.pt`` first among the checkpoints shipped in
+``predictors/checkpoints/`` and then in the cache
+``$THOR_SIM_CACHE`` (default ``~/.cache/thor-sim``) ``/checkpoints/<data-hash>/``;
+a checkpoint counts only when its recorded data hash equals the hash of the current
+built-in tracklets. When none exists the model is trained with the project's trainer
+(:func:`predictors.training.train_predictor`, default config) and cached.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from pathlib import Path
+from typing import Final
+
+import numpy as np
+
+from predictors.checkpoint import read_checkpoint, save_predictor
+from predictors.training import TrainConfig, train_predictor
+from predictors.transformer import MODEL_SPECS
+from thor_sim.data.errors import DataError
+from thor_sim.data.model import TrackletSet
+
+log = logging.getLogger(__name__)
+
+SHIPPED_DIR: Final[Path] = Path(__file__).parent / "checkpoints"
+
+
+def cache_dir() -> Path:
+    """Root of the checkpoint cache (outside the repository)."""
+    root = os.environ.get("THOR_SIM_CACHE")
+    return (Path(root) if root else Path.home() / ".cache" / "thor-sim") / "checkpoints"
+
+
+def data_hash(ts: TrackletSet) -> str:
+    """16-hex-digit SHA-256 of the tracklets' positions, velocities, actions and classes."""
+    h = hashlib.sha256()
+    for array in (ts.positions, ts.velocities, ts.times, ts.actions, ts.agent_class):
+        a = np.ascontiguousarray(array)
+        h.update(str(a.shape).encode())
+        h.update(a.astype(a.dtype.newbyteorder("<")).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _matches(path: Path, digest: str) -> bool:
+    if not path.is_file():
+        return False
+    try:
+        return read_checkpoint(path).get("extra", {}).get("data_hash") == digest
+    except DataError:
+        log.warning("ignoring unreadable checkpoint %s", path)
+        return False
+
+
+def default_checkpoint(
+    name: str, *, data: TrackletSet | None = None, config: TrainConfig | None = None
+) -> Path:
+    """Path of the default checkpoint of model ``name`` for ``data`` (default: the
+    built-in tracklets), training it with ``config`` (default :class:`TrainConfig`) and
+    caching it when missing."""
+    if name not in MODEL_SPECS:
+        raise DataError(f"no default checkpoint for {name!r}; expected one of {list(MODEL_SPECS)}")
+    if data is None:
+        try:
+            from thor_sim.data.builtin import default_tracklets
+        except ModuleNotFoundError:
+            raise DataError(
+                f"no built-in data to train the default {name} checkpoint on; "
+                "pass a checkpoint path instead"
+            ) from None
+        data = default_tracklets()
+    digest = data_hash(data)
+    shipped = SHIPPED_DIR / f"{name}.pt"
+    if _matches(shipped, digest):
+        return shipped
+    cached = cache_dir() / digest / f"{name}.pt"
+    if _matches(cached, digest):
+        return cached
+    log.info(
+        "training default %s checkpoint on %d built-in tracklets → %s", name, len(data), cached
+    )
+    result = train_predictor(name, data, config or TrainConfig())
+    save_predictor(result.predictor, cached, extra={"data_hash": digest})
+    log.info("default %s: %s", name, result.metrics())
+    return cached

@@ -1,0 +1,171 @@
+"""Prediction metrics: ADE/FDE [m], action accuracy and weighted F1, with breakdowns.
+
+Action metrics run over all predicted future steps whose true label is known
+(``!= NO_ACTION``). Weighted F1 follows scikit-learn's ``average="weighted"``: per-label
+F1 over the labels present in the truth or the prediction, weighted by true support
+(a label with no predictions has precision 0 and F1 0).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from predictors.base import Forecast, ObservedBatch, Predictor
+from thor_sim.data.errors import DataError
+from thor_sim.data.model import OBSERVATION_LENGTH, TrackletSet
+from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
+
+
+def displacement_errors(predicted: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """(N, P) Euclidean errors [m] between (N, P, 2) predicted and true positions."""
+    if predicted.shape != true.shape:
+        raise ValueError(f"predicted {predicted.shape} and true {true.shape} shapes differ")
+    return np.linalg.norm(predicted - true, axis=-1)
+
+
+def ade(predicted: np.ndarray, true: np.ndarray) -> float:
+    """Average displacement error [m] over all tracklets and steps."""
+    return float(displacement_errors(predicted, true).mean())
+
+
+def fde(predicted: np.ndarray, true: np.ndarray) -> float:
+    """Final displacement error [m]: mean error at the last predicted step."""
+    return float(displacement_errors(predicted, true)[:, -1].mean())
+
+
+def accuracy(predicted: np.ndarray, true: np.ndarray) -> float:
+    """Fraction of labelled steps (true != NO_ACTION) predicted right; NaN when none."""
+    mask = true != NO_ACTION
+    return float(np.mean(predicted[mask] == true[mask])) if mask.any() else float("nan")
+
+
+def per_label_scores(predicted: np.ndarray, true: np.ndarray) -> dict[int, dict[str, float]]:
+    """Precision, recall, F1 and true support per label over labelled steps.
+
+    Labels are those present in the (labelled) truth or prediction.
+    """
+    mask = true != NO_ACTION
+    t, p = true[mask].astype(np.int64), predicted[mask].astype(np.int64)
+    labels = np.union1d(t, p)
+    if not len(labels):
+        return {}
+    size = int(labels.max()) + 1
+    tp = np.bincount(t[t == p], minlength=size).astype(np.float64)
+    support = np.bincount(t, minlength=size).astype(np.float64)
+    n_pred = np.bincount(p, minlength=size).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision = np.where(n_pred > 0, tp / n_pred, 0.0)
+        recall = np.where(support > 0, tp / support, 0.0)
+        f1 = np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), 0.0)
+    return {
+        int(k): {
+            "precision": float(precision[k]),
+            "recall": float(recall[k]),
+            "f1": float(f1[k]),
+            "support": int(support[k]),
+        }
+        for k in labels
+    }
+
+
+def weighted_f1(predicted: np.ndarray, true: np.ndarray) -> float:
+    """Support-weighted mean F1 over labelled steps; NaN when none is labelled."""
+    scores = per_label_scores(predicted, true)
+    total = sum(s["support"] for s in scores.values())
+    if not total:
+        return float("nan")
+    return float(sum(s["f1"] * s["support"] for s in scores.values()) / total)
+
+
+def predict_tracklets(
+    predictor: Predictor, ts: TrackletSet, obs_len: int, chunk: int = 4096
+) -> Forecast:
+    """Forecast every tracklet of ``ts`` from its first ``obs_len`` steps, ``chunk`` at a time."""
+    parts = [
+        predictor.predict(
+            ObservedBatch.from_tracklets(ts[start : start + chunk], obs_len, predictor.needs_future)
+        )
+        for start in range(0, len(ts), chunk)
+    ]
+    probs = [f.action_probs for f in parts]
+    return Forecast(
+        positions=np.concatenate([f.positions for f in parts]),
+        action_probs=None if any(p is None for p in probs) else np.concatenate(probs),
+    )
+
+
+def _scores(
+    positions: np.ndarray | None, true_pos: np.ndarray, actions: np.ndarray | None,
+    true_actions: np.ndarray,
+) -> dict[str, float]:  # fmt: skip
+    out: dict[str, float] = {"n": len(true_pos)}
+    if positions is not None:
+        out["ade"], out["fde"] = ade(positions, true_pos), fde(positions, true_pos)
+    if actions is not None:
+        out["acc"], out["f1"] = accuracy(actions, true_actions), weighted_f1(actions, true_actions)
+    return out
+
+
+def evaluate(
+    predictor: Predictor, ts: TrackletSet, *, obs_len: int | None = None
+) -> dict[str, Any]:
+    """Offline evaluation of ``predictor`` on tracklets ``ts``.
+
+    Returns a JSON-ready dict: ``n``, ``ade``, ``fde`` (when the predictor forecasts
+    trajectories), ``acc``, ``f1`` (when it forecasts actions and the data is labelled),
+    ``per_class`` {class: same keys} by true agent class, and ``per_action``
+    {action: {precision, recall, f1, support}} over future steps plus ``n_tracklets``,
+    ``ade``, ``fde`` over tracklets whose last observed step carries that action.
+    """
+    from predictors.transformer import TransformerPredictor
+
+    if isinstance(predictor, TransformerPredictor):
+        from predictors.checkpoint import check_compatible
+
+        check_compatible(predictor, ts)
+    obs_len = obs_len or getattr(predictor, "obs_len", OBSERVATION_LENGTH)
+    if obs_len + predictor.pred_len != ts.length:
+        raise DataError(
+            f"{predictor.name} predicts {predictor.pred_len} steps; tracklets of {ts.length} "
+            f"steps observed for {obs_len} leave {ts.length - obs_len}"
+        )
+    if predictor.needs_actions and not ts.has_actions:
+        raise DataError(f"{predictor.name} needs action labels; the data has unlabelled steps")
+    if not len(ts):
+        raise DataError("no tracklets to evaluate")
+    forecast = predict_tracklets(predictor, ts, obs_len)
+    true_pos = np.asarray(ts.positions[:, obs_len:])
+    true_act = np.asarray(ts.actions[:, obs_len:])
+    positions = forecast.positions if predictor.predicts_trajectory else None
+    actions = forecast.actions if predictor.predicts_actions and ts.any_actions else None
+    result: dict[str, Any] = {
+        "predictor": predictor.name,
+        **_scores(positions, true_pos, actions, true_act),
+    }
+
+    per_class = {}
+    for c in np.unique(ts.agent_class):
+        m = ts.agent_class == c
+        per_class[AGENT_CLASSES[c]] = _scores(
+            None if positions is None else positions[m], true_pos[m],
+            None if actions is None else actions[m], true_act[m],
+        )  # fmt: skip
+    result["per_class"] = per_class
+
+    per_action: dict[str, dict[str, float]] = {}
+    if actions is not None:
+        for k, s in per_label_scores(actions, true_act).items():
+            per_action[ACTIONS[k]] = dict(s)
+    if positions is not None and ts.any_actions:
+        last_observed = np.asarray(ts.actions[:, obs_len - 1])
+        for a in np.unique(last_observed[last_observed != NO_ACTION]):
+            m = last_observed == a
+            entry = per_action.setdefault(ACTIONS[a], {})
+            entry.update(
+                n_tracklets=int(m.sum()), ade=ade(positions[m], true_pos[m]),
+                fde=fde(positions[m], true_pos[m]),
+            )  # fmt: skip
+    result["per_action"] = per_action
+    return result
