@@ -370,7 +370,7 @@ class PredictiveSampler(_ScriptedPolicy):
         progress_weight  · (d_goal now − min_t d_goal(t)) / (max_speed · horizon)
       − static_weight    · max(0, static_margin − min_t clearance_static(t)) / static_margin
       − people_weight    · max_t max_j γ^t · max(0, people_margin − clearance_j(t)) / people_margin
-      − collision_penalty · [any clearance < 0]
+      − collision_penalty · ([static clearance < 0] + κ^t₀ · [people clearance < 0 at t₀])
 
     where ``clearance_static(t)`` is the distance from the robot's edge to the nearest
     obstacle point (:func:`obstacle_points`) and ``clearance_j(t)`` the surface distance
@@ -379,7 +379,9 @@ class PredictiveSampler(_ScriptedPolicy):
     full history yet) are held at their current position for the whole horizon — so a
     better predictor gives the planner better clearances, and ``oracle`` shows the upper
     bound. ``γ = discount`` down-weights far-future proximity (forecasts grow uncertain);
-    collisions are penalised at any step. Ties go to the first candidate in grid order.
+    a forecast contact with a person is penalised by ``κ = collision_discount`` raised to
+    its first step t₀ (0-based), so imminent contacts weigh most; static contacts are
+    penalised at any step. Ties go to the first candidate in grid order.
     The scoring is vectorised over candidates × steps × people.
 
     Attributes:
@@ -392,6 +394,7 @@ class PredictiveSampler(_ScriptedPolicy):
         static_margin: desired clearance to obstacles [m].
         people_margin: desired surface clearance to people [m].
         discount: per-step weight of people proximity (0 < γ ≤ 1).
+        collision_discount: per-step weight κ of a forecast contact with a person (0 < κ ≤ 1).
     """
 
     limits: RobotLimits = field(default_factory=RobotLimits)
@@ -406,6 +409,7 @@ class PredictiveSampler(_ScriptedPolicy):
     static_margin: float = 0.3
     people_margin: float = 0.6
     discount: float = 0.9
+    collision_discount: float = 0.8
     ray_range: float = field(default=5.0, repr=False)
     _rng: np.random.Generator = field(init=False, repr=False, compare=False)
     _grid: np.ndarray = field(init=False, repr=False, compare=False)
@@ -428,6 +432,8 @@ class PredictiveSampler(_ScriptedPolicy):
         _positive(self, ("static_margin", "people_margin", "ray_range"))
         if not 0 < self.discount <= 1:
             raise ValueError(f"discount must be in (0, 1], got {self.discount}")
+        if not 0 < self.collision_discount <= 1:
+            raise ValueError(f"collision_discount must be in (0, 1], got {self.collision_discount}")
         object.__setattr__(self, "_rng", np.random.default_rng(self.seed))
         speeds = np.asarray(self.speed_levels)
         if self.limits.robot_model == "holonomic":
@@ -505,12 +511,17 @@ class PredictiveSampler(_ScriptedPolicy):
             gamma = self.discount ** np.arange(t_steps)[None, :, None]
             proximity = gamma * np.maximum(0.0, self.people_margin - clear) / self.people_margin
             people_cost = proximity.max(axis=(1, 2))
-            collide |= (clear < 0).any(axis=(1, 2))
+            hit = (clear < 0).any(axis=2)  # (C, T)
+            # Collisions with people weigh by how soon they come: gamma^(first step).
+            first = np.where(hit.any(axis=1), hit.argmax(axis=1), t_steps)
+            people_hit = np.where(first < t_steps, self.collision_discount**first, 0.0)
+        else:
+            people_hit = np.zeros(len(actions))
         return (
             self.progress_weight * progress
             - self.static_weight * static_cost
             - self.people_weight * people_cost
-            - self.collision_penalty * collide
+            - self.collision_penalty * (collide.astype(float) + people_hit)
         )
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:

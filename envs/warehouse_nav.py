@@ -147,7 +147,6 @@ class WarehouseNavEnv(gym.Env):
         self.robot_model = make_robot_model(config)
         k, r, h = config.n_people, config.n_rays, PREDICTION_LENGTH
         self.ray_angles = 2 * np.pi * np.arange(r) / r
-        pb, vb = POSITION_BOUND, VELOCITY_BOUND
 
         def box(low: float, high: float, shape: tuple[int, ...]) -> spaces.Box:
             return spaces.Box(low=low, high=high, shape=shape, dtype=np.float32)
@@ -267,7 +266,9 @@ class WarehouseNavEnv(gym.Env):
         clearance: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Draw candidate routes in batches until ``sampling_tries`` valid ones are found
-        (at most 50 batches); keep the one passing within 1 m of most logged positions.
+        (at most 50 batches); pick one at random among those that cross people's paths
+        (pass within 1 m of a position logged during the episode), or the first valid one
+        when none does.
 
         A valid route starts and ends on free space (robot radius + 5 cm from walls and
         obstacles), starts at least 1 m (surface to surface) from every position logged in
@@ -288,8 +289,8 @@ class WarehouseNavEnv(gym.Env):
         present = rec.positions[:, early][rec.valid[:, early]]  # (M, 2)
         start_gap = 1.0 + c.robot_radius + c.person_radius
         batch = 256  # candidates per draw (the checks cost per call, not per point)
-        best: tuple[int, np.ndarray, np.ndarray] | None = None
-        n_valid = 0
+        valid_routes: list[tuple[np.ndarray, np.ndarray]] = []
+        crossing: list[int] = []
         for _ in range(50):
             starts = (
                 np.repeat(fixed_start[None, :2], batch, axis=0)
@@ -310,22 +311,22 @@ class WarehouseNavEnv(gym.Env):
             for i in np.flatnonzero(ok):
                 if not self._route_clear(starts[i], goals[i], clearance):
                     continue
-                n_valid += 1
-                score = _count_near_segment(logged, starts[i], goals[i], ROUTE_NEAR)
-                if best is None or score > best[0]:
-                    best = (score, starts[i], goals[i])
-                if n_valid >= c.sampling_tries:
+                if _count_near_segment(logged, starts[i], goals[i], ROUTE_NEAR) > 0:
+                    crossing.append(len(valid_routes))
+                valid_routes.append((starts[i], goals[i]))
+                if len(valid_routes) >= c.sampling_tries:
                     break
-            if n_valid >= c.sampling_tries or (
-                best is not None and fixed_start is not None and fixed_goal is not None
+            if len(valid_routes) >= c.sampling_tries or (
+                valid_routes and fixed_start is not None and fixed_goal is not None
             ):
                 break
-        if best is None:
+        if not valid_routes:
             raise ValueError(
                 "could not sample a collision-free robot start and goal "
                 f"(min_route_length={c.min_route_length} m) in layout {self.layout.name!r}"
             )
-        _, start_xy, goal = best
+        pick = crossing[int(rng.integers(len(crossing)))] if crossing else 0
+        start_xy, goal = valid_routes[pick]
         if fixed_start is not None:
             return fixed_start, np.array(goal, dtype=np.float64)
         d = goal - start_xy
