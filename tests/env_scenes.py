@@ -42,7 +42,9 @@ def two_people_recording() -> Recording:
         source="<test>",
         times=times,
         ag_ids=("Helmet_1", "Helmet_2"),
-        agent_class=np.array([AGENT_CLASS_INDEX["Visitors-Alone"], AGENT_CLASS_INDEX["Carrier-Box"]]),
+        agent_class=np.array(
+            [AGENT_CLASS_INDEX["Visitors-Alone"], AGENT_CLASS_INDEX["Carrier-Box"]]
+        ),
         positions=positions,
         valid=valid,
         actions=actions,

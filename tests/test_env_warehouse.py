@@ -7,17 +7,24 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from env_scenes import room_layout, two_people_recording
 
 import envs
-from env_scenes import room_layout, two_people_recording
 from envs.warehouse_nav import WarehouseNavEnv, structured_observation
 
-OPTIONS = {"recording": "room_run", "start_time": 4.0, "robot_start": (-3.0, 0.0, 0.0), "goal": (1.0, 0.0)}
+OPTIONS = {
+    "recording": "room_run",
+    "start_time": 4.0,
+    "robot_start": (-3.0, 0.0, 0.0),
+    "goal": (1.0, 0.0),
+}
 
 
 def make_env(**kwargs) -> WarehouseNavEnv:
     config = {"predictor": "cvm", "time_limit": 20.0, **kwargs}
-    return WarehouseNavEnv(scene_layout=room_layout(), scene_recordings=[two_people_recording()], **config)
+    return WarehouseNavEnv(
+        scene_layout=room_layout(), scene_recordings=[two_people_recording()], **config
+    )
 
 
 def test_registered_and_idempotent() -> None:
@@ -90,7 +97,9 @@ def test_goal_reached_terminates_with_metrics() -> None:
 
 def test_collision_with_standing_person_terminates() -> None:
     env = make_env()
-    env.reset(seed=0, options={**OPTIONS, "robot_start": (0.0, 0.5, np.pi / 2), "goal": (-4.0, 4.0)})
+    env.reset(
+        seed=0, options={**OPTIONS, "robot_start": (0.0, 0.5, np.pi / 2), "goal": (-4.0, 4.0)}
+    )
     for _ in range(20):
         _, _, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
         if terminated or truncated:

@@ -18,7 +18,74 @@ runner = CliRunner()
 
 # Golden values of the shipped examples on the built-in warehouse (regenerate with
 # `thor-sim episode run examples/episodes/NAME.yaml --json` after a deliberate change).
-GOLDEN: dict[str, dict[str, object]] = {}
+GOLDEN: dict[str, dict[str, object]] = {
+    "crossing_goal_seeker": {
+        "success": True,
+        "collision": False,
+        "n_collisions_human": 0,
+        "n_collisions_static": 0,
+        "n_collisions_robot_stationary": 0,
+        "time_to_goal": 5.6000000000000005,
+        "time_to_first_collision": None,
+        "path_length": 6.302270164489834,
+        "min_distance_to_human": 0.2155142693576675,
+        "mean_min_distance": 2.200156507752037,
+        "intrusion_ratio_intimate": 0.06666666666666667,
+        "intrusion_ratio_personal": 0.13333333333333333,
+        "n_near_misses": 0,
+        "min_ttc": 0.13005185686645437,
+        "mean_speed": 1.0503783607482908,
+        "ade": 1.3789327200688448,
+        "fde": 2.8531168007828938,
+        "action_acc": None,
+        "action_f1": None,
+        "n_forecasts": 23,
+    },
+    "crossing_predictive_oracle": {
+        "success": True,
+        "collision": False,
+        "n_collisions_human": 0,
+        "n_collisions_static": 0,
+        "n_collisions_robot_stationary": 0,
+        "time_to_goal": 10.0,
+        "time_to_first_collision": None,
+        "path_length": 8.760000000000124,
+        "min_distance_to_human": 0.5119879050958573,
+        "mean_min_distance": 2.0877245055241236,
+        "intrusion_ratio_intimate": 0.0,
+        "intrusion_ratio_personal": 0.15384615384615385,
+        "n_near_misses": 0,
+        "min_ttc": 1.2514927308067214,
+        "mean_speed": 0.8423076923076924,
+        "ade": 0.0,
+        "fde": 0.0,
+        "action_acc": 1.0,
+        "action_f1": 1.0,
+        "n_forecasts": 100,
+    },
+    "scripted_actions": {
+        "success": False,
+        "collision": True,
+        "n_collisions_human": 1,
+        "n_collisions_static": 0,
+        "n_collisions_robot_stationary": 0,
+        "time_to_goal": None,
+        "time_to_first_collision": 6.800000000000001,
+        "path_length": 6.4710380187510905,
+        "min_distance_to_human": -0.03302794282408328,
+        "mean_min_distance": 1.4679988375374042,
+        "intrusion_ratio_intimate": 0.2222222222222222,
+        "intrusion_ratio_personal": 0.3888888888888889,
+        "n_near_misses": 0,
+        "min_ttc": 0.0,
+        "mean_speed": 0.8999999999999999,
+        "ade": 1.1944203631120147,
+        "fde": 2.5909236523543697,
+        "action_acc": None,
+        "action_f1": None,
+        "n_forecasts": 42,
+    },
+}
 
 
 def run_json(spec: Path) -> tuple[str, dict]:
@@ -52,7 +119,9 @@ def test_same_spec_twice_gives_identical_bytes() -> None:
 
 def test_render_writes_gif(tmp_path: Path) -> None:
     out = tmp_path / "episode.gif"
-    result = runner.invoke(app, ["episode", "run", str(EXAMPLES / "scripted_actions.yaml"), "--render", str(out)])
+    result = runner.invoke(
+        app, ["episode", "run", str(EXAMPLES / "scripted_actions.yaml"), "--render", str(out)]
+    )
     assert result.exit_code == 0, result.output
     assert out.stat().st_size > 1000
 

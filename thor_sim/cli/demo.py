@@ -1,11 +1,94 @@
-"""`thor-sim demo`: the main job on the built-in warehouse."""
+"""`thor-sim demo`: the main job on the built-in warehouse.
+
+1. the built-in synthetic THÖR-MAGNI-Act warehouse (generated once, cached) and its
+   calibration against the published statistics;
+2. the default predictor checkpoints (shipped, or trained once with a progress bar);
+3. the sweep ``thor_sim/assets/sweeps/demo.yaml``: predictors {none, cvm,
+   tf-agent-action, mtl-agent-action, oracle} x policies {goal-seeker,
+   predictive-sampler} on the same 50 seeded episodes, written to ``runs/demo/``
+   (episodes.jsonl, summary.csv, report.md, plots, a GIF). Re-running resumes.
+"""
 
 from __future__ import annotations
 
+from importlib import resources
+from pathlib import Path
+
 import typer
 
+from thor_sim.cli.common import print_json, user_errors
 
-def demo() -> None:
-    """Run the most complete pipeline that exists."""
-    typer.echo("error: the demo is not wired yet", err=True)
-    raise typer.Exit(code=2)
+DEMO_MODELS = ("tf-agent-action", "mtl-agent-action")
+
+
+def demo_sweep_path() -> Path:
+    """The packaged demo sweep file."""
+    return Path(str(resources.files("thor_sim") / "assets" / "sweeps" / "demo.yaml"))
+
+
+def demo(
+    out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory."),
+    workers: int = typer.Option(2, "--workers", min=1, help="Parallel episodes."),
+    episodes: int | None = typer.Option(
+        None, "--episodes", min=1, help="Episodes per predictor x policy (default: the sweep's 50)."
+    ),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Built-in data → default checkpoints → predictors x policies sweep → runs/demo/."""
+    import logging
+    import time
+
+    import yaml
+    from rich.console import Console
+
+    from agents.sweep import parse_sweep, run_sweep
+    from predictors.defaults import default_checkpoint
+    from predictors.training import TrainConfig
+    from thor_sim.data.builtin import default_data_dir, default_tracklets
+    from thor_sim.synthetic.calibration import calibration_table
+
+    console = Console(stderr=True)
+    logging.basicConfig(level=logging.WARNING)
+    started = time.perf_counter()
+    with user_errors(ValueError):
+        console.print("[bold]1/3[/] built-in warehouse data")
+        data_dir = default_data_dir()
+        tracklets = default_tracklets()
+        table = calibration_table(tracklets)
+        within = sum(bool(row["within"]) for row in table)
+        console.print(
+            f"    {len(tracklets)} tracklets in {data_dir}; mean speed within tolerance of the "
+            f"published value for {within}/{len(table)} rows (global + per action)"
+        )
+        console.print("[bold]2/3[/] default predictor checkpoints")
+        checkpoints = {}
+        for name in DEMO_MODELS:
+            checkpoints[name] = str(default_checkpoint(name, config=TrainConfig(progress=True)))
+            console.print(f"    {name}: {checkpoints[name]}")
+        console.print(f"[bold]3/3[/] evaluation sweep → {out}")
+        raw = yaml.safe_load(demo_sweep_path().read_text())
+        if episodes is not None:
+            raw["n_episodes"] = episodes
+        sweep = parse_sweep(raw, source=str(demo_sweep_path()))
+        result = run_sweep(sweep, out, workers=workers, progress=not json_out)
+    elapsed = time.perf_counter() - started
+    if json_out:
+        print_json(
+            {
+                "out": str(result.out),
+                "n_tasks": result.n_tasks,
+                "n_run": result.n_run,
+                "n_skipped": result.n_skipped,
+                "n_errors": result.n_errors,
+                "seconds": elapsed,
+                "checkpoints": checkpoints,
+                "calibration": table,
+                "summary": result.summary,
+                "files": result.files,
+            }
+        )
+        return
+    from thor_sim.cli.evaluate import print_summary
+
+    print_summary(result, title=f"demo: {result.n_tasks} episodes in {elapsed:.0f} s")
+    console.print(f"report: {result.files.get('report', result.out)}")

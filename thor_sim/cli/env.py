@@ -63,7 +63,9 @@ def run(
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"episode {spec.name}: {result.n_steps} steps, return {result.total_reward:.3f}")
+    table = Table(
+        title=f"episode {spec.name}: {result.n_steps} steps, return {result.total_reward:.3f}"
+    )
     table.add_column("metric")
     table.add_column("value", justify="right")
     for name in _HEADLINE:

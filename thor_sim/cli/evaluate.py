@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -57,30 +57,42 @@ def evaluate(
             }
         )
         return
+    print_summary(
+        result,
+        title=f"{sweep.name}: {result.n_run} run, {result.n_skipped} resumed, "
+        f"{result.n_errors} failed (mean [95% CI]; all metrics in summary.csv)",
+    )
+    typer.echo(f"wrote {result.out}")
+
+
+SHOWN: tuple[tuple[str, str], ...] = (
+    ("collision", "collision rate"),
+    ("min_distance_to_human", "min dist [m]"),
+    ("intrusion_ratio_personal", "personal intr."),
+    ("success", "success"),
+    ("ade", "ADE [m]"),
+)
+"""(metric, column label) of the summary table printed after a sweep."""
+
+
+def print_summary(result: Any, *, title: str) -> None:
+    """Print a sweep's per predictor x policy means with 95% CIs as a table on stdout."""
+    import sys
+
     from rich.console import Console
     from rich.table import Table
 
     from agents.report import format_ci
 
-    shown = (
-        ("collision", "collision rate"),
-        ("min_distance_to_human", "min dist [m]"),
-        ("intrusion_ratio_personal", "personal intr."),
-        ("success", "success"),
-        ("ade", "ADE [m]"),
-    )
-    table = Table(
-        title=f"{sweep.name}: {result.n_run} run, {result.n_skipped} resumed, "
-        f"{result.n_errors} failed (mean [95% CI]; all metrics in summary.csv)"
-    )
-    for col in ("predictor", "policy", "n", *(label for _, label in shown)):
+    table = Table(title=title)
+    for col in ("predictor", "policy", "n", *(label for _, label in SHOWN)):
         table.add_column(col, no_wrap=True)
     for row in result.summary:
         table.add_row(
             row["predictor"],
             row["policy"],
             str(row["n_episodes"]),
-            *(format_ci(row["metrics"].get(name)) for name, _ in shown),
+            *(format_ci(row["metrics"].get(name)) for name, _ in SHOWN),
         )
-    Console().print(table)
-    typer.echo(f"wrote {result.out}")
+    # Off a terminal (logs, make) rich would squeeze the table into 80 columns.
+    Console(width=None if sys.stdout.isatty() else 160).print(table)

@@ -186,9 +186,7 @@ class TrackletSet:
         """Select tracklets (an int keeps the leading axis: a set of one)."""
         if isinstance(index, int | np.integer):
             index = slice(int(index), int(index) + 1) if index != -1 else slice(-1, None)
-        return TrackletSet(
-            **{name: _ro(np.array(getattr(self, name)[index])) for name in _FIELDS}
-        )
+        return TrackletSet(**{name: _ro(np.array(getattr(self, name)[index])) for name in _FIELDS})
 
     def steps(self, start: int, stop: int) -> TrackletSet:
         """The same tracklets restricted to steps ``start:stop`` (a read-only view)."""

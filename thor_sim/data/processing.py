@@ -34,11 +34,14 @@ def resample_recording(
     """
     src_dt = recording.dt
     if src_dt <= 0:
-        raise DataError("cannot resample a recording with fewer than two samples",
-                        file=recording.source)
+        raise DataError(
+            "cannot resample a recording with fewer than two samples", file=recording.source
+        )
     if dt < src_dt * 0.999:
-        raise DataError(f"target step {dt} s is finer than the source step {src_dt:.4f} s",
-                        file=recording.source)
+        raise DataError(
+            f"target step {dt} s is finer than the source step {src_dt:.4f} s",
+            file=recording.source,
+        )
     times = recording.times
     half = max(int(round(window / src_dt / 2)), 0)  # samples each side
     width = 2 * half + 1
