@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.config import REWARD_TERMS, EnvConfig
+from envs.geometry import layout_geometry, point_segment_distances, segment_distances
 from envs.robot import RobotState, make_robot_model
 from envs.sources import find_recording, get_layout, get_recordings
 from predictors.base import Forecast, ObservedBatch, get_predictor
@@ -19,7 +20,7 @@ from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
 from thor_sim.metrics import CollisionEvent, EpisodeLog, ForecastLog, compute_episode_metrics
 from thor_sim.world.layout import Layout
-from thor_sim.world.replay import STATIC_FILTER, ReplayWorld
+from thor_sim.world.replay import ReplayWorld
 
 POSITION_BOUND: Final[float] = 50.0  # [m] observation bound on relative positions
 VELOCITY_BOUND: Final[float] = 10.0  # [m/s] observation bound on velocities
@@ -190,16 +191,6 @@ class WarehouseNavEnv(gym.Env):
         assert self._world is not None
         return self._world.static_distance(point) > clearance
 
-    def _route_clear(self, start: np.ndarray, goal: np.ndarray, clearance: float) -> bool:
-        assert self._world is not None
-        hit = self._world.space.segment_query_first(
-            (float(start[0]), float(start[1])),
-            (float(goal[0]), float(goal[1])),
-            clearance,
-            STATIC_FILTER,
-        )
-        return hit is None
-
     def _sample_episode(
         self, options: dict[str, Any]
     ) -> tuple[Recording, int, np.ndarray, float, np.ndarray]:
@@ -271,8 +262,8 @@ class WarehouseNavEnv(gym.Env):
         when none does.
 
         A valid route starts and ends on free space (robot radius + 5 cm from walls and
-        obstacles), starts at least 1 m (surface to surface) from every position logged in
-        the first ``safe_start_time`` seconds, is at least
+        obstacles, on a 5 cm clearance grid), starts at least 1 m (surface to surface) from
+        every position logged in the first ``safe_start_time`` seconds, is at least
         ``min_route_length`` long (unless both ends are fixed) and is straight-line clear of
         static obstacles.
         """
@@ -289,6 +280,7 @@ class WarehouseNavEnv(gym.Env):
         present = rec.positions[:, early][rec.valid[:, early]]  # (M, 2)
         start_gap = 1.0 + c.robot_radius + c.person_radius
         batch = 256  # candidates per draw (the checks cost per call, not per point)
+        grid, edge_starts, edge_ends = layout_geometry(self.layout)
         valid_routes: list[tuple[np.ndarray, np.ndarray]] = []
         crossing: list[int] = []
         for _ in range(50):
@@ -302,20 +294,27 @@ class WarehouseNavEnv(gym.Env):
                 if fixed_goal is not None
                 else rng.uniform(low, high, size=(batch, 2))
             )
-            ok = self.layout.is_free(starts, clearance) & self.layout.is_free(goals, clearance)
+            ok = grid.free(starts, clearance) & grid.free(goals, clearance)
             if fixed_start is None and len(present):
                 gap = np.hypot(*(starts[:, None] - present[None]).transpose(2, 0, 1)).min(axis=1)
                 ok &= gap >= start_gap
             if fixed_start is None or fixed_goal is None:
                 ok &= np.hypot(*(goals - starts).T) >= c.min_route_length
-            for i in np.flatnonzero(ok):
-                if not self._route_clear(starts[i], goals[i], clearance):
-                    continue
-                if _count_near_segment(logged, starts[i], goals[i], ROUTE_NEAR) > 0:
-                    crossing.append(len(valid_routes))
-                valid_routes.append((starts[i], goals[i]))
-                if len(valid_routes) >= c.sampling_tries:
-                    break
+            chosen = np.flatnonzero(ok)
+            if len(chosen) and len(edge_starts):
+                gap = segment_distances(starts[chosen], goals[chosen], edge_starts, edge_ends)
+                chosen = chosen[gap.min(axis=1) > clearance]
+            chosen = chosen[: c.sampling_tries - len(valid_routes)]
+            if len(chosen):
+                near = (
+                    (
+                        point_segment_distances(logged, starts[chosen], goals[chosen]) < ROUTE_NEAR
+                    ).any(axis=0)
+                    if len(logged)
+                    else np.zeros(len(chosen), dtype=bool)
+                )
+                crossing.extend(len(valid_routes) + np.flatnonzero(near))
+                valid_routes.extend(zip(starts[chosen], goals[chosen], strict=True))
             if len(valid_routes) >= c.sampling_tries or (
                 valid_routes and fixed_start is not None and fixed_goal is not None
             ):
@@ -325,7 +324,7 @@ class WarehouseNavEnv(gym.Env):
                 "could not sample a collision-free robot start and goal "
                 f"(min_route_length={c.min_route_length} m) in layout {self.layout.name!r}"
             )
-        pick = crossing[int(rng.integers(len(crossing)))] if crossing else 0
+        pick = int(crossing[int(rng.integers(len(crossing)))]) if crossing else 0
         start_xy, goal = valid_routes[pick]
         if fixed_start is not None:
             return fixed_start, np.array(goal, dtype=np.float64)
@@ -729,14 +728,3 @@ class _RecordingTables:
         )
         visible = tuple(np.flatnonzero(rec.valid[:, g]) for g in range(rec.n_steps))
         return _RecordingTables(positions, velocities, visible, class_onehot, action_onehot)
-
-
-def _count_near_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray, near: float) -> int:
-    """Number of points (Q, 2) within ``near`` [m] of the segment a→b."""
-    if len(points) == 0:
-        return 0
-    ab = b - a
-    denom = float(ab @ ab)
-    t = np.clip(((points - a) @ ab) / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(points))
-    closest = a + t[:, None] * ab
-    return int(np.sum(np.hypot(*(points - closest).T) < near))
