@@ -457,16 +457,21 @@ class WarehouseNavEnv(gym.Env):
         if len(index) == 0:
             return None, index
         run = run[index]
-        positions = np.empty((len(index), n_obs, 2))
-        actions = np.empty((len(index), n_obs), dtype=np.int64)
-        positions[:, n_obs - (g + 1 - lo) :] = rec.positions[index, lo : g + 1]
-        actions[:, n_obs - (g + 1 - lo) :] = rec.actions[index, lo : g + 1]
-        first = n_obs - run  # (M,) index of the first tracked step in the window
-        steps = np.arange(n_obs)
-        pad = steps[None, :] < first[:, None]  # (M, 8)
-        source = np.maximum(steps[None, :], first[:, None])
-        positions = np.take_along_axis(positions, source[..., None], axis=1)
-        actions = np.take_along_axis(actions, source, axis=1)
+        padded = bool(np.any(run < n_obs))
+        if padded:
+            positions = np.empty((len(index), n_obs, 2))
+            actions = np.empty((len(index), n_obs), dtype=np.int64)
+            positions[:, n_obs - (g + 1 - lo) :] = rec.positions[index, lo : g + 1]
+            actions[:, n_obs - (g + 1 - lo) :] = rec.actions[index, lo : g + 1]
+            first = n_obs - run  # (M,) index of the first tracked step in the window
+            steps = np.arange(n_obs)
+            pad = steps[None, :] < first[:, None]  # (M, 8)
+            source = np.maximum(steps[None, :], first[:, None])
+            positions = np.take_along_axis(positions, source[..., None], axis=1)
+            actions = np.take_along_axis(actions, source, axis=1)
+        else:  # everyone tracked for the whole window: plain slices
+            positions = rec.positions[index, lo : g + 1]
+            actions = rec.actions[index, lo : g + 1]
         velocities = np.zeros_like(positions)
         velocities[:, 1:] = np.diff(positions, axis=1) / rec.dt
         if g - n_obs >= 0:
@@ -474,7 +479,8 @@ class WarehouseNavEnv(gym.Env):
             prev = g - n_obs
             full = (run == n_obs) & rec.valid[index, prev]
             velocities[full, 0] = (positions[full, 0] - rec.positions[index[full], prev]) / rec.dt
-        velocities[pad] = 0.0
+        if padded:
+            velocities[pad] = 0.0
         future_positions = future_actions = None
         if self.predictor.needs_future:
             h = PREDICTION_LENGTH
