@@ -394,6 +394,18 @@ class SweepResult:
     summary: list[dict[str, Any]]
     files: dict[str, str]
 
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able view (the ``--json`` output of ``thor-sim evaluate``)."""
+        return {
+            "out": str(self.out),
+            "n_tasks": self.n_tasks,
+            "n_run": self.n_run,
+            "n_skipped": self.n_skipped,
+            "n_errors": self.n_errors,
+            "files": self.files,
+            "summary": self.summary,
+        }
+
 
 def run_sweep(
     sweep: SweepConfig,

@@ -561,7 +561,9 @@ class WarehouseNavEnv(gym.Env):
         tables = self._tables
         visible = tables.visible[g]
         rel = tables.positions[g, visible] - pos
-        order = np.argsort(rel[:, 0] ** 2 + rel[:, 1] ** 2, kind="stable")[:k]
+        d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2  # (M,) squared centre distances [m²]
+        self._people_d2 = d2
+        order = np.argsort(d2, kind="stable")[:k]
         rows = visible[order]
         m = len(rows)
         if m:
@@ -605,17 +607,11 @@ class WarehouseNavEnv(gym.Env):
             self._forecast_probs.append(forecast.action_probs[finite])
 
     # ------------------------------------------------------------------ reward pieces
-    def _surface_distances(self) -> np.ndarray:
-        """(M,) surface distances [m] from the robot to every visible person now."""
-        rec = self.recording
-        g = min(self.grid_index, rec.n_steps - 1)
-        people = rec.positions[rec.valid[:, g], g]
-        d = np.hypot(*(people - self.robot.position).T) if len(people) else np.zeros(0)
-        return d - self.config.robot_radius - self.config.person_radius
-
     def _discomfort(self) -> float:
-        d = self._surface_distances()
-        return float(np.sum(np.maximum(0.0, PERSONAL_DISTANCE - d)))
+        """Sum over visible people of ``max(0, 1.2 m - surface distance)`` [m] (uses the
+        squared centre distances of everyone visible computed by ``_observe``)."""
+        surface = np.sqrt(self._people_d2) - (self.config.robot_radius + self.config.person_radius)
+        return float(np.sum(np.maximum(0.0, PERSONAL_DISTANCE - surface)))
 
     def _predicted_collision(self, forecast: Forecast | None) -> float:
         """1.0 when the robot's constant-velocity rollout meets a forecast position."""

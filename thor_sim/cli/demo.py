@@ -5,7 +5,7 @@
 2. the default predictor checkpoints (shipped, or trained once with a progress bar);
 3. the sweep ``thor_sim/assets/sweeps/demo.yaml``: predictors {none, cvm,
    tf-agent-action, mtl-agent-action, oracle} x policies {goal-seeker,
-   predictive-sampler} on the same 50 seeded episodes, written to ``runs/demo/``
+   predictive-sampler} on the same 100 seeded episodes, written to ``runs/demo/``
    (episodes.jsonl, summary.csv, report.md, plots, a GIF). Re-running resumes.
 """
 
@@ -30,7 +30,10 @@ def demo(
     out: Path = typer.Option(Path("runs/demo"), "--out", help="Output directory."),
     workers: int = typer.Option(2, "--workers", min=1, help="Parallel episodes."),
     episodes: int | None = typer.Option(
-        None, "--episodes", min=1, help="Episodes per predictor x policy (default: the sweep's 50)."
+        None,
+        "--episodes",
+        min=1,
+        help="Episodes per predictor x policy (default: the sweep's 100).",
     ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
@@ -75,16 +78,10 @@ def demo(
     if json_out:
         print_json(
             {
-                "out": str(result.out),
-                "n_tasks": result.n_tasks,
-                "n_run": result.n_run,
-                "n_skipped": result.n_skipped,
-                "n_errors": result.n_errors,
+                **result.as_dict(),
                 "seconds": elapsed,
                 "checkpoints": checkpoints,
                 "calibration": table,
-                "summary": result.summary,
-                "files": result.files,
             }
         )
         return

@@ -45,17 +45,7 @@ def evaluate(
             report=not no_report,
         )
     if json_out:
-        print_json(
-            {
-                "out": str(result.out),
-                "n_tasks": result.n_tasks,
-                "n_run": result.n_run,
-                "n_skipped": result.n_skipped,
-                "n_errors": result.n_errors,
-                "files": result.files,
-                "summary": result.summary,
-            }
-        )
+        print_json(result.as_dict())
         return
     print_summary(
         result,

@@ -1,11 +1,11 @@
 # The main job (`make demo`): which predictor makes the robot safer?
-# Every predictor x policy pair runs the same 50 seeded episodes (episode i uses
+# Every predictor x policy pair runs the same 100 seeded episodes (episode i uses
 # reset(seed=seed + i)), so the comparisons are paired.
 predictors: [none, cvm, tf-agent-action, mtl-agent-action, oracle]
 policies:
   - goal-seeker
   - predictive-sampler
-n_episodes: 50
+n_episodes: 100
 seed: 0
 env:
   time_limit: 30.0        # [s]
