@@ -445,42 +445,30 @@ class WarehouseNavEnv(gym.Env):
         Returns ``(batch or None when nobody qualifies, person rows (M,))``.
         """
         rec = self.recording
+        tables = self._tables
         g = self.grid_index
         n_obs = OBSERVATION_LENGTH
         if g >= rec.n_steps:
             return None, np.zeros(0, dtype=np.int64)
-        lo = max(0, g - n_obs + 1)
-        window = rec.valid[:, lo : g + 1]  # (P, W)
-        # Consecutive tracked steps ending now.
-        run = np.cumprod(window[:, ::-1], axis=1).sum(axis=1)
+        run = tables.run[g]  # (P,) consecutive tracked steps ending now (capped at 8)
         index = np.flatnonzero(run >= self.config.min_history)
         if len(index) == 0:
             return None, index
+        lo = max(0, g - n_obs + 1)
+        # Time-major tables: (W, M, ...) windows, transposed to (M, W, ...).
+        positions = tables.positions[lo : g + 1, index].transpose(1, 0, 2)
+        velocities = tables.velocities[lo : g + 1, index].transpose(1, 0, 2)
+        actions = rec.actions[index, lo : g + 1]
         run = run[index]
-        padded = bool(np.any(run < n_obs))
-        if padded:
-            positions = np.empty((len(index), n_obs, 2))
-            actions = np.empty((len(index), n_obs), dtype=np.int64)
-            positions[:, n_obs - (g + 1 - lo) :] = rec.positions[index, lo : g + 1]
-            actions[:, n_obs - (g + 1 - lo) :] = rec.actions[index, lo : g + 1]
-            first = n_obs - run  # (M,) index of the first tracked step in the window
+        if run.min() < n_obs:  # pad short histories with the first tracked sample
+            width = g + 1 - lo
+            first = n_obs - run  # (M,) index of the first tracked step in the 8-step window
             steps = np.arange(n_obs)
-            pad = steps[None, :] < first[:, None]  # (M, 8)
-            source = np.maximum(steps[None, :], first[:, None])
+            source = np.maximum(steps[None, :], first[:, None]) - (n_obs - width)  # (M, 8)
             positions = np.take_along_axis(positions, source[..., None], axis=1)
             actions = np.take_along_axis(actions, source, axis=1)
-        else:  # everyone tracked for the whole window: plain slices
-            positions = rec.positions[index, lo : g + 1]
-            actions = rec.actions[index, lo : g + 1]
-        velocities = np.zeros_like(positions)
-        velocities[:, 1:] = np.diff(positions, axis=1) / rec.dt
-        if g - n_obs >= 0:
-            # Step 0 of a fully tracked window: difference to the sample before the window.
-            prev = g - n_obs
-            full = (run == n_obs) & rec.valid[index, prev]
-            velocities[full, 0] = (positions[full, 0] - rec.positions[index[full], prev]) / rec.dt
-        if padded:
-            velocities[pad] = 0.0
+            velocities = np.take_along_axis(velocities, source[..., None], axis=1)
+            velocities[steps[None, :] < first[:, None]] = 0.0
         future_positions = future_actions = None
         if self.predictor.needs_future:
             h = PREDICTION_LENGTH
@@ -705,6 +693,7 @@ class _RecordingTables:
         velocities: (T, P, 2) [m/s] backward differences, 0 where the previous sample is
             missing.
         visible: per grid step, the rows (M,) of the people tracked then.
+        run: (T, P) consecutive tracked steps ending at each grid step, capped at 8.
         class_onehot: (P, 7) float32 one-hot agent class.
         action_onehot: (15, 14) float32 one-hot rows indexed by action; NO_ACTION (-1)
             selects the last row, all zeros.
@@ -713,6 +702,7 @@ class _RecordingTables:
     positions: np.ndarray
     velocities: np.ndarray
     visible: tuple[np.ndarray, ...]
+    run: np.ndarray
     class_onehot: np.ndarray
     action_onehot: np.ndarray
 
@@ -729,4 +719,9 @@ class _RecordingTables:
             [np.eye(N_ACTIONS, dtype=np.float32), np.zeros((1, N_ACTIONS), np.float32)]
         )
         visible = tuple(np.flatnonzero(rec.valid[:, g]) for g in range(rec.n_steps))
-        return _RecordingTables(positions, velocities, visible, class_onehot, action_onehot)
+        run = np.zeros((rec.n_steps, rec.n_agents), dtype=np.int64)
+        count = np.zeros(rec.n_agents, dtype=np.int64)
+        for g in range(rec.n_steps):
+            count = np.where(rec.valid[:, g], np.minimum(count + 1, OBSERVATION_LENGTH), 0)
+            run[g] = count
+        return _RecordingTables(positions, velocities, visible, run, class_onehot, action_onehot)
