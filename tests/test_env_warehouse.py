@@ -195,3 +195,23 @@ def test_oracle_future_holds_last_tracked_position() -> None:
     forecast = structured_observation(obs, 8, 16)["forecast"]
     # Person 1 (nearest) walks +x at 0.2 m per step: the oracle returns the logged future.
     assert forecast[0, :, 0] == pytest.approx(1.0 + 0.2 * np.arange(1, 13))
+
+
+def test_holonomic_model_moves_sideways_with_acceleration_limit() -> None:
+    env = make_env(robot_model="holonomic")
+    env.reset(seed=0, options=OPTIONS)
+    env.step(np.array([0.0, 1.0]))  # pure "left" in the robot frame (heading 0 → +y)
+    # Velocity change capped at max_acceleration * dt = 0.6 m/s → 0.24 m in 0.4 s.
+    assert env.robot.position == pytest.approx([-3.0, 0.24], abs=1e-9)
+    assert env.robot.heading == pytest.approx(0.0)
+    env.step(np.array([1.0, 1.0]))  # |command| capped at max_speed 1.2 m/s
+    v = env.robot.velocity
+    assert np.hypot(*v) <= 1.2 + 1e-9
+
+
+def test_unicycle_turn_rate_limit() -> None:
+    env = make_env()
+    env.reset(seed=0, options=OPTIONS)
+    env.step(np.array([0.0, 1.0]))  # turn left at max_turn_rate 1.5 rad/s (reached in one step)
+    assert env.robot.heading == pytest.approx(0.6, abs=1e-9)
+    assert env.robot.position == pytest.approx([-3.0, 0.0], abs=1e-9)
