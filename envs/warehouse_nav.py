@@ -477,12 +477,12 @@ class WarehouseNavEnv(gym.Env):
             fut_a = np.full((len(index), h), NO_ACTION, dtype=np.int64)
             fut[:, :n] = rec.positions[index, g + 1 : g + 1 + n]
             fut_a[:, :n] = rec.actions[index, g + 1 : g + 1 + n]
-            # Hold the last tracked position (the current one at first) where untracked.
-            last = positions[:, -1]
-            for j in range(h):
-                missing = np.isnan(fut[:, j, 0])
-                fut[missing, j] = last[missing]
-                last = fut[:, j]
+            # Hold the last tracked position (the current one at first) where untracked:
+            # forward-fill along time from a frame whose column 0 is the current position.
+            filled = np.concatenate([positions[:, -1:], fut], axis=1)  # (M, 1 + H, 2)
+            tracked = ~np.isnan(filled[..., 0])
+            last = np.maximum.accumulate(np.where(tracked, np.arange(h + 1), 0), axis=1)
+            fut = np.take_along_axis(filled, last[..., None], axis=1)[:, 1:]
             future_positions, future_actions = fut, fut_a
         batch = ObservedBatch(
             positions=positions,

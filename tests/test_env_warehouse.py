@@ -215,3 +215,21 @@ def test_unicycle_turn_rate_limit() -> None:
     env.step(np.array([0.0, 1.0]))  # turn left at max_turn_rate 1.5 rad/s (reached in one step)
     assert env.robot.heading == pytest.approx(0.6, abs=1e-9)
     assert env.robot.position == pytest.approx([-3.0, 0.0], abs=1e-9)
+
+
+def test_oracle_holds_last_position_when_person_leaves_tracking() -> None:
+    import dataclasses
+
+    rec = two_people_recording()
+    valid = rec.valid.copy()
+    positions = rec.positions.copy()
+    valid[1, 14:] = False  # the walker is lost 4 steps after t = 4.0 s (grid step 10)
+    positions[1, 14:] = np.nan
+    rec = dataclasses.replace(rec, valid=valid, positions=positions)
+    env = WarehouseNavEnv(scene_layout=room_layout(), scene_recordings=[rec], predictor="oracle")
+    env.reset(seed=0, options=OPTIONS)
+    batch, rows = env.forecast_inputs()
+    walker = batch.future_positions[list(rows).index(1)]
+    x_last = -4.0 + 0.5 * 13 * 0.4  # logged x at grid step 13
+    assert walker[:3, 0] == pytest.approx(-4.0 + 0.5 * np.array([11, 12, 13]) * 0.4)
+    assert walker[3:, 0] == pytest.approx([x_last] * 9)

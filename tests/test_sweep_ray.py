@@ -56,6 +56,7 @@ def test_process_pool_gives_identical_results(local_run, tmp_path):
 
 def test_ray_backend_gives_identical_results(local_run, tmp_path):
     import ray  # a dev dependency: this test must run, not skip
+
     out, _ = local_run
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
