@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Final
@@ -177,7 +178,6 @@ class WarehouseNavEnv(gym.Env):
         self._last_forecast_world: np.ndarray | None = None
         self._world: ReplayWorld | None = None
         self._worlds: dict[int, ReplayWorld] = {}
-        self._tables_cache: dict[int, _RecordingTables] = {}
 
     # ------------------------------------------------------------------ episode sampling
     def _free(self, point: np.ndarray, clearance: float) -> bool:
@@ -345,9 +345,9 @@ class WarehouseNavEnv(gym.Env):
             )
             self._worlds[id(rec)] = world
         self._world = world
-        tables = self._tables_cache.get(id(rec))
+        tables = _TABLES.get(rec)
         if tables is None:
-            tables = self._tables_cache[id(rec)] = _RecordingTables.build(rec)
+            tables = _TABLES[rec] = _RecordingTables.build(rec)
         self._tables = tables
 
     # ------------------------------------------------------------------ gym API
@@ -684,7 +684,7 @@ class WarehouseNavEnv(gym.Env):
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _RecordingTables:
     """Per-recording lookup tables for fast observations (built once per recording).
 
@@ -725,3 +725,7 @@ class _RecordingTables:
             count = np.where(rec.valid[:, g], np.minimum(count + 1, OBSERVATION_LENGTH), 0)
             run[g] = count
         return _RecordingTables(positions, velocities, visible, run, class_onehot, action_onehot)
+
+
+_TABLES: weakref.WeakKeyDictionary[Recording, _RecordingTables] = weakref.WeakKeyDictionary()
+"""Observation lookup tables per recording (by identity), shared by every env in a process."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import math
 import time as _time
+import weakref
 from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -181,6 +182,10 @@ def _wall_boxes(bounds: tuple[float, float, float, float]) -> list[np.ndarray]:
     ]
 
 
+_PRECOMPUTED: weakref.WeakKeyDictionary[Recording, dict[str, Any]] = weakref.WeakKeyDictionary()
+"""Lookup tables of :meth:`ReplayWorld._compute_tables`, per recording (by identity)."""
+
+
 class ReplayWorld:
     """A pymunk space from a :class:`Layout` with the people of a :class:`Recording` replayed.
 
@@ -249,6 +254,17 @@ class ReplayWorld:
 
     # ------------------------------------------------------------------ precompute
     def _precompute(self) -> None:
+        """Per-recording lookup tables; computed once per recording and process (they
+        depend on the recording only and are never mutated), then shared by every world."""
+        cached = _PRECOMPUTED.get(self.recording)
+        if cached is None:
+            before = set(self.__dict__)
+            self._compute_tables()
+            cached = {k: v for k, v in self.__dict__.items() if k not in before}
+            _PRECOMPUTED[self.recording] = cached
+        self.__dict__.update(cached)
+
+    def _compute_tables(self) -> None:
         rec = self.recording
         times = np.asarray(rec.times, dtype=np.float64)
         valid = np.asarray(rec.valid, dtype=bool)
