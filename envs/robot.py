@@ -34,14 +34,15 @@ class RobotState:
     turn_rate: float = 0.0
 
 
-def check_action(action: np.ndarray) -> np.ndarray:
-    """Validate an action: shape (2,), finite; returns it clipped to [-1, 1] as float64."""
+def check_action(action: np.ndarray) -> tuple[float, float]:
+    """Validate an action: shape (2,), finite; returns it clipped to [-1, 1] as two floats."""
     a = np.asarray(action, dtype=np.float64)
     if a.shape != (2,):
         raise ValueError(f"action must have shape (2,), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"action must be finite, got {a.tolist()}")
-    return np.clip(a, -1.0, 1.0)
+    a0, a1 = a.tolist()
+    if not (math.isfinite(a0) and math.isfinite(a1)):
+        raise ValueError(f"action must be finite, got {[a0, a1]}")
+    return min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
 
 
 def _approach(current: float, target: float, max_change: float) -> float:
@@ -62,13 +63,13 @@ class UnicycleModel:
         forward speed [m/s])`` after acceleration limits over ``dt``.
         """
         c = self.config
-        a = check_action(action)
-        target_speed = a[0] * (c.max_speed if a[0] >= 0 else c.max_reverse_speed)
-        target_turn = a[1] * c.max_turn_rate
+        a0, a1 = check_action(action)
+        target_speed = a0 * (c.max_speed if a0 >= 0 else c.max_reverse_speed)
+        target_turn = a1 * c.max_turn_rate
         speed = _approach(state.speed, target_speed, c.max_acceleration * c.dt)
         turn = _approach(state.turn_rate, target_turn, c.max_angular_acceleration * c.dt)
         heading = state.heading + 0.5 * turn * c.dt  # mid-step heading
-        velocity = speed * np.array([math.cos(heading), math.sin(heading)])
+        velocity = np.array([speed * math.cos(heading), speed * math.sin(heading)])
         return velocity, turn, speed
 
 
@@ -82,7 +83,7 @@ class HolonomicModel:
     def command(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, float, float]:
         """See :meth:`UnicycleModel.command` (turn rate is always 0)."""
         c = self.config
-        a = check_action(action)
+        a = np.array(check_action(action))
         cos_h, sin_h = math.cos(state.heading), math.sin(state.heading)
         local = a * c.max_speed
         norm = float(np.hypot(*local))
