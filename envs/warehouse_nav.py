@@ -153,23 +153,25 @@ class WarehouseNavEnv(gym.Env):
         def box(low: float, high: float, shape: tuple[int, ...]) -> spaces.Box:
             return spaces.Box(low=low, high=high, shape=shape, dtype=np.float32)
 
+        entries = observation_layout(k, r, config.ray_range)
         self.observation_space = spaces.Dict(
             {
                 name: box(low, high, (int(np.prod(shape)),))
-                for name, (low, high, shape) in observation_layout(k, r, config.ray_range).items()
+                for name, (low, high, shape) in entries.items()
             }
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        # Observation entries as slices of one flat buffer, in observation_layout order.
         self._obs_slices: dict[str, tuple[int, int, tuple[int, ...]]] = {}
         offset = 0
-        for name, (_, _, shape) in observation_layout(k, r, config.ray_range).items():
+        for name, (_, _, shape) in entries.items():
             size = int(np.prod(shape))
             self._obs_slices[name] = (offset, offset + size, shape)
             offset += size
         self._obs_buffer = np.zeros(offset, dtype=np.float32)
-        entries = self.observation_space.spaces
-        self._obs_low = np.concatenate([entries[name].low for name in self._obs_slices])
-        self._obs_high = np.concatenate([entries[name].high for name in self._obs_slices])
+        boxes = self.observation_space.spaces
+        self._obs_low = np.concatenate([boxes[name].low for name in self._obs_slices])
+        self._obs_high = np.concatenate([boxes[name].high for name in self._obs_slices])
         self._obs_views = {
             name: self._obs_buffer[a:b].reshape(shape)
             for name, (a, b, shape) in self._obs_slices.items()
@@ -181,15 +183,11 @@ class WarehouseNavEnv(gym.Env):
 
     # ------------------------------------------------------------------ episode sampling
     def _free(self, point: np.ndarray, clearance: float) -> bool:
-        """True when a disc of ``clearance`` at ``point`` is inside the walls and off obstacles."""
-        xmin, ymin, xmax, ymax = self.layout.bounds
-        x, y = float(point[0]), float(point[1])
-        if not (
-            xmin + clearance <= x <= xmax - clearance and ymin + clearance <= y <= ymax - clearance
-        ):
-            return False
-        assert self._world is not None
-        return self._world.static_distance(point) > clearance
+        """True when a disc of ``clearance`` [m] at ``point`` (2,) is inside the walls and
+        off every obstacle (exact distance to the layout's walls and polygon edges)."""
+        return (
+            float(self.layout.clearance(np.asarray(point, dtype=np.float64)[None])[0]) > clearance
+        )
 
     def _sample_episode(
         self, options: dict[str, Any]
