@@ -283,3 +283,16 @@ def test_aggregate_confidence_level() -> None:
     assert narrow["ci_low"] == pytest.approx(1.0)
     assert narrow["ci_high"] == pytest.approx(3.0)
     assert wide["ci_high"] - wide["ci_low"] > narrow["ci_high"] - narrow["ci_low"]
+
+
+def test_aggregate_clips_intervals_of_bounded_metrics() -> None:
+    from thor_sim.metrics import aggregate
+    from thor_sim.metrics.aggregate import t_interval
+
+    values = [0.0, 0.0, 0.0, 0.3]
+    raw = t_interval(np.array(values))
+    assert raw is not None and raw[0] < 0  # the plain t-interval dips below 0
+    out = aggregate([{"intrusion_ratio_personal": v, "mean_min_distance": v} for v in values])
+    assert out["intrusion_ratio_personal"]["ci_low"] == 0.0
+    assert out["intrusion_ratio_personal"]["ci_high"] == pytest.approx(raw[1])
+    assert out["mean_min_distance"]["ci_low"] == pytest.approx(raw[0])  # unbounded: unclipped

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from scipy import stats
@@ -36,6 +36,41 @@ def _is_bool(value: Any) -> bool:
     return isinstance(value, bool | np.bool_)
 
 
+METRIC_RANGES: Final[Mapping[str, tuple[float, float]]] = {
+    **{
+        name: (0.0, 1.0)
+        for name in (
+            "intrusion_ratio_intimate",
+            "intrusion_ratio_personal",
+            "action_acc",
+            "action_f1",
+            "path_efficiency",
+        )
+    },
+    **{
+        name: (0.0, math.inf)
+        for name in (
+            "ade",
+            "fde",
+            "path_length",
+            "mean_speed",
+            "jerk",
+            "time_to_goal",
+            "time_to_first_collision",
+            "min_ttc",
+            "n_forecasts",
+            "n_forecasts_total",
+            "n_collisions_human",
+            "n_collisions_static",
+            "n_collisions_robot_stationary",
+            "n_near_misses",
+        )
+    },
+}
+"""Value ranges of bounded metrics: their Student-t intervals are clipped to these (a
+fraction's interval never reaches below 0 or above 1)."""
+
+
 def aggregate(
     metric_dicts: Sequence[Mapping[str, Any]], *, confidence: float = 0.95
 ) -> dict[str, dict[str, float | int | None]]:
@@ -45,7 +80,8 @@ def aggregate(
     not NaN are pooled (n of them). Boolean metrics (e.g. ``success``, ``collision``) give
     the rate with a Wilson score interval; numeric metrics (ints and floats, including
     per-episode fractions such as ``intrusion_ratio_*``) give the mean with a Student-t
-    interval (None when n < 2). Breakdown metrics (dict values) are skipped.
+    interval (None when n < 2), clipped to the metric's range in :data:`METRIC_RANGES`.
+    Breakdown metrics (dict values) are skipped.
 
     Returns:
         name → {"mean", "ci_low", "ci_high", "n"}; mean and bounds are None when n == 0.
@@ -89,6 +125,8 @@ def aggregate(
             entry["mean"] = float(array.mean())
             interval = t_interval(array, confidence=confidence)
             if interval is not None:
-                entry["ci_low"], entry["ci_high"] = interval
+                low, high = METRIC_RANGES.get(key, (-math.inf, math.inf))
+                entry["ci_low"] = max(interval[0], low)
+                entry["ci_high"] = min(interval[1], high)
         result[key] = entry
     return result
