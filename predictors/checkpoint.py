@@ -65,7 +65,12 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt/unsafe files
-        raise DataError(f"cannot read checkpoint: {exc}", file=str(path)) from None
+        # torch's own message advises weights_only=False; we never unpickle objects.
+        raise DataError(
+            f"not a {FORMAT} checkpoint: torch.load(weights_only=True) cannot read it "
+            f"({type(exc).__name__})",
+            file=str(path),
+        ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise DataError(f"not a {FORMAT} checkpoint", file=str(path))
     if payload.get("version") != VERSION:

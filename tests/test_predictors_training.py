@@ -201,3 +201,13 @@ def test_first_step_velocity_is_ignored(trained, data) -> None:
     np.testing.assert_array_equal(
         trained.predictor.predict(batch).positions, trained.predictor.predict(other).positions
     )
+
+
+def test_garbage_file_is_not_a_checkpoint(tmp_path) -> None:
+    from predictors.checkpoint import read_checkpoint
+    from thor_sim.data.errors import DataError
+
+    bad = tmp_path / "bad.pt"
+    bad.write_text("Time,x,y\n1,2,3\n")
+    with pytest.raises(DataError, match=r"bad\.pt: not a thor-sim-predictor checkpoint"):
+        read_checkpoint(bad)
