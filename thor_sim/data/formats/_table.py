@@ -18,6 +18,7 @@ import pandas as pd
 
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import (
+    TIME_STEP,
     TRACKLET_LENGTH,
     Recording,
     TrackletSet,
@@ -411,3 +412,18 @@ def recordings_from_rows(rows: TrackRows, *, step: float | None) -> list[Recordi
             )
         )
     return recordings
+
+
+def tracklets_and_count(rows: TrackRows) -> tuple[TrackletSet, int]:
+    """Validated tracklets of a tracklet file's rows (formats A and B), and the row count."""
+    return tracklets_from_rows(rows), rows.n_rows
+
+
+def recordings_and_count(rows: TrackRows) -> tuple[list[Recording], int]:
+    """Recordings rebuilt from a tracklet file's rows on the 0.4 s grid, and the row count.
+
+    The tracklets are validated first, so a file is accepted or refused the same way
+    whichever of the two views is asked for.
+    """
+    tracklets_from_rows(rows)
+    return recordings_from_rows(rows, step=TIME_STEP), rows.n_rows

@@ -20,11 +20,11 @@ from thor_sim.data.formats._table import (
     integer_column,
     map_labels,
     read_table,
-    recordings_from_rows,
+    recordings_and_count,
     text_column,
-    tracklets_from_rows,
+    tracklets_and_count,
 )
-from thor_sim.data.model import TIME_STEP, TRACKLET_LENGTH, Recording, TrackletSet
+from thor_sim.data.model import TRACKLET_LENGTH, Recording, TrackletSet
 from thor_sim.data.vocab import (
     ACTIONS,
     AGENT_CLASS_INDEX,
@@ -124,15 +124,12 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
 
 def read_tracklets(path: Path, *, unknown_class: str | None = None) -> tuple[TrackletSet, int]:
     """Validated tracklets of a format-A file, and its number of data rows."""
-    rows = read_rows(path, unknown_class=unknown_class)
-    return tracklets_from_rows(rows), rows.n_rows
+    return tracklets_and_count(read_rows(path, unknown_class=unknown_class))
 
 
 def read_recordings(path: Path, *, unknown_class: str | None = None) -> tuple[list[Recording], int]:
     """Recordings rebuilt from a format-A file (one per ``file_name``, 0.4 s grid)."""
-    rows = read_rows(path, unknown_class=unknown_class)
-    tracklets_from_rows(rows)  # validate the tracklets before regrouping them
-    return recordings_from_rows(rows, step=TIME_STEP), rows.n_rows
+    return recordings_and_count(read_rows(path, unknown_class=unknown_class))
 
 
 def write_act(tracklets: TrackletSet, path: str | Path) -> None:
