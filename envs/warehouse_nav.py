@@ -560,7 +560,8 @@ class WarehouseNavEnv(gym.Env):
             out["people_mask"][:m] = 1.0
         self._last_forecast_world = None
         if forecast is not None and len(index):
-            finite = np.all(np.isfinite(forecast.positions), axis=(1, 2))
+            # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
+            finite = np.isfinite(forecast.positions.sum(axis=(1, 2)))
             self._record_forecast(forecast, index, finite)
             if finite.any():
                 self._last_forecast_world = forecast.positions[finite]
@@ -584,13 +585,17 @@ class WarehouseNavEnv(gym.Env):
         return {name: fresh[a:b] for name, (a, b, _) in self._obs_slices.items()}
 
     def _record_forecast(self, forecast: Forecast, index: np.ndarray, finite: np.ndarray) -> None:
-        if not finite.any():
+        """Log this step's finite forecasts for the closed-loop prediction metrics."""
+        n = int(finite.sum())
+        if n == 0:
             return
-        self._forecast_steps.append(np.full(int(finite.sum()), self.steps, dtype=np.int64))
-        self._forecast_people.append(index[finite])
-        self._forecast_positions.append(forecast.positions[finite])
+        # Copies, so a predictor that reuses its output buffers cannot rewrite the log.
+        keep = slice(None) if n == len(finite) else finite
+        self._forecast_steps.append(np.full(n, self.steps, dtype=np.int64))
+        self._forecast_people.append(index[keep].copy())
+        self._forecast_positions.append(forecast.positions[keep].copy())
         if forecast.action_probs is not None:
-            self._forecast_probs.append(forecast.action_probs[finite])
+            self._forecast_probs.append(forecast.action_probs[keep].copy())
 
     # ------------------------------------------------------------------ reward pieces
     def _discomfort(self) -> float:
@@ -607,7 +612,7 @@ class WarehouseNavEnv(gym.Env):
         rollout = self.robot.position + self._horizon_times[:, None] * self.robot.velocity
         diff = fc - rollout  # (M, 12, 2)
         reach = self.config.robot_radius + self.config.person_radius
-        return float(np.any(diff[..., 0] ** 2 + diff[..., 1] ** 2 < reach * reach))
+        return float((np.einsum("mtk,mtk->mt", diff, diff) < reach * reach).any())
 
     # ------------------------------------------------------------------ metrics, render
     def episode_log(self, *, success: bool, timeout: bool) -> EpisodeLog:

@@ -695,8 +695,8 @@ class ReplayWorld:
         t = (offset - o @ normal) / denom  # (ao × e) = a × e - o × e
         ao = self._edge_start - o  # (E, 2)
         u = (d[:, 1:2] * ao[:, 0] - d[:, 0:1] * ao[:, 1]) / denom  # (R, E): ao × d
-        hit = (t >= 0) & (u >= 0) & (u <= 1)
-        dist = np.where(hit, t, np.inf).min(axis=1, initial=np.inf)
+        t[~((t >= 0) & (np.abs(u - 0.5) <= 0.5))] = np.inf  # misses: behind, or off the edge
+        dist = t.min(axis=1, initial=np.inf)
         return np.minimum(dist, float(max_range))
 
     def static_distance(
