@@ -56,6 +56,9 @@ class Policy(Protocol):
     ) -> tuple[np.ndarray, Any]: ...
 
 
+_ENV_DEFAULTS: Final[EnvConfig] = EnvConfig()
+
+
 @dataclass(frozen=True)
 class RobotLimits:
     """What a scripted policy knows about the robot (copied from :class:`EnvConfig`).
@@ -67,16 +70,17 @@ class RobotLimits:
         robot_radius [m], person_radius [m], goal_radius [m].
     """
 
-    robot_model: str = "unicycle"
-    max_speed: float = 1.2
-    max_reverse_speed: float = 0.3
-    max_turn_rate: float = 1.5
-    max_acceleration: float = 1.5
-    max_angular_acceleration: float = 4.0
-    dt: float = 0.4
-    robot_radius: float = 0.3
-    person_radius: float = 0.27
-    goal_radius: float = 0.4
+    # Defaults are the environment's defaults (one source of truth: EnvConfig).
+    robot_model: str = _ENV_DEFAULTS.robot_model
+    max_speed: float = _ENV_DEFAULTS.max_speed
+    max_reverse_speed: float = _ENV_DEFAULTS.max_reverse_speed
+    max_turn_rate: float = _ENV_DEFAULTS.max_turn_rate
+    max_acceleration: float = _ENV_DEFAULTS.max_acceleration
+    max_angular_acceleration: float = _ENV_DEFAULTS.max_angular_acceleration
+    dt: float = _ENV_DEFAULTS.dt
+    robot_radius: float = _ENV_DEFAULTS.robot_radius
+    person_radius: float = _ENV_DEFAULTS.person_radius
+    goal_radius: float = _ENV_DEFAULTS.goal_radius
 
     def __post_init__(self) -> None:
         if self.robot_model not in ROBOT_MODELS:
