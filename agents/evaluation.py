@@ -1,4 +1,4 @@
-"""Run policies on a fixed, seeded episode set of ``ThorSim/WarehouseNav-v0``.
+"""Run policies on a fixed, seeded episode set of ``ThorSim/WarehouseNav-v1``.
 
 Episode ``i`` of an episode set with base seed ``s`` is ``env.reset(seed=s + i)``: the
 same start, goal and recording window for every predictor × policy, so comparisons are

@@ -2,7 +2,7 @@
 
 Every policy answers ``predict(observation, state=None, episode_start=None,
 deterministic=False) -> (actions, state)`` for one observation dict of
-``ThorSim/WarehouseNav-v0`` (actions (2,)) or a batch with a leading env axis (actions
+``ThorSim/WarehouseNav-v1`` (actions (2,)) or a batch with a leading env axis (actions
 (N, 2)), so scripted and trained policies share one evaluation loop.
 
 Scripted policies (registry names):

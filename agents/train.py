@@ -1,4 +1,4 @@
-"""Train robot policies with stable-baselines3 on ``ThorSim/WarehouseNav-v0``.
+"""Train robot policies with stable-baselines3 on ``ThorSim/WarehouseNav-v1``.
 
 ``train_policy`` builds a :class:`~agents.vec.BatchedForecastVecEnv` (one predictor call
 per step for all envs) of flattened observations, seeds everything from ``seed``, and

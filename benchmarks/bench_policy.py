@@ -1,4 +1,4 @@
-"""PPO training throughput on ThorSim/WarehouseNav-v0 vs SB3 PPO on CartPole-v1 (one run).
+"""PPO training throughput on ThorSim/WarehouseNav-v1 vs SB3 PPO on CartPole-v1 (one run).
 
 Both use the same PPO hyper-parameters, n_envs and torch threads; ours runs on
 :class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step for all envs).

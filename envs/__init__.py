@@ -1,11 +1,16 @@
 """Gymnasium environments of thor-sim. Importing this package registers
-``ThorSim/WarehouseNav-v0`` (idempotent)."""
+``ThorSim/WarehouseNav-v1`` (idempotent).
+
+v0 is no longer registered: v1 changed episode outcomes (see the Version History of
+:class:`envs.warehouse_nav.WarehouseNavEnv`), so ``gymnasium.make`` of v0 fails with
+gymnasium's "deprecated, use v1" error instead of silently giving v1 behaviour.
+"""
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-ENV_ID = "ThorSim/WarehouseNav-v0"
+ENV_ID = "ThorSim/WarehouseNav-v1"
 
 
 def register_envs() -> None:

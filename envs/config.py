@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import math
+import numbers
+import os
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Final
+
+import numpy as np
 
 REWARD_TERMS: Final[tuple[str, ...]] = (
     "progress",
@@ -16,6 +20,69 @@ REWARD_TERMS: Final[tuple[str, ...]] = (
 """Named reward terms; each is weighted by the config weight of the same name."""
 
 ROBOT_MODELS: Final[tuple[str, ...]] = ("unicycle", "holonomic")
+
+
+def _describe(value: Any) -> str:
+    """``value`` as shown in error messages: its repr and its type name."""
+    return f"{value!r} ({type(value).__name__})"
+
+
+def is_number(value: Any) -> bool:
+    """True for an int or float (numpy scalars included), False for bools and everything else."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def strict_float(value: Any, key: str) -> float:
+    """``value`` as a float; only real numbers (not bools, not strings) are accepted."""
+    if not is_number(value):
+        raise ValueError(f"{key}: expected a number, got {_describe(value)}")
+    return float(value)
+
+
+def strict_int(value: Any, key: str) -> int:
+    """``value`` as an int; only integers (not bools, not floats like 8.0) are accepted."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{key}: expected an integer, got {_describe(value)}")
+    return int(value)
+
+
+def strict_bool(value: Any, key: str) -> bool:
+    """``value`` as a bool; only true/false (not "false", not 0/1) are accepted."""
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{key}: expected true or false, got {_describe(value)}")
+    return bool(value)
+
+
+def strict_str(value: Any, key: str) -> str:
+    """``value`` as a str (paths are accepted and converted); numbers and bools are refused."""
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)  # type: ignore[return-value]
+    if not isinstance(value, str):
+        raise ValueError(f"{key}: expected a string, got {_describe(value)}")
+    return value
+
+
+def strict_numbers(value: Any, n: int, key: str, what: str) -> tuple[float, ...]:
+    """``value`` as a tuple of ``n`` finite floats: a list/tuple/array of numbers of that
+    length (a string such as "12" is refused, not split into characters)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, list | tuple):
+        raise ValueError(f"{key}: expected a list of {n} numbers {what}, got {_describe(value)}")
+    if len(value) != n:
+        raise ValueError(
+            f"{key}: expected a list of {n} numbers {what}, got {len(value)} values {list(value)!r}"
+        )
+    out = []
+    for i, v in enumerate(value):
+        if not is_number(v):
+            raise ValueError(
+                f"{key}[{i}]: expected a number (in a list of {n} {what}), got {_describe(v)}"
+            )
+        if not math.isfinite(float(v)):
+            raise ValueError(f"{key}[{i}]: expected a finite number, got {float(v)}")
+        out.append(float(v))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -41,9 +108,10 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"reward weight {f.name!r} must be a finite number, got {v!r}")
+            v = strict_float(getattr(self, f.name), f"reward.{f.name}")
+            if not math.isfinite(v):
+                raise ValueError(f"reward.{f.name}: expected a finite number, got {v}")
+            object.__setattr__(self, f.name, v)
 
     @classmethod
     def from_mapping(cls, mapping: dict[str, float] | RewardWeights | None) -> RewardWeights:
@@ -52,17 +120,54 @@ class RewardWeights:
             return cls()
         if isinstance(mapping, RewardWeights):
             return mapping
+        if not isinstance(mapping, dict):
+            raise ValueError(
+                f"reward: expected a mapping of weights {list(REWARD_TERMS)}, got "
+                f"{_describe(mapping)}"
+            )
         unknown = set(mapping) - set(REWARD_TERMS)
         if unknown:
             raise ValueError(
                 f"unknown reward weight(s) {sorted(unknown)}; expected keys among {list(REWARD_TERMS)}"
             )
-        return cls(**{k: float(v) for k, v in mapping.items()})
+        return cls(**mapping)
+
+
+MAX_SUBSTEPS: Final[int] = 1000
+"""Most physics substeps per policy step a config may need (a guard against absurd speeds)."""
+
+_OPTIONAL_STR: Final[tuple[str, ...]] = ("layout", "data", "recording")
+_FLOATS: Final[tuple[str, ...]] = (
+    "min_route_length",
+    "safe_start_time",
+    "dt",
+    "time_limit",
+    "robot_radius",
+    "max_speed",
+    "max_reverse_speed",
+    "max_turn_rate",
+    "max_acceleration",
+    "max_angular_acceleration",
+    "goal_radius",
+    "ray_range",
+    "person_radius",
+)
+_INTS: Final[tuple[str, ...]] = (
+    "sampling_tries",
+    "physics_substeps",
+    "n_people",
+    "min_history",
+    "n_rays",
+)
 
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Configuration of ``ThorSim/WarehouseNav-v0``.
+    """Configuration of ``ThorSim/WarehouseNav-v1``.
+
+    Types are strict: numbers are numbers (not strings), booleans are true/false, integers
+    are integers (not bools or 8.0), ``robot_start``/``goal`` are lists of 3/2 numbers.
+    Errors name the key, the value and the expected type.
 
     Data and episode sampling:
         layout: layout file; None = the shipped THÖR-MAGNI lab layout.
@@ -79,8 +184,11 @@ class EnvConfig:
             every logged person for this long after the episode start [s] (replayed people
             do not react, so a start in someone's path would be an unavoidable collision).
     Timing:
-        dt: policy step [s] (the processed data rate, 0.4 s).
-        physics_substeps: pymunk substeps per policy step.
+        dt: policy step [s]; must equal the recordings' step (0.4 s for the processed
+            data): the env refuses other values (it does not resample).
+        physics_substeps: minimum pymunk substeps per policy step; raised automatically so
+            the robot moves less than its radius per substep at ``max_speed`` (see
+            :attr:`substeps`).
         time_limit: episode duration before truncation [s].
     Robot:
         robot_model: ``unicycle`` (action = speed, turn rate) or ``holonomic`` (action =
@@ -135,7 +243,42 @@ class EnvConfig:
     reward: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
+        # Types first (strict: no string/bool coercion), then ranges.
+        for name in _OPTIONAL_STR:
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, strict_str(v, name))
+        for name in _FLOATS:
+            object.__setattr__(self, name, strict_float(getattr(self, name), name))
+        for name in _INTS:
+            object.__setattr__(self, name, strict_int(getattr(self, name), name))
+        object.__setattr__(
+            self,
+            "terminate_on_collision",
+            strict_bool(self.terminate_on_collision, "terminate_on_collision"),
+        )
+        object.__setattr__(self, "robot_model", strict_str(self.robot_model, "robot_model"))
+        if self.start_time is not None:
+            object.__setattr__(self, "start_time", strict_float(self.start_time, "start_time"))
+        if self.robot_start is not None:
+            object.__setattr__(
+                self,
+                "robot_start",
+                strict_numbers(self.robot_start, 3, "robot_start", "[x (m), y (m), heading (rad)]"),
+            )
+        if self.goal is not None:
+            object.__setattr__(self, "goal", strict_numbers(self.goal, 2, "goal", "[x (m), y (m)]"))
+        if isinstance(self.predictor, bool | numbers.Number | list | tuple | dict) or (
+            self.predictor is None
+        ):
+            raise ValueError(
+                f"predictor: expected a predictor name, checkpoint path or instance, got "
+                f"{_describe(self.predictor)}"
+            )
+        if isinstance(self.predictor, os.PathLike):
+            object.__setattr__(self, "predictor", os.fspath(self.predictor))
         object.__setattr__(self, "reward", RewardWeights.from_mapping(self.reward))
+
         if self.robot_model not in ROBOT_MODELS:
             raise ValueError(
                 f"robot_model must be one of {list(ROBOT_MODELS)}, got {self.robot_model!r}"
@@ -154,30 +297,34 @@ class EnvConfig:
         )
         for name in positive:
             v = getattr(self, name)
-            if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            if not math.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-        if self.max_reverse_speed < 0:
-            raise ValueError(f"max_reverse_speed must be >= 0, got {self.max_reverse_speed}")
-        if not isinstance(self.min_history, int) or not 1 <= self.min_history <= 8:
+        for name in ("max_reverse_speed", "safe_start_time", "min_route_length"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if not 1 <= self.min_history <= 8:
             raise ValueError(f"min_history must be an integer in 1..8, got {self.min_history!r}")
         for name in ("physics_substeps", "n_people", "n_rays", "sampling_tries"):
             v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
+            if v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
-        if self.safe_start_time < 0:
-            raise ValueError(f"safe_start_time must be >= 0, got {self.safe_start_time}")
-        if self.min_route_length < 0:
-            raise ValueError(f"min_route_length must be >= 0, got {self.min_route_length}")
-        if self.robot_start is not None:
-            if len(self.robot_start) != 3:
-                raise ValueError(f"robot_start must be (x, y, heading), got {self.robot_start!r}")
-            object.__setattr__(self, "robot_start", tuple(float(v) for v in self.robot_start))
-        if self.goal is not None:
-            if len(self.goal) != 2:
-                raise ValueError(f"goal must be (x, y), got {self.goal!r}")
-            object.__setattr__(self, "goal", tuple(float(v) for v in self.goal))
         if self.start_time is not None and not math.isfinite(self.start_time):
             raise ValueError(f"start_time must be finite, got {self.start_time}")
+        if self.substeps > MAX_SUBSTEPS:
+            raise ValueError(
+                f"max_speed = {self.max_speed} m/s with dt = {self.dt} s and robot_radius = "
+                f"{self.robot_radius} m needs {self.substeps} physics substeps (the robot may "
+                f"move less than its radius per substep); at most {MAX_SUBSTEPS} are allowed"
+            )
+
+    @property
+    def substeps(self) -> int:
+        """Physics substeps per policy step: ``physics_substeps``, raised when needed so the
+        robot moves less than its radius per substep at ``max_speed`` (so it cannot tunnel
+        through a wall or obstacle): ``max(physics_substeps, floor(max_speed·dt/radius) + 1)``."""
+        needed = int(math.floor(self.max_speed * self.dt / self.robot_radius)) + 1
+        return max(self.physics_substeps, needed)
 
     @property
     def max_steps(self) -> int:
@@ -190,6 +337,16 @@ class EnvConfig:
         if not isinstance(self.predictor, str):
             d["predictor"] = getattr(self.predictor, "name", type(self.predictor).__name__)
         return d
+
+    @classmethod
+    def check_override(cls, key: str, value: Any) -> Any:
+        """Validate one config override on its own (key known, type and range as in the
+        config); returns the normalised value. Raises ValueError naming key and value."""
+        valid = {f.name for f in fields(cls)}
+        if key not in valid:
+            raise ValueError(f"unknown env config key {key!r}; valid: {sorted(valid)}")
+        config = cls(**{key: value})
+        return getattr(config, key) if key != "reward" else value
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvConfig:

@@ -30,7 +30,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from envs.config import EnvConfig
+from envs.config import (
+    EnvConfig,
+    is_number,
+    strict_float,
+    strict_int,
+    strict_numbers,
+    strict_str,
+)
 
 REQUIRED = ("recording", "start_time", "duration", "robot_start", "goal")
 KNOWN = (*REQUIRED, "data", "layout", "predictor", "policy", "actions", "seed", "env")
@@ -88,20 +95,13 @@ class EpisodeSpec:
             raise SpecError(f"{self.source}: env: {exc}") from None
 
 
-def _floats(value: Any, n: int, name: str, source: str) -> tuple[float, ...]:
-    try:
-        out = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise SpecError(f"{source}: {name} must be a list of {n} numbers, got {value!r}") from None
-    if len(out) != n:
-        raise SpecError(f"{source}: {name} must have {n} numbers, got {len(out)}")
-    if not all(math.isfinite(v) for v in out):
-        raise SpecError(f"{source}: {name} must be finite, got {list(out)}")
-    return out
-
-
 def parse_spec(raw: Any, source: str = "<spec>") -> EpisodeSpec:
-    """Validate a parsed YAML/JSON mapping into an :class:`EpisodeSpec`."""
+    """Validate a parsed YAML/JSON mapping into an :class:`EpisodeSpec`.
+
+    Types are strict, as in :class:`EnvConfig`: numbers must be numbers (``"98"`` is
+    refused), ``seed`` an integer >= 0, ``robot_start``/``goal`` lists of 3/2 numbers,
+    names strings.
+    """
     if not isinstance(raw, dict):
         raise SpecError(f"{source}: an episode spec must be a mapping, got {type(raw).__name__}")
     unknown = set(raw) - set(KNOWN)
@@ -110,47 +110,73 @@ def parse_spec(raw: Any, source: str = "<spec>") -> EpisodeSpec:
     missing = [k for k in REQUIRED if k not in raw]
     if missing:
         raise SpecError(f"{source}: missing required field(s) {missing}")
+    try:
+        return _parse_fields(raw, source)
+    except SpecError:
+        raise
+    except ValueError as exc:
+        raise SpecError(f"{source}: {exc}") from None
+
+
+def _optional_str(raw: dict[str, Any], key: str) -> str | None:
+    value = raw.get(key)
+    return None if value is None else strict_str(value, key)
+
+
+def _parse_fields(raw: dict[str, Any], source: str) -> EpisodeSpec:
     policy, params = raw.get("policy"), {}
     if isinstance(policy, dict):
         if "name" not in policy:
             raise SpecError(f"{source}: policy: needs a 'name'")
-        params = dict(policy.get("params") or {})
-        policy = str(policy["name"])
+        unknown = set(policy) - {"name", "params"}
+        if unknown:
+            raise SpecError(
+                f"{source}: policy: unknown key(s) {sorted(unknown)}; known: name, params"
+            )
+        raw_params = policy.get("params") or {}
+        if not isinstance(raw_params, dict):
+            raise SpecError(
+                f"{source}: policy.params: expected a mapping, got {raw_params!r} "
+                f"({type(raw_params).__name__})"
+            )
+        params = dict(raw_params)
+        policy = strict_str(policy["name"], "policy.name")
+    elif policy is not None:
+        policy = strict_str(policy, "policy")
     actions = raw.get("actions")
     if actions is not None:
         if not isinstance(actions, list) or not actions:
             raise SpecError(f"{source}: actions must be a non-empty list of [a0, a1] pairs")
         parsed = []
         for i, a in enumerate(actions):
-            try:
-                pair = tuple(float(v) for v in a)
-            except (TypeError, ValueError):
-                raise SpecError(f"{source}: actions[{i}] must be two numbers, got {a!r}") from None
-            if len(pair) != 2:
+            if not isinstance(a, list | tuple) or len(a) != 2 or not all(is_number(v) for v in a):
                 raise SpecError(f"{source}: actions[{i}] must be two numbers, got {a!r}")
+            pair = (float(a[0]), float(a[1]))
             if not all(math.isfinite(v) for v in pair):
                 raise SpecError(f"{source}: actions[{i}] must be finite, got {list(pair)}")
             parsed.append(pair)
         actions = tuple(parsed)
-    try:
-        start_time, duration = float(raw["start_time"]), float(raw["duration"])
-        seed = int(raw.get("seed", 0))
-    except (TypeError, ValueError) as exc:
-        raise SpecError(f"{source}: start_time/duration/seed must be numbers: {exc}") from None
+    start_time = strict_float(raw["start_time"], "start_time")
+    duration = strict_float(raw["duration"], "duration")
+    seed = strict_int(raw.get("seed", 0), "seed")
+    if seed < 0:
+        raise SpecError(f"{source}: seed must be an integer >= 0, got {seed}")
     if not math.isfinite(start_time):
         raise SpecError(f"{source}: start_time must be finite")
     env = raw.get("env") or {}
     if not isinstance(env, dict):
         raise SpecError(f"{source}: env must be a mapping of EnvConfig keys")
     return EpisodeSpec(
-        recording=str(raw["recording"]),
+        recording=strict_str(raw["recording"], "recording"),
         start_time=start_time,
         duration=duration,
-        robot_start=_floats(raw["robot_start"], 3, "robot_start", source),  # type: ignore[arg-type]
-        goal=_floats(raw["goal"], 2, "goal", source),  # type: ignore[arg-type]
-        data=raw.get("data"),
-        layout=raw.get("layout"),
-        predictor=str(raw.get("predictor", "cvm")),
+        robot_start=strict_numbers(  # type: ignore[arg-type]
+            raw["robot_start"], 3, "robot_start", "[x (m), y (m), heading (rad)]"
+        ),
+        goal=strict_numbers(raw["goal"], 2, "goal", "[x (m), y (m)]"),  # type: ignore[arg-type]
+        data=_optional_str(raw, "data"),
+        layout=_optional_str(raw, "layout"),
+        predictor=strict_str(raw.get("predictor", "cvm"), "predictor"),
         policy=policy,
         policy_params=params,
         actions=actions,

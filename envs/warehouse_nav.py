@@ -1,4 +1,4 @@
-"""``ThorSim/WarehouseNav-v0``: a mobile robot among replayed people, with a predictor in the loop."""
+"""``ThorSim/WarehouseNav-v1``: a mobile robot among replayed people, with a predictor in the loop."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
 from thor_sim.metrics import CollisionEvent, EpisodeLog, ForecastLog, compute_episode_metrics
 from thor_sim.world.layout import Layout
-from thor_sim.world.replay import ReplayWorld
+from thor_sim.world.replay import ContactEvent, ReplayWorld
 
 POSITION_BOUND: Final[float] = 50.0  # [m] observation bound on relative positions
 VELOCITY_BOUND: Final[float] = 10.0  # [m/s] observation bound on velocities
@@ -62,6 +62,33 @@ def structured_observation(
         v = np.asarray(obs[name])
         out[name] = v.reshape(*v.shape[:-1], *shape)
     return out
+
+
+GRID_TOLERANCE: Final[float] = 1e-4
+"""Largest difference [s] between a recording step and ``dt`` that counts as equal."""
+
+
+def check_time_grid(rec: Recording, dt: float) -> None:
+    """Refuse a recording whose time grid is not regular with step ``dt`` [s].
+
+    The env advances the recording one sample per policy step while the physics advances
+    ``dt``: with any other step the observed people drift away from their physical bodies.
+    """
+    steps = np.diff(rec.times)
+    if not len(steps):
+        return
+    if abs(rec.dt - dt) > GRID_TOLERANCE:
+        raise ValueError(
+            f"dt = {dt:g} s does not match the step of recording {rec.name!r} "
+            f"({rec.dt:g} s); set dt to {rec.dt:g} (the env does not resample the data)"
+        )
+    worst = float(np.max(np.abs(steps - dt)))
+    if worst > GRID_TOLERANCE:
+        i = int(np.argmax(np.abs(steps - dt)))
+        raise ValueError(
+            f"recording {rec.name!r} is not on a regular {dt:g} s grid: the step from "
+            f"t = {rec.times[i]:g} s to {rec.times[i + 1]:g} s is {steps[i]:g} s"
+        )
 
 
 def _rotate(vectors: np.ndarray, cos_h: float, sin_h: float) -> np.ndarray:
@@ -115,7 +142,26 @@ class WarehouseNavEnv(gym.Env):
     ``reset(options=...)`` accepts ``recording``, ``start_time``, ``robot_start``, ``goal``
     to pin one episode.
 
+    ## Info
+    ``reset`` and every ``step`` return ``info["robot_pose"]`` = (x [m], y [m], heading
+    [rad]); ``reset`` also the recording and start time, ``step`` the reward terms, the goal
+    distance and the number of contacts so far.
+
+    ## Physics and time
+    ``dt`` must equal the recordings' step (refused otherwise: the people's observed and
+    physical positions would drift apart). Each policy step runs :attr:`EnvConfig.substeps`
+    pymunk substeps, enough for the robot to move less than its radius per substep.
+    Person contacts and robot-person distances are measured at the end of every substep;
+    the robot centre can never leave the walled area.
+
     ## Version History
+    - v1: ``dt`` must match the data's step; substeps are raised so the robot moves less
+      than its radius per substep (a fast robot no longer passes through walls) and the
+      robot is kept inside the walls; person contacts are detected geometrically at every
+      substep, also when a person appears on top of the robot, and collision times are
+      the substep's time (not the policy step's); ``min_distance_to_human`` and the
+      per-label minimum distances are taken at every substep (a negative minimum always
+      comes with a contact); ``info["robot_pose"]`` on reset and step; strict config types.
     - v0: initial version.
     """
 
@@ -143,6 +189,8 @@ class WarehouseNavEnv(gym.Env):
         self.recordings = (
             tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
         )
+        for rec in self.recordings:
+            check_time_grid(rec, config.dt)
         if config.recording is not None:
             find_recording(self.recordings, config.recording)
         self.predictor = get_predictor(config.predictor)
@@ -338,7 +386,7 @@ class WarehouseNavEnv(gym.Env):
             world = ReplayWorld(
                 self.layout,
                 rec,
-                physics_dt=self.config.dt / self.config.physics_substeps,
+                physics_dt=self.config.dt / self.config.substeps,
                 person_radius=self.config.person_radius,
             )
             self._worlds[id(rec)] = world
@@ -362,6 +410,7 @@ class WarehouseNavEnv(gym.Env):
         world = self._world
         assert world is not None
         world.add_robot(c.robot_radius, position, heading)
+        self._t0 = float(rec.times[start_index])
         self.recording = rec
         self.start_index = start_index
         self.goal = goal
@@ -373,6 +422,8 @@ class WarehouseNavEnv(gym.Env):
         self._log_positions = [position.copy()]
         self._log_velocities = [np.zeros(2)]
         self._collisions: list[CollisionEvent] = []
+        self._log_min_distances = [world.pop_min_distances()]
+        self._record_contacts(world.pop_contacts(), step=0)
         self._forecast_steps: list[np.ndarray] = []
         self._forecast_people: list[np.ndarray] = []
         self._forecast_positions: list[np.ndarray] = []
@@ -380,7 +431,11 @@ class WarehouseNavEnv(gym.Env):
         self._done = False
         forecast, index = self._forecast()
         obs = self._observe(forecast, index)
-        return obs, {"recording": rec.name, "start_time": float(rec.times[start_index])}
+        return obs, {
+            "recording": rec.name,
+            "start_time": self._t0,
+            "robot_pose": (float(position[0]), float(position[1]), float(heading)),
+        }
 
     def step(
         self, action: np.ndarray
@@ -414,12 +469,18 @@ class WarehouseNavEnv(gym.Env):
         )
         self._log_positions.append(position.copy())
         self._log_velocities.append(self.robot.velocity.copy())
+        self._log_min_distances.append(world.pop_min_distances())
         self._new_contacts = world.pop_contacts()
-        for ev in self._new_contacts:
+        self._record_contacts(self._new_contacts, step=self.steps)
+
+    def _record_contacts(self, contacts: list[ContactEvent], step: int) -> None:
+        """Log world contacts as :class:`CollisionEvent` of policy ``step`` (episode time
+        of the substep in which each began)."""
+        for ev in contacts:
             self._collisions.append(
                 CollisionEvent(
-                    step=self.steps,
-                    time=self.steps * self.config.dt,
+                    step=step,
+                    time=ev.time - self._t0,
                     kind=ev.kind,
                     person=ev.other,
                     robot_speed=ev.robot_speed,
@@ -526,6 +587,11 @@ class WarehouseNavEnv(gym.Env):
             "rewards": {"terms": terms, "weighted": weighted},
             "goal_distance": goal_distance,
             "n_collisions": self.n_contacts,
+            "robot_pose": (
+                float(self.robot.position[0]),
+                float(self.robot.position[1]),
+                float(self.robot.heading),
+            ),
         }
         if terminated or truncated:
             self._done = True
@@ -663,6 +729,7 @@ class WarehouseNavEnv(gym.Env):
             success=success,
             timeout=timeout,
             forecasts=forecasts,
+            people_min_distances=np.array(self._log_min_distances),
         )
 
     def episode_metrics(self, *, success: bool, timeout: bool) -> dict[str, Any]:

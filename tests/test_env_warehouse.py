@@ -1,4 +1,4 @@
-"""WarehouseNav-v0 on a tiny hand-built scene: kinematics, observation, reward, episode end."""
+"""WarehouseNav-v1 on a tiny hand-built scene: kinematics, observation, reward, episode end."""
 
 from __future__ import annotations
 

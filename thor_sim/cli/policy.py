@@ -26,16 +26,32 @@ _HEADLINE = (
 
 
 def parse_env_overrides(items: list[str] | None) -> dict[str, Any]:
-    """``KEY=VALUE`` strings (values parsed as YAML scalars/lists) → EnvConfig overrides."""
+    """``KEY=VALUE`` strings → EnvConfig overrides.
+
+    Each VALUE is parsed as a YAML scalar or flow value (``false``, ``0.4``, ``[1, 2]``,
+    ``{progress: 2}``) and validated like a config file entry: unknown keys, wrong types
+    (``goal=12``, ``terminate_on_collision=maybe``) and bad YAML are a ValueError naming
+    the item and the expected type.
+    """
     import yaml
+
+    from envs.config import EnvConfig
 
     overrides: dict[str, Any] = {}
     for item in items or []:
         key, sep, value = item.partition("=")
+        key = key.strip()
         if not sep or not key:
             raise ValueError(f"--env expects KEY=VALUE, got {item!r}")
-        parsed = yaml.safe_load(value)
-        overrides[key.strip()] = tuple(parsed) if isinstance(parsed, list) else parsed
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise ValueError(f"--env {item}: VALUE is not a YAML value ({problem})") from None
+        try:
+            overrides[key] = EnvConfig.check_override(key, parsed)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"--env {item}: {exc}") from None
     return overrides
 
 

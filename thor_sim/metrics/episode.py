@@ -192,6 +192,10 @@ class EpisodeLog:
         success: the episode ended with the robot at the goal.
         timeout: the episode ended at the time limit.
         forecasts: all forecasts made, or None when no predictor ran.
+        people_min_distances: (T, P) [m] or None: the minimum robot-person surface distance
+            over the physics substeps of the policy step ending at each state (state 0: the
+            reset instant), NaN where the person was not visible at any of them. None: the
+            distances at the recorded states stand in (a log built without the physics).
     """
 
     dt: float
@@ -210,6 +214,7 @@ class EpisodeLog:
     success: bool
     timeout: bool
     forecasts: ForecastLog | None = None
+    people_min_distances: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         dt = float(self.dt)
@@ -274,6 +279,17 @@ class EpisodeLog:
             ("people_agent_class", classes),
         ):
             object.__setattr__(self, name, arr)
+
+        if self.people_min_distances is not None:
+            mins = _array(
+                self.people_min_distances,
+                "EpisodeLog.people_min_distances",
+                (n_steps, n_people),
+                np.float64,
+            )
+            if np.any(np.isinf(mins)):
+                raise ValueError("EpisodeLog.people_min_distances must be finite or NaN")
+            object.__setattr__(self, "people_min_distances", mins)
 
         collisions = tuple(self.collisions)
         for i, event in enumerate(collisions):

@@ -2,8 +2,12 @@
 misses, time to collision.
 
 All distances are surface to surface: centre distance − ``robot_radius`` −
-``people_radius`` [m] (negative when the discs overlap), taken at the recorded states
-and only where a person is visible.
+``people_radius`` [m] (negative when the discs overlap), only where a person is visible.
+The minimum distances (``min_distance_to_human``, ``min_distance_by_*``) are taken at
+every physics substep (``EpisodeLog.people_min_distances``), the resolution at which the
+env detects contacts, so a negative minimum always comes with a contact; the per-state
+metrics (mean minimum distance, intrusion ratios, near misses, time to collision) use the
+recorded states.
 """
 
 from __future__ import annotations
@@ -42,6 +46,15 @@ def step_min_distance(log: EpisodeLog) -> np.ndarray:
         return np.full(log.n_steps, np.nan)
     mins = np.where(visible(log), surface_distances(log), np.inf).min(axis=1)
     return np.where(np.isfinite(mins), mins, np.nan)
+
+
+@per_log_cache
+def substep_min_distances(log: EpisodeLog) -> np.ndarray:
+    """(T, P) minimum surface distance [m] over the physics substeps of each policy step
+    (the recorded states when the log has no substep distances); NaN where not visible."""
+    if log.people_min_distances is not None:
+        return log.people_min_distances
+    return np.where(visible(log), surface_distances(log), np.nan)
 
 
 def _human_events(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -90,9 +103,9 @@ def time_to_first_collision(log: EpisodeLog) -> float | None:
 
 @register_metric("min_distance_to_human")
 def min_distance_to_human(log: EpisodeLog) -> float | None:
-    """Minimum surface distance [m] to any visible person over all recorded states; None
-    when no person is ever visible."""
-    mins = step_min_distance(log)
+    """Minimum surface distance [m] to any visible person over all physics substeps (see
+    :func:`substep_min_distances`); None when no person is ever visible."""
+    mins = substep_min_distances(log)
     return float(np.nanmin(mins)) if np.isfinite(mins).any() else None
 
 
@@ -181,10 +194,12 @@ def min_ttc(log: EpisodeLog) -> float | None:
 
 
 def _min_by_label(log: EpisodeLog, labels: np.ndarray, names: tuple[str, ...]) -> dict[str, float]:
-    """name → min surface distance [m] over visible (state, person) cells with that label
-    (labels (T, P) int, negative = none); only labels that occur."""
-    seen = visible(log) & (labels >= 0)
-    label, dist = labels[seen], surface_distances(log)[seen]
+    """name → min surface distance [m] over the (step, person) cells with that label at the
+    state ending the step (labels (T, P) int, negative = none), distances over the step's
+    substeps; only labels that occur."""
+    mins_tp = substep_min_distances(log)
+    seen = np.isfinite(mins_tp) & (labels >= 0)
+    label, dist = labels[seen], mins_tp[seen]
     mins = np.full(len(names), np.inf)
     np.minimum.at(mins, label, dist)
     present = np.bincount(label, minlength=len(names)) > 0
@@ -194,7 +209,8 @@ def _min_by_label(log: EpisodeLog, labels: np.ndarray, names: tuple[str, ...]) -
 @register_metric("min_distance_by_action")
 def min_distance_by_action(log: EpisodeLog) -> dict[str, float]:
     """Action name → minimum surface distance [m] to visible people performing that action
-    (current label at the state); only actions that occurred, unlabelled states skipped."""
+    (label at the state ending each policy step, distance over the step's substeps); only
+    actions that occurred, unlabelled states skipped."""
     return _min_by_label(log, log.people_actions, ACTIONS)
 
 

@@ -4,8 +4,15 @@ People are KINEMATIC circles that follow their logged positions, linearly interp
 between the log samples at the physics rate. A person is visible at time ``t`` when ``t``
 falls on a valid sample, or strictly between two valid samples; bodies are added to the
 space when a person becomes visible and removed when they disappear. An optional DYNAMIC
-robot (a circle) is velocity-commanded and collides with people and static geometry;
-robot contacts are reported through ``space.on_collision``.
+robot (a circle) is velocity-commanded and collides with people and static geometry.
+
+Robot contacts and robot-person distances are measured at the end of every physics
+substep, after the people's bodies are synchronised with the log (so a person appearing
+on top of the robot is a contact at once): a person contact begins when the surface
+distance (centre distance - both radii) becomes negative, so a negative minimum distance
+always comes with a contact. Static contacts come from pymunk's collision callbacks. The
+robot centre can never leave the walled area: should it cross a wall (pushed by a person
+whose log jumps), it is put back inside and a static contact is counted.
 
 Units: positions [m], velocities [m/s], angles [rad], times [s] on the recording clock.
 """
@@ -66,7 +73,7 @@ class ContactEvent:
         time: end of the physics substep in which the contact began [s].
         kind: ``"human"`` or ``"static"``.
         other: person row in the recording, or -1 for static geometry.
-        robot_speed: robot speed at the start of the contact [m/s].
+        robot_speed: robot speed at the start of that substep [m/s].
     """
 
     time: float
@@ -238,9 +245,19 @@ class ReplayWorld:
         self._robot: pymunk.Body | None = None
         self._robot_shape: pymunk.Circle | None = None
         self._control: tuple[pymunk.Body, pymunk.PivotJoint] | None = None
-        self._touching = 0  # robot contacts currently active
+        self._touching = 0  # robot contacts currently active (pymunk arbiters)
+        self._static_touching = 0  # of which with static geometry
         self._contacts: list[ContactEvent] = []
         self._substep_end = self.time
+        self._substep_speed = 0.0  # robot speed at the start of the current substep [m/s]
+        xmin, ymin, xmax, ymax = (float(v) for v in layout.bounds)
+        self._bounds = (xmin, ymin, xmax, ymax)
+        n_agents = recording.n_agents
+        self._robot_reach = 0.0  # robot radius + person radius [m]
+        self._human_touching = np.zeros(n_agents, dtype=bool)
+        self._min_surface = np.full(n_agents, np.nan)
+        self.n_wall_clamps = 0
+        """Times the robot centre was put back inside the walls (should stay 0)."""
         self._state_cache: dict[int, tuple[Any, ...]] = {}
         self.reset(self.time)
         logger.debug(
@@ -377,28 +394,81 @@ class ReplayWorld:
             COLLISION_ROBOT,
             COLLISION_STATIC,
             begin=self._on_static_contact,
-            separate=self._on_separate,
+            separate=self._on_static_separate,
         )
         self.space = space
 
+    # Person contacts are measured geometrically in _measure_robot(); the pymunk callbacks
+    # only track whether the robot is pushed (see set_robot_velocity) and static contacts.
     def _on_human_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-        other = next(s for s in arbiter.shapes if s is not self._robot_shape)
         self._touching += 1
-        self._contacts.append(
-            ContactEvent(self._substep_end, "human", self._row_of_shape[other], self._robot_speed())
-        )
 
     def _on_static_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         self._touching += 1
-        self._contacts.append(ContactEvent(self._substep_end, "static", -1, self._robot_speed()))
+        self._static_touching += 1
+        self._contacts.append(ContactEvent(self._substep_end, "static", -1, self._substep_speed))
 
     def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         self._touching -= 1
 
-    def _robot_speed(self) -> float:
-        assert self._robot is not None
-        vx, vy = self._robot.velocity
-        return math.hypot(vx, vy)
+    def _on_static_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        self._touching -= 1
+        self._static_touching -= 1
+
+    def _measure_robot(self) -> None:
+        """End-of-substep robot bookkeeping: keep the centre inside the walls, update the
+        per-person minimum surface distances and record person contacts that begin now."""
+        robot = self._robot
+        assert robot is not None
+        x, y = robot.position
+        xmin, ymin, xmax, ymax = self._bounds
+        if not (xmin < x < xmax and ymin < y < ymax):
+            self._clamp_robot(x, y)
+            x, y = robot.position
+        positions = self._positions_at(self._code, self._alpha)  # (P, 2), NaN = not visible
+        surface = np.hypot(positions[:, 0] - x, positions[:, 1] - y) - self._robot_reach
+        np.fmin(self._min_surface, surface, out=self._min_surface)
+        touching = surface < 0.0  # NaN (not visible) compares False
+        new = touching & ~self._human_touching
+        self._human_touching = touching
+        if new.any():
+            for row in np.flatnonzero(new).tolist():
+                self._contacts.append(
+                    ContactEvent(self._substep_end, "human", row, self._substep_speed)
+                )
+
+    def _clamp_robot(self, x: float, y: float) -> None:
+        """Put a robot whose centre crossed a wall back inside, at its radius from the walls;
+        its velocity is zeroed and a static contact counted (unless one is active)."""
+        robot = self._robot
+        assert robot is not None and self._robot_shape is not None
+        r = self._robot_shape.radius
+        xmin, ymin, xmax, ymax = self._bounds
+        inside = (min(max(x, xmin + r), xmax - r), min(max(y, ymin + r), ymax - r))
+        logger.warning(
+            "robot centre (%.3f, %.3f) m crossed the walls of %r at t = %.3f s; put back at "
+            "(%.3f, %.3f) m and counted as a static contact",
+            x,
+            y,
+            self.layout.name,
+            self.time,
+            *inside,
+        )
+        robot.position = inside
+        robot.velocity = (0.0, 0.0)
+        self.n_wall_clamps += 1
+        if self._static_touching == 0:
+            self._contacts.append(
+                ContactEvent(self._substep_end, "static", -1, self._substep_speed)
+            )
+
+    def pop_min_distances(self) -> np.ndarray:
+        """(P,) minimum robot-person surface distance [m] per recording row over the substep
+        ends since the last call (or since :meth:`add_robot`); NaN for people not visible at
+        any of them. Negative values always come with a person contact."""
+        out = self._min_surface
+        self._min_surface = np.full(len(out), np.nan)
+        return out
 
     def _sync_bodies(self, target: tuple[int, ...], positions: np.ndarray) -> None:
         """Add/remove person bodies so exactly ``target`` rows are in the space."""
@@ -432,7 +502,10 @@ class ReplayWorld:
         self._robot_shape = None
         self._control = None
         self._touching = 0
+        self._static_touching = 0
         self._contacts = []
+        self._human_touching[:] = False
+        self._min_surface[:] = np.nan
         self._present: tuple[int, ...] = ()
         self._body_segment: int | None = None
         self.time = float(time)
@@ -483,12 +556,18 @@ class ReplayWorld:
                 bodies[row].velocity = tuple(vel[row])
             self._body_segment = None
         self._substep_end = t_end
+        robot = self._robot
+        if robot is not None:
+            vx, vy = robot.velocity
+            self._substep_speed = math.hypot(vx, vy)
         self.space.step(h)
         self.time = t_end
         self._code, self._alpha = code_b, alpha_b
         target = self._visible(code_b)
         if target != present:
             self._sync_bodies(target, self._positions_at(code_b, alpha_b))
+        if robot is not None:
+            self._measure_robot()
 
     # ------------------------------------------------------------------ robot
     def add_robot(
@@ -512,6 +591,13 @@ class ReplayWorld:
                 f"robot radius, mass and max_force must be positive, got {radius} m, {mass} kg, "
                 f"{max_force} N"
             )
+        xmin, ymin, xmax, ymax = self._bounds
+        px, py = float(position[0]), float(position[1])
+        if not (xmin < px < xmax and ymin < py < ymax):
+            raise ValueError(
+                f"robot position ({px}, {py}) m is outside the walls of layout "
+                f"{self.layout.name!r} (x {xmin}..{xmax}, y {ymin}..{ymax} m)"
+            )
         self.remove_robot()
         body = pymunk.Body(mass, math.inf)
         body.position = (float(position[0]), float(position[1]))
@@ -528,7 +614,12 @@ class ReplayWorld:
         pivot.max_force = float(max_force)
         self.space.add(body, shape, control, pivot)
         self._robot, self._robot_shape, self._control = body, shape, (control, pivot)
-        self._touching = 0
+        self._touching = self._static_touching = 0
+        self._robot_reach = float(radius) + self.person_radius
+        self._human_touching[:] = False
+        self._min_surface[:] = np.nan
+        self._substep_end, self._substep_speed = self.time, 0.0
+        self._measure_robot()  # people already overlapping the robot are contacts now
         return body
 
     def remove_robot(self) -> None:
@@ -537,7 +628,9 @@ class ReplayWorld:
             control, pivot = self._control
             self.space.remove(pivot, control, self._robot, self._robot_shape)
         self._robot = self._robot_shape = self._control = None
-        self._touching = 0
+        self._touching = self._static_touching = 0
+        self._human_touching[:] = False
+        self._min_surface[:] = np.nan
 
     @property
     def robot(self) -> pymunk.Body | None:
