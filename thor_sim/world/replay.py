@@ -254,8 +254,8 @@ class ReplayWorld:
         self._bounds = (xmin, ymin, xmax, ymax)
         n_agents = recording.n_agents
         self._robot_reach = 0.0  # robot radius + person radius [m]
-        self._human_touching = np.zeros(n_agents, dtype=bool)
-        self._min_surface = np.full(n_agents, np.nan)
+        self._human_touching: set[int] = set()  # rows overlapping the robot now
+        self._min_surface = [math.inf] * n_agents  # per row since pop_min_distances [m]
         self.n_wall_clamps = 0
         """Times the robot centre was put back inside the walls (should stay 0)."""
         self._state_cache: dict[int, tuple[Any, ...]] = {}
@@ -425,17 +425,45 @@ class ReplayWorld:
         if not (xmin < x < xmax and ymin < y < ymax):
             self._clamp_robot(x, y)
             x, y = robot.position
-        positions = self._positions_at(self._code, self._alpha)  # (P, 2), NaN = not visible
-        surface = np.hypot(positions[:, 0] - x, positions[:, 1] - y) - self._robot_reach
-        np.fmin(self._min_surface, surface, out=self._min_surface)
-        touching = surface < 0.0  # NaN (not visible) compares False
-        new = touching & ~self._human_touching
-        self._human_touching = touching
-        if new.any():
-            for row in np.flatnonzero(new).tolist():
+        # Plain-Python loop over the visible people (a handful): cheaper than numpy here.
+        # Positions are the interpolated log positions, computed as in _positions_at.
+        present = self._present  # the rows visible at self.time (bodies are synced)
+        previous = self._human_touching
+        if not present:
+            if previous:
+                self._human_touching = set()
+            return
+        code, reach, hypot = self._code, self._robot_reach, math.hypot
+        mins = self._min_surface
+        touching: set[int] = set()
+        k = code >> 1
+        p0 = self._pos_py[k]
+        if code & 1:
+            a = self._alpha
+            b = 1.0 - a
+            p1 = self._pos_py[k + 1]
+            for row in present:
+                (x0, y0), (x1, y1) = p0[row], p1[row]
+                d = hypot(b * x0 + a * x1 - x, b * y0 + a * y1 - y) - reach
+                if d < mins[row]:
+                    mins[row] = d
+                if d < 0.0:
+                    touching.add(row)
+        else:
+            for row in present:
+                px, py = p0[row]
+                d = hypot(px - x, py - y) - reach
+                if d < mins[row]:
+                    mins[row] = d
+                if d < 0.0:
+                    touching.add(row)
+        if touching:
+            for row in sorted(touching - previous):
                 self._contacts.append(
                     ContactEvent(self._substep_end, "human", row, self._substep_speed)
                 )
+        if touching or previous:
+            self._human_touching = touching
 
     def _clamp_robot(self, x: float, y: float) -> None:
         """Put a robot whose centre crossed a wall back inside, at its radius from the walls;
@@ -466,8 +494,9 @@ class ReplayWorld:
         """(P,) minimum robot-person surface distance [m] per recording row over the substep
         ends since the last call (or since :meth:`add_robot`); NaN for people not visible at
         any of them. Negative values always come with a person contact."""
-        out = self._min_surface
-        self._min_surface = np.full(len(out), np.nan)
+        out = np.array(self._min_surface)
+        out[out == math.inf] = np.nan
+        self._min_surface = [math.inf] * len(out)
         return out
 
     def _sync_bodies(self, target: tuple[int, ...], positions: np.ndarray) -> None:
@@ -504,8 +533,8 @@ class ReplayWorld:
         self._touching = 0
         self._static_touching = 0
         self._contacts = []
-        self._human_touching[:] = False
-        self._min_surface[:] = np.nan
+        self._human_touching = set()
+        self._min_surface = [math.inf] * self.recording.n_agents
         self._present: tuple[int, ...] = ()
         self._body_segment: int | None = None
         self.time = float(time)
@@ -616,8 +645,8 @@ class ReplayWorld:
         self._robot, self._robot_shape, self._control = body, shape, (control, pivot)
         self._touching = self._static_touching = 0
         self._robot_reach = float(radius) + self.person_radius
-        self._human_touching[:] = False
-        self._min_surface[:] = np.nan
+        self._human_touching = set()
+        self._min_surface = [math.inf] * self.recording.n_agents
         self._substep_end, self._substep_speed = self.time, 0.0
         self._measure_robot()  # people already overlapping the robot are contacts now
         return body
@@ -629,8 +658,8 @@ class ReplayWorld:
             self.space.remove(pivot, control, self._robot, self._robot_shape)
         self._robot = self._robot_shape = self._control = None
         self._touching = self._static_touching = 0
-        self._human_touching[:] = False
-        self._min_surface[:] = np.nan
+        self._human_touching = set()
+        self._min_surface = [math.inf] * self.recording.n_agents
 
     @property
     def robot(self) -> pymunk.Body | None:
