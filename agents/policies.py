@@ -16,12 +16,13 @@ Scripted policies (registry names):
   *forecast* positions at matching time steps.
 
 Trained stable-baselines3 policies load by path (``DIR`` or ``DIR/model.zip``) wherever a
-name is accepted: :func:`get_policy`.
+name is accepted: :func:`get_policy`. Loading runs no code from the files
+(:mod:`agents.trained`; its names ``TrainedPolicy``, ``load_trained_policy``,
+``PolicyFileError``, ``MODEL_FILE``, ``METADATA_FILE`` are re-exported here).
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from collections.abc import Mapping
@@ -37,10 +38,6 @@ from thor_sim.data.model import PREDICTION_LENGTH
 logger = logging.getLogger(__name__)
 
 Observation = Mapping[str, np.ndarray]
-
-MODEL_FILE: Final[str] = "model.zip"
-METADATA_FILE: Final[str] = "policy.json"
-"""Written next to a trained model: algorithm, env config and observation key order."""
 
 
 @runtime_checkable
@@ -548,82 +545,6 @@ def flatten_observation(observation: Observation, keys: tuple[str, ...]) -> np.n
     return np.concatenate([np.asarray(observation[k], dtype=np.float32).ravel() for k in keys])
 
 
-class TrainedPolicy:
-    """A stable-baselines3 model trained on flattened observations, loaded from a run dir.
-
-    Accepts the env's Dict observations (single or batched) and flattens them in the
-    training key order stored in ``policy.json``; flat observations pass through.
-    """
-
-    def __init__(
-        self, model: Any, keys: tuple[str, ...], metadata: dict[str, Any], path: Path
-    ) -> None:
-        self.model = model
-        self.keys = keys
-        self.metadata = metadata
-        self.path = path
-        self.obs_dim = int(np.prod(model.observation_space.shape))
-
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, Any]:
-        """SB3 ``predict`` on the flattened observation."""
-        flat = observation
-        if isinstance(observation, Mapping):
-            flat = flatten_observation(observation, self.keys)
-        if flat.shape[-1] != self.obs_dim:
-            raise ValueError(
-                f"policy {self.path} expects {self.obs_dim} observation values, got "
-                f"{flat.shape[-1]}; evaluate it with the env config it was trained on "
-                f"({self.metadata.get('env_config', {})})"
-            )
-        return self.model.predict(flat, state, episode_start, deterministic)
-
-    @property
-    def env_config(self) -> dict[str, Any]:
-        """The env config overrides the policy was trained with."""
-        return dict(self.metadata.get("env_config", {}))
-
-
-def _resolve_model_path(spec: str | Path) -> Path:
-    path = Path(spec)
-    if path.is_dir():
-        path = path / MODEL_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"no trained policy at {path}")
-    return path
-
-
-def load_trained_policy(spec: str | Path) -> TrainedPolicy:
-    """Load ``DIR/model.zip`` (or a ``.zip`` path) with its ``policy.json`` metadata."""
-    from stable_baselines3 import A2C, PPO
-
-    path = _resolve_model_path(spec)
-    meta_path = path.parent / METADATA_FILE
-    if not meta_path.is_file():
-        raise FileNotFoundError(
-            f"{meta_path} is missing: a trained policy needs the metadata written by "
-            "`thor-sim policy train`"
-        )
-    try:
-        metadata = json.loads(meta_path.read_text())
-        algo = metadata["algo"]
-        keys = tuple(metadata["observation_keys"])
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise ValueError(
-            f"{meta_path}: expected JSON with 'algo' and 'observation_keys' ({exc})"
-        ) from None
-    classes = {"ppo": PPO, "a2c": A2C}
-    if algo not in classes:
-        raise ValueError(f"{meta_path}: unknown algo {algo!r}; expected one of {sorted(classes)}")
-    model = classes[algo].load(path, device="cpu")
-    return TrainedPolicy(model, keys, metadata, path)
-
-
 # --------------------------------------------------------------------------- registry
 _POLICIES: Final[dict[str, type]] = {
     "goal-seeker": GoalSeeker,
@@ -642,14 +563,23 @@ def is_policy_path(spec: str | Path) -> bool:
     return isinstance(spec, Path) or str(spec) not in _POLICIES
 
 
-def get_policy(spec: str | Path, *, env_config: EnvConfig | None = None, **params: Any) -> Policy:
+def get_policy(
+    spec: str | Path,
+    *,
+    env_config: EnvConfig | None = None,
+    trust_pickle: bool | None = None,
+    **params: Any,
+) -> Policy:
     """A policy by registry name or trained-policy path.
 
     Args:
         spec: one of :func:`available_policies`, or a directory holding ``model.zip`` (or
             the ``.zip`` itself) written by :func:`agents.train.train_policy`.
         env_config: the environment the policy drives; scripted policies take their
-            :class:`RobotLimits` (and ray range) from it (default: ``EnvConfig()``).
+            :class:`RobotLimits` (and ray range) from it (default: ``EnvConfig()``); a
+            trained policy's spaces are checked against it (default: its training env).
+        trust_pickle: trained policies only: load with SB3's unpickling ``load`` (runs code
+            from the file). None reads ``THOR_SIM_TRUST_PICKLE`` (off unless set to 1).
         **params: scripted-policy parameters (the dataclass fields); unknown ones are an
             error. Trained policies take none.
     """
@@ -672,7 +602,27 @@ def get_policy(spec: str | Path, *, env_config: EnvConfig | None = None, **param
             f"unknown policy {str(spec)!r}: expected one of {available_policies()} or the path "
             "of a trained policy (DIR or DIR/model.zip)"
         )
-    return load_trained_policy(path)
+    from agents.trained import load_trained_policy
+
+    return load_trained_policy(path, env_config=env_config, trust_pickle=trust_pickle)
+
+
+_TRAINED_NAMES: Final[tuple[str, ...]] = (
+    "MODEL_FILE",
+    "METADATA_FILE",
+    "PolicyFileError",
+    "TrainedPolicy",
+    "load_trained_policy",
+)
+
+
+def __getattr__(name: str) -> Any:
+    """Re-export the trained-policy names of :mod:`agents.trained` (imported lazily: torch)."""
+    if name in _TRAINED_NAMES:
+        from agents import trained
+
+        return getattr(trained, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _positive(obj: Any, names: tuple[str, ...]) -> None:

@@ -5,11 +5,13 @@ per step for all envs) of flattened observations, seeds everything from ``seed``
 writes into ``out``::
 
     model.zip            the final model (loads by path: agents.policies.get_policy(out))
-    policy.json          algo, env config, observation key order, hyper-parameters
+    policy.json          algo, env config, observation key order, hyper-parameters, and the
+                         policy class and keyword arguments by name, so the model loads
+                         without unpickling anything (agents.trained)
     checkpoints/         periodic CheckpointCallback snapshots
     logs/progress.csv    SB3 logger (plus TensorBoard event files when tensorboard is installed)
     eval/evaluations.npz EvalCallback on the fixed episode set (seeds eval_seed + i)
-    best/best_model.zip  the best model on that set
+    best/best_model.zip  the best model on that set (+ best/policy.json: loads by path too)
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from typing import Any, Final
 import numpy as np
 
 from agents.evaluation import EpisodeSet
-from agents.policies import METADATA_FILE, MODEL_FILE
+from agents.trained import METADATA_FILE, METADATA_FORMAT, MODEL_FILE, policy_metadata
 from agents.vec import make_vec_env
 from envs.config import EnvConfig
 
@@ -170,6 +172,33 @@ def mean_reward_on_set(model: Any, config: TrainConfig) -> float:
     return float(mean)
 
 
+def run_metadata(model: Any, config: TrainConfig, observation_keys: list[str]) -> dict[str, Any]:
+    """``policy.json`` of a run: what the safe loader needs, plus the training config."""
+    return {
+        **policy_metadata(
+            model, config.algo, observation_keys, {**config.env, "predictor": config.predictor}
+        ),
+        "train_config": {
+            k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()
+        },
+    }
+
+
+def save_trained_policy(model: Any, out: Path, metadata: dict[str, Any]) -> Path:
+    """Write ``out/model.zip`` (SB3's ``save``) and ``out/policy.json``; returns the zip."""
+    if metadata.get("format") != METADATA_FORMAT:
+        raise ValueError(f"metadata must come from policy_metadata (format {METADATA_FORMAT})")
+    out.mkdir(parents=True, exist_ok=True)
+    model_path = out / MODEL_FILE
+    model.save(model_path)
+    _write_json(out / METADATA_FILE, metadata)
+    return model_path
+
+
+def _write_json(path: Path, obj: dict[str, Any]) -> None:
+    path.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
 def _tensorboard_available() -> bool:
     return importlib.util.find_spec("tensorboard") is not None
 
@@ -212,19 +241,17 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     t0 = time.perf_counter()
     model.learn(total_timesteps=config.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - t0
-    model_path = out / MODEL_FILE
-    model.save(model_path)
     observation_keys = list(venv.venv.envs[0].unwrapped.observation_space.spaces)  # type: ignore[attr-defined]
     metadata = {
-        "algo": config.algo,
-        "observation_keys": observation_keys,
-        "env_config": {**config.env, "predictor": config.predictor},
-        "train_config": {
-            k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()
-        },
+        **run_metadata(model, config, observation_keys),
         "timesteps": int(model.num_timesteps),
     }
-    (out / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True) + "\n")
+    model_path = save_trained_policy(model, out, metadata)
+    if evaluator is not None and (out / "best" / "best_model.zip").is_file():
+        # The best model has the final one's architecture: the same metadata lets it load
+        # by path (DIR/best/best_model.zip) without the final run's step count.
+        best_meta = {k: v for k, v in metadata.items() if k != "timesteps"}
+        _write_json(out / "best" / METADATA_FILE, best_meta)
     venv.close()
     best = last = None
     if evaluator is not None and evaluator.evaluations_results:

@@ -284,6 +284,16 @@ def test_get_policy_errors(tmp_path):
         get_policy(tmp_path, seed=1)
 
 
+def test_trained_policy_names_are_re_exported():
+    import agents.policies as policies
+    import agents.trained as trained
+
+    for name in ("TrainedPolicy", "load_trained_policy", "PolicyFileError", "MODEL_FILE"):
+        assert getattr(policies, name) is getattr(trained, name)
+    with pytest.raises(AttributeError):
+        policies.nothing_here  # noqa: B018
+
+
 def test_robot_limits_validation():
     with pytest.raises(ValueError, match="robot_model"):
         RobotLimits(robot_model="tank")

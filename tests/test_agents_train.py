@@ -56,7 +56,7 @@ def test_training_improves_reward_on_fixed_episode_set(tmp_path):
     assert result.timesteps == 4096
     policy = get_policy(result.model_path.parent)
     assert isinstance(policy, TrainedPolicy)
-    trained = mean_reward_on_set(policy.model, cfg)
+    trained = mean_reward_on_set(policy, cfg)
     assert trained > untrained + 1.0, (untrained, trained)
     out = tmp_path / "run"
     assert (out / "logs" / "progress.csv").stat().st_size > 0
@@ -66,8 +66,13 @@ def test_training_improves_reward_on_fixed_episode_set(tmp_path):
     ]
     assert np.load(out / "eval" / "evaluations.npz")["results"].shape == (2, 5)
     assert (out / "best" / "best_model.zip").is_file()
+    best = get_policy(out / "best" / "best_model.zip")  # loads by path (best/policy.json)
+    assert "timesteps" not in best.metadata and best.keys == policy.keys
     meta = json.loads((out / "policy.json").read_text())
     assert meta["algo"] == "ppo" and meta["env_config"]["predictor"] == "none"
+    # What the safe loader needs, by name (nothing in policy.json is pickled).
+    assert meta["format"] == 2 and meta["policy_class"] == "ActorCriticPolicy"
+    assert meta["policy_kwargs"] == {"net_arch": [64, 64]} and meta["use_sde"] is False
     assert meta["observation_keys"] == sorted(meta["observation_keys"])
     # The trained policy runs through the same evaluation loop as scripted ones, by path,
     # on Dict observations (single and batched).
@@ -99,7 +104,7 @@ def test_same_seed_gives_identical_weights_and_eval(tmp_path):
         report = _cli_train(tmp_path / name, seed)
         assert report["timesteps"] == 512
         policy = get_policy(tmp_path / name)
-        params = [p.detach().clone() for p in policy.model.policy.parameters()]
+        params = [p.detach().clone() for p in policy.policy.parameters()]
         evals = np.load(tmp_path / name / "eval" / "evaluations.npz")["results"]
         results.append((params, evals, report["last_eval_reward"]))
     (pa, ea, ra), (pb, eb, rb), (pc, _, _) = results

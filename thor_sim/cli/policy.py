@@ -146,23 +146,41 @@ def evaluate_policy(
     env: Annotated[
         list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
     ] = None,
+    trust_pickle: bool = typer.Option(
+        False,
+        "--trust-pickle",
+        help="Load a trained policy with stable-baselines3's unpickling load, which runs code "
+        "from the file: only for files you trust (also THOR_SIM_TRUST_PICKLE=1). Default: the "
+        "safe loader, which runs nothing from the file.",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Evaluate one policy on a fixed seeded episode set: mean and 95% CI per metric."""
     from agents.evaluation import EpisodeSet, evaluate_policy_on_set, summarise
-    from agents.policies import get_policy, is_policy_path, load_trained_policy
+    from agents.policies import Policy, get_policy, is_policy_path
 
     with user_errors(ValueError):
         overrides: dict[str, Any] = {}
+        policy_obj: str | Policy = policy
         if is_policy_path(policy):
             if not Path(policy).exists():
                 get_policy(policy)  # raises the unknown-policy error naming the valid names
-            overrides = load_trained_policy(policy).env_config
+            from agents.trained import load_trained_policy, policy_files, read_metadata
+            from envs.config import EnvConfig
+
+            overrides = dict(read_metadata(policy_files(policy)[1]).env_config)
         overrides.update(parse_env_overrides(env))
         if predictor is not None:
             overrides["predictor"] = predictor
         overrides.setdefault("predictor", "cvm")
-        results = evaluate_policy_on_set(overrides, policy, EpisodeSet(episodes, seed))
+        if is_policy_path(policy):
+            # Loaded once, checked against the env it will drive (training config + --env).
+            policy_obj = load_trained_policy(
+                policy,
+                env_config=EnvConfig.from_kwargs(**overrides),
+                trust_pickle=True if trust_pickle else None,
+            )
+        results = evaluate_policy_on_set(overrides, policy_obj, EpisodeSet(episodes, seed))
         summary = summarise(results)
     if json_out:
         print_json(
