@@ -311,6 +311,16 @@ def read_model_archive(path: Path) -> ModelArchive:
         ) from None
     with archive:
         names = set(archive.namelist())
+        infos = archive.infolist()
+        start = min((info.header_offset for info in infos), default=0)
+        if start != 0:
+            # zipfile found an end record at the end of the file but the entries do not
+            # start at byte 0: a truncated file whose tail is an embedded archive (SB3
+            # stores policy.pth, itself a zip, uncompressed), or data prepended to a zip.
+            raise PolicyFileError(
+                f"{path}: not a stable-baselines3 model.zip: its entries start at byte {start} "
+                "(a truncated file, or something prepended to an archive)"
+            )
         for entry in (DATA_ENTRY, WEIGHTS_ENTRY):
             if entry not in names:
                 raise PolicyFileError(
@@ -704,6 +714,14 @@ class TrainedPolicy:
         return dict(self.metadata.get("env_config", {}))
 
 
+def training_env_config(meta: PolicyMetadata, meta_path: Path) -> EnvConfig:
+    """The env config recorded in ``policy.json`` (errors name the file)."""
+    try:
+        return EnvConfig.from_kwargs(**meta.env_config)
+    except (TypeError, ValueError) as exc:
+        raise PolicyFileError(f"{meta_path}: env_config: {exc}") from None
+
+
 def trust_pickle_from_env() -> bool:
     """The ``THOR_SIM_TRUST_PICKLE`` opt-in: ``1``/``true``/``yes`` on, unset/``0``/``false``/
     ``no``/empty off; anything else is an error."""
@@ -734,13 +752,9 @@ def load_trained_policy(
         PolicyFileError: any problem, naming the file (``PolicyFileNotFoundError`` when a
             file is missing).
     """
-    path = resolve_model_path(spec)
-    meta_path = path.parent / METADATA_FILE
+    path, meta_path = policy_files(spec)
     meta = read_metadata(meta_path)
-    try:
-        trained_config = EnvConfig.from_kwargs(**meta.env_config)
-    except (TypeError, ValueError) as exc:
-        raise PolicyFileError(f"{meta_path}: env_config: {exc}") from None
+    trained_config = training_env_config(meta, meta_path)
     config = env_config if env_config is not None else trained_config
     trained_space = observation_dict_space(trained_config)
     dict_space = observation_dict_space(config)

@@ -165,10 +165,18 @@ def evaluate_policy(
         if is_policy_path(policy):
             if not Path(policy).exists():
                 get_policy(policy)  # raises the unknown-policy error naming the valid names
-            from agents.trained import load_trained_policy, policy_files, read_metadata
+            from agents.trained import (
+                load_trained_policy,
+                policy_files,
+                read_metadata,
+                training_env_config,
+            )
             from envs.config import EnvConfig
 
-            overrides = dict(read_metadata(policy_files(policy)[1]).env_config)
+            meta_path = policy_files(policy)[1]
+            meta = read_metadata(meta_path)
+            training_env_config(meta, meta_path)  # a bad policy.json is named as such
+            overrides = dict(meta.env_config)
         overrides.update(parse_env_overrides(env))
         if predictor is not None:
             overrides["predictor"] = predictor
