@@ -272,3 +272,12 @@ def test_trust_pickle_opt_in_uses_sb3_load(ppo_dir, hostile, monkeypatch):
     with pytest.raises(PolicyFileError):
         load_trained_policy(dirs["quiet"], trust_pickle=True)
     assert marker.exists()
+
+
+def test_policy_eval_trust_pickle_flag(ppo_dir, monkeypatch):
+    monkeypatch.delenv("THOR_SIM_TRUST_PICKLE", raising=False)
+    args = ["policy", "eval", "--policy", str(ppo_dir), "--episodes", "1", "--json"]
+    safe = runner.invoke(app, args)
+    trusted = runner.invoke(app, [*args, "--trust-pickle"])
+    assert safe.exit_code == 0 and trusted.exit_code == 0, (safe.output, trusted.output)
+    assert json.loads(safe.stdout)["summary"] == json.loads(trusted.stdout)["summary"]
