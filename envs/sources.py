@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Final
 
-from thor_sim.data.errors import DataError
+import numpy as np
+
+from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import TIME_STEP, Recording
 from thor_sim.world.layout import Layout, default_layout, load_layout
+
+OUTSIDE_MARGIN: Final[float] = 1.0
+"""Logged positions may lie this far outside the layout's walls [m] (tracking noise,
+people in doorways); farther out, the data does not belong to the layout."""
 
 
 @functools.lru_cache(maxsize=8)
@@ -42,10 +50,54 @@ def get_recordings(path: str | None) -> tuple[Recording, ...]:
         if abs(rec.dt - TIME_STEP) > 1e-6:
             raise DataError(
                 f"recording {rec.name!r} has step {rec.dt:.4f} s; the environment needs "
-                f"{TIME_STEP} s",
+                f"{fmt_num(TIME_STEP)} s",
                 file=rec.source,
             )
     return tuple(recordings)
+
+
+def check_inside_layout(
+    recordings: Sequence[Recording], layout: Layout, *, margin: float = OUTSIDE_MARGIN
+) -> None:
+    """Refuse recordings with logged positions more than ``margin`` [m] outside the layout.
+
+    People replayed outside the walls would never meet the robot, so the episode's numbers
+    would describe an empty room. The error counts the offending samples, agents and
+    recordings and names the first one (recording, agent, time, position).
+    """
+    xmin, ymin, xmax, ymax = layout.bounds
+    n_samples, agents, names = 0, 0, []
+    first: tuple[Recording, int, int] | None = None
+    for rec in recordings:
+        pos = rec.positions
+        with np.errstate(invalid="ignore"):
+            outside = rec.valid & (
+                (pos[..., 0] < xmin - margin)
+                | (pos[..., 0] > xmax + margin)
+                | (pos[..., 1] < ymin - margin)
+                | (pos[..., 1] > ymax + margin)
+            )
+        if not outside.any():
+            continue
+        n_samples += int(outside.sum())
+        agents += int(outside.any(axis=1).sum())
+        names.append(rec.name)
+        if first is None:
+            agent, step = np.argwhere(outside)[0]
+            first = (rec, int(agent), int(step))
+    if first is None:
+        return
+    rec, agent, step = first
+    x, y = rec.positions[agent, step]
+    raise DataError(
+        f"{n_samples} logged positions of {agents} agents in {len(names)} recordings lie more "
+        f"than {fmt_num(margin)} m outside layout {layout.name!r} (x {fmt_num(xmin)}.."
+        f"{fmt_num(xmax)} m, y {fmt_num(ymin)}..{fmt_num(ymax)} m); first: recording "
+        f"{rec.name!r}, agent {rec.ag_ids[agent]!r} at t = {fmt_num(rec.times[step])} s, "
+        f"({fmt_num(round(float(x), 3))}, {fmt_num(round(float(y), 3))}) m. The data does not "
+        "belong to this layout: pass the layout it was recorded in",
+        file=rec.source,
+    )
 
 
 def find_recording(recordings: tuple[Recording, ...], name: str) -> Recording:

@@ -15,7 +15,7 @@ from gymnasium import spaces
 from envs.config import REWARD_TERMS, EnvConfig
 from envs.geometry import layout_geometry, point_segment_distances, segment_distances
 from envs.robot import RobotState, make_robot_model
-from envs.sources import find_recording, get_layout, get_recordings
+from envs.sources import check_inside_layout, find_recording, get_layout, get_recordings
 from predictors.base import Forecast, ObservedBatch, get_predictor
 from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
@@ -143,6 +143,7 @@ class WarehouseNavEnv(gym.Env):
         self.recordings = (
             tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
         )
+        check_inside_layout(self.recordings, self.layout)
         if config.recording is not None:
             find_recording(self.recordings, config.recording)
         self.predictor = get_predictor(config.predictor)

@@ -117,6 +117,11 @@ def test_directory_of_act_files_renumbers_repeated_ids(tmp_path: Path) -> None:
     frame = _act_frame()
     frame["dataset_name"] = "Scenario_2"
     _write(frame, tmp_path / "b.csv")
+    # The same run (file_name) in two files is refused: its rows would count twice.
+    with pytest.raises(DataError, match="'THOR-Magni_120522_SC3A_R1.csv' also comes from"):
+        load(tmp_path)
+    frame["file_name"] = "THOR-Magni_130522_SC2_R1.csv"
+    _write(frame, tmp_path / "b.csv")
     result = load(tmp_path)
     assert result.n_rows == 80 and len(result.files) == 2
     np.testing.assert_array_equal(result.tracklets.tracklet_id, np.arange(4))
@@ -127,7 +132,7 @@ def test_unknown_agent_class_and_mapping(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[25, "agent_type"] = "Robot Operator"
     path = _write(frame, tmp_path / "a.csv")
-    error = _raises(path, row=25, column="agent_type")
+    error = _raises(path, line=27, column="agent_type")
     assert "'Robot Operator'" in str(error) and "Visitors-Alone" in str(error)
     frame.loc[20:39, "agent_type"] = "Robot Operator"
     path = _write(frame, tmp_path / "b.csv")
@@ -138,7 +143,7 @@ def test_unknown_agent_class_and_mapping(tmp_path: Path) -> None:
 def test_unknown_action(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[3, "action"] = "Dance"
-    error = _raises(_write(frame, tmp_path / "a.csv"), row=3, column="action")
+    error = _raises(_write(frame, tmp_path / "a.csv"), line=5, column="action")
     assert "'Dance'" in str(error) and "WalkBox" in str(error)
 
 
@@ -153,47 +158,47 @@ def test_missing_columns(tmp_path: Path) -> None:
 def test_non_numeric_value(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[5, "x"] = "1,2m"
-    error = _raises(_write(frame, tmp_path / "a.csv"), row=5, column="x")
+    error = _raises(_write(frame, tmp_path / "a.csv"), line=7, column="x")
     assert "'1,2m'" in str(error)
 
 
 def test_nan_position(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[7, "y"] = ""
-    _raises(_write(frame, tmp_path / "a.csv"), row=7, column="y")
+    _raises(_write(frame, tmp_path / "a.csv"), line=9, column="y")
 
 
 def test_wrong_length(tmp_path: Path) -> None:
     path = _write(_act_frame().drop(index=25), tmp_path / "a.csv")
-    error = _raises(path, row=20, column="tracklet_id")
+    error = _raises(path, line=22, column="tracklet_id")
     assert "tracklet 2 has 19 rows, expected 20" in str(error)
 
 
 def test_backward_time(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[[3, 4], "Time"] = frame.loc[[4, 3], "Time"].to_numpy()
-    error = _raises(_write(frame, tmp_path / "a.csv"), row=4, column="Time")
+    error = _raises(_write(frame, tmp_path / "a.csv"), line=6, column="Time")
     assert "backward" in str(error)
 
 
 def test_irregular_time(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[5, "Time"] = "2.1"
-    error = _raises(_write(frame, tmp_path / "a.csv"), row=5, column="Time")
+    error = _raises(_write(frame, tmp_path / "a.csv"), line=7, column="Time")
     assert "irregular time step" in str(error)
 
 
 def test_duplicate_row(tmp_path: Path) -> None:
     frame = _act_frame()
     frame = pd.concat([frame.iloc[:4], frame.iloc[[3]], frame.iloc[4:]], ignore_index=True)
-    error = _raises(_write(frame, tmp_path / "a.csv"), row=4, column="Time")
-    assert "duplicate row" in str(error) and "row 3" in str(error)
+    error = _raises(_write(frame, tmp_path / "a.csv"), line=6, column="Time")
+    assert "duplicate row" in str(error) and "line 5" in str(error)
 
 
 def test_millimetres(tmp_path: Path) -> None:
     frame = _act_frame()
     frame["x"] = (frame["x"].astype(float) * 1000).astype(str)
-    error = _raises(_write(frame, tmp_path / "a.csv"), row=1, column="x")
+    error = _raises(_write(frame, tmp_path / "a.csv"), line=3, column="x")
     assert "millimetres" in str(error) and "1000" in str(error)
 
 
@@ -212,20 +217,20 @@ def test_empty_and_header_only(tmp_path: Path) -> None:
 def test_tracklet_changes_agent(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[6, "ag_id"] = "Helmet_9"
-    error = _raises(_write(frame, tmp_path / "a.csv"), row=6)
+    error = _raises(_write(frame, tmp_path / "a.csv"), line=8)
     assert "changes ag_id" in str(error)
 
 
 def test_non_integer_tracklet_id(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[2, "tracklet_id"] = "1.5"
-    _raises(_write(frame, tmp_path / "a.csv"), row=2, column="tracklet_id")
+    _raises(_write(frame, tmp_path / "a.csv"), line=4, column="tracklet_id")
 
 
 def test_recordings_off_grid(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[20:, "Time"] = (frame.loc[20:, "Time"].astype(float) + 0.15).round(2).astype(str)
-    error = _raises(_write(frame, tmp_path / "a.csv"), recordings=True, row=20, column="Time")
+    error = _raises(_write(frame, tmp_path / "a.csv"), recordings=True, line=22, column="Time")
     assert "off the 0.4 s grid" in str(error)
 
 
@@ -234,14 +239,14 @@ def test_recordings_duplicate_sample(tmp_path: Path) -> None:
     frame.loc[20:, "Time"] = frame.loc[:19, "Time"].to_numpy()
     frame.loc[20:, "ag_id"] = "Helmet_1"
     frame.loc[20:, "agent_type"] = "Carrier-Box"
-    error = _raises(_write(frame, tmp_path / "a.csv"), recordings=True, row=20, column="Time")
+    error = _raises(_write(frame, tmp_path / "a.csv"), recordings=True, line=22, column="Time")
     assert "duplicate row" in str(error)
 
 
 def test_recordings_agent_changes_class(tmp_path: Path) -> None:
     frame = _act_frame()
     frame.loc[20:, "ag_id"] = "Helmet_1"
-    error = _raises(_write(frame, tmp_path / "a.csv"), recordings=True, row=20)
+    error = _raises(_write(frame, tmp_path / "a.csv"), recordings=True, line=22)
     assert "changes class" in str(error)
 
 
@@ -259,12 +264,12 @@ def test_format_b_tracklets_exact() -> None:
         [AGENT_CLASS_INDEX["Carrier-Large Object"], AGENT_CLASS_INDEX["Visitors-Alone"]],
     )
     np.testing.assert_array_equal(t.tracklet_id, [7, 8])
-    assert list(t.recording) == ["SC2", "SC2"] and list(t.scenario) == ["lhmp_tiny"] * 2
+    assert list(t.recording) == ["SC2#1", "SC2#1"] and list(t.scenario) == ["lhmp_tiny"] * 2
 
 
 def test_format_b_recordings() -> None:
     (rec,) = load_recordings(LHMP)
-    assert rec.name == "SC2" and rec.ag_ids == ("Helmet_3", "Helmet_4")
+    assert rec.name == "SC2#1" and rec.ag_ids == ("Helmet_3", "Helmet_4")
     np.testing.assert_array_equal(rec.times, np.round(100.0 + 0.4 * np.arange(20), 6))
     assert rec.valid.all() and (rec.actions == NO_ACTION).all()
 
@@ -347,8 +352,8 @@ def test_format_c_errors(tmp_path: Path) -> None:
     with pytest.raises(DataError, match="no tracked people"):
         load_recordings(only_robot)
     duplicated = _write(pd.concat([frame, frame.iloc[[3]]]), tmp_path / "dup.csv")
-    error = _raises(duplicated, recordings=True, row=12, column="Time")
-    assert "duplicate row" in str(error) and "row 3" in str(error)
+    error = _raises(duplicated, recordings=True, line=14, column="Time")
+    assert "duplicate row" in str(error) and "line 5" in str(error)
     folder = tmp_path / "noframes"
     folder.mkdir()
     _write(frame.drop(columns=["frame_id"]), folder / RUN_FILE.name)
@@ -363,7 +368,7 @@ def test_format_c_errors(tmp_path: Path) -> None:
     )
     with pytest.raises(DataError, match="'Juggle'") as info:
         load_recordings(bad_events)
-    assert (info.value.row, info.value.column) == (0, "action")
+    assert (info.value.line, info.value.column) == (2, "action")
     assert info.value.file.endswith("QTM_frames_actions.csv")
 
 

@@ -24,9 +24,9 @@ def tracklet_sets(draw: st.DrawFn) -> TrackletSet:
     n = draw(st.integers(1, 4))
     coordinate = st.floats(-99.0, 99.0, allow_nan=False, allow_infinity=False, width=64)
     positions = draw(arrays(np.float64, (n, LENGTH, 2), elements=coordinate))
-    starts = np.array(draw(st.lists(st.floats(0.0, 1e4), min_size=n, max_size=n)))
-    steps = np.array(draw(st.lists(st.floats(0.01, 1.0), min_size=n, max_size=n)))
-    times = starts[:, None] + steps[:, None] * np.arange(LENGTH)
+    # Format A is sampled every 0.4 s (the loader refuses other steps); starts on the grid.
+    starts = np.array(draw(st.lists(st.integers(0, 25_000), min_size=n, max_size=n)))
+    times = np.round(0.4 * (starts[:, None] + np.arange(LENGTH)), 6)
     return TrackletSet(
         positions=positions,
         velocities=velocities_from_positions(positions, times),
@@ -36,7 +36,10 @@ def tracklet_sets(draw: st.DrawFn) -> TrackletSet:
         ),
         agent_class=draw(arrays(np.int64, n, elements=st.integers(0, len(AGENT_CLASSES) - 1))),
         ag_id=np.array(draw(st.lists(NAMES, min_size=n, max_size=n)), dtype=object),
-        recording=np.array(draw(st.lists(NAMES, min_size=n, max_size=n)), dtype=object),
+        # One recording per tracklet: the same agent twice at one time in a run is refused.
+        recording=np.array(
+            draw(st.lists(NAMES, min_size=n, max_size=n, unique=True)), dtype=object
+        ),
         tracklet_id=np.array(
             draw(st.lists(st.integers(0, 10**9), min_size=n, max_size=n, unique=True)),
             dtype=np.int64,

@@ -1,14 +1,29 @@
-"""Errors raised for bad input data."""
+"""Errors raised for bad input data, and plain number formatting for their messages."""
 
 from __future__ import annotations
 
+import math
+
+
+def fmt_num(value: float) -> str:
+    """A number as plain text for messages: ``1.5``, ``100.4``, ``inf``, ``nan``, ``3``.
+
+    Uses the shortest round-trip form of the float, never a numpy repr such as
+    ``np.float64(1.5)``; whole numbers drop the ``.0``.
+    """
+    number = float(value)
+    if math.isfinite(number) and number == int(number) and abs(number) < 1e15:
+        return str(int(number))
+    return repr(number)
+
 
 class DataError(ValueError):
-    """Bad input data. The message names the file, row and column where known.
+    """Bad input data. The message names the file, line and column where known.
 
     Attributes:
         file: path or name of the offending file (or None).
-        row: 0-based data row (excluding the header) or None.
+        line: 1-based line number in the file (the header is line 1, the first data row
+            line 2), or None.
         column: column name or None.
     """
 
@@ -17,17 +32,18 @@ class DataError(ValueError):
         message: str,
         *,
         file: str | None = None,
-        row: int | None = None,
+        line: int | None = None,
         column: str | None = None,
     ) -> None:
         self.file = file
-        self.row = row
+        self.line = line
         self.column = column
+        self.reason = message
         where = []
         if file is not None:
             where.append(str(file))
-        if row is not None:
-            where.append(f"row {row}")
+        if line is not None:
+            where.append(f"line {line}")
         if column is not None:
             where.append(f"column {column!r}")
         prefix = ", ".join(where)

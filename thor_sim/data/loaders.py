@@ -8,7 +8,10 @@ A path is a file or a directory of CSV files (not searched recursively).
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import logging
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Final
@@ -49,16 +52,72 @@ class LoadResult:
     extraction: ExtractionReport | None = None
 
 
+def _check_path(path: Path) -> None:
+    """Raise FileNotFoundError / DataError for a missing path, a broken symlink or a loop."""
+    if path.exists():
+        return
+    if path.is_symlink():
+        try:
+            path.resolve(strict=True)
+        except RuntimeError:  # Python < 3.13 reports a loop this way
+            raise DataError(
+                "symlink loop: the link points back to itself", file=str(path)
+            ) from None
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise DataError(
+                    "symlink loop: the link points back to itself", file=str(path)
+                ) from None
+        raise DataError(
+            f"broken symlink: it points to {os.readlink(path)!r}, which does not exist",
+            file=str(path),
+        )
+    raise FileNotFoundError(f"no such file or directory: {path}")
+
+
+def _check_distinct_content(files: list[Path]) -> None:
+    """Refuse a directory holding the same file content twice (it would count twice)."""
+    seen: dict[str, Path] = {}
+    for file in files:
+        digest = hashlib.sha256()
+        try:
+            with open(file, "rb") as handle:
+                for block in iter(lambda h=handle: h.read(1 << 20), b""):
+                    digest.update(block)
+        except OSError as exc:
+            raise DataError(
+                f"cannot read the file: {exc.strerror or exc}", file=str(file)
+            ) from None
+        key = digest.hexdigest()
+        if key in seen:
+            raise DataError(
+                f"same content as {seen[key]} (sha256 {key[:12]}); a directory must not "
+                "hold a file twice (its rows would count twice): remove one copy",
+                file=str(file),
+            )
+        seen[key] = file
+
+
 def track_files(path: str | Path) -> list[Path]:
     """The track CSV files at ``path``: the file itself, or a directory's ``*.csv`` (sorted),
-    leaving out the format-C action event file."""
+    leaving out the format-C action event file.
+
+    Raises for a missing path, a broken symlink or symlink loop (also among a directory's
+    files) and for two files of a directory with identical content.
+    """
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no such file or directory: {path}")
+    _check_path(path)
     if path.is_dir():
-        files = sorted(p for p in path.glob("*.csv") if p.is_file() and not runs.is_action_file(p))
+        candidates = sorted(p for p in path.glob("*.csv") if not runs.is_action_file(p))
+        for candidate in candidates:
+            _check_path(candidate)
+        files = [p for p in candidates if p.is_file()]
+        skipped = [p.name for p in candidates if not p.is_file()]
+        if skipped:
+            logger.info("%s: skipped entries that are not files: %s", path, skipped)
         if not files:
             raise DataError("no CSV track files in this directory", file=str(path))
+        _check_distinct_content(files)
         return files
     if runs.is_action_file(path):
         raise DataError(
@@ -126,11 +185,40 @@ def _with_unique_ids(tracklets: TrackletSet) -> TrackletSet:
     return replace(tracklets, tracklet_id=np.arange(len(tracklets), dtype=np.int64))
 
 
+def _check_unique_names(recordings: list[Recording]) -> None:
+    """Refuse two recordings of one name from different files (the same run read twice)."""
+    first: dict[str, str] = {}
+    for rec in recordings:
+        if rec.name in first:
+            raise DataError(
+                f"recording {rec.name!r} also comes from {first[rec.name]}; each recording "
+                "run must be in one file only (the same run read twice would count twice)",
+                file=rec.source,
+            )
+        first[rec.name] = rec.source
+
+
+def _read_tracklet_files(
+    files: list[Path], fmt: str, unknown_class: str | None
+) -> tuple[TrackletSet, list[Recording], int]:
+    """Formats A and B: tracklets and recordings of every file, validated both ways."""
+    adapter = _ADAPTERS[fmt]
+    parts, recordings, n_rows = [], [], 0
+    for file in files:
+        part, found, n = adapter.read_file(file, unknown_class=unknown_class)
+        parts.append(part)
+        recordings.extend(found)
+        n_rows += n
+    _check_unique_names(recordings)
+    return _with_unique_ids(TrackletSet.concatenate(parts)), recordings, n_rows
+
+
 def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = None) -> LoadResult:
     """Tracklets of ``path`` plus the format, files, row count and extraction counts.
 
-    Formats A and B: the tracklets in the file(s), validated. Format C: recordings →
-    :func:`~thor_sim.data.processing.resample_recording` (0.4 s) →
+    Formats A and B: the tracklets in the file(s), validated (and the recordings rebuilt
+    from them validated too, so what loads here also replays in the environment).
+    Format C: recordings → :func:`~thor_sim.data.processing.resample_recording` (0.4 s) →
     :func:`~thor_sim.data.tracklets.extract_tracklets`.
     ``unknown_class`` maps unknown agent labels onto that canonical class instead of raising.
     """
@@ -139,13 +227,7 @@ def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = 
         recordings, n_rows = _read_runs(files, unknown_class)
         tracklets, report = extract_tracklets([resample_recording(r) for r in recordings])
         return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report)
-    adapter = _ADAPTERS[fmt]
-    parts, n_rows = [], 0
-    for file in files:
-        part, n = adapter.read_tracklets(file, unknown_class=unknown_class)
-        parts.append(part)
-        n_rows += n
-    tracklets = _with_unique_ids(TrackletSet.concatenate(parts))
+    tracklets, _, n_rows = _read_tracklet_files(files, fmt, unknown_class)
     return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows)
 
 
@@ -159,17 +241,14 @@ def load_tracklets(
 def load_recordings(
     path: str | Path, *, format: str = "auto", unknown_class: str | None = None
 ) -> list[Recording]:
-    """Recordings of a file or directory.
+    """Recordings of a file or directory, validated exactly as :func:`load` validates.
 
     A: rebuilt per ``file_name`` (agents by ``ag_id``) on a 0.4 s grid, gaps invalid.
-    B: likewise per ``map_name``, without actions. C: each run file at its raw rate, with
-    actions from ``QTM_frames_actions.csv`` in the same directory when present.
+    B: likewise per run ``<map_name>#<k>`` (runs concatenated in one file are split where
+    time starts again), without actions. C: each run file at its raw rate, with actions
+    from ``QTM_frames_actions.csv`` in the same directory when present.
     """
     files, fmt = _resolve(path, format)
     if fmt == "runs":
         return _read_runs(files, unknown_class)[0]
-    adapter = _ADAPTERS[fmt]
-    recordings: list[Recording] = []
-    for file in files:
-        recordings.extend(adapter.read_recordings(file, unknown_class=unknown_class)[0])
-    return recordings
+    return _read_tracklet_files(files, fmt, unknown_class)[1]

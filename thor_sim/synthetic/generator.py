@@ -10,7 +10,7 @@ gives bit-identical arrays and byte-identical files.
 Output directory::
 
     merged_data.csv          format-A tracklets (thor_sim.data.formats.write_act)
-    recordings/<run>.npz     processed recordings (0.4 s), see thor_sim.data.builtin
+    recordings/<run>.npz     processed recordings (0.4 s), see thor_sim.data.archive
     manifest.json            scenario, seed, runs, counts (no timings: byte-identical)
 """
 
@@ -24,7 +24,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from thor_sim.data.builtin import save_recordings
+from thor_sim.data.archive import save_recordings
 from thor_sim.data.formats import write_act
 from thor_sim.data.model import Recording, TrackletSet
 from thor_sim.data.processing import resample_recording

@@ -1,13 +1,14 @@
 """Shared machinery of the format adapters: CSV reading, per-row validation, and turning
 validated rows into :class:`TrackletSet` / :class:`Recording` objects.
 
-Every check is vectorised over rows; errors name the file, the 0-based data row and the
-column.
+Every check is vectorised over rows; errors name the file, the 1-based line of the file
+(the header is line 1) and the column.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import Final
 import numpy as np
 import pandas as pd
 
-from thor_sim.data.errors import DataError
+from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import (
     TIME_STEP,
     TRACKLET_LENGTH,
@@ -31,16 +32,127 @@ MAX_ABS_METRES: Final[float] = 100.0
 NA_STRINGS: Final[tuple[str, ...]] = ("", "NaN", "nan", "NA", "null")
 """Cell values read as missing in numeric columns."""
 TIME_RTOL: Final[float] = 1e-3
-"""Relative tolerance on a tracklet's time steps being equal."""
+"""Relative tolerance on a tracklet's time steps being equal (and equal to 0.4 s)."""
+HEADER_BYTES: Final[int] = 1 << 20
+"""At most this many bytes are read to find the header line."""
+
+
+def _readable_bytes(path: Path, *, limit: int | None = None) -> bytes:
+    """The bytes of ``path`` (the first ``limit`` bytes when given); OSError → DataError."""
+    try:
+        with open(path, "rb") as handle:
+            return handle.read() if limit is None else handle.read(limit)
+    except IsADirectoryError:
+        raise DataError("is a directory, expected a CSV file", file=str(path)) from None
+    except OSError as exc:
+        raise DataError(f"cannot read the file: {exc.strerror or exc}", file=str(path)) from None
+
+
+def decode_text(data: bytes, *, file: str) -> str:
+    """``data`` decoded as UTF-8 (an optional BOM removed); binary or other encodings refused
+    with the line and the offending byte."""
+    nul = data.find(b"\x00")
+    if nul >= 0:
+        raise DataError(
+            f"binary file, not CSV text (NUL byte at byte offset {nul}); expected a UTF-8 "
+            "CSV text file",
+            file=file,
+            line=data.count(b"\n", 0, nul) + 1,
+        )
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        start = exc.start
+        line = data.count(b"\n", 0, start) + 1
+        char = start - (data.rfind(b"\n", 0, start) + 1) + 1
+        raise DataError(
+            f"not UTF-8 text: byte 0x{data[start]:02x} at character {char} cannot be decoded "
+            "(the file may be Latin-1/Windows-1252 or binary); save it as UTF-8",
+            file=file,
+            line=line,
+        ) from None
+
+
+def parse_header(first_line: str, *, file: str) -> list[str]:
+    """Column names of a header line. Refuses an empty header, names with spaces around
+    them (``Time, frame_id``) and repeated names."""
+    header = next(csv.reader([first_line.rstrip("\r\n")]), None)
+    if not header or all(not name.strip() for name in header):
+        raise DataError("file is empty; expected a CSV header line", file=file, line=1)
+    spaced = [name for name in header if name != name.strip()]
+    if spaced:
+        raise DataError(
+            f"header names with spaces around them: {spaced}; write the header without "
+            "spaces after the commas (e.g. 'Time,frame_id,x')",
+            file=file,
+            line=1,
+        )
+    seen: set[str] = set()
+    for name in header:
+        if name in seen:
+            raise DataError(f"column {name!r} appears twice in the header", file=file, line=1)
+        seen.add(name)
+    return header
 
 
 def read_header(path: Path) -> list[str]:
     """Column names of a CSV file (its first line)."""
-    with open(path, newline="", encoding="utf-8-sig") as handle:
-        header = next(csv.reader(handle), None)
-    if not header or all(not name.strip() for name in header):
-        raise DataError("file is empty; expected a CSV header line", file=str(path))
-    return [name.strip() for name in header]
+    data = _readable_bytes(path, limit=HEADER_BYTES)
+    newline = data.find(b"\n")
+    first = data if newline < 0 else data[: newline + 1]
+    return parse_header(decode_text(first, file=str(path)), file=str(path))
+
+
+def data_lines(data: bytes, text: str, n_columns: int, *, file: str) -> np.ndarray:
+    """1-based file line (n,) of each data row; refuses rows with more or fewer cells than
+    the header has columns. Blank lines are skipped (as the CSV reader does)."""
+    if b'"' not in data:
+        raw = np.frombuffer(data, dtype=np.uint8)
+        ends = np.flatnonzero(raw == ord("\n"))
+        starts = np.concatenate([[0], ends + 1])
+        ends = np.concatenate([ends, [len(raw)]])
+        commas = np.concatenate([[0], np.cumsum(raw == ord(","))])
+        n_cells = commas[ends] - commas[starts] + 1
+        length = ends - starts
+        has_cr = np.zeros(len(starts), dtype=bool)
+        nonempty = length > 0
+        has_cr[nonempty] = raw[ends[nonempty] - 1] == ord("\r")
+        blank = (length - has_cr) == 0
+        lines = np.arange(1, len(starts) + 1)
+        keep = ~blank & (lines > 1)
+        lines, n_cells = lines[keep], n_cells[keep]
+    else:  # quoted cells may hold commas or newlines: count with the csv module
+        found, counts, previous = [], [], 0
+        reader = csv.reader(io.StringIO(text))
+        for record in reader:
+            start, previous = previous + 1, reader.line_num
+            if start > 1 and record:
+                found.append(start)
+                counts.append(len(record))
+        lines, n_cells = np.array(found, dtype=np.int64), np.array(counts, dtype=np.int64)
+    wrong = np.flatnonzero(n_cells != n_columns)
+    if len(wrong):
+        i = wrong[0]
+        kind = "extra cells" if n_cells[i] > n_columns else "missing cells"
+        raise DataError(
+            f"{kind}: the row has {n_cells[i]} cells but the header has {n_columns} columns",
+            file=file,
+            line=int(lines[i]),
+        )
+    return lines.astype(np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class Table:
+    """The columns read from a CSV file.
+
+    Attributes:
+        frame: the required (+ present optional) columns; numeric ones float64.
+        lines: (n,) int64 1-based file line of each row (the header is line 1).
+    """
+
+    frame: pd.DataFrame
+    lines: np.ndarray
 
 
 def read_table(
@@ -50,39 +162,51 @@ def read_table(
     required: Sequence[str],
     numeric: Sequence[str],
     optional: Sequence[str] = (),
-) -> pd.DataFrame:
+) -> Table:
     """Read the ``required`` (+ present ``optional``) columns of a CSV file.
 
     Columns in ``numeric`` come back as float64 (missing cells NaN); the others as
-    strings (missing cells ""). Raises :class:`DataError` for an empty file, missing
-    columns (named, with the format expected) and non-numeric values (row, column, value).
+    strings (missing cells ""). Raises :class:`DataError` for an unreadable, binary or
+    non-UTF-8 file, an empty file, a malformed header, missing columns (named, with the
+    format expected), rows with extra or missing cells, non-numeric values and infinite
+    values (line, column, value).
     """
-    header = read_header(path)
+    file = str(path)
+    data = _readable_bytes(path)
+    text = decode_text(data, file=file)
+    header = parse_header(text.split("\n", 1)[0], file=file)
     missing = [c for c in required if c not in header]
     if missing:
         raise DataError(
             f"missing columns {missing}; {format_label} expects columns {list(required)}",
-            file=str(path),
+            file=file,
+            line=1,
         )
+    lines = data_lines(data, text, len(header), file=file)
     columns = [*required, *(c for c in optional if c in header and c not in required)]
     numeric_set = set(numeric)
     try:
         frame = pd.read_csv(
-            path,
+            io.StringIO(text),
             usecols=columns,
             dtype={c: str for c in columns if c not in numeric_set},
             keep_default_na=False,
             na_values={c: list(NA_STRINGS) for c in columns if c in numeric_set},
-            encoding="utf-8-sig",
             skipinitialspace=False,
         )
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"not a readable CSV file ({exc})", file=str(path)) from None
-    frame.columns = [str(c).strip() for c in frame.columns]
+    except (pd.errors.ParserError, ValueError) as exc:
+        raise DataError(f"not a readable CSV file ({exc})", file=file) from None
     if len(frame) == 0:
-        raise DataError("no data rows (only a header)", file=str(path))
+        raise DataError("no data rows (only a header)", file=file)
+    if len(frame) != len(lines):
+        raise DataError(
+            f"read {len(frame)} rows but the file has {len(lines)} data lines; check its quoting",
+            file=file,
+        )
     for column in columns:
-        if column in numeric_set and not pd.api.types.is_numeric_dtype(frame[column]):
+        if column not in numeric_set:
+            continue
+        if not pd.api.types.is_numeric_dtype(frame[column]):
             raw = frame[column]
             converted = pd.to_numeric(raw, errors="coerce")
             bad = np.flatnonzero((converted.isna() & raw.notna()).to_numpy())
@@ -90,14 +214,22 @@ def read_table(
                 row = int(bad[0])
                 raise DataError(
                     f"non-numeric value {raw.iloc[row]!r}; expected a number",
-                    file=str(path),
-                    row=row,
+                    file=file,
+                    line=int(lines[row]),
                     column=column,
                 )
             frame[column] = converted
-        if column in numeric_set:
-            frame[column] = frame[column].astype(np.float64)
-    return frame
+        frame[column] = frame[column].astype(np.float64)
+        infinite = np.flatnonzero(np.isinf(frame[column].to_numpy()))
+        if len(infinite):
+            row = int(infinite[0])
+            raise DataError(
+                f"value {fmt_num(frame[column].iloc[row])} is not finite; expected a finite number",
+                file=file,
+                line=int(lines[row]),
+                column=column,
+            )
+    return Table(frame=frame, lines=lines)
 
 
 def text_column(frame: pd.DataFrame, column: str) -> np.ndarray:
@@ -111,11 +243,11 @@ def map_labels(
     *,
     file: str,
     column: str,
-    rows: np.ndarray,
+    lines: np.ndarray,
 ) -> np.ndarray:
     """Map string labels (n,) to int64 indices with ``mapper``, calling it once per label.
 
-    A :class:`DataError` from ``mapper`` is re-raised naming the first row holding the label.
+    A :class:`DataError` from ``mapper`` is re-raised naming the first line holding the label.
     """
     codes, uniques = pd.factorize(values)
     mapped = np.empty(len(uniques), dtype=np.int64)
@@ -123,61 +255,66 @@ def map_labels(
         try:
             mapped[i] = mapper(str(label))
         except DataError as exc:
-            message = str(exc).removeprefix(f"{file}: ")
-            row = int(rows[np.flatnonzero(codes == i)[0]])
-            raise DataError(message, file=file, row=row, column=column) from None
+            line = int(lines[np.flatnonzero(codes == i)[0]])
+            raise DataError(exc.reason, file=file, line=line, column=column) from None
     return mapped[codes]
 
 
-def integer_column(frame: pd.DataFrame, column: str, *, file: str, rows: np.ndarray) -> np.ndarray:
+def integer_column(frame: pd.DataFrame, column: str, *, file: str, lines: np.ndarray) -> np.ndarray:
     """A numeric column that must hold whole numbers everywhere, as int64 (n,)."""
     values = frame[column].to_numpy(dtype=np.float64)
     bad = np.flatnonzero(~np.isfinite(values) | (values != np.round(values)))
     if len(bad):
+        value = values[bad[0]]
+        shown = "missing" if np.isnan(value) else fmt_num(value)
         raise DataError(
-            f"value {values[bad[0]]!r} is not a whole number; expected an integer id",
+            f"value {shown} is not a whole number; expected an integer id",
             file=file,
-            row=int(rows[bad[0]]),
+            line=int(lines[bad[0]]),
             column=column,
         )
     return values.astype(np.int64)
 
 
-def check_metres(positions: np.ndarray, *, file: str, rows: np.ndarray) -> None:
+def check_metres(positions: np.ndarray, *, file: str, lines: np.ndarray) -> None:
     """Raise when a finite coordinate (n, 2) exceeds :data:`MAX_ABS_METRES` (millimetres)."""
     with np.errstate(invalid="ignore"):
-        too_big = np.abs(positions) > MAX_ABS_METRES
+        too_big = np.isfinite(positions) & (np.abs(positions) > MAX_ABS_METRES)
     if too_big.any():
         row, axis = np.argwhere(too_big)[0]
         raise DataError(
-            f"coordinate {positions[row, axis]!r} looks like millimetres (positions must be "
-            f"metres, |x|, |y| <= {MAX_ABS_METRES:g}); convert the file to metres "
-            "(divide x, y, z by 1000)",
+            f"coordinate {fmt_num(positions[row, axis])} looks like millimetres (positions "
+            f"must be metres, |x|, |y| <= {fmt_num(MAX_ABS_METRES)}); convert the file to "
+            "metres (divide x, y, z by 1000)",
             file=file,
-            row=int(rows[row]),
+            line=int(lines[row]),
             column="xy"[axis],
         )
 
 
-def check_finite(values: np.ndarray, *, file: str, rows: np.ndarray, column: str) -> None:
-    """Raise at the first missing (NaN) value of a required numeric column (n,)."""
-    missing = np.flatnonzero(~np.isfinite(values))
-    if len(missing):
-        raise DataError(
-            "missing value; expected a number", file=file, row=int(rows[missing[0]]), column=column
+def check_finite(values: np.ndarray, *, file: str, lines: np.ndarray, column: str) -> None:
+    """Raise at the first missing (NaN) or infinite value of a required numeric column (n,)."""
+    bad = np.flatnonzero(~np.isfinite(values))
+    if len(bad):
+        i = bad[0]
+        reason = (
+            "missing value; expected a number"
+            if np.isnan(values[i])
+            else f"value {fmt_num(values[i])} is not finite; expected a finite number"
         )
+        raise DataError(reason, file=file, line=int(lines[i]), column=column)
 
 
-def check_no_nan_positions(positions: np.ndarray, *, file: str, rows: np.ndarray) -> None:
+def check_no_nan_positions(positions: np.ndarray, *, file: str, lines: np.ndarray) -> None:
     """Raise at the first row (n, 2) with a missing coordinate inside a tracklet."""
     missing = ~np.isfinite(positions)
     if missing.any():
         flat = np.argwhere(missing)
-        first = flat[np.argmin(rows[flat[:, 0]])]
+        first = flat[np.argmin(lines[flat[:, 0]])]
         raise DataError(
             "position is missing (NaN) inside a tracklet; tracklets must be fully tracked",
             file=file,
-            row=int(rows[first[0]]),
+            line=int(lines[first[0]]),
             column="xy"[first[1]],
         )
 
@@ -189,7 +326,7 @@ class TrackRows:
     Attributes:
         source: the file read.
         n_rows: data rows in the file (before any row filtering).
-        row: (n,) int64 0-based data row of each kept row, for error messages.
+        line: (n,) int64 1-based file line of each kept row, for error messages.
         time: (n,) [s].
         position: (n, 2) [m]; NaN where not tracked (format C only).
         ag_id, recording, scenario: (n,) str.
@@ -202,7 +339,7 @@ class TrackRows:
 
     source: str
     n_rows: int
-    row: np.ndarray
+    line: np.ndarray
     time: np.ndarray
     position: np.ndarray
     ag_id: np.ndarray
@@ -224,17 +361,25 @@ def first_appearance_codes(*keys: np.ndarray) -> np.ndarray:
     return pd.factorize(combined)[0].astype(np.int64)
 
 
-def tracklets_from_rows(rows: TrackRows, *, length: int = TRACKLET_LENGTH) -> TrackletSet:
+def tracklets_from_rows(
+    rows: TrackRows,
+    *,
+    length: int = TRACKLET_LENGTH,
+    step: float | None = TIME_STEP,
+    format_label: str = "the file",
+) -> TrackletSet:
     """Group rows by ``tracklet_key`` (file order within each tracklet) and validate.
 
     Checks: no duplicate (tracklet, time) rows, exactly ``length`` rows per tracklet, no NaN
-    positions, metres, strictly forward and regular time steps, and one agent / recording /
-    agent class per tracklet. Velocities follow ``velocities_from_positions``.
+    positions, metres, strictly forward and regular time steps equal to ``step`` [s] (when
+    given), one agent / recording / agent class per tracklet, and no tracklet repeating
+    another's times and positions in the same recording (a copy under a new id). Velocities follow
+    ``velocities_from_positions``.
     """
     assert rows.tracklet_key is not None and rows.tracklet_id is not None
-    file, key, time = rows.source, rows.tracklet_key, rows.time
-    check_finite(time, file=file, rows=rows.row, column="Time")
-    check_metres(rows.position, file=file, rows=rows.row)
+    file, key, time, lines = rows.source, rows.tracklet_key, rows.time, rows.line
+    check_finite(time, file=file, lines=lines, column="Time")
+    check_metres(rows.position, file=file, lines=lines)
     # Duplicate rows: same tracklet, same time.
     order = np.lexsort((time, key))
     same = (key[order][1:] == key[order][:-1]) & (time[order][1:] == time[order][:-1])
@@ -244,9 +389,9 @@ def tracklets_from_rows(rows: TrackRows, *, length: int = TRACKLET_LENGTH) -> Tr
         first, second = pairs[np.argmin(pairs[:, 1])]
         raise DataError(
             f"duplicate row: tracklet {rows.tracklet_id[second]} already has time "
-            f"{time[second]!r} s at row {int(rows.row[first])}",
+            f"{fmt_num(time[second])} s at line {int(lines[first])}",
             file=file,
-            row=int(rows.row[second]),
+            line=int(lines[second]),
             column="Time",
         )
     counts = np.bincount(key)
@@ -257,11 +402,11 @@ def tracklets_from_rows(rows: TrackRows, *, length: int = TRACKLET_LENGTH) -> Tr
         raise DataError(
             f"tracklet {rows.tracklet_id[first_row]} has {counts[k]} rows, expected {length}",
             file=file,
-            row=int(rows.row[first_row]),
+            line=int(lines[first_row]),
             column="tracklet_id",
         )
     index = np.argsort(key, kind="stable").reshape(len(counts), length)  # (N, L) row numbers
-    check_no_nan_positions(rows.position, file=file, rows=rows.row)
+    check_no_nan_positions(rows.position, file=file, lines=lines)
     times = time[index]
     steps = np.diff(times, axis=1)
     backward = steps <= 0
@@ -269,9 +414,10 @@ def tracklets_from_rows(rows: TrackRows, *, length: int = TRACKLET_LENGTH) -> Tr
         n, k = np.argwhere(backward)[0]
         raise DataError(
             f"time goes backward in tracklet {rows.tracklet_id[index[n, 0]]}: "
-            f"{times[n, k + 1]!r} s after {times[n, k]!r} s; expected increasing times",
+            f"{fmt_num(times[n, k + 1])} s after {fmt_num(times[n, k])} s; expected "
+            "increasing times",
             file=file,
-            row=int(rows.row[index[n, k + 1]]),
+            line=int(lines[index[n, k + 1]]),
             column="Time",
         )
     typical = np.median(steps, axis=1, keepdims=True)
@@ -283,9 +429,21 @@ def tracklets_from_rows(rows: TrackRows, *, length: int = TRACKLET_LENGTH) -> Tr
             f"{rows.tracklet_id[index[n, 0]]} (its other steps are {typical[n, 0]:.6g} s); "
             "expected a regular sampling period",
             file=file,
-            row=int(rows.row[index[n, k + 1]]),
+            line=int(lines[index[n, k + 1]]),
             column="Time",
         )
+    if step is not None:
+        off_rate = np.flatnonzero(np.abs(typical[:, 0] - step) > TIME_RTOL * step)
+        if len(off_rate):
+            n = off_rate[0]
+            raise DataError(
+                f"tracklet {rows.tracklet_id[index[n, 0]]} is sampled every "
+                f"{typical[n, 0]:.6g} s; {format_label} holds tracklets sampled every "
+                f"{fmt_num(step)} s (resample the data to {fmt_num(step)} s first)",
+                file=file,
+                line=int(lines[index[n, 1]]),
+                column="Time",
+            )
     for name, values in (
         ("ag_id", rows.ag_id),
         ("recording", rows.recording),
@@ -295,13 +453,33 @@ def tracklets_from_rows(rows: TrackRows, *, length: int = TRACKLET_LENGTH) -> Tr
         changes = per_step != per_step[:, :1]
         if changes.any():
             n, k = np.argwhere(changes)[0]
+            before, after = per_step[n, 0], per_step[n, k]
+            if name == "agent class":
+                before, after = AGENT_CLASSES[before], AGENT_CLASSES[after]
             raise DataError(
                 f"tracklet {rows.tracklet_id[index[n, 0]]} changes {name} from "
-                f"{per_step[n, 0]!r} to {per_step[n, k]!r}; expected one value per tracklet",
+                f"{str(before)!r} to {str(after)!r}; expected one value per tracklet",
                 file=file,
-                row=int(rows.row[index[n, k]]),
+                line=int(lines[index[n, k]]),
             )
     positions = rows.position[index]
+    recording_code = pd.factorize(rows.recording[index[:, 0]])[0].astype(np.float64)
+    content = np.concatenate(
+        [recording_code[:, None], times, positions.reshape(len(index), -1)], axis=1
+    )
+    _, first_of, inverse = np.unique(content, axis=0, return_index=True, return_inverse=True)
+    copies = np.flatnonzero(first_of[inverse.ravel()] != np.arange(len(index)))
+    if len(copies):
+        n = copies[0]
+        original = first_of[inverse.ravel()[n]]
+        raise DataError(
+            f"tracklet {rows.tracklet_id[index[n, 0]]} repeats tracklet "
+            f"{rows.tracklet_id[index[original, 0]]} (line {int(lines[index[original, 0]])}): "
+            "same recording, times and positions under another id; each tracklet must appear once",
+            file=file,
+            line=int(lines[index[n, 0]]),
+            column="tracklet_id",
+        )
     head = index[:, 0]
     return TrackletSet(
         positions=positions,
@@ -317,7 +495,7 @@ def tracklets_from_rows(rows: TrackRows, *, length: int = TRACKLET_LENGTH) -> Tr
 
 
 def snap_to_grid(
-    time: np.ndarray, *, start: float, step: float, file: str, rows: np.ndarray
+    time: np.ndarray, *, start: float, step: float, file: str, lines: np.ndarray
 ) -> np.ndarray:
     """Grid index (n,) int64 of each time on ``start + step * k``; off by > step/4 is an error."""
     k = np.rint((time - start) / step).astype(np.int64)
@@ -326,10 +504,10 @@ def snap_to_grid(
     if len(bad):
         i = bad[0]
         raise DataError(
-            f"time {time[i]!r} s is {off[i]:.4g} s off the {step:g} s grid starting at "
-            f"{start!r} s (tolerance {step / 4:g} s)",
+            f"time {fmt_num(time[i])} s is {off[i]:.4g} s off the {fmt_num(step)} s grid "
+            f"starting at {fmt_num(start)} s (tolerance {fmt_num(step / 4)} s)",
             file=file,
-            row=int(rows[i]),
+            line=int(lines[i]),
             column="Time",
         )
     return k
@@ -361,10 +539,10 @@ def recordings_from_rows(rows: TrackRows, *, step: float | None) -> list[Recordi
     recordings = []
     for r in range(len(bounds) - 1):
         sel = order[bounds[r] : bounds[r + 1]]
-        time, data_rows = rows.time[sel], rows.row[sel]
+        time, lines = rows.time[sel], rows.line[sel]
         start = float(time.min())
         rec_step = inferred_step(time, file=file) if step is None else step
-        k = snap_to_grid(time, start=start, step=rec_step, file=file, rows=data_rows)
+        k = snap_to_grid(time, start=start, step=rec_step, file=file, lines=lines)
         n_steps = int(k.max()) + 1
         agent_codes, agent_names = pd.factorize(rows.ag_id[sel])
         flat = agent_codes * n_steps + k
@@ -373,11 +551,11 @@ def recordings_from_rows(rows: TrackRows, *, step: float | None) -> list[Recordi
         if len(repeated):
             first, second = by_slot[repeated[0]], by_slot[repeated[0] + 1]
             raise DataError(
-                f"duplicate row: agent {agent_names[agent_codes[second]]!r} already has a "
-                f"sample at time {time[first]!r} s (row {int(data_rows[first])}) in "
-                f"recording {rows.recording[sel[0]]!r}",
+                f"duplicate row: agent {str(agent_names[agent_codes[second]])!r} already has "
+                f"a sample at time {fmt_num(time[first])} s (line {int(lines[first])}) in "
+                f"recording {str(rows.recording[sel[0]])!r}",
                 file=file,
-                row=int(data_rows[second]),
+                line=int(lines[second]),
                 column="Time",
             )
         classes = rows.agent_class[sel]
@@ -387,11 +565,12 @@ def recordings_from_rows(rows: TrackRows, *, step: float | None) -> list[Recordi
         if len(changed):
             i = changed[0]
             raise DataError(
-                f"agent {agent_names[agent_codes[i]]!r} changes class from "
+                f"agent {str(agent_names[agent_codes[i]])!r} changes class from "
                 f"{AGENT_CLASSES[agent_class[agent_codes[i]]]!r} to "
-                f"{AGENT_CLASSES[classes[i]]!r} within recording {rows.recording[sel[0]]!r}",
+                f"{AGENT_CLASSES[classes[i]]!r} within recording "
+                f"{str(rows.recording[sel[0]])!r}",
                 file=file,
-                row=int(data_rows[i]),
+                line=int(lines[i]),
             )
         n_agents = len(agent_names)
         positions = np.full((n_agents, n_steps, 2), np.nan)
@@ -414,16 +593,14 @@ def recordings_from_rows(rows: TrackRows, *, step: float | None) -> list[Recordi
     return recordings
 
 
-def tracklets_and_count(rows: TrackRows) -> tuple[TrackletSet, int]:
-    """Validated tracklets of a tracklet file's rows (formats A and B), and the row count."""
-    return tracklets_from_rows(rows), rows.n_rows
+def tracklets_and_recordings(
+    rows: TrackRows, *, format_label: str
+) -> tuple[TrackletSet, list[Recording]]:
+    """Validated tracklets of a tracklet file's rows (formats A and B) and the recordings
+    rebuilt from them on the 0.4 s grid.
 
-
-def recordings_and_count(rows: TrackRows) -> tuple[list[Recording], int]:
-    """Recordings rebuilt from a tracklet file's rows on the 0.4 s grid, and the row count.
-
-    The tracklets are validated first, so a file is accepted or refused the same way
-    whichever of the two views is asked for.
+    Both views are always built, so a file is accepted or refused the same way whichever
+    one is asked for (``data stats`` reads tracklets, the environment replays recordings).
     """
-    tracklets_from_rows(rows)
-    return recordings_from_rows(rows, step=TIME_STEP), rows.n_rows
+    tracklets = tracklets_from_rows(rows, format_label=format_label)
+    return tracklets, recordings_from_rows(rows, step=TIME_STEP)

@@ -20,9 +20,8 @@ from thor_sim.data.formats._table import (
     integer_column,
     map_labels,
     read_table,
-    recordings_and_count,
     text_column,
-    tracklets_and_count,
+    tracklets_and_recordings,
 )
 from thor_sim.data.model import TRACKLET_LENGTH, Recording, TrackletSet
 from thor_sim.data.vocab import (
@@ -81,20 +80,20 @@ def matches(header: list[str]) -> bool:
 def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
     """Read and validate the rows of a format-A file (labels mapped to indices)."""
     file = str(path)
-    frame = read_table(
+    table = read_table(
         path,
         format_label=LABEL,
         required=REQUIRED_COLUMNS,
         numeric=("Time", "x", "y", "tracklet_id", "frame_id"),
         optional=("frame_id",),
     )
-    rows = np.arange(len(frame), dtype=np.int64)
+    frame, lines = table.frame, table.lines
     scenario = text_column(frame, "dataset_name")
-    tracklet_id = integer_column(frame, "tracklet_id", file=file, rows=rows)
+    tracklet_id = integer_column(frame, "tracklet_id", file=file, lines=lines)
     return TrackRows(
         source=file,
         n_rows=len(frame),
-        row=rows,
+        line=lines,
         time=frame["Time"].to_numpy(dtype=np.float64),
         position=frame[["x", "y"]].to_numpy(dtype=np.float64),
         ag_id=text_column(frame, "ag_id"),
@@ -107,14 +106,14 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
             ],
             file=file,
             column="agent_type",
-            rows=rows,
+            lines=lines,
         ),
         action=map_labels(
             text_column(frame, "action"),
             lambda label: action_index(label, source=file),
             file=file,
             column="action",
-            rows=rows,
+            lines=lines,
         ),
         tracklet_key=first_appearance_codes(scenario, tracklet_id),
         tracklet_id=tracklet_id,
@@ -122,14 +121,13 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
     )
 
 
-def read_tracklets(path: Path, *, unknown_class: str | None = None) -> tuple[TrackletSet, int]:
-    """Validated tracklets of a format-A file, and its number of data rows."""
-    return tracklets_and_count(read_rows(path, unknown_class=unknown_class))
-
-
-def read_recordings(path: Path, *, unknown_class: str | None = None) -> tuple[list[Recording], int]:
-    """Recordings rebuilt from a format-A file (one per ``file_name``, 0.4 s grid)."""
-    return recordings_and_count(read_rows(path, unknown_class=unknown_class))
+def read_file(
+    path: Path, *, unknown_class: str | None = None
+) -> tuple[TrackletSet, list[Recording], int]:
+    """Validated tracklets of a format-A file, the recordings rebuilt from them (one per
+    ``file_name``, 0.4 s grid) and the number of data rows."""
+    rows = read_rows(path, unknown_class=unknown_class)
+    return (*tracklets_and_recordings(rows, format_label=LABEL), rows.n_rows)
 
 
 def write_act(tracklets: TrackletSet, path: str | Path) -> None:

@@ -76,7 +76,7 @@ class ActionEvents:
         file_name, ag_id: (E,) str run and agent of each event.
         frame: (E,) float64 motion-capture frame where the action starts.
         action: (E,) int64 index into ``ACTIONS``.
-        row: (E,) int64 0-based data row.
+        line: (E,) int64 1-based file line of each event.
     """
 
     source: str
@@ -84,38 +84,38 @@ class ActionEvents:
     ag_id: np.ndarray
     frame: np.ndarray
     action: np.ndarray
-    row: np.ndarray
+    line: np.ndarray
 
 
 def read_action_events(path: Path) -> ActionEvents:
     """Read and validate an action event file."""
     file = str(path)
-    frame = read_table(
+    table = read_table(
         path,
         format_label="the action event file (QTM_frames_actions.csv)",
         required=ACTION_COLUMNS,
         numeric=("qtm_frame_act",),
     )
-    rows = np.arange(len(frame), dtype=np.int64)
+    frame, lines = table.frame, table.lines
     frames = frame["qtm_frame_act"].to_numpy(dtype=np.float64)
     missing = np.flatnonzero(~np.isfinite(frames))
     if len(missing):
         raise DataError(
-            "missing frame number", file=file, row=int(missing[0]), column="qtm_frame_act"
+            "missing frame number", file=file, line=int(lines[missing[0]]), column="qtm_frame_act"
         )
     actions = map_labels(
         text_column(frame, "action"),
         lambda label: action_index(label, source=file),
         file=file,
         column="action",
-        rows=rows,
+        lines=lines,
     )
     unlabeled = np.flatnonzero(actions == NO_ACTION)
     if len(unlabeled):
         raise DataError(
             "empty action label; every event needs an action",
             file=file,
-            row=int(unlabeled[0]),
+            line=int(lines[unlabeled[0]]),
             column="action",
         )
     return ActionEvents(
@@ -124,20 +124,21 @@ def read_action_events(path: Path) -> ActionEvents:
         ag_id=text_column(frame, "ag_id"),
         frame=frames,
         action=actions,
-        row=rows,
+        line=lines,
     )
 
 
 def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
     """Read and validate the rows of the tracked people in a format-C file."""
     file = str(path)
-    frame = read_table(
+    table = read_table(
         path,
         format_label=LABEL,
         required=REQUIRED_COLUMNS,
         numeric=("Time", "x", "y", "frame_id"),
         optional=("frame_id",),
     )
+    frame = table.frame
     ag_id = text_column(frame, "ag_id")
     person = pd.Series(ag_id).str.startswith(PERSON_PREFIX).to_numpy(dtype=bool)
     if not person.any():
@@ -151,16 +152,16 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
             int((~person).sum()),
             sorted(set(ag_id[~person])),
         )
-    rows = np.flatnonzero(person).astype(np.int64)
+    lines = table.lines[person]
     time = frame["Time"].to_numpy(dtype=np.float64)[person]
-    check_finite(time, file=file, rows=rows, column="Time")
+    check_finite(time, file=file, lines=lines, column="Time")
     position = frame[["x", "y"]].to_numpy(dtype=np.float64)[person]
-    check_metres(position, file=file, rows=rows)
-    n = len(rows)
+    check_metres(position, file=file, lines=lines)
+    n = len(lines)
     return TrackRows(
         source=file,
         n_rows=len(frame),
-        row=rows,
+        line=lines,
         time=time,
         position=position,
         ag_id=ag_id[person],
@@ -173,7 +174,7 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
             ],
             file=file,
             column="data_label",
-            rows=rows,
+            lines=lines,
         ),
         action=np.full(n, NO_ACTION, dtype=np.int64),
         frame_id=frame["frame_id"].to_numpy(dtype=np.float64)[person]
@@ -186,7 +187,7 @@ def _frames_by_step(rows: TrackRows, n_steps: int) -> np.ndarray:
     """Motion-capture frame (T,) of each grid step, interpolated over steps without rows."""
     assert rows.frame_id is not None
     start, step = float(rows.time.min()), inferred_step(rows.time, file=rows.source)
-    k = snap_to_grid(rows.time, start=start, step=step, file=rows.source, rows=rows.row)
+    k = snap_to_grid(rows.time, start=start, step=step, file=rows.source, lines=rows.line)
     known, first = np.unique(k, return_index=True)
     frames = rows.frame_id[first]
     if not np.isfinite(frames).all() or np.any(np.diff(frames) <= 0):
