@@ -101,7 +101,8 @@ def _six_recordings(tmp_path: Path) -> TrackletSet:
     """12 tracklets, 2 per recording, written and loaded through format A."""
     n = 12
     times = 0.4 * np.arange(20) + 8.0 * (np.arange(n) % 2)[:, None]
-    positions = np.cumsum(np.full((n, 20, 2), 0.1), axis=1)
+    # Each recording's walk starts 1 m further along y (identical copies are refused).
+    positions = np.cumsum(np.full((n, 20, 2), 0.1), axis=1) + (np.arange(n) // 2)[:, None, None]
     tracklets = TrackletSet(
         positions=positions,
         velocities=velocities_from_positions(positions, times),

@@ -373,7 +373,7 @@ def tracklets_from_rows(
     Checks: no duplicate (tracklet, time) rows, exactly ``length`` rows per tracklet, no NaN
     positions, metres, strictly forward and regular time steps equal to ``step`` [s] (when
     given), one agent / recording / agent class per tracklet, and no tracklet repeating
-    another's times and positions in the same recording (a copy under a new id). Velocities follow
+    another's times and positions (a copy under a new id). Velocities follow
     ``velocities_from_positions``.
     """
     assert rows.tracklet_key is not None and rows.tracklet_id is not None
@@ -463,23 +463,7 @@ def tracklets_from_rows(
                 line=int(lines[index[n, k]]),
             )
     positions = rows.position[index]
-    recording_code = pd.factorize(rows.recording[index[:, 0]])[0].astype(np.float64)
-    content = np.concatenate(
-        [recording_code[:, None], times, positions.reshape(len(index), -1)], axis=1
-    )
-    _, first_of, inverse = np.unique(content, axis=0, return_index=True, return_inverse=True)
-    copies = np.flatnonzero(first_of[inverse.ravel()] != np.arange(len(index)))
-    if len(copies):
-        n = copies[0]
-        original = first_of[inverse.ravel()[n]]
-        raise DataError(
-            f"tracklet {rows.tracklet_id[index[n, 0]]} repeats tracklet "
-            f"{rows.tracklet_id[index[original, 0]]} (line {int(lines[index[original, 0]])}): "
-            "same recording, times and positions under another id; each tracklet must appear once",
-            file=file,
-            line=int(lines[index[n, 0]]),
-            column="tracklet_id",
-        )
+    _check_copies(rows, index, times, positions)
     head = index[:, 0]
     return TrackletSet(
         positions=positions,
@@ -492,6 +476,32 @@ def tracklets_from_rows(
         tracklet_id=rows.tracklet_id[head],
         scenario=np.array(rows.scenario[head], dtype=object),
     )
+
+
+def _check_copies(
+    rows: TrackRows, index: np.ndarray, times: np.ndarray, positions: np.ndarray
+) -> None:
+    """Refuse a tracklet (rows ``index`` (N, L)) repeating another's times and positions
+    (N, L, 2) in the same recording or of the same agent (a copy under a new id; the same
+    agent's copy lands in a new run of a format-B file, hence the second key)."""
+    content = np.concatenate([times, positions.reshape(len(index), -1)], axis=1)
+    head = index[:, 0]
+    for label in (rows.recording, rows.ag_id):
+        group = pd.factorize(label[head])[0].astype(np.float64)
+        keyed = np.concatenate([group[:, None], content], axis=1)
+        _, first_of, inverse = np.unique(keyed, axis=0, return_index=True, return_inverse=True)
+        original = first_of[inverse.ravel()]
+        copies = np.flatnonzero(original != np.arange(len(index)))
+        if len(copies):
+            n, m = copies[0], original[copies[0]]
+            raise DataError(
+                f"tracklet {rows.tracklet_id[head[n]]} repeats tracklet "
+                f"{rows.tracklet_id[head[m]]} (line {int(rows.line[head[m]])}): same times and "
+                "positions under another id; each tracklet must appear once",
+                file=rows.source,
+                line=int(rows.line[head[n]]),
+                column="tracklet_id",
+            )
 
 
 def snap_to_grid(
