@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Final
@@ -12,6 +13,8 @@ import numpy as np
 from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import TIME_STEP, Recording
 from thor_sim.world.layout import Layout, default_layout, load_layout
+
+logger = logging.getLogger(__name__)
 
 OUTSIDE_MARGIN: Final[float] = 1.0
 """Logged positions may lie this far outside the layout's walls [m] (tracking noise,
@@ -57,13 +60,18 @@ def get_recordings(path: str | None) -> tuple[Recording, ...]:
 
 
 def check_inside_layout(
-    recordings: Sequence[Recording], layout: Layout, *, margin: float = OUTSIDE_MARGIN
+    recordings: Sequence[Recording],
+    layout: Layout,
+    *,
+    margin: float = OUTSIDE_MARGIN,
+    refuse: bool = True,
 ) -> None:
     """Refuse recordings with logged positions more than ``margin`` [m] outside the layout.
 
     People replayed outside the walls would never meet the robot, so the episode's numbers
-    would describe an empty room. The error counts the offending samples, agents and
-    recordings and names the first one (recording, agent, time, position).
+    would describe an empty room. The message counts the offending samples, agents and
+    recordings and names the first one (recording, agent, time, position). With
+    ``refuse=False`` (programmatic scenes built in code) it is logged as a warning instead.
     """
     xmin, ymin, xmax, ymax = layout.bounds
     n_samples, agents, names = 0, 0, []
@@ -89,7 +97,7 @@ def check_inside_layout(
         return
     rec, agent, step = first
     x, y = rec.positions[agent, step]
-    raise DataError(
+    error = DataError(
         f"{n_samples} logged positions of {agents} agents in {len(names)} recordings lie more "
         f"than {fmt_num(margin)} m outside layout {layout.name!r} (x {fmt_num(xmin)}.."
         f"{fmt_num(xmax)} m, y {fmt_num(ymin)}..{fmt_num(ymax)} m); first: recording "
@@ -98,6 +106,9 @@ def check_inside_layout(
         "belong to this layout: pass the layout it was recorded in",
         file=rec.source,
     )
+    if refuse:
+        raise error
+    logger.warning("%s", error)
 
 
 def find_recording(recordings: tuple[Recording, ...], name: str) -> Recording:

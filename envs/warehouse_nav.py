@@ -143,7 +143,7 @@ class WarehouseNavEnv(gym.Env):
         self.recordings = (
             tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
         )
-        check_inside_layout(self.recordings, self.layout)
+        check_inside_layout(self.recordings, self.layout, refuse=scene_recordings is None)
         if config.recording is not None:
             find_recording(self.recordings, config.recording)
         self.predictor = get_predictor(config.predictor)

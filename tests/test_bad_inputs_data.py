@@ -320,3 +320,18 @@ def test_subprocess_exit_code_and_no_traceback(tmp_path: Path) -> None:
         f"error: {path}, line 1: binary file, not CSV text (NUL byte at byte offset 5); "
         "expected a UTF-8 CSV text file"
     )
+
+
+def test_scene_recordings_outside_the_layout_warn_with_a_count(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Scenes built in code (scene_recordings=) are the caller's explicit choice: the
+    same check is logged as a counted warning instead of refusing."""
+    from thor_sim.data.loaders import load_recordings
+
+    frame = _act()
+    frame["x"] = (frame["x"].astype(float) + 89.0).map(repr)
+    recordings = load_recordings(_write(frame, tmp_path / "far.csv"))
+    with caplog.at_level("WARNING", logger="envs.sources"):
+        gym.make(envs.ENV_ID, scene_recordings=recordings, predictor="none")
+    assert "40 logged positions of 2 agents in 1 recordings" in caplog.text

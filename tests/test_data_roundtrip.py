@@ -35,7 +35,8 @@ def tracklet_sets(draw: st.DrawFn) -> TrackletSet:
             arrays(np.int64, (n, LENGTH), elements=st.integers(NO_ACTION, len(ACTIONS) - 1))
         ),
         agent_class=draw(arrays(np.int64, n, elements=st.integers(0, len(AGENT_CLASSES) - 1))),
-        ag_id=np.array(draw(st.lists(NAMES, min_size=n, max_size=n)), dtype=object),
+        # Distinct agents: two equal tracklets of one agent are a copy, which is refused.
+        ag_id=np.array(draw(st.lists(NAMES, min_size=n, max_size=n, unique=True)), dtype=object),
         # One recording per tracklet: the same agent twice at one time in a run is refused.
         recording=np.array(
             draw(st.lists(NAMES, min_size=n, max_size=n, unique=True)), dtype=object

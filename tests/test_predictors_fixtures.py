@@ -36,7 +36,8 @@ def walkers(n: int = 120, *, seed: int = 0, labelled: bool = True, length: int =
         times=times,
         actions=actions.astype(np.int64),
         agent_class=classes.astype(np.int64),
-        ag_id=np.array([f"Helmet_{i % 10 + 1}" for i in range(n)], dtype=object),
+        # One agent per tracklet: the same agent twice at one time in a run is refused.
+        ag_id=np.array([f"Helmet_{i + 1}" for i in range(n)], dtype=object),
         recording=np.array([f"run_{i % 6}" for i in range(n)], dtype=object),
         tracklet_id=np.arange(n, dtype=np.int64),
     )
