@@ -40,15 +40,15 @@ class EpisodeSet:
     base_seed: int = 0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_episodes, int) or self.n_episodes < 1:
-            raise ValueError(f"n_episodes must be a positive integer, got {self.n_episodes!r}")
-        if not isinstance(self.base_seed, int) or self.base_seed < 0:
-            raise ValueError(f"base_seed must be an integer >= 0, got {self.base_seed!r}")
+        for name, low in (("n_episodes", 1), ("base_seed", 0)):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
 
     @property
-    def seeds(self) -> list[int]:
-        """Reset seed of every episode, in episode order."""
-        return [self.base_seed + i for i in range(self.n_episodes)]
+    def seeds(self) -> range:
+        """Reset seed of every episode, in episode order (lazy: no list is built)."""
+        return range(self.base_seed, self.base_seed + self.n_episodes)
 
 
 @functools.lru_cache(maxsize=16)

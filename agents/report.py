@@ -1,22 +1,41 @@
-"""``report.md``, PNG plots and the episode GIF of an evaluation sweep."""
+"""The outputs of a finished sweep run: ``summary.csv``, ``report.md`` (with provenance),
+PNG plots and the episode GIF. Written from a :class:`agents.sweep.run.SweepResult`."""
 
 from __future__ import annotations
 
 import logging
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Final
 
-from agents.sweep import (
+from agents.sweep.config import SweepConfig
+from agents.sweep.store import (
     ERROR_PLOT,
     GIF_FILE,
-    MAIN_METRICS,
+    GIF_ID_FILE,
     REPORT_FILE,
     SAFETY_PLOT,
-    SweepConfig,
+    SUMMARY_FILE,
 )
+from agents.sweep.summary import write_summary_csv
+
+if TYPE_CHECKING:
+    from agents.sweep.run import SweepResult
 
 logger = logging.getLogger(__name__)
+
+MAIN_METRICS: Final[tuple[tuple[str, str], ...]] = (
+    ("collision", "collision rate"),
+    ("min_distance_to_human", "min distance [m]"),
+    ("intrusion_ratio_intimate", "intimate intrusion"),
+    ("intrusion_ratio_personal", "personal intrusion"),
+    ("success", "success rate"),
+    ("time_to_goal", "time to goal [s]"),
+    ("ade", "ADE [m]"),
+    ("fde", "FDE [m]"),
+    ("action_f1", "action F1"),
+)
+"""(metric, label) shown in report.md."""
 
 
 def _fmt(value: Any, digits: int = 2) -> str:
@@ -145,20 +164,26 @@ def plot_error_vs_collision(sweep: SweepConfig, summary: list[dict[str, Any]], p
     plt.close(fig)
 
 
-def write_report(
-    sweep: SweepConfig, summary: list[dict[str, Any]], records: list[dict[str, Any]], out: Path
-) -> dict[str, str]:
-    """Write report.md, the two plots and (when configured) the GIF; returns their paths."""
-    files = {"report": str(out / REPORT_FILE)}
+def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
+    """Write ``summary.csv`` and, when ``full``, report.md, the two plots and (when
+    configured) the GIF into ``result.out``; returns every written path by name (also
+    merged into ``result.files``)."""
+    sweep, out, summary = result.sweep, result.out, result.summary
+    files = {"summary": str(out / SUMMARY_FILE)}
+    write_summary_csv(summary, out / SUMMARY_FILE)
+    if not full:
+        result.files.update(files)
+        return files
+    files["report"] = str(out / REPORT_FILE)
     plot_safety(sweep, summary, out / SAFETY_PLOT)
     plot_error_vs_collision(sweep, summary, out / ERROR_PLOT)
     files.update(safety_plot=str(out / SAFETY_PLOT), error_plot=str(out / ERROR_PLOT))
     gif_line = "No episode animation was requested (`gif: false`)."
     if sweep.gif is not None:
-        gif_line = _write_gif(sweep, out)
+        gif_line = _write_gif(result)
         if (out / GIF_FILE).is_file():
             files["gif"] = str(out / GIF_FILE)
-    errors = [r for r in records if r.get("status") != "ok"]
+    errors = result.failures
     lines = [
         "# Evaluation sweep",
         "",
@@ -180,7 +205,9 @@ def write_report(
         gif_line,
         "",
         f"Full per-metric figures: `summary.csv`; per-episode records: `episodes.jsonl` "
-        f"({len(records)} records, {len(errors)} failed).",
+        f"({len(result.records)} records of this sweep, {len(errors)} failed).",
+        "",
+        *provenance_lines(result),
     ]
     if errors:
         lines += ["", "## Failed episodes", ""]
@@ -189,19 +216,47 @@ def write_report(
             for r in errors
         ]
     (out / REPORT_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    result.files.update(files)
     return files
 
 
-def _write_gif(sweep: SweepConfig, out: Path) -> str:
+def provenance_lines(result: SweepResult) -> list[str]:
+    """The ``## Provenance`` section of report.md."""
+    p = result.provenance
+    lines = [
+        "## Provenance",
+        "",
+        f"- fingerprint: `{p.fingerprint}` (every record in `episodes.jsonl` carries its own; "
+        "a rerun reuses only records whose fingerprint matches)",
+    ]
+    lines += [f"- {name} digest: `{value}`" for name, value in sorted(p.components.items())]
+    lines += [
+        f"- predictor digests: {', '.join(f'`{k}` `{v}`' for k, v in result.identity.predictors.items())}",
+        f"- policy digests: {', '.join(f'`{k}` `{v}`' for k, v in result.identity.policies.items())}",
+        f"- git commit: `{p.git}`",
+        "- versions: " + ", ".join(f"{k} {v}" for k, v in p.versions.items()),
+        f"- command: `{p.command}`",
+        f"- this run: {result.n_run} episodes run, {result.n_skipped} reused from earlier runs",
+    ]
+    return lines
+
+
+def _write_gif(result: SweepResult) -> str:
+    """Render the configured episode to episode.gif unless the GIF of that exact episode
+    (same fingerprint) is already there; returns the report line."""
     from agents.evaluation import render_episode
 
+    sweep, out = result.sweep, result.out
     g = sweep.gif
     assert g is not None
-    entry = next(p for p in sweep.policies if p.label == g.policy)
-    path = out / GIF_FILE
+    entry = sweep.policy(g.policy)
+    path, id_path = out / GIF_FILE, out / GIF_ID_FILE
+    fingerprint = result.identity.fingerprint((g.predictor, g.policy, g.episode))["id"]
     what = f"`{g.policy}` with `{g.predictor}`, episode {g.episode} (seed {sweep.seed + g.episode})"
-    if path.is_file():
-        return f"![episode]({GIF_FILE})\n\nEpisode animation: {what}."
+    done = f"![episode]({GIF_FILE})\n\nEpisode animation: {what}."
+    if path.is_file() and id_path.is_file() and id_path.read_text().strip() == fingerprint:
+        return done
+    id_path.unlink(missing_ok=True)
     try:
         render_episode(
             {**sweep.env_overrides, "predictor": g.predictor},
@@ -212,5 +267,7 @@ def _write_gif(sweep: SweepConfig, out: Path) -> str:
         )
     except Exception as exc:  # noqa: BLE001 - the report is still useful without the GIF
         logger.warning("could not render the episode GIF: %s: %s", type(exc).__name__, exc)
+        path.unlink(missing_ok=True)
         return f"The episode animation could not be rendered ({type(exc).__name__}: {exc})."
-    return f"![episode]({GIF_FILE})\n\nEpisode animation: {what}."
+    id_path.write_text(fingerprint + "\n")
+    return done

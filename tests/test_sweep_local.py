@@ -1,4 +1,5 @@
-"""Sweep machinery with a fake episode function: resume, crash records, summary, report."""
+"""Sweep machinery with a fake episode function: resume, crash records, summary, report,
+fingerprints (the preflight runs on the real env)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import json
 import pytest
 import yaml
 
-import agents.sweep as sweep_mod
-from agents.sweep import load_sweep, parse_sweep, read_records, run_sweep
+import agents.sweep.backends as backends_mod
+from agents.report import write_report
+from agents.sweep import SweepError, load_sweep, parse_sweep, read_records, run_sweep
 
 SWEEP = {
     "predictors": ["none", "cvm"],
@@ -48,8 +50,15 @@ def fake(monkeypatch):
         calls.append((args[0]["predictor"], args[1], args[2]))
         return fake_episode(*args, **kwargs)
 
-    monkeypatch.setattr(sweep_mod, "run_episode", spy)
+    monkeypatch.setattr(backends_mod, "run_episode", spy)
     return calls
+
+
+def run_and_summarise(cfg, out, **kwargs):
+    """run_sweep then summary.csv (what the CLI does without the full report)."""
+    result = run_sweep(cfg, out, progress=False, **kwargs)
+    write_report(result, full=False)
+    return result
 
 
 def test_parse_sweep_entries():
@@ -74,7 +83,6 @@ def test_parse_sweep_entries():
         ({"seed": -1}, "seed"),
         ({"bogus": 1}, "unknown key"),
         ({"env": {"predictor": "cvm"}}, "must not set 'predictor'"),
-        ({"env": {"time_limt": 3}}, "unknown env config key"),
         ({"policies": ["goal-seeker", "goal-seeker"]}, "duplicate policy label"),
         ({"predictors": ["cvm", "cvm"]}, "duplicate predictor"),
         ({"policies": [{"label": "x"}]}, "mapping with 'name'"),
@@ -91,7 +99,7 @@ def test_parse_sweep_errors(change, message):
 
 
 def test_missing_key_and_file(tmp_path):
-    with pytest.raises(ValueError, match="missing required key 'n_episodes'"):
+    with pytest.raises(SweepError, match="missing required key 'n_episodes'"):
         parse_sweep({"predictors": ["cvm"], "policies": ["goal-seeker"]})
     with pytest.raises(FileNotFoundError):
         load_sweep(tmp_path / "nope.yaml")
@@ -106,7 +114,7 @@ def test_sweep_writes_records_summary_and_resumes(tmp_path, fake):
     path.write_text(yaml.safe_dump(SWEEP))
     cfg = load_sweep(path)
     out = tmp_path / "out"
-    result = run_sweep(cfg, out, progress=False)
+    result = run_and_summarise(cfg, out)
     assert (result.n_tasks, result.n_run, result.n_skipped, result.n_errors) == (12, 12, 0, 1)
     lines = (out / "episodes.jsonl").read_text().splitlines()
     assert len(lines) == 12
@@ -139,11 +147,12 @@ def test_sweep_writes_records_summary_and_resumes(tmp_path, fake):
     # Re-running resumes: nothing new to do, the summary is byte-identical.
     summary_before = (out / "summary.csv").read_bytes()
     fake.clear()
-    again = run_sweep(cfg, out, progress=False)
+    again = run_and_summarise(cfg, out)
     assert (again.n_run, again.n_skipped) == (0, 12) and fake == []
+    assert again.n_errors == 1  # a resumed failure still counts
     assert (out / "summary.csv").read_bytes() == summary_before
     # --retry-errors re-runs only the failed key (still failing, recorded again).
-    retry = run_sweep(cfg, out, progress=False, retry_errors=True)
+    retry = run_and_summarise(cfg, out, retry_errors=True)
     assert retry.n_run == 1 and fake == [("cvm", "predictive-sampler", 11)]
     assert len((out / "episodes.jsonl").read_text().splitlines()) == 13
 
@@ -151,13 +160,13 @@ def test_sweep_writes_records_summary_and_resumes(tmp_path, fake):
 def test_resume_after_partial_file_and_truncated_line(tmp_path, fake):
     cfg = parse_sweep(SWEEP)
     out = tmp_path / "out"
-    run_sweep(cfg, out, progress=False, report=False)
+    run_and_summarise(cfg, out)
     full = (out / "summary.csv").read_bytes()
     lines = (out / "episodes.jsonl").read_text().splitlines()
     # Keep 5 records and half of a sixth (an interrupted write).
     (out / "episodes.jsonl").write_text("\n".join(lines[:5]) + "\n" + lines[5][:20])
     fake.clear()
-    result = run_sweep(cfg, out, progress=False, report=False)
+    result = run_and_summarise(cfg, out)
     assert result.n_run == 7 and result.n_skipped == 5
     assert (out / "summary.csv").read_bytes() == full
     for line in (out / "episodes.jsonl").read_text().splitlines()[6:]:
@@ -167,22 +176,26 @@ def test_resume_after_partial_file_and_truncated_line(tmp_path, fake):
 def test_corrupt_record_in_the_middle_is_an_error(tmp_path):
     path = tmp_path / "episodes.jsonl"
     path.write_text('{"predictor": "cvm"}\n{"x": 1}\n')
-    with pytest.raises(ValueError, match="line 1 is not an episode record"):
+    with pytest.raises(SweepError, match="line 1 is not an episode record"):
         read_records(path)
 
 
 def test_bad_backend_and_workers(tmp_path):
     cfg = parse_sweep(SWEEP)
-    with pytest.raises(ValueError, match="backend"):
+    with pytest.raises(SweepError, match="backend"):
         run_sweep(cfg, tmp_path, backend="dask")
-    with pytest.raises(ValueError, match="workers"):
+    with pytest.raises(SweepError, match="workers"):
         run_sweep(cfg, tmp_path, workers=0)
 
 
 def test_report_written(tmp_path, fake):
     cfg = parse_sweep(SWEEP)
-    result = run_sweep(cfg, tmp_path / "out", progress=False)
+    result = run_sweep(cfg, tmp_path / "out", progress=False, command="thor-sim evaluate s.yaml")
+    write_report(result)
     report = (tmp_path / "out" / "report.md").read_text()
+    assert f"- fingerprint: `{result.provenance.fingerprint}`" in report
+    assert "- command: `thor-sim evaluate s.yaml`" in report
+    assert "numpy " in report and "torch " in report and "- git commit: `" in report
     assert "| none | goal-seeker | 3 | 0.33 [" in report
     assert "RuntimeError: boom" in report
     for key in ("safety_plot", "error_plot"):

@@ -1,16 +1,65 @@
-"""Helpers shared by the CLI command modules: JSON output and clean error exits."""
+"""Helpers shared by the CLI command modules: JSON output and the exit-code contract.
+
+Every ``thor-sim`` command exits with:
+
+====  ==============================================================================
+code  meaning
+====  ==============================================================================
+0     success (all episodes finished)
+1     some episodes failed: the summary was written and the failures are listed
+2     user error (bad config, name, parameter, data, ``--out``, lock held, fingerprint
+      mismatch), found before any work; a one-line message, never a traceback
+70    internal error (a bug): a short message and the path of a file holding the full
+      traceback (under ``$TMPDIR/thor-sim-errors/``)
+130   interrupted by SIGINT (143: SIGTERM); what finished is on disk, rerun to resume
+====  ==============================================================================
+
+User errors are the exception types in :data:`USER_ERRORS`: library code raises
+``ValueError`` (and its subclasses ``thor_sim.data.errors.DataError``,
+``agents.sweep.SweepError``, ``envs.spec.SpecError``) or ``FileNotFoundError`` /
+``NotADirectoryError`` / ``IsADirectoryError`` / ``PermissionError`` for bad input, with a
+message naming the file, key or field and what was expected. Anything else is internal.
+"""
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import sys
+import tempfile
+import time
+import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from pathlib import Path
+from typing import Any, Final, NoReturn
 
+import click
 import numpy as np
 import typer
+from typer.core import TyperGroup
+
+EXIT_OK: Final[int] = 0
+EXIT_FAILURES: Final[int] = 1
+EXIT_USER_ERROR: Final[int] = 2
+EXIT_INTERNAL_ERROR: Final[int] = 70
+
+USER_ERRORS: Final[tuple[type[BaseException], ...]] = (
+    ValueError,
+    FileNotFoundError,
+    NotADirectoryError,
+    IsADirectoryError,
+    PermissionError,
+)
+"""Exception types that mean bad user input (exit code 2, message only)."""
+
+_CLICK_FLOW: Final[tuple[type[BaseException], ...]] = (
+    click.exceptions.Exit,
+    click.exceptions.Abort,
+    click.ClickException,
+)
+"""Click's own control flow (typer.Exit is a RuntimeError): passed through untouched."""
 
 
 def to_jsonable(value: Any) -> Any:
@@ -36,17 +85,58 @@ def print_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(to_jsonable(obj), sort_keys=True, allow_nan=False) + "\n")
 
 
+def error_dir() -> Path:
+    """Where internal-error tracebacks are written (``$TMPDIR/thor-sim-errors``)."""
+    return Path(tempfile.gettempdir()) / "thor-sim-errors"
+
+
+def write_traceback(exc: BaseException) -> Path:
+    """Write ``exc``'s full traceback, the command line and the time to a new file in
+    :func:`error_dir`; returns its path."""
+    directory = error_dir()
+    directory.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
+    fd, name = tempfile.mkstemp(prefix=f"{stamp}-{os.getpid()}-", suffix=".txt", dir=directory)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(f"command: {' '.join(sys.argv)}\n")
+        fh.write(f"time (UTC): {stamp}\npython: {sys.version}\n\n")
+        fh.write("".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+    return Path(name)
+
+
+def internal_error(exc: BaseException) -> NoReturn:
+    """Print a short message naming the traceback file and exit with code 70."""
+    try:
+        where = f"the full traceback is in {write_traceback(exc)}"
+    except OSError as write_exc:
+        where = f"the traceback could not be written ({write_exc})"
+    typer.echo(
+        f"internal error: {type(exc).__name__}: {exc}\n{where}; please report it with the "
+        "command you ran",
+        err=True,
+    )
+    raise typer.Exit(code=EXIT_INTERNAL_ERROR) from None
+
+
+def user_error(message: str) -> NoReturn:
+    """Print ``error: message`` on stderr and exit with code 2."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code=EXIT_USER_ERROR) from None
+
+
 @contextmanager
 def user_errors(*types: type[BaseException]) -> Iterator[None]:
-    """Turn expected input errors into a one-line message on stderr and exit code 2."""
-    from thor_sim.data.errors import DataError
-
-    catch = (DataError, FileNotFoundError, *types)
+    """Inside: user errors (:data:`USER_ERRORS` and ``types``) → one-line message and exit
+    code 2; any other exception → :func:`internal_error` (exit code 70)."""
+    catch = (*USER_ERRORS, *types)
     try:
         yield
+    except _CLICK_FLOW:
+        raise
     except catch as exc:  # noqa: B030 - tuple built above
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(code=2) from None
+        user_error(str(exc))
+    except Exception as exc:  # noqa: BLE001 - the exit-code contract: everything else is internal
+        internal_error(exc)
 
 
 def command_with_errors(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -59,3 +149,12 @@ def command_with_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             return func(*args, **kwargs)
 
     return wrapper
+
+
+class ExitCodeGroup(TyperGroup):
+    """The top-level command group: applies the exit-code contract to anything a
+    command lets escape (user errors → 2, everything else → 70)."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        with user_errors():
+            return super().invoke(ctx)

@@ -6,7 +6,8 @@
 3. the sweep ``thor_sim/assets/sweeps/demo.yaml``: predictors {none, cvm,
    tf-agent-action, mtl-agent-action, oracle} x policies {goal-seeker,
    predictive-sampler} on the same 100 seeded episodes, written to ``runs/demo/``
-   (episodes.jsonl, summary.csv, report.md, plots, a GIF). Re-running resumes.
+   (episodes.jsonl, summary.csv, report.md, plots, a GIF). Re-running resumes; after a
+   code or config change ``--fresh`` moves the old outputs aside (see ``thor-sim evaluate``).
 """
 
 from __future__ import annotations
@@ -35,6 +36,9 @@ def demo(
         min=1,
         help="Episodes per predictor x policy (default: the sweep's 100).",
     ),
+    fresh: bool = typer.Option(
+        False, "--fresh", help="Move the outputs already in --out to OUT/previous/<time>/."
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Built-in data → default checkpoints → predictors x policies sweep → runs/demo/."""
@@ -44,7 +48,9 @@ def demo(
     import yaml
     from rich.console import Console
 
-    from agents.sweep import parse_sweep, run_sweep
+    from agents.report import write_report
+    from agents.sweep import SweepInterrupted, parse_sweep, run_sweep
+    from thor_sim.cli.evaluate import command_line, exit_on_failures
     from predictors.defaults import default_checkpoint
     from predictors.training import TrainConfig
     from thor_sim.data.builtin import default_data_dir, default_tracklets
@@ -53,7 +59,7 @@ def demo(
     console = Console(stderr=True)
     logging.basicConfig(level=logging.WARNING)
     started = time.perf_counter()
-    with user_errors(ValueError):
+    with user_errors():
         console.print("[bold]1/3[/] built-in warehouse data")
         data_dir = default_data_dir()
         tracklets = default_tracklets()
@@ -73,7 +79,19 @@ def demo(
         if episodes is not None:
             raw["n_episodes"] = episodes
         sweep = parse_sweep(raw, source=str(demo_sweep_path()))
-        result = run_sweep(sweep, out, workers=workers, progress=not json_out)
+        try:
+            result = run_sweep(
+                sweep,
+                out,
+                workers=workers,
+                fresh=fresh,
+                progress=not json_out,
+                command=command_line(),
+            )
+        except SweepInterrupted as exc:
+            console.print(f"{exc}; rerun the same command to resume")
+            raise typer.Exit(code=128 + exc.signum) from None
+        write_report(result)
     elapsed = time.perf_counter() - started
     if json_out:
         print_json(
@@ -84,8 +102,9 @@ def demo(
                 "calibration": table,
             }
         )
-        return
-    from thor_sim.cli.evaluate import print_summary
+    else:
+        from thor_sim.cli.evaluate import print_summary
 
-    print_summary(result, title=f"demo: {result.n_tasks} episodes in {elapsed:.0f} s")
-    console.print(f"report: {result.files.get('report', result.out)}")
+        print_summary(result, title=f"demo: {result.n_tasks} episodes in {elapsed:.0f} s")
+        console.print(f"report: {result.files.get('report', result.out)}")
+    exit_on_failures(result)

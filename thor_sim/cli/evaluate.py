@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import shlex
+import sys
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from thor_sim.cli.common import print_json, user_errors
+from thor_sim.cli.common import EXIT_FAILURES, print_json, user_errors
+
+MAX_LISTED_FAILURES = 10
+"""Failed episodes listed on stderr (all of them are in report.md and episodes.jsonl)."""
+
+
+def command_line() -> str:
+    """The command line as typed (``thor-sim ...``), for the report's provenance."""
+    return shlex.join(["thor-sim", *sys.argv[1:]])
 
 
 def evaluate(
@@ -24,35 +34,107 @@ def evaluate(
         None, "--ray-address", help="Existing Ray cluster (default: RAY_ADDRESS, else a local Ray)."
     ),
     retry_errors: bool = typer.Option(False, "--retry-errors", help="Re-run episodes that failed."),
+    fresh: bool = typer.Option(
+        False,
+        "--fresh",
+        help="Move the outputs already in --out to OUT/previous/<time>/ and start again "
+        "(needed when --out holds records of another configuration).",
+    ),
+    check: bool = typer.Option(
+        False, "--check", help="Only the preflight: resolve everything, run no episode."
+    ),
+    n_episodes: int | None = typer.Option(
+        None, "--n-episodes", min=1, help="Override the sweep's n_episodes (smoke runs)."
+    ),
     no_report: bool = typer.Option(
         False, "--no-report", help="Only episodes.jsonl and summary.csv."
     ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """Run (or resume) a sweep; writes episodes.jsonl, summary.csv, report.md, plots, a GIF."""
-    from agents.sweep import load_sweep, run_sweep
+    """Run (or resume) a sweep; writes episodes.jsonl, summary.csv, report.md, plots, a GIF.
 
-    with user_errors(ValueError):
+    Exit codes: 0 all episodes finished, 1 some failed (listed), 2 bad sweep/--out/lock/
+    records of another configuration (nothing ran), 70 internal error, 130/143 interrupted.
+    """
+    from agents.report import write_report
+    from agents.sweep import SweepInterrupted, check_sweep, load_sweep, run_sweep
+
+    with user_errors():
         config = load_sweep(sweep)
-        result = run_sweep(
-            config,
-            out,
-            backend=backend,
-            workers=workers,
-            ray_address=ray_address,
-            retry_errors=retry_errors,
-            progress=not json_out,
-            report=not no_report,
-        )
+        if n_episodes is not None:
+            config = config.with_n_episodes(n_episodes)
+        if check:
+            checked = check_sweep(
+                config,
+                out,
+                backend=backend,
+                workers=workers,
+                retry_errors=retry_errors,
+                fresh=fresh,
+            )
+            if json_out:
+                print_json(checked.as_dict())
+            else:
+                typer.echo(
+                    f"{sweep}: ok — {len(config.predictors)} predictor(s) x "
+                    f"{len(config.policies)} policy(ies) x {config.n_episodes} episode(s) = "
+                    f"{checked.n_tasks} episodes; {checked.n_resumable} already in {out}, "
+                    f"{checked.n_to_run} to run (fingerprint {checked.fingerprint})"
+                )
+            return
+        try:
+            result = run_sweep(
+                config,
+                out,
+                backend=backend,
+                workers=workers,
+                ray_address=ray_address,
+                retry_errors=retry_errors,
+                fresh=fresh,
+                progress=not json_out,
+                command=command_line(),
+            )
+        except SweepInterrupted as exc:
+            typer.echo(
+                f"{exc} after {exc.n_done} new episode(s); every finished episode is in "
+                f"{out / 'episodes.jsonl'}: rerun the same command to resume",
+                err=True,
+            )
+            raise typer.Exit(code=128 + exc.signum) from None
+        write_report(result, full=not no_report)
     if json_out:
         print_json(result.as_dict())
+    else:
+        if result.moved_to is not None:
+            typer.echo(f"moved the previous outputs to {result.moved_to}", err=True)
+        print_summary(
+            result,
+            title=f"{sweep.name}: {result.n_run} run, {result.n_skipped} resumed, "
+            f"{result.n_errors} failed (mean [95% CI]; all metrics in summary.csv)",
+        )
+        typer.echo(f"wrote {result.out}")
+    exit_on_failures(result)
+
+
+def exit_on_failures(result: Any) -> None:
+    """List the failed episodes on stderr and exit with code 1 when there are any
+    (resumed failures count: they are in the summary too)."""
+    failures = result.failures
+    if not failures:
         return
-    print_summary(
-        result,
-        title=f"{sweep.name}: {result.n_run} run, {result.n_skipped} resumed, "
-        f"{result.n_errors} failed (mean [95% CI]; all metrics in summary.csv)",
+    typer.echo(
+        f"{len(failures)} of {result.n_tasks} episode(s) failed "
+        f"(see {result.out / 'report.md'}; --retry-errors re-runs them):",
+        err=True,
     )
-    typer.echo(f"wrote {result.out}")
+    for r in failures[:MAX_LISTED_FAILURES]:
+        typer.echo(
+            f"  {r['predictor']} / {r['policy']} / episode {r['episode']}: {r.get('error')}",
+            err=True,
+        )
+    if len(failures) > MAX_LISTED_FAILURES:
+        typer.echo(f"  ... and {len(failures) - MAX_LISTED_FAILURES} more", err=True)
+    raise typer.Exit(code=EXIT_FAILURES)
 
 
 SHOWN: tuple[tuple[str, str], ...] = (
@@ -67,21 +149,20 @@ SHOWN: tuple[tuple[str, str], ...] = (
 
 def print_summary(result: Any, *, title: str) -> None:
     """Print a sweep's per predictor x policy means with 95% CIs as a table on stdout."""
-    import sys
-
     from rich.console import Console
     from rich.table import Table
 
     from agents.report import format_ci
 
     table = Table(title=title)
-    for col in ("predictor", "policy", "n", *(label for _, label in SHOWN)):
+    for col in ("predictor", "policy", "n", "failed", *(label for _, label in SHOWN)):
         table.add_column(col, no_wrap=True)
     for row in result.summary:
         table.add_row(
             row["predictor"],
             row["policy"],
             str(row["n_episodes"]),
+            str(row["n_errors"]),
             *(format_ci(row["metrics"].get(name)) for name, _ in SHOWN),
         )
     # Off a terminal (logs, make) rich would squeeze the table into 80 columns.

@@ -1,7 +1,10 @@
 """The ``thor-sim`` command line: wires every package together; nothing imports it.
 
 Each command group lives in its own module and imports heavy libraries (torch, pymunk)
-lazily inside the command, so ``thor-sim --help`` stays fast.
+lazily inside the command, so ``thor-sim --help`` stays fast. Every command follows the
+exit-code contract of :mod:`thor_sim.cli.common` (0 ok, 1 some episodes failed, 2 user
+error, 70 internal error); :class:`~thor_sim.cli.common.ExitCodeGroup` applies it to
+anything a command lets escape.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ from __future__ import annotations
 import typer
 
 from thor_sim.cli import bench, data, demo, env, evaluate, policy, predictors
+from thor_sim.cli.common import ExitCodeGroup
 
 app = typer.Typer(
     name="thor-sim",
@@ -16,6 +20,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    cls=ExitCodeGroup,
 )
 app.add_typer(data.app, name="data", help="Load, validate, generate and render recordings.")
 app.add_typer(predictors.app, name="predictors", help="Trajectory and action predictors.")

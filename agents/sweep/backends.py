@@ -1,0 +1,183 @@
+"""Where sweep episodes run: in process, a local process pool, or Ray.
+
+Every backend takes a lazy iterator of tasks and keeps at most a few tasks per worker in
+flight (bounded submission), so the task list is never materialised. Pool workers die
+with their parent: they ignore SIGINT (the parent handles it), and on Linux ask the kernel
+for SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``), so even a SIGKILLed
+sweep leaves no workers behind. :func:`run_task` is a pure function of its task.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import traceback
+from collections.abc import Iterable, Iterator
+from typing import Any, Final
+
+from agents.sweep.config import EpisodeTask
+
+logger = logging.getLogger(__name__)
+
+BACKENDS: Final[tuple[str, ...]] = ("local", "ray")
+IN_FLIGHT_PER_WORKER: Final[int] = 2
+"""Tasks submitted ahead per worker."""
+_PR_SET_PDEATHSIG: Final[int] = 1
+
+
+def run_episode(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    """:func:`agents.evaluation.run_episode` (imported on first use, so pool workers
+    start fast; tests replace this name to fake episodes)."""
+    from agents.evaluation import run_episode as run
+
+    return run(*args, **kwargs)
+
+
+def run_task(task: EpisodeTask) -> dict[str, Any]:
+    """Run one task; never raises: failures give ``status="error"`` with the traceback."""
+    record: dict[str, Any] = {
+        "predictor": task.predictor,
+        "policy": task.policy,
+        "episode": task.episode,
+        "seed": task.seed,
+    }
+    env_config = {**dict(task.env), "predictor": task.predictor}
+    try:
+        metrics = run_episode(
+            env_config, task.policy_spec, task.seed, policy_params=dict(task.policy_params)
+        )
+    except Exception as exc:  # noqa: BLE001 - a crashing episode is recorded, the sweep goes on
+        logger.warning("episode %s failed: %s: %s", task.key, type(exc).__name__, exc)
+        record.update(
+            status="error", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc()
+        )
+        return record
+    record.update(status="ok", metrics=metrics)
+    return record
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: ignore SIGINT and, on Linux, receive SIGTERM when the
+    parent process dies (exits at once if it is already gone)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            logger.warning("prctl(PR_SET_PDEATHSIG) failed: errno %d", ctypes.get_errno())
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def run_serial(tasks: Iterable[EpisodeTask]) -> Iterator[dict[str, Any]]:
+    """Run the tasks one by one in this process."""
+    for task in tasks:
+        yield run_task(task)
+
+
+def run_pool(tasks: Iterable[EpisodeTask], workers: int) -> Iterator[dict[str, Any]]:
+    """Run the tasks in a spawn process pool of ``workers``; records in completion order.
+
+    On any exit (an exception, a signal turned into one, the consumer closing the
+    generator) the workers are terminated before this returns.
+    """
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)
+    )
+    pending: set[Future[dict[str, Any]]] = set()
+    source = iter(tasks)
+    limit = workers * IN_FLIGHT_PER_WORKER
+    finished = False
+    try:
+        exhausted = False
+        while True:
+            while not exhausted and len(pending) < limit:
+                task = next(source, None)
+                if task is None:
+                    exhausted = True
+                    break
+                pending.add(pool.submit(run_task, task))
+            if not pending:
+                break
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield future.result()
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            terminate_pool(pool)
+
+
+def terminate_pool(pool: Any) -> None:
+    """Terminate a ProcessPoolExecutor's workers now and wait for them to exit."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        proc.join(timeout=5)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=5)
+
+
+def run_ray(
+    tasks: Iterable[EpisodeTask], workers: int, address: str | None
+) -> Iterator[dict[str, Any]]:
+    """Run the tasks as Ray tasks (``address``, else ``RAY_ADDRESS``, else a local Ray
+    with ``workers`` CPUs); at most ``workers * 2`` in flight. A Ray started here is shut
+    down on exit; an interrupted run cancels its pending tasks."""
+    import ray
+
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    started = False
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        started = True
+    pending: list[Any] = []
+    try:
+        remote = ray.remote(num_cpus=1)(run_task)
+        source = iter(tasks)
+        limit = workers * IN_FLIGHT_PER_WORKER
+        exhausted = False
+        while True:
+            while not exhausted and len(pending) < limit:
+                task = next(source, None)
+                if task is None:
+                    exhausted = True
+                    break
+                pending.append(remote.remote(task))
+            if not pending:
+                break
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                yield ray.get(ref)
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+def stream(
+    tasks: Iterable[EpisodeTask], backend: str, workers: int, ray_address: str | None
+) -> Iterator[dict[str, Any]]:
+    """Records of ``tasks`` from the chosen backend."""
+    if backend == "ray":
+        return run_ray(tasks, workers, ray_address)
+    if workers == 1:
+        return run_serial(tasks)
+    return run_pool(tasks, workers)

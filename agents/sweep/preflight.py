@@ -1,0 +1,192 @@
+"""Preflight: resolve everything a sweep names before any episode runs.
+
+:func:`preflight` resolves the env config, data and layout, every predictor, policy and
+policy parameter, builds an env per predictor, resets it once and lets every policy act on
+the first observation. Any problem raises :class:`~agents.sweep.config.SweepError` naming
+the sweep key (``predictors[1] 'cvmm': ...``). On success it returns the
+:class:`SweepIdentity`: the fingerprint components of every cell.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.sweep.config import Key, PolicyEntry, SweepConfig, SweepError
+from agents.sweep.identity import digest, file_sha256, source_sha256, tree_sha256
+
+logger = logging.getLogger(__name__)
+
+_USER_ERRORS = (ValueError, LookupError, TypeError, OSError)
+"""What a bad name, parameter or file raises while being resolved."""
+
+
+@dataclass(frozen=True)
+class SweepIdentity:
+    """Fingerprint components of a sweep's cells (digests, see :mod:`agents.sweep.identity`).
+
+    Attributes:
+        shared: ``code``, ``env``, ``data``, ``layout`` → digest.
+        predictors: predictor spec → digest.
+        policies: policy label → digest.
+        descriptions: component → digest → what was hashed (JSON-able), for messages.
+        seed: the sweep's base seed (episode i has seed + i).
+    """
+
+    shared: dict[str, str]
+    predictors: dict[str, str]
+    policies: dict[str, str]
+    descriptions: dict[str, dict[str, Any]]
+    seed: int
+
+    def fingerprint(self, key: Key) -> dict[str, Any]:
+        """The record fingerprint of ``key``: component digests, ``seed`` and ``id``
+        (the digest of all of them)."""
+        pred, label, episode = key
+        parts: dict[str, Any] = {
+            **self.shared,
+            "predictor": self.predictors[pred],
+            "policy": self.policies[label],
+            "seed": self.seed + episode,
+        }
+        return {**parts, "id": digest(parts)}
+
+    @property
+    def sweep_digest(self) -> str:
+        """One digest of the whole sweep (every cell's components and the base seed)."""
+        return digest([self.shared, self.predictors, self.policies, self.seed])
+
+
+def _checkpoint_path(spec: str) -> Path | None:
+    """The checkpoint file behind a predictor spec (None for untrained baselines)."""
+    from predictors.base import available_predictors, trained_model_names
+
+    trained = trained_model_names()
+    if spec in trained:
+        from predictors.defaults import default_checkpoint
+
+        return Path(default_checkpoint(spec))
+    if spec in available_predictors():
+        return None
+    path = Path(spec)
+    return path if path.is_file() else None
+
+
+def _policy_files(entry: PolicyEntry) -> list[Path]:
+    """Model files of a trained policy spec (``DIR`` or ``DIR/model.zip``)."""
+    from agents.policies import is_policy_path
+
+    if not is_policy_path(entry.spec):
+        return []
+    path = Path(entry.spec)
+    if path.is_dir():
+        return sorted(p for p in path.iterdir() if p.name in ("model.zip", "policy.json"))
+    meta = path.parent / "policy.json"
+    return [p for p in (path, meta) if p.is_file()]
+
+
+def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(data, layout) descriptions: path and content SHA-256."""
+    from thor_sim.world.layout import layout_path
+
+    if config.data is None:
+        from thor_sim.data.builtin import default_data_dir
+
+        data_path, data_name = Path(default_data_dir()), None
+    else:
+        data_path, data_name = Path(config.data), str(config.data)
+    layout = Path(config.layout) if config.layout is not None else layout_path()
+    try:
+        data = {"path": data_name, "sha256": tree_sha256(data_path)}
+    except OSError as exc:
+        raise SweepError(f"{src}: env.data {data_name!r}: cannot read ({exc})") from None
+    try:
+        lay = {"path": config.layout, "sha256": file_sha256(layout)}
+    except OSError as exc:
+        raise SweepError(f"{src}: env.layout {config.layout!r}: cannot read ({exc})") from None
+    return data, lay
+
+
+def preflight(sweep: SweepConfig) -> SweepIdentity:
+    """Resolve and try everything the sweep names; raises :class:`SweepError` on the
+    first problem (naming the sweep key), else returns the sweep's identity."""
+    from agents.evaluation import _cached_predictor, make_env, resolve_policy
+    from envs.config import EnvConfig
+
+    src = sweep.source
+    try:
+        config = EnvConfig.from_kwargs(**sweep.env_overrides, predictor="none")
+    except _USER_ERRORS as exc:
+        raise SweepError(f"{src}: env: {exc}") from None
+    env_desc = config.to_dict()
+    env_desc.pop("predictor", None)
+    data_desc, layout_desc = _data_description(config, src)
+    descriptions: dict[str, dict[str, Any]] = {c: {} for c in ("code", "env", "data", "layout")}
+    descriptions.update(predictor={}, policy={})
+    shared: dict[str, str] = {}
+    for name, desc in (
+        ("code", {"sha256": source_sha256()}),
+        ("env", env_desc),
+        ("data", data_desc),
+        ("layout", layout_desc),
+    ):
+        shared[name] = digest(desc)
+        descriptions[name][shared[name]] = desc
+
+    predictors: dict[str, str] = {}
+    for i, spec in enumerate(sweep.predictors):
+        try:
+            _cached_predictor(spec)
+            ckpt = _checkpoint_path(spec)
+            desc = {"spec": spec, "checkpoint_sha256": file_sha256(ckpt) if ckpt else None}
+        except _USER_ERRORS as exc:
+            raise SweepError(f"{src}: predictors[{i}] {spec!r}: {exc}") from None
+        predictors[spec] = digest(desc)
+        descriptions["predictor"][predictors[spec]] = desc
+
+    policies: dict[str, str] = {}
+    resolved = []
+    for j, entry in enumerate(sweep.policies):
+        where = f"{src}: policies[{j}] {entry.label!r}"
+        try:
+            resolved.append(resolve_policy(entry.spec, config, dict(entry.params)))
+            files = {p.name: file_sha256(p) for p in _policy_files(entry)}
+        except _USER_ERRORS as exc:
+            raise SweepError(f"{where}: {exc}") from None
+        desc = {"spec": entry.spec, "params": dict(entry.params), "files_sha256": files}
+        policies[entry.label] = digest(desc)
+        descriptions["policy"][policies[entry.label]] = desc
+
+    for i, spec in enumerate(sweep.predictors):
+        where = f"{src}: env with predictors[{i}] {spec!r} (reset seed {sweep.seed})"
+        try:
+            env = make_env({**sweep.env_overrides, "predictor": spec})
+        except _USER_ERRORS as exc:
+            raise SweepError(f"{where}: {exc}") from None
+        try:
+            try:
+                obs, _ = env.reset(seed=sweep.seed)
+            except _USER_ERRORS as exc:
+                raise SweepError(f"{where}: {exc}") from None
+            if i == 0:
+                for j, policy in enumerate(resolved):
+                    try:
+                        policy.predict(obs, deterministic=True)
+                    except _USER_ERRORS as exc:
+                        label = sweep.policies[j].label
+                        raise SweepError(
+                            f"{src}: policies[{j}] {label!r} cannot act on the env's "
+                            f"observation: {exc}"
+                        ) from None
+        finally:
+            env.close()
+    logger.info("preflight ok: %d predictors x %d policies", len(predictors), len(policies))
+    return SweepIdentity(
+        shared=shared,
+        predictors=predictors,
+        policies=policies,
+        descriptions=descriptions,
+        seed=sweep.seed,
+    )
