@@ -187,9 +187,7 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
         raise SweepError(f"{source}: a sweep file must be a mapping, got {type(data).__name__}")
     unknown = set(data) - SWEEP_KEYS
     if unknown:
-        raise SweepError(
-            f"{source}: unknown key(s) {sorted(unknown)}; valid: {sorted(SWEEP_KEYS)}"
-        )
+        raise SweepError(f"{source}: unknown key(s) {sorted(unknown)}; valid: {sorted(SWEEP_KEYS)}")
     for key in ("predictors", "policies", "n_episodes"):
         if key not in data:
             raise SweepError(f"{source}: missing required key {key!r}")
@@ -263,7 +261,9 @@ def load_sweep(path: str | Path) -> SweepConfig:
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise SweepError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+        raise SweepError(
+            f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})"
+        ) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -44,9 +44,15 @@ def digest(obj: Any) -> str:
 
 
 def file_sha256(path: Path) -> str:
-    """Full SHA-256 of a file's bytes."""
+    """Full SHA-256 of a file's bytes (cached per process by path, size and mtime)."""
+    st = Path(path).stat()
+    return _file_sha256(str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=4096)
+def _file_sha256(path: str, size: int, mtime_ns: int) -> str:
     h = hashlib.sha256()
-    with path.open("rb") as fh:
+    with open(path, "rb") as fh:
         while chunk := fh.read(_CHUNK):
             h.update(chunk)
     return h.hexdigest()

@@ -215,7 +215,9 @@ def run_sweep(
                 signals_raise(),
                 progress_bar(n_todo, progress) as advance,
                 contextlib.closing(
-                    stream(sweep.iter_tasks(skip), backend if n_todo else "local", workers, ray_address)
+                    stream(
+                        sweep.iter_tasks(skip), backend if n_todo else "local", workers, ray_address
+                    )
                 ) as produced,
             ):
                 try:

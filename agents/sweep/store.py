@@ -18,7 +18,6 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any, Final
 
-from agents.evaluation import json_line
 from agents.sweep.config import Key, SweepConfig, SweepError
 from agents.sweep.identity import COMPONENTS, SHARED, describe_differences
 from agents.sweep.preflight import SweepIdentity
@@ -283,11 +282,14 @@ class Appender:
     """Appends records to ``episodes.jsonl``, durably (flush + fsync after each)."""
 
     def __init__(self, path: Path) -> None:
+        from agents.evaluation import json_line
+
+        self._json_line = json_line
         self._fh = path.open("a", encoding="utf-8")
 
     def write(self, record: Mapping[str, Any]) -> dict[str, Any]:
         """Append one record; returns it as read back from disk (JSON round trip)."""
-        line = json_line(record)
+        line = self._json_line(record)
         self._fh.write(line + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())

@@ -55,11 +55,13 @@ USER_ERRORS: Final[tuple[type[BaseException], ...]] = (
 """Exception types that mean bad user input (exit code 2, message only)."""
 
 _CLICK_FLOW: Final[tuple[type[BaseException], ...]] = (
+    typer.Exit,
+    typer.Abort,
     click.exceptions.Exit,
     click.exceptions.Abort,
     click.ClickException,
 )
-"""Click's own control flow (typer.Exit is a RuntimeError): passed through untouched."""
+"""Typer's and click's own control flow (typer.Exit is a RuntimeError): passed through."""
 
 
 def to_jsonable(value: Any) -> Any:

@@ -50,9 +50,9 @@ def demo(
 
     from agents.report import write_report
     from agents.sweep import SweepInterrupted, parse_sweep, run_sweep
-    from thor_sim.cli.evaluate import command_line, exit_on_failures
     from predictors.defaults import default_checkpoint
     from predictors.training import TrainConfig
+    from thor_sim.cli.evaluate import command_line, exit_on_failures
     from thor_sim.data.builtin import default_data_dir, default_tracklets
     from thor_sim.synthetic.calibration import calibration_table
 

@@ -1,0 +1,134 @@
+"""Killing a `--workers 2` sweep leaves no worker processes behind (issue 9, finding 7):
+SIGTERM is turned into a clean stop (exit 143, pool terminated); after SIGKILL of the
+parent the workers get SIGTERM from the kernel (PR_SET_PDEATHSIG)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+
+def children(pid: int, marker: str = "") -> set[int]:
+    """Live (non-zombie) processes whose parent is ``pid`` (and whose command line
+    contains ``marker``)."""
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            status = (entry / "status").read_text()
+        except OSError:
+            continue
+        fields = dict(line.split(":\t", 1) for line in status.splitlines() if ":\t" in line)
+        if fields.get("PPid", "").strip() != str(pid) or fields["State"].startswith("Z"):
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if marker in cmdline:
+            found.add(int(entry.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/status").read_text().split("State:\t", 1)[1][0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+def test_sigterm_stops_a_two_worker_sweep_and_its_workers(tmp_path):
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(
+        yaml.safe_dump(
+            {
+                "predictors": ["none"],
+                "policies": ["goal-seeker"],
+                "n_episodes": 10_000,
+                "env": {"time_limit": 40.0},
+                "gif": False,
+            }
+        )
+    )
+    cmd = [sys.executable, "-m", "thor_sim.cli.main", "evaluate", str(sweep)]
+    cmd += ["--out", str(tmp_path / "out"), "--workers", "2", "--json"]
+    proc = subprocess.Popen(
+        cmd,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while len(children(proc.pid, "spawn_main")) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.1)
+        time.sleep(1.0)  # let the workers get busy
+        workers = children(proc.pid)  # the pool workers (and multiprocessing's helpers)
+        assert len(workers) >= 2
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert "interrupted by SIGTERM" in proc.stderr.read().decode()
+        deadline = time.monotonic() + 30
+        while any(alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [p for p in workers if alive(p)]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+POOL_SCRIPT = """
+import multiprocessing, os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from agents.sweep.backends import die_with_parent
+
+if __name__ == "__main__":
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(2, mp_context=ctx, initializer=die_with_parent,
+                               initargs=(os.getpid(),))
+    for i in range(2):
+        pool.submit(os.mkdir, os.path.join(sys.argv[1], f"started{i}"))
+    for _ in range(4):
+        pool.submit(time.sleep, 600)
+    time.sleep(600)
+"""
+
+
+def test_pool_workers_die_when_the_parent_is_killed(tmp_path):
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_SCRIPT)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(tmp_path)], env={**os.environ, "PYTHONPATH": str(ROOT)}
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.glob("started*"))) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None
+            time.sleep(0.05)
+        workers = children(proc.pid, "spawn_main")
+        assert len(workers) == 2
+        proc.kill()  # SIGKILL: no handler runs in the parent
+        proc.wait()
+        deadline = time.monotonic() + 20
+        while any(alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not [p for p in workers if alive(p)]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
