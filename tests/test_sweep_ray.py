@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from agents.report import write_report
 from agents.sweep import parse_sweep, read_records, run_sweep
 
 SWEEP = {
@@ -19,6 +20,13 @@ SWEEP = {
 }
 
 
+def run_sweep_csv(*args, **kwargs):
+    """run_sweep, then summary.csv (the report step without plots)."""
+    result = run_sweep(*args, **kwargs)
+    write_report(result, full=False)
+    return result
+
+
 def _records(out):
     return {
         k: json.dumps(v, sort_keys=True) for k, v in read_records(out / "episodes.jsonl").items()
@@ -28,7 +36,7 @@ def _records(out):
 @pytest.fixture(scope="module")
 def local_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("local")
-    result = run_sweep(parse_sweep(SWEEP), out, progress=False, report=False)
+    result = run_sweep_csv(parse_sweep(SWEEP), out, progress=False)
     return out, result
 
 
@@ -49,7 +57,7 @@ def test_local_sweep_on_real_env(local_run):
 
 def test_process_pool_gives_identical_results(local_run, tmp_path):
     out, _ = local_run
-    run_sweep(parse_sweep(SWEEP), tmp_path, workers=2, progress=False, report=False)
+    run_sweep_csv(parse_sweep(SWEEP), tmp_path, workers=2, progress=False)
     assert _records(tmp_path) == _records(out)
     assert (tmp_path / "summary.csv").read_bytes() == (out / "summary.csv").read_bytes()
 
@@ -60,8 +68,8 @@ def test_ray_backend_gives_identical_results(local_run, tmp_path):
     out, _ = local_run
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        result = run_sweep(
-            parse_sweep(SWEEP), tmp_path, backend="ray", workers=2, progress=False, report=False
+        result = run_sweep_csv(
+            parse_sweep(SWEEP), tmp_path, backend="ray", workers=2, progress=False
         )
     finally:
         ray.shutdown()

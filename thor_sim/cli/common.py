@@ -54,14 +54,24 @@ USER_ERRORS: Final[tuple[type[BaseException], ...]] = (
 )
 """Exception types that mean bad user input (exit code 2, message only)."""
 
-_CLICK_FLOW: Final[tuple[type[BaseException], ...]] = (
-    typer.Exit,
-    typer.Abort,
-    click.exceptions.Exit,
-    click.exceptions.Abort,
-    click.ClickException,
-)
-"""Typer's and click's own control flow (typer.Exit is a RuntimeError): passed through."""
+def _click_flow() -> tuple[type[BaseException], ...]:
+    flow: list[type[BaseException]] = [
+        typer.Exit,
+        typer.Abort,
+        click.exceptions.Exit,
+        click.exceptions.Abort,
+        click.ClickException,
+    ]
+    vendored = getattr(typer, "_click", None)  # typer >= 0.25 ships its own click
+    vendored_exc = getattr(vendored, "ClickException", None)
+    if isinstance(vendored_exc, type) and issubclass(vendored_exc, BaseException):
+        flow.append(vendored_exc)
+    return tuple(flow)
+
+
+_CLICK_FLOW: Final[tuple[type[BaseException], ...]] = _click_flow()
+"""Typer's and click's own control flow (typer.Exit is a RuntimeError; usage errors are
+click exceptions): passed through untouched."""
 
 
 def to_jsonable(value: Any) -> Any:
