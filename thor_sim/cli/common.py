@@ -54,6 +54,7 @@ USER_ERRORS: Final[tuple[type[BaseException], ...]] = (
 )
 """Exception types that mean bad user input (exit code 2, message only)."""
 
+
 def _click_flow() -> tuple[type[BaseException], ...]:
     flow: list[type[BaseException]] = [
         typer.Exit,
