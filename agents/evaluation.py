@@ -23,7 +23,7 @@ import numpy as np
 from agents.policies import Policy, get_policy, is_policy_path
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
-from predictors.base import Predictor, get_predictor
+from predictors import Predictor, get_predictor
 
 logger = logging.getLogger(__name__)
 

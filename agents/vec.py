@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from agents.policies import flatten_observation
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
-from predictors.base import Forecast, ObservedBatch, get_predictor
+from predictors import Forecast, ObservedBatch, get_predictor
 
 AUTO_RESET_TRIES: Final[int] = 5
 """Unseeded auto-resets retried this many times when the env cannot sample an episode."""

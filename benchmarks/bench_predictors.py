@@ -17,7 +17,9 @@ import numpy as np
 import torch
 
 from predictors import ObservedBatch, get_predictor
-from predictors.transformer import ModelConfig, Scaler, TrackletTransformer, TransformerPredictor
+from predictors.learned import Scaler, TransformerPredictor
+from predictors.specs import ModelConfig
+from predictors.transformer import TrackletTransformer
 from thor_sim.data.model import TrackletSet, velocities_from_positions
 from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, PAPER_AGENT_CLASSES, Vocabulary
 

@@ -16,7 +16,7 @@ from envs.config import REWARD_TERMS, EnvConfig
 from envs.geometry import layout_geometry, point_segment_distances, segment_distances
 from envs.robot import RobotState, make_robot_model
 from envs.sources import find_recording, get_layout, get_recordings
-from predictors.base import Forecast, ObservedBatch, get_predictor
+from predictors import Forecast, ObservedBatch, get_predictor
 from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
 from thor_sim.metrics import CollisionEvent, EpisodeLog, ForecastLog, compute_episode_metrics

@@ -1,17 +1,22 @@
-"""Trajectory and action predictors behind one protocol (:mod:`predictors.base`).
+"""Trajectory and action predictors behind one protocol (:mod:`predictors.protocol`).
 
-Untrained baselines (``cvm``, ``cvm-mean``, ``cvm-gauss``, ``oracle``, ``none``) and the
-paper's transformer family (``tf``, ``tf-agent``, ``tf-action``, ``tf-agent-action``,
-``act``, ``mtl-agent``, ``mtl-action``, ``mtl-agent-action``), resolved by
-:func:`get_predictor`. Torch is imported only when a transformer is used.
+Modules, dependencies pointing down:
+
+* :mod:`~predictors.protocol` — ``ObservedBatch`` in, ``Forecast`` out, the ``Predictor``
+  protocol; imports no implementation.
+* :mod:`~predictors.baselines` — ``none``, ``oracle``, ``cvm``, ``cvm-mean``, ``cvm-gauss``.
+* :mod:`~predictors.specs` — the transformer family's specs and sizes (no torch).
+* :mod:`~predictors.transformer` — the torch network; :mod:`~predictors.inference` — its
+  numpy forward, used for every forecast; :mod:`~predictors.learned` — the trained model
+  behind the protocol.
+* :mod:`~predictors.training`, :mod:`~predictors.checkpoint`, :mod:`~predictors.defaults`
+  (creates the default checkpoints), :mod:`~predictors.metrics`, :mod:`~predictors.cv`.
+* :mod:`~predictors.registry` — names → predictors (:func:`get_predictor`); never trains.
+
+Torch is imported only when a transformer is used.
 """
 
-from predictors.base import (
-    Forecast,
-    ObservedBatch,
-    Predictor,
-    available_predictors,
-    get_predictor,
-)
+from predictors.protocol import Forecast, ObservedBatch, Predictor
+from predictors.registry import available_predictors, get_predictor
 
 __all__ = ["Forecast", "ObservedBatch", "Predictor", "available_predictors", "get_predictor"]

@@ -4,24 +4,36 @@ Contents: format tag and version, the model config, weights (tensors), scaler st
 vocabularies, observation/prediction lengths, time step and training metrics — all
 tensors, dicts, lists, str, int, float, bool — so :func:`load_predictor` reads them
 with ``torch.load(weights_only=True)`` and never unpickles arbitrary objects.
+
+A checkpoint is refused (:class:`~thor_sim.data.errors.DataError` naming the file, and
+the key or tensor) when it cannot be read, carries another format tag or version, lacks a
+key, holds a tensor of the wrong name or shape for its model config, or holds NaN or
+infinite weights or scaler statistics (such a model forecasts NaN, which the env would
+silently treat like the ``none`` predictor).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any, Final
 
 import torch
 
-from predictors.training import check_model_data
-from predictors.transformer import ModelConfig, Scaler, TrackletTransformer, TransformerPredictor
+from predictors.learned import Scaler, TransformerPredictor
+from predictors.specs import ModelConfig
+from predictors.transformer import TrackletTransformer
 from thor_sim.data.errors import DataError
-from thor_sim.data.model import TrackletSet
 from thor_sim.data.vocab import Vocabulary
 
 FORMAT: Final[str] = "thor-sim-predictor"
 VERSION: Final[int] = 1
+REQUIRED_KEYS: Final[tuple[str, ...]] = (
+    "model", "state_dict", "state_scaler", "velocity_scaler", "vocabulary", "obs_len",
+    "pred_len", "dt", "metrics",
+)  # fmt: skip
+"""Keys every checkpoint holds besides ``format`` and ``version`` (``extra`` is optional)."""
 
 
 def save_predictor(
@@ -60,6 +72,8 @@ def save_predictor(
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """The raw checkpoint dict; :class:`DataError` when it is not a thor-sim checkpoint."""
     path = Path(path)
+    if path.is_dir():
+        raise DataError("is a directory, not a checkpoint file", file=str(path))
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     try:
@@ -68,27 +82,82 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         # torch's own message advises weights_only=False; we never unpickle objects.
         raise DataError(
             f"not a {FORMAT} checkpoint: torch.load(weights_only=True) cannot read it "
-            f"({type(exc).__name__})",
+            f"(a corrupt, truncated or unsafe file: {type(exc).__name__})",
             file=str(path),
         ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise DataError(f"not a {FORMAT} checkpoint", file=str(path))
+        tag = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise DataError(f"not a {FORMAT} checkpoint (format {tag!r})", file=str(path))
     if payload.get("version") != VERSION:
         raise DataError(
-            f"checkpoint version {payload.get('version')} is not supported (expected {VERSION})",
+            f"checkpoint version {payload.get('version')!r} is not supported (expected {VERSION})",
             file=str(path),
         )
+    missing = [k for k in REQUIRED_KEYS if k not in payload]
+    if missing:
+        raise DataError(f"checkpoint lacks keys {missing}", file=str(path))
     return payload
 
 
+def check_weights(state_dict: Any, network: TrackletTransformer, file: str) -> None:
+    """Refuse weights that are not exactly the tensors of ``network``, or not finite."""
+    if not isinstance(state_dict, dict):
+        raise DataError(f"'state_dict' is a {type(state_dict).__name__}, not a dict", file=file)
+    expected = network.state_dict()
+    missing = [k for k in expected if k not in state_dict]
+    unexpected = [k for k in state_dict if k not in expected]
+    if missing or unexpected:
+        raise DataError(
+            f"weights do not fit model {network.config.name!r}: missing tensors {missing}, "
+            f"unexpected tensors {unexpected}",
+            file=file,
+        )
+    for name, want in expected.items():
+        got = state_dict[name]
+        if not isinstance(got, torch.Tensor):
+            raise DataError(f"weight {name!r} is a {type(got).__name__}, not a tensor", file=file)
+        if tuple(got.shape) != tuple(want.shape):
+            raise DataError(
+                f"weight {name!r} has shape {tuple(got.shape)}, model "
+                f"{network.config.name!r} expects {tuple(want.shape)}",
+                file=file,
+            )
+        if not got.is_floating_point():
+            raise DataError(f"weight {name!r} has dtype {got.dtype}, expected float", file=file)
+        n_nan = int(torch.isnan(got).sum())
+        n_inf = int(torch.isinf(got).sum())
+        if n_nan or n_inf:
+            kind = "NaN" if n_nan else "inf"
+            raise DataError(
+                f"tensor {name!r} holds {kind} weights ({n_nan} NaN, {n_inf} inf of "
+                f"{got.numel()} values); a non-finite model is refused",
+                file=file,
+            )
+
+
+def _scaler(payload: dict[str, Any], key: str, file: str) -> Scaler:
+    d = payload[key]
+    if not isinstance(d, dict) or not {"mean", "std"} <= set(d):
+        raise DataError(f"{key!r} must hold 'mean' and 'std' lists", file=file)
+    values = [*d["mean"], *d["std"]]
+    if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+        raise DataError(f"{key!r} holds non-finite (NaN or inf) statistics: {d}", file=file)
+    return Scaler.from_dict(d)
+
+
 def load_predictor(path: str | Path) -> TransformerPredictor:
-    """Rebuild the predictor saved at ``path`` (eval mode)."""
+    """Rebuild the predictor saved at ``path`` (eval mode); refuses malformed checkpoints."""
     payload = read_checkpoint(path)
+    file = str(path)
     try:
         config = ModelConfig.from_dict(payload["model"])
         if (config.obs_len, config.pred_len) != (payload["obs_len"], payload["pred_len"]):
             raise DataError("checkpoint obs/pred lengths disagree with its model config")
+        dt = payload["dt"]
+        if not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0:
+            raise DataError(f"'dt' must be a finite time step > 0 s, got {dt!r}")
         network = TrackletTransformer(config)
+        check_weights(payload["state_dict"], network, file)
         network.load_state_dict(payload["state_dict"])
         vocab = payload["vocabulary"]
         predictor = TransformerPredictor(
@@ -96,21 +165,15 @@ def load_predictor(path: str | Path) -> TransformerPredictor:
             vocabulary=Vocabulary(
                 actions=tuple(vocab["actions"]), agent_classes=tuple(vocab["agent_classes"])
             ),
-            state_scaler=Scaler.from_dict(payload["state_scaler"]),
-            velocity_scaler=Scaler.from_dict(payload["velocity_scaler"]),
-            dt=float(payload["dt"]),
+            state_scaler=_scaler(payload, "state_scaler", file),
+            velocity_scaler=_scaler(payload, "velocity_scaler", file),
+            dt=float(dt),
             metrics=dict(payload["metrics"]),
         )
-    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
-        raise DataError(f"malformed checkpoint: {exc}", file=str(path)) from None
-    return predictor
-
-
-def check_compatible(predictor: TransformerPredictor, ts: TrackletSet) -> None:
-    """Refuse data whose length, action labels or vocabulary do not fit the checkpoint."""
-    try:
-        check_model_data(
-            predictor.name, ts, predictor.vocabulary, predictor.obs_len, predictor.pred_len
-        )
     except DataError as exc:
-        raise DataError(f"checkpoint does not match the data: {exc}") from None
+        if exc.file is None:
+            raise DataError(str(exc), file=file) from None
+        raise
+    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
+        raise DataError(f"malformed checkpoint: {exc}", file=file) from None
+    return predictor

@@ -18,10 +18,11 @@ from typing import Any, Final
 
 import numpy as np
 
-from predictors.base import BUILTIN_PREDICTORS, get_predictor
 from predictors.metrics import evaluate
-from predictors.training import TrainConfig, check_model_data, infer_vocabulary, train_predictor
-from predictors.transformer import MODEL_SPECS, PAPER_PARAMS, count_parameters
+from predictors.registry import BUILTIN_PREDICTORS, get_predictor
+from predictors.specs import MODEL_SPECS, PAPER_PARAMS, check_model_data, infer_vocabulary
+from predictors.training import TrainConfig, train_predictor
+from predictors.transformer import count_parameters
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import TrackletSet
 

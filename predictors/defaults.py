@@ -1,38 +1,32 @@
-"""Default checkpoints for the built-in data, trained once and cached.
+"""Creating the default checkpoints for the built-in data: train once, cache, reuse.
 
-:func:`default_checkpoint` looks for ``<name>.pt`` first among the checkpoints shipped in
-``predictors/checkpoints/`` and then in the cache
-``$THOR_SIM_CACHE`` (default ``~/.cache/thor-sim``) ``/checkpoints/<data-hash>/``;
-a checkpoint counts only when its recorded data hash equals the hash of the current
-built-in tracklets. When none exists the model is trained with the project's trainer
-(:func:`predictors.training.train_predictor`, default config) and cached.
+Only ``thor-sim predictors defaults`` and ``thor-sim demo`` call :func:`default_checkpoint`;
+the registry (:mod:`predictors.registry`) merely looks the result up and never trains.
+
+A default checkpoint is the shipped ``predictors/checkpoints/<name>.pt`` when its recorded
+data hash equals the hash of the data, else the cached
+``$THOR_SIM_CACHE/checkpoints/<key>/<name>.pt`` (``<key>`` =
+``builtin-<generator key>`` for the built-in data, the data hash for other data) when its
+recorded hash matches, else the model is trained with the project's trainer
+(:func:`predictors.training.train_predictor`, default config) and cached there.
 """
 
 from __future__ import annotations
 
 import hashlib
 import logging
-import os
 from pathlib import Path
-from typing import Final
 
 import numpy as np
 
+from predictors import registry
 from predictors.checkpoint import read_checkpoint, save_predictor
+from predictors.specs import MODEL_SPECS
 from predictors.training import TrainConfig, train_predictor
-from predictors.transformer import MODEL_SPECS
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import TrackletSet
 
 log = logging.getLogger(__name__)
-
-SHIPPED_DIR: Final[Path] = Path(__file__).parent / "checkpoints"
-
-
-def cache_dir() -> Path:
-    """Root of the checkpoint cache (outside the repository)."""
-    root = os.environ.get("THOR_SIM_CACHE")
-    return (Path(root) if root else Path.home() / ".cache" / "thor-sim") / "checkpoints"
 
 
 def data_hash(ts: TrackletSet) -> str:
@@ -63,6 +57,7 @@ def default_checkpoint(
     caching it when missing."""
     if name not in MODEL_SPECS:
         raise DataError(f"no default checkpoint for {name!r}; expected one of {list(MODEL_SPECS)}")
+    directory: Path | None = None
     if data is None:
         try:
             from thor_sim.data.builtin import default_tracklets
@@ -72,11 +67,12 @@ def default_checkpoint(
                 "pass a checkpoint path instead"
             ) from None
         data = default_tracklets()
+        directory = registry.builtin_cache_dir()
     digest = data_hash(data)
-    shipped = SHIPPED_DIR / f"{name}.pt"
+    shipped = registry.SHIPPED_DIR / f"{name}.pt"
     if _matches(shipped, digest):
         return shipped
-    cached = cache_dir() / digest / f"{name}.pt"
+    cached = (directory or registry.cache_dir() / digest) / f"{name}.pt"
     if _matches(cached, digest):
         return cached
     log.info(

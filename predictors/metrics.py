@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from predictors.base import Forecast, ObservedBatch, Predictor
+from predictors.protocol import Forecast, ObservedBatch, Predictor
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import OBSERVATION_LENGTH, TrackletSet
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
@@ -119,12 +119,9 @@ def evaluate(
     {action: {precision, recall, f1, support}} over future steps plus ``n_tracklets``,
     ``ade``, ``fde`` over tracklets whose last observed step carries that action.
     """
-    from predictors.transformer import TransformerPredictor
-
-    if isinstance(predictor, TransformerPredictor):
-        from predictors.checkpoint import check_compatible
-
-        check_compatible(predictor, ts)
+    check_data = getattr(predictor, "check_data", None)  # trained models check their inputs
+    if check_data is not None:
+        check_data(ts)
     obs_len = obs_len or getattr(predictor, "obs_len", OBSERVATION_LENGTH)
     if obs_len + predictor.pred_len != ts.length:
         raise DataError(

@@ -1,6 +1,6 @@
 """Training of the transformer family on a :class:`~thor_sim.data.model.TrackletSet`.
 
-Protocol (DESIGN.md §3): standard scalers fitted on the training part only, Adam
+Protocol (the paper's): standard scalers fitted on the training part only, Adam
 (lr 1e-3, weight decay 1e-4), batch 64, up to 250 epochs, early stopping (patience 20)
 on the validation loss with the best weights restored, ReduceLROnPlateau (patience 5).
 The validation split is carved from the given set with the config's seed. Loss =
@@ -25,22 +25,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from predictors.transformer import (
-    MODEL_SPECS,
-    ModelConfig,
-    Scaler,
-    TrackletTransformer,
-    TransformerPredictor,
-    future_velocities,
-)
+from predictors.learned import Scaler, TransformerPredictor, future_velocities
+from predictors.specs import MODEL_SPECS, ModelConfig, check_model_data, infer_vocabulary
+from predictors.transformer import TrackletTransformer
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import OBSERVATION_LENGTH, TIME_STEP, TrackletSet
 from thor_sim.data.vocab import (
-    ACTIONS,
-    AGENT_CLASSES,
     NO_ACTION,
-    PAPER_ACTIONS,
-    PAPER_AGENT_CLASSES,
     Vocabulary,
 )
 
@@ -135,55 +126,6 @@ def write_history(history: tuple[EpochLog, ...] | list[EpochLog], path: str | Pa
     return path
 
 
-def infer_vocabulary(ts: TrackletSet) -> Vocabulary:
-    """The paper's vocabulary when it covers the data's labels, else the paper's extended
-    by the classes/actions present (in global order)."""
-    classes = {AGENT_CLASSES[c] for c in np.unique(ts.agent_class)}
-    actions = {ACTIONS[a] for a in np.unique(ts.actions) if a != NO_ACTION}
-    keep_classes = classes | set(PAPER_AGENT_CLASSES)
-    keep_actions = actions | set(PAPER_ACTIONS)
-    return Vocabulary(
-        actions=tuple(a for a in ACTIONS if a in keep_actions),
-        agent_classes=tuple(c for c in AGENT_CLASSES if c in keep_classes),
-    )
-
-
-def check_model_data(
-    name: str, ts: TrackletSet, vocabulary: Vocabulary, obs_len: int, pred_len: int
-) -> None:
-    """Raise :class:`DataError` when model ``name`` cannot use ``ts``: missing action labels,
-    labels outside ``vocabulary``, or a tracklet length other than ``obs_len + pred_len``."""
-    spec = MODEL_SPECS[name]
-    if ts.length != obs_len + pred_len:
-        raise DataError(
-            f"{name} expects tracklets of {obs_len} observed + {pred_len} predicted steps, "
-            f"the data has {ts.length} steps"
-        )
-    if (spec.uses_actions or spec.predicts_actions) and not ts.has_actions:
-        missing = int(np.sum(ts.actions == NO_ACTION))
-        raise DataError(
-            f"{name} needs action labels on every step; the data has {missing} unlabelled "
-            f"steps of {ts.actions.size}"
-        )
-    if spec.uses_agent_class:
-        bad = set(np.unique(ts.agent_class).tolist()) - {
-            AGENT_CLASSES.index(c) for c in vocabulary.agent_classes
-        }
-        if bad:
-            raise DataError(
-                f"{name}: agent classes {sorted(AGENT_CLASSES[c] for c in bad)} are outside the "
-                f"model vocabulary {list(vocabulary.agent_classes)}"
-            )
-    if spec.uses_actions or spec.predicts_actions:
-        labelled = np.unique(ts.actions[ts.actions != NO_ACTION]).tolist()
-        bad = set(labelled) - set(vocabulary.global_actions())
-        if bad:
-            raise DataError(
-                f"{name}: actions {sorted(ACTIONS[a] for a in bad)} are outside the model "
-                f"vocabulary {list(vocabulary.actions)}"
-            )
-
-
 @contextlib.contextmanager
 def torch_determinism(seed: int, threads: int) -> Iterator[None]:
     """Seed torch, fix the thread count and request deterministic algorithms; restore after."""
@@ -222,9 +164,9 @@ def _tensors(predictor: TransformerPredictor, ts: TrackletSet, dt: float) -> _Te
     local = np.asarray(predictor.vocabulary.action_lookup())[np.maximum(future, 0)]
     target_action = np.where((future == NO_ACTION) | (local < 0), IGNORE_INDEX, local)
     return _Tensors(
-        state=state.clone(),
-        actions=actions.clone(),
-        agent_class=classes.clone(),
+        state=torch.from_numpy(state),
+        actions=torch.from_numpy(actions),
+        agent_class=torch.from_numpy(classes),
         target_velocity=torch.from_numpy(vel.astype(np.float32)),
         target_action=torch.from_numpy(target_action.astype(np.int64)),
     )
@@ -348,6 +290,10 @@ def train_predictor(
                         break
         network.load_state_dict(best_state)
         network.eval()
+        # The predictor snapshots the weights: rebuild it from the trained network.
+        predictor = TransformerPredictor(
+            network, vocabulary, state_scaler, velocity_scaler, dt=round(dt, 6)
+        )
     seconds = time.perf_counter() - started
     log.info("%s: trained %d epochs in %.1f s, best val loss %.4f at epoch %d",
              name, len(history), seconds, best_loss, best_epoch)  # fmt: skip

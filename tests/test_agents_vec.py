@@ -8,7 +8,7 @@ from gymnasium.wrappers import FlattenObservation
 
 from agents.vec import BatchedForecastVecEnv, concat_batches, make_vec_env, split_forecast
 from envs.warehouse_nav import WarehouseNavEnv
-from predictors.base import Forecast, ObservedBatch
+from predictors import Forecast, ObservedBatch
 
 TINY = {"time_limit": 6.0, "n_people": 4, "n_rays": 8}
 

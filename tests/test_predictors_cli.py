@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from test_predictors_fixtures import walkers
+from predictor_walkers import walkers
 from typer.testing import CliRunner
 
 from thor_sim.cli.main import app
@@ -97,13 +97,13 @@ def test_errors_exit_2(csv_paths, tmp_path: Path, args: list[str], message: str)
 
 def test_defaults_command_and_named_model(tmp_path: Path, monkeypatch) -> None:
     import thor_sim.data.builtin
-    from predictors import defaults
+    from predictors import defaults, registry
     from predictors.training import TrainConfig
 
     monkeypatch.setenv("THOR_SIM_CACHE", str(tmp_path))
     monkeypatch.setattr(thor_sim.data.builtin, "default_tracklets", lambda: walkers(20))
     monkeypatch.setattr(defaults, "TrainConfig", lambda: TrainConfig(epochs=1))
-    monkeypatch.setattr(defaults, "SHIPPED_DIR", tmp_path / "none")
+    monkeypatch.setattr(registry, "SHIPPED_DIR", tmp_path / "none")
     out = run_json("defaults", "--models", "tf")
     path = Path(out["checkpoints"]["tf"]["path"])
     assert path.is_file() and path.is_relative_to(tmp_path)

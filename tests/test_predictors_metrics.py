@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_predictors_fixtures import walkers
+from predictor_walkers import walkers
 
 from predictors import get_predictor
 from predictors.metrics import accuracy, ade, evaluate, fde, per_label_scores, weighted_f1

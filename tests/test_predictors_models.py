@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_predictors_fixtures import walkers
+from predictor_walkers import walkers
 
 from predictors import Forecast, ObservedBatch, available_predictors, get_predictor
-from predictors.cvm import ConstantVelocityPredictor, gaussian_weights
-from predictors.transformer import MODEL_SPECS, PAPER_PARAMS, parameter_count
+from predictors.baselines import ConstantVelocityPredictor, gaussian_weights
+from predictors.specs import MODEL_SPECS, PAPER_PARAMS
+from predictors.transformer import parameter_count
 from thor_sim.data.errors import DataError
 from thor_sim.data.vocab import ACTION_INDEX, NO_ACTION
 
@@ -135,7 +136,7 @@ def test_from_tracklets() -> None:
 
 
 def test_model_config_validation() -> None:
-    from predictors.transformer import ModelConfig
+    from predictors.specs import ModelConfig
 
     with pytest.raises(ValueError, match="unknown model"):
         ModelConfig(name="cvm")
@@ -143,3 +144,10 @@ def test_model_config_validation() -> None:
         ModelConfig(name="tf", obs_len=1)
     with pytest.raises(ValueError, match="divisible"):
         ModelConfig(name="tf", n_heads=5)
+
+
+def test_walkers_are_straight_lines() -> None:
+    ts = walkers(5)
+    steps = np.diff(ts.positions, axis=1)
+    np.testing.assert_allclose(steps, np.repeat(steps[:, :1], 19, axis=1), atol=1e-12)
+    assert ts.has_actions and not walkers(5, labelled=False).any_actions

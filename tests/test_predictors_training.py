@@ -9,14 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_predictors_fixtures import walkers
+from predictor_walkers import walkers
 
 from predictors import ObservedBatch, get_predictor
 from predictors.checkpoint import load_predictor, read_checkpoint, save_predictor
 from predictors.cv import CVConfig, cross_validate, format_table
 from predictors.defaults import data_hash, default_checkpoint
 from predictors.metrics import evaluate
-from predictors.training import TrainConfig, infer_vocabulary, train_predictor, write_history
+from predictors.specs import infer_vocabulary
+from predictors.training import TrainConfig, train_predictor, write_history
 from thor_sim.data.errors import DataError
 from thor_sim.data.vocab import AGENT_CLASS_INDEX, PAPER_ACTIONS, Vocabulary
 

@@ -44,8 +44,9 @@ def _fmt(value: Any) -> str:
 def list_models(json_out: JsonOption = False) -> None:
     """Every predictor with its parameter count (5 agent classes, 10 actions)."""
     with user_errors(ValueError):
-        from predictors.base import BUILTIN_PREDICTORS
-        from predictors.transformer import MODEL_SPECS, PAPER_PARAMS, parameter_count
+        from predictors.registry import BUILTIN_PREDICTORS
+        from predictors.specs import MODEL_SPECS, PAPER_PARAMS
+        from predictors.transformer import parameter_count
 
         models: dict[str, dict[str, Any]] = {}
         for name, factory in BUILTIN_PREDICTORS.items():
@@ -131,11 +132,11 @@ def eval_predictor(
 ) -> None:
     """ADE/FDE (and action ACC/F1) of a predictor on tracklets."""
     with user_errors(ValueError):
-        from predictors.base import get_predictor
         from predictors.metrics import evaluate
+        from predictors.registry import get_predictor
 
-        ts = _load(data)
-        result = evaluate(get_predictor(predictor), ts)
+        model = get_predictor(predictor)  # refuse a bad name or checkpoint before loading data
+        result = evaluate(model, _load(data))
         if json_out:
             print_json(result)
             return
@@ -203,7 +204,8 @@ def defaults(
         import time
 
         from predictors.cv import PAPER_MODELS
-        from predictors.defaults import SHIPPED_DIR, default_checkpoint
+        from predictors.defaults import default_checkpoint
+        from predictors.registry import SHIPPED_DIR
 
         names = [m.strip() for m in models.split(",") if m.strip()] if models else PAPER_MODELS
         out: dict[str, dict[str, Any]] = {}

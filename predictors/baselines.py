@@ -1,6 +1,8 @@
-"""Constant-velocity baselines (``cvm``, ``cvm-mean``, ``cvm-gauss``), pure numpy.
+"""Untrained baselines, pure numpy: ``none``, ``oracle`` and the constant-velocity family.
 
-Each extrapolates one per-step displacement ``d`` from the last observed position:
+``none`` forecasts nothing (NaN positions); ``oracle`` returns the logged future. The
+constant-velocity models (``cvm``, ``cvm-mean``, ``cvm-gauss``) each extrapolate one
+per-step displacement ``d`` from the last observed position:
 ``p[T_obs + k] = p[T_obs - 1] + (k + 1) * d`` for k = 0..T_pred-1. The displacement is
 
 * ``last``: the last observed displacement ``p[-1] - p[-2]``;
@@ -16,8 +18,9 @@ from typing import Final
 
 import numpy as np
 
-from predictors.base import Forecast, ObservedBatch
+from predictors.protocol import N_GLOBAL_ACTIONS, Forecast, ObservedBatch
 from thor_sim.data.model import PREDICTION_LENGTH
+from thor_sim.data.vocab import NO_ACTION
 
 CVM_NAMES: Final[dict[str, str]] = {"last": "cvm", "mean": "cvm-mean", "gauss": "cvm-gauss"}
 
@@ -76,3 +79,62 @@ class ConstantVelocityPredictor:
         d = self.displacement(batch.positions)
         k = np.arange(1, self.pred_len + 1, dtype=np.float64)
         return Forecast(positions=batch.positions[:, -1, None, :] + k[None, :, None] * d[:, None])
+
+
+@dataclass(frozen=True)
+class NoPredictor:
+    """``none``: no forecast at all — positions are NaN (the env masks them out)."""
+
+    pred_len: int = PREDICTION_LENGTH
+    name: str = "none"
+    predicts_trajectory: bool = False
+    predicts_actions: bool = False
+    needs_actions: bool = False
+    needs_agent_class: bool = False
+    needs_future: bool = False
+
+    def __post_init__(self) -> None:
+        if self.pred_len < 1:
+            raise ValueError(f"pred_len must be >= 1, got {self.pred_len}")
+
+    def predict(self, batch: ObservedBatch) -> Forecast:
+        """(B, pred_len, 2) NaN positions, no actions."""
+        return Forecast(positions=np.full((len(batch), self.pred_len, 2), np.nan))
+
+
+@dataclass(frozen=True)
+class OraclePredictor:
+    """``oracle``: the logged future, with one-hot action probabilities when given.
+
+    Future steps without a label (``NO_ACTION``) get an all-zero probability row.
+    """
+
+    pred_len: int = PREDICTION_LENGTH
+    name: str = "oracle"
+    predicts_trajectory: bool = True
+    predicts_actions: bool = True
+    needs_actions: bool = False
+    needs_agent_class: bool = False
+    needs_future: bool = True
+
+    def __post_init__(self) -> None:
+        if self.pred_len < 1:
+            raise ValueError(f"pred_len must be >= 1, got {self.pred_len}")
+
+    def predict(self, batch: ObservedBatch) -> Forecast:
+        """The first ``pred_len`` logged future steps of ``batch``."""
+        if batch.future_positions is None:
+            raise ValueError("the oracle predictor needs ObservedBatch.future_positions")
+        if batch.future_positions.shape[1] < self.pred_len:
+            raise ValueError(
+                f"the oracle needs {self.pred_len} future steps, "
+                f"the batch holds {batch.future_positions.shape[1]}"
+            )
+        positions = np.array(batch.future_positions[:, : self.pred_len], dtype=np.float64)
+        probs = None
+        if batch.future_actions is not None:
+            future = np.asarray(batch.future_actions[:, : self.pred_len])
+            probs = np.zeros((*future.shape, N_GLOBAL_ACTIONS))
+            b, t = np.nonzero(future != NO_ACTION)
+            probs[b, t, future[b, t]] = 1.0
+        return Forecast(positions=positions, action_probs=probs)

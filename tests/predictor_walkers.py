@@ -1,4 +1,7 @@
-"""Synthetic tracklets shared by the predictors tests (constant-velocity walkers)."""
+"""Synthetic tracklets shared by the predictors tests (constant-velocity walkers).
+
+A helper module, not a test file: ``from predictor_walkers import walkers``.
+"""
 
 from __future__ import annotations
 
@@ -40,10 +43,3 @@ def walkers(n: int = 120, *, seed: int = 0, labelled: bool = True, length: int =
         recording=np.array([f"run_{i % 6}" for i in range(n)], dtype=object),
         tracklet_id=np.arange(n, dtype=np.int64),
     )
-
-
-def test_walkers_are_straight_lines() -> None:
-    ts = walkers(5)
-    steps = np.diff(ts.positions, axis=1)
-    np.testing.assert_allclose(steps, np.repeat(steps[:, :1], 19, axis=1), atol=1e-12)
-    assert ts.has_actions and not walkers(5, labelled=False).any_actions

@@ -1,0 +1,126 @@
+"""Predictor names → predictors. Resolving a name never trains a model or generates data.
+
+* Untrained baselines (``none``, ``oracle``, ``cvm``, ``cvm-mean``, ``cvm-gauss``) are built
+  from :data:`BUILTIN_PREDICTORS`.
+* A trained model's name (``tf-agent-action``, ...) loads its default checkpoint for the
+  built-in data (:func:`default_checkpoint_path`): the one cached by
+  ``thor-sim predictors defaults`` (or ``thor-sim demo``) for the current built-in data
+  set, else the one shipped in ``predictors/checkpoints/``. When neither exists the error
+  names the command that creates it.
+* Anything else is a checkpoint path (:func:`predictors.checkpoint.load_predictor`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Final
+
+from predictors.baselines import ConstantVelocityPredictor, NoPredictor, OraclePredictor
+from predictors.protocol import Predictor
+from predictors.specs import MODEL_SPECS
+from thor_sim.data.errors import DataError
+
+SHIPPED_DIR: Final[Path] = Path(__file__).parent / "checkpoints"
+"""Default checkpoints shipped with the package, ``<name>.pt``."""
+
+
+def _cvm_factory(kind: str) -> Callable[..., Predictor]:
+    def make(**kwargs: Any) -> Predictor:
+        return ConstantVelocityPredictor(mode=kind, **kwargs)
+
+    return make
+
+
+BUILTIN_PREDICTORS: Final[dict[str, Callable[..., Predictor]]] = {
+    "cvm": _cvm_factory("last"),
+    "cvm-mean": _cvm_factory("mean"),
+    "cvm-gauss": _cvm_factory("gauss"),
+    "oracle": OraclePredictor,
+    "none": NoPredictor,
+}
+"""Predictors that need no training, by registry name."""
+
+
+def trained_model_names() -> list[str]:
+    """Registry names of the trainable transformer models (the paper's 8)."""
+    return list(MODEL_SPECS)
+
+
+def available_predictors() -> list[str]:
+    """Every registry name: the untrained baselines, then the trainable models."""
+    return [*BUILTIN_PREDICTORS, *trained_model_names()]
+
+
+def cache_dir() -> Path:
+    """Root of the checkpoint cache (outside the repository):
+    ``$THOR_SIM_CACHE`` (default ``~/.cache/thor-sim``) ``/checkpoints``."""
+    root = os.environ.get("THOR_SIM_CACHE")
+    return (Path(root).expanduser() if root else Path.home() / ".cache" / "thor-sim") / (
+        "checkpoints"
+    )
+
+
+def builtin_cache_dir() -> Path | None:
+    """Cache directory of the default checkpoints for the current built-in data set, keyed
+    by the data set's generator key (a hash of its sources and parameters, computed without
+    generating anything); None when the built-in data is not installed."""
+    try:
+        from thor_sim.data.builtin import cache_key
+    except ModuleNotFoundError:
+        return None
+    return cache_dir() / f"builtin-{cache_key()}"
+
+
+def default_checkpoint_path(name: str) -> Path:
+    """The default checkpoint of trained model ``name``: cached for the current built-in
+    data (by ``thor-sim predictors defaults``), else shipped. Never trains.
+
+    Raises:
+        DataError: ``name`` is not a trained model, or it has no default checkpoint.
+    """
+    if name not in MODEL_SPECS:
+        raise DataError(f"no default checkpoint for {name!r}; expected one of {list(MODEL_SPECS)}")
+    cached_dir = builtin_cache_dir()
+    candidates = [] if cached_dir is None else [cached_dir / f"{name}.pt"]
+    candidates.append(SHIPPED_DIR / f"{name}.pt")
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise DataError(
+        f"no default checkpoint for {name!r} (looked for {', '.join(map(str, candidates))}); "
+        f"create it with `thor-sim predictors defaults --models {name}` (or `thor-sim demo`), "
+        "or pass a checkpoint path"
+    )
+
+
+def get_predictor(spec: str | Path | Predictor, **kwargs: Any) -> Predictor:
+    """Resolve a predictor.
+
+    Args:
+        spec: a Predictor (returned as is), a registry name, or a checkpoint path. A
+            trainable model's name loads its default checkpoint
+            (:func:`default_checkpoint_path`; never trains).
+        kwargs: constructor arguments of untrained predictors (e.g. ``sigma`` for
+            ``cvm-gauss``, ``pred_len``).
+    """
+    if isinstance(spec, Predictor) and not isinstance(spec, str | Path):
+        return spec
+    text = str(spec)
+    if text in BUILTIN_PREDICTORS:
+        return BUILTIN_PREDICTORS[text](**kwargs)
+    if text in MODEL_SPECS:
+        if kwargs:
+            raise ValueError(f"trained model {text!r} takes no keyword arguments, got {kwargs}")
+        path = default_checkpoint_path(text)
+    else:
+        path = Path(text)
+        if path.suffix not in (".pt", ".pth") and not path.exists():
+            raise DataError(
+                f"unknown predictor {text!r}; expected a checkpoint path or one of "
+                f"{available_predictors()}"
+            )
+    from predictors.checkpoint import load_predictor  # torch only for trained models
+
+    return load_predictor(path)
