@@ -1,5 +1,9 @@
 """Predictor speed: forecasts per second at several batch sizes on 1 thread (JSON).
 
+``tf-agent-action`` is the forecast every call site uses (the numpy forward);
+``tf-agent-action (torch)`` is the same model through the torch module, timed in the same
+run for comparison.
+
 Usage: ``python benchmarks/bench_predictors.py [--cv] [--jobs 2]``. With ``--cv`` also
 times the full default 5-fold CV of the paper's 8 models on 1227 tracklets (the built-in
 data when available, else synthetic turning walkers) — this takes minutes.
@@ -47,6 +51,16 @@ def untrained(name: str) -> TransformerPredictor:
         Scaler(np.zeros(4), np.ones(4)),
         Scaler(np.zeros(2), np.ones(2)),
     )
+
+
+class _TorchForward:
+    """``predict`` through the torch module (the reference the numpy forward matches)."""
+
+    def __init__(self, predictor: TransformerPredictor) -> None:
+        self.predictor = predictor
+
+    def predict(self, batch: ObservedBatch):  # noqa: ANN201 - a Forecast
+        return self.predictor.predict_torch(batch)
 
 
 def forecasts_per_second(predictor, batch: ObservedBatch, min_seconds: float = 1.0) -> dict:
@@ -106,7 +120,12 @@ def main() -> None:
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     out: dict = {"threads": 1, "python": platform.python_version(), "torch": torch.__version__}
-    predictors = {"cvm": get_predictor("cvm"), "tf-agent-action": untrained("tf-agent-action")}
+    model = untrained("tf-agent-action")
+    predictors = {
+        "cvm": get_predictor("cvm"),
+        "tf-agent-action": model,
+        "tf-agent-action (torch)": _TorchForward(model),
+    }
     out["inference"] = {
         name: {str(b): forecasts_per_second(p, random_batch(b, rng)) for b in BATCH_SIZES}
         for name, p in predictors.items()

@@ -30,7 +30,10 @@ Linear = tuple[np.ndarray, np.ndarray]
 
 @dataclass(frozen=True)
 class EncoderLayerWeights:
-    """One post-norm encoder layer: self-attention, then a ReLU feed-forward."""
+    """One post-norm encoder layer: self-attention, then a ReLU feed-forward.
+
+    The query part of ``in_proj`` is pre-multiplied by 1/sqrt(head dim).
+    """
 
     in_proj: Linear  # (d, 3d), (3d,)
     out_proj: Linear  # (d, d), (d,)
@@ -38,144 +41,206 @@ class EncoderLayerWeights:
     linear1: Linear  # (d, ff), (ff,)
     linear2: Linear  # (ff, d), (d,)
     norm2: Linear  # gain (d,), bias (d,)
-    eps1: float
-    eps2: float
+    eps1: np.float32
+    eps2: np.float32
 
 
-def _linear(x: np.ndarray, layer: Linear) -> np.ndarray:
-    return x @ layer[0] + layer[1]
+def _layer_norm(x: np.ndarray, norm: Linear, eps: np.float32) -> np.ndarray:
+    """LayerNorm over the last axis of (..., d) float32 (biased variance, as torch)."""
+    d = x.shape[-1]
+    centred = x - np.add.reduce(x, axis=-1, keepdims=True) / d
+    var = np.add.reduce(centred * centred, axis=-1, keepdims=True) / d
+    centred /= np.sqrt(var + eps)
+    centred *= norm[0]
+    centred += norm[1]
+    return centred
 
 
-def _mlp(x: np.ndarray, first: Linear, second: Linear) -> np.ndarray:
-    return _linear(np.maximum(_linear(x, first), 0.0), second)
+def _softmax_inplace(x: np.ndarray) -> np.ndarray:
+    x -= x.max(axis=-1, keepdims=True)
+    np.exp(x, out=x)
+    x /= np.add.reduce(x, axis=-1, keepdims=True)
+    return x
 
 
-def _layer_norm(x: np.ndarray, norm: Linear, eps: float) -> np.ndarray:
-    mean = x.mean(axis=-1, keepdims=True)
-    centred = x - mean
-    var = np.mean(centred * centred, axis=-1, keepdims=True)
-    return centred / np.sqrt(var + np.float32(eps)) * norm[0] + norm[1]
+@dataclass(frozen=True)
+class Decoder:
+    """A decoder MLP whose first layer is split: ``pooled @ first[0] + class_table[c]``
+    (the agent-class embedding already multiplied through, bias folded in) → ReLU →
+    ``second``."""
+
+    first: np.ndarray  # (d_model, hidden)
+    class_table: np.ndarray  # (n_agent_classes or 1, hidden), first bias included
+    second: Linear  # (hidden, out), (out,)
 
 
-def _softmax(x: np.ndarray) -> np.ndarray:
-    e = np.exp(x - x.max(axis=-1, keepdims=True))
-    return e / e.sum(axis=-1, keepdims=True)
+def _tensor(t: object) -> np.ndarray:
+    return np.array(t.detach().cpu().numpy(), dtype=np.float32)  # type: ignore[attr-defined]
+
+
+def _linear_of(lin: object) -> Linear:
+    return (np.ascontiguousarray(_tensor(lin.weight).T), _tensor(lin.bias))  # type: ignore[attr-defined]
+
+
+def _decoder_of(seq: object, agent_embedding: np.ndarray | None, d_model: int) -> Decoder:
+    w, b = _linear_of(seq[0])  # type: ignore[index]
+    table = b[None] if agent_embedding is None else agent_embedding @ w[d_model:] + b
+    return Decoder(
+        first=np.ascontiguousarray(w[:d_model]),
+        class_table=np.ascontiguousarray(table, dtype=np.float32),
+        second=_linear_of(seq[2]),  # type: ignore[index]
+    )
 
 
 @dataclass(frozen=True)
 class NumpyTransformer:
     """Eval-mode forward of a :class:`~predictors.transformer.TrackletTransformer`.
 
+    Embeddings are multiplied through the first linear layer they feed once, at snapshot
+    time, so a call is a short fixed sequence of float32 array operations.
+
     Attributes:
         config: the model's sizes.
-        action_embedding: (n_actions + 1, E_a) float32, or None.
-        input_mlp: the two linear layers of the input MLP.
-        positional: (T_obs, d_model) float32 position encoding.
+        state_in: (4, hidden) first input-MLP weights of the state features.
+        action_table: (n_actions + 1, hidden) action embeddings through the first input
+            layer, its bias included ((1, hidden) bias only for models without actions).
+        input_out: second input-MLP layer (hidden, d_model) and its bias plus the
+            positional encoding, (T_obs, d_model).
         layers: the encoder layers.
-        agent_embedding: (n_agent_classes, E_c) float32, or None.
-        trajectory_decoder / action_decoder: the two linear layers of each decoder, or None.
+        trajectory_decoder / action_decoder: the decoders, or None.
     """
 
     config: ModelConfig
-    action_embedding: np.ndarray | None
-    input_mlp: tuple[Linear, Linear]
-    positional: np.ndarray
+    state_in: np.ndarray
+    action_table: np.ndarray
+    input_out: Linear
     layers: tuple[EncoderLayerWeights, ...]
-    agent_embedding: np.ndarray | None
-    trajectory_decoder: tuple[Linear, Linear] | None
-    action_decoder: tuple[Linear, Linear] | None
+    trajectory_decoder: Decoder | None
+    action_decoder: Decoder | None
 
     @staticmethod
     def from_module(module: TrackletTransformer) -> NumpyTransformer:
         """Snapshot (copy) the weights of ``module``; later changes to it are not seen."""
-
-        def array(tensor: object) -> np.ndarray:
-            return np.array(tensor.detach().cpu().numpy(), dtype=np.float32)  # type: ignore[attr-defined]
-
-        def linear(lin: object) -> Linear:
-            return (np.ascontiguousarray(array(lin.weight).T), array(lin.bias))  # type: ignore[attr-defined]
-
-        def mlp(seq: object) -> tuple[Linear, Linear] | None:
-            return None if seq is None else (linear(seq[0]), linear(seq[2]))  # type: ignore[index]
-
+        cfg = module.config
+        w1, b1 = _linear_of(module.input_mlp[0])
+        if module.action_embedding is None:
+            action_table = b1[None]
+        else:
+            action_table = _tensor(module.action_embedding.weight) @ w1[4:] + b1
+        w2, b2 = _linear_of(module.input_mlp[2])
         layers = []
+        scale = np.float32(1.0 / np.sqrt(cfg.d_model // cfg.n_heads))
         for layer in module.encoder.layers:
             if layer.norm_first or layer.activation_relu_or_gelu != 1:
                 raise ValueError("the numpy forward supports post-norm ReLU encoder layers only")
             attn = layer.self_attn
+            w_in = np.ascontiguousarray(_tensor(attn.in_proj_weight).T)
+            b_in = _tensor(attn.in_proj_bias)
+            w_in[:, : cfg.d_model] *= scale
+            b_in[: cfg.d_model] *= scale
             layers.append(
                 EncoderLayerWeights(
-                    in_proj=(
-                        np.ascontiguousarray(array(attn.in_proj_weight).T),
-                        array(attn.in_proj_bias),
-                    ),
-                    out_proj=linear(attn.out_proj),
-                    norm1=(array(layer.norm1.weight), array(layer.norm1.bias)),
-                    linear1=linear(layer.linear1),
-                    linear2=linear(layer.linear2),
-                    norm2=(array(layer.norm2.weight), array(layer.norm2.bias)),
-                    eps1=float(layer.norm1.eps),
-                    eps2=float(layer.norm2.eps),
+                    in_proj=(w_in, b_in),
+                    out_proj=_linear_of(attn.out_proj),
+                    norm1=(_tensor(layer.norm1.weight), _tensor(layer.norm1.bias)),
+                    linear1=_linear_of(layer.linear1),
+                    linear2=_linear_of(layer.linear2),
+                    norm2=(_tensor(layer.norm2.weight), _tensor(layer.norm2.bias)),
+                    eps1=np.float32(layer.norm1.eps),
+                    eps2=np.float32(layer.norm2.eps),
                 )
             )
         if module.encoder.norm is not None:
             raise ValueError("the numpy forward supports encoders without a final norm only")
+        agent = None if module.agent_embedding is None else _tensor(module.agent_embedding.weight)
         return NumpyTransformer(
-            config=module.config,
-            action_embedding=(
-                None if module.action_embedding is None else array(module.action_embedding.weight)
-            ),
-            input_mlp=mlp(module.input_mlp),  # type: ignore[arg-type]
-            positional=array(module.positional),
+            config=cfg,
+            state_in=np.ascontiguousarray(w1[:4]),
+            action_table=np.ascontiguousarray(action_table, dtype=np.float32),
+            input_out=(w2, (b2 + _tensor(module.positional)).astype(np.float32)),
             layers=tuple(layers),
-            agent_embedding=(
-                None if module.agent_embedding is None else array(module.agent_embedding.weight)
+            trajectory_decoder=(
+                None
+                if module.trajectory_decoder is None
+                else _decoder_of(module.trajectory_decoder, agent, cfg.d_model)
             ),
-            trajectory_decoder=mlp(module.trajectory_decoder),
-            action_decoder=mlp(module.action_decoder),
+            action_decoder=(
+                None
+                if module.action_decoder is None
+                else _decoder_of(module.action_decoder, agent, cfg.d_model)
+            ),
         )
 
-    def _attention(self, x: np.ndarray, w: EncoderLayerWeights) -> np.ndarray:
-        """Multi-head self-attention of (B, T, d) float32."""
-        b, t, d = x.shape
-        heads = self.config.n_heads
-        dh = d // heads
-        qkv = _linear(x, w.in_proj).reshape(b, t, 3, heads, dh).transpose(2, 0, 3, 1, 4)
-        q, k, v = qkv[0], qkv[1], qkv[2]  # (B, H, T, dh)
-        scores = (q * np.float32(1.0 / np.sqrt(dh))) @ k.transpose(0, 1, 3, 2)
-        context = _softmax(scores) @ v  # (B, H, T, dh)
-        return _linear(context.transpose(0, 2, 1, 3).reshape(b, t, d), w.out_proj)
+    def _decode(self, dec: Decoder, pooled: np.ndarray, classes: np.ndarray) -> np.ndarray:
+        """(B, 1, d_model) pooled → (B, 1, out)."""
+        hidden = pooled @ dec.first
+        if len(dec.class_table) > 1:
+            hidden += dec.class_table[classes][:, None]
+        else:
+            hidden += dec.class_table
+        np.maximum(hidden, 0.0, out=hidden)
+        out = hidden @ dec.second[0]
+        out += dec.second[1]
+        return out
 
     def forward(
         self, state: np.ndarray, actions: np.ndarray, agent_class: np.ndarray
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Scaled state (B, T, 4) float32, local actions (B, T) int (``n_actions`` =
         unknown), local classes (B,) int → scaled future velocities (B, P, 2) and action
-        logits (B, P, A), float32 (None for a head the model lacks)."""
-        x = state.astype(np.float32, copy=False)
-        if self.action_embedding is not None:
-            x = np.concatenate([x, self.action_embedding[actions]], axis=-1)
-        h = _mlp(x, *self.input_mlp) + self.positional
+        logits (B, P, A), float32 (None for a head the model lacks).
+
+        Every product is taken per tracklet ((T, ·) @ (·, ·) matrices stacked over B), so a
+        tracklet's forecast does not depend on the other tracklets of the batch, and BLAS
+        stays single-threaded (its matrices are below OpenBLAS's threading threshold).
+        """
+        cfg = self.config
+        b, t = state.shape[:2]
+        d, heads = cfg.d_model, cfg.n_heads
+        dh = d // heads
+        h = state.astype(np.float32, copy=False) @ self.state_in  # (B, T, hidden)
+        h += self.action_table[actions] if len(self.action_table) > 1 else self.action_table
+        np.maximum(h, 0.0, out=h)
+        h = h @ self.input_out[0]
+        h += self.input_out[1]  # bias + positional encoding
         for w in self.layers:
-            h = _layer_norm(h + self._attention(h, w), w.norm1, w.eps1)
-            h = _layer_norm(h + _mlp(h, w.linear1, w.linear2), w.norm2, w.eps2)
-        pooled = h.mean(axis=1)
-        if self.agent_embedding is not None:
-            pooled = np.concatenate([pooled, self.agent_embedding[agent_class]], axis=-1)
-        b, p = pooled.shape[0], self.config.pred_len
+            qkv = h @ w.in_proj[0]
+            qkv += w.in_proj[1]
+            qkv = qkv.reshape(b, t, 3, heads, dh).transpose(2, 0, 3, 1, 4)  # (3, B, H, T, dh)
+            # keys on axis -2: the softmax reduces along a non-contiguous axis, which numpy
+            # vectorises (reductions along a short last axis are slow)
+            weights = qkv[1] @ qkv[0].transpose(0, 1, 3, 2)  # (B, H, T_key, T_query)
+            weights -= weights.max(axis=-2, keepdims=True)
+            np.exp(weights, out=weights)
+            weights /= np.add.reduce(weights, axis=-2, keepdims=True)
+            context = (weights.transpose(0, 1, 3, 2) @ qkv[2]).transpose(0, 2, 1, 3)
+            context = context.reshape(b, t, d)
+            attn = context @ w.out_proj[0]
+            attn += w.out_proj[1]
+            attn += h
+            h = _layer_norm(attn, w.norm1, w.eps1)
+            ff = h @ w.linear1[0]
+            ff += w.linear1[1]
+            np.maximum(ff, 0.0, out=ff)
+            out = ff @ w.linear2[0]
+            out += w.linear2[1]
+            out += h
+            h = _layer_norm(out, w.norm2, w.eps2)
+        pooled = np.add.reduce(h, axis=1, keepdims=True) / np.float32(t)  # (B, 1, d)
+        p = cfg.pred_len
         velocities = (
             None
             if self.trajectory_decoder is None
-            else _mlp(pooled, *self.trajectory_decoder).reshape(b, p, 2)
+            else self._decode(self.trajectory_decoder, pooled, agent_class).reshape(b, p, 2)
         )
         logits = (
             None
             if self.action_decoder is None
-            else _mlp(pooled, *self.action_decoder).reshape(b, p, self.config.n_actions)
+            else self._decode(self.action_decoder, pooled, agent_class).reshape(b, p, cfg.n_actions)
         )
         return velocities, logits
 
     @staticmethod
     def softmax(logits: np.ndarray) -> np.ndarray:
-        """Softmax over the last axis (float32 in, float32 out)."""
-        return _softmax(logits)
+        """Softmax over the last axis (float32 in, float32 out; ``logits`` is kept)."""
+        return _softmax_inplace(np.array(logits, dtype=np.float32))

@@ -164,3 +164,15 @@ def test_env_with_a_named_model_never_trains(no_training, monkeypatch) -> None:
             scene_recordings=[two_people_recording()],
             predictor="tf-agent-action",
         )
+
+
+def test_a_forecast_does_not_depend_on_the_rest_of_the_batch() -> None:
+    """Per-tracklet products: env (one env's people) and vec env (all envs' people in one
+    call) give bit-identical forecasts for the same person."""
+    predictor = load_predictor(SHIPPED_DIR / "mtl-agent-action.pt")
+    obs = batch(16, seed=9)
+    together = predictor.predict(obs)
+    for i in (0, 7, 15):
+        alone = predictor.predict(ObservedBatch.from_tracklets(walkers(16, seed=9)[[i]]))
+        np.testing.assert_array_equal(alone.positions[0], together.positions[i])
+        np.testing.assert_array_equal(alone.action_probs[0], together.action_probs[i])
