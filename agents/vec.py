@@ -2,8 +2,8 @@
 
 ``WarehouseNavEnv.step`` is split into three public phases (``advance``,
 ``forecast_inputs``, ``finish_step``). :class:`BatchedForecastVecEnv` runs phase 1 in every
-env, concatenates their observed batches into one :class:`~predictors.base.ObservedBatch`,
-calls the (shared) predictor once, splits the :class:`~predictors.base.Forecast` back, and
+env, concatenates their observed batches into one :class:`~predictors.protocol.ObservedBatch`,
+calls the (shared) predictor once, splits the :class:`~predictors.protocol.Forecast` back, and
 runs phase 3 in every env. Observation wrappers (e.g. ``FlattenObservation``) are applied
 on top of the inner env's observation, outermost last.
 """

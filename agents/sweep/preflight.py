@@ -61,13 +61,14 @@ class SweepIdentity:
 
 def _checkpoint_path(spec: str) -> Path | None:
     """The checkpoint file behind a predictor spec (None for untrained baselines)."""
-    from predictors.base import available_predictors, trained_model_names
+    from predictors.registry import (
+        available_predictors,
+        default_checkpoint_path,
+        trained_model_names,
+    )
 
-    trained = trained_model_names()
-    if spec in trained:
-        from predictors.defaults import default_checkpoint
-
-        return Path(default_checkpoint(spec))
+    if spec in trained_model_names():
+        return default_checkpoint_path(spec)  # never trains: a missing one is a clear error
     if spec in available_predictors():
         return None
     path = Path(spec)
