@@ -12,7 +12,9 @@ import numpy as np
 
 from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import TIME_STEP, Recording
+from thor_sim.data.vocab import NO_ACTION
 from thor_sim.world.layout import Layout, default_layout, load_layout
+from thor_sim.world.occupancy import AUTO_LAYOUT, auto_layout, warn_obstacle_overlap
 
 logger = logging.getLogger(__name__)
 
@@ -21,10 +23,82 @@ OUTSIDE_MARGIN: Final[float] = 1.0
 people in doorways); farther out, the data does not belong to the layout."""
 
 
+def get_layout(
+    path: str | None,
+    data: str | None = None,
+    scene_recordings: Sequence[Recording] | None = None,
+) -> Layout:
+    """The layout the env replays ``data`` in.
+
+    ``path`` is a layout file, a map YAML (ROS ``map_server`` or THÖR-MAGNI, see
+    :mod:`thor_sim.world.occupancy`) or ``"auto"`` (a walled box around the recordings).
+    Without a layout, the built-in data (``data`` None) uses the shipped THÖR-MAGNI lab
+    layout and external data ``auto``, with a logged warning saying so. For file data, a
+    warning counts the logged samples that fall inside the layout's obstacles.
+    ``scene_recordings`` (recordings built in code) take the place of ``data`` for ``auto``.
+    """
+    if scene_recordings is not None:
+        if path == AUTO_LAYOUT:
+            return auto_layout(scene_recordings)
+        return _file_layout(path, None)
+    return _file_layout(path, data)
+
+
 @functools.lru_cache(maxsize=8)
-def get_layout(path: str | None) -> Layout:
-    """The layout at ``path`` (None = the shipped THÖR-MAGNI lab layout)."""
-    return default_layout() if path is None else load_layout(path)
+def _file_layout(path: str | None, data: str | None) -> Layout:
+    if path is None and data is None:
+        return default_layout()
+    if path is None:
+        layout = auto_layout(get_recordings(data))
+        x0, y0, x1, y1 = layout.bounds
+        logger.warning(
+            "%s: no layout given for external data: using layout 'auto', a walled box "
+            "x %s..%s m, y %s..%s m around the logged positions with no obstacles; pass "
+            "env.layout (a layout or map YAML) to replay the people in their room",
+            data,
+            fmt_num(x0),
+            fmt_num(x1),
+            fmt_num(y0),
+            fmt_num(y1),
+        )
+        return layout
+    if path == AUTO_LAYOUT:
+        return auto_layout(get_recordings(data))
+    layout = load_layout(path)
+    if data is not None:
+        warn_obstacle_overlap(get_recordings(data), layout)
+    return layout
+
+
+def layout_source(path: str | None, data: str | None) -> str:
+    """What :func:`get_layout` uses: ``"default"`` (the shipped layout), ``"auto"`` or
+    ``"file"``."""
+    if path is None:
+        return "default" if data is None else AUTO_LAYOUT
+    return AUTO_LAYOUT if path == AUTO_LAYOUT else "file"
+
+
+def has_action_labels(recordings: Sequence[Recording]) -> bool:
+    """True when any logged step of ``recordings`` carries an action label."""
+    return any(bool(np.any(rec.actions != NO_ACTION)) for rec in recordings)
+
+
+def check_action_labels(
+    predictor_name: str, needs_actions: bool, recordings: Sequence[Recording], data: str | None
+) -> None:
+    """Refuse an action-conditioned predictor on data without any action label.
+
+    Raises:
+        DataError: naming the predictor and the data.
+    """
+    if not needs_actions or has_action_labels(recordings):
+        return
+    where = "the recordings given" if data is None else f"data {data}"
+    raise DataError(
+        f"predictor {predictor_name!r} observes action labels, but {where} has no action "
+        "labels (format B / LHMP files carry none, their actions are unknown); use a "
+        "predictor that does not need actions (e.g. cvm, tf, tf-agent, mtl-agent)"
+    )
 
 
 @functools.lru_cache(maxsize=8)

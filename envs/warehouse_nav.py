@@ -15,7 +15,13 @@ from gymnasium import spaces
 from envs.config import REWARD_TERMS, EnvConfig
 from envs.geometry import layout_geometry, point_segment_distances, segment_distances
 from envs.robot import RobotState, make_robot_model
-from envs.sources import check_inside_layout, find_recording, get_layout, get_recordings
+from envs.sources import (
+    check_action_labels,
+    check_inside_layout,
+    find_recording,
+    get_layout,
+    get_recordings,
+)
 from predictors.base import Forecast, ObservedBatch, get_predictor
 from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
@@ -185,9 +191,17 @@ class WarehouseNavEnv(gym.Env):
         self.config = config
         self.render_mode = render_mode
         # Programmatic scenes (tests, notebooks) override the config's file paths.
-        self.layout = scene_layout if scene_layout is not None else get_layout(config.layout)
         self.recordings = (
             tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
+        )
+        self.layout = (
+            scene_layout
+            if scene_layout is not None
+            else get_layout(
+                config.layout,
+                config.data,
+                self.recordings if scene_recordings is not None else None,
+            )
         )
         for rec in self.recordings:
             check_time_grid(rec, config.dt)
@@ -195,6 +209,9 @@ class WarehouseNavEnv(gym.Env):
         if config.recording is not None:
             find_recording(self.recordings, config.recording)
         self.predictor = get_predictor(config.predictor)
+        check_action_labels(
+            self.predictor.name, self.predictor.needs_actions, self.recordings, config.data
+        )
         self.robot_model = make_robot_model(config)
         k, r, h = config.n_people, config.n_rays, PREDICTION_LENGTH
         self.ray_angles = 2 * np.pi * np.arange(r) / r

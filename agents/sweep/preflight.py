@@ -89,7 +89,9 @@ def _policy_files(entry: PolicyEntry) -> list[Path]:
 
 def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """(data, layout) descriptions: path and content SHA-256."""
+    from envs.sources import layout_source
     from thor_sim.world.layout import layout_path
+    from thor_sim.world.occupancy import AUTO_MARGIN, AUTO_MIN_SIZE, layout_files
 
     if config.data is None:
         from thor_sim.data.builtin import default_data_dir
@@ -97,16 +99,32 @@ def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, 
         data_path, data_name = Path(default_data_dir()), None
     else:
         data_path, data_name = Path(config.data), str(config.data)
-    layout = Path(config.layout) if config.layout is not None else layout_path()
     try:
         data = {"path": data_name, "sha256": tree_sha256(data_path)}
     except OSError as exc:
         raise SweepError(f"{src}: env.data {data_name!r}: cannot read ({exc})") from None
+    source = layout_source(config.layout, config.data)
+    if source == "auto":  # built from the data, whose digest is part of the identity
+        return data, {"path": "auto", "margin": AUTO_MARGIN, "min_size": AUTO_MIN_SIZE}
+    layout = Path(config.layout) if config.layout is not None else layout_path()
     try:
+        files = layout_files(layout)
         lay = {"path": config.layout, "sha256": file_sha256(layout)}
+        if len(files) > 1:
+            lay["image_sha256"] = file_sha256(files[1])
     except OSError as exc:
         raise SweepError(f"{src}: env.layout {config.layout!r}: cannot read ({exc})") from None
     return data, lay
+
+
+def _data_has_action_labels(config: Any, src: str) -> bool:
+    """Whether the sweep's recordings carry any action label (loads them, cached)."""
+    from envs.sources import get_recordings, has_action_labels
+
+    try:
+        return has_action_labels(get_recordings(config.data))
+    except _USER_ERRORS as exc:
+        raise SweepError(f"{src}: env.data {config.data!r}: {exc}") from None
 
 
 def preflight(sweep: SweepConfig) -> SweepIdentity:
@@ -136,13 +154,24 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         descriptions[name][shared[name]] = desc
 
     predictors: dict[str, str] = {}
+    labelled: bool | None = None  # whether the data carries action labels (loaded lazily)
     for i, spec in enumerate(sweep.predictors):
         try:
-            _cached_predictor(spec)
+            predictor = _cached_predictor(spec)
             ckpt = _checkpoint_path(spec)
             desc = {"spec": spec, "checkpoint_sha256": file_sha256(ckpt) if ckpt else None}
         except _USER_ERRORS as exc:
             raise SweepError(f"{src}: predictors[{i}] {spec!r}: {exc}") from None
+        if predictor.needs_actions:
+            if labelled is None:
+                labelled = _data_has_action_labels(config, src)
+            if not labelled:
+                raise SweepError(
+                    f"{src}: predictors[{i}] {spec!r} observes action labels, but env.data "
+                    f"{config.data!r} has no action labels (format B / LHMP files carry "
+                    "none; their actions are unknown): drop the predictor or use one that "
+                    "does not need actions (e.g. cvm, tf, tf-agent, mtl-agent)"
+                )
         predictors[spec] = digest(desc)
         descriptions["predictor"][predictors[spec]] = desc
 

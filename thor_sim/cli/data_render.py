@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -14,6 +15,8 @@ if TYPE_CHECKING:
     import numpy as np
 
     from thor_sim.data.model import Recording
+
+logger = logging.getLogger(__name__)
 
 
 def select_recording(recordings: Sequence[Recording], ident: str | None) -> Recording:
@@ -57,7 +60,12 @@ def render(
         float, typer.Option("--fps", min=0.1, help="Frames per second (real-time playback).")
     ] = 5.0,
     layout: Annotated[
-        Path | None, typer.Option("--layout", help="Layout YAML/JSON (default: the shipped one).")
+        Path | None,
+        typer.Option(
+            "--layout",
+            help="Layout YAML/JSON, map YAML (ROS map_server / THÖR-MAGNI) or 'auto' "
+            "(default: the shipped layout for the built-in data, 'auto' for files).",
+        ),
     ] = None,
     width: Annotated[int, typer.Option("--width", min=160, help="Frame width (px).")] = 960,
     json_output: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
@@ -80,7 +88,17 @@ def render(
 
             recordings = load_recordings(data)
         chosen = select_recording(recordings, recording)
-        world_layout = default_layout() if layout is None else load_layout(layout)
+        if layout is None and data is not None:
+            logger.warning(
+                "%s: no --layout given for external data: using layout 'auto' (a walled box "
+                "around the logged positions, no obstacles)",
+                data,
+            )
+        world_layout = (
+            default_layout()
+            if layout is None and data is None
+            else load_layout("auto" if layout is None else layout, recordings=recordings)
+        )
         if out.suffix.lower() == ".png":
             duration = 0.0
         shapes: list[tuple[int, ...]] = []

@@ -23,6 +23,7 @@ raises :class:`~thor_sim.data.errors.DataError` naming the file and the element.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -489,8 +490,19 @@ def layout_from_dict(doc: Any) -> Layout:
     )
 
 
-def load_layout(path: str | Path) -> Layout:
-    """Read and validate a layout YAML/JSON file; errors name the file and the element."""
+def load_layout(path: str | Path, *, recordings: Sequence[Any] | None = None) -> Layout:
+    """Read and validate a layout YAML/JSON file; errors name the file and the element.
+
+    Also reads occupancy-grid map YAMLs (ROS ``map_server`` or THÖR-MAGNI, recognised by
+    their keys) and ``"auto"``: a walled box around ``recordings`` (see
+    :mod:`thor_sim.world.occupancy`).
+    """
+    if str(path) == "auto":
+        from thor_sim.world.occupancy import auto_layout
+
+        if recordings is None:
+            raise DataError("layout 'auto' is built around recordings; none were given")
+        return auto_layout(recordings)
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"layout file not found: {path}")
@@ -500,6 +512,10 @@ def load_layout(path: str | Path) -> Layout:
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
         raise DataError(f"cannot parse layout: {exc}", file=str(path)) from None
     try:
+        from thor_sim.world.occupancy import map_kind, map_layout
+
+        if map_kind(doc) is not None:
+            return map_layout(doc, path)
         return layout_from_dict(doc)
     except DataError as exc:
         raise DataError(str(exc), file=str(path)) from None
