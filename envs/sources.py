@@ -11,7 +11,7 @@ from typing import Final
 import numpy as np
 
 from thor_sim.data.errors import DataError, fmt_num
-from thor_sim.data.model import TIME_STEP, Recording
+from thor_sim.data.model import OBSERVATION_LENGTH, TIME_STEP, Recording
 from thor_sim.data.vocab import NO_ACTION
 from thor_sim.world.layout import Layout, default_layout, load_layout
 from thor_sim.world.occupancy import AUTO_LAYOUT, auto_layout, warn_obstacle_overlap
@@ -42,6 +42,10 @@ def get_layout(
             return auto_layout(scene_recordings)
         return _file_layout(path, None)
     return _file_layout(path, data)
+
+
+MIN_STEPS: Final[int] = OBSERVATION_LENGTH + 1
+"""Fewest grid samples a replayed recording needs (the first episode step is the 8th)."""
 
 
 @functools.lru_cache(maxsize=8)
@@ -124,6 +128,14 @@ def get_recordings(path: str | None) -> tuple[Recording, ...]:
     if not recordings:
         raise DataError("no recordings found", file=str(path))
     for rec in recordings:
+        if rec.n_steps < MIN_STEPS:
+            raise DataError(
+                f"recording {rec.name!r} has {rec.n_steps} samples on the "
+                f"{fmt_num(TIME_STEP)} s grid ({fmt_num(round(rec.duration, 3))} s); the "
+                f"environment needs at least {MIN_STEPS} (a {OBSERVATION_LENGTH}-step "
+                "history and one step to act)",
+                file=rec.source,
+            )
         if abs(rec.dt - TIME_STEP) > 1e-6:
             raise DataError(
                 f"recording {rec.name!r} has step {rec.dt:.4f} s; the environment needs "

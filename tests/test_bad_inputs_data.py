@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 import envs
 from thor_sim.cli.main import app
 from thor_sim.data import DataError
+from thor_sim.world.layout import layout_path
 
 FIXTURES = Path(__file__).parent / "fixtures"
 ACT = FIXTURES / "act_tiny.csv"
@@ -291,13 +292,15 @@ def test_env_refuses_the_same_files(name: str, tmp_path: Path) -> None:
 
 def test_people_outside_the_layout_refused_by_the_env(tmp_path: Path) -> None:
     """A file 80 m off the room: metres (stats accepts it), but it cannot be replayed in
-    the lab layout, so the env refuses with a count instead of replaying an empty room."""
+    the lab layout, so the env refuses with a count instead of replaying an empty room.
+    (Without a layout, external data replays in layout auto, a box around the data.)"""
     frame = _act()
     frame["x"] = (frame["x"].astype(float) + 89.0).map(repr)
     path = _write(frame, tmp_path / "far.csv")
     assert runner.invoke(app, ["data", "stats", str(path)]).exit_code == 0
+    lab = str(layout_path())
     with pytest.raises(DataError) as info:
-        gym.make(envs.ENV_ID, data=str(path), predictor="none")
+        gym.make(envs.ENV_ID, data=str(path), layout=lab, predictor="none")
     message = str(info.value)
     assert message.startswith(str(path)), message
     assert "40 logged positions of 2 agents in 1 recordings lie more than 1 m outside" in message
