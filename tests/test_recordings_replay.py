@@ -16,6 +16,7 @@ import yaml
 from typer.testing import CliRunner
 
 import envs
+import envs.sources
 from envs.sources import get_recordings
 from envs.spec import parse_spec, run_spec
 from thor_sim.cli.main import app
@@ -66,10 +67,11 @@ def _drive(env, seed: int, options: dict | None = None) -> dict:
 def test_every_format_replays_in_gym_make(fmt: str, data_paths, caplog) -> None:
     """Files recorded elsewhere than the shipped layout replay in layout auto, with a
     warning saying so (before: refused as lying outside the THÖR-MAGNI lab)."""
+    envs.sources._file_layout.cache_clear()  # the notice is logged when the layout is built
     with caplog.at_level(logging.WARNING):
         env = gym.make(envs.ENV_ID, data=str(data_paths[fmt]), predictor="cvm")
     assert env.unwrapped.layout.name == "auto"
-    assert "using layout 'auto'" in caplog.text or fmt in ("A", "C")  # warned once per process
+    assert "no layout given for external data: using layout 'auto'" in caplog.text
     metrics = _drive(env, seed=1)
     assert metrics["ade"] is None or metrics["ade"] >= 0
     env.close()

@@ -16,7 +16,7 @@ from thor_sim.cli.main import app
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTION_INDEX, NO_ACTION
-from thor_sim.world.layout import Area, Layout, Obstacle, Station
+from thor_sim.world.layout import Area, Layout, Obstacle, Station, layout_path
 from thor_sim.world.render import (
     ACTION_COLORS,
     NO_ACTION_COLOR,
@@ -251,7 +251,7 @@ def test_cli_render_gif_json(tmp_path: Path) -> None:
     result = CliRunner().invoke(
         app,
         ["data", "render", str(FIXTURE), "--out", str(out), "--recording", "0", "--duration", "1",
-         "--fps", "2", "--width", "320", "--json"],
+         "--fps", "2", "--width", "320", "--layout", str(layout_path()), "--json"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
