@@ -32,6 +32,7 @@ from typing import Any, Final, Protocol, runtime_checkable
 import numpy as np
 
 from envs.config import ROBOT_MODELS, EnvConfig
+from envs.observation import PER_PERSON_SHAPES
 from thor_sim.data.model import PREDICTION_LENGTH
 
 logger = logging.getLogger(__name__)
@@ -109,15 +110,7 @@ def is_batched(observation: Observation) -> bool:
     return robot.ndim == 2
 
 
-_PER_PERSON: Final[dict[str, tuple[int, ...]]] = {
-    "people_position": (2,),
-    "people_velocity": (2,),
-    "people_class": (-1,),
-    "people_action": (-1,),
-    "forecast": (PREDICTION_LENGTH, 2),
-    "forecast_action_probs": (PREDICTION_LENGTH, -1),
-}
-"""Per-person trailing shape of the observation entries (the env flattens them)."""
+_PER_PERSON = PER_PERSON_SHAPES  # the env's observation schema (envs.observation)
 
 
 def structure_observation(observation: Observation) -> tuple[dict[str, np.ndarray], bool]:

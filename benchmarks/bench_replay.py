@@ -22,8 +22,8 @@ import numpy as np
 
 from thor_sim.data.model import TIME_STEP, Recording
 from thor_sim.data.vocab import ACTION_INDEX
+from thor_sim.world.benchmark import bare_replay_steps_per_s, replay_steps_per_s
 from thor_sim.world.layout import Layout, Obstacle, Station, default_layout
-from thor_sim.world.replay import bare_replay_steps_per_s, replay_steps_per_s
 
 
 def hall() -> Layout:

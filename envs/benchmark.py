@@ -68,7 +68,7 @@ def env_steps_per_s(
 def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     """Env steps/s for every predictor in :data:`BENCH_PREDICTORS` and the bare replay loop,
     measured in one run, single env, 1 torch thread."""
-    from thor_sim.world.replay import bare_replay_steps_per_s
+    from thor_sim.world.benchmark import bare_replay_steps_per_s
 
     probe = WarehouseNavEnv(config=EnvConfig(predictor="none"))
     recording, start_time = busiest_recording(probe)

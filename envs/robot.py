@@ -1,18 +1,36 @@
-"""Robot action models: map a normalised action in [-1, 1]² to a velocity command.
+"""Robot dynamics: action models and their vectorised rollouts (one implementation).
 
-One class per action type (chosen by ``EnvConfig.robot_model``). Out-of-range actions are
-clipped to [-1, 1]; NaN or infinite actions are an error. Commands respect speed, turn-rate
-and acceleration limits.
+One class per action type (chosen by ``EnvConfig.robot_model``) maps a normalised action
+in [-1, 1]² to a velocity command. Out-of-range actions are clipped to [-1, 1]; NaN or
+infinite actions are an error. Commands respect speed, turn-rate and acceleration limits.
+
+:func:`unicycle_rollout` and :func:`holonomic_rollout` predict, for many constant
+commands at once, the positions the env's robot reaches in free space (no contacts):
+planners score candidate actions with them, and ``tests/test_env_robot.py`` checks that
+they agree with the env's physics.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from envs.config import EnvConfig
+from thor_sim.data.model import PREDICTION_LENGTH
+
+
+class Limits(Protocol):
+    """The limits a rollout needs (an :class:`EnvConfig` or a policy's limits)."""
+
+    @property
+    def dt(self) -> float: ...
+    @property
+    def max_acceleration(self) -> float: ...
+    @property
+    def max_angular_acceleration(self) -> float: ...
 
 
 @dataclass
@@ -49,6 +67,63 @@ def _approach(current: float, target: float, max_change: float) -> float:
     return current + min(max(target - current, -max_change), max_change)
 
 
+def unicycle_rollout(
+    speed_cmd: np.ndarray,
+    turn_cmd: np.ndarray,
+    speed0: float,
+    turn0: float,
+    limits: Limits,
+    n_steps: int = PREDICTION_LENGTH,
+) -> np.ndarray:
+    """Robot-frame positions (C, n_steps, 2) [m] of C constant commands.
+
+    The robot starts at the origin, heading +x, with forward speed ``speed0`` [m/s] and
+    turn rate ``turn0`` [rad/s]; commands ``speed_cmd`` (C,) [m/s], ``turn_cmd`` (C,)
+    [rad/s] are approached under the acceleration limits, and each step integrates at the
+    mid-step heading (as :meth:`UnicycleModel.command`).
+    """
+    dt = limits.dt
+    k = np.arange(1, n_steps + 1)[None, :]  # (1, T)
+    dv = limits.max_acceleration * dt * k
+    dw = limits.max_angular_acceleration * dt * k
+    speed = np.clip(speed_cmd[:, None], speed0 - dv, speed0 + dv)  # (C, T)
+    turn = np.clip(turn_cmd[:, None], turn0 - dw, turn0 + dw)
+    heading_end = np.cumsum(turn * dt, axis=1)
+    heading_mid = heading_end - 0.5 * turn * dt
+    step = speed * dt
+    return np.stack(
+        [
+            np.cumsum(step * np.cos(heading_mid), axis=1),
+            np.cumsum(step * np.sin(heading_mid), axis=1),
+        ],
+        axis=-1,
+    )
+
+
+def holonomic_rollout(
+    velocity_cmd: np.ndarray,
+    velocity0: np.ndarray,
+    limits: Limits,
+    n_steps: int = PREDICTION_LENGTH,
+) -> np.ndarray:
+    """Robot-frame positions (C, n_steps, 2) [m] of C constant velocity commands (C, 2)
+    [m/s] from velocity ``velocity0`` (2,), approached at ``max_acceleration`` (as
+    :meth:`HolonomicModel.command`)."""
+    dt = limits.dt
+    delta = velocity_cmd - velocity0  # (C, 2)
+    norm = np.hypot(delta[:, 0], delta[:, 1])[:, None]  # (C, 1)
+    reach = limits.max_acceleration * dt * np.arange(1, n_steps + 1)[None, :]  # (1, T)
+    frac = np.where(norm > 0, np.minimum(1.0, reach / np.maximum(norm, 1e-12)), 1.0)  # (C, T)
+    velocity = velocity0 + frac[..., None] * delta[:, None, :]  # (C, T, 2)
+    return np.cumsum(velocity * dt, axis=1)
+
+
+def _to_world(local: np.ndarray, state: RobotState) -> np.ndarray:
+    """Robot-frame positions (..., 2) of a robot at ``state`` into the world frame."""
+    c, s = math.cos(state.heading), math.sin(state.heading)
+    return state.position + local @ np.array([[c, s], [-s, c]])
+
+
 class UnicycleModel:
     """Action (speed, turn rate) ∈ [-1, 1]²: ``a[0] ≥ 0`` scales ``max_speed``, ``a[0] < 0``
     scales ``max_reverse_speed``; ``a[1]`` scales ``max_turn_rate`` (positive = left)."""
@@ -71,6 +146,17 @@ class UnicycleModel:
         heading = state.heading + 0.5 * turn * c.dt  # mid-step heading
         velocity = np.array([speed * math.cos(heading), speed * math.sin(heading)])
         return velocity, turn, speed
+
+    def rollout(self, actions: np.ndarray, state: RobotState, n_steps: int) -> np.ndarray:
+        """World-frame positions (C, n_steps, 2) [m] after holding each normalised action
+        (C, 2) (clipped to [-1, 1]) for ``n_steps`` steps from ``state``, in free space."""
+        c = self.config
+        a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+        speed = np.where(a[:, 0] >= 0, a[:, 0] * c.max_speed, a[:, 0] * c.max_reverse_speed)
+        local = unicycle_rollout(
+            speed, a[:, 1] * c.max_turn_rate, state.speed, state.turn_rate, c, n_steps
+        )
+        return _to_world(local, state)
 
 
 class HolonomicModel:
@@ -99,6 +185,17 @@ class HolonomicModel:
             delta = delta * (max_change / dn)
         velocity = state.velocity + delta
         return velocity, 0.0, float(np.hypot(*velocity))
+
+    def rollout(self, actions: np.ndarray, state: RobotState, n_steps: int) -> np.ndarray:
+        """See :meth:`UnicycleModel.rollout`."""
+        c = self.config
+        local = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0) * c.max_speed
+        norm = np.hypot(local[:, 0], local[:, 1])[:, None]
+        local = np.where(norm > c.max_speed, local * (c.max_speed / np.maximum(norm, 1e-12)), local)
+        ch, sh = math.cos(state.heading), math.sin(state.heading)
+        to_local = np.array([[ch, -sh], [sh, ch]])  # world → robot frame (row vectors)
+        rel = holonomic_rollout(local, state.velocity @ to_local, c, n_steps)
+        return _to_world(rel, state)
 
 
 def make_robot_model(config: EnvConfig) -> UnicycleModel | HolonomicModel:

@@ -10,7 +10,8 @@ import pytest
 from env_scenes import room_layout, two_people_recording
 
 import envs
-from envs.warehouse_nav import WarehouseNavEnv, structured_observation
+from envs.observation import structured_observation
+from envs.warehouse_nav import WarehouseNavEnv
 
 OPTIONS = {
     "recording": "room_run",

@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from thor_sim.data.errors import DataError
+from thor_sim.world.geometry import points_in_polygon, self_intersection, signed_area
 from thor_sim.world.layout import (
     Area,
     Layout,
@@ -19,9 +20,6 @@ from thor_sim.world.layout import (
     default_layout,
     layout_path,
     load_layout,
-    points_in_polygon,
-    self_intersection,
-    signed_area,
 )
 
 GOALS_MM = [

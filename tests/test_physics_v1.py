@@ -80,7 +80,7 @@ def test_observed_people_match_their_bodies() -> None:
     state = env._world.people_state()
     assert env._world.time == pytest.approx(4.0 + 20 * 0.4)
     assert state.positions[state.index.tolist().index(1)] == pytest.approx(
-        env._tables.positions[env.grid_index, 1]
+        env.index.grid.positions[env.grid_index, 1]
     )
 
 
@@ -148,7 +148,7 @@ def test_person_appearing_on_the_robot_is_a_contact(steps, time_limit: float) ->
     assert m["min_distance_to_human"] == pytest.approx(-0.14)
     assert m["collision"] is True and m["n_collisions_human"] == 1
     assert m["time_to_first_collision"] == pytest.approx(2.0)  # 6 s - 4 s start
-    event = env._collisions[0]
+    event = env.recorder.collisions[0]
     assert (event.step, event.kind, event.person) == (5, "human", 2)
 
 
@@ -161,7 +161,7 @@ def test_contact_time_has_substep_resolution() -> None:
         _, _, terminated, _, info = env.step(np.array([1.0, 0.0]))
         if terminated:
             break
-    event = env._collisions[0]
+    event = env.recorder.collisions[0]
     # Person at (0, 3): contact once the robot centre passes y = 3 - 0.57 = 2.43 m. It starts
     # at y = 0.5 and moves 0.24, 0.48, 0.48, 0.48 m (y = 2.18 after step 4), then 0.12 m per
     # 0.1 s substep: 2.30, 2.42, 2.54 -> the contact begins at t = 1.9 s, inside step 5

@@ -10,6 +10,8 @@ import pytest
 
 from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, NO_ACTION
+from thor_sim.world.benchmark import bare_replay_steps_per_s, replay_steps_per_s
+from thor_sim.world.geometry import convex_parts
 from thor_sim.world.layout import Layout, Obstacle, Station
 from thor_sim.world.replay import (
     CAT_HUMAN,
@@ -17,9 +19,6 @@ from thor_sim.world.replay import (
     STATIC_FILTER,
     ContactEvent,
     ReplayWorld,
-    bare_replay_steps_per_s,
-    convex_parts,
-    replay_steps_per_s,
 )
 
 BOX = np.array([[6.0, 4.0], [7.0, 4.0], [7.0, 6.0], [6.0, 6.0]])
@@ -169,40 +168,45 @@ def test_actions_hold_until_the_next_sample(world: ReplayWorld) -> None:
     assert world.people_state().actions.tolist() == [WALK_BOX, DRAW]
 
 
+def logged(
+    world: ReplayWorld, rows: list[int], times: list[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Logged positions (M, n, 2) and validity (M, n) from the world's recording index."""
+    positions, valid, _ = world.index.interpolate(np.array(rows), np.array(times))
+    return positions, valid
+
+
 def test_history_and_future_exact_values(world: ReplayWorld) -> None:
-    world.reset(1.2)
-    positions, valid = world.history([0, 1], n_steps=4, dt=0.4)  # t = 0, 0.4, 0.8, 1.2
+    positions, valid = logged(world, [0, 1], [0.0, 0.4, 0.8, 1.2])
     assert positions.shape == (2, 4, 2)
     assert valid.tolist() == [[True] * 4, [False, False, True, True]]
     np.testing.assert_allclose(positions[0, :, 0], [1.0, 1.2, 1.4, 1.6], atol=1e-12)
     np.testing.assert_allclose(positions[1, 2:], [[2.0, 7.8], [2.0, 7.7]], atol=1e-12)
     assert np.isnan(positions[1, :2]).all()
-    positions, valid = world.history([0], n_steps=3, dt=0.2)  # 0.8, 1.0, 1.2
+    positions, valid = logged(world, [0], [0.8, 1.0, 1.2])
     np.testing.assert_allclose(positions[0, :, 0], [1.4, 1.5, 1.6], atol=1e-12)
 
-    world.reset(2.0)
-    future, fvalid = world.logged_future([1, 0], n_steps=3, dt=0.4)  # 2.4, 2.8, 3.2
+    future, fvalid = logged(world, [1, 0], [2.4, 2.8, 3.2])
     assert fvalid.tolist() == [[True, True, False], [True, True, True]]
     np.testing.assert_allclose(future[0, :2], [[2.0, 7.4], [2.0, 7.3]], atol=1e-12)
     np.testing.assert_allclose(future[1, :, 0], [2.2, 2.4, 2.6], atol=1e-12)
-    positions, valid = world.history([0], n_steps=8, dt=0.4)  # -0.8 … 2.0: before t = 0
+    positions, valid = logged(world, [0], [-0.8 + 0.4 * i for i in range(8)])  # before t = 0
     assert valid.tolist() == [[False, False] + [True] * 6]
     assert np.isnan(positions[0, :2]).all()
 
 
 def test_future_past_the_end_is_invalid(world: ReplayWorld) -> None:
-    world.reset(3.6)
-    future, valid = world.logged_future([0], n_steps=3, dt=0.4)
+    future, valid = logged(world, [0], [4.0, 4.4, 4.8])
     assert valid.tolist() == [[True, False, False]]
     assert future[0, 0, 0] == pytest.approx(3.0)
 
 
 def test_logged_actions(world: ReplayWorld) -> None:
-    world.reset(1.0)
-    actions = world.logged_actions([0, 1], world.future_times(3, 0.4))  # 1.4, 1.8, 2.2
+    actions = world.index.actions_at(np.array([0, 1]), np.array([1.4, 1.8, 2.2]))
     assert actions.tolist() == [[WALK, WALK, WALK_BOX], [DRAW, DRAW, DRAW]]  # 2.0 s: WalkBox
-    assert world.logged_actions([1], [0.0, 3.0]).tolist() == [[NO_ACTION, NO_ACTION]]
-    np.testing.assert_allclose(world.history_times(3, 0.4), [0.2, 0.6, 1.0])
+    assert world.index.actions_at(np.array([1]), np.array([0.0, 3.0])).tolist() == [
+        [NO_ACTION, NO_ACTION]
+    ]
 
 
 # ---------------------------------------------------------------------- robot and contacts
@@ -419,6 +423,6 @@ def test_irregular_time_grid_and_offset_clock() -> None:
     np.testing.assert_allclose(world.people_state().velocities, [[10.0, 0.0]], atol=1e-9)
     (body,) = person_bodies(world)
     assert body.position.x == pytest.approx(5.5, abs=1e-9)
-    positions, valid = world.history([0], n_steps=3, dt=0.2)  # 100.05, 100.25, 100.45
+    positions, valid = logged(world, [0], [100.05, 100.25, 100.45])
     np.testing.assert_allclose(positions[0, :, 0], [1.5, 3.5, 5.5], atol=1e-9)
     assert valid.all()

@@ -32,6 +32,15 @@ import numpy as np
 import yaml
 
 from thor_sim.data.errors import DataError
+from thor_sim.world.geometry import (
+    distance_to_segments,
+    points_in_polygon,
+    polygon_edges,
+    polygons_overlap,
+    rectangle,
+    self_intersection,
+    signed_area,
+)
 
 STATION_KINDS: Final[frozenset[str]] = frozenset(
     {
@@ -87,87 +96,6 @@ def _vertex_array(value: Any, what: str, shape: tuple[int | None, ...]) -> np.nd
 def _check_name(name: Any, what: str) -> None:
     if not isinstance(name, str) or not name.strip():
         raise DataError(f"{what} needs a non-empty string name, got {name!r}")
-
-
-def signed_area(polygon: np.ndarray) -> float:
-    """Shoelace signed area of a (V, 2) polygon [m²]; positive when counter-clockwise."""
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-
-
-def _segments_intersect(
-    p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray
-) -> np.ndarray:
-    """Do segments p1-p2 and q1-q2 touch or cross? Broadcasts over leading axes of (..., 2)."""
-
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
-            b[..., 0] - o[..., 0]
-        )
-
-    def on_segment(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return (
-            (np.minimum(o[..., 0], a[..., 0]) <= b[..., 0] + 1e-12)
-            & (b[..., 0] <= np.maximum(o[..., 0], a[..., 0]) + 1e-12)
-            & (np.minimum(o[..., 1], a[..., 1]) <= b[..., 1] + 1e-12)
-            & (b[..., 1] <= np.maximum(o[..., 1], a[..., 1]) + 1e-12)
-        )
-
-    d1, d2 = cross(q1, q2, p1), cross(q1, q2, p2)
-    d3, d4 = cross(p1, p2, q1), cross(p1, p2, q2)
-    eps = 1e-12
-    proper = (d1 * d2 < -eps) & (d3 * d4 < -eps)
-    touch = (
-        ((np.abs(d1) <= eps) & on_segment(q1, q2, p1))
-        | ((np.abs(d2) <= eps) & on_segment(q1, q2, p2))
-        | ((np.abs(d3) <= eps) & on_segment(p1, p2, q1))
-        | ((np.abs(d4) <= eps) & on_segment(p1, p2, q2))
-    )
-    return proper | touch
-
-
-def self_intersection(polygon: np.ndarray) -> tuple[int, int] | None:
-    """The first pair of non-adjacent crossing edges (i, j) of a (V, 2) polygon, or None.
-
-    Edge i runs from vertex i to vertex (i + 1) mod V.
-    """
-    v = len(polygon)
-    a, b = polygon, np.roll(polygon, -1, axis=0)
-    i, j = np.triu_indices(v, k=1)
-    adjacent = (j == i + 1) | ((i == 0) & (j == v - 1))
-    i, j = i[~adjacent], j[~adjacent]
-    hits = _segments_intersect(a[i], b[i], a[j], b[j])
-    if not np.any(hits):
-        return None
-    k = int(np.argmax(hits))
-    return int(i[k]), int(j[k])
-
-
-def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Even-odd test: (N,) bool, True for points strictly inside the (V, 2) polygon."""
-    pts = np.atleast_2d(points)
-    x, y = pts[:, 0:1], pts[:, 1:2]
-    ax, ay = polygon[:, 0], polygon[:, 1]
-    bx, by = np.roll(ax, -1), np.roll(ay, -1)
-    straddle = (ay > y) != (by > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = ax + (y - ay) * (bx - ax) / (by - ay)
-    return np.count_nonzero(straddle & (x < x_cross), axis=1) % 2 == 1
-
-
-def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """(N,) distance [m] from each of (N, 2) points to the nearest of E segments (E, 2)-(E, 2)."""
-    pts = np.atleast_2d(points)[:, None, :]
-    seg = ends - starts
-    length2 = np.maximum(np.sum(seg * seg, axis=1), 1e-18)
-    t = np.clip(np.sum((pts - starts) * seg, axis=2) / length2, 0.0, 1.0)
-    nearest = starts + t[..., None] * seg
-    return np.sqrt(np.min(np.sum((pts - nearest) ** 2, axis=2), axis=1))
-
-
-def _rectangle(bounds: tuple[float, float, float, float]) -> np.ndarray:
-    x0, y0, x1, y1 = bounds
-    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
 
 
 def _check_bounds(bounds: Any, what: str) -> tuple[float, float, float, float]:
@@ -342,15 +270,11 @@ class Layout:
             a0, b0, a1, b1 = area.bounds
             if a0 < x0 or b0 < y0 or a1 > x1 or b1 > y1:
                 raise DataError(f"area {area.name!r} {area.bounds} lies outside the walls")
-            rect = _rectangle(area.bounds)
+            rect = rectangle(area.bounds)
             for obs in self.obstacles:
-                if _polygons_overlap(rect, obs.polygon):
+                if polygons_overlap(rect, obs.polygon):
                     raise DataError(f"area {area.name!r} overlaps obstacle {obs.name!r}")
-        if self.obstacles:
-            starts = np.concatenate([o.polygon for o in self.obstacles])
-            ends = np.concatenate([np.roll(o.polygon, -1, axis=0) for o in self.obstacles])
-        else:
-            starts = ends = np.zeros((0, 2))
+        starts, ends = polygon_edges([o.polygon for o in self.obstacles])
         object.__setattr__(self, "_edge_starts", starts)
         object.__setattr__(self, "_edge_ends", ends)
 
@@ -415,15 +339,6 @@ class Layout:
     def is_free(self, points: np.ndarray, clearance: float = 0.0) -> np.ndarray:
         """(N,) bool: points at least ``clearance`` [m] from every wall and obstacle."""
         return self.clearance(points) >= clearance
-
-
-def _polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Do two simple polygons share interior points or cross (touching edges count)?"""
-    if np.any(points_in_polygon(a, b)) or np.any(points_in_polygon(b, a)):
-        return True
-    a1, a2 = a[:, None], np.roll(a, -1, axis=0)[:, None]
-    b1, b2 = b[None], np.roll(b, -1, axis=0)[None]
-    return bool(np.any(_segments_intersect(a1, a2, b1, b2)))
 
 
 def _expect_list(doc: dict[str, Any], key: str) -> list[Any]:

@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time as _time
-import weakref
 from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,8 +30,10 @@ import numpy as np
 import pymunk
 
 from thor_sim.data.model import Recording
-from thor_sim.data.vocab import NO_ACTION
+from thor_sim.world.geometry import convex_parts
+from thor_sim.world.index import OUTSIDE, TIME_EPS, recording_index
 from thor_sim.world.layout import Layout
+from thor_sim.world.static_map import static_map
 
 logger = logging.getLogger(__name__)
 
@@ -57,10 +57,6 @@ STATIC_FILTER: Final[pymunk.ShapeFilter] = pymunk.ShapeFilter(mask=CAT_STATIC)
 WALL_THICKNESS: Final[float] = 1.0
 """Outer walls are boxes of this thickness [m] just outside the layout bounds."""
 
-_TIME_EPS: Final[float] = 1e-9
-"""Times closer than this [s] to a log sample count as on the sample."""
-_OUTSIDE: Final[int] = -1
-"""Location code of a time outside the recording."""
 COLLISION_SLOP: Final[float] = 0.005
 """Overlap [m] the contact solver tolerates (pymunk's default 0.1 suits pixels, not metres)."""
 
@@ -114,65 +110,6 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _signed_area(polygon: np.ndarray) -> float:
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-
-
-def _is_convex(polygon: np.ndarray) -> bool:
-    edges = np.roll(polygon, -1, axis=0) - polygon
-    cross = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
-    return bool(np.all(cross >= 0) or np.all(cross <= 0))
-
-
-def convex_parts(polygon: np.ndarray) -> list[np.ndarray]:
-    """Split a simple polygon (V, 2) into convex pieces: itself if convex, else ear-clipped triangles."""
-    poly = np.asarray(polygon, dtype=np.float64)
-    if _is_convex(poly):
-        return [poly]
-    if _signed_area(poly) < 0:
-        poly = poly[::-1]
-    remaining = list(range(len(poly)))
-    triangles: list[np.ndarray] = []
-
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-    while len(remaining) > 3:
-        n = len(remaining)
-        for i in range(n):
-            ia, ib, ic = remaining[i - 1], remaining[i], remaining[(i + 1) % n]
-            a, b, c = poly[ia], poly[ib], poly[ic]
-            if cross(a, b, c) <= 0:
-                continue  # reflex or degenerate corner
-            inside = any(
-                cross(a, b, poly[j]) >= 0
-                and cross(b, c, poly[j]) >= 0
-                and cross(c, a, poly[j]) >= 0
-                for j in remaining
-                if j not in (ia, ib, ic)
-            )
-            if not inside:
-                triangles.append(poly[[ia, ib, ic]])
-                del remaining[i]
-                break
-        else:
-            raise ValueError("polygon is not simple: no ear found while triangulating")
-    triangles.append(poly[remaining])
-    return triangles
-
-
-def static_edges(layout: Layout) -> np.ndarray:
-    """Boundary segments of the walls' inner faces and every obstacle: (E, 2, 2) [m]."""
-    xmin, ymin, xmax, ymax = layout.bounds
-    room = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]], dtype=np.float64)
-    edges = [np.stack([room, np.roll(room, -1, axis=0)], axis=1)]
-    for obstacle in layout.obstacles:
-        poly = np.asarray(obstacle.polygon, dtype=np.float64)
-        edges.append(np.stack([poly, np.roll(poly, -1, axis=0)], axis=1))
-    return np.concatenate(edges, axis=0)
-
-
 def _wall_boxes(bounds: tuple[float, float, float, float]) -> list[np.ndarray]:
     """Four boxes (4, 2) of ``WALL_THICKNESS`` whose inner faces are the layout bounds."""
     xmin, ymin, xmax, ymax = bounds
@@ -189,8 +126,46 @@ def _wall_boxes(bounds: tuple[float, float, float, float]) -> list[np.ndarray]:
     ]
 
 
-_PRECOMPUTED: weakref.WeakKeyDictionary[Recording, dict[str, Any]] = weakref.WeakKeyDictionary()
-"""Lookup tables of :meth:`ReplayWorld._compute_tables`, per recording (by identity)."""
+def static_parts(layout: Layout) -> list[np.ndarray]:
+    """Convex pieces (V, 2) of the outer wall boxes and every obstacle of ``layout``."""
+    return [p for b in _wall_boxes(layout.bounds) for p in convex_parts(b)] + [
+        p for o in layout.obstacles for p in convex_parts(np.asarray(o.polygon))
+    ]
+
+
+def static_space(parts: Sequence[np.ndarray]) -> pymunk.Space:
+    """A fresh pymunk space (no gravity, no damping) holding ``parts`` (convex (V, 2)
+    polygons, see :func:`static_parts`) as frictionless, inelastic CAT_STATIC shapes that
+    collide with the robot only."""
+    space = pymunk.Space()
+    space.iterations = 10
+    space.gravity = (0.0, 0.0)
+    space.damping = 1.0
+    space.collision_slop = COLLISION_SLOP
+    static_filter = pymunk.ShapeFilter(categories=CAT_STATIC, mask=CAT_ROBOT)
+    for part in parts:
+        shape = pymunk.Poly(space.static_body, [tuple(v) for v in part.tolist()])
+        shape.filter = static_filter
+        shape.collision_type = COLLISION_STATIC
+        shape.friction = 0.0
+        shape.elasticity = 0.0
+        space.add(shape)
+    return space
+
+
+def person_body(radius: float) -> tuple[pymunk.Body, pymunk.Circle]:
+    """A KINEMATIC body with a frictionless circle of ``radius`` [m] (CAT_HUMAN, collides
+    with the robot only); not yet in a space."""
+    body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+    shape = pymunk.Circle(body, radius)
+    shape.filter = _HUMAN_FILTER
+    shape.collision_type = COLLISION_HUMAN
+    shape.friction = 0.0
+    shape.elasticity = 0.0
+    return body, shape
+
+
+_HUMAN_FILTER: Final[pymunk.ShapeFilter] = pymunk.ShapeFilter(categories=CAT_HUMAN, mask=CAT_ROBOT)
 
 
 class ReplayWorld:
@@ -229,15 +204,17 @@ class ReplayWorld:
         self.recording = recording
         self.physics_dt = float(physics_dt)
         self.person_radius = float(person_radius)
-        self._static_parts = [p for b in _wall_boxes(layout.bounds) for p in convex_parts(b)] + [
-            p for o in layout.obstacles for p in convex_parts(np.asarray(o.polygon))
-        ]
-        self._edges = static_edges(layout)
-        start, direction = self._edges[:, 0], self._edges[:, 1] - self._edges[:, 0]
-        self._edge_start = start  # (E, 2)
-        self._edge_normal = np.stack([direction[:, 1], -direction[:, 0]])  # (2, E): v·n = v × e
-        self._edge_offset = start[:, 0] * direction[:, 1] - start[:, 1] * direction[:, 0]  # a × e
-        self._precompute()
+        self._static_parts = static_parts(layout)
+        self.static_map = static_map(layout)
+        self.index = index = recording_index(recording)
+        # Aliases of the per-recording index read on every substep.
+        self._times_list = index.times_list
+        self._dts_list = index.dts_list
+        self._n_steps = index.n_steps
+        self._pos = index.positions
+        self._pos_py = index.positions_py
+        self._seg_vel_py = index.segment_velocities_py
+        self._visible_rows = index.visible_rows
         self.space: pymunk.Space
         self.time = float(recording.times[0])
         self._code = 0
@@ -269,83 +246,22 @@ class ReplayWorld:
             recording.n_steps,
         )
 
-    # ------------------------------------------------------------------ precompute
-    def _precompute(self) -> None:
-        """Per-recording lookup tables; computed once per recording and process (they
-        depend on the recording only and are never mutated), then shared by every world."""
-        cached = _PRECOMPUTED.get(self.recording)
-        if cached is None:
-            before = set(self.__dict__)
-            self._compute_tables()
-            cached = {k: v for k, v in self.__dict__.items() if k not in before}
-            _PRECOMPUTED[self.recording] = cached
-        self.__dict__.update(cached)
-
-    def _compute_tables(self) -> None:
-        rec = self.recording
-        times = np.asarray(rec.times, dtype=np.float64)
-        valid = np.asarray(rec.valid, dtype=bool)
-        pos = np.where(valid[..., None], np.asarray(rec.positions, dtype=np.float64), np.nan)
-        n_agents, n_steps = valid.shape
-        dts = np.diff(times)
-        both = valid[:, :-1] & valid[:, 1:]
-        seg_vel = np.zeros((n_agents, n_steps, 2))
-        with np.errstate(invalid="ignore"):
-            seg_vel[:, :-1] = np.where(
-                both[..., None], np.diff(pos, axis=1) / dts[None, :, None], 0.0
-            )
-        back = np.zeros_like(seg_vel)
-        back[:, 1:] = seg_vel[:, :-1]
-        back_ok = np.zeros((n_agents, n_steps), dtype=bool)
-        back_ok[:, 1:] = both
-        fwd_ok = np.zeros((n_agents, n_steps), dtype=bool)
-        fwd_ok[:, :-1] = both
-        sample_vel = np.where(back_ok[..., None], back, np.where(fwd_ok[..., None], seg_vel, 0.0))
-
-        # Visibility per location code: 2k = exactly on sample k, 2k+1 = inside segment k.
-        vis = np.zeros((2 * n_steps - 1, n_agents), dtype=bool)
-        vis[0::2] = valid.T
-        vis[1::2] = both.T
-        rows, cols = np.nonzero(vis)
-        splits = np.searchsorted(rows, np.arange(1, len(vis)))
-        self._visible_rows: list[tuple[int, ...]] = [
-            tuple(c.tolist()) for c in np.split(cols, splits)
-        ]
-
-        self._times = times
-        self._times_list: list[float] = times.tolist()
-        self._dts_list: list[float] = dts.tolist()
-        self._n_steps = n_steps
-        self._valid = valid
-        self._pos = pos  # (P, T, 2), NaN where invalid
-        self._seg_vel = seg_vel  # (P, T, 2), 0 where a segment is not fully valid
-        self._sample_vel = sample_vel  # (P, T, 2)
-        self._actions = np.asarray(rec.actions, dtype=np.int64)
-        self._agent_class = np.asarray(rec.agent_class, dtype=np.int64)
-        # Python-float copies for the per-body setters: [k][row] -> (x, y)
-        self._pos_py: list[list[tuple[float, float]]] = [
-            [tuple(p) for p in step] for step in pos.transpose(1, 0, 2).tolist()
-        ]
-        self._seg_vel_py: list[list[tuple[float, float]]] = [
-            [tuple(v) for v in step] for step in seg_vel.transpose(1, 0, 2).tolist()
-        ]
-
     # ------------------------------------------------------------------ time grid
     def _locate(self, t: float) -> tuple[int, float]:
         """Location code of time ``t`` (2k on sample k, 2k+1 inside segment k, -1 outside) and alpha."""
         times = self._times_list
-        k = bisect_right(times, t + _TIME_EPS) - 1
+        k = bisect_right(times, t + TIME_EPS) - 1
         if k < 0:
-            return _OUTSIDE, 0.0
-        if t - times[k] <= _TIME_EPS:
+            return OUTSIDE, 0.0
+        if t - times[k] <= TIME_EPS:
             return 2 * k, 0.0
         if k >= self._n_steps - 1:
-            return _OUTSIDE, 0.0
+            return OUTSIDE, 0.0
         return 2 * k + 1, (t - times[k]) / self._dts_list[k]
 
     def _positions_at(self, code: int, alpha: float) -> np.ndarray:
         """(P, 2) logged positions at a location (NaN where not visible)."""
-        if code == _OUTSIDE:
+        if code == OUTSIDE:
             return np.full((self.recording.n_agents, 2), np.nan)
         k = code // 2
         if code % 2 == 0:
@@ -353,34 +269,16 @@ class ReplayWorld:
         return (1.0 - alpha) * self._pos[:, k] + alpha * self._pos[:, k + 1]
 
     def _visible(self, code: int) -> tuple[int, ...]:
-        return () if code == _OUTSIDE else self._visible_rows[code]
+        return () if code == OUTSIDE else self._visible_rows[code]
 
     # ------------------------------------------------------------------ space
     def _build_space(self) -> None:
-        space = pymunk.Space()
-        space.iterations = 10
-        space.gravity = (0.0, 0.0)
-        space.damping = 1.0
-        space.collision_slop = COLLISION_SLOP
-        static_filter = pymunk.ShapeFilter(categories=CAT_STATIC, mask=CAT_ROBOT)
-        for part in self._static_parts:
-            shape = pymunk.Poly(space.static_body, [tuple(v) for v in part.tolist()])
-            shape.filter = static_filter
-            shape.collision_type = COLLISION_STATIC
-            shape.friction = 0.0
-            shape.elasticity = 0.0
-            space.add(shape)
-        human_filter = pymunk.ShapeFilter(categories=CAT_HUMAN, mask=CAT_ROBOT)
+        space = static_space(self._static_parts)
         self._bodies: list[pymunk.Body] = []
         self._shapes: list[pymunk.Circle] = []
         self._row_of_shape: dict[pymunk.Shape, int] = {}
         for row in range(self.recording.n_agents):
-            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            shape = pymunk.Circle(body, self.person_radius)
-            shape.filter = human_filter
-            shape.collision_type = COLLISION_HUMAN
-            shape.friction = 0.0
-            shape.elasticity = 0.0
+            body, shape = person_body(self.person_radius)
             self._bodies.append(body)
             self._shapes.append(shape)
             self._row_of_shape[shape] = row
@@ -522,7 +420,7 @@ class ReplayWorld:
         outside the recording.
         """
         t0, t1 = self._times_list[0], self._times_list[-1]
-        if not (t0 - _TIME_EPS <= time <= t1 + _TIME_EPS):
+        if not (t0 - TIME_EPS <= time <= t1 + TIME_EPS):
             raise ValueError(
                 f"reset time {time} s is outside recording {self.recording.name!r} [{t0}, {t1}] s"
             )
@@ -562,7 +460,7 @@ class ReplayWorld:
         code_b, alpha_b = self._locate(t_end)
         bodies = self._bodies
         present = self._present
-        if code_a != _OUTSIDE and code_b in (code_a | 1, (code_a | 1) + 1):
+        if code_a != OUTSIDE and code_b in (code_a | 1, (code_a | 1) + 1):
             # The substep stays inside one log segment: constant kinematic velocity.
             segment = code_a // 2
             if self._body_segment != segment:
@@ -712,15 +610,16 @@ class ReplayWorld:
         if cached is None:
             rows = self._visible(code)
             index = np.array(rows, dtype=np.int64)
-            if code == _OUTSIDE:
+            if code == OUTSIDE:
                 k, p0, p1 = 0, np.zeros((0, 2)), np.zeros((0, 2))
                 vel, actions = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
             else:
                 k = code // 2
                 p0 = self._pos[index, k]
                 p1 = p0 if code % 2 == 0 else self._pos[index, k + 1]
-                vel = (self._sample_vel if code % 2 == 0 else self._seg_vel)[index, k]
-                actions = self._actions[index, k]
+                idx = self.index
+                vel = (idx.sample_velocities if code % 2 == 0 else idx.segment_velocities)[index, k]
+                actions = idx.actions[index, k]
             ag_ids = tuple(self.recording.ag_ids[r] for r in rows)
             cached = (
                 _readonly(index),
@@ -729,7 +628,7 @@ class ReplayWorld:
                 p1,
                 _readonly(vel),
                 _readonly(actions),
-                _readonly(self._agent_class[index]),
+                _readonly(self.index.agent_class[index]),
             )
             if len(self._state_cache) > 64:
                 self._state_cache.clear()
@@ -739,87 +638,17 @@ class ReplayWorld:
         positions = p0.copy() if alpha == 0.0 else (1.0 - alpha) * p0 + alpha * p1
         return PeopleState(index, ag_ids, positions, vel, actions, agent_class)
 
-    def _interpolate(
-        self, index: np.ndarray | Sequence[int], times: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Positions (M, n, 2), validity (M, n), floor sample (n,) and inside mask (n,) at ``times``."""
-        rows = np.asarray(index, dtype=np.int64)
-        ts = np.asarray(times, dtype=np.float64)
-        grid = self._times
-        k = np.searchsorted(grid, ts + _TIME_EPS, side="right") - 1
-        kc = np.clip(k, 0, self._n_steps - 1)
-        on = np.abs(ts - grid[kc]) <= _TIME_EPS
-        inside = (k >= 0) & (on | (k < self._n_steps - 1))
-        k1 = np.minimum(kc + 1, self._n_steps - 1)
-        span = np.where(k1 > kc, grid[k1] - grid[kc], 1.0)
-        alpha = np.where(on, 0.0, (ts - grid[kc]) / span)[None, :, None]
-        p0 = self._pos[rows[:, None], kc[None, :]]
-        p1 = self._pos[rows[:, None], k1[None, :]]
-        positions = np.where(on[None, :, None], p0, (1.0 - alpha) * p0 + alpha * p1)
-        valid = inside[None, :] & self._valid[rows[:, None], kc[None, :]]
-        valid &= on[None, :] | self._valid[rows[:, None], k1[None, :]]
-        positions[~valid] = np.nan
-        return positions, valid, kc, inside
-
-    def history_times(self, n_steps: int = 8, dt: float = 0.4) -> np.ndarray:
-        """(n_steps,) times t-(n-1)dt … t [s]."""
-        return self.time - dt * np.arange(n_steps - 1, -1, -1, dtype=np.float64)
-
-    def future_times(self, n_steps: int = 12, dt: float = 0.4) -> np.ndarray:
-        """(n_steps,) times t+dt … t+n dt [s]."""
-        return self.time + dt * np.arange(1, n_steps + 1, dtype=np.float64)
-
-    def history(
-        self, index: np.ndarray | Sequence[int], n_steps: int = 8, dt: float = 0.4
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Logged positions (M, n, 2) [m] at t-(n-1)dt … t and their validity (M, n).
-
-        Invalid entries (untracked, or before the recording starts) are NaN.
-        """
-        positions, valid, _, _ = self._interpolate(index, self.history_times(n_steps, dt))
-        return positions, valid
-
-    def logged_future(
-        self, index: np.ndarray | Sequence[int], n_steps: int = 12, dt: float = 0.4
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Logged positions (M, n, 2) [m] at t+dt … t+n dt and their validity (M, n)."""
-        positions, valid, _, _ = self._interpolate(index, self.future_times(n_steps, dt))
-        return positions, valid
-
-    def logged_actions(
-        self, index: np.ndarray | Sequence[int], times: np.ndarray | Sequence[float]
-    ) -> np.ndarray:
-        """Logged actions (M, n) at ``times``: the label of the latest sample at or before
-        each time (an action holds until the next sample); ``NO_ACTION`` where the person
-        is not visible."""
-        _, valid, kc, _ = self._interpolate(index, np.asarray(times, dtype=np.float64))
-        rows = np.asarray(index, dtype=np.int64)
-        actions = self._actions[rows[:, None], kc[None, :]]
-        return np.where(valid, actions, NO_ACTION)
-
     # ------------------------------------------------------------------ geometry queries
     def ray_distances(
         self, origin: Sequence[float] | np.ndarray, angles: np.ndarray, max_range: float
     ) -> np.ndarray:
         """Distance (R,) [m] along each world-frame ray ``angles`` (R,) [rad] from ``origin``
-        to the first wall/obstacle boundary; ``max_range`` where nothing is hit.
-
-        Exact ray–segment intersection against the static boundary edges (the same geometry
-        as the CAT_STATIC shapes), vectorised over rays and edges.
-        """
-        o = np.asarray(origin, dtype=np.float64)
-        ang = np.asarray(angles, dtype=np.float64)
-        d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (R, 2)
-        normal, offset = self._edge_normal, self._edge_offset  # (2, E), (E,)
-        # Ray o + t d meets edge a + u e where t = (ao × e) / (d × e), u = (ao × d) / (d × e).
-        denom = d @ normal  # (R, E): d × e
-        denom[denom == 0.0] = np.nan  # parallel: no hit (NaN compares False, no warning)
-        t = (offset - o @ normal) / denom  # (ao × e) = a × e - o × e
-        ao = self._edge_start - o  # (E, 2)
-        u = (d[:, 1:2] * ao[:, 0] - d[:, 0:1] * ao[:, 1]) / denom  # (R, E): ao × d
-        t[~((t >= 0) & (np.abs(u - 0.5) <= 0.5))] = np.inf  # misses: behind, or off the edge
-        dist = t.min(axis=1, initial=np.inf)
-        return np.minimum(dist, float(max_range))
+        to the first wall/obstacle boundary; ``max_range`` where nothing is hit (exact
+        ray–segment intersection with the static boundary, see
+        :meth:`thor_sim.world.static_map.StaticMap.ray_distances`)."""
+        return self.static_map.ray_distances(
+            np.asarray(origin, dtype=np.float64), angles, max_range
+        )
 
     def static_distance(
         self, point: Sequence[float] | np.ndarray, radius: float = 0.0, max_distance: float = 100.0
@@ -831,84 +660,3 @@ class ReplayWorld:
         )
         distance = float(max_distance) if info is None else float(info.distance)
         return distance - float(radius)
-
-
-# ---------------------------------------------------------------------- benchmarking
-def replay_steps_per_s(
-    recording: Recording,
-    layout: Layout,
-    *,
-    step: float = 0.4,
-    physics_dt: float = 0.1,
-    person_radius: float = 0.27,
-    repeats: int = 3,
-) -> float:
-    """Env-style steps/s of the full replay loop: ``advance(step)`` + ``people_state()``
-    over the whole recording (best of ``repeats``)."""
-    world = ReplayWorld(layout, recording, physics_dt=physics_dt, person_radius=person_radius)
-    n_steps = int((recording.times[-1] - recording.times[0]) / step + 1e-9)
-    best = math.inf
-    for _ in range(repeats):
-        world.reset(float(recording.times[0]))
-        start = _time.perf_counter()
-        for _ in range(n_steps):
-            world.advance(step)
-            world.people_state()
-        best = min(best, _time.perf_counter() - start)
-    return n_steps / best
-
-
-def bare_replay_steps_per_s(
-    recording: Recording,
-    layout: Layout,
-    *,
-    step: float = 0.4,
-    physics_dt: float = 0.1,
-    person_radius: float = 0.27,
-    repeats: int = 3,
-) -> float:
-    """Steps/s of a bare pymunk loop moving the same kinematic bodies (best of ``repeats``).
-
-    Everything is precomputed as Python lists: per substep, the rows to add/remove and
-    every present body's velocity; the timed loop only adds/removes bodies, sets
-    velocities and calls ``space.step``. The space holds the same static shapes as
-    :class:`ReplayWorld`.
-    """
-    world = ReplayWorld(layout, recording, physics_dt=physics_dt, person_radius=person_radius)
-    n_steps = int((recording.times[-1] - recording.times[0]) / step + 1e-9)
-    n_sub = max(1, math.ceil(step / physics_dt - 1e-9))
-    h = step / n_sub
-    t0 = float(recording.times[0])
-    sub_times = t0 + h * np.arange(n_steps * n_sub + 1)
-    positions, valid, _, _ = world._interpolate(np.arange(recording.n_agents), sub_times)
-    with np.errstate(invalid="ignore"):
-        vel = np.nan_to_num(np.diff(positions, axis=1) / h, nan=0.0)  # (P, S, 2)
-    plan: list[tuple[list[int], list[int], list[tuple[int, tuple[float, float]]]]] = []
-    vel_py = vel.transpose(1, 0, 2).tolist()
-    pos_py = positions.transpose(1, 0, 2).tolist()
-    for s in range(n_steps * n_sub):
-        before, after = valid[:, s], valid[:, s + 1]
-        present = np.flatnonzero(before).tolist()
-        plan.append(
-            (
-                np.flatnonzero(before & ~after).tolist(),
-                np.flatnonzero(after & ~before).tolist(),
-                [(r, tuple(vel_py[s][r])) for r in present],
-            )
-        )
-    best = math.inf
-    for _ in range(repeats):
-        world.reset(t0)
-        space, bodies, shapes = world.space, world._bodies, world._shapes
-        start = _time.perf_counter()
-        for s, (leaving, entering, moves) in enumerate(plan):
-            for row, v in moves:
-                bodies[row].velocity = v
-            space.step(h)
-            for row in leaving:
-                space.remove(bodies[row], shapes[row])
-            for row in entering:
-                bodies[row].position = tuple(pos_py[s + 1][row])
-                space.add(bodies[row], shapes[row])
-        best = min(best, _time.perf_counter() - start)
-    return n_steps / best

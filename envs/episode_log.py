@@ -1,0 +1,125 @@
+"""Episode recording: the robot's states, contacts and forecasts of one episode, turned
+into the :class:`thor_sim.metrics.EpisodeLog` the metrics read (t = 0 at reset)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.forecast_inputs import Forecast
+from thor_sim.data.vocab import NO_ACTION
+from thor_sim.metrics import CollisionEvent, EpisodeLog, ForecastLog
+from thor_sim.world.index import RecordingIndex
+from thor_sim.world.replay import ContactEvent
+
+
+class EpisodeRecorder:
+    """Collects one episode, started at grid step ``start_index`` of ``index``'s recording
+    (recording time ``t0`` [s]) with the robot at ``position`` (2,) [m]."""
+
+    def __init__(
+        self, index: RecordingIndex, start_index: int, t0: float, position: np.ndarray
+    ) -> None:
+        self.index = index
+        self.start_index = start_index
+        self.t0 = t0
+        self.positions = [position.copy()]
+        self.velocities = [np.zeros(2)]
+        self.min_distances: list[np.ndarray] = []
+        self.collisions: list[CollisionEvent] = []
+        self._forecast_steps: list[np.ndarray] = []
+        self._forecast_people: list[np.ndarray] = []
+        self._forecast_positions: list[np.ndarray] = []
+        self._forecast_probs: list[np.ndarray] = []
+
+    def record_state(self, position: np.ndarray, velocity: np.ndarray) -> None:
+        """The robot state after a step (copied)."""
+        self.positions.append(position.copy())
+        self.velocities.append(velocity.copy())
+
+    def record_contacts(
+        self, contacts: list[ContactEvent], min_distances: np.ndarray, step: int
+    ) -> None:
+        """World contacts as :class:`CollisionEvent` of policy ``step`` (episode time of the
+        substep in which each began) and the per-person minimum distances (P,) [m]."""
+        self.min_distances.append(min_distances)
+        for ev in contacts:
+            self.collisions.append(
+                CollisionEvent(
+                    step=step,
+                    time=ev.time - self.t0,
+                    kind=ev.kind,
+                    person=ev.other,
+                    robot_speed=ev.robot_speed,
+                )
+            )
+
+    def record_forecast(
+        self, step: int, forecast: Forecast, rows: np.ndarray, finite: np.ndarray
+    ) -> None:
+        """This step's finite forecasts of recording ``rows`` (F,), for the closed-loop
+        prediction metrics."""
+        n = int(finite.sum())
+        if n == 0:
+            return
+        # Copies, so a predictor that reuses its output buffers cannot rewrite the log.
+        keep = slice(None) if n == len(finite) else finite
+        self._forecast_steps.append(np.full(n, step, dtype=np.int64))
+        self._forecast_people.append(rows[keep].copy())
+        self._forecast_positions.append(forecast.positions[keep].copy())
+        if forecast.action_probs is not None:
+            self._forecast_probs.append(forecast.action_probs[keep].copy())
+
+    def build(
+        self,
+        *,
+        dt: float,
+        robot_radius: float,
+        person_radius: float,
+        goal: np.ndarray,
+        goal_radius: float,
+        success: bool,
+        timeout: bool,
+    ) -> EpisodeLog:
+        """Everything recorded so far as an :class:`EpisodeLog`."""
+        rec = self.index.recording
+        tables = self.index.grid
+        n = len(self.positions)
+        g0 = self.start_index
+        m = min(n, rec.n_steps - g0)
+        positions = np.full((n, rec.n_agents, 2), np.nan)
+        velocities = np.full_like(positions, np.nan)
+        actions = np.full((n, rec.n_agents), NO_ACTION, dtype=np.int64)
+        valid = rec.valid[:, g0 : g0 + m].T  # (m, P)
+        positions[:m][valid] = tables.positions[g0 : g0 + m][valid]
+        actions[:m] = rec.actions[:, g0 : g0 + m].T
+        # Backward differences where both samples are valid (from before the episode at
+        # its first step).
+        back = valid & tables.back_valid[g0 : g0 + m]
+        velocities[:m][back] = tables.velocities[g0 : g0 + m][back]
+        forecasts = None
+        if self._forecast_steps:
+            forecasts = ForecastLog(
+                step=np.concatenate(self._forecast_steps),
+                person=np.concatenate(self._forecast_people),
+                positions=np.concatenate(self._forecast_positions),
+                action_probs=np.concatenate(self._forecast_probs) if self._forecast_probs else None,
+            )
+        return EpisodeLog(
+            dt=dt,
+            times=np.arange(n) * dt,
+            robot_positions=np.array(self.positions),
+            robot_velocities=np.array(self.velocities),
+            robot_radius=robot_radius,
+            goal=goal.copy(),
+            goal_radius=goal_radius,
+            people_positions=positions,
+            people_velocities=velocities,
+            people_radius=person_radius,
+            people_actions=actions,
+            people_agent_class=np.array(rec.agent_class),
+            collisions=tuple(self.collisions),
+            success=success,
+            timeout=timeout,
+            forecasts=forecasts,
+            people_min_distances=np.array(self.min_distances),
+        )

@@ -1,0 +1,71 @@
+"""What the predictor sees each step: the observed batch of the people with enough history.
+
+This is the env's one import point of :mod:`predictors` (``ObservedBatch``, ``Forecast``,
+``get_predictor``); other env modules import those names from here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from predictors.base import Forecast, ObservedBatch, get_predictor
+from thor_sim.data.model import PREDICTION_LENGTH, Recording
+from thor_sim.data.vocab import NO_ACTION
+from thor_sim.world.index import RecordingIndex
+
+__all__ = ["Forecast", "ObservedBatch", "forecast_inputs", "get_predictor"]
+
+
+def forecast_inputs(
+    index: RecordingIndex, g: int, min_history: int, needs_future: bool
+) -> tuple[ObservedBatch | None, np.ndarray]:
+    """The observed batch at grid step ``g`` of every visible person tracked for at least
+    ``min_history`` consecutive steps up to then.
+
+    A person tracked for fewer than the 8 observed steps (just appeared, or back from a
+    tracking gap) has the missing early steps padded with their first tracked position
+    (velocity 0) and first tracked action (the index's precomputed history windows). With
+    ``needs_future`` (the oracle) the batch also holds the logged 12-step future, holding
+    the last tracked position where the person is not tracked.
+
+    Returns ``(batch or None when nobody qualifies, person rows (M,))``.
+    """
+    rec = index.recording
+    if g >= rec.n_steps:
+        return None, np.zeros(0, dtype=np.int64)
+    tables = index.grid
+    rows = np.flatnonzero(tables.run[g] >= min_history)
+    if len(rows) == 0:
+        return None, rows
+    positions = tables.history_positions[g, rows]  # (M, 8, 2)
+    future_positions = future_actions = None
+    if needs_future:
+        future_positions, future_actions = _logged_future(rec, rows, g, positions[:, -1])
+    batch = ObservedBatch(
+        positions=positions,
+        velocities=tables.history_velocities[g, rows],
+        actions=tables.history_actions[g, rows],
+        agent_class=rec.agent_class[rows],
+        dt=rec.dt,
+        future_positions=future_positions,
+        future_actions=future_actions,
+    )
+    return batch, rows
+
+
+def _logged_future(
+    rec: Recording, rows: np.ndarray, g: int, current: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Logged positions (M, 12, 2) and actions (M, 12) after grid step ``g``; untracked
+    steps hold the last tracked position (``current`` (M, 2) at first), NO_ACTION."""
+    h = PREDICTION_LENGTH
+    n = max(0, min(h, rec.n_steps - (g + 1)))
+    fut = np.full((len(rows), h, 2), np.nan)
+    fut_a = np.full((len(rows), h), NO_ACTION, dtype=np.int64)
+    fut[:, :n] = rec.positions[rows, g + 1 : g + 1 + n]
+    fut_a[:, :n] = rec.actions[rows, g + 1 : g + 1 + n]
+    # Forward-fill along time from a frame whose column 0 is the current position.
+    filled = np.concatenate([current[:, None], fut], axis=1)  # (M, 1 + H, 2)
+    tracked = ~np.isnan(filled[..., 0])
+    last = np.maximum.accumulate(np.where(tracked, np.arange(h + 1), 0), axis=1)
+    return np.take_along_axis(filled, last[..., None], axis=1)[:, 1:], fut_a

@@ -1,0 +1,215 @@
+"""The robot's observation: its schema (names, logical shapes, bounds), space and builder.
+
+The single source of truth for the observation layout: the env builds its Dict space and
+its observations from :class:`ObservationSchema`, and policies restore logical shapes
+with :func:`structured_observation` / :data:`PER_PERSON_SHAPES`. Every entry is a 1-D
+float32 Box holding a C-order flattened array of the logical shape (SB3 treats 3-D boxes
+as images and warns on 2-D ones). Robot frame: x forward, y left.
+
+- ``robot`` (5,): goal (x, y) [m], robot velocity (x, y) [m/s], turn rate [rad/s].
+- ``people_position`` (K, 2) [m], ``people_velocity`` (K, 2) [m/s] of the K nearest
+  visible people, nearest first; ``people_class`` (K, 7) and ``people_action`` (K, 14)
+  one-hot (all zeros when unlabelled); ``people_mask`` (K,) 1 where a person is present.
+- ``forecast`` (K, 12, 2) [m] forecast positions; ``forecast_mask`` (K,) 1 where a
+  forecast exists; ``forecast_action_probs`` (K, 12, 14) over the 14 actions, zeros when
+  the predictor forecasts no actions.
+- ``ranges`` (R,) [m]: distances to static obstacles, angle ``2πi/R`` from the heading.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from gymnasium import spaces
+
+from predictors.base import Forecast
+from thor_sim.data.model import PREDICTION_LENGTH
+from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
+from thor_sim.world.index import GridTables
+
+POSITION_BOUND: Final[float] = 50.0  # [m] observation bound on relative positions
+VELOCITY_BOUND: Final[float] = 10.0  # [m/s] observation bound on velocities
+N_ACTIONS: Final[int] = len(ACTIONS)
+N_CLASSES: Final[int] = len(AGENT_CLASSES)
+
+PER_PERSON_SHAPES: Final[dict[str, tuple[int, ...]]] = {
+    "people_position": (2,),
+    "people_velocity": (2,),
+    "people_class": (N_CLASSES,),
+    "people_action": (N_ACTIONS,),
+    "people_mask": (),
+    "forecast": (PREDICTION_LENGTH, 2),
+    "forecast_mask": (),
+    "forecast_action_probs": (PREDICTION_LENGTH, N_ACTIONS),
+}
+"""Trailing shape per person of every per-person entry (logical shape (K, *shape))."""
+
+
+@dataclass(frozen=True)
+class ObservationSchema:
+    """Names, logical shapes and bounds of the observation of ``n_people`` people and
+    ``n_rays`` range readings up to ``ray_range`` [m]."""
+
+    n_people: int
+    n_rays: int
+    ray_range: float
+
+    def entries(self) -> dict[str, tuple[float, float, tuple[int, ...]]]:
+        """Name → (low, high, logical shape) of every entry, in buffer order."""
+        k, pb, vb = self.n_people, POSITION_BOUND, VELOCITY_BOUND
+        bounds = {
+            "people_position": (-pb, pb),
+            "people_velocity": (-vb, vb),
+            "people_class": (0.0, 1.0),
+            "people_action": (0.0, 1.0),
+            "people_mask": (0.0, 1.0),
+            "forecast": (-pb, pb),
+            "forecast_mask": (0.0, 1.0),
+            "forecast_action_probs": (0.0, 1.0),
+        }
+        out: dict[str, tuple[float, float, tuple[int, ...]]] = {"robot": (-pb, pb, (5,))}
+        for name, (low, high) in bounds.items():
+            out[name] = (low, high, (k, *PER_PERSON_SHAPES[name]))
+        out["ranges"] = (0.0, self.ray_range, (self.n_rays,))
+        return out
+
+    def space(self) -> spaces.Dict:
+        """The gymnasium ``Dict`` of flat float32 boxes."""
+        return spaces.Dict(
+            {
+                name: spaces.Box(low, high, shape=(math.prod(shape),), dtype=np.float32)
+                for name, (low, high, shape) in self.entries().items()
+            }
+        )
+
+    def structure(self, obs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Reshape flat entries to their logical shapes; one observation or a batch
+        (leading axes kept): ``forecast`` (..., K, 12, 2) etc."""
+        out = {}
+        for name, (_, _, shape) in self.entries().items():
+            v = np.asarray(obs[name])
+            out[name] = v.reshape(*v.shape[:-1], *shape)
+        return out
+
+
+def structured_observation(
+    obs: Mapping[str, np.ndarray], n_people: int, n_rays: int
+) -> dict[str, np.ndarray]:
+    """:meth:`ObservationSchema.structure` of ``n_people`` and ``n_rays`` entries."""
+    return ObservationSchema(n_people, n_rays, 1.0).structure(obs)
+
+
+@dataclass(frozen=True, eq=False)
+class Observed:
+    """What building one observation found out, for the reward and the episode log.
+
+    Attributes:
+        people_d2: (M,) squared centre distances [m²] robot–every visible person.
+        finite: (F,) bool per forecast row, True where the forecast is all finite (None
+            without a forecast).
+        forecast_world: (F', 2) world-frame finite forecasts (F', 12, 2) [m], or None.
+    """
+
+    people_d2: np.ndarray
+    finite: np.ndarray | None
+    forecast_world: np.ndarray | None
+
+
+class RobotObservation:
+    """Owns the observation space and builds observations into one float32 buffer."""
+
+    def __init__(self, schema: ObservationSchema) -> None:
+        self.schema = schema
+        entries = schema.entries()
+        self._slices: dict[str, tuple[int, int]] = {}
+        offset = 0
+        for name, (_, _, shape) in entries.items():
+            size = math.prod(shape)
+            self._slices[name] = (offset, offset + size)
+            offset += size
+        self._buffer = np.zeros(offset, dtype=np.float32)
+        self._low = np.concatenate(
+            [np.full(math.prod(s), lo, np.float32) for lo, _, s in entries.values()]
+        )
+        self._high = np.concatenate(
+            [np.full(math.prod(s), hi, np.float32) for _, hi, s in entries.values()]
+        )
+        self._views = {
+            name: self._buffer[a:b].reshape(entries[name][2])
+            for name, (a, b) in self._slices.items()
+        }
+        self.ray_angles = 2 * np.pi * np.arange(schema.n_rays) / schema.n_rays
+
+    def space(self) -> spaces.Dict:
+        """See :meth:`ObservationSchema.space`."""
+        return self.schema.space()
+
+    def observe(
+        self,
+        tables: GridTables,
+        actions: np.ndarray,
+        g: int,
+        robot: tuple[np.ndarray, float, np.ndarray, float],
+        goal: np.ndarray,
+        forecast: Forecast | None,
+        forecast_rows: np.ndarray,
+        ranges: np.ndarray,
+    ) -> tuple[dict[str, np.ndarray], Observed]:
+        """The observation at grid step ``g`` and what it found.
+
+        Arguments:
+            tables: the recording's grid tables; ``actions`` its (P, T) action indices.
+            robot: position (2,) [m], heading [rad], velocity (2,) [m/s], turn rate [rad/s].
+            goal: (2,) [m] world frame.
+            forecast, forecast_rows: the predictor's output for recording rows (F,).
+            ranges: (R,) [m] range readings.
+
+        Returns fresh arrays (entries clipped into their boxes; world positions far
+        outside the lab are clipped).
+        """
+        pos, heading, velocity, turn_rate = robot
+        k = self.schema.n_people
+        cos_h, sin_h = math.cos(heading), math.sin(heading)
+        rot = np.array([[cos_h, -sin_h], [sin_h, cos_h]])  # world → robot frame (row vectors)
+        buf, out = self._buffer, self._views
+        buf.fill(0.0)
+        visible = tables.visible[g]
+        rel = tables.positions[g, visible] - pos
+        d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2  # (M,) squared centre distances [m²]
+        order = np.argsort(d2, kind="stable")[:k]
+        rows = visible[order]
+        m = len(rows)
+        if m:
+            out["people_position"][:m] = rel[order] @ rot
+            out["people_velocity"][:m] = tables.velocities[g, rows] @ rot
+            out["people_class"][:m] = tables.class_onehot[rows]
+            out["people_action"][:m] = tables.action_onehot[actions[rows, g]]
+            out["people_mask"][:m] = 1.0
+        finite = forecast_world = None
+        if forecast is not None and len(forecast_rows):
+            # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
+            finite = np.isfinite(forecast.positions.sum(axis=(1, 2)))
+            if finite.any():
+                forecast_world = forecast.positions[finite]
+            # Slot of each forecast person among the K observed (or -1).
+            slot_of = np.full(actions.shape[0], -1, dtype=np.int64)
+            slot_of[rows] = np.arange(m)
+            slots = slot_of[forecast_rows]
+            use = np.flatnonzero((slots >= 0) & finite)
+            if len(use):
+                out["forecast"][slots[use]] = (forecast.positions[use] - pos) @ rot
+                out["forecast_mask"][slots[use]] = 1.0
+                if forecast.action_probs is not None:
+                    out["forecast_action_probs"][slots[use]] = forecast.action_probs[use]
+        robot_entry = out["robot"]
+        robot_entry[:2] = (goal - pos) @ rot
+        robot_entry[2:4] = velocity @ rot
+        robot_entry[4] = turn_rate
+        out["ranges"][:] = ranges
+        fresh = np.clip(buf, self._low, self._high)
+        obs = {name: fresh[a:b] for name, (a, b) in self._slices.items()}
+        return obs, Observed(d2, finite, forecast_world)

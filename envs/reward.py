@@ -1,0 +1,69 @@
+"""Reward terms of the warehouse navigation env (weights in :class:`envs.config.RewardWeights`).
+
+``reward = sum(weight[name] * term[name])`` over :data:`envs.config.REWARD_TERMS`.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import numpy as np
+
+from envs.config import REWARD_TERMS, RewardWeights
+
+PERSONAL_DISTANCE: Final[float] = 1.2  # [m] discomfort starts inside this surface distance
+
+
+def discomfort(people_d2: np.ndarray, reach: float) -> float:
+    """Sum over people of ``max(0, 1.2 m - surface distance)`` [m], from the squared
+    centre distances (M,) [m²] and ``reach`` = robot radius + person radius [m]."""
+    surface = np.sqrt(people_d2) - reach
+    return float(np.sum(np.maximum(0.0, PERSONAL_DISTANCE - surface)))
+
+
+def predicted_collision(
+    forecast_world: np.ndarray | None,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    horizon_times: np.ndarray,
+    reach: float,
+) -> float:
+    """1.0 when the robot's constant-velocity rollout from ``position`` (2,) [m] at
+    ``velocity`` (2,) [m/s] over ``horizon_times`` (H,) [s] comes within ``reach`` [m] of
+    a forecast position (M, H, 2) [m] at the matching step; 0.0 without forecasts."""
+    if forecast_world is None:
+        return 0.0
+    rollout = position + horizon_times[:, None] * velocity
+    diff = forecast_world - rollout  # (M, H, 2)
+    return float((np.einsum("mtk,mtk->mt", diff, diff) < reach * reach).any())
+
+
+def reward_terms(
+    *,
+    progress: float,
+    reached: bool,
+    n_new_contacts: int,
+    people_d2: np.ndarray,
+    forecast_world: np.ndarray | None,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    horizon_times: np.ndarray,
+    reach: float,
+) -> dict[str, float]:
+    """The value of every term of :data:`REWARD_TERMS` for one step (see
+    :class:`envs.config.RewardWeights` for their meaning)."""
+    return {
+        "progress": progress,
+        "goal": 1.0 if reached else 0.0,
+        "collision": float(n_new_contacts),
+        "discomfort": discomfort(people_d2, reach),
+        "predicted_collision": predicted_collision(
+            forecast_world, position, velocity, horizon_times, reach
+        ),
+    }
+
+
+def weigh(terms: dict[str, float], weights: RewardWeights) -> tuple[float, dict[str, float]]:
+    """``(reward, weighted terms)`` of ``terms`` under ``weights``."""
+    weighted = {name: getattr(weights, name) * terms[name] for name in REWARD_TERMS}
+    return float(sum(weighted.values())), weighted

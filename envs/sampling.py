@@ -1,0 +1,219 @@
+"""Episode sampling: which recording, start time, robot start pose and goal.
+
+Everything is drawn from the env's ``np_random`` generator, so the same seed gives the
+same episodes. Fixed values (config or ``reset`` options) are checked instead of drawn.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Final
+
+import numpy as np
+
+from envs.config import EnvConfig
+from envs.sources import find_recording
+from thor_sim.data.model import OBSERVATION_LENGTH, Recording
+from thor_sim.world.geometry import point_segment_distances, segment_distances
+from thor_sim.world.layout import Layout
+from thor_sim.world.static_map import static_map
+
+ROUTE_NEAR: Final[float] = 1.0  # [m] a logged position this close to the route "crosses" it
+
+
+GRID_TOLERANCE: Final[float] = 1e-4
+"""Largest difference [s] between a recording step and ``dt`` that counts as equal."""
+
+
+def check_time_grid(rec: Recording, dt: float) -> None:
+    """Refuse a recording whose time grid is not regular with step ``dt`` [s].
+
+    The env advances the recording one sample per policy step while the physics advances
+    ``dt``: with any other step the observed people drift away from their physical bodies.
+    """
+    steps = np.diff(rec.times)
+    if not len(steps):
+        return
+    if abs(rec.dt - dt) > GRID_TOLERANCE:
+        raise ValueError(
+            f"dt = {dt:g} s does not match the step of recording {rec.name!r} "
+            f"({rec.dt:g} s); set dt to {rec.dt:g} (the env does not resample the data)"
+        )
+    worst = float(np.max(np.abs(steps - dt)))
+    if worst > GRID_TOLERANCE:
+        i = int(np.argmax(np.abs(steps - dt)))
+        raise ValueError(
+            f"recording {rec.name!r} is not on a regular {dt:g} s grid: the step from "
+            f"t = {rec.times[i]:g} s to {rec.times[i + 1]:g} s is {steps[i]:g} s"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Episode:
+    """One sampled episode: the recording, the start grid index, the robot's start
+    position (2,) [m] and heading [rad], and the goal (2,) [m]."""
+
+    recording: Recording
+    start_index: int
+    position: np.ndarray
+    heading: float
+    goal: np.ndarray
+
+
+class EpisodeSampler:
+    """Samples episodes of ``config`` in ``layout`` over ``recordings``."""
+
+    def __init__(self, config: EnvConfig, layout: Layout, recordings: Sequence[Recording]) -> None:
+        self.config = config
+        self.layout = layout
+        self.recordings = tuple(recordings)
+
+    def free(self, point: np.ndarray, clearance: float) -> bool:
+        """True when a disc of ``clearance`` [m] at ``point`` (2,) is inside the walls and
+        off every obstacle (exact distance to the layout's walls and polygon edges)."""
+        return (
+            float(self.layout.clearance(np.asarray(point, dtype=np.float64)[None])[0]) > clearance
+        )
+
+    def sample(self, rng: np.random.Generator, options: dict[str, Any]) -> Episode:
+        """Choose recording, start grid index, robot start pose and goal (from ``rng``);
+        ``options`` may pin ``recording``, ``start_time``, ``robot_start``, ``goal``."""
+        c = self.config
+        name = options.get("recording", c.recording)
+        rec = (
+            find_recording(self.recordings, name)
+            if name is not None
+            else self.recordings[int(rng.integers(len(self.recordings)))]
+        )
+        first = OBSERVATION_LENGTH - 1
+        start_time = options.get("start_time", c.start_time)
+        if start_time is None:
+            last = max(first, rec.n_steps - 1 - c.max_steps)
+            start_index = int(rng.integers(first, last + 1))
+        else:
+            start_index = int(round((float(start_time) - rec.times[0]) / rec.dt))
+            if (
+                not (0 <= start_index < rec.n_steps - 1)
+                or abs(rec.times[0] + start_index * rec.dt - float(start_time)) > rec.dt / 4
+            ):
+                raise ValueError(
+                    f"start_time {start_time} s is outside recording {rec.name!r} "
+                    f"({rec.times[0]:.1f}–{rec.times[-1]:.1f} s) or off its {rec.dt:.3g} s grid"
+                )
+        start_pose = options.get("robot_start", c.robot_start)
+        goal = options.get("goal", c.goal)
+        clearance = c.robot_radius + 0.05
+        if start_pose is not None:
+            start_pose = np.asarray(start_pose, dtype=np.float64)
+            if start_pose.shape != (3,) or not np.all(np.isfinite(start_pose)):
+                raise ValueError(f"robot_start must be finite (x, y, heading), got {start_pose}")
+            if not self.free(start_pose[:2], c.robot_radius):
+                raise ValueError(
+                    f"robot start {start_pose[:2].tolist()} is in collision with the layout"
+                )
+            people = rec.positions[rec.valid[:, start_index], start_index]
+            gap = np.hypot(*(people - start_pose[:2]).T) - c.robot_radius - c.person_radius
+            if len(gap) and gap.min() < 0:
+                raise ValueError(
+                    f"robot start {start_pose[:2].tolist()} overlaps a person at "
+                    f"t = {rec.times[start_index]:.1f} s"
+                )
+        if goal is not None:
+            goal = np.asarray(goal, dtype=np.float64)
+            if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+                raise ValueError(f"goal must be finite (x, y), got {goal}")
+            if not self.free(goal, 0.0):
+                raise ValueError(f"goal {goal.tolist()} is inside an obstacle or outside the walls")
+        if start_pose is None or goal is None:
+            start_pose, goal = self._sample_route(
+                rng, rec, start_index, start_pose, goal, clearance
+            )
+        return Episode(rec, start_index, start_pose[:2].copy(), float(start_pose[2]), goal)
+
+    def _sample_route(
+        self,
+        rng: np.random.Generator,
+        rec: Recording,
+        start_index: int,
+        fixed_start: np.ndarray | None,
+        fixed_goal: np.ndarray | None,
+        clearance: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Draw candidate routes in batches until ``sampling_tries`` valid ones are found
+        (at most 50 batches); pick one at random among those that cross people's paths
+        (pass within 1 m of a position logged during the episode), or the first valid one
+        when none does.
+
+        A valid route starts and ends on free space (robot radius + 5 cm from walls and
+        obstacles, on a 5 cm clearance grid), starts at least 1 m (surface to surface) from
+        every position logged in the first ``safe_start_time`` seconds, is at least
+        ``min_route_length`` long (unless both ends are fixed) and is straight-line clear of
+        static obstacles.
+        """
+        c = self.config
+        xmin, ymin, xmax, ymax = self.layout.bounds
+        low, high = np.array([xmin, ymin]), np.array([xmax, ymax])
+        horizon = slice(start_index, min(rec.n_steps, start_index + c.max_steps))
+        logged = rec.positions[:, horizon][rec.valid[:, horizon]]  # (Q, 2)
+        # Everyone logged during the first safe_start_time seconds must stay 1 m away.
+        early = slice(
+            start_index, min(rec.n_steps, start_index + 1 + int(round(c.safe_start_time / rec.dt)))
+        )
+        present = rec.positions[:, early][rec.valid[:, early]]  # (M, 2)
+        start_gap = 1.0 + c.robot_radius + c.person_radius
+        batch = 256  # candidates per draw (the checks cost per call, not per point)
+        statics = static_map(self.layout)
+        grid = statics.clearance_grid
+        edge_starts, edge_ends = statics.obstacle_starts, statics.obstacle_ends
+        valid_routes: list[tuple[np.ndarray, np.ndarray]] = []
+        crossing: list[int] = []
+        for _ in range(50):
+            starts = (
+                np.repeat(fixed_start[None, :2], batch, axis=0)
+                if fixed_start is not None
+                else rng.uniform(low, high, size=(batch, 2))
+            )
+            goals = (
+                np.repeat(fixed_goal[None], batch, axis=0)
+                if fixed_goal is not None
+                else rng.uniform(low, high, size=(batch, 2))
+            )
+            ok = grid.free(starts, clearance) & grid.free(goals, clearance)
+            if fixed_start is None and len(present):
+                gap = np.hypot(*(starts[:, None] - present[None]).transpose(2, 0, 1)).min(axis=1)
+                ok &= gap >= start_gap
+            if fixed_start is None or fixed_goal is None:
+                ok &= np.hypot(*(goals - starts).T) >= c.min_route_length
+            chosen = np.flatnonzero(ok)
+            if len(chosen) and len(edge_starts):
+                gap = segment_distances(starts[chosen], goals[chosen], edge_starts, edge_ends)
+                chosen = chosen[gap.min(axis=1) > clearance]
+            chosen = chosen[: c.sampling_tries - len(valid_routes)]
+            if len(chosen):
+                near = (
+                    (
+                        point_segment_distances(logged, starts[chosen], goals[chosen]) < ROUTE_NEAR
+                    ).any(axis=0)
+                    if len(logged)
+                    else np.zeros(len(chosen), dtype=bool)
+                )
+                crossing.extend(len(valid_routes) + np.flatnonzero(near))
+                valid_routes.extend(zip(starts[chosen], goals[chosen], strict=True))
+            if len(valid_routes) >= c.sampling_tries or (
+                valid_routes and fixed_start is not None and fixed_goal is not None
+            ):
+                break
+        if not valid_routes:
+            raise ValueError(
+                "could not sample a collision-free robot start and goal "
+                f"(min_route_length={c.min_route_length} m) in layout {self.layout.name!r}"
+            )
+        pick = int(crossing[int(rng.integers(len(crossing)))]) if crossing else 0
+        start_xy, goal = valid_routes[pick]
+        if fixed_start is not None:
+            return fixed_start, np.array(goal, dtype=np.float64)
+        d = goal - start_xy
+        start = np.array([start_xy[0], start_xy[1], math.atan2(d[1], d[0])])  # face the goal
+        return start, np.array(goal, dtype=np.float64)

@@ -1,0 +1,199 @@
+"""Plane geometry on numpy arrays: polygons, segments, rays (the one geometry module).
+
+Polygons are (V, 2) vertex arrays, not closed (edge i runs from vertex i to vertex
+(i + 1) mod V). Segments are given as start and end arrays (E, 2). Units: metres.
+Nothing here knows about layouts or recordings; :mod:`thor_sim.world.layout` and
+:mod:`thor_sim.world.static_map` build on it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def signed_area(polygon: np.ndarray) -> float:
+    """Shoelace signed area of a (V, 2) polygon [m²]; positive when counter-clockwise."""
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def is_convex(polygon: np.ndarray) -> bool:
+    """True when every corner of the (V, 2) polygon turns the same way (collinear allowed)."""
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    cross = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
+    return bool(np.all(cross >= 0) or np.all(cross <= 0))
+
+
+def convex_parts(polygon: np.ndarray) -> list[np.ndarray]:
+    """Split a simple polygon (V, 2) into convex pieces: itself if convex, else ear-clipped triangles."""
+    poly = np.asarray(polygon, dtype=np.float64)
+    if is_convex(poly):
+        return [poly]
+    if signed_area(poly) < 0:
+        poly = poly[::-1]
+    remaining = list(range(len(poly)))
+    triangles: list[np.ndarray] = []
+
+    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    while len(remaining) > 3:
+        n = len(remaining)
+        for i in range(n):
+            ia, ib, ic = remaining[i - 1], remaining[i], remaining[(i + 1) % n]
+            a, b, c = poly[ia], poly[ib], poly[ic]
+            if cross(a, b, c) <= 0:
+                continue  # reflex or degenerate corner
+            inside = any(
+                cross(a, b, poly[j]) >= 0
+                and cross(b, c, poly[j]) >= 0
+                and cross(c, a, poly[j]) >= 0
+                for j in remaining
+                if j not in (ia, ib, ic)
+            )
+            if not inside:
+                triangles.append(poly[[ia, ib, ic]])
+                del remaining[i]
+                break
+        else:
+            raise ValueError("polygon is not simple: no ear found while triangulating")
+    triangles.append(poly[remaining])
+    return triangles
+
+
+def rectangle(bounds: tuple[float, float, float, float]) -> np.ndarray:
+    """The (4, 2) counter-clockwise corners of the box (xmin, ymin, xmax, ymax)."""
+    x0, y0, x1, y1 = bounds
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+
+
+def polygon_edges(polygons: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end points (E, 2) of every edge of the polygons, in order [m]."""
+    if not polygons:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    polys = [np.asarray(p, dtype=np.float64) for p in polygons]
+    return np.concatenate(polys), np.concatenate([np.roll(p, -1, axis=0) for p in polys])
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z of (a - o) × (b - o), broadcasting over leading axes of (..., 2)."""
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+        b[..., 0] - o[..., 0]
+    )
+
+
+def segments_intersect(
+    p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray
+) -> np.ndarray:
+    """Do segments p1-p2 and q1-q2 touch or cross? Broadcasts over leading axes of (..., 2)."""
+
+    def on_segment(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return (
+            (np.minimum(o[..., 0], a[..., 0]) <= b[..., 0] + 1e-12)
+            & (b[..., 0] <= np.maximum(o[..., 0], a[..., 0]) + 1e-12)
+            & (np.minimum(o[..., 1], a[..., 1]) <= b[..., 1] + 1e-12)
+            & (b[..., 1] <= np.maximum(o[..., 1], a[..., 1]) + 1e-12)
+        )
+
+    d1, d2 = _cross(q1, q2, p1), _cross(q1, q2, p2)
+    d3, d4 = _cross(p1, p2, q1), _cross(p1, p2, q2)
+    eps = 1e-12
+    proper = (d1 * d2 < -eps) & (d3 * d4 < -eps)
+    touch = (
+        ((np.abs(d1) <= eps) & on_segment(q1, q2, p1))
+        | ((np.abs(d2) <= eps) & on_segment(q1, q2, p2))
+        | ((np.abs(d3) <= eps) & on_segment(p1, p2, q1))
+        | ((np.abs(d4) <= eps) & on_segment(p1, p2, q2))
+    )
+    return proper | touch
+
+
+def self_intersection(polygon: np.ndarray) -> tuple[int, int] | None:
+    """The first pair of non-adjacent crossing edges (i, j) of a (V, 2) polygon, or None."""
+    v = len(polygon)
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    i, j = np.triu_indices(v, k=1)
+    adjacent = (j == i + 1) | ((i == 0) & (j == v - 1))
+    i, j = i[~adjacent], j[~adjacent]
+    hits = segments_intersect(a[i], b[i], a[j], b[j])
+    if not np.any(hits):
+        return None
+    k = int(np.argmax(hits))
+    return int(i[k]), int(j[k])
+
+
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd test: (N,) bool, True for points strictly inside the (V, 2) polygon."""
+    pts = np.atleast_2d(points)
+    x, y = pts[:, 0:1], pts[:, 1:2]
+    ax, ay = polygon[:, 0], polygon[:, 1]
+    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    straddle = (ay > y) != (by > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = ax + (y - ay) * (bx - ax) / (by - ay)
+    return np.count_nonzero(straddle & (x < x_cross), axis=1) % 2 == 1
+
+
+def polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Do two simple polygons share interior points or cross (touching edges count)?"""
+    if np.any(points_in_polygon(a, b)) or np.any(points_in_polygon(b, a)):
+        return True
+    a1, a2 = a[:, None], np.roll(a, -1, axis=0)[:, None]
+    b1, b2 = b[None], np.roll(b, -1, axis=0)[None]
+    return bool(np.any(segments_intersect(a1, a2, b1, b2)))
+
+
+def point_segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(N, S) distance [m] from each point (N, 2) to each segment starts→ends (S, 2)."""
+    seg = ends - starts  # (S, 2)
+    length2 = np.maximum(np.einsum("sk,sk->s", seg, seg), 1e-18)
+    rel = points[:, None, :] - starts[None]  # (N, S, 2)
+    t = np.clip(np.einsum("nsk,sk->ns", rel, seg) / length2, 0.0, 1.0)
+    diff = rel - t[..., None] * seg
+    return np.sqrt(np.einsum("nsk,nsk->ns", diff, diff))
+
+
+def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(N,) distance [m] from each of (N, 2) points to the nearest of E segments (E, 2)-(E, 2)."""
+    return point_segment_distances(np.atleast_2d(points), starts, ends).min(axis=1)
+
+
+def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """(C, E) distance [m] between segments a0→a1 (C, 2) and b0→b1 (E, 2); 0 where they cross."""
+    d = np.minimum(
+        np.minimum(point_segment_distances(a0, b0, b1), point_segment_distances(a1, b0, b1)),
+        np.minimum(point_segment_distances(b0, a0, a1).T, point_segment_distances(b1, a0, a1).T),
+    )
+    A0, A1 = a0[:, None], a1[:, None]
+    B0, B1 = b0[None], b1[None]
+    crosses = (_cross(A0, A1, B0) * _cross(A0, A1, B1) < 0) & (
+        _cross(B0, B1, A0) * _cross(B0, B1, A1) < 0
+    )
+    return np.where(crosses, 0.0, d)
+
+
+def ray_segment_distances(
+    origin: np.ndarray, angles: np.ndarray, starts: np.ndarray, ends: np.ndarray, max_range: float
+) -> np.ndarray:
+    """Distance (R,) [m] along each ray ``angles`` (R,) [rad] from ``origin`` (2,) to the
+    first of the segments starts→ends (E, 2); ``max_range`` where nothing is hit.
+
+    Exact ray–segment intersection, vectorised over rays and segments.
+    """
+    o = np.asarray(origin, dtype=np.float64)
+    ang = np.asarray(angles, dtype=np.float64)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (R, 2)
+    e = ends - starts
+    normal = np.stack([e[:, 1], -e[:, 0]])  # (2, E): v·n = v × e
+    offset = starts[:, 0] * e[:, 1] - starts[:, 1] * e[:, 0]  # a × e
+    # Ray o + t d meets edge a + u e where t = (ao × e) / (d × e), u = (ao × d) / (d × e).
+    denom = d @ normal  # (R, E): d × e
+    denom[denom == 0.0] = np.nan  # parallel: no hit (NaN compares False, no warning)
+    t = (offset - o @ normal) / denom  # (ao × e) = a × e - o × e
+    ao = starts - o  # (E, 2)
+    u = (d[:, 1:2] * ao[:, 0] - d[:, 0:1] * ao[:, 1]) / denom  # (R, E): ao × d
+    t[~((t >= 0) & (np.abs(u - 0.5) <= 0.5))] = np.inf  # misses: behind, or off the edge
+    dist = t.min(axis=1, initial=np.inf)
+    return np.minimum(dist, float(max_range))

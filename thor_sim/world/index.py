@@ -1,0 +1,264 @@
+"""The per-recording index: every lookup table the replay physics and the env read.
+
+One :class:`RecordingIndex` per recording and process (:func:`recording_index`, cached by
+identity; the tables depend on the recording only and are never mutated). The replay
+world reads the agent-major tables (positions, segment and sample velocities, visible
+rows per location on the time grid); the env reads the time-major :class:`GridTables`
+(observation lookups and padded 8-step history windows), built on first use because they
+only make sense on a regular grid.
+
+Velocities from position differences are computed here only: per log segment with the
+segment's own duration (``segment_velocities``, any grid), and on a regular grid with the
+recording's step ``dt`` (``GridTables.velocities``, what the env observes and logs).
+
+Units: positions [m], velocities [m/s], times [s] on the recording clock.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+from typing import Final
+
+import numpy as np
+
+from thor_sim.data.model import OBSERVATION_LENGTH, Recording
+from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
+
+TIME_EPS: Final[float] = 1e-9
+"""Times closer than this [s] to a log sample count as on the sample."""
+OUTSIDE: Final[int] = -1
+"""Location code of a time outside the recording."""
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class GridTables:
+    """Time-major tables on the recording's grid, for observations and forecast inputs.
+
+    Attributes:
+        positions: (T, P, 2) [m] logged positions.
+        velocities: (T, P, 2) [m/s] backward differences over ``dt``; 0 where the previous
+            sample is missing.
+        back_valid: (T, P) bool, True where ``velocities`` is a real difference.
+        visible: per grid step, the rows (M,) of the people tracked then.
+        run: (T, P) consecutive tracked steps ending at each grid step, capped at 8.
+        history_positions: (T, P, 8, 2) [m] the 8-step window ending at each step; steps
+            before a person's first tracked one (run < 8) repeat that first position.
+        history_velocities: (T, P, 8, 2) [m/s] likewise, 0 on the padded steps.
+        history_actions: (T, P, 8) action indices, padded with the first tracked action.
+        class_onehot: (P, 7) float32 one-hot agent class.
+        action_onehot: (15, 14) float32 one-hot rows indexed by action; NO_ACTION (-1)
+            selects the last row, all zeros.
+
+    History windows are only meaningful where ``run >= 1``.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    back_valid: np.ndarray
+    visible: tuple[np.ndarray, ...]
+    run: np.ndarray
+    history_positions: np.ndarray
+    history_velocities: np.ndarray
+    history_actions: np.ndarray
+    class_onehot: np.ndarray
+    action_onehot: np.ndarray
+
+    @staticmethod
+    def build(rec: Recording) -> GridTables:
+        n_obs = OBSERVATION_LENGTH
+        positions = np.ascontiguousarray(rec.positions.transpose(1, 0, 2))  # (T, P, 2)
+        velocities = np.zeros_like(positions)
+        back_valid = np.zeros((rec.n_steps, rec.n_agents), dtype=bool)
+        back_valid[1:] = (rec.valid[:, 1:] & rec.valid[:, :-1]).T  # (T-1, P)
+        diff = np.diff(positions, axis=0) / rec.dt
+        velocities[1:][back_valid[1:]] = diff[back_valid[1:]]
+        visible = tuple(np.flatnonzero(rec.valid[:, g]) for g in range(rec.n_steps))
+        run = np.zeros((rec.n_steps, rec.n_agents), dtype=np.int64)
+        count = np.zeros(rec.n_agents, dtype=np.int64)
+        for g in range(rec.n_steps):
+            count = np.where(rec.valid[:, g], np.minimum(count + 1, n_obs), 0)
+            run[g] = count
+        # Window step s of (g, p) is grid step g - 7 + max(s, 8 - run): the steps before
+        # the first tracked one repeat it.
+        steps = np.arange(n_obs)
+        first = n_obs - run  # (T, P) window index of the first tracked step
+        source = np.arange(rec.n_steps)[:, None, None] - (n_obs - 1)
+        source = source + np.maximum(steps[None, None, :], first[..., None])  # (T, P, 8)
+        source = np.clip(source, 0, rec.n_steps - 1)
+        people = np.arange(rec.n_agents)[None, :, None]
+        history_positions = positions[source, people]
+        history_velocities = velocities[source, people]
+        history_velocities[steps[None, None, :] < first[..., None]] = 0.0
+        history_actions = np.asarray(rec.actions, dtype=np.int64)[people, source]
+        class_onehot = np.eye(len(AGENT_CLASSES), dtype=np.float32)[rec.agent_class]
+        # Index len(ACTIONS) (reached by NO_ACTION = -1) is an all-zero row.
+        n_actions = len(ACTIONS)
+        action_onehot = np.vstack(
+            [np.eye(n_actions, dtype=np.float32), np.zeros((1, n_actions), np.float32)]
+        )
+        arrays = (
+            positions,
+            velocities,
+            back_valid,
+            run,
+            history_positions,
+            history_velocities,
+            history_actions,
+        )
+        for a in arrays:
+            _readonly(a)
+        return GridTables(
+            positions,
+            velocities,
+            back_valid,
+            visible,
+            run,
+            history_positions,
+            history_velocities,
+            history_actions,
+            _readonly(class_onehot),
+            _readonly(action_onehot),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class RecordingIndex:
+    """Agent-major lookup tables of one recording (P people, T samples).
+
+    Attributes:
+        recording: the recording.
+        times: (T,) [s]; ``times_list``/``dts_list`` the same as Python floats (and the
+            (T-1,) sample steps), for the per-substep bisection.
+        valid: (P, T) bool.
+        positions: (P, T, 2) [m], NaN where invalid.
+        segment_velocities: (P, T, 2) [m/s] velocity of the segment starting at each
+            sample (0 where the segment is not fully valid, and at the last sample).
+        sample_velocities: (P, T, 2) [m/s] on a sample: the backward difference, the
+            forward one if the previous sample is invalid, 0 if both neighbours are.
+        actions: (P, T) int action indices; ``agent_class`` (P,) int.
+        visible_rows: per location code (2k on sample k, 2k+1 inside segment k), the
+            ascending rows visible there.
+        positions_py, segment_velocities_py: ``[k][row] -> (x, y)`` Python floats for the
+            per-body pymunk setters.
+    """
+
+    recording: Recording
+    times: np.ndarray
+    times_list: list[float]
+    dts_list: list[float]
+    valid: np.ndarray
+    positions: np.ndarray
+    segment_velocities: np.ndarray
+    sample_velocities: np.ndarray
+    actions: np.ndarray
+    agent_class: np.ndarray
+    visible_rows: list[tuple[int, ...]]
+    positions_py: list[list[tuple[float, float]]]
+    segment_velocities_py: list[list[tuple[float, float]]]
+    _grid: list[GridTables] = field(default_factory=list, repr=False)
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.times)
+
+    @staticmethod
+    def build(rec: Recording) -> RecordingIndex:
+        times = np.asarray(rec.times, dtype=np.float64)
+        valid = np.asarray(rec.valid, dtype=bool)
+        pos = np.where(valid[..., None], np.asarray(rec.positions, dtype=np.float64), np.nan)
+        n_agents, n_steps = valid.shape
+        dts = np.diff(times)
+        both = valid[:, :-1] & valid[:, 1:]
+        seg_vel = np.zeros((n_agents, n_steps, 2))
+        with np.errstate(invalid="ignore"):
+            seg_vel[:, :-1] = np.where(
+                both[..., None], np.diff(pos, axis=1) / dts[None, :, None], 0.0
+            )
+        back = np.zeros_like(seg_vel)
+        back[:, 1:] = seg_vel[:, :-1]
+        back_ok = np.zeros((n_agents, n_steps), dtype=bool)
+        back_ok[:, 1:] = both
+        fwd_ok = np.zeros((n_agents, n_steps), dtype=bool)
+        fwd_ok[:, :-1] = both
+        sample_vel = np.where(back_ok[..., None], back, np.where(fwd_ok[..., None], seg_vel, 0.0))
+        # Visibility per location code: 2k = exactly on sample k, 2k+1 = inside segment k.
+        vis = np.zeros((2 * n_steps - 1, n_agents), dtype=bool)
+        vis[0::2] = valid.T
+        vis[1::2] = both.T
+        rows, cols = np.nonzero(vis)
+        splits = np.searchsorted(rows, np.arange(1, len(vis)))
+        visible_rows = [tuple(c.tolist()) for c in np.split(cols, splits)]
+        positions_py = [[tuple(p) for p in step] for step in pos.transpose(1, 0, 2).tolist()]
+        seg_vel_py = [[tuple(v) for v in step] for step in seg_vel.transpose(1, 0, 2).tolist()]
+        return RecordingIndex(
+            recording=rec,
+            times=_readonly(times),
+            times_list=times.tolist(),
+            dts_list=dts.tolist(),
+            valid=_readonly(valid),
+            positions=_readonly(pos),
+            segment_velocities=_readonly(seg_vel),
+            sample_velocities=_readonly(sample_vel),
+            actions=_readonly(np.asarray(rec.actions, dtype=np.int64)),
+            agent_class=_readonly(np.asarray(rec.agent_class, dtype=np.int64)),
+            visible_rows=visible_rows,
+            positions_py=positions_py,  # type: ignore[arg-type]
+            segment_velocities_py=seg_vel_py,  # type: ignore[arg-type]
+        )
+
+    @property
+    def grid(self) -> GridTables:
+        """The time-major :class:`GridTables` (built on first use)."""
+        if not self._grid:
+            self._grid.append(GridTables.build(self.recording))
+        return self._grid[0]
+
+    def interpolate(
+        self, rows: np.ndarray, times: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Logged positions (M, n, 2) [m] of ``rows`` (M,) at ``times`` (n,) [s], linearly
+        interpolated (NaN where not visible), their validity (M, n) and the floor sample
+        index (n,) of each time."""
+        rows = np.asarray(rows, dtype=np.int64)
+        ts = np.asarray(times, dtype=np.float64)
+        grid, last = self.times, self.n_steps - 1
+        k = np.searchsorted(grid, ts + TIME_EPS, side="right") - 1
+        kc = np.clip(k, 0, last)
+        on = np.abs(ts - grid[kc]) <= TIME_EPS
+        inside = (k >= 0) & (on | (k < last))
+        k1 = np.minimum(kc + 1, last)
+        span = np.where(k1 > kc, grid[k1] - grid[kc], 1.0)
+        alpha = np.where(on, 0.0, (ts - grid[kc]) / span)[None, :, None]
+        p0 = self.positions[rows[:, None], kc[None, :]]
+        p1 = self.positions[rows[:, None], k1[None, :]]
+        positions = np.where(on[None, :, None], p0, (1.0 - alpha) * p0 + alpha * p1)
+        valid = inside[None, :] & self.valid[rows[:, None], kc[None, :]]
+        valid &= on[None, :] | self.valid[rows[:, None], k1[None, :]]
+        positions[~valid] = np.nan
+        return positions, valid, kc
+
+    def actions_at(self, rows: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """Logged actions (M, n) at ``times``: the label of the latest sample at or before
+        each time (an action holds until the next sample); ``NO_ACTION`` where the person
+        is not visible."""
+        _, valid, kc = self.interpolate(rows, times)
+        actions = self.actions[np.asarray(rows, dtype=np.int64)[:, None], kc[None, :]]
+        return np.where(valid, actions, NO_ACTION)
+
+
+_INDEXES: weakref.WeakKeyDictionary[Recording, RecordingIndex] = weakref.WeakKeyDictionary()
+"""One :class:`RecordingIndex` per recording (by identity) and process."""
+
+
+def recording_index(rec: Recording) -> RecordingIndex:
+    """The cached :class:`RecordingIndex` of ``rec``."""
+    found = _INDEXES.get(rec)
+    if found is None:
+        found = _INDEXES[rec] = RecordingIndex.build(rec)
+    return found
