@@ -1,0 +1,88 @@
+"""The env's robot dynamics and the vectorised rollouts planners use agree (free space)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.policies import RobotLimits
+from agents.policies import holonomic_rollout as agents_holonomic_rollout
+from agents.policies import unicycle_rollout as agents_unicycle_rollout
+from envs.robot import holonomic_rollout, unicycle_rollout
+from envs.warehouse_nav import WarehouseNavEnv
+from thor_sim.data.model import Recording
+from thor_sim.world.layout import Layout
+
+# Free space: an empty 10 m x 10 m room, one person standing in a corner; the robot
+# starts in the middle and moves at most 1.5 m/s * 2.4 s = 3.6 m.
+EMPTY = Layout(name="empty", bounds=(-5.0, -5.0, 5.0, 5.0), obstacles=(), stations=())
+OPTIONS = {"recording": "corner", "start_time": 4.0, "robot_start": (0.0, 0.0, 0.3)}
+
+
+def corner_person() -> Recording:
+    n = 60
+    return Recording(
+        name="corner",
+        scenario="s",
+        source="<test>",
+        times=np.round(0.4 * np.arange(n), 6),
+        ag_ids=("Helmet_1",),
+        agent_class=np.array([0]),
+        positions=np.broadcast_to([4.5, 4.5], (1, n, 2)).copy(),
+        valid=np.ones((1, n), dtype=bool),
+        actions=np.zeros((1, n), dtype=np.int64),
+    )
+
+
+ACTIONS = [
+    np.array([1.0, 0.0]),
+    np.array([0.7, 0.5]),
+    np.array([0.4, -1.0]),
+    np.array([-0.5, 0.2]),
+    np.array([1.0, 1.0]),
+]
+
+
+def env_positions(model: str, first: np.ndarray, action: np.ndarray, n: int):
+    """The robot state after one step of ``first``, the env's robot model and the world
+    positions (n, 2) of the ``n`` steps of ``action`` that follow."""
+    env = WarehouseNavEnv(
+        scene_layout=EMPTY,
+        scene_recordings=[corner_person()],
+        predictor="none",
+        robot_model=model,
+        time_limit=20.0,
+    )
+    env.reset(seed=0, options={**OPTIONS, "goal": (-4.0, 4.0)})
+    env.step(first)  # a moving, turning start state
+    start = env.robot
+    out = []
+    for _ in range(n):
+        env.step(action)
+        out.append(env.robot.position.copy())
+    assert env.n_contacts == 0
+    return start, env.robot_model, np.array(out)
+
+
+@pytest.mark.parametrize("model", ["unicycle", "holonomic"])
+@pytest.mark.parametrize("k", range(len(ACTIONS)))
+def test_env_steps_match_the_model_rollout(model: str, k: int) -> None:
+    n = 5
+    start, robot_model, positions = env_positions(model, np.array([0.5, 0.6]), ACTIONS[k], n)
+    predicted = robot_model.rollout(ACTIONS[k][None], start, n)[0]
+    np.testing.assert_allclose(positions, predicted, atol=1e-9)
+
+
+def test_agents_rollouts_are_the_env_rollouts() -> None:
+    rng = np.random.default_rng(3)
+    limits = RobotLimits()
+    speed, turn = rng.uniform(-1, 1.5, 20), rng.uniform(-1, 1, 20)
+    np.testing.assert_array_equal(
+        agents_unicycle_rollout(speed, turn, 0.4, -0.2, limits),
+        unicycle_rollout(speed, turn, 0.4, -0.2, limits),
+    )
+    velocity = rng.uniform(-1.5, 1.5, (20, 2))
+    np.testing.assert_array_equal(
+        agents_holonomic_rollout(velocity, np.array([0.3, -0.1]), limits),
+        holonomic_rollout(velocity, np.array([0.3, -0.1]), limits),
+    )

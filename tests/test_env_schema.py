@@ -1,0 +1,55 @@
+"""The env and the agents read one observation schema (envs.observation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from env_scenes import room_layout, two_people_recording
+
+from agents.policies import structure_observation
+from envs.observation import PER_PERSON_SHAPES, ObservationSchema, structured_observation
+from envs.warehouse_nav import WarehouseNavEnv
+
+
+def make_env(**kwargs) -> WarehouseNavEnv:
+    return WarehouseNavEnv(
+        scene_layout=room_layout(),
+        scene_recordings=[two_people_recording()],
+        predictor="cvm",
+        **kwargs,
+    )
+
+
+def test_space_is_the_schema_flattened() -> None:
+    env = make_env(n_people=3, n_rays=12)
+    entries = ObservationSchema(3, 12, env.config.ray_range).entries()
+    assert set(env.observation_space.spaces) == set(entries)
+    for name, (low, high, shape) in entries.items():
+        box = env.observation_space[name]
+        assert box.shape == (math.prod(shape),), name
+        assert (box.low == np.float32(low)).all() and (box.high == np.float32(high)).all(), name
+    assert entries["forecast_action_probs"][2] == (3, 12, 14)
+    assert entries["ranges"][2] == (12,)
+
+
+def test_agents_restore_the_schema_shapes() -> None:
+    env = make_env(n_people=3, n_rays=12)
+    obs, _ = env.reset(seed=0)
+    entries = ObservationSchema(3, 12, env.config.ray_range).entries()
+    structured, batched = structure_observation(obs)
+    assert not batched
+    assert {k: v.shape for k, v in structured.items()} == {
+        name: (1, *shape) for name, (_, _, shape) in entries.items()
+    }
+    env_view = structured_observation(obs, 3, 12)
+    for name, value in env_view.items():
+        np.testing.assert_array_equal(structured[name][0], value)
+
+
+def test_per_person_shapes_cover_every_person_entry() -> None:
+    entries = ObservationSchema(6, 4, 1.0).entries()
+    per_person = {n for n, (_, _, s) in entries.items() if s[0] == 6}
+    assert per_person == set(PER_PERSON_SHAPES)
+    for name in per_person:
+        assert entries[name][2] == (6, *PER_PERSON_SHAPES[name])
