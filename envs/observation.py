@@ -193,18 +193,22 @@ class RobotObservation:
         if forecast is not None and len(forecast_rows):
             # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
             finite = np.isfinite(forecast.positions.sum(axis=(1, 2)))
-            if finite.any():
+            finite_list = finite.tolist()
+            if any(finite_list):
                 forecast_world = forecast.positions[finite]
-            # Slot of each forecast person among the K observed (or -1).
-            slot_of = np.full(actions.shape[0], -1, dtype=np.int64)
-            slot_of[rows] = np.arange(m)
-            slots = slot_of[forecast_rows]
-            use = np.flatnonzero((slots >= 0) & finite)
-            if len(use):
-                out["forecast"][slots[use]] = (forecast.positions[use] - pos) @ rot
-                out["forecast_mask"][slots[use]] = 1.0
+            # Forecast row → slot among the K observed people (a handful: plain Python).
+            slot_of = {row: i for i, row in enumerate(rows.tolist())}
+            use, slots = [], []
+            for j, row in enumerate(forecast_rows.tolist()):
+                slot = slot_of.get(row)
+                if slot is not None and finite_list[j]:
+                    use.append(j)
+                    slots.append(slot)
+            if use:
+                out["forecast"][slots] = (forecast.positions[use] - pos) @ rot
+                out["forecast_mask"][slots] = 1.0
                 if forecast.action_probs is not None:
-                    out["forecast_action_probs"][slots[use]] = forecast.action_probs[use]
+                    out["forecast_action_probs"][slots] = forecast.action_probs[use]
         robot_entry = out["robot"]
         robot_entry[:2] = (goal - pos) @ rot
         robot_entry[2:4] = velocity @ rot

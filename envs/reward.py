@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Final
 
 import numpy as np
@@ -17,8 +18,10 @@ PERSONAL_DISTANCE: Final[float] = 1.2  # [m] discomfort starts inside this surfa
 def discomfort(people_d2: np.ndarray, reach: float) -> float:
     """Sum over people of ``max(0, 1.2 m - surface distance)`` [m], from the squared
     centre distances (M,) [m²] and ``reach`` = robot radius + person radius [m]."""
-    surface = np.sqrt(people_d2) - reach
-    return float(np.sum(np.maximum(0.0, PERSONAL_DISTANCE - surface)))
+    total = 0.0
+    for d2 in people_d2.tolist():  # a handful of people: plain Python beats numpy here
+        total += max(0.0, PERSONAL_DISTANCE - (math.sqrt(d2) - reach))
+    return total
 
 
 def predicted_collision(

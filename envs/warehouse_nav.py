@@ -10,6 +10,7 @@ log, :mod:`envs.episode_log`). See ``docs/architecture.md``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -241,7 +242,8 @@ class WarehouseNavEnv(gym.Env):
         obs = self._observe(forecast, index)
         observed = self._observed
         assert observed is not None
-        goal_distance = float(np.hypot(*(self.goal - self.robot.position)))
+        (gx, gy), (x, y) = self.goal.tolist(), self.robot.position.tolist()
+        goal_distance = math.hypot(gx - x, gy - y)
         reached = goal_distance <= c.goal_radius
         n_new = len(self._new_contacts)
         self.n_contacts += n_new

@@ -174,20 +174,27 @@ def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
     return np.where(crosses, 0.0, d)
 
 
-def ray_segment_distances(
-    origin: np.ndarray, angles: np.ndarray, starts: np.ndarray, ends: np.ndarray, max_range: float
+def ray_terms(starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-segment terms of :func:`cast_rays`: normals (2, E) with v·n = v × e, and
+    offsets (E,) = start × e, for segments starts→ends (E, 2)."""
+    e = ends - starts
+    return np.stack([e[:, 1], -e[:, 0]]), starts[:, 0] * e[:, 1] - starts[:, 1] * e[:, 0]
+
+
+def cast_rays(
+    origin: np.ndarray,
+    angles: np.ndarray,
+    starts: np.ndarray,
+    terms: tuple[np.ndarray, np.ndarray],
+    max_range: float,
 ) -> np.ndarray:
     """Distance (R,) [m] along each ray ``angles`` (R,) [rad] from ``origin`` (2,) to the
-    first of the segments starts→ends (E, 2); ``max_range`` where nothing is hit.
-
-    Exact ray–segment intersection, vectorised over rays and segments.
-    """
+    first segment (``starts`` (E, 2) and their :func:`ray_terms`); ``max_range`` where
+    nothing is hit. Exact ray–segment intersection, vectorised over rays and segments."""
+    normal, offset = terms
     o = np.asarray(origin, dtype=np.float64)
     ang = np.asarray(angles, dtype=np.float64)
     d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (R, 2)
-    e = ends - starts
-    normal = np.stack([e[:, 1], -e[:, 0]])  # (2, E): v·n = v × e
-    offset = starts[:, 0] * e[:, 1] - starts[:, 1] * e[:, 0]  # a × e
     # Ray o + t d meets edge a + u e where t = (ao × e) / (d × e), u = (ao × d) / (d × e).
     denom = d @ normal  # (R, E): d × e
     denom[denom == 0.0] = np.nan  # parallel: no hit (NaN compares False, no warning)

@@ -392,9 +392,9 @@ class ReplayWorld:
         """(P,) minimum robot-person surface distance [m] per recording row over the substep
         ends since the last call (or since :meth:`add_robot`); NaN for people not visible at
         any of them. Negative values always come with a person contact."""
-        out = np.array(self._min_surface)
-        out[out == math.inf] = np.nan
-        self._min_surface = [math.inf] * len(out)
+        inf, nan = math.inf, math.nan
+        out = np.array([nan if d == inf else d for d in self._min_surface])
+        self._min_surface = [inf] * len(out)
         return out
 
     def _sync_bodies(self, target: tuple[int, ...], positions: np.ndarray) -> None:

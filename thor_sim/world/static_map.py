@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from thor_sim.world.geometry import polygon_edges, ray_segment_distances, rectangle
+from thor_sim.world.geometry import cast_rays, polygon_edges, ray_terms, rectangle
 from thor_sim.world.layout import Layout
 
 
@@ -62,6 +62,7 @@ class StaticMap:
         edge_starts, edge_ends: (E, 2) [m] boundary segments: the walls' inner faces, then
             every obstacle edge (the same geometry as the physics' static shapes).
         obstacle_starts, obstacle_ends: (O, 2) [m] the obstacle edges only.
+        ray_terms: :func:`~thor_sim.world.geometry.ray_terms` of the boundary segments.
     """
 
     layout: Layout
@@ -69,6 +70,7 @@ class StaticMap:
     edge_ends: np.ndarray
     obstacle_starts: np.ndarray
     obstacle_ends: np.ndarray
+    ray_terms: tuple[np.ndarray, np.ndarray]
     _grid: list[ClearanceGrid] = field(default_factory=list, repr=False)
 
     @staticmethod
@@ -76,7 +78,8 @@ class StaticMap:
         polygons = [np.asarray(o.polygon, dtype=np.float64) for o in layout.obstacles]
         starts, ends = polygon_edges([rectangle(layout.bounds), *polygons])
         obstacle_starts, obstacle_ends = polygon_edges(polygons)
-        return StaticMap(layout, starts, ends, obstacle_starts, obstacle_ends)
+        terms = ray_terms(starts, ends)
+        return StaticMap(layout, starts, ends, obstacle_starts, obstacle_ends, terms)
 
     @property
     def clearance_grid(self) -> ClearanceGrid:
@@ -88,7 +91,7 @@ class StaticMap:
     def ray_distances(self, origin: np.ndarray, angles: np.ndarray, max_range: float) -> np.ndarray:
         """Distance (R,) [m] along each world-frame ray ``angles`` (R,) [rad] from ``origin``
         (2,) to the first wall/obstacle boundary; ``max_range`` where nothing is hit."""
-        return ray_segment_distances(origin, angles, self.edge_starts, self.edge_ends, max_range)
+        return cast_rays(origin, angles, self.edge_starts, self.ray_terms, max_range)
 
 
 _MAPS: weakref.WeakKeyDictionary[Layout, StaticMap] = weakref.WeakKeyDictionary()
