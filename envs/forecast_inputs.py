@@ -24,7 +24,8 @@ def forecast_inputs(
 
     A person tracked for fewer than the 8 observed steps (just appeared, or back from a
     tracking gap) has the missing early steps padded with their first tracked position
-    (velocity 0) and first tracked action (the index's precomputed history windows). With
+    (velocity 0) and first tracked action (the index's precomputed history windows, shared
+    and read-only: predictors must not write into their inputs). With
     ``needs_future`` (the oracle) the batch also holds the logged 12-step future, holding
     the last tracked position where the person is not tracked.
 
@@ -33,19 +34,18 @@ def forecast_inputs(
     rec = index.recording
     if g >= rec.n_steps:
         return None, np.zeros(0, dtype=np.int64)
-    tables = index.grid
-    rows = np.flatnonzero(tables.run[g] >= min_history)
+    inputs = index.grid.history_batches(min_history)[g]
+    rows = inputs.rows
     if len(rows) == 0:
         return None, rows
-    positions = tables.history_positions[g, rows]  # (M, 8, 2)
     future_positions = future_actions = None
     if needs_future:
-        future_positions, future_actions = _logged_future(rec, rows, g, positions[:, -1])
+        future_positions, future_actions = _logged_future(rec, rows, g, inputs.positions[:, -1])
     batch = ObservedBatch(
-        positions=positions,
-        velocities=tables.history_velocities[g, rows],
-        actions=tables.history_actions[g, rows],
-        agent_class=rec.agent_class[rows],
+        positions=inputs.positions,
+        velocities=inputs.velocities,
+        actions=inputs.actions,
+        agent_class=inputs.agent_class,
         dt=rec.dt,
         future_positions=future_positions,
         future_actions=future_actions,

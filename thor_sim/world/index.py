@@ -37,6 +37,22 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
+class HistoryBatch:
+    """The padded history windows of the M people qualifying at one grid step (read-only).
+
+    Attributes:
+        rows: (M,) recording rows; positions (M, 8, 2) [m]; velocities (M, 8, 2) [m/s];
+        actions (M, 8); agent_class (M,).
+    """
+
+    rows: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    actions: np.ndarray
+    agent_class: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class GridTables:
     """Time-major tables on the recording's grid, for observations and forecast inputs.
 
@@ -54,6 +70,7 @@ class GridTables:
         class_onehot: (P, 7) float32 one-hot agent class.
         action_onehot: (15, 14) float32 one-hot rows indexed by action; NO_ACTION (-1)
             selects the last row, all zeros.
+        agent_class: (P,) agent class indices.
 
     History windows are only meaningful where ``run >= 1``.
     """
@@ -68,6 +85,28 @@ class GridTables:
     history_actions: np.ndarray
     class_onehot: np.ndarray
     action_onehot: np.ndarray
+    agent_class: np.ndarray
+    _batches: dict[int, tuple[HistoryBatch, ...]] = field(default_factory=dict, repr=False)
+
+    def history_batches(self, min_history: int) -> tuple[HistoryBatch, ...]:
+        """Per grid step, the :class:`HistoryBatch` of the people tracked for at least
+        ``min_history`` consecutive steps up to then (built once per ``min_history``)."""
+        found = self._batches.get(min_history)
+        if found is None:
+            found = []
+            for g in range(len(self.run)):
+                rows = np.flatnonzero(self.run[g] >= min_history)
+                found.append(
+                    HistoryBatch(
+                        _readonly(rows),
+                        _readonly(self.history_positions[g, rows]),
+                        _readonly(self.history_velocities[g, rows]),
+                        _readonly(self.history_actions[g, rows]),
+                        _readonly(self.agent_class[rows]),
+                    )
+                )
+            found = self._batches[min_history] = tuple(found)
+        return found
 
     @staticmethod
     def build(rec: Recording) -> GridTables:
@@ -124,6 +163,7 @@ class GridTables:
             history_actions,
             _readonly(class_onehot),
             _readonly(action_onehot),
+            _readonly(np.array(rec.agent_class)),
         )
 
 
