@@ -19,21 +19,6 @@ EMPTY = Layout(name="empty", bounds=(-5.0, -5.0, 5.0, 5.0), obstacles=(), statio
 OPTIONS = {"recording": "corner", "start_time": 4.0, "robot_start": (0.0, 0.0, 0.3)}
 
 
-def corner_person() -> Recording:
-    n = 60
-    return Recording(
-        name="corner",
-        scenario="s",
-        source="<test>",
-        times=np.round(0.4 * np.arange(n), 6),
-        ag_ids=("Helmet_1",),
-        agent_class=np.array([0]),
-        positions=np.broadcast_to([4.5, 4.5], (1, n, 2)).copy(),
-        valid=np.ones((1, n), dtype=bool),
-        actions=np.zeros((1, n), dtype=np.int64),
-    )
-
-
 ACTIONS = [
     np.array([1.0, 0.0]),
     np.array([0.7, 0.5]),
@@ -43,12 +28,12 @@ ACTIONS = [
 ]
 
 
-def env_positions(model: str, first: np.ndarray, action: np.ndarray, n: int):
+def env_positions(rec: Recording, model: str, first: np.ndarray, action: np.ndarray, n: int):
     """The robot state after one step of ``first``, the env's robot model and the world
     positions (n, 2) of the ``n`` steps of ``action`` that follow."""
     env = WarehouseNavEnv(
         scene_layout=EMPTY,
-        scene_recordings=[corner_person()],
+        scene_recordings=[rec],
         predictor="none",
         robot_model=model,
         time_limit=20.0,
@@ -66,9 +51,12 @@ def env_positions(model: str, first: np.ndarray, action: np.ndarray, n: int):
 
 @pytest.mark.parametrize("model", ["unicycle", "holonomic"])
 @pytest.mark.parametrize("k", range(len(ACTIONS)))
-def test_env_steps_match_the_model_rollout(model: str, k: int) -> None:
+def test_env_steps_match_the_model_rollout(model: str, k: int, standing_person) -> None:
     n = 5
-    start, robot_model, positions = env_positions(model, np.array([0.5, 0.6]), ACTIONS[k], n)
+    corner = standing_person((4.5, 4.5), n=60, name="corner")
+    start, robot_model, positions = env_positions(
+        corner, model, np.array([0.5, 0.6]), ACTIONS[k], n
+    )
     predicted = robot_model.rollout(ACTIONS[k][None], start, n)[0]
     np.testing.assert_allclose(positions, predicted, atol=1e-9)
 

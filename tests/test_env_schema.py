@@ -5,23 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from env_scenes import room_layout, two_people_recording
 
 from agents.policies import structure_observation
 from envs.observation import PER_PERSON_SHAPES, ObservationSchema, structured_observation
-from envs.warehouse_nav import WarehouseNavEnv
 
 
-def make_env(**kwargs) -> WarehouseNavEnv:
-    return WarehouseNavEnv(
-        scene_layout=room_layout(),
-        scene_recordings=[two_people_recording()],
-        predictor="cvm",
-        **kwargs,
-    )
-
-
-def test_space_is_the_schema_flattened() -> None:
+def test_space_is_the_schema_flattened(make_env) -> None:
     env = make_env(n_people=3, n_rays=12)
     entries = ObservationSchema(3, 12, env.config.ray_range).entries()
     assert set(env.observation_space.spaces) == set(entries)
@@ -33,7 +22,7 @@ def test_space_is_the_schema_flattened() -> None:
     assert entries["ranges"][2] == (12,)
 
 
-def test_agents_restore_the_schema_shapes() -> None:
+def test_agents_restore_the_schema_shapes(make_env) -> None:
     env = make_env(n_people=3, n_rays=12)
     obs, _ = env.reset(seed=0)
     entries = ObservationSchema(3, 12, env.config.ray_range).entries()

@@ -7,7 +7,6 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_scenes import room_layout, two_people_recording
 
 import envs
 from envs.observation import structured_observation
@@ -21,20 +20,13 @@ OPTIONS = {
 }
 
 
-def make_env(**kwargs) -> WarehouseNavEnv:
-    config = {"predictor": "cvm", "time_limit": 20.0, **kwargs}
-    return WarehouseNavEnv(
-        scene_layout=room_layout(), scene_recordings=[two_people_recording()], **config
-    )
-
-
 def test_registered_and_idempotent() -> None:
     envs.register_envs()
     envs.register_envs()
     assert envs.ENV_ID in gym.registry
 
 
-def test_unicycle_kinematics_and_acceleration_limit() -> None:
+def test_unicycle_kinematics_and_acceleration_limit(make_env) -> None:
     env = make_env()
     env.reset(seed=0, options=OPTIONS)
     env.step(np.array([1.0, 0.0]))
@@ -46,7 +38,7 @@ def test_unicycle_kinematics_and_acceleration_limit() -> None:
     assert env.robot.position == pytest.approx([-1.80, 0.0], abs=1e-9)
 
 
-def test_observation_in_robot_frame() -> None:
+def test_observation_in_robot_frame(make_env) -> None:
     env = make_env()
     flat, _ = env.reset(seed=0, options=OPTIONS)
     assert env.observation_space.contains(flat)
@@ -72,7 +64,7 @@ def test_observation_in_robot_frame() -> None:
     assert obs["ranges"][8] == pytest.approx(2.0, abs=1e-6)
 
 
-def test_reward_terms_named_and_weighted() -> None:
+def test_reward_terms_named_and_weighted(make_env) -> None:
     env = make_env(reward={"progress": 2.0})
     env.reset(seed=0, options=OPTIONS)
     _, reward, _, _, info = env.step(np.array([1.0, 0.0]))
@@ -83,7 +75,7 @@ def test_reward_terms_named_and_weighted() -> None:
     assert reward == pytest.approx(sum(weighted.values()))
 
 
-def test_goal_reached_terminates_with_metrics() -> None:
+def test_goal_reached_terminates_with_metrics(make_env) -> None:
     env = make_env()
     env.reset(seed=0, options=OPTIONS)
     for _ in range(30):
@@ -96,7 +88,7 @@ def test_goal_reached_terminates_with_metrics() -> None:
     assert m["time_to_goal"] == pytest.approx(env.steps * 0.4)
 
 
-def test_collision_with_standing_person_terminates() -> None:
+def test_collision_with_standing_person_terminates(make_env) -> None:
     env = make_env()
     env.reset(
         seed=0, options={**OPTIONS, "robot_start": (0.0, 0.5, np.pi / 2), "goal": (-4.0, 4.0)}
@@ -111,7 +103,7 @@ def test_collision_with_standing_person_terminates() -> None:
     assert m["success"] is False
 
 
-def test_same_seed_same_rollout() -> None:
+def test_same_seed_same_rollout(make_env) -> None:
     def rollout() -> list[np.ndarray]:
         env = make_env(predictor="cvm")
         obs, _ = env.reset(seed=123)
@@ -128,14 +120,14 @@ def test_same_seed_same_rollout() -> None:
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
-def test_sampled_episode_is_on_free_space() -> None:
+def test_sampled_episode_is_on_free_space(make_env) -> None:
     env = make_env(min_route_length=3.0)
     env.reset(seed=5)
     assert env._world.static_distance(env.robot.position) > env.config.robot_radius
     assert np.hypot(*(env.goal - env.robot.position)) >= 3.0
 
 
-def test_bad_actions_and_options() -> None:
+def test_bad_actions_and_options(make_env) -> None:
     env = make_env()
     env.reset(seed=0, options=OPTIONS)
     with pytest.raises(ValueError, match="finite"):
@@ -152,7 +144,7 @@ def test_bad_actions_and_options() -> None:
         make_env(speed=3)
 
 
-def test_gymnasium_and_sb3_env_checkers() -> None:
+def test_gymnasium_and_sb3_env_checkers(make_env) -> None:
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -162,7 +154,7 @@ def test_gymnasium_and_sb3_env_checkers() -> None:
         sb3_check_env(make_env(), warn=True)
 
 
-def test_flatten_wrapper_for_mlp_policies() -> None:
+def test_flatten_wrapper_for_mlp_policies(make_env) -> None:
     from gymnasium.wrappers import FlattenObservation
 
     env = FlattenObservation(make_env())
@@ -171,7 +163,7 @@ def test_flatten_wrapper_for_mlp_policies() -> None:
     assert obs.shape == (5 + k * (2 + 2 + 7 + 14 + 1 + 24 + 1 + 12 * 14) + r,)
 
 
-def test_short_history_is_padded_and_forecast() -> None:
+def test_short_history_is_padded_and_forecast(make_env) -> None:
     # At t = 1.2 s person 1 (tracked from t = 0.8 s) has 2 tracked steps: it is forecast
     # from a history padded with its first position. With min_history=8 nobody is: only 4
     # steps have been logged since the recording began.
@@ -190,7 +182,7 @@ def test_short_history_is_padded_and_forecast() -> None:
     assert env.forecast_inputs()[1].tolist() == []
 
 
-def test_oracle_future_holds_last_tracked_position() -> None:
+def test_oracle_future_holds_last_tracked_position(make_env) -> None:
     env = make_env(predictor="oracle")
     obs, _ = env.reset(seed=0, options=OPTIONS)
     forecast = structured_observation(obs, 8, 16)["forecast"]
@@ -198,7 +190,7 @@ def test_oracle_future_holds_last_tracked_position() -> None:
     assert forecast[0, :, 0] == pytest.approx(1.0 + 0.2 * np.arange(1, 13))
 
 
-def test_holonomic_model_moves_sideways_with_acceleration_limit() -> None:
+def test_holonomic_model_moves_sideways_with_acceleration_limit(make_env) -> None:
     env = make_env(robot_model="holonomic")
     env.reset(seed=0, options=OPTIONS)
     env.step(np.array([0.0, 1.0]))  # pure "left" in the robot frame (heading 0 → +y)
@@ -210,7 +202,7 @@ def test_holonomic_model_moves_sideways_with_acceleration_limit() -> None:
     assert np.hypot(*v) <= 1.2 + 1e-9
 
 
-def test_unicycle_turn_rate_limit() -> None:
+def test_unicycle_turn_rate_limit(make_env) -> None:
     env = make_env()
     env.reset(seed=0, options=OPTIONS)
     env.step(np.array([0.0, 1.0]))  # turn left at max_turn_rate 1.5 rad/s (reached in one step)
@@ -218,7 +210,9 @@ def test_unicycle_turn_rate_limit() -> None:
     assert env.robot.position == pytest.approx([-3.0, 0.0], abs=1e-9)
 
 
-def test_oracle_holds_last_position_when_person_leaves_tracking() -> None:
+def test_oracle_holds_last_position_when_person_leaves_tracking(
+    room_layout, two_people_recording
+) -> None:
     import dataclasses
 
     rec = two_people_recording()

@@ -5,11 +5,11 @@ distances agree at substep resolution, ``robot_pose`` in every info."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_scenes import room_layout, two_people_recording
 
 import envs
 from envs.config import EnvConfig
@@ -26,15 +26,17 @@ OPTIONS = {
 }
 
 
-def make_env(recording: Recording | None = None, **kwargs) -> WarehouseNavEnv:
-    config = {"predictor": "none", "time_limit": 20.0, **kwargs}
-    rec = recording if recording is not None else two_people_recording()
-    return WarehouseNavEnv(scene_layout=room_layout(), scene_recordings=[rec], **config)
+@pytest.fixture(name="make_env")
+def make_none_env(make_env):
+    """The shared scene env with no predictor (physics only)."""
+    return functools.partial(make_env, predictor="none")
 
 
-def with_extra_person(steps: list[int] | range, position: tuple[float, float]) -> Recording:
-    """The two-people scene plus a third person logged at ``position`` at grid ``steps``."""
-    rec = two_people_recording()
+def with_extra_person(
+    rec: Recording, steps: list[int] | range, position: tuple[float, float]
+) -> Recording:
+    """``rec`` (the two-people scene) plus a third person logged at ``position`` at grid
+    ``steps``."""
     t = rec.n_steps
     positions = np.concatenate([rec.positions, np.full((1, t, 2), np.nan)])
     valid = np.concatenate([rec.valid, np.zeros((1, t), dtype=bool)])
@@ -52,7 +54,7 @@ def with_extra_person(steps: list[int] | range, position: tuple[float, float]) -
 
 
 # ---------------------------------------------------------------- finding 4: dt
-def test_dt_other_than_the_data_step_is_refused() -> None:
+def test_dt_other_than_the_data_step_is_refused(make_env) -> None:
     # Before v1, dt=0.1 ran: after 20 steps the physics was at t = 6 s (walker at x = -1)
     # while the observation indexed the log at t = 12 s (walker at x = 2).
     with pytest.raises(
@@ -63,7 +65,7 @@ def test_dt_other_than_the_data_step_is_refused() -> None:
         make_env(dt=0.1)
 
 
-def test_irregular_time_grid_is_refused() -> None:
+def test_irregular_time_grid_is_refused(make_env, two_people_recording) -> None:
     rec = two_people_recording()
     times = rec.times.copy()
     times[50:] += 0.1  # one 0.5 s step
@@ -72,7 +74,7 @@ def test_irregular_time_grid_is_refused() -> None:
         make_env(rec)
 
 
-def test_observed_people_match_their_bodies() -> None:
+def test_observed_people_match_their_bodies(make_env) -> None:
     env = make_env()
     env.reset(seed=0, options={**OPTIONS, "goal": (-3.0, 4.0)})
     for _ in range(20):
@@ -96,7 +98,7 @@ def test_substeps_are_derived_from_speed_dt_and_radius() -> None:
 
 
 @pytest.mark.parametrize("x0", [-4.0, -3.5, -2.5, -2.25])
-def test_fast_robot_does_not_pass_the_east_wall(x0: float) -> None:
+def test_fast_robot_does_not_pass_the_east_wall(x0: float, make_env) -> None:
     # v0: with 4 substeps these starts ended at x = 60..62 m (the wall is at x = 5).
     env = make_env(max_speed=16.0, max_acceleration=1000.0, terminate_on_collision=False)
     env.reset(seed=0, options={**OPTIONS, "robot_start": (x0, 1.5, 0.0), "goal": (-4.0, -4.0)})
@@ -108,7 +110,7 @@ def test_fast_robot_does_not_pass_the_east_wall(x0: float) -> None:
     assert env._world.n_wall_clamps == 0  # the substeps alone kept it in
 
 
-def test_robot_centre_is_put_back_inside_the_walls() -> None:
+def test_robot_centre_is_put_back_inside_the_walls(room_layout, two_people_recording) -> None:
     # A bare world with one 0.4 s substep: 20 m/s jumps 8 m, past the 1 m thick wall.
     world = ReplayWorld(room_layout(), two_people_recording(), physics_dt=0.4)
     world.reset(4.0)
@@ -132,12 +134,16 @@ def test_robot_centre_is_put_back_inside_the_walls() -> None:
     [(range(15, 120), 2.0), (range(15, 120), 20.0), ([15], 20.0)],
     ids=["appears-at-the-last-state", "appears-and-stays", "appears-for-one-sample"],
 )
-def test_person_appearing_on_the_robot_is_a_contact(steps, time_limit: float) -> None:
+def test_person_appearing_on_the_robot_is_a_contact(
+    steps, time_limit: float, make_env, two_people_recording
+) -> None:
     # A third person appears at grid step 15 (t = 6 s) 0.43 m from the standing robot:
     # surface distance 0.43 - 0.3 - 0.27 = -0.14 m. v0 reported collision false when the
     # episode ended at that state.
     env = make_env(
-        with_extra_person(steps, (-3.0, 0.43)), time_limit=time_limit, terminate_on_collision=False
+        with_extra_person(two_people_recording(), steps, (-3.0, 0.43)),
+        time_limit=time_limit,
+        terminate_on_collision=False,
     )
     env.reset(seed=0, options={**OPTIONS, "goal": (-4.0, -4.0)})
     for _ in range(50):
@@ -152,7 +158,7 @@ def test_person_appearing_on_the_robot_is_a_contact(steps, time_limit: float) ->
     assert (event.step, event.kind, event.person) == (5, "human", 2)
 
 
-def test_contact_time_has_substep_resolution() -> None:
+def test_contact_time_has_substep_resolution(make_env) -> None:
     env = make_env(terminate_on_collision=True)
     env.reset(
         seed=0, options={**OPTIONS, "robot_start": (0.0, 0.5, np.pi / 2), "goal": (-4.0, 4.0)}
@@ -171,9 +177,13 @@ def test_contact_time_has_substep_resolution() -> None:
     assert info["episode_metrics"]["time_to_first_collision"] == pytest.approx(event.time)
 
 
-def test_negative_min_distance_iff_contact_in_random_episodes() -> None:
+def test_negative_min_distance_iff_contact_in_random_episodes(
+    make_env, two_people_recording
+) -> None:
     rng = np.random.default_rng(7)
-    recording = with_extra_person(range(10, 12), (0.0, -1.5))  # a short-lived log jump
+    recording = with_extra_person(
+        two_people_recording(), range(10, 12), (0.0, -1.5)
+    )  # a short-lived log jump
     env = make_env(recording, terminate_on_collision=False, time_limit=12.0)
     seen_contact = seen_clear = 0
     for seed in range(12):
@@ -192,7 +202,7 @@ def test_negative_min_distance_iff_contact_in_random_episodes() -> None:
     assert seen_contact and seen_clear  # both cases were exercised
 
 
-def test_logs_without_substep_distances_use_the_states() -> None:
+def test_logs_without_substep_distances_use_the_states(make_env) -> None:
     env = make_env()
     env.reset(seed=0, options=OPTIONS)
     env.step(np.array([1.0, 0.0]))
@@ -211,7 +221,7 @@ def test_logs_without_substep_distances_use_the_states() -> None:
 
 
 # ---------------------------------------------------------------- info, id
-def test_robot_pose_in_every_info() -> None:
+def test_robot_pose_in_every_info(make_env) -> None:
     env = make_env()
     _, info = env.reset(seed=0, options=OPTIONS)
     assert info["robot_pose"] == (-3.0, 0.0, 0.0)

@@ -16,7 +16,7 @@ from thor_sim.cli.main import app
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTION_INDEX, NO_ACTION
-from thor_sim.world.layout import Area, Layout, Obstacle, Station
+from thor_sim.world.layout import Layout
 from thor_sim.world.render import (
     ACTION_COLORS,
     NO_ACTION_COLOR,
@@ -32,21 +32,6 @@ from thor_sim.world.replay import PeopleState
 FIXTURE = Path(__file__).parent / "fixtures" / "act_tiny.csv"
 WALK, DRAW = ACTION_INDEX["Walk"], ACTION_INDEX["DrawCard"]
 SIZE = (320, 320)
-
-
-def room() -> Layout:
-    box = np.array([[6.0, 4.0], [7.0, 4.0], [7.0, 6.0], [6.0, 6.0]])
-    return Layout(
-        name="room",
-        bounds=(0.0, 0.0, 10.0, 10.0),
-        obstacles=(Obstacle("box", "shelf", box),),
-        stations=(
-            Station("goal_1", "goal", np.array([9.0, 9.0])),
-            Station("box_source_1", "box_source", np.array([1.0, 9.0])),
-            Station("box_target_1", "box_target", np.array([9.0, 1.0])),
-        ),
-        areas=(Area("park", "robot_park", (0.5, 0.5, 2.0, 1.5)),),
-    )
 
 
 def people(x: float, action: int = WALK) -> PeopleState:
@@ -89,8 +74,8 @@ def count_color(frame: np.ndarray, color: str) -> int:
 # ---------------------------------------------------------------------- frames
 
 
-def test_render_frame_shape_dtype_and_motion() -> None:
-    layout = room()
+def test_render_frame_shape_dtype_and_motion(box_room) -> None:
+    layout = box_room(extras=True)
     a = render_frame(layout, people(2.0), size=SIZE)
     assert a.shape == (SIZE[1], SIZE[0], 3)
     assert a.dtype == np.uint8
@@ -101,8 +86,8 @@ def test_render_frame_shape_dtype_and_motion() -> None:
     assert not np.array_equal(empty, a)
 
 
-def test_people_are_coloured_by_action() -> None:
-    renderer = Renderer(room(), (480, 480), legend_actions=[])
+def test_people_are_coloured_by_action(box_room) -> None:
+    renderer = Renderer(box_room(extras=True), (480, 480), legend_actions=[])
     walking = renderer.render(people(3.0, WALK))
     drawing = renderer.render(people(3.0, DRAW))
     unlabelled = renderer.render(people(3.0, NO_ACTION))
@@ -112,15 +97,15 @@ def test_people_are_coloured_by_action() -> None:
     assert count_color(unlabelled, NO_ACTION_COLOR) > count_color(walking, NO_ACTION_COLOR)
 
 
-def test_legend_lists_actions() -> None:
-    with_legend = Renderer(room(), (480, 480), legend_actions=[WALK]).render(None)
-    without = Renderer(room(), (480, 480), legend_actions=[]).render(None)
+def test_legend_lists_actions(box_room) -> None:
+    with_legend = Renderer(box_room(extras=True), (480, 480), legend_actions=[WALK]).render(None)
+    without = Renderer(box_room(extras=True), (480, 480), legend_actions=[]).render(None)
     assert count_color(with_legend, ACTION_COLORS[WALK]) > 10
     assert count_color(without, ACTION_COLORS[WALK]) == 0
 
 
-def test_robot_forecasts_and_time_change_the_frame() -> None:
-    renderer = Renderer(room(), SIZE)
+def test_robot_forecasts_and_time_change_the_frame(box_room) -> None:
+    renderer = Renderer(box_room(extras=True), SIZE)
     base = renderer.render(people(2.0))
     with_robot = renderer.render(people(2.0), robot=(np.array([5.0, 5.0]), 0.3))
     turned = renderer.render(people(2.0), robot=(np.array([5.0, 5.0]), 2.0))
@@ -139,30 +124,30 @@ def test_robot_forecasts_and_time_change_the_frame() -> None:
     np.testing.assert_array_equal(renderer.render(people(2.0)), base)
 
 
-def test_render_frame_default_size_and_goal() -> None:
-    layout = room()
+def test_render_frame_default_size_and_goal(box_room) -> None:
+    layout = box_room(extras=True)
     frame = render_frame(layout, people(2.0), robot=(np.array([5.0, 5.0]), 0.0, 0.4), goal=[8, 8])
     assert frame.shape == (1024, 960, 3)
 
 
-def test_forecasts_with_nan_points_are_drawn() -> None:
+def test_forecasts_with_nan_points_are_drawn(box_room) -> None:
     forecast = np.array([[[3.0, 3.0], [np.nan, np.nan], [4.0, 4.0]]])
-    frame = Renderer(room(), SIZE).render(people(2.0), forecasts=forecast)
+    frame = Renderer(box_room(extras=True), SIZE).render(people(2.0), forecasts=forecast)
     assert frame.shape == (SIZE[1], SIZE[0], 3)
 
 
-def test_renderer_rejects_tiny_sizes() -> None:
+def test_renderer_rejects_tiny_sizes(box_room) -> None:
     with pytest.raises(ValueError, match="at least 64"):
-        Renderer(room(), (32, 200))
+        Renderer(box_room(extras=True), (32, 200))
     with pytest.raises(ValueError, match="frame height 192 px leaves no room"):
-        Renderer(room(), (320, 192))
+        Renderer(box_room(extras=True), (320, 192))
 
 
-def test_action_color_and_frame_size() -> None:
+def test_action_color_and_frame_size(box_room) -> None:
     assert action_color(WALK) == ACTION_COLORS[WALK]
     assert action_color(NO_ACTION) == NO_ACTION_COLOR
     assert action_color(99) == NO_ACTION_COLOR
-    assert frame_size_for(room(), 960) == (960, 1024)  # square map + 20-row legend
+    assert frame_size_for(box_room(extras=True), 960) == (960, 1024)  # square map + 20-row legend
     wide = Layout("hall", (-9.5, -4.0, 9.5, 4.0), (), ())
     assert frame_size_for(wide, 960) == (960, 496)
     assert frame_size_for(wide, 950, legend_actions=[]) == (944, 464)
@@ -171,35 +156,39 @@ def test_action_color_and_frame_size() -> None:
 # ---------------------------------------------------------------------- replay frames
 
 
-def test_replay_frames_count_and_motion() -> None:
-    frames = list(replay_frames(room(), walker(), start=0.4, duration=1.0, fps=5.0, width=320))
+def test_replay_frames_count_and_motion(box_room) -> None:
+    frames = list(
+        replay_frames(box_room(extras=True), walker(), start=0.4, duration=1.0, fps=5.0, width=320)
+    )
     assert len(frames) == 6  # 0.4 … 1.4 s every 0.2 s
     assert all(f.shape == (384, 320, 3) for f in frames)
     assert not np.array_equal(frames[0], frames[-1])
-    clipped = list(replay_frames(room(), walker(), start=3.0, duration=10.0, fps=2.5, width=320))
+    clipped = list(
+        replay_frames(box_room(extras=True), walker(), start=3.0, duration=10.0, fps=2.5, width=320)
+    )
     assert len(clipped) == 3  # stops at the end of the recording (4.0 s)
-    still = list(replay_frames(room(), walker(), start=1.0, duration=0.0, width=320))
+    still = list(replay_frames(box_room(extras=True), walker(), start=1.0, duration=0.0, width=320))
     assert len(still) == 1
 
 
-def test_replay_frames_errors() -> None:
+def test_replay_frames_errors(box_room) -> None:
     with pytest.raises(ValueError, match="outside recording 'walker'"):
-        list(replay_frames(room(), walker(), start=5.0))
+        list(replay_frames(box_room(extras=True), walker(), start=5.0))
     with pytest.raises(ValueError, match="fps"):
-        list(replay_frames(room(), walker(), fps=0.0))
+        list(replay_frames(box_room(extras=True), walker(), fps=0.0))
     with pytest.raises(ValueError, match="duration"):
-        list(replay_frames(room(), walker(), duration=-1.0))
+        list(replay_frames(box_room(extras=True), walker(), duration=-1.0))
 
 
 # ---------------------------------------------------------------------- files
 
 
-def frames3() -> list[np.ndarray]:
-    return [render_frame(room(), people(x), size=SIZE) for x in (2.0, 3.0, 4.0)]
+def frames3(layout: Layout) -> list[np.ndarray]:
+    return [render_frame(layout, people(x), size=SIZE) for x in (2.0, 3.0, 4.0)]
 
 
-def test_write_gif_and_png(tmp_path: Path) -> None:
-    frames = frames3()
+def test_write_gif_and_png(tmp_path: Path, box_room) -> None:
+    frames = frames3(box_room(extras=True))
     gif = write_animation(frames, tmp_path / "a.gif", fps=4.0)
     back = iio.imread(gif)
     assert back.shape == (3, SIZE[1], SIZE[0], 3)
@@ -208,8 +197,8 @@ def test_write_gif_and_png(tmp_path: Path) -> None:
     np.testing.assert_array_equal(iio.imread(png)[..., :3], frames[0])
 
 
-def test_write_mp4(tmp_path: Path) -> None:
-    path = write_animation(frames3(), tmp_path / "a.mp4", fps=5.0)
+def test_write_mp4(tmp_path: Path, box_room) -> None:
+    path = write_animation(frames3(box_room(extras=True)), tmp_path / "a.mp4", fps=5.0)
     reader = imageio_v2.get_reader(path)
     try:
         assert reader.count_frames() == 3
@@ -218,13 +207,13 @@ def test_write_mp4(tmp_path: Path) -> None:
         reader.close()
 
 
-def test_write_animation_errors(tmp_path: Path) -> None:
+def test_write_animation_errors(tmp_path: Path, box_room) -> None:
     with pytest.raises(ValueError, match="file type"):
-        write_animation(frames3(), tmp_path / "a.avi")
+        write_animation(frames3(box_room(extras=True)), tmp_path / "a.avi")
     with pytest.raises(ValueError, match="no frames"):
         write_animation([], tmp_path / "a.gif")
     with pytest.raises(ValueError, match="fps"):
-        write_animation(frames3(), tmp_path / "a.gif", fps=0.0)
+        write_animation(frames3(box_room(extras=True)), tmp_path / "a.gif", fps=0.0)
 
 
 # ---------------------------------------------------------------------- CLI

@@ -12,7 +12,7 @@ from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, NO_ACTION
 from thor_sim.world.benchmark import bare_replay_steps_per_s, replay_steps_per_s
 from thor_sim.world.geometry import convex_parts
-from thor_sim.world.layout import Layout, Obstacle, Station
+from thor_sim.world.layout import Obstacle
 from thor_sim.world.replay import (
     CAT_HUMAN,
     CAT_STATIC,
@@ -23,17 +23,6 @@ from thor_sim.world.replay import (
 
 BOX = np.array([[6.0, 4.0], [7.0, 4.0], [7.0, 6.0], [6.0, 6.0]])
 WALK, WALK_BOX, DRAW = ACTION_INDEX["Walk"], ACTION_INDEX["WalkBox"], ACTION_INDEX["DrawCard"]
-
-
-def room(obstacles: tuple[Obstacle, ...] | None = None) -> Layout:
-    if obstacles is None:
-        obstacles = (Obstacle("box", "shelf", BOX),)
-    return Layout(
-        name="room",
-        bounds=(0.0, 0.0, 10.0, 10.0),
-        obstacles=obstacles,
-        stations=(Station("goal_1", "goal", np.array([9.0, 9.0])),),
-    )
 
 
 def two_people() -> Recording:
@@ -66,29 +55,13 @@ def two_people() -> Recording:
     )
 
 
-def still_person(at: tuple[float, float], n: int = 11) -> Recording:
-    times = np.round(0.4 * np.arange(n), 10)
-    pos = np.broadcast_to(np.array(at, dtype=float), (1, n, 2)).copy()
-    return Recording(
-        name="still",
-        scenario="s",
-        source="<test>",
-        times=times,
-        ag_ids=("Helmet_1",),
-        agent_class=np.array([0]),
-        positions=pos,
-        valid=np.ones((1, n), dtype=bool),
-        actions=np.zeros((1, n), dtype=np.int64),
-    )
-
-
 def person_bodies(world: ReplayWorld) -> list[pymunk.Body]:
     return [b for b in world.space.bodies if b.body_type == pymunk.Body.KINEMATIC]
 
 
 @pytest.fixture
-def world() -> ReplayWorld:
-    return ReplayWorld(room(), two_people())
+def world(box_room) -> ReplayWorld:
+    return ReplayWorld(box_room(), two_people())
 
 
 # ---------------------------------------------------------------------- interpolation
@@ -118,8 +91,8 @@ def test_advance_interpolates_between_samples(world: ReplayWorld) -> None:
     assert body.position.y == pytest.approx(1.0, abs=1e-12)
 
 
-def test_bodies_reach_the_log_with_substeps_crossing_samples() -> None:
-    world = ReplayWorld(room(), two_people(), physics_dt=0.3)
+def test_bodies_reach_the_log_with_substeps_crossing_samples(box_room) -> None:
+    world = ReplayWorld(box_room(), two_people(), physics_dt=0.3)
     world.advance(1.0)  # 4 substeps of 0.25 s, crossing samples at 0.4 and 0.8
     assert world.time == pytest.approx(1.0)
     bodies = {id(b): b for b in person_bodies(world)}
@@ -212,8 +185,8 @@ def test_logged_actions(world: ReplayWorld) -> None:
 # ---------------------------------------------------------------------- robot and contacts
 
 
-def test_robot_driven_into_a_person_reports_a_human_contact() -> None:
-    world = ReplayWorld(room(), two_people())
+def test_robot_driven_into_a_person_reports_a_human_contact(box_room) -> None:
+    world = ReplayWorld(box_room(), two_people())
     world.add_robot(0.3, (3.0, 1.0))
     world.set_robot_velocity((-1.0, 0.0), 0.0)
     world.advance(0.8)
@@ -226,8 +199,10 @@ def test_robot_driven_into_a_person_reports_a_human_contact() -> None:
     assert world.pop_contacts() == []
 
 
-def test_robot_driven_into_a_wall_and_an_obstacle_reports_static_contacts() -> None:
-    world = ReplayWorld(room(), still_person((9.0, 9.0)))
+def test_robot_driven_into_a_wall_and_an_obstacle_reports_static_contacts(
+    box_room, standing_person
+) -> None:
+    world = ReplayWorld(box_room(), standing_person((9.0, 9.0)))
     world.add_robot(0.3, (1.05, 5.0))
     world.set_robot_velocity((-1.0, 0.0), 0.0)
     world.advance(0.7)  # gap 0.75 m closes at 1 m/s after 0.75 s
@@ -252,8 +227,8 @@ def test_robot_driven_into_a_wall_and_an_obstacle_reports_static_contacts() -> N
     assert contact.time == pytest.approx(0.9)
 
 
-def test_robot_pose_velocity_and_turning() -> None:
-    world = ReplayWorld(room(), still_person((9.0, 9.0)))
+def test_robot_pose_velocity_and_turning(box_room, standing_person) -> None:
+    world = ReplayWorld(box_room(), standing_person((9.0, 9.0)))
     world.add_robot(0.3, (2.0, 2.0), heading=0.25)
     position, heading = world.robot_pose()
     np.testing.assert_array_equal(position, [2.0, 2.0])
@@ -274,8 +249,8 @@ def test_robot_pose_velocity_and_turning() -> None:
         world.robot_velocity()
 
 
-def test_reset_clears_contacts_and_robot() -> None:
-    world = ReplayWorld(room(), still_person((9.0, 9.0)))
+def test_reset_clears_contacts_and_robot(box_room, standing_person) -> None:
+    world = ReplayWorld(box_room(), standing_person((9.0, 9.0)))
     world.add_robot(0.3, (0.31, 5.0))
     world.set_robot_velocity((-1.0, 0.0), 0.0)
     world.advance(0.1)
@@ -320,7 +295,7 @@ def test_shape_filters(world: ReplayWorld) -> None:
     assert categories == {CAT_STATIC, CAT_HUMAN}
 
 
-def test_non_convex_obstacle_is_split_into_triangles() -> None:
+def test_non_convex_obstacle_is_split_into_triangles(box_room, standing_person) -> None:
     l_shape = np.array([[2.0, 2.0], [6.0, 2.0], [6.0, 3.0], [3.0, 3.0], [3.0, 6.0], [2.0, 6.0]])
     parts = convex_parts(l_shape)
     assert len(parts) == 4
@@ -330,7 +305,7 @@ def test_non_convex_obstacle_is_split_into_triangles() -> None:
         for p in parts
     )
     assert area == pytest.approx(7.0)
-    world = ReplayWorld(room((Obstacle("L", "shelf", l_shape),)), still_person((9.0, 9.0)))
+    world = ReplayWorld(box_room((Obstacle("L", "shelf", l_shape),)), standing_person((9.0, 9.0)))
     assert world.static_distance((4.0, 4.0)) == pytest.approx(1.0)  # in the notch
     assert world.static_distance((2.5, 5.0)) < 0
     assert world.ray_distances((4.0, 4.0), np.array([math.pi, -math.pi / 2]), 20.0).tolist() == [
@@ -364,23 +339,23 @@ def _rollout(world: ReplayWorld) -> list[tuple]:
     return out
 
 
-def test_same_inputs_give_identical_state_sequences() -> None:
-    a = ReplayWorld(room(), two_people())
-    b = ReplayWorld(room(), two_people())
+def test_same_inputs_give_identical_state_sequences(box_room) -> None:
+    a = ReplayWorld(box_room(), two_people())
+    b = ReplayWorld(box_room(), two_people())
     first = _rollout(a)
     assert any(step[3] for step in first)  # the robot does meet person A
     assert first == _rollout(b)
     assert first == _rollout(a)  # and again after a reset
 
 
-def test_invalid_arguments() -> None:
+def test_invalid_arguments(box_room, standing_person) -> None:
     with pytest.raises(ValueError, match="physics_dt"):
-        ReplayWorld(room(), two_people(), physics_dt=0.0)
+        ReplayWorld(box_room(), two_people(), physics_dt=0.0)
     with pytest.raises(ValueError, match="person_radius"):
-        ReplayWorld(room(), two_people(), person_radius=-1.0)
+        ReplayWorld(box_room(), two_people(), person_radius=-1.0)
     with pytest.raises(ValueError, match="at least 2"):
-        ReplayWorld(room(), still_person((1.0, 1.0), n=1))
-    world = ReplayWorld(room(), two_people())
+        ReplayWorld(box_room(), standing_person((1.0, 1.0), n=1))
+    world = ReplayWorld(box_room(), two_people())
     with pytest.raises(ValueError, match="outside recording 'tiny'"):
         world.reset(4.5)
     with pytest.raises(ValueError, match="outside recording"):
@@ -396,12 +371,12 @@ def test_advance_zero_does_nothing(world: ReplayWorld) -> None:
     assert world.time == 0.0
 
 
-def test_benchmark_helpers_run() -> None:
-    assert replay_steps_per_s(two_people(), room(), repeats=1) > 0
-    assert bare_replay_steps_per_s(two_people(), room(), repeats=1) > 0
+def test_benchmark_helpers_run(box_room) -> None:
+    assert replay_steps_per_s(two_people(), box_room(), repeats=1) > 0
+    assert bare_replay_steps_per_s(two_people(), box_room(), repeats=1) > 0
 
 
-def test_irregular_time_grid_and_offset_clock() -> None:
+def test_irregular_time_grid_and_offset_clock(box_room) -> None:
     times = np.array([100.0, 100.1, 100.3, 100.6])
     pos = np.zeros((1, 4, 2))
     pos[0, :, 0] = [1.0, 2.0, 4.0, 7.0]  # 10 m/s throughout
@@ -416,7 +391,7 @@ def test_irregular_time_grid_and_offset_clock() -> None:
         valid=np.ones((1, 4), dtype=bool),
         actions=np.zeros((1, 4), dtype=np.int64),
     )
-    world = ReplayWorld(room(), recording, physics_dt=0.05)
+    world = ReplayWorld(box_room(), recording, physics_dt=0.05)
     assert world.time == 100.0
     world.advance(0.45)
     np.testing.assert_allclose(world.people_state().positions, [[5.5, 0.0]], atol=1e-9)
