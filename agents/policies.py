@@ -33,7 +33,7 @@ import numpy as np
 
 from envs.config import ROBOT_MODELS, EnvConfig
 from envs.observation import PER_PERSON_SHAPES
-from thor_sim.data.model import PREDICTION_LENGTH
+from envs.robot import holonomic_rollout, unicycle_rollout
 
 logger = logging.getLogger(__name__)
 
@@ -283,56 +283,6 @@ class ReactiveStop(_ScriptedPolicy):
 
 
 # --------------------------------------------------------------------------- predictive-sampler
-def unicycle_rollout(
-    speed_cmd: np.ndarray,
-    turn_cmd: np.ndarray,
-    speed0: float,
-    turn0: float,
-    limits: RobotLimits,
-    n_steps: int = PREDICTION_LENGTH,
-) -> np.ndarray:
-    """Robot-frame positions (C, n_steps, 2) [m] of C constant commands.
-
-    The robot starts at the origin, heading +x, with forward speed ``speed0`` [m/s] and
-    turn rate ``turn0`` [rad/s]; commands ``speed_cmd`` (C,) [m/s], ``turn_cmd`` (C,)
-    [rad/s] are approached under the acceleration limits, and each step integrates at the
-    mid-step heading (as :class:`envs.robot.UnicycleModel`).
-    """
-    dt = limits.dt
-    k = np.arange(1, n_steps + 1)[None, :]  # (1, T)
-    dv = limits.max_acceleration * dt * k
-    dw = limits.max_angular_acceleration * dt * k
-    speed = np.clip(speed_cmd[:, None], speed0 - dv, speed0 + dv)  # (C, T)
-    turn = np.clip(turn_cmd[:, None], turn0 - dw, turn0 + dw)
-    heading_end = np.cumsum(turn * dt, axis=1)
-    heading_mid = heading_end - 0.5 * turn * dt
-    step = speed * dt
-    return np.stack(
-        [
-            np.cumsum(step * np.cos(heading_mid), axis=1),
-            np.cumsum(step * np.sin(heading_mid), axis=1),
-        ],
-        axis=-1,
-    )
-
-
-def holonomic_rollout(
-    velocity_cmd: np.ndarray,
-    velocity0: np.ndarray,
-    limits: RobotLimits,
-    n_steps: int = PREDICTION_LENGTH,
-) -> np.ndarray:
-    """Robot-frame positions (C, n_steps, 2) [m] of C constant velocity commands (C, 2)
-    [m/s] from velocity ``velocity0`` (2,), approached at ``max_acceleration``."""
-    dt = limits.dt
-    delta = velocity_cmd - velocity0  # (C, 2)
-    norm = np.hypot(delta[:, 0], delta[:, 1])[:, None]  # (C, 1)
-    reach = limits.max_acceleration * dt * np.arange(1, n_steps + 1)[None, :]  # (1, T)
-    frac = np.where(norm > 0, np.minimum(1.0, reach / np.maximum(norm, 1e-12)), 1.0)  # (C, T)
-    velocity = velocity0 + frac[..., None] * delta[:, None, :]  # (C, T, 2)
-    return np.cumsum(velocity * dt, axis=1)
-
-
 def obstacle_points(
     ranges: np.ndarray, ray_range: float, subdivisions: int = 3, max_gap: float = 1.5
 ) -> np.ndarray:

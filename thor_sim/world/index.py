@@ -16,7 +16,6 @@ Units: positions [m], velocities [m/s], times [s] on the recording clock.
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
+from thor_sim.world.cache import by_identity
 
 TIME_EPS: Final[float] = 1e-9
 """Times closer than this [s] to a log sample count as on the sample."""
@@ -292,13 +292,7 @@ class RecordingIndex:
         return np.where(valid, actions, NO_ACTION)
 
 
-_INDEXES: weakref.WeakKeyDictionary[Recording, RecordingIndex] = weakref.WeakKeyDictionary()
-"""One :class:`RecordingIndex` per recording (by identity) and process."""
-
-
+@by_identity
 def recording_index(rec: Recording) -> RecordingIndex:
-    """The cached :class:`RecordingIndex` of ``rec``."""
-    found = _INDEXES.get(rec)
-    if found is None:
-        found = _INDEXES[rec] = RecordingIndex.build(rec)
-    return found
+    """The :class:`RecordingIndex` of ``rec`` (one per recording and process)."""
+    return RecordingIndex.build(rec)

@@ -8,11 +8,11 @@ sampling, the replay world and the observation all read it.
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from thor_sim.world.cache import by_identity
 from thor_sim.world.geometry import cast_rays, polygon_edges, ray_terms, rectangle
 from thor_sim.world.layout import Layout
 
@@ -94,13 +94,7 @@ class StaticMap:
         return cast_rays(origin, angles, self.edge_starts, self.ray_terms, max_range)
 
 
-_MAPS: weakref.WeakKeyDictionary[Layout, StaticMap] = weakref.WeakKeyDictionary()
-"""One :class:`StaticMap` per layout (by identity) and process."""
-
-
+@by_identity
 def static_map(layout: Layout) -> StaticMap:
-    """The cached :class:`StaticMap` of ``layout``."""
-    found = _MAPS.get(layout)
-    if found is None:
-        found = _MAPS[layout] = StaticMap.build(layout)
-    return found
+    """The :class:`StaticMap` of ``layout`` (one per layout and process)."""
+    return StaticMap.build(layout)
