@@ -14,7 +14,8 @@ import numpy as np
 from thor_sim.data.model import Recording
 from thor_sim.world.index import recording_index
 from thor_sim.world.layout import Layout
-from thor_sim.world.replay import ReplayWorld, person_body, static_parts, static_space
+from thor_sim.world.replay import ReplayWorld
+from thor_sim.world.space import person_body, static_parts, static_space
 
 
 def replay_steps_per_s(

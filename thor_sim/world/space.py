@@ -1,0 +1,98 @@
+"""The pymunk side of the replay world: collision categories, static shapes, person bodies.
+
+Walls are boxes of :data:`WALL_THICKNESS` just outside the layout bounds; obstacles are
+split into convex parts. People are KINEMATIC circles, the robot a DYNAMIC one; people
+and static shapes collide with the robot only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Final
+
+import numpy as np
+import pymunk
+
+from thor_sim.world.geometry import convex_parts
+from thor_sim.world.layout import Layout
+
+CAT_STATIC: Final[int] = 0b001
+"""ShapeFilter category of walls and obstacles."""
+CAT_HUMAN: Final[int] = 0b010
+"""ShapeFilter category of replayed people."""
+CAT_ROBOT: Final[int] = 0b100
+"""ShapeFilter category of the robot."""
+
+COLLISION_STATIC: Final[int] = 1
+"""``Shape.collision_type`` of walls and obstacles."""
+COLLISION_HUMAN: Final[int] = 2
+"""``Shape.collision_type`` of people."""
+COLLISION_ROBOT: Final[int] = 3
+"""``Shape.collision_type`` of the robot."""
+
+STATIC_FILTER: Final[pymunk.ShapeFilter] = pymunk.ShapeFilter(mask=CAT_STATIC)
+"""Query filter that sees only static geometry."""
+
+WALL_THICKNESS: Final[float] = 1.0
+"""Outer walls are boxes of this thickness [m] just outside the layout bounds."""
+
+COLLISION_SLOP: Final[float] = 0.005
+"""Overlap [m] the contact solver tolerates (pymunk's default 0.1 suits pixels, not metres)."""
+
+
+def _wall_boxes(bounds: tuple[float, float, float, float]) -> list[np.ndarray]:
+    """Four boxes (4, 2) of ``WALL_THICKNESS`` whose inner faces are the layout bounds."""
+    xmin, ymin, xmax, ymax = bounds
+    w = WALL_THICKNESS
+    rects = [
+        (xmin - w, ymin - w, xmax + w, ymin),  # south
+        (xmin - w, ymax, xmax + w, ymax + w),  # north
+        (xmin - w, ymin, xmin, ymax),  # west
+        (xmax, ymin, xmax + w, ymax),  # east
+    ]
+    return [
+        np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+        for x0, y0, x1, y1 in rects
+    ]
+
+
+def static_parts(layout: Layout) -> list[np.ndarray]:
+    """Convex pieces (V, 2) of the outer wall boxes and every obstacle of ``layout``."""
+    return [p for b in _wall_boxes(layout.bounds) for p in convex_parts(b)] + [
+        p for o in layout.obstacles for p in convex_parts(np.asarray(o.polygon))
+    ]
+
+
+def static_space(parts: Sequence[np.ndarray]) -> pymunk.Space:
+    """A fresh pymunk space (no gravity, no damping) holding ``parts`` (convex (V, 2)
+    polygons, see :func:`static_parts`) as frictionless, inelastic CAT_STATIC shapes that
+    collide with the robot only."""
+    space = pymunk.Space()
+    space.iterations = 10
+    space.gravity = (0.0, 0.0)
+    space.damping = 1.0
+    space.collision_slop = COLLISION_SLOP
+    static_filter = pymunk.ShapeFilter(categories=CAT_STATIC, mask=CAT_ROBOT)
+    for part in parts:
+        shape = pymunk.Poly(space.static_body, [tuple(v) for v in part.tolist()])
+        shape.filter = static_filter
+        shape.collision_type = COLLISION_STATIC
+        shape.friction = 0.0
+        shape.elasticity = 0.0
+        space.add(shape)
+    return space
+
+
+def person_body(radius: float) -> tuple[pymunk.Body, pymunk.Circle]:
+    """A KINEMATIC body with a frictionless circle of ``radius`` [m] (CAT_HUMAN, collides
+    with the robot only); not yet in a space."""
+    body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+    shape = pymunk.Circle(body, radius)
+    shape.filter = _HUMAN_FILTER
+    shape.collision_type = COLLISION_HUMAN
+    shape.friction = 0.0
+    shape.elasticity = 0.0
+    return body, shape
+
+
+_HUMAN_FILTER: Final[pymunk.ShapeFilter] = pymunk.ShapeFilter(categories=CAT_HUMAN, mask=CAT_ROBOT)
