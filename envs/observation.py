@@ -108,13 +108,13 @@ class Observed:
     """What building one observation found out, for the reward and the episode log.
 
     Attributes:
-        people_d2: (M,) squared centre distances [m²] robot–every visible person.
+        people_d2: squared centre distances [m²] robot–every visible person (M floats).
         finite: (F,) bool per forecast row, True where the forecast is all finite (None
             without a forecast).
         forecast_world: (F', 2) world-frame finite forecasts (F', 12, 2) [m], or None.
     """
 
-    people_d2: np.ndarray
+    people_d2: list[float]
     finite: np.ndarray | None
     forecast_world: np.ndarray | None
 
@@ -143,6 +143,13 @@ class RobotObservation:
             for name, (a, b) in self._slices.items()
         }
         self.ray_angles = 2 * np.pi * np.arange(schema.n_rays) / schema.n_rays
+        # The robot and people entries come first, in this order (built in Python).
+        head = ("robot", "people_position", "people_velocity", "people_class", "people_action")
+        assert list(entries)[:6] == [*head, "people_mask"]
+        end = self._slices["people_mask"][1]
+        self._head_template = [0.0] * end
+        self._head_offsets = tuple(self._slices[n][0] for n in (*head[1:], "people_mask"))
+        self._tail = self._buffer[end:]
 
     def space(self) -> spaces.Dict:
         """See :meth:`ObservationSchema.space`."""
@@ -173,22 +180,37 @@ class RobotObservation:
         """
         pos, heading, velocity, turn_rate = robot
         k = self.schema.n_people
-        cos_h, sin_h = math.cos(heading), math.sin(heading)
-        rot = np.array([[cos_h, -sin_h], [sin_h, cos_h]])  # world → robot frame (row vectors)
+        c, s = math.cos(heading), math.sin(heading)
+        px, py = pos.tolist()
+        # The head of the buffer (robot and people entries) is built as a Python list: a
+        # handful of people, where plain Python beats per-entry numpy calls. World → robot
+        # frame: (x, y) -> (x c + y s, -x s + y c).
+        head = self._head_template.copy()
+        gx, gy = goal.tolist()
+        gx, gy = gx - px, gy - py
+        vx, vy = velocity.tolist()
+        head[0:4] = [gx * c + gy * s, gx * -s + gy * c, vx * c + vy * s, vx * -s + vy * c]
+        head[4] = turn_rate
+        people = tables.visible_py[g]
+        d2 = [(x - px) * (x - px) + (y - py) * (y - py) for _, x, y, _, _, _, _ in people]
+        order = sorted(range(len(people)), key=d2.__getitem__)[:k]
+        o_pos, o_vel, o_cls, o_act, o_mask = self._head_offsets
+        rows = []
+        for i, j in enumerate(order):
+            row, x, y, pvx, pvy, cls, act = people[j]
+            rows.append(row)
+            dx, dy = x - px, y - py
+            head[o_pos + 2 * i] = dx * c + dy * s
+            head[o_pos + 2 * i + 1] = dx * -s + dy * c
+            head[o_vel + 2 * i] = pvx * c + pvy * s
+            head[o_vel + 2 * i + 1] = pvx * -s + pvy * c
+            head[o_cls + N_CLASSES * i + cls] = 1.0
+            if act >= 0:  # NO_ACTION: all zeros
+                head[o_act + N_ACTIONS * i + act] = 1.0
+            head[o_mask + i] = 1.0
         buf, out = self._buffer, self._views
-        buf.fill(0.0)
-        visible = tables.visible[g]
-        rel = tables.positions[g, visible] - pos
-        d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2  # (M,) squared centre distances [m²]
-        order = np.argsort(d2, kind="stable")[:k]
-        rows = visible[order]
-        m = len(rows)
-        if m:
-            out["people_position"][:m] = rel[order] @ rot
-            out["people_velocity"][:m] = tables.velocities[g, rows] @ rot
-            out["people_class"][:m] = tables.class_onehot[rows]
-            out["people_action"][:m] = tables.action_onehot[actions[rows, g]]
-            out["people_mask"][:m] = 1.0
+        buf[: len(head)] = head
+        self._tail.fill(0.0)
         finite = forecast_world = None
         if forecast is not None and len(forecast_rows):
             # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
@@ -197,7 +219,7 @@ class RobotObservation:
             if any(finite_list):
                 forecast_world = forecast.positions[finite]
             # Forecast row → slot among the K observed people (a handful: plain Python).
-            slot_of = {row: i for i, row in enumerate(rows.tolist())}
+            slot_of = {row: i for i, row in enumerate(rows)}
             use, slots = [], []
             for j, row in enumerate(forecast_rows.tolist()):
                 slot = slot_of.get(row)
@@ -205,14 +227,11 @@ class RobotObservation:
                     use.append(j)
                     slots.append(slot)
             if use:
+                rot = np.array([[c, -s], [s, c]])  # world → robot frame (row vectors)
                 out["forecast"][slots] = (forecast.positions[use] - pos) @ rot
                 out["forecast_mask"][slots] = 1.0
                 if forecast.action_probs is not None:
                     out["forecast_action_probs"][slots] = forecast.action_probs[use]
-        robot_entry = out["robot"]
-        robot_entry[:2] = (goal - pos) @ rot
-        robot_entry[2:4] = velocity @ rot
-        robot_entry[4] = turn_rate
         out["ranges"][:] = ranges
         fresh = np.clip(buf, self._low, self._high)
         obs = {name: fresh[a:b] for name, (a, b) in self._slices.items()}

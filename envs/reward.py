@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Final
 
 import numpy as np
@@ -15,11 +16,11 @@ from envs.config import REWARD_TERMS, RewardWeights
 PERSONAL_DISTANCE: Final[float] = 1.2  # [m] discomfort starts inside this surface distance
 
 
-def discomfort(people_d2: np.ndarray, reach: float) -> float:
+def discomfort(people_d2: Sequence[float], reach: float) -> float:
     """Sum over people of ``max(0, 1.2 m - surface distance)`` [m], from the squared
-    centre distances (M,) [m²] and ``reach`` = robot radius + person radius [m]."""
+    centre distances (M floats) [m²] and ``reach`` = robot radius + person radius [m]."""
     total = 0.0
-    for d2 in people_d2.tolist():  # a handful of people: plain Python beats numpy here
+    for d2 in people_d2:  # a handful of people: plain Python beats numpy here
         total += max(0.0, PERSONAL_DISTANCE - (math.sqrt(d2) - reach))
     return total
 
@@ -46,7 +47,7 @@ def reward_terms(
     progress: float,
     reached: bool,
     n_new_contacts: int,
-    people_d2: np.ndarray,
+    people_d2: Sequence[float],
     forecast_world: np.ndarray | None,
     position: np.ndarray,
     velocity: np.ndarray,

@@ -71,6 +71,8 @@ class GridTables:
         action_onehot: (15, 14) float32 one-hot rows indexed by action; NO_ACTION (-1)
             selects the last row, all zeros.
         agent_class: (P,) agent class indices.
+        visible_py: per grid step, ``(row, x, y, vx, vy, class, action)`` of every visible
+            person as Python numbers (the observation loops over a handful of people).
 
     History windows are only meaningful where ``run >= 1``.
     """
@@ -86,6 +88,7 @@ class GridTables:
     class_onehot: np.ndarray
     action_onehot: np.ndarray
     agent_class: np.ndarray
+    visible_py: tuple[list[tuple[int, float, float, float, float, int, int]], ...]
     _batches: dict[int, tuple[HistoryBatch, ...]] = field(default_factory=dict, repr=False)
 
     def history_batches(self, min_history: int) -> tuple[HistoryBatch, ...]:
@@ -164,6 +167,18 @@ class GridTables:
             _readonly(class_onehot),
             _readonly(action_onehot),
             _readonly(np.array(rec.agent_class)),
+            tuple(
+                [
+                    (r, *positions[g, r].tolist(), *velocities[g, r].tolist(), c, a)
+                    for r, c, a in zip(
+                        rows.tolist(),
+                        np.asarray(rec.agent_class)[rows].tolist(),
+                        np.asarray(rec.actions)[rows, g].tolist(),
+                        strict=True,
+                    )
+                ]
+                for g, rows in enumerate(visible)
+            ),
         )
 
 
