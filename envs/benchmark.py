@@ -79,7 +79,7 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     for name in BENCH_PREDICTORS:
         steps[name], people[name] = env_steps_per_s(name, n_steps=n_steps, seed=seed, config=config)
     bare = bare_replay_steps_per_s(
-        rec, probe.layout, physics_dt=probe.config.dt / probe.config.physics_substeps
+        rec, probe.layout, physics_dt=probe.config.dt / probe.config.substeps
     )
     return {
         "steps_per_s": steps,
