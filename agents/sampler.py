@@ -1,0 +1,209 @@
+"""``predictive-sampler``: sampled (speed, turn) commands scored against forecast positions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.policy_base import (
+    RobotLimits,
+    ScriptedPolicy,
+    check_non_negative,
+    check_positive,
+)
+from envs.robot import holonomic_rollout, unicycle_rollout
+
+
+# --------------------------------------------------------------------------- predictive-sampler
+def obstacle_points(
+    ranges: np.ndarray, ray_range: float, subdivisions: int = 3, max_gap: float = 1.5
+) -> np.ndarray:
+    """Static obstacle points (P, 2) [m] in the robot frame from range readings (R,).
+
+    Ray ``i`` points at angle ``2πi/R`` from the heading; readings below ``ray_range``
+    are hits. Neighbouring hits closer than ``max_gap`` [m] are joined by
+    ``subdivisions`` interpolated points (walls between sparse rays).
+    """
+    r = len(ranges)
+    angles = 2 * np.pi * np.arange(r) / r
+    hits = np.stack([ranges * np.cos(angles), ranges * np.sin(angles)], axis=-1)  # (R, 2)
+    hit = ranges < ray_range - 1e-6
+    nxt = np.roll(np.arange(r), -1)
+    pair = hit & hit[nxt] & (np.hypot(*(hits[nxt] - hits).T) < max_gap)
+    a, b = hits[pair], hits[nxt][pair]  # (Q, 2)
+    t = (np.arange(1, subdivisions + 1) / (subdivisions + 1))[None, :, None]  # (1, S, 1)
+    between = (a[:, None] + t * (b - a)[:, None]).reshape(-1, 2)
+    return np.concatenate([hits[hit], between])
+
+
+@dataclass(frozen=True)
+class PredictiveSampler(ScriptedPolicy):
+    """``predictive-sampler``: sampling-based local planner over the people's forecasts.
+
+    Candidates: the grid ``speed_levels × turn_levels`` (normalised actions; unicycle) or
+    ``speed_levels × headings`` (holonomic: forward speed fraction × 16 directions), plus
+    ``n_random`` uniform samples from a ``seed``-ed generator. Each candidate command is
+    held for the 12-step, 0.4 s horizon and rolled out under the acceleration limits
+    (:func:`unicycle_rollout`). Score (higher is better)::
+
+        progress_weight  · (d_goal now − min_t d_goal(t)) / (max_speed · horizon)
+      − static_weight    · max(0, static_margin − min_t clearance_static(t)) / static_margin
+      − people_weight    · max_t max_j γ^t · max(0, people_margin − clearance_j(t)) / people_margin
+      − collision_penalty · ([static clearance < 0] + κ^t₀ · [people clearance < 0 at t₀])
+
+    where ``clearance_static(t)`` is the distance from the robot's edge to the nearest
+    obstacle point (:func:`obstacle_points`) and ``clearance_j(t)`` the surface distance
+    to person j's *forecast* position at the matching step t (``forecast[j, t-1]``,
+    people with ``forecast_mask``). People without a forecast (predictor ``none``, or no
+    full history yet) are held at their current position for the whole horizon — so a
+    better predictor gives the planner better clearances, and ``oracle`` shows the upper
+    bound. ``γ = discount`` down-weights far-future proximity (forecasts grow uncertain);
+    a forecast contact with a person is penalised by ``κ = collision_discount`` raised to
+    its first step t₀ (0-based), so imminent contacts weigh most; static contacts are
+    penalised at any step. Ties go to the first candidate in grid order.
+    The scoring is vectorised over candidates × steps × people.
+
+    Attributes:
+        limits: the robot.
+        speed_levels: normalised forward speeds of the grid.
+        turn_levels: normalised turn rates of the grid (unicycle).
+        n_random: extra uniformly random candidates per decision.
+        seed: seed of the random candidates.
+        progress_weight, static_weight, people_weight, collision_penalty: score weights.
+        static_margin: desired clearance to obstacles [m].
+        people_margin: desired surface clearance to people [m].
+        discount: per-step weight of people proximity (0 < γ ≤ 1).
+        collision_discount: per-step weight κ of a forecast contact with a person (0 < κ ≤ 1).
+    """
+
+    limits: RobotLimits = field(default_factory=RobotLimits)
+    speed_levels: tuple[float, ...] = (-0.5, 0.0, 0.25, 0.5, 0.75, 1.0)
+    turn_levels: tuple[float, ...] = (-1.0, -0.6, -0.3, -0.1, 0.0, 0.1, 0.3, 0.6, 1.0)
+    n_random: int = 0
+    seed: int = 0
+    progress_weight: float = 1.0
+    static_weight: float = 0.5
+    people_weight: float = 1.0
+    collision_penalty: float = 10.0
+    static_margin: float = 0.3
+    people_margin: float = 0.6
+    discount: float = 0.9
+    collision_discount: float = 0.8
+    ray_range: float = field(default=5.0, repr=False)
+    _rng: np.random.Generator = field(init=False, repr=False, compare=False)
+    _grid: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
+        object.__setattr__(self, "turn_levels", tuple(float(v) for v in self.turn_levels))
+        for name in ("speed_levels", "turn_levels"):
+            levels = np.asarray(getattr(self, name))
+            if len(levels) == 0 or not np.all(np.isfinite(levels)) or np.any(np.abs(levels) > 1):
+                raise ValueError(
+                    f"{name} must be non-empty values in [-1, 1], got {levels.tolist()}"
+                )
+        if not isinstance(self.n_random, int) or self.n_random < 0:
+            raise ValueError(f"n_random must be an integer >= 0, got {self.n_random!r}")
+        check_non_negative(
+            self,
+            ("progress_weight", "static_weight", "people_weight", "collision_penalty"),
+        )
+        check_positive(self, ("static_margin", "people_margin", "ray_range"))
+        if not 0 < self.discount <= 1:
+            raise ValueError(f"discount must be in (0, 1], got {self.discount}")
+        if not 0 < self.collision_discount <= 1:
+            raise ValueError(f"collision_discount must be in (0, 1], got {self.collision_discount}")
+        object.__setattr__(self, "_rng", np.random.default_rng(self.seed))
+        speeds = np.asarray(self.speed_levels)
+        if self.limits.robot_model == "holonomic":
+            angles = 2 * np.pi * np.arange(16) / 16
+            second = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # unit directions
+            grid = (speeds[:, None, None] * second[None]).reshape(-1, 2)
+            grid = np.unique(np.round(grid, 12), axis=0)
+        else:
+            s, w = np.meshgrid(speeds, np.asarray(self.turn_levels), indexing="ij")
+            grid = np.stack([s.ravel(), w.ravel()], axis=-1)
+        object.__setattr__(self, "_grid", grid)
+
+    @property
+    def grid(self) -> np.ndarray:
+        """(C, 2) the deterministic candidate actions, in tie-breaking order."""
+        return self._grid.copy()
+
+    def candidates(self) -> np.ndarray:
+        """(C + n_random, 2) candidate actions for one decision."""
+        if self.n_random == 0:
+            return self._grid
+        extra = self._rng.uniform(-1.0, 1.0, size=(self.n_random, 2))
+        if self.limits.robot_model == "holonomic":
+            norm = np.maximum(1.0, np.hypot(extra[:, 0], extra[:, 1]))[:, None]
+            extra = extra / norm
+        return np.concatenate([self._grid, extra])
+
+    def rollout(self, actions: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Robot-frame positions (C, 12, 2) [m] of candidate actions (C, 2)."""
+        lim = self.limits
+        robot = obs["robot"]
+        if lim.robot_model == "holonomic":
+            return holonomic_rollout(actions * lim.max_speed, robot[2:4], lim)
+        speed = np.where(
+            actions[:, 0] >= 0, actions[:, 0] * lim.max_speed, actions[:, 0] * lim.max_reverse_speed
+        )
+        return unicycle_rollout(speed, actions[:, 1] * lim.max_turn_rate, robot[2], robot[4], lim)
+
+    def scores(self, actions: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """(C,) score of each candidate action (C, 2); see the class docstring."""
+        lim = self.limits
+        paths = self.rollout(actions, obs)  # (C, T, 2)
+        t_steps = paths.shape[1]
+        goal = obs["robot"][:2]
+        d0 = float(np.hypot(goal[0], goal[1]))
+        d_goal = np.hypot(paths[..., 0] - goal[0], paths[..., 1] - goal[1])  # (C, T)
+        scale = lim.max_speed * lim.dt * t_steps
+        progress = (d0 - np.maximum(d_goal.min(axis=1), 0.0)) / scale
+        # static obstacles
+        points = obstacle_points(obs["ranges"], self.ray_range)
+        static_cost = np.zeros(len(actions))
+        collide = np.zeros(len(actions), dtype=bool)
+        if len(points):
+            flat = paths.reshape(-1, 2)  # (C·T, 2)
+            sq = (
+                (flat * flat).sum(axis=1)[:, None]
+                + (points * points).sum(axis=1)[None]
+                - 2.0 * (flat @ points.T)
+            )  # (C·T, P) squared distances
+            nearest = sq.reshape(len(actions), -1).min(axis=1)
+            clear = np.sqrt(np.maximum(nearest, 0.0)) - lim.robot_radius
+            static_cost = np.maximum(0.0, self.static_margin - clear) / self.static_margin
+            collide |= clear < 0
+        # people at the forecast (or held current) positions
+        mask = obs["people_mask"] > 0.5
+        people_cost = np.zeros(len(actions))
+        if mask.any():
+            held = np.repeat(obs["people_position"][:, None], t_steps, axis=1)  # (K, T, 2)
+            has_fc = (obs["forecast_mask"] > 0.5)[:, None, None]
+            future = np.where(has_fc, obs["forecast"][:, :t_steps], held)[mask]  # (M, T, 2)
+            diff = paths[:, :, None, :] - future.transpose(1, 0, 2)[None]  # (C, T, M, 2)
+            clear = np.sqrt(np.einsum("ctmk,ctmk->ctm", diff, diff)) - (
+                lim.robot_radius + lim.person_radius
+            )
+            gamma = self.discount ** np.arange(t_steps)[None, :, None]
+            proximity = gamma * np.maximum(0.0, self.people_margin - clear) / self.people_margin
+            people_cost = proximity.max(axis=(1, 2))
+            hit = (clear < 0).any(axis=2)  # (C, T)
+            # Collisions with people weigh by how soon they come: gamma^(first step).
+            first = np.where(hit.any(axis=1), hit.argmax(axis=1), t_steps)
+            people_hit = np.where(first < t_steps, self.collision_discount**first, 0.0)
+        else:
+            people_hit = np.zeros(len(actions))
+        return (
+            self.progress_weight * progress
+            - self.static_weight * static_cost
+            - self.people_weight * people_cost
+            - self.collision_penalty * (collide.astype(float) + people_hit)
+        )
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        actions = self.candidates()
+        return actions[int(np.argmax(self.scores(actions, obs)))].copy()
