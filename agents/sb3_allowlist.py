@@ -1,0 +1,98 @@
+"""The classes a policy file may name, by kind: the safe loader imports nothing else.
+
+A policy file names its SB3 policy class and the classes in its keyword arguments
+(activation, features extractor, optimizer) by name; names resolve through this table to
+classes imported from our own dependencies, never from anything the file says.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Final
+
+from agents.trained_files import TRUST_PICKLE_ENV, PolicyFileError
+
+# kind -> accepted name -> "module:attribute". Only these classes can be named by a policy
+# file; they are imported from our own dependencies, never from anything the file says.
+_ALLOWED: Final[dict[str, dict[str, str]]] = {
+    "policy": {
+        "ActorCriticPolicy": "stable_baselines3.common.policies:ActorCriticPolicy",
+        "MlpPolicy": "stable_baselines3.common.policies:ActorCriticPolicy",
+    },
+    "activation": {
+        name: f"torch.nn:{name}"
+        for name in (
+            "CELU",
+            "ELU",
+            "GELU",
+            "Hardtanh",
+            "Identity",
+            "LeakyReLU",
+            "Mish",
+            "ReLU",
+            "ReLU6",
+            "SELU",
+            "SiLU",
+            "Sigmoid",
+            "Softplus",
+            "Tanh",
+        )
+    },
+    "features_extractor": {
+        "FlattenExtractor": "stable_baselines3.common.torch_layers:FlattenExtractor",
+    },
+    "optimizer": {name: f"torch.optim:{name}" for name in ("Adam", "AdamW", "RMSprop", "SGD")},
+}
+
+
+def register_allowed_class(kind: str, name: str, target: str) -> None:
+    """Allow policy files to name ``target`` (``"module:Class"``) as ``name`` of ``kind``.
+
+    ``kind`` is ``policy``, ``activation``, ``features_extractor`` or ``optimizer``. The
+    module is imported only when a file names the class.
+    """
+    if kind not in _ALLOWED:
+        raise ValueError(f"kind must be one of {sorted(_ALLOWED)}, got {kind!r}")
+    module, sep, attr = target.partition(":")
+    if not sep or not module or not attr:
+        raise ValueError(f"target must be 'module:Class', got {target!r}")
+    _ALLOWED[kind][name] = target
+
+
+def allowed_class_names(kind: str) -> list[str]:
+    """Names a policy file may use for classes of ``kind`` (see :func:`register_allowed_class`)."""
+    return sorted(_ALLOWED[kind])
+
+
+def _import_target(target: str) -> type:
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def qualified_name(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+def allowed_class(kind: str, name: str, where: str) -> type:
+    """The allow-listed class ``name`` (short or fully qualified) of ``kind``."""
+    table = _ALLOWED[kind]
+    short = name.rsplit(".", 1)[-1]
+    if short in table:
+        cls = _import_target(table[short])
+        module = table[short].partition(":")[0]
+        if "." not in name or name in (qualified_name(cls), f"{module}.{short}"):
+            return cls
+    raise PolicyFileError(
+        f"{where}: {kind.replace('_', ' ')} {name!r} is not on the safe loader's allow-list "
+        f"{sorted(table)}; load a file you trust with --trust-pickle / {TRUST_PICKLE_ENV}=1"
+    )
+
+
+def class_name(cls: type, kind: str) -> str:
+    """The allow-list name under which ``cls`` is written to ``policy.json``."""
+    for name, target in sorted(_ALLOWED[kind].items()):
+        if _import_target(target) is cls and not (kind == "policy" and name == "MlpPolicy"):
+            return name
+    raise ValueError(
+        f"{qualified_name(cls)} is not an allowed {kind} class; allowed: {allowed_class_names(kind)}"
+    )
