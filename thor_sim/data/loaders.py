@@ -20,7 +20,7 @@ import numpy as np
 
 from thor_sim.data.errors import DataError
 from thor_sim.data.formats import act, lhmp, runs
-from thor_sim.data.formats._table import read_header
+from thor_sim.data.formats._csv import read_header
 from thor_sim.data.model import Recording, TrackletSet
 from thor_sim.data.processing import resample_recording
 from thor_sim.data.tracklets import ExtractionReport, extract_tracklets

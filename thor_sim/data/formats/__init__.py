@@ -1,4 +1,4 @@
-"""File-format adapters, one module per format (see DESIGN.md §4).
+"""File-format adapters, one module per format.
 
 - :mod:`~thor_sim.data.formats.act` — format A, THÖR-MAGNI Act processed tracklets
   (also written by :func:`write_act`);
@@ -8,6 +8,10 @@
 Each adapter exposes ``NAME``, ``LABEL``, ``REQUIRED_COLUMNS``, ``matches(header)``,
 ``read_rows(path)`` and ``read_recordings(path)``; A and B also ``read_tracklets(path)``.
 Use :mod:`thor_sim.data.loaders` rather than the adapters directly.
+
+Shared by the adapters: ``_csv`` (reading the CSV table), ``_columns`` (per-column checks),
+``_rows`` (the validated per-row arrays), ``_tracklets`` (rows to tracklets) and
+``_recordings`` (rows to recordings on a time grid).
 """
 
 from __future__ import annotations

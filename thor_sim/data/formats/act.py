@@ -14,15 +14,10 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError
-from thor_sim.data.formats._table import (
-    TrackRows,
-    first_appearance_codes,
-    integer_column,
-    map_labels,
-    read_table,
-    text_column,
-    tracklets_and_recordings,
-)
+from thor_sim.data.formats._columns import integer_column, map_labels, text_column
+from thor_sim.data.formats._csv import read_table
+from thor_sim.data.formats._recordings import tracklets_and_recordings
+from thor_sim.data.formats._rows import TrackRows, first_appearance_codes
 from thor_sim.data.model import TRACKLET_LENGTH, Recording, TrackletSet
 from thor_sim.data.vocab import (
     ACTIONS,

@@ -21,16 +21,10 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError, fmt_num
-from thor_sim.data.formats._table import (
-    TrackRows,
-    check_finite,
-    first_appearance_codes,
-    integer_column,
-    map_labels,
-    read_table,
-    text_column,
-    tracklets_and_recordings,
-)
+from thor_sim.data.formats._columns import check_finite, integer_column, map_labels, text_column
+from thor_sim.data.formats._csv import read_table
+from thor_sim.data.formats._recordings import tracklets_and_recordings
+from thor_sim.data.formats._rows import TrackRows, first_appearance_codes
 from thor_sim.data.model import Recording, TrackletSet
 from thor_sim.data.vocab import AGENT_CLASS_INDEX, NO_ACTION, canonical_agent_class
 

@@ -21,17 +21,10 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError
-from thor_sim.data.formats._table import (
-    TrackRows,
-    check_finite,
-    check_metres,
-    inferred_step,
-    map_labels,
-    read_table,
-    recordings_from_rows,
-    snap_to_grid,
-    text_column,
-)
+from thor_sim.data.formats._columns import check_finite, check_metres, map_labels, text_column
+from thor_sim.data.formats._csv import read_table
+from thor_sim.data.formats._recordings import inferred_step, recordings_from_rows, snap_to_grid
+from thor_sim.data.formats._rows import TrackRows
 from thor_sim.data.model import Recording
 from thor_sim.data.vocab import AGENT_CLASS_INDEX, NO_ACTION, action_index, canonical_agent_class
 
