@@ -1,0 +1,122 @@
+"""Layouts and checks from recordings' logged positions: the ``auto`` layout (a walled box
+around the data) and the count of logged samples inside a layout's obstacles."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+
+from thor_sim.data.errors import DataError, fmt_num
+from thor_sim.data.model import Recording
+from thor_sim.world.layout import Layout
+
+logger = logging.getLogger(__name__)
+
+AUTO_LAYOUT: Final[str] = "auto"
+"""The ``layout`` value asking for a walled box around the data."""
+AUTO_MARGIN: Final[float] = 2.0
+"""Space [m] between the outermost logged position and the auto layout's walls."""
+AUTO_MIN_SIZE: Final[float] = 8.0
+"""Smallest side [m] of an auto layout (room for a robot route of the default 6 m)."""
+
+
+def data_extent(recordings: Sequence[Recording]) -> tuple[float, float, float, float] | None:
+    """(xmin, ymin, xmax, ymax) [m] of every valid logged position, or None when none."""
+    lows, highs = [], []
+    for rec in recordings:
+        pos = rec.positions[rec.valid]
+        pos = pos[np.isfinite(pos).all(axis=1)]
+        if len(pos):
+            lows.append(pos.min(axis=0))
+            highs.append(pos.max(axis=0))
+    if not lows:
+        return None
+    lo, hi = np.min(lows, axis=0), np.max(highs, axis=0)
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def auto_layout(
+    recordings: Sequence[Recording],
+    *,
+    margin: float = AUTO_MARGIN,
+    min_size: float = AUTO_MIN_SIZE,
+) -> Layout:
+    """Layout ``auto``: walls ``margin`` [m] around the recordings' logged positions (each
+    side at least ``min_size`` [m], centred on the data), no obstacles, stations or areas."""
+    extent = data_extent(recordings)
+    if extent is None:
+        raise DataError("layout 'auto' needs logged positions; the recordings have none")
+    bounds = []
+    for lo, hi in ((extent[0], extent[2]), (extent[1], extent[3])):
+        lo, hi = lo - margin, hi + margin
+        if hi - lo < min_size:
+            mid = (lo + hi) / 2
+            lo, hi = mid - min_size / 2, mid + min_size / 2
+        bounds.append((round(lo, 3), round(hi, 3)))
+    (x0, x1), (y0, y1) = bounds
+    return Layout(name=AUTO_LAYOUT, bounds=(x0, y0, x1, y1), obstacles=(), stations=())
+
+
+@dataclass(frozen=True)
+class ObstacleOverlap:
+    """Logged samples inside a layout's obstacles.
+
+    Attributes:
+        n_inside: valid samples strictly inside an obstacle.
+        n_samples: valid samples in total.
+        first: (recording name, agent id, time [s], x [m], y [m]) of the first one, or None.
+    """
+
+    n_inside: int
+    n_samples: int
+    first: tuple[str, str, float, float, float] | None
+
+    @property
+    def share(self) -> float | None:
+        """n_inside / n_samples (None without samples)."""
+        return self.n_inside / self.n_samples if self.n_samples else None
+
+
+def obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> ObstacleOverlap:
+    """Count the valid logged samples of ``recordings`` that lie inside obstacles."""
+    n_inside = n_samples = 0
+    first = None
+    for rec in recordings:
+        valid = rec.valid & np.isfinite(rec.positions).all(axis=2)
+        n_samples += int(valid.sum())
+        if not layout.obstacles or not valid.any():
+            continue
+        agents, steps = np.nonzero(valid)
+        inside = layout.inside_obstacle(rec.positions[agents, steps])
+        n_inside += int(inside.sum())
+        if first is None and inside.any():
+            k = int(np.argmax(inside))
+            a, s = int(agents[k]), int(steps[k])
+            x, y = rec.positions[a, s]
+            first = (rec.name, rec.ag_ids[a], float(rec.times[s]), float(x), float(y))
+    return ObstacleOverlap(n_inside, n_samples, first)
+
+
+def warn_obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> ObstacleOverlap:
+    """:func:`obstacle_overlap`, logging a warning with the count when any sample is inside."""
+    overlap = obstacle_overlap(recordings, layout)
+    if overlap.n_inside and overlap.first is not None:
+        name, agent, t, x, y = overlap.first
+        logger.warning(
+            "%d of %d logged samples (%.1f %%) lie inside obstacles of layout %r; first: "
+            "recording %r, agent %r at t = %s s, (%s, %s) m",
+            overlap.n_inside,
+            overlap.n_samples,
+            100.0 * (overlap.share or 0.0),
+            layout.name,
+            name,
+            agent,
+            fmt_num(t),
+            fmt_num(round(x, 3)),
+            fmt_num(round(y, 3)),
+        )
+    return overlap
