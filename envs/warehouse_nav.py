@@ -485,6 +485,9 @@ class WarehouseNavEnv(gym.Env):
                     kind=ev.kind,
                     person=ev.other,
                     robot_speed=ev.robot_speed,
+                    robot_velocity=ev.robot_velocity,
+                    robot_position=ev.robot_position,
+                    person_position=ev.other_position,
                 )
             )
 

@@ -8,7 +8,12 @@ metric with::
     def my_metric(log: EpisodeLog) -> float | None: ...
 """
 
-from thor_sim.metrics import navigation, prediction, safety  # noqa: F401  (register metrics)
+from thor_sim.metrics import (  # noqa: F401  (register metrics)
+    attribution,
+    navigation,
+    prediction,
+    safety,
+)
 from thor_sim.metrics.aggregate import aggregate, t_interval, wilson_interval
 from thor_sim.metrics.episode import (
     INTIMATE_DISTANCE,

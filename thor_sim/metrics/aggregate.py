@@ -63,6 +63,9 @@ METRIC_RANGES: Final[Mapping[str, tuple[float, float]]] = {
             "n_collisions_human",
             "n_collisions_static",
             "n_collisions_robot_stationary",
+            "n_collisions_robot_into_person",
+            "n_collisions_person_into_robot",
+            "n_collisions_unattributed",
             "n_near_misses",
         )
     },

@@ -73,6 +73,11 @@ class CollisionEvent:
         kind: ``"human"`` or ``"static"``.
         person: index of the person (axis P of the log); -1 for a static obstacle.
         robot_speed: robot speed at the contact [m/s].
+        robot_velocity: (2,) robot velocity at the first contact [m/s], or None (unknown).
+        robot_position: (2,) robot centre at the first contact [m], or None.
+        person_position: (2,) the person's position at the first contact [m], or None
+            (always None for static contacts). Without all three a person contact is
+            attributed ``"unknown"`` (see :mod:`thor_sim.metrics.attribution`).
     """
 
     step: int
@@ -80,6 +85,9 @@ class CollisionEvent:
     kind: CollisionKind
     person: int
     robot_speed: float
+    robot_velocity: tuple[float, float] | None = None
+    robot_position: tuple[float, float] | None = None
+    person_position: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
@@ -100,6 +108,15 @@ class CollisionEvent:
             ("robot_speed", speed),
         ):
             object.__setattr__(self, name, value)
+        for name in ("robot_velocity", "robot_position", "person_position"):
+            vec = getattr(self, name)
+            if vec is None:
+                continue
+            arr = _array(vec, f"CollisionEvent.{name}", (2,), np.float64)
+            _finite(arr, f"CollisionEvent.{name}")
+            object.__setattr__(self, name, (float(arr[0]), float(arr[1])))
+        if self.kind == "static" and self.person_position is not None:
+            raise ValueError("static CollisionEvent must have person_position None")
 
 
 @dataclass(frozen=True, eq=False)

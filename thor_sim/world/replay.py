@@ -74,12 +74,21 @@ class ContactEvent:
         kind: ``"human"`` or ``"static"``.
         other: person row in the recording, or -1 for static geometry.
         robot_speed: robot speed at the start of that substep [m/s].
+        robot_velocity: (vx, vy) robot velocity at the start of that substep [m/s]
+            (person contacts; None for static ones).
+        robot_position: (x, y) robot centre at the end of that substep [m] (person
+            contacts; None for static ones).
+        other_position: (x, y) the person's logged position at the end of that substep [m]
+            (person contacts; None for static ones).
     """
 
     time: float
     kind: str
     other: int
     robot_speed: float
+    robot_velocity: tuple[float, float] | None = None
+    robot_position: tuple[float, float] | None = None
+    other_position: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,6 +259,7 @@ class ReplayWorld:
         self._contacts: list[ContactEvent] = []
         self._substep_end = self.time
         self._substep_speed = 0.0  # robot speed at the start of the current substep [m/s]
+        self._substep_velocity = (0.0, 0.0)  # robot velocity then [m/s]
         xmin, ymin, xmax, ymax = (float(v) for v in layout.bounds)
         self._bounds = (xmin, ymin, xmax, ymax)
         n_agents = recording.n_agents
@@ -459,8 +469,21 @@ class ReplayWorld:
                     touching.add(row)
         if touching:
             for row in sorted(touching - previous):
+                if code & 1:
+                    (x0, y0), (x1, y1) = p0[row], self._pos_py[k + 1][row]
+                    other = (b * x0 + a * x1, b * y0 + a * y1)
+                else:
+                    other = (p0[row][0], p0[row][1])
                 self._contacts.append(
-                    ContactEvent(self._substep_end, "human", row, self._substep_speed)
+                    ContactEvent(
+                        self._substep_end,
+                        "human",
+                        row,
+                        self._substep_speed,
+                        self._substep_velocity,
+                        (x, y),
+                        other,
+                    )
                 )
         if touching or previous:
             self._human_touching = touching
@@ -589,6 +612,7 @@ class ReplayWorld:
         if robot is not None:
             vx, vy = robot.velocity
             self._substep_speed = math.hypot(vx, vy)
+            self._substep_velocity = (vx, vy)
         self.space.step(h)
         self.time = t_end
         self._code, self._alpha = code_b, alpha_b
@@ -648,6 +672,7 @@ class ReplayWorld:
         self._human_touching = set()
         self._min_surface = [math.inf] * self.recording.n_agents
         self._substep_end, self._substep_speed = self.time, 0.0
+        self._substep_velocity = (0.0, 0.0)
         self._measure_robot()  # people already overlapping the robot are contacts now
         return body
 
