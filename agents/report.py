@@ -1,5 +1,5 @@
-"""The outputs of a finished sweep run: ``summary.csv``, ``report.md`` (with provenance),
-PNG plots and the episode GIF. Written from a :class:`agents.sweep.run.SweepResult`."""
+"""The outputs of a finished sweep run: ``summary.csv``, ``paired.csv``, ``by_action.csv``,
+``report.md`` (with provenance), PNG plots and the episode GIF. Written from a :class:`agents.sweep.run.SweepResult`."""
 
 from __future__ import annotations
 
@@ -8,11 +8,16 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
+from agents.sweep.by_action import by_action, write_by_action_csv
 from agents.sweep.config import SweepConfig
+from agents.sweep.paired import Comparison, paired_comparisons, write_paired_csv
 from agents.sweep.store import (
+    BY_ACTION_FILE,
     ERROR_PLOT,
+    FOREST_PLOT,
     GIF_FILE,
     GIF_ID_FILE,
+    PAIRED_FILE,
     REPORT_FILE,
     SAFETY_PLOT,
     SUMMARY_FILE,
@@ -26,6 +31,7 @@ logger = logging.getLogger(__name__)
 
 MAIN_METRICS: Final[tuple[tuple[str, str], ...]] = (
     ("collision", "collision rate"),
+    ("avoidable_collision", "avoidable collision rate"),
     ("min_distance_to_human", "min distance [m]"),
     ("intrusion_ratio_intimate", "intimate intrusion"),
     ("intrusion_ratio_personal", "personal intrusion"),
@@ -55,10 +61,13 @@ def format_ci(agg: dict[str, Any] | None, digits: int = 2) -> str:
 
 def summary_table(summary: list[dict[str, Any]]) -> str:
     """Markdown table: one row per predictor × policy, the main metrics with 95% CIs."""
-    header = ["predictor", "policy", "n"] + [label for _, label in MAIN_METRICS]
+    with_variant = any("variant" in row for row in summary)
+    header = ["predictor", "policy"] + (["variant"] if with_variant else []) + ["n"]
+    header += [label for _, label in MAIN_METRICS]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in summary:
-        cells = [row["predictor"], row["policy"], str(row["n_episodes"])]
+        cells = [row["predictor"], row["policy"]] + ([row["variant"]] if with_variant else [])
+        cells.append(str(row["n_episodes"]))
         cells += [format_ci(row["metrics"].get(name)) for name, _ in MAIN_METRICS]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -77,6 +86,152 @@ def _bounds(agg: dict[str, Any]) -> tuple[float, float, float] | None:
     )
 
 
+def _series(sweep: SweepConfig) -> list[str]:
+    """Plot series: policy labels, ``policy/variant`` in sweeps with variants."""
+    return [
+        f"{pol.label}/{var}" if var else pol.label
+        for pol in sweep.policies
+        for var in sweep.variant_names
+    ]
+
+
+def _row(summary: list[dict[str, Any]], predictor: str, series: str) -> dict[str, Any]:
+    """The summary row of a predictor and a plot series."""
+    return next(
+        r
+        for r in summary
+        if r["predictor"] == predictor
+        and (f"{r['policy']}/{r['variant']}" if r.get("variant") else r["policy"]) == series
+    )
+
+
+def _cell_name(cell: tuple[str, str, str]) -> str:
+    return "/".join(x for x in cell if x)
+
+
+PAIRED_SHOWN: Final[tuple[tuple[str, str], ...]] = (
+    ("collision", "collision"),
+    ("avoidable_collision", "avoidable collision"),
+    ("success", "success"),
+    ("min_distance_to_human", "min distance [m]"),
+    ("time_to_goal", "time to goal [s]"),
+    ("ade", "ADE [m]"),
+)
+"""(metric, label) of the paired table and forest plot (paired.csv has all)."""
+
+
+def _p(value: float | None) -> str:
+    if value is None:
+        return "–"
+    return f"{value:.2g}" if value < 0.001 else f"{value:.3f}"
+
+
+def paired_table(comparisons: list[Comparison]) -> str:
+    """Markdown table of the paired comparisons of :data:`PAIRED_SHOWN`."""
+    shown = dict(PAIRED_SHOWN)
+    header = ["cell", "reference", "metric", "pairs", "mean difference [95% CI]", "n01 / n10",
+              "McNemar p", "Holm p"]  # fmt: skip
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for c in comparisons:
+        if c.metric not in shown:
+            continue
+        diff = "–"
+        if c.mean_difference is not None:
+            diff = f"{c.mean_difference:+.3f} [{c.ci_low:+.3f}, {c.ci_high:+.3f}]"
+        disc = f"{c.n01} / {c.n10}" if c.n01 is not None else "–"
+        cells = [_cell_name(c.cell), _cell_name(c.reference), shown[c.metric], str(c.n_pairs),
+                 diff, disc, _p(c.p_value), _p(c.p_holm)]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_forest(comparisons: list[Comparison], path: Path) -> None:
+    """Forest plot: per metric of :data:`PAIRED_SHOWN` a panel with each cell's mean paired
+    difference to its reference and the 95% bootstrap interval; a line at 0."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [
+        (m, label, [c for c in comparisons if c.metric == m and c.mean_difference is not None])
+        for m, label in PAIRED_SHOWN
+    ]
+    panels = [p for p in panels if p[2]] or [("", "no paired comparison", [])]
+    n_rows = max(len(p[2]) for p in panels)
+    ncols = min(3, len(panels))
+    nrows = -(-len(panels) // ncols)
+    fig, axes = plt.subplots(
+        nrows,
+        ncols,
+        figsize=(4.6 * ncols, 0.9 + nrows * (0.9 + 0.32 * n_rows)),
+        constrained_layout=True,
+        squeeze=False,
+    )
+    for ax in axes.flat[len(panels) :]:
+        ax.set_visible(False)
+    for ax, (_metric, label, rows) in zip(axes.flat, panels, strict=False):
+        y = list(range(len(rows)))[::-1]
+        for yi, c in zip(y, rows, strict=True):
+            colour = "tab:blue"
+            if c.ci_low is not None and (c.ci_low > 0 or c.ci_high < 0):
+                colour = "tab:red"
+            ax.errorbar(
+                c.mean_difference,
+                yi,
+                xerr=[[c.mean_difference - c.ci_low], [c.ci_high - c.mean_difference]],
+                fmt="o",
+                color=colour,
+                capsize=3,
+            )
+        ax.axvline(0.0, color="black", lw=0.8)
+        ax.set_yticks(y, [f"{_cell_name(c.cell)} − {_cell_name(c.reference)}" for c in rows],
+                      fontsize=7)  # fmt: skip
+        ax.set_ylim(-0.7, max(len(rows), 1) - 0.3)
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("paired difference (cell − reference)", fontsize=8)
+        ax.tick_params(axis="x", labelsize=7)
+    fig.suptitle("Paired differences with 95% bootstrap CI (red: CI excludes 0)", fontsize=10)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def by_action_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown table of the action rows of ``by_action.csv``."""
+    with_variant = any(r.get("variant") for r in rows)
+    header = ["predictor", "policy"] + (["variant"] if with_variant else [])
+    header += ["action", "forecasts", "ADE [m]", "FDE [m]", "collisions", "near misses",
+               "min distance [m]", "episodes"]  # fmt: skip
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        if r["group"] != "action":
+            continue
+        cells = [r["predictor"], r["policy"]] + ([r["variant"]] if with_variant else [])
+        cells += [r["label"], str(r["n_forecasts"]), _fmt(r["ade"]), _fmt(r["fde"]),
+                  str(r["n_collisions"]), str(r["n_near_misses"]), _fmt(r["min_distance"]),
+                  str(r["n_episodes"])]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def avoidable_lines(summary: list[dict[str, Any]]) -> list[str]:
+    """One line per cell: the share of its colliding episodes that were avoidable."""
+    out = []
+    for row in summary:
+        col = row["metrics"].get("collision", {})
+        avo = row["metrics"].get("avoidable_collision", {})
+        if not col.get("n") or avo.get("mean") is None or not col.get("mean"):
+            continue
+        n_col = round(col["mean"] * col["n"])
+        n_avo = round(avo["mean"] * avo["n"])
+        name = "/".join(x for x in (row["predictor"], row["policy"], row.get("variant")) if x)
+        out.append(
+            f"- {name}: {n_avo} of {n_col} colliding episodes had an avoidable contact "
+            f"({n_avo / n_col:.0%})"
+        )
+    return out
+
+
 def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -> None:
     """Bar chart per predictor: collision rate and personal-space intrusion per policy,
     95% CI error bars."""
@@ -86,7 +241,7 @@ def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -
     import matplotlib.pyplot as plt
     import numpy as np
 
-    policies = [p.label for p in sweep.policies]
+    policies = _series(sweep)
     x = np.arange(len(sweep.predictors))
     width = 0.8 / len(policies)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
@@ -101,7 +256,7 @@ def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -
         for j, pol in enumerate(policies):
             means, errs = [], [[], []]
             for pred in sweep.predictors:
-                row = next(r for r in summary if r["predictor"] == pred and r["policy"] == pol)
+                row = _row(summary, pred, pol)
                 b = _bounds(row["metrics"].get(metric, {}))
                 means.append(b[0] if b else np.nan)
                 errs[0].append(b[1] if b else 0.0)
@@ -134,9 +289,9 @@ def plot_error_vs_collision(sweep: SweepConfig, summary: list[dict[str, Any]], p
 
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
     markers = "osD^vP*X"
-    for j, pol in enumerate(p.label for p in sweep.policies):
+    for j, pol in enumerate(_series(sweep)):
         for pred in sweep.predictors:
-            row = next(r for r in summary if r["predictor"] == pred and r["policy"] == pol)
+            row = _row(summary, pred, pol)
             ade = _bounds(row["metrics"].get("ade", {}))
             col = _bounds(row["metrics"].get("collision", {}))
             if ade is None or col is None:
@@ -169,21 +324,42 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
     configured) the GIF into ``result.out``; returns every written path by name (also
     merged into ``result.files``)."""
     sweep, out, summary = result.sweep, result.out, result.summary
-    files = {"summary": str(out / SUMMARY_FILE)}
+    files = {
+        "summary": str(out / SUMMARY_FILE),
+        "paired": str(out / PAIRED_FILE),
+        "by_action": str(out / BY_ACTION_FILE),
+    }
     write_summary_csv(summary, out / SUMMARY_FILE)
+    comparisons = paired_comparisons(sweep, result.records)
+    write_paired_csv(comparisons, out / PAIRED_FILE)
+    action_rows = by_action(sweep, result.records)
+    write_by_action_csv(action_rows, out / BY_ACTION_FILE)
     if not full:
         result.files.update(files)
         return files
     files["report"] = str(out / REPORT_FILE)
     plot_safety(sweep, summary, out / SAFETY_PLOT)
     plot_error_vs_collision(sweep, summary, out / ERROR_PLOT)
-    files.update(safety_plot=str(out / SAFETY_PLOT), error_plot=str(out / ERROR_PLOT))
+    plot_forest(comparisons, out / FOREST_PLOT)
+    files.update(
+        safety_plot=str(out / SAFETY_PLOT),
+        error_plot=str(out / ERROR_PLOT),
+        forest_plot=str(out / FOREST_PLOT),
+    )
     gif_line = "No episode animation was requested (`gif: false`)."
     if sweep.gif is not None:
         gif_line = _write_gif(result)
         if (out / GIF_FILE).is_file():
             files["gif"] = str(out / GIF_FILE)
     errors = result.failures
+    variants_line = []
+    if sweep.variants:
+        variants_line = [
+            "Variants (env overrides on top of `env`): "
+            + "; ".join(f"`{n}` {dict(o) or '(none)'}" for n, o in sweep.variants)
+            + ".",
+            "",
+        ]
     lines = [
         "# Evaluation sweep",
         "",
@@ -191,6 +367,7 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
         f"policies {', '.join(f'`{p.label}`' for p in sweep.policies)}, {sweep.n_episodes} paired "
         f"episodes each (episode i resets with seed {sweep.seed} + i).",
         "",
+        *variants_line,
         "Mean and 95% confidence interval per predictor × policy (rates: Wilson interval; "
         "other metrics: Student-t). Distances are surface to surface; intrusion ratios are "
         "fractions of the episode time inside the intimate (< 0.45 m) or personal (< 1.2 m) "
@@ -202,9 +379,41 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
         "",
         f"![forecast error vs collision rate]({ERROR_PLOT})",
         "",
+        "## Collision attribution",
+        "",
+        "Each contact is classified at its first instant: static (shelf or wall); robot into "
+        "person (robot faster than 0.1 m/s with a velocity component towards the person); "
+        "person into robot (otherwise, e.g. a replayed person walking into a standing "
+        "robot, which the robot cannot avoid under replay). An episode's collision is "
+        "avoidable when it has a static or robot-into-person contact.",
+        "",
+        *(avoidable_lines(summary) or ["No collisions."]),
+        "",
+        "## Paired comparisons",
+        "",
+        "Each cell against its reference on the same seeded episodes (pairs where both "
+        "finished and the metric is defined; time to goal: both successful). Mean paired "
+        "difference (cell − reference) with a 95% percentile bootstrap interval "
+        "(10,000 resamples); binary metrics: discordant pairs n01 (reference no, cell yes) "
+        "/ n10 and the exact McNemar p-value, Holm-adjusted over the sweep's "
+        f"{sum(c.p_value is not None for c in comparisons)} tests. All metrics: `{PAIRED_FILE}`.",
+        "",
+        paired_table(comparisons) if comparisons else "No cell has a reference to compare with.",
+        "",
+        f"![paired differences]({FOREST_PLOT})",
+        "",
+        "## By action",
+        "",
+        "Per action of the people: closed-loop ADE/FDE over all realised forecasts (weighted "
+        "by forecasts, not by episode), contacts and near misses by the action of the person "
+        "involved, and the smallest surface distance to people doing it. Agent classes: "
+        f"`{BY_ACTION_FILE}`.",
+        "",
+        by_action_table(action_rows) if action_rows else "No labelled people were seen.",
+        "",
         gif_line,
         "",
-        f"Full per-metric figures: `summary.csv`; per-episode records: `episodes.jsonl` "
+        f"Full per-metric figures: `summary.csv` (with the n behind each mean); per-episode records: `episodes.jsonl` "
         f"({len(result.records)} records of this sweep, {len(errors)} failed).",
         "",
         *provenance_lines(result),

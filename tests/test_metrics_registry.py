@@ -132,6 +132,12 @@ def test_single_state_episode_without_people_or_forecasts() -> None:
         "n_near_misses": 0,
         "min_distance_by_action": {},
         "min_distance_by_agent_class": {},
+        "collisions_by_action": {},
+        "near_misses_by_action": {},
+        "n_collisions_robot_into_person": 0,
+        "n_collisions_person_into_robot": 0,
+        "n_collisions_unattributed": 0,
+        "avoidable_collision": False,
     }
 
 

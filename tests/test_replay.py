@@ -217,7 +217,15 @@ def test_robot_driven_into_a_person_reports_a_human_contact() -> None:
     world.advance(0.4)
     contacts = world.pop_contacts()
     assert contacts == [
-        ContactEvent(time=pytest.approx(1.0), kind="human", other=0, robot_speed=1.0)
+        ContactEvent(
+            time=pytest.approx(1.0),
+            kind="human",
+            other=0,
+            robot_speed=1.0,
+            robot_velocity=(-1.0, 0.0),
+            robot_position=pytest.approx((2.0, 1.0)),  # 3 m - 1 s at 1 m/s
+            other_position=(1.5, 1.0),  # person 0 at 1.0 s
+        )
     ]
     assert world.pop_contacts() == []
 

@@ -43,6 +43,8 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
         "episode": task.episode,
         "seed": task.seed,
     }
+    if task.variant:
+        record["variant"] = task.variant
     env_config = {**dict(task.env), "predictor": task.predictor}
     try:
         metrics = run_episode(

@@ -11,8 +11,18 @@ A sweep file (YAML)::
     seed: 0                                # episode i resets with seed + i
     env: {time_limit: 30.0}                # EnvConfig overrides (not `predictor`)
     gif: {predictor: cvm, policy: predictive-sampler, episode: 0}   # or false
+    variants: {replay: {}, fast: {max_speed: 1.5}}   # optional: named env overrides
+    reference: none/goal-seeker            # optional: the paired-comparison reference
 
-Every (predictor, policy label, episode) key is one :class:`EpisodeTask`, a pure function
+``variants`` (optional) adds a third axis: every predictor × policy runs once per named
+set of EnvConfig overrides (applied on top of ``env``; not ``predictor``, ``data`` or
+``layout``). ``reference`` names the cell every other cell is compared with pair by pair
+(``predictor``, ``predictor/policy`` or ``predictor/policy/variant``, or a mapping with
+those keys; parts left out mean "the same as the compared cell"). Default: the ``none``
+predictor (the first predictor when ``none`` is not in the sweep) with the same policy
+and variant.
+
+Every (predictor, policy label, episode[, variant]) key is one :class:`EpisodeTask`, a pure function
 of the key and the sweep. Tasks are generated lazily (:meth:`SweepConfig.iter_tasks`), so a
 sweep of millions of episodes costs no memory before it runs.
 """
@@ -20,6 +30,7 @@ sweep of millions of episodes costs no memory before it runs.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,12 +39,19 @@ from typing import Any, Final
 import yaml
 
 SWEEP_KEYS: Final[frozenset[str]] = frozenset(
-    {"predictors", "policies", "n_episodes", "seed", "env", "gif"}
+    {"predictors", "policies", "n_episodes", "seed", "env", "gif", "variants", "reference"}
 )
 """Top-level keys of a sweep file."""
 
-Key = tuple[str, str, int]
-"""(predictor, policy label, episode index)."""
+Key = tuple[str, str, int] | tuple[str, str, int, str]
+"""(predictor, policy label, episode index), plus the variant name in sweeps with
+``variants``."""
+Cell = tuple[str, str, str]
+"""(predictor, policy label, variant name); the variant is ``""`` without ``variants``."""
+VARIANT_FORBIDDEN: Final[frozenset[str]] = frozenset({"predictor", "data", "layout"})
+"""EnvConfig fields a variant may not override (the predictor is an axis; data and layout
+are shared by every cell)."""
+_NAME_RE: Final[re.Pattern[str]] = re.compile(r"[A-Za-z0-9_.+-]+")
 
 
 class SweepError(ValueError):
@@ -54,6 +72,16 @@ class PolicyEntry:
     def __post_init__(self) -> None:
         if not self.spec or not self.label:
             raise SweepError(f"policy entries need a non-empty name and label, got {self!r}")
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """The paired-comparison reference: a predictor and optionally a policy label and a
+    variant (None: the compared cell's own)."""
+
+    predictor: str
+    policy: str | None = None
+    variant: str | None = None
 
 
 @dataclass(frozen=True)
@@ -79,6 +107,8 @@ class SweepConfig:
     seed: int = 0
     env: tuple[tuple[str, Any], ...] = ()
     gif: GifSpec | None = None
+    variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    reference: ReferenceSpec | None = None
     source: str = field(default="<sweep>", compare=False)
 
     def __post_init__(self) -> None:
@@ -116,6 +146,69 @@ class SweepConfig:
                     f"got {g.episode!r}"
                 )
 
+        names = [name for name, _ in self.variants]
+        dupes = sorted({x for x in names if names.count(x) > 1})
+        if dupes:
+            raise SweepError(f"{src}: duplicate variant(s) {dupes}")
+        for name, overrides in self.variants:
+            if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
+                raise SweepError(
+                    f"{src}: variant name {name!r} must be a non-empty string of letters, "
+                    "digits and _ . + -"
+                )
+            bad = sorted(set(dict(overrides)) & VARIANT_FORBIDDEN)
+            if bad:
+                raise SweepError(
+                    f"{src}: variants.{name} must not set {bad} (the predictor is an axis; "
+                    "data and layout are shared by every cell: run separate sweeps)"
+                )
+        if self.reference is not None:
+            r = self.reference
+            if r.predictor not in self.predictors:
+                raise SweepError(
+                    f"{src}: reference predictor {r.predictor!r} is not in 'predictors'"
+                )
+            if r.policy is not None and r.policy not in [p.label for p in self.policies]:
+                raise SweepError(f"{src}: reference policy {r.policy!r} is not a policy label")
+            if r.variant is not None and r.variant not in names:
+                raise SweepError(
+                    f"{src}: reference variant {r.variant!r} is not in 'variants' "
+                    f"({sorted(names) or 'none defined'})"
+                )
+
+    @property
+    def variant_names(self) -> tuple[str, ...]:
+        """The variant names, or ``("",)`` for a sweep without ``variants``."""
+        return tuple(name for name, _ in self.variants) or ("",)
+
+    def env_for(self, variant: str) -> tuple[tuple[str, Any], ...]:
+        """The env overrides of one variant's cells (``env`` plus the variant's own)."""
+        if not variant:
+            return self.env
+        return _freeze({**dict(self.env), **dict(dict(self.variants)[variant])})
+
+    def cells(self) -> list[Cell]:
+        """Every (predictor, policy label, variant) cell in sweep order."""
+        return [
+            (pred, pol.label, var)
+            for pred in self.predictors
+            for pol in self.policies
+            for var in self.variant_names
+        ]
+
+    def reference_of(self, cell: Cell) -> Cell:
+        """The cell that ``cell`` is compared with pair by pair (see the module docstring)."""
+        pred, label, variant = cell
+        r = self.reference
+        if r is None:
+            base = "none" if "none" in self.predictors else self.predictors[0]
+            return (base, label, variant)
+        return (
+            r.predictor,
+            r.policy if r.policy is not None else label,
+            r.variant if r.variant is not None else variant,
+        )
+
     @property
     def env_overrides(self) -> dict[str, Any]:
         """EnvConfig keyword overrides shared by every episode."""
@@ -124,7 +217,7 @@ class SweepConfig:
     @property
     def n_tasks(self) -> int:
         """Number of (predictor, policy, episode) tasks."""
-        return len(self.predictors) * len(self.policies) * self.n_episodes
+        return len(self.predictors) * len(self.policies) * len(self.variant_names) * self.n_episodes
 
     def policy(self, label: str) -> PolicyEntry:
         """The policy entry called ``label``."""
@@ -134,7 +227,9 @@ class SweepConfig:
         """The same sweep with ``n_episodes`` episodes per cell (``--n-episodes``)."""
         return dataclasses.replace(self, n_episodes=n_episodes)
 
-    def task(self, predictor: str, policy: PolicyEntry, episode: int) -> EpisodeTask:
+    def task(
+        self, predictor: str, policy: PolicyEntry, episode: int, variant: str = ""
+    ) -> EpisodeTask:
         """The task of one key."""
         return EpisodeTask(
             predictor=predictor,
@@ -143,31 +238,40 @@ class SweepConfig:
             policy_params=policy.params,
             episode=episode,
             seed=self.seed + episode,
-            env=self.env,
+            env=self.env_for(variant),
+            variant=variant,
         )
 
     def iter_tasks(self, skip: Callable[[Key], bool] | None = None) -> Iterator[EpisodeTask]:
-        """Every task in sweep order (predictor, policy, episode), generated lazily;
-        keys for which ``skip(key)`` is true are left out."""
+        """Every task in sweep order (predictor, policy, variant, episode), generated
+        lazily; keys for which ``skip(key)`` is true are left out."""
         for pred in self.predictors:
             for pol in self.policies:
-                for i in range(self.n_episodes):
-                    if skip is None or not skip((pred, pol.label, i)):
-                        yield self.task(pred, pol, i)
+                for var in self.variant_names:
+                    for i in range(self.n_episodes):
+                        key: Key = (pred, pol.label, i, var) if var else (pred, pol.label, i)
+                        if skip is None or not skip(key):
+                            yield self.task(pred, pol, i, var)
 
     def tasks(self) -> list[EpisodeTask]:
         """Every task, in sweep order, as a list (small sweeps and tests)."""
         return list(self.iter_tasks())
 
-    def order(self, key: Key) -> tuple[int, int, int] | None:
+    def order(self, key: Key) -> tuple[int, int, int, int] | None:
         """Sort key of ``key`` in sweep order, or None when the key is not in the sweep."""
-        pred, label, episode = key
-        if pred not in self.predictors or not 0 <= episode < self.n_episodes:
+        pred, label, episode = key[:3]
+        variant = key[3] if len(key) > 3 else ""
+        if pred not in self.predictors or not 0 <= int(episode) < self.n_episodes:
             return None
         labels = [p.label for p in self.policies]
-        if label not in labels:
+        if label not in labels or variant not in self.variant_names:
             return None
-        return (self.predictors.index(pred), labels.index(label), episode)
+        return (
+            self.predictors.index(pred),
+            labels.index(label),
+            self.variant_names.index(variant),
+            int(episode),
+        )
 
 
 def _freeze(mapping: Mapping[str, Any]) -> tuple[tuple[str, Any], ...]:
@@ -242,6 +346,21 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
         )
     else:
         raise SweepError(f"{source}: 'gif' must be true, false or a mapping")
+    variants_raw = data.get("variants") or {}
+    if not isinstance(variants_raw, Mapping):
+        raise SweepError(
+            f"{source}: 'variants' must be a mapping of name → EnvConfig overrides, "
+            f"got {type(variants_raw).__name__}"
+        )
+    variants = []
+    for name, overrides in variants_raw.items():
+        overrides = overrides if overrides is not None else {}
+        if not isinstance(overrides, Mapping):
+            raise SweepError(
+                f"{source}: variants.{name} must be a mapping of EnvConfig overrides, "
+                f"got {type(overrides).__name__}"
+            )
+        variants.append((name, _freeze(overrides)))
     return SweepConfig(
         predictors=tuple(predictors),
         policies=tuple(policies),
@@ -249,8 +368,59 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
         seed=data.get("seed", 0),
         env=_freeze(env),
         gif=gif,
+        variants=tuple(variants),
+        reference=_parse_reference(
+            data.get("reference"), predictors, labels, list(variants_raw), source
+        ),
         source=source,
     )
+
+
+def _parse_reference(
+    raw: Any, predictors: list[str], labels: list[str], variants: list[str], source: str
+) -> ReferenceSpec | None:
+    """``reference`` as a string (matched against the sweep's names, which may contain
+    ``/``) or a mapping with ``predictor`` and optional ``policy``, ``variant``."""
+    if raw is None:
+        return None
+    if isinstance(raw, Mapping):
+        bad = set(raw) - {"predictor", "policy", "variant"}
+        if bad or "predictor" not in raw:
+            raise SweepError(
+                f"{source}: reference mapping needs 'predictor' and optional 'policy', "
+                f"'variant'; got keys {sorted(raw)}"
+            )
+        for k, v in raw.items():
+            if not isinstance(v, str):
+                raise SweepError(f"{source}: reference.{k} must be a string, got {v!r}")
+        return ReferenceSpec(raw["predictor"], raw.get("policy"), raw.get("variant"))
+    if not isinstance(raw, str) or not raw:
+        raise SweepError(
+            f"{source}: 'reference' must be 'predictor[/policy[/variant]]' or a mapping, "
+            f"got {raw!r}"
+        )
+    matches: set[ReferenceSpec] = set()
+    for pred in predictors:
+        if raw == pred:
+            matches.add(ReferenceSpec(pred))
+        for label in labels:
+            if raw == f"{pred}/{label}":
+                matches.add(ReferenceSpec(pred, label))
+            for var in variants:
+                if raw == f"{pred}/{label}/{var}":
+                    matches.add(ReferenceSpec(pred, label, var))
+    if not matches:
+        raise SweepError(
+            f"{source}: reference {raw!r} names no cell; expected 'predictor', "
+            f"'predictor/policy' or 'predictor/policy/variant' with predictors {predictors}, "
+            f"policy labels {labels}" + (f", variants {variants}" if variants else "")
+        )
+    if len(matches) > 1:
+        raise SweepError(
+            f"{source}: reference {raw!r} is ambiguous ({sorted(map(str, matches))}); "
+            "use the mapping form {predictor: ..., policy: ..., variant: ...}"
+        )
+    return matches.pop()
 
 
 def load_sweep(path: str | Path) -> SweepConfig:
@@ -283,8 +453,11 @@ class EpisodeTask:
     episode: int
     seed: int
     env: tuple[tuple[str, Any], ...]
+    variant: str = ""
 
     @property
     def key(self) -> Key:
-        """(predictor, policy label, episode index)."""
+        """(predictor, policy label, episode index[, variant])."""
+        if self.variant:
+            return (self.predictor, self.policy, self.episode, self.variant)
         return (self.predictor, self.policy, self.episode)

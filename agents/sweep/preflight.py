@@ -10,7 +10,7 @@ the sweep key (``predictors[1] 'cvmm': ...``). On success it returns the
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,8 @@ class SweepIdentity:
         policies: policy label → digest.
         descriptions: component → digest → what was hashed (JSON-able), for messages.
         seed: the sweep's base seed (episode i has seed + i).
+        variants: variant name → digest of its resolved env config (the ``env``
+            component of its cells); empty without ``variants``.
     """
 
     shared: dict[str, str]
@@ -40,22 +42,27 @@ class SweepIdentity:
     policies: dict[str, str]
     descriptions: dict[str, dict[str, Any]]
     seed: int
+    variants: dict[str, str] = field(default_factory=dict)
 
     def fingerprint(self, key: Key) -> dict[str, Any]:
         """The record fingerprint of ``key``: component digests, ``seed`` and ``id``
         (the digest of all of them)."""
-        pred, label, episode = key
+        pred, label, episode = key[:3]
         parts: dict[str, Any] = {
             **self.shared,
             "predictor": self.predictors[pred],
             "policy": self.policies[label],
-            "seed": self.seed + episode,
+            "seed": self.seed + int(episode),
         }
+        if len(key) > 3:
+            parts["env"] = self.variants[str(key[3])]
         return {**parts, "id": digest(parts)}
 
     @property
     def sweep_digest(self) -> str:
         """One digest of the whole sweep (every cell's components and the base seed)."""
+        if self.variants:
+            return digest([self.shared, self.predictors, self.policies, self.seed, self.variants])
         return digest([self.shared, self.predictors, self.policies, self.seed])
 
 
@@ -136,6 +143,17 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         shared[name] = digest(desc)
         descriptions[name][shared[name]] = desc
 
+    variants: dict[str, str] = {}
+    for name, _ in sweep.variants:
+        try:
+            vconfig = EnvConfig.from_kwargs(**dict(sweep.env_for(name)), predictor="none")
+        except _USER_ERRORS as exc:
+            raise SweepError(f"{src}: variants.{name}: {exc}") from None
+        vdesc = vconfig.to_dict()
+        vdesc.pop("predictor", None)
+        variants[name] = digest(vdesc)
+        descriptions["env"][variants[name]] = vdesc
+
     predictors: dict[str, str] = {}
     for i, spec in enumerate(sweep.predictors):
         try:
@@ -183,6 +201,18 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
                         ) from None
         finally:
             env.close()
+    for name, _ in sweep.variants:
+        where = f"{src}: env of variants.{name} (reset seed {sweep.seed})"
+        try:
+            env = make_env({**dict(sweep.env_for(name)), "predictor": sweep.predictors[0]})
+        except _USER_ERRORS as exc:
+            raise SweepError(f"{where}: {exc}") from None
+        try:
+            env.reset(seed=sweep.seed)
+        except _USER_ERRORS as exc:
+            raise SweepError(f"{where}: {exc}") from None
+        finally:
+            env.close()
     logger.info("preflight ok: %d predictors x %d policies", len(predictors), len(policies))
     return SweepIdentity(
         shared=shared,
@@ -190,4 +220,5 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         policies=policies,
         descriptions=descriptions,
         seed=sweep.seed,
+        variants=variants,
     )

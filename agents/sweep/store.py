@@ -33,6 +33,9 @@ SUMMARY_FILE: Final[str] = "summary.csv"
 REPORT_FILE: Final[str] = "report.md"
 SAFETY_PLOT: Final[str] = "safety.png"
 ERROR_PLOT: Final[str] = "forecast_error_vs_collision.png"
+PAIRED_FILE: Final[str] = "paired.csv"
+BY_ACTION_FILE: Final[str] = "by_action.csv"
+FOREST_PLOT: Final[str] = "paired_forest.png"
 GIF_FILE: Final[str] = "episode.gif"
 GIF_ID_FILE: Final[str] = ".episode.gif.id"
 """Fingerprint id of the episode the GIF shows (re-rendered when it changes)."""
@@ -43,6 +46,9 @@ OUTPUT_FILES: Final[tuple[str, ...]] = (
     REPORT_FILE,
     SAFETY_PLOT,
     ERROR_PLOT,
+    PAIRED_FILE,
+    BY_ACTION_FILE,
+    FOREST_PLOT,
     GIF_FILE,
     GIF_ID_FILE,
 )
@@ -50,8 +56,14 @@ OUTPUT_FILES: Final[tuple[str, ...]] = (
 
 
 def record_key(record: Mapping[str, Any]) -> Key:
-    """(predictor, policy label, episode) of a record."""
-    return (record["predictor"], record["policy"], int(record["episode"]))
+    """(predictor, policy label, episode[, variant]) of a record."""
+    key = (record["predictor"], record["policy"], int(record["episode"]))
+    variant = record.get("variant")
+    if variant:
+        if not isinstance(variant, str):
+            raise TypeError(f"record variant must be a string, got {variant!r}")
+        return (*key, variant)
+    return key
 
 
 def check_out_dir(out: Path) -> None:
@@ -246,8 +258,14 @@ def check_records(
                 f"--out {out} holds records without a fingerprint ({path} line {line}, written "
                 "by an older thor-sim); use --fresh to move them aside, or another --out"
             )
-        pred, label, episode = key
+        pred, label, episode = key[:3]
+        variant = key[3] if len(key) > 3 else ""
         expect = dict(current)
+        if variant:
+            if variant in identity.variants:
+                expect["env"] = identity.variants[variant]
+            else:
+                del expect["env"]  # a variant this sweep does not define
         if pred in identity.predictors:
             expect["predictor"] = identity.predictors[pred]
         if label in identity.policies:
@@ -264,12 +282,14 @@ def check_records(
                 old = manifest.get(comp, {}).get(str(fp.get(comp)))
                 name = pred if comp == "predictor" else label
                 what = comp if comp in SHARED else f"{comp} {name!r}"
+                if comp == "env" and variant:
+                    what = f"env of variant {variant!r}"
                 details.append(f"{what} ({describe_differences(old, new)})")
             if fp.get("seed") != seed_now:
                 details.append(f"seed of episode {episode}: {fp.get('seed')} → {seed_now}")
             raise SweepError(
                 f"--out {out} holds records of another configuration ({path} line {line}: "
-                f"{pred} / {label} / episode {episode}); differs in: {'; '.join(details)}. "
+                f"{pred} / {label}{' / ' + variant if variant else ''} / episode {episode}); differs in: {'; '.join(details)}. "
                 "Use --fresh to move the old outputs to "
                 f"{out / PREVIOUS_DIR}/<time>/ and start again, or choose another --out"
             )

@@ -1,4 +1,5 @@
-"""Per predictor × policy summaries of sweep records and ``summary.csv``."""
+"""Per-cell (predictor × policy [× variant]) summaries of sweep records and
+``summary.csv``."""
 
 from __future__ import annotations
 
@@ -10,31 +11,29 @@ from agents.sweep.config import SweepConfig
 
 
 def summarise_records(sweep: SweepConfig, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per predictor × policy (sweep order) from records sorted by key.
+    """One row per cell (sweep order) from records sorted by key.
 
-    Each row: ``predictor``, ``policy``, ``n_episodes`` (finished without error),
-    ``n_errors``, and ``metrics``: ``thor_sim.metrics.aggregate`` of the scalar episode
-    metrics (name → {mean, ci_low, ci_high, n}).
+    Each row: ``predictor``, ``policy``, ``variant`` (only in sweeps with ``variants``),
+    ``n_episodes`` (finished without error), ``n_errors``, and ``metrics``:
+    ``thor_sim.metrics.aggregate`` of the scalar episode metrics (name → {mean, ci_low,
+    ci_high, n}; n counts the episodes where the metric is defined).
     """
     from thor_sim.metrics import aggregate
 
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in records:
-        groups.setdefault((r["predictor"], r["policy"]), []).append(r)
+        groups.setdefault((r["predictor"], r["policy"], r.get("variant", "")), []).append(r)
     rows = []
-    for pred in sweep.predictors:
-        for pol in sweep.policies:
-            group = groups.get((pred, pol.label), [])
-            ok = [r["metrics"] for r in group if r.get("status") == "ok"]
-            rows.append(
-                {
-                    "predictor": pred,
-                    "policy": pol.label,
-                    "n_episodes": len(ok),
-                    "n_errors": len(group) - len(ok),
-                    "metrics": aggregate(ok) if ok else {},
-                }
-            )
+    for cell in sweep.cells():
+        group = groups.get(cell, [])
+        ok = [r["metrics"] for r in group if r.get("status") == "ok"]
+        row: dict[str, Any] = {"predictor": cell[0], "policy": cell[1]}
+        if sweep.variants:
+            row["variant"] = cell[2]
+        row.update(
+            n_episodes=len(ok), n_errors=len(group) - len(ok), metrics=aggregate(ok) if ok else {}
+        )
+        rows.append(row)
     return rows
 
 
@@ -47,20 +46,27 @@ def metric_names(summary: list[dict[str, Any]]) -> list[str]:
 
 
 def write_summary_csv(summary: list[dict[str, Any]], path: Path) -> None:
-    """``summary.csv``: predictor, policy, n_episodes, n_errors, ``<m>_mean``,
-    ``<m>_ci_low``, ``<m>_ci_high`` per scalar metric (empty when undefined)."""
+    """``summary.csv``: predictor, policy, (variant,) n_episodes, n_errors, then per
+    scalar metric ``<m>_mean``, ``<m>_ci_low``, ``<m>_ci_high`` (empty when undefined)
+    and ``<m>_n``, the number of episodes behind them (e.g. ``time_to_goal`` averages
+    only the successful episodes)."""
     names = metric_names(summary)
-    header = ["predictor", "policy", "n_episodes", "n_errors"]
+    with_variant = any("variant" in row for row in summary)
+    header = ["predictor", "policy"] + (["variant"] if with_variant else [])
+    header += ["n_episodes", "n_errors"]
     for name in names:
-        header += [f"{name}_mean", f"{name}_ci_low", f"{name}_ci_high"]
+        header += [f"{name}_mean", f"{name}_ci_low", f"{name}_ci_high", f"{name}_n"]
     with Path(path).open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(header)
         for row in summary:
-            line: list[Any] = [row["predictor"], row["policy"], row["n_episodes"], row["n_errors"]]
+            line: list[Any] = [row["predictor"], row["policy"]]
+            line += [row.get("variant", "")] if with_variant else []
+            line += [row["n_episodes"], row["n_errors"]]
             for name in names:
                 agg = row["metrics"].get(name, {})
                 line += [_cell(agg.get(k)) for k in ("mean", "ci_low", "ci_high")]
+                line.append(int(agg.get("n", 0)))
             writer.writerow(line)
 
 

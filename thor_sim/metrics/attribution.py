@@ -71,7 +71,11 @@ def attribute(event: CollisionEvent, *, moving_speed: float = ROBOT_MOVING_SPEED
     """The :data:`ATTRIBUTIONS` kind of one recorded contact."""
     if event.kind == "static":
         return "static"
-    if event.robot_velocity is None or event.robot_position is None or event.person_position is None:
+    if (
+        event.robot_velocity is None
+        or event.robot_position is None
+        or event.person_position is None
+    ):
         return "unknown"
     return classify_contact(
         event.robot_velocity, event.robot_position, event.person_position, moving_speed=moving_speed

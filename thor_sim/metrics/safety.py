@@ -146,6 +146,14 @@ def n_near_misses(log: EpisodeLog, *, near_miss_distance: float = NEAR_MISS_DIST
     [m]. It is a near miss unless a human collision event with that person has a step in
     a..b+1 (a contact during a policy step that enters, stays in or leaves the run).
     """
+    return len(_near_miss_runs(log, near_miss_distance)[0])
+
+
+def _near_miss_runs(
+    log: EpisodeLog, near_miss_distance: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Person, first state and first state after the run (each (N,)) of every near miss
+    of :func:`n_near_misses`."""
     close = visible(log) & (surface_distances(log) < near_miss_distance)  # NaN compares False
     padded = np.zeros((log.n_people, log.n_steps + 2), dtype=np.int8)
     padded[:, 1:-1] = close.T
@@ -153,14 +161,52 @@ def n_near_misses(log: EpisodeLog, *, near_miss_distance: float = NEAR_MISS_DIST
     run_person, run_start = np.nonzero(change == 1)
     _, run_stop = np.nonzero(change == -1)  # first state after the run; same (p, t) order
     if len(run_start) == 0:
-        return 0
+        return run_person, run_start, run_stop
     steps, persons, _ = _human_events(log)
     explained = (
         (persons[None, :] == run_person[:, None])
         & (steps[None, :] >= run_start[:, None])
         & (steps[None, :] <= run_stop[:, None])
     ).any(axis=1)
-    return int(np.count_nonzero(~explained))
+    return run_person[~explained], run_start[~explained], run_stop[~explained]
+
+
+UNLABELLED: str = "unlabelled"
+"""Breakdown key of events whose person had no action label at that state."""
+
+
+def _count_by_action(log: EpisodeLog, steps: np.ndarray, persons: np.ndarray) -> dict[str, int]:
+    """Action name → number of (state, person) events, by the person's action label at
+    that state (:data:`UNLABELLED` when none); only names that occur."""
+    counts: dict[str, int] = {}
+    for t, p in zip(steps.tolist(), persons.tolist(), strict=True):
+        a = int(log.people_actions[t, p])
+        name = ACTIONS[a] if a >= 0 else UNLABELLED
+        counts[name] = counts.get(name, 0) + 1
+    return counts
+
+
+@register_metric("collisions_by_action")
+def collisions_by_action(log: EpisodeLog) -> dict[str, int]:
+    """Action name → robot–person contacts, by the person's action at the state ending the
+    policy step in which the contact began."""
+    steps, persons, _ = _human_events(log)
+    return _count_by_action(log, steps, persons)
+
+
+@register_metric("near_misses_by_action")
+def near_misses_by_action(
+    log: EpisodeLog, *, near_miss_distance: float = NEAR_MISS_DISTANCE
+) -> dict[str, int]:
+    """Action name → near misses (see :func:`n_near_misses`), by the person's action at
+    the closest recorded state of the close interval."""
+    persons, starts, stops = _near_miss_runs(log, near_miss_distance)
+    dist = surface_distances(log)
+    closest = np.array(
+        [a + int(np.argmin(dist[a:b, p])) for p, a, b in zip(persons, starts, stops, strict=True)],
+        dtype=np.int64,
+    )
+    return _count_by_action(log, closest, persons)
 
 
 @register_metric("min_ttc")
