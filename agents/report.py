@@ -145,53 +145,63 @@ def paired_table(comparisons: list[Comparison]) -> str:
     return "\n".join(lines)
 
 
+def _pair_label(cell: tuple[str, str, str], reference: tuple[str, str, str]) -> str:
+    """``cell − reference`` with the reference's parts that equal the cell's left out."""
+    ref = [r for r, c in zip(reference, cell, strict=True) if r != c] or list(reference)
+    return f"{_cell_name(cell)} − {'/'.join(x for x in ref if x)}"
+
+
 def plot_forest(comparisons: list[Comparison], path: Path) -> None:
-    """Forest plot: per metric of :data:`PAIRED_SHOWN` a panel with each cell's mean paired
-    difference to its reference and the 95% bootstrap interval; a line at 0."""
+    """Forest plot: one panel per metric of :data:`PAIRED_SHOWN` (shared rows, one per
+    cell − reference pair) with the mean paired difference, its 95% bootstrap interval
+    (red when it excludes 0) and a line at 0."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    pairs = list(dict.fromkeys((c.cell, c.reference) for c in comparisons))
     panels = [
-        (m, label, [c for c in comparisons if c.metric == m and c.mean_difference is not None])
+        (label, {(c.cell, c.reference): c for c in comparisons if c.metric == m})
         for m, label in PAIRED_SHOWN
     ]
-    panels = [p for p in panels if p[2]] or [("", "no paired comparison", [])]
-    n_rows = max(len(p[2]) for p in panels)
-    ncols = min(3, len(panels))
-    nrows = -(-len(panels) // ncols)
+    panels = [p for p in panels if any(c.mean_difference is not None for c in p[1].values())]
+    if not panels:
+        panels = [("no paired comparison", {})]
+    n = max(len(pairs), 1)
     fig, axes = plt.subplots(
-        nrows,
-        ncols,
-        figsize=(4.6 * ncols, 0.9 + nrows * (0.9 + 0.32 * n_rows)),
+        1,
+        len(panels),
+        figsize=(2.4 + 2.3 * len(panels), 1.2 + 0.3 * n),
+        sharey=True,
         constrained_layout=True,
         squeeze=False,
     )
-    for ax in axes.flat[len(panels) :]:
-        ax.set_visible(False)
-    for ax, (_metric, label, rows) in zip(axes.flat, panels, strict=False):
-        y = list(range(len(rows)))[::-1]
-        for yi, c in zip(y, rows, strict=True):
-            colour = "tab:blue"
-            if c.ci_low is not None and (c.ci_low > 0 or c.ci_high < 0):
-                colour = "tab:red"
+    y = list(range(len(pairs)))[::-1]
+    for ax, (label, table) in zip(axes[0], panels, strict=True):
+        for yi, pair in zip(y, pairs, strict=True):
+            c = table.get(pair)
+            if c is None or c.mean_difference is None:
+                continue
+            assert c.ci_low is not None and c.ci_high is not None
+            significant = c.ci_low > 0 or c.ci_high < 0
             ax.errorbar(
                 c.mean_difference,
                 yi,
                 xerr=[[c.mean_difference - c.ci_low], [c.ci_high - c.mean_difference]],
                 fmt="o",
-                color=colour,
+                ms=4,
+                color="tab:red" if significant else "tab:blue",
                 capsize=3,
             )
         ax.axvline(0.0, color="black", lw=0.8)
-        ax.set_yticks(y, [f"{_cell_name(c.cell)} − {_cell_name(c.reference)}" for c in rows],
-                      fontsize=7)  # fmt: skip
-        ax.set_ylim(-0.7, max(len(rows), 1) - 0.3)
         ax.set_title(label, fontsize=9)
-        ax.set_xlabel("paired difference (cell − reference)", fontsize=8)
         ax.tick_params(axis="x", labelsize=7)
-    fig.suptitle("Paired differences with 95% bootstrap CI (red: CI excludes 0)", fontsize=10)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0][0].set_yticks(y, [_pair_label(*p) for p in pairs], fontsize=8)
+    axes[0][0].set_ylim(-0.7, n - 0.3)
+    fig.supxlabel("paired difference (cell − reference), 95% bootstrap CI", fontsize=9)
+    fig.suptitle("Paired differences to the reference (red: CI excludes 0)", fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 

@@ -173,3 +173,26 @@ def test_env_person_log_jumping_onto_a_standing_robot():
     m = env.episode_metrics(success=False, timeout=False)
     assert m["avoidable_collision"] is False
     assert m["n_collisions_person_into_robot"] == 1
+
+
+def test_collisions_and_near_misses_by_action():
+    from thor_sim.data.vocab import ACTION_INDEX
+
+    log = _log([_event(3, "human", 1, (0.0, 0.0), (0.0, 0.0), (0.5, 0.0))])
+    positions = np.full((6, 2, 2), 5.0)
+    positions[1:3, 0] = (0.6, 0.0)  # person 0: surface distance 0.05 m at states 1, 2
+    positions[2, 0] = (0.58, 0.0)  # closest at state 2
+    actions = np.full((6, 2), -1)
+    actions[1, 0] = ACTION_INDEX["Walk"]
+    actions[2, 0] = ACTION_INDEX["WalkBox"]
+    actions[3, 1] = ACTION_INDEX["DrawCard"]
+    import dataclasses
+
+    log = dataclasses.replace(log, people_positions=positions, people_actions=actions)
+    m = compute_episode_metrics(log)
+    assert m["n_near_misses"] == 1
+    assert m["near_misses_by_action"] == {"WalkBox": 1}  # the action at the closest state
+    assert m["collisions_by_action"] == {"DrawCard": 1}
+    log = dataclasses.replace(log, people_actions=np.full((6, 2), -1))
+    m = compute_episode_metrics(log)
+    assert m["collisions_by_action"] == {"unlabelled": 1}

@@ -233,3 +233,39 @@ def test_by_action_is_weighted_by_forecasts():
     cfg = parse_sweep({**BASE, "predictors": ["none"]})
     full = by_action(cfg, [rec("none", 0, **eps[0]), rec("none", 1, status="error")])
     assert {r["label"] for r in full} == {"Walk", "Carrier-Box"}
+
+
+def test_report_writes_paired_by_action_and_n_columns(tmp_path, monkeypatch):
+    import csv
+
+    import agents.sweep.backends as backends_mod
+    from agents.report import write_report
+    from agents.sweep import run_sweep
+
+    def fake(env_config, policy_spec, seed, episode_options=None, *, policy_params=None):
+        success = seed % 3 != 0
+        return {
+            "collision": env_config["predictor"] == "none" and seed % 2 == 0,
+            "success": success,
+            "time_to_goal": 5.0 if success else None,
+            "prediction_by_action": {"Walk": {"ade": 0.5, "fde": 1.0, "n": 2}},
+        }
+
+    monkeypatch.setattr(backends_mod, "run_episode", fake)
+    cfg = parse_sweep({**BASE, "env": {"time_limit": 8.0}, "gif": False})
+    result = run_sweep(cfg, tmp_path, progress=False)
+    write_report(result, full=False)
+    with (tmp_path / "summary.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert "variant" not in rows[0]
+    assert rows[0]["time_to_goal_n"] == "4" and rows[0]["collision_n"] == "6"  # seeds 0..5
+    with (tmp_path / "paired.csv").open() as fh:
+        paired = {r["metric"]: r for r in csv.DictReader(fh)}
+    col = paired["collision"]
+    assert (col["predictor"], col["reference_predictor"], col["n01"], col["n10"]) == (
+        "oracle", "none", "0", "3")  # fmt: skip
+    assert float(col["p_value"]) == pytest.approx(0.25) and col["variant"] == ""
+    assert paired["time_to_goal"]["n_pairs"] == "4" and paired["time_to_goal"]["n_excluded"] == "2"
+    with (tmp_path / "by_action.csv").open() as fh:
+        walk = [r for r in csv.DictReader(fh) if r["label"] == "Walk"]
+    assert [(r["predictor"], r["n_forecasts"]) for r in walk] == [("none", "12"), ("oracle", "12")]

@@ -139,6 +139,7 @@ def exit_on_failures(result: Any) -> None:
 
 SHOWN: tuple[tuple[str, str], ...] = (
     ("collision", "collision rate"),
+    ("avoidable_collision", "avoidable"),
     ("min_distance_to_human", "min dist [m]"),
     ("intrusion_ratio_personal", "personal intr."),
     ("success", "success"),
@@ -155,12 +156,15 @@ def print_summary(result: Any, *, title: str) -> None:
     from agents.report import format_ci
 
     table = Table(title=title)
-    for col in ("predictor", "policy", "n", "failed", *(label for _, label in SHOWN)):
+    with_variant = any("variant" in row for row in result.summary)
+    cols = ("predictor", "policy", *(["variant"] if with_variant else []), "n", "failed")
+    for col in (*cols, *(label for _, label in SHOWN)):
         table.add_column(col, no_wrap=True)
     for row in result.summary:
         table.add_row(
             row["predictor"],
             row["policy"],
+            *([row["variant"]] if with_variant else []),
             str(row["n_episodes"]),
             str(row["n_errors"]),
             *(format_ci(row["metrics"].get(name)) for name, _ in SHOWN),
