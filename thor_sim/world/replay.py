@@ -302,6 +302,7 @@ class ReplayWorld(RobotMixin):
         if robot is not None:
             vx, vy = robot.velocity
             self._substep_speed = math.hypot(vx, vy)
+            self._substep_velocity = (vx, vy)
         self.space.step(h)
         self.time = t_end
         self._code, self._alpha = code_b, alpha_b
