@@ -13,7 +13,6 @@ from thor_sim.cli.common import print_json, user_errors
 
 def _print_summary(summary: dict[str, Any], calibration: list[dict[str, Any]] | None) -> None:
     from rich.console import Console
-    from rich.table import Table
 
     console = Console()
     console.print(
@@ -24,6 +23,15 @@ def _print_summary(summary: dict[str, Any], calibration: list[dict[str, Any]] | 
     )
     if calibration is None:
         return
+    print_calibration(calibration)
+
+
+def print_calibration(calibration: list[dict[str, Any]]) -> None:
+    """The published-vs-generated speed table (rows of ``calibration_table``)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
     table = Table(title="calibration: mean 2D speed (m/s), published vs generated")
     for col in ("action", "published", "generated", "ratio", "tracklets (pub.)", "tracklets", "ok"):
         table.add_column(col, justify="left" if col == "action" else "right")
@@ -40,6 +48,48 @@ def _print_summary(summary: dict[str, Any], calibration: list[dict[str, Any]] | 
     console.print(table)
 
 
+def print_predictability(report: dict[str, Any]) -> None:
+    """The constant-velocity predictability figures (``predictability_report``)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    def f(value: float, digits: int = 2) -> str:
+        return "-" if value != value else f"{value:.{digits}f}"
+
+    lo_a, hi_a = report["cvm_ade_target"]
+    lo_f, hi_f = report["cvm_fde_target"]
+    real = report["real_cvm"]
+    table = Table(title=f"predictability ({report['n_tracklets']} tracklets, 8 observed steps)")
+    for col in ("figure", "value", "reference"):
+        table.add_column(col, justify="left" if col == "figure" else "right")
+    table.add_row(
+        "CVM ADE [m]",
+        f(report["cvm_ade"], 3),
+        f"target {lo_a:.2f}-{hi_a:.2f}; real Sc.2/3 {real['Scenario_2'][0]:.2f}/"
+        f"{real['Scenario_3'][0]:.2f}",
+    )
+    table.add_row(
+        "CVM FDE [m]",
+        f(report["cvm_fde"], 3),
+        f"target {lo_f:.2f}-{hi_f:.2f}; real Sc.2/3 {real['Scenario_2'][1]:.2f}/"
+        f"{real['Scenario_3'][1]:.2f}",
+    )
+    table.add_row("tracklets with CVM ADE > 2 m", f"{100 * report['cvm_large_share']:.1f} %", "")
+    table.add_row(
+        f"turn angle median / p90 [deg] ({report['n_turns']} tracklets)",
+        f"{f(report['turn_median'], 1)} / {f(report['turn_p90'], 1)}",
+        "",
+    )
+    table.add_row("mean per-step heading change [deg]", f(report["heading_change_mean"], 1), "")
+    table.add_row("stop steps (< 0.2 m/s)", f"{100 * report['stop_share']:.1f} %", "")
+    table.add_row(
+        "acceleration std [m/s²]",
+        f(report["acceleration_std"], 3),
+        f"published {report['published_acceleration_std']:.2f}",
+    )
+    Console().print(table)
+
+
 def generate(
     out: Annotated[Path, typer.Option("--out", help="Output directory (created).")],
     scenario: Annotated[
@@ -50,7 +100,11 @@ def generate(
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of the single random generator.")] = 0,
     calibration: Annotated[
-        bool, typer.Option("--calibration", help="Also compare speeds with the published table.")
+        bool,
+        typer.Option(
+            "--calibration",
+            help="Also compare speeds with the published table and report predictability.",
+        ),
     ] = False,
     json_output: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
@@ -59,7 +113,7 @@ def generate(
     Deterministic: the same --scenario/--runs/--seed give byte-identical files.
     """
     with user_errors(ValueError):
-        from thor_sim.synthetic.calibration import calibration_table
+        from thor_sim.synthetic.calibration import calibration_table, predictability_report
         from thor_sim.synthetic.generator import GeneratorConfig, generate_dataset, write_dataset
 
         config = GeneratorConfig(scenario=scenario, runs=runs, seed=seed)
@@ -80,9 +134,13 @@ def generate(
             "seconds": seconds,
         }
         table = calibration_table(dataset.tracklets) if calibration else None
+        report = predictability_report(dataset.tracklets) if calibration else None
         if json_output:
             if table is not None:
                 summary["calibration"] = table
+                summary["predictability"] = report
             print_json(summary)
         else:
             _print_summary(summary, table)
+            if report is not None:
+                print_predictability(report)

@@ -72,6 +72,14 @@ def stats(
     format: Annotated[
         DataFormat, typer.Option("--format", help="File format; auto detects it from the header.")
     ] = DataFormat.auto,
+    predictability: Annotated[
+        bool,
+        typer.Option(
+            "--predictability",
+            help="Also report constant-velocity ADE/FDE, turn angles, heading changes, stops "
+            "and the per-action speed ratios to the published table.",
+        ),
+    ] = False,
     json_output: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Speed, acceleration and distance statistics per agent class and action."""
@@ -92,7 +100,17 @@ def stats(
         }
         if result.extraction is not None:
             summary["extraction"] = result.extraction.as_dict()
+        if predictability:
+            from thor_sim.synthetic.calibration import calibration_table, predictability_report
+
+            summary["predictability"] = predictability_report(result.tracklets)
+            summary["calibration"] = calibration_table(result.tracklets)
         if json_output:
             print_json(summary)
         else:
             _print_table(summary)
+            if predictability:
+                from thor_sim.cli.data_generate import print_calibration, print_predictability
+
+                print_predictability(summary["predictability"])
+                print_calibration(summary["calibration"])

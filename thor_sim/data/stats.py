@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import asdict, dataclass
+from typing import Any, Final
 
 import numpy as np
 
 from thor_sim.data.errors import DataError
-from thor_sim.data.model import TrackletSet
+from thor_sim.data.model import OBSERVATION_LENGTH, TrackletSet
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
 
 
@@ -100,3 +101,119 @@ def compute_stats(tracklets: TrackletSet, *, dt: float | None = None) -> dict[st
         "distance_std": dist_std,
         "actions": actions,
     }
+
+
+STOP_SPEED: Final[float] = 0.2
+"""Speed [m/s] below which a step counts as a stop (and has no heading)."""
+LARGE_ERROR: Final[float] = 2.0
+"""CVM ADE [m] above which a tracklet counts as badly predicted."""
+
+
+@dataclass(frozen=True)
+class Predictability:
+    """How well constant velocity forecasts a tracklet set, and why (see :func:`predictability`).
+
+    Attributes:
+        n_tracklets: tracklets measured.
+        cvm_ade: constant-velocity average displacement error [m].
+        cvm_fde: constant-velocity final displacement error [m].
+        cvm_large_share: share of tracklets whose CVM ADE exceeds :data:`LARGE_ERROR`.
+        n_turns: tracklets with a defined turn angle.
+        turn_median: median turn angle [deg] (NaN when none is defined).
+        turn_p90: 90th percentile turn angle [deg].
+        heading_change_mean: mean per-step heading change [deg].
+        stop_share: share of steps slower than :data:`STOP_SPEED`.
+        acceleration_std: population std of the signed 2D acceleration [m/s²].
+    """
+
+    n_tracklets: int
+    cvm_ade: float
+    cvm_fde: float
+    cvm_large_share: float
+    n_turns: int
+    turn_median: float
+    turn_p90: float
+    heading_change_mean: float
+    stop_share: float
+    acceleration_std: float
+
+    def as_dict(self) -> dict[str, float | int]:
+        """JSON-ready fields (NaN stays NaN)."""
+        return asdict(self)
+
+
+def _angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unsigned angles [deg] in [0, 180] between vectors u and v (..., 2)."""
+    cross = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    dot = np.sum(u * v, axis=-1)
+    return np.degrees(np.abs(np.arctan2(cross, dot)))
+
+
+def predictability(
+    tracklets: TrackletSet, *, obs_len: int = OBSERVATION_LENGTH, dt: float | None = None
+) -> Predictability:
+    """Constant-velocity error and the motion features behind it.
+
+    Definitions (observation = the first ``obs_len`` steps, the rest is the future; speed
+    of step k = ``|p_k - p_{k-1}| / dt_k``):
+
+    - CVM: ``p̂_{o+j} = p_{o-1} + (j + 1)(p_{o-1} - p_{o-2})`` for the future steps j;
+      ADE averages the Euclidean errors over all future steps and tracklets, FDE those of
+      the last step; ``cvm_large_share`` is the share of tracklets whose own ADE exceeds
+      :data:`LARGE_ERROR` m.
+    - turn angle: between the last observed displacement ``p_{o-1} - p_{o-2}`` and the
+      mean future displacement ``(p_{L-1} - p_{o-1}) / (L - o)``; defined when both
+      speeds are at least :data:`STOP_SPEED` (``n_turns`` tracklets); median and 90th
+      percentile (numpy's linear interpolation).
+    - heading change: angle between consecutive displacements, over step pairs whose
+      speeds are both at least :data:`STOP_SPEED`; the mean.
+    - stop share: steps (k >= 1) slower than :data:`STOP_SPEED`, over all steps.
+    - acceleration spread: ``acceleration_std`` of :func:`compute_stats`.
+
+    Args:
+        tracklets: the set (length > obs_len >= 2).
+        obs_len: observed steps.
+        dt: a fixed time step [s] instead of the recorded times (as in compute_stats).
+    Returns:
+        A :class:`Predictability`; NaN fields for an empty set.
+    """
+    length = tracklets.length
+    if not 2 <= obs_len < length:
+        raise DataError(f"obs_len must be in [2, {length - 1}] for {length}-step tracklets")
+    stats = compute_stats(tracklets, dt=dt)
+    n = len(tracklets)
+    if n == 0:
+        nan = float("nan")
+        return Predictability(0, nan, nan, nan, 0, nan, nan, nan, nan, nan)
+    if dt is not None:
+        steps = np.full((n, length - 1), float(dt))
+    else:
+        steps = np.diff(tracklets.times, axis=1)
+    pos = np.asarray(tracklets.positions, dtype=np.float64)
+    disp = np.diff(pos, axis=1)  # (N, L-1, 2), step k = 1..L-1
+    speed = np.linalg.norm(disp, axis=2) / steps
+    last = disp[:, obs_len - 2]
+    k = np.arange(1, length - obs_len + 1, dtype=np.float64)
+    predicted = pos[:, obs_len - 1, None, :] + k[None, :, None] * last[:, None, :]
+    error = np.linalg.norm(predicted - pos[:, obs_len:], axis=2)  # (N, L-o)
+    per_tracklet = error.mean(axis=1)
+
+    future_steps = steps[:, obs_len - 1 :]
+    mean_future = (pos[:, -1] - pos[:, obs_len - 1]) / (length - obs_len)
+    future_speed = np.linalg.norm(pos[:, -1] - pos[:, obs_len - 1], axis=1) / future_steps.sum(1)
+    defined = (speed[:, obs_len - 2] >= STOP_SPEED) & (future_speed >= STOP_SPEED)
+    turns = _angle_deg(last[defined], mean_future[defined])
+    moving_pair = (speed[:, 1:] >= STOP_SPEED) & (speed[:, :-1] >= STOP_SPEED)
+    heading = _angle_deg(disp[:, :-1], disp[:, 1:])[moving_pair]
+    return Predictability(
+        n_tracklets=n,
+        cvm_ade=float(error.mean()),
+        cvm_fde=float(error[:, -1].mean()),
+        cvm_large_share=float(np.mean(per_tracklet > LARGE_ERROR)),
+        n_turns=int(defined.sum()),
+        turn_median=float(np.median(turns)) if turns.size else float("nan"),
+        turn_p90=float(np.percentile(turns, 90)) if turns.size else float("nan"),
+        heading_change_mean=float(heading.mean()) if heading.size else float("nan"),
+        stop_share=float(np.mean(speed < STOP_SPEED)),
+        acceleration_std=stats["acceleration_std"],
+    )

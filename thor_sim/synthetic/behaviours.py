@@ -46,30 +46,33 @@ class PauseTiming:
 
 
 WALK_SPEED: Final[dict[str, float]] = {
-    "Walk": 1.22,
+    "Walk": 1.36,
     "WalkBox": 1.42,
-    "WalkBucket": 1.45,
-    "WalkLO": 1.00,
+    "WalkBucket": 1.55,
+    "WalkLO": 1.18,
     "WalkStorageBin": 0.95,
 }
 """Preferred walking speed [m/s] of the average person per walking label (calibrated)."""
 
 PAUSE_TIMING: Final[dict[str, PauseTiming]] = {
-    "PickBox": PauseTiming(approach=1.5, dwell=(1.0, 2.5), depart=1.0, sway=0.10, decel=0.7),
-    "DeliverBox": PauseTiming(approach=1.9, dwell=(1.0, 2.5), depart=1.1, sway=0.10, decel=0.7),
-    "PickBucket": PauseTiming(approach=1.7, dwell=(0.6, 1.6), depart=1.3, sway=0.10, decel=0.8),
-    "DeliverBucket": PauseTiming(approach=2.0, dwell=(0.6, 1.6), depart=1.3, sway=0.10, decel=0.8),
-    "PickStorageBin": PauseTiming(approach=1.0, dwell=(1.5, 3.0), depart=0.8, sway=0.10, decel=0.6),
+    "PickBox": PauseTiming(approach=4.6, dwell=(3.0, 6.5), depart=4.0, sway=0.08, decel=0.5),
+    "DeliverBox": PauseTiming(approach=6.2, dwell=(3.0, 6.5), depart=4.4, sway=0.08, decel=0.5),
+    "PickBucket": PauseTiming(approach=5.6, dwell=(2.0, 5.0), depart=4.6, sway=0.08, decel=0.5),
+    "DeliverBucket": PauseTiming(approach=5.6, dwell=(2.0, 5.0), depart=4.6, sway=0.08, decel=0.5),
+    "PickStorageBin": PauseTiming(approach=1.8, dwell=(2.5, 5.0), depart=1.6, sway=0.08, decel=0.5),
     "DeliverStorageBin": PauseTiming(
-        approach=1.1, dwell=(1.5, 3.5), depart=1.0, sway=0.12, decel=0.5
+        approach=1.8, dwell=(2.5, 5.5), depart=1.8, sway=0.10, decel=0.5
     ),
-    "DrawCard": PauseTiming(approach=1.3, dwell=(2.5, 6.0), depart=0.9, sway=0.12, decel=0.5),
-    "HRI": PauseTiming(approach=1.5, dwell=(6.0, 12.0), depart=1.2, sway=0.35, decel=0.5),
+    "DrawCard": PauseTiming(approach=2.9, dwell=(4.5, 10.0), depart=2.5, sway=0.08, decel=0.45),
+    "HRI": PauseTiming(approach=1.8, dwell=(8.0, 16.0), depart=1.6, sway=0.30, decel=0.45),
     # Large-object carriers lift / put down the object: short stops inside Walk / WalkLO.
-    "Walk": PauseTiming(approach=0.0, dwell=(1.0, 2.0), depart=0.0, sway=0.05, decel=0.8),
-    "WalkLO": PauseTiming(approach=0.0, dwell=(1.0, 2.0), depart=0.0, sway=0.05, decel=0.8),
+    "Walk": PauseTiming(approach=0.0, dwell=(1.0, 2.0), depart=0.0, sway=0.04, decel=0.6),
+    "WalkLO": PauseTiming(approach=0.0, dwell=(1.0, 2.0), depart=0.0, sway=0.04, decel=0.6),
 }
 """Calibrated pause timings, keyed by the label carried while paused."""
+
+OBSERVE_APPROACH: Final[float] = 1.4
+"""Group members start observing a card draw when the leader is this far [m] from its stop."""
 
 OBSERVE_SWAY: Final[float] = 0.10
 """Sway amplitude [m] of group members observing a card draw."""
@@ -111,14 +114,28 @@ class Behaviour(ABC):
         self.layout = layout
         self.speed_factor = speed_factor
         self.last: str | None = None
+        self._positions = {
+            s.name: np.asarray(s.position, dtype=np.float64) for s in layout.stations
+        }
 
     def _pick(self, kind: str, rng: np.random.Generator) -> str:
-        """A random station name of ``kind``, not the one last visited when there is a choice."""
+        """A random station name of ``kind``, not the one last visited when there is a choice.
+
+        Far stations are preferred: the probability grows with the squared distance from the
+        last station (uniform for the first pick), so walks are long and straight rather
+        than short hops with many turns.
+        """
         names = [s.name for s in self.layout.stations_of(kind)]
         if not names:
             raise ValueError(f"layout {self.layout.name!r} has no station of kind {kind!r}")
         choices = [n for n in names if n != self.last] or names
-        name = choices[int(rng.integers(len(choices)))]
+        weights = np.ones(len(choices))
+        if self.last is not None and self.last in self._positions:
+            here = self._positions[self.last]
+            weights = np.array(
+                [float(np.sum((self._positions[n] - here) ** 2)) + 1.0 for n in choices]
+            )
+        name = choices[int(rng.choice(len(choices), p=weights / weights.sum()))]
         self.last = name
         return name
 

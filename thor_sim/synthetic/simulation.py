@@ -31,6 +31,7 @@ import numpy as np
 from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, NO_ACTION
 from thor_sim.synthetic.behaviours import (
+    OBSERVE_APPROACH,
     OBSERVE_SWAY,
     SPEED_SPREAD,
     Behaviour,
@@ -48,7 +49,9 @@ PAUSE: Final[int] = 1
 FOLLOW: Final[int] = 2
 OFF: Final[int] = 3
 
-_MAX_WAYPOINTS: Final[int] = 64
+_MAX_WAYPOINTS: Final[int] = 160
+_PATH_SPACING: Final[float] = 0.25
+"""Spacing [m] of the resampled leg polylines the walkers pursue."""
 _DRAW_CARD: Final[int] = ACTION_INDEX["DrawCard"]
 _OBSERVE: Final[int] = ACTION_INDEX["ObserveCardDraw"]
 
@@ -76,6 +79,11 @@ class SimulationConfig:
         sway_tau: correlation time of the pause sway [s].
         gap_rate: tracking dropouts per helmet per second [1/s].
         gap_duration: (min, max) dropout length [s].
+        lookahead: walkers steer to the path point this far [m] ahead (pure pursuit), which
+            rounds the planner's corners.
+        depart_accel: after a pause the speed limit grows from ``depart_speed`` at this
+            rate [m/s²] (people turn on the spot and then speed up gradually).
+        depart_speed: speed limit [m/s] at the end of a pause.
     """
 
     rate: float = 20.0
@@ -90,12 +98,15 @@ class SimulationConfig:
     social_strength: float = 2.5
     social_range: float = 0.3
     obstacle_strength: float = 1.5
-    heading_noise: float = 0.08
-    heading_tau: float = 2.0
+    heading_noise: float = 0.05
+    heading_tau: float = 1.0
     speed_noise: float = 0.05
     sway_tau: float = 1.5
     gap_rate: float = 1.0 / 9.0
     gap_duration: tuple[float, float] = (0.2, 1.2)
+    lookahead: float = 1.2
+    depart_accel: float = 0.3
+    depart_speed: float = 0.25
 
     def __post_init__(self) -> None:
         positive = [
@@ -110,6 +121,9 @@ class SimulationConfig:
             "social_range",
             "heading_tau",
             "sway_tau",
+            "lookahead",
+            "depart_accel",
+            "depart_speed",
         ]
         for name in positive:
             if not getattr(self, name) > 0:
@@ -210,6 +224,7 @@ class _Crowd:
         self.lead = np.full(n, -1, dtype=np.int64)
         self.gap = np.zeros(n)
         self.lateral = np.zeros(n)
+        self.lead_dir = np.zeros((n, 2))  # members: low-passed walking direction of the leader
         self.ptr = np.zeros(n, dtype=np.int64)
         self.mode = np.full(n, OFF, dtype=np.int64)
         self.pos = np.zeros((n, 2))
@@ -231,6 +246,7 @@ class _Crowd:
         self.anchor = np.zeros((n, 2))
         self.prev_label = np.full(n, NO_ACTION, dtype=np.int64)
         self.prev_until = np.full(n, -np.inf)
+        self.paused_until = np.full(n, -np.inf)
         self.heading = np.zeros(n)
         self.speed_dev = np.zeros(n)
         self.sway = np.zeros((n, 2))
@@ -275,8 +291,8 @@ class _Crowd:
                         self.gap[a], self.lateral[a] = 1.4, 0.0
                     else:
                         side = 1.0 if ranks[spec.group] % 2 else -1.0
-                        self.gap[a] = 0.55 + 0.6 * ((ranks[spec.group] - 1) // 2)
-                        self.lateral[a] = 0.45 * side
+                        self.gap[a] = 0.25 + 0.6 * ((ranks[spec.group] - 1) // 2)
+                        self.lateral[a] = 0.55 * side
                     self.pos[a] = self._free_point(self.pos[leader], taken)
                 else:
                     if spec.group >= 0:
@@ -294,9 +310,10 @@ class _Crowd:
     # ------------------------------------------------------------------ events
     def _start_leg(self, a: int, now: float) -> None:
         leg: Leg = self.behaviours[a].next_leg(self.rng)
-        path = self.planner.plan(self.pos[a], leg.target)
-        if len(path) > _MAX_WAYPOINTS:
-            path = np.concatenate([path[: _MAX_WAYPOINTS - 1], path[-1:]])
+        plan = self.planner.plan(self.pos[a], leg.target)
+        length = path_length(plan)
+        spacing = max(_PATH_SPACING, length / (_MAX_WAYPOINTS - 2))
+        path = sample_path(plan, spacing) if length > 0 else plan[:1]
         k = len(path)
         seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
         self.path[a, :k] = path
@@ -328,6 +345,7 @@ class _Crowd:
     def _end_pause(self, a: int, now: float) -> None:
         self.prev_label[a] = self.pause_label[a]
         self.prev_until[a] = now + self.depart[a]
+        self.paused_until[a] = now
         self._start_leg(a, now)
 
     # ------------------------------------------------------------------ step
@@ -348,13 +366,16 @@ class _Crowd:
     def desired_velocity(
         self, t: int, hist: np.ndarray, cum: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Desired velocities (A, 2) [m/s] and remaining path length (A,) [m] of walkers."""
+        """Desired velocities (A, 2) [m/s] and remaining path length (A,) [m] of walkers.
+
+        Walkers pursue the point of their (densely resampled) path ``lookahead`` metres
+        ahead, so corners are rounded and small detours are smoothed out.
+        """
         ar = np.arange(self.n)
         moving = self.mode == MOVE
-        target = self.path[ar, self.wp]
-        dist = np.linalg.norm(target - self.pos, axis=1)
-        advance = moving & (dist < 0.5) & (self.wp < self.n_wp - 1)
-        self.wp += advance
+        for _ in range(4):
+            dist = np.linalg.norm(self.path[ar, self.wp] - self.pos, axis=1)
+            self.wp += moving & (dist < self.config.lookahead) & (self.wp < self.n_wp - 1)
         target = self.path[ar, self.wp]
         direction, dist = _unit(target - self.pos)
         remaining = dist + self.remain_after[ar, self.wp]
@@ -367,6 +388,9 @@ class _Crowd:
         stopping = self.pause_label != NO_ACTION
         braking = np.sqrt(2.0 * self.decel * np.maximum(remaining - 0.1, 0.0)) + 0.05
         speed = np.where(stopping, np.minimum(speed, braking), speed)
+        now = t * self.dt
+        ramp = self.config.depart_speed + self.config.depart_accel * (now - self.paused_until)
+        speed = np.minimum(speed, ramp)
         v_des = direction * speed[:, None]
 
         paused = self.mode == PAUSE
@@ -378,19 +402,48 @@ class _Crowd:
             leader = self.lead[followers]
             now_cum = cum[leader, t - 1]
             ptr = self.ptr[followers]
+            gap = self.gap[followers]
             for _ in range(6):
                 nxt = np.minimum(ptr + 1, t - 1)
-                ptr = np.where(cum[leader, nxt] <= now_cum - self.gap[followers], nxt, ptr)
+                ptr = np.where(cum[leader, nxt] <= now_cum - gap, nxt, ptr)
             self.ptr[followers] = ptr
             trail = hist[leader, ptr]
             ahead, _ = _unit(self.pos[leader] - trail)
             normal = np.stack([-ahead[:, 1], ahead[:, 0]], axis=1)
-            goal = trail + self.lateral[followers, None] * normal
+            # members keep the side of the leader they are on (no swing across when the
+            # leader turns round at a card spot)
+            rel = self.pos[followers] - trail
+            cross = ahead[:, 0] * rel[:, 1] - ahead[:, 1] * rel[:, 0]
+            lateral = self.lateral[followers]
+            lateral = np.where(np.abs(cross) > 0.15, np.abs(lateral) * np.sign(cross), lateral)
+            self.lateral[followers] = lateral
+            goal = trail + lateral[:, None] * normal
             leader_paused = self.mode[leader] == PAUSE
             goal = goal + np.where(leader_paused, OBSERVE_SWAY, 0.0)[:, None] * self.sway[followers]
             trail_dir, _ = _unit(hist[leader, np.minimum(ptr + 1, t - 1)] - trail)
             lead_speed = np.linalg.norm(self.vel[leader], axis=1)
-            follow = trail_dir * lead_speed[:, None] + 1.2 * (goal - self.pos[followers])
+            follow = trail_dir * lead_speed[:, None] + 0.6 * (goal - self.pos[followers])
+            # group members walk abreast: a formation point beside the leader, turning
+            # with its low-passed heading (the large-object partner keeps to the trail)
+            unit_v, _ = _unit(self.vel[leader])
+            walking = (lead_speed > 0.3)[:, None]
+            lead_dir = self.lead_dir[followers]
+            lead_dir = np.where(walking, lead_dir + (self.dt / 1.0) * (unit_v - lead_dir), lead_dir)
+            self.lead_dir[followers] = lead_dir
+            h, h_norm = _unit(lead_dir)
+            n_side = np.stack([-h[:, 1], h[:, 0]], axis=1)
+            rel = self.pos[followers] - self.pos[leader]
+            side = np.sign(n_side[:, 0] * rel[:, 0] + n_side[:, 1] * rel[:, 1])
+            side = np.where(side == 0, 1.0, side)
+            spot = (
+                self.pos[leader]
+                - self.gap[followers, None] * h
+                + (np.abs(self.lateral[followers]) * side)[:, None] * n_side
+            )
+            spot = spot + np.where(leader_paused, OBSERVE_SWAY, 0.0)[:, None] * self.sway[followers]
+            abreast = (self.lateral[followers] != 0) & (h_norm > 0.2)
+            formation = self.vel[leader] + 0.8 * (spot - self.pos[followers])
+            follow = np.where(abreast[:, None], formation, follow)
             v_des[followers] = _clip_norm(follow, 1.35 * self.leg_speed[leader] + 0.2)
         v_des[~self.active] = 0.0
         return v_des, np.where(moving, remaining, np.inf)
@@ -458,13 +511,19 @@ class _Crowd:
         label = np.where(approaching, self.pause_label, label)
         label = np.where(self.mode == PAUSE, self.pause_label, label)
         followers = self.mode == FOLLOW
-        # members observe while the leader stands drawing; they walk during its approach
-        from_leader = label[self.lead]
-        drawing = (from_leader == _DRAW_CARD) & (self.mode[self.lead] == PAUSE)
+        # members observe while the leader draws a card: from OBSERVE_APPROACH metres before
+        # its stop, while it stands and while its departure label lasts
+        lead = self.lead
+        from_leader = label[lead]
+        close = (
+            (remaining[lead] < OBSERVE_APPROACH)
+            | (self.mode[lead] == PAUSE)
+            | (now < self.prev_until[lead])
+        )
         from_leader = np.where(
-            drawing,
-            _OBSERVE,
-            np.where(from_leader == _DRAW_CARD, self.walk_label[self.lead], from_leader),
+            from_leader == _DRAW_CARD,
+            np.where(close, _OBSERVE, self.walk_label[lead]),
+            from_leader,
         )
         label = np.where(followers, from_leader, label)
         return np.where(self.active, label, NO_ACTION)
