@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 
 from thor_sim.data import builtin
 from thor_sim.data.model import TrackletSet
+from thor_sim.data.stats import predictability
 from thor_sim.data.vocab import (
     ACTION_INDEX,
     AGENT_CLASSES,
@@ -167,8 +168,20 @@ def test_calibration_within_tolerance(dataset) -> None:
     assert abs(table[0]["ratio"] - 1) <= 0.15, table[0]
     assert {row["action"] for row in table[1:]} == set(PAPER_ACTIONS)
     for row in table[1:]:
-        # a 3-run set: a little wider than the ±20% the default set meets
-        assert abs(row["ratio"] - 1) <= 0.25, row
+        # a 3-run set: a little wider than the ±10% the default set meets
+        assert abs(row["ratio"] - 1) <= 0.15, row
+
+
+def test_three_run_set_is_about_as_predictable_as_real_walking(dataset) -> None:
+    """Constant velocity on the synthetic people errs about as much as on real ones (ADE
+    0.95-1.07 m on the five real scenarios); the 9-run default set is tuned into
+    0.95-1.10 m, a 3-run set scatters a little more."""
+    p = predictability(dataset.tracklets)
+    assert 0.90 <= p.cvm_ade <= 1.20, p
+    assert 1.9 <= p.cvm_fde <= 2.7, p
+    assert p.cvm_large_share < 0.16, p  # 19.6 % before smoothing; 6.8 % on real data
+    assert p.turn_p90 < 60.0, p  # 76-85° before; 45° on real data
+    assert 0.30 <= p.acceleration_std <= 0.45, p  # published 0.38 m/s²
 
 
 def test_calibration_table_exact_on_a_hand_built_tracklet() -> None:
@@ -217,6 +230,10 @@ def test_cli_generate_json_and_errors(tmp_path: Path) -> None:
     summary = json.loads(result.stdout)
     assert summary["n_recordings"] == 1 and summary["n_tracklets"] > 50
     assert summary["calibration"][0]["action"] == GLOBAL_ROW
+    assert summary["calibration"][1]["tolerance"] == 0.10
+    report = summary["predictability"]
+    assert report["n_tracklets"] == summary["n_tracklets"]
+    assert report["cvm_ade_target"] == [0.95, 1.10] and report["cvm_ade"] > 0
     assert (out / "merged_data.csv").is_file() and (out / "recordings").is_dir()
     bad = runner.invoke(app, ["data", "generate", "--out", str(out), "--scenario", "nope"])
     assert bad.exit_code == 2
@@ -246,3 +263,15 @@ def test_default_data_dir_regenerates_incomplete_sets(
     first = builtin.default_data_dir()
     (first / "manifest.json").unlink()
     assert builtin.default_data_dir() == first and (first / "manifest.json").is_file()
+
+
+@pytest.mark.slow
+def test_default_set_meets_the_calibration_and_predictability_targets() -> None:
+    """The built-in set (9 runs, seed 0): every per-action speed within ±10 %, the global
+    mean within ±15 %, constant-velocity ADE 0.95-1.10 m and FDE 2.0-2.5 m."""
+    data = generate_dataset(GeneratorConfig())
+    table = calibration_table(data.tracklets)
+    assert all(row["within"] for row in table), [r for r in table if not r["within"]]
+    assert all(row["tolerance"] == 0.10 for row in table[1:])
+    p = predictability(data.tracklets)
+    assert 0.95 <= p.cvm_ade <= 1.10 and 2.0 <= p.cvm_fde <= 2.5, p
