@@ -55,7 +55,7 @@ WALK_SPEED: Final[dict[str, float]] = {
 """Preferred walking speed [m/s] of the average person per walking label (calibrated)."""
 
 PAUSE_TIMING: Final[dict[str, PauseTiming]] = {
-    "PickBox": PauseTiming(approach=4.6, dwell=(3.0, 6.5), depart=4.0, sway=0.08, decel=0.5),
+    "PickBox": PauseTiming(approach=4.6, dwell=(3.0, 6.5), depart=3.2, sway=0.08, decel=0.5),
     "DeliverBox": PauseTiming(approach=6.2, dwell=(3.0, 6.5), depart=4.4, sway=0.08, decel=0.5),
     "PickBucket": PauseTiming(approach=5.6, dwell=(2.0, 5.0), depart=4.6, sway=0.08, decel=0.5),
     "DeliverBucket": PauseTiming(approach=5.6, dwell=(2.0, 5.0), depart=4.6, sway=0.08, decel=0.5),
@@ -121,8 +121,8 @@ class Behaviour(ABC):
     def _pick(self, kind: str, rng: np.random.Generator) -> str:
         """A random station name of ``kind``, not the one last visited when there is a choice.
 
-        Far stations are preferred: the probability grows with the squared distance from the
-        last station (uniform for the first pick), so walks are long and straight rather
+        Far stations are preferred: the probability grows with the distance to the fourth
+        power from the last station (uniform for the first pick), so walks are long and straight rather
         than short hops with many turns.
         """
         names = [s.name for s in self.layout.stations_of(kind)]
@@ -133,7 +133,7 @@ class Behaviour(ABC):
         if self.last is not None and self.last in self._positions:
             here = self._positions[self.last]
             weights = np.array(
-                [float(np.sum((self._positions[n] - here) ** 2)) + 1.0 for n in choices]
+                [float(np.sum((self._positions[n] - here) ** 2)) ** 2 + 1.0 for n in choices]
             )
         name = choices[int(rng.choice(len(choices), p=weights / weights.sum()))]
         self.last = name
