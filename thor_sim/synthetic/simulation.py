@@ -6,10 +6,13 @@ only discrete events (a leg ends, a pause ends) are handled per agent in Python.
 
 Motion model, per person and step:
 
-- desired velocity: along the planner polyline at the leg's preferred speed, with an
-  Ornstein–Uhlenbeck heading noise and speed noise, decelerating into pauses; while paused,
-  towards the standing point plus a slow OU sway; group members and the large-object
-  partner retrace the leader's trail at a fixed gap (and lateral offset);
+- desired velocity: towards the point ``lookahead`` metres ahead on the (densely resampled)
+  planner polyline (pure pursuit, so corners are rounded) at the leg's preferred speed, with
+  a small, fast Ornstein–Uhlenbeck heading wobble and speed noise, decelerating into pauses
+  and, after a pause, speeding up gently from ``depart_speed`` at ``depart_accel``; while
+  paused, towards the standing point plus a slow OU sway; group members walk abreast of the
+  leader (a formation point beside it that turns with its low-passed heading, keeping their
+  side), the large-object partner retraces the leader's trail at a fixed gap;
 - social-force terms: anisotropic exponential repulsion from other people (with a small
   sidestep to the right), from the robot and from walls/obstacles;
 - first-order relaxation to the desired velocity (time constant ``tau``) with bounded
