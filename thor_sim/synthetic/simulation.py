@@ -493,7 +493,7 @@ class _Crowd:
         active = self.active.reshape(self.n_runs, self.slots)
         pair = active[:, :, None] & active[:, None, :] & ~np.eye(self.slots, dtype=bool)[None]
         min_d = 2 * cfg.radius + 0.02
-        for _ in range(2):
+        for _ in range(3):
             pos = self.pos.reshape(self.n_runs, self.slots, 2)
             n_ij, d = _unit(pos[:, :, None, :] - pos[:, None, :, :])
             overlap = np.where(pair, np.maximum(min_d - d, 0.0), 0.0)
