@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.policies import flatten_observation
+from agents.policy_base import flatten_observation
 from agents.policy_json import (
     PolicyMetadata,
     policy_metadata,

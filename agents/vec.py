@@ -21,7 +21,7 @@ from gymnasium.wrappers import FlattenObservation
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from agents.policies import flatten_observation
+from agents.policy_base import flatten_observation
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Forecast, ObservedBatch, get_predictor

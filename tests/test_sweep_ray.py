@@ -15,7 +15,7 @@ SWEEP = {
     "policies": ["goal-seeker", "predictive-sampler"],
     "n_episodes": 2,
     "seed": 3,
-    "env": {"time_limit": 8.0, "n_people": 4},
+    "env": {"time_limit": 8.0, "n_people": 4, "terminate_on_collision": False},
     "gif": False,
 }
 
@@ -46,6 +46,7 @@ def test_local_sweep_on_real_env(local_run):
     row = result.summary[1]
     assert (row["predictor"], row["policy"], row["n_episodes"]) == ("none", "predictive-sampler", 2)
     assert row["metrics"]["ade"]["mean"] is None  # no forecasts with `none`
+    # episodes run their full 8 s (20 steps), so forecasts made early are scored
     assert result.summary[3]["metrics"]["ade"]["mean"] is not None
     assert set(row["metrics"]) >= {
         "collision",
