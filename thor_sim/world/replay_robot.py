@@ -194,12 +194,17 @@ class RobotMixin:
         self._static_touching += 1
         self._contacts.append(ContactEvent(self._substep_end, "static", -1, self._substep_speed))
 
+    # A space dropped by reset() is freed later by the garbage collector, and pymunk then
+    # fires `separate` for its still-active contacts: those must not touch the counters of
+    # the current space (they did, at GC-dependent moments, so runs differed by hash seed).
     def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-        self._touching -= 1
+        if space is self.space:
+            self._touching -= 1
 
     def _on_static_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-        self._touching -= 1
-        self._static_touching -= 1
+        if space is self.space:
+            self._touching -= 1
+            self._static_touching -= 1
 
     def _measure_robot(self) -> None:
         """End-of-substep robot bookkeeping: keep the centre inside the walls, update the
