@@ -18,18 +18,10 @@ from envs.config import EnvConfig
 
 
 def observation_dict_space(config: EnvConfig) -> Any:
-    """The env's Dict observation space for ``config`` (as ``WarehouseNavEnv`` builds it)."""
-    from gymnasium import spaces
+    """The env's Dict observation space for ``config`` (the env's own schema)."""
+    from envs.observation import ObservationSchema
 
-    from envs.warehouse_nav import observation_layout
-
-    entries = observation_layout(config.n_people, config.n_rays, config.ray_range)
-    return spaces.Dict(
-        {
-            name: spaces.Box(low, high, shape=(int(np.prod(shape)),), dtype=np.float32)
-            for name, (low, high, shape) in entries.items()
-        }
-    )
+    return ObservationSchema(config.n_people, config.n_rays, config.ray_range).space()
 
 
 def action_space() -> Any:

@@ -110,7 +110,7 @@ def test_episode_attribution_metrics():
 
 # ---------------------------------------------------------------- the env fills the fields
 def _env_scene(recording, **kwargs):
-    from env_scenes import room_layout
+    from conftest import room_layout
 
     from envs.warehouse_nav import WarehouseNavEnv
 
@@ -122,7 +122,7 @@ OPTIONS = {"recording": "room_run", "start_time": 4.0, "robot_start": (-3.0, 0.0
 
 
 def test_env_robot_driving_into_a_standing_person():
-    from env_scenes import two_people_recording
+    from conftest import two_people_recording
 
     env = _env_scene(two_people_recording(), terminate_on_collision=True)
     env.reset(seed=0, options={**OPTIONS, "robot_start": (0.0, 0.5, np.pi / 2), "goal": (-4, 4)})
@@ -130,7 +130,7 @@ def test_env_robot_driving_into_a_standing_person():
         _, _, terminated, _, info = env.step(np.array([1.0, 0.0]))
         if terminated:
             break
-    event = env._collisions[0]
+    event = env.recorder.collisions[0]
     # Robot heading +y at 1.2 m/s; contact at the end of the substep reaching y = 2.54 m,
     # person 0 standing at (0, 3): v·(p - r) = 1.2 * 0.46 > 0.
     assert event.robot_velocity == pytest.approx((0.0, 1.2), abs=1e-9)
@@ -145,7 +145,7 @@ def test_env_robot_driving_into_a_standing_person():
 def test_env_person_log_jumping_onto_a_standing_robot():
     import dataclasses
 
-    from env_scenes import two_people_recording
+    from conftest import two_people_recording
 
     rec = two_people_recording()
     t = rec.n_steps
@@ -165,7 +165,7 @@ def test_env_person_log_jumping_onto_a_standing_robot():
     env.reset(seed=0, options={**OPTIONS, "goal": (-4.0, -4.0)})
     for _ in range(10):
         _, _, terminated, truncated, info = env.step(np.array([0.0, 0.0]))
-    event = env._collisions[0]
+    event = env.recorder.collisions[0]
     assert event.person == 2 and event.robot_velocity == (0.0, 0.0)
     assert event.person_position == pytest.approx((-3.0, 0.43))
     assert event.robot_position == pytest.approx((-3.0, 0.0), abs=1e-9)

@@ -152,7 +152,7 @@ def test_cached_default_wins_over_shipped(no_training) -> None:
 
 
 def test_env_with_a_named_model_never_trains(no_training, monkeypatch) -> None:
-    from env_scenes import room_layout, two_people_recording
+    from conftest import room_layout, two_people_recording
 
     import predictors.registry
     from envs.warehouse_nav import WarehouseNavEnv
