@@ -3,20 +3,24 @@
 
 from __future__ import annotations
 
-import logging
 import math
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
+from agents.report_plots import (
+    PAIRED_SHOWN,
+    _cell_name,
+    _write_gif,
+    plot_error_vs_collision,
+    plot_forest,
+    plot_safety,
+)
 from agents.sweep.by_action import by_action, write_by_action_csv
-from agents.sweep.config import SweepConfig
 from agents.sweep.paired import Comparison, paired_comparisons, write_paired_csv
 from agents.sweep.store import (
     BY_ACTION_FILE,
     ERROR_PLOT,
     FOREST_PLOT,
     GIF_FILE,
-    GIF_ID_FILE,
     PAIRED_FILE,
     REPORT_FILE,
     SAFETY_PLOT,
@@ -26,8 +30,6 @@ from agents.sweep.summary import write_summary_csv
 
 if TYPE_CHECKING:
     from agents.sweep.run import SweepResult
-
-logger = logging.getLogger(__name__)
 
 MAIN_METRICS: Final[tuple[tuple[str, str], ...]] = (
     ("collision", "collision rate"),
@@ -73,53 +75,6 @@ def summary_table(summary: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _bounds(agg: dict[str, Any]) -> tuple[float, float, float] | None:
-    mean = agg.get("mean") if agg else None
-    if mean is None:
-        return None
-    lo = agg.get("ci_low")
-    hi = agg.get("ci_high")
-    return (
-        float(mean),
-        float(mean - (lo if lo is not None else mean)),
-        float((hi if hi is not None else mean) - mean),
-    )
-
-
-def _series(sweep: SweepConfig) -> list[str]:
-    """Plot series: policy labels, ``policy/variant`` in sweeps with variants."""
-    return [
-        f"{pol.label}/{var}" if var else pol.label
-        for pol in sweep.policies
-        for var in sweep.variant_names
-    ]
-
-
-def _row(summary: list[dict[str, Any]], predictor: str, series: str) -> dict[str, Any]:
-    """The summary row of a predictor and a plot series."""
-    return next(
-        r
-        for r in summary
-        if r["predictor"] == predictor
-        and (f"{r['policy']}/{r['variant']}" if r.get("variant") else r["policy"]) == series
-    )
-
-
-def _cell_name(cell: tuple[str, str, str]) -> str:
-    return "/".join(x for x in cell if x)
-
-
-PAIRED_SHOWN: Final[tuple[tuple[str, str], ...]] = (
-    ("collision", "collision"),
-    ("avoidable_collision", "avoidable collision"),
-    ("success", "success"),
-    ("min_distance_to_human", "min distance [m]"),
-    ("time_to_goal", "time to goal [s]"),
-    ("ade", "ADE [m]"),
-)
-"""(metric, label) of the paired table and forest plot (paired.csv has all)."""
-
-
 def _p(value: float | None) -> str:
     if value is None:
         return "–"
@@ -143,67 +98,6 @@ def paired_table(comparisons: list[Comparison]) -> str:
                  diff, disc, _p(c.p_value), _p(c.p_holm)]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def _pair_label(cell: tuple[str, str, str], reference: tuple[str, str, str]) -> str:
-    """``cell − reference`` with the reference's parts that equal the cell's left out."""
-    ref = [r for r, c in zip(reference, cell, strict=True) if r != c] or list(reference)
-    return f"{_cell_name(cell)} − {'/'.join(x for x in ref if x)}"
-
-
-def plot_forest(comparisons: list[Comparison], path: Path) -> None:
-    """Forest plot: one panel per metric of :data:`PAIRED_SHOWN` (shared rows, one per
-    cell − reference pair) with the mean paired difference, its 95% bootstrap interval
-    (red when it excludes 0) and a line at 0."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    pairs = list(dict.fromkeys((c.cell, c.reference) for c in comparisons))
-    panels = [
-        (label, {(c.cell, c.reference): c for c in comparisons if c.metric == m})
-        for m, label in PAIRED_SHOWN
-    ]
-    panels = [p for p in panels if any(c.mean_difference is not None for c in p[1].values())]
-    if not panels:
-        panels = [("no paired comparison", {})]
-    n = max(len(pairs), 1)
-    fig, axes = plt.subplots(
-        1,
-        len(panels),
-        figsize=(2.4 + 2.3 * len(panels), 1.2 + 0.3 * n),
-        sharey=True,
-        constrained_layout=True,
-        squeeze=False,
-    )
-    y = list(range(len(pairs)))[::-1]
-    for ax, (label, table) in zip(axes[0], panels, strict=True):
-        for yi, pair in zip(y, pairs, strict=True):
-            c = table.get(pair)
-            if c is None or c.mean_difference is None:
-                continue
-            assert c.ci_low is not None and c.ci_high is not None
-            significant = c.ci_low > 0 or c.ci_high < 0
-            ax.errorbar(
-                c.mean_difference,
-                yi,
-                xerr=[[c.mean_difference - c.ci_low], [c.ci_high - c.mean_difference]],
-                fmt="o",
-                ms=4,
-                color="tab:red" if significant else "tab:blue",
-                capsize=3,
-            )
-        ax.axvline(0.0, color="black", lw=0.8)
-        ax.set_title(label, fontsize=9)
-        ax.tick_params(axis="x", labelsize=7)
-        ax.grid(axis="x", alpha=0.3)
-    axes[0][0].set_yticks(y, [_pair_label(*p) for p in pairs], fontsize=8)
-    axes[0][0].set_ylim(-0.7, n - 0.3)
-    fig.supxlabel("paired difference (cell − reference), 95% bootstrap CI", fontsize=9)
-    fig.suptitle("Paired differences to the reference (red: CI excludes 0)", fontsize=10)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def by_action_table(rows: list[dict[str, Any]]) -> str:
@@ -240,93 +134,6 @@ def avoidable_lines(summary: list[dict[str, Any]]) -> list[str]:
             f"({n_avo / n_col:.0%})"
         )
     return out
-
-
-def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -> None:
-    """Bar chart per predictor: collision rate and personal-space intrusion per policy,
-    95% CI error bars."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    policies = _series(sweep)
-    x = np.arange(len(sweep.predictors))
-    width = 0.8 / len(policies)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    for ax, (metric, label) in zip(
-        axes,
-        (
-            ("collision", "collision rate"),
-            ("intrusion_ratio_personal", "personal-space intrusion (fraction of time)"),
-        ),
-        strict=True,
-    ):
-        for j, pol in enumerate(policies):
-            means, errs = [], [[], []]
-            for pred in sweep.predictors:
-                row = _row(summary, pred, pol)
-                b = _bounds(row["metrics"].get(metric, {}))
-                means.append(b[0] if b else np.nan)
-                errs[0].append(b[1] if b else 0.0)
-                errs[1].append(b[2] if b else 0.0)
-            ax.bar(
-                x + (j - (len(policies) - 1) / 2) * width,
-                means,
-                width,
-                yerr=errs,
-                capsize=3,
-                label=pol,
-            )
-        ax.set_xticks(x, sweep.predictors, rotation=20)
-        ax.set_ylabel(label)
-        ax.set_xlabel("predictor")
-        ax.set_ylim(bottom=0)
-    axes[0].legend(title="policy", fontsize=8)
-    fig.suptitle(f"Safety per predictor ({sweep.n_episodes} paired episodes, 95% CI)")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def plot_error_vs_collision(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -> None:
-    """Closed-loop ADE [m] (x) against collision rate (y), one point per predictor ×
-    policy with 95% CI bars; predictors without trajectory forecasts are omitted."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
-    markers = "osD^vP*X"
-    for j, pol in enumerate(_series(sweep)):
-        for pred in sweep.predictors:
-            row = _row(summary, pred, pol)
-            ade = _bounds(row["metrics"].get("ade", {}))
-            col = _bounds(row["metrics"].get("collision", {}))
-            if ade is None or col is None:
-                continue
-            ax.errorbar(
-                ade[0],
-                col[0],
-                xerr=[[ade[1]], [ade[2]]],
-                yerr=[[col[1]], [col[2]]],
-                fmt=markers[j % len(markers)],
-                capsize=3,
-                label=pol,
-            )
-            ax.annotate(
-                pred, (ade[0], col[0]), textcoords="offset points", xytext=(4, 4), fontsize=8
-            )
-    handles, labels = ax.get_legend_handles_labels()
-    unique = dict(zip(labels, handles, strict=True))
-    if unique:
-        ax.legend(unique.values(), unique.keys(), title="policy", fontsize=8)
-    ax.set_xlabel("closed-loop ADE [m]")
-    ax.set_ylabel("collision rate")
-    ax.set_title("Forecast error vs collisions (95% CI)")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
@@ -458,35 +265,3 @@ def provenance_lines(result: SweepResult) -> list[str]:
         f"- this run: {result.n_run} episodes run, {result.n_skipped} reused from earlier runs",
     ]
     return lines
-
-
-def _write_gif(result: SweepResult) -> str:
-    """Render the configured episode to episode.gif unless the GIF of that exact episode
-    (same fingerprint) is already there; returns the report line."""
-    from agents.evaluation import render_episode
-
-    sweep, out = result.sweep, result.out
-    g = sweep.gif
-    assert g is not None
-    entry = sweep.policy(g.policy)
-    path, id_path = out / GIF_FILE, out / GIF_ID_FILE
-    fingerprint = result.identity.fingerprint((g.predictor, g.policy, g.episode))["id"]
-    what = f"`{g.policy}` with `{g.predictor}`, episode {g.episode} (seed {sweep.seed + g.episode})"
-    done = f"![episode]({GIF_FILE})\n\nEpisode animation: {what}."
-    if path.is_file() and id_path.is_file() and id_path.read_text().strip() == fingerprint:
-        return done
-    id_path.unlink(missing_ok=True)
-    try:
-        render_episode(
-            {**sweep.env_overrides, "predictor": g.predictor},
-            entry.spec,
-            sweep.seed + g.episode,
-            path,
-            policy_params=dict(entry.params),
-        )
-    except Exception as exc:  # noqa: BLE001 - the report is still useful without the GIF
-        logger.warning("could not render the episode GIF: %s: %s", type(exc).__name__, exc)
-        path.unlink(missing_ok=True)
-        return f"The episode animation could not be rendered ({type(exc).__name__}: {exc})."
-    id_path.write_text(fingerprint + "\n")
-    return done
