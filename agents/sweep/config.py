@@ -38,59 +38,26 @@ from typing import Any, Final
 
 import yaml
 
+from agents.sweep.cells import (
+    Cell,
+    EpisodeTask,
+    GifSpec,
+    Key,
+    PolicyEntry,
+    ReferenceSpec,
+    SweepError,
+    _parse_reference,
+)
+
 SWEEP_KEYS: Final[frozenset[str]] = frozenset(
     {"predictors", "policies", "n_episodes", "seed", "env", "gif", "variants", "reference"}
 )
 """Top-level keys of a sweep file."""
 
-Key = tuple[str, str, int] | tuple[str, str, int, str]
-"""(predictor, policy label, episode index), plus the variant name in sweeps with
-``variants``."""
-Cell = tuple[str, str, str]
-"""(predictor, policy label, variant name); the variant is ``""`` without ``variants``."""
 VARIANT_FORBIDDEN: Final[frozenset[str]] = frozenset({"predictor", "data", "layout"})
 """EnvConfig fields a variant may not override (the predictor is an axis; data and layout
 are shared by every cell)."""
 _NAME_RE: Final[re.Pattern[str]] = re.compile(r"[A-Za-z0-9_.+-]+")
-
-
-class SweepError(ValueError):
-    """A user error in a sweep (bad file, name, parameter, data, lock or --out).
-
-    Raised before any episode runs; the CLI prints the message and exits with code 2.
-    """
-
-
-@dataclass(frozen=True)
-class PolicyEntry:
-    """One policy of a sweep: ``spec`` (name or path), its ``label`` and parameters."""
-
-    spec: str
-    label: str
-    params: tuple[tuple[str, Any], ...] = ()
-
-    def __post_init__(self) -> None:
-        if not self.spec or not self.label:
-            raise SweepError(f"policy entries need a non-empty name and label, got {self!r}")
-
-
-@dataclass(frozen=True)
-class ReferenceSpec:
-    """The paired-comparison reference: a predictor and optionally a policy label and a
-    variant (None: the compared cell's own)."""
-
-    predictor: str
-    policy: str | None = None
-    variant: str | None = None
-
-
-@dataclass(frozen=True)
-class GifSpec:
-    """Which episode becomes ``episode.gif``."""
-
-    predictor: str
-    policy: str
-    episode: int = 0
 
 
 def _is_int(value: Any) -> bool:
@@ -376,53 +343,6 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
     )
 
 
-def _parse_reference(
-    raw: Any, predictors: list[str], labels: list[str], variants: list[str], source: str
-) -> ReferenceSpec | None:
-    """``reference`` as a string (matched against the sweep's names, which may contain
-    ``/``) or a mapping with ``predictor`` and optional ``policy``, ``variant``."""
-    if raw is None:
-        return None
-    if isinstance(raw, Mapping):
-        bad = set(raw) - {"predictor", "policy", "variant"}
-        if bad or "predictor" not in raw:
-            raise SweepError(
-                f"{source}: reference mapping needs 'predictor' and optional 'policy', "
-                f"'variant'; got keys {sorted(raw)}"
-            )
-        for k, v in raw.items():
-            if not isinstance(v, str):
-                raise SweepError(f"{source}: reference.{k} must be a string, got {v!r}")
-        return ReferenceSpec(raw["predictor"], raw.get("policy"), raw.get("variant"))
-    if not isinstance(raw, str) or not raw:
-        raise SweepError(
-            f"{source}: 'reference' must be 'predictor[/policy[/variant]]' or a mapping, "
-            f"got {raw!r}"
-        )
-    matches: set[ReferenceSpec] = set()
-    for pred in predictors:
-        if raw == pred:
-            matches.add(ReferenceSpec(pred))
-        for label in labels:
-            if raw == f"{pred}/{label}":
-                matches.add(ReferenceSpec(pred, label))
-            for var in variants:
-                if raw == f"{pred}/{label}/{var}":
-                    matches.add(ReferenceSpec(pred, label, var))
-    if not matches:
-        raise SweepError(
-            f"{source}: reference {raw!r} names no cell; expected 'predictor', "
-            f"'predictor/policy' or 'predictor/policy/variant' with predictors {predictors}, "
-            f"policy labels {labels}" + (f", variants {variants}" if variants else "")
-        )
-    if len(matches) > 1:
-        raise SweepError(
-            f"{source}: reference {raw!r} is ambiguous ({sorted(map(str, matches))}); "
-            "use the mapping form {predictor: ..., policy: ..., variant: ...}"
-        )
-    return matches.pop()
-
-
 def load_sweep(path: str | Path) -> SweepConfig:
     """Read and validate a sweep YAML file."""
     path = Path(path)
@@ -439,25 +359,3 @@ def load_sweep(path: str | Path) -> SweepConfig:
     except yaml.YAMLError as exc:
         raise SweepError(f"{path}: invalid YAML ({exc})") from None
     return parse_sweep(data, source=str(path))
-
-
-@dataclass(frozen=True)
-class EpisodeTask:
-    """One episode of a sweep; :func:`agents.sweep.backends.run_task` is a pure function
-    of it."""
-
-    predictor: str
-    policy: str
-    policy_spec: str
-    policy_params: tuple[tuple[str, Any], ...]
-    episode: int
-    seed: int
-    env: tuple[tuple[str, Any], ...]
-    variant: str = ""
-
-    @property
-    def key(self) -> Key:
-        """(predictor, policy label, episode index[, variant])."""
-        if self.variant:
-            return (self.predictor, self.policy, self.episode, self.variant)
-        return (self.predictor, self.policy, self.episode)
