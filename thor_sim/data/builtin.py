@@ -48,24 +48,20 @@ CACHE_ENV: Final[str] = "THOR_SIM_CACHE"
 DEFAULT_SCENARIO: Final[str] = "sc23"
 DEFAULT_SEED: Final[int] = 0
 
-_KEY_SOURCES: Final[tuple[str, ...]] = (
-    "synthetic/__init__.py",
-    "synthetic/behaviours.py",
-    "synthetic/scenarios.py",
-    "synthetic/simulation.py",
-    "synthetic/generator.py",
-    "world/layout.py",
-    "world/planner.py",
-    "assets/layouts/thor_magni.yaml",
-    "data/builtin.py",
-    "data/archive.py",
-    "data/model.py",
-    "data/vocab.py",
-    "data/processing.py",
-    "data/tracklets.py",
-    "data/formats/act.py",
-)
-"""Files (relative to the package) whose content keys the cache."""
+_KEY_PACKAGES: Final[tuple[str, ...]] = ("synthetic", "data", "world")
+"""Subpackages whose every ``.py`` file keys the cache: the generator and everything it
+uses (a hand-kept file list goes stale when code moves between modules)."""
+_KEY_ASSETS: Final[tuple[str, ...]] = ("assets/layouts/thor_magni.yaml",)
+"""Data files (relative to the package) that also key the cache."""
+
+
+def _key_sources() -> list[str]:
+    """Package-relative paths of every file keying the cache, sorted."""
+    root = Path(str(resources.files("thor_sim")))
+    files = [
+        p.relative_to(root).as_posix() for pkg in _KEY_PACKAGES for p in (root / pkg).rglob("*.py")
+    ]
+    return sorted(files) + list(_KEY_ASSETS)
 
 
 # ---------------------------------------------------------------------- the cache
@@ -81,7 +77,7 @@ def cache_key(scenario: str = DEFAULT_SCENARIO, seed: int = DEFAULT_SEED) -> str
 
     digest = hashlib.sha256()
     root = resources.files("thor_sim")
-    for rel in _KEY_SOURCES:
+    for rel in _key_sources():
         digest.update(rel.encode())
         digest.update(root.joinpath(rel).read_bytes())
     params = GeneratorConfig(scenario=scenario, seed=seed).as_dict()
