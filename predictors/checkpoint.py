@@ -14,17 +14,20 @@ silently treat like the ``none`` predictor).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from pathlib import Path
 from typing import Any, Final
 
+import numpy as np
 import torch
 
 from predictors.learned import Scaler, TransformerPredictor
 from predictors.specs import ModelConfig
 from predictors.transformer import TrackletTransformer
 from thor_sim.data.errors import DataError
+from thor_sim.data.model import TrackletSet
 from thor_sim.data.vocab import Vocabulary
 
 FORMAT: Final[str] = "thor-sim-predictor"
@@ -34,6 +37,16 @@ REQUIRED_KEYS: Final[tuple[str, ...]] = (
     "pred_len", "dt", "metrics",
 )  # fmt: skip
 """Keys every checkpoint holds besides ``format`` and ``version`` (``extra`` is optional)."""
+
+
+def data_hash(ts: TrackletSet) -> str:
+    """16-hex-digit SHA-256 of the tracklets' positions, velocities, actions and classes."""
+    h = hashlib.sha256()
+    for array in (ts.positions, ts.velocities, ts.times, ts.actions, ts.agent_class):
+        a = np.ascontiguousarray(array)
+        h.update(str(a.shape).encode())
+        h.update(a.astype(a.dtype.newbyteorder("<")).tobytes())
+    return h.hexdigest()[:16]
 
 
 def save_predictor(

@@ -13,14 +13,11 @@ recorded hash matches, else the model is trained with the project's trainer
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from pathlib import Path
 
-import numpy as np
-
 from predictors import registry
-from predictors.checkpoint import read_checkpoint, save_predictor
+from predictors.checkpoint import data_hash, read_checkpoint, save_predictor
 from predictors.specs import MODEL_SPECS
 from predictors.training import TrainConfig, train_predictor
 from thor_sim.data.errors import DataError
@@ -28,15 +25,7 @@ from thor_sim.data.model import TrackletSet
 
 log = logging.getLogger(__name__)
 
-
-def data_hash(ts: TrackletSet) -> str:
-    """16-hex-digit SHA-256 of the tracklets' positions, velocities, actions and classes."""
-    h = hashlib.sha256()
-    for array in (ts.positions, ts.velocities, ts.times, ts.actions, ts.agent_class):
-        a = np.ascontiguousarray(array)
-        h.update(str(a.shape).encode())
-        h.update(a.astype(a.dtype.newbyteorder("<")).tobytes())
-    return h.hexdigest()[:16]
+__all__ = ["data_hash", "default_checkpoint"]
 
 
 def _matches(path: Path, digest: str) -> bool:

@@ -1,17 +1,20 @@
-"""Predictor names → predictors. Resolving a name never trains a model or generates data.
+"""Predictor names → predictors. Resolving a name never trains a model.
 
 * Untrained baselines (``none``, ``oracle``, ``cvm``, ``cvm-mean``, ``cvm-gauss``) are built
   from :data:`BUILTIN_PREDICTORS`.
 * A trained model's name (``tf-agent-action``, ...) loads its default checkpoint for the
   built-in data (:func:`default_checkpoint_path`): the one cached by
   ``thor-sim predictors defaults`` (or ``thor-sim demo``) for the current built-in data
-  set, else the one shipped in ``predictors/checkpoints/``. When neither exists the error
-  names the command that creates it.
+  set, else the one shipped in ``predictors/checkpoints/`` provided the data hash recorded
+  in it equals the hash of the current built-in tracklets (a shipped checkpoint trained on
+  another version of the built-in data is refused, not used). When neither exists the
+  error names the command that creates it.
 * Anything else is a checkpoint path (:func:`predictors.checkpoint.load_predictor`).
 """
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -75,24 +78,53 @@ def builtin_cache_dir() -> Path | None:
 
 def default_checkpoint_path(name: str) -> Path:
     """The default checkpoint of trained model ``name``: cached for the current built-in
-    data (by ``thor-sim predictors defaults``), else shipped. Never trains.
+    data (by ``thor-sim predictors defaults``), else shipped when it was trained on the
+    current built-in data (checked by data hash). Never trains.
 
     Raises:
-        DataError: ``name`` is not a trained model, or it has no default checkpoint.
+        DataError: ``name`` is not a trained model, it has no default checkpoint, or the
+            shipped one was trained on other built-in data.
     """
     if name not in MODEL_SPECS:
         raise DataError(f"no default checkpoint for {name!r}; expected one of {list(MODEL_SPECS)}")
     cached_dir = builtin_cache_dir()
-    candidates = [] if cached_dir is None else [cached_dir / f"{name}.pt"]
-    candidates.append(SHIPPED_DIR / f"{name}.pt")
-    for path in candidates:
-        if path.is_file():
-            return path
+    cached = None if cached_dir is None else cached_dir / f"{name}.pt"
+    if cached is not None and cached.is_file():
+        return cached
+    shipped = SHIPPED_DIR / f"{name}.pt"
+    if shipped.is_file():
+        recorded, current = _shipped_data_hashes(shipped)
+        if recorded == current:
+            return shipped
+        raise DataError(
+            f"the shipped {name} checkpoint {shipped} was trained on built-in data with hash "
+            f"{recorded}, but the current built-in data hashes to {current}; "
+            f"retrain it with `thor-sim predictors defaults --models {name}` (or `--ship` to "
+            "replace the shipped one), or pass a checkpoint path"
+        )
+    candidates = [p for p in (cached, shipped) if p is not None]
     raise DataError(
         f"no default checkpoint for {name!r} (looked for {', '.join(map(str, candidates))}); "
         f"create it with `thor-sim predictors defaults --models {name}` (or `thor-sim demo`), "
         "or pass a checkpoint path"
     )
+
+
+@functools.lru_cache(maxsize=1)
+def _builtin_data_hash() -> str:
+    from predictors.checkpoint import data_hash
+    from thor_sim.data.builtin import default_tracklets
+
+    return data_hash(default_tracklets())
+
+
+def _shipped_data_hashes(path: Path) -> tuple[str | None, str]:
+    """(data hash recorded in shipped checkpoint ``path``, hash of the current built-in
+    tracklets); computing the latter generates the built-in data once if it is missing."""
+    from predictors.checkpoint import read_checkpoint
+
+    recorded = read_checkpoint(path).get("extra", {}).get("data_hash")
+    return recorded, _builtin_data_hash()
 
 
 def get_predictor(spec: str | Path | Predictor, **kwargs: Any) -> Predictor:
