@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -243,13 +245,20 @@ def test_cli_generate_json_and_errors(tmp_path: Path) -> None:
 def test_default_data_dir_caches(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(builtin.CACHE_ENV, str(tmp_path))
     monkeypatch.setitem(PRESETS, "sc23", replace(PRESETS["sc23"], default_runs=1))
-    (tmp_path / "sc23-seed0-0000000000000000").mkdir()  # a stale set of an older generator
+    # sets of three older generators, used 30, 20 and 10 s ago: the oldest is pruned
+    for age, name in ((30, "a"), (20, "b"), (10, "c")):
+        old = tmp_path / f"sc23-seed0-{name * 16}"
+        old.mkdir()
+        os.utime(old, (time.time() - age, time.time() - age))
     first = builtin.default_data_dir()
     assert first.parent == tmp_path and first.name.startswith("sc23-seed0-")
     stamp = (first / "merged_data.csv").stat().st_mtime_ns
     assert builtin.default_data_dir() == first
     assert (first / "merged_data.csv").stat().st_mtime_ns == stamp
-    assert [p.name for p in tmp_path.iterdir()] == [first.name]  # no partial directories
+    assert builtin.KEEP_DATA_SETS == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(  # no partial directories
+        [first.name, "sc23-seed0-" + "b" * 16, "sc23-seed0-" + "c" * 16]
+    )
     assert len(builtin.cache_key()) == 16
     assert builtin.cache_key(seed=1) != builtin.cache_key()
 

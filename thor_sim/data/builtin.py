@@ -13,6 +13,7 @@ imports the generator (lazily); the generator never imports this module.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
@@ -106,6 +107,7 @@ def default_data_dir(*, regenerate: bool = False) -> Path:
     root = cache_root()
     target = root / f"{DEFAULT_SCENARIO}-seed{DEFAULT_SEED}-{cache_key()}"
     if _complete(target) and not regenerate:
+        _touch(target)
         return target
     root.mkdir(parents=True, exist_ok=True)
     logger.info("generating the built-in data set into %s", target)
@@ -123,11 +125,31 @@ def default_data_dir(*, regenerate: bool = False) -> Path:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
-    for stale in root.glob(f"{DEFAULT_SCENARIO}-seed{DEFAULT_SEED}-*"):
-        if stale != target and stale.is_dir():
-            logger.info("removing stale built-in data set %s", stale)
-            shutil.rmtree(stale, ignore_errors=True)
+    _prune(root, keep=target)
     return target
+
+
+KEEP_DATA_SETS = 3
+"""Built-in data sets (other generator versions) kept in the cache: the most recently
+used ones, so checkouts of different versions sharing a cache do not regenerate each
+other's data on every switch."""
+
+
+def _touch(directory: Path) -> None:
+    """Mark ``directory`` as used now (its mtime orders :func:`_prune`)."""
+    with contextlib.suppress(OSError):  # a read-only cache is still usable
+        os.utime(directory)
+
+
+def _prune(root: Path, *, keep: Path) -> None:
+    """Remove all but the :data:`KEEP_DATA_SETS` most recently used built-in sets."""
+    others = [
+        p for p in root.glob(f"{DEFAULT_SCENARIO}-seed{DEFAULT_SEED}-*") if p.is_dir() and p != keep
+    ]
+    others.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+    for stale in others[KEEP_DATA_SETS - 1 :]:
+        logger.info("removing least recently used built-in data set %s", stale)
+        shutil.rmtree(stale, ignore_errors=True)
 
 
 @functools.lru_cache(maxsize=1)
