@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError, fmt_num
+from thor_sim.data.vocab import AGENT_CLASS_INDEX, canonical_agent_class
 
 MAX_ABS_METRES: Final[float] = 100.0
 """|x| or |y| above this [m] means the file is in millimetres (the lab is about 20 m x 8 m)."""
@@ -44,6 +45,22 @@ def map_labels(
             line = int(lines[np.flatnonzero(codes == i)[0]])
             raise DataError(exc.reason, file=file, line=line, column=column) from None
     return mapped[codes]
+
+
+def class_indices(
+    labels: np.ndarray, *, file: str, column: str, lines: np.ndarray, unknown_class: str | None
+) -> np.ndarray:
+    """Agent-class indices (n,) int64 of raw class labels (n,) (aliases accepted; an unknown
+    label is an error naming its first line, or ``unknown_class`` when given)."""
+    return map_labels(
+        labels,
+        lambda label: AGENT_CLASS_INDEX[
+            canonical_agent_class(label, source=file, unknown_class=unknown_class)
+        ],
+        file=file,
+        column=column,
+        lines=lines,
+    )
 
 
 def integer_column(frame: pd.DataFrame, column: str, *, file: str, lines: np.ndarray) -> np.ndarray:

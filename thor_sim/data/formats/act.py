@@ -14,17 +14,15 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError
-from thor_sim.data.formats._columns import integer_column, map_labels, text_column
+from thor_sim.data.formats._columns import class_indices, integer_column, map_labels, text_column
 from thor_sim.data.formats._csv import read_table
 from thor_sim.data.formats._recordings import tracklets_and_recordings
 from thor_sim.data.formats._rows import TrackRows, first_appearance_codes
 from thor_sim.data.model import TRACKLET_LENGTH, Recording, TrackletSet
 from thor_sim.data.vocab import (
     ACTIONS,
-    AGENT_CLASS_INDEX,
     AGENT_CLASSES,
     action_index,
-    canonical_agent_class,
 )
 
 NAME: Final[str] = "act"
@@ -94,14 +92,12 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
         ag_id=text_column(frame, "ag_id"),
         recording=text_column(frame, "file_name"),
         scenario=scenario,
-        agent_class=map_labels(
+        agent_class=class_indices(
             text_column(frame, "agent_type"),
-            lambda label: AGENT_CLASS_INDEX[
-                canonical_agent_class(label, source=file, unknown_class=unknown_class)
-            ],
             file=file,
             column="agent_type",
             lines=lines,
+            unknown_class=unknown_class,
         ),
         action=map_labels(
             text_column(frame, "action"),

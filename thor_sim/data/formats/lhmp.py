@@ -21,12 +21,17 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError, fmt_num
-from thor_sim.data.formats._columns import check_finite, integer_column, map_labels, text_column
+from thor_sim.data.formats._columns import (
+    check_finite,
+    class_indices,
+    integer_column,
+    text_column,
+)
 from thor_sim.data.formats._csv import read_table
 from thor_sim.data.formats._recordings import tracklets_and_recordings
 from thor_sim.data.formats._rows import TrackRows, first_appearance_codes
 from thor_sim.data.model import Recording, TrackletSet
-from thor_sim.data.vocab import AGENT_CLASS_INDEX, NO_ACTION, canonical_agent_class
+from thor_sim.data.vocab import NO_ACTION
 
 logger = logging.getLogger(__name__)
 
@@ -124,14 +129,12 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
         ag_id=ag_id,
         recording=split_runs(time, ag_id, map_name, file=file, lines=lines),
         scenario=np.full(n, Path(path).stem, dtype=object),
-        agent_class=map_labels(
+        agent_class=class_indices(
             text_column(frame, "data_label"),
-            lambda label: AGENT_CLASS_INDEX[
-                canonical_agent_class(label, source=file, unknown_class=unknown_class)
-            ],
             file=file,
             column="data_label",
             lines=lines,
+            unknown_class=unknown_class,
         ),
         action=np.full(n, NO_ACTION, dtype=np.int64),
         tracklet_key=first_appearance_codes(tracklet_id),

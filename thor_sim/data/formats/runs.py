@@ -21,12 +21,18 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError
-from thor_sim.data.formats._columns import check_finite, check_metres, map_labels, text_column
+from thor_sim.data.formats._columns import (
+    check_finite,
+    check_metres,
+    class_indices,
+    map_labels,
+    text_column,
+)
 from thor_sim.data.formats._csv import read_table
 from thor_sim.data.formats._recordings import inferred_step, recordings_from_rows, snap_to_grid
 from thor_sim.data.formats._rows import TrackRows
 from thor_sim.data.model import Recording
-from thor_sim.data.vocab import AGENT_CLASS_INDEX, NO_ACTION, action_index, canonical_agent_class
+from thor_sim.data.vocab import NO_ACTION, action_index
 
 logger = logging.getLogger(__name__)
 
@@ -160,14 +166,12 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
         ag_id=ag_id[person],
         recording=np.full(n, Path(path).name, dtype=object),
         scenario=np.full(n, scenario_of(path), dtype=object),
-        agent_class=map_labels(
+        agent_class=class_indices(
             text_column(frame, "data_label")[person],
-            lambda label: AGENT_CLASS_INDEX[
-                canonical_agent_class(label, source=file, unknown_class=unknown_class)
-            ],
             file=file,
             column="data_label",
             lines=lines,
+            unknown_class=unknown_class,
         ),
         action=np.full(n, NO_ACTION, dtype=np.int64),
         frame_id=frame["frame_id"].to_numpy(dtype=np.float64)[person]
