@@ -161,6 +161,28 @@ def run_episode(
         env.close()
 
 
+class PlanRelay:
+    """A policy that, after each ``predict``, hands the wrapped policy's ``planned_path``
+    ((T, 2) world-frame [m] or None; absent counts as None) to the env's frames."""
+
+    def __init__(self, policy: Policy, env: WarehouseNavEnv) -> None:
+        self.policy = policy
+        self.env = env
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        out = self.policy.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        self.env.set_planned_path(getattr(self.policy, "planned_path", None))
+        return out
+
+
 def render_episode(
     env_config: Mapping[str, Any] | EnvConfig,
     policy_spec: str | Path | Policy,
@@ -170,17 +192,22 @@ def render_episode(
     policy_params: Mapping[str, Any] | None = None,
     episode_options: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run one episode like :func:`run_episode` and write its animation (GIF/MP4) to ``path``."""
+    """Run one episode like :func:`run_episode` and write its animation (GIF/MP4) to
+    ``path`` at the env's ``metadata["render_fps"]`` (1 / dt: real time). Frames show
+    the policy's ``planned_path`` when it has one."""
     from thor_sim.world.render import write_animation
 
     env = make_env(env_config, render_mode="rgb_array")
     frames: list[np.ndarray] = []
+    fps = float(env.metadata["render_fps"])
     try:
         policy = resolve_policy(policy_spec, env.config, policy_params)
-        metrics = rollout(env, policy, seed, episode_options, on_frame=frames.append)
+        metrics = rollout(
+            env, PlanRelay(policy, env), seed, episode_options, on_frame=frames.append
+        )
     finally:
         env.close()
-    write_animation(frames, Path(path))
+    write_animation(frames, Path(path), fps=fps)
     return metrics
 
 

@@ -173,42 +173,72 @@ def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -
     plt.close(fig)
 
 
-def plot_error_vs_collision(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -> None:
-    """Closed-loop ADE [m] (x) against collision rate (y), one point per predictor ×
-    policy with 95% CI bars; predictors without trajectory forecasts are omitted."""
+PREDICTOR_COLORS: Final[tuple[str, ...]] = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf",
+)  # fmt: skip
+"""Colour of the i-th predictor of a sweep (cycling) in forecast_error_vs_collision.png."""
+POLICY_MARKERS: Final[str] = "osD^vP*Xhp"
+"""Marker of the i-th policy series (cycling)."""
+
+
+def error_vs_collision_figure(sweep: SweepConfig, summary: list[dict[str, Any]]) -> Any:
+    """The figure of :func:`plot_error_vs_collision`: colour per predictor
+    (:data:`PREDICTOR_COLORS`), marker per policy series (:data:`POLICY_MARKERS`), one
+    legend of each (only the entries that have a point)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
-    markers = "osD^vP*X"
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
+    shown_preds: dict[str, str] = {}
+    shown_pols: dict[str, str] = {}
     for j, pol in enumerate(_series(sweep)):
-        for pred in sweep.predictors:
+        marker = POLICY_MARKERS[j % len(POLICY_MARKERS)]
+        for i, pred in enumerate(sweep.predictors):
+            color = PREDICTOR_COLORS[i % len(PREDICTOR_COLORS)]
             row = _row(summary, pred, pol)
             ade = _bounds(row["metrics"].get("ade", {}))
             col = _bounds(row["metrics"].get("collision", {}))
             if ade is None or col is None:
                 continue
             ax.errorbar(
-                ade[0],
-                col[0],
-                xerr=[[ade[1]], [ade[2]]],
-                yerr=[[col[1]], [col[2]]],
-                fmt=markers[j % len(markers)],
-                capsize=3,
-                label=pol,
-            )
-            ax.annotate(
-                pred, (ade[0], col[0]), textcoords="offset points", xytext=(4, 4), fontsize=8
-            )
-    handles, labels = ax.get_legend_handles_labels()
-    unique = dict(zip(labels, handles, strict=True))
-    if unique:
-        ax.legend(unique.values(), unique.keys(), title="policy", fontsize=8)
+                ade[0], col[0], xerr=[[ade[1]], [ade[2]]], yerr=[[col[1]], [col[2]]],
+                fmt=marker, color=color, markeredgecolor="black", markeredgewidth=0.5,
+                ecolor=color, capsize=3, alpha=0.9,
+            )  # fmt: skip
+            shown_preds[pred], shown_pols[pol] = color, marker
+    if shown_preds:
+        by_predictor = ax.legend(
+            [Line2D([], [], color=c, lw=2.5) for c in shown_preds.values()],
+            list(shown_preds), title="predictor (colour)", fontsize=8, title_fontsize=8,
+            loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+        )  # fmt: skip
+        ax.add_artist(by_predictor)
+        ax.legend(
+            [
+                Line2D([], [], marker=m, color="white", markerfacecolor="#bbbbbb",
+                       markeredgecolor="black", markersize=7, linestyle="none")
+                for m in shown_pols.values()
+            ],
+            list(shown_pols), title="policy (marker)", fontsize=8, title_fontsize=8,
+            loc="lower left", bbox_to_anchor=(1.01, 0.0), borderaxespad=0.0,
+        )  # fmt: skip
     ax.set_xlabel("closed-loop ADE [m]")
     ax.set_ylabel("collision rate")
     ax.set_title("Forecast error vs collisions (95% CI)")
+    return fig
+
+
+def plot_error_vs_collision(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -> None:
+    """Closed-loop ADE [m] (x) against collision rate (y), one point per predictor ×
+    policy with 95% CI bars, coloured by predictor with one marker per policy;
+    predictors without trajectory forecasts are omitted."""
+    import matplotlib.pyplot as plt
+
+    fig = error_vs_collision_figure(sweep, summary)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 

@@ -72,6 +72,13 @@ class EpisodeRecorder:
         if forecast.action_probs is not None:
             self._forecast_probs.append(forecast.action_probs[keep].copy())
 
+    def forecast_at(self, step: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The finite forecasts logged at policy ``step`` as (recording rows (F,),
+        positions (F, 12, 2) [m]), or None when that step logged none (for rendering)."""
+        if not self._forecast_steps or int(self._forecast_steps[-1][0]) != step:
+            return None
+        return self._forecast_people[-1], self._forecast_positions[-1]
+
     def build(
         self,
         *,

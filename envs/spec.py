@@ -257,6 +257,8 @@ def run_spec(
         def act(i: int) -> np.ndarray:
             nonlocal state
             a, state = policy.predict(obs, state=state, episode_start=None, deterministic=True)
+            if render:
+                env.set_planned_path(getattr(policy, "planned_path", None))
             return np.asarray(a, dtype=np.float32)
 
         n_max = env.config.max_steps

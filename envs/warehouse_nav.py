@@ -104,7 +104,9 @@ class WarehouseNavEnv(gym.Env):
     - v0: initial version.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 5}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 2.5}
+    """Class defaults for the default ``dt`` = 0.4 s; each instance sets ``render_fps`` to
+    its own 1 / dt, so recorded videos play in real time."""
 
     def __init__(
         self,
@@ -123,6 +125,13 @@ class WarehouseNavEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.config = config
         self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / config.dt}
+        self.planned_path: np.ndarray | None = None
+        self._window: Any = None
+        if render_mode == "human":
+            from thor_sim.world.render_window import import_pygame
+
+            import_pygame()  # fail now, naming the extra, not at the first frame
         # Programmatic scenes (tests, notebooks) override the config's file paths.
         self.recordings = (
             tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
@@ -201,6 +210,9 @@ class WarehouseNavEnv(gym.Env):
         batch, rows = self.forecast_inputs()
         forecast = self.predictor.predict(batch) if batch is not None else None
         obs = self._observe(forecast, rows)
+        self.planned_path = None
+        if self.render_mode == "human":
+            self.render()
         return obs, {
             "recording": rec.name,
             "start_time": self._t0,
@@ -295,6 +307,8 @@ class WarehouseNavEnv(gym.Env):
         if terminated or truncated:
             self._done = True
             info["episode_metrics"] = self.episode_metrics(success=reached, timeout=truncated)
+        if self.render_mode == "human":
+            self.render()
         return obs, reward, terminated, truncated, info
 
     def _observe(self, forecast: Forecast | None, rows: np.ndarray) -> dict[str, np.ndarray]:
@@ -338,18 +352,70 @@ class WarehouseNavEnv(gym.Env):
         """The per-episode report (see :func:`thor_sim.metrics.compute_episode_metrics`)."""
         return compute_episode_metrics(self.episode_log(success=success, timeout=timeout))
 
+    def set_planned_path(self, path: np.ndarray | None) -> None:
+        """The path the policy plans, (T, 2) world-frame [m] or None, drawn in the next
+        frames (render loops pass a policy's ``planned_path`` after each ``predict``)."""
+        if path is None:
+            self.planned_path = None
+            return
+        arr = np.asarray(path, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise ValueError(f"planned_path must be a (T, 2) array [m], got shape {arr.shape}")
+        self.planned_path = arr.copy()
+
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
+        """``rgb_array``: the frame (H, W, 3) uint8; ``human``: show it in a pygame window
+        paced to ``metadata["render_fps"]`` (also done by every reset and step) and return
+        None. The frame shows the people coloured by action, each forecast from its person
+        in that colour with the logged future dashed beside it, the robot with its trail,
+        goal and :attr:`planned_path`, and the contacts so far."""
+        if self.render_mode is None:
             return None
+        frame = self._render_frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            from thor_sim.world.render_window import FrameWindow
+
+            self._window = FrameWindow(self.metadata["render_fps"], "thor-sim WarehouseNav-v1")
+        self._window.show(frame)
+        return None
+
+    def _render_frame(self) -> np.ndarray:
         from thor_sim.world.render import render_frame
 
         assert self._world is not None
-        fc = self._observed.forecast_world if self._observed is not None else None
+        recorder, rec = self.recorder, self.recording
+        logged = recorder.forecast_at(self.steps)
+        rows = forecasts = futures = None
+        if logged is not None:
+            rows, forecasts = logged
+            g = self.grid_index
+            futures = rec.positions[rows, g + 1 : g + 1 + PREDICTION_LENGTH]
+        # A contact is flagged midway between the robot and the person (at the robot for
+        # a wall or obstacle) where it began.
+        contacts = [
+            (np.add(ev.robot_position, ev.person_position or ev.robot_position)) / 2.0
+            for ev in recorder.collisions
+            if ev.robot_position is not None
+        ]
         return render_frame(
             self.layout,
             self._world.people_state(),
             robot=(self.robot.position, self.robot.heading, self.config.robot_radius),
             goal=self.goal,
-            forecasts=list(fc) if fc is not None else None,
+            forecasts=forecasts,
+            forecast_rows=rows,
+            logged_futures=futures,
+            trail=np.array(recorder.positions),
+            planned_path=self.planned_path,
+            contacts=np.array(contacts) if contacts else None,
+            in_contact=any(ev.step == self.steps for ev in recorder.collisions),
             time=self.steps * self.config.dt,
         )
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        super().close()

@@ -56,7 +56,7 @@ def run(
         if render is not None:
             from thor_sim.world.render import write_animation
 
-            write_animation(list(result.frames), render, fps=5)
+            write_animation(list(result.frames), render, fps=1.0 / episode.env_config().dt)
     if json_out:
         print_json(result.metrics)
         return
