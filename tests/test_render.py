@@ -303,4 +303,4 @@ def test_cli_render_bad_suffix(tmp_path: Path) -> None:
         app, ["data", "render", str(FIXTURE), "--out", str(tmp_path / "a.txt")]
     )
     assert result.exit_code == 2
-    assert "must end in one of" in result.output
+    assert result.stderr == "error: --out must end in one of .gif, .mp4, .png, got 'a.txt'\n"

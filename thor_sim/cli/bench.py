@@ -12,7 +12,7 @@ app = typer.Typer(no_args_is_help=True)
 @app.command("env")
 def env(
     steps: int = typer.Option(2000, "--steps", min=100, help="Env steps per predictor."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help="Reset seed and random actions of the run."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Env steps per second per predictor vs the bare pymunk replay loop (one run)."""

@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -164,10 +165,98 @@ def command_with_errors(func: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
+def command_name(ctx: click.Context | None) -> str:
+    """``thor-sim <group> <command>`` of a click context (the program name as installed,
+    whatever ``argv[0]`` was)."""
+    names: list[str] = []
+    while ctx is not None and ctx.parent is not None:
+        names.append(ctx.info_name or "")
+        ctx = ctx.parent
+    return " ".join(["thor-sim", *reversed(names)])
+
+
+def usage_error(exc: click.UsageError) -> NoReturn:
+    """A command-line usage error (unknown option, bad value, missing argument) in the one
+    error style: ``error: <message> (see '<command> --help')`` on stderr, exit code 2."""
+    # typer >= 0.2x words choice errors as validation errors ("Value error, 'x' is not …").
+    message = " ".join(exc.format_message().split()).rstrip(".").replace(": Value error, ", ": ")
+    extra = re.fullmatch(r"Got unexpected extra argument(?:s|\(s\))? \((.*)\)", message)
+    if extra and extra.group(1).split()[0].lower() in {"true", "false", "yes", "no", "0", "1"}:
+        message += "; a flag takes no value (write --json, not --json true)"
+    typer.echo(f"error: {message} (see '{command_name(exc.ctx)} --help')", err=True)
+    raise typer.Exit(code=EXIT_USER_ERROR) from None
+
+
+def _no_args_help() -> tuple[type[BaseException], ...]:
+    found = [
+        cls
+        for module in (
+            click.exceptions,
+            getattr(getattr(typer, "_click", None), "exceptions", None),
+        )
+        if module is not None
+        for cls in [getattr(module, "NoArgsIsHelpError", None)]
+        if isinstance(cls, type)
+    ]
+    return tuple(found)
+
+
+_NO_ARGS_HELP: Final[tuple[type[BaseException], ...]] = _no_args_help()
+"""``no_args_is_help`` shows the help through a usage error: left to typer."""
+
+
+def _usage_errors() -> tuple[type[BaseException], ...]:
+    found: list[type[BaseException]] = [click.UsageError]
+    vendored = getattr(getattr(typer, "_click", None), "exceptions", None)
+    cls = getattr(vendored, "UsageError", None)
+    if isinstance(cls, type) and issubclass(cls, BaseException):
+        found.append(cls)
+    return tuple(found)
+
+
+_USAGE_ERRORS: Final[tuple[type[BaseException], ...]] = _usage_errors()
+
+
+def show_flags_as_flags(command: click.Command, ctx: click.Context) -> None:
+    """Give every boolean flag of ``command`` and its subcommands (``--json``,
+    ``--help``, …) an empty metavar, so help lists ``--json`` and not ``--json <bool>``
+    (a flag takes no value: ``--json true`` is an error)."""
+    params = list(command.params)
+    help_option = command.get_help_option(ctx)
+    if help_option is not None:
+        params.append(help_option)
+    for param in params:
+        if getattr(param, "is_flag", False) and param.metavar is None:
+            param.metavar = ""
+    for sub in getattr(command, "commands", {}).values():
+        show_flags_as_flags(sub, ctx)
+
+
 class ExitCodeGroup(TyperGroup):
     """The top-level command group: applies the exit-code contract to anything a
-    command lets escape (user errors → 2, everything else → 70)."""
+    command lets escape (user errors → 2, everything else → 70) and prints usage errors
+    in the same one-line style as user errors."""
+
+    def make_context(
+        self,
+        info_name: str | None,
+        args: list[str],
+        parent: click.Context | None = None,
+        **extra: Any,
+    ) -> click.Context:
+        show_flags_as_flags(self, click.Context(self))
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except _NO_ARGS_HELP:
+            raise
+        except _USAGE_ERRORS as exc:
+            usage_error(exc)  # type: ignore[arg-type]
 
     def invoke(self, ctx: click.Context) -> Any:
-        with user_errors():
-            return super().invoke(ctx)
+        try:
+            with user_errors():
+                return super().invoke(ctx)
+        except _NO_ARGS_HELP:
+            raise
+        except _USAGE_ERRORS as exc:
+            usage_error(exc)  # type: ignore[arg-type]

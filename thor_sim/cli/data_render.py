@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from thor_sim.data.model import Recording
+    from thor_sim.world.layout import Layout
 
 logger = logging.getLogger(__name__)
 
@@ -55,7 +56,14 @@ def render(
         float,
         typer.Option("--start", min=0.0, help="Start (s after the recording's first sample)."),
     ] = 0.0,
-    duration: Annotated[float, typer.Option("--duration", min=0.0, help="Length (s).")] = 20.0,
+    duration: Annotated[
+        float | None,
+        typer.Option(
+            "--duration",
+            min=0.0,
+            help="Length (s); default 20 s for an animation, the whole recording for --heatmap.",
+        ),
+    ] = None,
     fps: Annotated[
         float, typer.Option("--fps", min=0.1, help="Frames per second (real-time playback).")
     ] = 5.0,
@@ -68,17 +76,27 @@ def render(
         ),
     ] = None,
     width: Annotated[int, typer.Option("--width", min=160, help="Frame width (px).")] = 960,
+    heatmap: Annotated[
+        bool,
+        typer.Option(
+            "--heatmap",
+            help="Write the recording's occupancy heatmap (person-seconds per cell, log "
+            "scale) to --out FILE.png instead of a replay.",
+        ),
+    ] = False,
+    cell: Annotated[float, typer.Option("--cell", min=0.05, help="Heatmap cell side (m).")] = 0.25,
     json_output: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
-    """Replay a recording in the warehouse and write an animation or a still."""
+    """Replay a recording in the warehouse as an animation or a still, or its heatmap."""
     with user_errors(ValueError):
         from thor_sim.world.layout import default_layout, load_layout
         from thor_sim.world.render import SUFFIXES, replay_frames, write_animation
 
-        if out.suffix.lower() not in SUFFIXES:
-            raise typer.BadParameter(
-                f"must end in one of {', '.join(SUFFIXES)}, got {out.name!r}", param_hint="--out"
-            )
+        allowed = (".png",) if heatmap else SUFFIXES
+        if out.suffix.lower() not in allowed:
+            what = "--out of --heatmap" if heatmap else "--out"
+            ends = allowed[0] if len(allowed) == 1 else f"one of {', '.join(allowed)}"
+            raise ValueError(f"{what} must end in {ends}, got {out.name!r}")
         if data is None:
             from thor_sim.data.builtin import default_recordings
 
@@ -99,13 +117,18 @@ def render(
             if layout is None and data is None
             else load_layout("auto" if layout is None else layout, recordings=recordings)
         )
+        if heatmap:
+            _write_heatmap(world_layout, chosen, out, start, duration, cell, width, json_output)
+            return
         if out.suffix.lower() == ".png":
             duration = 0.0
+        elif duration is None:
+            duration = 20.0
         shapes: list[tuple[int, ...]] = []
 
         def frames() -> Iterator[np.ndarray]:
             for frame in replay_frames(
-                world_layout, chosen, start=start, duration=duration, fps=fps, width=width
+                world_layout, chosen, start=start, duration=duration or 0.0, fps=fps, width=width
             ):
                 shapes.append(frame.shape)
                 yield frame
@@ -127,3 +150,37 @@ def render(
             typer.echo(
                 f"wrote {out} ({len(shapes)} frames of {chosen.name}, {frame_width}x{height})"
             )
+
+
+def _write_heatmap(
+    layout: Layout,
+    recording: Recording,
+    out: Path,
+    start: float,
+    duration: float | None,
+    cell: float,
+    width: int,
+    json_output: bool,
+) -> None:
+    from thor_sim.world.heatmap import occupancy, plot_occupancy
+
+    occ = occupancy(layout, recording, cell=cell, start=start, duration=duration)
+    size = plot_occupancy(layout, recording, occ, out, width=width)
+    summary = {
+        "out": str(out),
+        "recording": recording.name,
+        "start_s": occ.start,
+        "end_s": occ.end,
+        "cell_m": occ.cell,
+        "n_samples": occ.n_samples,
+        "n_outside": occ.n_outside,
+        "max_seconds": float(occ.seconds.max()),
+        "size": list(size),
+    }
+    if json_output:
+        print_json(summary)
+    else:
+        typer.echo(
+            f"wrote {out} (occupancy of {recording.name}, {occ.start:.1f}-{occ.end:.1f} s, "
+            f"{occ.n_samples} samples, {size[0]}x{size[1]})"
+        )

@@ -80,13 +80,24 @@ def stats(
             "and the per-action speed ratios to the published table.",
         ),
     ] = False,
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            "--plot",
+            help="Also write FILE.png: speed distribution per action and tracklet counts "
+            "per agent class and per action.",
+        ),
+    ] = None,
     json_output: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Speed, acceleration and distance statistics per agent class and action."""
     with user_errors():
+        if plot is not None and plot.suffix.lower() != ".png":
+            raise ValueError(f"--plot must end in .png, got {plot.name!r}")
         from thor_sim.data.loaders import load
         from thor_sim.data.stats import compute_stats
 
+        title = "built-in data" if path is None else path.name
         if path is None:
             from thor_sim.data.builtin import default_data_dir
 
@@ -105,10 +116,17 @@ def stats(
 
             summary["predictability"] = predictability_report(result.tracklets)
             summary["calibration"] = calibration_table(result.tracklets)
+        if plot is not None:
+            from thor_sim.data.plots import plot_stats
+
+            plot_stats(result.tracklets, plot, title=title)
+            summary["plot"] = str(plot)
         if json_output:
             print_json(summary)
         else:
             _print_table(summary)
+            if plot is not None:
+                typer.echo(f"wrote {plot}")
             if predictability:
                 from thor_sim.cli.data_generate import print_calibration, print_predictability
 

@@ -64,7 +64,12 @@ def train(
     predictor: str = typer.Option("cvm", "--predictor", help="Predictor in the loop."),
     timesteps: int = typer.Option(100_000, "--timesteps", min=1, help="Total env steps."),
     n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised envs (one predictor call)."),
-    seed: int = typer.Option(0, "--seed", min=0),
+    seed: int = typer.Option(
+        0,
+        "--seed",
+        min=0,
+        help="Seeds torch, numpy, the actions and env i's first reset (seed + i).",
+    ),
     env: Annotated[
         list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
     ] = None,
@@ -73,7 +78,9 @@ def train(
         50_000, "--checkpoint-freq", min=0, help="Env steps; 0 = off."
     ),
     eval_freq: int = typer.Option(20_000, "--eval-freq", min=0, help="Env steps; 0 = off."),
-    eval_episodes: int = typer.Option(10, "--eval-episodes", min=1),
+    eval_episodes: int = typer.Option(
+        10, "--eval-episodes", min=1, help="Episodes of the fixed evaluation set."
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a policy with stable-baselines3; DIR/model.zip then loads by path as a policy."""

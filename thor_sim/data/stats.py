@@ -19,6 +19,24 @@ def _mean_std(values: np.ndarray) -> tuple[float, float]:
     return float(np.mean(values)), float(np.std(values))
 
 
+def _time_steps(tracklets: TrackletSet, dt: float | None) -> np.ndarray:
+    """(N, L-1) time step [s] before each step k >= 1: ``dt`` or the recorded deltas
+    (DataError naming the tracklet when they do not increase)."""
+    n, length = len(tracklets), tracklets.length
+    if dt is not None:
+        if not dt > 0:
+            raise DataError(f"dt must be > 0 s, got {dt}")
+        return np.full((n, length - 1), float(dt))
+    steps = np.diff(tracklets.times, axis=1)
+    if np.any(~(steps > 0)):
+        i, k = np.argwhere(~(steps > 0))[0]
+        raise DataError(
+            f"tracklet {tracklets.tracklet_id[i]} has a non-increasing time at step "
+            f"{k + 1}; pass dt= to use a fixed step"
+        )
+    return steps
+
+
 def compute_stats(tracklets: TrackletSet, *, dt: float | None = None) -> dict[str, Any]:
     """Speed, acceleration and distance statistics of a tracklet set.
 
@@ -44,19 +62,8 @@ def compute_stats(tracklets: TrackletSet, *, dt: float | None = None) -> dict[st
         ``speed_mean``, ``speed_std``, ``acceleration_mean``, ``distance_mean``,
         ``distance_std``) for every action present.
     """
-    n, length = len(tracklets), tracklets.length
-    if dt is not None:
-        if not dt > 0:
-            raise DataError(f"dt must be > 0 s, got {dt}")
-        steps = np.full((n, length - 1), float(dt))
-    else:
-        steps = np.diff(tracklets.times, axis=1)
-        if np.any(~(steps > 0)):
-            i, k = np.argwhere(~(steps > 0))[0]
-            raise DataError(
-                f"tracklet {tracklets.tracklet_id[i]} has a non-increasing time at step "
-                f"{k + 1}; pass dt= to use a fixed step"
-            )
+    n = len(tracklets)
+    steps = _time_steps(tracklets, dt)
     displacement = np.linalg.norm(np.diff(tracklets.positions, axis=1), axis=2)  # (N, L-1)
     speed = displacement / steps  # step k = 1..L-1
     acceleration = np.diff(speed, axis=1) / steps[:, 1:]  # step k = 2..L-1
@@ -217,3 +224,18 @@ def predictability(
         stop_share=float(np.mean(speed < STOP_SPEED)),
         acceleration_std=stats["acceleration_std"],
     )
+
+
+def action_speeds(tracklets: TrackletSet, *, dt: float | None = None) -> dict[str, np.ndarray]:
+    """Per action present, the speeds [m/s] of the steps carrying it: step k >= 1 of a
+    tracklet has speed ``|p_k - p_{k-1}| / dt_k`` (the definition of :func:`compute_stats`,
+    whose per-action ``speed_mean`` / ``speed_std`` are these samples' mean and std).
+    Actions in ``ACTIONS`` order; steps without a label are left out."""
+    steps = _time_steps(tracklets, dt)
+    speed = np.linalg.norm(np.diff(tracklets.positions, axis=1), axis=2) / steps
+    out: dict[str, np.ndarray] = {}
+    for index, name in enumerate(ACTIONS):
+        carries = tracklets.actions[:, 1:] == index
+        if carries.any():
+            out[name] = speed[carries]
+    return out

@@ -20,11 +20,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Patch, Polygon, Rectangle
+from matplotlib.patches import Circle, Patch
 
 from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTIONS
 from thor_sim.world.layout import Layout
+from thor_sim.world.render_layout import draw_layout
 from thor_sim.world.render_style import (
     ACTION_COLORS,
     CONTACT_COLOR,
@@ -122,7 +123,7 @@ class Renderer:
             )
         )
         self._ax = ax
-        self._draw_static(layout)
+        draw_layout(ax, layout)
         self._draw_legend(actions, n_columns)
         self._people: PatchCollection | None = None
         (self._trail,) = ax.plot([], [], color=ROBOT_COLOR, linewidth=1.0, alpha=0.6, zorder=3)
@@ -156,44 +157,6 @@ class Renderer:
             1.0 - RIGHT_PX / width, 1.0 - 3.0 / height, "", ha="right", va="top", fontsize=9,
             color=CONTACT_COLOR, fontweight="bold",
         )  # fmt: skip
-
-    def _draw_static(self, layout: Layout) -> None:
-        ax = self._ax
-        xmin, ymin, xmax, ymax = layout.bounds
-        margin = 0.3
-        ax.set_xlim(xmin - margin, xmax + margin)
-        ax.set_ylim(ymin - margin, ymax + margin)
-        ax.set_aspect("equal", adjustable="box")
-        ax.tick_params(labelsize=7)
-        ax.set_facecolor("#f7f7f2")
-        ax.add_patch(
-            Rectangle(
-                (xmin, ymin), xmax - xmin, ymax - ymin, fill=False, edgecolor="black", linewidth=2.5
-            )
-        )
-        for area in layout.areas:
-            x0, y0, x1, y1 = area.bounds
-            ax.add_patch(
-                Rectangle(
-                    (x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="#777777", linestyle="--",
-                    linewidth=1.0,
-                )
-            )  # fmt: skip
-            ax.text(x0, y1, area.name, fontsize=6, color="#555555", ha="left", va="bottom")
-        for obstacle in layout.obstacles:
-            ax.add_patch(
-                Polygon(
-                    np.asarray(obstacle.polygon), closed=True, facecolor="#8d8d8d",
-                    edgecolor="#3a3a3a", linewidth=1.0, zorder=2,
-                )
-            )  # fmt: skip
-        for station in layout.stations:
-            marker, color = station_style(station.kind)
-            x, y = np.asarray(station.position, dtype=float)
-            ax.plot(
-                [x], [y], marker=marker, color=color, markersize=9, markeredgecolor="black",
-                markeredgewidth=0.5, linestyle="none", zorder=3,
-            )  # fmt: skip
 
     def _draw_legend(self, actions: Iterable[int], n_columns: int) -> None:
         handles: list[Patch | Line2D] = [
