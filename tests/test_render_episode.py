@@ -8,12 +8,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import build_env, room_layout, two_people_recording
 from PIL import Image
 
 import agents.evaluation as evaluation
+import envs
 import thor_sim.world.render as render_module
 from thor_sim.data.vocab import ACTION_INDEX
 from thor_sim.world.render import Renderer, write_animation
@@ -63,6 +65,11 @@ def test_render_fps_is_one_over_dt_and_gif_frames_last_dt(
     assert env.metadata["render_fps"] == fps
     assert type(env).metadata["render_fps"] == 2.5  # the class default is not changed
     env.close()
+    wrapped = gym.make(
+        envs.ENV_ID, scene_layout=room_layout(), scene_recordings=[rec], dt=dt, predictor="cvm"
+    )
+    assert wrapped.metadata["render_fps"] == fps  # seen through gym.make's wrappers
+    wrapped.close()
 
     def make(config: Any, render_mode: str | None = None):
         return build_env(rec, dt=dt, time_limit=2.0, render_mode=render_mode)
@@ -267,3 +274,18 @@ def test_render_episode_passes_the_policy_plan(
     evaluation.render_episode({}, Planner(), seed=0, path=tmp_path / "x.gif")
     legend = count(frames[0], PLAN_COLOR)  # before the first predict: the legend only
     assert len(frames) == 4 and all(count(f, PLAN_COLOR) > legend + 20 for f in frames[1:])
+
+
+def test_episode_run_render_plays_in_real_time(tmp_path: Path) -> None:
+    """`thor-sim episode run --render` writes the GIF at 1 / dt (400 ms frames), not 5 fps."""
+    from typer.testing import CliRunner
+
+    from thor_sim.cli.main import app
+
+    spec = Path(__file__).resolve().parents[1] / "examples" / "episodes" / "scripted_actions.yaml"
+    out = tmp_path / "episode.gif"
+    result = CliRunner().invoke(app, ["episode", "run", str(spec), "--render", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    durations = gif_durations(out)
+    assert set(durations) == {400}
+    assert len(durations) > 5
