@@ -16,7 +16,14 @@ ENV_ID = "ThorSim/WarehouseNav-v1"
 def register_envs() -> None:
     """Register the thor-sim environments with gymnasium (safe to call repeatedly)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="envs.warehouse_nav:WarehouseNavEnv")
+        from envs.episode_end import WRAPPER_SPEC
+
+        # the metrics wrapper sits outside gymnasium's TimeLimit (``max_episode_steps``)
+        gym.register(
+            id=ENV_ID,
+            entry_point="envs.warehouse_nav:WarehouseNavEnv",
+            additional_wrappers=(WRAPPER_SPEC,),
+        )
 
 
 register_envs()

@@ -6,7 +6,9 @@ Spec fields (YAML or JSON mapping):
 - ``layout``: layout file, or null for the shipped THÖR-MAGNI lab layout.
 - ``recording``: recording name (required).
 - ``start_time``: episode start on the recording clock [s] (required, on the 0.4 s grid).
-- ``duration``: episode time limit [s] (required).
+- ``time_limit``: episode time limit [s] (required; the :class:`EnvConfig` name, so it is
+  refused inside ``env:``). ``duration`` is its old name, still read: giving both with
+  different values is an error.
 - ``robot_start``: [x, y, heading] [m, m, rad] (required).
 - ``goal``: [x, y] [m] (required).
 - ``predictor``: predictor registry name or checkpoint path (default ``cvm``).
@@ -21,6 +23,7 @@ Spec fields (YAML or JSON mapping):
 from __future__ import annotations
 
 import json
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,8 +42,14 @@ from envs.config import (
     strict_str,
 )
 
-REQUIRED = ("recording", "start_time", "duration", "robot_start", "goal")
+REQUIRED = ("recording", "start_time", "time_limit", "robot_start", "goal")
+ALIASES = {"duration": "time_limit"}
+"""Old field name → its name now (both given must agree)."""
 KNOWN = (*REQUIRED, "data", "layout", "predictor", "policy", "actions", "seed", "env")
+_ACCEPTED = (*KNOWN, *ALIASES)
+
+
+logger = logging.getLogger(__name__)
 
 
 class SpecError(ValueError):
@@ -53,7 +62,7 @@ class EpisodeSpec:
 
     recording: str
     start_time: float  # [s]
-    duration: float  # [s]
+    time_limit: float  # [s]
     robot_start: tuple[float, float, float]  # [m, m, rad]
     goal: tuple[float, float]  # [m]
     data: str | None = None
@@ -69,8 +78,8 @@ class EpisodeSpec:
     def __post_init__(self) -> None:
         if (self.policy is None) == (self.actions is None):
             raise SpecError(f"{self.source}: give exactly one of 'policy' and 'actions'")
-        if not math.isfinite(self.duration) or self.duration <= 0:
-            raise SpecError(f"{self.source}: duration must be a positive number of seconds")
+        if not math.isfinite(self.time_limit) or self.time_limit <= 0:
+            raise SpecError(f"{self.source}: time_limit must be a positive number of seconds")
 
     def env_config(self) -> EnvConfig:
         """The environment configuration this spec pins."""
@@ -87,7 +96,7 @@ class EpisodeSpec:
                     "start_time": self.start_time,
                     "robot_start": self.robot_start,
                     "goal": self.goal,
-                    "time_limit": self.duration,
+                    "time_limit": self.time_limit,
                     "predictor": self.predictor,
                 }
             )
@@ -104,10 +113,12 @@ def parse_spec(raw: Any, source: str = "<spec>") -> EpisodeSpec:
     """
     if not isinstance(raw, dict):
         raise SpecError(f"{source}: an episode spec must be a mapping, got {type(raw).__name__}")
-    unknown = set(raw) - set(KNOWN)
+    unknown = set(raw) - set(_ACCEPTED)
     if unknown:
         raise SpecError(f"{source}: unknown field(s) {sorted(unknown)}; known: {list(KNOWN)}")
-    missing = [k for k in REQUIRED if k not in raw]
+    missing = [
+        k for k in REQUIRED if k not in raw and not any(raw_k in raw for raw_k in _aliases_of(k))
+    ]
     if missing:
         raise SpecError(f"{source}: missing required field(s) {missing}")
     try:
@@ -116,6 +127,30 @@ def parse_spec(raw: Any, source: str = "<spec>") -> EpisodeSpec:
         raise
     except ValueError as exc:
         raise SpecError(f"{source}: {exc}") from None
+
+
+def _aliases_of(name: str) -> list[str]:
+    return [old for old, new in ALIASES.items() if new == name]
+
+
+def _time_limit(raw: dict[str, Any], source: str) -> float:
+    """``time_limit`` [s], or its old name ``duration``; both must agree when both are given."""
+    given = {
+        k: strict_float(raw[k], k) for k in ("time_limit", *_aliases_of("time_limit")) if k in raw
+    }
+    for key, value in given.items():
+        if not math.isfinite(value) or value <= 0:
+            raise SpecError(f"{source}: {key} must be a positive number of seconds, got {value}")
+    values = set(given.values())
+    if len(values) > 1:
+        raise SpecError(
+            f"{source}: duration ({given['duration']} s) and time_limit "
+            f"({given['time_limit']} s) disagree; duration is the old name of time_limit: "
+            "give time_limit only"
+        )
+    if "time_limit" not in given:
+        logger.warning("%s: 'duration' is the old name of 'time_limit'; rename it", source)
+    return values.pop()
 
 
 def _optional_str(raw: dict[str, Any], key: str) -> str | None:
@@ -157,7 +192,7 @@ def _parse_fields(raw: dict[str, Any], source: str) -> EpisodeSpec:
             parsed.append(pair)
         actions = tuple(parsed)
     start_time = strict_float(raw["start_time"], "start_time")
-    duration = strict_float(raw["duration"], "duration")
+    time_limit = _time_limit(raw, source)
     seed = strict_int(raw.get("seed", 0), "seed")
     if seed < 0:
         raise SpecError(f"{source}: seed must be an integer >= 0, got {seed}")
@@ -166,10 +201,16 @@ def _parse_fields(raw: dict[str, Any], source: str) -> EpisodeSpec:
     env = raw.get("env") or {}
     if not isinstance(env, dict):
         raise SpecError(f"{source}: env must be a mapping of EnvConfig keys")
+    overlap = sorted(set(env) & set(_ACCEPTED))
+    if overlap:
+        raise SpecError(
+            f"{source}: env: keys {overlap} belong at the top level of the spec (one place "
+            "per setting: the top-level value would override them)"
+        )
     return EpisodeSpec(
         recording=strict_str(raw["recording"], "recording"),
         start_time=start_time,
-        duration=duration,
+        time_limit=time_limit,
         robot_start=strict_numbers(  # type: ignore[arg-type]
             raw["robot_start"], 3, "robot_start", "[x (m), y (m), heading (rad)]"
         ),

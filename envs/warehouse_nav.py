@@ -72,7 +72,8 @@ class WarehouseNavEnv(gym.Env):
     Terminated when the robot reaches the goal (centre within ``goal_radius``) or, with
     ``terminate_on_collision``, at the first contact. Truncated at ``time_limit`` or when
     the recording runs out. At episode end ``info["episode_metrics"]`` holds the
-    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics`.
+    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics`, also when
+    ``gymnasium.make(..., max_episode_steps=N)`` truncates first (:mod:`envs.episode_end`).
 
     ## Arguments
     Every field of :class:`envs.config.EnvConfig` as a keyword, or ``config=EnvConfig(...)``;
@@ -337,6 +338,19 @@ class WarehouseNavEnv(gym.Env):
     def episode_metrics(self, *, success: bool, timeout: bool) -> dict[str, Any]:
         """The per-episode report (see :func:`thor_sim.metrics.compute_episode_metrics`)."""
         return compute_episode_metrics(self.episode_log(success=success, timeout=timeout))
+
+    def end_episode(self, *, timeout: bool = True) -> dict[str, Any]:
+        """End the episode from outside (a wrapper's truncation, e.g. gymnasium's
+        ``TimeLimit``) and return its report; later ``step`` calls need a ``reset``.
+
+        Raises:
+            RuntimeError: the env already ended the episode (its last ``info`` holds the
+                report) or was never reset.
+        """
+        if self._world is None or self._done:
+            raise RuntimeError("end_episode() needs a running episode; call reset()")
+        self._done = True
+        return self.episode_metrics(success=False, timeout=timeout)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

@@ -4,7 +4,7 @@ data: null            # the built-in synthetic warehouse
 layout: null          # the shipped THÖR-MAGNI lab layout
 recording: THOR-Magni_SYN_SC3A_R1.csv
 start_time: 38.0      # [s] on the recording clock (0.4 s grid)
-duration: 30.0        # [s] episode time limit
+time_limit: 30.0        # [s] episode time limit
 robot_start: [5.48, -1.57, -2.932]   # x [m], y [m], heading [rad]
 goal: [-0.88, -2.93]                 # x [m], y [m]
 predictor: cvm

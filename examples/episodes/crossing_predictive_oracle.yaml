@@ -4,7 +4,7 @@ data: null
 layout: null
 recording: THOR-Magni_SYN_SC3A_R1.csv
 start_time: 38.0
-duration: 30.0
+time_limit: 30.0
 robot_start: [5.48, -1.57, -2.932]
 goal: [-0.88, -2.93]
 predictor: oracle

@@ -5,7 +5,7 @@ data: null
 layout: null
 recording: THOR-Magni_SYN_SC3A_R1.csv
 start_time: 138.0
-duration: 20.0
+time_limit: 20.0
 robot_start: [4.25, 2.47, -3.071]
 goal: [-6.6, 1.7]
 predictor: cvm
