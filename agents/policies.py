@@ -15,6 +15,12 @@ Scripted policies (registry names):
   obstacles (points reconstructed from the range readings) and clearance to the people's
   *forecast* positions at matching time steps.
 
+Plugins: ``module:attribute`` (a class or factory in the user's code) or a name an
+installed package declares in the entry-point group ``thor_sim.policies``
+(:mod:`thor_sim.plugins`). The target is called with the policy parameters, plus
+``env_config=`` when its signature takes that keyword, and the result must have SB3's
+``predict`` (:func:`check_policy`).
+
 Trained stable-baselines3 policies load by path (``DIR`` or ``DIR/model.zip``) wherever a
 name is accepted: :func:`get_policy`. Loading runs no code from the files
 (:mod:`agents.trained`; its names ``TrainedPolicy``, ``load_trained_policy``,
@@ -23,6 +29,7 @@ name is accepted: :func:`get_policy`. Loading runs no code from the files
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import fields
 from pathlib import Path
 from typing import Any, Final
@@ -40,6 +47,7 @@ from agents.sampler import PredictiveSampler, obstacle_points  # noqa: F401 - re
 from agents.scripted import GoalSeeker, ReactiveStop
 from envs.config import EnvConfig
 from envs.robot import holonomic_rollout, unicycle_rollout
+from thor_sim.plugins import PluginError, call_factory, is_plugin_spec, load_plugin
 
 __all__ = [
     "GoalSeeker",
@@ -48,12 +56,14 @@ __all__ = [
     "ReactiveStop",
     "RobotLimits",
     "available_policies",
+    "check_policy",
     "flatten_observation",
     "get_policy",
     "goal_command",
     "holonomic_rollout",
     "is_batched",
     "is_policy_path",
+    "is_policy_plugin",
     "obstacle_points",
     "structure_observation",
     "unicycle_rollout",
@@ -72,9 +82,50 @@ def available_policies() -> list[str]:
     return list(_POLICIES)
 
 
+def is_policy_plugin(spec: object) -> bool:
+    """True when ``spec`` names a policy plugin (``module:attribute`` or an entry point)."""
+    return isinstance(spec, str) and spec not in _POLICIES and is_plugin_spec(spec, "policy")
+
+
 def is_policy_path(spec: str | Path) -> bool:
-    """True when ``spec`` names a trained policy on disk rather than a registry name."""
-    return isinstance(spec, Path) or str(spec) not in _POLICIES
+    """True when ``spec`` names a trained policy on disk rather than a registry name or a
+    plugin."""
+    return isinstance(spec, Path) or (str(spec) not in _POLICIES and not is_policy_plugin(spec))
+
+
+def check_policy(obj: Any, where: str) -> Policy:
+    """``obj`` if it has SB3's ``predict(observation, state=None, episode_start=None,
+    deterministic=False) -> (action, state)``, else a :class:`PluginError` naming ``where``."""
+    predict = getattr(obj, "predict", None)
+    if not callable(predict):
+        raise PluginError(
+            f"{where}: {type(obj).__name__} does not satisfy the Policy protocol "
+            "(agents.policy_base.Policy; see docs/plugins.md): no method predict(observation, "
+            "state=None, episode_start=None, deterministic=False) -> (action, state)"
+        )
+    try:
+        inspect.signature(predict).bind(None, state=None, episode_start=None, deterministic=True)
+    except TypeError as exc:
+        raise PluginError(
+            f"{where}: {type(obj).__name__}.predict cannot be called as predict(observation, "
+            f"state=..., episode_start=..., deterministic=...): {exc}"
+        ) from None
+    except ValueError:  # no signature (a builtin): nothing to check
+        pass
+    return obj
+
+
+def _plugin_policy(spec: str, env_config: EnvConfig | None, params: dict[str, Any]) -> Policy:
+    plugin = load_plugin(spec, "policy")
+    kwargs = dict(params)
+    try:
+        takes_config = "env_config" in inspect.signature(plugin.target).parameters
+    except (TypeError, ValueError):
+        takes_config = False
+    if takes_config:
+        kwargs["env_config"] = env_config if env_config is not None else EnvConfig()
+    obj = call_factory(plugin, "policy", kwargs)
+    return check_policy(obj, f"policy plugin {spec!r} ({plugin.source})")
 
 
 def get_policy(
@@ -87,16 +138,20 @@ def get_policy(
     """A policy by registry name or trained-policy path.
 
     Args:
-        spec: one of :func:`available_policies`, or a directory holding ``model.zip`` (or
-            the ``.zip`` itself) written by :func:`agents.train.train_policy`.
+        spec: one of :func:`available_policies`, a plugin (``module:attribute`` or an
+            entry-point name of group ``thor_sim.policies``), or a trained policy: a
+            directory holding ``model.zip`` (or the ``.zip`` itself) written by
+            :func:`agents.train.train_policy` or by plain stable-baselines3 code.
         env_config: the environment the policy drives; scripted policies take their
             :class:`RobotLimits` (and ray range) from it (default: ``EnvConfig()``); a
             trained policy's spaces are checked against it (default: its training env).
         trust_pickle: trained policies only: load with SB3's unpickling ``load`` (runs code
             from the file). None reads ``THOR_SIM_TRUST_PICKLE`` (off unless set to 1).
-        **params: scripted-policy parameters (the dataclass fields); unknown ones are an
-            error. Trained policies take none.
+        **params: scripted-policy parameters (the dataclass fields; unknown ones are an
+            error) or a plugin's keyword arguments. Trained policies take none.
     """
+    if is_policy_plugin(spec):
+        return _plugin_policy(str(spec), env_config, params)
     if not is_policy_path(spec):
         cls = _POLICIES[str(spec)]
         config = env_config if env_config is not None else EnvConfig()
@@ -113,8 +168,8 @@ def get_policy(
     path = Path(spec)
     if not path.exists():
         raise ValueError(
-            f"unknown policy {str(spec)!r}: expected one of {available_policies()} or the path "
-            "of a trained policy (DIR or DIR/model.zip)"
+            f"unknown policy {str(spec)!r}: expected one of {available_policies()}, a plugin "
+            "'module:Class', or the path of a trained policy (DIR or DIR/model.zip)"
         )
     from agents.trained import load_trained_policy
 

@@ -75,6 +75,48 @@ def summary_table(summary: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+_RUN_KEYS: Final[frozenset[str]] = frozenset({"episode_return", "episode_steps"})
+"""Keys the episode runner adds to the metrics (agents.evaluation)."""
+
+
+def registered_metric_names(summary: list[dict[str, Any]]) -> list[str]:
+    """Scalar metrics of the summary registered outside thor-sim (``register_metric`` in
+    the user's code or a plugin module), in first-seen order."""
+    from agents.sweep.summary import metric_names
+    from thor_sim.metrics.registry import METRICS
+
+    builtin = {
+        name
+        for name, fn in METRICS.items()
+        if str(getattr(fn, "__module__", "")).startswith("thor_sim.")
+    }
+    return [n for n in metric_names(summary) if n not in builtin and n not in _RUN_KEYS]
+
+
+def registered_metrics_lines(summary: list[dict[str, Any]]) -> list[str]:
+    """The ``## Registered metrics`` section of report.md (empty without such metrics)."""
+    names = registered_metric_names(summary)
+    if not names:
+        return []
+    with_variant = any("variant" in row for row in summary)
+    header = ["predictor", "policy"] + (["variant"] if with_variant else []) + names
+    lines = [
+        "## Registered metrics",
+        "",
+        "Metrics registered with `thor_sim.metrics.register_metric` (the user's code or a "
+        "plugin module): mean and 95% CI per predictor × policy (n episodes where defined in "
+        "`summary.csv`).",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
+    for row in summary:
+        cells = [row["predictor"], row["policy"]] + ([row["variant"]] if with_variant else [])
+        cells += [format_ci(row["metrics"].get(name), 3) for name in names]
+        lines.append("| " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
 def _p(value: float | None) -> str:
     if value is None:
         return "–"
@@ -196,6 +238,7 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
         "",
         f"![forecast error vs collision rate]({ERROR_PLOT})",
         "",
+        *registered_metrics_lines(summary),
         "## Collision attribution",
         "",
         "Each contact is classified at its first instant: static (shelf or wall); robot into "

@@ -7,6 +7,10 @@
   ``thor-sim predictors defaults`` (or ``thor-sim demo``) for the current built-in data
   set, else the one shipped in ``predictors/checkpoints/``. When neither exists the error
   names the command that creates it.
+* ``module:attribute`` (a class or factory in the user's code) or a name installed
+  packages declare in the entry-point group ``thor_sim.predictors`` is a plugin
+  (:mod:`thor_sim.plugins`), called with the keyword arguments and checked against the
+  :class:`~predictors.protocol.Predictor` protocol (:func:`check_predictor`).
 * Anything else is a checkpoint path (:func:`predictors.checkpoint.load_predictor`).
 """
 
@@ -21,6 +25,7 @@ from predictors.baselines import ConstantVelocityPredictor, NoPredictor, OracleP
 from predictors.protocol import Predictor
 from predictors.specs import MODEL_SPECS
 from thor_sim.data.errors import DataError
+from thor_sim.plugins import PluginError, call_factory, is_plugin_spec, load_plugin
 
 SHIPPED_DIR: Final[Path] = Path(__file__).parent / "checkpoints"
 """Default checkpoints shipped with the package, ``<name>.pt``."""
@@ -95,13 +100,62 @@ def default_checkpoint_path(name: str) -> Path:
     )
 
 
+_FLAGS: Final[tuple[str, ...]] = (
+    "predicts_trajectory",
+    "predicts_actions",
+    "needs_actions",
+    "needs_agent_class",
+    "needs_future",
+)
+
+
+def check_predictor(obj: Any, where: str) -> Predictor:
+    """``obj`` if it satisfies the :class:`Predictor` protocol, else a :class:`PluginError`
+    naming ``where`` and every missing or mistyped attribute."""
+    problems = [f"no attribute {a!r}" for a in ("name", "pred_len", *_FLAGS) if not hasattr(obj, a)]
+    if not callable(getattr(obj, "predict", None)):
+        problems.append("no method predict(batch: ObservedBatch) -> Forecast")
+    if not problems:
+        if not isinstance(obj.name, str) or not obj.name:
+            problems.append(f"name must be a non-empty str, got {obj.name!r}")
+        p = obj.pred_len
+        if isinstance(p, bool) or not isinstance(p, int) or p < 1:
+            problems.append(f"pred_len must be an int >= 1, got {p!r}")
+        problems += [
+            f"{a} must be True or False, got {getattr(obj, a)!r}"
+            for a in _FLAGS
+            if not isinstance(getattr(obj, a), bool)
+        ]
+    if problems:
+        raise PluginError(
+            f"{where}: {type(obj).__name__} does not satisfy the Predictor protocol "
+            f"(predictors.protocol.Predictor; see docs/plugins.md): {'; '.join(problems)}"
+        )
+    return obj
+
+
+def _plugin_predictor(spec: str, kwargs: dict[str, Any]) -> Predictor:
+    plugin = load_plugin(spec, "predictor")
+    obj = call_factory(plugin, "predictor", kwargs)
+    return check_predictor(obj, f"predictor plugin {spec!r} ({plugin.source})")
+
+
+def is_predictor_plugin(spec: object) -> bool:
+    """True when ``spec`` names a predictor plugin rather than a registry name or a path."""
+    text = str(spec) if isinstance(spec, str | Path) else None
+    if text is None or text in BUILTIN_PREDICTORS or text in MODEL_SPECS:
+        return False
+    return is_plugin_spec(text, "predictor")
+
+
 def get_predictor(spec: str | Path | Predictor, **kwargs: Any) -> Predictor:
     """Resolve a predictor.
 
     Args:
         spec: a Predictor (returned as is), a registry name, or a checkpoint path. A
             trainable model's name loads its default checkpoint
-            (:func:`default_checkpoint_path`; never trains).
+            (:func:`default_checkpoint_path`; never trains). ``module:attribute`` or an
+            entry-point name is a plugin (see the module docstring).
         kwargs: constructor arguments of untrained predictors (e.g. ``sigma`` for
             ``cvm-gauss``, ``pred_len``).
     """
@@ -114,12 +168,14 @@ def get_predictor(spec: str | Path | Predictor, **kwargs: Any) -> Predictor:
         if kwargs:
             raise ValueError(f"trained model {text!r} takes no keyword arguments, got {kwargs}")
         path = default_checkpoint_path(text)
+    elif isinstance(spec, str) and is_predictor_plugin(text):
+        return _plugin_predictor(text, kwargs)
     else:
         path = Path(text)
         if path.suffix not in (".pt", ".pth") and not path.exists():
             raise DataError(
-                f"unknown predictor {text!r}; expected a checkpoint path or one of "
-                f"{available_predictors()}"
+                f"unknown predictor {text!r}; expected a checkpoint path, 'module:Class' "
+                f"(a plugin) or one of {available_predictors()}"
             )
     from predictors.checkpoint import load_predictor  # torch only for trained models
 

@@ -5,6 +5,12 @@ flight (bounded submission), so the task list is never materialised. Pool worker
 with their parent: they ignore SIGINT (the parent handles it), and on Linux ask the kernel
 for SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``), so even a SIGKILLed
 sweep leaves no workers behind. :func:`run_task` is a pure function of its task.
+
+Plugins (``module:Class`` predictors and policies, :mod:`thor_sim.plugins`) import in the
+workers too: every worker first puts the directories the parent found plugin modules in
+(and the parent's current directory) on its ``sys.path`` and imports the modules of the
+parent's registered metrics (:func:`thor_sim.plugins.metric_modules`), so every record
+has the same metrics whatever the backend.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from collections.abc import Iterable, Iterator
 from typing import Any, Final
 
 from agents.sweep.config import EpisodeTask
+from thor_sim.plugins import add_search_roots, import_modules, metric_modules, search_roots
 
 logger = logging.getLogger(__name__)
 
@@ -74,6 +81,40 @@ def die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
+def worker_context() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(plugin directories, metric modules) of this process, for its workers."""
+    return search_roots(), metric_modules()
+
+
+def prepare_worker(context: tuple[tuple[str, ...], tuple[str, ...]]) -> None:
+    """Put the parent's plugin directories on ``sys.path`` and import its metric modules."""
+    roots, modules = context
+    add_search_roots(roots)
+    import_modules(modules)
+
+
+def run_task_in(
+    context: tuple[tuple[str, ...], tuple[str, ...]], task: EpisodeTask
+) -> dict[str, Any]:
+    """:func:`run_task` after :func:`prepare_worker` (pool and Ray workers; the imports
+    happen once per worker). A plugin or metric module that fails to import gives an
+    error record, like a crashing episode."""
+    try:
+        prepare_worker(context)
+    except Exception as exc:  # noqa: BLE001 - recorded like a failing episode
+        return {
+            "predictor": task.predictor,
+            "policy": task.policy,
+            "episode": task.episode,
+            "seed": task.seed,
+            **({"variant": task.variant} if task.variant else {}),
+            "status": "error",
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(),
+        }
+    return run_task(task)
+
+
 def run_serial(tasks: Iterable[EpisodeTask]) -> Iterator[dict[str, Any]]:
     """Run the tasks one by one in this process."""
     for task in tasks:
@@ -91,11 +132,15 @@ def run_pool(tasks: Iterable[EpisodeTask], workers: int) -> Iterator[dict[str, A
 
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)
+        max_workers=workers,
+        mp_context=ctx,
+        initializer=die_with_parent,
+        initargs=(os.getpid(),),
     )
     pending: set[Future[dict[str, Any]]] = set()
     source = iter(tasks)
     limit = workers * IN_FLIGHT_PER_WORKER
+    context = worker_context()
     finished = False
     try:
         exhausted = False
@@ -105,7 +150,7 @@ def run_pool(tasks: Iterable[EpisodeTask], workers: int) -> Iterator[dict[str, A
                 if task is None:
                     exhausted = True
                     break
-                pending.add(pool.submit(run_task, task))
+                pending.add(pool.submit(run_task_in, context, task))
             if not pending:
                 break
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -151,7 +196,8 @@ def run_ray(
         started = True
     pending: list[Any] = []
     try:
-        remote = ray.remote(num_cpus=1)(run_task)
+        remote = ray.remote(num_cpus=1)(run_task_in)
+        context = worker_context()
         source = iter(tasks)
         limit = workers * IN_FLIGHT_PER_WORKER
         exhausted = False
@@ -161,7 +207,7 @@ def run_ray(
                 if task is None:
                     exhausted = True
                     break
-                pending.append(remote.remote(task))
+                pending.append(remote.remote(context, task))
             if not pending:
                 break
             done, pending = ray.wait(pending, num_returns=1)

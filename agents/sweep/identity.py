@@ -10,6 +10,9 @@ A record's fingerprint has one digest per *component* (:data:`COMPONENTS`):
   data directory and the shipped layout when unset);
 - ``predictor``: the predictor spec and its checkpoint file's bytes;
 - ``policy``: the policy spec, its parameters and its model files' bytes;
+- for a plugin predictor or policy (``module:Class``, :mod:`thor_sim.plugins`), also its
+  module's source bytes (:func:`plugin_description`), so editing the plugin makes resumed
+  records stale;
 
 plus the episode seed. Digests are the first 16 hex digits of SHA-256 over canonical JSON.
 """
@@ -92,6 +95,15 @@ def source_sha256() -> str:
         root = Path(module.__file__ or "").parent
         h.update(name.encode() + b"\0" + tree_sha256(root, (".py",)).encode())
     return h.hexdigest()
+
+
+def plugin_description(spec: str, kind: str) -> dict[str, Any]:
+    """What of plugin ``spec`` (``predictor`` or ``policy``) joins the fingerprint: its
+    ``module:attribute``, its module's source SHA-256 (a package: every ``.py`` below it)
+    and, for an entry point, the declaring distribution and version."""
+    from thor_sim.plugins import plugin_source_sha256
+
+    return plugin_source_sha256(spec, kind)
 
 
 def git_revision() -> str:

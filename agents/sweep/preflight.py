@@ -15,7 +15,13 @@ from pathlib import Path
 from typing import Any
 
 from agents.sweep.config import Key, PolicyEntry, SweepConfig, SweepError
-from agents.sweep.identity import digest, file_sha256, source_sha256, tree_sha256
+from agents.sweep.identity import (
+    digest,
+    file_sha256,
+    plugin_description,
+    source_sha256,
+    tree_sha256,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -80,6 +86,19 @@ def _checkpoint_path(spec: str) -> Path | None:
         return None
     path = Path(spec)
     return path if path.is_file() else None
+
+
+def _is_predictor_plugin(spec: str) -> bool:
+    from predictors.registry import is_predictor_plugin
+
+    return is_predictor_plugin(spec)
+
+
+def _policy_plugin(spec: str) -> dict[str, Any] | None:
+    """The fingerprint description of a plugin policy (None for other policies)."""
+    from agents.policies import is_policy_plugin
+
+    return plugin_description(spec, "policy") if is_policy_plugin(spec) else None
 
 
 def _policy_files(entry: PolicyEntry) -> list[Path]:
@@ -179,6 +198,8 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
             predictor = _cached_predictor(spec)
             ckpt = _checkpoint_path(spec)
             desc = {"spec": spec, "checkpoint_sha256": file_sha256(ckpt) if ckpt else None}
+            if _is_predictor_plugin(spec):
+                desc["plugin"] = plugin_description(spec, "predictor")
         except _USER_ERRORS as exc:
             raise SweepError(f"{src}: predictors[{i}] {spec!r}: {exc}") from None
         if predictor.needs_actions:
@@ -201,9 +222,12 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         try:
             resolved.append(resolve_policy(entry.spec, config, dict(entry.params)))
             files = {p.name: file_sha256(p) for p in _policy_files(entry)}
+            plugin = _policy_plugin(entry.spec)
         except _USER_ERRORS as exc:
             raise SweepError(f"{where}: {exc}") from None
         desc = {"spec": entry.spec, "params": dict(entry.params), "files_sha256": files}
+        if plugin is not None:
+            desc["plugin"] = plugin
         policies[entry.label] = digest(desc)
         descriptions["policy"][policies[entry.label]] = desc
 
