@@ -58,8 +58,16 @@ def _cached_predictor(spec: str) -> Predictor:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_trained_policy(path: str, mtime: float) -> Policy:
-    return get_policy(Path(path))
+def _cached_trained_policy(
+    path: str, mtime: float, spaces: tuple[int, int, float] | None = None
+) -> Policy:
+    """A trained policy loaded once per file version and observation shape
+    (``spaces`` = env n_people, n_rays, ray_range: a plain SB3 zip is checked against them)."""
+    if spaces is None:
+        return get_policy(Path(path))
+    n_people, n_rays, ray_range = spaces
+    config = EnvConfig(n_people=n_people, n_rays=n_rays, ray_range=ray_range)
+    return get_policy(Path(path), env_config=config)
 
 
 def make_env_config(env_config: Mapping[str, Any] | EnvConfig) -> EnvConfig:
@@ -95,7 +103,8 @@ def resolve_policy(
         path = Path(policy_spec)
         if path.exists():
             resolved = path.resolve()
-            return _cached_trained_policy(str(resolved), resolved.stat().st_mtime)
+            spaces = (env_config.n_people, env_config.n_rays, env_config.ray_range)
+            return _cached_trained_policy(str(resolved), resolved.stat().st_mtime, spaces)
     return get_policy(policy_spec, env_config=env_config, **dict(params or {}))
 
 

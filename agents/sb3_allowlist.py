@@ -18,6 +18,12 @@ _ALLOWED: Final[dict[str, dict[str, str]]] = {
     "policy": {
         "ActorCriticPolicy": "stable_baselines3.common.policies:ActorCriticPolicy",
         "MlpPolicy": "stable_baselines3.common.policies:ActorCriticPolicy",
+        # plain SB3 zips (no policy.json): Dict observations and the off-policy algorithms
+        "MultiInputActorCriticPolicy": "stable_baselines3.common.policies:MultiInputActorCriticPolicy",
+        "SACPolicy": "stable_baselines3.sac.policies:SACPolicy",
+        "SACMultiInputPolicy": "stable_baselines3.sac.policies:MultiInputPolicy",
+        "TD3Policy": "stable_baselines3.td3.policies:TD3Policy",
+        "TD3MultiInputPolicy": "stable_baselines3.td3.policies:MultiInputPolicy",
     },
     "activation": {
         name: f"torch.nn:{name}"
@@ -40,6 +46,7 @@ _ALLOWED: Final[dict[str, dict[str, str]]] = {
     },
     "features_extractor": {
         "FlattenExtractor": "stable_baselines3.common.torch_layers:FlattenExtractor",
+        "CombinedExtractor": "stable_baselines3.common.torch_layers:CombinedExtractor",
     },
     "optimizer": {name: f"torch.optim:{name}" for name in ("Adam", "AdamW", "RMSprop", "SGD")},
 }
@@ -74,7 +81,10 @@ def qualified_name(cls: type) -> str:
 
 
 def allowed_class(kind: str, name: str, where: str) -> type:
-    """The allow-listed class ``name`` (short or fully qualified) of ``kind``."""
+    """The allow-listed class ``name`` (short or fully qualified) of ``kind``.
+
+    A fully qualified name also matches an entry registered under another short name
+    (``stable_baselines3.sac.policies.MultiInputPolicy`` is ``SACMultiInputPolicy``)."""
     table = _ALLOWED[kind]
     short = name.rsplit(".", 1)[-1]
     if short in table:
@@ -82,6 +92,13 @@ def allowed_class(kind: str, name: str, where: str) -> type:
         module = table[short].partition(":")[0]
         if "." not in name or name in (qualified_name(cls), f"{module}.{short}"):
             return cls
+    if "." in name:
+        for target in table.values():
+            module, _, attr = target.partition(":")
+            if attr == short and name == f"{module}.{attr}":
+                cls = _import_target(target)
+                if qualified_name(cls) == name:
+                    return cls
     raise PolicyFileError(
         f"{where}: {kind.replace('_', ' ')} {name!r} is not on the safe loader's allow-list "
         f"{sorted(table)}; load a file you trust with --trust-pickle / {TRUST_PICKLE_ENV}=1"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -72,9 +73,16 @@ def build_policy(
         raise PolicyFileError(f"{archive.path}: use_sde must be true or false, got {use_sde!r}")
     if meta.use_sde is not None and "use_sde" in archive.data and meta.use_sde != use_sde:
         raise PolicyFileError(f"{archive.path}: use_sde differs from {meta_path}'s")
+    kwargs = dict(kwargs)
+    if kwargs.pop("use_sde", use_sde) != use_sde:  # SAC repeats it in policy_kwargs
+        raise PolicyFileError(f"{archive.path}: policy_kwargs use_sde differs from use_sde")
+    if "use_sde" in inspect.signature(cls).parameters:
+        kwargs["use_sde"] = use_sde
+    elif use_sde:
+        raise PolicyFileError(f"{archive.path}: use_sde is true but {cls.__name__} has no gSDE")
     try:
         with torch.random.fork_rng(devices=[]):  # construction draws init weights
-            policy = cls(obs_space, act_space, lambda _: 0.0, use_sde=use_sde, **kwargs)
+            policy = cls(obs_space, act_space, lambda _: 0.0, **kwargs)
     except (TypeError, ValueError) as exc:
         raise PolicyFileError(
             f"{archive.path}: cannot build {cls.__name__} from {kwargs_text(kwargs)} ({exc})"

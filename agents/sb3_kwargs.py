@@ -30,7 +30,9 @@ _BOOL_KWARGS: Final[tuple[str, ...]] = (
     "squash_output",
     "share_features_extractor",
     "normalize_images",
+    "use_sde",
 )
+_FLOAT_KWARGS: Final[tuple[str, ...]] = ("log_std_init", "clip_mean")
 _DICT_KWARGS: Final[tuple[str, ...]] = ("features_extractor_kwargs", "optimizer_kwargs")
 
 
@@ -61,7 +63,11 @@ def normalise_kwargs(raw: Mapping[str, Any], where: str) -> dict[str, Any]:
             if not isinstance(value, bool):
                 raise PolicyFileError(f"{label} must be true or false, got {value!r}")
             out[key] = value
-        elif key == "log_std_init":
+        elif key == "n_critics":
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise PolicyFileError(f"{label} must be an integer >= 1, got {value!r}")
+            out[key] = value
+        elif key in _FLOAT_KWARGS:
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise PolicyFileError(f"{label} must be a number, got {value!r}")
             if not math.isfinite(value):
@@ -80,7 +86,7 @@ def normalise_kwargs(raw: Mapping[str, Any], where: str) -> dict[str, Any]:
         else:
             raise PolicyFileError(
                 f"{label}: keyword {key!r} is not supported by the safe loader (supported: "
-                f"{sorted(['net_arch', 'log_std_init', *_KWARG_KINDS, *_BOOL_KWARGS, *_DICT_KWARGS])})"
+                f"{sorted(['net_arch', 'n_critics', *_FLOAT_KWARGS, *_KWARG_KINDS, *_BOOL_KWARGS, *_DICT_KWARGS])})"
             )
     return out
 
@@ -94,9 +100,12 @@ def _net_arch(value: Any, label: str) -> Any:
         return list(v)
 
     if isinstance(value, dict):
-        unknown = set(value) - {"pi", "vf"}
+        unknown = set(value) - {"pi", "vf", "qf"}
         if unknown:
-            raise PolicyFileError(f"{label} has unknown key(s) {sorted(unknown)}; expected pi, vf")
+            raise PolicyFileError(
+                f"{label} has unknown key(s) {sorted(unknown)}; expected pi, vf (actor-critic) "
+                "or pi, qf (SAC, TD3)"
+            )
         return {k: layers(v) for k, v in value.items()}
     return layers(value)
 

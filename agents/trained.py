@@ -1,10 +1,17 @@
-"""Trained stable-baselines3 policies on disk: written by :mod:`agents.train`, loaded safely.
+"""Trained stable-baselines3 policies on disk: written by :mod:`agents.train` or by plain
+SB3 code, loaded safely.
 
 A trained policy is a directory holding::
 
     model.zip     stable-baselines3's archive (``model.save``)
     policy.json   our metadata: algo, observation key order, env config, the policy class
-                  and its keyword arguments *by name*
+                  and its keyword arguments *by name* (written by ``thor-sim policy train``)
+
+A zip from plain SB3 code (PPO, A2C, SAC, TD3 on the env's Dict observation with
+``MultiInputPolicy``, or on ``gymnasium.wrappers.FlattenObservation`` of it) evaluates by
+path without ``policy.json``: the observation handling is read from the plain JSON fields
+SB3 writes beside each pickled space and checked against the env (:mod:`agents.sb3_plain`);
+DQN (discrete actions) is refused.
 
 Loading never executes code from these files. SB3's own ``load`` unpickles the
 ``:serialized:`` entries of the archive's ``data`` JSON with cloudpickle, which runs any
@@ -52,6 +59,13 @@ from agents.policy_json import (
 from agents.sb3_allowlist import allowed_class_names, class_name, register_allowed_class
 from agents.sb3_build import build_policy, check_weights, policy_state_dict
 from agents.sb3_kwargs import describe_policy_kwargs
+from agents.sb3_plain import (
+    PLAIN_ALGOS,
+    ObservationLayout,
+    check_action_space,
+    infer_algo,
+    observation_layout,
+)
 from agents.sb3_spaces import (
     action_space,
     check_space,
@@ -104,6 +118,7 @@ __all__ = [
     "register_allowed_class",
     "resolve_model_path",
     "training_env_config",
+    "trained_env_overrides",
     "trust_pickle_from_env",
 ]
 
@@ -111,17 +126,20 @@ logger = logging.getLogger(__name__)
 
 
 class TrainedPolicy:
-    """A stable-baselines3 policy trained on flattened observations.
+    """A stable-baselines3 policy trained on the env's flattened or Dict observations.
 
-    Accepts the env's Dict observations (single or batched) and flattens them in the
-    training key order stored in ``policy.json``; flat observations pass through.
+    Flat models: accepts the env's Dict observations (single or batched) and flattens them
+    in the training key order (``policy.json``, or the env's order for a plain zip); flat
+    observations pass through. Dict models (``MultiInputPolicy``): the Dict observation
+    goes to SB3 as is.
 
     Attributes:
         policy: the SB3 policy module (``ActorCriticPolicy``); ``predict`` is SB3's.
         keys: observation key order.
-        metadata: ``policy.json``.
+        metadata: ``policy.json`` (for a plain zip: what was inferred, ``source: sb3-zip``).
         path: the ``model.zip``.
         trusted: True when loaded with SB3's unpickling ``load`` (explicit opt-in).
+        dict_observation: True for a Dict-observation model.
     """
 
     def __init__(
@@ -132,13 +150,16 @@ class TrainedPolicy:
         path: Path,
         *,
         trusted: bool = False,
+        dict_observation: bool = False,
     ) -> None:
         self.policy = policy
         self.keys = keys
         self.metadata = metadata
         self.path = path
         self.trusted = trusted
-        self.obs_dim = int(np.prod(policy.observation_space.shape))
+        self.dict_observation = dict_observation
+        shape = policy.observation_space.shape
+        self.obs_dim = None if dict_observation or shape is None else int(np.prod(shape))
 
     def predict(
         self,
@@ -147,7 +168,18 @@ class TrainedPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, Any]:
-        """SB3 ``predict`` on the flattened observation: actions (2,) or (N, 2)."""
+        """SB3 ``predict`` on the flattened (or Dict) observation: actions (2,) or (N, 2)."""
+        if self.dict_observation:
+            if not isinstance(observation, Mapping):
+                raise ValueError(
+                    f"policy {self.path} observes the env's Dict observation, got "
+                    f"{type(observation).__name__}"
+                )
+            missing = [k for k in self.keys if k not in observation]
+            if missing:
+                raise ValueError(f"policy {self.path}: observation lacks entries {missing}")
+            obs = {k: np.asarray(observation[k], dtype=np.float32) for k in self.keys}
+            return self.policy.predict(obs, state, episode_start, deterministic)
         flat = observation
         if isinstance(observation, Mapping):
             flat = flatten_observation(observation, self.keys)
@@ -186,6 +218,9 @@ def load_trained_policy(
             file is missing).
     """
     path, meta_path = policy_files(spec)
+    trust = trust_pickle_from_env() if trust_pickle is None else bool(trust_pickle)
+    if not meta_path.is_file():
+        return _load_plain_zip(path, env_config, trust)
     meta = read_metadata(meta_path)
     trained_config = training_env_config(meta, meta_path)
     config = env_config if env_config is not None else trained_config
@@ -201,7 +236,6 @@ def load_trained_policy(
         )
     obs_space = flat_observation_space(dict_space, meta.observation_keys)
     act_space = action_space()
-    trust = trust_pickle_from_env() if trust_pickle is None else bool(trust_pickle)
     if trust:
         sb3_policy = _load_with_pickle(path, meta.algo)
         check_weights(policy_state_dict(sb3_policy), policy_state_dict(sb3_policy), path)
@@ -219,13 +253,73 @@ def load_trained_policy(
     return TrainedPolicy(sb3_policy, meta.observation_keys, meta.raw, path, trusted=trust)
 
 
+def trained_env_overrides(spec: str | Path) -> dict[str, Any]:
+    """The env config overrides recorded in ``policy.json`` beside the model (errors name
+    the file); ``{}`` for a plain SB3 zip without one."""
+    _, meta_path = policy_files(spec)
+    if not meta_path.is_file():
+        return {}
+    meta = read_metadata(meta_path)
+    training_env_config(meta, meta_path)  # a bad policy.json is named as such
+    return dict(meta.env_config)
+
+
+def _load_plain_zip(path: Path, env_config: EnvConfig | None, trust: bool) -> TrainedPolicy:
+    """A zip from plain SB3 code: observation handling inferred from its plain JSON and
+    checked against the env (``env_config``, default ``EnvConfig()``)."""
+    config = env_config if env_config is not None else EnvConfig()
+    dict_space = observation_dict_space(config)
+    hint = (
+        f" (env n_people={config.n_people}, n_rays={config.n_rays}, ray_range={config.ray_range})"
+    )
+    archive = read_model_archive(path)  # plain JSON and tensors only, also when trusting
+    layout: ObservationLayout = observation_layout(archive.data, dict_space, path, hint)
+    act_space = action_space()
+    check_action_space(archive.data, act_space, path)
+    algo = infer_algo(archive.data, path)
+    if algo not in PLAIN_ALGOS:
+        raise PolicyFileError(f"{path}: {algo.upper()} models cannot drive this env")
+    obs_space = (
+        dict_space if layout.kind == "dict" else flat_observation_space(dict_space, layout.keys)
+    )
+    raw = {
+        "source": "sb3-zip",
+        "algo": algo,
+        "observation": layout.kind,
+        "observation_keys": list(layout.keys),
+        "env_config": {},
+        "sb3_version": archive.sb3_version,
+    }
+    if trust:
+        sb3_policy = _load_with_pickle(path, algo)
+    else:
+        meta = PolicyMetadata(
+            algo=algo,
+            observation_keys=layout.keys,
+            env_config={},
+            policy_class=None,
+            policy_kwargs=None,
+            use_sde=None,
+            raw=raw,
+        )
+        sb3_policy = build_policy(archive, meta, path, obs_space, act_space)
+    return TrainedPolicy(
+        sb3_policy,
+        layout.keys,
+        raw,
+        path,
+        trusted=trust,
+        dict_observation=layout.kind == "dict",
+    )
+
+
 def _load_with_pickle(path: Path, algo: str) -> Any:
     """SB3's own ``load`` (unpickles the file: trusted files only)."""
-    from stable_baselines3 import A2C, PPO
+    from stable_baselines3 import A2C, PPO, SAC, TD3
 
     logger.warning("loading %s with SB3's unpickling load (trust_pickle): it can run code", path)
     try:
-        model = {"ppo": PPO, "a2c": A2C}[algo].load(path, device="cpu")
+        model = {"ppo": PPO, "a2c": A2C, "sac": SAC, "td3": TD3}[algo].load(path, device="cpu")
     except Exception as exc:  # noqa: BLE001 - whatever SB3 raises, the file is at fault
         raise PolicyFileError(
             f"{path}: SB3 could not load it ({type(exc).__name__}: {exc})"

@@ -181,18 +181,10 @@ def evaluate_policy(
         if is_policy_path(policy):
             if not Path(policy).exists():
                 get_policy(policy)  # raises the unknown-policy error naming the valid names
-            from agents.trained import (
-                load_trained_policy,
-                policy_files,
-                read_metadata,
-                training_env_config,
-            )
+            from agents.trained import load_trained_policy, trained_env_overrides
             from envs.config import EnvConfig
 
-            meta_path = policy_files(policy)[1]
-            meta = read_metadata(meta_path)
-            training_env_config(meta, meta_path)  # a bad policy.json is named as such
-            overrides = dict(meta.env_config)
+            overrides = trained_env_overrides(policy)  # {} for a plain SB3 zip
         overrides.update(parse_env_overrides(env))
         if predictor is not None:
             overrides["predictor"] = predictor
