@@ -270,7 +270,9 @@ def _load_plain_zip(path: Path, env_config: EnvConfig | None, trust: bool) -> Tr
     config = env_config if env_config is not None else EnvConfig()
     dict_space = observation_dict_space(config)
     hint = (
-        f" (env n_people={config.n_people}, n_rays={config.n_rays}, ray_range={config.ray_range})"
+        f" (env n_people={config.n_people}, n_rays={config.n_rays}, ray_range={config.ray_range}"
+        "; no policy.json beside it: read as a plain stable-baselines3 zip and checked against "
+        "this env, whose settings come from --env / the sweep's env)"
     )
     archive = read_model_archive(path)  # plain JSON and tensors only, also when trusting
     layout: ObservationLayout = observation_layout(archive.data, dict_space, path, hint)

@@ -272,7 +272,8 @@ def test_get_policy_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="no trained policy"):
         get_policy(tmp_path)
     (tmp_path / "model.zip").write_bytes(b"")
-    with pytest.raises(FileNotFoundError, match=r"policy\.json is missing"):
+    # without policy.json the zip is read as a plain stable-baselines3 zip
+    with pytest.raises(ValueError, match="not a readable zip archive"):
         get_policy(tmp_path)
     (tmp_path / "policy.json").write_text('{"algo": "dqn", "observation_keys": []}')
     with pytest.raises(ValueError, match="unknown algo 'dqn'"):

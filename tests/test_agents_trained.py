@@ -238,7 +238,7 @@ def test_hostile_zips_run_no_code_in_a_sweep(hostile, tmp_path):
 def test_hostile_zips_run_no_code_in_episode_run(hostile, tmp_path):
     dirs, marker = hostile
     base = yaml.safe_load((EXAMPLE_SPEC / "crossing_goal_seeker.yaml").read_text())
-    base.update(duration=4.0, predictor="none", env={"n_people": 2, "n_rays": 8})
+    base.update(time_limit=4.0, predictor="none", env={"n_people": 2, "n_rays": 8})
     for name, code in (("quiet", 0), ("loud", 2), ("weights", 2)):
         spec = tmp_path / f"{name}.yaml"
         spec.write_text(yaml.safe_dump({**base, "policy": {"name": str(dirs[name])}}))

@@ -226,7 +226,8 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
         _meta(lambda m: m["env_config"].update(bogus=1)),
         "policy.json: env_config: unknown env config key(s) ['bogus']",
     ),
-    ("no-policy-json", _remove("policy.json"), "policy.json is missing"),
+    # read as a plain SB3 zip, checked against the default env (the policy's is smaller)
+    ("no-policy-json", _remove("policy.json"), "no policy.json beside it"),
     ("no-model-zip", _remove("model.zip"), "no trained policy at"),
 ]
 
