@@ -174,3 +174,17 @@ def test_trust_pickle_loads_a_plain_zip_with_sb3(models):
     np.testing.assert_array_equal(
         policy.predict(obs, deterministic=True)[0], safe.predict(obs, deterministic=True)[0]
     )
+
+
+def test_sweeps_check_a_plain_zip_against_their_env(models):
+    """resolve_policy (sweeps, run_episode) loads a plain zip for the env it will drive,
+    not for the default env (n_people=8, n_rays=16), and caches it per observation shape."""
+    from agents.evaluation import resolve_policy
+    from envs.config import EnvConfig
+
+    out, _ = models("ppo", False)
+    small = EnvConfig(n_people=2, n_rays=8, predictor="none")
+    policy = resolve_policy(str(out / "model.zip"), small)
+    assert policy.dict_observation and resolve_policy(str(out / "model.zip"), small) is policy
+    with pytest.raises(PolicyFileError, match="observation entry"):
+        resolve_policy(str(out / "model.zip"), EnvConfig(predictor="none"))
