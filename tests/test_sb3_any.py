@@ -159,6 +159,7 @@ def test_dqn_is_refused_with_a_clear_message(tmp_path):
         device="cpu",
     )
     model.learn(16)
+    (tmp_path / "dqn").mkdir()
     model.save(tmp_path / "dqn" / "model.zip")
     with pytest.raises(PolicyFileError, match=r"action_space is Discrete\(3\).*no discretising wrapper"):  # fmt: skip
         get_policy(tmp_path / "dqn", env_config=_env().config)
