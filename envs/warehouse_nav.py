@@ -72,7 +72,8 @@ class WarehouseNavEnv(gym.Env):
     Terminated when the robot reaches the goal (centre within ``goal_radius``) or, with
     ``terminate_on_collision``, at the first contact. Truncated at ``time_limit`` or when
     the recording runs out. At episode end ``info["episode_metrics"]`` holds the
-    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics`.
+    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics`, also when
+    ``gymnasium.make(..., max_episode_steps=N)`` truncates first (:mod:`envs.episode_end`).
 
     ## Arguments
     Every field of :class:`envs.config.EnvConfig` as a keyword, or ``config=EnvConfig(...)``;
@@ -362,6 +363,19 @@ class WarehouseNavEnv(gym.Env):
         if arr.ndim != 2 or arr.shape[1] != 2:
             raise ValueError(f"planned_path must be a (T, 2) array [m], got shape {arr.shape}")
         self.planned_path = arr.copy()
+
+    def end_episode(self, *, timeout: bool = True) -> dict[str, Any]:
+        """End the episode from outside (a wrapper's truncation, e.g. gymnasium's
+        ``TimeLimit``) and return its report; later ``step`` calls need a ``reset``.
+
+        Raises:
+            RuntimeError: the env already ended the episode (its last ``info`` holds the
+                report) or was never reset.
+        """
+        if self._world is None or self._done:
+            raise RuntimeError("end_episode() needs a running episode; call reset()")
+        self._done = True
+        return self.episode_metrics(success=False, timeout=timeout)
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: the frame (H, W, 3) uint8; ``human``: show it in a pygame window
