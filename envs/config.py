@@ -20,6 +20,8 @@ REWARD_TERMS: Final[tuple[str, ...]] = (
 """Named reward terms; each is weighted by the config weight of the same name."""
 
 ROBOT_MODELS: Final[tuple[str, ...]] = ("unicycle", "holonomic")
+HUMAN_MODELS: Final[tuple[str, ...]] = ("replay", "reactive")
+"""How people move: exactly as logged, or making room for the robot (thor_sim.world.reactive)."""
 
 
 def _describe(value: Any) -> str:
@@ -204,6 +206,13 @@ class EnvConfig:
         n_rays: range readings to static obstacles, evenly spread over 360°.
         ray_range: maximum range reading [m].
         person_radius [m].
+    People:
+        human_model: ``replay`` (default: people follow the log exactly and do not react)
+            or ``reactive`` (a person follows the log until the robot is close or on a
+            collision course, then steps around it by a social-force model and rejoins
+            the log; see ``docs/reactive.md``). Under ``reactive`` the observation, the
+            forecast history and the episode metrics use the simulated positions; the
+            oracle still sees the logged future.
     Episode end and reward:
         terminate_on_collision: end the episode at the first contact.
         reward: weights of the named reward terms.
@@ -238,6 +247,7 @@ class EnvConfig:
     n_rays: int = 16
     ray_range: float = 5.0  # [m]
     person_radius: float = 0.27  # [m]
+    human_model: str = "replay"
 
     terminate_on_collision: bool = True
     reward: RewardWeights = field(default_factory=RewardWeights)
@@ -258,6 +268,7 @@ class EnvConfig:
             strict_bool(self.terminate_on_collision, "terminate_on_collision"),
         )
         object.__setattr__(self, "robot_model", strict_str(self.robot_model, "robot_model"))
+        object.__setattr__(self, "human_model", strict_str(self.human_model, "human_model"))
         if self.start_time is not None:
             object.__setattr__(self, "start_time", strict_float(self.start_time, "start_time"))
         if self.robot_start is not None:
@@ -282,6 +293,10 @@ class EnvConfig:
         if self.robot_model not in ROBOT_MODELS:
             raise ValueError(
                 f"robot_model must be one of {list(ROBOT_MODELS)}, got {self.robot_model!r}"
+            )
+        if self.human_model not in HUMAN_MODELS:
+            raise ValueError(
+                f"human_model must be one of {list(HUMAN_MODELS)}, got {self.human_model!r}"
             )
         positive = (
             "dt",

@@ -1,5 +1,9 @@
 """Episode recording: the robot's states, contacts and forecasts of one episode, turned
-into the :class:`thor_sim.metrics.EpisodeLog` the metrics read (t = 0 at reset)."""
+into the :class:`thor_sim.metrics.EpisodeLog` the metrics read (t = 0 at reset).
+
+Under ``human_model: reactive`` the people's positions and velocities in the log are the
+simulated ones (what happened: the prediction metrics score forecasts against them) and
+the logged positions are kept alongside for the human-deviation metrics."""
 
 from __future__ import annotations
 
@@ -9,17 +13,27 @@ from envs.forecast_inputs import Forecast
 from thor_sim.data.vocab import NO_ACTION
 from thor_sim.metrics import CollisionEvent, EpisodeLog, ForecastLog
 from thor_sim.world.index import RecordingIndex
+from thor_sim.world.reactive import ReactiveCrowd
 from thor_sim.world.replay import ContactEvent
 
 
 class EpisodeRecorder:
     """Collects one episode, started at grid step ``start_index`` of ``index``'s recording
-    (recording time ``t0`` [s]) with the robot at ``position`` (2,) [m]."""
+    (recording time ``t0`` [s]) with the robot at ``position`` (2,) [m]; ``crowd`` holds
+    the simulated people under ``human_model: reactive`` (None: people follow the log)."""
 
     def __init__(
-        self, index: RecordingIndex, start_index: int, t0: float, position: np.ndarray
+        self,
+        index: RecordingIndex,
+        start_index: int,
+        t0: float,
+        position: np.ndarray,
+        crowd: ReactiveCrowd | None = None,
     ) -> None:
         self.index = index
+        self.crowd = crowd
+        # The crowd's tables of this episode (a later reset replaces, not rewrites, them).
+        self._simulated = crowd.pos if crowd is not None else None
         self.start_index = start_index
         self.t0 = t0
         self.positions = [position.copy()]
@@ -99,6 +113,19 @@ class EpisodeRecorder:
         # its first step).
         back = valid & tables.back_valid[g0 : g0 + m]
         velocities[:m][back] = tables.velocities[g0 : g0 + m][back]
+        logged = None
+        if self._simulated is not None:
+            logged = positions
+            positions = np.full_like(logged, np.nan)
+            simulated = self._simulated[:, g0 : g0 + m].transpose(1, 0, 2)  # (m, P, 2)
+            positions[:m][valid] = simulated[valid]
+            # Backward differences of the simulated positions (the first state's previous
+            # sample may lie before the episode: the tables hold it).
+            previous = self._simulated[:, max(g0 - 1, 0) : g0 - 1 + m].transpose(1, 0, 2)
+            if g0 == 0:
+                previous = np.concatenate([simulated[:1], previous], axis=0)
+            velocities = np.full_like(logged, np.nan)
+            velocities[:m][back] = ((simulated - previous) / rec.dt)[back]
         forecasts = None
         if self._forecast_steps:
             forecasts = ForecastLog(
@@ -125,4 +152,5 @@ class EpisodeRecorder:
             timeout=timeout,
             forecasts=forecasts,
             people_min_distances=np.array(self.min_distances),
+            people_logged_positions=logged,
         )

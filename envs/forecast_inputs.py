@@ -12,12 +12,17 @@ from predictors import Forecast, ObservedBatch, get_predictor
 from thor_sim.data.model import PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import NO_ACTION
 from thor_sim.world.index import RecordingIndex
+from thor_sim.world.reactive import ReactiveCrowd
 
 __all__ = ["Forecast", "ObservedBatch", "forecast_inputs", "get_predictor"]
 
 
 def forecast_inputs(
-    index: RecordingIndex, g: int, min_history: int, needs_future: bool
+    index: RecordingIndex,
+    g: int,
+    min_history: int,
+    needs_future: bool,
+    crowd: ReactiveCrowd | None = None,
 ) -> tuple[ObservedBatch | None, np.ndarray]:
     """The observed batch at grid step ``g`` of every visible person tracked for at least
     ``min_history`` consecutive steps up to then.
@@ -29,12 +34,18 @@ def forecast_inputs(
     ``needs_future`` (the oracle) the batch also holds the logged 12-step future, holding
     the last tracked position where the person is not tracked.
 
+    With ``crowd`` (``human_model: reactive``) the history windows hold the simulated
+    positions and velocities; the oracle's future is still the logged one (what the person
+    would have done without the robot, so the oracle is no longer exact).
+
     Returns ``(batch or None when nobody qualifies, person rows (M,))``.
     """
     rec = index.recording
     if g >= rec.n_steps:
         return None, np.zeros(0, dtype=np.int64)
     inputs = index.grid.history_batches(min_history)[g]
+    if crowd is not None:
+        inputs = crowd.history(inputs, g, index.grid, rec.dt)
     rows = inputs.rows
     if len(rows) == 0:
         return None, rows

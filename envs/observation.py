@@ -165,6 +165,7 @@ class RobotObservation:
         forecast: Forecast | None,
         forecast_rows: np.ndarray,
         ranges: np.ndarray,
+        people: list[tuple[int, float, float, float, float, int, int]] | None = None,
     ) -> tuple[dict[str, np.ndarray], Observed]:
         """The observation at grid step ``g`` and what it found.
 
@@ -174,6 +175,9 @@ class RobotObservation:
             goal: (2,) [m] world frame.
             forecast, forecast_rows: the predictor's output for recording rows (F,).
             ranges: (R,) [m] range readings.
+            people: the visible people ``(row, x, y, vx, vy, class, action)`` at ``g``;
+                None = ``tables.visible_py[g]`` (the log; the env passes the simulated
+                people under ``human_model: reactive``).
 
         Returns fresh arrays (entries clipped into their boxes; world positions far
         outside the lab are clipped).
@@ -191,7 +195,8 @@ class RobotObservation:
         vx, vy = velocity.tolist()
         head[0:4] = [gx * c + gy * s, gx * -s + gy * c, vx * c + vy * s, vx * -s + vy * c]
         head[4] = turn_rate
-        people = tables.visible_py[g]
+        if people is None:
+            people = tables.visible_py[g]
         d2 = [(x - px) * (x - px) + (y - py) * (y - py) for _, x, y, _, _, _, _ in people]
         order = sorted(range(len(people)), key=d2.__getitem__)[:k]
         o_pos, o_vel, o_cls, o_act, o_mask = self._head_offsets

@@ -168,6 +168,7 @@ class WarehouseNavEnv(gym.Env):
                 rec,
                 physics_dt=self.config.dt / self.config.substeps,
                 person_radius=self.config.person_radius,
+                human_model=self.config.human_model,
             )
         return world
 
@@ -195,7 +196,9 @@ class WarehouseNavEnv(gym.Env):
         self.steps = 0
         self.n_contacts = 0
         self._prev_goal_distance = float(np.hypot(*(self.goal - position)))
-        self.recorder = EpisodeRecorder(self.index, self.start_index, self._t0, position)
+        self.recorder = EpisodeRecorder(
+            self.index, self.start_index, self._t0, position, crowd=world.crowd
+        )
         self.recorder.record_contacts(world.pop_contacts(), world.pop_min_distances(), step=0)
         self._done = False
         batch, rows = self.forecast_inputs()
@@ -248,8 +251,13 @@ class WarehouseNavEnv(gym.Env):
 
     def forecast_inputs(self) -> tuple[ObservedBatch | None, np.ndarray]:
         """Phase 2 input: see :func:`envs.forecast_inputs.forecast_inputs`."""
+        assert self._world is not None
         return forecast_inputs(
-            self.index, self.grid_index, self.config.min_history, self.predictor.needs_future
+            self.index,
+            self.grid_index,
+            self.config.min_history,
+            self.predictor.needs_future,
+            crowd=self._world.crowd,
         )
 
     def finish_step(
@@ -314,11 +322,19 @@ class WarehouseNavEnv(gym.Env):
             forecast,
             rows,
             ranges,
+            people=self._people(g),
         )
         if forecast is not None and observed.finite is not None:
             self.recorder.record_forecast(self.steps, forecast, rows, observed.finite)
         self._observed = observed
         return obs
+
+    def _people(self, g: int) -> list[tuple[int, float, float, float, float, int, int]]:
+        """The visible people at grid step ``g``: logged, or simulated under ``reactive``."""
+        assert self._world is not None
+        people = self.index.grid.visible_py[g]
+        crowd = self._world.crowd
+        return people if crowd is None else crowd.observed_people(g, people, self.recording.dt)
 
     # ------------------------------------------------------------------ metrics, render
     def episode_log(self, *, success: bool, timeout: bool) -> EpisodeLog:

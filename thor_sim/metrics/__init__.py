@@ -10,6 +10,7 @@ metric with::
 
 from thor_sim.metrics import (  # noqa: F401  (register metrics)
     attribution,
+    humans,
     navigation,
     prediction,
     safety,

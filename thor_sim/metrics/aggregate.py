@@ -67,6 +67,10 @@ METRIC_RANGES: Final[Mapping[str, tuple[float, float]]] = {
             "n_collisions_person_into_robot",
             "n_collisions_unattributed",
             "n_near_misses",
+            "human_deviation",
+            "max_human_deviation",
+            "n_people_disturbed",
+            "human_slowdown",
         )
     },
 }

@@ -213,6 +213,10 @@ class EpisodeLog:
             over the physics substeps of the policy step ending at each state (state 0: the
             reset instant), NaN where the person was not visible at any of them. None: the
             distances at the recorded states stand in (a log built without the physics).
+        people_logged_positions: (T, P, 2) [m] or None: the people's logged positions when
+            they were simulated (``human_model: reactive``; then ``people_positions`` are
+            the simulated ones), NaN exactly where ``people_positions`` is. None: the
+            people followed the log (``people_positions`` are the logged ones).
     """
 
     dt: float
@@ -232,6 +236,7 @@ class EpisodeLog:
     timeout: bool
     forecasts: ForecastLog | None = None
     people_min_distances: np.ndarray | None = None
+    people_logged_positions: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         dt = float(self.dt)
@@ -307,6 +312,19 @@ class EpisodeLog:
             if np.any(np.isinf(mins)):
                 raise ValueError("EpisodeLog.people_min_distances must be finite or NaN")
             object.__setattr__(self, "people_min_distances", mins)
+        if self.people_logged_positions is not None:
+            logged = _array(
+                self.people_logged_positions,
+                "EpisodeLog.people_logged_positions",
+                (n_steps, n_people, 2),
+                np.float64,
+            )
+            if np.any(np.isinf(logged)) or np.any(np.isnan(logged) != np.isnan(positions)):
+                raise ValueError(
+                    "EpisodeLog.people_logged_positions must be finite exactly where "
+                    "people_positions is (NaN elsewhere)"
+                )
+            object.__setattr__(self, "people_logged_positions", logged)
 
         collisions = tuple(self.collisions)
         for i, event in enumerate(collisions):

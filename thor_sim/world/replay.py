@@ -32,6 +32,7 @@ import pymunk
 from thor_sim.data.model import Recording
 from thor_sim.world.index import OUTSIDE, TIME_EPS, recording_index
 from thor_sim.world.layout import Layout
+from thor_sim.world.reactive import HUMAN_MODELS, ReactiveCrowd
 from thor_sim.world.replay_robot import ContactEvent, RobotMixin
 from thor_sim.world.space import (
     CAT_HUMAN,
@@ -111,6 +112,9 @@ class ReplayWorld(RobotMixin):
         physics_dt: longest physics substep [s]; ``advance(d)`` takes ``ceil(d / physics_dt)``
             equal substeps.
         person_radius: radius of each person's circle [m].
+        human_model: ``replay`` (people follow the log exactly) or ``reactive`` (people
+            make room for the robot, :mod:`thor_sim.world.reactive`; their simulated
+            positions are :attr:`crowd`'s tables, read by the physics and the env).
 
     The world starts at the recording's first sample. :meth:`reset` builds a fresh space
     (so a replay after a reset is bit-identical to one in a new world) and removes the
@@ -125,6 +129,7 @@ class ReplayWorld(RobotMixin):
         *,
         physics_dt: float = 0.1,
         person_radius: float = 0.27,
+        human_model: str = "replay",
     ) -> None:
         if not (physics_dt > 0 and math.isfinite(physics_dt)):
             raise ValueError(f"physics_dt must be a positive number of seconds, got {physics_dt}")
@@ -134,6 +139,8 @@ class ReplayWorld(RobotMixin):
             raise ValueError(
                 f"recording {recording.name!r} has {recording.n_steps} samples; replay needs at least 2"
             )
+        if human_model not in HUMAN_MODELS:
+            raise ValueError(f"human_model must be one of {list(HUMAN_MODELS)}, got {human_model!r}")
         self.layout = layout
         self.recording = recording
         self.physics_dt = float(physics_dt)
@@ -149,6 +156,12 @@ class ReplayWorld(RobotMixin):
         self._pos_py = index.positions_py
         self._seg_vel_py = index.segment_velocities_py
         self._visible_rows = index.visible_rows
+        self._sample_vel = index.sample_velocities
+        self._seg_vel = index.segment_velocities
+        self.crowd: ReactiveCrowd | None = None
+        """The simulated people under ``reactive`` (None under ``replay``)."""
+        if human_model == "reactive":
+            self.crowd = ReactiveCrowd(index, self.static_map, self.person_radius)
         self.space: pymunk.Space
         self.time = float(recording.times[0])
         self._code = 0
@@ -252,6 +265,8 @@ class ReplayWorld(RobotMixin):
         self._body_segment: int | None = None
         self.time = float(time)
         self._code, self._alpha = self._locate(self.time)
+        if self.crowd is not None:
+            self._reset_crowd()
         self._sync_bodies(self._visible(self._code), self._positions_at(self._code, self._alpha))
 
     def advance(self, duration: float) -> None:
@@ -269,10 +284,43 @@ class ReplayWorld(RobotMixin):
         for i in range(1, n_sub + 1):
             self._substep(start + duration * i / n_sub)
 
+    def _reset_crowd(self) -> None:
+        """Everyone back on the log; the physics reads the crowd's fresh tables."""
+        crowd = self.crowd
+        assert crowd is not None
+        crowd.reset(max(self._code, 0) // 2)
+        self._pos, self._pos_py, self._seg_vel_py = crowd.pos, crowd.pos_py, crowd.seg_vel_py
+        self._sample_vel, self._seg_vel = crowd.sample_vel, crowd.seg_vel
+        self._state_cache.clear()
+
+    def _plan_people(self, code_a: int, code_b: int) -> None:
+        """Reactive people: decide every sample up to the end of the segment(s) this
+        substep plays (once per segment), from the robot's state now."""
+        crowd = self.crowd
+        assert crowd is not None
+        last = code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1
+        if crowd.planned >= last:
+            return
+        robot = self._robot
+        changed = False
+        while crowd.planned < last:
+            if robot is None:
+                changed |= crowd.plan(crowd.planned, None, (0.0, 0.0), 0.0)
+            else:
+                x, y = robot.position
+                vx, vy = robot.velocity
+                changed |= crowd.plan(crowd.planned, (x, y), (vx, vy), self._robot_reach - self.person_radius)
+        if changed:
+            self._pos_py, self._seg_vel_py = crowd.pos_py, crowd.seg_vel_py
+            self._body_segment = None
+            self._state_cache.clear()
+
     def _substep(self, t_end: float) -> None:
         h = t_end - self.time
         code_a = self._code
         code_b, alpha_b = self._locate(t_end)
+        if self.crowd is not None and code_a != OUTSIDE:
+            self._plan_people(code_a, code_b)
         bodies = self._bodies
         present = self._present
         if code_a != OUTSIDE and code_b in (code_a | 1, (code_a | 1) + 1):
@@ -328,7 +376,7 @@ class ReplayWorld(RobotMixin):
                 p0 = self._pos[index, k]
                 p1 = p0 if code % 2 == 0 else self._pos[index, k + 1]
                 idx = self.index
-                vel = (idx.sample_velocities if code % 2 == 0 else idx.segment_velocities)[index, k]
+                vel = (self._sample_vel if code % 2 == 0 else self._seg_vel)[index, k]
                 actions = idx.actions[index, k]
             ag_ids = tuple(self.recording.ag_ids[r] for r in rows)
             cached = (
