@@ -66,8 +66,9 @@ def env_steps_per_s(
 
 
 def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
-    """Env steps/s for every predictor in :data:`BENCH_PREDICTORS` and the bare replay loop,
-    measured in one run, single env, 1 torch thread."""
+    """Env steps/s for every predictor in :data:`BENCH_PREDICTORS`, a ``reactive`` row (cvm
+    with ``human_model: reactive``) and the bare replay loop, measured in one run, single
+    env, 1 torch thread."""
     from thor_sim.world.benchmark import bare_replay_steps_per_s
 
     probe = WarehouseNavEnv(config=EnvConfig(predictor="none"))
@@ -78,6 +79,10 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     people: dict[str, float] = {}
     for name in BENCH_PREDICTORS:
         steps[name], people[name] = env_steps_per_s(name, n_steps=n_steps, seed=seed, config=config)
+    # Reactive people (human_model: reactive) with cvm, on the same episodes.
+    steps["reactive"], _ = env_steps_per_s(
+        "cvm", n_steps=n_steps, seed=seed, config={**config, "human_model": "reactive"}
+    )
     bare = bare_replay_steps_per_s(
         rec, probe.layout, physics_dt=probe.config.dt / probe.config.substeps
     )

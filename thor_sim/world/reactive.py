@@ -121,7 +121,10 @@ class ReactiveCrowd:
             return False
         a_rows = rows[active]
         h = idx.dts_list[k]
-        targets, target_time, desired = self._targets(a_rows, k)
+        targets, target_time, logged_speed = self._targets(a_rows, k)
+        # Hurry back to the log only once the robot no longer needs avoiding.
+        hurry = p.catch_up * logged_speed + p.catch_up_extra
+        desired = np.where(engaged[active], logged_speed, hurry)
         log_k = idx.positions[a_rows, k]
         log_k1 = idx.positions[a_rows, k + 1]
         ref_d = np.minimum(
@@ -190,7 +193,7 @@ class ReactiveCrowd:
 
     def _targets(self, rows: np.ndarray, k: int) -> tuple[np.ndarray, float, np.ndarray]:
         """The lookahead points (M, 2) on the log, the time until they are due [s] and the
-        desired speeds (M,) [m/s] of reacting ``rows``."""
+        logged speeds (M,) [m/s] towards them of reacting ``rows``."""
         idx, p = self.index, self.params
         last = idx.n_steps - 1
         steps = int(min(p.lookahead, last - k))
@@ -205,8 +208,7 @@ class ReactiveCrowd:
         logged_speed = np.hypot(path[:, 0], path[:, 1]) / times
         # Targets of shorter runs are scaled to the common time along the same line.
         targets = idx.positions[rows, k] + path * (duration / times)[:, None]
-        desired = p.catch_up * logged_speed + p.catch_up_extra
-        return targets, float(duration), desired
+        return targets, float(duration), logged_speed
 
     def _write(self, rows: np.ndarray, k: int, new_x: np.ndarray) -> None:
         """Store sample ``k + 1`` of ``rows`` and the velocities it changes."""

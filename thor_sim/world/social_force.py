@@ -56,7 +56,8 @@ class SocialForceParams:
     Modelling choices (this simulator's, not from the literature):
         robot_strength: A [m/s²] of the robot's interaction; the person does all the
             avoiding (a robot that ignores people does not yield as a pedestrian would),
-            so it is a multiple of ``strength``.
+            so it is a multiple of ``strength`` (4 A, chosen so that a goal-seeker's
+            collisions on the built-in warehouse at least halve; 2 A left 53 %).
         interaction_range: people farther than this [m] exert no force.
         engage_distance: surface distance [m] to the robot at which a walking person
             starts reacting regardless of the collision course.
@@ -68,8 +69,10 @@ class SocialForceParams:
             the robot's surface is within this distance [m] or would touch them within
             this time [s] (the robot forces them to step aside).
         lookahead: grid steps ahead on the logged path a deviating person heads for.
-        catch_up: a deviating person's desired speed is at most ``catch_up`` times their
-            logged speed plus ``catch_up_extra`` [m/s] (they hurry back a little).
+        catch_up: a deviating person who no longer reacts to the robot walks back to
+            their log at most ``catch_up`` times their logged speed plus
+            ``catch_up_extra`` [m/s] (they hurry back a little); while reacting, at most
+            at their logged speed.
         max_speed: speed cap [m/s].
         rejoin_distance, rejoin_speed: a deviating person whose position is within this
             distance [m] and velocity within this speed [m/s] of the log, and who no
@@ -79,7 +82,7 @@ class SocialForceParams:
 
     tau: float = 0.5
     strength: float = 4.5
-    robot_strength: float = 9.0
+    robot_strength: float = 18.0
     gamma: float = 0.35
     n: float = 2.0
     n_prime: float = 3.0
@@ -88,11 +91,11 @@ class SocialForceParams:
     wall_range: float = 0.2
     anticipation_time: float = 3.0
     interaction_range: float = 4.0
-    engage_distance: float = 0.5
-    course_margin: float = 0.3
+    engage_distance: float = 1.0
+    course_margin: float = 0.5
     stopped_speed: float = 0.1
     stopped_engage_distance: float = 0.15
-    stopped_anticipation: float = 0.8
+    stopped_anticipation: float = 2.0
     lookahead: int = 5
     catch_up: float = 1.3
     catch_up_extra: float = 0.3
