@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any, Final
 
+from agents.report_people import people_lines
 from agents.report_plots import (
     PAIRED_SHOWN,
     _cell_name,
@@ -206,6 +207,7 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
         "",
         *(avoidable_lines(summary) or ["No collisions."]),
         "",
+        *people_lines(sweep, summary, result.records),
         "## Paired comparisons",
         "",
         "Each cell against its reference on the same seeded episodes (pairs where both "

@@ -138,6 +138,10 @@ def test_single_state_episode_without_people_or_forecasts() -> None:
         "n_collisions_person_into_robot": 0,
         "n_collisions_unattributed": 0,
         "avoidable_collision": False,
+        "human_deviation": 0.0,
+        "max_human_deviation": 0.0,
+        "n_people_disturbed": 0,
+        "human_deviation_by_action": {},
     }
 
 

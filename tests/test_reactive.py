@@ -286,4 +286,3 @@ def test_human_model_is_validated(value: Any, phrase: str) -> None:
         EnvConfig.check_override("human_model", value)
     assert phrase in str(err.value)
     assert EnvConfig.check_override("human_model", "reactive") == "reactive"
-

@@ -11,7 +11,11 @@ Per cell and per label (a person's action, or an agent class) over the finished 
   only, ``unlabelled`` when the person had no action label);
 - ``min_distance``: the smallest surface distance to a person with that label over all the
   cell's episodes, ``mean_min_distance`` the mean of the per-episode minima and
-  ``n_episodes`` the number of episodes in which the label occurred.
+  ``n_episodes`` the number of episodes in which the label occurred;
+- ``human_deviation``, ``n_people_disturbed`` (action rows): the mean distance between the
+  simulated and logged positions of people doing it (over every visible person-step of the
+  cell; 0 under ``human_model: replay``) and the people disturbed (> 0.3 m) whose largest
+  deviation happened while doing it (episode metric ``human_deviation_by_action``).
 """
 
 from __future__ import annotations
@@ -37,6 +41,8 @@ COLUMNS: Final[tuple[str, ...]] = (
     "min_distance",
     "mean_min_distance",
     "n_episodes",
+    "human_deviation",
+    "n_people_disturbed",
 )
 _GROUPS: Final[tuple[tuple[str, str, str, tuple[str, ...]], ...]] = (
     ("action", "prediction_by_action", "min_distance_by_action", ("collisions", "near_misses")),
@@ -61,7 +67,7 @@ def cell_by_label(metric_dicts: Sequence[Mapping[str, Any]]) -> list[dict[str, A
             return acc.setdefault(
                 label,
                 {"n": 0, "ade_sum": 0.0, "fde_sum": 0.0, "mins": [], "collisions": 0,
-                 "near_misses": 0},
+                 "near_misses": 0, "dev_n": 0, "dev_sum": 0.0, "disturbed": 0},
             )  # fmt: skip
 
         for m in metric_dicts:
@@ -78,6 +84,12 @@ def cell_by_label(metric_dicts: Sequence[Mapping[str, Any]]) -> list[dict[str, A
             for what in count_keys:
                 for label, c in _dict(m, f"{what}_by_action").items():
                     entry(label)[what] += int(c)
+            if group == "action":
+                for label, v in _dict(m, "human_deviation_by_action").items():
+                    e = entry(label)
+                    e["dev_n"] += int(v.get("n", 0))
+                    e["dev_sum"] += float(v.get("deviation") or 0.0) * int(v.get("n", 0))
+                    e["disturbed"] += int(v.get("disturbed", 0))
         for label, e in acc.items():
             n, mins = e["n"], e["mins"]
             rows.append(
@@ -92,6 +104,8 @@ def cell_by_label(metric_dicts: Sequence[Mapping[str, Any]]) -> list[dict[str, A
                     "min_distance": min(mins) if mins else None,
                     "mean_min_distance": sum(mins) / len(mins) if mins else None,
                     "n_episodes": len(mins),
+                    "human_deviation": e["dev_sum"] / e["dev_n"] if e["dev_n"] else None,
+                    "n_people_disturbed": e["disturbed"] if group == "action" else None,
                 }
             )
     return rows

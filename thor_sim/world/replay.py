@@ -140,7 +140,9 @@ class ReplayWorld(RobotMixin):
                 f"recording {recording.name!r} has {recording.n_steps} samples; replay needs at least 2"
             )
         if human_model not in HUMAN_MODELS:
-            raise ValueError(f"human_model must be one of {list(HUMAN_MODELS)}, got {human_model!r}")
+            raise ValueError(
+                f"human_model must be one of {list(HUMAN_MODELS)}, got {human_model!r}"
+            )
         self.layout = layout
         self.recording = recording
         self.physics_dt = float(physics_dt)
@@ -309,7 +311,9 @@ class ReplayWorld(RobotMixin):
             else:
                 x, y = robot.position
                 vx, vy = robot.velocity
-                changed |= crowd.plan(crowd.planned, (x, y), (vx, vy), self._robot_reach - self.person_radius)
+                changed |= crowd.plan(
+                    crowd.planned, (x, y), (vx, vy), self._robot_reach - self.person_radius
+                )
         if changed:
             self._pos_py, self._seg_vel_py = crowd.pos_py, crowd.seg_vel_py
             self._body_segment = None

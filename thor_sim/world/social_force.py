@@ -110,7 +110,9 @@ class SocialForceParams:
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"social force {f.name}: expected a number, got {value!r}")
             if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"social force {f.name}: expected a finite number >= 0, got {value}")
+                raise ValueError(
+                    f"social force {f.name}: expected a finite number >= 0, got {value}"
+                )
         for name in ("tau", "gamma", "wall_range", "max_speed"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"social force {name} must be > 0, got {getattr(self, name)}")
