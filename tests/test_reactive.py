@@ -160,7 +160,8 @@ def doorway_layout() -> Layout:
 def test_person_in_a_doorway_does_not_pass_through_a_shelf() -> None:
     layout = doorway_layout()
     # Walks +y through the door centre; the robot stands just past the door, off-centre.
-    rec = walkers([line((5.0, 1.0), (0.0, 1.0), 40)], "door")
+    walk = line((5.0, 1.0), (0.0, 1.0), 20)  # to (5, 8.6), then standing there
+    rec = walkers([np.vstack([walk, np.repeat(walk[-1:], 20, axis=0)])], "door")
     env = make(rec, layout, human_model="reactive", robot_start=(5.35, 6.3, 0.0))
     metrics, _, _ = run(env)
     crowd = env._world.crowd
@@ -286,3 +287,70 @@ def test_human_model_is_validated(value: Any, phrase: str) -> None:
         EnvConfig.check_override("human_model", value)
     assert phrase in str(err.value)
     assert EnvConfig.check_override("human_model", "reactive") == "reactive"
+
+
+def record(pred: str, episode: int, variant: str, **metrics: Any) -> dict[str, Any]:
+    return {"predictor": pred, "policy": "goal-seeker", "episode": episode, "status": "ok",
+            "variant": variant, "metrics": metrics}  # fmt: skip
+
+
+def test_report_pairs_replay_and_reactive_collisions() -> None:
+    from agents.report_people import people_lines, replay_vs_reactive
+    from agents.sweep import parse_sweep
+    from agents.sweep.summary import summarise_records
+
+    cfg = parse_sweep(
+        {
+            "predictors": ["none"],
+            "policies": ["goal-seeker"],
+            "n_episodes": 4,
+            "variants": {"logged": {}, "react": {"human_model": "reactive"}},
+        }  # fmt: skip
+    )
+    replay = [(True, 1), (True, 0), (False, 0), (True, 0)]  # (collision, person→robot)
+    reactive = [False, True, True, False]
+    records = [
+        record("none", i, "logged", collision=c, n_collisions_person_into_robot=f,
+               human_deviation=0.0)  # fmt: skip
+        for i, (c, f) in enumerate(replay)
+    ] + [record("none", i, "react", collision=c, human_deviation=0.1 * i)
+         for i, c in enumerate(reactive)]  # fmt: skip
+    (row,) = replay_vs_reactive(cfg, records)
+    assert row == {
+        "predictor": "none", "policy": "goal-seeker", "replay": "logged", "reactive": "react",
+        "n_pairs": 4, "collisions_replay": 3, "collisions_reactive": 2, "n01": 1, "n10": 2,
+        "p_value": 1.0, "person_into_robot_replay": 1,
+    }  # fmt: skip
+    lines = people_lines(cfg, summarise_records(cfg, records), records)
+    assert "## People" in lines
+    assert "| none | goal-seeker | 4 | 3 | 2 | 1 / 2 | 1 | 1 |" in lines
+    assert "| none | goal-seeker | react | 0.150 [0.000, 0.355] | – |" in "\n".join(lines)
+    plain = parse_sweep({"predictors": ["none"], "policies": ["goal-seeker"], "n_episodes": 4})
+    assert people_lines(plain, [], []) == []
+
+
+def test_by_action_carries_human_deviation() -> None:
+    from agents.sweep.by_action import cell_by_label
+
+    m1 = {"human_deviation_by_action": {"Walk": {"n": 3, "deviation": 0.2, "disturbed": 1}}}
+    m2 = {"human_deviation_by_action": {"Walk": {"n": 1, "deviation": 0.6, "disturbed": 0}}}
+    (walk,) = [r for r in cell_by_label([m1, m2]) if r["label"] == "Walk"]
+    assert walk["human_deviation"] == pytest.approx((3 * 0.2 + 0.6) / 4)
+    assert walk["n_people_disturbed"] == 1
+
+
+def test_bad_human_model_in_a_sweep_is_a_user_error(tmp_path) -> None:
+    import yaml
+    from typer.testing import CliRunner
+
+    from thor_sim.cli.main import app
+
+    sweep = {"predictors": ["none"], "policies": ["goal-seeker"], "n_episodes": 1,
+             "gif": False, "variants": {"replay": {}, "people": {"human_model": "reactiv"}}}  # fmt: skip
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(sweep))
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["evaluate", str(path), "--out", str(out), "--check"])
+    assert "Traceback" not in result.output
+    assert result.exit_code == 2, result.output
+    assert "human_model must be one of ['replay', 'reactive'], got 'reactiv'" in result.output

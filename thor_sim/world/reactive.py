@@ -67,6 +67,15 @@ class ReactiveCrowd:
         self.person_radius = float(person_radius)
         self._starts = static_map.edge_starts
         self._ends = static_map.edge_ends
+        # Boundary distance and away-vector of every logged sample (NaN where untracked).
+        flat = index.positions.reshape(-1, 2)
+        dist = np.full(len(flat), np.nan)
+        away = np.zeros((len(flat), 2))
+        ok = np.flatnonzero(np.isfinite(flat[:, 0]))
+        for chunk in np.array_split(ok, max(1, len(ok) // 2048)):
+            dist[chunk], away[chunk] = nearest_boundary(flat[chunk], self._starts, self._ends)
+        self._ref_dist = dist.reshape(index.valid.shape)
+        self._ref_away = away.reshape(*index.valid.shape, 2)
         self.reset(0)
 
     def reset(self, k0: int) -> None:
@@ -79,8 +88,12 @@ class ReactiveCrowd:
         self.seg_vel_py = list(idx.segment_velocities_py)
         n_agents, n_steps = idx.valid.shape
         self.changed = np.zeros((n_agents, n_steps), dtype=bool)
+        self._last_changed = np.full(n_agents, -(10**9))  # last sample written off the log
+        self._any_changed = -(10**9)
         self.deviating = np.zeros(n_agents, dtype=bool)
         self._vel = np.zeros((n_agents, 2))  # model velocity of the deviating people
+        self._wall_dist = np.zeros(n_agents)  # boundary distance of the deviating people [m]
+        self._wall_away = np.zeros((n_agents, 2))
         self.planned = int(k0)
 
     # ------------------------------------------------------------------ the model
@@ -125,12 +138,12 @@ class ReactiveCrowd:
         # Hurry back to the log only once the robot no longer needs avoiding.
         hurry = p.catch_up * logged_speed + p.catch_up_extra
         desired = np.where(engaged[active], logged_speed, hurry)
-        log_k = idx.positions[a_rows, k]
         log_k1 = idx.positions[a_rows, k + 1]
-        ref_d = np.minimum(
-            nearest_boundary(log_k, self._starts, self._ends)[0],
-            nearest_boundary(log_k1, self._starts, self._ends)[0],
-        )
+        ref_k, away_k = self._reference(a_rows, k)
+        ref_d = np.minimum(ref_k, self._reference(a_rows, k + 1)[0])
+        was = dev[active]  # on the log until now: start at the logged sample's values
+        start_dist = np.where(was, self._wall_dist[a_rows], ref_k)
+        start_away = np.where(was[:, None], self._wall_away[a_rows], away_k)
         env = Surroundings(
             others_x=x_now,
             others_v=v_now,
@@ -142,8 +155,10 @@ class ReactiveCrowd:
             edge_starts=self._starts,
             edge_ends=self._ends,
             ref_wall_force=wall_force_magnitude(ref_d, p),
+            start_dist=start_dist,
+            start_away=start_away,
         )
-        new_x, new_v = social_force_update(
+        new_x, new_v, wall_dist, wall_away = social_force_update(
             x_now[active], v_now[active], targets, target_time, desired, env, h,
             self.person_radius, p,
         )  # fmt: skip
@@ -159,8 +174,15 @@ class ReactiveCrowd:
         new_x = np.where(back[:, None], log_k1, new_x)
         self.deviating[a_rows] = ~back
         self._vel[a_rows] = np.where(back[:, None], log_v1, new_v)
+        self._wall_dist[a_rows] = wall_dist
+        self._wall_away[a_rows] = wall_away
         self._write(a_rows, k, new_x)
         return True
+
+    def _reference(self, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Boundary distance (M,) [m] and away-vector (M, 2) of the logged sample ``k`` of
+        ``rows`` (computed once per recording)."""
+        return self._ref_dist[rows, k], self._ref_away[rows, k]
 
     def _engaged(
         self,
@@ -214,7 +236,13 @@ class ReactiveCrowd:
         """Store sample ``k + 1`` of ``rows`` and the velocities it changes."""
         idx = self.index
         self.pos[rows, k + 1] = new_x
-        self.changed[rows, k + 1] = np.any(new_x != idx.positions[rows, k + 1], axis=1)
+        off = np.any(new_x != idx.positions[rows, k + 1], axis=1)
+        self.changed[rows, k + 1] = off
+        # Velocities at k + 1 differ from the log also when only sample k was off.
+        touched = rows[off | self.changed[rows, k]]
+        if len(touched):
+            self._last_changed[touched] = k + 1
+            self._any_changed = k + 1
         seg = (new_x - self.pos[rows, k]) / idx.dts_list[k]
         self.seg_vel[rows, k] = seg
         self.sample_vel[rows, k + 1] = seg
@@ -238,8 +266,10 @@ class ReactiveCrowd:
         """``batch`` (the logged history windows at grid step ``g``) with the simulated
         positions and velocities of the people whose window holds a simulated sample."""
         rows = batch.rows
-        lo = max(0, g - OBS)  # the velocity of the window's first step needs one more
-        touched = self.changed[rows, lo : g + 1].any(axis=1)
+        lo = g - OBS  # the velocity of the window's first step needs one more
+        if self._any_changed < lo:
+            return batch
+        touched = self._last_changed[rows] >= lo
         if not touched.any():
             return batch
         sel = np.flatnonzero(touched)
@@ -262,14 +292,14 @@ class ReactiveCrowd:
     ) -> list[tuple[int, float, float, float, float, int, int]]:
         """``people`` (the grid tables' visible people at step ``g``) with simulated
         positions and backward-difference velocities where they differ from the log."""
-        lo = max(0, g - 1)
-        if not self.changed[:, lo : g + 1].any():
+        if self._any_changed < g:
             return people
         back_valid = self.index.grid.back_valid[g]
+        last = self._last_changed
         out = []
         for entry in people:
             row = entry[0]
-            if self.changed[row, lo : g + 1].any():
+            if last[row] >= g:
                 x, y = self.pos[row, g].tolist()
                 vx = vy = 0.0
                 if back_valid[row]:

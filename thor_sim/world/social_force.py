@@ -100,9 +100,9 @@ class SocialForceParams:
     catch_up: float = 1.3
     catch_up_extra: float = 0.3
     max_speed: float = 2.0
-    rejoin_distance: float = 0.02
-    rejoin_speed: float = 0.1
-    n_substeps: int = 2
+    rejoin_distance: float = 0.05
+    rejoin_speed: float = 0.2
+    n_substeps: int = 1
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -127,32 +127,37 @@ def interaction_forces(
     ox: np.ndarray,
     ov: np.ndarray,
     offset: np.ndarray,
+    strength: np.ndarray,
+    reach: np.ndarray,
     mask: np.ndarray,
     p: SocialForceParams,
-    strength: float,
 ) -> np.ndarray:
-    """(M, 2) Moussaïd et al. 2009 forces on people at ``x``, ``v`` (M, 2) from others at
-    ``ox``, ``ov`` (M, N, 2) [m, m/s]; ``offset`` (M, N) [m] is subtracted from the centre
-    distance, ``mask`` (M, N) bool selects the pairs that interact; ``strength`` scales A."""
-    rel = ox - x[:, None]  # (M, N, 2) i → j
-    dist = np.hypot(rel[..., 0], rel[..., 1])
-    safe = np.maximum(dist, 1e-9)
-    e = rel / safe[..., None]
-    D = p.lam * (v[:, None] - ov) + e
-    dlen = np.maximum(np.hypot(D[..., 0], D[..., 1]), 1e-9)
-    t = D / dlen[..., None]
-    B = p.gamma * dlen
+    """(M, 2) Moussaïd et al. 2009 forces [m/s²] on people at ``x``, ``v`` (M, 2) from N
+    others at ``ox``, ``ov`` (N, 2) [m, m/s]. Per other: ``offset`` (N,) [m] subtracted
+    from the centre distance, ``strength`` (N,) A [m/s²], ``reach`` (N,) [m] beyond which
+    it exerts no force; ``mask`` (M, N) bool selects the pairs that may interact."""
+    rx = ox[:, 0] - x[:, 0:1]  # (M, N) i → j
+    ry = ox[:, 1] - x[:, 1:2]
+    dist = np.hypot(rx, ry)
+    inv = 1.0 / np.maximum(dist, 1e-9)
+    ex, ey = rx * inv, ry * inv
+    dx = p.lam * (v[:, 0:1] - ov[:, 0]) + ex
+    dy = p.lam * (v[:, 1:2] - ov[:, 1]) + ey
+    dlen = np.maximum(np.hypot(dx, dy), 1e-9)
+    tx, ty = dx / dlen, dy / dlen
+    b = p.gamma * dlen
     # Signed angle from t to e (positive: j lies to the left of the interaction direction).
-    theta = np.arctan2(t[..., 0] * e[..., 1] - t[..., 1] * e[..., 0], np.sum(t * e, axis=-1))
-    sign = np.where(theta >= 0.0, 1.0, -1.0)  # exactly head-on: pass on the right
-    d = np.maximum(dist - offset, 0.0)
-    base = np.exp(-d / B)
-    along = base * np.exp(-((p.n_prime * B * theta) ** 2))
-    side = base * np.exp(-((p.n * B * theta) ** 2)) * sign
-    normal = np.stack([-t[..., 1], t[..., 0]], axis=-1)
-    f = -(along[..., None] * t + side[..., None] * normal)
-    f = np.where(mask[..., None], f, 0.0)
-    return strength * f.sum(axis=1)
+    theta = np.arctan2(tx * ey - ty * ex, tx * ex + ty * ey)
+    live = mask & (dist < reach)
+    base = np.where(live, strength * np.exp(-np.maximum(dist - offset, 0.0) / b), 0.0)
+    bt = b * theta
+    along = base * np.exp(-((p.n_prime * bt) ** 2))
+    side = base * np.exp(-((p.n * bt) ** 2))
+    side = np.where(theta >= 0.0, side, -side)  # exactly head-on: pass on the right
+    # f = -(along t + side n_t), n_t = (-ty, tx) the left normal of t.
+    fx = (side * ty - along * tx).sum(axis=1)
+    fy = -(along * ty + side * tx).sum(axis=1)
+    return np.column_stack([fx, fy])
 
 
 def nearest_boundary(
@@ -188,6 +193,8 @@ class Surroundings:
             the robot counts for that person.
         edge_starts, edge_ends: (E, 2) static boundary segments [m].
         ref_wall_force: (M,) the wall repulsion magnitude at the logged position [m/s²].
+        start_dist, start_away: (M,) distance [m] to the nearest boundary point at the
+            start and (M, 2) the unit vector from it (see :func:`nearest_boundary`).
     """
 
     others_x: np.ndarray
@@ -200,6 +207,8 @@ class Surroundings:
     edge_starts: np.ndarray
     edge_ends: np.ndarray
     ref_wall_force: np.ndarray
+    start_dist: np.ndarray
+    start_away: np.ndarray
 
 
 def wall_force_magnitude(distance: np.ndarray, p: SocialForceParams) -> np.ndarray:
@@ -217,7 +226,7 @@ def social_force_update(
     duration: float,
     person_radius: float,
     p: SocialForceParams,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Advance M reacting people by ``duration`` [s].
 
     Arguments:
@@ -225,62 +234,45 @@ def social_force_update(
         targets: (M, 2) points on the logged paths [m] due ``target_time`` s after the start.
         desired_speed: (M,) speed cap of the driving term [m/s].
 
-    Returns the new positions and velocities (M, 2).
+    Returns the new positions and velocities (M, 2), and the boundary distances (M,) and
+    away-vectors (M, 2) there.
     """
-    x = x.copy()
-    v = v.copy()
     m = len(x)
     n_sub = int(p.n_substeps)
     h = duration / n_sub
-    n_others = len(env.others_x)
-    not_self = np.ones((m, n_others), dtype=bool)
-    not_self[np.arange(m), env.self_index] = False
+    # The robot is the last of the others.
+    ox = np.vstack([env.others_x, env.robot_x[None]])
+    ov = np.vstack([env.others_v, env.robot_v[None]])
+    n = len(ox)
+    offset = np.zeros(n)
+    offset[-1] = env.robot_offset
+    strength = np.full(n, p.strength)
+    strength[-1] = p.robot_strength
+    reach = np.full(n, p.interaction_range)
+    reach[-1] = np.inf
+    mask = np.ones((m, n), dtype=bool)
+    mask[np.arange(m), env.self_index] = False
+    mask[:, -1] = env.robot_near
+    dist, away = env.start_dist, env.start_away
     for s in range(n_sub):
         t0 = s * h
         # Driving term towards the lookahead point on the log.
-        remaining = max(target_time - t0, h)
-        want = (targets - x) / remaining
+        want = (targets - x) / max(target_time - t0, h)
         speed = np.hypot(want[:, 0], want[:, 1])
-        scale = np.where(speed > desired_speed, desired_speed / np.maximum(speed, 1e-12), 1.0)
+        scale = np.minimum(1.0, desired_speed / np.maximum(speed, 1e-12))
         acc = (want * scale[:, None] - v) / p.tau
-        # Other people.
-        if n_others > 1:
-            ox = env.others_x + t0 * env.others_v
-            rel = ox[None] - x[:, None]
-            close = not_self & (np.hypot(rel[..., 0], rel[..., 1]) < p.interaction_range)
-            if close.any():
-                acc += interaction_forces(
-                    x,
-                    v,
-                    np.broadcast_to(ox, (m, n_others, 2)),
-                    np.broadcast_to(env.others_v, (m, n_others, 2)),
-                    np.zeros((m, n_others)),
-                    close,
-                    p,
-                    p.strength,
-                )
-        # The robot.
-        if env.robot_near.any():
-            rx = env.robot_x + t0 * env.robot_v
-            acc += interaction_forces(
-                x,
-                v,
-                np.broadcast_to(rx, (m, 1, 2)),
-                np.broadcast_to(env.robot_v, (m, 1, 2)),
-                np.full((m, 1), env.robot_offset),
-                env.robot_near[:, None],
-                p,
-                p.robot_strength,
-            )
+        # Other people and the robot, extrapolated at constant velocity.
+        acc += interaction_forces(
+            x, v, ox if s == 0 else ox + t0 * ov, ov, offset, strength, reach, mask, p
+        )
         # Walls and obstacles, beyond what the logged position feels.
-        dist, away = nearest_boundary(x, env.edge_starts, env.edge_ends)
         extra = np.maximum(wall_force_magnitude(dist, p) - env.ref_wall_force, 0.0)
         acc += extra[:, None] * away
         v = v + h * acc
         speed = np.hypot(v[:, 0], v[:, 1])
         v *= np.minimum(1.0, p.max_speed / np.maximum(speed, 1e-12))[:, None]
-        x, v = _constrained_move(x, v, h, dist, away, env, person_radius)
-    return x, v
+        x, v, dist, away = _constrained_move(x, v, h, dist, away, env, person_radius)
+    return x, v, dist, away
 
 
 def _constrained_move(
@@ -291,20 +283,23 @@ def _constrained_move(
     away: np.ndarray,
     env: Surroundings,
     radius: float,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Move ``x`` by ``v h`` unless that brings a centre closer than ``radius`` to the static
-    boundary (or closer than it already was): slide along the boundary, else stay."""
+    boundary (or closer than it already was): slide along the boundary, else stay.
+    Returns the new positions, velocities, boundary distances and away-vectors."""
     floor = np.minimum(dist, radius) - 1e-9
     new = x + h * v
-    new_dist, _ = nearest_boundary(new, env.edge_starts, env.edge_ends)
+    new_dist, new_away = nearest_boundary(new, env.edge_starts, env.edge_ends)
     bad = new_dist < floor
     if bad.any():
         into = np.minimum(np.sum(v * away, axis=1), 0.0)
         slid_v = v - into[:, None] * away  # drop the component towards the boundary
         slid = x + h * slid_v
-        slid_dist, _ = nearest_boundary(slid, env.edge_starts, env.edge_ends)
-        ok = bad & (slid_dist >= floor)
-        stuck = bad & ~ok
-        new = np.where(ok[:, None], slid, np.where(stuck[:, None], x, new))
-        v = np.where(ok[:, None], slid_v, np.where(stuck[:, None], 0.0, v))
-    return new, v
+        slid_dist, slid_away = nearest_boundary(slid, env.edge_starts, env.edge_ends)
+        ok = (bad & (slid_dist >= floor))[:, None]
+        stuck = (bad[:, None]) & ~ok
+        new = np.where(ok, slid, np.where(stuck, x, new))
+        v = np.where(ok, slid_v, np.where(stuck, 0.0, v))
+        new_dist = np.where(ok[:, 0], slid_dist, np.where(stuck[:, 0], dist, new_dist))
+        new_away = np.where(ok, slid_away, np.where(stuck, away, new_away))
+    return new, v, new_dist, new_away
