@@ -14,6 +14,9 @@ as images and warns on 2-D ones). Robot frame: x forward, y left.
   forecast exists; ``forecast_action_probs`` (K, 12, 14) over the 14 actions, zeros when
   the predictor forecasts no actions.
 - ``ranges`` (R,) [m]: distances to static obstacles, angle ``2πi/R`` from the heading.
+- ``pose`` (3,): the robot's *world-frame* pose: x [m], y [m], heading [rad] wrapped to
+  [-π, π) (the only world-frame entry: a robot knows where it is on its map, so planners
+  given the layout can use it). The box is ±``POSE_BOUND`` for all three.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from thor_sim.world.index import GridTables
 
 POSITION_BOUND: Final[float] = 50.0  # [m] observation bound on relative positions
 VELOCITY_BOUND: Final[float] = 10.0  # [m/s] observation bound on velocities
+POSE_BOUND: Final[float] = 1000.0  # [m] observation bound on the world-frame robot pose
 N_ACTIONS: Final[int] = len(ACTIONS)
 N_CLASSES: Final[int] = len(AGENT_CLASSES)
 
@@ -75,6 +79,7 @@ class ObservationSchema:
         for name, (low, high) in bounds.items():
             out[name] = (low, high, (k, *PER_PERSON_SHAPES[name]))
         out["ranges"] = (0.0, self.ray_range, (self.n_rays,))
+        out["pose"] = (-POSE_BOUND, POSE_BOUND, (3,))
         return out
 
     def space(self) -> spaces.Dict:
@@ -233,6 +238,7 @@ class RobotObservation:
                 if forecast.action_probs is not None:
                     out["forecast_action_probs"][slots] = forecast.action_probs[use]
         out["ranges"][:] = ranges
+        out["pose"][:] = (px, py, (heading + math.pi) % (2 * math.pi) - math.pi)
         fresh = np.clip(buf, self._low, self._high)
         obs = {name: fresh[a:b] for name, (a, b) in self._slices.items()}
         return obs, Observed(d2, finite, forecast_world)

@@ -59,7 +59,8 @@ class WarehouseNavEnv(gym.Env):
     ``Dict`` of 1-D float32 ``Box`` entries (robot frame: x forward, y left), each a
     C-order flattened array of a logical shape: ``robot`` (5,), ``people_*`` (K, ...),
     ``forecast`` (K, 12, 2), ``forecast_mask`` (K,), ``forecast_action_probs``
-    (K, 12, 14), ``ranges`` (R,). The schema is :mod:`envs.observation` (the one policies
+    (K, 12, 14), ``ranges`` (R,), and the world-frame ``pose`` (3,) = x [m], y [m],
+    heading [rad] (for planners that know the layout). The schema is :mod:`envs.observation` (the one policies
     read too); :func:`envs.observation.structured_observation` restores the shapes.
 
     ## Rewards

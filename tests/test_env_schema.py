@@ -42,3 +42,13 @@ def test_per_person_shapes_cover_every_person_entry() -> None:
     assert per_person == set(PER_PERSON_SHAPES)
     for name in per_person:
         assert entries[name][2] == (6, *PER_PERSON_SHAPES[name])
+
+
+def test_pose_is_the_world_frame_robot_pose(make_env) -> None:
+    env = make_env(robot_start=(-3.0, -1.0, 3.5), goal=(4.0, 4.0))
+    obs, info = env.reset(seed=0)
+    assert obs["pose"].shape == (3,)
+    np.testing.assert_allclose(obs["pose"], [-3.0, -1.0, 3.5 - 2 * math.pi], atol=1e-6)
+    assert env.observation_space["pose"].high[0] == np.float32(1000.0)
+    obs, *_, info = env.step(np.array([1.0, 0.0]))
+    np.testing.assert_allclose(obs["pose"][:2], info["robot_pose"][:2], atol=1e-5)
