@@ -5,7 +5,7 @@ in [-1, 1]² to a velocity command. Out-of-range actions are clipped to [-1, 1];
 infinite actions are an error. Commands respect speed, turn-rate and acceleration limits.
 
 :func:`unicycle_rollout` and :func:`holonomic_rollout` predict, for many constant
-commands at once, the positions the env's robot reaches in free space (no contacts):
+commands at once (their ``*_sequence_rollout`` variants for one command per step), the positions the env's robot reaches in free space (no contacts):
 planners score candidate actions with them, and ``tests/test_env_robot.py`` checks that
 they agree with the env's physics.
 """
@@ -98,6 +98,64 @@ def unicycle_rollout(
         ],
         axis=-1,
     )
+
+
+def _rate_limited(cmd: np.ndarray, x0: float, max_change: float) -> np.ndarray:
+    """(C, T) values reached when approaching commands ``cmd`` (C, T) step by step from
+    ``x0`` by at most ``max_change`` per step (as :func:`_approach`)."""
+    out = np.empty_like(cmd)
+    x = np.full(len(cmd), float(x0))
+    for k in range(cmd.shape[1]):
+        x = x + np.clip(cmd[:, k] - x, -max_change, max_change)
+        out[:, k] = x
+    return out
+
+
+def unicycle_sequence_rollout(
+    speed_cmd: np.ndarray,
+    turn_cmd: np.ndarray,
+    speed0: float,
+    turn0: float,
+    limits: Limits,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-frame positions (C, T, 2) [m] and headings (C, T) [rad] of C command
+    *sequences* ``speed_cmd``, ``turn_cmd`` (C, T) [m/s, rad/s], one command per step,
+    each approached under the acceleration limits from the previous step's speed and turn
+    rate (as :meth:`UnicycleModel.command`); start at the origin heading +x with
+    ``speed0``, ``turn0``. Constant rows give :func:`unicycle_rollout`'s positions."""
+    dt = limits.dt
+    speed = _rate_limited(np.asarray(speed_cmd, float), speed0, limits.max_acceleration * dt)
+    turn = _rate_limited(np.asarray(turn_cmd, float), turn0, limits.max_angular_acceleration * dt)
+    heading_end = np.cumsum(turn * dt, axis=1)
+    heading_mid = heading_end - 0.5 * turn * dt
+    step = speed * dt
+    positions = np.stack(
+        [
+            np.cumsum(step * np.cos(heading_mid), axis=1),
+            np.cumsum(step * np.sin(heading_mid), axis=1),
+        ],
+        axis=-1,
+    )
+    return positions, heading_end
+
+
+def holonomic_sequence_rollout(
+    velocity_cmd: np.ndarray, velocity0: np.ndarray, limits: Limits
+) -> np.ndarray:
+    """Robot-frame positions (C, T, 2) [m] of C velocity-command sequences (C, T, 2)
+    [m/s] from velocity ``velocity0`` (2,), each step's command approached by at most
+    ``max_acceleration · dt`` (as :meth:`HolonomicModel.command`)."""
+    cmd = np.asarray(velocity_cmd, dtype=np.float64)
+    max_change = limits.max_acceleration * limits.dt
+    velocity = np.empty_like(cmd)
+    v = np.broadcast_to(np.asarray(velocity0, dtype=np.float64), (len(cmd), 2))
+    for k in range(cmd.shape[1]):
+        delta = cmd[:, k] - v
+        norm = np.hypot(delta[:, 0], delta[:, 1])
+        scale = np.where(norm > max_change, max_change / np.maximum(norm, 1e-12), 1.0)
+        v = v + delta * scale[:, None]
+        velocity[:, k] = v
+    return np.cumsum(velocity * limits.dt, axis=1)
 
 
 def holonomic_rollout(

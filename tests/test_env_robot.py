@@ -74,3 +74,45 @@ def test_agents_rollouts_are_the_env_rollouts() -> None:
         agents_holonomic_rollout(velocity, np.array([0.3, -0.1]), limits),
         holonomic_rollout(velocity, np.array([0.3, -0.1]), limits),
     )
+
+
+@pytest.mark.parametrize("model", ["unicycle", "holonomic"])
+def test_env_steps_match_the_sequence_rollout(model: str, standing_person) -> None:
+    from envs.robot import _to_world, holonomic_sequence_rollout, unicycle_sequence_rollout
+
+    corner = standing_person((4.5, 4.5), n=60, name="corner")
+    env = WarehouseNavEnv(
+        scene_layout=EMPTY, scene_recordings=[corner], predictor="none", robot_model=model
+    )
+    env.reset(seed=0, options={**OPTIONS, "goal": (-4.0, 4.0)})
+    env.step(np.array([0.5, 0.6]))
+    start = env.robot
+    start = type(start)(
+        start.position.copy(), start.heading, start.velocity.copy(), start.speed, start.turn_rate
+    )
+    seq = np.array(ACTIONS)  # (5, 2): a different action every step
+    out = []
+    for a in seq:
+        env.step(a)
+        out.append(env.robot.position.copy())
+    c = env.config
+    if model == "unicycle":
+        speed = np.where(seq[:, 0] >= 0, seq[:, 0] * c.max_speed, seq[:, 0] * c.max_reverse_speed)
+        local, _ = unicycle_sequence_rollout(
+            speed[None], seq[None, :, 1] * c.max_turn_rate, start.speed, start.turn_rate, c
+        )
+    else:
+        cmd = seq * c.max_speed
+        norm = np.hypot(cmd[:, 0], cmd[:, 1])[:, None]
+        cmd = np.where(norm > c.max_speed, cmd * c.max_speed / norm, cmd)
+        ch, sh = np.cos(start.heading), np.sin(start.heading)
+        v0 = start.velocity @ np.array([[ch, -sh], [sh, ch]])
+        local = holonomic_sequence_rollout(cmd[None], v0, c)
+    np.testing.assert_allclose(np.array(out), _to_world(local[0], start), atol=1e-9)
+    # constant rows are the constant-command rollout
+    if model == "unicycle":
+        s, w = np.array([0.8, -0.2]), np.array([0.5, -1.0])
+        const, _ = unicycle_sequence_rollout(
+            np.repeat(s[:, None], 12, 1), np.repeat(w[:, None], 12, 1), 0.3, 0.1, c
+        )
+        np.testing.assert_allclose(const, unicycle_rollout(s, w, 0.3, 0.1, c), atol=1e-12)

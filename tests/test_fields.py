@@ -1,0 +1,86 @@
+"""Planning fields of a layout: exact values on hand-built rooms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import build_box_room
+
+from thor_sim.world.fields import (
+    cost_to_go_field,
+    distance_field,
+    layout_key,
+    planning_fields,
+)
+from thor_sim.world.layout import Layout, Obstacle
+from thor_sim.world.planner import PlannerConfig
+
+PLAIN = PlannerConfig(resolution=0.1, clearance=0.32, comfort=0.5, comfort_weight=0.0)
+
+
+def test_distance_field_is_the_exact_clearance_where_it_is_linear() -> None:
+    field = distance_field(build_box_room())
+    pts = np.array([[2.0, 5.0], [5.0, 5.0], [6.5, 3.0], [0.05, 5.05], [8.0, 9.5]])
+    # walls at 0 and 10, box x 6..7, y 4..6
+    np.testing.assert_allclose(field(pts)[:, 0], [2.0, 1.0, 1.0, 0.05, 0.5], atol=1e-12)
+    # inside the box: negative (0.3 from its nearest face)
+    assert field(np.array([[6.3, 5.0]]))[0, 0] == pytest.approx(-0.3, abs=1e-12)
+
+
+def test_distance_field_outside_the_grid_keeps_falling() -> None:
+    field = distance_field(build_box_room())
+    # 1 m left of the first cell centre (x = 0.05): 0.05 there, minus 1 m
+    assert field(np.array([[-0.95, 5.05]]))[0, 0] == pytest.approx(-0.95, abs=1e-12)
+
+
+def test_cost_to_go_in_open_space_is_the_straight_distance() -> None:
+    room = build_box_room(obstacles=())
+    ctg = cost_to_go_field(room, np.array([5.05, 5.05]), PLAIN)
+    pts = np.array([[5.05, 5.05], [2.05, 5.05], [5.05, 8.05], [3.05, 3.05]])
+    np.testing.assert_allclose(ctg(pts)[:, 0], [0.0, 3.0, 3.0, 2 * math.sqrt(2)], atol=1e-9)
+    # halfway between two centres on an axis: linear
+    assert ctg(np.array([[2.1, 5.05]]))[0, 0] == pytest.approx(2.95, abs=1e-9)
+
+
+def test_cost_to_go_goes_around_a_wall() -> None:
+    wall = np.array([[4.5, 0.0], [5.5, 0.0], [5.5, 8.0], [4.5, 8.0]])  # gap above y = 8
+    room = build_box_room(obstacles=(Obstacle("wall", "shelf", wall),))
+    start, goal = np.array([2.05, 2.05]), np.array([8.05, 2.05])
+    value = planning_fields(room, goal, PLAIN).cost_to_go(start[None])[0]
+    # the shortest way keeps 0.32 m from the wall's top corners (4.5, 8) and (5.5, 8)
+    c = 0.32
+    corner_a, corner_b = np.array([4.5 - 0.0, 8.0 + c]), np.array([5.5, 8.0 + c])
+    geodesic = (
+        np.linalg.norm(corner_a - start)
+        + np.linalg.norm(corner_b - corner_a)
+        + np.linalg.norm(goal - corner_b)
+    )
+    # an 8-connected grid path is up to 8.2 % longer on these slopes, plus the corners
+    assert geodesic - 0.2 <= value <= geodesic * 1.11
+    assert value > 2 * np.linalg.norm(goal - start)  # not through the wall (6 m)
+
+
+def test_cost_to_go_is_finite_inside_obstacles_and_slopes_out() -> None:
+    room = build_box_room()
+    fields = planning_fields(room, np.array([9.0, 9.0]), PLAIN)
+    inside = fields.cost_to_go(np.array([[6.5, 5.0], [6.5, 4.5]]))
+    assert np.all(np.isfinite(inside))
+    edge = fields.cost_to_go(np.array([[6.5, 3.6]]))[0]  # a free cell below the box
+    assert inside[1] > edge - 0.2  # deeper inside costs more than just outside
+
+
+def test_fields_are_cached_by_content_not_identity() -> None:
+    a, b = build_box_room(), build_box_room()
+    assert a is not b and layout_key(a) == layout_key(b)
+    fa = planning_fields(a, np.array([9.0, 9.0]))
+    assert planning_fields(b, np.array([9.01, 9.02])) is fa  # same goal cell
+    moved = Layout(
+        name="room",
+        bounds=(0.0, 0.0, 10.0, 10.0),
+        obstacles=(Obstacle("box", "shelf", np.array([[6, 4], [7, 4], [7, 6.5], [6, 6.5]])),),
+        stations=(),
+    )
+    assert layout_key(moved) != layout_key(a)
+    assert planning_fields(moved, np.array([9.0, 9.0])) is not fa

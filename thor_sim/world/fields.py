@@ -1,0 +1,194 @@
+"""Precomputed fields of a layout for planners: static clearance and cost-to-go to a goal.
+
+Both live on the grid of :class:`thor_sim.world.planner.Planner` (cell centres every
+``resolution`` metres) and are read with vectorised bilinear interpolation of (N, 2)
+world points:
+
+- the **distance field**: the exact signed clearance [m] of each cell centre to the walls
+  and obstacles (``Layout.clearance``: negative inside an obstacle or outside the walls);
+- the **cost-to-go field** to a goal: grid Dijkstra on the planner's 8-connected graph of
+  free cells (cells whose centre keeps ``clearance`` from obstacles), so values grow
+  around shelves, not through them. Edge costs are lengths [m] times the planner's comfort
+  penalty (1 in open space). Cells that are not free, or free but not connected to the
+  goal, get the value of the nearest connected cell plus ``outside_slope`` times the
+  distance to it, so the field stays finite and slopes back towards free space.
+
+Points beyond the outermost cell centres read the value at the nearest centre, minus
+(clearance) or plus (cost-to-go) the distance beyond it. Fields are cached per layout
+*content* (bounds and obstacle polygons, not object identity), configuration and goal cell:
+:func:`distance_field`, :func:`cost_to_go_field`, :func:`planning_fields`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse.csgraph import dijkstra
+
+from thor_sim.world.layout import Layout
+from thor_sim.world.planner import Planner, PlannerConfig
+
+DEFAULT_FIELD_CONFIG = PlannerConfig(
+    resolution=0.1, clearance=0.32, comfort=0.5, comfort_weight=0.5
+)
+"""Grid of the planning fields: 10 cm cells, free where a 0.3 m robot (+2 cm) fits."""
+
+_MAX_GOAL_FIELDS = 256
+
+
+@dataclass(frozen=True, eq=False)
+class GridField:
+    """Values on a regular grid of cell centres, read by bilinear interpolation.
+
+    Attributes:
+        origin: (2,) [m] centre of cell (0, 0).
+        resolution: cell size [m].
+        values: (NX, NY, C) C channels per cell.
+        outside: (C,) value change per metre beyond the outermost centres (e.g. -1 for a
+            clearance, +1 for a cost-to-go).
+    """
+
+    origin: np.ndarray
+    resolution: float
+    values: np.ndarray
+    outside: np.ndarray
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """(N, C) interpolated values at points (N, 2) [m]."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        nx, ny, _ = self.values.shape
+        u = (pts - self.origin) / self.resolution
+        hi = np.array([nx - 1, ny - 1], dtype=np.float64)
+        uc = np.clip(u, 0.0, hi)
+        beyond = np.hypot(*((u - uc) * self.resolution).T)  # (N,) [m] past the last centre
+        i0 = np.minimum(uc.astype(np.int64), np.maximum(hi.astype(np.int64) - 1, 0))
+        f = uc - i0
+        ix, iy = i0[:, 0], i0[:, 1]
+        ix1 = np.minimum(ix + 1, nx - 1)
+        iy1 = np.minimum(iy + 1, ny - 1)
+        fx, fy = f[:, :1], f[:, 1:]
+        v = self.values
+        out = (v[ix, iy] * (1 - fx) + v[ix1, iy] * fx) * (1 - fy) + (
+            v[ix, iy1] * (1 - fx) + v[ix1, iy1] * fx
+        ) * fy
+        return out + beyond[:, None] * self.outside
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningFields:
+    """The static distance field and one goal's cost-to-go, stacked for one lookup.
+
+    Attributes:
+        field: :class:`GridField` with channels (clearance [m], cost-to-go [m]).
+        goal: (2,) [m] the centre of the goal cell the cost-to-go leads to.
+    """
+
+    field: GridField
+    goal: np.ndarray
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """(N,) signed clearance [m] at points (N, 2)."""
+        return self.field(points)[:, 0]
+
+    def cost_to_go(self, points: np.ndarray) -> np.ndarray:
+        """(N,) cost-to-go [m] at points (N, 2)."""
+        return self.field(points)[:, 1]
+
+
+def layout_key(layout: Layout) -> str:
+    """A digest of what the fields depend on: bounds and obstacle polygons."""
+    h = hashlib.sha256(np.asarray(layout.bounds, dtype=np.float64).tobytes())
+    for obstacle in layout.obstacles:
+        poly = np.ascontiguousarray(obstacle.polygon, dtype=np.float64)
+        h.update(np.int64(len(poly)).tobytes())
+        h.update(poly.tobytes())
+    return h.hexdigest()
+
+
+_PLANNERS: OrderedDict[tuple[str, PlannerConfig], Planner] = OrderedDict()
+_GOALS: OrderedDict[tuple[str, PlannerConfig, int], PlanningFields] = OrderedDict()
+
+
+def _remember(cache: OrderedDict, key: object, value: object, size: int) -> None:
+    cache[key] = value
+    cache.move_to_end(key)
+    while len(cache) > size:
+        cache.popitem(last=False)
+
+
+def field_planner(layout: Layout, config: PlannerConfig = DEFAULT_FIELD_CONFIG) -> Planner:
+    """The grid planner the fields are built on (cached per layout content and config)."""
+    key = (layout_key(layout), config)
+    planner = _PLANNERS.get(key)
+    if planner is None:
+        planner = Planner(layout, config)
+        _remember(_PLANNERS, key, planner, 16)
+    return planner
+
+
+def _grid(planner: Planner, values: np.ndarray, outside: tuple[float, ...]) -> GridField:
+    res = planner.config.resolution
+    return GridField(planner.origin + 0.5 * res, res, values, np.asarray(outside, dtype=np.float64))
+
+
+def distance_field(layout: Layout, config: PlannerConfig = DEFAULT_FIELD_CONFIG) -> GridField:
+    """Signed clearance [m] to walls and obstacles (one channel)."""
+    planner = field_planner(layout, config)
+    return _grid(planner, planner.clearance_grid[..., None], (-1.0,))
+
+
+def goal_cell(
+    layout: Layout, goal: np.ndarray, config: PlannerConfig = DEFAULT_FIELD_CONFIG
+) -> int:
+    """Flat index of the free cell the cost-to-go to ``goal`` (2,) [m] leads to: the goal's
+    own cell when free, else the free cell nearest to it."""
+    return field_planner(layout, config)._free_cell(np.asarray(goal, dtype=np.float64))
+
+
+def _cost_to_go(planner: Planner, cell: int, outside_slope: float) -> np.ndarray:
+    """(NX, NY) cost-to-go [m] to flat cell ``cell``; see the module docstring."""
+    dist = dijkstra(planner._graph, indices=cell).reshape(planner.nx, planner.ny)
+    reached = np.isfinite(dist)
+    if reached.all():
+        return dist
+    # nearest reached cell of every other cell (exact Euclidean distance transform)
+    gap, (jx, jy) = ndimage.distance_transform_edt(~reached, return_indices=True)
+    return np.where(reached, dist, dist[jx, jy] + outside_slope * gap * planner.config.resolution)
+
+
+def planning_fields(
+    layout: Layout,
+    goal: np.ndarray,
+    config: PlannerConfig = DEFAULT_FIELD_CONFIG,
+    outside_slope: float = 2.0,
+) -> PlanningFields:
+    """Clearance and cost-to-go to ``goal`` (2,) [m] of ``layout``, cached per layout
+    content, config and goal cell (the cost-to-go leads to the goal cell's centre)."""
+    planner = field_planner(layout, config)
+    cell = goal_cell(layout, goal, config)
+    key = (layout_key(layout), config, cell)
+    found = _GOALS.get(key)
+    if found is not None and found.field.outside[1] == outside_slope:
+        _GOALS.move_to_end(key)
+        return found
+    ctg = _cost_to_go(planner, cell, outside_slope)
+    values = np.stack([planner.clearance_grid, ctg], axis=-1)
+    centre = planner.cell_centre(cell // planner.ny, cell % planner.ny)
+    fields = PlanningFields(_grid(planner, values, (-1.0, outside_slope)), centre)
+    _remember(_GOALS, key, fields, _MAX_GOAL_FIELDS)
+    return fields
+
+
+def cost_to_go_field(
+    layout: Layout,
+    goal: np.ndarray,
+    config: PlannerConfig = DEFAULT_FIELD_CONFIG,
+    outside_slope: float = 2.0,
+) -> GridField:
+    """Cost-to-go [m] to ``goal`` (one channel); see :func:`planning_fields`."""
+    f = planning_fields(layout, goal, config, outside_slope).field
+    return GridField(f.origin, f.resolution, f.values[..., 1:], f.outside[1:])
