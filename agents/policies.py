@@ -14,6 +14,10 @@ Scripted policies (registry names):
   12 × 0.4 s forecast horizon and scores each on goal progress, clearance to static
   obstacles (points reconstructed from the range readings) and clearance to the people's
   *forecast* positions at matching time steps.
+- ``predictive-mpc``: sampling-based MPC (MPPI) over 12-step command sequences, warm
+  started and re-planned every step, on the layout's cost-to-go and clearance fields and
+  the forecasts (radius growing with the horizon); needs the layout (from ``env_config``
+  or ``layout=``) and the observation's world-frame ``pose``. See :mod:`agents.mpc`.
 
 Trained stable-baselines3 policies load by path (``DIR`` or ``DIR/model.zip``) wherever a
 name is accepted: :func:`get_policy`. Loading runs no code from the files
@@ -27,6 +31,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, Final
 
+from agents.mpc import PredictiveMPC
 from agents.policy_base import (  # noqa: F401 - re-exported
     Observation,
     Policy,
@@ -44,6 +49,7 @@ from envs.robot import holonomic_rollout, unicycle_rollout
 __all__ = [
     "GoalSeeker",
     "Policy",
+    "PredictiveMPC",
     "PredictiveSampler",
     "ReactiveStop",
     "RobotLimits",
@@ -64,6 +70,7 @@ _POLICIES: Final[dict[str, type]] = {
     "goal-seeker": GoalSeeker,
     "reactive-stop": ReactiveStop,
     "predictive-sampler": PredictiveSampler,
+    "predictive-mpc": PredictiveMPC,
 }
 
 
@@ -107,6 +114,8 @@ def get_policy(
                 f"unknown parameter(s) {sorted(unknown)} for policy {spec!r}; valid: {sorted(valid)}"
             )
         extra: dict[str, Any] = {"ray_range": config.ray_range} if cls is PredictiveSampler else {}
+        if cls is PredictiveMPC:
+            extra["layout"] = _mpc_layout(params.pop("layout", None), config)
         return cls(limits=RobotLimits.from_env_config(config), **extra, **params)
     if params:
         raise ValueError(f"trained policy {spec} takes no parameters, got {sorted(params)}")
@@ -119,6 +128,18 @@ def get_policy(
     from agents.trained import load_trained_policy
 
     return load_trained_policy(path, env_config=env_config, trust_pickle=trust_pickle)
+
+
+def _mpc_layout(layout: Any, config: EnvConfig) -> Any:
+    """The layout ``predictive-mpc`` plans on: a Layout given directly, a layout file path,
+    or (None) the env's own layout for ``config`` (as the env builds it)."""
+    from envs.sources import get_layout
+
+    if layout is None:
+        return get_layout(config.layout, config.data)
+    if isinstance(layout, str | Path):
+        return get_layout(str(layout), config.data)
+    return layout
 
 
 _TRAINED_NAMES: Final[tuple[str, ...]] = (

@@ -269,3 +269,16 @@ def test_report_writes_paired_by_action_and_n_columns(tmp_path, monkeypatch):
     with (tmp_path / "by_action.csv").open() as fh:
         walk = [r for r in csv.DictReader(fh) if r["label"] == "Walk"]
     assert [(r["predictor"], r["n_forecasts"]) for r in walk] == [("none", "12"), ("oracle", "12")]
+
+
+def test_mcnemar_pairs_needed() -> None:
+    from agents.sweep.paired import mcnemar_pairs_needed
+
+    # p01 = 0.10, p10 = 0.05: (1.95996·√0.15 + 0.84162·√0.1475)² / 0.05² = 468.57
+    assert mcnemar_pairs_needed(10, 5, 100) == 469
+    # p01 = 0.3, p10 = 0.1 (either order): 76.09
+    assert mcnemar_pairs_needed(30, 10, 100) == 77
+    assert mcnemar_pairs_needed(10, 30, 100) == 77
+    assert mcnemar_pairs_needed(4, 4, 100) is None
+    with pytest.raises(ValueError, match="n01 \\+ n10 <= n_pairs"):
+        mcnemar_pairs_needed(60, 50, 100)

@@ -151,6 +151,35 @@ def mcnemar_exact(n01: int, n10: int) -> float:
     return min(1.0, float(binomtest(n01, n01 + n10, 0.5).pvalue))
 
 
+def mcnemar_pairs_needed(
+    n01: int, n10: int, n_pairs: int, alpha: float = 0.05, power: float = 0.8
+) -> int | None:
+    """Paired episodes a McNemar test would need to reach ``alpha`` (two-sided) with
+    ``power`` if the discordant rates stayed at the observed ``n01 / n_pairs`` and
+    ``n10 / n_pairs`` (normal approximation, Connor 1987)::
+
+        n = (z_{1-α/2} √p_d + z_{power} √(p_d − δ²))² / δ²,  p_d = p01 + p10, δ = p01 − p10
+
+    None when the observed rates are equal (no difference to detect).
+    """
+    from scipy.stats import norm
+
+    if n01 < 0 or n10 < 0 or n_pairs < n01 + n10 or n_pairs <= 0:
+        raise ValueError(
+            f"need 0 <= n01 + n10 <= n_pairs, n_pairs > 0; got n01={n01}, n10={n10}, "
+            f"n_pairs={n_pairs}"
+        )
+    if not (0 < alpha < 1 and 0 < power < 1):
+        raise ValueError(f"alpha and power must be in (0, 1), got {alpha}, {power}")
+    p01, p10 = n01 / n_pairs, n10 / n_pairs
+    delta, p_d = p01 - p10, p01 + p10
+    if delta == 0:
+        return None
+    z_a, z_b = norm.ppf(1 - alpha / 2), norm.ppf(power)
+    n = (z_a * math.sqrt(p_d) + z_b * math.sqrt(p_d - delta * delta)) ** 2 / (delta * delta)
+    return int(math.ceil(n - 1e-9))
+
+
 def paired_bootstrap_ci(
     differences: np.ndarray,
     *,

@@ -5,8 +5,10 @@
 2. the default predictor checkpoints (shipped, or trained once with a progress bar);
 3. the sweep ``thor_sim/assets/sweeps/demo.yaml``: predictors {none, cvm,
    tf-agent-action, mtl-agent-action, oracle} x policies {goal-seeker,
-   predictive-sampler} on the same 100 seeded episodes, written to ``runs/demo/``
-   (episodes.jsonl, summary.csv, report.md, plots, a GIF). Re-running resumes; after a
+   predictive-mpc} on the same 100 seeded episodes, written to ``runs/demo/``
+   (episodes.jsonl, summary.csv, paired.csv, by_action.csv, report.md, plots, a GIF).
+   ``predictive-mpc`` plans on the forecasts; ``goal-seeker`` ignores them, so its paired
+   differences must be zero (the sanity row). Re-running resumes; after a
    code or config change ``--fresh`` moves the old outputs aside (see ``thor-sim evaluate``).
 """
 

@@ -57,25 +57,35 @@ class GridField:
     values: np.ndarray
     outside: np.ndarray
 
+    def __post_init__(self) -> None:
+        v = np.asarray(self.values, dtype=np.float64)
+        # a grid of one row or column: duplicate it so every point has a cell
+        if v.shape[0] == 1:
+            v = np.concatenate([v, v])
+        if v.shape[1] == 1:
+            v = np.concatenate([v, v], axis=1)
+        v00, v10, v01, v11 = v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]
+        # per cell: value = a + b fx + c fy + d fx fy, (cells, 4, C)
+        coeffs = np.stack([v00, v10 - v00, v01 - v00, v11 - v10 - v01 + v00], axis=2)
+        object.__setattr__(self, "_coeffs", coeffs.reshape(-1, 4, v.shape[2]))
+        object.__setattr__(self, "_cells", (v.shape[0] - 1, v.shape[1] - 1))
+
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """(N, C) interpolated values at points (N, 2) [m]."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        nx, ny, _ = self.values.shape
-        u = (pts - self.origin) / self.resolution
-        hi = np.array([nx - 1, ny - 1], dtype=np.float64)
-        uc = np.clip(u, 0.0, hi)
-        beyond = np.hypot(*((u - uc) * self.resolution).T)  # (N,) [m] past the last centre
-        i0 = np.minimum(uc.astype(np.int64), np.maximum(hi.astype(np.int64) - 1, 0))
+        cx, cy = self._cells
+        u = (pts - self.origin) * (1.0 / self.resolution)
+        uc = np.clip(u, 0.0, (cx, cy))
+        i0 = np.minimum(uc.astype(np.int64), (cx - 1, cy - 1))
         f = uc - i0
-        ix, iy = i0[:, 0], i0[:, 1]
-        ix1 = np.minimum(ix + 1, nx - 1)
-        iy1 = np.minimum(iy + 1, ny - 1)
-        fx, fy = f[:, :1], f[:, 1:]
-        v = self.values
-        out = (v[ix, iy] * (1 - fx) + v[ix1, iy] * fx) * (1 - fy) + (
-            v[ix, iy1] * (1 - fx) + v[ix1, iy1] * fx
-        ) * fy
-        return out + beyond[:, None] * self.outside
+        basis = np.ones((len(pts), 4))
+        basis[:, 1:3] = f
+        basis[:, 3] = f[:, 0] * f[:, 1]
+        out = np.einsum("nk,nkc->nc", basis, self._coeffs[i0[:, 0] * cy + i0[:, 1]])
+        off = u - uc
+        if off.any():  # beyond the outermost centres
+            out += np.hypot(off[:, 0], off[:, 1])[:, None] * self.resolution * self.outside
+        return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,10 +1,12 @@
 # The main job (`make demo`): which predictor makes the robot safer?
 # Every predictor x policy pair runs the same 100 seeded episodes (episode i uses
-# reset(seed=seed + i)), so the comparisons are paired.
+# reset(seed=seed + i)), so the comparisons are paired (paired.csv: each cell against the
+# `none` predictor with the same policy). predictive-mpc plans on the forecasts;
+# goal-seeker ignores them (its rows must not differ: the paired sanity check).
 predictors: [none, cvm, tf-agent-action, mtl-agent-action, oracle]
 policies:
   - goal-seeker
-  - predictive-sampler
+  - predictive-mpc
 n_episodes: 100
 seed: 0
 env:
@@ -12,5 +14,5 @@ env:
   terminate_on_collision: true
 gif:
   predictor: mtl-agent-action
-  policy: predictive-sampler
+  policy: predictive-mpc
   episode: 0

@@ -1,0 +1,26 @@
+"""The demo sweep: predictors x {goal-seeker, predictive-mpc}, paired on 100 seeds."""
+
+from __future__ import annotations
+
+import yaml
+
+from agents.sweep import parse_sweep
+from agents.sweep.preflight import preflight
+from thor_sim.cli.demo import demo_sweep_path
+
+
+def test_demo_sweep_is_mpc_and_the_goal_seeker_sanity_row() -> None:
+    raw = yaml.safe_load(demo_sweep_path().read_text())
+    assert raw["policies"] == ["goal-seeker", "predictive-mpc"]
+    assert raw["predictors"] == ["none", "cvm", "tf-agent-action", "mtl-agent-action", "oracle"]
+    assert raw["n_episodes"] == 100 and raw["seed"] == 0
+    assert raw["gif"]["policy"] in raw["policies"]
+    assert "reference" not in raw  # default: `none` with the same policy
+
+
+def test_demo_sweep_resolves_before_any_episode() -> None:
+    raw = yaml.safe_load(demo_sweep_path().read_text())
+    raw["n_episodes"] = 1
+    sweep = parse_sweep(raw, source=str(demo_sweep_path()))
+    identity = preflight(sweep)  # loads every predictor and policy (predictive-mpc: the lab layout)
+    assert identity is not None
