@@ -117,15 +117,21 @@ def unicycle_sequence_rollout(
     speed0: float,
     turn0: float,
     limits: Limits,
+    reachable: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Robot-frame positions (C, T, 2) [m] and headings (C, T) [rad] of C command
     *sequences* ``speed_cmd``, ``turn_cmd`` (C, T) [m/s, rad/s], one command per step,
     each approached under the acceleration limits from the previous step's speed and turn
     rate (as :meth:`UnicycleModel.command`); start at the origin heading +x with
-    ``speed0``, ``turn0``. Constant rows give :func:`unicycle_rollout`'s positions."""
+    ``speed0``, ``turn0``. Constant rows give :func:`unicycle_rollout`'s positions.
+    ``reachable``: the caller guarantees every step's change is within the limits (the
+    commands are then reached exactly and the step-by-step approach is skipped)."""
     dt = limits.dt
-    speed = _rate_limited(np.asarray(speed_cmd, float), speed0, limits.max_acceleration * dt)
-    turn = _rate_limited(np.asarray(turn_cmd, float), turn0, limits.max_angular_acceleration * dt)
+    speed = np.asarray(speed_cmd, dtype=np.float64)
+    turn = np.asarray(turn_cmd, dtype=np.float64)
+    if not reachable:
+        speed = _rate_limited(speed, speed0, limits.max_acceleration * dt)
+        turn = _rate_limited(turn, turn0, limits.max_angular_acceleration * dt)
     heading_end = np.cumsum(turn * dt, axis=1)
     heading_mid = heading_end - 0.5 * turn * dt
     step = speed * dt
@@ -140,12 +146,15 @@ def unicycle_sequence_rollout(
 
 
 def holonomic_sequence_rollout(
-    velocity_cmd: np.ndarray, velocity0: np.ndarray, limits: Limits
+    velocity_cmd: np.ndarray, velocity0: np.ndarray, limits: Limits, reachable: bool = False
 ) -> np.ndarray:
     """Robot-frame positions (C, T, 2) [m] of C velocity-command sequences (C, T, 2)
     [m/s] from velocity ``velocity0`` (2,), each step's command approached by at most
-    ``max_acceleration · dt`` (as :meth:`HolonomicModel.command`)."""
+    ``max_acceleration · dt`` (as :meth:`HolonomicModel.command`); ``reachable`` as in
+    :func:`unicycle_sequence_rollout`."""
     cmd = np.asarray(velocity_cmd, dtype=np.float64)
+    if reachable:
+        return np.cumsum(cmd * limits.dt, axis=1)
     max_change = limits.max_acceleration * limits.dt
     velocity = np.empty_like(cmd)
     v = np.broadcast_to(np.asarray(velocity0, dtype=np.float64), (len(cmd), 2))
