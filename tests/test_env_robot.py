@@ -116,3 +116,28 @@ def test_env_steps_match_the_sequence_rollout(model: str, standing_person) -> No
             np.repeat(s[:, None], 12, 1), np.repeat(w[:, None], 12, 1), 0.3, 0.1, c
         )
         np.testing.assert_allclose(const, unicycle_rollout(s, w, 0.3, 0.1, c), atol=1e-12)
+
+
+def test_reachable_sequences_skip_the_approach_exactly() -> None:
+    from envs.robot import holonomic_sequence_rollout, unicycle_sequence_rollout
+
+    limits = RobotLimits()
+    rng = np.random.default_rng(5)
+    dv, dw = limits.max_acceleration * limits.dt, limits.max_angular_acceleration * limits.dt
+    speed = 0.4 + np.cumsum(rng.uniform(-dv, dv, (6, 12)), axis=1)  # changes within limits
+    turn = -0.2 + np.cumsum(rng.uniform(-dw, dw, (6, 12)), axis=1)
+    a = unicycle_sequence_rollout(speed, turn, 0.4, -0.2, limits)
+    b = unicycle_sequence_rollout(speed, turn, 0.4, -0.2, limits, reachable=True)
+    np.testing.assert_allclose(a[0], b[0], atol=1e-12)
+    np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+    step = rng.normal(size=(6, 12, 2))
+    step *= 0.9 * dv / np.linalg.norm(step, axis=-1, keepdims=True)
+    v = np.array([0.3, -0.1]) + np.cumsum(step, axis=1)
+    np.testing.assert_allclose(
+        holonomic_sequence_rollout(v, np.array([0.3, -0.1]), limits),
+        holonomic_sequence_rollout(v, np.array([0.3, -0.1]), limits, reachable=True),
+        atol=1e-12,
+    )
+    # unreachable commands are approached, not jumped to
+    jump = unicycle_sequence_rollout(np.full((1, 12), 1.2), np.zeros((1, 12)), 0.0, 0.0, limits)
+    assert jump[0][0, 0, 0] == pytest.approx(dv * limits.dt)
