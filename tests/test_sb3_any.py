@@ -134,7 +134,7 @@ def test_mismatched_flat_model_names_the_entry(models):
     out, _ = models("td3", True)
     with pytest.raises(PolicyFileError, match=r"high\[\d+\] is 5.0 in the model but 7.0 in this env \(observation entry 'ranges'"):  # fmt: skip
         get_policy(out / "model.zip", env_config=_env(ray_range=7.0).config)
-    with pytest.raises(PolicyFileError, match=r"flat Box of shape \(451,\).*\(889,\).*n_people=4"):
+    with pytest.raises(PolicyFileError, match=r"flat Box of shape \(454,\).*\(892,\).*n_people=4"):
         get_policy(out / "model.zip", env_config=_env(n_people=4).config)
 
 
