@@ -40,6 +40,8 @@ _ALLOWED: Final[dict[str, dict[str, str]]] = {
     },
     "features_extractor": {
         "FlattenExtractor": "stable_baselines3.common.torch_layers:FlattenExtractor",
+        # The project's people-as-a-set extractor (agents.extractor; imported when named).
+        "PeopleSetExtractor": "agents.extractor:PeopleSetExtractor",
     },
     "optimizer": {name: f"torch.optim:{name}" for name in ("Adam", "AdamW", "RMSprop", "SGD")},
 }

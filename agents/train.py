@@ -10,6 +10,7 @@ writes into ``out``::
                          without unpickling anything (agents.trained)
     checkpoints/         periodic CheckpointCallback snapshots
     logs/progress.csv    SB3 logger (plus TensorBoard event files when tensorboard is installed)
+    curves.csv, .png     every training episode's return, success, collision vs env steps
     eval/evaluations.npz EvalCallback on the fixed episode set (seeds eval_seed + i)
     best/best_model.zip  the best model on that set (+ best/policy.json: loads by path too)
 """
@@ -34,6 +35,9 @@ from envs.config import EnvConfig
 logger = logging.getLogger(__name__)
 
 ALGOS: Final[tuple[str, ...]] = ("ppo", "a2c")
+EXTRACTORS: Final[tuple[str, ...]] = ("set", "flat")
+"""``set``: :class:`agents.extractor.PeopleSetExtractor` (default); ``flat``: SB3's MLP on
+the flattened vector (people as fixed slots)."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +49,9 @@ class TrainConfig:
         algo: ``ppo`` or ``a2c``.
         predictor: predictor in the loop (registry name or checkpoint path).
         timesteps: total env steps.
-        n_envs: parallel in-process envs.
+        n_envs: parallel envs (one batched predictor call per step per worker).
+        n_workers: processes stepping the envs (shard 0 in this process; 1 = all
+            in-process). Results do not depend on it for per-person predictors.
         seed: seeds torch, numpy, the action space and env i's first reset (seed + i).
         env: EnvConfig overrides (not ``predictor``).
         n_steps: rollout length per env between updates.
@@ -57,6 +63,10 @@ class TrainConfig:
         eval_episodes: episodes of that set.
         eval_seed: its base seed (episode i resets with eval_seed + i).
         torch_threads: torch intra-op threads (1 is fastest for small MLPs).
+        extractor: features extractor, one of :data:`EXTRACTORS`.
+        normalize_reward: scale rewards by a running estimate of the discounted return's
+            standard deviation (SB3 ``VecNormalize(norm_obs=False)``); training only, so
+            nothing needs saving with the policy.
     """
 
     out: Path
@@ -64,6 +74,7 @@ class TrainConfig:
     predictor: str = "cvm"
     timesteps: int = 100_000
     n_envs: int = 8
+    n_workers: int = 2
     seed: int = 0
     env: dict[str, Any] = field(default_factory=dict)
     n_steps: int = 256
@@ -77,15 +88,24 @@ class TrainConfig:
     eval_episodes: int = 10
     eval_seed: int = 10_000
     torch_threads: int = 1
+    extractor: str = "set"
+    normalize_reward: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
+        if self.extractor not in EXTRACTORS:
+            raise ValueError(f"extractor must be one of {list(EXTRACTORS)}, got {self.extractor!r}")
+        if not isinstance(self.normalize_reward, bool):
+            raise ValueError(
+                f"normalize_reward must be true or false, got {self.normalize_reward!r}"
+            )
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
         for name in (
             "timesteps",
             "n_envs",
+            "n_workers",
             "n_steps",
             "batch_size",
             "n_epochs",
@@ -107,6 +127,8 @@ class TrainConfig:
             raise ValueError(f"net_arch must be positive layer sizes, got {self.net_arch}")
         if "predictor" in self.env:
             raise ValueError("set the predictor with TrainConfig.predictor, not env['predictor']")
+        if self.n_workers > self.n_envs:
+            raise ValueError(f"n_workers ({self.n_workers}) must be at most n_envs ({self.n_envs})")
         EnvConfig.from_kwargs(**self.env)  # validates the overrides
 
     @property
@@ -128,13 +150,30 @@ class TrainResult:
     last_eval_reward: float | None
 
 
-def build_model(config: TrainConfig, venv: Any) -> Any:
-    """An untrained SB3 model of ``config.algo`` on ``venv`` (seeded)."""
+def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of ``config`` for flat observations in ``keys`` order."""
+    kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
+    if config.extractor == "set":
+        from agents.extractor import PeopleSetExtractor, extractor_kwargs
+
+        env = config.env_config
+        kwargs["features_extractor_class"] = PeopleSetExtractor
+        kwargs["features_extractor_kwargs"] = extractor_kwargs(env.n_people, env.n_rays, keys=keys)
+    return kwargs
+
+
+def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -> Any:
+    """An untrained SB3 model of ``config.algo`` on ``venv`` (seeded); ``keys`` is the flat
+    observation's entry order (default: the sorted entry names, as the VecEnv flattens)."""
     import torch
     from stable_baselines3 import A2C, PPO
 
     torch.set_num_threads(config.torch_threads)
-    policy_kwargs = {"net_arch": list(config.net_arch)}
+    if keys is None:
+        from agents.sb3_spaces import observation_dict_space
+
+        keys = list(observation_dict_space(config.env_config).spaces)
+    policy_kwargs = policy_kwargs_for(config, keys)
     common = {
         "learning_rate": config.learning_rate,
         "gamma": config.gamma,
@@ -207,12 +246,22 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     """Train, checkpoint, evaluate and save ``config.out/model.zip`` (+ ``policy.json``)."""
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.vec_env import VecMonitor
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.train_curves import EpisodeCurves, write_curves
 
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
-    venv = VecMonitor(make_vec_env(config.env_config, config.n_envs, seed=config.seed))
-    model = build_model(config, venv)
+    from agents.sb3_spaces import observation_dict_space
+
+    base = make_vec_env(
+        config.env_config, config.n_envs, seed=config.seed, n_workers=config.n_workers
+    )
+    observation_keys = list(observation_dict_space(config.env_config).spaces)
+    venv: Any = VecMonitor(base)
+    if config.normalize_reward:
+        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.gamma)
+    model = build_model(config, venv, observation_keys)
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     model.set_logger(configure(str(out / "logs"), formats))
     callbacks: list[Any] = []
@@ -236,12 +285,13 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
             verbose=0,
         )
         callbacks.append(evaluator)
+    curves = EpisodeCurves(config.n_envs)
+    callbacks.append(curves)
     if callback is not None:
         callbacks.append(callback)
     t0 = time.perf_counter()
     model.learn(total_timesteps=config.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - t0
-    observation_keys = list(venv.venv.envs[0].unwrapped.observation_space.spaces)  # type: ignore[attr-defined]
     metadata = {
         **run_metadata(model, config, observation_keys),
         "timesteps": int(model.num_timesteps),
@@ -253,6 +303,13 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
         best_meta = {k: v for k, v in metadata.items() if k != "timesteps"}
         _write_json(out / "best" / METADATA_FILE, best_meta)
     venv.close()
+    evaluations = None
+    if evaluator is not None and evaluator.evaluations_results:
+        evaluations = (
+            np.asarray(evaluator.evaluations_timesteps),
+            np.asarray([float(np.mean(r)) for r in evaluator.evaluations_results]),
+        )
+    write_curves(curves.rows, out, evaluations=evaluations)
     best = last = None
     if evaluator is not None and evaluator.evaluations_results:
         means = [float(np.mean(r)) for r in evaluator.evaluations_results]

@@ -185,8 +185,13 @@ def make_vec_env(
     seed: int | None = None,
     flatten: bool = True,
     episode_seeds: Sequence[int] | None = None,
-) -> BatchedForecastVecEnv:
+    n_workers: int = 1,
+) -> Any:
     """``n_envs`` WarehouseNavEnvs sharing one predictor instance, optionally flattened.
+
+    With ``n_workers > 1`` the envs are split into that many shards stepped in parallel
+    (:class:`agents.vec_shards.ShardedVecEnv`, shard 0 in this process), else one
+    :class:`BatchedForecastVecEnv`.
 
     Args:
         env_config: an :class:`EnvConfig` or its keyword overrides.
@@ -196,12 +201,24 @@ def make_vec_env(
         episode_seeds: (one env only) every reset — explicit or automatic — takes the next
             seed of this list, and an explicit ``reset()`` restarts it: a fixed episode set
             for evaluation callbacks.
+        n_workers: parallel shards (1..n_envs; 1 = in-process; not with episode_seeds).
     """
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
     config = (
         env_config if isinstance(env_config, EnvConfig) else EnvConfig.from_kwargs(**env_config)
     )
+    if not isinstance(n_workers, int) or isinstance(n_workers, bool) or n_workers < 1:
+        raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
+    if n_workers > 1:
+        if episode_seeds is not None:
+            raise ValueError("episode_seeds needs one in-process env (n_workers=1)")
+        from agents.vec_shards import ShardedVecEnv
+
+        sharded = ShardedVecEnv(config, n_envs, n_workers, flatten=flatten)
+        if seed is not None:
+            sharded.seed(seed)
+        return sharded
     predictor = get_predictor(config.predictor)
     shared = dataclasses.replace(config, predictor=predictor)
 

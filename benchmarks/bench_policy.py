@@ -1,11 +1,16 @@
 """PPO training throughput on ThorSim/WarehouseNav-v1 vs SB3 PPO on CartPole-v1 (one run).
 
-Both use the same PPO hyper-parameters, n_envs and torch threads; ours runs on
-:class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step for all envs).
-Also reports the raw vectorised env step rate (random actions) and the
-predictive-sampler's decision time. Prints one JSON object.
+Both use the same PPO hyper-parameters (the defaults of ``agents.train.TrainConfig``),
+n_envs and torch threads. Ours is the default training recipe: the people-as-a-set
+features extractor (:mod:`agents.extractor`) on ``--n-workers`` shards of
+:class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step per shard);
+CartPole runs SB3's MlpPolicy [64, 64] on its in-process DummyVecEnv. ``--baseline``
+also times the previous recipe (flat MLP, all envs in-process). Also reports the raw
+vectorised env step rate (random actions) and the predictive-sampler's decision time.
+Prints one JSON object.
 
-    .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--n-envs 8] [--predictor cvm]
+    .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--n-envs 8]
+        [--n-workers 2] [--predictor cvm] [--baseline]
 """
 
 from __future__ import annotations
@@ -18,18 +23,23 @@ from typing import Any
 import numpy as np
 
 
-def _ppo_steps_per_s(venv: Any, timesteps: int, n_steps: int, seed: int) -> float:
+def _ppo_steps_per_s(
+    venv: Any, timesteps: int, n_steps: int, seed: int, policy_kwargs: dict[str, Any] | None = None
+) -> float:
     from stable_baselines3 import PPO
 
+    from agents.train import TrainConfig
+
+    defaults = TrainConfig(out=Path("."))
     model = PPO(
         "MlpPolicy",
         venv,
         n_steps=n_steps,
-        batch_size=256,
-        n_epochs=5,
+        batch_size=defaults.batch_size,
+        n_epochs=defaults.n_epochs,
         seed=seed,
         device="cpu",
-        policy_kwargs={"net_arch": [64, 64]},
+        policy_kwargs=policy_kwargs or {"net_arch": list(defaults.net_arch)},
         verbose=0,
     )
     model.learn(total_timesteps=n_steps * venv.num_envs)  # warm-up (first rollout + update)
@@ -81,16 +91,34 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--n-steps", type=int, default=256)
     parser.add_argument("--predictor", default="cvm")
+    parser.add_argument("--n-workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--baseline", action="store_true", help="Also time the flat MLP recipe.")
     args = parser.parse_args()
     torch.set_num_threads(1)
     env_config = {"predictor": args.predictor}
+    from agents.sb3_spaces import observation_dict_space
+    from agents.train import TrainConfig, policy_kwargs_for
+    from envs.config import EnvConfig
 
-    ours = VecMonitor(make_vec_env(env_config, args.n_envs, seed=args.seed))
-    ours_sps = _ppo_steps_per_s(ours, args.timesteps, args.n_steps, args.seed)
+    keys = list(observation_dict_space(EnvConfig.from_kwargs(**env_config)).spaces)
+    recipe = policy_kwargs_for(TrainConfig(out=Path("."), predictor=args.predictor), keys)
+
+    ours = VecMonitor(
+        make_vec_env(env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers)
+    )
+    ours_sps = _ppo_steps_per_s(ours, args.timesteps, args.n_steps, args.seed, recipe)
+    ours.close()
+    baseline_sps = None
+    if args.baseline:
+        flat = VecMonitor(make_vec_env(env_config, args.n_envs, seed=args.seed))
+        baseline_sps = _ppo_steps_per_s(flat, args.timesteps, args.n_steps, args.seed)
     raw = make_vec_env(env_config, args.n_envs, seed=args.seed)
     raw_sps = _vec_env_steps_per_s(raw, 200)
     calls_per_step = raw.n_predictor_calls / 200
+    sharded = make_vec_env(env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers)
+    sharded_sps = _vec_env_steps_per_s(sharded, 200)
+    sharded.close()
     cartpole = sb3_make_vec_env("CartPole-v1", n_envs=args.n_envs, seed=args.seed)
     cartpole_sps = _ppo_steps_per_s(cartpole, args.timesteps, args.n_steps, args.seed)
     sampler_us = _sampler_decision_us(env_config)
@@ -98,11 +126,15 @@ def main() -> None:
         "benchmark": Path(__file__).stem,
         "predictor": args.predictor,
         "n_envs": args.n_envs,
+        "n_workers": args.n_workers,
         "timesteps": args.timesteps,
         "observation_dim": int(np.prod(ours.observation_space.shape)),
         "ppo_steps_per_s": {"warehouse_nav": ours_sps, "cartpole": cartpole_sps},
         "ratio_to_cartpole": ours_sps / cartpole_sps,
+        "baseline_flat_mlp_in_process_steps_per_s": baseline_sps,
+        "baseline_ratio_to_cartpole": None if baseline_sps is None else baseline_sps / cartpole_sps,
         "vec_env_steps_per_s_random_actions": raw_sps,
+        "sharded_vec_env_steps_per_s_random_actions": sharded_sps,
         "predictor_calls_per_vec_step": calls_per_step,
         "predictive_sampler_decision_us": sampler_us,
     }

@@ -64,6 +64,12 @@ def train(
     predictor: str = typer.Option("cvm", "--predictor", help="Predictor in the loop."),
     timesteps: int = typer.Option(100_000, "--timesteps", min=1, help="Total env steps."),
     n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised envs (one predictor call)."),
+    n_workers: int = typer.Option(
+        2, "--n-workers", min=1, help="Processes stepping the envs (1 = all in-process)."
+    ),
+    extractor: str = typer.Option(
+        "set", "--extractor", help="set (people as a set, default) or flat (SB3 MLP)."
+    ),
     seed: int = typer.Option(0, "--seed", min=0),
     env: Annotated[
         list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
@@ -86,6 +92,8 @@ def train(
             predictor=predictor,
             timesteps=timesteps,
             n_envs=n_envs,
+            n_workers=min(n_workers, n_envs),
+            extractor=extractor,
             seed=seed,
             env=parse_env_overrides(env),
             n_steps=n_steps,
@@ -100,6 +108,7 @@ def train(
         "timesteps": result.timesteps,
         "wall_time_s": result.wall_time,
         "steps_per_s": result.steps_per_s,
+        "curves": str(result.out / "curves.png"),
         "best_eval_reward": result.best_eval_reward,
         "last_eval_reward": result.last_eval_reward,
     }
@@ -233,3 +242,64 @@ def evaluate_policy(
         ci = "–" if agg["ci_low"] is None else f"[{agg['ci_low']:.3f}, {agg['ci_high']:.3f}]"
         table.add_row(name, f"{agg['mean']:.3f}", ci)
     Console().print(table)
+
+
+@app.command("compare-forecasts")
+def compare_forecasts_cmd(
+    out: Annotated[Path, typer.Option("--out", help="Output directory (one run per forecast).")],
+    forecasts: str = typer.Option(
+        "none,cvm,tf-agent-action,oracle",
+        "--forecasts",
+        help="Comma-separated predictors in the observation; the first is the reference.",
+    ),
+    timesteps: int = typer.Option(300_000, "--timesteps", min=1, help="Env steps per run."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Training seed (the same for every run)."),
+    n_envs: int = typer.Option(8, "--n-envs", min=1),
+    n_workers: int = typer.Option(2, "--n-workers", min=1),
+    episodes: int = typer.Option(100, "--episodes", min=1, help="Evaluation episodes."),
+    eval_seed: int = typer.Option(20_000, "--eval-seed", min=0, help="Episode i: eval_seed + i."),
+    workers: int = typer.Option(2, "--workers", min=1, help="Parallel evaluation processes."),
+    json_out: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+) -> None:
+    """Train the default recipe once per forecast source and compare them pair by pair."""
+    from agents.forecast_compare import (
+        CompareConfig,
+        compare_forecasts,
+        comparison_markdown,
+        parse_forecasts,
+    )
+    from agents.train import TrainConfig
+
+    with user_errors(ValueError):
+        names = parse_forecasts(forecasts)
+        from predictors import available_predictors
+
+        unknown = [n for n in names if n not in available_predictors() and not Path(n).exists()]
+        if unknown:
+            raise ValueError(
+                f"--forecasts: unknown predictor(s) {unknown}; expected names among "
+                f"{available_predictors()} or checkpoint paths"
+            )
+        config = CompareConfig(
+            out=out,
+            forecasts=names,
+            train=TrainConfig(
+                out=out,
+                timesteps=timesteps,
+                seed=seed,
+                n_envs=n_envs,
+                n_workers=min(n_workers, n_envs),
+                eval_freq=0,
+                checkpoint_freq=0,
+            ),
+            eval_episodes=episodes,
+            eval_seed=eval_seed,
+            workers=workers,
+        )
+        report = compare_forecasts(
+            config, on_event=None if json_out else lambda m: typer.echo(m, err=True)
+        )
+    if json_out:
+        print_json(report)
+        return
+    typer.echo(comparison_markdown(report))

@@ -1,0 +1,180 @@
+"""A stable-baselines3 features extractor that treats the observed people as a set.
+
+:class:`PeopleSetExtractor` reads the *flattened* ``ThorSim/WarehouseNav-v1``
+observation (the layout of :func:`agents.policy_base.flatten_observation` in the given
+key order) and splits it back into its entries with
+:class:`envs.observation.ObservationSchema`:
+
+- every per-person entry (:data:`envs.observation.PER_PERSON_SHAPES`: state, class and
+  action one-hots, forecast, forecast mask and forecast action probabilities) goes
+  through ONE shared per-person MLP, so slot k is treated like any other slot;
+- the person embeddings are pooled with masked attention (scores from the person and
+  robot embeddings, softmax over present people only) and a masked max, so the output
+  is invariant to the order of the people and unaffected by absent slots
+  (``people_mask == 0``);
+- every other entry (``robot``, ``ranges`` and any entry the schema adds, except those
+  in ``ignore``) goes through a robot/goal/range MLP.
+
+Inputs are scaled by ``1 / min(bound, input_scale)`` per value (bounds from the
+observation space), so metres and one-hots have comparable ranges without running
+statistics. Usable from plain SB3 code::
+
+    from agents.extractor import PeopleSetExtractor, extractor_kwargs
+    PPO("MlpPolicy", venv, policy_kwargs=dict(
+        features_extractor_class=PeopleSetExtractor,
+        features_extractor_kwargs=extractor_kwargs(n_people=8, n_rays=16),
+        net_arch=[64, 64]))
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Final
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+from envs.observation import PER_PERSON_SHAPES, ObservationSchema
+
+MASK_ENTRY: Final[str] = "people_mask"
+DEFAULT_IGNORE: Final[tuple[str, ...]] = ("pose",)
+"""Entries left out by default: ``pose`` is world-frame (x, y, heading); the policy sees
+the goal and people in the robot frame, which generalises across the lab."""
+
+
+def extractor_kwargs(
+    n_people: int,
+    n_rays: int,
+    *,
+    keys: Sequence[str] | None = None,
+    person_dim: int = 64,
+    robot_dim: int = 64,
+    input_scale: float = 5.0,
+    ignore: Sequence[str] = DEFAULT_IGNORE,
+) -> dict[str, Any]:
+    """Plain-JSON ``features_extractor_kwargs`` (``keys`` default: the sorted entry names,
+    the order of gymnasium's ``Dict`` space and of ``FlattenObservation``)."""
+    names = sorted(ObservationSchema(n_people, n_rays, 1.0).entries()) if keys is None else keys
+    return {
+        "n_people": int(n_people),
+        "n_rays": int(n_rays),
+        "keys": [str(k) for k in names],
+        "person_dim": int(person_dim),
+        "robot_dim": int(robot_dim),
+        "input_scale": float(input_scale),
+        "ignore": [str(k) for k in ignore],
+    }
+
+
+def _mlp(d_in: int, d_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(d_in, d_out), nn.ReLU(), nn.Linear(d_out, d_out), nn.ReLU())
+
+
+class PeopleSetExtractor(BaseFeaturesExtractor):
+    """Flat observation (B, D) → features (B, robot_dim + 2 * person_dim).
+
+    Args:
+        observation_space: the flat Box (D,) of the observation in ``keys`` order.
+        n_people, n_rays: the env's K and R (``EnvConfig.n_people`` / ``n_rays``).
+        keys: entry order of the flat vector (every entry of the schema, once).
+        person_dim: width of the per-person encoder and of each pooled vector.
+        robot_dim: width of the robot/goal/range branch.
+        input_scale: values are divided by ``min(bound, input_scale)``.
+        ignore: non-person entries left out of the robot branch.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        n_people: int,
+        n_rays: int,
+        keys: Sequence[str],
+        person_dim: int = 64,
+        robot_dim: int = 64,
+        input_scale: float = 5.0,
+        ignore: Sequence[str] = DEFAULT_IGNORE,
+    ) -> None:
+        entries = ObservationSchema(int(n_people), int(n_rays), 1.0).entries()
+        keys = [str(k) for k in keys]
+        if sorted(keys) != sorted(entries) or len(set(keys)) != len(keys):
+            raise ValueError(
+                f"keys {keys} must name every observation entry {sorted(entries)} once"
+            )
+        sizes = {name: math.prod(entries[name][2]) for name in keys}
+        total = sum(sizes.values())
+        if observation_space.shape != (total,):
+            raise ValueError(
+                f"observation space shape {observation_space.shape} does not match "
+                f"n_people={n_people}, n_rays={n_rays} ({total} values)"
+            )
+        super().__init__(observation_space, features_dim=robot_dim + 2 * person_dim)
+        self.n_people = int(n_people)
+        high = np.asarray(observation_space.high, dtype=np.float64)
+        scale = 1.0 / np.minimum(np.where(np.isfinite(high), high, input_scale), input_scale)
+        offsets, start = {}, 0
+        for name in keys:
+            offsets[name] = (start, start + sizes[name])
+            start += sizes[name]
+        person = [n for n in keys if n in PER_PERSON_SHAPES]
+        robot = [n for n in keys if n not in PER_PERSON_SHAPES and n not in set(ignore)]
+        if MASK_ENTRY not in person:
+            raise ValueError(f"the observation has no {MASK_ENTRY!r} entry")
+        # Index tensors: person features (K, P) gathered from the flat vector, robot (Rb,).
+        k = self.n_people
+        per = [
+            np.arange(offsets[n][0], offsets[n][1]).reshape(k, -1)
+            for n in person  # entry (K, *shape) flattened C-order: row i = person i
+        ]
+        person_index = np.concatenate(per, axis=1)
+        robot_index = np.concatenate([np.arange(*offsets[n]) for n in robot])
+        mask_at = offsets[MASK_ENTRY][0]
+        # Derived from the kwargs, so not part of the state dict (persistent=False).
+        buffers = {
+            "person_index": torch.as_tensor(person_index, dtype=torch.long),
+            "robot_index": torch.as_tensor(robot_index, dtype=torch.long),
+            "person_scale": torch.as_tensor(scale[person_index], dtype=torch.float32),
+            "robot_scale": torch.as_tensor(scale[robot_index], dtype=torch.float32),
+        }
+        for name, value in buffers.items():
+            self.register_buffer(name, value, persistent=False)
+        self.mask_slice = (mask_at, mask_at + k)
+        self.person_encoder = _mlp(person_index.shape[1], person_dim)
+        self.robot_encoder = _mlp(len(robot_index), robot_dim)
+        self.score = nn.Sequential(
+            nn.Linear(person_dim + robot_dim, person_dim), nn.Tanh(), nn.Linear(person_dim, 1)
+        )
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        """(B, D) → (B, features_dim)."""
+        robot = self.robot_encoder(observations[:, self.robot_index] * self.robot_scale)
+        people = observations[:, self.person_index] * self.person_scale  # (B, K, P)
+        present = observations[:, self.mask_slice[0] : self.mask_slice[1]] > 0.5  # (B, K)
+        h = self.person_encoder(people)  # (B, K, H)
+        # Absent slots are zeroed before scoring so nothing of theirs reaches the output.
+        h = h * present.unsqueeze(-1)
+        r = robot.unsqueeze(1).expand(-1, h.shape[1], -1)
+        scores = self.score(torch.cat([h, r], dim=-1)).squeeze(-1)  # (B, K)
+        scores = scores.masked_fill(~present, float("-inf"))
+        anyone = present.any(dim=1, keepdim=True)  # (B, 1)
+        weights = torch.softmax(torch.where(anyone, scores, torch.zeros_like(scores)), dim=1)
+        weights = torch.where(present, weights, torch.zeros_like(weights))
+        attended = (weights.unsqueeze(-1) * h).sum(dim=1)  # (B, H)
+        neg = torch.finfo(h.dtype).min
+        pooled = h.masked_fill(~present.unsqueeze(-1), neg).max(dim=1).values
+        pooled = torch.where(anyone, pooled, torch.zeros_like(pooled))
+        return torch.cat([robot, attended, pooled], dim=1)
+
+
+def default_policy_kwargs(
+    n_people: int, n_rays: int, *, keys: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """The training recipe's ``policy_kwargs``: the set extractor and [64, 64] heads."""
+    return {
+        "features_extractor_class": PeopleSetExtractor,
+        "features_extractor_kwargs": extractor_kwargs(n_people, n_rays, keys=keys),
+        "net_arch": [64, 64],
+    }
