@@ -15,7 +15,8 @@ Scripted policies (registry names):
   obstacles (points reconstructed from the range readings) and clearance to the people's
   *forecast* positions at matching time steps.
 
-Trained stable-baselines3 policies load by path (``DIR`` or ``DIR/model.zip``) wherever a
+Shipped trained policies load by name (``ppo-cvm``: :mod:`agents.shipped`, checked against
+the built-in data). Trained stable-baselines3 policies load by path (``DIR`` or ``DIR/model.zip``) wherever a
 name is accepted: :func:`get_policy`. Loading runs no code from the files
 (:mod:`agents.trained`; its names ``TrainedPolicy``, ``load_trained_policy``,
 ``PolicyFileError``, ``MODEL_FILE``, ``METADATA_FILE`` are re-exported here).
@@ -68,13 +69,20 @@ _POLICIES: Final[dict[str, type]] = {
 
 
 def available_policies() -> list[str]:
-    """Registry names of the scripted policies (trained ones load by path)."""
-    return list(_POLICIES)
+    """Registry names: the scripted policies, then the shipped trained ones (other trained
+    policies load by path)."""
+    from agents.shipped import shipped_names
+
+    return [*_POLICIES, *shipped_names()]
 
 
 def is_policy_path(spec: str | Path) -> bool:
     """True when ``spec`` names a trained policy on disk rather than a registry name."""
-    return isinstance(spec, Path) or str(spec) not in _POLICIES
+    from agents.shipped import SHIPPED_POLICIES
+
+    return isinstance(spec, Path) or (
+        str(spec) not in _POLICIES and str(spec) not in SHIPPED_POLICIES
+    )
 
 
 def get_policy(
@@ -97,6 +105,15 @@ def get_policy(
         **params: scripted-policy parameters (the dataclass fields); unknown ones are an
             error. Trained policies take none.
     """
+    if not is_policy_path(spec) and str(spec) not in _POLICIES:
+        from agents.shipped import shipped_policy_dir
+        from agents.trained import load_trained_policy
+
+        if params:
+            raise ValueError(f"shipped policy {spec} takes no parameters, got {sorted(params)}")
+        return load_trained_policy(
+            shipped_policy_dir(str(spec)), env_config=env_config, trust_pickle=trust_pickle
+        )
     if not is_policy_path(spec):
         cls = _POLICIES[str(spec)]
         config = env_config if env_config is not None else EnvConfig()

@@ -31,6 +31,7 @@ def tiny_config(out, **kw):
         out=out,
         predictor="none",
         n_envs=4,
+        n_workers=1,
         n_steps=64,
         batch_size=64,
         n_epochs=10,
@@ -72,7 +73,14 @@ def test_training_improves_reward_on_fixed_episode_set(tmp_path):
     assert meta["algo"] == "ppo" and meta["env_config"]["predictor"] == "none"
     # What the safe loader needs, by name (nothing in policy.json is pickled).
     assert meta["format"] == 2 and meta["policy_class"] == "ActorCriticPolicy"
-    assert meta["policy_kwargs"] == {"net_arch": [64, 64]} and meta["use_sde"] is False
+    kwargs = meta["policy_kwargs"]
+    assert kwargs["net_arch"] == [64, 64] and meta["use_sde"] is False
+    assert kwargs["features_extractor_class"] == "PeopleSetExtractor"  # the default recipe
+    assert kwargs["features_extractor_kwargs"]["keys"] == meta["observation_keys"]
+    # Training curves: one CSV row per finished training episode, and the PNG.
+    curves = (out / "curves.csv").read_text().splitlines()
+    assert curves[0] == "timesteps,episode_return,success,collision" and len(curves) > 10
+    assert (out / "curves.png").stat().st_size > 0
     assert meta["observation_keys"] == sorted(meta["observation_keys"])
     # The trained policy runs through the same evaluation loop as scripted ones, by path,
     # on Dict observations (single and batched).
@@ -134,8 +142,133 @@ def test_trained_policy_rejects_mismatched_observation(tmp_path):
         ({"env": {"predictor": "cvm"}}, "TrainConfig.predictor"),
         ({"env": {"bogus": 1}}, "unknown env config key"),
         ({"eval_freq": -1}, "eval_freq"),
+        ({"extractor": "cnn"}, "extractor must be one of"),
+        ({"n_workers": 0}, "n_workers"),
+        ({"n_workers": 5}, "at most n_envs"),
+        ({"normalize_reward": 1}, "normalize_reward"),
     ],
 )
 def test_train_config_errors(tmp_path, kw, message):
     with pytest.raises(ValueError, match=message):
         tiny_config(tmp_path, **{"timesteps": 10, **kw})
+
+
+def test_sharded_vec_env_equals_in_process(tmp_path):
+    """Two shards (one in a subprocess) step exactly like one in-process VecEnv."""
+    env = {**TINY_ENV, "predictor": "cvm"}
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(40, 4, 2)).astype(np.float32)
+    runs = []
+    for n_workers in (1, 2):
+        venv = make_vec_env(env, 4, seed=5, n_workers=n_workers)
+        steps = [venv.reset()]
+        for a in actions:
+            obs, rew, done, infos = venv.step(a)
+            steps += [obs, rew, done, np.array([i["goal_distance"] for i in infos])]
+        venv.close()
+        runs.append(steps)
+    assert sum(int(d.sum()) for d in runs[0][3::4]) >= 1  # episodes ended and auto-reset
+    for x, y in zip(*runs, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_flat_extractor_still_available(tmp_path):
+    result = train_policy(tiny_config(tmp_path / "flat", timesteps=256, extractor="flat"))
+    meta = json.loads((result.out / "policy.json").read_text())
+    assert meta["policy_kwargs"] == {"net_arch": [64, 64]}
+    assert isinstance(get_policy(result.out), TrainedPolicy)
+
+
+@pytest.mark.slow
+def test_set_extractor_learns_to_reach_the_goal(tmp_path):
+    """The default recipe (set extractor, cvm forecasts) on a tiny task: trained success on
+    a fixed episode set beats the untrained policy's by a clear margin."""
+    from agents.evaluation import EpisodeSet, evaluate_policy_on_set
+
+    cfg = tiny_config(tmp_path / "run", predictor="cvm", timesteps=20_480, n_workers=2)
+    episodes = EpisodeSet(20, 50_000)
+    env = {**TINY_ENV, "predictor": "cvm"}
+    untrained = build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0))
+
+    class Wrapped:
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):
+            from agents.policy_base import flatten_observation
+
+            keys = tuple(sorted(obs))
+            return untrained.predict(flatten_observation(obs, keys), state, episode_start, True)
+
+    before = np.mean([r["success"] for r in evaluate_policy_on_set(env, Wrapped(), episodes)])
+    train_policy(cfg)
+    after = np.mean(
+        [r["success"] for r in evaluate_policy_on_set(env, str(tmp_path / "run"), episodes)]
+    )
+    assert after >= before + 0.3, (before, after)
+
+
+def _shipped_dir(tmp_path, key):
+    """A trained tiny policy directory with shipped.json recording data hash ``key``."""
+    out = tmp_path / "ppo-cvm"
+    train_policy(tiny_config(out, timesteps=128, n_steps=32, batch_size=32))
+    (out / "shipped.json").write_text(json.dumps({"data_hash": key}))
+    return out
+
+
+def test_shipped_policy_refuses_other_data_and_names_the_command(tmp_path, monkeypatch):
+    from agents import shipped
+
+    monkeypatch.setattr(shipped, "SHIPPED_DIR", tmp_path)
+    monkeypatch.setattr(shipped, "cache_dir", lambda name, key: tmp_path / "cache" / key / name)
+    _shipped_dir(tmp_path, "aaaaaaaaaaaaaaaa")
+    shipped.shipped_policy_dir.cache_clear()
+    assert shipped.shipped_policy_dir("ppo-cvm", "aaaaaaaaaaaaaaaa") == tmp_path / "ppo-cvm"
+    with pytest.raises(shipped.ShippedPolicyError) as err:
+        shipped.shipped_policy_dir("ppo-cvm", "bbbbbbbbbbbbbbbb")
+    message = str(err.value)
+    assert "trained on built-in data aaaaaaaaaaaaaaaa" in message
+    assert "now bbbbbbbbbbbbbbbb" in message and "`thor-sim policy defaults`" in message
+    with pytest.raises(shipped.ShippedPolicyError, match="unknown shipped policy 'ppo-x'"):
+        shipped.shipped_policy_dir("ppo-x", "aaaaaaaaaaaaaaaa")
+    # A retrained copy in the cache for the new data is used instead.
+    cached = tmp_path / "cache" / "bbbbbbbbbbbbbbbb" / "ppo-cvm"
+    cached.parent.mkdir(parents=True)
+    import shutil
+
+    shutil.copytree(tmp_path / "ppo-cvm", cached)
+    (cached / "shipped.json").write_text(json.dumps({"data_hash": "bbbbbbbbbbbbbbbb"}))
+    assert shipped.shipped_policy_dir("ppo-cvm", "bbbbbbbbbbbbbbbb") == cached
+    shipped.shipped_policy_dir.cache_clear()
+
+
+def test_packaged_ppo_cvm_loads_by_name_for_the_builtin_data():
+    from agents.policies import available_policies, is_policy_path
+    from agents.shipped import SHIPPED_DIR, builtin_data_key, recorded_key
+
+    assert "ppo-cvm" in available_policies() and not is_policy_path("ppo-cvm")
+    assert recorded_key(SHIPPED_DIR / "ppo-cvm") == builtin_data_key()
+    policy = get_policy("ppo-cvm")
+    assert isinstance(policy, TrainedPolicy) and not policy.trusted
+    assert policy.metadata["env_config"]["predictor"] == "cvm"
+    metrics = run_episode({"predictor": "cvm"}, "ppo-cvm", seed=20_000)
+    assert metrics["episode_steps"] >= 1
+
+
+@pytest.mark.parametrize(
+    ("args", "phrase"),
+    [
+        (["policy", "defaults", "--names", "bogus"], "unknown shipped policy ['bogus']"),
+        (
+            ["policy", "compare-forecasts", "--out", "x", "--forecasts", "none,bogus"],
+            "unknown predictor(s) ['bogus']",
+        ),
+        (["policy", "train", "--out", "x", "--extractor", "cnn"], "extractor must be one of"),
+    ],
+)
+def test_policy_cli_user_errors_exit_2(tmp_path, monkeypatch, args, phrase):
+    from typer.testing import CliRunner
+
+    from thor_sim.cli.main import app
+
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert phrase in result.stderr and "Traceback" not in result.stderr

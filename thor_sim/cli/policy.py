@@ -303,3 +303,40 @@ def compare_forecasts_cmd(
         print_json(report)
         return
     typer.echo(comparison_markdown(report))
+
+
+@app.command("defaults")
+def defaults(
+    names: str | None = typer.Option(
+        None, "--names", help="Comma-separated shipped policies (default: all, e.g. ppo-cvm)."
+    ),
+    ship: bool = typer.Option(
+        False, "--ship", help="Also copy them into agents/policies_shipped/ (shipped files)."
+    ),
+    timesteps: int | None = typer.Option(
+        None, "--timesteps", min=1, help="Override the recipe's env steps."
+    ),
+    n_workers: int = typer.Option(2, "--n-workers", min=1),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Train the shipped policies for the built-in data (cached; --ship packages them)."""
+    import time
+
+    from agents.shipped import SHIPPED_POLICIES, shipped_names, train_shipped
+
+    with user_errors(ValueError):
+        wanted = [n.strip() for n in names.split(",") if n.strip()] if names else shipped_names()
+        unknown = [n for n in wanted if n not in SHIPPED_POLICIES]
+        if unknown:
+            raise ValueError(
+                f"--names: unknown shipped policy {unknown}; expected {shipped_names()}"
+            )
+        out: dict[str, Any] = {}
+        for name in wanted:
+            tick = time.perf_counter()
+            path = train_shipped(name, ship=ship, timesteps=timesteps, n_workers=n_workers)
+            out[name] = {"path": str(path), "seconds": time.perf_counter() - tick}
+            if not json_out:
+                typer.echo(f"{name:<10} {path} ({out[name]['seconds']:.0f} s)")
+    if json_out:
+        print_json({"policies": out})
