@@ -1,6 +1,20 @@
 """Reward terms of the warehouse navigation env (weights in :class:`envs.config.RewardWeights`).
 
 ``reward = sum(weight[name] * term[name])`` over :data:`envs.config.REWARD_TERMS`.
+
+=======================  ==========================================================  ======
+term                     value per step                                              weight
+=======================  ==========================================================  ======
+``progress``             reduction of the goal distance this step [m]                 1.0
+``goal``                 1 on the step the goal is reached (the episode ends)         10.0
+``collision``            new contacts this step, human or static                      -10.0
+``discomfort``           sum over visible people of max(0, 1.2 m - surface dist) [m]  -0.2
+``predicted_collision``  1 when the robot's constant-velocity rollout over the        -0.1
+                         forecast horizon meets a forecast position at that step
+=======================  ==========================================================  ======
+
+With ``terminate_on_collision`` (default) a contact also ends the episode, so a 6 m
+route is worth at least 6 + 10 and a collision costs 10 plus the progress left undone.
 """
 
 from __future__ import annotations
