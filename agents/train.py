@@ -127,8 +127,6 @@ class TrainConfig:
             raise ValueError(f"net_arch must be positive layer sizes, got {self.net_arch}")
         if "predictor" in self.env:
             raise ValueError("set the predictor with TrainConfig.predictor, not env['predictor']")
-        if self.n_workers > self.n_envs:
-            raise ValueError(f"n_workers ({self.n_workers}) must be at most n_envs ({self.n_envs})")
         EnvConfig.from_kwargs(**self.env)  # validates the overrides
 
     @property
@@ -255,7 +253,10 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     from agents.sb3_spaces import observation_dict_space
 
     base = make_vec_env(
-        config.env_config, config.n_envs, seed=config.seed, n_workers=config.n_workers
+        config.env_config,
+        config.n_envs,
+        seed=config.seed,
+        n_workers=min(config.n_workers, config.n_envs),
     )
     observation_keys = list(observation_dict_space(config.env_config).spaces)
     venv: Any = VecMonitor(base)

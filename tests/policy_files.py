@@ -38,6 +38,7 @@ def build_policy_dir(out: Path, *, algo: str = "ppo", policy_kwargs: dict | None
         batch_size=16,
         env=TINY_ENV,
         net_arch=(8, 8),
+        extractor="flat",  # these files exercise the loader on the plain MLP layout
         checkpoint_freq=0,
         eval_freq=0,
     )

@@ -74,7 +74,7 @@ def test_wrong_people_shapes_are_an_error():
 
 
 def test_registry_names():
-    assert available_policies() == ["goal-seeker", "reactive-stop", "predictive-sampler"]
+    assert available_policies() == ["goal-seeker", "reactive-stop", "predictive-sampler", "ppo-cvm"]
     assert isinstance(get_policy("goal-seeker"), GoalSeeker)
     assert isinstance(get_policy("reactive-stop"), ReactiveStop)
     assert isinstance(get_policy("predictive-sampler"), PredictiveSampler)

@@ -144,7 +144,6 @@ def test_trained_policy_rejects_mismatched_observation(tmp_path):
         ({"eval_freq": -1}, "eval_freq"),
         ({"extractor": "cnn"}, "extractor must be one of"),
         ({"n_workers": 0}, "n_workers"),
-        ({"n_workers": 5}, "at most n_envs"),
         ({"normalize_reward": 1}, "normalize_reward"),
     ],
 )
