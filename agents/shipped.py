@@ -26,6 +26,7 @@ logger = logging.getLogger(__name__)
 
 SHIPPED_DIR: Final[Path] = Path(__file__).parent / "policies_shipped"
 KEY_FILE: Final[str] = "shipped.json"
+OPTIMIZER_ENTRY: Final[str] = "policy.optimizer.pth"
 RETRAIN_COMMAND: Final[str] = "thor-sim policy defaults"
 
 
@@ -142,6 +143,19 @@ def train_shipped(
     return copy_to_package(name, out)
 
 
+def _small_zip(source: Path, target: Path) -> None:
+    """Copy an SB3 archive without the optimizer state (the safe loader never reads it;
+    it is twice the size of the weights), deflated."""
+    import zipfile
+
+    with zipfile.ZipFile(source) as src:
+        entries = [(i.filename, src.read(i)) for i in src.infolist()]
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
+        for name, data in entries:
+            if name != OPTIMIZER_ENTRY:
+                dst.writestr(name, data)
+
+
 def copy_to_package(name: str, source: Path) -> Path:
     """Copy the files a shipped policy needs (model, policy.json, shipped.json, curves)
     from ``source`` into ``agents/policies_shipped/<name>/``."""
@@ -149,8 +163,9 @@ def copy_to_package(name: str, source: Path) -> Path:
         raise ShippedPolicyError(f"{source}: needs {MODEL_FILE}, {METADATA_FILE} and {KEY_FILE}")
     target = SHIPPED_DIR / name
     target.mkdir(parents=True, exist_ok=True)
-    for f in (MODEL_FILE, METADATA_FILE, KEY_FILE, "curves.png"):
+    for f in (METADATA_FILE, KEY_FILE, "curves.png"):
         if (source / f).is_file():
             shutil.copyfile(source / f, target / f)
+    _small_zip(source / MODEL_FILE, target / MODEL_FILE)
     shipped_policy_dir.cache_clear()
     return target
