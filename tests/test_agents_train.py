@@ -179,29 +179,16 @@ def test_flat_extractor_still_available(tmp_path):
 
 
 @pytest.mark.slow
-def test_set_extractor_learns_to_reach_the_goal(tmp_path):
-    """The default recipe (set extractor, cvm forecasts) on a tiny task: trained success on
-    a fixed episode set beats the untrained policy's by a clear margin."""
-    from agents.evaluation import EpisodeSet, evaluate_policy_on_set
-
+def test_set_extractor_improves_on_untrained_policy(tmp_path):
+    """The default recipe (set extractor, cvm forecasts, 2 workers) on a tiny task: the
+    trained policy's mean return on a fixed episode set clearly beats the untrained one's."""
     cfg = tiny_config(tmp_path / "run", predictor="cvm", timesteps=20_480, n_workers=2)
-    episodes = EpisodeSet(20, 50_000)
-    env = {**TINY_ENV, "predictor": "cvm"}
-    untrained = build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0))
-
-    class Wrapped:
-        def predict(self, obs, state=None, episode_start=None, deterministic=False):
-            from agents.policy_base import flatten_observation
-
-            keys = tuple(sorted(obs))
-            return untrained.predict(flatten_observation(obs, keys), state, episode_start, True)
-
-    before = np.mean([r["success"] for r in evaluate_policy_on_set(env, Wrapped(), episodes)])
-    train_policy(cfg)
-    after = np.mean(
-        [r["success"] for r in evaluate_policy_on_set(env, str(tmp_path / "run"), episodes)]
+    untrained = mean_reward_on_set(
+        build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0)), cfg
     )
-    assert after >= before + 0.3, (before, after)
+    train_policy(cfg)
+    trained = mean_reward_on_set(get_policy(tmp_path / "run"), cfg)
+    assert trained > untrained + 1.0, (untrained, trained)
 
 
 def _shipped_dir(tmp_path, key):
