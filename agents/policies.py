@@ -25,7 +25,8 @@ installed package declares in the entry-point group ``thor_sim.policies``
 ``env_config=`` when its signature takes that keyword, and the result must have SB3's
 ``predict`` (:func:`check_policy`).
 
-Trained stable-baselines3 policies load by path (``DIR`` or ``DIR/model.zip``) wherever a
+Shipped trained policies load by name (``ppo-cvm``: :mod:`agents.shipped`, checked against
+the built-in data). Trained stable-baselines3 policies load by path (``DIR`` or ``DIR/model.zip``) wherever a
 name is accepted: :func:`get_policy`. Loading runs no code from the files
 (:mod:`agents.trained`; its names ``TrainedPolicy``, ``load_trained_policy``,
 ``PolicyFileError``, ``MODEL_FILE``, ``METADATA_FILE`` are re-exported here).
@@ -85,8 +86,11 @@ _POLICIES: Final[dict[str, type]] = {
 
 
 def available_policies() -> list[str]:
-    """Registry names of the scripted policies (trained ones load by path)."""
-    return list(_POLICIES)
+    """Registry names: the scripted policies, then the shipped trained ones (other trained
+    policies load by path)."""
+    from agents.shipped import shipped_names
+
+    return [*_POLICIES, *shipped_names()]
 
 
 def is_policy_plugin(spec: object) -> bool:
@@ -95,9 +99,15 @@ def is_policy_plugin(spec: object) -> bool:
 
 
 def is_policy_path(spec: str | Path) -> bool:
-    """True when ``spec`` names a trained policy on disk rather than a registry name or a
-    plugin."""
-    return isinstance(spec, Path) or (str(spec) not in _POLICIES and not is_policy_plugin(spec))
+    """True when ``spec`` names a trained policy on disk rather than a registry name, a
+    shipped policy or a plugin."""
+    from agents.shipped import SHIPPED_POLICIES
+
+    return isinstance(spec, Path) or (
+        str(spec) not in _POLICIES
+        and str(spec) not in SHIPPED_POLICIES
+        and not is_policy_plugin(spec)
+    )
 
 
 def check_policy(obj: Any, where: str) -> Policy:
@@ -159,6 +169,15 @@ def get_policy(
     """
     if is_policy_plugin(spec):
         return _plugin_policy(str(spec), env_config, params)
+    if not is_policy_path(spec) and str(spec) not in _POLICIES:
+        from agents.shipped import shipped_policy_dir
+        from agents.trained import load_trained_policy
+
+        if params:
+            raise ValueError(f"shipped policy {spec} takes no parameters, got {sorted(params)}")
+        return load_trained_policy(
+            shipped_policy_dir(str(spec)), env_config=env_config, trust_pickle=trust_pickle
+        )
     if not is_policy_path(spec):
         cls = _POLICIES[str(spec)]
         config = env_config if env_config is not None else EnvConfig()

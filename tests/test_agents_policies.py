@@ -79,6 +79,7 @@ def test_registry_names():
         "reactive-stop",
         "predictive-sampler",
         "predictive-mpc",
+        "ppo-cvm",
     ]
     assert isinstance(get_policy("goal-seeker"), GoalSeeker)
     assert isinstance(get_policy("reactive-stop"), ReactiveStop)
