@@ -13,7 +13,8 @@ import numpy as np
 from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import OBSERVATION_LENGTH, TIME_STEP, Recording
 from thor_sim.data.vocab import NO_ACTION
-from thor_sim.world.layout import Layout, default_layout, load_layout
+from thor_sim.world.layout import Layout, default_layout
+from thor_sim.world.layout_io import load_layout
 from thor_sim.world.occupancy import AUTO_LAYOUT, auto_layout, warn_obstacle_overlap
 
 logger = logging.getLogger(__name__)

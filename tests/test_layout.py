@@ -19,8 +19,8 @@ from thor_sim.world.layout import (
     Station,
     default_layout,
     layout_path,
-    load_layout,
 )
+from thor_sim.world.layout_io import load_layout
 
 GOALS_MM = [
     (8868, 2755),

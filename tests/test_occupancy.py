@@ -13,7 +13,7 @@ from PIL import Image
 import envs
 from thor_sim.data.errors import DataError
 from thor_sim.data.loaders import load_recordings
-from thor_sim.world.layout import load_layout
+from thor_sim.world.layout_io import load_layout
 from thor_sim.world.occupancy import (
     GridLayout,
     auto_layout,

@@ -107,7 +107,8 @@ def recordings(
 ) -> None:
     """Every recording: duration, agents, people at once, bounds, actions, share in obstacles."""
     with user_errors():
-        from thor_sim.world.layout import default_layout, load_layout
+        from thor_sim.world.layout import default_layout
+        from thor_sim.world.layout_io import load_layout
 
         if path is None:
             from thor_sim.data.builtin import default_data_dir, default_recordings

@@ -72,7 +72,8 @@ def render(
 ) -> None:
     """Replay a recording in the warehouse and write an animation or a still."""
     with user_errors(ValueError):
-        from thor_sim.world.layout import default_layout, load_layout
+        from thor_sim.world.layout import default_layout
+        from thor_sim.world.layout_io import load_layout
         from thor_sim.world.render import SUFFIXES, replay_frames, write_animation
 
         if out.suffix.lower() not in SUFFIXES:

@@ -6,7 +6,7 @@ hard constraints, action labels, leg and pause events) described in
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Final
+from typing import Final
 
 import numpy as np
 
@@ -20,11 +20,9 @@ from thor_sim.synthetic.behaviours import (
     behaviour_for,
 )
 from thor_sim.synthetic.scenarios import RunSpec
+from thor_sim.synthetic.sim_config import SimulationConfig
 from thor_sim.world.layout import Layout
 from thor_sim.world.planner import Planner, PlannerConfig, path_length, sample_path
-
-if TYPE_CHECKING:
-    from thor_sim.synthetic.simulation import SimulationConfig
 
 MOVE: Final[int] = 0
 PAUSE: Final[int] = 1

@@ -23,7 +23,6 @@ raises :class:`~thor_sim.data.errors.DataError` naming the file and the element.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -405,35 +404,17 @@ def layout_from_dict(doc: Any) -> Layout:
     )
 
 
-def load_layout(path: str | Path, *, recordings: Sequence[Any] | None = None) -> Layout:
-    """Read and validate a layout YAML/JSON file; errors name the file and the element.
-
-    Also reads occupancy-grid map YAMLs (ROS ``map_server`` or THÖR-MAGNI, recognised by
-    their keys) and ``"auto"``: a walled box around ``recordings`` (see
-    :mod:`thor_sim.world.occupancy`).
-    """
-    if str(path) == "auto":
-        from thor_sim.world.occupancy import auto_layout
-
-        if recordings is None:
-            raise DataError("layout 'auto' is built around recordings; none were given")
-        return auto_layout(recordings)
+def read_layout_document(path: str | Path) -> Any:
+    """The parsed YAML/JSON document of a layout or map file (FileNotFoundError when
+    missing, :class:`DataError` naming the file when it does not parse)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"layout file not found: {path}")
     text = path.read_text(encoding="utf-8")
     try:
-        doc = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+        return json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
         raise DataError(f"cannot parse layout: {exc}", file=str(path)) from None
-    try:
-        from thor_sim.world.occupancy import map_kind, map_layout
-
-        if map_kind(doc) is not None:
-            return map_layout(doc, path)
-        return layout_from_dict(doc)
-    except DataError as exc:
-        raise DataError(str(exc), file=str(path)) from None
 
 
 def layout_path(name: str = DEFAULT_LAYOUT_NAME) -> Path:
@@ -444,5 +425,10 @@ def layout_path(name: str = DEFAULT_LAYOUT_NAME) -> Path:
 
 
 def default_layout() -> Layout:
-    """The shipped layout modelled on the THÖR-MAGNI lab."""
-    return load_layout(layout_path(DEFAULT_LAYOUT_NAME))
+    """The shipped layout modelled on the THÖR-MAGNI lab (a plain layout file; any file,
+    occupancy maps and ``auto`` included: :func:`thor_sim.world.layout_io.load_layout`)."""
+    path = layout_path(DEFAULT_LAYOUT_NAME)
+    try:
+        return layout_from_dict(read_layout_document(path))
+    except DataError as exc:
+        raise DataError(str(exc), file=str(path)) from None
