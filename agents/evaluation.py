@@ -22,6 +22,8 @@ import numpy as np
 
 from agents.policies import Policy, get_policy, is_policy_path
 from envs.config import EnvConfig
+from envs.rollout import policy_actor
+from envs.rollout import rollout as run_rollout
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Predictor, get_predictor
 
@@ -112,27 +114,16 @@ def rollout(
     ``episode_steps``. ``on_frame`` receives every rendered frame (needs
     ``render_mode="rgb_array"``).
     """
-    obs, _ = env.reset(seed=seed, options=dict(episode_options) if episode_options else None)
-    if on_frame is not None:
-        on_frame(env.render())
-    total, steps, state = 0.0, 0, None
-    start = np.ones(1, dtype=bool)
-    while True:
-        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
-        start = np.zeros(1, dtype=bool)
-        obs, reward, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32))
-        total += float(reward)
-        steps += 1
-        if on_frame is not None:
-            on_frame(env.render())
-        if terminated or truncated:
-            break
-    metrics = dict(info["episode_metrics"])
+    result = run_rollout(
+        env, policy_actor(policy), seed=seed, options=episode_options, on_frame=on_frame
+    )
+    assert result.metrics is not None  # no step bound: the episode ran to its end
+    metrics = dict(result.metrics)
     for key in (RETURN_KEY, STEPS_KEY):
         if key in metrics:
             raise ValueError(f"episode metric {key!r} clashes with the key run_episode adds")
-    metrics[RETURN_KEY] = total
-    metrics[STEPS_KEY] = steps
+    metrics[RETURN_KEY] = result.total_reward
+    metrics[STEPS_KEY] = result.n_steps
     return metrics
 
 

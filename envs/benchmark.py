@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from envs.config import EnvConfig
+from envs.rollout import action_list_actor, rollout
 from envs.warehouse_nav import WarehouseNavEnv
 
 BENCH_PREDICTORS: tuple[str, ...] = ("none", "cvm", "tf-agent-action", "oracle")
@@ -49,18 +50,24 @@ def env_steps_per_s(
     env = WarehouseNavEnv(config=cfg)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, size=(n_steps, 2)).astype(np.float32)
-    obs, _ = env.reset(seed=seed)
-    people = 0.0
     # Warm-up (first predictor call, caches).
-    for i in range(20):
-        env.step(actions[i])
-    env.reset(seed=seed)
-    start = time.perf_counter()
-    for i in range(n_steps):
-        obs, _, terminated, truncated, _ = env.step(actions[i])
+    rollout(env, action_list_actor(actions), seed=seed, max_steps=20)
+    people = 0.0
+    done = 0
+
+    def act(obs: dict[str, np.ndarray], step: int) -> np.ndarray:
+        return actions[done + step]
+
+    def count(step: int, obs: dict[str, np.ndarray], *_: Any) -> None:
+        nonlocal people
         people += float(obs["people_mask"].sum())
-        if terminated or truncated:
-            env.reset()
+
+    start = time.perf_counter()
+    episode_seed: int | None = seed  # later episodes continue the env's random stream
+    while done < n_steps:
+        result = rollout(env, act, seed=episode_seed, max_steps=n_steps - done, on_step=count)
+        done += result.n_steps
+        episode_seed = None
     elapsed = time.perf_counter() - start
     return n_steps / elapsed, people / n_steps
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ from envs.config import (
     strict_numbers,
     strict_str,
 )
+from envs.rollout import action_list_actor, policy_actor, rollout
 
 REQUIRED = ("recording", "start_time", "duration", "robot_start", "goal")
 KNOWN = (*REQUIRED, "data", "layout", "predictor", "policy", "actions", "seed", "env")
@@ -242,35 +242,23 @@ def run_spec(
     except (KeyError, DataError, ValueError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         raise SpecError(f"{spec.source}: {msg}") from None
-    frames = [env.render()] if render else []
-    total, steps, state = 0.0, 0, None
-    act: Callable[[int], np.ndarray]
+    frames: list[np.ndarray] = []
     if spec.actions is not None:
-        actions = spec.actions
-
-        def act(i: int) -> np.ndarray:
-            return np.asarray(actions[i], dtype=np.float32)
-
-        n_max = len(actions)
+        act, n_max = action_list_actor(spec.actions), len(spec.actions)
     else:
-
-        def act(i: int) -> np.ndarray:
-            nonlocal state
-            a, state = policy.predict(obs, state=state, episode_start=None, deterministic=True)
-            return np.asarray(a, dtype=np.float32)
-
-        n_max = env.config.max_steps
-    metrics: dict[str, Any] | None = None
-    for i in range(n_max):
-        obs, reward, terminated, truncated, info = env.step(act(i))
-        total += float(reward)
-        steps += 1
-        if render:
-            frames.append(env.render())
-        if terminated or truncated:
-            metrics = info["episode_metrics"]
-            break
-    if metrics is None:  # the action list ran out first
-        metrics = env.episode_metrics(success=False, timeout=True)
-    env.close()
+        act, n_max = policy_actor(policy), env.config.max_steps
+    try:
+        result = rollout(
+            env,
+            act,
+            max_steps=n_max,
+            on_frame=frames.append if render else None,
+            reset_obs=obs,
+        )
+        metrics = result.metrics
+        if metrics is None:  # the action list ran out first
+            metrics = env.episode_metrics(success=False, timeout=True)
+    finally:
+        env.close()
+    total, steps = result.total_reward, result.n_steps
     return EpisodeResult(metrics=metrics, total_reward=total, n_steps=steps, frames=tuple(frames))

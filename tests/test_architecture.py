@@ -106,14 +106,14 @@ def test_dependencies_point_down() -> None:
     """agents → envs → predictors → thor_sim; nothing imports thor_sim.cli."""
     wrong = []
     for module, targets in import_graph().items():
-        top = module.split(".")[0]
-        for target in targets:
-            if target.startswith("thor_sim.cli") and not module.startswith("thor_sim.cli"):
-                wrong.append((module, target))
-            elif not module.startswith("thor_sim.cli") and (
-                LAYER[target.split(".")[0]] > LAYER[top]
-            ):
-                wrong.append((module, target))
+        if module.startswith("thor_sim.cli"):
+            continue  # the command line wires everything
+        layer = LAYER[module.split(".")[0]]
+        wrong += [
+            (module, target)
+            for target in targets
+            if target.startswith("thor_sim.cli") or LAYER[target.split(".")[0]] > layer
+        ]
     assert wrong == []
 
 
