@@ -138,6 +138,7 @@ class RobotObservation:
         self._high = np.concatenate(
             [np.full(math.prod(s), hi, np.float32) for _, hi, s in entries.values()]
         )
+        self._entry_slices = tuple((name, a, b) for name, (a, b) in self._slices.items())
         self._views = {
             name: self._buffer[a:b].reshape(entries[name][2])
             for name, (a, b) in self._slices.items()
@@ -216,7 +217,9 @@ class RobotObservation:
             # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
             finite = np.isfinite(forecast.positions.sum(axis=(1, 2)))
             finite_list = finite.tolist()
-            if any(finite_list):
+            if all(finite_list):
+                forecast_world = forecast.positions  # (read only: no copy needed)
+            elif any(finite_list):
                 forecast_world = forecast.positions[finite]
             # Forecast row → slot among the K observed people (a handful: plain Python).
             slot_of = {row: i for i, row in enumerate(rows)}
@@ -233,6 +236,8 @@ class RobotObservation:
                 if forecast.action_probs is not None:
                     out["forecast_action_probs"][slots] = forecast.action_probs[use]
         out["ranges"][:] = ranges
-        fresh = np.clip(buf, self._low, self._high)
-        obs = {name: fresh[a:b] for name, (a, b) in self._slices.items()}
+        # np.clip's value, without its Python-level dispatch: max then min (NaN stays NaN)
+        fresh = np.maximum(buf, self._low)
+        np.minimum(fresh, self._high, out=fresh)
+        obs = {name: fresh[a:b] for name, a, b in self._entry_slices}
         return obs, Observed(d2, finite, forecast_world)

@@ -33,9 +33,11 @@ from envs.sources import (
 )
 from thor_sim.data.model import PREDICTION_LENGTH, Recording
 from thor_sim.metrics import EpisodeLog, compute_episode_metrics
+from thor_sim.world.geometry import RayCaster
 from thor_sim.world.index import RecordingIndex
 from thor_sim.world.layout import Layout
 from thor_sim.world.replay import ReplayWorld
+from thor_sim.world.static_map import static_map
 
 RESET_OPTIONS = frozenset({"recording", "start_time", "robot_start", "goal"})
 
@@ -151,6 +153,10 @@ class WarehouseNavEnv(gym.Env):
             ObservationSchema(config.n_people, config.n_rays, config.ray_range)
         )
         self.observation_space = self.observation.space()
+        walls = static_map(self.layout)  # the replay worlds' static map (one per layout)
+        self._rays = RayCaster(
+            walls.edge_starts, walls.ray_terms, self.observation.ray_angles, config.ray_range
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._horizon_times = np.arange(1, PREDICTION_LENGTH + 1) * config.dt  # (12,) [s]
         self._reach = config.robot_radius + config.person_radius  # [m]
@@ -286,11 +292,7 @@ class WarehouseNavEnv(gym.Env):
             "rewards": {"terms": terms, "weighted": weighted},
             "goal_distance": goal_distance,
             "n_collisions": self.n_contacts,
-            "robot_pose": (
-                float(self.robot.position[0]),
-                float(self.robot.position[1]),
-                float(self.robot.heading),
-            ),
+            "robot_pose": (x, y, float(self.robot.heading)),
         }
         if terminated or truncated:
             self._done = True
@@ -300,11 +302,10 @@ class WarehouseNavEnv(gym.Env):
     def _observe(self, forecast: Forecast | None, rows: np.ndarray) -> dict[str, np.ndarray]:
         """The observation now; logs the finite forecasts."""
         assert self._world is not None
-        c, robot = self.config, self.robot
+        robot = self.robot
         g = min(self.grid_index, self.recording.n_steps - 1)
-        ranges = self._world.ray_distances(
-            robot.position, self.observation.ray_angles + robot.heading, c.ray_range
-        )
+        # = self._world.ray_distances(position, ray_angles + heading, ray_range)
+        ranges = self._rays.cast(np.asarray(robot.position, dtype=np.float64), robot.heading)
         obs, observed = self.observation.observe(
             self.index.grid,
             self.index.actions,

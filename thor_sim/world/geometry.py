@@ -204,3 +204,44 @@ def cast_rays(
     t[~((t >= 0) & (np.abs(u - 0.5) <= 0.5))] = np.inf  # misses: behind, or off the edge
     dist = t.min(axis=1, initial=np.inf)
     return np.minimum(dist, float(max_range))
+
+
+class RayCaster:
+    """:func:`cast_rays` for a fixed fan of rays and fixed segments, per call cheaper.
+
+    The rays are ``angles`` (R,) [rad] relative to a heading; the segments ``starts``
+    (E, 2) with their :func:`ray_terms`. The arithmetic is that of :func:`cast_rays`
+    (the same products, matrix products of the same shapes, the same order), with the
+    per-segment columns and the direction buffer prepared once, so the distances are
+    identical; only fewer array operations run per call.
+    """
+
+    def __init__(
+        self,
+        starts: np.ndarray,
+        terms: tuple[np.ndarray, np.ndarray],
+        angles: np.ndarray,
+        max_range: float,
+    ) -> None:
+        self._normal, self._offset = terms
+        self._sx = np.ascontiguousarray(starts[:, 0], dtype=np.float64)
+        self._sy = np.ascontiguousarray(starts[:, 1], dtype=np.float64)
+        self._angles = np.asarray(angles, dtype=np.float64)
+        self._d = np.empty((len(self._angles), 2))  # (R, 2) ray directions, C order
+        self._dx, self._dy = self._d[:, 0:1], self._d[:, 1:2]
+        self._max_range = float(max_range)
+
+    def cast(self, origin: np.ndarray, heading: float) -> np.ndarray:
+        """Distance (R,) [m] along each ray from ``origin`` (2,) float64 [m] with the fan
+        turned by ``heading`` [rad]: ``cast_rays(origin, angles + heading, ...)``."""
+        ang = self._angles + heading
+        d = self._d
+        d[:, 0] = np.cos(ang)
+        d[:, 1] = np.sin(ang)
+        denom = d @ self._normal  # (R, E): d × e
+        denom[denom == 0.0] = np.nan  # parallel: no hit
+        t = (self._offset - origin @ self._normal) / denom
+        ox, oy = origin.tolist()
+        u = (self._dy * (self._sx - ox) - self._dx * (self._sy - oy)) / denom
+        hit = (t >= 0) & (np.abs(u - 0.5) <= 0.5)
+        return np.where(hit, t, self._max_range).min(axis=1, initial=self._max_range)

@@ -43,7 +43,11 @@ from thor_sim.world.space import (
     COLLISION_STATIC,
     STATIC_FILTER,
     WALL_THICKNESS,
+    body_handle,
+    get_velocity,
     person_body,
+    set_position,
+    set_velocity,
     static_parts,
     static_space,
 )
@@ -205,6 +209,7 @@ class ReplayWorld(RobotMixin):
             self._bodies.append(body)
             self._shapes.append(shape)
             self._row_of_shape[shape] = row
+        self._handles = [body_handle(body) for body in self._bodies]
         space.on_collision(
             COLLISION_ROBOT,
             COLLISION_HUMAN,
@@ -227,10 +232,10 @@ class ReplayWorld(RobotMixin):
         for row in sorted(present - wanted):
             self.space.remove(self._bodies[row], self._shapes[row])
         for row in sorted(wanted - present):
-            body = self._bodies[row]
-            body.position = (float(positions[row, 0]), float(positions[row, 1]))
-            body.velocity = (0.0, 0.0)
-            self.space.add(body, self._shapes[row])
+            handle = self._handles[row]
+            set_position(handle, (float(positions[row, 0]), float(positions[row, 1])))
+            set_velocity(handle, (0.0, 0.0))
+            self.space.add(self._bodies[row], self._shapes[row])
         self._present = target
         self._body_segment = None  # velocities must be set again
 
@@ -273,36 +278,36 @@ class ReplayWorld(RobotMixin):
         h = t_end - self.time
         code_a = self._code
         code_b, alpha_b = self._locate(t_end)
-        bodies = self._bodies
+        handles = self._handles
         present = self._present
         if code_a != OUTSIDE and code_b in (code_a | 1, (code_a | 1) + 1):
-            # The substep stays inside one log segment: constant kinematic velocity.
+            # The substep stays inside one log segment: constant kinematic velocity, set
+            # once per segment.
             segment = code_a // 2
             if self._body_segment != segment:
                 velocities = self._seg_vel_py[segment]
                 if code_a % 2 == 0:  # starting on a sample: snap to it exactly
                     positions = self._pos_py[segment]
                     for row in present:
-                        body = bodies[row]
-                        body.position = positions[row]
-                        body.velocity = velocities[row]
+                        handle = handles[row]
+                        set_position(handle, positions[row])
+                        set_velocity(handle, velocities[row])
                 else:
                     for row in present:
-                        bodies[row].velocity = velocities[row]
+                        set_velocity(handles[row], velocities[row])
                 self._body_segment = segment
         elif present:
             pos_a = self._positions_at(code_a, self._alpha)
             pos_b = self._positions_at(code_b, alpha_b)
             vel = np.nan_to_num((pos_b - pos_a) / h, nan=0.0).tolist()
             for row in present:
-                bodies[row].velocity = tuple(vel[row])
+                set_velocity(handles[row], tuple(vel[row]))
             self._body_segment = None
         self._substep_end = t_end
         robot = self._robot
         if robot is not None:
-            vx, vy = robot.velocity
-            self._substep_speed = math.hypot(vx, vy)
-            self._substep_velocity = (vx, vy)
+            v = get_velocity(self._robot_handle)
+            self._substep_velocity = (v.x, v.y)
         self.space.step(h)
         self.time = t_end
         self._code, self._alpha = code_b, alpha_b

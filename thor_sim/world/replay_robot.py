@@ -17,7 +17,16 @@ import numpy as np
 import pymunk
 
 from thor_sim.world.layout import Layout
-from thor_sim.world.space import CAT_HUMAN, CAT_ROBOT, CAT_STATIC, COLLISION_ROBOT
+from thor_sim.world.space import (
+    CAT_HUMAN,
+    CAT_ROBOT,
+    CAT_STATIC,
+    COLLISION_ROBOT,
+    body_handle,
+    get_position,
+    get_velocity,
+    set_velocity,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -68,12 +77,13 @@ class RobotMixin:
         self._robot: pymunk.Body | None = None
         self._robot_shape: pymunk.Circle | None = None
         self._control: tuple[pymunk.Body, pymunk.PivotJoint] | None = None
+        self._robot_handle: Any = None  # Chipmunk handles of the robot and control bodies
+        self._control_handle: Any = None
         self._touching = 0  # robot contacts currently active (pymunk arbiters)
         self._static_touching = 0  # of which with static geometry
         self._contacts: list[ContactEvent] = []
         self._substep_end = self.time
-        self._substep_speed = 0.0  # robot speed at the start of the current substep [m/s]
-        self._substep_velocity = (0.0, 0.0)  # robot velocity then [m/s]
+        self._substep_velocity = (0.0, 0.0)  # robot velocity at the substep's start [m/s]
         self._robot_reach = 0.0  # robot radius + person radius [m]
         self._human_touching: set[int] = set()  # rows overlapping the robot now
         self._min_surface = [math.inf] * n_agents  # per row since pop_min_distances [m]
@@ -122,11 +132,12 @@ class RobotMixin:
         pivot.max_force = float(max_force)
         self.space.add(body, shape, control, pivot)
         self._robot, self._robot_shape, self._control = body, shape, (control, pivot)
+        self._robot_handle, self._control_handle = body_handle(body), body_handle(control)
         self._touching = self._static_touching = 0
         self._robot_reach = float(radius) + self.person_radius
         self._human_touching = set()
         self._min_surface = [math.inf] * self._n_agents
-        self._substep_end, self._substep_speed = self.time, 0.0
+        self._substep_end = self.time
         self._substep_velocity = (0.0, 0.0)
         self._measure_robot()  # people already overlapping the robot are contacts now
         return body
@@ -137,6 +148,7 @@ class RobotMixin:
             control, pivot = self._control
             self.space.remove(pivot, control, self._robot, self._robot_shape)
         self._robot = self._robot_shape = self._control = None
+        self._robot_handle = self._control_handle = None
         self._touching = self._static_touching = 0
         self._human_touching = set()
         self._min_surface = [math.inf] * self._n_agents
@@ -161,23 +173,31 @@ class RobotMixin:
         robot = self._require_robot()
         assert self._control is not None
         command = (float(velocity[0]), float(velocity[1]))
-        self._control[0].velocity = command
+        set_velocity(self._control_handle, command)
         robot.angular_velocity = float(angular)
         if self._touching == 0:
-            robot.velocity = command
+            set_velocity(self._robot_handle, command)
 
     def robot_pose(self) -> tuple[np.ndarray, float]:
         """Robot position (2,) [m] and heading [rad]."""
         robot = self._require_robot()
-        return np.array(robot.position), float(robot.angle)
+        p = get_position(self._robot_handle)
+        return np.array((p.x, p.y)), float(robot.angle)
 
     def robot_velocity(self) -> np.ndarray:
         """Robot velocity (2,) [m/s] after the last substep."""
-        return np.array(self._require_robot().velocity)
+        self._require_robot()
+        v = get_velocity(self._robot_handle)
+        return np.array((v.x, v.y))
 
     def robot_in_contact(self) -> bool:
         """True while the robot touches a person or static geometry."""
         return self._touching > 0
+
+    @property
+    def _substep_speed(self) -> float:
+        """Robot speed at the start of the current substep [m/s]."""
+        return math.hypot(*self._substep_velocity)
 
     def pop_contacts(self) -> list[ContactEvent]:
         """Robot contacts (human or static) that began since the last call, in order."""
@@ -209,13 +229,13 @@ class RobotMixin:
     def _measure_robot(self) -> None:
         """End-of-substep robot bookkeeping: keep the centre inside the walls, update the
         per-person minimum surface distances and record person contacts that begin now."""
-        robot = self._robot
-        assert robot is not None
-        x, y = robot.position
+        p = get_position(self._robot_handle)
+        x, y = p.x, p.y
         xmin, ymin, xmax, ymax = self._bounds
         if not (xmin < x < xmax and ymin < y < ymax):
             self._clamp_robot(x, y)
-            x, y = robot.position
+            p = get_position(self._robot_handle)
+            x, y = p.x, p.y
         # Plain-Python loop over the visible people (a handful): cheaper than numpy here.
         # Positions are the interpolated log positions, computed as in _positions_at.
         present = self._present  # the rows visible at self.time (bodies are synced)

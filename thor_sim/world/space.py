@@ -8,10 +8,11 @@ and static shapes collide with the robot only.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk_cffi import lib as _chipmunk
 
 from thor_sim.world.geometry import convex_parts
 from thor_sim.world.layout import Layout
@@ -96,3 +97,22 @@ def person_body(radius: float) -> tuple[pymunk.Body, pymunk.Circle]:
 
 
 _HUMAN_FILTER: Final[pymunk.ShapeFilter] = pymunk.ShapeFilter(categories=CAT_HUMAN, mask=CAT_ROBOT)
+
+
+# Direct body accessors for the per-substep hot path. ``body.velocity = v`` runs two Python
+# layers (pymunk's typing ``__setattr__`` and the property) around the same Chipmunk call;
+# these call it directly on the body's handle (:func:`body_handle`), with the same values,
+# so results are identical (``tests/test_replay.py`` checks them against the properties).
+set_velocity: Final[Any] = _chipmunk.cpBodySetVelocity
+"""``set_velocity(handle, (vx, vy))``: as ``body.velocity = (vx, vy)`` [m/s]."""
+set_position: Final[Any] = _chipmunk.cpBodySetPosition
+"""``set_position(handle, (x, y))``: as ``body.position = (x, y)`` [m]."""
+get_velocity: Final[Any] = _chipmunk.cpBodyGetVelocity
+"""``get_velocity(handle)`` → a struct with ``.x``, ``.y`` [m/s]: ``body.velocity``."""
+get_position: Final[Any] = _chipmunk.cpBodyGetPosition
+"""``get_position(handle)`` → a struct with ``.x``, ``.y`` [m]: ``body.position``."""
+
+
+def body_handle(body: pymunk.Body) -> Any:
+    """The Chipmunk handle of ``body`` the direct accessors take (valid while it lives)."""
+    return body._body
