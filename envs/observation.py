@@ -147,10 +147,10 @@ class RobotObservation:
         # The robot and people entries come first, in this order (built in Python).
         head = ("robot", "people_position", "people_velocity", "people_class", "people_action")
         assert list(entries)[:6] == [*head, "people_mask"]
-        end = self._slices["people_mask"][1]
-        self._head_template = [0.0] * end
         self._head_offsets = tuple(self._slices[n][0] for n in (*head[1:], "people_mask"))
-        self._tail = self._buffer[end:]
+        # robot, people_position and people_velocity: one run of numbers; the class,
+        # action and mask entries after them are zeros and ones (set by index).
+        self._numbers_template = [0.0] * self._slices["people_class"][0]
 
     def space(self) -> spaces.Dict:
         """See :meth:`ObservationSchema.space`."""
@@ -183,10 +183,12 @@ class RobotObservation:
         k = self.schema.n_people
         c, s = math.cos(heading), math.sin(heading)
         px, py = pos.tolist()
-        # The head of the buffer (robot and people entries) is built as a Python list: a
-        # handful of people, where plain Python beats per-entry numpy calls. World → robot
+        # The head of the buffer (robot and people entries) is built in Python: a handful
+        # of people, where plain Python beats per-entry numpy calls. The numbers go into
+        # one list, the one-hot and mask entries are indices of ones. World → robot
         # frame: (x, y) -> (x c + y s, -x s + y c).
-        head = self._head_template.copy()
+        head = self._numbers_template.copy()
+        ones: list[int] = []
         gx, gy = goal.tolist()
         gx, gy = gx - px, gy - py
         vx, vy = velocity.tolist()
@@ -205,13 +207,15 @@ class RobotObservation:
             head[o_pos + 2 * i + 1] = dx * -s + dy * c
             head[o_vel + 2 * i] = pvx * c + pvy * s
             head[o_vel + 2 * i + 1] = pvx * -s + pvy * c
-            head[o_cls + N_CLASSES * i + cls] = 1.0
+            ones.append(o_cls + N_CLASSES * i + cls)
             if act >= 0:  # NO_ACTION: all zeros
-                head[o_act + N_ACTIONS * i + act] = 1.0
-            head[o_mask + i] = 1.0
+                ones.append(o_act + N_ACTIONS * i + act)
+            ones.append(o_mask + i)
         buf, out = self._buffer, self._views
+        buf.fill(0.0)
         buf[: len(head)] = head
-        self._tail.fill(0.0)
+        if ones:
+            buf[ones] = 1.0
         finite = forecast_world = None
         if forecast is not None and len(forecast_rows):
             # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
