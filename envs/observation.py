@@ -143,6 +143,7 @@ class RobotObservation:
         self._high = np.concatenate(
             [np.full(math.prod(s), hi, np.float32) for _, hi, s in entries.values()]
         )
+        self._entry_slices = tuple((name, a, b) for name, (a, b) in self._slices.items())
         self._views = {
             name: self._buffer[a:b].reshape(entries[name][2])
             for name, (a, b) in self._slices.items()
@@ -151,10 +152,10 @@ class RobotObservation:
         # The robot and people entries come first, in this order (built in Python).
         head = ("robot", "people_position", "people_velocity", "people_class", "people_action")
         assert list(entries)[:6] == [*head, "people_mask"]
-        end = self._slices["people_mask"][1]
-        self._head_template = [0.0] * end
         self._head_offsets = tuple(self._slices[n][0] for n in (*head[1:], "people_mask"))
-        self._tail = self._buffer[end:]
+        # robot, people_position and people_velocity: one run of numbers; the class,
+        # action and mask entries after them are zeros and ones (set by index).
+        self._numbers_template = [0.0] * self._slices["people_class"][0]
 
     def space(self) -> spaces.Dict:
         """See :meth:`ObservationSchema.space`."""
@@ -191,10 +192,12 @@ class RobotObservation:
         k = self.schema.n_people
         c, s = math.cos(heading), math.sin(heading)
         px, py = pos.tolist()
-        # The head of the buffer (robot and people entries) is built as a Python list: a
-        # handful of people, where plain Python beats per-entry numpy calls. World → robot
+        # The head of the buffer (robot and people entries) is built in Python: a handful
+        # of people, where plain Python beats per-entry numpy calls. The numbers go into
+        # one list, the one-hot and mask entries are indices of ones. World → robot
         # frame: (x, y) -> (x c + y s, -x s + y c).
-        head = self._head_template.copy()
+        head = self._numbers_template.copy()
+        ones: list[int] = []
         gx, gy = goal.tolist()
         gx, gy = gx - px, gy - py
         vx, vy = velocity.tolist()
@@ -214,19 +217,23 @@ class RobotObservation:
             head[o_pos + 2 * i + 1] = dx * -s + dy * c
             head[o_vel + 2 * i] = pvx * c + pvy * s
             head[o_vel + 2 * i + 1] = pvx * -s + pvy * c
-            head[o_cls + N_CLASSES * i + cls] = 1.0
+            ones.append(o_cls + N_CLASSES * i + cls)
             if act >= 0:  # NO_ACTION: all zeros
-                head[o_act + N_ACTIONS * i + act] = 1.0
-            head[o_mask + i] = 1.0
+                ones.append(o_act + N_ACTIONS * i + act)
+            ones.append(o_mask + i)
         buf, out = self._buffer, self._views
+        buf.fill(0.0)
         buf[: len(head)] = head
-        self._tail.fill(0.0)
+        if ones:
+            buf[ones] = 1.0
         finite = forecast_world = None
         if forecast is not None and len(forecast_rows):
             # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
             finite = np.isfinite(forecast.positions.sum(axis=(1, 2)))
             finite_list = finite.tolist()
-            if any(finite_list):
+            if all(finite_list):
+                forecast_world = forecast.positions  # (read only: no copy needed)
+            elif any(finite_list):
                 forecast_world = forecast.positions[finite]
             # Forecast row → slot among the K observed people (a handful: plain Python).
             slot_of = {row: i for i, row in enumerate(rows)}
@@ -244,6 +251,8 @@ class RobotObservation:
                     out["forecast_action_probs"][slots] = forecast.action_probs[use]
         out["ranges"][:] = ranges
         out["pose"][:] = (px, py, (heading + math.pi) % (2 * math.pi) - math.pi)
-        fresh = np.clip(buf, self._low, self._high)
-        obs = {name: fresh[a:b] for name, (a, b) in self._slices.items()}
+        # np.clip's value, without its Python-level dispatch: max then min (NaN stays NaN)
+        fresh = np.maximum(buf, self._low)
+        np.minimum(fresh, self._high, out=fresh)
+        obs = {name: fresh[a:b] for name, a, b in self._entry_slices}
         return obs, Observed(d2, finite, forecast_world)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +40,7 @@ from envs.config import (
     strict_numbers,
     strict_str,
 )
+from envs.rollout import Actor, action_list_actor, policy_actor, rollout
 
 REQUIRED = ("recording", "start_time", "time_limit", "robot_start", "goal")
 ALIASES = {"duration": "time_limit"}
@@ -283,37 +283,36 @@ def run_spec(
     except (KeyError, DataError, ValueError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         raise SpecError(f"{spec.source}: {msg}") from None
-    frames = [env.render()] if render else []
-    total, steps, state = 0.0, 0, None
-    act: Callable[[int], np.ndarray]
+    frames: list[np.ndarray] = []
     if spec.actions is not None:
-        actions = spec.actions
-
-        def act(i: int) -> np.ndarray:
-            return np.asarray(actions[i], dtype=np.float32)
-
-        n_max = len(actions)
+        act, n_max = action_list_actor(spec.actions), len(spec.actions)
     else:
-
-        def act(i: int) -> np.ndarray:
-            nonlocal state
-            a, state = policy.predict(obs, state=state, episode_start=None, deterministic=True)
-            if render:
-                env.set_planned_path(getattr(policy, "planned_path", None))
-            return np.asarray(a, dtype=np.float32)
-
-        n_max = env.config.max_steps
-    metrics: dict[str, Any] | None = None
-    for i in range(n_max):
-        obs, reward, terminated, truncated, info = env.step(act(i))
-        total += float(reward)
-        steps += 1
-        if render:
-            frames.append(env.render())
-        if terminated or truncated:
-            metrics = info["episode_metrics"]
-            break
-    if metrics is None:  # the action list ran out first
-        metrics = env.episode_metrics(success=False, timeout=True)
-    env.close()
+        act, n_max = policy_actor(policy), env.config.max_steps
+        if render:  # frames show the plan of a policy that exposes one
+            act = _showing_plan(act, policy, env)
+    try:
+        result = rollout(
+            env,
+            act,
+            max_steps=n_max,
+            on_frame=frames.append if render else None,
+            reset_obs=obs,
+        )
+        metrics = result.metrics
+        if metrics is None:  # the action list ran out first
+            metrics = env.episode_metrics(success=False, timeout=True)
+    finally:
+        env.close()
+    total, steps = result.total_reward, result.n_steps
     return EpisodeResult(metrics=metrics, total_reward=total, n_steps=steps, frames=tuple(frames))
+
+
+def _showing_plan(act: Actor, policy: Any, env: Any) -> Actor:
+    """``act``, then hand the policy's ``planned_path`` (when it has one) to ``env``."""
+
+    def showing(obs: Any, step: int) -> np.ndarray:
+        action = act(obs, step)
+        env.set_planned_path(getattr(policy, "planned_path", None))
+        return action
+
+    return showing

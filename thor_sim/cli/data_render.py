@@ -89,7 +89,8 @@ def render(
 ) -> None:
     """Replay a recording in the warehouse as an animation or a still, or its heatmap."""
     with user_errors(ValueError):
-        from thor_sim.world.layout import default_layout, load_layout
+        from thor_sim.world.layout import default_layout
+        from thor_sim.world.layout_io import load_layout
         from thor_sim.world.render import SUFFIXES, replay_frames, write_animation
 
         allowed = (".png",) if heatmap else SUFFIXES
