@@ -15,10 +15,9 @@ from __future__ import annotations
 import functools
 import json
 import logging
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 from agents.trained_files import METADATA_FILE, MODEL_FILE
 
@@ -79,7 +78,7 @@ def recorded_key(directory: Path) -> str | None:
     return value if isinstance(value, str) else None
 
 
-def _complete(directory: Path) -> bool:
+def is_complete(directory: Path) -> bool:
     return all((directory / f).is_file() for f in (MODEL_FILE, METADATA_FILE, KEY_FILE))
 
 
@@ -93,12 +92,12 @@ def shipped_policy_dir(name: str, key: str | None = None) -> Path:
         )
     key = builtin_data_key() if key is None else key
     packaged = SHIPPED_DIR / name
-    if _complete(packaged) and recorded_key(packaged) == key:
+    if is_complete(packaged) and recorded_key(packaged) == key:
         return packaged
     cached = cache_dir(name, key)
-    if _complete(cached) and recorded_key(cached) == key:
+    if is_complete(cached) and recorded_key(cached) == key:
         return cached
-    if _complete(packaged):
+    if is_complete(packaged):
         raise ShippedPolicyError(
             f"shipped policy {name!r} ({packaged}) was trained on built-in data "
             f"{recorded_key(packaged)}, but the built-in data is now {key} (its generator "
@@ -108,64 +107,3 @@ def shipped_policy_dir(name: str, key: str | None = None) -> Path:
         f"no trained {name!r} for the built-in data {key}: run `{RETRAIN_COMMAND}` "
         f"(writes {cached})"
     )
-
-
-def train_shipped(
-    name: str, *, ship: bool = False, timesteps: int | None = None, **train: Any
-) -> Path:
-    """Train ``name`` with its recipe into the cache (and copy it into the package with
-    ``ship``); returns the directory holding it. ``train``: TrainConfig overrides."""
-    from agents.train import TrainConfig, train_policy
-
-    spec = SHIPPED_POLICIES[name]
-    key = builtin_data_key()
-    out = cache_dir(name, key)
-    config = TrainConfig(
-        out=out,
-        predictor=spec.predictor,
-        timesteps=spec.timesteps if timesteps is None else timesteps,
-        seed=spec.seed,
-        **train,
-    )
-    result = train_policy(config)
-    record = {
-        "name": name,
-        "data_hash": key,
-        "predictor": spec.predictor,
-        "timesteps": result.timesteps,
-        "seed": spec.seed,
-        "wall_time_s": result.wall_time,
-    }
-    (out / KEY_FILE).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
-    shipped_policy_dir.cache_clear()
-    if not ship:
-        return out
-    return copy_to_package(name, out)
-
-
-def _small_zip(source: Path, target: Path) -> None:
-    """Copy an SB3 archive without the optimizer state (the safe loader never reads it;
-    it is twice the size of the weights), deflated."""
-    import zipfile
-
-    with zipfile.ZipFile(source) as src:
-        entries = [(i.filename, src.read(i)) for i in src.infolist()]
-    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
-        for name, data in entries:
-            if name != OPTIMIZER_ENTRY:
-                dst.writestr(name, data)
-
-
-def copy_to_package(name: str, source: Path) -> Path:
-    """Copy the files a shipped policy needs (model, policy.json, shipped.json, curves)
-    from ``source`` into ``agents/policies_shipped/<name>/``."""
-    if not _complete(source):
-        raise ShippedPolicyError(f"{source}: needs {MODEL_FILE}, {METADATA_FILE} and {KEY_FILE}")
-    target = SHIPPED_DIR / name
-    target.mkdir(parents=True, exist_ok=True)
-    for f in (METADATA_FILE, KEY_FILE, "curves.png"):
-        if (source / f).is_file():
-            shutil.copyfile(source / f, target / f)
-    _small_zip(source / MODEL_FILE, target / MODEL_FILE)
-    shipped_policy_dir.cache_clear()
-    return target

@@ -215,7 +215,7 @@ def make_vec_env(
             raise ValueError("episode_seeds needs one in-process env (n_workers=1)")
         from agents.vec_shards import ShardedVecEnv
 
-        sharded = ShardedVecEnv(config, n_envs, n_workers, flatten=flatten)
+        sharded = ShardedVecEnv(config, n_envs, n_workers, build=make_vec_env, flatten=flatten)
         if seed is not None:
             sharded.seed(seed)
         return sharded

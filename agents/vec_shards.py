@@ -13,6 +13,7 @@ number of workers.
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -29,12 +30,17 @@ def shard_bounds(n_envs: int, n_workers: int) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
 
-def _worker(remote: Any, parent: Any, config: EnvConfig, n_envs: int, flatten: bool) -> None:
-    """Serve one shard over ``remote`` until ``close``."""
-    from agents.vec import make_vec_env
+ShardBuilder = Callable[..., Any]
+"""``build(config, n_envs, flatten=...)`` → the in-process VecEnv of one shard; a
+module-level function (it is sent to the worker processes by reference)."""
 
+
+def _worker(
+    remote: Any, parent: Any, build: ShardBuilder, config: EnvConfig, n_envs: int, flatten: bool
+) -> None:
+    """Serve one shard over ``remote`` until ``close``."""
     parent.close()
-    venv = make_vec_env(config, n_envs, flatten=flatten)
+    venv = build(config, n_envs, flatten=flatten)
     try:
         while True:
             cmd, data = remote.recv()
@@ -65,6 +71,8 @@ class ShardedVecEnv(VecEnv):
         config: the env config (its predictor must be a name or path: each worker builds
             its own predictor).
         n_envs: total envs; n_workers: shards (1..n_envs).
+        build: builds one shard's in-process VecEnv (:func:`agents.vec.make_vec_env`;
+            passed in, so this module does not import :mod:`agents.vec`).
         flatten: flat observations (as :func:`agents.vec.make_vec_env`).
         start_method: multiprocessing start method (default ``forkserver``).
     """
@@ -75,11 +83,10 @@ class ShardedVecEnv(VecEnv):
         n_envs: int,
         n_workers: int,
         *,
+        build: ShardBuilder,
         flatten: bool = True,
         start_method: str = "forkserver",
     ) -> None:
-        from agents.vec import make_vec_env
-
         if not isinstance(config.predictor, str):
             raise ValueError(
                 "ShardedVecEnv needs the predictor as a registry name or checkpoint path "
@@ -92,7 +99,7 @@ class ShardedVecEnv(VecEnv):
             remote, work_remote = ctx.Pipe()
             proc = ctx.Process(
                 target=_worker,
-                args=(work_remote, remote, config, stop - start, flatten),
+                args=(work_remote, remote, build, config, stop - start, flatten),
                 daemon=True,
             )
             proc.start()
@@ -100,7 +107,7 @@ class ShardedVecEnv(VecEnv):
             self.remotes.append(remote)
             self.processes.append(proc)
         start, stop = self.bounds[0]
-        self.local = make_vec_env(config, stop - start, flatten=flatten)
+        self.local = build(config, stop - start, flatten=flatten)
         self.closed = False
         self._actions: np.ndarray | None = None
         super().__init__(n_envs, self.local.observation_space, self.local.action_space)

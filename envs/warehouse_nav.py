@@ -414,37 +414,9 @@ class WarehouseNavEnv(gym.Env):
         return None
 
     def _render_frame(self) -> np.ndarray:
-        from thor_sim.world.render import render_frame
+        from envs.frame import env_frame
 
-        assert self._world is not None
-        recorder, rec = self.recorder, self.recording
-        logged = recorder.forecast_at(self.steps)
-        rows = forecasts = futures = None
-        if logged is not None:
-            rows, forecasts = logged
-            g = self.grid_index
-            futures = rec.positions[rows, g + 1 : g + 1 + PREDICTION_LENGTH]
-        # A contact is flagged midway between the robot and the person (at the robot for
-        # a wall or obstacle) where it began.
-        contacts = [
-            (np.add(ev.robot_position, ev.person_position or ev.robot_position)) / 2.0
-            for ev in recorder.collisions
-            if ev.robot_position is not None
-        ]
-        return render_frame(
-            self.layout,
-            self._world.people_state(),
-            robot=(self.robot.position, self.robot.heading, self.config.robot_radius),
-            goal=self.goal,
-            forecasts=forecasts,
-            forecast_rows=rows,
-            logged_futures=futures,
-            trail=np.array(recorder.positions),
-            planned_path=self.planned_path,
-            contacts=np.array(contacts) if contacts else None,
-            in_contact=any(ev.step == self.steps for ev in recorder.collisions),
-            time=self.steps * self.config.dt,
-        )
+        return env_frame(self)
 
     def close(self) -> None:
         if self._window is not None:

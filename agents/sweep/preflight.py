@@ -102,12 +102,17 @@ def _policy_plugin(spec: str) -> dict[str, Any] | None:
 
 
 def _policy_files(entry: PolicyEntry) -> list[Path]:
-    """Model files of a trained policy spec (``DIR`` or ``DIR/model.zip``)."""
+    """Model files of a trained policy spec (``DIR``, ``DIR/model.zip`` or a shipped
+    policy's name: the files of the directory it resolves to)."""
     from agents.policies import is_policy_path
+    from agents.shipped import SHIPPED_POLICIES, shipped_policy_dir
 
-    if not is_policy_path(entry.spec):
+    if str(entry.spec) in SHIPPED_POLICIES:
+        path = shipped_policy_dir(str(entry.spec))
+    elif not is_policy_path(entry.spec):
         return []
-    path = Path(entry.spec)
+    else:
+        path = Path(entry.spec)
     if path.is_dir():
         return sorted(p for p in path.iterdir() if p.name in ("model.zip", "policy.json"))
     meta = path.parent / "policy.json"

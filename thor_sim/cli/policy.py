@@ -253,8 +253,10 @@ def compare_forecasts_cmd(
     ),
     timesteps: int = typer.Option(300_000, "--timesteps", min=1, help="Env steps per run."),
     seed: int = typer.Option(0, "--seed", min=0, help="Training seed (the same for every run)."),
-    n_envs: int = typer.Option(8, "--n-envs", min=1),
-    n_workers: int = typer.Option(2, "--n-workers", min=1),
+    n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised training envs per run."),
+    n_workers: int = typer.Option(
+        2, "--n-workers", min=1, help="Processes stepping the training envs."
+    ),
     episodes: int = typer.Option(100, "--episodes", min=1, help="Evaluation episodes."),
     eval_seed: int = typer.Option(20_000, "--eval-seed", min=0, help="Episode i: eval_seed + i."),
     workers: int = typer.Option(2, "--workers", min=1, help="Parallel evaluation processes."),
@@ -315,13 +317,16 @@ def defaults(
     timesteps: int | None = typer.Option(
         None, "--timesteps", min=1, help="Override the recipe's env steps."
     ),
-    n_workers: int = typer.Option(2, "--n-workers", min=1),
+    n_workers: int = typer.Option(
+        2, "--n-workers", min=1, help="Processes stepping the training envs."
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train the shipped policies for the built-in data (cached; --ship packages them)."""
     import time
 
-    from agents.shipped import SHIPPED_POLICIES, shipped_names, train_shipped
+    from agents.shipped import SHIPPED_POLICIES, shipped_names
+    from agents.shipped_train import train_shipped
 
     with user_errors(ValueError):
         wanted = [n.strip() for n in names.split(",") if n.strip()] if names else shipped_names()
