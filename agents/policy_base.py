@@ -7,29 +7,22 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, Final, Protocol, runtime_checkable
+from typing import Any, Final
 
 import numpy as np
 
 from envs.config import ROBOT_MODELS, EnvConfig
 from envs.observation import PER_PERSON_SHAPES
+from envs.rollout import PredictingPolicy
 
 logger = logging.getLogger(__name__)
 
 Observation = Mapping[str, np.ndarray]
 
 
-@runtime_checkable
-class Policy(Protocol):
-    """stable-baselines3's prediction protocol."""
-
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, Any]: ...
+Policy = PredictingPolicy
+"""stable-baselines3's prediction protocol (:class:`envs.rollout.PredictingPolicy`: the
+one definition, shared with the episode loop)."""
 
 
 _ENV_DEFAULTS: Final[EnvConfig] = EnvConfig()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -33,8 +33,10 @@ class Env(Protocol):
     def render(self) -> np.ndarray | None: ...
 
 
+@runtime_checkable
 class PredictingPolicy(Protocol):
-    """SB3's ``predict`` protocol (every policy of :mod:`agents.policies`)."""
+    """SB3's ``predict`` protocol (every policy of :mod:`agents.policies`; that package's
+    ``Policy`` is this protocol)."""
 
     def predict(
         self,
