@@ -6,6 +6,7 @@ policy in the loop, timing every ``predict`` call: wall clock and the thread's C
 operation, so a loaded machine shows as a slow reference. Prints one JSON object.
 
     .venv/bin/python benchmarks/bench_mpc.py [--steps 300] [--predictor oracle] [--seed 0]
+        [--n-samples N] [--iterations I]
 """
 
 from __future__ import annotations
@@ -38,9 +39,14 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--predictor", default="oracle")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n-samples", type=int, default=None, help="policy n_samples")
+    parser.add_argument("--iterations", type=int, default=None, help="policy iterations")
     args = parser.parse_args()
+    params = {
+        k: v for k, v in (("n_samples", args.n_samples), ("iterations", args.iterations)) if v
+    }
     env = make_env({"predictor": args.predictor, "time_limit": 30.0})
-    policy = get_policy("predictive-mpc", env_config=env.config)
+    policy = get_policy("predictive-mpc", env_config=env.config, **params)
     wall, cpu = [], []
     episode, episodes = args.seed, 0
     obs, _ = env.reset(seed=episode)
