@@ -78,6 +78,8 @@ def test_six_paired_episodes_known_outcomes():
     assert c.mean_difference == pytest.approx(-2 / 6)
     assert c.mean_cell == pytest.approx(2 / 6) and c.mean_reference == pytest.approx(4 / 6)
     assert c.p_value == pytest.approx(0.625)
+    # (1.95996·√(2/3) + 0.84162·√(2/3 − 1/9))² / (1/9) = 44.66 → 45 pairs
+    assert c.pairs_needed == 45 and c.row()["pairs_needed"] == 45
     assert -1.0 <= c.ci_low <= c.mean_difference <= c.ci_high <= 0.5
     again = compare(cell_records, ref_records, cell=("oracle", "g", ""),
                     reference=("none", "g", ""), metric="collision", n_episodes=6, sweep_seed=0)  # fmt: skip
@@ -95,8 +97,9 @@ def test_identical_cells_give_zero_and_p_one_without_warnings():
             assert (c.mean_difference, c.ci_low, c.ci_high) == (0.0, 0.0, 0.0)
             if metric == "collision":
                 assert (c.n01, c.n10, c.p_value) == (0, 0, 1.0)
+                assert c.pairs_needed is None and c.row()["pairs_needed"] == ""
             else:
-                assert c.p_value is None
+                assert c.p_value is None and c.pairs_needed is None
 
 
 def test_excluded_pairs_and_undefined_metrics():

@@ -13,7 +13,9 @@ only where both episodes reached the goal). For each comparison:
 - binary metrics: ``n01`` (reference false, cell true), ``n10`` (reference true, cell
   false) and the exact McNemar p-value, a two-sided binomial test of n01 against
   n01 + n10 at 1/2 (1 when there is no discordant pair); ``p_holm`` is that p-value
-  Holm-adjusted over every McNemar test of the sweep.
+  Holm-adjusted over every McNemar test of the sweep; ``pairs_needed`` the paired
+  episodes a significant result would need at the observed discordant rates
+  (:func:`mcnemar_pairs_needed`; empty when the rates are equal).
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
     "n10",
     "p_value",
     "p_holm",
+    "pairs_needed",
 )
 
 
@@ -97,6 +100,15 @@ class Comparison:
     def binary(self) -> bool:
         return self.metric in BINARY_METRICS
 
+    @property
+    def pairs_needed(self) -> int | None:
+        """Binary metrics: paired episodes a McNemar test would need at the observed
+        discordant rates (:func:`mcnemar_pairs_needed`; α 0.05, power 0.8); None for
+        continuous metrics, no pairs, or equal rates."""
+        if self.n01 is None or self.n10 is None or self.n_pairs == 0:
+            return None
+        return mcnemar_pairs_needed(self.n01, self.n10, self.n_pairs)
+
     def row(self) -> dict[str, Any]:
         """The ``paired.csv`` row (None → empty cell)."""
         (pred, pol, var), (rpred, rpol, rvar) = self.cell, self.reference
@@ -119,6 +131,7 @@ class Comparison:
             "n10": self.n10,
             "p_value": self.p_value,
             "p_holm": self.p_holm,
+            "pairs_needed": self.pairs_needed,
         }
         return {k: "" if v is None else v for k, v in values.items()}
 
