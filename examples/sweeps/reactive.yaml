@@ -8,7 +8,8 @@
 predictors: [none, cvm, tf-agent-action, mtl-agent-action, oracle]
 policies:
   - goal-seeker
-  - predictive-sampler
+  - predictive-mpc
+  - ppo-cvm
 n_episodes: 100
 seed: 0
 env:
