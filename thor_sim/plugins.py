@@ -171,6 +171,7 @@ def load_plugin(spec: str, kind: str) -> Plugin:
         module_name, attr = found.group("module"), found.group("attr")
         if ep.dist is not None:
             distribution = f"{ep.dist.name}=={ep.dist.version}"
+    _refuse_stdlib(module_name, label)
     module = _import(module_name, label)
     target: Any = module
     for part in attr.split("."):
@@ -186,6 +187,7 @@ def load_plugin(spec: str, kind: str) -> Plugin:
             f"{label}: {module_name}:{attr} is a {type(target).__name__}, expected a class or "
             f"a factory function returning a {kind}"
         )
+    _refuse_stdlib(getattr(target, "__module__", None) or module_name, label)
     return Plugin(
         spec=spec,
         target=target,
@@ -193,6 +195,19 @@ def load_plugin(spec: str, kind: str) -> Plugin:
         source=f"{module_name}:{attr}",
         distribution=distribution,
     )
+
+
+def _refuse_stdlib(module_name: str, label: str) -> None:
+    """A plugin is the user's own class or function: a target from the standard library
+    (``os:system``, ``subprocess:run``, a builtin re-exported by a user module) is refused,
+    so a sweep file or episode spec cannot turn the plugin mechanism into a way of running
+    arbitrary library functions with its ``params``."""
+    top = module_name.split(".", 1)[0]
+    if top in sys.stdlib_module_names or top == "builtins":
+        raise PluginError(
+            f"{label}: {module_name!r} is part of Python's standard library; a plugin must be "
+            "a class or factory function of your own module (see docs/plugins.md)"
+        )
 
 
 def _import(module_name: str, label: str) -> Any:
