@@ -121,11 +121,10 @@ def rollout(
 
     Returns the episode metrics plus ``episode_return`` (sum of rewards) and
     ``episode_steps``. ``on_frame`` receives every rendered frame (needs
-    ``render_mode="rgb_array"``).
+    ``render_mode="rgb_array"``); the frames then show the policy's ``planned_path``.
     """
-    result = run_rollout(
-        env, policy_actor(policy), seed=seed, options=episode_options, on_frame=on_frame
-    )
+    actor = policy_actor(policy, show_plan_on=env if on_frame is not None else None)
+    result = run_rollout(env, actor, seed=seed, options=episode_options, on_frame=on_frame)
     assert result.metrics is not None  # no step bound: the episode ran to its end
     metrics = dict(result.metrics)
     for key in (RETURN_KEY, STEPS_KEY):
@@ -161,28 +160,6 @@ def run_episode(
         env.close()
 
 
-class PlanRelay:
-    """A policy that, after each ``predict``, hands the wrapped policy's ``planned_path``
-    ((T, 2) world-frame [m] or None; absent counts as None) to the env's frames."""
-
-    def __init__(self, policy: Policy, env: WarehouseNavEnv) -> None:
-        self.policy = policy
-        self.env = env
-
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, Any]:
-        out = self.policy.predict(
-            observation, state=state, episode_start=episode_start, deterministic=deterministic
-        )
-        self.env.set_planned_path(getattr(self.policy, "planned_path", None))
-        return out
-
-
 def render_episode(
     env_config: Mapping[str, Any] | EnvConfig,
     policy_spec: str | Path | Policy,
@@ -202,9 +179,7 @@ def render_episode(
     fps = float(env.metadata["render_fps"])
     try:
         policy = resolve_policy(policy_spec, env.config, policy_params)
-        metrics = rollout(
-            env, PlanRelay(policy, env), seed, episode_options, on_frame=frames.append
-        )
+        metrics = rollout(env, policy, seed, episode_options, on_frame=frames.append)
     finally:
         env.close()
     write_animation(frames, Path(path), fps=fps)

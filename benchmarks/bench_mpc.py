@@ -43,7 +43,9 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=None, help="policy iterations")
     args = parser.parse_args()
     params = {
-        k: v for k, v in (("n_samples", args.n_samples), ("iterations", args.iterations)) if v
+        k: v
+        for k, v in (("n_samples", args.n_samples), ("iterations", args.iterations))
+        if v is not None
     }
     env = make_env({"predictor": args.predictor, "time_limit": 30.0})
     policy = get_policy("predictive-mpc", env_config=env.config, **params)

@@ -63,10 +63,15 @@ class RolloutResult:
     n_steps: int
 
 
-def policy_actor(policy: PredictingPolicy) -> Actor:
+def policy_actor(policy: PredictingPolicy, *, show_plan_on: Any = None) -> Actor:
     """An actor calling ``policy.predict(obs, state, episode_start, deterministic=True)``
     with the recurrent state carried over and ``episode_start`` (1,) True at step 0 only
-    (SB3's convention); actions as float32."""
+    (SB3's convention); actions as float32.
+
+    ``show_plan_on``: an env whose ``set_planned_path`` receives the policy's
+    ``planned_path`` ((T, 2) world-frame [m]; None when the policy has none) after each
+    ``predict``, so rendered frames show the plan.
+    """
     state: Any = None
     first, later = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
 
@@ -77,6 +82,8 @@ def policy_actor(policy: PredictingPolicy) -> Actor:
         action, state = policy.predict(
             obs, state=state, episode_start=first if step == 0 else later, deterministic=True
         )
+        if show_plan_on is not None:
+            show_plan_on.set_planned_path(getattr(policy, "planned_path", None))
         return np.asarray(action, dtype=np.float32)
 
     return act

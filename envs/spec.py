@@ -40,7 +40,7 @@ from envs.config import (
     strict_numbers,
     strict_str,
 )
-from envs.rollout import Actor, action_list_actor, policy_actor, rollout
+from envs.rollout import action_list_actor, policy_actor, rollout
 
 REQUIRED = ("recording", "start_time", "time_limit", "robot_start", "goal")
 ALIASES = {"duration": "time_limit"}
@@ -287,9 +287,9 @@ def run_spec(
     if spec.actions is not None:
         act, n_max = action_list_actor(spec.actions), len(spec.actions)
     else:
-        act, n_max = policy_actor(policy), env.config.max_steps
-        if render:  # frames show the plan of a policy that exposes one
-            act = _showing_plan(act, policy, env)
+        # rendered frames show the plan of a policy that exposes one
+        act = policy_actor(policy, show_plan_on=env if render else None)
+        n_max = env.config.max_steps
     try:
         result = rollout(
             env,
@@ -305,14 +305,3 @@ def run_spec(
         env.close()
     total, steps = result.total_reward, result.n_steps
     return EpisodeResult(metrics=metrics, total_reward=total, n_steps=steps, frames=tuple(frames))
-
-
-def _showing_plan(act: Actor, policy: Any, env: Any) -> Actor:
-    """``act``, then hand the policy's ``planned_path`` (when it has one) to ``env``."""
-
-    def showing(obs: Any, step: int) -> np.ndarray:
-        action = act(obs, step)
-        env.set_planned_path(getattr(policy, "planned_path", None))
-        return action
-
-    return showing
