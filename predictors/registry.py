@@ -126,10 +126,17 @@ def _builtin_data_hash() -> str:
 def _shipped_data_hashes(path: Path) -> tuple[str | None, str]:
     """(data hash recorded in shipped checkpoint ``path``, hash of the current built-in
     tracklets); computing the latter generates the built-in data once if it is missing."""
+    stat = path.stat()
+    return _recorded_data_hash(str(path), stat.st_mtime_ns, stat.st_size), _builtin_data_hash()
+
+
+@functools.lru_cache(maxsize=64)
+def _recorded_data_hash(path: str, mtime_ns: int, size: int) -> str | None:
+    """The data hash a checkpoint file records, read once per file version (the registry
+    resolves the same name many times; the file is re-read when it changes)."""
     from predictors.checkpoint import read_checkpoint
 
-    recorded = read_checkpoint(path).get("extra", {}).get("data_hash")
-    return recorded, _builtin_data_hash()
+    return read_checkpoint(path).get("extra", {}).get("data_hash")
 
 
 _FLAGS: Final[tuple[str, ...]] = (
