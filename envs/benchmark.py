@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -31,8 +32,11 @@ def env_steps_per_s(
     n_steps: int = 2000,
     seed: int = 0,
     config: dict[str, Any] | None = None,
+    repeats: int = 3,
 ) -> tuple[float, float]:
-    """Env steps per second with ``predictor`` (random actions, resets included).
+    """Env steps per second with ``predictor`` (random actions, resets included): the
+    best of ``repeats`` passes over the same seeded episodes, as the bare replay loop is
+    timed (best of its repeats), so both sides of a ratio are measured alike.
 
     Returns ``(steps_per_s, mean visible people per step)``.
     """
@@ -62,20 +66,23 @@ def env_steps_per_s(
         nonlocal people
         people += float(obs["people_mask"].sum())
 
-    start = time.perf_counter()
-    episode_seed: int | None = seed  # later episodes continue the env's random stream
-    while done < n_steps:
-        result = rollout(env, act, seed=episode_seed, max_steps=n_steps - done, on_step=count)
-        done += result.n_steps
-        episode_seed = None
-    elapsed = time.perf_counter() - start
-    return n_steps / elapsed, people / n_steps
+    best = math.inf
+    for _ in range(repeats):
+        people, done = 0.0, 0
+        start = time.perf_counter()
+        episode_seed: int | None = seed  # later episodes continue the env's random stream
+        while done < n_steps:
+            result = rollout(env, act, seed=episode_seed, max_steps=n_steps - done, on_step=count)
+            done += result.n_steps
+            episode_seed = None
+        best = min(best, time.perf_counter() - start)
+    return n_steps / best, people / n_steps
 
 
 def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     """Env steps/s for every predictor in :data:`BENCH_PREDICTORS`, a ``reactive`` row (cvm
     with ``human_model: reactive``) and the bare replay loop, measured in one run, single
-    env, 1 torch thread."""
+    env, 1 torch thread; every row is the best of 3 passes, like the bare loop."""
     from thor_sim.world.benchmark import bare_replay_steps_per_s
 
     probe = WarehouseNavEnv(config=EnvConfig(predictor="none"))

@@ -49,11 +49,11 @@ def predicted_collision(
     """1.0 when the robot's constant-velocity rollout from ``position`` (2,) [m] at
     ``velocity`` (2,) [m/s] over ``horizon_times`` (H,) [s] comes within ``reach`` [m] of
     a forecast position (M, H, 2) [m] at the matching step; 0.0 without forecasts."""
-    if forecast_world is None:
+    if forecast_world is None or not len(forecast_world):
         return 0.0
-    rollout = position + horizon_times[:, None] * velocity
-    diff = forecast_world - rollout  # (M, H, 2)
-    return float((np.einsum("mtk,mtk->mt", diff, diff) < reach * reach).any())
+    diff = forecast_world - (position + horizon_times[:, None] * velocity)  # (M, H, 2)
+    # The smallest squared distance decides (one reduction instead of compare + any).
+    return 1.0 if np.einsum("mtk,mtk->mt", diff, diff).min() < reach * reach else 0.0
 
 
 def reward_terms(

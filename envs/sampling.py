@@ -181,12 +181,14 @@ class EpisodeSampler:
                 else rng.uniform(low, high, size=(batch, 2))
             )
             ok = grid.free(starts, clearance) & grid.free(goals, clearance)
-            if fixed_start is None and len(present):
-                gap = np.hypot(*(starts[:, None] - present[None]).transpose(2, 0, 1)).min(axis=1)
-                ok &= gap >= start_gap
             if fixed_start is None or fixed_goal is None:
                 ok &= np.hypot(*(goals - starts).T) >= c.min_route_length
             chosen = np.flatnonzero(ok)
+            if fixed_start is None and len(present) and len(chosen):
+                # The start gap of the candidates that passed the cheap checks only (the
+                # others are out anyway): the same test, on fewer candidates.
+                diff = starts[chosen, None] - present[None]  # (C, M, 2)
+                chosen = chosen[np.hypot(diff[..., 0], diff[..., 1]).min(axis=1) >= start_gap]
             if len(chosen) and len(edge_starts):
                 gap = segment_distances(starts[chosen], goals[chosen], edge_starts, edge_ends)
                 chosen = chosen[gap.min(axis=1) > clearance]
