@@ -145,12 +145,47 @@ def test_reference_parsing_and_errors():
     assert cfg.reference_of(("none", "goal-seeker", "")) == ("oracle", "goal-seeker", "")
     for bad, msg in [
         ("cvm", "names no cell"),
-        ({"predictor": "none", "police": "x"}, "reference mapping needs"),
+        ({"predictor": "none", "police": "x"}, "a reference mapping takes"),
+        ({}, "a reference mapping takes"),
+        ([], "empty list"),
+        (["oracle", {"predictor": "oracle"}], "the same reference twice"),
+        (["oracle", "cvm"], "names no cell"),
         (3, "'reference' must be"),
         ({"predictor": "none", "variant": "x"}, "reference variant 'x' is not in 'variants'"),
     ]:
         with pytest.raises(SweepError, match=msg):
             parse_sweep({**BASE, "reference": bad})
+
+
+def test_list_of_references_and_variant_only_reference():
+    """``reference: [none, {variant: replay}]``: every cell against the none predictor of
+    its policy and variant, and against its own predictor and policy under replay."""
+    cfg = parse_sweep({**BASE, "predictors": ["none", "cvm"],
+                       "variants": {"replay": {}, "reactive": {"human_model": "reactive"}},
+                       "reference": ["none", {"variant": "replay"}]})  # fmt: skip
+    assert cfg.references_of(("cvm", "goal-seeker", "reactive")) == [
+        ("none", "goal-seeker", "reactive"),
+        ("cvm", "goal-seeker", "replay"),
+    ]
+    assert cfg.references_of(("none", "goal-seeker", "replay")) == []  # never itself
+    assert cfg.references_of(("none", "goal-seeker", "reactive")) == [
+        ("none", "goal-seeker", "replay")
+    ]
+    records = []
+    for var, hits in (("replay", (4, 3)), ("reactive", (2, 1))):
+        for i in range(6):
+            records.append(rec("none", i, variant=var, collision=i < hits[0]))
+            records.append(rec("cvm", i, variant=var, collision=i < hits[1]))
+    out = paired_comparisons(cfg, records, metrics=("collision",))
+    got = [(c.cell, c.reference[::2], c.n01, c.n10) for c in out]
+    assert got == [  # sweep order: predictor, policy, variant
+        (("none", "goal-seeker", "reactive"), ("none", "replay"), 0, 2),
+        (("cvm", "goal-seeker", "replay"), ("none", "replay"), 0, 1),
+        (("cvm", "goal-seeker", "reactive"), ("none", "reactive"), 0, 1),
+        (("cvm", "goal-seeker", "reactive"), ("cvm", "replay"), 0, 2),
+    ]
+    assert [c.p_value for c in out] == pytest.approx([0.5, 1.0, 1.0, 0.5])
+    assert [c.p_holm for c in out] == pytest.approx([1.0, 1.0, 1.0, 1.0])
 
 
 def test_variants_axis_tasks_and_validation():

@@ -39,12 +39,22 @@ class PolicyEntry:
 
 @dataclass(frozen=True)
 class ReferenceSpec:
-    """The paired-comparison reference: a predictor and optionally a policy label and a
-    variant (None: the compared cell's own)."""
+    """A paired-comparison reference: a predictor, a policy label and a variant, each
+    None for "the compared cell's own" (``ReferenceSpec(variant="replay")`` compares every
+    cell with the replay variant of its own predictor and policy)."""
 
-    predictor: str
+    predictor: str | None = None
     policy: str | None = None
     variant: str | None = None
+
+    def of(self, cell: tuple[str, str, str]) -> tuple[str, str, str]:
+        """The reference cell of ``cell`` (predictor, policy label, variant)."""
+        pred, label, variant = cell
+        return (
+            self.predictor if self.predictor is not None else pred,
+            self.policy if self.policy is not None else label,
+            self.variant if self.variant is not None else variant,
+        )
 
 
 @dataclass(frozen=True)
@@ -80,26 +90,42 @@ class EpisodeTask:
 
 def _parse_reference(
     raw: Any, predictors: list[str], labels: list[str], variants: list[str], source: str
-) -> ReferenceSpec | None:
-    """``reference`` as a string (matched against the sweep's names, which may contain
-    ``/``) or a mapping with ``predictor`` and optional ``policy``, ``variant``."""
+) -> tuple[ReferenceSpec, ...]:
+    """``reference``: one reference or a list of them (every cell is compared with each);
+    a reference is a string (matched against the sweep's names, which may contain ``/``)
+    or a mapping with any of ``predictor``, ``policy``, ``variant`` (keys left out: the
+    compared cell's own). Absent: ``()`` (the default reference)."""
     if raw is None:
-        return None
+        return ()
+    items = raw if isinstance(raw, list) else [raw]
+    if not items:
+        raise SweepError(f"{source}: 'reference' is an empty list; leave it out for the default")
+    out = tuple(
+        _parse_one_reference(item, predictors, labels, variants, source) for item in items
+    )
+    if len(set(out)) != len(out):
+        raise SweepError(f"{source}: 'reference' lists the same reference twice")
+    return out
+
+
+def _parse_one_reference(
+    raw: Any, predictors: list[str], labels: list[str], variants: list[str], source: str
+) -> ReferenceSpec:
     if isinstance(raw, Mapping):
         bad = set(raw) - {"predictor", "policy", "variant"}
-        if bad or "predictor" not in raw:
+        if bad or not raw:
             raise SweepError(
-                f"{source}: reference mapping needs 'predictor' and optional 'policy', "
-                f"'variant'; got keys {sorted(raw)}"
+                f"{source}: a reference mapping takes 'predictor', 'policy' and/or 'variant'; "
+                f"got keys {sorted(raw)}"
             )
         for k, v in raw.items():
             if not isinstance(v, str):
                 raise SweepError(f"{source}: reference.{k} must be a string, got {v!r}")
-        return ReferenceSpec(raw["predictor"], raw.get("policy"), raw.get("variant"))
+        return ReferenceSpec(raw.get("predictor"), raw.get("policy"), raw.get("variant"))
     if not isinstance(raw, str) or not raw:
         raise SweepError(
-            f"{source}: 'reference' must be 'predictor[/policy[/variant]]' or a mapping, "
-            f"got {raw!r}"
+            f"{source}: 'reference' must be 'predictor[/policy[/variant]]', a mapping or a "
+            f"list of those, got {raw!r}"
         )
     matches: set[ReferenceSpec] = set()
     for pred in predictors:

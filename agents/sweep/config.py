@@ -18,9 +18,11 @@ A sweep file (YAML)::
 set of EnvConfig overrides (applied on top of ``env``; not ``predictor``, ``data`` or
 ``layout``). ``reference`` names the cell every other cell is compared with pair by pair
 (``predictor``, ``predictor/policy`` or ``predictor/policy/variant``, or a mapping with
-those keys; parts left out mean "the same as the compared cell"). Default: the ``none``
-predictor (the first predictor when ``none`` is not in the sweep) with the same policy
-and variant.
+any of those keys; parts left out mean "the same as the compared cell"), or is a list of
+such references (each cell is compared with each: ``[none, {variant: replay}]`` compares
+every cell with the ``none`` predictor of its policy and variant, and with its own
+predictor and policy under ``replay``). Default: the ``none`` predictor (the first
+predictor when ``none`` is not in the sweep) with the same policy and variant.
 
 Every (predictor, policy label, episode[, variant]) key is one :class:`EpisodeTask`, a pure function
 of the key and the sweep. Tasks are generated lazily (:meth:`SweepConfig.iter_tasks`), so a
@@ -75,7 +77,7 @@ class SweepConfig:
     env: tuple[tuple[str, Any], ...] = ()
     gif: GifSpec | None = None
     variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
-    reference: ReferenceSpec | None = None
+    reference: tuple[ReferenceSpec, ...] = ()
     source: str = field(default="<sweep>", compare=False)
 
     def __post_init__(self) -> None:
@@ -129,9 +131,8 @@ class SweepConfig:
                     f"{src}: variants.{name} must not set {bad} (the predictor is an axis; "
                     "data and layout are shared by every cell: run separate sweeps)"
                 )
-        if self.reference is not None:
-            r = self.reference
-            if r.predictor not in self.predictors:
+        for r in self.reference:
+            if r.predictor is not None and r.predictor not in self.predictors:
                 raise SweepError(
                     f"{src}: reference predictor {r.predictor!r} is not in 'predictors'"
                 )
@@ -163,18 +164,22 @@ class SweepConfig:
             for var in self.variant_names
         ]
 
-    def reference_of(self, cell: Cell) -> Cell:
-        """The cell that ``cell`` is compared with pair by pair (see the module docstring)."""
-        pred, label, variant = cell
-        r = self.reference
-        if r is None:
+    def references_of(self, cell: Cell) -> list[Cell]:
+        """The cells that ``cell`` is compared with pair by pair, one per ``reference``
+        (see the module docstring), without ``cell`` itself and without repeats."""
+        if not self.reference:
             base = "none" if "none" in self.predictors else self.predictors[0]
-            return (base, label, variant)
-        return (
-            r.predictor,
-            r.policy if r.policy is not None else label,
-            r.variant if r.variant is not None else variant,
-        )
+            refs = [(base, cell[1], cell[2])]
+        else:
+            refs = [r.of(cell) for r in self.reference]
+        return [r for r in dict.fromkeys(refs) if r != cell]
+
+    def reference_of(self, cell: Cell) -> Cell:
+        """The cell of the first ``reference`` (or the default) for ``cell``."""
+        if not self.reference:
+            base = "none" if "none" in self.predictors else self.predictors[0]
+            return (base, cell[1], cell[2])
+        return self.reference[0].of(cell)
 
     @property
     def env_overrides(self) -> dict[str, Any]:

@@ -285,18 +285,16 @@ def paired_comparisons(
     records: Sequence[Mapping[str, Any]],
     metrics: Sequence[str] = PAIRED_METRICS,
 ) -> list[Comparison]:
-    """Every cell of the sweep (except the references themselves) against its reference
-    (:meth:`SweepConfig.reference_of`) on each metric, in sweep order, with Holm-adjusted
-    McNemar p-values over all the binary comparisons."""
+    """Every cell of the sweep against each of its references
+    (:meth:`SweepConfig.references_of`; a cell is never compared with itself) on each
+    metric, in sweep order, with Holm-adjusted McNemar p-values over all the binary
+    comparisons."""
     by_cell: dict[Cell, dict[int, Mapping[str, Any]]] = {}
     for r in records:
         cell = (r["predictor"], r["policy"], r.get("variant", ""))
         by_cell.setdefault(cell, {})[int(r["episode"])] = r
     out: list[Comparison] = []
-    for cell in sweep.cells():
-        ref = sweep.reference_of(cell)
-        if ref is None or ref == cell:
-            continue
+    for cell, ref in ((c, r) for c in sweep.cells() for r in sweep.references_of(c)):
         for metric in metrics:
             out.append(
                 compare(

@@ -2,8 +2,9 @@
 # people's "fault" (a logged person walking into a robot that was not there)?
 # Every predictor x policy runs the same seeded episodes under both variants (episode i
 # resets with seed + i), so replay and reactive cells of one predictor and policy are
-# paired episode by episode (report.md compares each cell with the `none` predictor of the
-# same policy and variant; episodes.jsonl holds the replay/reactive pairs).
+# paired episode by episode: paired.csv and report.md compare each cell with the `none`
+# predictor of the same policy and variant, and each reactive cell with the replay cell of
+# its own predictor and policy.
 #   thor-sim evaluate examples/sweeps/reactive.yaml --out runs/reactive
 predictors: [none, cvm, tf-agent-action, mtl-agent-action, oracle]
 policies:
@@ -19,3 +20,4 @@ variants:
   replay: {}
   reactive: {human_model: reactive}
 gif: false
+reference: [none, {variant: replay}]
