@@ -100,9 +100,7 @@ def _parse_reference(
     items = raw if isinstance(raw, list) else [raw]
     if not items:
         raise SweepError(f"{source}: 'reference' is an empty list; leave it out for the default")
-    out = tuple(
-        _parse_one_reference(item, predictors, labels, variants, source) for item in items
-    )
+    out = tuple(_parse_one_reference(item, predictors, labels, variants, source) for item in items)
     if len(set(out)) != len(out):
         raise SweepError(f"{source}: 'reference' lists the same reference twice")
     return out
