@@ -228,11 +228,14 @@ def load_trained_policy(
     dict_space = observation_dict_space(config)
     if env_config is not None:
         compare_env_spaces(trained_space, dict_space, str(path))
+    # The policy reads its own entries (in its order); entries the env added later (a
+    # newer observation schema) are not part of its input and do not stop it loading.
     env_keys = tuple(dict_space.spaces)
-    if set(meta.observation_keys) != set(env_keys):
+    missing = [k for k in meta.observation_keys if k not in env_keys]
+    if missing:
         raise PolicyFileError(
-            f"{meta_path}: observation_keys {list(meta.observation_keys)} do not match the env's "
-            f"observation entries {sorted(env_keys)}"
+            f"{meta_path}: observation_keys {list(meta.observation_keys)} name entries the "
+            f"env's observation {sorted(env_keys)} lacks: the env has no {missing}"
         )
     obs_space = flat_observation_space(dict_space, meta.observation_keys)
     act_space = action_space()

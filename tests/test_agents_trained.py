@@ -281,3 +281,33 @@ def test_policy_eval_trust_pickle_flag(ppo_dir, monkeypatch):
     trusted = runner.invoke(app, [*args, "--trust-pickle"])
     assert safe.exit_code == 0 and trusted.exit_code == 0, (safe.output, trusted.output)
     assert json.loads(safe.stdout)["summary"] == json.loads(trusted.stdout)["summary"]
+
+
+def test_policy_reading_fewer_entries_than_the_env_loads_and_acts_the_same(tmp_path):
+    """A policy trained before the observation gained an entry (here: without ``pose``)
+    still loads: it reads its own entries, in its own order, and acts as SB3 does on them."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.train import TrainConfig, run_metadata, save_trained_policy
+
+    keys = [k for k in WarehouseNavEnv(**TINY_ENV).observation_space.spaces if k != "pose"]
+
+    def make() -> gym.Env:
+        env = gym.wrappers.FilterObservation(WarehouseNavEnv(**TINY_ENV), keys)
+        return gym.wrappers.FlattenObservation(env)
+
+    venv = DummyVecEnv([make])
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
+                policy_kwargs={"net_arch": [8, 8]})  # fmt: skip
+    cfg = TrainConfig(out=tmp_path, predictor="none", env=TINY_ENV, extractor="flat")
+    save_trained_policy(model, tmp_path, run_metadata(model, cfg, keys))
+    policy = load_trained_policy(tmp_path, env_config=EnvConfig.from_kwargs(**TINY_ENV))
+    assert policy.keys == tuple(keys) and "pose" not in policy.keys
+    obs = _observations(3)
+    flat = np.concatenate([obs[k].reshape(3, -1) for k in keys], axis=1)
+    expected, _ = model.predict(flat, deterministic=True)
+    got, _ = policy.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(got, expected)
+    venv.close()

@@ -218,8 +218,13 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ),
     (
         "meta-wrong-keys",
+        _meta(lambda m: m.update(observation_keys=["robot", "ranges", "bogus"])),
+        "the env has no ['bogus']",
+    ),
+    (  # fewer entries than the model was built for: its input size gives it away
+        "meta-fewer-keys",
         _meta(lambda m: m.update(observation_keys=["robot", "ranges"])),
-        "do not match the env's observation entries",
+        "observation_space shape",
     ),
     (
         "meta-bad-env",
