@@ -98,8 +98,12 @@ def write_curves(
     axes[2].set_ylabel("collision rate")
     for ax in axes[1:]:
         ax.set_ylim(-0.02, 1.02)
+    from matplotlib.ticker import EngFormatter, MaxNLocator
+
     for ax in axes:
         ax.set_xlabel("env steps")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 100k, 1M: labels that fit
+        ax.xaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))
         ax.grid(alpha=0.3)
     fig.tight_layout()
     png = out / "curves.png"
