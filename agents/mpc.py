@@ -34,7 +34,9 @@ fields (:mod:`thor_sim.world.fields`): the robot knows its map and its world pos
 
 Why MPPI rather than CEM: with a warm start one weighted update per step is already close
 to converged, and the soft-min average gives smooth commands without sorting elites; two
-rounds of 32 samples (71 rolled-out sequences) fit the 2 ms decision budget (``benchmarks/bench_mpc.py``).
+rounds of 32 samples (the three deterministic sequences are costed once: 68 rolled-out
+sequences) fit the 2 ms decision budget (``benchmarks/bench_mpc.py``). The cost of a batch
+is evaluated by :class:`agents.mpc_cost.SequenceCost` in a few dozen numpy calls.
 """
 
 from __future__ import annotations
@@ -45,13 +47,16 @@ from typing import Any
 
 import numpy as np
 
+from agents.mpc_cost import T_STEPS, SequenceCost
 from agents.policy_base import RobotLimits, check_non_negative, check_positive
-from envs.robot import holonomic_sequence_rollout, unicycle_sequence_rollout
-from thor_sim.data.model import PREDICTION_LENGTH
 from thor_sim.world.fields import PlanningFields, planning_fields
 from thor_sim.world.layout import Layout
 
-T_STEPS = PREDICTION_LENGTH
+_COST_PARAMETERS = (
+    "w_goal", "w_static", "w_people", "w_collision", "w_turn", "w_reverse", "w_smooth",
+    "static_margin", "static_contact", "people_margin", "people_inflation", "people_growth",
+    "discount", "collision_discount",
+)  # fmt: skip
 
 
 @dataclass
@@ -116,6 +121,7 @@ class PredictiveMPC:
     seed: int = 0
     _state: _State = field(init=False, repr=False)
     _smoother: np.ndarray = field(init=False, repr=False)
+    _cost: SequenceCost = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.layout, Layout):
@@ -165,30 +171,26 @@ class PredictiveMPC:
             hi = np.array([lim.max_speed, lim.max_turn_rate])
             du = np.array([lim.max_acceleration, lim.max_angular_acceleration]) * dt
             sigma = np.array([self.noise_speed, self.noise_turn])
-        reach = lim.robot_radius + lim.person_radius + self.people_inflation
-        ones = np.ones(T_STEPS) / T_STEPS
+        du = np.maximum(du, 1e-9)
         pre = {
-            "_lo": lo,
-            "_hi": hi,
-            "_du": np.maximum(du, 1e-9),
-            "_sigma": sigma,
-            "_radius": reach + self.people_growth * dt * np.arange(1, T_STEPS + 1),  # (T,) [m]
-            # farthest a person at step t can be and still matter [m]
-            "_reach": reach
-            + self.people_margin
-            + (lim.max_speed * dt + self.people_growth * dt) * np.arange(1, T_STEPS + 1)
-            + 0.5 * lim.max_speed * dt,
-            "_w_goal": ones * self.w_goal / max(lim.max_speed * dt, 1e-9),
-            "_w_static": ones * self.w_static / self.static_margin**2,
-            "_w_people": self.w_people
-            / self.people_margin**2
-            * self.discount ** np.arange(T_STEPS),
-            "_w_hit": self.w_collision * self.collision_discount ** np.arange(T_STEPS),
-            "_w_turn": ones * self.w_turn / max(lim.max_turn_rate, 1e-9) ** 2,
-            "_w_reverse": ones * self.w_reverse / max(lim.max_reverse_speed, 1e-9),
+            "_lo": lo.reshape(2, 1),
+            "_hi": hi.reshape(2, 1),
+            "_du": du.reshape(2, 1),
+            "_neg_du": -du.reshape(2, 1),
+            # the smoothing and the noise scales as one (2T, 2T) matrix on (step, axis)
+            # rows: noise (T, 2, N) = this @ white (2T, N)
+            "_noise": np.kron(m, np.diag(sigma)),
+            # how far each step can have moved towards a target, (T, 2, 1)
+            "_reach": (du * np.arange(1, T_STEPS + 1)[:, None])[:, :, None],
         }
         for name, value in pre.items():
             object.__setattr__(self, name, value)
+        cost = SequenceCost(
+            limits=lim,
+            du=self._du.ravel(),
+            **{name: getattr(self, name) for name in _COST_PARAMETERS},
+        )
+        object.__setattr__(self, "_cost", cost)
 
     # ------------------------------------------------------------------ public state
     @property
@@ -244,47 +246,58 @@ class PredictiveMPC:
 
     def act(self, observation: Any) -> np.ndarray:
         """Normalised action (2,) for one observation (flat or structured entries)."""
-        st, lim = self._state, self.limits
+        st, lim, n = self._state, self.limits, self.n_samples
         robot = np.asarray(observation["robot"], dtype=np.float64).reshape(5)
         pose = np.asarray(observation["pose"], dtype=np.float64).reshape(3)
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        rot = np.array([[c, s], [-s, c]])  # robot frame → world (row vectors)
-        goal_world = pose[:2] + robot[:2] @ rot
-        if st.fields is None or st.goal is None or np.any(np.abs(goal_world - st.goal) > 0.02):
-            st.fields = planning_fields(self.layout, goal_world)
+        goal_world = (pose[0] + robot[0] * c - robot[1] * s, pose[1] + robot[0] * s + robot[1] * c)
+        if (
+            st.fields is None
+            or st.goal is None
+            or abs(goal_world[0] - st.goal[0]) > 0.02
+            or abs(goal_world[1] - st.goal[1]) > 0.02
+        ):
+            st.fields = planning_fields(self.layout, np.array(goal_world))
             st.goal = goal_world
         if lim.robot_model == "holonomic":
             u0 = robot[2:4].copy()
         else:
             # signed forward speed (the observed velocity is at the mid-step heading)
             u0 = np.array([math.copysign(math.hypot(robot[2], robot[3]), robot[2]), robot[4]])
-        ctx = (pose[:2], rot, self._people(observation), u0)
+        ctx = self._cost.decision(st.fields, pose, u0, *self._people(observation))
+        # (T, 2, 3 + n): the warm start, braking, along the cost-to-go, then the samples
+        samples = np.empty((T_STEPS, 2, 3 + n))
         st.warm_started = st.guess is not None
-        steps = np.diff(st.guess, axis=0, prepend=u0[None]) if st.guess is not None else None
-        fixed = np.stack(
-            [
-                self._project(steps if steps is not None else np.zeros((T_STEPS, 2)), u0)[1],
-                self._approach(np.zeros(2), u0),  # brake
-                self._approach(self._guide(pose, rot), u0),  # along the cost-to-go
-            ]
-        )
-        guess = fixed[0]
-        best_u, best_j = guess, math.inf
-        for _ in range(self.iterations):
-            base = np.diff(guess, axis=0, prepend=u0[None])
-            white = st.rng.standard_normal((self.n_samples, T_STEPS, 2))
-            noise = np.einsum("ts,nsk->ntk", self._smoother, white) * self._sigma
-            cmd = self._project(base + noise, u0)[1]
-            samples = np.concatenate([fixed, cmd])
-            cost = self._cost(samples, ctx)
+        if st.guess is not None:
+            self._project(_increments(st.guess, u0)[:, :, None], u0, out=samples[:, :, :1])
+        else:
+            self._project(np.zeros((T_STEPS, 2, 1)), u0, out=samples[:, :, :1])
+        self._approach(self._guide(pose, c, s), u0, out=samples[:, :, 1:3])
+        guess = samples[:, :, 0].copy()
+        best_u, best_path, best_j = guess, None, math.inf
+        cost = np.empty(3 + n)
+        paths = np.empty((T_STEPS, 3 + n), dtype=np.complex128)
+        for i in range(self.iterations):
+            white = st.rng.standard_normal((n, T_STEPS, 2)).reshape(n, 2 * T_STEPS)
+            noise = (self._noise @ white.T).reshape(T_STEPS, 2, n)
+            noise += _increments(guess, u0)[:, :, None]
+            self._project(noise, u0, out=samples[:, :, 3:])
+            # the deterministic sequences are the same in every round: costed once
+            first = 0 if i == 0 else 3
+            cost[first:], paths[:, first:] = self._cost(samples[:, :, first:], ctx)
             k = int(np.argmin(cost))
             if cost[k] < best_j:
-                best_u, best_j = samples[k], float(cost[k])
-            w = np.exp(-(cost - cost[k]) / self.temperature)
-            guess = np.einsum("n,ntk->tk", w / w.sum(), samples)
-        plan = guess if self._cost(guess[None], ctx)[0] <= best_j else best_u
-        path = self._rollout(plan[None], u0)[0]
-        st.planned_path = pose[:2] + path @ rot
+                best_u, best_path = samples[:, :, k].copy(), paths[:, k].copy()
+                best_j = float(cost[k])
+            w = np.subtract(cost[k], cost)
+            w *= 1.0 / self.temperature
+            np.exp(w, out=w)
+            guess = samples @ w
+            guess *= 1.0 / w.sum()
+        final, final_path = self._cost(guess[:, :, None], ctx)
+        plan, path = (guess, final_path[:, 0]) if final[0] <= best_j else (best_u, best_path)
+        world = ctx.origin + ctx.rot * path
+        st.planned_path = np.stack([world.real, world.imag], axis=-1)
         st.plan = plan
         st.guess = np.concatenate([plan[1:], plan[-1:]])
         st.steps += 1
@@ -292,111 +305,85 @@ class PredictiveMPC:
 
     # ------------------------------------------------------------------ pieces
     def _people(self, observation: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Robot-frame positions of the present people now (M, 2) and at each step
-        (M, T, 2): the forecast where one exists, else held at the current position."""
-        mask = np.asarray(observation["people_mask"], dtype=np.float64).ravel() > 0.5
-        if not mask.any():
-            return np.zeros((0, 2)), np.zeros((0, T_STEPS, 2))
-        k = len(mask)
-        pos = np.asarray(observation["people_position"], dtype=np.float64).reshape(k, 2)[mask]
-        fc = np.asarray(observation["forecast"], dtype=np.float64).reshape(k, -1, 2)[mask]
-        has = np.asarray(observation["forecast_mask"], dtype=np.float64).ravel()[mask] > 0.5
-        future = np.where(has[:, None, None], fc[:, :T_STEPS], pos[:, None, :])
+        """Robot-frame positions (complex [m]) of the present people now (M,) and at each
+        step (M, T): the forecast where one exists, else held at the current position."""
+        mask = np.asarray(observation["people_mask"]).ravel()
+        present = np.flatnonzero(mask > 0.5)
+        if not len(present):
+            return np.zeros(0, dtype=np.complex128), np.zeros((0, T_STEPS), dtype=np.complex128)
+        k = mask.size
+        # (x, y) float64 pairs viewed as complex x + iy
+        pos = np.asarray(observation["people_position"], dtype=np.float64).reshape(k, 1, 2)
+        fc = np.asarray(observation["forecast"], dtype=np.float64).reshape(k, -1, 2)
+        now = pos.view(np.complex128)[present, 0, 0]
+        future = fc.view(np.complex128)[present, :T_STEPS, 0]
+        held = np.asarray(observation["forecast_mask"]).ravel()[present] <= 0.5
+        if held.any():
+            future[held] = now[held, None]
         # only people the robot could reach within the horizon matter
-        dist = np.sqrt(np.einsum("mtk,mtk->mt", future, future))
-        near = (dist < self._reach).any(axis=1) | (np.hypot(pos[:, 0], pos[:, 1]) < self._reach[0])
-        return pos[near], future[near]
+        reach = self._cost.reach
+        near = (np.abs(future) < reach).any(axis=1)
+        near |= np.abs(now) < reach[0]
+        if near.all():
+            return now, future
+        return now[near], future[near]
 
-    def _project(self, increments: np.ndarray, u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Feasible (increments, commands) (..., T, 2) from raw per-step increments: each
-        step's change within the acceleration limits, commands inside the command box
-        (projections onto convex sets: the clipped commands keep the increment bound)."""
+    def _project(self, increments: np.ndarray, u0: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Feasible commands (T, 2, N), written to ``out``, from raw per-step increments
+        (T, 2, N): each step's change within the acceleration limits, commands inside the
+        command box (projections onto convex sets: the clipped commands keep the
+        increment bound). ``increments`` is overwritten."""
         lo, hi, du = self._lo, self._hi, self._du
         if self.limits.robot_model == "holonomic":
-            norm = np.sqrt(np.einsum("...k,...k->...", increments, increments))[..., None]
-            inc = increments * np.minimum(1.0, du[0] / np.maximum(norm, 1e-12))
-            cmd = u0 + np.cumsum(inc, axis=-2)
-            speed = np.sqrt(np.einsum("...k,...k->...", cmd, cmd))[..., None]
-            cmd = cmd * np.minimum(1.0, hi[0] / np.maximum(speed, 1e-12))
-        else:
-            inc = np.clip(increments, -du, du)
-            cmd = np.clip(u0 + np.cumsum(inc, axis=-2), lo, hi)
-        return inc, cmd
+            x, y = increments[:, 0], increments[:, 1]
+            norm = np.sqrt(x * x + y * y)
+            np.maximum(norm, 1e-12, out=norm)
+            increments *= np.minimum(1.0, du[0] / norm)[:, None]
+            cmd = np.cumsum(increments, axis=0, out=out)
+            cmd += u0[:, None]
+            x, y = cmd[:, 0], cmd[:, 1]
+            speed = np.sqrt(x * x + y * y)
+            np.maximum(speed, 1e-12, out=speed)
+            cmd *= np.minimum(1.0, hi[0] / speed)[:, None]
+            return cmd
+        np.maximum(increments, self._neg_du, out=increments)
+        np.minimum(increments, du, out=increments)
+        cmd = np.cumsum(increments, axis=0, out=out)
+        cmd += u0[:, None]
+        np.maximum(cmd, lo, out=cmd)
+        return np.minimum(cmd, hi, out=cmd)
 
-    def _approach(self, target: np.ndarray, u0: np.ndarray) -> np.ndarray:
-        """(T, 2) commands approaching a constant ``target`` (2,) as fast as allowed."""
-        delta = np.clip(target, self._lo, self._hi) - u0
-        reach = self._du[None, :] * np.arange(1, T_STEPS + 1)[:, None]  # (T, 2)
+    def _approach(self, guide: tuple[float, float], u0: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """(T, 2, 2) commands, written to ``out``, approaching as fast as allowed a stop
+        and the constant command ``guide`` (inside the command box)."""
+        v, w = float(u0[0]), float(u0[1])
+        delta = np.array([[-v, guide[0] - v], [-w, guide[1] - w]])  # (2 axes, 2 targets)
+        reach = self._reach
         if self.limits.robot_model == "holonomic":
-            norm = max(float(np.hypot(*delta)), 1e-12)
-            return u0 + np.minimum(1.0, reach[:, :1] / norm) * delta
-        return u0 + np.clip(delta, -reach, reach)
+            norm = np.maximum(np.sqrt(delta[0] * delta[0] + delta[1] * delta[1]), 1e-12)
+            np.multiply(np.minimum(1.0, reach[:, :1] / norm), delta, out=out)
+        else:
+            np.minimum(np.maximum(delta, -reach, out=out), reach, out=out)
+        out += u0[:, None]
+        return out
 
-    def _rollout(self, samples: np.ndarray, u0: np.ndarray) -> np.ndarray:
-        """(N, T, 2) robot-frame positions of feasible command sequences (N, T, 2)."""
-        lim = self.limits
-        if lim.robot_model == "holonomic":
-            return holonomic_sequence_rollout(samples, u0, lim, reachable=True)
-        return unicycle_sequence_rollout(
-            samples[..., 0], samples[..., 1], u0[0], u0[1], lim, reachable=True
-        )[0]
-
-    def _cost(self, samples: np.ndarray, ctx: tuple) -> np.ndarray:
-        """(N,) costs of feasible command sequences (N, T, 2); see the module docstring."""
-        origin, rot, (now, people), u0 = ctx
-        lim, fields = self.limits, self._state.fields
-        assert fields is not None
-        n = len(samples)
-        paths = self._rollout(samples, u0)
-        # static fields at the step ends and the midpoints between them (corners)
-        mids = 0.5 * (paths + np.concatenate([np.zeros((n, 1, 2)), paths[:, :-1]], axis=1))
-        pts = np.concatenate([paths, mids], axis=1).reshape(-1, 2)
-        values = fields.field(origin + pts @ rot).reshape(n, 2 * T_STEPS, 2)
-        ctg = np.minimum.accumulate(values[:, :T_STEPS, 1], axis=1)
-        ctg[ctg < lim.goal_radius] = 0.0
-        static = values[..., 0].reshape(n, 2, T_STEPS).min(axis=1) - lim.robot_radius
-        short = np.maximum(0.0, self.static_margin - static)
-        j = ctg @ self._w_goal + (short * short) @ self._w_static
-        j += self.w_collision * (static < self.static_contact).sum(axis=1)
-        if len(people):
-            # robot − person at the end of each step, and at its start (t = 0: now)
-            rel_end = paths[:, :, None, :] - people.transpose(1, 0, 2)[None]  # (N, T, M, 2)
-            rel_start = np.concatenate(
-                [np.broadcast_to(-now, (n, 1, *now.shape)), rel_end[:, :-1]], axis=1
-            )  # fmt: skip
-            # closest approach within each step (both move linearly over a step)
-            seg = rel_end - rel_start
-            along = np.einsum("ntmk,ntmk->ntm", seg, seg)
-            tau = np.clip(-np.einsum("ntmk,ntmk->ntm", rel_start, seg) / (along + 1e-12), 0, 1)
-            closest = rel_start + tau[..., None] * seg
-            dist = np.sqrt(np.einsum("ntmk,ntmk->ntm", closest, closest)) - self._radius[:, None]
-            near = np.maximum(0.0, self.people_margin - dist)
-            j += (near * near).sum(axis=2) @ self._w_people
-            j += (dist.min(axis=2) < 0) @ self._w_hit
-        steps = np.diff(samples, axis=1, prepend=np.broadcast_to(u0, (n, 1, 2))) / self._du
-        j += (steps * steps).sum(axis=(1, 2)) * (self.w_smooth / T_STEPS)
-        if lim.robot_model == "unicycle":
-            j += samples[..., 1] ** 2 @ self._w_turn
-            j += np.maximum(0.0, -samples[..., 0]) @ self._w_reverse
-        return j
-
-    def _guide(self, pose: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        """(2,) command along the cost-to-go descent at the robot."""
+    def _guide(self, pose: np.ndarray, c: float, s: float) -> tuple[float, float]:
+        """Command (2,) along the cost-to-go descent at the robot (heading cos c, sin s)."""
         fields, lim = self._state.fields, self.limits
         assert fields is not None
-        h = 0.15
-        probe = pose[:2] + np.array([[h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
-        g = fields.cost_to_go(probe)
-        grad = np.array([g[0] - g[1], g[2] - g[3]])
-        direction = -grad @ rot.T  # world → robot frame
-        norm = float(np.hypot(*direction))
+        h, x, y = 0.15, float(pose[0]), float(pose[1])
+        at = fields.field.value_at
+        gx = at(x + h, y)[1] - at(x - h, y)[1]  # world-frame gradient (× 2h)
+        gy = at(x, y + h)[1] - at(x, y - h)[1]
+        dx, dy = -(gx * c + gy * s), -(gy * c - gx * s)  # descent, robot frame
+        norm = math.hypot(dx, dy)
         if norm < 1e-9:
-            return np.zeros(2)
+            return 0.0, 0.0
         if lim.robot_model == "holonomic":
-            return direction / norm * lim.max_speed
-        bearing = math.atan2(direction[1], direction[0])
-        turn = float(np.clip(2.0 * bearing, -lim.max_turn_rate, lim.max_turn_rate))
-        return np.array([lim.max_speed * max(0.0, math.cos(bearing)), turn])
+            return dx * (lim.max_speed / norm), dy * (lim.max_speed / norm)
+        bearing = math.atan2(dy, dx)
+        turn = min(max(2.0 * bearing, -lim.max_turn_rate), lim.max_turn_rate)
+        return lim.max_speed * max(0.0, math.cos(bearing)), turn
 
     def _normalised(self, command: np.ndarray) -> np.ndarray:
         """Command (2,) [m/s, rad/s] → the env's normalised action in [-1, 1]²."""
@@ -406,3 +393,11 @@ class PredictiveMPC:
         v, w = float(command[0]), float(command[1])
         a0 = v / lim.max_speed if v >= 0 else v / max(lim.max_reverse_speed, 1e-9)
         return np.clip(np.array([a0, w / max(lim.max_turn_rate, 1e-9)]), -1.0, 1.0)
+
+
+def _increments(commands: np.ndarray, u0: np.ndarray) -> np.ndarray:
+    """(T, 2) per-step changes of commands (T, 2) from the current command u0 (2,)."""
+    out = np.empty_like(commands)
+    np.subtract(commands[0], u0, out=out[0])
+    np.subtract(commands[1:], commands[:-1], out=out[1:])
+    return out

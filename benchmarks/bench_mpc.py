@@ -74,7 +74,8 @@ def main() -> None:
         "episodes": episodes + 1,
         "n_samples": policy.n_samples,
         "iterations": policy.iterations,
-        "sequences_per_decision": policy.iterations * (policy.n_samples + 3) + 1,
+        # the three deterministic sequences, the samples of every round, the final average
+        "sequences_per_decision": 3 + policy.iterations * policy.n_samples + 1,
         "wall_ms": {"median": float(np.median(w)), "p90": float(np.percentile(w, 90))},
         "cpu_ms": {"median": float(np.median(c)), "p90": float(np.percentile(c, 90))},
         "budget_ms": BUDGET_MS,

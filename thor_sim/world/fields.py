@@ -22,6 +22,7 @@ Points beyond the outermost cell centres read the value at the nearest centre, m
 from __future__ import annotations
 
 import hashlib
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -69,23 +70,98 @@ class GridField:
         coeffs = np.stack([v00, v10 - v00, v01 - v00, v11 - v10 - v01 + v00], axis=2)
         object.__setattr__(self, "_coeffs", coeffs.reshape(-1, 4, v.shape[2]))
         object.__setattr__(self, "_cells", (v.shape[0] - 1, v.shape[1] - 1))
+        origin = np.asarray(self.origin, dtype=np.float64).reshape(2)
+        object.__setattr__(self, "_ox", float(origin[0]))
+        object.__setattr__(self, "_oy", float(origin[1]))
+        object.__setattr__(self, "_inverse_resolution", 1.0 / self.resolution)
+        object.__setattr__(self, "_clamps", None)
+        outside = np.asarray(self.outside, dtype=np.float64) * self.resolution
+        object.__setattr__(self, "_outside_per_cell", outside[:, None])
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """(N, C) interpolated values at points (N, 2) [m]."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        return self.lookup(pts[:, 0], pts[:, 1]).T
+
+    def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(C, *S) interpolated values at the points (x, y) [m], two arrays of one shape S."""
+        inv = self._inverse_resolution
+        gx = (np.asarray(x, dtype=np.float64) - self._ox) * inv
+        gy = (np.asarray(y, dtype=np.float64) - self._oy) * inv
+        z = np.empty(np.broadcast_shapes(gx.shape, gy.shape), dtype=np.complex128)
+        z.real, z.imag = gx, gy
+        return self.lookup_cells(z)
+
+    def _upper(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Interleaved (cx, cy, cx, cy, ...) clamps of length n: the last centre and the
+        last cell of each axis (cached for the largest n seen)."""
+        cached = self._clamps
+        if cached is None or len(cached[0]) < n:
+            cx, cy = self._cells
+            k = max(n, 64) // 2 + 1
+            cached = (np.tile([float(cx), float(cy)], k), np.tile([cx - 1, cy - 1], k))
+            object.__setattr__(self, "_clamps", cached)
+        return cached[0][:n], cached[1][:n]
+
+    def value_at(self, x: float, y: float) -> list[float]:
+        """The C interpolated values at one point (x, y) [m], in plain Python (for a few
+        points this beats the vectorised :meth:`lookup`; the same arithmetic)."""
         cx, cy = self._cells
-        u = (pts - self.origin) * (1.0 / self.resolution)
-        uc = np.clip(u, 0.0, (cx, cy))
-        i0 = np.minimum(uc.astype(np.int64), (cx - 1, cy - 1))
-        f = uc - i0
-        basis = np.ones((len(pts), 4))
-        basis[:, 1:3] = f
-        basis[:, 3] = f[:, 0] * f[:, 1]
-        out = np.einsum("nk,nkc->nc", basis, self._coeffs[i0[:, 0] * cy + i0[:, 1]])
-        off = u - uc
-        if off.any():  # beyond the outermost centres
-            out += np.hypot(off[:, 0], off[:, 1])[:, None] * self.resolution * self.outside
-        return out
+        inv = self._inverse_resolution
+        gx, gy = (x - self._ox) * inv, (y - self._oy) * inv
+        ux, uy = min(max(gx, 0.0), float(cx)), min(max(gy, 0.0), float(cy))
+        ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
+        fx, fy = ux - ix, uy - iy
+        a, b, c, d = self._coeffs[ix * cy + iy].tolist()
+        values = [((d[k] * fx + c[k]) * fy + a[k]) + b[k] * fx for k in range(len(a))]
+        if ux != gx or uy != gy:  # beyond the outermost centres
+            beyond = math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2) * self.resolution
+            values = [v + beyond * o for v, o in zip(values, self.outside.tolist(), strict=True)]
+        return values
+
+    def lookup_cells(self, points: np.ndarray) -> np.ndarray:
+        """(C, *S) interpolated values at complex points (*S) in cell coordinates,
+        ``(x − origin_x) / resolution + i (y − origin_y) / resolution``.
+
+        Both coordinates are handled as one interleaved float array, the cells'
+        bilinear coefficients are gathered at once (``take`` on the flattened grid: much
+        cheaper than fancy indexing for small batches), then a + b fx + fy (c + d fx).
+        Points beyond the outermost centres (rare for a planner inside the map) take a
+        slower path: clamped onto the grid, plus ``outside`` times the distance beyond.
+        """
+        cx, cy = self._cells
+        z = np.ascontiguousarray(points, dtype=np.complex128)
+        shape = z.shape
+        xy = z.reshape(-1).view(np.float64)  # x0, y0, x1, y1, ...
+        inside = xy.min() >= 0.0 and xy[0::2].max() < cx and xy[1::2].max() < cy
+        if inside:
+            u = xy
+            cell = u.astype(np.intp)  # floor: u >= 0
+        else:
+            upper, last = self._upper(len(xy))
+            u = np.maximum(xy, 0.0)
+            np.minimum(u, upper, out=u)
+            cell = u.astype(np.intp)
+            np.minimum(cell, last, out=cell)
+        frac = u - cell
+        fx, fy = frac[0::2], frac[1::2]
+        flat = cell[0::2] * cy
+        flat += cell[1::2]
+        # (4, C, P) contiguous: the arithmetic below then runs along the points
+        g = self._coeffs.take(flat, axis=0).transpose(1, 2, 0).copy()
+        out = g[3] * fx
+        out += g[2]
+        out *= fy
+        out += g[0]
+        g[1] *= fx
+        out += g[1]
+        if not inside:  # beyond the outermost centres
+            off = xy - u
+            off *= off
+            beyond = off[0::2] + off[1::2]
+            np.sqrt(beyond, out=beyond)
+            out += beyond * self._outside_per_cell
+        return out.reshape(out.shape[:1] + shape)
 
 
 @dataclass(frozen=True, eq=False)
