@@ -277,9 +277,11 @@ class PredictiveMPC:
         best_u, best_path, best_j = guess, None, math.inf
         cost = np.empty(3 + n)
         paths = np.empty((T_STEPS, 3 + n), dtype=np.complex128)
+        # every round's noise at once (the same random numbers as one draw per round)
+        white = st.rng.standard_normal((self.iterations * n, T_STEPS, 2))
+        noises = (self._noise @ white.reshape(-1, 2 * T_STEPS).T).reshape(T_STEPS, 2, -1)
         for i in range(self.iterations):
-            white = st.rng.standard_normal((n, T_STEPS, 2)).reshape(n, 2 * T_STEPS)
-            noise = (self._noise @ white.T).reshape(T_STEPS, 2, n)
+            noise = noises[:, :, i * n : (i + 1) * n]
             noise += _increments(guess, u0)[:, :, None]
             self._project(noise, u0, out=samples[:, :, 3:])
             # the deterministic sequences are the same in every round: costed once

@@ -157,10 +157,7 @@ class GridField:
         out += g[1]
         if not inside:  # beyond the outermost centres
             off = xy - u
-            off *= off
-            beyond = off[0::2] + off[1::2]
-            np.sqrt(beyond, out=beyond)
-            out += beyond * self._outside_per_cell
+            out += np.hypot(off[0::2], off[1::2]) * self._outside_per_cell
         return out.reshape(out.shape[:1] + shape)
 
 
