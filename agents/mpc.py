@@ -28,7 +28,9 @@ Cost of a rolled-out sequence with positions p_t (t = 1..12)::
 with d_jt = |p_t − q_jt| − (r_robot + r_person + ε_0 + ε_v · t · dt): the surface
 clearance to person j's forecast position q_jt at the matching step, inflated with the
 horizon (forecast uncertainty). People without a forecast are held at their current
-position (predictor ``none``: the no-prediction baseline). g and s come from the layout's
+position (predictor ``none``: the no-prediction baseline); people who vanish from the
+observation (tracking dropouts) are kept for ``memory_steps`` decisions along their last
+forecast (:mod:`agents.mpc_memory`). g and s come from the layout's
 fields (:mod:`thor_sim.world.fields`): the robot knows its map and its world pose
 (observation entry ``pose``).
 
@@ -48,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from agents.mpc_cost import T_STEPS, SequenceCost
+from agents.mpc_memory import TrackMemory
 from agents.policy_base import RobotLimits, check_non_negative, check_positive
 from thor_sim.world.fields import PlanningFields, planning_fields
 from thor_sim.world.layout import Layout
@@ -64,6 +67,7 @@ class _State:
     """What the policy carries from one step to the next (one episode)."""
 
     rng: np.random.Generator
+    memory: TrackMemory
     guess: np.ndarray | None = None  # (T, 2) command sequence
     fields: PlanningFields | None = None
     goal: np.ndarray | None = None  # (2,) world goal the fields were built for
@@ -93,6 +97,10 @@ class PredictiveMPC:
             interpolated field may overestimate the clearance near corners by ~3 cm).
         people_inflation [m], people_growth [m/s]: ε_0 and ε_v of the person radius.
         discount, collision_discount: γ and κ.
+        memory_steps: decisions a person who vanished from the observation is kept,
+            along the last forecast (:mod:`agents.mpc_memory`; 0: forgotten at once);
+            ``memory_gate`` [m]: a present person this close to where a remembered one
+            was forecast is that person.
         seed: the sampling seed; the generator restarts at every episode start.
     """
 
@@ -118,6 +126,8 @@ class PredictiveMPC:
     people_growth: float = 0.08
     discount: float = 0.95
     collision_discount: float = 0.85
+    memory_steps: int = 5
+    memory_gate: float = 0.8
     seed: int = 0
     _state: _State = field(init=False, repr=False)
     _smoother: np.ndarray = field(init=False, repr=False)
@@ -129,13 +139,20 @@ class PredictiveMPC:
                 "predictive-mpc needs the layout the robot drives in (get_policy(..., "
                 f"env_config=...) or layout=Layout), got {type(self.layout).__name__}"
             )
-        for name in ("n_samples", "iterations"):
+        for name, low in (("n_samples", 1), ("iterations", 1), ("memory_steps", 0)):
             v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"PredictiveMPC.{name} must be an integer >= 1, got {v!r}")
+            if not isinstance(v, int) or isinstance(v, bool) or v < low:
+                raise ValueError(f"PredictiveMPC.{name} must be an integer >= {low}, got {v!r}")
         check_positive(
             self,
-            ("temperature", "static_margin", "people_margin", "discount", "collision_discount"),
+            (
+                "temperature",
+                "static_margin",
+                "people_margin",
+                "discount",
+                "collision_discount",
+                "memory_gate",
+            ),
         )
         check_non_negative(self, ("static_contact",))
         check_non_negative(
@@ -158,7 +175,7 @@ class PredictiveMPC:
         m = np.where(lag >= 0, (1 - a) * a ** np.maximum(lag, 0), 0.0)
         m /= np.sqrt((m**2).sum(axis=1, keepdims=True))
         object.__setattr__(self, "_smoother", m)
-        object.__setattr__(self, "_state", _State(np.random.default_rng(self.seed)))
+        object.__setattr__(self, "_state", self._new_state())
         lim = self.limits
         dt = lim.dt
         if lim.robot_model == "holonomic":
@@ -215,8 +232,13 @@ class PredictiveMPC:
         return self._state.guess
 
     def reset(self) -> None:
-        """Forget the episode: no warm start, the sampling generator restarts at ``seed``."""
-        object.__setattr__(self, "_state", _State(np.random.default_rng(self.seed)))
+        """Forget the episode: no warm start, no remembered people, the sampling generator
+        restarts at ``seed``."""
+        object.__setattr__(self, "_state", self._new_state())
+
+    def _new_state(self) -> _State:
+        memory = TrackMemory(self.memory_steps, self.memory_gate)
+        return _State(np.random.default_rng(self.seed), memory)
 
     # ------------------------------------------------------------------ predict
     def predict(
@@ -264,7 +286,15 @@ class PredictiveMPC:
         else:
             # signed forward speed (the observed velocity is at the mid-step heading)
             u0 = np.array([math.copysign(math.hypot(robot[2], robot[3]), robot[2]), robot[4]])
-        ctx = self._cost.decision(st.fields, pose, u0, *self._people(observation))
+        now, future = self._people(observation)
+        if self.memory_steps:  # people who vanished: along their last forecast
+            origin, rot = complex(pose[0], pose[1]), complex(c, s)
+            ghost_now, ghost_future = st.memory.update(origin + rot * now, origin + rot * future)
+            if len(ghost_now):
+                back = rot.conjugate()
+                now = np.concatenate([now, (ghost_now - origin) * back])
+                future = np.concatenate([future, (ghost_future - origin) * back])
+        ctx = self._cost.decision(st.fields, pose, u0, *self._relevant(now, future))
         # (T, 2, 3 + n): the warm start, braking, along the cost-to-go, then the samples
         samples = np.empty((T_STEPS, 2, 3 + n))
         st.warm_started = st.guess is not None
@@ -322,7 +352,13 @@ class PredictiveMPC:
         held = np.asarray(observation["forecast_mask"]).ravel()[present] <= 0.5
         if held.any():
             future[held] = now[held, None]
-        # only people the robot could reach within the horizon matter
+        return now, future
+
+    def _relevant(self, now: np.ndarray, future: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The people (now (M,), at each step (M, T), robot frame) the robot could reach
+        within the horizon: only they can add to a sequence's cost."""
+        if not len(now):
+            return now, future
         reach = self._cost.reach
         near = (np.abs(future) < reach).any(axis=1)
         near |= np.abs(now) < reach[0]

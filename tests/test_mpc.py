@@ -174,3 +174,70 @@ def test_layout_from_env_config_and_refusals(make_env) -> None:
     assert mpc.predict(one, episode_start=np.ones(1, dtype=bool))[0].shape == (1, 2)
     m = rollout(env, mpc, 0)  # the shared episode loop
     assert m["episode_steps"] > 0
+
+
+def dropout_person(n: int = 120) -> Recording:
+    """The crossing person of :func:`crossing_person` with a tracking dropout: not logged
+    for 4 steps (1.6 s) from t = 4.8 s, while still 2 m from the robot's lane, and back
+    at y = 5.4 (t = 6.4 s) just before the lane (a replayed person vanishes meanwhile)."""
+    rec = crossing_person(n)
+    valid = rec.valid.copy()
+    positions = rec.positions.copy()
+    gap = (rec.times > 4.7) & (rec.times < 6.3)
+    valid[0, gap] = False
+    positions[0, gap] = np.nan
+    return Recording(
+        name="dropout",
+        scenario="s",
+        source="<test>",
+        times=rec.times,
+        ag_ids=rec.ag_ids,
+        agent_class=rec.agent_class,
+        positions=positions,
+        valid=valid,
+        actions=rec.actions,
+    )
+
+
+def test_a_person_in_a_tracking_dropout_is_remembered_along_the_forecast() -> None:
+    env = WarehouseNavEnv(
+        scene_layout=build_box_room(obstacles=()),
+        scene_recordings=[dropout_person()],
+        predictor="oracle",
+        time_limit=20.0,
+    )
+    options = {**CROSSING, "recording": "dropout"}
+    remembering = get_policy("predictive-mpc", env_config=env.config, layout=env.layout)
+    assert remembering.memory_steps == 5
+    metrics, _, _ = run(env, remembering, options)
+    assert not metrics["collision"] and metrics["success"]
+    # forgetting the person the moment they vanish: they reappear onto the robot's path
+    forgetting = get_policy(
+        "predictive-mpc", env_config=env.config, layout=env.layout, memory_steps=0
+    )
+    metrics, _, _ = run(env, forgetting, options)
+    assert metrics["collision"]
+
+
+def test_track_memory_keeps_vanished_people_along_their_forecast() -> None:
+    from agents.mpc_memory import TrackMemory
+
+    memory = TrackMemory(steps=2, gate=0.5)
+    steps = np.arange(1, 13)
+    a = 1.0 + 0.5j * steps  # walking +y at 1.25 m/s (0.5 m per step)
+    b = np.full(12, 5.0 + 0.0j)  # standing
+    ghost_now, ghost_future = memory.update(np.array([1.0, 5.0]), np.stack([a, b]))
+    assert len(ghost_now) == 0  # nothing remembered yet
+    # next decision: only b is present; a is a ghost where its forecast puts it now
+    ghost_now, ghost_future = memory.update(np.array([5.1 + 0j]), np.stack([b]))
+    np.testing.assert_array_equal(ghost_now, [a[0]])
+    np.testing.assert_array_equal(ghost_future[0], np.concatenate([a[1:], a[-1:]]))
+    # a present person within the gate of a ghost's position is that person: no ghost
+    ghost_now, _ = memory.update(np.array([5.0 + 0j, 1.0 + 1.1j]), np.stack([b, a]))
+    assert len(ghost_now) == 0
+    # a ghost lives `steps` decisions, then it is forgotten
+    for expected in ([a[0]], [a[1]], []):
+        ghost_now, _ = memory.update(np.array([5.0 + 0j]), np.stack([b]))
+        np.testing.assert_array_equal(ghost_now, expected)
+    with pytest.raises(ValueError, match="memory_steps must be an integer >= 0"):
+        get_policy("predictive-mpc", memory_steps=-1)
