@@ -67,6 +67,7 @@ class EpisodeRecorder:
                     robot_velocity=ev.robot_velocity,
                     robot_position=ev.robot_position,
                     person_position=ev.other_position,
+                    person_appeared=ev.person_appeared,
                 )
             )
 

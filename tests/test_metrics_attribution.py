@@ -82,6 +82,18 @@ def test_collision_event_fields_default_none_and_validate():
         _event(1, "human", 0, (np.inf, 0.0), (0, 0), (0.5, 0), speed=1.0)
     with pytest.raises(ValueError, match="static CollisionEvent must have person_position None"):
         _event(1, "static", -1, (1.0, 0.0), (0, 0), (0.5, 0))
+    # A person appearing on the robot is their doing, whatever the robot was doing.
+    e = CollisionEvent(1, 0.4, "human", 0, 1.0, (1.0, 0.0), (0.0, 0.0), (0.5, 0.0))
+    assert e.person_appeared is False and attribute(e) == "robot_into_person"
+    e = CollisionEvent(1, 0.4, "human", 0, 1.0, (1.0, 0.0), (0.0, 0.0), (0.5, 0.0), True)
+    assert attribute(e) == "person_into_robot"
+    assert attribute(CollisionEvent(1, 0.4, "human", 0, 1.0, person_appeared=True)) == (
+        "person_into_robot"
+    )
+    with pytest.raises(ValueError, match="person_appeared must be a bool"):
+        CollisionEvent(1, 0.4, "human", 0, 1.0, person_appeared=1)
+    with pytest.raises(ValueError, match="static CollisionEvent must have person_appeared False"):
+        CollisionEvent(1, 0.4, "static", -1, 1.0, person_appeared=True)
 
 
 def test_episode_attribution_metrics():
@@ -173,6 +185,58 @@ def test_env_person_log_jumping_onto_a_standing_robot():
     m = env.episode_metrics(success=False, timeout=False)
     assert m["avoidable_collision"] is False
     assert m["n_collisions_person_into_robot"] == 1
+
+
+def _with_person_appearing(rec, at_step: int, position: tuple[float, float]):
+    """``rec`` plus a person (row 2) untracked until grid step ``at_step``, then standing at
+    ``position``."""
+    import dataclasses
+
+    t = rec.n_steps
+    positions = np.concatenate([rec.positions, np.full((1, t, 2), np.nan)])
+    valid = np.concatenate([rec.valid, np.zeros((1, t), dtype=bool)])
+    positions[2, at_step:] = position
+    valid[2, at_step:] = True
+    return dataclasses.replace(
+        rec,
+        ag_ids=(*rec.ag_ids, "Helmet_3"),
+        agent_class=np.append(rec.agent_class, 0),
+        positions=positions,
+        valid=valid,
+        actions=np.concatenate([rec.actions, np.full((1, t), -1)]),
+    )
+
+
+def test_env_person_appearing_in_front_of_a_driving_robot_is_the_persons_doing():
+    """The robot drives at a spot where a person's log starts (grid step 15, 2 s into the
+    episode) 0.3 m ahead of it: the robot moves towards them, but the contact begins as the
+    person appears, so it is ``person_into_robot`` (it was ``robot_into_person``)."""
+    from conftest import two_people_recording
+
+    rec = two_people_recording()
+    action = np.array([0.3, 0.0])
+    probe = _env_scene(rec, terminate_on_collision=False)
+    probe.reset(seed=0, options={**OPTIONS, "goal": (4.0, 0.0)})
+    for _ in range(5):  # grid step 10 -> 15
+        probe.step(action)
+    x, y = probe.robot.position.tolist()
+    env = _env_scene(_with_person_appearing(rec, 15, (x + 0.3, y)), terminate_on_collision=False)
+    env.reset(seed=0, options={**OPTIONS, "goal": (4.0, 0.0)})
+    for _ in range(5):
+        env.step(action)
+    event = env.recorder.collisions[0]
+    assert event.step == 5 and event.person == 2 and event.person_appeared is True
+    assert event.person_position == pytest.approx((x + 0.3, y))
+    assert (
+        float(
+            np.dot(event.robot_velocity, np.subtract(event.person_position, event.robot_position))
+        )
+        > 0
+    )
+    assert attribute(event) == "person_into_robot"
+    m = env.episode_metrics(success=False, timeout=False)
+    assert (m["n_collisions_robot_into_person"], m["n_collisions_person_into_robot"]) == (0, 1)
+    assert m["avoidable_collision"] is False
 
 
 def test_collisions_and_near_misses_by_action():

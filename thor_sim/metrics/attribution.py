@@ -7,7 +7,9 @@ Every contact gets one of four kinds (:data:`ATTRIBUTIONS`):
   :data:`ROBOT_MOVING_SPEED` (0.1 m/s) and its velocity had a positive component towards
   the person (``v · (p_person - p_robot) > 0``);
 - ``person_into_robot``: any other person contact: the robot stood (almost) still, moved
-  away from or tangentially to the person, or a replayed person's log jumped onto it.
+  away from or tangentially to the person, or a replayed person's log jumped onto it
+  (the contact began in the substep in which the person appeared: entered the log, or
+  came back from a tracking gap, on top of the robot; ``CollisionEvent.person_appeared``).
   Replayed people do not react, so these contacts are unavoidable for the robot;
 - ``unknown``: a person contact recorded without the robot velocity or the positions.
 
@@ -71,6 +73,8 @@ def attribute(event: CollisionEvent, *, moving_speed: float = ROBOT_MOVING_SPEED
     """The :data:`ATTRIBUTIONS` kind of one recorded contact."""
     if event.kind == "static":
         return "static"
+    if event.person_appeared:
+        return "person_into_robot"
     if (
         event.robot_velocity is None
         or event.robot_position is None

@@ -78,6 +78,8 @@ class CollisionEvent:
         person_position: (2,) the person's position at the first contact [m], or None
             (always None for static contacts). Without all three a person contact is
             attributed ``"unknown"`` (see :mod:`thor_sim.metrics.attribution`).
+        person_appeared: the contact began as the person appeared (entered the log or
+            came back from a tracking gap) on the robot: ``"person_into_robot"``.
     """
 
     step: int
@@ -88,6 +90,7 @@ class CollisionEvent:
     robot_velocity: tuple[float, float] | None = None
     robot_position: tuple[float, float] | None = None
     person_position: tuple[float, float] | None = None
+    person_appeared: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
@@ -117,6 +120,12 @@ class CollisionEvent:
             object.__setattr__(self, name, (float(arr[0]), float(arr[1])))
         if self.kind == "static" and self.person_position is not None:
             raise ValueError("static CollisionEvent must have person_position None")
+        if not isinstance(self.person_appeared, bool):
+            raise ValueError(
+                f"CollisionEvent.person_appeared must be a bool, got {self.person_appeared!r}"
+            )
+        if self.kind == "static" and self.person_appeared:
+            raise ValueError("static CollisionEvent must have person_appeared False")
 
 
 @dataclass(frozen=True, eq=False)

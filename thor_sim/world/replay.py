@@ -269,6 +269,7 @@ class ReplayWorld(RobotMixin):
         self._build_space()
         self._init_robot(self.recording.n_agents)
         self._present: tuple[int, ...] = ()
+        self._entered: frozenset[int] = frozenset()  # rows that appeared in the last substep
         self._body_segment: int | None = None
         self.time = float(time)
         self._code, self._alpha = self._locate(self.time)
@@ -366,6 +367,9 @@ class ReplayWorld(RobotMixin):
         target = self._visible(code_b)
         if target != present:
             self._sync_bodies(target, self._positions_at(code_b, alpha_b))
+            self._entered = frozenset(target).difference(present)  # appeared this substep
+        elif self._entered:
+            self._entered = frozenset()
         if robot is not None:
             self._measure_robot()
 

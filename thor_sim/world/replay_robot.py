@@ -46,6 +46,9 @@ class ContactEvent:
             contacts; None for static ones).
         other_position: (x, y) the person's logged position at the end of that substep [m]
             (person contacts; None for static ones).
+        person_appeared: the person was not in the world at the start of that substep
+            (entered the log, or came back from a tracking gap) and began the contact by
+            appearing: their log jumped onto the robot.
     """
 
     time: float
@@ -55,6 +58,7 @@ class ContactEvent:
     robot_velocity: tuple[float, float] | None = None
     robot_position: tuple[float, float] | None = None
     other_position: tuple[float, float] | None = None
+    person_appeared: bool = False
 
 
 class RobotMixin:
@@ -284,6 +288,7 @@ class RobotMixin:
                         self._substep_velocity,
                         (x, y),
                         other,
+                        row in self._entered,
                     )
                 )
         if touching or previous:
