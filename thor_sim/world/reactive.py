@@ -15,22 +15,29 @@ Only people who react are computed; everyone else's simulated position is their 
 one, bit for bit. The simulated tables are the single source of people positions for the
 physics, the observation, the forecast history and the episode log.
 
+Cost: once per env step a Python-float engagement test over the visible people, then the
+social-force update of the reacting ones only; only their entries of the tables are
+written (the recording index's Python tables are shared and copied per sample on first
+write, never modified).
+
 Units: positions [m], velocities [m/s], times [s].
 """
 
 from __future__ import annotations
 
+import math
 from typing import Final
 
 import numpy as np
 
 from thor_sim.world.index import GridTables, HistoryBatch, RecordingIndex
 from thor_sim.world.social_force import (
+    BoundaryGrid,
+    Reacting,
     SocialForceParams,
     Surroundings,
     nearest_boundary,
     social_force_update,
-    wall_force_magnitude,
 )
 from thor_sim.world.static_map import StaticMap
 
@@ -65,17 +72,26 @@ class ReactiveCrowd:
         self.index = index
         self.params = params if params is not None else SocialForceParams()
         self.person_radius = float(person_radius)
-        self._starts = static_map.edge_starts
-        self._ends = static_map.edge_ends
+        self.boundary = BoundaryGrid(static_map.edge_starts, static_map.edge_ends)
         # Boundary distance and away-vector of every logged sample (NaN where untracked).
         flat = index.positions.reshape(-1, 2)
         dist = np.full(len(flat), np.nan)
         away = np.zeros((len(flat), 2))
         ok = np.flatnonzero(np.isfinite(flat[:, 0]))
+        starts, ends = static_map.edge_starts, static_map.edge_ends
         for chunk in np.array_split(ok, max(1, len(ok) // 2048)):
-            dist[chunk], away[chunk] = nearest_boundary(flat[chunk], self._starts, self._ends)
-        self._ref_dist = dist.reshape(index.valid.shape)
-        self._ref_away = away.reshape(*index.valid.shape, 2)
+            dist[chunk], away[chunk] = nearest_boundary(flat[chunk], starts, ends)
+        # [k][row] -> distance, (ax, ay) (the per-step path reads Python floats).
+        self._ref_dist = dist.reshape(index.valid.shape).T.tolist()
+        self._ref_away = [
+            [tuple(a) for a in step]
+            for step in away.reshape(*index.valid.shape, 2).transpose(1, 0, 2).tolist()
+        ]
+        self._valid = index.valid.tolist()  # [row][k] bool
+        self._stopped = (
+            np.hypot(index.segment_velocities[..., 0], index.segment_velocities[..., 1])
+            < self.params.stopped_speed
+        ).T.tolist()  # [k][row]: stopped in the log on segment k
         self.reset(0)
 
     def reset(self, k0: int) -> None:
@@ -84,16 +100,17 @@ class ReactiveCrowd:
         self.pos = idx.positions.copy()
         self.seg_vel = idx.segment_velocities.copy()
         self.sample_vel = idx.sample_velocities.copy()
-        self.pos_py = list(idx.positions_py)
+        self.pos_py = list(idx.positions_py)  # rows' lists are copied when first written
         self.seg_vel_py = list(idx.segment_velocities_py)
+        self._own_pos: set[int] = set()
+        self._own_seg: set[int] = set()
         n_agents, n_steps = idx.valid.shape
         self.changed = np.zeros((n_agents, n_steps), dtype=bool)
-        self._last_changed = np.full(n_agents, -(10**9))  # last sample written off the log
+        self._last_changed = [-(10**9)] * n_agents  # last sample written off the log
         self._any_changed = -(10**9)
         self.deviating = np.zeros(n_agents, dtype=bool)
-        self._vel = np.zeros((n_agents, 2))  # model velocity of the deviating people
-        self._wall_dist = np.zeros(n_agents)  # boundary distance of the deviating people [m]
-        self._wall_away = np.zeros((n_agents, 2))
+        # Model state of the deviating people: row -> (vx, vy, wall dist, away x, away y).
+        self._state: dict[int, tuple[float, float, float, float, float]] = {}
         self.planned = int(k0)
 
     # ------------------------------------------------------------------ the model
@@ -111,181 +128,237 @@ class ReactiveCrowd:
         self.planned = k + 1
         if k + 1 >= idx.n_steps:
             return False
-        both = idx.valid[:, k] & idx.valid[:, k + 1]
-        self.deviating &= both  # a deviating person whose log ends disappears with it
-        if robot_x is None and not self.deviating.any():
+        state = self._state
+        if state:  # a deviating person whose log ends disappears with it
+            valid = self._valid
+            for row in [r for r in state if not (valid[r][k] and valid[r][k + 1])]:
+                del state[row]
+                self.deviating[row] = False
+        if robot_x is None and not state:
             return False
-        rows = np.asarray(idx.visible_rows[2 * k + 1], dtype=np.int64)
-        if len(rows) == 0:
+        rows = idx.visible_rows[2 * k + 1]
+        if not rows:
             return False
-        x_now = self.pos[rows, k]
-        log_v = idx.segment_velocities[rows, k]
-        dev = self.deviating[rows]
-        v_now = np.where(dev[:, None], self._vel[rows], log_v)
-        stopped = np.hypot(log_v[:, 0], log_v[:, 1]) < p.stopped_speed
-        if robot_x is None:
-            rx, rv = np.full(2, np.inf), np.zeros(2)
-            engaged = near = np.zeros(len(rows), dtype=bool)
+        pos_k = self.pos_py[k]
+        log_v = idx.segment_velocities_py[k]
+        if state:
+            others = [
+                (*pos_k[r], *(log_v[r] if (st := state.get(r)) is None else st[:2])) for r in rows
+            ]
         else:
-            rx, rv = np.asarray(robot_x, dtype=np.float64), np.asarray(robot_v, dtype=np.float64)
-            engaged, near = self._engaged(x_now, v_now, rx, rv, robot_radius, stopped)
-        active = dev | engaged
-        if not active.any():
+            others = [(*pos_k[r], *log_v[r]) for r in rows]
+        if robot_x is None:
+            engaged = near = [False] * len(rows)
+        else:
+            engaged, near = self._engaged(others, rows, k, robot_x, robot_v, robot_radius)
+        active = [i for i, row in enumerate(rows) if engaged[i] or row in state]
+        if not active:
             return False
-        a_rows = rows[active]
-        h = idx.dts_list[k]
-        targets, target_time, logged_speed = self._targets(a_rows, k)
-        # Hurry back to the log only once the robot no longer needs avoiding.
-        hurry = p.catch_up * logged_speed + p.catch_up_extra
-        desired = np.where(engaged[active], logged_speed, hurry)
-        log_k1 = idx.positions[a_rows, k + 1]
-        ref_k, away_k = self._reference(a_rows, k)
-        ref_d = np.minimum(ref_k, self._reference(a_rows, k + 1)[0])
-        was = dev[active]  # on the log until now: start at the logged sample's values
-        start_dist = np.where(was, self._wall_dist[a_rows], ref_k)
-        start_away = np.where(was[:, None], self._wall_away[a_rows], away_k)
-        env = Surroundings(
-            others_x=x_now,
-            others_v=v_now,
-            self_index=np.flatnonzero(active),
-            robot_x=rx,
-            robot_v=rv,
-            robot_offset=float(robot_radius) - self.person_radius,
-            robot_near=near[active],
-            edge_starts=self._starts,
-            edge_ends=self._ends,
-            ref_wall_force=wall_force_magnitude(ref_d, p),
-            start_dist=start_dist,
-            start_away=start_away,
-        )
-        new_x, new_v, wall_dist, wall_away = social_force_update(
-            x_now[active], v_now[active], targets, target_time, desired, env, h,
-            self.person_radius, p,
-        )  # fmt: skip
+        duration, people, log_k1 = self._people(rows, active, k, others, engaged, near)
+        robot = None if robot_x is None else (*robot_x, *robot_v)
+        env = Surroundings(others, robot, float(robot_radius) - self.person_radius, self.boundary)
+        moved = social_force_update(people, duration, idx.dts_list[k], env, self.person_radius, p)
         # Back on the log: close to it in position and velocity, and not reacting any more.
-        log_v1 = idx.segment_velocities[a_rows, k + 1]
-        off = new_x - log_k1
-        dv = new_v - log_v1
-        back = (
-            ~engaged[active]
-            & (np.hypot(off[:, 0], off[:, 1]) < p.rejoin_distance)
-            & (np.hypot(dv[:, 0], dv[:, 1]) < p.rejoin_speed)
-        )
-        new_x = np.where(back[:, None], log_k1, new_x)
-        self.deviating[a_rows] = ~back
-        self._vel[a_rows] = np.where(back[:, None], log_v1, new_v)
-        self._wall_dist[a_rows] = wall_dist
-        self._wall_away[a_rows] = wall_away
-        self._write(a_rows, k, new_x)
+        log_v1 = idx.segment_velocities_py[k + 1]
+        written = []
+        for i, (x, y, vx, vy, dist, ax, ay) in zip(active, moved, strict=True):
+            row = rows[i]
+            lx, ly = log_k1[row]
+            lvx, lvy = log_v1[row]
+            if (
+                not engaged[i]
+                and math.hypot(x - lx, y - ly) < p.rejoin_distance
+                and math.hypot(vx - lvx, vy - lvy) < p.rejoin_speed
+            ):
+                state.pop(row, None)
+                self.deviating[row] = False
+                written.append((row, lx, ly))
+            else:
+                state[row] = (vx, vy, dist, ax, ay)
+                self.deviating[row] = True
+                written.append((row, x, y))
+        self._write(written, k)
         return True
-
-    def _reference(self, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Boundary distance (M,) [m] and away-vector (M, 2) of the logged sample ``k`` of
-        ``rows`` (computed once per recording)."""
-        return self._ref_dist[rows, k], self._ref_away[rows, k]
 
     def _engaged(
         self,
-        x: np.ndarray,
-        v: np.ndarray,
-        rx: np.ndarray,
-        rv: np.ndarray,
+        others: list[tuple[float, float, float, float]],
+        rows: tuple[int, ...],
+        k: int,
+        robot_x: tuple[float, float],
+        robot_v: tuple[float, float],
         robot_radius: float,
-        stopped: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(M,) who starts reacting to the robot now, and (M,) who is within its range."""
+    ) -> tuple[list[bool], list[bool]]:
+        """Per visible person (``others``, ``(x, y, vx, vy)``): who starts reacting to the
+        robot now, and who is within its range."""
         p = self.params
         reach = robot_radius + self.person_radius
-        rel = x - rx
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        near = dist < p.interaction_range + robot_radius
-        surface = dist - reach
-        w = v - rv
-        w2 = np.einsum("mk,mk->m", w, w)
-        t_star = np.where(w2 > 1e-12, -np.einsum("mk,mk->m", rel, w) / np.maximum(w2, 1e-12), 0.0)
-        walking_t = np.clip(t_star, 0.0, p.anticipation_time)
-        closest = rel + walking_t[:, None] * w
-        walking_gap = np.hypot(closest[:, 0], closest[:, 1]) - reach
-        engage_walk = near & ((surface < p.engage_distance) | (walking_gap < p.course_margin))
-        stopped_t = np.clip(t_star, 0.0, p.stopped_anticipation)
-        closest = rel + stopped_t[:, None] * w
-        stopped_gap = np.hypot(closest[:, 0], closest[:, 1]) - reach
-        engage_stop = (surface < p.stopped_engage_distance) | (stopped_gap < 0.0)
-        return np.where(stopped, engage_stop, engage_walk), near
+        near_range = p.interaction_range + robot_radius
+        rx, ry = robot_x
+        rvx, rvy = robot_v
+        stopped_k = self._stopped[k]
+        horizon, stop_horizon = p.anticipation_time, p.stopped_anticipation
+        engage, stop_engage, margin = p.engage_distance, p.stopped_engage_distance, p.course_margin
+        hypot = math.hypot
+        engaged, near = [], []
+        for row, (x, y, vx, vy) in zip(rows, others, strict=True):
+            ex, ey = x - rx, y - ry
+            dist = hypot(ex, ey)
+            close = dist < near_range
+            near.append(close)
+            stopped = stopped_k[row]
+            if not (close or stopped):
+                engaged.append(False)
+                continue
+            surface = dist - reach
+            wx, wy = vx - rvx, vy - rvy
+            w2 = wx * wx + wy * wy
+            t = -(ex * wx + ey * wy) / w2 if w2 > 1e-12 else 0.0
+            t = min(max(t, 0.0), stop_horizon if stopped else horizon)
+            gap = hypot(ex + t * wx, ey + t * wy) - reach
+            if stopped:
+                engaged.append(surface < stop_engage or gap < 0.0)
+            else:
+                engaged.append(surface < engage or gap < margin)
+        return engaged, near
 
-    def _targets(self, rows: np.ndarray, k: int) -> tuple[np.ndarray, float, np.ndarray]:
-        """The lookahead points (M, 2) on the log, the time until they are due [s] and the
-        logged speeds (M,) [m/s] towards them of reacting ``rows``."""
+    def _people(
+        self,
+        rows: tuple[int, ...],
+        active: list[int],
+        k: int,
+        others: list[tuple[float, float, float, float]],
+        engaged: list[bool],
+        near: list[bool],
+    ) -> tuple[float, list[Reacting], list[tuple[float, float]]]:
+        """The reacting people (``active`` indices into ``rows``) at sample ``k``: their
+        lookahead points on the log (all due at the returned common time [s]), speed caps
+        and boundary state; and the logged positions at ``k + 1``."""
         idx, p = self.index, self.params
-        last = idx.n_steps - 1
-        steps = int(min(p.lookahead, last - k))
-        window = idx.valid[rows, k + 1 : k + 1 + steps]  # (M, steps), column 0 is True
-        run = np.cumprod(window, axis=1).sum(axis=1)  # tracked steps ahead (>= 1)
-        ahead = k + run
-        targets = idx.positions[rows, ahead]
-        # One time for all (the shortest run): the driving term divides by it.
-        duration = idx.times[k + steps] - idx.times[k]
-        times = idx.times[ahead] - idx.times[k]
-        path = targets - idx.positions[rows, k]
-        logged_speed = np.hypot(path[:, 0], path[:, 1]) / times
-        # Targets of shorter runs are scaled to the common time along the same line.
-        targets = idx.positions[rows, k] + path * (duration / times)[:, None]
-        return targets, float(duration), logged_speed
+        times, log = idx.times_list, idx.positions_py
+        steps = int(min(p.lookahead, idx.n_steps - 1 - k))
+        duration = times[k + steps] - times[k]
+        log_k, log_k1 = log[k], log[k + 1]
+        wall_a = p.wall_strength / p.wall_range
+        ref_now, ref_next, away_now = self._ref_dist[k], self._ref_dist[k + 1], self._ref_away[k]
+        people = []
+        for i in active:
+            row = rows[i]
+            valid = self._valid[row]
+            run = 1  # tracked steps ahead (sample k + 1 is tracked)
+            while run < steps and valid[k + 1 + run]:
+                run += 1
+            tx, ty = log[k + run][row]
+            lx, ly = log_k[row]
+            span = times[k + run] - times[k]
+            px, py = tx - lx, ty - ly
+            logged_speed = math.hypot(px, py) / span
+            # Targets of shorter runs are scaled to the common time along the same line.
+            scale = duration / span
+            tx, ty = lx + px * scale, ly + py * scale
+            # Hurry back to the log only once the robot no longer needs avoiding.
+            desired = logged_speed if engaged[i] else p.catch_up * logged_speed + p.catch_up_extra
+            ref_k = ref_now[row]
+            ref_wall = wall_a * math.exp(-min(ref_k, ref_next[row]) / p.wall_range)
+            st = self._state.get(row)
+            if st is None:  # on the log until now: start at the logged sample's values
+                dist, (ax, ay) = ref_k, away_now[row]
+            else:
+                dist, ax, ay = st[2:]
+            x, y, vx, vy = others[i]
+            people.append(
+                Reacting(x, y, vx, vy, tx, ty, desired, i, near[i], ref_wall, dist, ax, ay)
+            )
+        return duration, people, log_k1
 
-    def _write(self, rows: np.ndarray, k: int, new_x: np.ndarray) -> None:
-        """Store sample ``k + 1`` of ``rows`` and the velocities it changes."""
+    def _write(self, written: list[tuple[int, float, float]], k: int) -> None:
+        """Store sample ``k + 1`` of the ``(row, x, y)`` in ``written`` and the velocities
+        it changes."""
         idx = self.index
-        self.pos[rows, k + 1] = new_x
-        off = np.any(new_x != idx.positions[rows, k + 1], axis=1)
-        self.changed[rows, k + 1] = off
-        # Velocities at k + 1 differ from the log also when only sample k was off.
-        touched = rows[off | self.changed[rows, k]]
-        if len(touched):
-            self._last_changed[touched] = k + 1
-            self._any_changed = k + 1
-        seg = (new_x - self.pos[rows, k]) / idx.dts_list[k]
-        self.seg_vel[rows, k] = seg
-        self.sample_vel[rows, k + 1] = seg
-        pos_py = self.pos_py[k + 1] = list(self.pos_py[k + 1])
-        seg_py = self.seg_vel_py[k] = list(self.seg_vel_py[k])
-        for r, xy, vxy in zip(rows.tolist(), new_x.tolist(), seg.tolist(), strict=True):
-            pos_py[r] = (xy[0], xy[1])
-            seg_py[r] = (vxy[0], vxy[1])
-        if k + 2 < idx.n_steps:  # the segment after k + 1 now starts elsewhere
-            nxt = idx.valid[rows, k + 2]
-            if nxt.any():
-                r2 = rows[nxt]
-                seg2 = (self.pos[r2, k + 2] - self.pos[r2, k + 1]) / idx.dts_list[k + 1]
-                self.seg_vel[r2, k + 1] = seg2
-                seg2_py = self.seg_vel_py[k + 1] = list(self.seg_vel_py[k + 1])
-                for r, vxy in zip(r2.tolist(), seg2.tolist(), strict=True):
-                    seg2_py[r] = (vxy[0], vxy[1])
+        n_steps, dts = idx.n_steps, idx.dts_list
+        log_k1 = idx.positions_py[k + 1]
+        pos_k, pos, seg_vel, changed = self.pos_py[k], self.pos, self.seg_vel, self.changed
+        pos_py = self._own(self.pos_py, self._own_pos, k + 1)
+        seg_py = self._own(self.seg_vel_py, self._own_seg, k)
+        nxt = k + 2 < n_steps
+        seg2_py = self._own(self.seg_vel_py, self._own_seg, k + 1) if nxt else None
+        sample_vel, valid, last_changed = self.sample_vel, self._valid, self._last_changed
+        dt, dt1 = dts[k], dts[k + 1] if nxt else 0.0
+        k1 = k + 1
+        for row, x, y in written:
+            lx, ly = log_k1[row]
+            off = x != lx or y != ly
+            changed[row, k1] = off
+            # Velocities at k + 1 differ from the log also when only sample k was off.
+            if off or changed[row, k]:
+                last_changed[row] = k1
+                self._any_changed = k1
+            pos[row, k1, 0] = x
+            pos[row, k1, 1] = y
+            px, py = pos_k[row]
+            vx, vy = (x - px) / dt, (y - py) / dt
+            seg_vel[row, k, 0] = sample_vel[row, k1, 0] = vx
+            seg_vel[row, k, 1] = sample_vel[row, k1, 1] = vy
+            pos_py[row] = (x, y)
+            seg_py[row] = (vx, vy)
+            if seg2_py is not None and valid[row][k + 2]:
+                # The segment after k + 1 now starts elsewhere.
+                nx, ny = self.pos_py[k + 2][row]
+                vx, vy = (nx - x) / dt1, (ny - y) / dt1
+                seg_vel[row, k1, 0] = vx
+                seg_vel[row, k1, 1] = vy
+                seg2_py[row] = (vx, vy)
+
+    @staticmethod
+    def _own(
+        table: list[list[tuple[float, float]]], owned: set[int], k: int
+    ) -> list[tuple[float, float]]:
+        """Entry ``k`` of a ``[k][row]`` table as this episode's own copy (the index's
+        lists are shared and never written)."""
+        if k not in owned:
+            table[k] = list(table[k])
+            owned.add(k)
+        return table[k]
 
     # ------------------------------------------------------------------ env views
     def history(self, batch: HistoryBatch, g: int, grid: GridTables, dt: float) -> HistoryBatch:
         """``batch`` (the logged history windows at grid step ``g``) with the simulated
         positions and velocities of the people whose window holds a simulated sample."""
-        rows = batch.rows
         lo = g - OBS  # the velocity of the window's first step needs one more
         if self._any_changed < lo:
             return batch
-        touched = self._last_changed[rows] >= lo
-        if not touched.any():
+        last = self._last_changed
+        rows = batch.rows.tolist()
+        sel = [i for i, r in enumerate(rows) if last[r] >= lo]
+        if not sel:
             return batch
-        sel = np.flatnonzero(touched)
-        r = rows[sel]
-        steps = np.arange(OBS)
-        first = OBS - grid.run[g, r]  # (S,) window index of the first tracked step
-        src = g - (OBS - 1) + np.maximum(steps[None, :], first[:, None])  # (S, 8)
-        src = np.clip(src, 0, self.index.n_steps - 1)
         positions = batch.positions.copy()
         velocities = batch.velocities.copy()
-        pos = self.pos[r[:, None], src]
-        prev = self.pos[r[:, None], np.maximum(src - 1, 0)]
-        ok = grid.back_valid[src, r[:, None]] & (steps[None, :] >= first[:, None])
-        positions[sel] = pos
-        velocities[sel] = np.where(ok[..., None], (pos - prev) / dt, 0.0)
-        return HistoryBatch(rows, positions, velocities, batch.actions, batch.agent_class)
+        pos_py, top = self.pos_py, self.index.n_steps - 1
+        for i in sel:
+            r = rows[i]
+            first = OBS - int(grid.run[g, r])  # window index of the first tracked step
+            if first == 0 and g >= OBS:  # tracked all through the window: one slice
+                span = self.pos[r, g - OBS : g + 1]  # (OBS + 1, 2), the first one before
+                positions[i] = span[1:]
+                velocities[i] = (span[1:] - span[:-1]) / dt
+                if not grid.back_valid[g - OBS + 1, r]:
+                    velocities[i, 0] = 0.0
+                continue
+            back_valid = grid.back_valid[:, r]
+            window, speeds = [], []
+            for step in range(OBS):
+                src = min(max(g - (OBS - 1) + max(step, first), 0), top)
+                x, y = pos_py[src][r]
+                window.append((x, y))
+                if step >= first and back_valid[src]:
+                    px, py = pos_py[max(src - 1, 0)][r]
+                    speeds.append(((x - px) / dt, (y - py) / dt))
+                else:
+                    speeds.append((0.0, 0.0))
+            positions[i] = window
+            velocities[i] = speeds
+        return HistoryBatch(batch.rows, positions, velocities, batch.actions, batch.agent_class)
 
     def observed_people(
         self, g: int, people: list[tuple[int, float, float, float, float, int, int]], dt: float
@@ -295,15 +368,16 @@ class ReactiveCrowd:
         if self._any_changed < g:
             return people
         back_valid = self.index.grid.back_valid[g]
-        last = self._last_changed
+        last, now, before = self._last_changed, self.pos_py[g], self.pos_py[g - 1]
         out = []
         for entry in people:
             row = entry[0]
             if last[row] >= g:
-                x, y = self.pos[row, g].tolist()
+                x, y = now[row]
                 vx = vy = 0.0
                 if back_valid[row]:
-                    vx, vy = ((self.pos[row, g] - self.pos[row, g - 1]) / dt).tolist()
+                    px, py = before[row]
+                    vx, vy = (x - px) / dt, (y - py) / dt
                 entry = (row, x, y, vx, vy, entry[5], entry[6])
             out.append(entry)
         return out

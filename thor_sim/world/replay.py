@@ -45,6 +45,7 @@ from thor_sim.world.space import (
     STATIC_FILTER,
     WALL_THICKNESS,
     body_handle,
+    get_position,
     get_velocity,
     person_body,
     set_position,
@@ -308,16 +309,15 @@ class ReplayWorld(RobotMixin):
         last = code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1
         if crowd.planned >= last:
             return
-        robot = self._robot
+        handle = self._robot_handle if self._robot is not None else None
         changed = False
         while crowd.planned < last:
-            if robot is None:
+            if handle is None:
                 changed |= crowd.plan(crowd.planned, None, (0.0, 0.0), 0.0)
             else:
-                x, y = robot.position
-                vx, vy = robot.velocity
+                x, v = get_position(handle), get_velocity(handle)
                 changed |= crowd.plan(
-                    crowd.planned, (x, y), (vx, vy), self._robot_reach - self.person_radius
+                    crowd.planned, (x.x, x.y), (v.x, v.y), self._robot_reach - self.person_radius
                 )
         if changed:
             self._pos_py, self._seg_vel_py = crowd.pos_py, crowd.seg_vel_py

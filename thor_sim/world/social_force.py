@@ -1,4 +1,4 @@
-"""A vectorised social-force model for people making room for the robot.
+"""A social-force model for people making room for the robot.
 
 The acceleration of a person ``i`` (mass-normalised, [m/s²]) is the sum of
 
@@ -31,6 +31,11 @@ bring a person's centre closer than ``person_radius`` to the static boundary (or
 than it already was); the move is first slid along the boundary, and dropped if that
 still violates it.
 
+The per-step update works on Python floats, person by person: only the few people near
+the robot react, and for a handful of people and pairs scalar arithmetic is several times
+cheaper than numpy's per-call overhead. The nearest boundary point comes from a
+:class:`BoundaryGrid` (exact: the same segment as a scan of all of them).
+
 Units: positions [m], velocities [m/s], times [s], accelerations [m/s²].
 """
 
@@ -38,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -121,50 +127,12 @@ class SocialForceParams:
                 raise ValueError(f"social force {name} must be an integer >= 1")
 
 
-def interaction_forces(
-    x: np.ndarray,
-    v: np.ndarray,
-    ox: np.ndarray,
-    ov: np.ndarray,
-    offset: np.ndarray,
-    strength: np.ndarray,
-    reach: np.ndarray,
-    mask: np.ndarray,
-    p: SocialForceParams,
-) -> np.ndarray:
-    """(M, 2) Moussaïd et al. 2009 forces [m/s²] on people at ``x``, ``v`` (M, 2) from N
-    others at ``ox``, ``ov`` (N, 2) [m, m/s]. Per other: ``offset`` (N,) [m] subtracted
-    from the centre distance, ``strength`` (N,) A [m/s²], ``reach`` (N,) [m] beyond which
-    it exerts no force; ``mask`` (M, N) bool selects the pairs that may interact."""
-    rx = ox[:, 0] - x[:, 0:1]  # (M, N) i → j
-    ry = ox[:, 1] - x[:, 1:2]
-    dist = np.hypot(rx, ry)
-    inv = 1.0 / np.maximum(dist, 1e-9)
-    ex, ey = rx * inv, ry * inv
-    dx = p.lam * (v[:, 0:1] - ov[:, 0]) + ex
-    dy = p.lam * (v[:, 1:2] - ov[:, 1]) + ey
-    dlen = np.maximum(np.hypot(dx, dy), 1e-9)
-    tx, ty = dx / dlen, dy / dlen
-    b = p.gamma * dlen
-    # Signed angle from t to e (positive: j lies to the left of the interaction direction).
-    theta = np.arctan2(tx * ey - ty * ex, tx * ex + ty * ey)
-    live = mask & (dist < reach)
-    base = np.where(live, strength * np.exp(-np.maximum(dist - offset, 0.0) / b), 0.0)
-    bt = b * theta
-    along = base * np.exp(-((p.n_prime * bt) ** 2))
-    side = base * np.exp(-((p.n * bt) ** 2))
-    side = np.where(theta >= 0.0, side, -side)  # exactly head-on: pass on the right
-    # f = -(along t + side n_t), n_t = (-ty, tx) the left normal of t.
-    fx = (side * ty - along * tx).sum(axis=1)
-    fy = -(along * ty + side * tx).sum(axis=1)
-    return np.column_stack([fx, fy])
-
-
 def nearest_boundary(
     points: np.ndarray, starts: np.ndarray, ends: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Distance (M,) [m] from points (M, 2) to the nearest of the segments (E, 2)-(E, 2) and
-    the unit vector (M, 2) from that nearest point towards the point."""
+    the unit vector (M, 2) from that nearest point towards the point (vectorised; the
+    per-recording tables)."""
     if len(starts) == 0:
         return np.full(len(points), np.inf), np.zeros_like(points)
     seg = ends - starts
@@ -180,35 +148,71 @@ def nearest_boundary(
     return dist, away / np.maximum(dist, 1e-12)[:, None]
 
 
-@dataclass(frozen=True, eq=False)
-class Surroundings:
-    """What the M reacting people respond to during one update.
+class BoundaryGrid:
+    """Nearest static-boundary point of single points, in Python floats (the per-step path).
 
-    Attributes:
-        others_x, others_v: (N, 2) every visible person at the start of the update
-            [m, m/s] (extrapolated at constant velocity); ``self_index`` (M,) the row of
-            each reacting person among them.
-        robot_x, robot_v: (2,) robot centre and velocity [m, m/s] (constant velocity);
-            ``robot_offset`` robot radius − person radius [m]; ``robot_near`` (M,) bool,
-            the robot counts for that person.
-        edge_starts, edge_ends: (E, 2) static boundary segments [m].
-        ref_wall_force: (M,) the wall repulsion magnitude at the logged position [m/s²].
-        start_dist, start_away: (M,) distance [m] to the nearest boundary point at the
-            start and (M, 2) the unit vector from it (see :func:`nearest_boundary`).
+    The bounding box of the segments (plus ``margin``) is cut into square cells of side
+    ``cell`` [m]; each cell keeps, in their original order, the segments that can be the
+    nearest one for some point of the cell (those within the cell centre's nearest distance
+    plus the cell diagonal), so a query scans a handful of segments and returns the same
+    segment as a scan of all of them (ties: the first). Points outside the grid scan all.
     """
 
-    others_x: np.ndarray
-    others_v: np.ndarray
-    self_index: np.ndarray
-    robot_x: np.ndarray
-    robot_v: np.ndarray
-    robot_offset: float
-    robot_near: np.ndarray
-    edge_starts: np.ndarray
-    edge_ends: np.ndarray
-    ref_wall_force: np.ndarray
-    start_dist: np.ndarray
-    start_away: np.ndarray
+    def __init__(
+        self, starts: np.ndarray, ends: np.ndarray, cell: float = 0.5, margin: float = 2.0
+    ) -> None:
+        segs = [
+            (float(sx), float(sy), float(ex - sx), float(ey - sy), max(float((ex - sx) ** 2 + (ey - sy) ** 2), 1e-18))
+            for (sx, sy), (ex, ey) in zip(starts.tolist(), ends.tolist(), strict=True)
+        ]  # fmt: skip
+        self._all = segs
+        self.cell = float(cell)
+        if not segs:
+            self._x0 = self._y0 = 0.0
+            self._nx = self._ny = 0
+            self._cells: list[list[tuple[float, float, float, float, float]]] = []
+            return
+        pts = np.concatenate([starts, ends])
+        self._x0, self._y0 = (float(v) for v in pts.min(axis=0) - margin)
+        span = pts.max(axis=0) - pts.min(axis=0) + 2.0 * margin
+        nx, ny = (int(v) for v in np.ceil(span / cell))
+        self._nx, self._ny = nx, ny
+        cx = self._x0 + (np.arange(nx) + 0.5) * cell
+        cy = self._y0 + (np.arange(ny) + 0.5) * cell
+        centres = np.stack(np.meshgrid(cx, cy, indexing="ij"), axis=-1).reshape(-1, 2)
+        seg = ends - starts
+        length2 = np.maximum(np.einsum("sk,sk->s", seg, seg), 1e-18)
+        rel = centres[:, None, :] - starts[None]
+        u = np.clip(np.einsum("nsk,sk->ns", rel, seg) / length2, 0.0, 1.0)
+        diff = rel - u[..., None] * seg
+        d = np.sqrt(np.einsum("nsk,nsk->ns", diff, diff))  # (cells, E)
+        # Any point of a cell is within half a diagonal of its centre; 1e-6 m of slack.
+        keep = d <= d.min(axis=1, keepdims=True) + cell * math.sqrt(2.0) + 1e-6
+        self._cells = [[segs[j] for j in np.flatnonzero(row)] for row in keep]
+
+    def nearest(self, x: float, y: float) -> tuple[float, float, float]:
+        """Distance [m] from (x, y) to the nearest segment and the unit vector (ax, ay) from
+        that nearest point towards (x, y) (``inf, 0, 0`` without segments)."""
+        i = math.floor((x - self._x0) / self.cell)
+        j = math.floor((y - self._y0) / self.cell)
+        if 0 <= i < self._nx and 0 <= j < self._ny:
+            segs = self._cells[i * self._ny + j]
+        else:
+            segs = self._all
+        best, bx, by = math.inf, 0.0, 0.0
+        for sx, sy, dx, dy, length2 in segs:
+            rx, ry = x - sx, y - sy
+            u = (rx * dx + ry * dy) / length2
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            ex, ey = rx - u * dx, ry - u * dy
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best, bx, by = d2, ex, ey
+        if best == math.inf:
+            return math.inf, 0.0, 0.0
+        dist = math.sqrt(best)
+        inv = 1.0 / max(dist, 1e-12)
+        return dist, bx * inv, by * inv
 
 
 def wall_force_magnitude(distance: np.ndarray, p: SocialForceParams) -> np.ndarray:
@@ -216,90 +220,160 @@ def wall_force_magnitude(distance: np.ndarray, p: SocialForceParams) -> np.ndarr
     return p.wall_strength / p.wall_range * np.exp(-distance / p.wall_range)
 
 
+class Reacting(NamedTuple):
+    """One reacting person at the start of an update (Python floats).
+
+    Attributes:
+        x, y, vx, vy: position [m] and velocity [m/s].
+        tx, ty: the point on their logged path [m] due ``target_time`` s after the start.
+        desired: speed cap of the driving term [m/s].
+        me: their index in :attr:`Surroundings.others` (they do not repel themselves).
+        near: the robot counts for them.
+        ref_wall: the wall repulsion magnitude at their logged position [m/s²].
+        dist, ax, ay: distance [m] to the nearest boundary point and the unit vector from it.
+    """
+
+    x: float
+    y: float
+    vx: float
+    vy: float
+    tx: float
+    ty: float
+    desired: float
+    me: int
+    near: bool
+    ref_wall: float
+    dist: float
+    ax: float
+    ay: float
+
+
+@dataclass(frozen=True, eq=False)
+class Surroundings:
+    """What the reacting people respond to during one update.
+
+    Attributes:
+        others: ``(x, y, vx, vy)`` of every visible person at the start [m, m/s]
+            (extrapolated at constant velocity).
+        robot: the robot's ``(x, y, vx, vy)`` (constant velocity), or None.
+        robot_offset: robot radius − person radius [m].
+        boundary: the static boundary.
+    """
+
+    others: list[tuple[float, float, float, float]]
+    robot: tuple[float, float, float, float] | None
+    robot_offset: float
+    boundary: BoundaryGrid
+
+
+def _pair_force(
+    x: float, y: float, vx: float, vy: float,
+    ox: float, oy: float, ovx: float, ovy: float,
+    dist: float, offset: float, strength: float, p: SocialForceParams,
+) -> tuple[float, float]:  # fmt: skip
+    """Moussaïd et al. 2009 force [m/s²] on a person at (x, y) moving at (vx, vy) from one
+    at (ox, oy) moving at (ovx, ovy), ``dist`` apart (centres) [m]."""
+    inv = 1.0 / max(dist, 1e-9)
+    ex, ey = (ox - x) * inv, (oy - y) * inv
+    dx = p.lam * (vx - ovx) + ex
+    dy = p.lam * (vy - ovy) + ey
+    dlen = max(math.hypot(dx, dy), 1e-9)
+    tx, ty = dx / dlen, dy / dlen
+    b = p.gamma * dlen
+    # Signed angle from t to e (positive: the other lies to the left of the interaction).
+    theta = math.atan2(tx * ey - ty * ex, tx * ex + ty * ey)
+    base = strength * math.exp(-max(dist - offset, 0.0) / b)
+    bt = b * theta
+    along = base * math.exp(-((p.n_prime * bt) ** 2))
+    side = base * math.exp(-((p.n * bt) ** 2))
+    if theta < 0.0:  # exactly head-on: pass on the right
+        side = -side
+    # f = -(along t + side n_t), n_t = (-ty, tx) the left normal of t.
+    return side * ty - along * tx, -(along * ty + side * tx)
+
+
 def social_force_update(
-    x: np.ndarray,
-    v: np.ndarray,
-    targets: np.ndarray,
+    people: list[Reacting],
     target_time: float,
-    desired_speed: np.ndarray,
-    env: Surroundings,
     duration: float,
+    env: Surroundings,
     person_radius: float,
     p: SocialForceParams,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Advance M reacting people by ``duration`` [s].
+) -> list[tuple[float, float, float, float, float, float, float]]:
+    """Advance the reacting ``people`` by ``duration`` [s] (each independently: the others
+    and the robot move at constant velocity from the start).
 
-    Arguments:
-        x, v: (M, 2) positions [m] and velocities [m/s] at the start.
-        targets: (M, 2) points on the logged paths [m] due ``target_time`` s after the start.
-        desired_speed: (M,) speed cap of the driving term [m/s].
-
-    Returns the new positions and velocities (M, 2), and the boundary distances (M,) and
-    away-vectors (M, 2) there.
+    Returns per person the new ``(x, y, vx, vy, dist, ax, ay)``: position [m], velocity
+    [m/s], and the distance [m] to the nearest boundary point and the unit vector from it.
     """
-    m = len(x)
     n_sub = int(p.n_substeps)
     h = duration / n_sub
-    # The robot is the last of the others.
-    ox = np.vstack([env.others_x, env.robot_x[None]])
-    ov = np.vstack([env.others_v, env.robot_v[None]])
-    n = len(ox)
-    offset = np.zeros(n)
-    offset[-1] = env.robot_offset
-    strength = np.full(n, p.strength)
-    strength[-1] = p.robot_strength
-    reach = np.full(n, p.interaction_range)
-    reach[-1] = np.inf
-    mask = np.ones((m, n), dtype=bool)
-    mask[np.arange(m), env.self_index] = False
-    mask[:, -1] = env.robot_near
-    dist, away = env.start_dist, env.start_away
-    for s in range(n_sub):
-        t0 = s * h
-        # Driving term towards the lookahead point on the log.
-        want = (targets - x) / max(target_time - t0, h)
-        speed = np.hypot(want[:, 0], want[:, 1])
-        scale = np.minimum(1.0, desired_speed / np.maximum(speed, 1e-12))
-        acc = (want * scale[:, None] - v) / p.tau
-        # Other people and the robot, extrapolated at constant velocity.
-        acc += interaction_forces(
-            x, v, ox if s == 0 else ox + t0 * ov, ov, offset, strength, reach, mask, p
-        )
-        # Walls and obstacles, beyond what the logged position feels.
-        extra = np.maximum(wall_force_magnitude(dist, p) - env.ref_wall_force, 0.0)
-        acc += extra[:, None] * away
-        v = v + h * acc
-        speed = np.hypot(v[:, 0], v[:, 1])
-        v *= np.minimum(1.0, p.max_speed / np.maximum(speed, 1e-12))[:, None]
-        x, v, dist, away = _constrained_move(x, v, h, dist, away, env, person_radius)
-    return x, v, dist, away
+    reach, strength, tau, max_speed = p.interaction_range, p.strength, p.tau, p.max_speed
+    wall_a, wall_r = p.wall_strength / p.wall_range, p.wall_range
+    hypot, exp = math.hypot, math.exp
+    out = []
+    for q in people:
+        x, y, vx, vy, dist, ax, ay = q.x, q.y, q.vx, q.vy, q.dist, q.ax, q.ay
+        for s in range(n_sub):
+            t0 = s * h
+            # Driving term towards the lookahead point on the log.
+            span = max(target_time - t0, h)
+            wx, wy = (q.tx - x) / span, (q.ty - y) / span
+            scale = min(1.0, q.desired / max(hypot(wx, wy), 1e-12))
+            fx = (wx * scale - vx) / tau
+            fy = (wy * scale - vy) / tau
+            # Other people within range and the robot, extrapolated at constant velocity.
+            for j, (ox, oy, ovx, ovy) in enumerate(env.others):
+                if j == q.me:
+                    continue
+                if s:
+                    ox, oy = ox + t0 * ovx, oy + t0 * ovy
+                d = hypot(ox - x, oy - y)
+                if d < reach:
+                    gx, gy = _pair_force(x, y, vx, vy, ox, oy, ovx, ovy, d, 0.0, strength, p)
+                    fx += gx
+                    fy += gy
+            if q.near and env.robot is not None:
+                ox, oy, ovx, ovy = env.robot
+                ox, oy = ox + t0 * ovx, oy + t0 * ovy
+                d = hypot(ox - x, oy - y)
+                gx, gy = _pair_force(
+                    x, y, vx, vy, ox, oy, ovx, ovy, d, env.robot_offset, p.robot_strength, p
+                )
+                fx += gx
+                fy += gy
+            # Walls and obstacles, beyond what the logged position feels.
+            extra = wall_a * exp(-dist / wall_r) - q.ref_wall
+            if extra > 0.0:
+                fx += extra * ax
+                fy += extra * ay
+            vx += h * fx
+            vy += h * fy
+            cap = min(1.0, max_speed / max(hypot(vx, vy), 1e-12))
+            vx, vy = vx * cap, vy * cap
+            x, y, vx, vy, dist, ax, ay = _constrained_move(
+                x, y, vx, vy, h, dist, ax, ay, env.boundary, person_radius
+            )
+        out.append((x, y, vx, vy, dist, ax, ay))
+    return out
 
 
 def _constrained_move(
-    x: np.ndarray,
-    v: np.ndarray,
-    h: float,
-    dist: np.ndarray,
-    away: np.ndarray,
-    env: Surroundings,
-    radius: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Move ``x`` by ``v h`` unless that brings a centre closer than ``radius`` to the static
-    boundary (or closer than it already was): slide along the boundary, else stay.
-    Returns the new positions, velocities, boundary distances and away-vectors."""
-    floor = np.minimum(dist, radius) - 1e-9
-    new = x + h * v
-    new_dist, new_away = nearest_boundary(new, env.edge_starts, env.edge_ends)
-    bad = new_dist < floor
-    if bad.any():
-        into = np.minimum(np.sum(v * away, axis=1), 0.0)
-        slid_v = v - into[:, None] * away  # drop the component towards the boundary
-        slid = x + h * slid_v
-        slid_dist, slid_away = nearest_boundary(slid, env.edge_starts, env.edge_ends)
-        ok = (bad & (slid_dist >= floor))[:, None]
-        stuck = (bad[:, None]) & ~ok
-        new = np.where(ok, slid, np.where(stuck, x, new))
-        v = np.where(ok, slid_v, np.where(stuck, 0.0, v))
-        new_dist = np.where(ok[:, 0], slid_dist, np.where(stuck[:, 0], dist, new_dist))
-        new_away = np.where(ok, slid_away, np.where(stuck, away, new_away))
-    return new, v, new_dist, new_away
+    x: float, y: float, vx: float, vy: float, h: float,
+    dist: float, ax: float, ay: float, boundary: BoundaryGrid, radius: float,
+) -> tuple[float, float, float, float, float, float, float]:  # fmt: skip
+    """Move (x, y) by ``v h`` unless that brings the centre closer than ``radius`` to the
+    static boundary (or closer than it already was): slide along the boundary, else stay.
+    Returns the new position, velocity, boundary distance and away-vector."""
+    floor = min(dist, radius) - 1e-9
+    nx, ny = x + h * vx, y + h * vy
+    new = boundary.nearest(nx, ny)
+    if new[0] >= floor:
+        return nx, ny, vx, vy, *new
+    into = min(vx * ax + vy * ay, 0.0)
+    svx, svy = vx - into * ax, vy - into * ay  # drop the component towards the boundary
+    sx, sy = x + h * svx, y + h * svy
+    slid = boundary.nearest(sx, sy)
+    if slid[0] >= floor:
+        return sx, sy, svx, svy, *slid
+    return x, y, 0.0, 0.0, dist, ax, ay
