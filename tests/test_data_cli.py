@@ -40,7 +40,11 @@ def test_stats_json_format_c_reports_extraction() -> None:
 
 
 def test_stats_table() -> None:
-    result = runner.invoke(app, ["data", "stats", str(FIXTURES / "act_tiny.csv")])
+    # A wide terminal: the table's title holds the file path, which rich wraps at the
+    # default 80 columns when the checkout lives at a long path.
+    result = runner.invoke(
+        app, ["data", "stats", str(FIXTURES / "act_tiny.csv")], env={"COLUMNS": "250"}
+    )
     assert result.exit_code == 0, result.output
     assert "2 tracklets" in result.stdout and "Visitors-Group" in result.stdout
     assert "WalkBox" in result.stdout
