@@ -32,11 +32,13 @@ RETRAIN_COMMAND: Final[str] = "thor-sim policy defaults"
 @dataclass(frozen=True)
 class ShippedSpec:
     """How a shipped policy is trained: the default recipe with this predictor in the
-    observation, ``timesteps`` env steps, training seed ``seed``."""
+    observation, ``timesteps`` env steps, training seed ``seed`` (env i's first episode
+    resets with ``seed + i``: 1000 keeps them out of the demo's episodes 0-99, the held-out
+    5000-5099, the model-selection set 10 000+ and compare-forecasts' 20 000+)."""
 
     predictor: str
     timesteps: int
-    seed: int = 0
+    seed: int = 1000
 
 
 SHIPPED_POLICIES: Final[dict[str, ShippedSpec]] = {

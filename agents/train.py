@@ -40,6 +40,11 @@ EXTRACTORS: Final[tuple[str, ...]] = ("set", "flat")
 the flattened vector (people as fixed slots)."""
 
 
+DEFAULT_TRAIN_SEED: Final[int] = 1000
+"""Default training seed: env i's first training episode resets with 1000 + i, disjoint
+from every evaluation episode set of the project."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """A training run.
@@ -52,7 +57,10 @@ class TrainConfig:
         n_envs: parallel envs (one batched predictor call per step per worker).
         n_workers: processes stepping the envs (shard 0 in this process; 1 = all
             in-process). Results do not depend on it for per-person predictors.
-        seed: seeds torch, numpy, the action space and env i's first reset (seed + i).
+        seed: seeds torch, numpy, the action space and env i's first reset (seed + i);
+            the default :data:`DEFAULT_TRAIN_SEED` keeps those first episodes out of the
+            demo's (0-99), the held-out (5000-5099), the model-selection (10 000+) and
+            compare-forecasts' (20 000+) episode sets.
         env: EnvConfig overrides (not ``predictor``).
         n_steps: rollout length per env between updates.
         batch_size, n_epochs, learning_rate, gamma: algorithm hyper-parameters
@@ -75,7 +83,7 @@ class TrainConfig:
     timesteps: int = 100_000
     n_envs: int = 8
     n_workers: int = 2
-    seed: int = 0
+    seed: int = 1000  # DEFAULT_TRAIN_SEED
     env: dict[str, Any] = field(default_factory=dict)
     n_steps: int = 256
     batch_size: int = 256

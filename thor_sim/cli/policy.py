@@ -71,10 +71,11 @@ def train(
         "set", "--extractor", help="set (people as a set, default) or flat (SB3 MLP)."
     ),
     seed: int = typer.Option(
-        0,
+        1000,
         "--seed",
         min=0,
-        help="Seeds torch, numpy, the actions and env i's first reset (seed + i).",
+        help="Seeds torch, numpy, the actions and env i's first reset (seed + i); the "
+        "default keeps them out of the demo (0-99) and held-out (5000+) episodes.",
     ),
     env: Annotated[
         list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
@@ -252,7 +253,7 @@ def compare_forecasts_cmd(
         help="Comma-separated predictors in the observation; the first is the reference.",
     ),
     timesteps: int = typer.Option(300_000, "--timesteps", min=1, help="Env steps per run."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Training seed (the same for every run)."),
+    seed: int = typer.Option(1000, "--seed", min=0, help="Training seed (the same for every run)."),
     n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised training envs per run."),
     n_workers: int = typer.Option(
         2, "--n-workers", min=1, help="Processes stepping the training envs."
