@@ -8,6 +8,7 @@ box at x 6..7, y 4..6) and ``standing_person(at, n=11, name="still")``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -114,6 +115,27 @@ def build_env(recording: Recording | None = None, **config: Any) -> WarehouseNav
 @pytest.fixture(name="room_layout")
 def room_layout_fixture() -> Callable[[], Layout]:
     return room_layout
+
+
+def with_extra_person(
+    rec: Recording, steps: list[int] | range, position: tuple[float, float]
+) -> Recording:
+    """``rec`` (the two-people scene) plus a third person (row 2, ``Helmet_3``, no action
+    labels) logged at ``position`` at grid ``steps`` and untracked at every other step."""
+    t = rec.n_steps
+    positions = np.concatenate([rec.positions, np.full((1, t, 2), np.nan)])
+    valid = np.concatenate([rec.valid, np.zeros((1, t), dtype=bool)])
+    for g in steps:
+        positions[2, g] = position
+        valid[2, g] = True
+    return dataclasses.replace(
+        rec,
+        ag_ids=(*rec.ag_ids, "Helmet_3"),
+        agent_class=np.append(rec.agent_class, 0),
+        positions=positions,
+        valid=valid,
+        actions=np.concatenate([rec.actions, np.full((1, t), -1)]),
+    )
 
 
 @pytest.fixture(name="two_people_recording")

@@ -155,24 +155,10 @@ def test_env_robot_driving_into_a_standing_person():
 
 
 def test_env_person_log_jumping_onto_a_standing_robot():
-    import dataclasses
+    from conftest import two_people_recording, with_extra_person
 
-    from conftest import two_people_recording
-
-    rec = two_people_recording()
-    t = rec.n_steps
-    positions = np.concatenate([rec.positions, np.full((1, t, 2), np.nan)])
-    valid = np.concatenate([rec.valid, np.zeros((1, t), dtype=bool)])
-    positions[2, 15:] = (-3.0, 0.43)
-    valid[2, 15:] = True
-    rec = dataclasses.replace(
-        rec,
-        ag_ids=(*rec.ag_ids, "Helmet_3"),
-        agent_class=np.append(rec.agent_class, 0),
-        positions=positions,
-        valid=valid,
-        actions=np.concatenate([rec.actions, np.full((1, t), -1)]),
-    )
+    base = two_people_recording()
+    rec = with_extra_person(base, range(15, base.n_steps), (-3.0, 0.43))
     env = _env_scene(rec, terminate_on_collision=False)
     env.reset(seed=0, options={**OPTIONS, "goal": (-4.0, -4.0)})
     for _ in range(10):
@@ -187,31 +173,11 @@ def test_env_person_log_jumping_onto_a_standing_robot():
     assert m["n_collisions_person_into_robot"] == 1
 
 
-def _with_person_appearing(rec, at_step: int, position: tuple[float, float]):
-    """``rec`` plus a person (row 2) untracked until grid step ``at_step``, then standing at
-    ``position``."""
-    import dataclasses
-
-    t = rec.n_steps
-    positions = np.concatenate([rec.positions, np.full((1, t, 2), np.nan)])
-    valid = np.concatenate([rec.valid, np.zeros((1, t), dtype=bool)])
-    positions[2, at_step:] = position
-    valid[2, at_step:] = True
-    return dataclasses.replace(
-        rec,
-        ag_ids=(*rec.ag_ids, "Helmet_3"),
-        agent_class=np.append(rec.agent_class, 0),
-        positions=positions,
-        valid=valid,
-        actions=np.concatenate([rec.actions, np.full((1, t), -1)]),
-    )
-
-
 def test_env_person_appearing_in_front_of_a_driving_robot_is_the_persons_doing():
     """The robot drives at a spot where a person's log starts (grid step 15, 2 s into the
     episode) 0.3 m ahead of it: the robot moves towards them, but the contact begins as the
     person appears, so it is ``person_into_robot`` (it was ``robot_into_person``)."""
-    from conftest import two_people_recording
+    from conftest import two_people_recording, with_extra_person
 
     rec = two_people_recording()
     action = np.array([0.3, 0.0])
@@ -220,7 +186,8 @@ def test_env_person_appearing_in_front_of_a_driving_robot_is_the_persons_doing()
     for _ in range(5):  # grid step 10 -> 15
         probe.step(action)
     x, y = probe.robot.position.tolist()
-    env = _env_scene(_with_person_appearing(rec, 15, (x + 0.3, y)), terminate_on_collision=False)
+    appearing = with_extra_person(rec, range(15, rec.n_steps), (x + 0.3, y))
+    env = _env_scene(appearing, terminate_on_collision=False)
     env.reset(seed=0, options={**OPTIONS, "goal": (4.0, 0.0)})
     for _ in range(5):
         env.step(action)

@@ -10,11 +10,11 @@ import functools
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import with_extra_person
 
 import envs
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
-from thor_sim.data.model import Recording
 from thor_sim.metrics.safety import min_distance_to_human
 from thor_sim.world.replay import ReplayWorld
 
@@ -30,27 +30,6 @@ OPTIONS = {
 def make_none_env(make_env):
     """The shared scene env with no predictor (physics only)."""
     return functools.partial(make_env, predictor="none")
-
-
-def with_extra_person(
-    rec: Recording, steps: list[int] | range, position: tuple[float, float]
-) -> Recording:
-    """``rec`` (the two-people scene) plus a third person logged at ``position`` at grid
-    ``steps``."""
-    t = rec.n_steps
-    positions = np.concatenate([rec.positions, np.full((1, t, 2), np.nan)])
-    valid = np.concatenate([rec.valid, np.zeros((1, t), dtype=bool)])
-    for g in steps:
-        positions[2, g] = position
-        valid[2, g] = True
-    return dataclasses.replace(
-        rec,
-        ag_ids=(*rec.ag_ids, "Helmet_3"),
-        agent_class=np.append(rec.agent_class, 0),
-        positions=positions,
-        valid=valid,
-        actions=np.concatenate([rec.actions, np.full((1, t), -1)]),
-    )
 
 
 # ---------------------------------------------------------------- finding 4: dt
