@@ -29,6 +29,12 @@ OPTIMIZER_ENTRY: Final[str] = "policy.optimizer.pth"
 RETRAIN_COMMAND: Final[str] = "thor-sim policy defaults"
 
 
+DEFAULT_TRAIN_SEED: Final[int] = 1000
+"""Default training seed of ``policy train``, ``compare-forecasts`` and the shipped
+recipes: env i's first training episode resets with 1000 + i, disjoint from every
+evaluation episode set of the project."""
+
+
 @dataclass(frozen=True)
 class ShippedSpec:
     """How a shipped policy is trained: the default recipe with this predictor in the
@@ -38,7 +44,7 @@ class ShippedSpec:
 
     predictor: str
     timesteps: int
-    seed: int = 1000
+    seed: int = DEFAULT_TRAIN_SEED
 
 
 SHIPPED_POLICIES: Final[dict[str, ShippedSpec]] = {

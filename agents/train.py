@@ -28,6 +28,7 @@ from typing import Any, Final
 import numpy as np
 
 from agents.evaluation import EpisodeSet
+from agents.shipped import DEFAULT_TRAIN_SEED
 from agents.trained import METADATA_FILE, METADATA_FORMAT, MODEL_FILE, policy_metadata
 from agents.vec import make_vec_env
 from envs.config import EnvConfig
@@ -38,11 +39,6 @@ ALGOS: Final[tuple[str, ...]] = ("ppo", "a2c")
 EXTRACTORS: Final[tuple[str, ...]] = ("set", "flat")
 """``set``: :class:`agents.extractor.PeopleSetExtractor` (default); ``flat``: SB3's MLP on
 the flattened vector (people as fixed slots)."""
-
-
-DEFAULT_TRAIN_SEED: Final[int] = 1000
-"""Default training seed: env i's first training episode resets with 1000 + i, disjoint
-from every evaluation episode set of the project."""
 
 
 @dataclass(frozen=True)
@@ -58,7 +54,7 @@ class TrainConfig:
         n_workers: processes stepping the envs (shard 0 in this process; 1 = all
             in-process). Results do not depend on it for per-person predictors.
         seed: seeds torch, numpy, the action space and env i's first reset (seed + i);
-            the default :data:`DEFAULT_TRAIN_SEED` keeps those first episodes out of the
+            the default :data:`agents.shipped.DEFAULT_TRAIN_SEED` keeps those first episodes out of the
             demo's (0-99), the held-out (5000-5099), the model-selection (10 000+) and
             compare-forecasts' (20 000+) episode sets.
         env: EnvConfig overrides (not ``predictor``).
@@ -83,7 +79,7 @@ class TrainConfig:
     timesteps: int = 100_000
     n_envs: int = 8
     n_workers: int = 2
-    seed: int = 1000  # DEFAULT_TRAIN_SEED
+    seed: int = DEFAULT_TRAIN_SEED
     env: dict[str, Any] = field(default_factory=dict)
     n_steps: int = 256
     batch_size: int = 256

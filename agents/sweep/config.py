@@ -164,22 +164,22 @@ class SweepConfig:
             for var in self.variant_names
         ]
 
+    def _reference_cells(self, cell: Cell) -> list[Cell]:
+        """One reference cell of ``cell`` per ``reference`` (the default: the ``none``
+        predictor, else the first, with the same policy and variant)."""
+        if not self.reference:
+            base = "none" if "none" in self.predictors else self.predictors[0]
+            return [(base, cell[1], cell[2])]
+        return [r.of(cell) for r in self.reference]
+
     def references_of(self, cell: Cell) -> list[Cell]:
         """The cells that ``cell`` is compared with pair by pair, one per ``reference``
         (see the module docstring), without ``cell`` itself and without repeats."""
-        if not self.reference:
-            base = "none" if "none" in self.predictors else self.predictors[0]
-            refs = [(base, cell[1], cell[2])]
-        else:
-            refs = [r.of(cell) for r in self.reference]
-        return [r for r in dict.fromkeys(refs) if r != cell]
+        return [r for r in dict.fromkeys(self._reference_cells(cell)) if r != cell]
 
     def reference_of(self, cell: Cell) -> Cell:
         """The cell of the first ``reference`` (or the default) for ``cell``."""
-        if not self.reference:
-            base = "none" if "none" in self.predictors else self.predictors[0]
-            return (base, cell[1], cell[2])
-        return self.reference[0].of(cell)
+        return self._reference_cells(cell)[0]
 
     @property
     def env_overrides(self) -> dict[str, Any]:

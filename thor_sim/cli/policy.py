@@ -7,6 +7,7 @@ from typing import Annotated, Any
 
 import typer
 
+from agents.shipped import DEFAULT_TRAIN_SEED
 from thor_sim.cli.common import print_json, user_errors
 
 app = typer.Typer(no_args_is_help=True)
@@ -71,7 +72,7 @@ def train(
         "set", "--extractor", help="set (people as a set, default) or flat (SB3 MLP)."
     ),
     seed: int = typer.Option(
-        1000,
+        DEFAULT_TRAIN_SEED,
         "--seed",
         min=0,
         help="Seeds torch, numpy, the actions and env i's first reset (seed + i); the "
@@ -253,7 +254,9 @@ def compare_forecasts_cmd(
         help="Comma-separated predictors in the observation; the first is the reference.",
     ),
     timesteps: int = typer.Option(300_000, "--timesteps", min=1, help="Env steps per run."),
-    seed: int = typer.Option(1000, "--seed", min=0, help="Training seed (the same for every run)."),
+    seed: int = typer.Option(
+        DEFAULT_TRAIN_SEED, "--seed", min=0, help="Training seed (the same for every run)."
+    ),
     n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised training envs per run."),
     n_workers: int = typer.Option(
         2, "--n-workers", min=1, help="Processes stepping the training envs."

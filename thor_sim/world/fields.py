@@ -193,7 +193,7 @@ def layout_key(layout: Layout) -> str:
 
 
 _PLANNERS: OrderedDict[tuple[str, PlannerConfig], Planner] = OrderedDict()
-_GOALS: OrderedDict[tuple[str, PlannerConfig, int], PlanningFields] = OrderedDict()
+_GOALS: OrderedDict[tuple[str, PlannerConfig, int, float], PlanningFields] = OrderedDict()
 
 
 def _remember(cache: OrderedDict, key: object, value: object, size: int) -> None:
@@ -250,12 +250,12 @@ def planning_fields(
     outside_slope: float = 2.0,
 ) -> PlanningFields:
     """Clearance and cost-to-go to ``goal`` (2,) [m] of ``layout``, cached per layout
-    content, config and goal cell (the cost-to-go leads to the goal cell's centre)."""
+    content, config, goal cell and ``outside_slope`` (the cost-to-go leads to the goal cell's centre)."""
     planner = field_planner(layout, config)
     cell = goal_cell(layout, goal, config)
-    key = (layout_key(layout), config, cell)
+    key = (layout_key(layout), config, cell, outside_slope)
     found = _GOALS.get(key)
-    if found is not None and found.field.outside[1] == outside_slope:
+    if found is not None:
         _GOALS.move_to_end(key)
         return found
     ctg = _cost_to_go(planner, cell, outside_slope)
