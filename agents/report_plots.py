@@ -167,7 +167,9 @@ def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -
         ax.set_ylabel(label)
         ax.set_xlabel("predictor")
         ax.set_ylim(bottom=0)
-    axes[0].legend(title="policy", fontsize=8)
+    # One legend for both panels, outside them (inside, it covered the first group's bars).
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, title="policy", fontsize=8, loc="outside right upper")
     fig.suptitle(f"Safety per predictor ({sweep.n_episodes} paired episodes, 95% CI)")
     fig.savefig(path, dpi=100)
     plt.close(fig)
