@@ -180,7 +180,8 @@ class EpisodeSampler:
                 if fixed_goal is not None
                 else rng.uniform(low, high, size=(batch, 2))
             )
-            ok = grid.free(starts, clearance) & grid.free(goals, clearance)
+            free = grid.free(np.concatenate([starts, goals]), clearance)  # one call, (2B,)
+            ok = free[:batch] & free[batch:]
             if fixed_start is None or fixed_goal is None:
                 ok &= np.hypot(*(goals - starts).T) >= c.min_route_length
             chosen = np.flatnonzero(ok)
@@ -194,14 +195,6 @@ class EpisodeSampler:
                 chosen = chosen[gap.min(axis=1) > clearance]
             chosen = chosen[: c.sampling_tries - len(valid_routes)]
             if len(chosen):
-                near = (
-                    (
-                        point_segment_distances(logged, starts[chosen], goals[chosen]) < ROUTE_NEAR
-                    ).any(axis=0)
-                    if len(logged)
-                    else np.zeros(len(chosen), dtype=bool)
-                )
-                crossing.extend(len(valid_routes) + np.flatnonzero(near))
                 valid_routes.extend(zip(starts[chosen], goals[chosen], strict=True))
             if len(valid_routes) >= c.sampling_tries or (
                 valid_routes and fixed_start is not None and fixed_goal is not None
@@ -212,6 +205,10 @@ class EpisodeSampler:
                 "could not sample a collision-free robot start and goal "
                 f"(min_route_length={c.min_route_length} m) in layout {self.layout.name!r}"
             )
+        if len(logged):  # the routes that cross people's paths, in one call
+            route_starts, route_goals = (np.array(side) for side in zip(*valid_routes, strict=True))
+            near = point_segment_distances(logged, route_starts, route_goals) < ROUTE_NEAR
+            crossing = np.flatnonzero(near.any(axis=0)).tolist()
         pick = int(crossing[int(rng.integers(len(crossing)))]) if crossing else 0
         start_xy, goal = valid_routes[pick]
         if fixed_start is not None:

@@ -162,9 +162,13 @@ def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarra
 
 def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
     """(C, E) distance [m] between segments a0→a1 (C, 2) and b0→b1 (E, 2); 0 where they cross."""
+    # The four point-to-segment distances in two calls (both ends of each side stacked):
+    # the same values, half the array operations.
+    c, e = len(a0), len(b0)
+    ends_a = point_segment_distances(np.concatenate([a0, a1]), b0, b1)  # (2C, E)
+    ends_b = point_segment_distances(np.concatenate([b0, b1]), a0, a1)  # (2E, C)
     d = np.minimum(
-        np.minimum(point_segment_distances(a0, b0, b1), point_segment_distances(a1, b0, b1)),
-        np.minimum(point_segment_distances(b0, a0, a1).T, point_segment_distances(b1, a0, a1).T),
+        np.minimum(ends_a[:c], ends_a[c:]), np.minimum(ends_b[:e], ends_b[e:]).T
     )
     A0, A1 = a0[:, None], a1[:, None]
     B0, B1 = b0[None], b1[None]
