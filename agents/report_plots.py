@@ -241,7 +241,9 @@ def plot_error_vs_collision(sweep: SweepConfig, summary: list[dict[str, Any]], p
     import matplotlib.pyplot as plt
 
     fig = error_vs_collision_figure(sweep, summary)
-    fig.savefig(path, dpi=100)
+    # "tight": the layout engine does not see the predictor legend added as an artist,
+    # which the figure's edge cut off.
+    fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
