@@ -187,7 +187,7 @@ POLICY_MARKERS: Final[str] = "osD^vP*Xhp"
 def error_vs_collision_figure(sweep: SweepConfig, summary: list[dict[str, Any]]) -> Any:
     """The figure of :func:`plot_error_vs_collision`: colour per predictor
     (:data:`PREDICTOR_COLORS`), marker per policy series (:data:`POLICY_MARKERS`), one
-    legend of each (only the entries that have a point)."""
+    figure legend of each, right of the axes (only the entries that have a point)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -213,20 +213,20 @@ def error_vs_collision_figure(sweep: SweepConfig, summary: list[dict[str, Any]])
             )  # fmt: skip
             shown_preds[pred], shown_pols[pol] = color, marker
     if shown_preds:
-        by_predictor = ax.legend(
+        # Figure legends placed "outside": the layout engine makes room for them.
+        fig.legend(
             [Line2D([], [], color=c, lw=2.5) for c in shown_preds.values()],
             list(shown_preds), title="predictor (colour)", fontsize=8, title_fontsize=8,
-            loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+            loc="outside right upper",
         )  # fmt: skip
-        ax.add_artist(by_predictor)
-        ax.legend(
+        fig.legend(
             [
                 Line2D([], [], marker=m, color="white", markerfacecolor="#bbbbbb",
                        markeredgecolor="black", markersize=7, linestyle="none")
                 for m in shown_pols.values()
             ],
             list(shown_pols), title="policy (marker)", fontsize=8, title_fontsize=8,
-            loc="lower left", bbox_to_anchor=(1.01, 0.0), borderaxespad=0.0,
+            loc="outside right lower",
         )  # fmt: skip
     ax.set_xlabel("closed-loop ADE [m]")
     ax.set_ylabel("collision rate")
@@ -241,9 +241,7 @@ def plot_error_vs_collision(sweep: SweepConfig, summary: list[dict[str, Any]], p
     import matplotlib.pyplot as plt
 
     fig = error_vs_collision_figure(sweep, summary)
-    # "tight": the layout engine does not see the predictor legend added as an artist,
-    # which the figure's edge cut off.
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 

@@ -47,7 +47,7 @@ def test_colour_per_predictor_marker_per_policy() -> None:
     assert len(points) == 4  # 2 predictors with ADE x 2 policies
     seen = {(mcolors.to_hex(p.get_color()), p.get_marker()) for p in points}
     assert seen == {(PREDICTOR_COLORS[i], POLICY_MARKERS[j]) for i in range(2) for j in range(2)}
-    by_predictor, by_policy = ax.artists[0], ax.get_legend()
+    by_predictor, by_policy = fig.legends
     assert by_predictor.get_title().get_text() == "predictor (colour)"
     assert [t.get_text() for t in by_predictor.get_texts()] == ["cvm", "oracle"]
     assert [mcolors.to_hex(h.get_color()) for h in by_predictor.legend_handles] == list(
@@ -56,6 +56,21 @@ def test_colour_per_predictor_marker_per_policy() -> None:
     assert by_policy.get_title().get_text() == "policy (marker)"
     assert [t.get_text() for t in by_policy.get_texts()] == ["goal-seeker", "ps"]
     assert [h.get_marker() for h in by_policy.legend_handles] == list(POLICY_MARKERS[:2])
+
+
+def test_legends_are_inside_the_figure() -> None:
+    """Both legends sit right of the axes and wholly inside the saved figure (the
+    predictor legend used to be cut off by the figure's right edge)."""
+    fig = error_vs_collision_figure(parse_sweep(SWEEP), summary())
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    axes_box = fig.axes[0].get_window_extent(renderer)
+    assert len(fig.legends) == 2
+    for legend in fig.legends:
+        box = legend.get_window_extent(renderer)
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1
+        assert fig.bbox.y0 <= box.y0 and box.y1 <= fig.bbox.y1
+        assert box.x0 >= axes_box.x1  # right of the plot, not over the points
 
 
 def test_plot_is_written(tmp_path: Path) -> None:
