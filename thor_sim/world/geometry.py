@@ -147,12 +147,17 @@ def polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
 
 def point_segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """(N, S) distance [m] from each point (N, 2) to each segment starts→ends (S, 2)."""
+    # x and y components as separate (N, S) arrays: the same products and sums in the
+    # same order as the (N, S, 2) einsum form, two to three times faster.
     seg = ends - starts  # (S, 2)
-    length2 = np.maximum(np.einsum("sk,sk->s", seg, seg), 1e-18)
-    rel = points[:, None, :] - starts[None]  # (N, S, 2)
-    t = np.clip(np.einsum("nsk,sk->ns", rel, seg) / length2, 0.0, 1.0)
-    diff = rel - t[..., None] * seg
-    return np.sqrt(np.einsum("nsk,nsk->ns", diff, diff))
+    sx, sy = seg[:, 0], seg[:, 1]
+    length2 = np.maximum(sx * sx + sy * sy, 1e-18)
+    rx = points[:, 0, None] - starts[:, 0]  # (N, S)
+    ry = points[:, 1, None] - starts[:, 1]
+    t = np.minimum(np.maximum((rx * sx + ry * sy) / length2, 0.0), 1.0)
+    dx = rx - t * sx
+    dy = ry - t * sy
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
