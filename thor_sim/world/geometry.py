@@ -172,9 +172,7 @@ def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
     c, e = len(a0), len(b0)
     ends_a = point_segment_distances(np.concatenate([a0, a1]), b0, b1)  # (2C, E)
     ends_b = point_segment_distances(np.concatenate([b0, b1]), a0, a1)  # (2E, C)
-    d = np.minimum(
-        np.minimum(ends_a[:c], ends_a[c:]), np.minimum(ends_b[:e], ends_b[e:]).T
-    )
+    d = np.minimum(np.minimum(ends_a[:c], ends_a[c:]), np.minimum(ends_b[:e], ends_b[e:]).T)
     A0, A1 = a0[:, None], a1[:, None]
     B0, B1 = b0[None], b1[None]
     crosses = (_cross(A0, A1, B0) * _cross(A0, A1, B1) < 0) & (
