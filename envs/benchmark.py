@@ -79,10 +79,28 @@ def env_steps_per_s(
     return n_steps / best, people / n_steps
 
 
+def reset_ms(
+    predictor: str = "cvm", *, n_resets: int = 50, seed: int = 0, repeats: int = 3
+) -> float:
+    """Mean wall time [ms] of ``env.reset(seed=seed + i)`` over ``n_resets`` seeded
+    episodes of the default env (every recording, as in training), best of ``repeats``
+    passes (the first pass also builds each recording's tables once)."""
+    env = WarehouseNavEnv(config=EnvConfig.from_kwargs(predictor=predictor))
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for i in range(n_resets):
+            env.reset(seed=seed + i)
+        best = min(best, time.perf_counter() - start)
+    return best / n_resets * 1e3
+
+
 def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     """Env steps/s for every predictor in :data:`BENCH_PREDICTORS`, a ``reactive`` row (cvm
     with ``human_model: reactive``) and the bare replay loop, measured in one run, single
-    env, 1 torch thread; every row is the best of 3 passes, like the bare loop."""
+    env, 1 torch thread; every row is the best of 3 passes, like the bare loop. Also the
+    mean reset time with cvm (``reset_ms_cvm``: episode sampling, a fresh space, the first
+    observation), which dominates training when episodes are short."""
     from thor_sim.world.benchmark import bare_replay_steps_per_s
 
     probe = WarehouseNavEnv(config=EnvConfig(predictor="none"))
@@ -97,6 +115,7 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     steps["reactive"], _ = env_steps_per_s(
         "cvm", n_steps=n_steps, seed=seed, config={**config, "human_model": "reactive"}
     )
+    reset = reset_ms("cvm", seed=seed)
     bare = bare_replay_steps_per_s(
         rec, probe.layout, physics_dt=probe.config.dt / probe.config.substeps
     )
@@ -108,4 +127,5 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
         "mean_observed_people": people["cvm"],
         "recording": recording,
         "n_steps": n_steps,
+        "reset_ms_cvm": reset,
     }

@@ -34,3 +34,4 @@ def env(
         table.add_row(name, f"{value:,.0f}", f"{result['ratio_to_bare'][name]:.2f}")
     table.add_row("bare replay", f"{result['bare_replay_steps_per_s']:,.0f}", "1.00")
     Console().print(table)
+    Console().print(f"reset (cvm, every recording): {result['reset_ms_cvm']:.1f} ms")
