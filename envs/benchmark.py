@@ -98,7 +98,8 @@ def reset_ms(
 def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     """Env steps/s for every predictor in :data:`BENCH_PREDICTORS`, a ``reactive`` row (cvm
     with ``human_model: reactive``) and the bare replay loop, measured in one run, single
-    env, 1 torch thread; every row is the best of 3 passes, like the bare loop. Also the
+    env, 1 torch thread; every row is the best of 3 passes, like the bare loop (timed
+    first and last, the faster kept: the ratios never favour the env). Also the
     mean reset time with cvm (``reset_ms_cvm``: episode sampling, a fresh space, the first
     observation), which dominates training when episodes are short."""
     from thor_sim.world.benchmark import bare_replay_steps_per_s
@@ -107,6 +108,10 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     recording, start_time = busiest_recording(probe)
     rec = next(r for r in probe.recordings if r.name == recording)
     config = {"recording": recording}
+    physics_dt = probe.config.dt / probe.config.substeps
+    # The bare loop is timed before and after the env rows and the faster figure kept, so
+    # a load change during the run does not favour either side of the ratios.
+    bare_first = bare_replay_steps_per_s(rec, probe.layout, physics_dt=physics_dt)
     steps: dict[str, float] = {}
     people: dict[str, float] = {}
     for name in BENCH_PREDICTORS:
@@ -116,9 +121,8 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
         "cvm", n_steps=n_steps, seed=seed, config={**config, "human_model": "reactive"}
     )
     reset = reset_ms("cvm", seed=seed)
-    bare = bare_replay_steps_per_s(
-        rec, probe.layout, physics_dt=probe.config.dt / probe.config.substeps
-    )
+    bare_last = bare_replay_steps_per_s(rec, probe.layout, physics_dt=physics_dt)
+    bare = max(bare_first, bare_last)
     return {
         "steps_per_s": steps,
         "bare_replay_steps_per_s": bare,
@@ -128,4 +132,5 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
         "recording": recording,
         "n_steps": n_steps,
         "reset_ms_cvm": reset,
+        "bare_replay_steps_per_s_first_last": [bare_first, bare_last],
     }
