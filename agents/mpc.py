@@ -37,8 +37,10 @@ fields (:mod:`thor_sim.world.fields`): the robot knows its map and its world pos
 Why MPPI rather than CEM: with a warm start one weighted update per step is already close
 to converged, and the soft-min average gives smooth commands without sorting elites; two
 rounds of 32 samples (the three deterministic sequences are costed once: 68 rolled-out
-sequences) fit the 2 ms decision budget (``benchmarks/bench_mpc.py``). The cost of a batch
-is evaluated by :class:`agents.mpc_cost.SequenceCost` in a few dozen numpy calls.
+sequences) were sized for a 2 ms decision budget (``benchmarks/bench_mpc.py`` measures
+it). The cost of a batch is evaluated by :class:`agents.mpc_cost.SequenceCost` in a few
+dozen numpy calls; at these sizes the time goes mostly into the per-call overhead of those
+calls (about 250 per decision), not into arithmetic.
 """
 
 from __future__ import annotations
@@ -269,10 +271,11 @@ class PredictiveMPC:
     def act(self, observation: Any) -> np.ndarray:
         """Normalised action (2,) for one observation (flat or structured entries)."""
         st, lim, n = self._state, self.limits, self.n_samples
-        robot = np.asarray(observation["robot"], dtype=np.float64).reshape(5)
-        pose = np.asarray(observation["pose"], dtype=np.float64).reshape(3)
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        goal_world = (pose[0] + robot[0] * c - robot[1] * s, pose[1] + robot[0] * s + robot[1] * c)
+        # plain floats (the same float64 arithmetic as numpy scalars, less overhead)
+        rx, ry, rvx, rvy, rw = np.asarray(observation["robot"], dtype=np.float64).ravel().tolist()
+        px, py, heading = np.asarray(observation["pose"], dtype=np.float64).ravel().tolist()
+        c, s = math.cos(heading), math.sin(heading)
+        goal_world = (px + rx * c - ry * s, py + rx * s + ry * c)
         if (
             st.fields is None
             or st.goal is None
@@ -282,27 +285,29 @@ class PredictiveMPC:
             st.fields = planning_fields(self.layout, np.array(goal_world))
             st.goal = goal_world
         if lim.robot_model == "holonomic":
-            u0 = robot[2:4].copy()
+            u0 = np.array([rvx, rvy])
         else:
             # signed forward speed (the observed velocity is at the mid-step heading)
-            u0 = np.array([math.copysign(math.hypot(robot[2], robot[3]), robot[2]), robot[4]])
+            u0 = np.array([math.copysign(math.hypot(rvx, rvy), rvx), rw])
         now, future = self._people(observation)
         if self.memory_steps:  # people who vanished: along their last forecast
-            origin, rot = complex(pose[0], pose[1]), complex(c, s)
+            origin, rot = complex(px, py), complex(c, s)
             ghost_now, ghost_future = st.memory.update(origin + rot * now, origin + rot * future)
             if len(ghost_now):
                 back = rot.conjugate()
                 now = np.concatenate([now, (ghost_now - origin) * back])
                 future = np.concatenate([future, (ghost_future - origin) * back])
-        ctx = self._cost.decision(st.fields, pose, u0, *self._relevant(now, future))
+        ctx = self._cost.decision(st.fields, (px, py, heading), u0, *self._relevant(now, future))
         # (T, 2, 3 + n): the warm start, braking, along the cost-to-go, then the samples
         samples = np.empty((T_STEPS, 2, 3 + n))
         st.warm_started = st.guess is not None
-        if st.guess is not None:
-            self._project(_increments(st.guess, u0)[:, :, None], u0, out=samples[:, :, :1])
-        else:
-            self._project(np.zeros((T_STEPS, 2, 1)), u0, out=samples[:, :, :1])
-        self._approach(self._guide(pose, c, s), u0, out=samples[:, :, 1:3])
+        first_increments = (
+            _increments(st.guess, u0)[:, :, None]
+            if st.guess is not None
+            else np.zeros((T_STEPS, 2, 1))
+        )
+        self._project(first_increments, u0, out=samples[:, :, :1])
+        self._approach(self._guide(px, py, c, s), u0, out=samples[:, :, 1:3])
         guess = samples[:, :, 0].copy()
         best_u, best_path, best_j = guess, None, math.inf
         cost = np.empty(3 + n)
@@ -310,6 +315,7 @@ class PredictiveMPC:
         # every round's noise at once (the same random numbers as one draw per round)
         white = st.rng.standard_normal((self.iterations * n, T_STEPS, 2))
         noises = (self._noise @ white.reshape(-1, 2 * T_STEPS).T).reshape(T_STEPS, 2, -1)
+        inv_temperature = 1.0 / self.temperature
         for i in range(self.iterations):
             noise = noises[:, :, i * n : (i + 1) * n]
             noise += _increments(guess, u0)[:, :, None]
@@ -317,19 +323,19 @@ class PredictiveMPC:
             # the deterministic sequences are the same in every round: costed once
             first = 0 if i == 0 else 3
             cost[first:], paths[:, first:] = self._cost(samples[:, :, first:], ctx)
-            k = int(np.argmin(cost))
+            k = int(cost.argmin())
             if cost[k] < best_j:
                 best_u, best_path = samples[:, :, k].copy(), paths[:, k].copy()
                 best_j = float(cost[k])
             w = np.subtract(cost[k], cost)
-            w *= 1.0 / self.temperature
+            w *= inv_temperature
             np.exp(w, out=w)
             guess = samples @ w
-            guess *= 1.0 / w.sum()
+            guess *= 1.0 / np.add.reduce(w)  # = w.sum()
         final, final_path = self._cost(guess[:, :, None], ctx)
         plan, path = (guess, final_path[:, 0]) if final[0] <= best_j else (best_u, best_path)
-        world = ctx.origin + ctx.rot * path
-        st.planned_path = np.stack([world.real, world.imag], axis=-1)
+        # (T,) complex x + iy viewed as (T, 2) float64 (x, y)
+        st.planned_path = (ctx.origin + ctx.rot * path).view(np.float64).reshape(T_STEPS, 2)
         st.plan = plan
         st.guess = np.concatenate([plan[1:], plan[-1:]])
         st.steps += 1
@@ -340,7 +346,7 @@ class PredictiveMPC:
         """Robot-frame positions (complex [m]) of the present people now (M,) and at each
         step (M, T): the forecast where one exists, else held at the current position."""
         mask = np.asarray(observation["people_mask"]).ravel()
-        present = np.flatnonzero(mask > 0.5)
+        present = (mask > 0.5).nonzero()[0]
         if not len(present):
             return np.zeros(0, dtype=np.complex128), np.zeros((0, T_STEPS), dtype=np.complex128)
         k = mask.size
@@ -360,7 +366,7 @@ class PredictiveMPC:
         if not len(now):
             return now, future
         reach = self._cost.reach
-        near = (np.abs(future) < reach).any(axis=1)
+        near = np.logical_or.reduce(np.abs(future) < reach, axis=1)
         near |= np.abs(now) < reach[0]
         if near.all():
             return now, future
@@ -377,7 +383,7 @@ class PredictiveMPC:
             norm = np.sqrt(x * x + y * y)
             np.maximum(norm, 1e-12, out=norm)
             increments *= np.minimum(1.0, du[0] / norm)[:, None]
-            cmd = np.cumsum(increments, axis=0, out=out)
+            cmd = np.add.accumulate(increments, axis=0, out=out)
             cmd += u0[:, None]
             x, y = cmd[:, 0], cmd[:, 1]
             speed = np.sqrt(x * x + y * y)
@@ -386,7 +392,7 @@ class PredictiveMPC:
             return cmd
         np.maximum(increments, self._neg_du, out=increments)
         np.minimum(increments, du, out=increments)
-        cmd = np.cumsum(increments, axis=0, out=out)
+        cmd = np.add.accumulate(increments, axis=0, out=out)
         cmd += u0[:, None]
         np.maximum(cmd, lo, out=cmd)
         return np.minimum(cmd, hi, out=cmd)
@@ -405,14 +411,15 @@ class PredictiveMPC:
         out += u0[:, None]
         return out
 
-    def _guide(self, pose: np.ndarray, c: float, s: float) -> tuple[float, float]:
-        """Command (2,) along the cost-to-go descent at the robot (heading cos c, sin s)."""
+    def _guide(self, x: float, y: float, c: float, s: float) -> tuple[float, float]:
+        """Command (2,) along the cost-to-go descent at the robot at (x, y) [m] (heading
+        cos c, sin s)."""
         fields, lim = self._state.fields, self.limits
         assert fields is not None
-        h, x, y = 0.15, float(pose[0]), float(pose[1])
-        at = fields.field.value_at
-        gx = at(x + h, y)[1] - at(x - h, y)[1]  # world-frame gradient (× 2h)
-        gy = at(x, y + h)[1] - at(x, y - h)[1]
+        h = 0.15
+        at = fields.field.channel_at
+        gx = at(x + h, y, 1) - at(x - h, y, 1)  # world-frame gradient (× 2h)
+        gy = at(x, y + h, 1) - at(x, y - h, 1)
         dx, dy = -(gx * c + gy * s), -(gy * c - gx * s)  # descent, robot frame
         norm = math.hypot(dx, dy)
         if norm < 1e-9:
@@ -426,11 +433,14 @@ class PredictiveMPC:
     def _normalised(self, command: np.ndarray) -> np.ndarray:
         """Command (2,) [m/s, rad/s] → the env's normalised action in [-1, 1]²."""
         lim = self.limits
+        v, w = command.tolist()
         if lim.robot_model == "holonomic":
-            return np.clip(command / max(lim.max_speed, 1e-9), -1.0, 1.0)
-        v, w = float(command[0]), float(command[1])
-        a0 = v / lim.max_speed if v >= 0 else v / max(lim.max_reverse_speed, 1e-9)
-        return np.clip(np.array([a0, w / max(lim.max_turn_rate, 1e-9)]), -1.0, 1.0)
+            scale = max(lim.max_speed, 1e-9)
+            a0, a1 = v / scale, w / scale
+        else:
+            a0 = v / lim.max_speed if v >= 0 else v / max(lim.max_reverse_speed, 1e-9)
+            a1 = w / max(lim.max_turn_rate, 1e-9)
+        return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)])
 
 
 def _increments(commands: np.ndarray, u0: np.ndarray) -> np.ndarray:

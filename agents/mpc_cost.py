@@ -178,7 +178,7 @@ class SequenceCost:
             np.sin(heading, out=step.imag)
             step *= commands[:, 0] * dt
         if out is not None:
-            np.cumsum(step, axis=0, out=out[:T_STEPS])
+            np.add.accumulate(step, axis=0, out=out[:T_STEPS])  # = cumsum, less overhead
         return step
 
     def __call__(self, commands: np.ndarray, ctx: Decision) -> tuple[np.ndarray, np.ndarray]:

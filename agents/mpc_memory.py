@@ -43,14 +43,15 @@ class TrackMemory:
     def update(self, now: np.ndarray, future: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ghost positions now (G,) and at steps 1..T (G, T) given the present people's
         world positions now (M,) and forecasts (M, T); remembers this decision's people."""
-        t = future.shape[1]
-        ghost_now = np.zeros(0, dtype=np.complex128)
-        ghost_future = np.zeros((0, t), dtype=np.complex128)
-        ghost_ages = np.zeros(0, dtype=np.int64)
-        if self.steps and len(self.tracks):
+        no_ghosts = np.zeros(0, dtype=np.complex128), np.zeros((0, future.shape[1]), np.complex128)
+        if not self.steps:
+            return no_ghosts
+        ghost_future = None
+        if len(self.tracks):
             predicted = self.tracks[:, 0]
             if len(now):
-                gone = np.abs(predicted[:, None] - now[None, :]).min(axis=1) > self.gate
+                distance = np.abs(predicted[:, None] - now[None, :])
+                gone = np.minimum.reduce(distance, axis=1) > self.gate
             else:
                 gone = np.ones(len(predicted), dtype=bool)
             keep = gone & (self.ages < self.steps)
@@ -59,7 +60,10 @@ class TrackMemory:
                 ghost_now = kept[:, 0]
                 ghost_future = np.concatenate([kept[:, 1:], kept[:, -1:]], axis=1)
                 ghost_ages = self.ages[keep] + 1
-        if self.steps:
-            self.tracks = np.concatenate([future, ghost_future])
-            self.ages = np.concatenate([np.zeros(len(future), dtype=np.int64), ghost_ages])
+        if ghost_future is None:  # nobody vanished (the common case)
+            self.tracks = future.copy()
+            self.ages = np.zeros(len(future), dtype=np.int64)
+            return no_ghosts
+        self.tracks = np.concatenate([future, ghost_future])
+        self.ages = np.concatenate([np.zeros(len(future), dtype=np.int64), ghost_ages])
         return ghost_now, ghost_future

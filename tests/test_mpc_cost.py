@@ -141,3 +141,23 @@ def test_field_lookups_agree_with_the_call_inside_and_beyond_the_grid() -> None:
     # exact values: the clearance 2 m from the wall, 1 m beyond the first centre
     assert field.value_at(2.0, 5.0)[0] == pytest.approx(2.0, abs=1e-12)
     assert field.value_at(-0.95, 5.05)[0] == pytest.approx(-0.95, abs=1e-12)
+
+
+def test_a_points_field_value_does_not_depend_on_the_rest_of_the_batch() -> None:
+    """The planner's costs must not change with which other points share a lookup: the
+    fast path (every point inside the grid) and the clamped path agree exactly on the
+    points inside, and one channel alone equals that channel of all of them."""
+    field = planning_fields(build_box_room(), np.array([9.0, 9.0])).field
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-2.0, 12.0, (400, 2))
+    grid = (pts - field.origin) / field.resolution
+    z = grid[:, 0] + 1j * grid[:, 1]
+    cx, cy = field.values.shape[0] - 1, field.values.shape[1] - 1
+    inside = (grid.min(axis=1) >= 0) & (grid[:, 0] < cx) & (grid[:, 1] < cy)
+    assert 0 < inside.sum() < len(pts)
+    mixed = field.lookup_cells(z)
+    alone = field.lookup_cells(z[inside])
+    assert np.array_equal(mixed[:, inside], alone)
+    for x, y in pts[:40]:
+        both = field.value_at(float(x), float(y))
+        assert [field.channel_at(float(x), float(y), k) for k in (0, 1)] == both

@@ -74,7 +74,10 @@ class GridField:
         object.__setattr__(self, "_ox", float(origin[0]))
         object.__setattr__(self, "_oy", float(origin[1]))
         object.__setattr__(self, "_inverse_resolution", 1.0 / self.resolution)
-        object.__setattr__(self, "_clamps", None)
+        cx, cy = v.shape[0] - 1, v.shape[1] - 1
+        # (2, 1) clamps of planar (x, y) cell coordinates: the last centre, the last cell
+        object.__setattr__(self, "_upper_xy", np.array([[float(cx)], [float(cy)]]))
+        object.__setattr__(self, "_last_xy", np.array([[cx - 1], [cy - 1]], dtype=np.intp))
         outside = np.asarray(self.outside, dtype=np.float64) * self.resolution
         object.__setattr__(self, "_outside_per_cell", outside[:, None])
 
@@ -92,61 +95,55 @@ class GridField:
         z.real, z.imag = gx, gy
         return self.lookup_cells(z)
 
-    def _upper(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Interleaved (cx, cy, cx, cy, ...) clamps of length n: the last centre and the
-        last cell of each axis (cached for the largest n seen)."""
-        cached = self._clamps
-        if cached is None or len(cached[0]) < n:
-            cx, cy = self._cells
-            k = max(n, 64) // 2 + 1
-            cached = (np.tile([float(cx), float(cy)], k), np.tile([cx - 1, cy - 1], k))
-            object.__setattr__(self, "_clamps", cached)
-        return cached[0][:n], cached[1][:n]
-
     def value_at(self, x: float, y: float) -> list[float]:
         """The C interpolated values at one point (x, y) [m], in plain Python (for a few
         points this beats the vectorised :meth:`lookup`; the same arithmetic)."""
+        return [self.channel_at(x, y, k) for k in range(len(self.outside))]
+
+    def channel_at(self, x: float, y: float, channel: int) -> float:
+        """Channel ``channel`` of :meth:`value_at` at (x, y) [m] (only that one computed)."""
         cx, cy = self._cells
         inv = self._inverse_resolution
         gx, gy = (x - self._ox) * inv, (y - self._oy) * inv
         ux, uy = min(max(gx, 0.0), float(cx)), min(max(gy, 0.0), float(cy))
         ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
         fx, fy = ux - ix, uy - iy
-        a, b, c, d = self._coeffs[ix * cy + iy].tolist()
-        values = [((d[k] * fx + c[k]) * fy + a[k]) + b[k] * fx for k in range(len(a))]
+        a, b, c, d = self._coeffs[ix * cy + iy, :, channel].tolist()
+        value = ((d * fx + c) * fy + a) + b * fx
         if ux != gx or uy != gy:  # beyond the outermost centres
             beyond = math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2) * self.resolution
-            values = [v + beyond * o for v, o in zip(values, self.outside.tolist(), strict=True)]
-        return values
+            value = value + beyond * float(self.outside[channel])
+        return value
 
     def lookup_cells(self, points: np.ndarray) -> np.ndarray:
         """(C, *S) interpolated values at complex points (*S) in cell coordinates,
         ``(x − origin_x) / resolution + i (y − origin_y) / resolution``.
 
-        Both coordinates are handled as one interleaved float array, the cells'
+        The coordinates are copied once into planar (x, y) rows, the cells'
         bilinear coefficients are gathered at once (``take`` on the flattened grid: much
         cheaper than fancy indexing for small batches), then a + b fx + fy (c + d fx).
         Points beyond the outermost centres (rare for a planner inside the map) take a
         slower path: clamped onto the grid, plus ``outside`` times the distance beyond.
         """
         cx, cy = self._cells
-        z = np.ascontiguousarray(points, dtype=np.complex128)
+        z = np.asarray(points, dtype=np.complex128)
         shape = z.shape
-        xy = z.reshape(-1).view(np.float64)  # x0, y0, x1, y1, ...
-        inside = xy.min() >= 0.0 and xy[0::2].max() < cx and xy[1::2].max() < cy
+        # (2, P) planar x and y (one transposing copy: every later step is contiguous)
+        xy = z.reshape(-1, 1).view(np.float64).T.copy()
+        high = xy.max(axis=1).tolist()
+        inside = xy.min() >= 0.0 and high[0] < cx and high[1] < cy
         if inside:
             u = xy
             cell = u.astype(np.intp)  # floor: u >= 0
         else:
-            upper, last = self._upper(len(xy))
             u = np.maximum(xy, 0.0)
-            np.minimum(u, upper, out=u)
+            np.minimum(u, self._upper_xy, out=u)
             cell = u.astype(np.intp)
-            np.minimum(cell, last, out=cell)
+            np.minimum(cell, self._last_xy, out=cell)
         frac = u - cell
-        fx, fy = frac[0::2], frac[1::2]
-        flat = cell[0::2] * cy
-        flat += cell[1::2]
+        fx, fy = frac[0], frac[1]
+        flat = cell[0] * cy
+        flat += cell[1]
         # (4, C, P) contiguous: the arithmetic below then runs along the points
         g = self._coeffs.take(flat, axis=0).transpose(1, 2, 0).copy()
         out = g[3] * fx
@@ -156,8 +153,8 @@ class GridField:
         g[1] *= fx
         out += g[1]
         if not inside:  # beyond the outermost centres
-            off = xy - u
-            out += np.hypot(off[0::2], off[1::2]) * self._outside_per_cell
+            off = np.subtract(xy, u, out=xy)
+            out += np.hypot(off[0], off[1]) * self._outside_per_cell
         return out.reshape(out.shape[:1] + shape)
 
 
