@@ -23,7 +23,9 @@ BUDGET_MS = 2.0
 
 
 def _reference_us(n: int = 2000) -> float:
-    """Thread CPU time [µs] of one cumsum over a (51, 12) array (about 2-3 µs idle)."""
+    """Thread CPU time [µs] of one cumsum over a (51, 12) array: a load indicator to
+    compare between runs on one machine (its value also depends on the numpy version: with
+    numpy 2.4 it is about 7-12 µs on the 2-core development VM, mostly call overhead)."""
     a = np.random.default_rng(0).random((51, 12))
     t0 = time.thread_time()
     for _ in range(n):
