@@ -37,10 +37,9 @@ fields (:mod:`thor_sim.world.fields`): the robot knows its map and its world pos
 Why MPPI rather than CEM: with a warm start one weighted update per step is already close
 to converged, and the soft-min average gives smooth commands without sorting elites; two
 rounds of 32 samples (the three deterministic sequences are costed once: 68 rolled-out
-sequences) were sized for a 2 ms decision budget (``benchmarks/bench_mpc.py`` measures
-it). The cost of a batch is evaluated by :class:`agents.mpc_cost.SequenceCost` in a few
-dozen numpy calls; at these sizes the time goes mostly into the per-call overhead of those
-calls (about 250 per decision), not into arithmetic.
+sequences) were sized for a 2 ms decision budget (``benchmarks/bench_mpc.py``). A batch is
+costed by :class:`agents.mpc_cost.SequenceCost` in a few dozen numpy calls: at these sizes
+most of the time is the calls' overhead (about 250 per decision), not arithmetic.
 """
 
 from __future__ import annotations
@@ -301,12 +300,10 @@ class PredictiveMPC:
         # (T, 2, 3 + n): the warm start, braking, along the cost-to-go, then the samples
         samples = np.empty((T_STEPS, 2, 3 + n))
         st.warm_started = st.guess is not None
-        first_increments = (
-            _increments(st.guess, u0)[:, :, None]
-            if st.guess is not None
-            else np.zeros((T_STEPS, 2, 1))
-        )
-        self._project(first_increments, u0, out=samples[:, :, :1])
+        if st.guess is not None:
+            self._project(_increments(st.guess, u0)[:, :, None], u0, out=samples[:, :, :1])
+        else:
+            self._project(np.zeros((T_STEPS, 2, 1)), u0, out=samples[:, :, :1])
         self._approach(self._guide(px, py, c, s), u0, out=samples[:, :, 1:3])
         guess = samples[:, :, 0].copy()
         best_u, best_path, best_j = guess, None, math.inf
