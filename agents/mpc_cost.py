@@ -61,6 +61,23 @@ class Decision:
 
 
 @dataclass(frozen=True, eq=False)
+class _Buffers:
+    """Arrays one batch size reuses from call to call (views of two allocations)."""
+
+    features: np.ndarray  # (rows, N) the feature matrix
+    points: np.ndarray  # (2T, N) complex: step ends, then midpoints
+    paths: np.ndarray
+    midpoints: np.ndarray
+    cost_to_go: np.ndarray
+    static_short: np.ndarray
+    static_contact: np.ndarray
+    change: np.ndarray  # (T, 2, N)
+    turn: np.ndarray
+    reverse: np.ndarray
+    weights: np.ndarray  # (rows,)
+
+
+@dataclass(frozen=True, eq=False)
 class SequenceCost:
     """Cost of command sequences; the weights and margins of :class:`agents.mpc.PredictiveMPC`.
 
@@ -84,6 +101,7 @@ class SequenceCost:
     collision_discount: float
     du: np.ndarray = field(repr=False)  # (2,) largest command change per step
     _pre: dict = field(init=False, repr=False)
+    _buffers: dict = field(init=False, repr=False)  # (rows, N) -> _Buffers
 
     def __post_init__(self) -> None:
         lim = self.limits
@@ -126,6 +144,7 @@ class SequenceCost:
             "static_contact": self.static_contact + lim.robot_radius,
         }
         object.__setattr__(self, "_pre", pre)
+        object.__setattr__(self, "_buffers", {})
 
     @property
     def reach(self) -> np.ndarray:
@@ -185,36 +204,35 @@ class SequenceCost:
         """(N,) costs and (T, N) complex robot-frame positions of feasible command
         sequences (T, 2, N); see the :mod:`agents.mpc` docstring for the terms.
 
-        Every term is written into one feature matrix (rows of T steps × N), weighted
-        by a single matrix-vector product."""
+        Every term is written into one feature matrix (rows of T steps × N, reused by the
+        next call of the same N), weighted by a single matrix-vector product."""
         lim, pre = self.limits, self._pre
         t, n, m = T_STEPS, commands.shape[2], len(ctx.people)
         rows = pre["rows"] + (2 * t if m else 0)
-        f = np.empty((rows, n))
+        b = self._buffers.get((rows, n)) or self._new_buffers(rows, n)
+        f = b.features
         # positions at the step ends, then the midpoints between them (corners)
-        pts = np.empty((2 * t, n), dtype=np.complex128)
-        step = self.rollout(commands, out=pts)
-        paths = pts[:t]
-        np.multiply(step, -0.5, out=pts[t:])
-        pts[t:] += paths
-        grid = pts * ctx.grid_rot
+        step = self.rollout(commands, out=b.points)
+        paths = b.paths
+        np.multiply(step, -0.5, out=b.midpoints)
+        np.add(b.midpoints, paths, out=b.midpoints)
+        grid = b.points * ctx.grid_rot
         grid += ctx.grid_origin
         values = ctx.fields.field.lookup_cells(grid)  # (2, 2T, N)
-        ctg = f[:t]
+        ctg = b.cost_to_go
         np.minimum.accumulate(values[1, :t], axis=0, out=ctg)
         ctg *= ctg >= lim.goal_radius
         static = np.minimum(values[0, :t], values[0, t:])
-        short = np.subtract(pre["static_short"], static, out=f[t : 2 * t])
+        short = np.subtract(pre["static_short"], static, out=b.static_short)
         np.maximum(short, 0.0, out=short)
         np.square(short, out=short)
-        np.less(static, pre["static_contact"], out=f[2 * t : 3 * t])
-        change = f[3 * t : 5 * t].reshape(t, 2, n)
-        np.subtract(commands[0], ctx.u0[:, None], out=change[0])
-        np.subtract(commands[1:], commands[:-1], out=change[1:])
-        np.square(change, out=change)
+        np.less(static, pre["static_contact"], out=b.static_contact)
+        np.subtract(commands[0], ctx.u0[:, None], out=b.change[0])
+        np.subtract(commands[1:], commands[:-1], out=b.change[1:])
+        np.square(b.change, out=b.change)
         if lim.robot_model == "unicycle":
-            np.square(commands[:, 1], out=f[5 * t : 6 * t])
-            reverse = np.negative(commands[:, 0], out=f[6 * t : 7 * t])
+            np.square(commands[:, 1], out=b.turn)
+            reverse = np.negative(commands[:, 0], out=b.reverse)
             np.maximum(reverse, 0.0, out=reverse)
         if m:
             # robot − person at the end of each step and its change over the step, (M, T, N)
@@ -232,4 +250,25 @@ class SequenceCost:
             np.square(near, out=near)
             np.add.reduce(near, axis=0, out=f[rows - 2 * t : rows - t])
             np.less(np.minimum.reduce(dist, axis=0), pre["radius"], out=f[rows - t :])
-        return pre["weights"][:rows] @ f, paths
+        return b.weights @ f, paths.copy()
+
+    def _new_buffers(self, rows: int, n: int) -> _Buffers:
+        """The reusable feature matrix (rows, N) and points (2T, N) of batches of N
+        sequences, with their views (every term's rows), kept for the next call."""
+        t = T_STEPS
+        f, pts = np.empty((rows, n)), np.empty((2 * t, n), dtype=np.complex128)
+        b = _Buffers(
+            features=f,
+            points=pts,
+            paths=pts[:t],
+            midpoints=pts[t:],
+            cost_to_go=f[:t],
+            static_short=f[t : 2 * t],
+            static_contact=f[2 * t : 3 * t],
+            change=f[3 * t : 5 * t].reshape(t, 2, n),
+            turn=f[5 * t : 6 * t],
+            reverse=f[6 * t : 7 * t],
+            weights=self._pre["weights"][:rows],
+        )
+        self._buffers[(rows, n)] = b
+        return b

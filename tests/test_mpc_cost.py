@@ -161,3 +161,22 @@ def test_a_points_field_value_does_not_depend_on_the_rest_of_the_batch() -> None
     for x, y in pts[:40]:
         both = field.value_at(float(x), float(y))
         assert [field.channel_at(float(x), float(y), k) for k in (0, 1)] == both
+
+
+def test_reused_cost_buffers_do_not_leak_between_calls() -> None:
+    """The cost keeps its work arrays for the next batch of the same size: a result must
+    not change when the next call runs, and a repeated call gives the same values."""
+    policy = _policy("unicycle")
+    fields = planning_fields(policy.layout, np.array([8.0, 8.0]))
+    pose, u0 = np.array([1.0, 5.0, 0.4]), np.array([0.6, 0.3])
+    now = np.array([1.5 + 0.3j])
+    future = now[:, None] + (-0.3 + 0.1j) * np.arange(1, T + 1)
+    ctx = policy._cost.decision(fields, pose, u0, now, future)
+    first, second = _feasible(policy, u0, 8, seed=3), _feasible(policy, u0, 8, seed=4)
+    cost1, paths1 = policy._cost(first, ctx)
+    kept = cost1.copy(), paths1.copy()
+    cost2, paths2 = policy._cost(second, ctx)
+    assert not np.array_equal(paths1, paths2)
+    assert np.array_equal(cost1, kept[0]) and np.array_equal(paths1, kept[1])
+    again = policy._cost(first, ctx)
+    assert np.array_equal(again[0], kept[0]) and np.array_equal(again[1], kept[1])
