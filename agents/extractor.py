@@ -37,6 +37,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
+from torch.nn import functional as F
 
 from envs.observation import PER_PERSON_SHAPES, ObservationSchema
 
@@ -72,6 +73,14 @@ def extractor_kwargs(
 
 def _mlp(d_in: int, d_out: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(d_in, d_out), nn.ReLU(), nn.Linear(d_out, d_out), nn.ReLU())
+
+
+def _mlp_apply(mlp: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``mlp(x)`` for an :func:`_mlp` (Linear, ReLU, Linear, ReLU) without module calls."""
+    first, second = mlp[0], mlp[2]
+    return F.relu(
+        F.linear(F.relu(F.linear(x, first.weight, first.bias)), second.weight, second.bias)
+    )
 
 
 class PeopleSetExtractor(BaseFeaturesExtractor):
@@ -135,6 +144,7 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
         # Derived from the kwargs, so not part of the state dict (persistent=False).
         buffers = {
             "person_index": torch.as_tensor(person_index, dtype=torch.long),
+            "person_flat": torch.as_tensor(person_index.reshape(-1), dtype=torch.long),
             "robot_index": torch.as_tensor(robot_index, dtype=torch.long),
             "person_scale": torch.as_tensor(scale[person_index], dtype=torch.float32),
             "robot_scale": torch.as_tensor(scale[robot_index], dtype=torch.float32),
@@ -142,6 +152,10 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
         for name, value in buffers.items():
             self.register_buffer(name, value, persistent=False)
         self.mask_slice = (mask_at, mask_at + k)
+        # Every person's features share their entries' bounds, so the scale can multiply
+        # the first layer's (H, P) weight instead of the (B, K, P) input.
+        rows = scale[person_index]
+        self.scale_in_weight = bool((rows == rows[0]).all())
         self.person_encoder = _mlp(person_index.shape[1], person_dim)
         self.robot_encoder = _mlp(len(robot_index), robot_dim)
         self.score = nn.Sequential(
@@ -149,7 +163,45 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
         )
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """(B, D) → (B, features_dim)."""
+        """(B, D) → (B, features_dim).
+
+        Written for speed (PPO calls it per step on a small batch and on every minibatch
+        of the update), with the outputs and gradients of the direct formulation
+        (:meth:`reference_forward`, kept for the equivalence tests): ``index_select``
+        gathers, the modules' weights applied without module calls, the input scale applied to
+        the person encoder's first weight, the score layer split
+        into its person and robot halves (the robot half once per observation, not per
+        person), one fill for every absent score, and the max pool reading the masked
+        embeddings directly (they are >= 0 after the final ReLU, absent ones exactly 0).
+        """
+        b, k = observations.shape[0], self.n_people
+        people = observations.index_select(1, self.person_flat).view(b, k, -1)  # (B, K, P)
+        robot = _mlp_apply(
+            self.robot_encoder, observations.index_select(1, self.robot_index) * self.robot_scale
+        )
+        present = observations[:, self.mask_slice[0] : self.mask_slice[1]] > 0.5  # (B, K)
+        first, second = self.person_encoder[0], self.person_encoder[2]
+        if self.scale_in_weight:
+            z = F.linear(people, first.weight * self.person_scale[0], first.bias)
+        else:
+            z = F.linear(people * self.person_scale, first.weight, first.bias)
+        h = F.relu(F.linear(F.relu(z), second.weight, second.bias))
+        h = h * present.unsqueeze(-1)  # (B, K, H)
+        hidden, out = self.score[0], self.score[2]
+        d = h.shape[-1]
+        z = F.linear(h, hidden.weight[:, :d])  # the person half of score([h, robot])
+        z = z + F.linear(robot, hidden.weight[:, d:], hidden.bias).unsqueeze(1)
+        scores = F.linear(torch.tanh(z), out.weight, out.bias).squeeze(-1)  # (B, K)
+        # Absent scores get the lowest finite value: exp(.) == 0 beside anyone present,
+        # and uniform weights over (all-zero) embeddings when nobody is.
+        scores = scores.masked_fill(~present, torch.finfo(scores.dtype).min)
+        weights = torch.softmax(scores, dim=1)
+        attended = (weights.unsqueeze(-1) * h).sum(dim=1)  # (B, H); bmm is slower backwards
+        pooled = h.amax(dim=1)  # absent rows are 0 <= every present one; nobody → 0
+        return torch.cat([robot, attended, pooled], dim=1)
+
+    def reference_forward(self, observations: torch.Tensor) -> torch.Tensor:
+        """The direct formulation of :meth:`forward` (same outputs and gradients)."""
         robot = self.robot_encoder(observations[:, self.robot_index] * self.robot_scale)
         people = observations[:, self.person_index] * self.person_scale  # (B, K, P)
         present = observations[:, self.mask_slice[0] : self.mask_slice[1]] > 0.5  # (B, K)

@@ -152,3 +152,71 @@ def test_plain_sb3_ppo_with_policy_kwargs_and_safe_loading(tmp_path):
     np.testing.assert_array_equal(
         loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0]
     )
+
+
+def _equivalence_batch(seed=0):
+    """Observations with everyone, some and nobody present (and exact zeros, ties)."""
+    masks = [[1, 1, 1, 1], [1, 0, 1, 0], [0, 0, 0, 0], [0, 0, 0, 1], [1, 1, 0, 0]]
+    parts = [_random_obs(3, m, seed=seed + i) for i, m in enumerate(masks)]
+    obs = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    obs["people_position"][0, 1] = obs["people_position"][0, 0]  # a duplicated person
+    for name in PER_PERSON_SHAPES:
+        if name != "people_mask":
+            obs[name][1] = obs[name][1, [0, 0, 2, 3]]
+    return obs
+
+
+def _outputs_and_grads(ext, forward, x):
+    ext.zero_grad()
+    out = forward(x)
+    weights = torch.linspace(-1.0, 1.0, out.shape[1])
+    (out * weights).sum().backward()
+    return out.detach(), {n: p.grad.clone() for n, p in ext.named_parameters()}
+
+
+def _assert_same_grads(grads, ref_grads):
+    """Same gradients up to float32 rounding (relative to the largest gradient: the
+    softmax's shift invariance leaves some exactly-zero ones as rounding noise)."""
+    atol = 1e-7 * max(float(g.abs().max()) for g in ref_grads.values())
+    for name, g in ref_grads.items():
+        torch.testing.assert_close(grads[name], g, atol=atol, rtol=1e-5, msg=name)
+        assert not torch.equal(g, torch.zeros_like(g)) or name == "score.2.bias", name
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_forward_equals_the_direct_formulation(seed):
+    """forward (fused gathers, split score layer, one fill, amax) gives the outputs and
+    gradients of reference_forward (the original formulation) for the same weights."""
+    ext, keys = _extractor(seed)
+    assert ext.scale_in_weight  # the schema's bounds are the same for every person
+    x = _flat(_equivalence_batch(seed), keys)
+    out, grads = _outputs_and_grads(ext, ext.forward, x)
+    ref, ref_grads = _outputs_and_grads(ext, ext.reference_forward, x)
+    torch.testing.assert_close(out, ref, atol=1e-6, rtol=0)
+    assert torch.equal(out[6:9, 64:], torch.zeros(3, 128))  # nobody present: exactly 0
+    _assert_same_grads(grads, ref_grads)
+
+
+def test_fast_forward_with_per_person_bounds_equals_the_direct_formulation():
+    """A flat space whose bounds differ between people scales the input, not the weight."""
+    from gymnasium import spaces
+
+    torch.manual_seed(3)
+    space, keys, _ = _space_and_keys()
+    high = np.array(space.high, dtype=np.float32)
+    start = 0
+    entries = ObservationSchema(K, R, 1.0).entries()
+    for name in keys:
+        n = int(np.prod(entries[name][2]))
+        if name == "people_position":  # person 0's bound lowered: the scale rows differ
+            high[start : start + 2] = 2.0
+        start += n
+    ext = PeopleSetExtractor(
+        spaces.Box(-high, high, dtype=np.float32), **extractor_kwargs(K, R, keys=keys)
+    )
+    assert not ext.scale_in_weight
+    x = _flat(_equivalence_batch(), keys)
+    out, grads = _outputs_and_grads(ext, ext.forward, x)
+    ref, ref_grads = _outputs_and_grads(ext, ext.reference_forward, x)
+    torch.testing.assert_close(out, ref, atol=1e-6, rtol=0)
+    _assert_same_grads(grads, ref_grads)
