@@ -39,6 +39,11 @@ ALGOS: Final[tuple[str, ...]] = ("ppo", "a2c")
 EXTRACTORS: Final[tuple[str, ...]] = ("set", "flat")
 """``set``: :class:`agents.extractor.PeopleSetExtractor` (default); ``flat``: SB3's MLP on
 the flattened vector (people as fixed slots)."""
+PPO_OPTIMIZER_KWARGS: Final[dict[str, Any]] = {"eps": 1e-5, "fused": True}
+"""PPO's Adam: SB3's own setting (``eps`` 1e-5, which SB3 applies only when no
+``optimizer_kwargs`` are given) as torch's fused kernel, the same update computed in one
+pass over the parameters (several times faster per minibatch on CPU than the default
+per-parameter loop; results agree to float32 rounding)."""
 
 
 @dataclass(frozen=True)
@@ -155,6 +160,8 @@ class TrainResult:
 def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
     """SB3 ``policy_kwargs`` of ``config`` for flat observations in ``keys`` order."""
     kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
+    if config.algo == "ppo":
+        kwargs["optimizer_kwargs"] = dict(PPO_OPTIMIZER_KWARGS)
     if config.extractor == "set":
         from agents.extractor import PeopleSetExtractor, extractor_kwargs
 

@@ -5,9 +5,10 @@ n_envs and torch threads. Ours is the default training recipe: the people-as-a-s
 features extractor (:mod:`agents.extractor`) on ``--n-workers`` shards of
 :class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step per shard);
 CartPole runs SB3's MlpPolicy [64, 64] on its in-process DummyVecEnv. ``--baseline``
-also times the previous recipe (flat MLP, all envs in-process). Also reports the raw
-vectorised env step rate (random actions) and the predictive-sampler's decision time.
-Prints one JSON object.
+also times the previous recipe (flat MLP, all envs in-process). ``ppo_phase_s`` splits
+each timed run into rollout collection (env steps, policy forward) and the PPO update.
+Also reports the raw vectorised env step rate (random actions) and the predictive-sampler's
+decision time. Prints one JSON object.
 
     .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--n-envs 8]
         [--n-workers 2] [--predictor cvm] [--baseline]
@@ -25,7 +26,9 @@ import numpy as np
 
 def _ppo_steps_per_s(
     venv: Any, timesteps: int, n_steps: int, seed: int, policy_kwargs: dict[str, Any] | None = None
-) -> float:
+) -> tuple[float, dict[str, float]]:
+    """PPO env-steps/s over ``timesteps`` after a warm-up, and the seconds of that run spent
+    collecting rollouts (env steps + policy forward) and in the update (``train``)."""
     from stable_baselines3 import PPO
 
     from agents.train import TrainConfig
@@ -43,9 +46,23 @@ def _ppo_steps_per_s(
         verbose=0,
     )
     model.learn(total_timesteps=n_steps * venv.num_envs)  # warm-up (first rollout + update)
+    phases = {"collect": 0.0, "train": 0.0}
+
+    def timed(name: str, fn: Any) -> Any:
+        def run(*args: Any, **kwargs: Any) -> Any:
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                phases[name] += time.perf_counter() - t
+
+        return run
+
+    model.collect_rollouts = timed("collect", model.collect_rollouts)  # type: ignore[method-assign]
+    model.train = timed("train", model.train)  # type: ignore[method-assign]
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, reset_num_timesteps=False)
-    return timesteps / (time.perf_counter() - t0)
+    return timesteps / (time.perf_counter() - t0), phases
 
 
 def _vec_env_steps_per_s(venv: Any, n_steps: int) -> float:
@@ -107,12 +124,12 @@ def main() -> None:
     ours = VecMonitor(
         make_vec_env(env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers)
     )
-    ours_sps = _ppo_steps_per_s(ours, args.timesteps, args.n_steps, args.seed, recipe)
+    ours_sps, ours_phases = _ppo_steps_per_s(ours, args.timesteps, args.n_steps, args.seed, recipe)
     ours.close()
     baseline_sps = None
     if args.baseline:
         flat = VecMonitor(make_vec_env(env_config, args.n_envs, seed=args.seed))
-        baseline_sps = _ppo_steps_per_s(flat, args.timesteps, args.n_steps, args.seed)
+        baseline_sps = _ppo_steps_per_s(flat, args.timesteps, args.n_steps, args.seed)[0]
     raw = make_vec_env(env_config, args.n_envs, seed=args.seed)
     raw_sps = _vec_env_steps_per_s(raw, 200)
     calls_per_step = raw.n_predictor_calls / 200
@@ -120,7 +137,9 @@ def main() -> None:
     sharded_sps = _vec_env_steps_per_s(sharded, 200)
     sharded.close()
     cartpole = sb3_make_vec_env("CartPole-v1", n_envs=args.n_envs, seed=args.seed)
-    cartpole_sps = _ppo_steps_per_s(cartpole, args.timesteps, args.n_steps, args.seed)
+    cartpole_sps, cartpole_phases = _ppo_steps_per_s(
+        cartpole, args.timesteps, args.n_steps, args.seed
+    )
     sampler_us = _sampler_decision_us(env_config)
     result = {
         "benchmark": Path(__file__).stem,
@@ -131,6 +150,7 @@ def main() -> None:
         "observation_dim": int(np.prod(ours.observation_space.shape)),
         "ppo_steps_per_s": {"warehouse_nav": ours_sps, "cartpole": cartpole_sps},
         "ratio_to_cartpole": ours_sps / cartpole_sps,
+        "ppo_phase_s": {"warehouse_nav": ours_phases, "cartpole": cartpole_phases},
         "baseline_flat_mlp_in_process_steps_per_s": baseline_sps,
         "baseline_ratio_to_cartpole": None if baseline_sps is None else baseline_sps / cartpole_sps,
         "vec_env_steps_per_s_random_actions": raw_sps,

@@ -174,7 +174,10 @@ def test_sharded_vec_env_equals_in_process(tmp_path):
 def test_flat_extractor_still_available(tmp_path):
     result = train_policy(tiny_config(tmp_path / "flat", timesteps=256, extractor="flat"))
     meta = json.loads((result.out / "policy.json").read_text())
-    assert meta["policy_kwargs"] == {"net_arch": [64, 64]}
+    assert meta["policy_kwargs"] == {
+        "net_arch": [64, 64],
+        "optimizer_kwargs": {"eps": 1e-5, "fused": True},  # PPO's fused Adam
+    }
     assert isinstance(get_policy(result.out), TrainedPolicy)
 
 
