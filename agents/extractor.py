@@ -42,6 +42,9 @@ from torch.nn import functional as F
 from envs.observation import PER_PERSON_SHAPES, ObservationSchema
 
 MASK_ENTRY: Final[str] = "people_mask"
+SPARSE_ENTRY: Final[str] = "forecast_action_probs"
+"""All zeros when the predictor forecasts no actions (``cvm``, ``none``): 168 of the 219
+features of a person, skipped by the first layer whenever the whole batch has none."""
 DEFAULT_IGNORE: Final[tuple[str, ...]] = ("pose",)
 """Entries left out by default: ``pose`` is world-frame (x, y, heading); the policy sees
 the goal and people in the robot frame, which generalises across the lab."""
@@ -156,6 +159,21 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
         # the first layer's (H, P) weight instead of the (B, K, P) input.
         rows = scale[person_index]
         self.scale_in_weight = bool((rows == rows[0]).all())
+        # The person columns left when the batch has no action forecasts (zeros add
+        # nothing to the first layer's output, nor to its weight's gradient).
+        sparse = np.zeros(person_index.shape[1], dtype=bool)
+        at = 0
+        for n, cols in zip(person, per, strict=True):
+            sparse[at : at + cols.shape[1]] = n == SPARSE_ENTRY
+            at += cols.shape[1]
+        kept = np.flatnonzero(~sparse)
+        self.sparse_slice = offsets[SPARSE_ENTRY] if sparse.any() and kept.size else None
+        for name, value in {
+            "kept_cols": torch.as_tensor(kept, dtype=torch.long),
+            "person_flat_kept": torch.as_tensor(person_index[:, kept].reshape(-1)),
+            "person_scale_kept": torch.as_tensor(scale[person_index[:, kept]], dtype=torch.float32),
+        }.items():
+            self.register_buffer(name, value, persistent=False)
         self.person_encoder = _mlp(person_index.shape[1], person_dim)
         self.robot_encoder = _mlp(len(robot_index), robot_dim)
         self.score = nn.Sequential(
@@ -169,22 +187,28 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
         of the update), with the outputs and gradients of the direct formulation
         (:meth:`reference_forward`, kept for the equivalence tests): ``index_select``
         gathers, the modules' weights applied without module calls, the input scale applied to
-        the person encoder's first weight, the score layer split
+        the person encoder's first weight, the action-forecast columns left out of that
+        layer when the batch has none (:data:`SPARSE_ENTRY`), the score layer split
         into its person and robot halves (the robot half once per observation, not per
         person), one fill for every absent score, and the max pool reading the masked
         embeddings directly (they are >= 0 after the final ReLU, absent ones exactly 0).
         """
         b, k = observations.shape[0], self.n_people
-        people = observations.index_select(1, self.person_flat).view(b, k, -1)  # (B, K, P)
+        first, second = self.person_encoder[0], self.person_encoder[2]
+        weight, scale, index = first.weight, self.person_scale, self.person_flat
+        sparse = self.sparse_slice
+        if sparse is not None and not bool(observations[:, sparse[0] : sparse[1]].any()):
+            weight = weight.index_select(1, self.kept_cols)
+            scale, index = self.person_scale_kept, self.person_flat_kept
+        people = observations.index_select(1, index).view(b, k, -1)  # (B, K, P)
         robot = _mlp_apply(
             self.robot_encoder, observations.index_select(1, self.robot_index) * self.robot_scale
         )
         present = observations[:, self.mask_slice[0] : self.mask_slice[1]] > 0.5  # (B, K)
-        first, second = self.person_encoder[0], self.person_encoder[2]
         if self.scale_in_weight:
-            z = F.linear(people, first.weight * self.person_scale[0], first.bias)
+            z = F.linear(people, weight * scale[0], first.bias)
         else:
-            z = F.linear(people * self.person_scale, first.weight, first.bias)
+            z = F.linear(people * scale, weight, first.bias)
         h = F.relu(F.linear(F.relu(z), second.weight, second.bias))
         h = h * present.unsqueeze(-1)  # (B, K, H)
         hidden, out = self.score[0], self.score[2]

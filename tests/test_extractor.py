@@ -183,18 +183,44 @@ def _assert_same_grads(grads, ref_grads):
         assert not torch.equal(g, torch.zeros_like(g)) or name == "score.2.bias", name
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_fast_forward_equals_the_direct_formulation(seed):
-    """forward (fused gathers, split score layer, one fill, amax) gives the outputs and
-    gradients of reference_forward (the original formulation) for the same weights."""
+@pytest.mark.parametrize(("seed", "action_forecasts"), [(0, True), (1, True), (2, False)])
+def test_fast_forward_equals_the_direct_formulation(seed, action_forecasts):
+    """forward (fused gathers, split score layer, one fill, amax, action-forecast columns
+    skipped when the batch has none) gives the outputs and gradients of reference_forward
+    (the original formulation) for the same weights."""
     ext, keys = _extractor(seed)
     assert ext.scale_in_weight  # the schema's bounds are the same for every person
-    x = _flat(_equivalence_batch(seed), keys)
+    obs = _equivalence_batch(seed)
+    if not action_forecasts:  # as with cvm: the first layer skips these 12 x 14 columns
+        obs["forecast_action_probs"][:] = 0.0
+    x = _flat(obs, keys)
     out, grads = _outputs_and_grads(ext, ext.forward, x)
     ref, ref_grads = _outputs_and_grads(ext, ext.reference_forward, x)
     torch.testing.assert_close(out, ref, atol=1e-6, rtol=0)
     assert torch.equal(out[6:9, 64:], torch.zeros(3, 128))  # nobody present: exactly 0
+    probs_cols = torch.ones(ext.person_index.shape[1], dtype=torch.bool)
+    probs_cols[ext.kept_cols] = False
+    assert int(probs_cols.sum()) == 12 * 14
+    first = grads["person_encoder.0.weight"][:, probs_cols]
+    if action_forecasts:
+        assert bool((first != 0).any())
+    else:  # their weights get exactly no gradient, in both formulations
+        assert torch.equal(first, torch.zeros_like(first))
     _assert_same_grads(grads, ref_grads)
+
+
+def test_batches_without_action_forecasts_skip_those_columns():
+    """The skip is real: NaN weights on the action-forecast columns reach the output only
+    when the batch has action forecasts."""
+    ext, keys = _extractor()
+    with torch.no_grad():
+        width = ext.person_index.shape[1]
+        ext.person_encoder[0].weight[:, ~torch.isin(torch.arange(width), ext.kept_cols)] = torch.nan
+        obs = _random_obs(3, [1, 1, 0, 1])
+        assert torch.isnan(ext(_flat(obs, keys))).any()
+        obs["forecast_action_probs"][:] = 0.0
+        assert torch.isfinite(ext(_flat(obs, keys))).all()
+        assert torch.isnan(ext.reference_forward(_flat(obs, keys))).any()
 
 
 def test_fast_forward_with_per_person_bounds_equals_the_direct_formulation():
