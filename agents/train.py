@@ -28,6 +28,7 @@ from typing import Any, Final
 import numpy as np
 
 from agents.evaluation import EpisodeSet
+from agents.imitation import ImitationConfig
 from agents.shipped import DEFAULT_TRAIN_SEED
 from agents.trained import METADATA_FILE, METADATA_FORMAT, MODEL_FILE, policy_metadata
 from agents.vec import make_vec_env
@@ -71,6 +72,10 @@ class TrainConfig:
         normalize_reward: scale rewards by a running estimate of the discounted return's
             standard deviation (SB3 ``VecNormalize(norm_obs=False)``); training only, so
             nothing needs saving with the policy.
+        imitation: optional warm start before ``learn()`` (an
+            :class:`agents.imitation.ImitationConfig` or its keys as a dict):
+            behaviour-clone a scripted expert's demonstrations into the policy (and its
+            value head), then run PPO for ``timesteps``; writes ``imitation.json``.
     """
 
     out: Path
@@ -94,9 +99,17 @@ class TrainConfig:
     torch_threads: int = 1
     extractor: str = "set"
     normalize_reward: bool = False
+    imitation: ImitationConfig | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
+        if self.imitation is not None and not isinstance(self.imitation, ImitationConfig):
+            object.__setattr__(self, "imitation", ImitationConfig.from_mapping(self.imitation))
+        if self.imitation is not None and self.imitation.value_pretrain and self.normalize_reward:
+            raise ValueError(
+                "imitation.value_pretrain fits the value head to unscaled returns: it needs "
+                "normalize_reward false (or set imitation.value_pretrain false)"
+            )
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
         if self.extractor not in EXTRACTORS:
             raise ValueError(f"extractor must be one of {list(EXTRACTORS)}, got {self.extractor!r}")
@@ -236,6 +249,24 @@ def save_trained_policy(model: Any, out: Path, metadata: dict[str, Any]) -> Path
     return model_path
 
 
+def _warm_start(model: Any, config: TrainConfig, keys: list[str]) -> dict[str, Any] | None:
+    """The imitation warm start of ``config`` applied to ``model`` (None without one);
+    its record goes to ``out/imitation.json``."""
+    if config.imitation is None:
+        return None
+    from agents.imitation import warm_start
+
+    t0 = time.perf_counter()
+    record = warm_start(
+        model, config.env_config, keys, config.imitation, seed=config.seed, gamma=config.gamma
+    )
+    record["wall_time_s"] = time.perf_counter() - t0
+    _write_json(config.out / "imitation.json", record)
+    # the cloned policy before any RL, loadable by path (DIR/warm_start)
+    save_trained_policy(model, config.out / "warm_start", run_metadata(model, config, keys))
+    return record
+
+
 def _write_json(path: Path, obj: dict[str, Any]) -> None:
     path.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
 
@@ -267,6 +298,7 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     if config.normalize_reward:
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.gamma)
     model = build_model(config, venv, observation_keys)
+    imitation = _warm_start(model, config, observation_keys)
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     model.set_logger(configure(str(out / "logs"), formats))
     callbacks: list[Any] = []
@@ -295,6 +327,8 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     if callback is not None:
         callbacks.append(callback)
     t0 = time.perf_counter()
+    if imitation is not None:
+        logger.info("PPO after the warm start of %.1f s", imitation["wall_time_s"])
     model.learn(total_timesteps=config.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - t0
     metadata = {

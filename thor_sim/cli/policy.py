@@ -56,6 +56,30 @@ def parse_env_overrides(items: list[str] | None) -> dict[str, Any]:
     return overrides
 
 
+def parse_imitation(steps: int, items: list[str] | None) -> dict[str, Any] | None:
+    """``--imitation-steps`` and ``--imitation KEY=VALUE`` items → ``TrainConfig.imitation``
+    (None when ``steps`` is 0); VALUEs are YAML scalars, checked by ImitationConfig."""
+    import yaml
+
+    if not steps:
+        if items:
+            raise ValueError("--imitation needs --imitation-steps N (N > 0) to turn it on")
+        return None
+    settings: dict[str, Any] = {"demo_steps": steps}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--imitation expects KEY=VALUE, got {item!r}")
+        if key == "demo_steps":
+            raise ValueError("set the demonstration steps with --imitation-steps")
+        try:
+            settings[key] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ValueError(f"--imitation {item}: VALUE is not a YAML value") from None
+    return settings
+
+
 @app.command("train")
 def train(
     out: Annotated[
@@ -89,6 +113,21 @@ def train(
     eval_episodes: int = typer.Option(
         10, "--eval-episodes", min=1, help="Episodes of the fixed evaluation set."
     ),
+    imitation_steps: int = typer.Option(
+        0,
+        "--imitation-steps",
+        min=0,
+        help="Warm start: env steps of expert demonstrations (predictive-mpc) cloned into "
+        "the policy before PPO; 0 = off. Written to DIR/imitation.json and DIR/warm_start.",
+    ),
+    imitation: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--imitation",
+            help="Warm-start setting KEY=VALUE (repeat; keys of agents.imitation."
+            "ImitationConfig: expert, demo_envs, demo_seed, epochs, log_std, ...).",
+        ),
+    ] = None,
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a policy with stable-baselines3; DIR/model.zip then loads by path as a policy."""
@@ -96,6 +135,7 @@ def train(
 
     with user_errors(ValueError):
         config = TrainConfig(
+            imitation=parse_imitation(imitation_steps, imitation),
             out=out,
             algo=algo,
             predictor=predictor,

@@ -1,0 +1,145 @@
+"""Imitation warm start (agents/imitation.py): demonstrations, behaviour cloning, hooks."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from test_agents_train import TINY_ENV, tiny_config
+
+from agents.imitation import (
+    ImitationConfig,
+    _discounted,
+    behaviour_clone,
+    collect_demonstrations,
+)
+from agents.sb3_spaces import observation_dict_space
+from agents.train import TrainConfig, build_model
+from agents.vec import make_vec_env
+
+TINY_IMITATION = {"demo_steps": 160, "demo_envs": 2, "demo_workers": 1, "epochs": 30}
+
+
+def _setup(tmp_path, **imitation):
+    cfg = tiny_config(tmp_path / "run", timesteps=256, imitation={**TINY_IMITATION, **imitation})
+    keys = list(observation_dict_space(cfg.env_config).spaces)
+    model = build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0), keys)
+    return cfg, keys, model
+
+
+def test_discounted_returns_exact():
+    assert _discounted([1.0, 0.0, 2.0], 0.5).tolist() == [1.5, 1.0, 2.0]
+    assert _discounted([], 0.9).tolist() == []
+
+
+def test_cloning_fits_the_expert_better_than_untrained(tmp_path):
+    cfg, keys, model = _setup(tmp_path)
+    demos = collect_demonstrations(cfg.env_config, keys, cfg.imitation, seed=0, gamma=cfg.gamma)
+    assert len(demos.actions) >= 160 and demos.env_steps == len(demos.actions)
+    assert demos.observations.shape == (len(demos.actions), model.observation_space.shape[0])
+    assert np.abs(demos.actions).max() <= 1.0
+    # every episode is whole: its last step's return is that step's reward, >0 steps
+    assert set(np.unique(demos.episode)) == set(range(demos.n_episodes))
+    result = behaviour_clone(model.policy, demos, cfg.imitation, seed=0)
+    assert result.train_steps + result.validation_steps == len(demos.actions)
+    assert result.action_mse_after < 0.5 * result.action_mse_before
+    assert result.nll_after < result.nll_before
+    assert result.value_mse_after < result.value_mse_before
+    assert model.policy.log_std.detach().numpy().tolist() == [-1.0, -1.0]
+    # the deterministic action now matches the expert's on the demonstrations
+    with torch.no_grad():
+        mean = model.policy.get_distribution(torch.as_tensor(demos.observations))
+        err = (mean.distribution.mean.clamp(-1, 1).numpy() - demos.actions) ** 2
+    assert float(err.mean()) == pytest.approx(
+        (result.action_mse_after * result.train_steps + result.validation_mse_after
+         * result.validation_steps) / len(demos.actions), rel=1e-4)  # fmt: skip
+
+
+def test_same_seed_same_demonstrations_and_weights(tmp_path):
+    runs = []
+    for i in range(2):
+        cfg, keys, model = _setup(tmp_path / str(i), epochs=3)
+        demos = collect_demonstrations(cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99)
+        behaviour_clone(model.policy, demos, cfg.imitation, seed=0)
+        runs.append((demos, [p.detach().numpy().copy() for p in model.policy.parameters()]))
+    (d0, w0), (d1, w1) = runs
+    assert np.array_equal(d0.observations, d1.observations)
+    assert np.array_equal(d0.actions, d1.actions)
+    assert all(np.array_equal(a, b) for a, b in zip(w0, w1, strict=True))
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"expert": "bogus"}, "imitation.expert must be one of"),
+        ({"demo_steps": 0}, "imitation.demo_steps must be a positive integer"),
+        ({"demo_steps": 4, "demo_envs": 8}, "must be >= demo_envs"),
+        ({"epochs": 1.5}, "imitation.epochs must be a positive integer"),
+        ({"demo_seed": -1}, "imitation.demo_seed must be an integer >= 0 or null"),
+        ({"log_std": 3.0}, r"imitation.log_std must be a number in \[-5, 2\]"),
+        ({"learning_rate": 0}, "imitation.learning_rate must be a number > 0"),
+        ({"validation_fraction": 1.0}, r"imitation.validation_fraction must be a number in"),
+        ({"value_pretrain": "yes"}, "imitation.value_pretrain must be true or false"),
+    ],
+)
+def test_imitation_config_errors(kw, message):
+    with pytest.raises(ValueError, match=message):
+        ImitationConfig(**kw)
+
+
+def test_train_config_imitation_errors(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown imitation key\(s\) \['bogus'\]"):
+        TrainConfig(out=tmp_path, imitation={"bogus": 1})
+    with pytest.raises(ValueError, match="imitation must be a mapping"):
+        TrainConfig(out=tmp_path, imitation=5)
+    with pytest.raises(ValueError, match="needs normalize_reward false"):
+        TrainConfig(out=tmp_path, imitation={}, normalize_reward=True)
+    cfg = TrainConfig(out=tmp_path, imitation={"epochs": 3})
+    assert cfg.imitation == ImitationConfig(epochs=3)
+
+
+@pytest.mark.parametrize(
+    ("args", "phrase"),
+    [
+        (["--imitation", "epochs=3"], "--imitation needs --imitation-steps"),
+        (["--imitation-steps", "100", "--imitation", "bogus=1"], "unknown imitation key"),
+        (["--imitation-steps", "100", "--imitation", "epochs"], "--imitation expects KEY=VALUE"),
+        (["--imitation-steps", "100", "--imitation", "log_std=x"], "imitation.log_std must be"),
+    ],
+)
+def test_policy_train_imitation_user_errors_exit_2(tmp_path, monkeypatch, args, phrase):
+    from typer.testing import CliRunner
+
+    from thor_sim.cli.main import app
+
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(app, ["policy", "train", "--out", "x", *args])
+    assert result.exit_code == 2, result.output
+    assert phrase in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.slow
+def test_warm_started_training_run(tmp_path):
+    """The whole pipeline: demonstrations in 2 worker processes (same as in-process),
+    cloning, PPO; the cloned policy scores better than an untrained one."""
+    from agents.policies import get_policy
+    from agents.train import mean_reward_on_set, train_policy
+
+    cfg, keys, model = _setup(tmp_path, demo_steps=400, epochs=20)
+    one = collect_demonstrations(cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99)
+    two = collect_demonstrations(
+        cfg.env_config, keys, ImitationConfig(**{**TINY_IMITATION, "demo_steps": 400,
+                                                 "demo_workers": 2}), seed=0, gamma=0.99)  # fmt: skip
+    assert np.array_equal(one.actions, two.actions)
+    untrained = mean_reward_on_set(model, cfg)
+    run = tiny_config(tmp_path / "full", timesteps=512, env=TINY_ENV,
+                      imitation={**TINY_IMITATION, "demo_steps": 400, "epochs": 20})  # fmt: skip
+    result = train_policy(run)
+    record = json.loads((run.out / "imitation.json").read_text())
+    assert record["demonstrations"]["steps"] >= 400
+    assert record["cloning"]["action_mse_after"] < record["cloning"]["action_mse_before"]
+    cloned = mean_reward_on_set(get_policy(run.out / "warm_start"), run)
+    assert cloned > untrained
+    assert result.timesteps == 512
