@@ -2,22 +2,20 @@
 
 As CrowdNav pretrains its value network by imitation of ORCA before reinforcement
 learning, :func:`warm_start` (the optional ``TrainConfig.imitation`` step of
-:func:`agents.train.train_policy`) does three things to a freshly built SB3 model:
+:func:`agents.train.train_policy`) does, to a freshly built SB3 model:
 
-1. :func:`collect_demonstrations`: ``demo_envs`` independent envs (env ``i``'s first
-   episode resets with ``demo_seed + i``, later ones continue its random stream, as the
-   training envs do) are driven by the expert (default ``predictive-mpc``, one instance
-   per env) until each has at least ``demo_steps / demo_envs`` steps (its last episode
-   runs to its end, so every episode is whole). Recorded per step: the flattened observation the learned
-   policy sees (D,), the expert's normalised action (2,) and the discounted return from
-   that step to the episode's end (reward units; 0 after the last step, also at a time
-   limit). Envs are independent, so the result does not depend on ``demo_workers``.
+1. demonstrations (:func:`agents.demonstrations.collect_demonstrations`): the expert
+   (default ``predictive-mpc``) drives ``demo_envs`` envs for ``demo_steps`` steps from
+   seeds ``demo_seed + i``;
 2. :func:`behaviour_clone`: ``epochs`` passes of minibatch Adam on
    ``-log N(a_expert | μ(o), σ)`` with σ = ``exp(log_std)`` held fixed (a weighted MSE on
    the policy's mean action) plus ``value_coef`` × MSE of the value head against the
    returns (``value_pretrain``). The last ``validation_fraction`` of the episodes is held
-   out and reported.
-3. the policy's ``log_std`` (PPO's exploration noise) is set to ``log_std``.
+   out and reported;
+3. ``dagger_rounds`` times (DAgger): the clone drives ``dagger_steps`` more steps
+   (seeds continue after the previous round's), the expert labels them, and the clone
+   is fitted again (``epochs`` passes) on everything collected so far;
+4. the policy's ``log_std`` (PPO's initial exploration noise) stays at ``log_std``.
 
 Same seed → same demonstrations and same weights (torch seeded; the caller sets the
 torch threads).
@@ -28,19 +26,17 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from agents.demonstrations import Demonstrations, collect_demonstrations, concat
 from envs.config import EnvConfig
 
 logger = logging.getLogger(__name__)
-
-RESET_TRIES = 5
-"""Unseeded resets retried this many times when the env cannot sample an episode."""
 
 MAX_GRAD_NORM = 1.0
 """Gradient-norm clip of the cloning's Adam steps."""
@@ -68,6 +64,8 @@ class ImitationConfig:
         value_pretrain: also fit the value head to the demonstrations' discounted returns.
         value_coef: weight of the value loss.
         validation_fraction: share of the episodes (the last ones) held out of the cloning.
+        dagger_rounds: DAgger rounds after the first cloning (0 = plain behaviour cloning).
+        dagger_steps: env steps the clone drives per round (all envs together).
     """
 
     expert: str = "predictive-mpc"
@@ -82,6 +80,8 @@ class ImitationConfig:
     value_pretrain: bool = True
     value_coef: float = 0.05
     validation_fraction: float = 0.1
+    dagger_rounds: int = 0
+    dagger_steps: int = 10_000
 
     def __post_init__(self) -> None:
         from agents.policies import available_policies
@@ -90,14 +90,21 @@ class ImitationConfig:
             raise ValueError(
                 f"imitation.expert must be one of {available_policies()}, got {self.expert!r}"
             )
-        for name in ("demo_steps", "demo_envs", "demo_workers", "epochs", "batch_size"):
+        for name in (
+            "demo_steps", "demo_envs", "demo_workers", "epochs", "batch_size", "dagger_steps",
+        ):  # fmt: skip
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"imitation.{name} must be a positive integer, got {v!r}")
-        if self.demo_steps < self.demo_envs:
-            raise ValueError(
-                f"imitation.demo_steps ({self.demo_steps}) must be >= demo_envs ({self.demo_envs})"
-            )
+        v = self.dagger_rounds
+        if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+            raise ValueError(f"imitation.dagger_rounds must be an integer >= 0, got {v!r}")
+        for name in ("demo_steps", "dagger_steps"):
+            if getattr(self, name) < self.demo_envs:
+                raise ValueError(
+                    f"imitation.{name} ({getattr(self, name)}) must be >= demo_envs "
+                    f"({self.demo_envs})"
+                )
         seed = self.demo_seed
         if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
             raise ValueError(f"imitation.demo_seed must be an integer >= 0 or null, got {seed!r}")
@@ -130,152 +137,6 @@ class ImitationConfig:
         if unknown:
             raise ValueError(f"unknown imitation key(s) {unknown}; valid: {sorted(valid)}")
         return cls(**dict(data))
-
-
-@dataclass(frozen=True)
-class Demonstrations:
-    """Expert steps of finished episodes, episode after episode.
-
-    Attributes:
-        observations: (N, D) float32 flattened observations (the training key order).
-        actions: (N, 2) float32 the expert's normalised actions.
-        returns: (N,) float32 discounted return from each step [reward units].
-        episode: (N,) int episode index (0..n_episodes-1) of each step.
-        n_episodes, n_collisions, n_successes: finished episodes and their outcomes.
-        env_steps: env steps run (= N: every episode is recorded whole).
-        wall_time: [s] of the collection.
-    """
-
-    observations: np.ndarray
-    actions: np.ndarray
-    returns: np.ndarray
-    episode: np.ndarray
-    n_episodes: int
-    n_collisions: int
-    n_successes: int
-    env_steps: int
-    wall_time: float
-
-
-def _discounted(rewards: Sequence[float], gamma: float) -> np.ndarray:
-    """(T,) discounted returns of one episode's rewards (0 after its last step)."""
-    out = np.empty(len(rewards), dtype=np.float64)
-    acc = 0.0
-    for t in range(len(rewards) - 1, -1, -1):
-        acc = rewards[t] + gamma * acc
-        out[t] = acc
-    return out
-
-
-def _collect_env(
-    config: EnvConfig, keys: tuple[str, ...], expert: str, seed: int, quota: int,
-    gamma: float,
-) -> dict[str, Any]:  # fmt: skip
-    """One env's demonstrations: whole episodes from ``seed`` until >= ``quota`` steps."""
-    from agents.evaluation import make_env
-    from agents.policies import get_policy
-    from agents.policy_base import flatten_observation
-
-    env = make_env(config)
-    policy = get_policy(expert, env_config=config)
-    obs_rows: list[np.ndarray] = []
-    act_rows: list[np.ndarray] = []
-    ret_rows: list[np.ndarray] = []
-    lengths: list[int] = []
-    collisions = successes = steps = 0
-    try:
-        obs, _ = env.reset(seed=seed)
-        while sum(lengths) < quota:
-            ep_obs, ep_act, ep_rew = [], [], []
-            done, start = False, True
-            metrics: dict[str, Any] = {}
-            while not done:
-                action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
-                action = np.asarray(action, dtype=np.float32).reshape(2)
-                ep_obs.append(flatten_observation(obs, keys))
-                ep_act.append(action)
-                obs, reward, terminated, truncated, info = env.step(action)
-                ep_rew.append(float(reward))
-                steps += 1
-                start, done = False, bool(terminated or truncated)
-                metrics = info.get("episode_metrics", {}) if done else metrics
-            obs_rows.append(np.stack(ep_obs))
-            act_rows.append(np.stack(ep_act))
-            ret_rows.append(_discounted(ep_rew, gamma))
-            lengths.append(len(ep_rew))
-            collisions += bool(metrics.get("collision", False))
-            successes += bool(metrics.get("success", False))
-            obs = _reset(env)
-    finally:
-        env.close()
-    return {
-        "observations": obs_rows, "actions": act_rows, "returns": ret_rows,
-        "collisions": collisions, "successes": successes, "steps": steps,
-    }  # fmt: skip
-
-
-def _reset(env: Any) -> Any:
-    """An unseeded reset (the env's stream continues), retried if no route is sampled."""
-    for attempt in range(RESET_TRIES):
-        try:
-            return env.reset()[0]
-        except ValueError as exc:
-            if attempt == RESET_TRIES - 1:
-                raise
-            logger.warning("demonstration env: reset failed (%s); drawing again", exc)
-    raise AssertionError("unreachable")
-
-
-def collect_demonstrations(
-    env_config: EnvConfig,
-    keys: Sequence[str],
-    config: ImitationConfig,
-    *,
-    seed: int,
-    gamma: float,
-) -> Demonstrations:
-    """The expert's demonstrations (see the module docstring); ``seed`` is used when
-    ``config.demo_seed`` is None. ``env_config.predictor`` must be a name or path."""
-    if not isinstance(env_config.predictor, str):
-        raise ValueError(
-            "demonstrations need the predictor as a registry name or checkpoint path, got "
-            f"{type(env_config.predictor).__name__}"
-        )
-    base = seed if config.demo_seed is None else config.demo_seed
-    quotas = np.diff(np.linspace(0, config.demo_steps, config.demo_envs + 1).round().astype(int))
-    jobs = [
-        (env_config, tuple(keys), config.expert, base + i, int(q), gamma)
-        for i, q in enumerate(quotas)
-    ]
-    t0 = time.perf_counter()
-    workers = min(config.demo_workers, config.demo_envs)
-    if workers == 1:
-        parts = [_collect_env(*job) for job in jobs]
-    else:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver")) as pool:
-            parts = list(pool.map(_collect_env, *zip(*jobs, strict=True)))
-    episodes = [(o, a, r) for p in parts for o, a, r in zip(
-        p["observations"], p["actions"], p["returns"], strict=True)]  # fmt: skip
-    demos = Demonstrations(
-        observations=np.concatenate([e[0] for e in episodes]).astype(np.float32),
-        actions=np.concatenate([e[1] for e in episodes]).astype(np.float32),
-        returns=np.concatenate([e[2] for e in episodes]).astype(np.float32),
-        episode=np.concatenate([np.full(len(e[2]), i) for i, e in enumerate(episodes)]),
-        n_episodes=len(episodes),
-        n_collisions=sum(p["collisions"] for p in parts),
-        n_successes=sum(p["successes"] for p in parts),
-        env_steps=sum(p["steps"] for p in parts),
-        wall_time=time.perf_counter() - t0,
-    )
-    logger.info(
-        "%s demonstrations: %d steps of %d episodes (collision %.2f, success %.2f) in %.1f s",
-        config.expert, len(demos.actions), demos.n_episodes,
-        demos.n_collisions / demos.n_episodes, demos.n_successes / demos.n_episodes,
-        demos.wall_time,
-    )  # fmt: skip
-    return demos
 
 
 @dataclass(frozen=True)
@@ -399,22 +260,50 @@ def warm_start(
     *,
     seed: int,
     gamma: float,
+    snapshot: Callable[[Path], None] | None = None,
+    snapshot_dir: Path | None = None,
 ) -> dict[str, Any]:
-    """Collect demonstrations and clone them into ``model.policy``; returns a JSON-able
-    record (``imitation.json`` of a run): the config, the demonstrations' size and
-    outcomes, the cloning's losses and both wall times [s]."""
-    demos = collect_demonstrations(env_config, keys, config, seed=seed, gamma=gamma)
-    clone = behaviour_clone(model.policy, demos, config, seed=seed)
+    """Demonstrations, cloning and DAgger rounds into ``model.policy`` (module docstring).
+
+    Args:
+        model: an SB3 on-policy model (its ``policy`` is changed in place).
+        env_config: the training env (predictor by name or path).
+        keys: flat observation entry order.
+        config: the warm start.
+        seed: torch/shuffling seed, and the demonstration seed when ``config.demo_seed``
+            is None.
+        gamma: discount of the value targets.
+        snapshot, snapshot_dir: DAgger only: ``snapshot(dir)`` saves the current model as
+            a trained-policy directory the worker processes load (``snapshot_dir``).
+
+    Returns:
+        A JSON-able record (``imitation.json`` of a run): the config, every round's
+        demonstrations and cloning, and the wall time [s] of collection and cloning.
+    """
+    if config.dagger_rounds and (snapshot is None or snapshot_dir is None):
+        raise ValueError("DAgger rounds need snapshot and snapshot_dir to hand the clone over")
+    base = seed if config.demo_seed is None else config.demo_seed
+    collect = {"expert": config.expert, "n_envs": config.demo_envs, "gamma": gamma,
+               "workers": config.demo_workers}  # fmt: skip
+    data = collect_demonstrations(env_config, keys, steps=config.demo_steps, seed=base, **collect)
+    rounds = [{"demonstrations": data.summary()}]
+    clone = behaviour_clone(model.policy, data, config, seed=seed)
+    rounds[0]["cloning"] = asdict(clone)
+    for r in range(1, config.dagger_rounds + 1):
+        assert snapshot is not None and snapshot_dir is not None
+        snapshot(snapshot_dir)
+        more = collect_demonstrations(
+            env_config, keys, steps=config.dagger_steps, seed=base + r * config.demo_envs,
+            learner=snapshot_dir, **collect,
+        )  # fmt: skip
+        data = concat([data, more])
+        clone = behaviour_clone(model.policy, data, config, seed=seed + r)
+        rounds.append({"demonstrations": more.summary(), "cloning": asdict(clone)})
     return {
         "config": asdict(config),
-        "demo_seed": seed if config.demo_seed is None else config.demo_seed,
-        "demonstrations": {
-            "steps": int(len(demos.actions)),
-            "env_steps": demos.env_steps,
-            "episodes": demos.n_episodes,
-            "collision_rate": demos.n_collisions / demos.n_episodes,
-            "success_rate": demos.n_successes / demos.n_episodes,
-            "wall_time_s": demos.wall_time,
-        },
-        "cloning": asdict(clone),
+        "demo_seed": base,
+        "steps": len(data),
+        "rounds": rounds,
+        "collection_s": sum(r["demonstrations"]["wall_time_s"] for r in rounds),
+        "cloning_s": sum(r["cloning"]["wall_time"] for r in rounds),
     }

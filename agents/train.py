@@ -257,13 +257,18 @@ def _warm_start(model: Any, config: TrainConfig, keys: list[str]) -> dict[str, A
     from agents.imitation import warm_start
 
     t0 = time.perf_counter()
+    warm = config.out / "warm_start"
+
+    def snapshot(path: Path) -> None:
+        save_trained_policy(model, path, run_metadata(model, config, keys))
+
     record = warm_start(
-        model, config.env_config, keys, config.imitation, seed=config.seed, gamma=config.gamma
-    )
+        model, config.env_config, keys, config.imitation, seed=config.seed,
+        gamma=config.gamma, snapshot=snapshot, snapshot_dir=warm,
+    )  # fmt: skip
     record["wall_time_s"] = time.perf_counter() - t0
     _write_json(config.out / "imitation.json", record)
-    # the cloned policy before any RL, loadable by path (DIR/warm_start)
-    save_trained_policy(model, config.out / "warm_start", run_metadata(model, config, keys))
+    snapshot(warm)  # the clone before any RL, loadable by path (DIR/warm_start)
     return record
 
 

@@ -9,17 +9,20 @@ import pytest
 import torch
 from test_agents_train import TINY_ENV, tiny_config
 
-from agents.imitation import (
-    ImitationConfig,
-    _discounted,
-    behaviour_clone,
-    collect_demonstrations,
-)
+from agents.demonstrations import collect_demonstrations, discounted
+from agents.imitation import ImitationConfig, behaviour_clone, warm_start
 from agents.sb3_spaces import observation_dict_space
 from agents.train import TrainConfig, build_model
 from agents.vec import make_vec_env
 
 TINY_IMITATION = {"demo_steps": 160, "demo_envs": 2, "demo_workers": 1, "epochs": 30}
+
+
+def _collect(cfg, keys, **kw):
+    imi = cfg.imitation
+    args = {"expert": imi.expert, "steps": imi.demo_steps, "n_envs": imi.demo_envs,
+            "seed": 0, "gamma": cfg.gamma, "workers": imi.demo_workers, **kw}  # fmt: skip
+    return collect_demonstrations(cfg.env_config, keys, **args)
 
 
 def _setup(tmp_path, **imitation):
@@ -30,14 +33,14 @@ def _setup(tmp_path, **imitation):
 
 
 def test_discounted_returns_exact():
-    assert _discounted([1.0, 0.0, 2.0], 0.5).tolist() == [1.5, 1.0, 2.0]
-    assert _discounted([], 0.9).tolist() == []
+    assert discounted([1.0, 0.0, 2.0], 0.5).tolist() == [1.5, 1.0, 2.0]
+    assert discounted([], 0.9).tolist() == []
 
 
 def test_cloning_fits_the_expert_better_than_untrained(tmp_path):
     cfg, keys, model = _setup(tmp_path)
-    demos = collect_demonstrations(cfg.env_config, keys, cfg.imitation, seed=0, gamma=cfg.gamma)
-    assert len(demos.actions) >= 160 and demos.env_steps == len(demos.actions)
+    demos = _collect(cfg, keys)
+    assert len(demos) >= 160
     assert demos.observations.shape == (len(demos.actions), model.observation_space.shape[0])
     assert np.abs(demos.actions).max() <= 1.0
     # every episode is whole: its last step's return is that step's reward, >0 steps
@@ -61,7 +64,7 @@ def test_same_seed_same_demonstrations_and_weights(tmp_path):
     runs = []
     for i in range(2):
         cfg, keys, model = _setup(tmp_path / str(i), epochs=3)
-        demos = collect_demonstrations(cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99)
+        demos = _collect(cfg, keys)
         behaviour_clone(model.policy, demos, cfg.imitation, seed=0)
         runs.append((demos, [p.detach().numpy().copy() for p in model.policy.parameters()]))
     (d0, w0), (d1, w1) = runs
@@ -75,7 +78,9 @@ def test_same_seed_same_demonstrations_and_weights(tmp_path):
     [
         ({"expert": "bogus"}, "imitation.expert must be one of"),
         ({"demo_steps": 0}, "imitation.demo_steps must be a positive integer"),
-        ({"demo_steps": 4, "demo_envs": 8}, "must be >= demo_envs"),
+        ({"demo_steps": 4, "demo_envs": 8}, r"imitation.demo_steps \(4\) must be >= demo_envs"),
+        ({"dagger_steps": 4, "demo_envs": 8}, r"imitation.dagger_steps \(4\) must be >= demo"),
+        ({"dagger_rounds": -1}, "imitation.dagger_rounds must be an integer >= 0"),
         ({"epochs": 1.5}, "imitation.epochs must be a positive integer"),
         ({"demo_seed": -1}, "imitation.demo_seed must be an integer >= 0 or null"),
         ({"log_std": 3.0}, r"imitation.log_std must be a number in \[-5, 2\]"),
@@ -128,18 +133,34 @@ def test_warm_started_training_run(tmp_path):
     from agents.train import mean_reward_on_set, train_policy
 
     cfg, keys, model = _setup(tmp_path, demo_steps=400, epochs=20)
-    one = collect_demonstrations(cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99)
-    two = collect_demonstrations(
-        cfg.env_config, keys, ImitationConfig(**{**TINY_IMITATION, "demo_steps": 400,
-                                                 "demo_workers": 2}), seed=0, gamma=0.99)  # fmt: skip
+    one = _collect(cfg, keys)
+    two = _collect(cfg, keys, workers=2)
     assert np.array_equal(one.actions, two.actions)
     untrained = mean_reward_on_set(model, cfg)
     run = tiny_config(tmp_path / "full", timesteps=512, env=TINY_ENV,
                       imitation={**TINY_IMITATION, "demo_steps": 400, "epochs": 20})  # fmt: skip
     result = train_policy(run)
     record = json.loads((run.out / "imitation.json").read_text())
-    assert record["demonstrations"]["steps"] >= 400
-    assert record["cloning"]["action_mse_after"] < record["cloning"]["action_mse_before"]
+    assert record["rounds"][0]["demonstrations"]["steps"] >= 400
+    cloning = record["rounds"][0]["cloning"]
+    assert cloning["action_mse_after"] < cloning["action_mse_before"]
     cloned = mean_reward_on_set(get_policy(run.out / "warm_start"), run)
     assert cloned > untrained
     assert result.timesteps == 512
+
+
+def test_dagger_round_labels_the_clones_states(tmp_path):
+    """A DAgger round: the clone drives, the expert labels; the set grows by that round."""
+    cfg, keys, model = _setup(tmp_path, demo_steps=80, dagger_rounds=1, dagger_steps=80, epochs=5)
+    from agents.train import run_metadata, save_trained_policy
+
+    def snapshot(path):
+        save_trained_policy(model, path, run_metadata(model, cfg, keys))
+
+    record = warm_start(model, cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99,
+                        snapshot=snapshot, snapshot_dir=tmp_path / "snap")  # fmt: skip
+    first, second = (r["demonstrations"]["steps"] for r in record["rounds"])
+    assert first >= 80 and second >= 80 and record["steps"] == first + second
+    assert (tmp_path / "snap" / "model.zip").is_file()
+    with pytest.raises(ValueError, match="DAgger rounds need snapshot"):
+        warm_start(model, cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99)
