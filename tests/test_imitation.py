@@ -164,3 +164,17 @@ def test_dagger_round_labels_the_clones_states(tmp_path):
     assert (tmp_path / "snap" / "model.zip").is_file()
     with pytest.raises(ValueError, match="DAgger rounds need snapshot"):
         warm_start(model, cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99)
+
+
+def test_policy_train_imitation_options_parse():
+    from thor_sim.cli.policy import parse_imitation
+
+    assert parse_imitation(0, None) is None
+    assert parse_imitation(12000, ["dagger_rounds=2", "log_std=-0.5", "demo_seed=1000"]) == {
+        "demo_steps": 12000,
+        "dagger_rounds": 2,
+        "log_std": -0.5,
+        "demo_seed": 1000,
+    }
+    with pytest.raises(ValueError, match="set the demonstration steps with --imitation-steps"):
+        parse_imitation(100, ["demo_steps=5"])
