@@ -65,11 +65,13 @@ class ImitationConfig:
         value_coef: weight of the value loss.
         validation_fraction: share of the episodes (the last ones) held out of the cloning.
         dagger_rounds: DAgger rounds after the first cloning (0 = plain behaviour cloning).
+            The defaults (12 000 + 2 × 8 000 steps) are the measured recipe
+            (docs/training.md).
         dagger_steps: env steps the clone drives per round (all envs together).
     """
 
     expert: str = "predictive-mpc"
-    demo_steps: int = 20_000
+    demo_steps: int = 12_000
     demo_envs: int = 8
     demo_seed: int | None = None
     demo_workers: int = 2
@@ -80,8 +82,8 @@ class ImitationConfig:
     value_pretrain: bool = True
     value_coef: float = 0.05
     validation_fraction: float = 0.1
-    dagger_rounds: int = 0
-    dagger_steps: int = 10_000
+    dagger_rounds: int = 2
+    dagger_steps: int = 8_000
 
     def __post_init__(self) -> None:
         from agents.policies import available_policies

@@ -15,7 +15,9 @@ from agents.sb3_spaces import observation_dict_space
 from agents.train import TrainConfig, build_model
 from agents.vec import make_vec_env
 
-TINY_IMITATION = {"demo_steps": 160, "demo_envs": 2, "demo_workers": 1, "epochs": 30}
+TINY_IMITATION = {
+    "demo_steps": 160, "demo_envs": 2, "demo_workers": 1, "epochs": 30, "dagger_rounds": 0,
+}  # fmt: skip
 
 
 def _collect(cfg, keys, **kw):

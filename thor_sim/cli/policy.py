@@ -118,7 +118,8 @@ def train(
         "--imitation-steps",
         min=0,
         help="Warm start: env steps of expert demonstrations (predictive-mpc) cloned into "
-        "the policy before PPO; 0 = off. Written to DIR/imitation.json and DIR/warm_start.",
+        "the policy before PPO, then 2 DAgger rounds of 8000 steps (--imitation "
+        "dagger_rounds=0: plain cloning); 0 = off. Writes DIR/imitation.json, DIR/warm_start.",
     ),
     imitation: Annotated[
         list[str] | None,
