@@ -23,6 +23,37 @@ TINY_ENV: dict[str, Any] = {
 }
 
 
+# A tiny, easy task: TINY_ENV with a progress-dominated reward (training tests).
+EASY_ENV: dict[str, Any] = {
+    **TINY_ENV,
+    "reward": {"discomfort": 0.0, "predicted_collision": 0.0, "collision": -1.0, "goal": 1.0},
+}
+
+
+def tiny_train_config(out: Path, **kw: Any) -> Any:
+    """A :class:`agents.train.TrainConfig` small enough for tests (4 in-process envs,
+    64-step rollouts, :data:`EASY_ENV`, no checkpoints or evaluations); ``kw`` overrides."""
+    from agents.train import TrainConfig
+
+    base: dict[str, Any] = dict(
+        out=out,
+        predictor="none",
+        n_envs=4,
+        n_workers=1,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=10,
+        learning_rate=1e-3,
+        env=EASY_ENV,
+        checkpoint_freq=0,
+        eval_freq=0,
+        eval_episodes=10,
+        seed=0,
+    )
+    base.update(kw)
+    return TrainConfig(**base)
+
+
 def build_policy_dir(out: Path, *, algo: str = "ppo", policy_kwargs: dict | None = None) -> Path:
     """An untrained (randomly initialised, seeded) SB3 model saved as `thor-sim policy train`
     saves it: ``out/model.zip`` + ``out/policy.json``. Returns ``out``."""

@@ -7,26 +7,14 @@ import json
 
 import pytest
 import torch
-from policy_files import TINY_ENV
+from policy_files import TINY_ENV, tiny_train_config
 
-from agents.train import PPO_OPTIMIZER_KWARGS, TrainConfig, build_model, policy_kwargs_for
+from agents.train import PPO_OPTIMIZER_KWARGS, build_model, policy_kwargs_for
 from agents.vec import make_vec_env
 
 
 def _config(tmp_path, **kw):
-    base = dict(
-        out=tmp_path,
-        predictor="none",
-        n_envs=1,
-        n_workers=1,
-        n_steps=16,
-        batch_size=16,
-        env=TINY_ENV,
-        checkpoint_freq=0,
-        eval_freq=0,
-    )
-    base.update(kw)
-    return TrainConfig(**base)
+    return tiny_train_config(tmp_path, n_envs=1, n_steps=16, batch_size=16, env=TINY_ENV, **kw)
 
 
 def test_ppo_recipe_uses_sb3s_adam_eps_as_one_fused_kernel(tmp_path):

@@ -9,45 +9,16 @@ import sys
 import numpy as np
 import pytest
 import torch
+from policy_files import EASY_ENV, tiny_train_config
 
 from agents.evaluation import run_episode
 from agents.policies import TrainedPolicy, get_policy
-from agents.train import TrainConfig, build_model, mean_reward_on_set, train_policy
+from agents.train import build_model, mean_reward_on_set, train_policy
 from agents.vec import make_vec_env
-
-# A tiny, easy task: 8 s episodes on one recording, no predictor, progress-dominated reward.
-TINY_ENV = {
-    "time_limit": 8.0,
-    "n_people": 2,
-    "n_rays": 8,
-    "recording": "THOR-Magni_SYN_SC2_R1.csv",
-    "min_route_length": 4.0,
-    "reward": {"discomfort": 0.0, "predicted_collision": 0.0, "collision": -1.0, "goal": 1.0},
-}
-
-
-def tiny_config(out, **kw):
-    base = dict(
-        out=out,
-        predictor="none",
-        n_envs=4,
-        n_workers=1,
-        n_steps=64,
-        batch_size=64,
-        n_epochs=10,
-        learning_rate=1e-3,
-        env=TINY_ENV,
-        checkpoint_freq=0,
-        eval_freq=0,
-        eval_episodes=10,
-        seed=0,
-    )
-    base.update(kw)
-    return TrainConfig(**base)
 
 
 def test_training_improves_reward_on_fixed_episode_set(tmp_path):
-    cfg = tiny_config(
+    cfg = tiny_train_config(
         tmp_path / "run", timesteps=4096, checkpoint_freq=2048, eval_freq=2048, eval_episodes=5
     )
     untrained = mean_reward_on_set(
@@ -84,11 +55,11 @@ def test_training_improves_reward_on_fixed_episode_set(tmp_path):
     assert meta["observation_keys"] == sorted(meta["observation_keys"])
     # The trained policy runs through the same evaluation loop as scripted ones, by path,
     # on Dict observations (single and batched).
-    metrics = run_episode({**TINY_ENV, "predictor": "none"}, str(out), seed=10_000)
+    metrics = run_episode({**EASY_ENV, "predictor": "none"}, str(out), seed=10_000)
     assert metrics["episode_steps"] >= 1
     from envs.warehouse_nav import WarehouseNavEnv
 
-    obs, _ = WarehouseNavEnv(**TINY_ENV, predictor="none").reset(seed=1)
+    obs, _ = WarehouseNavEnv(**EASY_ENV, predictor="none").reset(seed=1)
     single, _ = policy.predict(obs, deterministic=True)
     batch, _ = policy.predict({k: np.stack([v, v]) for k, v in obs.items()}, deterministic=True)
     assert single.shape == (2,) and batch.shape == (2, 2)
@@ -100,7 +71,7 @@ def _cli_train(out, seed):
     cmd = [sys.executable, "-m", "thor_sim.cli.main", "policy", "train", "--out", str(out)]
     cmd += ["--predictor", "none", "--timesteps", "512", "--n-envs", "4", "--n-steps", "64"]
     cmd += ["--seed", str(seed), "--eval-freq", "256", "--eval-episodes", "2", "--json"]
-    for key, value in TINY_ENV.items():
+    for key, value in EASY_ENV.items():
         cmd += ["--env", f"{key}={json.dumps(value)}"]
     done = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(done.stdout)
@@ -123,7 +94,7 @@ def test_same_seed_gives_identical_weights_and_eval(tmp_path):
 
 
 def test_trained_policy_rejects_mismatched_observation(tmp_path):
-    cfg = tiny_config(tmp_path / "run", timesteps=256)
+    cfg = tiny_train_config(tmp_path / "run", timesteps=256)
     train_policy(cfg)
     from envs.warehouse_nav import WarehouseNavEnv
 
@@ -149,12 +120,12 @@ def test_trained_policy_rejects_mismatched_observation(tmp_path):
 )
 def test_train_config_errors(tmp_path, kw, message):
     with pytest.raises(ValueError, match=message):
-        tiny_config(tmp_path, **{"timesteps": 10, **kw})
+        tiny_train_config(tmp_path, **{"timesteps": 10, **kw})
 
 
 def test_sharded_vec_env_equals_in_process(tmp_path):
     """Two shards (one in a subprocess) step exactly like one in-process VecEnv."""
-    env = {**TINY_ENV, "predictor": "cvm"}
+    env = {**EASY_ENV, "predictor": "cvm"}
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(40, 4, 2)).astype(np.float32)
     runs = []
@@ -172,7 +143,7 @@ def test_sharded_vec_env_equals_in_process(tmp_path):
 
 
 def test_flat_extractor_still_available(tmp_path):
-    result = train_policy(tiny_config(tmp_path / "flat", timesteps=256, extractor="flat"))
+    result = train_policy(tiny_train_config(tmp_path / "flat", timesteps=256, extractor="flat"))
     meta = json.loads((result.out / "policy.json").read_text())
     assert meta["policy_kwargs"] == {
         "net_arch": [64, 64],
@@ -185,7 +156,7 @@ def test_flat_extractor_still_available(tmp_path):
 def test_set_extractor_improves_on_untrained_policy(tmp_path):
     """The default recipe (set extractor, cvm forecasts, 2 workers) on a tiny task: the
     trained policy's mean return on a fixed episode set clearly beats the untrained one's."""
-    cfg = tiny_config(tmp_path / "run", predictor="cvm", timesteps=20_480, n_workers=2)
+    cfg = tiny_train_config(tmp_path / "run", predictor="cvm", timesteps=20_480, n_workers=2)
     untrained = mean_reward_on_set(
         build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0)), cfg
     )
@@ -197,7 +168,7 @@ def test_set_extractor_improves_on_untrained_policy(tmp_path):
 def _shipped_dir(tmp_path, key):
     """A trained tiny policy directory with shipped.json recording data hash ``key``."""
     out = tmp_path / "ppo-cvm"
-    train_policy(tiny_config(out, timesteps=128, n_steps=32, batch_size=32))
+    train_policy(tiny_train_config(out, timesteps=128, n_steps=32, batch_size=32))
     (out / "shipped.json").write_text(json.dumps({"data_hash": key}))
     return out
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from test_agents_train import TINY_ENV, tiny_config
+from policy_files import EASY_ENV, tiny_train_config
 
 from agents.demonstrations import collect_demonstrations, discounted
 from agents.imitation import ImitationConfig, behaviour_clone, warm_start
@@ -28,7 +28,9 @@ def _collect(cfg, keys, **kw):
 
 
 def _setup(tmp_path, **imitation):
-    cfg = tiny_config(tmp_path / "run", timesteps=256, imitation={**TINY_IMITATION, **imitation})
+    cfg = tiny_train_config(
+        tmp_path / "run", timesteps=256, imitation={**TINY_IMITATION, **imitation}
+    )
     keys = list(observation_dict_space(cfg.env_config).spaces)
     model = build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0), keys)
     return cfg, keys, model
@@ -139,7 +141,7 @@ def test_warm_started_training_run(tmp_path):
     two = _collect(cfg, keys, workers=2)
     assert np.array_equal(one.actions, two.actions)
     untrained = mean_reward_on_set(model, cfg)
-    run = tiny_config(tmp_path / "full", timesteps=512, env=TINY_ENV,
+    run = tiny_train_config(tmp_path / "full", timesteps=512, env=EASY_ENV,
                       imitation={**TINY_IMITATION, "demo_steps": 400, "epochs": 20})  # fmt: skip
     result = train_policy(run)
     record = json.loads((run.out / "imitation.json").read_text())
