@@ -31,9 +31,6 @@ from envs.config import EnvConfig
 
 logger = logging.getLogger(__name__)
 
-RESET_TRIES = 5
-"""Unseeded resets retried this many times when the env cannot sample an episode."""
-
 
 @dataclass(frozen=True)
 class Demonstrations:
@@ -106,6 +103,7 @@ def _collect_env(
     from agents.evaluation import make_env
     from agents.policies import get_policy
     from agents.policy_base import flatten_observation
+    from agents.vec import unseeded_reset
 
     env = make_env(config)
     policy = get_policy(expert, env_config=config)
@@ -136,22 +134,10 @@ def _collect_env(
             rows["returns"].append(discounted(ep_rew, gamma))
             collisions += bool(metrics.get("collision", False))
             successes += bool(metrics.get("success", False))
-            obs = _reset(env)
+            obs = unseeded_reset(env, "demonstration env")[0]
     finally:
         env.close()
     return {**rows, "collisions": collisions, "successes": successes}
-
-
-def _reset(env: Any) -> Any:
-    """An unseeded reset (the env's stream continues), retried if no route is sampled."""
-    for attempt in range(RESET_TRIES):
-        try:
-            return env.reset()[0]
-        except ValueError as exc:
-            if attempt == RESET_TRIES - 1:
-                raise
-            logger.warning("demonstration env: reset failed (%s); drawing again", exc)
-    raise AssertionError("unreachable")
 
 
 def collect_demonstrations(

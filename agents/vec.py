@@ -31,6 +31,21 @@ AUTO_RESET_TRIES: Final[int] = 5
 
 logger = logging.getLogger(__name__)
 
+
+def unseeded_reset(env: Any, who: str) -> tuple[Any, dict[str, Any]]:
+    """``env.reset()`` continuing the env's random stream; a rare failure to sample a
+    route (ValueError) is retried with the next draws, up to :data:`AUTO_RESET_TRIES`
+    times, each failure logged as a warning naming ``who``."""
+    for attempt in range(AUTO_RESET_TRIES):
+        try:
+            return env.reset()
+        except ValueError as exc:
+            if attempt == AUTO_RESET_TRIES - 1:
+                raise
+            logger.warning("%s: reset failed (%s); drawing again", who, exc)
+    raise AssertionError("unreachable")
+
+
 _TRANSPARENT_WRAPPERS: tuple[type, ...] = (
     gym.wrappers.OrderEnforcing,
     gym.wrappers.PassiveEnvChecker,
@@ -124,16 +139,8 @@ class BatchedForecastVecEnv(DummyVecEnv):
 
     def _auto_reset(self, idx: int) -> Any:
         if self._schedule is None:
-            # Unseeded resets continue the env's RNG; a rare failure to sample a route
-            # (ValueError) is retried with the next draws rather than ending training.
-            for attempt in range(AUTO_RESET_TRIES):
-                try:
-                    obs, self.reset_infos[idx] = self.envs[idx].reset()
-                    break
-                except ValueError as exc:
-                    if attempt == AUTO_RESET_TRIES - 1:
-                        raise
-                    logger.warning("env %d: auto-reset failed (%s); drawing again", idx, exc)
+            # A rare failure to sample a route is retried rather than ending training.
+            obs, self.reset_infos[idx] = unseeded_reset(self.envs[idx], f"env {idx} auto-reset")
         else:
             seed = self._schedule[self._next_episode % len(self._schedule)]
             self._next_episode += 1
