@@ -99,6 +99,19 @@ def test_format_a_tracklets_exact() -> None:
     np.testing.assert_array_equal(t.tracklet_id, [1, 2])
 
 
+def test_format_a_floats_are_parsed_exactly(tmp_path: Path) -> None:
+    """Every written float (shortest round-trip repr) reads back bit-identically: the
+    built-in data's hash, and every checkpoint keyed to it, must not depend on a parser."""
+    frame = _act_frame()
+    rng = np.random.default_rng(0)
+    x = frame["x"].astype(float).to_numpy() + rng.uniform(0.0, 0.01, len(frame))
+    y = frame["y"].astype(float).to_numpy() + rng.uniform(0.0, 0.01, len(frame))
+    frame["x"], frame["y"] = [repr(float(v)) for v in x], [repr(float(v)) for v in y]
+    t = load_tracklets(_write(frame, tmp_path / "floats.csv"))
+    np.testing.assert_array_equal(t.positions[..., 0].ravel(), x)
+    np.testing.assert_array_equal(t.positions[..., 1].ravel(), y)
+
+
 def test_format_a_recordings() -> None:
     (rec,) = load_recordings(ACT)
     assert rec.name == "THOR-Magni_120522_SC3A_R1.csv" and rec.scenario == "Scenario_3"

@@ -56,3 +56,18 @@ def test_cached_checkpoint_wins_without_hashing(shipped_tf, tmp_path, monkeypatc
 def test_data_hash_is_content_based():
     assert data_hash(walkers(16, seed=3)) == data_hash(walkers(16, seed=3))
     assert data_hash(walkers(16, seed=3)) != data_hash(walkers(16, seed=4))
+
+
+def test_every_shipped_checkpoint_is_for_the_current_builtin_data():
+    """The packaged checkpoints are used as they are (no retraining on a fresh clone)."""
+    from predictors.checkpoint import read_checkpoint
+    from predictors.defaults import data_hash as tracklets_hash
+    from thor_sim.data.builtin import default_tracklets
+
+    current = tracklets_hash(default_tracklets())
+    recorded = {
+        path.name: read_checkpoint(path).get("extra", {}).get("data_hash")
+        for path in sorted(registry.SHIPPED_DIR.glob("*.pt"))
+    }
+    assert len(recorded) == 8
+    assert recorded == dict.fromkeys(recorded, current)
