@@ -22,12 +22,13 @@ as images and warns on 2-D ones). Robot frame: x forward, y left.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 from predictors import Forecast
 from thor_sim.data.model import PREDICTION_LENGTH
@@ -113,19 +114,127 @@ class Observed:
     """What building one observation found out, for the reward and the episode log.
 
     Attributes:
-        people_d2: squared centre distances [m²] robot–every visible person (M floats).
+        people_d2: (M,) squared centre distances [m²] robot–every visible person.
         finite: (F,) bool per forecast row, True where the forecast is all finite (None
             without a forecast).
         forecast_world: (F', 2) world-frame finite forecasts (F', 12, 2) [m], or None.
     """
 
-    people_d2: list[float]
+    people_d2: np.ndarray
     finite: np.ndarray | None
     forecast_world: np.ndarray | None
 
 
+@njit(cache=True)
+def _fill(
+    out: np.ndarray,
+    offsets: np.ndarray,
+    n_people: int,
+    people: np.ndarray,
+    robot: np.ndarray,
+    forecast_rows: np.ndarray,
+    forecast_positions: np.ndarray,
+    forecast_probs: np.ndarray,
+    ranges: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Compiled body of :meth:`RobotObservation.observe`: write one observation into the
+    zeroed float32 buffer ``out`` and clip it into [``low``, ``high``].
+
+    ``offsets``: buffer offsets of robot, people_position, people_velocity, people_class,
+    people_action, people_mask, forecast, forecast_mask, forecast_action_probs, ranges,
+    pose. ``people`` (M, 7): row, x, y, vx, vy, class, action. ``robot`` (11,): x, y,
+    cos, sin of the heading, goal x, y, velocity x, y, turn rate, wrapped heading, and
+    1.0 when ``forecast_probs`` (F, 12, 14) holds action probabilities (else it is
+    unused). Returns the squared centre distances (M,) [m²] and, per forecast row (F,),
+    whether its forecast is all finite.
+    """
+    px, py, c, s = robot[0], robot[1], robot[2], robot[3]
+    o_pos, o_vel, o_cls, o_act, o_mask = offsets[1], offsets[2], offsets[3], offsets[4], offsets[5]
+    # World → robot frame: (x, y) -> (x c + y s, -x s + y c).
+    gx, gy, vx, vy = robot[4] - px, robot[5] - py, robot[6], robot[7]
+    out[0] = gx * c + gy * s
+    out[1] = gx * -s + gy * c
+    out[2] = vx * c + vy * s
+    out[3] = vx * -s + vy * c
+    out[4] = robot[8]
+    m = people.shape[0]
+    d2 = np.empty(m)
+    for j in range(m):
+        dx, dy = people[j, 1] - px, people[j, 2] - py
+        d2[j] = dx * dx + dy * dy
+    order = np.argsort(d2, kind="mergesort")[:n_people]  # nearest first, ties by order
+    k = order.shape[0]
+    slot_rows = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        j = order[i]
+        slot_rows[i] = int(people[j, 0])
+        dx, dy = people[j, 1] - px, people[j, 2] - py
+        pvx, pvy = people[j, 3], people[j, 4]
+        out[o_pos + 2 * i] = dx * c + dy * s
+        out[o_pos + 2 * i + 1] = dx * -s + dy * c
+        out[o_vel + 2 * i] = pvx * c + pvy * s
+        out[o_vel + 2 * i + 1] = pvx * -s + pvy * c
+        out[o_cls + N_CLASSES * i + int(people[j, 5])] = 1.0
+        act = int(people[j, 6])
+        if act >= 0:  # NO_ACTION: all zeros
+            out[o_act + N_ACTIONS * i + act] = 1.0
+        out[o_mask + i] = 1.0
+    n_f, horizon = forecast_positions.shape[0], forecast_positions.shape[1]
+    finite = np.ones(n_f, dtype=np.bool_)
+    o_f, o_fmask, o_fprob = offsets[6], offsets[7], offsets[8]
+    for j in range(n_f):
+        for t in range(horizon):
+            if not (
+                np.isfinite(forecast_positions[j, t, 0])
+                and np.isfinite(forecast_positions[j, t, 1])
+            ):
+                finite[j] = False
+                break
+        if not finite[j]:
+            continue
+        slot = -1
+        for i in range(k):
+            if slot_rows[i] == forecast_rows[j]:
+                slot = i
+                break
+        if slot < 0:
+            continue
+        base = o_f + slot * horizon * 2
+        for t in range(horizon):
+            dx = forecast_positions[j, t, 0] - px
+            dy = forecast_positions[j, t, 1] - py
+            out[base + 2 * t] = dx * c + dy * s
+            out[base + 2 * t + 1] = dx * -s + dy * c
+        out[o_fmask + slot] = 1.0
+        if robot[10] > 0.0:
+            base = o_fprob + slot * horizon * N_ACTIONS
+            for t in range(horizon):
+                for a in range(N_ACTIONS):
+                    out[base + N_ACTIONS * t + a] = forecast_probs[j, t, a]
+    o_r = offsets[9]
+    for i in range(ranges.shape[0]):
+        out[o_r + i] = ranges[i]
+    o_pose = offsets[10]
+    out[o_pose], out[o_pose + 1], out[o_pose + 2] = px, py, robot[9]
+    for i in range(out.shape[0]):  # clip; NaN stays NaN
+        v = out[i]
+        if v < low[i]:
+            out[i] = low[i]
+        elif v > high[i]:
+            out[i] = high[i]
+    return d2, finite
+
+
+def people_array(people: Sequence[tuple[int, float, float, float, float, int, int]]) -> np.ndarray:
+    """(M, 7) float64 rows ``(row, x, y, vx, vy, class, action)`` of ``people``."""
+    return np.array(people, dtype=np.float64).reshape(len(people), 7)
+
+
 class RobotObservation:
-    """Owns the observation space and builds observations into one float32 buffer."""
+    """Owns the observation space and builds each observation into a fresh float32 buffer
+    (one compiled pass, :func:`_fill`)."""
 
     def __init__(self, schema: ObservationSchema) -> None:
         self.schema = schema
@@ -136,7 +245,7 @@ class RobotObservation:
             size = math.prod(shape)
             self._slices[name] = (offset, offset + size)
             offset += size
-        self._buffer = np.zeros(offset, dtype=np.float32)
+        self._size = offset
         self._low = np.concatenate(
             [np.full(math.prod(s), lo, np.float32) for lo, _, s in entries.values()]
         )
@@ -144,18 +253,18 @@ class RobotObservation:
             [np.full(math.prod(s), hi, np.float32) for _, hi, s in entries.values()]
         )
         self._entry_slices = tuple((name, a, b) for name, (a, b) in self._slices.items())
-        self._views = {
-            name: self._buffer[a:b].reshape(entries[name][2])
-            for name, (a, b) in self._slices.items()
-        }
         self.ray_angles = 2 * np.pi * np.arange(schema.n_rays) / schema.n_rays
-        # The robot and people entries come first, in this order (built in Python).
-        head = ("robot", "people_position", "people_velocity", "people_class", "people_action")
-        assert list(entries)[:6] == [*head, "people_mask"]
-        self._head_offsets = tuple(self._slices[n][0] for n in (*head[1:], "people_mask"))
-        # robot, people_position and people_velocity: one run of numbers; the class,
-        # action and mask entries after them are zeros and ones (set by index).
-        self._numbers_template = [0.0] * self._slices["people_class"][0]
+        # The compiled builder (_fill) writes the entries at these offsets, in this order.
+        order = (
+            "robot", "people_position", "people_velocity", "people_class", "people_action",
+            "people_mask", "forecast", "forecast_mask", "forecast_action_probs", "ranges",
+            "pose",
+        )  # fmt: skip
+        assert tuple(entries) == order
+        self._offsets = np.array([self._slices[n][0] for n in order], dtype=np.int64)
+        self._no_positions = np.zeros((0, PREDICTION_LENGTH, 2))
+        self._no_probs = np.zeros((0, PREDICTION_LENGTH, N_ACTIONS))
+        self._no_rows = np.zeros(0, dtype=np.int64)
 
     def space(self) -> spaces.Dict:
         """See :meth:`ObservationSchema.space`."""
@@ -171,7 +280,9 @@ class RobotObservation:
         forecast: Forecast | None,
         forecast_rows: np.ndarray,
         ranges: np.ndarray,
-        people: list[tuple[int, float, float, float, float, int, int]] | None = None,
+        people: np.ndarray
+        | Sequence[tuple[int, float, float, float, float, int, int]]
+        | None = None,
     ) -> tuple[dict[str, np.ndarray], Observed]:
         """The observation at grid step ``g`` and what it found.
 
@@ -181,78 +292,53 @@ class RobotObservation:
             goal: (2,) [m] world frame.
             forecast, forecast_rows: the predictor's output for recording rows (F,).
             ranges: (R,) [m] range readings.
-            people: the visible people ``(row, x, y, vx, vy, class, action)`` at ``g``;
-                None = ``tables.visible_py[g]`` (the log; the env passes the simulated
-                people under ``human_model: reactive``).
+            people: the visible people ``(row, x, y, vx, vy, class, action)`` at ``g``, as
+                an (M, 7) array or tuples; None = ``tables.visible_arrays[g]`` (the log;
+                the env passes the simulated people under ``human_model: reactive``).
 
         Returns fresh arrays (entries clipped into their boxes; world positions far
         outside the lab are clipped).
         """
         pos, heading, velocity, turn_rate = robot
-        k = self.schema.n_people
         c, s = math.cos(heading), math.sin(heading)
-        px, py = pos.tolist()
-        # The head of the buffer (robot and people entries) is built in Python: a handful
-        # of people, where plain Python beats per-entry numpy calls. The numbers go into
-        # one list, the one-hot and mask entries are indices of ones. World → robot
-        # frame: (x, y) -> (x c + y s, -x s + y c).
-        head = self._numbers_template.copy()
-        ones: list[int] = []
-        gx, gy = goal.tolist()
-        gx, gy = gx - px, gy - py
-        vx, vy = velocity.tolist()
-        head[0:4] = [gx * c + gy * s, gx * -s + gy * c, vx * c + vy * s, vx * -s + vy * c]
-        head[4] = turn_rate
         if people is None:
-            people = tables.visible_py[g]
-        d2 = [(x - px) * (x - px) + (y - py) * (y - py) for _, x, y, _, _, _, _ in people]
-        order = sorted(range(len(people)), key=d2.__getitem__)[:k]
-        o_pos, o_vel, o_cls, o_act, o_mask = self._head_offsets
-        rows = []
-        for i, j in enumerate(order):
-            row, x, y, pvx, pvy, cls, act = people[j]
-            rows.append(row)
-            dx, dy = x - px, y - py
-            head[o_pos + 2 * i] = dx * c + dy * s
-            head[o_pos + 2 * i + 1] = dx * -s + dy * c
-            head[o_vel + 2 * i] = pvx * c + pvy * s
-            head[o_vel + 2 * i + 1] = pvx * -s + pvy * c
-            ones.append(o_cls + N_CLASSES * i + cls)
-            if act >= 0:  # NO_ACTION: all zeros
-                ones.append(o_act + N_ACTIONS * i + act)
-            ones.append(o_mask + i)
-        buf, out = self._buffer, self._views
-        buf.fill(0.0)
-        buf[: len(head)] = head
-        if ones:
-            buf[ones] = 1.0
-        finite = forecast_world = None
-        if forecast is not None and len(forecast_rows):
-            # A NaN/inf anywhere in a forecast makes its sum non-finite (one reduction).
-            finite = np.isfinite(forecast.positions.sum(axis=(1, 2)))
-            finite_list = finite.tolist()
-            if all(finite_list):
+            people = tables.visible_arrays[g]
+        elif not isinstance(people, np.ndarray):
+            people = people_array(people)
+        has_forecast = forecast is not None and len(forecast_rows) > 0
+        if has_forecast:
+            assert forecast is not None
+            positions = forecast.positions
+            probs = forecast.action_probs
+            rows = np.asarray(forecast_rows, dtype=np.int64)
+        else:
+            positions, probs, rows = self._no_positions, None, self._no_rows
+        px, py = pos.tolist()
+        (gx, gy), (vx, vy) = goal.tolist(), velocity.tolist()
+        wrapped = (heading + math.pi) % (2 * math.pi) - math.pi
+        state = np.array(
+            (px, py, c, s, gx, gy, vx, vy, turn_rate, wrapped, 0.0 if probs is None else 1.0)
+        )
+        fresh = np.zeros(self._size, dtype=np.float32)
+        d2, finite = _fill(
+            fresh,
+            self._offsets,
+            self.schema.n_people,
+            people,
+            state,
+            rows,
+            positions,
+            self._no_probs if probs is None else probs,
+            ranges,
+            self._low,
+            self._high,
+        )
+        forecast_world = None
+        if has_forecast:
+            assert forecast is not None
+            if finite.all():
                 forecast_world = forecast.positions  # (read only: no copy needed)
-            elif any(finite_list):
+            elif finite.any():
                 forecast_world = forecast.positions[finite]
-            # Forecast row → slot among the K observed people (a handful: plain Python).
-            slot_of = {row: i for i, row in enumerate(rows)}
-            use, slots = [], []
-            for j, row in enumerate(forecast_rows.tolist()):
-                slot = slot_of.get(row)
-                if slot is not None and finite_list[j]:
-                    use.append(j)
-                    slots.append(slot)
-            if use:
-                rot = np.array([[c, -s], [s, c]])  # world → robot frame (row vectors)
-                out["forecast"][slots] = (forecast.positions[use] - pos) @ rot
-                out["forecast_mask"][slots] = 1.0
-                if forecast.action_probs is not None:
-                    out["forecast_action_probs"][slots] = forecast.action_probs[use]
-        out["ranges"][:] = ranges
-        out["pose"][:] = (px, py, (heading + math.pi) % (2 * math.pi) - math.pi)
-        # np.clip's value, without its Python-level dispatch: max then min (NaN stays NaN)
-        fresh = np.maximum(buf, self._low)
-        np.minimum(fresh, self._high, out=fresh)
         obs = {name: fresh[a:b] for name, a, b in self._entry_slices}
-        return obs, Observed(d2, finite, forecast_world)
+        return obs, Observed(d2, finite if has_forecast else None, forecast_world)

@@ -24,19 +24,44 @@ from collections.abc import Sequence
 from typing import Final
 
 import numpy as np
+from numba import njit
 
 from envs.config import REWARD_TERMS, RewardWeights
 
 PERSONAL_DISTANCE: Final[float] = 1.2  # [m] discomfort starts inside this surface distance
 
 
-def discomfort(people_d2: Sequence[float], reach: float) -> float:
-    """Sum over people of ``max(0, 1.2 m - surface distance)`` [m], from the squared
-    centre distances (M floats) [m²] and ``reach`` = robot radius + person radius [m]."""
+@njit(cache=True)
+def _discomfort(people_d2: np.ndarray, reach: float) -> float:
     total = 0.0
-    for d2 in people_d2:  # a handful of people: plain Python beats numpy here
-        total += max(0.0, PERSONAL_DISTANCE - (math.sqrt(d2) - reach))
+    for j in range(people_d2.shape[0]):
+        total += max(0.0, PERSONAL_DISTANCE - (math.sqrt(people_d2[j]) - reach))
     return total
+
+
+def discomfort(people_d2: np.ndarray | Sequence[float], reach: float) -> float:
+    """Sum over people of ``max(0, 1.2 m - surface distance)`` [m], from the squared
+    centre distances (M,) [m²] and ``reach`` = robot radius + person radius [m]."""
+    return float(_discomfort(np.asarray(people_d2, dtype=np.float64), float(reach)))
+
+
+@njit(cache=True)
+def _predicted_collision(
+    forecast_world: np.ndarray,
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    horizon_times: np.ndarray,
+    reach2: float,
+) -> float:
+    for t in range(horizon_times.shape[0]):
+        rx, ry = x + horizon_times[t] * vx, y + horizon_times[t] * vy
+        for m in range(forecast_world.shape[0]):
+            dx, dy = forecast_world[m, t, 0] - rx, forecast_world[m, t, 1] - ry
+            if dx * dx + dy * dy < reach2:
+                return 1.0
+    return 0.0
 
 
 def predicted_collision(
@@ -51,9 +76,12 @@ def predicted_collision(
     a forecast position (M, H, 2) [m] at the matching step; 0.0 without forecasts."""
     if forecast_world is None or not len(forecast_world):
         return 0.0
-    diff = forecast_world - (position + horizon_times[:, None] * velocity)  # (M, H, 2)
-    # The smallest squared distance decides (one reduction instead of compare + any).
-    return 1.0 if np.einsum("mtk,mtk->mt", diff, diff).min() < reach * reach else 0.0
+    (x, y), (vx, vy) = position.tolist(), velocity.tolist()
+    return float(
+        _predicted_collision(
+            forecast_world, x, y, vx, vy, horizon_times, float(reach) * float(reach)
+        )
+    )
 
 
 def reward_terms(
@@ -61,7 +89,7 @@ def reward_terms(
     progress: float,
     reached: bool,
     n_new_contacts: int,
-    people_d2: Sequence[float],
+    people_d2: np.ndarray | Sequence[float],
     forecast_world: np.ndarray | None,
     position: np.ndarray,
     velocity: np.ndarray,

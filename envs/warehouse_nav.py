@@ -20,7 +20,7 @@ import numpy as np
 from envs.config import EnvConfig
 from envs.episode_log import EpisodeRecorder
 from envs.forecast_inputs import Forecast, ObservedBatch, forecast_inputs, get_predictor
-from envs.observation import ObservationSchema, Observed, RobotObservation
+from envs.observation import ObservationSchema, Observed, RobotObservation, people_array
 from envs.reward import reward_terms, weigh
 from envs.robot import RobotState, make_robot_model
 from envs.sampling import EpisodeSampler, check_time_grid
@@ -346,12 +346,17 @@ class WarehouseNavEnv(gym.Env):
         self._observed = observed
         return obs
 
-    def _people(self, g: int) -> list[tuple[int, float, float, float, float, int, int]]:
-        """The visible people at grid step ``g``: logged, or simulated under ``reactive``."""
+    def _people(self, g: int) -> np.ndarray:
+        """The visible people at grid step ``g`` (M, 7): row, x, y, vx, vy, class, action;
+        logged, or simulated under ``reactive``."""
         assert self._world is not None
-        people = self.index.grid.visible_py[g]
+        grid = self.index.grid
         crowd = self._world.crowd
-        return people if crowd is None else crowd.observed_people(g, people, self.recording.dt)
+        if crowd is None:
+            return grid.visible_arrays[g]
+        logged = grid.visible_py[g]
+        people = crowd.observed_people(g, logged, self.recording.dt)
+        return grid.visible_arrays[g] if people is logged else people_array(people)
 
     # ------------------------------------------------------------------ metrics, render
     def episode_log(self, *, success: bool, timeout: bool) -> EpisodeLog:

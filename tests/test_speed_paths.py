@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pymunk
 from conftest import build_box_room
 
-from thor_sim.world.geometry import RayCaster, cast_rays
+from thor_sim.world.geometry import RayCaster, cast_rays, ray_terms
 from thor_sim.world.space import body_handle, get_position, get_velocity, set_position, set_velocity
 from thor_sim.world.static_map import static_map
 
@@ -24,7 +26,21 @@ def test_direct_body_accessors_match_the_pymunk_properties() -> None:
     assert (v.x, v.y) == (2.5, 1 / 3) and (p.x, p.y) == (-0.0, 9.5)
 
 
-def test_ray_caster_equals_cast_rays_bit_for_bit() -> None:
+def _reference_cast_rays(origin, angles, starts, terms, max_range):
+    """The vectorised numpy ray cast the compiled one replaced (all rays × all segments)."""
+    normal, offset = terms
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (R, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = d @ normal
+        denom[denom == 0.0] = np.nan
+        t = (offset - origin @ normal) / denom
+        ao = starts - origin
+        u = (d[:, 1:2] * ao[:, 0] - d[:, 0:1] * ao[:, 1]) / denom
+    t[~((t >= 0) & (np.abs(u - 0.5) <= 0.5))] = np.inf
+    return np.minimum(t.min(axis=1, initial=np.inf), max_range)
+
+
+def test_ray_caster_matches_the_vectorised_reference() -> None:
     walls = static_map(build_box_room())
     angles = 2 * np.pi * np.arange(16) / 16
     caster = RayCaster(walls.edge_starts, walls.ray_terms, angles, 5.0)
@@ -33,5 +49,25 @@ def test_ray_caster_equals_cast_rays_bit_for_bit() -> None:
     for i in range(500):
         origin = np.array([rng.uniform(xmin, xmax), rng.uniform(ymin, ymax)])
         heading = 0.0 if i % 5 == 0 else float(rng.uniform(-7.0, 7.0))  # 0: rays along walls
-        expected = cast_rays(origin, angles + heading, walls.edge_starts, walls.ray_terms, 5.0)
-        assert np.array_equal(caster.cast(origin, heading), expected)
+        expected = _reference_cast_rays(
+            origin, angles + heading, walls.edge_starts, walls.ray_terms, 5.0
+        )
+        got = caster.cast(origin, heading)
+        # numpy's matrix products may round differently (fused multiply-adds): 1e-12 m.
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+        assert np.array_equal(got == 5.0, expected == 5.0)  # the same rays hit
+        assert np.array_equal(cast_rays(origin, angles + heading, walls.edge_starts,
+                                        walls.ray_terms, 5.0), got)  # fmt: skip
+
+
+def test_ray_distances_in_a_box_by_hand() -> None:
+    """A 2 m x 1 m box, no obstacles: from (0.5, 0.25) the walls are hit at hand-computed
+    distances; beyond max_range nothing is hit."""
+    box = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    starts, ends = box, np.roll(box, -1, axis=0)
+    terms = ray_terms(starts, ends)
+    angles = np.array([0.0, np.pi / 2, np.pi, 3 * np.pi / 2, np.arctan2(0.75, 1.5)])
+    got = cast_rays(np.array([0.5, 0.25]), angles, starts, terms, 10.0)
+    np.testing.assert_allclose(got, [1.5, 0.75, 0.5, 0.25, math.hypot(1.5, 0.75)], atol=1e-15)
+    short = cast_rays(np.array([0.5, 0.25]), angles, starts, terms, 0.6)
+    np.testing.assert_array_equal(short, [0.6, 0.6, 0.5, 0.25, 0.6])

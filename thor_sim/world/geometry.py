@@ -8,9 +8,11 @@ Nothing here knows about layouts or recordings; :mod:`thor_sim.world.layout` and
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 
 def signed_area(polygon: np.ndarray) -> float:
@@ -188,6 +190,43 @@ def ray_terms(starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndar
     return np.stack([e[:, 1], -e[:, 0]]), starts[:, 0] * e[:, 1] - starts[:, 1] * e[:, 0]
 
 
+@njit(cache=True)
+def cast_fan(
+    ox: float,
+    oy: float,
+    angles: np.ndarray,
+    heading: float,
+    nx: np.ndarray,
+    ny: np.ndarray,
+    offset: np.ndarray,
+    sx: np.ndarray,
+    sy: np.ndarray,
+    max_range: float,
+    out: np.ndarray,
+) -> None:
+    """Compiled ray casting: ``out[i]`` = distance [m] along ray ``angles[i] + heading``
+    [rad] from ``(ox, oy)`` [m] to the first of E segments (starts ``sx``, ``sy``, normals
+    ``nx``, ``ny`` and offsets of :func:`ray_terms`, each (E,) float64), ``max_range``
+    where nothing is hit. ``out`` (R,) may be float32 (the distance is rounded once)."""
+    for i in range(angles.shape[0]):
+        a = angles[i] + heading
+        dx = math.cos(a)
+        dy = math.sin(a)
+        best = max_range
+        # Ray o + t d meets edge s + u e where t = (s × e - o × e) / (d × e) and
+        # u = ((s - o) × d) / (d × e); a hit needs t >= 0 and 0 <= u <= 1.
+        for j in range(nx.shape[0]):
+            denom = dx * nx[j] + dy * ny[j]  # d × e
+            if denom == 0.0:  # parallel: no hit
+                continue
+            t = (offset[j] - (ox * nx[j] + oy * ny[j])) / denom
+            if t >= 0.0 and t < best:
+                u = (dy * (sx[j] - ox) - dx * (sy[j] - oy)) / denom
+                if abs(u - 0.5) <= 0.5:
+                    best = t
+        out[i] = best
+
+
 def cast_rays(
     origin: np.ndarray,
     angles: np.ndarray,
@@ -197,31 +236,17 @@ def cast_rays(
 ) -> np.ndarray:
     """Distance (R,) [m] along each ray ``angles`` (R,) [rad] from ``origin`` (2,) to the
     first segment (``starts`` (E, 2) and their :func:`ray_terms`); ``max_range`` where
-    nothing is hit. Exact ray–segment intersection, vectorised over rays and segments."""
-    normal, offset = terms
-    o = np.asarray(origin, dtype=np.float64)
-    ang = np.asarray(angles, dtype=np.float64)
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (R, 2)
-    # Ray o + t d meets edge a + u e where t = (ao × e) / (d × e), u = (ao × d) / (d × e).
-    denom = d @ normal  # (R, E): d × e
-    denom[denom == 0.0] = np.nan  # parallel: no hit (NaN compares False, no warning)
-    t = (offset - o @ normal) / denom  # (ao × e) = a × e - o × e
-    ao = starts - o  # (E, 2)
-    u = (d[:, 1:2] * ao[:, 0] - d[:, 0:1] * ao[:, 1]) / denom  # (R, E): ao × d
-    t[~((t >= 0) & (np.abs(u - 0.5) <= 0.5))] = np.inf  # misses: behind, or off the edge
-    dist = t.min(axis=1, initial=np.inf)
-    return np.minimum(dist, float(max_range))
+    nothing is hit. Exact ray–segment intersection (:func:`cast_fan`)."""
+    caster = RayCaster(starts, terms, np.asarray(angles, dtype=np.float64), max_range)
+    x, y = np.asarray(origin, dtype=np.float64).tolist()
+    out = np.empty(len(caster.angles))
+    caster.cast_into(x, y, 0.0, out)
+    return out
 
 
 class RayCaster:
-    """:func:`cast_rays` for a fixed fan of rays and fixed segments, per call cheaper.
-
-    The rays are ``angles`` (R,) [rad] relative to a heading; the segments ``starts``
-    (E, 2) with their :func:`ray_terms`. The arithmetic is that of :func:`cast_rays`
-    (the same products, matrix products of the same shapes, the same order), with the
-    per-segment columns and the direction buffer prepared once, so the distances are
-    identical; only fewer array operations run per call.
-    """
+    """A fixed fan of rays ``angles`` (R,) [rad] (relative to a heading) against fixed
+    segments ``starts`` (E, 2) with their :func:`ray_terms`, cast by :func:`cast_fan`."""
 
     def __init__(
         self,
@@ -230,25 +255,26 @@ class RayCaster:
         angles: np.ndarray,
         max_range: float,
     ) -> None:
-        self._normal, self._offset = terms
+        normal, offset = terms
+        self._nx = np.ascontiguousarray(normal[0], dtype=np.float64)
+        self._ny = np.ascontiguousarray(normal[1], dtype=np.float64)
+        self._offset = np.ascontiguousarray(offset, dtype=np.float64)
         self._sx = np.ascontiguousarray(starts[:, 0], dtype=np.float64)
         self._sy = np.ascontiguousarray(starts[:, 1], dtype=np.float64)
-        self._angles = np.asarray(angles, dtype=np.float64)
-        self._d = np.empty((len(self._angles), 2))  # (R, 2) ray directions, C order
-        self._dx, self._dy = self._d[:, 0:1], self._d[:, 1:2]
-        self._max_range = float(max_range)
+        self.angles = np.ascontiguousarray(angles, dtype=np.float64)
+        self.max_range = float(max_range)
 
     def cast(self, origin: np.ndarray, heading: float) -> np.ndarray:
-        """Distance (R,) [m] along each ray from ``origin`` (2,) float64 [m] with the fan
-        turned by ``heading`` [rad]: ``cast_rays(origin, angles + heading, ...)``."""
-        ang = self._angles + heading
-        d = self._d
-        d[:, 0] = np.cos(ang)
-        d[:, 1] = np.sin(ang)
-        denom = d @ self._normal  # (R, E): d × e
-        denom[denom == 0.0] = np.nan  # parallel: no hit
-        t = (self._offset - origin @ self._normal) / denom
-        ox, oy = origin.tolist()
-        u = (self._dy * (self._sx - ox) - self._dx * (self._sy - oy)) / denom
-        hit = (t >= 0) & (np.abs(u - 0.5) <= 0.5)
-        return np.where(hit, t, self._max_range).min(axis=1, initial=self._max_range)
+        """Distance (R,) [m] along each ray from ``origin`` (2,) [m] with the fan turned
+        by ``heading`` [rad]: ``cast_rays(origin, angles + heading, ...)``."""
+        out = np.empty(len(self.angles))
+        x, y = np.asarray(origin, dtype=np.float64).tolist()
+        self.cast_into(x, y, float(heading), out)
+        return out
+
+    def cast_into(self, x: float, y: float, heading: float, out: np.ndarray) -> None:
+        """:meth:`cast` from ``(x, y)`` [m] into ``out`` (R,) (float64 or float32)."""
+        cast_fan(
+            x, y, self.angles, heading, self._nx, self._ny, self._offset, self._sx, self._sy,
+            self.max_range, out,
+        )  # fmt: skip

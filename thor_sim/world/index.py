@@ -72,7 +72,8 @@ class GridTables:
             selects the last row, all zeros.
         agent_class: (P,) agent class indices.
         visible_py: per grid step, ``(row, x, y, vx, vy, class, action)`` of every visible
-            person as Python numbers (the observation loops over a handful of people).
+            person as Python numbers; ``visible_arrays`` the same as (M, 7) float64
+            arrays (what the compiled observation builder reads).
 
     History windows are only meaningful where ``run >= 1``.
     """
@@ -89,6 +90,7 @@ class GridTables:
     action_onehot: np.ndarray
     agent_class: np.ndarray
     visible_py: tuple[list[tuple[int, float, float, float, float, int, int]], ...]
+    visible_arrays: tuple[np.ndarray, ...]
     _batches: dict[int, tuple[HistoryBatch, ...]] = field(default_factory=dict, repr=False)
 
     def history_batches(self, min_history: int) -> tuple[HistoryBatch, ...]:
@@ -155,6 +157,18 @@ class GridTables:
         )
         for a in arrays:
             _readonly(a)
+        visible_py = tuple(
+            [
+                (r, *positions[g, r].tolist(), *velocities[g, r].tolist(), c, a)
+                for r, c, a in zip(
+                    rows.tolist(),
+                    np.asarray(rec.agent_class)[rows].tolist(),
+                    np.asarray(rec.actions)[rows, g].tolist(),
+                    strict=True,
+                )
+            ]
+            for g, rows in enumerate(visible)
+        )
         return GridTables(
             positions,
             velocities,
@@ -167,17 +181,10 @@ class GridTables:
             _readonly(class_onehot),
             _readonly(action_onehot),
             _readonly(np.array(rec.agent_class)),
+            visible_py,
             tuple(
-                [
-                    (r, *positions[g, r].tolist(), *velocities[g, r].tolist(), c, a)
-                    for r, c, a in zip(
-                        rows.tolist(),
-                        np.asarray(rec.agent_class)[rows].tolist(),
-                        np.asarray(rec.actions)[rows, g].tolist(),
-                        strict=True,
-                    )
-                ]
-                for g, rows in enumerate(visible)
+                _readonly(np.array(people, dtype=np.float64).reshape(len(people), 7))
+                for people in visible_py
             ),
         )
 
