@@ -16,7 +16,7 @@ import numpy as np
 from envs.config import EnvConfig
 from envs.sources import find_recording
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
-from thor_sim.world.geometry import point_segment_distances, segment_distances
+from thor_sim.world.geometry import segment_distances, segments_near_points
 from thor_sim.world.layout import Layout
 from thor_sim.world.static_map import static_map
 
@@ -207,8 +207,8 @@ class EpisodeSampler:
             )
         if len(logged):  # the routes that cross people's paths, in one call
             route_starts, route_goals = (np.array(side) for side in zip(*valid_routes, strict=True))
-            near = point_segment_distances(logged, route_starts, route_goals) < ROUTE_NEAR
-            crossing = np.flatnonzero(near.any(axis=0)).tolist()
+            near = segments_near_points(logged, route_starts, route_goals, ROUTE_NEAR)
+            crossing = np.flatnonzero(near).tolist()
         pick = int(crossing[int(rng.integers(len(crossing)))]) if crossing else 0
         start_xy, goal = valid_routes[pick]
         if fixed_start is not None:

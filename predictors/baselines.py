@@ -1,4 +1,4 @@
-"""Untrained baselines, pure numpy: ``none``, ``oracle`` and the constant-velocity family.
+"""Untrained baselines (numpy; the plain ``cvm`` extrapolation compiled with numba): ``none``, ``oracle`` and the constant-velocity family.
 
 ``none`` forecasts nothing (NaN positions); ``oracle`` returns the logged future. The
 constant-velocity models (``cvm``, ``cvm-mean``, ``cvm-gauss``) each extrapolate one
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
+from numba import njit
 
 from predictors.protocol import N_GLOBAL_ACTIONS, Forecast, ObservedBatch
 from thor_sim.data.model import PREDICTION_LENGTH
@@ -30,6 +31,21 @@ def gaussian_weights(n_displacements: int, sigma: float) -> np.ndarray:
     age = np.arange(n_displacements - 1, -1, -1, dtype=np.float64)
     w = np.exp(-(age**2) / (2.0 * sigma**2))
     return w / w.sum()
+
+
+@njit(cache=True)
+def _extrapolate_last(positions: np.ndarray, pred_len: int) -> np.ndarray:
+    """``p[-1] + k * (p[-1] - p[-2])`` for k = 1..pred_len: (B, pred_len, 2) [m] from
+    observed positions (B, T_obs >= 2, 2), the same arithmetic as the numpy form."""
+    b, t = positions.shape[0], positions.shape[1]
+    out = np.empty((b, pred_len, 2))
+    for i in range(b):
+        for axis in range(2):
+            last = positions[i, t - 1, axis]
+            step = last - positions[i, t - 2, axis]
+            for k in range(pred_len):
+                out[i, k, axis] = last + (k + 1.0) * step
+    return out
 
 
 @dataclass(frozen=True)
@@ -76,6 +92,8 @@ class ConstantVelocityPredictor:
 
     def predict(self, batch: ObservedBatch) -> Forecast:
         """(B, pred_len, 2) extrapolated positions [m]; no actions."""
+        if self.mode == "last" and batch.positions.shape[1] >= 2:
+            return Forecast(positions=_extrapolate_last(batch.positions, self.pred_len))
         d = self.displacement(batch.positions)
         k = np.arange(1, self.pred_len + 1, dtype=np.float64)
         return Forecast(positions=batch.positions[:, -1, None, :] + k[None, :, None] * d[:, None])

@@ -71,3 +71,43 @@ def test_ray_distances_in_a_box_by_hand() -> None:
     np.testing.assert_allclose(got, [1.5, 0.75, 0.5, 0.25, math.hypot(1.5, 0.75)], atol=1e-15)
     short = cast_rays(np.array([0.5, 0.25]), angles, starts, terms, 0.6)
     np.testing.assert_array_equal(short, [0.6, 0.6, 0.5, 0.25, 0.6])
+
+
+def test_compiled_cvm_equals_the_numpy_extrapolation() -> None:
+    from predictors.baselines import _extrapolate_last
+
+    rng = np.random.default_rng(1)
+    k = np.arange(1, 13, dtype=np.float64)
+    for dtype in (np.float64, np.float32):
+        for b in (0, 1, 9):
+            pos = rng.uniform(-10, 10, (b, 8, 2)).astype(dtype)
+            d = pos[:, -1] - pos[:, -2]
+            expected = pos[:, -1, None, :] + k[None, :, None] * d[:, None]
+            got = _extrapolate_last(pos, 12)
+            assert got.dtype == expected.dtype and np.array_equal(got, expected)
+
+
+def test_segments_near_points_equals_the_distance_matrix_test() -> None:
+    from thor_sim.world.geometry import point_segment_distances, segments_near_points
+
+    rng = np.random.default_rng(2)
+    for n, s in ((0, 3), (1, 1), (50, 7), (400, 20)):
+        points = rng.uniform(-5, 5, (n, 2))
+        starts, ends = rng.uniform(-5, 5, (s, 2)), rng.uniform(-5, 5, (s, 2))
+        ends[0] = starts[0]  # a zero-length segment
+        expected = (point_segment_distances(points, starts, ends) < 1.0).any(axis=0)
+        assert np.array_equal(segments_near_points(points, starts, ends, 1.0), expected)
+
+
+def test_compiled_hypot_rounds_as_cpython() -> None:
+    from thor_sim.world.pyfloat import py_hypot
+
+    rng = np.random.default_rng(3)
+    for scale in (1e-3, 1.0, 30.0, 1e-300, 1e300):
+        xs = rng.uniform(-1, 1, 20_000) * scale
+        ys = rng.uniform(-1, 1, 20_000) * scale * rng.choice([1.0, 1e-8, 1e8, 0.0], 20_000)
+        for x, y in zip(xs.tolist(), ys.tolist(), strict=True):
+            assert py_hypot(x, y) == math.hypot(x, y), (x, y)
+    for x, y in ((0.0, 0.0), (-0.0, 3.0), (3.0, 4.0), (1e308, 1e308), (math.inf, 1.0)):
+        assert py_hypot(x, y) == math.hypot(x, y)
+    assert math.isnan(py_hypot(math.nan, 1.0))

@@ -22,7 +22,7 @@ from typing import Final, Literal
 
 import numpy as np
 
-from thor_sim.metrics.episode import CollisionEvent, EpisodeLog
+from thor_sim.metrics.episode import CollisionEvent, EpisodeLog, per_log_cache
 from thor_sim.metrics.registry import register_metric
 
 Attribution = Literal["static", "robot_into_person", "person_into_robot", "unknown"]
@@ -86,12 +86,19 @@ def attribute(event: CollisionEvent, *, moving_speed: float = ROBOT_MOVING_SPEED
     )
 
 
-def attribution_counts(log: EpisodeLog) -> dict[str, int]:
-    """Kind → number of contacts of the episode (every kind of :data:`ATTRIBUTIONS`)."""
+@per_log_cache
+def _counts(log: EpisodeLog) -> tuple[int, ...]:
+    """Contacts per kind, in :data:`ATTRIBUTIONS` order (computed once per log: four
+    metrics read it)."""
     counts = dict.fromkeys(ATTRIBUTIONS, 0)
     for event in log.collisions:
         counts[attribute(event)] += 1
-    return counts
+    return tuple(counts.values())
+
+
+def attribution_counts(log: EpisodeLog) -> dict[str, int]:
+    """Kind → number of contacts of the episode (every kind of :data:`ATTRIBUTIONS`)."""
+    return dict(zip(ATTRIBUTIONS, _counts(log), strict=True))
 
 
 @register_metric("n_collisions_robot_into_person")

@@ -47,15 +47,20 @@ def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
     target = fc.step[:, None] + np.arange(1, fc.horizon + 1)  # (F, H) state indices
     inside = target < log.n_steps
     target = np.minimum(target, log.n_steps - 1)
-    person = fc.person[:, None]
-    truth = log.people_positions[target, person]  # (F, H, 2)
+    # (state, person) → one flat index: a single-array take is several times faster
+    # than indexing with two broadcast index arrays (the same elements).
+    flat = target * log.people_positions.shape[1] + fc.person[:, None]  # (F, H)
+    truth = log.people_positions.reshape(-1, 2).take(flat, axis=0)  # (F, H, 2)
     realised = inside.all(axis=1) & np.isfinite(truth[..., 0]).all(axis=1)
-    error = np.linalg.norm(fc.positions - truth, axis=2)  # (F, H), NaN where unseen
-    true_actions = np.where(inside, log.people_actions[target, person], -1)
+    diff = fc.positions - truth
+    # ‖diff‖ over the last axis, as np.linalg.norm computes it (sqrt of x² + y²), without
+    # its slow reduction over an axis of length 2.
+    error = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])  # (F, H)
+    true_actions = np.where(inside, log.people_actions.reshape(-1).take(flat), -1)
     predicted = None
     if fc.action_probs is not None:  # argmax over a 2-D view is ~2x faster than over axis 2
-        flat = fc.action_probs.reshape(-1, fc.action_probs.shape[2])
-        predicted = np.argmax(flat, axis=1).reshape(fc.n_forecasts, fc.horizon)
+        probs = fc.action_probs.reshape(-1, fc.action_probs.shape[2])
+        predicted = np.argmax(probs, axis=1).reshape(fc.n_forecasts, fc.horizon)
     return ForecastScores(
         realised=realised,
         ade=error.mean(axis=1),

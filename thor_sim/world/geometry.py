@@ -162,6 +162,27 @@ def point_segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.nda
     return np.sqrt(dx * dx + dy * dy)
 
 
+@njit(cache=True)
+def segments_near_points(
+    points: np.ndarray, starts: np.ndarray, ends: np.ndarray, radius: float
+) -> np.ndarray:
+    """(S,) bool: does any point (N, 2) lie closer than ``radius`` [m] to segment
+    starts→ends (S, 2)? ``(point_segment_distances(points, starts, ends) < radius).any(0)``
+    with the same arithmetic, compiled, stopping at the first near point."""
+    out = np.zeros(starts.shape[0], dtype=np.bool_)
+    for j in range(starts.shape[0]):
+        sx, sy = ends[j, 0] - starts[j, 0], ends[j, 1] - starts[j, 1]
+        length2 = max(sx * sx + sy * sy, 1e-18)
+        for i in range(points.shape[0]):
+            rx, ry = points[i, 0] - starts[j, 0], points[i, 1] - starts[j, 1]
+            t = min(max((rx * sx + ry * sy) / length2, 0.0), 1.0)
+            dx, dy = rx - t * sx, ry - t * sy
+            if math.sqrt(dx * dx + dy * dy) < radius:
+                out[j] = True
+                break
+    return out
+
+
 def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """(N,) distance [m] from each of (N, 2) points to the nearest of E segments (E, 2)-(E, 2)."""
     return point_segment_distances(np.atleast_2d(points), starts, ends).min(axis=1)

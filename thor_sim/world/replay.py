@@ -253,6 +253,7 @@ class ReplayWorld(RobotMixin):
             set_velocity(handle, (0.0, 0.0))
             self.space.add(self._bodies[row], self._shapes[row])
         self._present = target
+        self._present_rows = np.array(target, dtype=np.int64)
         self._body_segment = None  # velocities must be set again
 
     # ------------------------------------------------------------------ public API
@@ -270,6 +271,7 @@ class ReplayWorld(RobotMixin):
         self._build_space()
         self._init_robot(self.recording.n_agents)
         self._present: tuple[int, ...] = ()
+        self._present_rows = np.zeros(0, dtype=np.int64)  # the same rows, for kernels
         self._entered: frozenset[int] = frozenset()  # rows that appeared in the last substep
         self._body_segment: int | None = None
         self.time = float(time)

@@ -15,8 +15,10 @@ from typing import Any
 
 import numpy as np
 import pymunk
+from numba import njit
 
 from thor_sim.world.layout import Layout
+from thor_sim.world.pyfloat import py_hypot
 from thor_sim.world.space import (
     CAT_HUMAN,
     CAT_ROBOT,
@@ -61,6 +63,42 @@ class ContactEvent:
     person_appeared: bool = False
 
 
+@njit(cache=True)
+def _measure_people(
+    pos: np.ndarray,
+    k: int,
+    inside: bool,
+    alpha: float,
+    rows: np.ndarray,
+    x: float,
+    y: float,
+    reach: float,
+    mins: np.ndarray,
+    touching: np.ndarray,
+) -> int:
+    """Surface distances robot (x, y) – the people ``rows`` (M,) at location (k, alpha)
+    of ``pos`` (P, T, 2) [m] (interpolated inside segment k when ``inside``): lowers
+    ``mins`` (P,) where closer and writes the rows in contact (distance < 0) into
+    ``touching`` (M,); returns how many. Distances as the plain-Python loop computed
+    them (CPython's hypot)."""
+    b = 1.0 - alpha
+    n = 0
+    for i in range(rows.shape[0]):
+        row = rows[i]
+        if inside:
+            px = b * pos[row, k, 0] + alpha * pos[row, k + 1, 0]
+            py = b * pos[row, k, 1] + alpha * pos[row, k + 1, 1]
+        else:
+            px, py = pos[row, k, 0], pos[row, k, 1]
+        d = py_hypot(px - x, py - y) - reach
+        if d < mins[row]:
+            mins[row] = d
+        if d < 0.0:
+            touching[n] = row
+            n += 1
+    return n
+
+
 class RobotMixin:
     """Robot state and bookkeeping of a :class:`~thor_sim.world.replay.ReplayWorld`."""
 
@@ -71,6 +109,8 @@ class RobotMixin:
     n_wall_clamps: int
     _bounds: tuple[float, float, float, float]
     _present: tuple[int, ...]
+    _present_rows: np.ndarray
+    _pos: np.ndarray
     _code: int
     _alpha: float
     _pos_py: list[list[tuple[float, float]]]
@@ -90,7 +130,8 @@ class RobotMixin:
         self._substep_velocity = (0.0, 0.0)  # robot velocity at the substep's start [m/s]
         self._robot_reach = 0.0  # robot radius + person radius [m]
         self._human_touching: set[int] = set()  # rows overlapping the robot now
-        self._min_surface = [math.inf] * n_agents  # per row since pop_min_distances [m]
+        self._min_surface = np.full(n_agents, math.inf)  # per row since pop_min_distances [m]
+        self._touch_rows = np.zeros(n_agents, dtype=np.int64)  # _measure_people's output
 
     def add_robot(
         self,
@@ -140,7 +181,7 @@ class RobotMixin:
         self._touching = self._static_touching = 0
         self._robot_reach = float(radius) + self.person_radius
         self._human_touching = set()
-        self._min_surface = [math.inf] * self._n_agents
+        self._min_surface = np.full(self._n_agents, math.inf)
         self._substep_end = self.time
         self._substep_velocity = (0.0, 0.0)
         self._measure_robot()  # people already overlapping the robot are contacts now
@@ -155,7 +196,7 @@ class RobotMixin:
         self._robot_handle = self._control_handle = None
         self._touching = self._static_touching = 0
         self._human_touching = set()
-        self._min_surface = [math.inf] * self._n_agents
+        self._min_surface = np.full(self._n_agents, math.inf)
 
     @property
     def robot(self) -> pymunk.Body | None:
@@ -240,7 +281,6 @@ class RobotMixin:
             self._clamp_robot(x, y)
             p = get_position(self._robot_handle)
             x, y = p.x, p.y
-        # Plain-Python loop over the visible people (a handful): cheaper than numpy here.
         # Positions are the interpolated log positions, computed as in _positions_at.
         present = self._present  # the rows visible at self.time (bodies are synced)
         previous = self._human_touching
@@ -248,30 +288,19 @@ class RobotMixin:
             if previous:
                 self._human_touching = set()
             return
-        code, reach, hypot = self._code, self._robot_reach, math.hypot
-        mins = self._min_surface
-        touching: set[int] = set()
+        code, reach = self._code, self._robot_reach
         k = code >> 1
+        n = _measure_people(
+            self._pos, k, bool(code & 1), self._alpha, self._present_rows, x, y, reach,
+            self._min_surface, self._touch_rows,
+        )  # fmt: skip
+        if n == 0 and not previous:
+            return
+        touching = set(self._touch_rows[:n].tolist())
         p0 = self._pos_py[k]
         if code & 1:
             a = self._alpha
             b = 1.0 - a
-            p1 = self._pos_py[k + 1]
-            for row in present:
-                (x0, y0), (x1, y1) = p0[row], p1[row]
-                d = hypot(b * x0 + a * x1 - x, b * y0 + a * y1 - y) - reach
-                if d < mins[row]:
-                    mins[row] = d
-                if d < 0.0:
-                    touching.add(row)
-        else:
-            for row in present:
-                px, py = p0[row]
-                d = hypot(px - x, py - y) - reach
-                if d < mins[row]:
-                    mins[row] = d
-                if d < 0.0:
-                    touching.add(row)
         if touching:
             for row in sorted(touching - previous):
                 if code & 1:
@@ -323,7 +352,7 @@ class RobotMixin:
         """(P,) minimum robot-person surface distance [m] per recording row over the substep
         ends since the last call (or since :meth:`add_robot`); NaN for people not visible at
         any of them. Negative values always come with a person contact."""
-        inf, nan = math.inf, math.nan
-        out = np.array([nan if d == inf else d for d in self._min_surface])
-        self._min_surface = [inf] * len(out)
+        out = self._min_surface
+        self._min_surface = np.full(len(out), math.inf)
+        out[out == math.inf] = math.nan
         return out
