@@ -40,7 +40,8 @@ class EpisodeRecorder:
         self.velocities = [np.zeros(2)]
         self.min_distances: list[np.ndarray] = []
         self.collisions: list[CollisionEvent] = []
-        self._forecast_steps: list[np.ndarray] = []
+        self._forecast_steps: list[int] = []  # policy step of each logged batch
+        self._forecast_counts: list[int] = []  # forecasts in it
         self._forecast_people: list[np.ndarray] = []
         self._forecast_positions: list[np.ndarray] = []
         self._forecast_probs: list[np.ndarray] = []
@@ -76,12 +77,13 @@ class EpisodeRecorder:
     ) -> None:
         """This step's finite forecasts of recording ``rows`` (F,), for the closed-loop
         prediction metrics."""
-        n = int(finite.sum())
+        n = int(np.count_nonzero(finite))
         if n == 0:
             return
         # Copies, so a predictor that reuses its output buffers cannot rewrite the log.
         keep = slice(None) if n == len(finite) else finite
-        self._forecast_steps.append(np.full(n, step, dtype=np.int64))
+        self._forecast_steps.append(step)
+        self._forecast_counts.append(n)
         self._forecast_people.append(rows[keep].copy())
         self._forecast_positions.append(forecast.positions[keep].copy())
         if forecast.action_probs is not None:
@@ -90,7 +92,7 @@ class EpisodeRecorder:
     def forecast_at(self, step: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The finite forecasts logged at policy ``step`` as (recording rows (F,),
         positions (F, 12, 2) [m]), or None when that step logged none (for rendering)."""
-        if not self._forecast_steps or int(self._forecast_steps[-1][0]) != step:
+        if not self._forecast_steps or self._forecast_steps[-1] != step:
             return None
         return self._forecast_people[-1], self._forecast_positions[-1]
 
@@ -137,7 +139,9 @@ class EpisodeRecorder:
         forecasts = None
         if self._forecast_steps:
             forecasts = ForecastLog(
-                step=np.concatenate(self._forecast_steps),
+                step=np.repeat(
+                    np.array(self._forecast_steps, dtype=np.int64), self._forecast_counts
+                ),
                 person=np.concatenate(self._forecast_people),
                 positions=np.concatenate(self._forecast_positions),
                 action_probs=np.concatenate(self._forecast_probs) if self._forecast_probs else None,

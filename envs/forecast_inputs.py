@@ -23,6 +23,7 @@ def forecast_inputs(
     min_history: int,
     needs_future: bool,
     crowd: ReactiveCrowd | None = None,
+    cache: dict[int, tuple[ObservedBatch | None, np.ndarray]] | None = None,
 ) -> tuple[ObservedBatch | None, np.ndarray]:
     """The observed batch at grid step ``g`` of every visible person tracked for at least
     ``min_history`` consecutive steps up to then.
@@ -38,8 +39,17 @@ def forecast_inputs(
     positions and velocities; the oracle's future is still the logged one (what the person
     would have done without the robot, so the oracle is no longer exact).
 
+    ``cache`` (grid step → result, for this index and ``min_history``) keeps the results
+    that depend on the log only (no ``crowd``, no ``needs_future``): they are immutable
+    (read-only arrays) and the same at every visit of a step.
+
     Returns ``(batch or None when nobody qualifies, person rows (M,))``.
     """
+    if cache is not None and crowd is None and not needs_future:
+        found = cache.get(g)
+        if found is None:
+            found = cache[g] = forecast_inputs(index, g, min_history, False)
+        return found
     rec = index.recording
     if g >= rec.n_steps:
         return None, np.zeros(0, dtype=np.int64)

@@ -336,9 +336,10 @@ class RobotObservation:
         forecast_world = None
         if has_forecast:
             assert forecast is not None
-            if finite.all():
+            n_finite = np.count_nonzero(finite)
+            if n_finite == len(finite):
                 forecast_world = forecast.positions  # (read only: no copy needed)
-            elif finite.any():
+            elif n_finite:
                 forecast_world = forecast.positions[finite]
         obs = {name: fresh[a:b] for name, a, b in self._entry_slices}
         return obs, Observed(d2, finite if has_forecast else None, forecast_world)

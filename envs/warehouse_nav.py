@@ -174,6 +174,8 @@ class WarehouseNavEnv(gym.Env):
         self._observed: Observed | None = None
         self._world: ReplayWorld | None = None
         self._worlds: dict[int, ReplayWorld] = {}
+        # Per recording index: grid step → the log-only forecast inputs (immutable).
+        self._batches: dict[int, dict[int, tuple[ObservedBatch | None, np.ndarray]]] = {}
 
     def _world_for(self, rec: Recording) -> ReplayWorld:
         """The replay world of ``rec`` (one per recording and env; its tables come from
@@ -278,6 +280,7 @@ class WarehouseNavEnv(gym.Env):
             self.config.min_history,
             self.predictor.needs_future,
             crowd=self._world.crowd,
+            cache=self._batches.setdefault(id(self.index), {}),
         )
 
     def finish_step(

@@ -130,7 +130,8 @@ class RobotMixin:
         self._substep_velocity = (0.0, 0.0)  # robot velocity at the substep's start [m/s]
         self._robot_reach = 0.0  # robot radius + person radius [m]
         self._human_touching: set[int] = set()  # rows overlapping the robot now
-        self._min_surface = np.full(n_agents, math.inf)  # per row since pop_min_distances [m]
+        self._no_distances = np.full(n_agents, math.inf)  # (copied, never written)
+        self._min_surface = self._no_distances.copy()  # per row since pop_min_distances [m]
         self._touch_rows = np.zeros(n_agents, dtype=np.int64)  # _measure_people's output
 
     def add_robot(
@@ -181,7 +182,7 @@ class RobotMixin:
         self._touching = self._static_touching = 0
         self._robot_reach = float(radius) + self.person_radius
         self._human_touching = set()
-        self._min_surface = np.full(self._n_agents, math.inf)
+        self._min_surface = self._no_distances.copy()
         self._substep_end = self.time
         self._substep_velocity = (0.0, 0.0)
         self._measure_robot()  # people already overlapping the robot are contacts now
@@ -196,7 +197,7 @@ class RobotMixin:
         self._robot_handle = self._control_handle = None
         self._touching = self._static_touching = 0
         self._human_touching = set()
-        self._min_surface = np.full(self._n_agents, math.inf)
+        self._min_surface = self._no_distances.copy()
 
     @property
     def robot(self) -> pymunk.Body | None:
@@ -353,6 +354,6 @@ class RobotMixin:
         ends since the last call (or since :meth:`add_robot`); NaN for people not visible at
         any of them. Negative values always come with a person contact."""
         out = self._min_surface
-        self._min_surface = np.full(len(out), math.inf)
+        self._min_surface = self._no_distances.copy()
         out[out == math.inf] = math.nan
         return out
