@@ -304,6 +304,7 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
         config.n_envs,
         seed=config.seed,
         n_workers=min(config.n_workers, config.n_envs),
+        episode_report=False,  # the curves read the outcome only
     )
     observation_keys = list(observation_dict_space(config.env_config).spaces)
     venv: Any = VecMonitor(base)

@@ -11,6 +11,7 @@ on top of the inner env's observation, outermost last.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from collections.abc import Callable, Sequence
 from typing import Any, Final
@@ -193,6 +194,7 @@ def make_vec_env(
     flatten: bool = True,
     episode_seeds: Sequence[int] | None = None,
     n_workers: int = 1,
+    episode_report: bool = True,
 ) -> Any:
     """``n_envs`` WarehouseNavEnvs sharing one predictor instance, optionally flattened.
 
@@ -209,6 +211,8 @@ def make_vec_env(
             seed of this list, and an explicit ``reset()`` restarts it: a fixed episode set
             for evaluation callbacks.
         n_workers: parallel shards (1..n_envs; 1 = in-process; not with episode_seeds).
+        episode_report: False = each env's ``info["episode_metrics"]`` holds only the
+            outcome (:attr:`WarehouseNavEnv.full_episode_report`; training reads no more).
     """
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
@@ -222,7 +226,8 @@ def make_vec_env(
             raise ValueError("episode_seeds needs one in-process env (n_workers=1)")
         from agents.vec_shards import ShardedVecEnv
 
-        sharded = ShardedVecEnv(config, n_envs, n_workers, build=make_vec_env, flatten=flatten)
+        build = functools.partial(make_vec_env, episode_report=episode_report)
+        sharded = ShardedVecEnv(config, n_envs, n_workers, build=build, flatten=flatten)
         if seed is not None:
             sharded.seed(seed)
         return sharded
@@ -230,8 +235,9 @@ def make_vec_env(
     shared = dataclasses.replace(config, predictor=predictor)
 
     def make() -> gym.Env:
-        env: gym.Env = WarehouseNavEnv(shared)
-        return FlattenObservation(env) if flatten else env
+        base = WarehouseNavEnv(shared)
+        base.full_episode_report = episode_report
+        return FlattenObservation(base) if flatten else base
 
     venv = BatchedForecastVecEnv([make for _ in range(n_envs)], episode_seeds=episode_seeds)
     if seed is not None:

@@ -121,8 +121,10 @@ def main() -> None:
     keys = list(observation_dict_space(EnvConfig.from_kwargs(**env_config)).spaces)
     recipe = policy_kwargs_for(TrainConfig(out=Path("."), predictor=args.predictor), keys)
 
-    ours = VecMonitor(
-        make_vec_env(env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers)
+    ours = VecMonitor(  # as agents.train builds it: episode outcomes only (no report)
+        make_vec_env(
+            env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers, episode_report=False
+        )
     )
     ours_sps, ours_phases = _ppo_steps_per_s(ours, args.timesteps, args.n_steps, args.seed, recipe)
     ours.close()

@@ -75,7 +75,8 @@ class WarehouseNavEnv(gym.Env):
     Terminated when the robot reaches the goal (centre within ``goal_radius``) or, with
     ``terminate_on_collision``, at the first contact. Truncated at ``time_limit`` or when
     the recording runs out. At episode end ``info["episode_metrics"]`` holds the
-    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics`, also when
+    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics` (only the
+    outcome when :attr:`full_episode_report` is False, as in training), also when
     ``gymnasium.make(..., max_episode_steps=N)`` truncates first (:mod:`envs.episode_end`).
 
     ## Arguments
@@ -172,6 +173,10 @@ class WarehouseNavEnv(gym.Env):
         self._horizon_times = np.arange(1, PREDICTION_LENGTH + 1) * config.dt  # (12,) [s]
         self._reach = config.robot_radius + config.person_radius  # [m]
         self._observed: Observed | None = None
+        self.full_episode_report = True
+        """False: ``info["episode_metrics"]`` at episode end holds only the report's
+        ``success``, ``timeout`` and ``collision`` (the training envs, which read nothing
+        else, skip the ~1 ms report per episode)."""
         self._world: ReplayWorld | None = None
         self._worlds: dict[int, ReplayWorld] = {}
         # Per recording index: grid step → the log-only forecast inputs (immutable).
@@ -321,7 +326,11 @@ class WarehouseNavEnv(gym.Env):
         }
         if terminated or truncated:
             self._done = True
-            info["episode_metrics"] = self.episode_metrics(success=reached, timeout=truncated)
+            info["episode_metrics"] = (
+                self.episode_metrics(success=reached, timeout=truncated)
+                if self.full_episode_report
+                else {"success": reached, "timeout": truncated, "collision": self.n_contacts > 0}
+            )
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info

@@ -82,6 +82,32 @@ def test_vec_env_matches_single_envs_and_batches_predictor():
     assert 0 < venv.n_predictor_calls <= steps
 
 
+@pytest.mark.parametrize("n_workers", [1, 2])
+def test_training_envs_report_the_outcome_only(n_workers: int) -> None:
+    """episode_report=False: the same episodes; at each end only success, timeout and
+    collision, equal to the full report's."""
+    config = {**TINY, "predictor": "cvm"}
+    lean = make_vec_env(config, 2, seed=7, n_workers=n_workers, episode_report=False)
+    full = make_vec_env(config, 2, seed=7)
+    lean.reset(), full.reset()
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, size=(2, 2)).astype(np.float32)
+        obs_l, rew_l, done_l, info_l = lean.step(actions)
+        obs_f, rew_f, done_f, info_f = full.step(actions)
+        np.testing.assert_array_equal(obs_l, obs_f)
+        np.testing.assert_array_equal(rew_l, rew_f)
+        for i in np.flatnonzero(done_f):
+            short, report = info_l[i]["episode_metrics"], info_f[i]["episode_metrics"]
+            assert set(short) == {"success", "timeout", "collision"}
+            for key in short:
+                assert short[key] == report[key], key
+            ends += 1
+    lean.close()
+    assert ends >= 2
+
+
 def test_episode_seed_schedule_restarts_on_reset():
     venv = make_vec_env(TINY, 1, episode_seeds=[3, 4])
     first = venv.reset()
