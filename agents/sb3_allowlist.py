@@ -24,6 +24,8 @@ _ALLOWED: Final[dict[str, dict[str, str]]] = {
         "SACMultiInputPolicy": "stable_baselines3.sac.policies:MultiInputPolicy",
         "TD3Policy": "stable_baselines3.td3.policies:TD3Policy",
         "TD3MultiInputPolicy": "stable_baselines3.td3.policies:MultiInputPolicy",
+        # The project's residual policy (agents.prior_policy; imported when named).
+        "GoalPriorPolicy": "agents.prior_policy:GoalPriorPolicy",
     },
     "activation": {
         name: f"torch.nn:{name}"

@@ -33,7 +33,11 @@ _BOOL_KWARGS: Final[tuple[str, ...]] = (
     "use_sde",
 )
 _FLOAT_KWARGS: Final[tuple[str, ...]] = ("log_std_init", "clip_mean")
-_DICT_KWARGS: Final[tuple[str, ...]] = ("features_extractor_kwargs", "optimizer_kwargs")
+_DICT_KWARGS: Final[tuple[str, ...]] = (
+    "features_extractor_kwargs",
+    "optimizer_kwargs",
+    "prior_kwargs",  # agents.prior_policy.GoalPriorPolicy
+)
 
 
 def _class_ref(value: Any) -> str | None:

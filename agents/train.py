@@ -37,6 +37,9 @@ from envs.config import EnvConfig
 logger = logging.getLogger(__name__)
 
 ALGOS: Final[tuple[str, ...]] = ("ppo", "a2c")
+ACTION_PRIORS: Final[tuple[str, ...]] = ("none", "goal")
+"""``goal``: :class:`agents.prior_policy.GoalPriorPolicy` (mean action = the goal-seeker's
+command + a learned correction); ``none``: SB3's ``MlpPolicy``."""
 EXTRACTORS: Final[tuple[str, ...]] = ("set", "flat")
 """``set``: :class:`agents.extractor.PeopleSetExtractor` (default); ``flat``: SB3's MLP on
 the flattened vector (people as fixed slots)."""
@@ -77,6 +80,12 @@ class TrainConfig:
         normalize_reward: scale rewards by a running estimate of the discounted return's
             standard deviation (SB3 ``VecNormalize(norm_obs=False)``); training only, so
             nothing needs saving with the policy.
+        action_prior: ``goal`` (default: mean action = goal-seeking command + learned
+            correction, :class:`agents.prior_policy.GoalPriorPolicy`) or ``none`` (SB3's
+            ``MlpPolicy``) (:data:`ACTION_PRIORS`).
+        log_std_init: initial log standard deviation of the Gaussian actions (PPO's
+            exploration; default −1, σ ≈ 0.37; SB3's default 0 is σ = 1 on the [-1, 1]
+            action range).
         imitation: optional warm start before ``learn()`` (an
             :class:`agents.imitation.ImitationConfig` or its keys as a dict):
             behaviour-clone a scripted expert's demonstrations into the policy (and its
@@ -104,6 +113,8 @@ class TrainConfig:
     torch_threads: int = 1
     extractor: str = "set"
     normalize_reward: bool = False
+    action_prior: str = "goal"
+    log_std_init: float = -1.0
     imitation: ImitationConfig | None = None
 
     def __post_init__(self) -> None:
@@ -122,6 +133,14 @@ class TrainConfig:
             raise ValueError(
                 f"normalize_reward must be true or false, got {self.normalize_reward!r}"
             )
+        if self.action_prior not in ACTION_PRIORS:
+            raise ValueError(
+                f"action_prior must be one of {list(ACTION_PRIORS)}, got {self.action_prior!r}"
+            )
+        v = self.log_std_init
+        if isinstance(v, bool) or not isinstance(v, int | float) or not -5 <= v <= 2:
+            raise ValueError(f"log_std_init must be a number in [-5, 2], got {v!r}")
+        object.__setattr__(self, "log_std_init", float(v))
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
         for name in (
@@ -181,7 +200,22 @@ def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
         env = config.env_config
         kwargs["features_extractor_class"] = PeopleSetExtractor
         kwargs["features_extractor_kwargs"] = extractor_kwargs(env.n_people, env.n_rays, keys=keys)
+    if config.action_prior == "goal":
+        from agents.prior_policy import goal_prior_kwargs
+
+        kwargs["prior_kwargs"] = goal_prior_kwargs(config.env_config, keys)
+    if config.log_std_init != 0.0:
+        kwargs["log_std_init"] = config.log_std_init
     return kwargs
+
+
+def policy_class_for(config: TrainConfig) -> Any:
+    """The SB3 policy (class or name) of ``config.action_prior``."""
+    if config.action_prior == "goal":
+        from agents.prior_policy import GoalPriorPolicy
+
+        return GoalPriorPolicy
+    return "MlpPolicy"
 
 
 def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -> Any:
@@ -207,8 +241,10 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
     }
     if config.algo == "ppo":
         batch = min(config.batch_size, config.n_steps * config.n_envs)
-        return PPO("MlpPolicy", venv, batch_size=batch, n_epochs=config.n_epochs, **common)
-    return A2C("MlpPolicy", venv, **common)
+        return PPO(
+            policy_class_for(config), venv, batch_size=batch, n_epochs=config.n_epochs, **common
+        )
+    return A2C(policy_class_for(config), venv, **common)
 
 
 def eval_env(config: TrainConfig) -> Any:

@@ -25,7 +25,12 @@ import numpy as np
 
 
 def _ppo_steps_per_s(
-    venv: Any, timesteps: int, n_steps: int, seed: int, policy_kwargs: dict[str, Any] | None = None
+    venv: Any,
+    timesteps: int,
+    n_steps: int,
+    seed: int,
+    policy_kwargs: dict[str, Any] | None = None,
+    policy: Any = "MlpPolicy",
 ) -> tuple[float, dict[str, float]]:
     """PPO env-steps/s over ``timesteps`` after a warm-up, and the seconds of that run spent
     collecting rollouts (env steps + policy forward) and in the update (``train``)."""
@@ -35,7 +40,7 @@ def _ppo_steps_per_s(
 
     defaults = TrainConfig(out=Path("."))
     model = PPO(
-        "MlpPolicy",
+        policy,
         venv,
         n_steps=n_steps,
         batch_size=defaults.batch_size,
@@ -115,16 +120,19 @@ def main() -> None:
     torch.set_num_threads(1)
     env_config = {"predictor": args.predictor}
     from agents.sb3_spaces import observation_dict_space
-    from agents.train import TrainConfig, policy_kwargs_for
+    from agents.train import TrainConfig, policy_class_for, policy_kwargs_for
     from envs.config import EnvConfig
 
     keys = list(observation_dict_space(EnvConfig.from_kwargs(**env_config)).spaces)
-    recipe = policy_kwargs_for(TrainConfig(out=Path("."), predictor=args.predictor), keys)
+    recipe_config = TrainConfig(out=Path("."), predictor=args.predictor)
+    recipe = policy_kwargs_for(recipe_config, keys)
 
     ours = VecMonitor(
         make_vec_env(env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers)
     )
-    ours_sps, ours_phases = _ppo_steps_per_s(ours, args.timesteps, args.n_steps, args.seed, recipe)
+    ours_sps, ours_phases = _ppo_steps_per_s(
+        ours, args.timesteps, args.n_steps, args.seed, recipe, policy_class_for(recipe_config)
+    )
     ours.close()
     baseline_sps = None
     if args.baseline:

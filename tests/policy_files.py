@@ -70,6 +70,8 @@ def build_policy_dir(out: Path, *, algo: str = "ppo", policy_kwargs: dict | None
         env=TINY_ENV,
         net_arch=(8, 8),
         extractor="flat",  # these files exercise the loader on the plain MLP layout
+        action_prior="none",
+        log_std_init=0.0,
         checkpoint_freq=0,
         eval_freq=0,
     )

@@ -9,6 +9,7 @@ import pytest
 import torch
 from policy_files import TINY_ENV, tiny_train_config
 
+from agents.sb3_spaces import observation_dict_space
 from agents.train import PPO_OPTIMIZER_KWARGS, build_model, policy_kwargs_for
 from agents.vec import make_vec_env
 
@@ -19,14 +20,15 @@ def _config(tmp_path, **kw):
 
 def test_ppo_recipe_uses_sb3s_adam_eps_as_one_fused_kernel(tmp_path):
     cfg = _config(tmp_path)
-    kwargs = policy_kwargs_for(cfg, ["robot"])
+    keys = sorted(observation_dict_space(cfg.env_config).spaces)
+    kwargs = policy_kwargs_for(cfg, keys)
     # SB3 sets eps=1e-5 for Adam only when optimizer_kwargs is None: ours must repeat it.
     assert kwargs["optimizer_kwargs"] == {"eps": 1e-5, "fused": True} == PPO_OPTIMIZER_KWARGS
     optimizer = build_model(cfg, make_vec_env(cfg.env_config, 1, seed=0)).policy.optimizer
     assert type(optimizer) is torch.optim.Adam
     assert optimizer.defaults["eps"] == 1e-5 and optimizer.defaults["fused"] is True
     # A2C keeps SB3's RMSprop (A2C replaces optimizer_kwargs itself).
-    assert "optimizer_kwargs" not in policy_kwargs_for(_config(tmp_path, algo="a2c"), ["robot"])
+    assert "optimizer_kwargs" not in policy_kwargs_for(_config(tmp_path, algo="a2c"), keys)
 
 
 def test_fused_adam_makes_the_default_adam_update():

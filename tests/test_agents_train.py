@@ -43,7 +43,7 @@ def test_training_improves_reward_on_fixed_episode_set(tmp_path):
     meta = json.loads((out / "policy.json").read_text())
     assert meta["algo"] == "ppo" and meta["env_config"]["predictor"] == "none"
     # What the safe loader needs, by name (nothing in policy.json is pickled).
-    assert meta["format"] == 2 and meta["policy_class"] == "ActorCriticPolicy"
+    assert meta["format"] == 2 and meta["policy_class"] == "GoalPriorPolicy"
     kwargs = meta["policy_kwargs"]
     assert kwargs["net_arch"] == [64, 64] and meta["use_sde"] is False
     assert kwargs["features_extractor_class"] == "PeopleSetExtractor"  # the default recipe
@@ -143,8 +143,12 @@ def test_sharded_vec_env_equals_in_process(tmp_path):
 
 
 def test_flat_extractor_still_available(tmp_path):
-    result = train_policy(tiny_train_config(tmp_path / "flat", timesteps=256, extractor="flat"))
+    cfg = tiny_train_config(
+        tmp_path / "flat", timesteps=256, extractor="flat", action_prior="none", log_std_init=0.0
+    )
+    result = train_policy(cfg)
     meta = json.loads((result.out / "policy.json").read_text())
+    assert meta["policy_class"] == "ActorCriticPolicy"
     assert meta["policy_kwargs"] == {
         "net_arch": [64, 64],
         "optimizer_kwargs": {"eps": 1e-5, "fused": True},  # PPO's fused Adam

@@ -27,9 +27,14 @@ def _collect(cfg, keys, **kw):
     return collect_demonstrations(cfg.env_config, keys, **args)
 
 
+# The cloning is measured against an untrained plain MLP policy (the default goal prior
+# would start the "untrained" policy at the goal-seeker, close to the expert already).
+PLAIN = {"action_prior": "none", "log_std_init": 0.0}
+
+
 def _setup(tmp_path, **imitation):
     cfg = tiny_train_config(
-        tmp_path / "run", timesteps=256, imitation={**TINY_IMITATION, **imitation}
+        tmp_path / "run", timesteps=256, imitation={**TINY_IMITATION, **imitation}, **PLAIN
     )
     keys = list(observation_dict_space(cfg.env_config).spaces)
     model = build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0), keys)
@@ -141,7 +146,7 @@ def test_warm_started_training_run(tmp_path):
     two = _collect(cfg, keys, workers=2)
     assert np.array_equal(one.actions, two.actions)
     untrained = mean_reward_on_set(model, cfg)
-    run = tiny_train_config(tmp_path / "full", timesteps=512, env=EASY_ENV,
+    run = tiny_train_config(tmp_path / "full", timesteps=512, env=EASY_ENV, **PLAIN,
                       imitation={**TINY_IMITATION, "demo_steps": 400, "epochs": 20})  # fmt: skip
     result = train_policy(run)
     record = json.loads((run.out / "imitation.json").read_text())

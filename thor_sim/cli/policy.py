@@ -106,12 +106,23 @@ def train(
         list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
     ] = None,
     n_steps: int = typer.Option(256, "--n-steps", min=1, help="Rollout steps per env per update."),
+    n_epochs: int = typer.Option(5, "--n-epochs", min=1, help="PPO passes per update."),
+    learning_rate: float = typer.Option(3e-4, "--learning-rate", min=0.0, help="Adam step size."),
     checkpoint_freq: int = typer.Option(
         50_000, "--checkpoint-freq", min=0, help="Env steps; 0 = off."
     ),
     eval_freq: int = typer.Option(20_000, "--eval-freq", min=0, help="Env steps; 0 = off."),
     eval_episodes: int = typer.Option(
         10, "--eval-episodes", min=1, help="Episodes of the fixed evaluation set."
+    ),
+    action_prior: str = typer.Option(
+        "goal",
+        "--action-prior",
+        help="goal: mean action = the goal-seeker's command + a learned correction "
+        "(agents.prior_policy.GoalPriorPolicy); none: SB3's MlpPolicy.",
+    ),
+    log_std_init: float = typer.Option(
+        -1.0, "--log-std-init", help="Initial log std of the Gaussian actions (exploration)."
     ),
     imitation_steps: int = typer.Option(
         0,
@@ -147,9 +158,13 @@ def train(
             seed=seed,
             env=parse_env_overrides(env),
             n_steps=n_steps,
+            n_epochs=n_epochs,
+            learning_rate=learning_rate,
             checkpoint_freq=checkpoint_freq,
             eval_freq=eval_freq,
             eval_episodes=eval_episodes,
+            action_prior=action_prior,
+            log_std_init=log_std_init,
         )
         result = train_policy(config, callback=None if json_out else _progress_callback(timesteps))
     figures = {

@@ -1,0 +1,157 @@
+"""A residual action parameterisation: the policy's mean action is a goal-seeking
+command computed from the observation plus a learned correction.
+
+:class:`GoalPriorPolicy` is SB3's ``ActorCriticPolicy`` whose Gaussian mean is
+``prior(obs) + action_net(latent)``, where ``prior`` is the ``goal-seeker``'s command
+(:func:`agents.policy_base.goal_command`) on the goal vector of the observation's
+``robot`` entry. SB3 initialises ``action_net`` with gain 0.01, so an untrained policy
+drives like the goal-seeker (plus exploration noise) and PPO learns the corrections
+around people instead of learning to reach a goal from random actions. Usable from plain
+SB3 code (the prior's settings are plain JSON in ``prior_kwargs``)::
+
+    from agents.prior_policy import GoalPriorPolicy, goal_prior_kwargs
+    PPO(GoalPriorPolicy, venv, policy_kwargs=dict(
+        features_extractor_class=PeopleSetExtractor,
+        features_extractor_kwargs=extractor_kwargs(8, 16),
+        prior_kwargs=goal_prior_kwargs(EnvConfig(), keys), log_std_init=-1.0,
+        net_arch=[64, 64]))
+
+The safe loader knows the class by name (``agents.sb3_allowlist``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, Final
+
+import torch
+from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from envs.config import EnvConfig
+from envs.observation import ObservationSchema
+
+GOAL_TURN_GAIN: Final[float] = 2.0  # [1/s] the goal-seeker's turn gain
+GOAL_SLOWDOWN: Final[float] = 0.8  # [m] the goal-seeker's slow-down distance
+ROBOT_ENTRY: Final[str] = "robot"
+
+
+def goal_prior_kwargs(
+    env: EnvConfig,
+    keys: Sequence[str] | None = None,
+    *,
+    turn_gain: float = GOAL_TURN_GAIN,
+    slowdown_distance: float = GOAL_SLOWDOWN,
+) -> dict[str, Any]:
+    """Plain-JSON ``prior_kwargs`` of :class:`GoalPriorPolicy` for the flat observation in
+    ``keys`` order (default: the sorted entry names, as ``FlattenObservation`` orders)."""
+    entries = ObservationSchema(env.n_people, env.n_rays, env.ray_range).entries()
+    names = sorted(entries) if keys is None else [str(k) for k in keys]
+    if sorted(names) != sorted(entries):
+        raise ValueError(f"keys {names} must name every observation entry {sorted(entries)}")
+    offset = 0
+    for name in names:
+        if name == ROBOT_ENTRY:
+            break
+        offset += math.prod(entries[name][2])
+    return {
+        "goal_index": int(offset),  # robot[0:2] = goal (x, y) in the robot frame [m]
+        "robot_model": str(env.robot_model),
+        "turn_scale": float(turn_gain / env.max_turn_rate),  # normalised turn per rad
+        "slowdown_distance": float(slowdown_distance),
+    }
+
+
+def goal_prior(obs: torch.Tensor, prior: Mapping[str, Any]) -> torch.Tensor:
+    """(B, D) flat observations → (B, 2) goal-seeking normalised actions (the torch
+    twin of :func:`agents.policy_base.goal_command`)."""
+    i = int(prior["goal_index"])
+    gx, gy = obs[:, i], obs[:, i + 1]
+    distance = torch.hypot(gx, gy)
+    slow = float(prior["slowdown_distance"])
+    scale = (distance / slow).clamp(max=1.0) if slow > 0 else torch.ones_like(distance)
+    if prior["robot_model"] == "holonomic":
+        unit = torch.stack([gx, gy], dim=1) / distance.clamp(min=1e-9).unsqueeze(1)
+        return unit * scale.unsqueeze(1)
+    bearing = torch.atan2(gy, gx)
+    turn = (float(prior["turn_scale"]) * bearing).clamp(-1.0, 1.0)
+    speed = torch.cos(bearing).clamp(min=0.0) * scale
+    near = distance <= 1e-9
+    out = torch.stack([speed, turn], dim=1)
+    return torch.where(near.unsqueeze(1), torch.zeros_like(out), out)
+
+
+class GoalPriorPolicy(ActorCriticPolicy):
+    """``ActorCriticPolicy`` with mean action ``goal_prior(obs) + action_net(latent)``.
+
+    Args:
+        prior_kwargs: :func:`goal_prior_kwargs` (plain JSON).
+        *args, **kwargs: as ``ActorCriticPolicy`` (flat Box observations, a 2-D Box
+            action space, Gaussian actions without gSDE).
+    """
+
+    def __init__(self, *args: Any, prior_kwargs: Mapping[str, Any], **kwargs: Any) -> None:
+        missing = {"goal_index", "robot_model", "turn_scale", "slowdown_distance"} - set(
+            prior_kwargs
+        )
+        if missing:
+            raise ValueError(f"prior_kwargs lacks {sorted(missing)}")
+        if kwargs.get("use_sde"):
+            raise ValueError("GoalPriorPolicy needs Gaussian actions (use_sde false)")
+        self.prior_kwargs = dict(prior_kwargs)
+        super().__init__(*args, **kwargs)
+        if not isinstance(self.action_dist, DiagGaussianDistribution):
+            raise ValueError("GoalPriorPolicy needs a continuous (Box) action space")
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "prior_kwargs": self.prior_kwargs}
+
+    def _latents(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        features = self.extract_features(obs)
+        if self.share_features_extractor:
+            return self.mlp_extractor(features)
+        pi_features, vf_features = features
+        return (
+            self.mlp_extractor.forward_actor(pi_features),
+            self.mlp_extractor.forward_critic(vf_features),
+        )
+
+    def _dist(self, obs: torch.Tensor, latent_pi: torch.Tensor) -> Distribution:
+        mean = self.action_net(latent_pi) + goal_prior(obs.float(), self.prior_kwargs)
+        return self.action_dist.proba_distribution(mean, self.log_std)
+
+    def forward(
+        self, obs: torch.Tensor, deterministic: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        obs = self.obs_to_tensor_checked(obs)
+        latent_pi, latent_vf = self._latents(obs)
+        distribution = self._dist(obs, latent_pi)
+        actions = distribution.get_actions(deterministic=deterministic)
+        log_prob = distribution.log_prob(actions)
+        actions = actions.reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        return actions, self.value_net(latent_vf), log_prob
+
+    def evaluate_actions(
+        self, obs: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        obs = self.obs_to_tensor_checked(obs)
+        latent_pi, latent_vf = self._latents(obs)
+        distribution = self._dist(obs, latent_pi)
+        return (
+            self.value_net(latent_vf),
+            distribution.log_prob(actions),
+            distribution.entropy(),
+        )
+
+    def get_distribution(self, obs: torch.Tensor) -> Distribution:
+        obs = self.obs_to_tensor_checked(obs)
+        features = super(ActorCriticPolicy, self).extract_features(obs, self.pi_features_extractor)
+        return self._dist(obs, self.mlp_extractor.forward_actor(features))
+
+    @staticmethod
+    def obs_to_tensor_checked(obs: Any) -> torch.Tensor:
+        """The flat (B, D) observation tensor (Dict observations are not supported)."""
+        if not isinstance(obs, torch.Tensor) or obs.dim() != 2:
+            raise ValueError("GoalPriorPolicy needs flat (B, D) Box observations")
+        return obs

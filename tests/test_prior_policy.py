@@ -1,0 +1,111 @@
+"""The residual goal prior (agents.prior_policy): an untrained policy drives like the
+goal-seeker, plain SB3 code can use it, and the safe loader rebuilds it by name."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from policy_files import EASY_ENV, tiny_train_config
+
+from agents.policies import TrainedPolicy, get_policy
+from agents.policy_base import RobotLimits, flatten_observation, goal_command
+from agents.prior_policy import GoalPriorPolicy, goal_prior, goal_prior_kwargs
+from agents.train import build_model, train_policy
+from agents.vec import make_vec_env
+from envs.config import EnvConfig
+
+
+@pytest.mark.parametrize("robot_model", ["unicycle", "holonomic"])
+def test_goal_prior_is_the_goal_seekers_command(robot_model):
+    env = EnvConfig(robot_model=robot_model, n_people=2, n_rays=8)
+    prior = goal_prior_kwargs(env)
+    limits = RobotLimits(robot_model=robot_model)
+    rng = np.random.default_rng(0)
+    goals = np.concatenate([rng.uniform(-6, 6, (64, 2)), [[0.3, 0.0], [0.0, 0.0], [-2, 0]]])
+    dim = sum(int(np.prod(s.shape)) for s in env_space(env).values())
+    obs = np.zeros((len(goals), dim), dtype=np.float32)
+    obs[:, prior["goal_index"] : prior["goal_index"] + 2] = goals
+    got = goal_prior(torch.as_tensor(obs), prior).numpy()
+    want = np.stack([goal_command(g.astype(np.float32), limits, 2.0, 0.8) for g in goals])
+    np.testing.assert_allclose(got, want, atol=1e-6)
+
+
+def env_space(env: EnvConfig):
+    from agents.sb3_spaces import observation_dict_space
+
+    return observation_dict_space(env).spaces
+
+
+def test_goal_index_points_at_the_goal_in_the_flat_observation():
+    from envs.warehouse_nav import WarehouseNavEnv
+
+    env = WarehouseNavEnv(**EASY_ENV, predictor="none")
+    obs, _ = env.reset(seed=1)
+    keys = tuple(sorted(obs))
+    flat = flatten_observation(obs, keys)
+    i = goal_prior_kwargs(env.config, keys)["goal_index"]
+    np.testing.assert_array_equal(flat[i : i + 2], obs["robot"][:2])
+    with pytest.raises(ValueError, match="must name every"):
+        goal_prior_kwargs(env.config, keys[:-1])
+
+
+def test_untrained_prior_policy_acts_like_the_goal_seeker(tmp_path):
+    cfg = tiny_train_config(tmp_path / "run", action_prior="goal", log_std_init=-1.0)
+    venv = make_vec_env(cfg.env_config, cfg.n_envs, seed=0)
+    model = build_model(cfg, venv)
+    policy = model.policy
+    assert isinstance(policy, GoalPriorPolicy)
+    assert float(policy.log_std.detach().mean()) == -1.0
+    with torch.no_grad():  # without the learned correction the mean IS the prior
+        policy.action_net.weight.zero_()
+        policy.action_net.bias.zero_()
+    obs = venv.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    limits = RobotLimits()
+    keys = sorted(env_space(cfg.env_config))
+    robot = obs[:, _offset(cfg.env_config, keys) :][:, :2]
+    want = np.stack([goal_command(g, limits, 2.0, 0.8) for g in robot])
+    np.testing.assert_allclose(action, np.clip(want, -1, 1), atol=1e-6)
+    venv.close()
+
+
+def _offset(env: EnvConfig, keys: list[str]) -> int:
+    return goal_prior_kwargs(env, keys)["goal_index"]
+
+
+def test_prior_policy_trains_saves_and_loads_without_unpickling(tmp_path):
+    cfg = tiny_train_config(tmp_path / "run", timesteps=256, action_prior="goal", log_std_init=-1.0)
+    result = train_policy(cfg)
+    meta = json.loads((result.out / "policy.json").read_text())
+    assert meta["policy_class"] == "GoalPriorPolicy"
+    assert meta["policy_kwargs"]["log_std_init"] == -1.0
+    assert meta["policy_kwargs"]["prior_kwargs"] == goal_prior_kwargs(
+        cfg.env_config, meta["observation_keys"]
+    )
+    policy = get_policy(result.out)  # the safe loader: built by name from plain JSON
+    assert isinstance(policy, TrainedPolicy) and not policy.trusted
+    assert isinstance(policy.policy, GoalPriorPolicy)
+    from envs.warehouse_nav import WarehouseNavEnv
+
+    obs, _ = WarehouseNavEnv(**EASY_ENV, predictor="none").reset(seed=3)
+    from stable_baselines3 import PPO
+
+    trusted = PPO.load(result.model_path, device="cpu")  # SB3's own load agrees
+    flat = flatten_observation(obs, tuple(meta["observation_keys"]))
+    np.testing.assert_allclose(
+        policy.predict(obs, deterministic=True)[0],
+        trusted.predict(flat, deterministic=True)[0],
+        atol=1e-6,
+    )
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [({"action_prior": "mpc"}, "action_prior"), ({"log_std_init": 3.0}, "log_std_init")],
+)
+def test_prior_config_errors(tmp_path, kw, message):
+    with pytest.raises(ValueError, match=message):
+        tiny_train_config(tmp_path, timesteps=10, **kw)
