@@ -63,6 +63,44 @@ def goal_prior_kwargs(
     }
 
 
+PRIOR_KEYS: Final[tuple[str, ...]] = (
+    "goal_index",
+    "robot_model",
+    "turn_scale",
+    "slowdown_distance",
+)
+ROBOT_MODELS: Final[tuple[str, ...]] = ("unicycle", "holonomic")
+
+
+def check_prior_kwargs(prior: Mapping[str, Any], obs_dim: int) -> None:
+    """Refuse ``prior_kwargs`` (e.g. read from a policy zip) that :func:`goal_prior` would
+    misread: missing or unknown keys, a goal index outside the (obs_dim,) observation,
+    an unknown robot model, a non-finite or non-positive turn scale, a negative or
+    non-finite slow-down distance."""
+    keys = set(prior)
+    if keys != set(PRIOR_KEYS):
+        raise ValueError(
+            f"prior_kwargs must have exactly the keys {list(PRIOR_KEYS)}, got {sorted(keys)}"
+        )
+    index = prior["goal_index"]
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= obs_dim - 2:
+        raise ValueError(
+            f"prior_kwargs.goal_index must be an integer in [0, {obs_dim - 2}] (the goal "
+            f"(x, y) inside the {obs_dim}-wide observation), got {index!r}"
+        )
+    if prior["robot_model"] not in ROBOT_MODELS:
+        raise ValueError(
+            f"prior_kwargs.robot_model must be one of {list(ROBOT_MODELS)}, "
+            f"got {prior['robot_model']!r}"
+        )
+    for name, low_ok in (("turn_scale", False), ("slowdown_distance", True)):
+        v = prior[name]
+        bad = isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+        if bad or v < 0 or (v == 0 and not low_ok):
+            expected = "a finite number >= 0" if low_ok else "a finite number > 0"
+            raise ValueError(f"prior_kwargs.{name} must be {expected}, got {v!r}")
+
+
 def goal_prior(obs: torch.Tensor, prior: Mapping[str, Any]) -> torch.Tensor:
     """(B, D) flat observations → (B, 2) goal-seeking normalised actions (the torch
     twin of :func:`agents.policy_base.goal_command`)."""
@@ -92,17 +130,13 @@ class GoalPriorPolicy(ActorCriticPolicy):
     """
 
     def __init__(self, *args: Any, prior_kwargs: Mapping[str, Any], **kwargs: Any) -> None:
-        missing = {"goal_index", "robot_model", "turn_scale", "slowdown_distance"} - set(
-            prior_kwargs
-        )
-        if missing:
-            raise ValueError(f"prior_kwargs lacks {sorted(missing)}")
         if kwargs.get("use_sde"):
             raise ValueError("GoalPriorPolicy needs Gaussian actions (use_sde false)")
         self.prior_kwargs = dict(prior_kwargs)
         super().__init__(*args, **kwargs)
         if not isinstance(self.action_dist, DiagGaussianDistribution):
             raise ValueError("GoalPriorPolicy needs a continuous (Box) action space")
+        check_prior_kwargs(self.prior_kwargs, int(math.prod(self.observation_space.shape)))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "prior_kwargs": self.prior_kwargs}

@@ -221,6 +221,8 @@ def make_vec_env(
     )
     if not isinstance(n_workers, int) or isinstance(n_workers, bool) or n_workers < 1:
         raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
+    if not isinstance(episode_report, bool):
+        raise ValueError(f"episode_report must be true or false, got {episode_report!r}")
     if n_workers > 1:
         if episode_seeds is not None:
             raise ValueError("episode_seeds needs one in-process env (n_workers=1)")

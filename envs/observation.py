@@ -33,7 +33,7 @@ from numba import njit
 from predictors import Forecast
 from thor_sim.data.model import PREDICTION_LENGTH
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
-from thor_sim.world.index import GridTables
+from thor_sim.world.index import GridTables, people_array
 
 POSITION_BOUND: Final[float] = 50.0  # [m] observation bound on relative positions
 VELOCITY_BOUND: Final[float] = 10.0  # [m/s] observation bound on velocities
@@ -225,11 +225,6 @@ def _fill(
         elif v > high[i]:
             out[i] = high[i]
     return d2, finite
-
-
-def people_array(people: Sequence[tuple[int, float, float, float, float, int, int]]) -> np.ndarray:
-    """(M, 7) float64 rows ``(row, x, y, vx, vy, class, action)`` of ``people``."""
-    return np.array(people, dtype=np.float64).reshape(len(people), 7)
 
 
 class RobotObservation:

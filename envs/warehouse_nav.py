@@ -20,7 +20,7 @@ import numpy as np
 from envs.config import EnvConfig
 from envs.episode_log import EpisodeRecorder
 from envs.forecast_inputs import Forecast, ObservedBatch, forecast_inputs, get_predictor
-from envs.observation import ObservationSchema, Observed, RobotObservation, people_array
+from envs.observation import ObservationSchema, Observed, RobotObservation
 from envs.reward import reward_terms, weigh
 from envs.robot import RobotState, make_robot_model
 from envs.sampling import EpisodeSampler, check_time_grid
@@ -34,7 +34,7 @@ from envs.sources import (
 from thor_sim.data.model import PREDICTION_LENGTH, Recording
 from thor_sim.metrics import EpisodeLog, compute_episode_metrics
 from thor_sim.world.geometry import RayCaster
-from thor_sim.world.index import RecordingIndex
+from thor_sim.world.index import RecordingIndex, people_array
 from thor_sim.world.layout import Layout
 from thor_sim.world.replay import ReplayWorld
 from thor_sim.world.static_map import static_map

@@ -108,6 +108,11 @@ def test_training_envs_report_the_outcome_only(n_workers: int) -> None:
     assert ends >= 2
 
 
+def test_episode_report_must_be_a_bool():
+    with pytest.raises(ValueError, match="episode_report must be true or false"):
+        make_vec_env({**TINY, "predictor": "cvm"}, 1, episode_report="no")
+
+
 def test_episode_seed_schedule_restarts_on_reset():
     venv = make_vec_env(TINY, 1, episode_seeds=[3, 4])
     first = venv.reset()

@@ -109,3 +109,46 @@ def test_prior_policy_trains_saves_and_loads_without_unpickling(tmp_path):
 def test_prior_config_errors(tmp_path, kw, message):
     with pytest.raises(ValueError, match=message):
         tiny_train_config(tmp_path, timesteps=10, **kw)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"robot_model": "holonomc"}, "robot_model"),
+        ({"goal_index": 10_000}, "goal_index"),
+        ({"goal_index": 1.5}, "goal_index"),
+        ({"turn_scale": float("nan")}, "turn_scale"),
+        ({"turn_scale": 0.0}, "turn_scale"),
+        ({"slowdown_distance": -1.0}, "slowdown_distance"),
+        ({"extra": 1}, "exactly the keys"),
+    ],
+)
+def test_bad_prior_kwargs_are_refused(change, message):
+    from agents.prior_policy import check_prior_kwargs
+
+    env = EnvConfig(**EASY_ENV)
+    prior = {**goal_prior_kwargs(env), **change}
+    with pytest.raises(ValueError, match=message):
+        check_prior_kwargs(prior, 1776)
+    check_prior_kwargs(goal_prior_kwargs(env), 1776)  # the real one passes
+
+
+def test_a_zip_with_tampered_prior_kwargs_is_refused_on_loading(tmp_path):
+    result = train_policy(tiny_train_config(tmp_path / "run", timesteps=256))
+    path = result.out / "policy.json"
+    meta = json.loads(path.read_text())
+    meta["policy_kwargs"]["prior_kwargs"]["robot_model"] = "holonomc"
+    path.write_text(json.dumps(meta))
+    from agents.trained_files import PolicyFileError
+
+    with pytest.raises(PolicyFileError, match="differ from"):  # zip and policy.json disagree
+        get_policy(result.out)
+
+
+def test_policy_with_bad_prior_kwargs_is_not_built():
+    from stable_baselines3 import PPO
+
+    venv = make_vec_env({**EASY_ENV, "predictor": "none"}, 1, seed=0)
+    prior = {**goal_prior_kwargs(EnvConfig(**EASY_ENV)), "robot_model": "holonomc"}
+    with pytest.raises(ValueError, match="robot_model"):
+        PPO(GoalPriorPolicy, venv, policy_kwargs={"prior_kwargs": prior}, device="cpu")

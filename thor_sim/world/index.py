@@ -16,6 +16,7 @@ Units: positions [m], velocities [m/s], times [s] on the recording clock.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -34,6 +35,12 @@ OUTSIDE: Final[int] = -1
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
+
+
+def people_array(people: Sequence[tuple[int, float, float, float, float, int, int]]) -> np.ndarray:
+    """(M, 7) float64 rows ``(row, x, y, vx, vy, class, action)`` of ``people`` (the
+    ``visible_py`` entries; the form ``GridTables.visible_arrays`` holds)."""
+    return np.array(people, dtype=np.float64).reshape(len(people), 7)
 
 
 @dataclass(frozen=True, eq=False)
@@ -182,10 +189,7 @@ class GridTables:
             _readonly(action_onehot),
             _readonly(np.array(rec.agent_class)),
             visible_py,
-            tuple(
-                _readonly(np.array(people, dtype=np.float64).reshape(len(people), 7))
-                for people in visible_py
-            ),
+            tuple(_readonly(people_array(people)) for people in visible_py),
         )
 
 
