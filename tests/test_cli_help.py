@@ -108,3 +108,20 @@ def test_command_name_drops_the_program_name() -> None:
         "thor-sim data stats"
     )
     assert command_name(ctx) == "thor-sim"
+
+
+def test_a_closed_stdout_pipe_ends_quietly():
+    """``thor-sim ... | head -1``: the reader went away, so the command stops quietly
+    (exit 1, typer's convention), without an 'internal error' report."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "thor_sim.cli.main", "predictors", "list"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()  # before the command writes anything
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 1
+    assert stderr == ""

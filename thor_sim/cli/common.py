@@ -6,7 +6,8 @@ Every ``thor-sim`` command exits with:
 code  meaning
 ====  ==============================================================================
 0     success (all episodes finished)
-1     some episodes failed: the summary was written and the failures are listed
+1     some episodes failed: the summary was written and the failures are listed; also
+      (quietly, typer's convention) when stdout's reader went away (``thor-sim … | head``)
 2     user error (bad config, name, parameter, data, ``--out``, lock held, fingerprint
       mismatch), found before any work; a one-line message, never a traceback
 70    internal error (a bug): a short message and the path of a file holding the full
@@ -149,6 +150,8 @@ def user_errors(*types: type[BaseException]) -> Iterator[None]:
         raise
     except catch as exc:  # noqa: B030 - tuple built above
         user_error(str(exc))
+    except BrokenPipeError:
+        raise  # stdout's reader went away (``| head``): typer stops quietly with exit 1
     except Exception as exc:  # noqa: BLE001 - the exit-code contract: everything else is internal
         internal_error(exc)
 
