@@ -29,7 +29,7 @@ statistics. Usable from plain SB3 code::
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
 import numpy as np
@@ -59,11 +59,15 @@ def extractor_kwargs(
     robot_dim: int = 64,
     input_scale: float = 5.0,
     ignore: Sequence[str] = DEFAULT_IGNORE,
+    extra_entries: Mapping[str, int] | None = None,
 ) -> dict[str, Any]:
     """Plain-JSON ``features_extractor_kwargs`` (``keys`` default: the sorted entry names,
-    the order of gymnasium's ``Dict`` space and of ``FlattenObservation``)."""
-    names = sorted(ObservationSchema(n_people, n_rays, 1.0).entries()) if keys is None else keys
-    return {
+    the order of gymnasium's ``Dict`` space and of ``FlattenObservation``; entries beyond
+    the schema, e.g. ``{"reference": 2}``, go to the robot branch)."""
+    extra = {str(k): int(v) for k, v in (extra_entries or {}).items()}
+    schema = ObservationSchema(n_people, n_rays, 1.0).entries()
+    names = sorted([*schema, *extra]) if keys is None else keys
+    out = {
         "n_people": int(n_people),
         "n_rays": int(n_rays),
         "keys": [str(k) for k in names],
@@ -72,6 +76,9 @@ def extractor_kwargs(
         "input_scale": float(input_scale),
         "ignore": [str(k) for k in ignore],
     }
+    if extra:
+        out["extra_entries"] = extra
+    return out
 
 
 def _mlp(d_in: int, d_out: int) -> nn.Sequential:
@@ -97,6 +104,8 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
         robot_dim: width of the robot/goal/range branch.
         input_scale: values are divided by ``min(bound, input_scale)``.
         ignore: non-person entries left out of the robot branch.
+        extra_entries: entries beyond the schema (name → size), e.g. the ``reference``
+            action of :class:`agents.reference.ReferenceActionWrapper`; robot branch.
     """
 
     def __init__(
@@ -109,14 +118,22 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
         robot_dim: int = 64,
         input_scale: float = 5.0,
         ignore: Sequence[str] = DEFAULT_IGNORE,
+        extra_entries: Mapping[str, int] | None = None,
     ) -> None:
-        entries = ObservationSchema(int(n_people), int(n_rays), 1.0).entries()
+        schema = ObservationSchema(int(n_people), int(n_rays), 1.0).entries()
+        entries = {name: math.prod(shape) for name, (_, _, shape) in schema.items()}
+        for name, size in (extra_entries or {}).items():
+            if name in entries or isinstance(size, bool) or not isinstance(size, int) or size < 1:
+                raise ValueError(
+                    f"extra_entries must map new entry names to sizes >= 1, got {name!r}: {size!r}"
+                )
+            entries[str(name)] = size
         keys = [str(k) for k in keys]
         if sorted(keys) != sorted(entries) or len(set(keys)) != len(keys):
             raise ValueError(
                 f"keys {keys} must name every observation entry {sorted(entries)} once"
             )
-        sizes = {name: math.prod(entries[name][2]) for name in keys}
+        sizes = {name: entries[name] for name in keys}
         total = sum(sizes.values())
         if observation_space.shape != (total,):
             raise ValueError(

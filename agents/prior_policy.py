@@ -136,7 +136,15 @@ class GoalPriorPolicy(ActorCriticPolicy):
         super().__init__(*args, **kwargs)
         if not isinstance(self.action_dist, DiagGaussianDistribution):
             raise ValueError("GoalPriorPolicy needs a continuous (Box) action space")
-        check_prior_kwargs(self.prior_kwargs, int(math.prod(self.observation_space.shape)))
+        self.check_prior(int(math.prod(self.observation_space.shape)))
+
+    def check_prior(self, obs_dim: int) -> None:
+        """Refuse ``prior_kwargs`` this class would misread (:func:`check_prior_kwargs`)."""
+        check_prior_kwargs(self.prior_kwargs, obs_dim)
+
+    def prior(self, obs: torch.Tensor) -> torch.Tensor:
+        """(B, D) flat observations → (B, 2) prior mean actions."""
+        return goal_prior(obs, self.prior_kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "prior_kwargs": self.prior_kwargs}
@@ -152,7 +160,7 @@ class GoalPriorPolicy(ActorCriticPolicy):
         )
 
     def _dist(self, obs: torch.Tensor, latent_pi: torch.Tensor) -> Distribution:
-        mean = self.action_net(latent_pi) + goal_prior(obs.float(), self.prior_kwargs)
+        mean = self.action_net(latent_pi) + self.prior(obs.float())
         return self.action_dist.proba_distribution(mean, self.log_std)
 
     def forward(
@@ -189,3 +197,49 @@ class GoalPriorPolicy(ActorCriticPolicy):
         if not isinstance(obs, torch.Tensor) or obs.dim() != 2:
             raise ValueError("GoalPriorPolicy needs flat (B, D) Box observations")
         return obs
+
+
+REFERENCE_PRIOR_KEYS: Final[tuple[str, ...]] = ("reference_index",)
+
+
+def reference_prior_kwargs(keys: Sequence[str], sizes: Mapping[str, int]) -> dict[str, Any]:
+    """Plain-JSON ``prior_kwargs`` of :class:`ReferencePriorPolicy`: where the
+    ``reference`` entry (:mod:`agents.reference`) starts in the flat observation whose
+    entries ``keys`` (in order) have ``sizes``."""
+    from agents.reference import REFERENCE_ENTRY
+
+    names = [str(k) for k in keys]
+    if REFERENCE_ENTRY not in names:
+        raise ValueError(f"keys {names} have no {REFERENCE_ENTRY!r} entry")
+    offset = sum(int(sizes[n]) for n in names[: names.index(REFERENCE_ENTRY)])
+    return {"reference_index": int(offset)}
+
+
+class ReferencePriorPolicy(GoalPriorPolicy):
+    """``ActorCriticPolicy`` with mean action ``reference + action_net(latent)``: the
+    observation's ``reference`` entry (a scripted planner's action, added by
+    :class:`agents.reference.ReferenceActionWrapper`) plus a learned correction —
+    residual reinforcement learning over that planner. An untrained policy drives like
+    the planner (plus exploration noise).
+
+    Args:
+        prior_kwargs: :func:`reference_prior_kwargs` (plain JSON).
+    """
+
+    def check_prior(self, obs_dim: int) -> None:
+        prior = self.prior_kwargs
+        if set(prior) != set(REFERENCE_PRIOR_KEYS):
+            raise ValueError(
+                f"prior_kwargs must have exactly the keys {list(REFERENCE_PRIOR_KEYS)}, "
+                f"got {sorted(prior)}"
+            )
+        index = prior["reference_index"]
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= obs_dim - 2:
+            raise ValueError(
+                f"prior_kwargs.reference_index must be an integer in [0, {obs_dim - 2}] (the "
+                f"reference action inside the {obs_dim}-wide observation), got {index!r}"
+            )
+
+    def prior(self, obs: torch.Tensor) -> torch.Tensor:
+        i = int(self.prior_kwargs["reference_index"])
+        return obs[:, i : i + 2]

@@ -26,6 +26,7 @@ _ALLOWED: Final[dict[str, dict[str, str]]] = {
         "TD3MultiInputPolicy": "stable_baselines3.td3.policies:MultiInputPolicy",
         # The project's residual policy (agents.prior_policy; imported when named).
         "GoalPriorPolicy": "agents.prior_policy:GoalPriorPolicy",
+        "ReferencePriorPolicy": "agents.prior_policy:ReferencePriorPolicy",
     },
     "activation": {
         name: f"torch.nn:{name}"

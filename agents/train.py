@@ -29,6 +29,12 @@ import numpy as np
 
 from agents.evaluation import EpisodeSet
 from agents.imitation import ImitationConfig
+from agents.reference import (
+    REFERENCE_ENTRY,
+    REFERENCE_METADATA_KEY,
+    REFERENCE_PLANNERS,
+    with_reference_space,
+)
 from agents.shipped import DEFAULT_TRAIN_SEED
 from agents.trained import METADATA_FILE, METADATA_FORMAT, MODEL_FILE, policy_metadata
 from agents.vec import make_vec_env
@@ -37,9 +43,12 @@ from envs.config import EnvConfig
 logger = logging.getLogger(__name__)
 
 ALGOS: Final[tuple[str, ...]] = ("ppo", "a2c")
-ACTION_PRIORS: Final[tuple[str, ...]] = ("none", "goal")
+ACTION_PRIORS: Final[tuple[str, ...]] = ("none", "goal", *REFERENCE_PLANNERS)
 """``goal``: :class:`agents.prior_policy.GoalPriorPolicy` (mean action = the goal-seeker's
-command + a learned correction); ``none``: SB3's ``MlpPolicy``."""
+command + a learned correction); ``predictive-sampler``:
+:class:`agents.prior_policy.ReferencePriorPolicy` (mean action = that planner's command,
+the observation's ``reference`` entry, + a learned correction); ``none``: SB3's
+``MlpPolicy``."""
 EXTRACTORS: Final[tuple[str, ...]] = ("set", "flat")
 """``set``: :class:`agents.extractor.PeopleSetExtractor` (default); ``flat``: SB3's MLP on
 the flattened vector (people as fixed slots)."""
@@ -81,8 +90,10 @@ class TrainConfig:
             standard deviation (SB3 ``VecNormalize(norm_obs=False)``); training only, so
             nothing needs saving with the policy.
         action_prior: ``goal`` (default: mean action = goal-seeking command + learned
-            correction, :class:`agents.prior_policy.GoalPriorPolicy`) or ``none`` (SB3's
-            ``MlpPolicy``) (:data:`ACTION_PRIORS`).
+            correction, :class:`agents.prior_policy.GoalPriorPolicy`),
+            ``predictive-sampler`` (mean action = the sampler's command + learned
+            correction, :class:`agents.prior_policy.ReferencePriorPolicy`) or ``none``
+            (SB3's ``MlpPolicy``) (:data:`ACTION_PRIORS`).
         log_std_init: initial log standard deviation of the Gaussian actions (PPO's
             exploration; default −1, σ ≈ 0.37; SB3's default 0 is σ = 1 on the [-1, 1]
             action range).
@@ -137,6 +148,11 @@ class TrainConfig:
             raise ValueError(
                 f"action_prior must be one of {list(ACTION_PRIORS)}, got {self.action_prior!r}"
             )
+        if self.reference is not None and self.imitation is not None:
+            raise ValueError(
+                f"the imitation warm start is not available with action_prior "
+                f"{self.action_prior!r} (it clones into the goal-prior or plain policy)"
+            )
         v = self.log_std_init
         if isinstance(v, bool) or not isinstance(v, int | float) or not -5 <= v <= 2:
             raise ValueError(f"log_std_init must be a number in [-5, 2], got {v!r}")
@@ -175,6 +191,19 @@ class TrainConfig:
         """The training env's config."""
         return EnvConfig.from_kwargs(**{**self.env, "predictor": self.predictor})
 
+    @property
+    def reference(self) -> str | None:
+        """The scripted planner whose action is the observation's ``reference`` entry
+        (``action_prior`` one of :data:`agents.reference.REFERENCE_PLANNERS`), else None."""
+        return self.action_prior if self.action_prior in REFERENCE_PLANNERS else None
+
+    def observation_space(self) -> Any:
+        """The Dict observation the policy sees: the env's, plus ``reference`` when set."""
+        from agents.sb3_spaces import observation_dict_space
+
+        space = observation_dict_space(self.env_config)
+        return space if self.reference is None else with_reference_space(space)
+
 
 @dataclass(frozen=True)
 class TrainResult:
@@ -198,12 +227,21 @@ def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
         from agents.extractor import PeopleSetExtractor, extractor_kwargs
 
         env = config.env_config
+        extra = None if config.reference is None else {REFERENCE_ENTRY: 2}
         kwargs["features_extractor_class"] = PeopleSetExtractor
-        kwargs["features_extractor_kwargs"] = extractor_kwargs(env.n_people, env.n_rays, keys=keys)
+        kwargs["features_extractor_kwargs"] = extractor_kwargs(
+            env.n_people, env.n_rays, keys=keys, extra_entries=extra
+        )
     if config.action_prior == "goal":
         from agents.prior_policy import goal_prior_kwargs
 
         kwargs["prior_kwargs"] = goal_prior_kwargs(config.env_config, keys)
+    elif config.reference is not None:
+        from agents.prior_policy import reference_prior_kwargs
+
+        space = config.observation_space()
+        sizes = {k: int(np.prod(space.spaces[k].shape)) for k in space.spaces}
+        kwargs["prior_kwargs"] = reference_prior_kwargs(keys, sizes)
     if config.log_std_init != 0.0:
         kwargs["log_std_init"] = config.log_std_init
     return kwargs
@@ -215,6 +253,10 @@ def policy_class_for(config: TrainConfig) -> Any:
         from agents.prior_policy import GoalPriorPolicy
 
         return GoalPriorPolicy
+    if config.reference is not None:
+        from agents.prior_policy import ReferencePriorPolicy
+
+        return ReferencePriorPolicy
     return "MlpPolicy"
 
 
@@ -226,9 +268,7 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
 
     torch.set_num_threads(config.torch_threads)
     if keys is None:
-        from agents.sb3_spaces import observation_dict_space
-
-        keys = list(observation_dict_space(config.env_config).spaces)
+        keys = list(config.observation_space().spaces)
     policy_kwargs = policy_kwargs_for(config, keys)
     common = {
         "learning_rate": config.learning_rate,
@@ -252,7 +292,9 @@ def eval_env(config: TrainConfig) -> Any:
     from stable_baselines3.common.vec_env import VecMonitor
 
     episodes = EpisodeSet(config.eval_episodes, config.eval_seed)
-    return VecMonitor(make_vec_env(config.env_config, 1, episode_seeds=episodes.seeds))
+    return VecMonitor(
+        make_vec_env(config.env_config, 1, episode_seeds=episodes.seeds, reference=config.reference)
+    )
 
 
 def mean_reward_on_set(model: Any, config: TrainConfig) -> float:
@@ -271,10 +313,12 @@ def mean_reward_on_set(model: Any, config: TrainConfig) -> float:
 
 def run_metadata(model: Any, config: TrainConfig, observation_keys: list[str]) -> dict[str, Any]:
     """``policy.json`` of a run: what the safe loader needs, plus the training config."""
+    reference = {} if config.reference is None else {REFERENCE_METADATA_KEY: config.reference}
     return {
         **policy_metadata(
             model, config.algo, observation_keys, {**config.env, "predictor": config.predictor}
         ),
+        **reference,
         "train_config": {
             k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()
         },
@@ -333,16 +377,15 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
 
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
-    from agents.sb3_spaces import observation_dict_space
-
     base = make_vec_env(
         config.env_config,
         config.n_envs,
         seed=config.seed,
         n_workers=min(config.n_workers, config.n_envs),
         episode_report=False,  # the curves read the outcome only
+        reference=config.reference,
     )
-    observation_keys = list(observation_dict_space(config.env_config).spaces)
+    observation_keys = list(config.observation_space().spaces)
     venv: Any = VecMonitor(base)
     if config.normalize_reward:
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.gamma)

@@ -56,6 +56,13 @@ from agents.policy_json import (
     read_metadata,
     training_env_config,
 )
+from agents.reference import (
+    REFERENCE_ENTRY,
+    REFERENCE_METADATA_KEY,
+    reference_planner,
+    with_reference,
+    with_reference_space,
+)
 from agents.sb3_allowlist import allowed_class_names, class_name, register_allowed_class
 from agents.sb3_build import build_policy, check_weights, policy_state_dict
 from agents.sb3_kwargs import describe_policy_kwargs
@@ -140,6 +147,9 @@ class TrainedPolicy:
         path: the ``model.zip``.
         trusted: True when loaded with SB3's unpickling ``load`` (explicit opt-in).
         dict_observation: True for a Dict-observation model.
+        reference: the scripted planner whose action the policy observes as the entry
+            ``reference`` (:mod:`agents.reference`; added to Dict observations that lack
+            it), or None.
     """
 
     def __init__(
@@ -151,8 +161,10 @@ class TrainedPolicy:
         *,
         trusted: bool = False,
         dict_observation: bool = False,
+        reference: Any = None,
     ) -> None:
         self.policy = policy
+        self.reference = reference
         self.keys = keys
         self.metadata = metadata
         self.path = path
@@ -182,6 +194,8 @@ class TrainedPolicy:
             return self.policy.predict(obs, state, episode_start, deterministic)
         flat = observation
         if isinstance(observation, Mapping):
+            if self.reference is not None and REFERENCE_ENTRY not in observation:
+                observation = with_reference(observation, self.reference)
             flat = flatten_observation(observation, self.keys)
         flat = np.asarray(flat)
         if flat.shape[-1] != self.obs_dim:
@@ -228,6 +242,9 @@ def load_trained_policy(
     dict_space = observation_dict_space(config)
     if env_config is not None:
         compare_env_spaces(trained_space, dict_space, str(path))
+    planner = _reference_planner(meta, meta_path, config)
+    if planner is not None:
+        dict_space = with_reference_space(dict_space)
     # The policy reads its own entries (in its order); entries the env added later (a
     # newer observation schema) are not part of its input and do not stop it loading.
     env_keys = tuple(dict_space.spaces)
@@ -253,7 +270,21 @@ def load_trained_policy(
         check_space(archive.data, "observation_space", obs_space, path, hint)
         check_space(archive.data, "action_space", act_space, path, "")
         sb3_policy = build_policy(archive, meta, meta_path, obs_space, act_space)
-    return TrainedPolicy(sb3_policy, meta.observation_keys, meta.raw, path, trusted=trust)
+    return TrainedPolicy(
+        sb3_policy, meta.observation_keys, meta.raw, path, trusted=trust, reference=planner
+    )
+
+
+def _reference_planner(meta: PolicyMetadata, meta_path: Path, config: EnvConfig) -> Any:
+    """The scripted planner computing the ``reference`` entry the policy observes
+    (``policy.json`` :data:`REFERENCE_METADATA_KEY`), built for ``config``; None without."""
+    name = meta.raw.get(REFERENCE_METADATA_KEY)
+    if name is None:
+        return None
+    try:
+        return reference_planner(name, config)
+    except ValueError as exc:
+        raise PolicyFileError(f"{meta_path}: {REFERENCE_METADATA_KEY}: {exc}") from None
 
 
 def trained_env_overrides(spec: str | Path) -> dict[str, Any]:

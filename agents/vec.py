@@ -23,6 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from agents.policy_base import flatten_observation
+from agents.reference import ReferenceActionWrapper, check_reference_planner
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Forecast, ObservedBatch, get_predictor
@@ -124,7 +125,13 @@ class BatchedForecastVecEnv(DummyVecEnv):
         self._wrappers = [_observation_wrappers(env) for env in self.envs]
         self._bases: list[WarehouseNavEnv] = [env.unwrapped for env in self.envs]  # type: ignore[misc]
         self.predictor = self._bases[0].predictor
-        self._flat_keys = tuple(self._bases[0].observation_space.spaces)
+        # FlattenObservation's layout, per wrapper: the keys of the Dict space it flattens
+        self._flat_keys = {
+            id(w): tuple(w.env.observation_space.spaces)  # type: ignore[attr-defined]
+            for chain in self._wrappers
+            for w in chain
+            if type(w) is FlattenObservation
+        }
         self.n_predictor_calls = 0
         if episode_seeds is not None and (self.num_envs != 1 or len(episode_seeds) == 0):
             raise ValueError("episode_seeds needs exactly one env and at least one seed")
@@ -166,8 +173,8 @@ class BatchedForecastVecEnv(DummyVecEnv):
                 forecasts[idx], inputs[idx][1]
             )
             for wrapper in reversed(self._wrappers[idx]):
-                if type(wrapper) is FlattenObservation and wrapper.env is self._bases[idx]:
-                    obs = flatten_observation(obs, self._flat_keys)  # same layout, faster
+                if type(wrapper) is FlattenObservation:
+                    obs = flatten_observation(obs, self._flat_keys[id(wrapper)])  # faster
                 else:
                     obs = wrapper.observation(obs)
             self.buf_rews[idx] = reward
@@ -195,6 +202,7 @@ def make_vec_env(
     episode_seeds: Sequence[int] | None = None,
     n_workers: int = 1,
     episode_report: bool = True,
+    reference: str | None = None,
 ) -> Any:
     """``n_envs`` WarehouseNavEnvs sharing one predictor instance, optionally flattened.
 
@@ -213,6 +221,8 @@ def make_vec_env(
         n_workers: parallel shards (1..n_envs; 1 = in-process; not with episode_seeds).
         episode_report: False = each env's ``info["episode_metrics"]`` holds only the
             outcome (:attr:`WarehouseNavEnv.full_episode_report`; training reads no more).
+        reference: add the ``reference`` entry, the action of this stateless scripted
+            planner (:class:`agents.reference.ReferenceActionWrapper`), before flattening.
     """
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
@@ -228,7 +238,7 @@ def make_vec_env(
             raise ValueError("episode_seeds needs one in-process env (n_workers=1)")
         from agents.vec_shards import ShardedVecEnv
 
-        build = functools.partial(make_vec_env, episode_report=episode_report)
+        build = functools.partial(make_vec_env, episode_report=episode_report, reference=reference)
         sharded = ShardedVecEnv(config, n_envs, n_workers, build=build, flatten=flatten)
         if seed is not None:
             sharded.seed(seed)
@@ -236,10 +246,14 @@ def make_vec_env(
     predictor = get_predictor(config.predictor)
     shared = dataclasses.replace(config, predictor=predictor)
 
+    if reference is not None:
+        check_reference_planner(reference)
+
     def make() -> gym.Env:
         base = WarehouseNavEnv(shared)
         base.full_episode_report = episode_report
-        return FlattenObservation(base) if flatten else base
+        env: gym.Env = base if reference is None else ReferenceActionWrapper(base, reference)
+        return FlattenObservation(env) if flatten else env
 
     venv = BatchedForecastVecEnv([make for _ in range(n_envs)], episode_seeds=episode_seeds)
     if seed is not None:

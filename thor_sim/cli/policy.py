@@ -119,7 +119,9 @@ def train(
         "goal",
         "--action-prior",
         help="goal: mean action = the goal-seeker's command + a learned correction "
-        "(agents.prior_policy.GoalPriorPolicy); none: SB3's MlpPolicy.",
+        "(agents.prior_policy.GoalPriorPolicy); predictive-sampler: mean action = that "
+        "planner's command on the same forecasts (the observation's 'reference' entry) + a "
+        "learned correction (ReferencePriorPolicy); none: SB3's MlpPolicy.",
     ),
     log_std_init: float = typer.Option(
         -1.0, "--log-std-init", help="Initial log std of the Gaussian actions (exploration)."

@@ -1,0 +1,83 @@
+"""A scripted planner's command as an observation entry: the reference of a residual policy.
+
+:class:`ReferenceActionWrapper` adds the entry ``reference`` (2,) — the normalised action
+a stateless scripted planner (``predictive-sampler`` or ``goal-seeker``) would take on
+this observation — to the env's Dict observation. A policy trained on it
+(:class:`agents.prior_policy.ReferencePriorPolicy`, ``thor-sim policy train
+--action-prior predictive-sampler``) drives with mean action ``reference + learned
+correction``: residual reinforcement learning over a local planner. The entry is
+computed once per env step (so PPO's minibatch passes reuse it) and is a function of the
+observation alone; :func:`with_reference` computes the same entry when a trained policy
+drives an env without the wrapper (:class:`agents.trained.TrainedPolicy`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Final
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envs.config import EnvConfig
+
+REFERENCE_ENTRY: Final[str] = "reference"
+REFERENCE_METADATA_KEY: Final[str] = "reference_planner"
+"""``policy.json`` key naming the planner of a policy that observes ``reference``."""
+REFERENCE_PLANNERS: Final[tuple[str, ...]] = ("predictive-sampler",)
+"""Planners whose command depends on the current observation only (no memory across
+steps), so the entry is the same whether it is computed in training or at evaluation."""
+
+
+def check_reference_planner(name: Any) -> str:
+    """``name`` if it is one of :data:`REFERENCE_PLANNERS`, else a ValueError."""
+    if name not in REFERENCE_PLANNERS:
+        raise ValueError(
+            f"reference planner must be one of {list(REFERENCE_PLANNERS)} (stateless "
+            f"scripted planners), got {name!r}"
+        )
+    return str(name)
+
+
+def reference_space() -> spaces.Box:
+    """Box(-1, 1, (2,), float32): a normalised action."""
+    return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+
+def with_reference_space(dict_space: spaces.Dict) -> spaces.Dict:
+    """``dict_space`` plus the ``reference`` entry (gymnasium sorts the keys)."""
+    if REFERENCE_ENTRY in dict_space.spaces:
+        raise ValueError(f"the observation already has a {REFERENCE_ENTRY!r} entry")
+    return spaces.Dict({**dict_space.spaces, REFERENCE_ENTRY: reference_space()})
+
+
+def reference_planner(name: str, env_config: EnvConfig) -> Any:
+    """The scripted planner ``name`` (:data:`REFERENCE_PLANNERS`) for ``env_config``."""
+    from agents.policies import get_policy
+
+    return get_policy(check_reference_planner(name), env_config=env_config)
+
+
+def with_reference(observation: Mapping[str, Any], planner: Any) -> dict[str, Any]:
+    """The Dict ``observation`` (one or a batch) plus ``reference``: ``planner``'s
+    actions (2,) or (N, 2) float32."""
+    if REFERENCE_ENTRY in observation:
+        raise ValueError(f"the observation already has a {REFERENCE_ENTRY!r} entry")
+    action, _ = planner.predict(observation, deterministic=True)
+    return {**observation, REFERENCE_ENTRY: np.asarray(action, dtype=np.float32)}
+
+
+class ReferenceActionWrapper(gym.ObservationWrapper):
+    """Adds ``reference`` (2,): the action of the scripted planner ``planner`` on the
+    observation (see the module docstring). Wraps a ``WarehouseNavEnv`` (or a wrapper of
+    it with the Dict observation)."""
+
+    def __init__(self, env: gym.Env, planner: str) -> None:
+        super().__init__(env)
+        self.planner_name = check_reference_planner(planner)
+        self.planner = reference_planner(planner, env.unwrapped.config)  # type: ignore[attr-defined]
+        self.observation_space = with_reference_space(env.observation_space)  # type: ignore[arg-type]
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        return with_reference(observation, self.planner)

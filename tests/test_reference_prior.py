@@ -1,0 +1,138 @@
+"""Residual learning over a scripted planner (agents.reference, ReferencePriorPolicy): the
+observation carries the planner's action, an untrained policy drives exactly like the
+planner, and a trained one loads by name and computes the entry itself at evaluation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from policy_files import EASY_ENV, tiny_train_config
+
+from agents.policies import TrainedPolicy, get_policy
+from agents.policy_base import flatten_observation
+from agents.prior_policy import ReferencePriorPolicy, reference_prior_kwargs
+from agents.reference import (
+    REFERENCE_ENTRY,
+    ReferenceActionWrapper,
+    with_reference,
+    with_reference_space,
+)
+from agents.train import build_model, train_policy
+from agents.vec import make_vec_env
+from envs.warehouse_nav import WarehouseNavEnv
+
+
+def test_wrapper_adds_the_samplers_action():
+    base = WarehouseNavEnv(**EASY_ENV, predictor="cvm")
+    env = ReferenceActionWrapper(base, "predictive-sampler")
+    sampler = get_policy("predictive-sampler", env_config=base.config)
+    assert REFERENCE_ENTRY in env.observation_space.spaces
+    obs, _ = env.reset(seed=4)
+    for _ in range(15):
+        want, _ = sampler.predict({k: v for k, v in obs.items() if k != REFERENCE_ENTRY})
+        np.testing.assert_array_equal(obs[REFERENCE_ENTRY], want)
+        assert env.observation_space.contains(obs)
+        obs, _, terminated, truncated, _ = env.step(obs[REFERENCE_ENTRY])
+        if terminated or truncated:
+            break
+
+
+def test_reference_refusals():
+    base = WarehouseNavEnv(**EASY_ENV, predictor="none")
+    with pytest.raises(ValueError, match="stateless"):
+        ReferenceActionWrapper(base, "predictive-mpc")
+    with pytest.raises(ValueError, match="already has"):
+        with_reference_space(with_reference_space(base.observation_space))
+    obs, _ = base.reset(seed=0)
+    sampler = get_policy("predictive-sampler", env_config=base.config)
+    with pytest.raises(ValueError, match="already has"):
+        with_reference(with_reference(obs, sampler), sampler)
+    with pytest.raises(ValueError, match="reference planner"):
+        make_vec_env({**EASY_ENV, "predictor": "none"}, 1, reference="goal")
+
+
+def test_vec_env_flattens_the_entry_in_the_space_order():
+    venv = make_vec_env({**EASY_ENV, "predictor": "cvm"}, 2, seed=7, reference="predictive-sampler")
+    ref = make_vec_env(
+        {**EASY_ENV, "predictor": "cvm"}, 2, seed=7, reference="predictive-sampler", flatten=False
+    )
+    flat, structured = venv.reset(), ref.reset()
+    keys = tuple(venv.envs[0].env.observation_space.spaces)
+    assert REFERENCE_ENTRY in keys
+    for _ in range(5):
+        np.testing.assert_array_equal(flat, flatten_observation(structured, keys))
+        action = structured[REFERENCE_ENTRY]
+        flat, structured = venv.step(action)[0], ref.step(action)[0]
+    venv.close()
+    ref.close()
+
+
+def test_prior_index_points_at_the_reference():
+    keys = ["a", REFERENCE_ENTRY, "b"]
+    assert reference_prior_kwargs(keys, {"a": 3, REFERENCE_ENTRY: 2, "b": 5}) == {
+        "reference_index": 3
+    }
+    with pytest.raises(ValueError, match="no 'reference'"):
+        reference_prior_kwargs(["a"], {"a": 3})
+
+
+def test_untrained_reference_policy_drives_like_the_sampler(tmp_path):
+    cfg = tiny_train_config(tmp_path / "run", action_prior="predictive-sampler")
+    venv = make_vec_env(cfg.env_config, cfg.n_envs, seed=0, reference=cfg.reference)
+    model = build_model(cfg, venv)
+    assert isinstance(model.policy, ReferencePriorPolicy)
+    with torch.no_grad():  # without the learned correction the mean IS the reference
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+    obs = venv.reset()
+    i = model.policy.prior_kwargs["reference_index"]
+    action, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(action, obs[:, i : i + 2])
+    venv.close()
+
+
+@pytest.mark.parametrize(
+    "prior", [{"reference_index": 10_000}, {"reference_index": True}, {"goal_index": 0}]
+)
+def test_bad_reference_prior_kwargs_are_refused(prior):
+    from stable_baselines3 import PPO
+
+    venv = make_vec_env({**EASY_ENV, "predictor": "none"}, 1, seed=0)
+    with pytest.raises(ValueError, match="reference_index"):
+        PPO(ReferencePriorPolicy, venv, policy_kwargs={"prior_kwargs": prior}, device="cpu")
+
+
+def test_trained_reference_policy_loads_and_adds_the_entry(tmp_path):
+    cfg = tiny_train_config(tmp_path / "run", timesteps=256, action_prior="predictive-sampler")
+    result = train_policy(cfg)
+    meta = json.loads((result.out / "policy.json").read_text())
+    assert meta["policy_class"] == "ReferencePriorPolicy"
+    assert meta["reference_planner"] == "predictive-sampler"
+    assert REFERENCE_ENTRY in meta["observation_keys"]
+    policy = get_policy(result.out)  # safe loader, by name
+    assert isinstance(policy, TrainedPolicy) and not policy.trusted
+    base = WarehouseNavEnv(**{**EASY_ENV, "predictor": cfg.predictor})
+    obs, _ = base.reset(seed=3)  # the env's observation has no reference entry
+    from stable_baselines3 import PPO
+
+    trusted = PPO.load(result.model_path, device="cpu")
+    sampler = get_policy("predictive-sampler", env_config=base.config)
+    flat = flatten_observation(with_reference(obs, sampler), tuple(meta["observation_keys"]))
+    np.testing.assert_array_equal(
+        policy.predict(obs, deterministic=True)[0], trusted.predict(flat, deterministic=True)[0]
+    )
+    # a policy.json naming a planner that is not a stateless reference is refused
+    meta["reference_planner"] = "predictive-mpc"
+    (result.out / "policy.json").write_text(json.dumps(meta))
+    from agents.trained_files import PolicyFileError
+
+    with pytest.raises(PolicyFileError, match="reference_planner"):
+        get_policy(result.out)
+
+
+def test_reference_prior_refuses_the_imitation_warm_start(tmp_path):
+    with pytest.raises(ValueError, match="imitation warm start"):
+        tiny_train_config(tmp_path, action_prior="predictive-sampler", imitation={"demo_envs": 1})
