@@ -12,12 +12,25 @@ from agents.policy_base import (
     check_non_negative,
     check_positive,
 )
-from envs.robot import holonomic_rollout, unicycle_rollout
-
+from agents.sampler_kernels import (
+    goal_progress,
+    obstacle_points_compiled,
+    people_terms,
+    static_terms,
+    unicycle_paths,
+)
+from envs.robot import PREDICTION_LENGTH, holonomic_rollout, unicycle_rollout
 
 # --------------------------------------------------------------------------- predictive-sampler
+OBSTACLE_SUBDIVISIONS = 3  # interpolated points between neighbouring hits
+OBSTACLE_MAX_GAP = 1.5  # [m] neighbouring hits farther apart are not joined
+
+
 def obstacle_points(
-    ranges: np.ndarray, ray_range: float, subdivisions: int = 3, max_gap: float = 1.5
+    ranges: np.ndarray,
+    ray_range: float,
+    subdivisions: int = OBSTACLE_SUBDIVISIONS,
+    max_gap: float = OBSTACLE_MAX_GAP,
 ) -> np.ndarray:
     """Static obstacle points (P, 2) [m] in the robot frame from range readings (R,).
 
@@ -153,7 +166,57 @@ class PredictiveSampler(ScriptedPolicy):
         return unicycle_rollout(speed, actions[:, 1] * lim.max_turn_rate, robot[2], robot[4], lim)
 
     def scores(self, actions: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """(C,) score of each candidate action (C, 2); see the class docstring."""
+        """(C,) score of each candidate action (C, 2); see the class docstring.
+
+        The compiled kernels of :mod:`agents.sampler_kernels`, bit-identical to
+        :meth:`scores_numpy` (the direct formulation, kept for the equivalence tests).
+        """
+        lim = self.limits
+        robot = obs["robot"]
+        t_steps = PREDICTION_LENGTH
+        if lim.robot_model == "holonomic":
+            paths = self.rollout(actions, obs)
+        else:
+            speed = np.where(
+                actions[:, 0] >= 0,
+                actions[:, 0] * lim.max_speed,
+                actions[:, 0] * lim.max_reverse_speed,
+            )
+            paths = unicycle_paths(
+                speed, actions[:, 1] * lim.max_turn_rate, float(robot[2]), float(robot[4]),
+                lim.dt, lim.max_acceleration, lim.max_angular_acceleration, t_steps,
+            )  # fmt: skip
+        goal = obs["robot"][:2]
+        d0 = float(np.hypot(goal[0], goal[1]))
+        scale = lim.max_speed * lim.dt * t_steps
+        progress = goal_progress(paths, float(goal[0]), float(goal[1]), d0, scale)
+        ranges = np.ascontiguousarray(obs["ranges"], dtype=np.float64)
+        points = obstacle_points_compiled(
+            ranges, self.ray_range, OBSTACLE_SUBDIVISIONS, OBSTACLE_MAX_GAP
+        )
+        static_cost, collide = static_terms(paths, points, lim.robot_radius, self.static_margin)
+        mask = obs["people_mask"] > 0.5
+        if mask.any():
+            held = np.repeat(obs["people_position"][:, None], t_steps, axis=1)  # (K, T, 2)
+            has_fc = (obs["forecast_mask"] > 0.5)[:, None, None]
+            future = np.where(has_fc, obs["forecast"][:, :t_steps], held)[mask]  # (M, T, 2)
+            steps = np.arange(t_steps)
+            people_cost, people_hit = people_terms(
+                paths, np.ascontiguousarray(future, dtype=np.float64),
+                lim.robot_radius + lim.person_radius, self.people_margin,
+                self.discount**steps, self.collision_discount**steps,
+            )  # fmt: skip
+        else:
+            people_cost = people_hit = np.zeros(len(actions))
+        return (
+            self.progress_weight * progress
+            - self.static_weight * static_cost
+            - self.people_weight * people_cost
+            - self.collision_penalty * (collide.astype(float) + people_hit)
+        )
+
+    def scores_numpy(self, actions: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """:meth:`scores` in direct numpy (the reference the compiled kernels match)."""
         lim = self.limits
         paths = self.rollout(actions, obs)  # (C, T, 2)
         t_steps = paths.shape[1]
@@ -168,10 +231,10 @@ class PredictiveSampler(ScriptedPolicy):
         collide = np.zeros(len(actions), dtype=bool)
         if len(points):
             flat = paths.reshape(-1, 2)  # (C·T, 2)
+            # a·b written out (a BLAS matmul may fuse the multiply-adds: other rounding)
+            dot = flat[:, :1] * points[:, 0][None] + flat[:, 1:] * points[:, 1][None]
             sq = (
-                (flat * flat).sum(axis=1)[:, None]
-                + (points * points).sum(axis=1)[None]
-                - 2.0 * (flat @ points.T)
+                (flat * flat).sum(axis=1)[:, None] + (points * points).sum(axis=1)[None] - 2.0 * dot
             )  # (C·T, P) squared distances
             nearest = sq.reshape(len(actions), -1).min(axis=1)
             clear = np.sqrt(np.maximum(nearest, 0.0)) - lim.robot_radius
