@@ -120,8 +120,12 @@ def compare_forecasts(
                 "steps_per_s": result.steps_per_s,
             }
         cells[f"ppo[{forecast}]"] = (str(run), forecast)
+    prior = config.train.reference
+    if prior is not None:  # the planner the residual policies start from, per forecast
+        for forecast in config.forecasts:
+            cells[f"{prior}[{forecast}]"] = (prior, forecast)
     for name in config.baselines:
-        cells[f"{name}[{config.baseline_predictor}]"] = (name, config.baseline_predictor)
+        cells.setdefault(f"{name}[{config.baseline_predictor}]", (name, config.baseline_predictor))
     seeds = [config.eval_seed + i for i in range(config.eval_episodes)]
     tasks = [
         (label, {**config.eval_env, "predictor": predictor}, policy, seed)
@@ -163,11 +167,13 @@ def _report(
     records: dict[str, dict[int, dict[str, Any]]],
     training: dict[str, dict[str, Any]],
 ) -> dict[str, Any]:
-    reference = f"ppo[{config.forecasts[0]}]"
+    first = f"ppo[{config.forecasts[0]}]"
+    pairs = [(label, first) for label in cells if label != first]
+    prior = config.train.reference
+    if prior is not None:  # what learning adds to its prior, forecast by forecast
+        pairs += [(f"ppo[{f}]", f"{prior}[{f}]") for f in config.forecasts]
     comparisons = []
-    for label in cells:
-        if label == reference:
-            continue
+    for label, reference in pairs:
         for metric in ("collision", "success", "min_distance_to_human"):
             c = compare(
                 records[label],

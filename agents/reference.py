@@ -53,10 +53,14 @@ def with_reference_space(dict_space: spaces.Dict) -> spaces.Dict:
 
 
 def reference_planner(name: str, env_config: EnvConfig) -> Any:
-    """The scripted planner ``name`` (:data:`REFERENCE_PLANNERS`) for ``env_config``."""
-    from agents.policies import get_policy
+    """The scripted planner ``name`` (:data:`REFERENCE_PLANNERS`) for ``env_config``,
+    with its default parameters (as ``get_policy(name, env_config=env_config)``)."""
+    from agents.policy_base import RobotLimits
+    from agents.sampler import PredictiveSampler
 
-    return get_policy(check_reference_planner(name), env_config=env_config)
+    check_reference_planner(name)
+    limits = RobotLimits.from_env_config(env_config)
+    return PredictiveSampler(limits=limits, ray_range=env_config.ray_range)
 
 
 def with_reference(observation: Mapping[str, Any], planner: Any) -> dict[str, Any]:

@@ -35,6 +35,11 @@ recipes: env i's first training episode resets with 1000 + i, disjoint from ever
 evaluation episode set of the project."""
 
 
+DEFAULT_ACTION_PRIOR: Final[str] = "predictive-sampler"
+"""Default action prior of ``policy train``, ``compare-forecasts`` and the shipped recipes
+(:data:`agents.train.ACTION_PRIORS`): residual learning over the predictive sampler."""
+
+
 @dataclass(frozen=True)
 class ShippedSpec:
     """How a shipped policy is trained: the default recipe with this predictor in the

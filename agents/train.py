@@ -29,15 +29,20 @@ import numpy as np
 
 from agents.evaluation import EpisodeSet
 from agents.imitation import ImitationConfig
+from agents.recipe import (  # noqa: F401 - re-exported: the recipe of a TrainConfig
+    PPO_OPTIMIZER_KWARGS,
+    build_model,
+    policy_class_for,
+    policy_kwargs_for,
+    training_vec_env,
+)
 from agents.reference import (
-    REFERENCE_ENTRY,
     REFERENCE_METADATA_KEY,
     REFERENCE_PLANNERS,
     with_reference_space,
 )
-from agents.shipped import DEFAULT_TRAIN_SEED
+from agents.shipped import DEFAULT_ACTION_PRIOR, DEFAULT_TRAIN_SEED
 from agents.trained import METADATA_FILE, METADATA_FORMAT, MODEL_FILE, policy_metadata
-from agents.vec import make_vec_env
 from envs.config import EnvConfig
 
 logger = logging.getLogger(__name__)
@@ -52,11 +57,6 @@ the observation's ``reference`` entry, + a learned correction); ``none``: SB3's
 EXTRACTORS: Final[tuple[str, ...]] = ("set", "flat")
 """``set``: :class:`agents.extractor.PeopleSetExtractor` (default); ``flat``: SB3's MLP on
 the flattened vector (people as fixed slots)."""
-PPO_OPTIMIZER_KWARGS: Final[dict[str, Any]] = {"eps": 1e-5, "fused": True}
-"""PPO's Adam: SB3's own setting (``eps`` 1e-5, which SB3 applies only when no
-``optimizer_kwargs`` are given) as torch's fused kernel, the same update computed in one
-pass over the parameters (several times faster per minibatch on CPU than the default
-per-parameter loop; results agree to float32 rounding)."""
 
 
 @dataclass(frozen=True)
@@ -89,11 +89,12 @@ class TrainConfig:
         normalize_reward: scale rewards by a running estimate of the discounted return's
             standard deviation (SB3 ``VecNormalize(norm_obs=False)``); training only, so
             nothing needs saving with the policy.
-        action_prior: ``goal`` (default: mean action = goal-seeking command + learned
-            correction, :class:`agents.prior_policy.GoalPriorPolicy`),
-            ``predictive-sampler`` (mean action = the sampler's command + learned
-            correction, :class:`agents.prior_policy.ReferencePriorPolicy`) or ``none``
-            (SB3's ``MlpPolicy``) (:data:`ACTION_PRIORS`).
+        action_prior: ``predictive-sampler`` (default: mean action = the sampler's
+            command on the observation + learned correction,
+            :class:`agents.prior_policy.ReferencePriorPolicy`), ``goal`` (mean action =
+            goal-seeking command + learned correction,
+            :class:`agents.prior_policy.GoalPriorPolicy`) or ``none`` (SB3's
+            ``MlpPolicy``) (:data:`ACTION_PRIORS`).
         log_std_init: initial log standard deviation of the Gaussian actions (PPO's
             exploration; default −1, σ ≈ 0.37; SB3's default 0 is σ = 1 on the [-1, 1]
             action range).
@@ -124,7 +125,7 @@ class TrainConfig:
     torch_threads: int = 1
     extractor: str = "set"
     normalize_reward: bool = False
-    action_prior: str = "goal"
+    action_prior: str = DEFAULT_ACTION_PRIOR
     log_std_init: float = -1.0
     imitation: ImitationConfig | None = None
 
@@ -151,7 +152,8 @@ class TrainConfig:
         if self.reference is not None and self.imitation is not None:
             raise ValueError(
                 f"the imitation warm start is not available with action_prior "
-                f"{self.action_prior!r} (it clones into the goal-prior or plain policy)"
+                f"{self.action_prior!r}: it clones into the goal-prior or plain policy "
+                f"(action_prior 'goal' or 'none'; --action-prior on the command line)"
             )
         v = self.log_std_init
         if isinstance(v, bool) or not isinstance(v, int | float) or not -5 <= v <= 2:
@@ -218,83 +220,12 @@ class TrainResult:
     last_eval_reward: float | None
 
 
-def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
-    """SB3 ``policy_kwargs`` of ``config`` for flat observations in ``keys`` order."""
-    kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
-    if config.algo == "ppo":
-        kwargs["optimizer_kwargs"] = dict(PPO_OPTIMIZER_KWARGS)
-    if config.extractor == "set":
-        from agents.extractor import PeopleSetExtractor, extractor_kwargs
-
-        env = config.env_config
-        extra = None if config.reference is None else {REFERENCE_ENTRY: 2}
-        kwargs["features_extractor_class"] = PeopleSetExtractor
-        kwargs["features_extractor_kwargs"] = extractor_kwargs(
-            env.n_people, env.n_rays, keys=keys, extra_entries=extra
-        )
-    if config.action_prior == "goal":
-        from agents.prior_policy import goal_prior_kwargs
-
-        kwargs["prior_kwargs"] = goal_prior_kwargs(config.env_config, keys)
-    elif config.reference is not None:
-        from agents.prior_policy import reference_prior_kwargs
-
-        space = config.observation_space()
-        sizes = {k: int(np.prod(space.spaces[k].shape)) for k in space.spaces}
-        kwargs["prior_kwargs"] = reference_prior_kwargs(keys, sizes)
-    if config.log_std_init != 0.0:
-        kwargs["log_std_init"] = config.log_std_init
-    return kwargs
-
-
-def policy_class_for(config: TrainConfig) -> Any:
-    """The SB3 policy (class or name) of ``config.action_prior``."""
-    if config.action_prior == "goal":
-        from agents.prior_policy import GoalPriorPolicy
-
-        return GoalPriorPolicy
-    if config.reference is not None:
-        from agents.prior_policy import ReferencePriorPolicy
-
-        return ReferencePriorPolicy
-    return "MlpPolicy"
-
-
-def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -> Any:
-    """An untrained SB3 model of ``config.algo`` on ``venv`` (seeded); ``keys`` is the flat
-    observation's entry order (default: the sorted entry names, as the VecEnv flattens)."""
-    import torch
-    from stable_baselines3 import A2C, PPO
-
-    torch.set_num_threads(config.torch_threads)
-    if keys is None:
-        keys = list(config.observation_space().spaces)
-    policy_kwargs = policy_kwargs_for(config, keys)
-    common = {
-        "learning_rate": config.learning_rate,
-        "gamma": config.gamma,
-        "n_steps": config.n_steps,
-        "seed": config.seed,
-        "device": "cpu",
-        "policy_kwargs": policy_kwargs,
-        "verbose": 0,
-    }
-    if config.algo == "ppo":
-        batch = min(config.batch_size, config.n_steps * config.n_envs)
-        return PPO(
-            policy_class_for(config), venv, batch_size=batch, n_epochs=config.n_epochs, **common
-        )
-    return A2C(policy_class_for(config), venv, **common)
-
-
 def eval_env(config: TrainConfig) -> Any:
     """A 1-env monitored VecEnv cycling through the fixed evaluation episode set."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     episodes = EpisodeSet(config.eval_episodes, config.eval_seed)
-    return VecMonitor(
-        make_vec_env(config.env_config, 1, episode_seeds=episodes.seeds, reference=config.reference)
-    )
+    return VecMonitor(training_vec_env(config, 1, episode_seeds=episodes.seeds))
 
 
 def mean_reward_on_set(model: Any, config: TrainConfig) -> float:
@@ -377,13 +308,11 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
 
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
-    base = make_vec_env(
-        config.env_config,
-        config.n_envs,
+    base = training_vec_env(
+        config,
         seed=config.seed,
         n_workers=min(config.n_workers, config.n_envs),
         episode_report=False,  # the curves read the outcome only
-        reference=config.reference,
     )
     observation_keys = list(config.observation_space().spaces)
     venv: Any = VecMonitor(base)

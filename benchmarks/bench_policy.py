@@ -1,17 +1,21 @@
 """PPO training throughput on ThorSim/WarehouseNav-v1 vs SB3 PPO on CartPole-v1 (one run).
 
 Both use the same PPO hyper-parameters (the defaults of ``agents.train.TrainConfig``),
-n_envs and torch threads. Ours is the default training recipe: the people-as-a-set
-features extractor (:mod:`agents.extractor`) on ``--n-workers`` shards of
-:class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step per shard);
-CartPole runs SB3's MlpPolicy [64, 64] on its in-process DummyVecEnv. ``--baseline``
+n_envs and torch threads. Ours is the default training recipe (``--action-prior``
+overrides its prior): the people-as-a-set features extractor (:mod:`agents.extractor`) on
+``--n-workers`` shards of :class:`agents.vec.BatchedForecastVecEnv` (one predictor call
+per step per shard; with the default prior each env step also runs the predictive
+sampler for the observation's ``reference`` entry). CartPole runs SB3's MlpPolicy
+[64, 64] on its in-process DummyVecEnv, once before and once after ours; the ratio uses
+the faster of the two (a load change during the run lowers the ratio). ``--baseline``
 also times the previous recipe (flat MLP, all envs in-process). ``ppo_phase_s`` splits
 each timed run into rollout collection (env steps, policy forward) and the PPO update.
-Also reports the raw vectorised env step rate (random actions) and the predictive-sampler's
-decision time. Prints one JSON object.
+Also reports the raw vectorised env step rates (random actions; without and with the
+recipe's ``reference`` entry) and the predictive-sampler's decision time. Prints one JSON
+object.
 
     .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--n-envs 8]
-        [--n-workers 2] [--predictor cvm] [--baseline]
+        [--n-workers 2] [--predictor cvm] [--action-prior NAME] [--baseline]
 """
 
 from __future__ import annotations
@@ -99,11 +103,21 @@ def _sampler_decision_us(env_config: dict[str, Any], n: int = 500) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def _cartpole(args: argparse.Namespace) -> tuple[float, dict[str, float]]:
+    """SB3 PPO (MlpPolicy [64, 64]) on CartPole-v1: env-steps/s and phase seconds."""
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+
+    cartpole = sb3_make_vec_env("CartPole-v1", n_envs=args.n_envs, seed=args.seed)
+    try:
+        return _ppo_steps_per_s(cartpole, args.timesteps, args.n_steps, args.seed)
+    finally:
+        cartpole.close()
+
+
 def main() -> None:
     import json
 
     import torch
-    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor
 
     from agents.vec import make_vec_env
@@ -116,26 +130,37 @@ def main() -> None:
     parser.add_argument("--n-workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--baseline", action="store_true", help="Also time the flat MLP recipe.")
+    parser.add_argument(
+        "--action-prior", default=None, help="The recipe's action prior (default: the default)."
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     env_config = {"predictor": args.predictor}
-    from agents.sb3_spaces import observation_dict_space
-    from agents.train import TrainConfig, policy_class_for, policy_kwargs_for
-    from envs.config import EnvConfig
+    from agents.train import TrainConfig, policy_class_for, policy_kwargs_for, training_vec_env
 
-    keys = list(observation_dict_space(EnvConfig.from_kwargs(**env_config)).spaces)
-    recipe_config = TrainConfig(out=Path("."), predictor=args.predictor)
+    prior = {} if args.action_prior is None else {"action_prior": args.action_prior}
+    recipe_config = TrainConfig(out=Path("."), predictor=args.predictor, **prior)
+    keys = list(recipe_config.observation_space().spaces)
     recipe = policy_kwargs_for(recipe_config, keys)
 
+    # SB3 on CartPole before and after ours; the faster of the two is the yardstick (a
+    # load change during the run then lowers our ratio rather than raising it).
+    cartpole_runs = [_cartpole(args)]
     ours = VecMonitor(  # as agents.train builds it: episode outcomes only (no report)
-        make_vec_env(
-            env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers, episode_report=False
+        training_vec_env(
+            recipe_config,
+            args.n_envs,
+            seed=args.seed,
+            n_workers=args.n_workers,
+            episode_report=False,
         )
     )
     ours_sps, ours_phases = _ppo_steps_per_s(
         ours, args.timesteps, args.n_steps, args.seed, recipe, policy_class_for(recipe_config)
     )
     ours.close()
+    cartpole_runs.append(_cartpole(args))
+    cartpole_sps, cartpole_phases = max(cartpole_runs, key=lambda run: run[0])
     baseline_sps = None
     if args.baseline:
         flat = VecMonitor(make_vec_env(env_config, args.n_envs, seed=args.seed))
@@ -146,10 +171,8 @@ def main() -> None:
     sharded = make_vec_env(env_config, args.n_envs, seed=args.seed, n_workers=args.n_workers)
     sharded_sps = _vec_env_steps_per_s(sharded, 200)
     sharded.close()
-    cartpole = sb3_make_vec_env("CartPole-v1", n_envs=args.n_envs, seed=args.seed)
-    cartpole_sps, cartpole_phases = _ppo_steps_per_s(
-        cartpole, args.timesteps, args.n_steps, args.seed
-    )
+    recipe_env = training_vec_env(recipe_config, args.n_envs, seed=args.seed)
+    recipe_env_sps = _vec_env_steps_per_s(recipe_env, 200)
     sampler_us = _sampler_decision_us(env_config)
     result = {
         "benchmark": Path(__file__).stem,
@@ -158,13 +181,16 @@ def main() -> None:
         "n_workers": args.n_workers,
         "timesteps": args.timesteps,
         "observation_dim": int(np.prod(ours.observation_space.shape)),
+        "action_prior": recipe_config.action_prior,
         "ppo_steps_per_s": {"warehouse_nav": ours_sps, "cartpole": cartpole_sps},
+        "cartpole_steps_per_s_before_after": [run[0] for run in cartpole_runs],
         "ratio_to_cartpole": ours_sps / cartpole_sps,
         "ppo_phase_s": {"warehouse_nav": ours_phases, "cartpole": cartpole_phases},
         "baseline_flat_mlp_in_process_steps_per_s": baseline_sps,
         "baseline_ratio_to_cartpole": None if baseline_sps is None else baseline_sps / cartpole_sps,
         "vec_env_steps_per_s_random_actions": raw_sps,
         "sharded_vec_env_steps_per_s_random_actions": sharded_sps,
+        "recipe_vec_env_steps_per_s_random_actions": recipe_env_sps,
         "predictor_calls_per_vec_step": calls_per_step,
         "predictive_sampler_decision_us": sampler_us,
     }

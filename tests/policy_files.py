@@ -58,7 +58,6 @@ def build_policy_dir(out: Path, *, algo: str = "ppo", policy_kwargs: dict | None
     """An untrained (randomly initialised, seeded) SB3 model saved as `thor-sim policy train`
     saves it: ``out/model.zip`` + ``out/policy.json``. Returns ``out``."""
     from agents.train import TrainConfig, build_model, run_metadata, save_trained_policy
-    from agents.vec import make_vec_env
 
     cfg = TrainConfig(
         out=out,
@@ -75,7 +74,9 @@ def build_policy_dir(out: Path, *, algo: str = "ppo", policy_kwargs: dict | None
         checkpoint_freq=0,
         eval_freq=0,
     )
-    venv = make_vec_env(cfg.env_config, 1, seed=0)
+    from agents.train import training_vec_env
+
+    venv = training_vec_env(cfg, 1, seed=0)
     model = build_model(cfg, venv)
     if policy_kwargs is not None:  # rebuild with extra policy kwargs (e.g. an activation)
         from stable_baselines3 import A2C, PPO

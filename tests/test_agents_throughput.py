@@ -9,9 +9,7 @@ import pytest
 import torch
 from policy_files import TINY_ENV, tiny_train_config
 
-from agents.sb3_spaces import observation_dict_space
-from agents.train import PPO_OPTIMIZER_KWARGS, build_model, policy_kwargs_for
-from agents.vec import make_vec_env
+from agents.train import PPO_OPTIMIZER_KWARGS, build_model, policy_kwargs_for, training_vec_env
 
 
 def _config(tmp_path, **kw):
@@ -20,11 +18,11 @@ def _config(tmp_path, **kw):
 
 def test_ppo_recipe_uses_sb3s_adam_eps_as_one_fused_kernel(tmp_path):
     cfg = _config(tmp_path)
-    keys = sorted(observation_dict_space(cfg.env_config).spaces)
+    keys = sorted(cfg.observation_space().spaces)
     kwargs = policy_kwargs_for(cfg, keys)
     # SB3 sets eps=1e-5 for Adam only when optimizer_kwargs is None: ours must repeat it.
     assert kwargs["optimizer_kwargs"] == {"eps": 1e-5, "fused": True} == PPO_OPTIMIZER_KWARGS
-    optimizer = build_model(cfg, make_vec_env(cfg.env_config, 1, seed=0)).policy.optimizer
+    optimizer = build_model(cfg, training_vec_env(cfg, 1, seed=0)).policy.optimizer
     assert type(optimizer) is torch.optim.Adam
     assert optimizer.defaults["eps"] == 1e-5 and optimizer.defaults["fused"] is True
     # A2C keeps SB3's RMSprop (A2C replaces optimizer_kwargs itself).
@@ -58,9 +56,9 @@ def test_policy_json_with_the_fused_adam_loads_safely(tmp_path, extractor):
     from agents.train import run_metadata, save_trained_policy
 
     cfg = _config(tmp_path, extractor=extractor)
-    venv = make_vec_env(cfg.env_config, 1, seed=0)
+    venv = training_vec_env(cfg, 1, seed=0)
     model = build_model(cfg, venv)
-    keys = list(venv.envs[0].unwrapped.observation_space.spaces)
+    keys = list(cfg.observation_space().spaces)
     save_trained_policy(model, tmp_path, run_metadata(model, cfg, keys))
     meta = json.loads((tmp_path / "policy.json").read_text())
     assert meta["policy_kwargs"]["optimizer_kwargs"] == {"eps": 1e-5, "fused": True}

@@ -13,7 +13,7 @@ from policy_files import EASY_ENV, tiny_train_config
 
 from agents.evaluation import run_episode
 from agents.policies import TrainedPolicy, get_policy
-from agents.train import build_model, mean_reward_on_set, train_policy
+from agents.train import build_model, mean_reward_on_set, train_policy, training_vec_env
 from agents.vec import make_vec_env
 
 
@@ -24,9 +24,7 @@ def test_training_improves_reward_on_fixed_episode_set(tmp_path):
         tmp_path / "run", timesteps=4096, checkpoint_freq=2048, eval_freq=2048, eval_episodes=5,
         action_prior="none", log_std_init=0.0,
     )  # fmt: skip
-    untrained = mean_reward_on_set(
-        build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0)), cfg
-    )
+    untrained = mean_reward_on_set(build_model(cfg, training_vec_env(cfg, seed=0)), cfg)
     result = train_policy(cfg)
     assert result.timesteps == 4096
     policy = get_policy(result.model_path.parent)
@@ -169,9 +167,7 @@ def test_set_extractor_improves_on_untrained_policy(tmp_path):
         tmp_path / "run", predictor="cvm", timesteps=20_480, n_workers=2,
         action_prior="none", log_std_init=0.0,
     )  # fmt: skip
-    untrained = mean_reward_on_set(
-        build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0)), cfg
-    )
+    untrained = mean_reward_on_set(build_model(cfg, training_vec_env(cfg, seed=0)), cfg)
     train_policy(cfg)
     trained = mean_reward_on_set(get_policy(tmp_path / "run"), cfg)
     assert trained > untrained + 1.0, (untrained, trained)

@@ -11,9 +11,7 @@ from policy_files import EASY_ENV, tiny_train_config
 
 from agents.demonstrations import collect_demonstrations, discounted
 from agents.imitation import ImitationConfig, behaviour_clone, warm_start
-from agents.sb3_spaces import observation_dict_space
-from agents.train import TrainConfig, build_model
-from agents.vec import make_vec_env
+from agents.train import TrainConfig, build_model, training_vec_env
 
 TINY_IMITATION = {
     "demo_steps": 160, "demo_envs": 2, "demo_workers": 1, "epochs": 30, "dagger_rounds": 0,
@@ -36,8 +34,8 @@ def _setup(tmp_path, **imitation):
     cfg = tiny_train_config(
         tmp_path / "run", timesteps=256, imitation={**TINY_IMITATION, **imitation}, **PLAIN
     )
-    keys = list(observation_dict_space(cfg.env_config).spaces)
-    model = build_model(cfg, make_vec_env(cfg.env_config, cfg.n_envs, seed=0), keys)
+    keys = list(cfg.observation_space().spaces)
+    model = build_model(cfg, training_vec_env(cfg, seed=0), keys)
     return cfg, keys, model
 
 
@@ -109,8 +107,8 @@ def test_train_config_imitation_errors(tmp_path):
     with pytest.raises(ValueError, match="imitation must be a mapping"):
         TrainConfig(out=tmp_path, imitation=5)
     with pytest.raises(ValueError, match="needs normalize_reward false"):
-        TrainConfig(out=tmp_path, imitation={}, normalize_reward=True)
-    cfg = TrainConfig(out=tmp_path, imitation={"epochs": 3})
+        TrainConfig(out=tmp_path, imitation={}, normalize_reward=True, action_prior="goal")
+    cfg = TrainConfig(out=tmp_path, imitation={"epochs": 3}, action_prior="goal")
     assert cfg.imitation == ImitationConfig(epochs=3)
 
 

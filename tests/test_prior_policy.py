@@ -13,7 +13,7 @@ from policy_files import EASY_ENV, tiny_train_config
 from agents.policies import TrainedPolicy, get_policy
 from agents.policy_base import RobotLimits, flatten_observation, goal_command
 from agents.prior_policy import GoalPriorPolicy, goal_prior, goal_prior_kwargs
-from agents.train import build_model, train_policy
+from agents.train import build_model, train_policy, training_vec_env
 from agents.vec import make_vec_env
 from envs.config import EnvConfig
 
@@ -54,7 +54,7 @@ def test_goal_index_points_at_the_goal_in_the_flat_observation():
 
 def test_untrained_prior_policy_acts_like_the_goal_seeker(tmp_path):
     cfg = tiny_train_config(tmp_path / "run", action_prior="goal", log_std_init=-1.0)
-    venv = make_vec_env(cfg.env_config, cfg.n_envs, seed=0)
+    venv = training_vec_env(cfg, seed=0)
     model = build_model(cfg, venv)
     policy = model.policy
     assert isinstance(policy, GoalPriorPolicy)

@@ -20,7 +20,7 @@ from agents.reference import (
     with_reference,
     with_reference_space,
 )
-from agents.train import build_model, train_policy
+from agents.train import build_model, train_policy, training_vec_env
 from agents.vec import make_vec_env
 from envs.warehouse_nav import WarehouseNavEnv
 
@@ -81,7 +81,7 @@ def test_prior_index_points_at_the_reference():
 
 def test_untrained_reference_policy_drives_like_the_sampler(tmp_path):
     cfg = tiny_train_config(tmp_path / "run", action_prior="predictive-sampler")
-    venv = make_vec_env(cfg.env_config, cfg.n_envs, seed=0, reference=cfg.reference)
+    venv = training_vec_env(cfg, seed=0)
     model = build_model(cfg, venv)
     assert isinstance(model.policy, ReferencePriorPolicy)
     with torch.no_grad():  # without the learned correction the mean IS the reference
@@ -136,3 +136,13 @@ def test_trained_reference_policy_loads_and_adds_the_entry(tmp_path):
 def test_reference_prior_refuses_the_imitation_warm_start(tmp_path):
     with pytest.raises(ValueError, match="imitation warm start"):
         tiny_train_config(tmp_path, action_prior="predictive-sampler", imitation={"demo_envs": 1})
+
+
+def test_reference_planner_is_the_registry_sampler():
+    from agents.reference import reference_planner
+    from envs.config import EnvConfig
+
+    config = EnvConfig(max_speed=0.9, ray_range=4.0, robot_model="holonomic")
+    assert reference_planner("predictive-sampler", config) == get_policy(
+        "predictive-sampler", env_config=config
+    )

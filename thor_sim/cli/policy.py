@@ -7,7 +7,7 @@ from typing import Annotated, Any
 
 import typer
 
-from agents.shipped import DEFAULT_TRAIN_SEED
+from agents.shipped import DEFAULT_ACTION_PRIOR, DEFAULT_TRAIN_SEED
 from thor_sim.cli.common import print_json, user_errors
 
 app = typer.Typer(no_args_is_help=True)
@@ -116,7 +116,7 @@ def train(
         10, "--eval-episodes", min=1, help="Episodes of the fixed evaluation set."
     ),
     action_prior: str = typer.Option(
-        "goal",
+        DEFAULT_ACTION_PRIOR,
         "--action-prior",
         help="goal: mean action = the goal-seeker's command + a learned correction "
         "(agents.prior_policy.GoalPriorPolicy); predictive-sampler: mean action = that "
@@ -322,6 +322,12 @@ def compare_forecasts_cmd(
     episodes: int = typer.Option(100, "--episodes", min=1, help="Evaluation episodes."),
     eval_seed: int = typer.Option(20_000, "--eval-seed", min=0, help="Episode i: eval_seed + i."),
     workers: int = typer.Option(2, "--workers", min=1, help="Parallel evaluation processes."),
+    action_prior: str = typer.Option(
+        DEFAULT_ACTION_PRIOR,
+        "--action-prior",
+        help="The recipe's action prior (as policy train); with a planner prior the "
+        "planner alone is evaluated with each forecast too.",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     """Train the default recipe once per forecast source and compare them pair by pair."""
@@ -354,6 +360,7 @@ def compare_forecasts_cmd(
                 n_workers=min(n_workers, n_envs),
                 eval_freq=0,
                 checkpoint_freq=0,
+                action_prior=action_prior,
             ),
             eval_episodes=episodes,
             eval_seed=eval_seed,

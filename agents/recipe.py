@@ -1,0 +1,109 @@
+"""The default training recipe of a :class:`agents.train.TrainConfig`: the SB3 policy
+class and ``policy_kwargs`` of its action prior and extractor, the VecEnv it trains on
+(with the ``reference`` entry of a planner prior) and the untrained model.
+
+Re-exported by :mod:`agents.train`; usable from plain SB3 code (see docs/training.md).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Final
+
+import numpy as np
+
+from agents.reference import REFERENCE_ENTRY
+from agents.vec import make_vec_env
+
+TrainConfig = Any
+"""An :class:`agents.train.TrainConfig` (not imported: agents.train imports this module)."""
+
+PPO_OPTIMIZER_KWARGS: Final[dict[str, Any]] = {"eps": 1e-5, "fused": True}
+"""PPO's Adam: SB3's own setting (``eps`` 1e-5, which SB3 applies only when no
+``optimizer_kwargs`` are given) as torch's fused kernel, the same update computed in one
+pass over the parameters (several times faster per minibatch on CPU than the default
+per-parameter loop; results agree to float32 rounding)."""
+
+
+def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of ``config`` for flat observations in ``keys`` order."""
+    kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
+    if config.algo == "ppo":
+        kwargs["optimizer_kwargs"] = dict(PPO_OPTIMIZER_KWARGS)
+    if config.extractor == "set":
+        from agents.extractor import PeopleSetExtractor, extractor_kwargs
+
+        env = config.env_config
+        extra = None if config.reference is None else {REFERENCE_ENTRY: 2}
+        kwargs["features_extractor_class"] = PeopleSetExtractor
+        kwargs["features_extractor_kwargs"] = extractor_kwargs(
+            env.n_people, env.n_rays, keys=keys, extra_entries=extra
+        )
+    if config.action_prior == "goal":
+        from agents.prior_policy import goal_prior_kwargs
+
+        kwargs["prior_kwargs"] = goal_prior_kwargs(config.env_config, keys)
+    elif config.reference is not None:
+        from agents.prior_policy import reference_prior_kwargs
+
+        space = config.observation_space()
+        sizes = {k: int(np.prod(space.spaces[k].shape)) for k in space.spaces}
+        kwargs["prior_kwargs"] = reference_prior_kwargs(keys, sizes)
+    if config.log_std_init != 0.0:
+        kwargs["log_std_init"] = config.log_std_init
+    return kwargs
+
+
+def policy_class_for(config: TrainConfig) -> Any:
+    """The SB3 policy (class or name) of ``config.action_prior``."""
+    if config.action_prior == "goal":
+        from agents.prior_policy import GoalPriorPolicy
+
+        return GoalPriorPolicy
+    if config.reference is not None:
+        from agents.prior_policy import ReferencePriorPolicy
+
+        return ReferencePriorPolicy
+    return "MlpPolicy"
+
+
+def training_vec_env(config: TrainConfig, n_envs: int | None = None, **kwargs: Any) -> Any:
+    """The VecEnv ``config`` trains on (:func:`agents.vec.make_vec_env` of its env config,
+    with the ``reference`` entry of its action prior); ``n_envs`` default
+    ``config.n_envs``; ``kwargs`` go to ``make_vec_env`` (``seed``, ``n_workers``, ...)."""
+    n = config.n_envs if n_envs is None else n_envs
+    return make_vec_env(config.env_config, n, reference=config.reference, **kwargs)
+
+
+def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -> Any:
+    """An untrained SB3 model of ``config.algo`` on ``venv`` (seeded); ``keys`` is the flat
+    observation's entry order (default: the sorted entry names, as the VecEnv flattens)."""
+    import torch
+    from stable_baselines3 import A2C, PPO
+
+    torch.set_num_threads(config.torch_threads)
+    space = config.observation_space()
+    width = sum(int(np.prod(space.spaces[k].shape)) for k in space.spaces)
+    if venv.observation_space.shape != (width,):
+        raise ValueError(
+            f"the VecEnv's observations {venv.observation_space.shape} are not the "
+            f"{width} flat values this config's policy observes (action_prior "
+            f"{config.action_prior!r}): build it with agents.train.training_vec_env(config)"
+        )
+    if keys is None:
+        keys = list(space.spaces)
+    policy_kwargs = policy_kwargs_for(config, keys)
+    common = {
+        "learning_rate": config.learning_rate,
+        "gamma": config.gamma,
+        "n_steps": config.n_steps,
+        "seed": config.seed,
+        "device": "cpu",
+        "policy_kwargs": policy_kwargs,
+        "verbose": 0,
+    }
+    if config.algo == "ppo":
+        batch = min(config.batch_size, config.n_steps * config.n_envs)
+        return PPO(
+            policy_class_for(config), venv, batch_size=batch, n_epochs=config.n_epochs, **common
+        )
+    return A2C(policy_class_for(config), venv, **common)
