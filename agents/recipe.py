@@ -7,6 +7,7 @@ Re-exported by :mod:`agents.train`; usable from plain SB3 code (see docs/trainin
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Final
 
 import numpy as np
@@ -93,7 +94,7 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
         keys = list(space.spaces)
     policy_kwargs = policy_kwargs_for(config, keys)
     common = {
-        "learning_rate": config.learning_rate,
+        "learning_rate": learning_rate_for(config),
         "gamma": config.gamma,
         "n_steps": config.n_steps,
         "seed": config.seed,
@@ -107,3 +108,25 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
             policy_class_for(config), venv, batch_size=batch, n_epochs=config.n_epochs, **common
         )
     return A2C(policy_class_for(config), venv, **common)
+
+
+LR_SCHEDULES: Final[tuple[str, ...]] = ("constant", "linear")
+"""``constant``: Adam's step size stays ``learning_rate``; ``linear``: it falls linearly
+from ``learning_rate`` to 0 over the run (:class:`LinearSchedule`)."""
+
+
+@dataclass(frozen=True)
+class LinearSchedule:
+    """SB3 learning-rate schedule ``start · progress_remaining`` (1 → 0 over ``learn``)."""
+
+    start: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.start * progress_remaining
+
+
+def learning_rate_for(config: TrainConfig) -> Any:
+    """``config.learning_rate`` under ``config.lr_schedule`` (a float or a schedule)."""
+    if config.lr_schedule == "linear":
+        return LinearSchedule(float(config.learning_rate))
+    return config.learning_rate

@@ -30,6 +30,7 @@ import numpy as np
 from agents.evaluation import EpisodeSet
 from agents.imitation import ImitationConfig
 from agents.recipe import (  # noqa: F401 - re-exported: the recipe of a TrainConfig
+    LR_SCHEDULES,
     PPO_OPTIMIZER_KWARGS,
     build_model,
     policy_class_for,
@@ -79,6 +80,8 @@ class TrainConfig:
         n_steps: rollout length per env between updates.
         batch_size, n_epochs, learning_rate, gamma: algorithm hyper-parameters
             (``batch_size``/``n_epochs`` are PPO only).
+        lr_schedule: ``constant`` or ``linear`` (``learning_rate`` falling to 0 over the
+            run) (:data:`agents.recipe.LR_SCHEDULES`).
         net_arch: hidden layer sizes of the policy and value MLPs.
         checkpoint_freq: env steps between checkpoints (0 = none).
         eval_freq: env steps between evaluations on the fixed episode set (0 = none).
@@ -116,6 +119,7 @@ class TrainConfig:
     batch_size: int = 256
     n_epochs: int = 5
     learning_rate: float = 3e-4
+    lr_schedule: str = "constant"
     gamma: float = 0.99
     net_arch: tuple[int, ...] = (64, 64)
     checkpoint_freq: int = 50_000
@@ -159,6 +163,10 @@ class TrainConfig:
         if isinstance(v, bool) or not isinstance(v, int | float) or not -5 <= v <= 2:
             raise ValueError(f"log_std_init must be a number in [-5, 2], got {v!r}")
         object.__setattr__(self, "log_std_init", float(v))
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"lr_schedule must be one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}"
+            )
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
         for name in (

@@ -240,3 +240,16 @@ def test_policy_cli_user_errors_exit_2(tmp_path, monkeypatch, args, phrase):
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 2, result.output
     assert phrase in result.stderr and "Traceback" not in result.stderr
+
+
+def test_linear_learning_rate_schedule(tmp_path):
+    from agents.recipe import LinearSchedule
+
+    assert LinearSchedule(3e-4)(1.0) == 3e-4 and LinearSchedule(3e-4)(0.25) == 3e-4 * 0.25
+    cfg = tiny_train_config(tmp_path / "run", lr_schedule="linear", learning_rate=2e-3)
+    model = build_model(cfg, training_vec_env(cfg, seed=0))
+    assert model.lr_schedule(1.0) == 2e-3 and model.lr_schedule(0.0) == 0.0
+    constant = tiny_train_config(tmp_path / "c", learning_rate=2e-3)
+    assert build_model(constant, training_vec_env(constant, seed=0)).lr_schedule(0.0) == 2e-3
+    with pytest.raises(ValueError, match="lr_schedule must be one of"):
+        tiny_train_config(tmp_path, lr_schedule="cosine")

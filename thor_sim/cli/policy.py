@@ -108,6 +108,11 @@ def train(
     n_steps: int = typer.Option(256, "--n-steps", min=1, help="Rollout steps per env per update."),
     n_epochs: int = typer.Option(5, "--n-epochs", min=1, help="PPO passes per update."),
     learning_rate: float = typer.Option(3e-4, "--learning-rate", min=0.0, help="Adam step size."),
+    lr_schedule: str = typer.Option(
+        "constant",
+        "--lr-schedule",
+        help="constant, or linear: the step size falls linearly to 0 over the run.",
+    ),
     checkpoint_freq: int = typer.Option(
         50_000, "--checkpoint-freq", min=0, help="Env steps; 0 = off."
     ),
@@ -162,6 +167,7 @@ def train(
             n_steps=n_steps,
             n_epochs=n_epochs,
             learning_rate=learning_rate,
+            lr_schedule=lr_schedule,
             checkpoint_freq=checkpoint_freq,
             eval_freq=eval_freq,
             eval_episodes=eval_episodes,
