@@ -35,6 +35,11 @@ recipes: env i's first training episode resets with 1000 + i, disjoint from ever
 evaluation episode set of the project."""
 
 
+DEFAULT_TIMESTEPS: Final[int] = 1_000_000
+"""The full default budget of ``policy train`` and the shipped recipe (17 min on 2 idle
+cores, evaluation callbacks included: ``thor-sim policy defaults --ship``)."""
+DEFAULT_LR_SCHEDULE: Final[str] = "linear"
+"""Default learning-rate schedule (:data:`agents.recipe.LR_SCHEDULES`) of the recipe."""
 DEFAULT_ACTION_PRIOR: Final[str] = "predictive-sampler"
 """Default action prior of ``policy train``, ``compare-forecasts`` and the shipped recipes
 (:data:`agents.train.ACTION_PRIORS`): residual learning over the predictive sampler."""
@@ -53,7 +58,7 @@ class ShippedSpec:
 
 
 SHIPPED_POLICIES: Final[dict[str, ShippedSpec]] = {
-    "ppo-cvm": ShippedSpec(predictor="cvm", timesteps=300_000),
+    "ppo-cvm": ShippedSpec(predictor="cvm", timesteps=DEFAULT_TIMESTEPS),
 }
 """Name → recipe of every policy ``thor-sim policy defaults`` trains."""
 

@@ -42,7 +42,7 @@ from agents.reference import (
     REFERENCE_PLANNERS,
     with_reference_space,
 )
-from agents.shipped import DEFAULT_ACTION_PRIOR, DEFAULT_TRAIN_SEED
+from agents.shipped import DEFAULT_ACTION_PRIOR, DEFAULT_LR_SCHEDULE, DEFAULT_TRAIN_SEED
 from agents.trained import METADATA_FILE, METADATA_FORMAT, MODEL_FILE, policy_metadata
 from envs.config import EnvConfig
 
@@ -119,7 +119,7 @@ class TrainConfig:
     batch_size: int = 256
     n_epochs: int = 5
     learning_rate: float = 3e-4
-    lr_schedule: str = "constant"
+    lr_schedule: str = DEFAULT_LR_SCHEDULE
     gamma: float = 0.99
     net_arch: tuple[int, ...] = (64, 64)
     checkpoint_freq: int = 50_000

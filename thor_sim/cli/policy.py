@@ -7,7 +7,12 @@ from typing import Annotated, Any
 
 import typer
 
-from agents.shipped import DEFAULT_ACTION_PRIOR, DEFAULT_TRAIN_SEED
+from agents.shipped import (
+    DEFAULT_ACTION_PRIOR,
+    DEFAULT_LR_SCHEDULE,
+    DEFAULT_TIMESTEPS,
+    DEFAULT_TRAIN_SEED,
+)
 from thor_sim.cli.common import print_json, user_errors
 
 app = typer.Typer(no_args_is_help=True)
@@ -87,7 +92,9 @@ def train(
     ],
     algo: str = typer.Option("ppo", "--algo", help="ppo or a2c."),
     predictor: str = typer.Option("cvm", "--predictor", help="Predictor in the loop."),
-    timesteps: int = typer.Option(100_000, "--timesteps", min=1, help="Total env steps."),
+    timesteps: int = typer.Option(
+        DEFAULT_TIMESTEPS, "--timesteps", min=1, help="Total env steps (the full budget)."
+    ),
     n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised envs (one predictor call)."),
     n_workers: int = typer.Option(
         2, "--n-workers", min=1, help="Processes stepping the envs (1 = all in-process)."
@@ -109,9 +116,9 @@ def train(
     n_epochs: int = typer.Option(5, "--n-epochs", min=1, help="PPO passes per update."),
     learning_rate: float = typer.Option(3e-4, "--learning-rate", min=0.0, help="Adam step size."),
     lr_schedule: str = typer.Option(
-        "constant",
+        DEFAULT_LR_SCHEDULE,
         "--lr-schedule",
-        help="constant, or linear: the step size falls linearly to 0 over the run.",
+        help="linear: the step size falls linearly to 0 over the run; or constant.",
     ),
     checkpoint_freq: int = typer.Option(
         50_000, "--checkpoint-freq", min=0, help="Env steps; 0 = off."
@@ -334,6 +341,11 @@ def compare_forecasts_cmd(
         help="The recipe's action prior (as policy train); with a planner prior the "
         "planner alone is evaluated with each forecast too.",
     ),
+    lr_schedule: str = typer.Option(
+        "constant",
+        "--lr-schedule",
+        help="constant (the 300k-step setting) or linear (the full budget's).",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     """Train the default recipe once per forecast source and compare them pair by pair."""
@@ -367,6 +379,7 @@ def compare_forecasts_cmd(
                 eval_freq=0,
                 checkpoint_freq=0,
                 action_prior=action_prior,
+                lr_schedule=lr_schedule,
             ),
             eval_episodes=episodes,
             eval_seed=eval_seed,
