@@ -249,7 +249,7 @@ def test_linear_learning_rate_schedule(tmp_path):
     cfg = tiny_train_config(tmp_path / "run", lr_schedule="linear", learning_rate=2e-3)
     model = build_model(cfg, training_vec_env(cfg, seed=0))
     assert model.lr_schedule(1.0) == 2e-3 and model.lr_schedule(0.0) == 0.0
-    constant = tiny_train_config(tmp_path / "c", learning_rate=2e-3)
+    constant = tiny_train_config(tmp_path / "c", learning_rate=2e-3, lr_schedule="constant")
     assert build_model(constant, training_vec_env(constant, seed=0)).lr_schedule(0.0) == 2e-3
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         tiny_train_config(tmp_path, lr_schedule="cosine")
