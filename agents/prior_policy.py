@@ -72,22 +72,29 @@ PRIOR_KEYS: Final[tuple[str, ...]] = (
 ROBOT_MODELS: Final[tuple[str, ...]] = ("unicycle", "holonomic")
 
 
+def check_keys_and_index(
+    prior: Mapping[str, Any], keys: Sequence[str], index_key: str, what: str, obs_dim: int
+) -> None:
+    """Refuse ``prior`` unless its keys are exactly ``keys`` and ``prior[index_key]`` is
+    an integer index of 2 values (``what``) inside the (obs_dim,) observation."""
+    if set(prior) != set(keys):
+        raise ValueError(
+            f"prior_kwargs must have exactly the keys {list(keys)}, got {sorted(prior)}"
+        )
+    index = prior[index_key]
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= obs_dim - 2:
+        raise ValueError(
+            f"prior_kwargs.{index_key} must be an integer in [0, {obs_dim - 2}] ({what} "
+            f"inside the {obs_dim}-wide observation), got {index!r}"
+        )
+
+
 def check_prior_kwargs(prior: Mapping[str, Any], obs_dim: int) -> None:
     """Refuse ``prior_kwargs`` (e.g. read from a policy zip) that :func:`goal_prior` would
     misread: missing or unknown keys, a goal index outside the (obs_dim,) observation,
     an unknown robot model, a non-finite or non-positive turn scale, a negative or
     non-finite slow-down distance."""
-    keys = set(prior)
-    if keys != set(PRIOR_KEYS):
-        raise ValueError(
-            f"prior_kwargs must have exactly the keys {list(PRIOR_KEYS)}, got {sorted(keys)}"
-        )
-    index = prior["goal_index"]
-    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= obs_dim - 2:
-        raise ValueError(
-            f"prior_kwargs.goal_index must be an integer in [0, {obs_dim - 2}] (the goal "
-            f"(x, y) inside the {obs_dim}-wide observation), got {index!r}"
-        )
+    check_keys_and_index(prior, PRIOR_KEYS, "goal_index", "the goal (x, y)", obs_dim)
     if prior["robot_model"] not in ROBOT_MODELS:
         raise ValueError(
             f"prior_kwargs.robot_model must be one of {list(ROBOT_MODELS)}, "
@@ -227,18 +234,10 @@ class ReferencePriorPolicy(GoalPriorPolicy):
     """
 
     def check_prior(self, obs_dim: int) -> None:
-        prior = self.prior_kwargs
-        if set(prior) != set(REFERENCE_PRIOR_KEYS):
-            raise ValueError(
-                f"prior_kwargs must have exactly the keys {list(REFERENCE_PRIOR_KEYS)}, "
-                f"got {sorted(prior)}"
-            )
-        index = prior["reference_index"]
-        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= obs_dim - 2:
-            raise ValueError(
-                f"prior_kwargs.reference_index must be an integer in [0, {obs_dim - 2}] (the "
-                f"reference action inside the {obs_dim}-wide observation), got {index!r}"
-            )
+        check_keys_and_index(
+            self.prior_kwargs, REFERENCE_PRIOR_KEYS, "reference_index", "the reference action",
+            obs_dim,
+        )  # fmt: skip
 
     def prior(self, obs: torch.Tensor) -> torch.Tensor:
         i = int(self.prior_kwargs["reference_index"])
