@@ -146,3 +146,11 @@ def test_reference_planner_is_the_registry_sampler():
     assert reference_planner("predictive-sampler", config) == get_policy(
         "predictive-sampler", env_config=config
     )
+
+
+def test_build_model_refuses_a_vec_env_without_the_reference(tmp_path):
+    cfg = tiny_train_config(tmp_path / "run", action_prior="predictive-sampler")
+    plain = make_vec_env(cfg.env_config, 1, seed=0)  # no 'reference' entry
+    with pytest.raises(ValueError, match="training_vec_env"):
+        build_model(cfg, plain)
+    plain.close()
