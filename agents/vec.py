@@ -125,12 +125,15 @@ class BatchedForecastVecEnv(DummyVecEnv):
         self._wrappers = [_observation_wrappers(env) for env in self.envs]
         self._bases: list[WarehouseNavEnv] = [env.unwrapped for env in self.envs]  # type: ignore[misc]
         self.predictor = self._bases[0].predictor
-        # FlattenObservation's layout, per wrapper: the keys of the Dict space it flattens
+        # FlattenObservation's layout, per wrapper of a Dict of Boxes: the keys it flattens
+        # in order (other spaces, e.g. Discrete one-hots, go through gymnasium's flatten)
         self._flat_keys = {
             id(w): tuple(w.env.observation_space.spaces)  # type: ignore[attr-defined]
             for chain in self._wrappers
             for w in chain
             if type(w) is FlattenObservation
+            and isinstance(w.env.observation_space, gym.spaces.Dict)
+            and all(isinstance(b, gym.spaces.Box) for b in w.env.observation_space.spaces.values())
         }
         self.n_predictor_calls = 0
         if episode_seeds is not None and (self.num_envs != 1 or len(episode_seeds) == 0):
@@ -173,7 +176,7 @@ class BatchedForecastVecEnv(DummyVecEnv):
                 forecasts[idx], inputs[idx][1]
             )
             for wrapper in reversed(self._wrappers[idx]):
-                if type(wrapper) is FlattenObservation:
+                if id(wrapper) in self._flat_keys:
                     obs = flatten_observation(obs, self._flat_keys[id(wrapper)])  # faster
                 else:
                     obs = wrapper.observation(obs)
