@@ -25,6 +25,13 @@ pass over the parameters (several times faster per minibatch on CPU than the def
 per-parameter loop; results agree to float32 rounding)."""
 
 
+def entry_sizes(config: TrainConfig) -> dict[str, int]:
+    """Entry name → flat size of the observation the policy of ``config`` sees, in the
+    flattening order (:meth:`agents.train.TrainConfig.observation_space`)."""
+    space = config.observation_space()
+    return {k: int(np.prod(box.shape)) for k, box in space.spaces.items()}
+
+
 def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
     """SB3 ``policy_kwargs`` of ``config`` for flat observations in ``keys`` order."""
     kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
@@ -46,9 +53,7 @@ def policy_kwargs_for(config: TrainConfig, keys: list[str]) -> dict[str, Any]:
     elif config.reference is not None:
         from agents.prior_policy import reference_prior_kwargs
 
-        space = config.observation_space()
-        sizes = {k: int(np.prod(space.spaces[k].shape)) for k in space.spaces}
-        kwargs["prior_kwargs"] = reference_prior_kwargs(keys, sizes)
+        kwargs["prior_kwargs"] = reference_prior_kwargs(keys, entry_sizes(config))
     if config.log_std_init != 0.0:
         kwargs["log_std_init"] = config.log_std_init
     return kwargs
@@ -82,8 +87,8 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
     from stable_baselines3 import A2C, PPO
 
     torch.set_num_threads(config.torch_threads)
-    space = config.observation_space()
-    width = sum(int(np.prod(space.spaces[k].shape)) for k in space.spaces)
+    sizes = entry_sizes(config)
+    width = sum(sizes.values())
     if venv.observation_space.shape != (width,):
         raise ValueError(
             f"the VecEnv's observations {venv.observation_space.shape} are not the "
@@ -91,7 +96,7 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
             f"{config.action_prior!r}): build it with agents.train.training_vec_env(config)"
         )
     if keys is None:
-        keys = list(space.spaces)
+        keys = list(sizes)
     policy_kwargs = policy_kwargs_for(config, keys)
     common = {
         "learning_rate": learning_rate_for(config),

@@ -1,8 +1,8 @@
 """A scripted planner's command as an observation entry: the reference of a residual policy.
 
 :class:`ReferenceActionWrapper` adds the entry ``reference`` (2,) — the normalised action
-a stateless scripted planner (``predictive-sampler`` or ``goal-seeker``) would take on
-this observation — to the env's Dict observation. A policy trained on it
+a stateless scripted planner (:data:`REFERENCE_PLANNERS`: ``predictive-sampler``) would
+take on this observation — to the env's Dict observation. A policy trained on it
 (:class:`agents.prior_policy.ReferencePriorPolicy`, ``thor-sim policy train
 --action-prior predictive-sampler``) drives with mean action ``reference + learned
 correction``: residual reinforcement learning over a local planner. The entry is

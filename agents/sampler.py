@@ -106,6 +106,8 @@ class PredictiveSampler(ScriptedPolicy):
     ray_range: float = field(default=5.0, repr=False)
     _rng: np.random.Generator = field(init=False, repr=False, compare=False)
     _grid: np.ndarray = field(init=False, repr=False, compare=False)
+    _discount_pow: np.ndarray = field(init=False, repr=False, compare=False)  # γ^t (T,)
+    _collision_pow: np.ndarray = field(init=False, repr=False, compare=False)  # κ^t (T,)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
@@ -138,6 +140,9 @@ class PredictiveSampler(ScriptedPolicy):
             s, w = np.meshgrid(speeds, np.asarray(self.turn_levels), indexing="ij")
             grid = np.stack([s.ravel(), w.ravel()], axis=-1)
         object.__setattr__(self, "_grid", grid)
+        steps = np.arange(PREDICTION_LENGTH)
+        object.__setattr__(self, "_discount_pow", self.discount**steps)
+        object.__setattr__(self, "_collision_pow", self.collision_discount**steps)
 
     @property
     def grid(self) -> np.ndarray:
@@ -160,10 +165,17 @@ class PredictiveSampler(ScriptedPolicy):
         robot = obs["robot"]
         if lim.robot_model == "holonomic":
             return holonomic_rollout(actions * lim.max_speed, robot[2:4], lim)
+        speed, turn = self.unicycle_commands(actions)
+        return unicycle_rollout(speed, turn, robot[2], robot[4], lim)
+
+    def unicycle_commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised unicycle actions (C, 2) → forward speed (C,) [m/s] and turn rate
+        (C,) [rad/s] (reverse speed scaled by ``max_reverse_speed``)."""
+        lim = self.limits
         speed = np.where(
             actions[:, 0] >= 0, actions[:, 0] * lim.max_speed, actions[:, 0] * lim.max_reverse_speed
         )
-        return unicycle_rollout(speed, actions[:, 1] * lim.max_turn_rate, robot[2], robot[4], lim)
+        return speed, actions[:, 1] * lim.max_turn_rate
 
     def scores(self, actions: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
         """(C,) score of each candidate action (C, 2); see the class docstring.
@@ -177,13 +189,9 @@ class PredictiveSampler(ScriptedPolicy):
         if lim.robot_model == "holonomic":
             paths = self.rollout(actions, obs)
         else:
-            speed = np.where(
-                actions[:, 0] >= 0,
-                actions[:, 0] * lim.max_speed,
-                actions[:, 0] * lim.max_reverse_speed,
-            )
+            speed, turn = self.unicycle_commands(actions)
             paths = unicycle_paths(
-                speed, actions[:, 1] * lim.max_turn_rate, float(robot[2]), float(robot[4]),
+                speed, turn, float(robot[2]), float(robot[4]),
                 lim.dt, lim.max_acceleration, lim.max_angular_acceleration, t_steps,
             )  # fmt: skip
         goal = obs["robot"][:2]
@@ -200,11 +208,10 @@ class PredictiveSampler(ScriptedPolicy):
             held = np.repeat(obs["people_position"][:, None], t_steps, axis=1)  # (K, T, 2)
             has_fc = (obs["forecast_mask"] > 0.5)[:, None, None]
             future = np.where(has_fc, obs["forecast"][:, :t_steps], held)[mask]  # (M, T, 2)
-            steps = np.arange(t_steps)
             people_cost, people_hit = people_terms(
                 paths, np.ascontiguousarray(future, dtype=np.float64),
                 lim.robot_radius + lim.person_radius, self.people_margin,
-                self.discount**steps, self.collision_discount**steps,
+                self._discount_pow, self._collision_pow,
             )  # fmt: skip
         else:
             people_cost = people_hit = np.zeros(len(actions))
