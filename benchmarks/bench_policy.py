@@ -139,7 +139,10 @@ def main() -> None:
     from agents.train import TrainConfig, policy_class_for, policy_kwargs_for, training_vec_env
 
     prior = {} if args.action_prior is None else {"action_prior": args.action_prior}
-    recipe_config = TrainConfig(out=Path("."), predictor=args.predictor, **prior)
+    try:
+        recipe_config = TrainConfig(out=Path("."), predictor=args.predictor, **prior)
+    except ValueError as exc:
+        parser.error(str(exc))  # one line, exit 2
     keys = list(recipe_config.observation_space().spaces)
     recipe = policy_kwargs_for(recipe_config, keys)
 
