@@ -72,6 +72,21 @@ def with_reference(observation: Mapping[str, Any], planner: Any) -> dict[str, An
     return {**observation, REFERENCE_ENTRY: np.asarray(action, dtype=np.float32)}
 
 
+def with_reference_batch(
+    observations: list[Mapping[str, Any]], planner: Any
+) -> list[dict[str, Any]]:
+    """:func:`with_reference` of each of several single observations, the planner
+    deciding all of them in one batched ``predict`` call."""
+    if not observations:
+        return []
+    if any(REFERENCE_ENTRY in obs for obs in observations):
+        raise ValueError(f"the observation already has a {REFERENCE_ENTRY!r} entry")
+    batch = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}
+    actions, _ = planner.predict(batch, deterministic=True)
+    actions = np.asarray(actions, dtype=np.float32)
+    return [{**obs, REFERENCE_ENTRY: a} for obs, a in zip(observations, actions, strict=True)]
+
+
 class ReferenceActionWrapper(gym.ObservationWrapper):
     """Adds ``reference`` (2,): the action of the scripted planner ``planner`` on the
     observation (see the module docstring). Wraps a ``WarehouseNavEnv`` (or a wrapper of

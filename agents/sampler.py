@@ -3,22 +3,27 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from agents.policy_base import (
+    Observation,
     RobotLimits,
     ScriptedPolicy,
     check_non_negative,
     check_positive,
+    is_batched,
 )
 from agents.sampler_kernels import (
     goal_progress,
+    grid_decisions,
     obstacle_points_compiled,
     people_terms,
     static_terms,
     unicycle_paths,
 )
+from envs.observation import PER_PERSON_SHAPES
 from envs.robot import PREDICTION_LENGTH, holonomic_rollout, unicycle_rollout
 
 # --------------------------------------------------------------------------- predictive-sampler
@@ -108,6 +113,8 @@ class PredictiveSampler(ScriptedPolicy):
     _grid: np.ndarray = field(init=False, repr=False, compare=False)
     _discount_pow: np.ndarray = field(init=False, repr=False, compare=False)  # γ^t (T,)
     _collision_pow: np.ndarray = field(init=False, repr=False, compare=False)  # κ^t (T,)
+    # the grid's unicycle commands: speed (C,) [m/s], turn rate (C,) [rad/s]
+    _grid_commands: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
@@ -140,6 +147,9 @@ class PredictiveSampler(ScriptedPolicy):
             s, w = np.meshgrid(speeds, np.asarray(self.turn_levels), indexing="ij")
             grid = np.stack([s.ravel(), w.ravel()], axis=-1)
         object.__setattr__(self, "_grid", grid)
+        if self.limits.robot_model == "unicycle":
+            commands = self.unicycle_commands(grid)
+            object.__setattr__(self, "_grid_commands", commands)
         steps = np.arange(PREDICTION_LENGTH)
         object.__setattr__(self, "_discount_pow", self.discount**steps)
         object.__setattr__(self, "_collision_pow", self.collision_discount**steps)
@@ -277,3 +287,78 @@ class PredictiveSampler(ScriptedPolicy):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         actions = self.candidates()
         return actions[int(np.argmax(self.scores(actions, obs)))].copy()
+
+    def predict(
+        self,
+        observation: Observation,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        """Actions (2,) for one observation, (N, 2) for a batch (as :meth:`act` on each).
+
+        A unicycle sampler without random candidates decides every observation of the
+        batch in one compiled call (:func:`agents.sampler_kernels.grid_decisions`: the
+        scores of :meth:`scores` and their first argmax, bit for bit).
+        """
+        if self.n_random or self.limits.robot_model != "unicycle":
+            return super().predict(observation, state, episode_start, deterministic)
+        inputs, batched = decision_inputs(observation)
+        lim = self.limits
+        geometry = np.array(
+            [
+                lim.dt,
+                lim.max_acceleration,
+                lim.max_angular_acceleration,
+                lim.max_speed * lim.dt * PREDICTION_LENGTH,
+                self.ray_range,
+                OBSTACLE_MAX_GAP,
+                lim.robot_radius,
+                self.static_margin,
+                lim.robot_radius + lim.person_radius,
+                self.people_margin,
+            ]
+        )
+        weights = np.array(
+            [self.progress_weight, self.static_weight, self.people_weight, self.collision_penalty]
+        )
+        speed, turn = self._grid_commands
+        best = grid_decisions(
+            speed, turn, *inputs, geometry, weights,
+            self._discount_pow, self._collision_pow, OBSTACLE_SUBDIVISIONS,
+        )  # fmt: skip
+        actions = self._grid[best].astype(np.float32)
+        return (actions if batched else actions[0]), state
+
+
+DECISION_ENTRIES: tuple[str, ...] = (
+    "robot", "ranges", "people_position", "forecast", "forecast_mask", "people_mask",
+)  # fmt: skip
+"""The observation entries :func:`agents.sampler_kernels.grid_decisions` reads, in order."""
+
+
+def decision_inputs(observation: Observation) -> tuple[list[np.ndarray], bool]:
+    """The :data:`DECISION_ENTRIES` of one or a batch of observations as contiguous
+    float64 arrays with a leading batch axis (shapes as :func:`structure_observation`),
+    and whether the observation was batched."""
+    missing = [name for name in DECISION_ENTRIES if name not in observation]
+    if missing:
+        raise ValueError(f"observation lacks the entries {missing} the sampler reads")
+    batched = is_batched(observation)
+    robot = np.asarray(observation["robot"], dtype=np.float64)
+    n = len(robot) if batched else 1
+    mask = np.ascontiguousarray(observation["people_mask"], dtype=np.float64).reshape(n, -1)
+    k = mask.shape[1]
+    out = [robot.reshape(n, 5)]
+    for name in ("ranges", "people_position", "forecast", "forecast_mask"):
+        arr = np.ascontiguousarray(observation[name], dtype=np.float64)
+        shape = (n, k, *PER_PERSON_SHAPES[name]) if name in PER_PERSON_SHAPES else (n, -1)
+        try:
+            out.append(arr.reshape(shape))
+        except ValueError:
+            raise ValueError(
+                f"observation[{name!r}] has shape {arr.shape}; expected {n} × {shape[1:]} "
+                f"({k} people from people_mask)"
+            ) from None
+    out.append(mask)
+    return out, batched

@@ -176,3 +176,92 @@ def people_terms(
         if first < n_t:
             hit[c] = kappa_pow[first]
     return cost, hit
+
+
+@njit(cache=True)
+def grid_decisions(
+    speed_cmd: np.ndarray,
+    turn_cmd: np.ndarray,
+    robot: np.ndarray,
+    ranges: np.ndarray,
+    people_position: np.ndarray,
+    forecast: np.ndarray,
+    forecast_mask: np.ndarray,
+    people_mask: np.ndarray,
+    geometry: np.ndarray,
+    weights: np.ndarray,
+    gamma_pow: np.ndarray,
+    kappa_pow: np.ndarray,
+    subdivisions: int,
+) -> np.ndarray:
+    """Index (N,) of the best of C fixed unicycle commands (speed [m/s], turn [rad/s])
+    for each of N observations: :meth:`agents.sampler.PredictiveSampler.scores` and its
+    first argmax, per observation, in one call (the same kernels, in the same order).
+
+    Observation arrays (float64): ``robot`` (N, 5), ``ranges`` (N, R),
+    ``people_position`` (N, K, 2), ``forecast`` (N, K, ≥T, 2), ``forecast_mask`` and
+    ``people_mask`` (N, K). ``geometry``: dt, max_acceleration, max_angular_acceleration,
+    progress scale, ray_range, max_gap, robot_radius, static_margin, robot + person
+    radius, people_margin; ``weights``: progress, static, people, collision penalty;
+    ``gamma_pow``/``kappa_pow`` (T,).
+    """
+    n = robot.shape[0]
+    n_t = gamma_pow.shape[0]
+    n_c = speed_cmd.shape[0]
+    dt, acc, ang, scale = geometry[0], geometry[1], geometry[2], geometry[3]
+    ray_range, max_gap, robot_radius, static_margin = (
+        geometry[4],
+        geometry[5],
+        geometry[6],
+        geometry[7],
+    )
+    radius_sum, people_margin = geometry[8], geometry[9]
+    best = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        paths = unicycle_paths(speed_cmd, turn_cmd, robot[i, 2], robot[i, 4], dt, acc, ang, n_t)
+        gx, gy = robot[i, 0], robot[i, 1]
+        d0 = np.hypot(gx, gy)
+        progress = goal_progress(paths, gx, gy, d0, scale)
+        points = obstacle_points_compiled(ranges[i], ray_range, subdivisions, max_gap)
+        static_cost, collide = static_terms(paths, points, robot_radius, static_margin)
+        k = people_mask.shape[1]
+        rows = 0
+        for j in range(k):
+            if people_mask[i, j] > 0.5:
+                rows += 1
+        if rows > 0:
+            future = np.empty((rows, n_t, 2))
+            at = 0
+            for j in range(k):
+                if people_mask[i, j] > 0.5:
+                    held = not forecast_mask[i, j] > 0.5
+                    for t in range(n_t):
+                        if held:
+                            future[at, t, 0] = people_position[i, j, 0]
+                            future[at, t, 1] = people_position[i, j, 1]
+                        else:
+                            future[at, t, 0] = forecast[i, j, t, 0]
+                            future[at, t, 1] = forecast[i, j, t, 1]
+                    at += 1
+            people_cost, people_hit = people_terms(
+                paths, future, radius_sum, people_margin, gamma_pow, kappa_pow
+            )
+        else:
+            people_cost = np.zeros(n_c)
+            people_hit = np.zeros(n_c)
+        top = 0
+        top_score = 0.0
+        for c in range(n_c):
+            score = (
+                weights[0] * progress[c]
+                - weights[1] * static_cost[c]
+                - weights[2] * people_cost[c]
+                - weights[3] * ((1.0 if collide[c] else 0.0) + people_hit[c])
+            )
+            if math.isnan(score):  # np.argmax: the first NaN
+                top = c
+                break
+            if c == 0 or score > top_score:
+                top, top_score = c, score
+        best[i] = top
+    return best

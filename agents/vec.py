@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from agents.policy_base import flatten_observation
-from agents.reference import ReferenceActionWrapper, check_reference_planner
+from agents.reference import ReferenceActionWrapper, check_reference_planner, with_reference_batch
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Forecast, ObservedBatch, get_predictor
@@ -158,6 +158,38 @@ class BatchedForecastVecEnv(DummyVecEnv):
             obs, self.reset_infos[idx] = self.envs[idx].reset(seed=seed)
         return obs
 
+    def _wrapped(self, observations: list[Any]) -> list[Any]:
+        """Each env's wrappers applied to its inner observation, innermost first, one
+        layer across all envs at a time: a layer of :class:`ReferenceActionWrapper` wrappers
+        with equal planners decides for every env in one batched planner call (the
+        planner decides each observation on its own: the same entries as one by one)."""
+        depth = {len(chain) for chain in self._wrappers}
+        if len(depth) != 1:  # mixed chains: one env at a time
+            return [self._wrap_one(i, obs) for i, obs in enumerate(observations)]
+        out = list(observations)
+        for layer in range(depth.pop() - 1, -1, -1):
+            wrappers = [chain[layer] for chain in self._wrappers]
+            first = wrappers[0]
+            if (
+                len(out) > 1
+                and all(type(w) is ReferenceActionWrapper for w in wrappers)
+                and all(w.planner == first.planner for w in wrappers)
+            ):
+                out = with_reference_batch(out, first.planner)
+                continue
+            out = [self._apply(w, obs) for w, obs in zip(wrappers, out, strict=True)]
+        return out
+
+    def _wrap_one(self, idx: int, obs: Any) -> Any:
+        for wrapper in reversed(self._wrappers[idx]):
+            obs = self._apply(wrapper, obs)
+        return obs
+
+    def _apply(self, wrapper: gym.ObservationWrapper, obs: Any) -> Any:
+        if id(wrapper) in self._flat_keys:
+            return flatten_observation(obs, self._flat_keys[id(wrapper)])  # faster
+        return wrapper.observation(obs)
+
     def step_wait(self) -> VecEnvStepReturn:
         for base, action in zip(self._bases, self.actions, strict=True):
             base.advance(action)
@@ -171,15 +203,14 @@ class BatchedForecastVecEnv(DummyVecEnv):
                 present, split_forecast(self.predictor.predict(batch), offsets), strict=True
             ):
                 forecasts[i] = fc
-        for idx in range(self.num_envs):
-            obs, reward, terminated, truncated, info = self._bases[idx].finish_step(
-                forecasts[idx], inputs[idx][1]
-            )
-            for wrapper in reversed(self._wrappers[idx]):
-                if id(wrapper) in self._flat_keys:
-                    obs = flatten_observation(obs, self._flat_keys[id(wrapper)])  # faster
-                else:
-                    obs = wrapper.observation(obs)
+        steps = [
+            self._bases[idx].finish_step(forecasts[idx], inputs[idx][1])
+            for idx in range(self.num_envs)
+        ]
+        observations = self._wrapped([step[0] for step in steps])
+        for idx, (obs, (_, reward, terminated, truncated, info)) in enumerate(
+            zip(observations, steps, strict=True)
+        ):
             self.buf_rews[idx] = reward
             self.buf_dones[idx] = terminated or truncated
             info["TimeLimit.truncated"] = truncated and not terminated

@@ -70,6 +70,37 @@ def test_vec_env_flattens_the_entry_in_the_space_order():
     ref.close()
 
 
+def test_vec_env_batched_reference_matches_wrapped_single_envs():
+    """The vec env decides every env's reference in one batched planner call: the same
+    observations as each env behind its own wrapper, through auto-resets."""
+    n = 3
+    venv = make_vec_env(
+        {**EASY_ENV, "predictor": "cvm"}, n, seed=11, reference="predictive-sampler", flatten=False
+    )
+    singles = [
+        ReferenceActionWrapper(WarehouseNavEnv(**EASY_ENV, predictor="cvm"), "predictive-sampler")
+        for _ in range(n)
+    ]
+    obs = venv.reset()
+    single = [env.reset(seed=11 + i)[0] for i, env in enumerate(singles)]
+    rng = np.random.default_rng(2)
+    resets = 0
+    for _ in range(40):
+        for i in range(n):
+            for key in single[i]:
+                np.testing.assert_array_equal(obs[key][i], single[i][key])
+        actions = rng.uniform(-1, 1, size=(n, 2)).astype(np.float32)
+        obs, _, dones, _ = venv.step(actions)
+        for i, env in enumerate(singles):
+            single[i], _, terminated, truncated, _ = env.step(actions[i])
+            assert dones[i] == (terminated or truncated)
+            if terminated or truncated:
+                single[i], _ = env.reset()
+                resets += 1
+    assert resets > 0  # the auto-reset path was compared too
+    venv.close()
+
+
 def test_prior_index_points_at_the_reference():
     keys = ["a", REFERENCE_ENTRY, "b"]
     assert reference_prior_kwargs(keys, {"a": 3, REFERENCE_ENTRY: 2, "b": 5}) == {

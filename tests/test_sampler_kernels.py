@@ -107,3 +107,63 @@ def test_hand_computed_people_contact_weight():
     assert hit[0] == 0.8**2
     # proximity γ^t · max(0, 0.6 − clearance) / 0.6 is largest at t = 3: 0.729 · 0.9 / 0.6
     assert cost[0] == pytest.approx(0.9**3 * 0.9 / 0.6, abs=1e-15)
+
+
+def _per_observation(sampler, observation):
+    """The reference path: :meth:`act` (scores + argmax) on each observation."""
+    from agents.policy_base import ScriptedPolicy
+
+    return ScriptedPolicy.predict(sampler, observation)[0]
+
+
+def test_grid_decisions_equal_the_per_observation_argmax():
+    sampler = PredictiveSampler()
+    scenes = [_scene(), _scene(people=0), _scene(wall=None), _scene(people=3, wall=0.2)]
+    for scene in scenes:
+        got, _ = sampler.predict(scene)
+        assert got.dtype == np.float32 and got.shape == (2,)
+        np.testing.assert_array_equal(got, _per_observation(sampler, scene))
+    batch = {k: np.stack([s[k] for s in scenes]) for k in scenes[0]}
+    np.testing.assert_array_equal(sampler.predict(batch)[0], _per_observation(sampler, batch))
+    # the hand-built wall-contact scene: not every scene picks the same command
+    assert len({tuple(sampler.predict(s)[0]) for s in scenes}) > 1
+
+
+def test_grid_decisions_on_episode_observations():
+    env = WarehouseNavEnv(**TINY_ENV, predictor="cvm")
+    sampler = get_policy("predictive-sampler", env_config=env.config)
+    obs, _ = env.reset(seed=9)
+    rng = np.random.default_rng(3)
+    seen = []
+    for i in range(150):
+        action, _ = sampler.predict(obs)
+        np.testing.assert_array_equal(action, _per_observation(sampler, obs))
+        seen.append(obs)
+        obs, _, terminated, truncated, _ = env.step(action if i % 2 else rng.uniform(-1, 1, 2))
+        if terminated or truncated:
+            obs, _ = env.reset()
+    batch = {k: np.stack([o[k] for o in seen]) for k in seen[0]}
+    got = sampler.predict(batch)[0]
+    assert got.shape == (150, 2)
+    np.testing.assert_array_equal(got, _per_observation(sampler, batch))
+
+
+def test_random_candidates_and_holonomic_go_through_act():
+    """Samplers the compiled grid path does not cover decide as before (act per row)."""
+    scene = _scene()
+    for sampler in (
+        PredictiveSampler(n_random=5, seed=1),
+        PredictiveSampler(limits=RobotLimits(robot_model="holonomic")),
+    ):
+        twin = PredictiveSampler(limits=sampler.limits, n_random=sampler.n_random, seed=1)
+        np.testing.assert_array_equal(sampler.predict(scene)[0], _per_observation(twin, scene))
+
+
+def test_decision_inputs_name_what_is_wrong():
+    from agents.sampler import decision_inputs
+
+    scene = _scene()
+    with pytest.raises(ValueError, match=r"lacks the entries \['forecast'\]"):
+        decision_inputs({k: v for k, v in scene.items() if k != "forecast"})
+    with pytest.raises(ValueError, match=r"observation\['forecast'\] has shape"):
+        decision_inputs({**scene, "forecast": scene["forecast"][:, :5]})
