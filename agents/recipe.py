@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.reference import REFERENCE_ENTRY
 from agents.vec import make_vec_env
@@ -135,3 +136,38 @@ def learning_rate_for(config: TrainConfig) -> Any:
     if config.lr_schedule == "linear":
         return LinearSchedule(float(config.learning_rate))
     return config.learning_rate
+
+
+class UpdateThreads(BaseCallback):
+    """torch runs ``update`` intra-op threads in the update after each rollout and
+    ``collect`` while collecting (SB3 calls ``on_rollout_end`` right before the update and
+    ``on_rollout_start`` before the next collection).
+
+    During the update the env workers wait, so their cores are free; the per-step
+    forward of a collection is fastest on one thread beside the workers.
+    """
+
+    def __init__(self, collect: int, update: int) -> None:
+        super().__init__()
+        for name, v in (("collect", collect), ("update", update)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"UpdateThreads.{name} must be a positive integer, got {v!r}")
+        self.collect, self.update = collect, update
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.collect)
+
+    def _on_rollout_end(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.update)
+
+    def _on_training_end(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.collect)
+
+    def _on_step(self) -> bool:
+        return True

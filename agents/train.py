@@ -32,6 +32,7 @@ from agents.imitation import ImitationConfig
 from agents.recipe import (  # noqa: F401 - re-exported: the recipe of a TrainConfig
     LR_SCHEDULES,
     PPO_OPTIMIZER_KWARGS,
+    UpdateThreads,
     build_model,
     policy_class_for,
     policy_kwargs_for,
@@ -87,7 +88,13 @@ class TrainConfig:
         eval_freq: env steps between evaluations on the fixed episode set (0 = none).
         eval_episodes: episodes of that set.
         eval_seed: its base seed (episode i resets with eval_seed + i).
-        torch_threads: torch intra-op threads (1 is fastest for small MLPs).
+        torch_threads: torch intra-op threads while collecting rollouts (1 is fastest
+            for the per-step forward of a small network; the env workers use the other
+            cores).
+        update_threads: torch intra-op threads in the update between rollouts, when the
+            env workers wait (:class:`agents.recipe.UpdateThreads`). On this project's
+            2-core machines 2 threads gave the same weights bit for bit as 1 (the
+            shipped policy retrained both ways), in less time.
         extractor: features extractor, one of :data:`EXTRACTORS`.
         normalize_reward: scale rewards by a running estimate of the discounted return's
             standard deviation (SB3 ``VecNormalize(norm_obs=False)``); training only, so
@@ -127,6 +134,7 @@ class TrainConfig:
     eval_episodes: int = 10
     eval_seed: int = 10_000
     torch_threads: int = 1
+    update_threads: int = 2
     extractor: str = "set"
     normalize_reward: bool = False
     action_prior: str = DEFAULT_ACTION_PRIOR
@@ -178,6 +186,7 @@ class TrainConfig:
             "n_epochs",
             "eval_episodes",
             "torch_threads",
+            "update_threads",
         ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -351,6 +360,7 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
             verbose=0,
         )
         callbacks.append(evaluator)
+    callbacks.append(UpdateThreads(config.torch_threads, config.update_threads))
     curves = EpisodeCurves(config.n_envs)
     callbacks.append(curves)
     if callback is not None:

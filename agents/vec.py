@@ -158,6 +158,21 @@ class BatchedForecastVecEnv(DummyVecEnv):
             obs, self.reset_infos[idx] = self.envs[idx].reset(seed=seed)
         return obs
 
+    def prepare_resets(self, stop: Callable[[], bool]) -> int:
+        """Draw ahead the next episode of each env (:meth:`WarehouseNavEnv.prepare_reset`)
+        until ``stop()`` is true (e.g. the next command has arrived); the number drawn.
+        Without effect on any result; a fixed episode schedule (seeded resets) draws none."""
+        if self._schedule is not None:
+            return 0
+        drawn = 0
+        for base in self._bases:
+            if stop():
+                break
+            if base._prepared is None:  # noqa: SLF001 - the env's own cache
+                base.prepare_reset()
+                drawn += 1
+        return drawn
+
     def _wrapped(self, observations: list[Any]) -> list[Any]:
         """Each env's wrappers applied to its inner observation, innermost first, one
         layer across all envs at a time: a layer of :class:`ReferenceActionWrapper` wrappers

@@ -47,6 +47,8 @@ def _worker(
             if cmd == "step":
                 venv.step_async(data)
                 remote.send(venv.step_wait())
+                # idle until the next actions: draw the next episodes ahead
+                venv.prepare_resets(stop=remote.poll)
             elif cmd == "reset":
                 venv._seeds = list(data)  # noqa: SLF001 - the seeds of the next reset
                 obs = venv.reset()

@@ -1,7 +1,8 @@
 """PPO training throughput on ThorSim/WarehouseNav-v1 vs SB3 PPO on CartPole-v1 (one run).
 
 Both use the same PPO hyper-parameters (the defaults of ``agents.train.TrainConfig``),
-n_envs and torch threads. Ours is the default training recipe (``--action-prior``
+n_envs and torch threads (the recipe's: ``torch_threads`` while collecting rollouts,
+``update_threads`` in the update, :class:`agents.recipe.UpdateThreads`). Ours is the default training recipe (``--action-prior``
 overrides its prior): the people-as-a-set features extractor (:mod:`agents.extractor`) on
 ``--n-workers`` shards of :class:`agents.vec.BatchedForecastVecEnv` (one predictor call
 per step per shard; with the default prior each env step also runs the predictive
@@ -40,9 +41,11 @@ def _ppo_steps_per_s(
     collecting rollouts (env steps + policy forward) and in the update (``train``)."""
     from stable_baselines3 import PPO
 
+    from agents.recipe import UpdateThreads
     from agents.train import TrainConfig
 
     defaults = TrainConfig(out=Path("."))
+    threads = UpdateThreads(defaults.torch_threads, defaults.update_threads)
     model = PPO(
         policy,
         venv,
@@ -54,7 +57,7 @@ def _ppo_steps_per_s(
         policy_kwargs=policy_kwargs or {"net_arch": list(defaults.net_arch)},
         verbose=0,
     )
-    model.learn(total_timesteps=n_steps * venv.num_envs)  # warm-up (first rollout + update)
+    model.learn(total_timesteps=n_steps * venv.num_envs, callback=threads)  # warm-up
     phases = {"collect": 0.0, "train": 0.0}
 
     def timed(name: str, fn: Any) -> Any:
@@ -70,7 +73,7 @@ def _ppo_steps_per_s(
     model.collect_rollouts = timed("collect", model.collect_rollouts)  # type: ignore[method-assign]
     model.train = timed("train", model.train)  # type: ignore[method-assign]
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, reset_num_timesteps=False)
+    model.learn(total_timesteps=timesteps, reset_num_timesteps=False, callback=threads)
     return timesteps / (time.perf_counter() - t0), phases
 
 

@@ -179,6 +179,9 @@ class WarehouseNavEnv(gym.Env):
         else, skip the ~1 ms report per episode)."""
         self._world: ReplayWorld | None = None
         self._worlds: dict[int, ReplayWorld] = {}
+        # The next unseeded reset's episode, drawn ahead by prepare_reset: (the generator's
+        # state before the draw, the Episode or the ValueError the draw raised).
+        self._prepared: tuple[dict[str, Any], Any] | None = None
         # Per recording index: grid step → the log-only forecast inputs (immutable).
         self._batches: dict[int, dict[int, tuple[ObservedBatch | None, np.ndarray]]] = {}
 
@@ -196,16 +199,44 @@ class WarehouseNavEnv(gym.Env):
             )
         return world
 
+    def prepare_reset(self) -> None:
+        """Draw the episode of the next ``reset()`` without seed and options now.
+
+        Only ``reset`` draws from ``np_random``, so the draw is the one that reset would
+        make: a vectorised env calls this while it waits for actions, taking the route
+        sampling off the step that ends an episode. A reset with a seed re-seeds anyway;
+        one with options puts the generator back first. No-op before the first reset
+        or when a draw is already waiting.
+        """
+        if self._prepared is not None or self._np_random is None:
+            return
+        state = self._np_random.bit_generator.state
+        try:
+            outcome: Any = self.sampler.sample(self._np_random, {})
+        except ValueError as exc:  # reset would raise it after the same draws
+            outcome = exc
+        self._prepared = (state, outcome)
+
     # ------------------------------------------------------------------ gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        prepared, self._prepared = self._prepared, None
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - RESET_OPTIONS
         if unknown:
+            if prepared is not None and seed is None:
+                self._np_random.bit_generator.state = prepared[0]  # type: ignore[union-attr]
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
-        episode = self.sampler.sample(self.np_random, options)
+        if prepared is not None and seed is None and not options:
+            if isinstance(prepared[1], ValueError):
+                raise prepared[1]
+            episode = prepared[1]
+        else:
+            if prepared is not None and seed is None:  # undo the draw made ahead
+                self._np_random.bit_generator.state = prepared[0]  # type: ignore[union-attr]
+            episode = self.sampler.sample(self.np_random, options)
         rec, position, heading = episode.recording, episode.position, episode.heading
         c = self.config
         world = self._world = self._world_for(rec)

@@ -94,6 +94,30 @@ def test_same_seed_gives_identical_weights_and_eval(tmp_path):
     assert not all(torch.equal(x, y) for x, y in zip(pa, pc, strict=True))
 
 
+def test_update_threads_switch_around_the_update(tmp_path):
+    """torch runs update_threads in the update and torch_threads while collecting; the
+    weights are the same bit for bit either way (a small model on this machine)."""
+    from agents.recipe import UpdateThreads
+
+    seen = []
+    callback = UpdateThreads(1, 2)
+    callback._on_rollout_end()
+    seen.append(torch.get_num_threads())
+    callback._on_rollout_start()
+    seen.append(torch.get_num_threads())
+    assert seen == [2, 1]
+    with pytest.raises(ValueError, match="UpdateThreads.update must be a positive integer"):
+        UpdateThreads(1, 0)
+    weights = []
+    for threads in (1, 2):
+        cfg = tiny_train_config(tmp_path / str(threads), timesteps=1024, update_threads=threads)
+        train_policy(cfg)
+        policy = get_policy(tmp_path / str(threads))
+        weights.append([p.detach().clone() for p in policy.policy.parameters()])
+    assert torch.get_num_threads() == 1  # training ends with the collection setting
+    assert all(torch.equal(a, b) for a, b in zip(*weights, strict=True))
+
+
 def test_trained_policy_rejects_mismatched_observation(tmp_path):
     cfg = tiny_train_config(tmp_path / "run", timesteps=256)
     train_policy(cfg)
@@ -117,6 +141,7 @@ def test_trained_policy_rejects_mismatched_observation(tmp_path):
         ({"extractor": "cnn"}, "extractor must be one of"),
         ({"n_workers": 0}, "n_workers"),
         ({"normalize_reward": 1}, "normalize_reward"),
+        ({"update_threads": 0}, "update_threads"),
     ],
 )
 def test_train_config_errors(tmp_path, kw, message):

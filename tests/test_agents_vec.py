@@ -133,3 +133,79 @@ def test_episode_seed_schedule_restarts_on_reset():
     np.testing.assert_array_equal(venv.reset(), first)
     with pytest.raises(ValueError, match="exactly one env"):
         make_vec_env(TINY, 2, episode_seeds=[1])
+
+
+def _run(env, first_seed, resets):
+    """Observations of ``resets`` episodes of 3 steps each: a seeded first reset, then
+    ``resets`` calls ``reset(**kwargs)`` from the list (kwargs or None = unseeded)."""
+    obs, info = env.reset(seed=first_seed)
+    out = [(obs, info)]
+    for kwargs in resets:
+        for _ in range(3):
+            env.step(np.array([0.5, 0.1], np.float32))
+        if kwargs == "prepare":
+            env.prepare_reset()
+            continue
+        out.append(env.reset(**(kwargs or {})))
+    return out
+
+
+def _assert_same(a, b):
+    assert len(a) == len(b)
+    for (obs_a, info_a), (obs_b, info_b) in zip(a, b, strict=True):
+        assert info_a == info_b
+        for key in obs_a:
+            np.testing.assert_array_equal(obs_a[key], obs_b[key])
+
+
+def test_prepared_reset_draws_what_reset_would():
+    """prepare_reset draws the next unseeded reset's episode ahead: unseeded resets give
+    the same episodes with or without it; a seeded reset or one with options (which puts
+    the generator back) is unaffected, and so is every reset after it."""
+    goal = {"options": {"goal": (0.0, 0.0)}}
+    plain = [None, None, goal, None, {"seed": 9}, None]
+    ahead = ["prepare", None, "prepare", None, "prepare", "prepare", goal, "prepare", None]
+    ahead += ["prepare", {"seed": 9}, "prepare", None]
+    env_a, env_b = WarehouseNavEnv(**TINY), WarehouseNavEnv(**TINY)
+    _assert_same(_run(env_a, 2, plain), _run(env_b, 2, ahead))
+    fresh = WarehouseNavEnv(**TINY)
+    fresh.prepare_reset()  # before the first reset: nothing to draw from
+    assert fresh._prepared is None
+
+
+def test_prepared_reset_keeps_a_failed_draw(monkeypatch):
+    """A draw that fails ahead fails the reset it stands for, after the same draws."""
+    env_a, env_b = WarehouseNavEnv(**TINY), WarehouseNavEnv(**TINY)
+    env_a.reset(seed=4)
+    env_b.reset(seed=4)
+    real = env_b.sampler.sample
+    calls = []
+
+    def failing_once(rng, options):
+        calls.append(1)
+        if len(calls) == 1:
+            rng.uniform()  # consumes draws, as a failed route search does
+            raise ValueError("could not sample a collision-free robot start")
+        return real(rng, options)
+
+    monkeypatch.setattr(env_b.sampler, "sample", failing_once)
+    env_b.prepare_reset()
+    with pytest.raises(ValueError, match="could not sample"):
+        env_b.reset()
+    env_a.np_random.uniform()  # the same consumption without the failure
+    obs_a, _ = env_a.reset()
+    obs_b, _ = env_b.reset()
+    for key in obs_a:
+        np.testing.assert_array_equal(obs_a[key], obs_b[key])
+
+
+def test_vec_env_prepares_resets_until_told_to_stop():
+    venv = make_vec_env(TINY, 3, seed=1)
+    venv.reset()
+    polls = iter([False, True])
+    assert venv.prepare_resets(stop=lambda: next(polls)) == 1  # stopped before the second
+    assert venv.prepare_resets(stop=lambda: False) == 2  # the first is already drawn
+    assert venv.prepare_resets(stop=lambda: False) == 0
+    scheduled = make_vec_env(TINY, 1, episode_seeds=[3])
+    scheduled.reset()
+    assert scheduled.prepare_resets(stop=lambda: False) == 0  # seeded resets: nothing ahead
