@@ -28,6 +28,8 @@ from typing import Any, Final
 import torch
 from stable_baselines3.common.distributions import DiagGaussianDistribution, Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+from torch.nn import functional as F
 
 from envs.config import EnvConfig
 from envs.observation import ObservationSchema
@@ -127,6 +129,22 @@ def goal_prior(obs: torch.Tensor, prior: Mapping[str, Any]) -> torch.Tensor:
     return torch.where(near.unsqueeze(1), torch.zeros_like(out), out)
 
 
+_LOG_SQRT_2PI: Final[float] = math.log(math.sqrt(2 * math.pi))
+"""The constant of ``torch.distributions.Normal.log_prob``, computed as it computes it."""
+
+
+def _sequential(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``layers(x)`` with Linear and Tanh applied as functions (other modules called)."""
+    for layer in layers:
+        if type(layer) is nn.Linear:
+            x = F.linear(x, layer.weight, layer.bias)
+        elif type(layer) is nn.Tanh:
+            x = torch.tanh(x)
+        else:
+            x = layer(x)
+    return x
+
+
 class GoalPriorPolicy(ActorCriticPolicy):
     """``ActorCriticPolicy`` with mean action ``goal_prior(obs) + action_net(latent)``.
 
@@ -173,7 +191,36 @@ class GoalPriorPolicy(ActorCriticPolicy):
     def forward(
         self, obs: torch.Tensor, deterministic: bool = False
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Actions (B, 2), values (B, 1) and log-probabilities (B,) of (B, D) observations.
+
+        With a shared extractor (SB3's default) it runs the modules' operations directly
+        (:func:`_sequential`, the Gaussian sample and log-density written out as
+        ``torch.distributions.Normal`` computes them): PPO calls it once per env step, and
+        the module and distribution objects cost as much as the arithmetic there. Same
+        outputs and random draws as the module path, bit for bit (tested).
+        """
         obs = self.obs_to_tensor_checked(obs)
+        if not self.share_features_extractor:
+            return self._module_forward(obs, deterministic)
+        features = self.features_extractor(obs.float())
+        latent_pi = _sequential(self.mlp_extractor.policy_net, features)
+        latent_vf = _sequential(self.mlp_extractor.value_net, features)
+        action_net = self.action_net
+        mean = F.linear(latent_pi, action_net.weight, action_net.bias) + self.prior(obs.float())
+        std = torch.ones_like(mean) * self.log_std.exp()  # DiagGaussianDistribution
+        if deterministic:
+            actions = mean
+        else:  # Normal.rsample: loc + ε·scale, ε from Tensor.normal_
+            eps = torch.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
+            actions = mean + eps * std
+        log_prob = (-((actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI).sum(dim=1)
+        values = F.linear(latent_vf, self.value_net.weight, self.value_net.bias)
+        return actions.reshape((-1, *self.action_space.shape)), values, log_prob  # type: ignore[misc]
+
+    def _module_forward(
+        self, obs: torch.Tensor, deterministic: bool
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`forward` through SB3's modules and distribution (the reference path)."""
         latent_pi, latent_vf = self._latents(obs)
         distribution = self._dist(obs, latent_pi)
         actions = distribution.get_actions(deterministic=deterministic)

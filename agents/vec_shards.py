@@ -145,6 +145,8 @@ class ShardedVecEnv(VecEnv):
         assert self._actions is not None, "step_async first"
         self.local.step_async(self._actions)
         results = [self.local.step_wait()]
+        # while the other shards finish: draw this shard's next episodes ahead
+        self.local.prepare_resets(stop=lambda: all(r.poll() for r in self.remotes))
         results.extend(remote.recv() for remote in self.remotes)
         obs, rews, dones, infos = zip(*results, strict=True)
         return (

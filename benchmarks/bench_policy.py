@@ -2,21 +2,24 @@
 
 Both use the same PPO hyper-parameters (the defaults of ``agents.train.TrainConfig``),
 n_envs and torch threads (the recipe's: ``torch_threads`` while collecting rollouts,
-``update_threads`` in the update, :class:`agents.recipe.UpdateThreads`). Ours is the default training recipe (``--action-prior``
-overrides its prior): the people-as-a-set features extractor (:mod:`agents.extractor`) on
-``--n-workers`` shards of :class:`agents.vec.BatchedForecastVecEnv` (one predictor call
-per step per shard; with the default prior each env step also runs the predictive
-sampler for the observation's ``reference`` entry). CartPole runs SB3's MlpPolicy
-[64, 64] on its in-process DummyVecEnv, once before and once after ours; the ratio uses
-the faster of the two (a load change during the run lowers the ratio). ``--baseline``
-also times the previous recipe (flat MLP, all envs in-process). ``ppo_phase_s`` splits
-each timed run into rollout collection (env steps, policy forward) and the PPO update.
-Also reports the raw vectorised env step rates (random actions; without and with the
-recipe's ``reference`` entry) and the predictive-sampler's decision time. Prints one JSON
-object.
+``update_threads`` in the update, :class:`agents.recipe.UpdateThreads`). Ours is the
+default training recipe (``--action-prior`` overrides its prior): the people-as-a-set
+features extractor (:mod:`agents.extractor`) on ``--n-workers`` shards of
+:class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step per shard; with
+the default prior each env step also runs the predictive sampler for the observation's
+``reference`` entry). CartPole runs SB3's MlpPolicy [64, 64] on its in-process
+DummyVecEnv. The two train in ``--rounds`` paired rounds (CartPole ``--timesteps``
+steps, then ours, both models continuing); ``ratio_to_cartpole`` is the median of the
+rounds' ratios (each from runs seconds apart, so a load change on this shared machine
+moves one round, not the median), with every round's figures in ``ppo_rounds``.
+``--baseline`` also times the previous recipe (flat MLP, all envs in-process).
+``ppo_phase_s`` splits the median round into rollout collection (env steps, policy
+forward) and the PPO update. Also reports the raw vectorised env step rates (random
+actions; without and with the recipe's ``reference`` entry) and the predictive-sampler's
+decision time. Prints one JSON object.
 
-    .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--n-envs 8]
-        [--n-workers 2] [--predictor cvm] [--action-prior NAME] [--baseline]
+    .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--rounds 3]
+        [--n-envs 8] [--n-workers 2] [--predictor cvm] [--action-prior NAME] [--baseline]
 """
 
 from __future__ import annotations
@@ -29,52 +32,61 @@ from typing import Any
 import numpy as np
 
 
-def _ppo_steps_per_s(
-    venv: Any,
-    timesteps: int,
-    n_steps: int,
-    seed: int,
-    policy_kwargs: dict[str, Any] | None = None,
-    policy: Any = "MlpPolicy",
-) -> tuple[float, dict[str, float]]:
-    """PPO env-steps/s over ``timesteps`` after a warm-up, and the seconds of that run spent
-    collecting rollouts (env steps + policy forward) and in the update (``train``)."""
-    from stable_baselines3 import PPO
+class _TimedPPO:
+    """A warmed-up SB3 PPO model on ``venv`` whose :meth:`run` times further training:
+    env-steps/s and the seconds spent collecting rollouts (env steps + policy forward)
+    and in the update (``train``)."""
 
-    from agents.recipe import UpdateThreads
-    from agents.train import TrainConfig
+    def __init__(
+        self,
+        venv: Any,
+        n_steps: int,
+        seed: int,
+        policy_kwargs: dict[str, Any] | None = None,
+        policy: Any = "MlpPolicy",
+    ) -> None:
+        from stable_baselines3 import PPO
 
-    defaults = TrainConfig(out=Path("."))
-    threads = UpdateThreads(defaults.torch_threads, defaults.update_threads)
-    model = PPO(
-        policy,
-        venv,
-        n_steps=n_steps,
-        batch_size=defaults.batch_size,
-        n_epochs=defaults.n_epochs,
-        seed=seed,
-        device="cpu",
-        policy_kwargs=policy_kwargs or {"net_arch": list(defaults.net_arch)},
-        verbose=0,
-    )
-    model.learn(total_timesteps=n_steps * venv.num_envs, callback=threads)  # warm-up
-    phases = {"collect": 0.0, "train": 0.0}
+        from agents.recipe import UpdateThreads
+        from agents.train import TrainConfig
 
-    def timed(name: str, fn: Any) -> Any:
+        defaults = TrainConfig(out=Path("."))
+        self.threads = UpdateThreads(defaults.torch_threads, defaults.update_threads)
+        self.model = model = PPO(
+            policy,
+            venv,
+            n_steps=n_steps,
+            batch_size=defaults.batch_size,
+            n_epochs=defaults.n_epochs,
+            seed=seed,
+            device="cpu",
+            policy_kwargs=policy_kwargs or {"net_arch": list(defaults.net_arch)},
+            verbose=0,
+        )
+        model.learn(total_timesteps=n_steps * venv.num_envs, callback=self.threads)  # warm-up
+        self.phases = {"collect": 0.0, "train": 0.0}
+        model.collect_rollouts = self._timed("collect", model.collect_rollouts)  # type: ignore[method-assign]
+        model.train = self._timed("train", model.train)  # type: ignore[method-assign]
+
+    def _timed(self, name: str, fn: Any) -> Any:
         def run(*args: Any, **kwargs: Any) -> Any:
             t = time.perf_counter()
             try:
                 return fn(*args, **kwargs)
             finally:
-                phases[name] += time.perf_counter() - t
+                self.phases[name] += time.perf_counter() - t
 
         return run
 
-    model.collect_rollouts = timed("collect", model.collect_rollouts)  # type: ignore[method-assign]
-    model.train = timed("train", model.train)  # type: ignore[method-assign]
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, reset_num_timesteps=False, callback=threads)
-    return timesteps / (time.perf_counter() - t0), phases
+    def run(self, timesteps: int) -> tuple[float, dict[str, float]]:
+        """Train ``timesteps`` more steps: (env-steps/s, phase seconds of this run)."""
+        before = dict(self.phases)
+        t0 = time.perf_counter()
+        self.model.learn(
+            total_timesteps=timesteps, reset_num_timesteps=False, callback=self.threads
+        )
+        sps = timesteps / (time.perf_counter() - t0)
+        return sps, {k: self.phases[k] - before[k] for k in self.phases}
 
 
 def _vec_env_steps_per_s(venv: Any, n_steps: int) -> float:
@@ -106,17 +118,6 @@ def _sampler_decision_us(env_config: dict[str, Any], n: int = 500) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def _cartpole(args: argparse.Namespace) -> tuple[float, dict[str, float]]:
-    """SB3 PPO (MlpPolicy [64, 64]) on CartPole-v1: env-steps/s and phase seconds."""
-    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
-
-    cartpole = sb3_make_vec_env("CartPole-v1", n_envs=args.n_envs, seed=args.seed)
-    try:
-        return _ppo_steps_per_s(cartpole, args.timesteps, args.n_steps, args.seed)
-    finally:
-        cartpole.close()
-
-
 def main() -> None:
     import json
 
@@ -132,11 +133,14 @@ def main() -> None:
     parser.add_argument("--predictor", default="cvm")
     parser.add_argument("--n-workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=3, help="Paired CartPole/ours rounds.")
     parser.add_argument("--baseline", action="store_true", help="Also time the flat MLP recipe.")
     parser.add_argument(
         "--action-prior", default=None, help="The recipe's action prior (default: the default)."
     )
     args = parser.parse_args()
+    if args.rounds < 1 or args.timesteps < 1:
+        parser.error("--rounds and --timesteps must be at least 1")
     torch.set_num_threads(1)
     env_config = {"predictor": args.predictor}
     from agents.train import TrainConfig, policy_class_for, policy_kwargs_for, training_vec_env
@@ -149,9 +153,13 @@ def main() -> None:
     keys = list(recipe_config.observation_space().spaces)
     recipe = policy_kwargs_for(recipe_config, keys)
 
-    # SB3 on CartPole before and after ours; the faster of the two is the yardstick (a
-    # load change during the run then lowers our ratio rather than raising it).
-    cartpole_runs = [_cartpole(args)]
+    # Paired rounds: SB3 on CartPole, then ours, `--rounds` times in turn (both models
+    # keep training); each round's ratio compares runs made a few seconds apart, so a load
+    # change on this shared machine moves one round, not the median.
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+
+    cartpole_env = sb3_make_vec_env("CartPole-v1", n_envs=args.n_envs, seed=args.seed)
+    cartpole = _TimedPPO(cartpole_env, args.n_steps, args.seed)
     ours = VecMonitor(  # as agents.train builds it: episode outcomes only (no report)
         training_vec_env(
             recipe_config,
@@ -161,16 +169,27 @@ def main() -> None:
             episode_report=False,
         )
     )
-    ours_sps, ours_phases = _ppo_steps_per_s(
-        ours, args.timesteps, args.n_steps, args.seed, recipe, policy_class_for(recipe_config)
-    )
+    recipe_ppo = _TimedPPO(ours, args.n_steps, args.seed, recipe, policy_class_for(recipe_config))
+    rounds = []
+    for _ in range(args.rounds):
+        cartpole_sps, cartpole_phases = cartpole.run(args.timesteps)
+        ours_sps, ours_phases = recipe_ppo.run(args.timesteps)
+        rounds.append(
+            {
+                "cartpole_steps_per_s": cartpole_sps,
+                "warehouse_nav_steps_per_s": ours_sps,
+                "ratio": ours_sps / cartpole_sps,
+                "phase_s": {"cartpole": cartpole_phases, "warehouse_nav": ours_phases},
+            }
+        )
     ours.close()
-    cartpole_runs.append(_cartpole(args))
-    cartpole_sps, cartpole_phases = max(cartpole_runs, key=lambda run: run[0])
+    cartpole_env.close()
+    ratios = [r["ratio"] for r in rounds]
+    median_round = rounds[int(np.argsort(ratios)[len(ratios) // 2])]
     baseline_sps = None
     if args.baseline:
         flat = VecMonitor(make_vec_env(env_config, args.n_envs, seed=args.seed))
-        baseline_sps = _ppo_steps_per_s(flat, args.timesteps, args.n_steps, args.seed)[0]
+        baseline_sps = _TimedPPO(flat, args.n_steps, args.seed).run(args.timesteps)[0]
     raw = make_vec_env(env_config, args.n_envs, seed=args.seed)
     raw_sps = _vec_env_steps_per_s(raw, 200)
     calls_per_step = raw.n_predictor_calls / 200
@@ -188,12 +207,20 @@ def main() -> None:
         "timesteps": args.timesteps,
         "observation_dim": int(np.prod(ours.observation_space.shape)),
         "action_prior": recipe_config.action_prior,
-        "ppo_steps_per_s": {"warehouse_nav": ours_sps, "cartpole": cartpole_sps},
-        "cartpole_steps_per_s_before_after": [run[0] for run in cartpole_runs],
-        "ratio_to_cartpole": ours_sps / cartpole_sps,
-        "ppo_phase_s": {"warehouse_nav": ours_phases, "cartpole": cartpole_phases},
+        "rounds": args.rounds,
+        "ratio_to_cartpole": float(np.median(ratios)),
+        "ratio_to_cartpole_min_max": [min(ratios), max(ratios)],
+        "ratio_per_round": ratios,
+        "ppo_steps_per_s": {
+            "warehouse_nav": median_round["warehouse_nav_steps_per_s"],
+            "cartpole": median_round["cartpole_steps_per_s"],
+        },
+        "ppo_phase_s": median_round["phase_s"],
+        "ppo_rounds": rounds,
         "baseline_flat_mlp_in_process_steps_per_s": baseline_sps,
-        "baseline_ratio_to_cartpole": None if baseline_sps is None else baseline_sps / cartpole_sps,
+        "baseline_ratio_to_cartpole": None
+        if baseline_sps is None
+        else baseline_sps / median_round["cartpole_steps_per_s"],
         "vec_env_steps_per_s_random_actions": raw_sps,
         "sharded_vec_env_steps_per_s_random_actions": sharded_sps,
         "recipe_vec_env_steps_per_s_random_actions": recipe_env_sps,

@@ -23,33 +23,6 @@ from thor_sim.world.static_map import static_map
 ROUTE_NEAR: Final[float] = 1.0  # [m] a logged position this close to the route "crosses" it
 
 
-GRID_TOLERANCE: Final[float] = 1e-4
-"""Largest difference [s] between a recording step and ``dt`` that counts as equal."""
-
-
-def check_time_grid(rec: Recording, dt: float) -> None:
-    """Refuse a recording whose time grid is not regular with step ``dt`` [s].
-
-    The env advances the recording one sample per policy step while the physics advances
-    ``dt``: with any other step the observed people drift away from their physical bodies.
-    """
-    steps = np.diff(rec.times)
-    if not len(steps):
-        return
-    if abs(rec.dt - dt) > GRID_TOLERANCE:
-        raise ValueError(
-            f"dt = {dt:g} s does not match the step of recording {rec.name!r} "
-            f"({rec.dt:g} s); set dt to {rec.dt:g} (the env does not resample the data)"
-        )
-    worst = float(np.max(np.abs(steps - dt)))
-    if worst > GRID_TOLERANCE:
-        i = int(np.argmax(np.abs(steps - dt)))
-        raise ValueError(
-            f"recording {rec.name!r} is not on a regular {dt:g} s grid: the step from "
-            f"t = {rec.times[i]:g} s to {rec.times[i + 1]:g} s is {steps[i]:g} s"
-        )
-
-
 @dataclass(frozen=True, eq=False)
 class Episode:
     """One sampled episode: the recording, the start grid index, the robot's start
@@ -216,3 +189,34 @@ class EpisodeSampler:
         d = goal - start_xy
         start = np.array([start_xy[0], start_xy[1], math.atan2(d[1], d[0])])  # face the goal
         return start, np.array(goal, dtype=np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class AheadDraw:
+    """The episode of an env's next reset without seed and options, drawn before that
+    reset (:meth:`envs.warehouse_nav.WarehouseNavEnv.prepare_reset`): the generator's
+    ``state`` before the draw, and the :class:`Episode` drawn or the ValueError the draw
+    raised (the reset raises it, after the same draws)."""
+
+    state: dict[str, Any]
+    outcome: Episode | ValueError
+
+    @classmethod
+    def draw(cls, sampler: EpisodeSampler, rng: np.random.Generator) -> AheadDraw:
+        state = rng.bit_generator.state
+        try:
+            return cls(state, sampler.sample(rng, {}))
+        except ValueError as exc:
+            return cls(state, exc)
+
+    def episode(
+        self, sampler: EpisodeSampler, rng: np.random.Generator, options: dict[str, Any]
+    ) -> Episode:
+        """The episode of an unseeded reset with ``options``: this draw when there are
+        none, else a fresh draw from the generator put back where this one started."""
+        if options:
+            rng.bit_generator.state = self.state
+            return sampler.sample(rng, options)
+        if isinstance(self.outcome, ValueError):
+            raise self.outcome
+        return self.outcome

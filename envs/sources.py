@@ -6,7 +6,7 @@ import functools
 import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
 import numpy as np
 
@@ -16,6 +16,9 @@ from thor_sim.data.vocab import NO_ACTION
 from thor_sim.world.layout import Layout, default_layout
 from thor_sim.world.layout_io import load_layout
 from thor_sim.world.occupancy import AUTO_LAYOUT, auto_layout, warn_obstacle_overlap
+
+if TYPE_CHECKING:
+    from envs.config import EnvConfig
 
 logger = logging.getLogger(__name__)
 
@@ -206,3 +209,57 @@ def find_recording(recordings: tuple[Recording, ...], name: str) -> Recording:
     names = [r.name for r in recordings]
     shown = names[:20] + (["..."] if len(names) > 20 else [])
     raise DataError(f"unknown recording {name!r}; available: {shown}")
+
+
+GRID_TOLERANCE: Final[float] = 1e-4
+"""Largest difference [s] between a recording step and ``dt`` that counts as equal."""
+
+
+def check_time_grid(rec: Recording, dt: float) -> None:
+    """Refuse a recording whose time grid is not regular with step ``dt`` [s].
+
+    The env advances the recording one sample per policy step while the physics advances
+    ``dt``: with any other step the observed people drift away from their physical bodies.
+    """
+    steps = np.diff(rec.times)
+    if not len(steps):
+        return
+    if abs(rec.dt - dt) > GRID_TOLERANCE:
+        raise ValueError(
+            f"dt = {dt:g} s does not match the step of recording {rec.name!r} "
+            f"({rec.dt:g} s); set dt to {rec.dt:g} (the env does not resample the data)"
+        )
+    worst = float(np.max(np.abs(steps - dt)))
+    if worst > GRID_TOLERANCE:
+        i = int(np.argmax(np.abs(steps - dt)))
+        raise ValueError(
+            f"recording {rec.name!r} is not on a regular {dt:g} s grid: the step from "
+            f"t = {rec.times[i]:g} s to {rec.times[i + 1]:g} s is {steps[i]:g} s"
+        )
+
+
+def resolve_scene(
+    config: EnvConfig,
+    scene_layout: Layout | None = None,
+    scene_recordings: Sequence[Recording] | None = None,
+) -> tuple[tuple[Recording, ...], Layout]:
+    """The recordings and layout of an env: ``config.data`` / ``config.layout``, or the
+    programmatic scene (tests, notebooks) given instead of the files; each recording
+    checked on the ``config.dt`` grid and inside the layout, a pinned
+    ``config.recording`` looked up."""
+    recordings = (
+        tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
+    )
+    layout = (
+        scene_layout
+        if scene_layout is not None
+        else get_layout(
+            config.layout, config.data, recordings if scene_recordings is not None else None
+        )
+    )
+    for rec in recordings:
+        check_time_grid(rec, config.dt)
+    check_inside_layout(recordings, layout, refuse=scene_recordings is None)
+    if config.recording is not None:
+        find_recording(recordings, config.recording)
+    return recordings, layout

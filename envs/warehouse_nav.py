@@ -23,14 +23,8 @@ from envs.forecast_inputs import Forecast, ObservedBatch, forecast_inputs, get_p
 from envs.observation import ObservationSchema, Observed, RobotObservation
 from envs.reward import reward_terms, weigh
 from envs.robot import RobotState, make_robot_model
-from envs.sampling import EpisodeSampler, check_time_grid
-from envs.sources import (
-    check_action_labels,
-    check_inside_layout,
-    find_recording,
-    get_layout,
-    get_recordings,
-)
+from envs.sampling import AheadDraw, Episode, EpisodeSampler
+from envs.sources import check_action_labels, resolve_scene
 from thor_sim.data.model import PREDICTION_LENGTH, Recording
 from thor_sim.metrics import EpisodeLog, compute_episode_metrics
 from thor_sim.world.geometry import RayCaster
@@ -137,24 +131,7 @@ class WarehouseNavEnv(gym.Env):
             from thor_sim.world.render_window import import_pygame
 
             import_pygame()  # fail now, naming the extra, not at the first frame
-        # Programmatic scenes (tests, notebooks) override the config's file paths.
-        self.recordings = (
-            tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
-        )
-        self.layout = (
-            scene_layout
-            if scene_layout is not None
-            else get_layout(
-                config.layout,
-                config.data,
-                self.recordings if scene_recordings is not None else None,
-            )
-        )
-        for rec in self.recordings:
-            check_time_grid(rec, config.dt)
-        check_inside_layout(self.recordings, self.layout, refuse=scene_recordings is None)
-        if config.recording is not None:
-            find_recording(self.recordings, config.recording)
+        self.recordings, self.layout = resolve_scene(config, scene_layout, scene_recordings)
         self.predictor = get_predictor(config.predictor)
         check_action_labels(
             self.predictor.name, self.predictor.needs_actions, self.recordings, config.data
@@ -179,9 +156,7 @@ class WarehouseNavEnv(gym.Env):
         else, skip the ~1 ms report per episode)."""
         self._world: ReplayWorld | None = None
         self._worlds: dict[int, ReplayWorld] = {}
-        # The next unseeded reset's episode, drawn ahead by prepare_reset: (the generator's
-        # state before the draw, the Episode or the ValueError the draw raised).
-        self._prepared: tuple[dict[str, Any], Any] | None = None
+        self._prepared: AheadDraw | None = None  # drawn ahead by prepare_reset
         # Per recording index: grid step → the log-only forecast inputs (immutable).
         self._batches: dict[int, dict[int, tuple[ObservedBatch | None, np.ndarray]]] = {}
 
@@ -200,22 +175,15 @@ class WarehouseNavEnv(gym.Env):
         return world
 
     def prepare_reset(self) -> None:
-        """Draw the episode of the next ``reset()`` without seed and options now.
-
-        Only ``reset`` draws from ``np_random``, so the draw is the one that reset would
-        make: a vectorised env calls this while it waits for actions, taking the route
-        sampling off the step that ends an episode. A reset with a seed re-seeds anyway;
-        one with options puts the generator back first. No-op before the first reset
-        or when a draw is already waiting.
-        """
-        if self._prepared is not None or self._np_random is None:
-            return
-        state = self._np_random.bit_generator.state
-        try:
-            outcome: Any = self.sampler.sample(self._np_random, {})
-        except ValueError as exc:  # reset would raise it after the same draws
-            outcome = exc
-        self._prepared = (state, outcome)
+        """Draw now the episode of the next ``reset()`` without seed and options
+        (:class:`envs.sampling.AheadDraw`; only ``reset`` draws from ``np_random``, so it
+        is the draw that reset would make) and build its fresh space
+        (:meth:`ReplayWorld.prepare_space`): a vectorised env calls this while it waits
+        for actions. No-op before the first reset or when a draw is waiting."""
+        if self._prepared is None and self._np_random is not None:
+            self._prepared = AheadDraw.draw(self.sampler, self._np_random)
+            if isinstance(self._prepared.outcome, Episode):
+                self._world_for(self._prepared.outcome.recording).prepare_space()
 
     # ------------------------------------------------------------------ gym API
     def reset(
@@ -226,16 +194,11 @@ class WarehouseNavEnv(gym.Env):
         options = dict(options or {})
         unknown = set(options) - RESET_OPTIONS
         if unknown:
-            if prepared is not None and seed is None:
-                self._np_random.bit_generator.state = prepared[0]  # type: ignore[union-attr]
+            self._prepared = prepared if seed is None else None  # nothing was drawn
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
-        if prepared is not None and seed is None and not options:
-            if isinstance(prepared[1], ValueError):
-                raise prepared[1]
-            episode = prepared[1]
-        else:
-            if prepared is not None and seed is None:  # undo the draw made ahead
-                self._np_random.bit_generator.state = prepared[0]  # type: ignore[union-attr]
+        if prepared is not None and seed is None:
+            episode = prepared.episode(self.sampler, self.np_random, options)
+        else:  # a seed re-seeds the generator: a draw made ahead is void
             episode = self.sampler.sample(self.np_random, options)
         rec, position, heading = episode.recording, episode.position, episode.heading
         c = self.config

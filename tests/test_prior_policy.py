@@ -152,3 +152,30 @@ def test_policy_with_bad_prior_kwargs_is_not_built():
     prior = {**goal_prior_kwargs(EnvConfig(**EASY_ENV)), "robot_model": "holonomc"}
     with pytest.raises(ValueError, match="robot_model"):
         PPO(GoalPriorPolicy, venv, policy_kwargs={"prior_kwargs": prior}, device="cpu")
+
+
+@pytest.mark.parametrize("prior", ["goal", "predictive-sampler"])
+def test_fast_forward_equals_the_module_path(tmp_path, prior):
+    """forward (the per-step call of PPO's rollouts) gives the module path's actions,
+    values and log-probabilities bit for bit, drawing the same noise."""
+    cfg = tiny_train_config(tmp_path, predictor="cvm", action_prior=prior, log_std_init=-0.5)
+    venv = training_vec_env(cfg, seed=3)
+    model = build_model(cfg, venv)
+    policy = model.policy
+    with torch.no_grad():  # an untrained policy's correction is near 0: perturb the weights
+        for p in policy.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    obs = venv.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(6):
+        x = torch.as_tensor(obs)
+        for deterministic in (False, True):
+            torch.manual_seed(11)
+            fast = policy(x, deterministic=deterministic)
+            torch.manual_seed(11)
+            slow = policy._module_forward(x, deterministic)
+            for a, b in zip(fast, slow, strict=True):
+                assert a.shape == b.shape
+                assert torch.equal(a, b)
+        obs = venv.step(rng.uniform(-1, 1, (venv.num_envs, 2)).astype(np.float32))[0]
+    venv.close()

@@ -179,6 +179,7 @@ class ReplayWorld(RobotMixin):
         self.n_wall_clamps = 0
         """Times the robot centre was put back inside the walls (should stay 0)."""
         self._state_cache: dict[int, tuple[Any, ...]] = {}
+        self._next_space: tuple[Any, ...] | None = None  # built ahead by prepare_space
         self.reset(self.time)
         logger.debug(
             "replay world %r on %r: %d static parts, %d people, %d samples",
@@ -215,17 +216,25 @@ class ReplayWorld(RobotMixin):
         return () if code == OUTSIDE else self._visible_rows[code]
 
     # ------------------------------------------------------------------ space
-    def _build_space(self) -> None:
+    def prepare_space(self) -> None:
+        """Build now the fresh space the next :meth:`reset` installs (a vectorised env
+        calls this while it waits for actions); no-op when one is waiting."""
+        if self._next_space is None:
+            self._next_space = self._new_space()
+
+    def _new_space(self) -> tuple[Any, ...]:
+        """A fresh space with the static geometry and the contact handlers, and a body
+        and circle per recording row (not in the space yet)."""
         space = static_space(self._static_parts)
-        self._bodies: list[pymunk.Body] = []
-        self._shapes: list[pymunk.Circle] = []
-        self._row_of_shape: dict[pymunk.Shape, int] = {}
+        bodies: list[pymunk.Body] = []
+        shapes: list[pymunk.Circle] = []
+        row_of_shape: dict[pymunk.Shape, int] = {}
         for row in range(self.recording.n_agents):
             body, shape = person_body(self.person_radius)
-            self._bodies.append(body)
-            self._shapes.append(shape)
-            self._row_of_shape[shape] = row
-        self._handles = [body_handle(body) for body in self._bodies]
+            bodies.append(body)
+            shapes.append(shape)
+            row_of_shape[shape] = row
+        handles = [body_handle(body) for body in bodies]
         space.on_collision(
             COLLISION_ROBOT,
             COLLISION_HUMAN,
@@ -238,7 +247,12 @@ class ReplayWorld(RobotMixin):
             begin=self._on_static_contact,
             separate=self._on_static_separate,
         )
-        self.space = space
+        return space, bodies, shapes, row_of_shape, handles
+
+    def _build_space(self) -> None:
+        built = self._next_space if self._next_space is not None else self._new_space()
+        self._next_space = None
+        self.space, self._bodies, self._shapes, self._row_of_shape, self._handles = built
 
     def _sync_bodies(self, target: tuple[int, ...], positions: np.ndarray) -> None:
         """Add/remove person bodies so exactly ``target`` rows are in the space."""
