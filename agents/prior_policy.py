@@ -203,19 +203,32 @@ class GoalPriorPolicy(ActorCriticPolicy):
         if not self.share_features_extractor:
             return self._module_forward(obs, deterministic)
         features = self.features_extractor(obs.float())
-        latent_pi = _sequential(self.mlp_extractor.policy_net, features)
         latent_vf = _sequential(self.mlp_extractor.value_net, features)
+        actions, mean, std = self._fast_actions(obs, features, deterministic)
+        log_prob = (-((actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI).sum(dim=1)
+        values = F.linear(latent_vf, self.value_net.weight, self.value_net.bias)
+        return actions.reshape((-1, *self.action_space.shape)), values, log_prob  # type: ignore[misc]
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """SB3 ``predict``'s actions: :meth:`forward`'s, without the value and log-density."""
+        obs = self.obs_to_tensor_checked(observation)
+        if not self.share_features_extractor:
+            return super()._predict(obs, deterministic)
+        return self._fast_actions(obs, self.features_extractor(obs.float()), deterministic)[0]
+
+    def _fast_actions(
+        self, obs: torch.Tensor, features: torch.Tensor, deterministic: bool
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(actions, Gaussian mean, std), each (B, 2), from the shared features."""
+        latent_pi = _sequential(self.mlp_extractor.policy_net, features)
         action_net = self.action_net
         mean = F.linear(latent_pi, action_net.weight, action_net.bias) + self.prior(obs.float())
         std = torch.ones_like(mean) * self.log_std.exp()  # DiagGaussianDistribution
         if deterministic:
-            actions = mean
-        else:  # Normal.rsample: loc + ε·scale, ε from Tensor.normal_
-            eps = torch.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
-            actions = mean + eps * std
-        log_prob = (-((actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI).sum(dim=1)
-        values = F.linear(latent_vf, self.value_net.weight, self.value_net.bias)
-        return actions.reshape((-1, *self.action_space.shape)), values, log_prob  # type: ignore[misc]
+            return mean, mean, std
+        # Normal.rsample: loc + ε·scale, ε from Tensor.normal_
+        eps = torch.empty(mean.shape, dtype=mean.dtype, device=mean.device).normal_()
+        return mean + eps * std, mean, std
 
     def _module_forward(
         self, obs: torch.Tensor, deterministic: bool

@@ -157,7 +157,10 @@ def test_policy_with_bad_prior_kwargs_is_not_built():
 @pytest.mark.parametrize("prior", ["goal", "predictive-sampler"])
 def test_fast_forward_equals_the_module_path(tmp_path, prior):
     """forward (the per-step call of PPO's rollouts) gives the module path's actions,
-    values and log-probabilities bit for bit, drawing the same noise."""
+    values and log-probabilities bit for bit, drawing the same noise; so does _predict
+    (SB3's predict: evaluation) against ActorCriticPolicy's."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
     cfg = tiny_train_config(tmp_path, predictor="cvm", action_prior=prior, log_std_init=-0.5)
     venv = training_vec_env(cfg, seed=3)
     model = build_model(cfg, venv)
@@ -177,5 +180,10 @@ def test_fast_forward_equals_the_module_path(tmp_path, prior):
             for a, b in zip(fast, slow, strict=True):
                 assert a.shape == b.shape
                 assert torch.equal(a, b)
+            torch.manual_seed(12)
+            fast_predict = policy._predict(x, deterministic)
+            torch.manual_seed(12)
+            slow_predict = ActorCriticPolicy._predict(policy, x, deterministic)
+            assert torch.equal(fast_predict, slow_predict)
         obs = venv.step(rng.uniform(-1, 1, (venv.num_envs, 2)).astype(np.float32))[0]
     venv.close()
