@@ -168,9 +168,7 @@ class BatchedForecastVecEnv(DummyVecEnv):
         for base in self._bases:
             if stop():
                 break
-            if base._prepared is None:  # noqa: SLF001 - the env's own cache
-                base.prepare_reset()
-                drawn += 1
+            drawn += base.prepare_reset()
         return drawn
 
     def _wrapped(self, observations: list[Any]) -> list[Any]:

@@ -174,16 +174,19 @@ class WarehouseNavEnv(gym.Env):
             )
         return world
 
-    def prepare_reset(self) -> None:
+    def prepare_reset(self) -> bool:
         """Draw now the episode of the next ``reset()`` without seed and options
         (:class:`envs.sampling.AheadDraw`; only ``reset`` draws from ``np_random``, so it
         is the draw that reset would make) and build its fresh space
         (:meth:`ReplayWorld.prepare_space`): a vectorised env calls this while it waits
-        for actions. No-op before the first reset or when a draw is waiting."""
-        if self._prepared is None and self._np_random is not None:
-            self._prepared = AheadDraw.draw(self.sampler, self._np_random)
-            if isinstance(self._prepared.outcome, Episode):
-                self._world_for(self._prepared.outcome.recording).prepare_space()
+        for actions. True when it drew; False before the first reset or when a draw is
+        already waiting."""
+        if self._prepared is not None or self._np_random is None:
+            return False
+        self._prepared = AheadDraw.draw(self.sampler, self._np_random)
+        if isinstance(self._prepared.outcome, Episode):
+            self._world_for(self._prepared.outcome.recording).prepare_space()
+        return True
 
     # ------------------------------------------------------------------ gym API
     def reset(

@@ -169,8 +169,10 @@ def test_prepared_reset_draws_what_reset_would():
     env_a, env_b = WarehouseNavEnv(**TINY), WarehouseNavEnv(**TINY)
     _assert_same(_run(env_a, 2, plain), _run(env_b, 2, ahead))
     fresh = WarehouseNavEnv(**TINY)
-    fresh.prepare_reset()  # before the first reset: nothing to draw from
-    assert fresh._prepared is None
+    assert fresh.prepare_reset() is False  # before the first reset: nothing to draw from
+    fresh.reset(seed=1)
+    assert fresh.prepare_reset() is True
+    assert fresh.prepare_reset() is False  # one draw waits already
 
 
 def test_prepared_reset_keeps_a_failed_draw(monkeypatch):
