@@ -409,3 +409,28 @@ def test_irregular_time_grid_and_offset_clock(box_room) -> None:
     positions, valid = logged(world, [0], [100.05, 100.25, 100.45])
     np.testing.assert_allclose(positions[0, :, 0], [1.5, 3.5, 5.5], atol=1e-9)
     assert valid.all()
+
+
+def test_a_space_built_ahead_replays_like_a_fresh_one(box_room) -> None:
+    """prepare_space builds the next reset's space early (a training worker's idle time):
+    the replay after that reset is the one after a plain reset, contacts included."""
+
+    def drive(world: ReplayWorld) -> list:
+        world.reset(0.0)
+        world.add_robot(0.3, (3.0, 1.0))
+        world.set_robot_velocity((-1.0, 0.0), 0.0)
+        out = []
+        for _ in range(4):
+            world.advance(0.4)
+            out.append((world.robot_pose()[0].tolist(), world.pop_contacts()))
+        return out
+
+    plain, ahead = ReplayWorld(box_room(), two_people()), ReplayWorld(box_room(), two_people())
+    ahead.prepare_space()
+    waiting = ahead._next_space
+    ahead.prepare_space()  # one waits already: kept
+    assert ahead._next_space is waiting
+    got = drive(ahead)
+    assert ahead.space is waiting[0] and ahead._next_space is None
+    assert got == drive(plain)
+    assert any(contacts for _, contacts in got)  # the drive hits person 0
