@@ -76,12 +76,15 @@ def with_reference_batch(
     observations: list[Mapping[str, Any]], planner: Any
 ) -> list[dict[str, Any]]:
     """:func:`with_reference` of each of several single observations, the planner
-    deciding all of them in one batched ``predict`` call."""
+    deciding all of them in one batched ``predict`` call (on the entries it ``reads``,
+    when it names them; else on all)."""
     if not observations:
         return []
     if any(REFERENCE_ENTRY in obs for obs in observations):
         raise ValueError(f"the observation already has a {REFERENCE_ENTRY!r} entry")
-    batch = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}
+    first = observations[0]
+    keys = [k for k in getattr(planner, "reads", first) if k in first]  # what it decides from
+    batch = {k: np.stack([obs[k] for obs in observations]) for k in keys}
     actions, _ = planner.predict(batch, deterministic=True)
     actions = np.asarray(actions, dtype=np.float32)
     return [{**obs, REFERENCE_ENTRY: a} for obs, a in zip(observations, actions, strict=True)]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -55,6 +55,13 @@ def obstacle_points(
     return np.concatenate([hits[hit], between])
 
 
+DECISION_ENTRIES: tuple[str, ...] = (
+    "robot", "ranges", "people_position", "forecast", "forecast_mask", "people_mask",
+)  # fmt: skip
+"""The observation entries :func:`agents.sampler_kernels.grid_decisions` reads, in order
+(and all that :meth:`PredictiveSampler.scores` reads)."""
+
+
 @dataclass(frozen=True)
 class PredictiveSampler(ScriptedPolicy):
     """``predictive-sampler``: sampling-based local planner over the people's forecasts.
@@ -95,6 +102,8 @@ class PredictiveSampler(ScriptedPolicy):
         collision_discount: per-step weight κ of a forecast contact with a person (0 < κ ≤ 1).
     """
 
+    reads: ClassVar[tuple[str, ...]] = DECISION_ENTRIES
+    """The observation entries it decides from (a batching caller stacks only these)."""
     limits: RobotLimits = field(default_factory=RobotLimits)
     speed_levels: tuple[float, ...] = (-0.5, 0.0, 0.25, 0.5, 0.75, 1.0)
     turn_levels: tuple[float, ...] = (-1.0, -0.6, -0.3, -0.1, 0.0, 0.1, 0.3, 0.6, 1.0)
@@ -329,12 +338,6 @@ class PredictiveSampler(ScriptedPolicy):
         )  # fmt: skip
         actions = self._grid[best].astype(np.float32)
         return (actions if batched else actions[0]), state
-
-
-DECISION_ENTRIES: tuple[str, ...] = (
-    "robot", "ranges", "people_position", "forecast", "forecast_mask", "people_mask",
-)  # fmt: skip
-"""The observation entries :func:`agents.sampler_kernels.grid_decisions` reads, in order."""
 
 
 def decision_inputs(observation: Observation) -> tuple[list[np.ndarray], bool]:
