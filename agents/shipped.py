@@ -36,8 +36,9 @@ evaluation episode set of the project."""
 
 
 DEFAULT_TIMESTEPS: Final[int] = 1_000_000
-"""The full default budget of ``policy train`` and the shipped recipe (17 min on 2 idle
-cores, evaluation callbacks included: ``thor-sim policy defaults --ship``)."""
+"""The full default budget of ``policy train`` and the shipped recipe (about 13.5 min on
+this project's 2-core machines, evaluation callbacks included: ``thor-sim policy
+defaults``)."""
 DEFAULT_LR_SCHEDULE: Final[str] = "linear"
 """Default learning-rate schedule (:data:`agents.recipe.LR_SCHEDULES`) of the recipe."""
 DEFAULT_ACTION_PRIOR: Final[str] = "predictive-sampler"
