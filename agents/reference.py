@@ -1,14 +1,21 @@
 """A scripted planner's command as an observation entry: the reference of a residual policy.
 
 :class:`ReferenceActionWrapper` adds the entry ``reference`` (2,) — the normalised action
-a stateless scripted planner (:data:`REFERENCE_PLANNERS`: ``predictive-sampler``) would
-take on this observation — to the env's Dict observation. A policy trained on it
+a scripted planner (:data:`REFERENCE_PLANNERS`) would take on this observation — to the
+env's Dict observation. A policy trained on it
 (:class:`agents.prior_policy.ReferencePriorPolicy`, ``thor-sim policy train
 --action-prior predictive-sampler``) drives with mean action ``reference + learned
 correction``: residual reinforcement learning over a local planner. The entry is
-computed once per env step (so PPO's minibatch passes reuse it) and is a function of the
-observation alone; :func:`with_reference` computes the same entry when a trained policy
-drives an env without the wrapper (:class:`agents.trained.TrainedPolicy`).
+computed once per env step (so PPO's minibatch passes reuse it); :func:`with_reference`
+computes the same entry when a trained policy drives an env without the wrapper
+(:class:`agents.trained.TrainedPolicy`).
+
+``predictive-sampler`` decides from the current observation alone. ``predictive-mpc``
+keeps an episode state (its warm start, remembered people, its sampling generator): the
+wrapper restarts it at every env reset and then feeds it every observation of the
+episode in order, and a trained policy restarts it at ``episode_start`` — the same
+decisions on the same episode, as long as the policy sees every step's observation once
+(one planner per env; a batch of several observations is refused).
 """
 
 from __future__ import annotations
@@ -25,17 +32,17 @@ from envs.config import EnvConfig
 REFERENCE_ENTRY: Final[str] = "reference"
 REFERENCE_METADATA_KEY: Final[str] = "reference_planner"
 """``policy.json`` key naming the planner of a policy that observes ``reference``."""
-REFERENCE_PLANNERS: Final[tuple[str, ...]] = ("predictive-sampler",)
-"""Planners whose command depends on the current observation only (no memory across
-steps), so the entry is the same whether it is computed in training or at evaluation."""
+REFERENCE_PLANNERS: Final[tuple[str, ...]] = ("predictive-sampler", "predictive-mpc")
+"""Planners a residual policy can start from."""
+STATEFUL_REFERENCE_PLANNERS: Final[tuple[str, ...]] = ("predictive-mpc",)
+"""Planners with an episode state (restarted at each episode start; one per env)."""
 
 
 def check_reference_planner(name: Any) -> str:
     """``name`` if it is one of :data:`REFERENCE_PLANNERS`, else a ValueError."""
     if name not in REFERENCE_PLANNERS:
         raise ValueError(
-            f"reference planner must be one of {list(REFERENCE_PLANNERS)} (stateless "
-            f"scripted planners), got {name!r}"
+            f"reference planner must be one of {list(REFERENCE_PLANNERS)}, got {name!r}"
         )
     return str(name)
 
@@ -53,22 +60,29 @@ def with_reference_space(dict_space: spaces.Dict) -> spaces.Dict:
 
 
 def reference_planner(name: str, env_config: EnvConfig) -> Any:
-    """The scripted planner ``name`` (:data:`REFERENCE_PLANNERS`) for ``env_config``,
-    with its default parameters (as ``get_policy(name, env_config=env_config)``)."""
+    """A new scripted planner ``name`` (:data:`REFERENCE_PLANNERS`) for ``env_config``,
+    with its default parameters (``get_policy(name, env_config=env_config)``; the MPC
+    plans on the env's layout)."""
+    from agents.mpc import PredictiveMPC
     from agents.policy_base import RobotLimits
     from agents.sampler import PredictiveSampler
+    from envs.sources import get_layout
 
-    check_reference_planner(name)
     limits = RobotLimits.from_env_config(env_config)
+    if check_reference_planner(name) == "predictive-mpc":
+        return PredictiveMPC(limits=limits, layout=get_layout(env_config.layout, env_config.data))
     return PredictiveSampler(limits=limits, ray_range=env_config.ray_range)
 
 
-def with_reference(observation: Mapping[str, Any], planner: Any) -> dict[str, Any]:
+def with_reference(
+    observation: Mapping[str, Any], planner: Any, episode_start: Any = None
+) -> dict[str, Any]:
     """The Dict ``observation`` (one or a batch) plus ``reference``: ``planner``'s
-    actions (2,) or (N, 2) float32."""
+    actions (2,) or (N, 2) float32. ``episode_start`` (SB3's (N,) flags) goes to the
+    planner: a stateful one restarts its episode there."""
     if REFERENCE_ENTRY in observation:
         raise ValueError(f"the observation already has a {REFERENCE_ENTRY!r} entry")
-    action, _ = planner.predict(observation, deterministic=True)
+    action, _ = planner.predict(observation, episode_start=episode_start, deterministic=True)
     return {**observation, REFERENCE_ENTRY: np.asarray(action, dtype=np.float32)}
 
 
@@ -93,13 +107,20 @@ def with_reference_batch(
 class ReferenceActionWrapper(gym.ObservationWrapper):
     """Adds ``reference`` (2,): the action of the scripted planner ``planner`` on the
     observation (see the module docstring). Wraps a ``WarehouseNavEnv`` (or a wrapper of
-    it with the Dict observation)."""
+    it with the Dict observation). A stateful planner restarts its episode at every
+    ``reset`` and must see each observation once, in order (``observation`` decides)."""
 
     def __init__(self, env: gym.Env, planner: str) -> None:
         super().__init__(env)
         self.planner_name = check_reference_planner(planner)
         self.planner = reference_planner(planner, env.unwrapped.config)  # type: ignore[attr-defined]
+        self.stateful = planner in STATEFUL_REFERENCE_PLANNERS
         self.observation_space = with_reference_space(env.observation_space)  # type: ignore[arg-type]
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        if self.stateful:
+            self.planner.reset()
+        return super().reset(**kwargs)
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         return with_reference(observation, self.planner)

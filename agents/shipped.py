@@ -35,15 +35,15 @@ recipes: env i's first training episode resets with 1000 + i, disjoint from ever
 evaluation episode set of the project."""
 
 
-DEFAULT_TIMESTEPS: Final[int] = 1_000_000
-"""The full default budget of ``policy train`` and the shipped recipe (about 13.5 min on
-this project's 2-core machines, evaluation callbacks included: ``thor-sim policy
-defaults``)."""
+DEFAULT_TIMESTEPS: Final[int] = 400_000
+"""The full default budget of ``policy train`` and the shipped recipe (residual over
+``predictive-mpc``: about 12 min on this project's 2-core machines, evaluation callbacks
+included: ``thor-sim policy defaults``)."""
 DEFAULT_LR_SCHEDULE: Final[str] = "linear"
 """Default learning-rate schedule (:data:`agents.recipe.LR_SCHEDULES`) of the recipe."""
-DEFAULT_ACTION_PRIOR: Final[str] = "predictive-sampler"
+DEFAULT_ACTION_PRIOR: Final[str] = "predictive-mpc"
 """Default action prior of ``policy train``, ``compare-forecasts`` and the shipped recipes
-(:data:`agents.train.ACTION_PRIORS`): residual learning over the predictive sampler."""
+(:data:`agents.train.ACTION_PRIORS`): residual learning over the MPC planner."""
 
 
 @dataclass(frozen=True)

@@ -195,7 +195,7 @@ class TrainedPolicy:
         flat = observation
         if isinstance(observation, Mapping):
             if self.reference is not None and REFERENCE_ENTRY not in observation:
-                observation = with_reference(observation, self.reference)
+                observation = with_reference(observation, self.reference, episode_start)
             flat = flatten_observation(observation, self.keys)
         flat = np.asarray(flat)
         if flat.shape[-1] != self.obs_dim:

@@ -268,8 +268,9 @@ def make_vec_env(
         n_workers: parallel shards (1..n_envs; 1 = in-process; not with episode_seeds).
         episode_report: False = each env's ``info["episode_metrics"]`` holds only the
             outcome (:attr:`WarehouseNavEnv.full_episode_report`; training reads no more).
-        reference: add the ``reference`` entry, the action of this stateless scripted
-            planner (:class:`agents.reference.ReferenceActionWrapper`), before flattening.
+        reference: add the ``reference`` entry, the action of this scripted planner
+            (:class:`agents.reference.ReferenceActionWrapper`; one per env), before
+            flattening.
     """
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")

@@ -6,8 +6,9 @@ n_envs and torch threads (the recipe's: ``torch_threads`` while collecting rollo
 default training recipe (``--action-prior`` overrides its prior): the people-as-a-set
 features extractor (:mod:`agents.extractor`) on ``--n-workers`` shards of
 :class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step per shard; with
-the default prior each env step also runs the predictive sampler for the observation's
-``reference`` entry). CartPole runs SB3's MlpPolicy [64, 64] on its in-process
+a planner prior each env step also runs that planner for the observation's ``reference``
+entry: ``predictive-mpc`` by default, ``--action-prior predictive-sampler`` the previous
+default). CartPole runs SB3's MlpPolicy [64, 64] on its in-process
 DummyVecEnv. The two train in ``--rounds`` paired rounds (CartPole ``--timesteps``
 steps, then ours, both models continuing); ``ratio_to_cartpole`` is the median of the
 rounds' ratios (each from runs seconds apart, so a load change on this shared machine

@@ -301,7 +301,9 @@ def test_policy_reading_fewer_entries_than_the_env_loads_and_acts_the_same(tmp_p
     venv = DummyVecEnv([make])
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
                 policy_kwargs={"net_arch": [8, 8]})  # fmt: skip
-    cfg = TrainConfig(out=tmp_path, predictor="none", env=TINY_ENV, extractor="flat")
+    cfg = TrainConfig(
+        out=tmp_path, predictor="none", env=TINY_ENV, extractor="flat", action_prior="none"
+    )
     save_trained_policy(model, tmp_path, run_metadata(model, cfg, keys))
     policy = load_trained_policy(tmp_path, env_config=EnvConfig.from_kwargs(**TINY_ENV))
     assert policy.keys == tuple(keys) and "pose" not in policy.keys

@@ -42,8 +42,8 @@ def test_wrapper_adds_the_samplers_action():
 
 def test_reference_refusals():
     base = WarehouseNavEnv(**EASY_ENV, predictor="none")
-    with pytest.raises(ValueError, match="stateless"):
-        ReferenceActionWrapper(base, "predictive-mpc")
+    with pytest.raises(ValueError, match="reference planner must be one of"):
+        ReferenceActionWrapper(base, "goal-seeker")
     with pytest.raises(ValueError, match="already has"):
         with_reference_space(with_reference_space(base.observation_space))
     obs, _ = base.reset(seed=0)
@@ -155,13 +155,84 @@ def test_trained_reference_policy_loads_and_adds_the_entry(tmp_path):
     np.testing.assert_array_equal(
         policy.predict(obs, deterministic=True)[0], trusted.predict(flat, deterministic=True)[0]
     )
-    # a policy.json naming a planner that is not a stateless reference is refused
-    meta["reference_planner"] = "predictive-mpc"
+    # a policy.json naming a planner that is not a reference planner is refused
+    meta["reference_planner"] = "goal-seeker"
     (result.out / "policy.json").write_text(json.dumps(meta))
     from agents.trained_files import PolicyFileError
 
     with pytest.raises(PolicyFileError, match="reference_planner"):
         get_policy(result.out)
+
+
+def _mpc_references(observations, config):
+    """A fresh ``predictive-mpc``'s actions on each episode's observations in order
+    (restarted at each episode's first)."""
+    mpc = get_policy("predictive-mpc", env_config=config)
+    out = []
+    for episode in observations:
+        for step, obs in enumerate(episode):
+            plain = {k: v for k, v in obs.items() if k != REFERENCE_ENTRY}
+            out.append(mpc.predict(plain, episode_start=np.array([step == 0]))[0])
+    return out
+
+
+def test_mpc_reference_restarts_at_every_reset():
+    """The stateful planner's entry: the MPC deciding each observation of the episode in
+    order, restarted (warm start, memory, generator) at every reset."""
+    base = WarehouseNavEnv(**EASY_ENV, predictor="cvm")
+    env = ReferenceActionWrapper(base, "predictive-mpc")
+    assert env.stateful
+    episodes, seen = [], []
+    for seed in (4, 4, 9):  # the same episode twice: the second must not warm start
+        obs, _ = env.reset(seed=seed)
+        episode = [obs]
+        for _ in range(12):
+            obs, _, terminated, truncated, _ = env.step(obs[REFERENCE_ENTRY])
+            if terminated or truncated:
+                break
+            episode.append(obs)
+        episodes.append(episode)
+        seen.extend(o[REFERENCE_ENTRY] for o in episode)
+    want = _mpc_references(episodes, base.config)
+    np.testing.assert_array_equal(np.array(seen), np.array(want))
+    first, again = episodes[0], episodes[1]
+    for a, b in zip(first, again, strict=False):  # same seed, same decisions
+        np.testing.assert_array_equal(a[REFERENCE_ENTRY], b[REFERENCE_ENTRY])
+
+
+def test_trained_mpc_reference_policy_restarts_the_planner_per_episode(tmp_path):
+    """A loaded residual-over-MPC policy recomputes the entry with its own MPC, restarted
+    at ``episode_start``: the actions of SB3's model on the wrapper's observations."""
+    from stable_baselines3 import PPO
+
+    from envs.rollout import policy_actor
+
+    cfg = tiny_train_config(tmp_path / "run", timesteps=128, action_prior="predictive-mpc")
+    result = train_policy(cfg)
+    meta = json.loads((result.out / "policy.json").read_text())
+    assert meta["reference_planner"] == "predictive-mpc"
+    policy = get_policy(result.out)
+    trusted = PPO.load(result.model_path, device="cpu")
+    keys = tuple(meta["observation_keys"])
+    base = WarehouseNavEnv(**{**EASY_ENV, "predictor": cfg.predictor})
+    wrapped = ReferenceActionWrapper(
+        WarehouseNavEnv(**{**EASY_ENV, "predictor": cfg.predictor}), "predictive-mpc"
+    )
+    for seed in (5, 5, 8):
+        act = policy_actor(policy)
+        obs, _ = base.reset(seed=seed)
+        ref, _ = wrapped.reset(seed=seed)
+        for step in range(10):
+            got = act(obs, step)
+            want = trusted.predict(flatten_observation(ref, keys), deterministic=True)[0]
+            np.testing.assert_array_equal(got, want)
+            obs, _, terminated, truncated, _ = base.step(got)
+            ref = wrapped.step(got)[0]
+            if terminated or truncated:
+                break
+    batch = {k: np.stack([v, v]) for k, v in base.reset(seed=1)[0].items()}
+    with pytest.raises(ValueError, match="one env at a time"):
+        policy.predict(batch, deterministic=True)
 
 
 def test_reference_prior_refuses_the_imitation_warm_start(tmp_path):

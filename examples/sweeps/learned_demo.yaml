@@ -1,6 +1,6 @@
 # The shipped learned policy against the scripted ones on the demo's episodes (seeds 0-99),
-# all with cvm forecasts; every cell is compared pair by pair with the predictive sampler
-# (the planner ppo-cvm starts from) and with the goal-seeker (paired.csv).
+# all with cvm forecasts; every cell is compared pair by pair with predictive-mpc (the
+# planner ppo-cvm starts from) and with the predictive sampler (paired.csv).
 #   thor-sim evaluate examples/sweeps/learned_demo.yaml --out runs/learned-demo --workers 2
 predictors: [cvm]
 policies:
@@ -14,4 +14,4 @@ env:
   time_limit: 30.0        # [s], as the demo
   terminate_on_collision: true
 gif: false
-reference: [cvm/predictive-sampler, cvm/goal-seeker]
+reference: [cvm/predictive-mpc, cvm/predictive-sampler]

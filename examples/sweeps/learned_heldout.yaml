@@ -1,6 +1,6 @@
 # The shipped learned policy against the scripted ones on held-out episodes (seeds 5000-5099, never a training episode),
-# all with cvm forecasts; every cell is compared pair by pair with the predictive sampler
-# (the planner ppo-cvm starts from) and with the goal-seeker (paired.csv).
+# all with cvm forecasts; every cell is compared pair by pair with predictive-mpc (the
+# planner ppo-cvm starts from) and with the predictive sampler (paired.csv).
 #   thor-sim evaluate examples/sweeps/learned_heldout.yaml --out runs/learned-heldout --workers 2
 predictors: [cvm]
 policies:
@@ -14,4 +14,4 @@ env:
   time_limit: 30.0        # [s], as the demo
   terminate_on_collision: true
 gif: false
-reference: [cvm/predictive-sampler, cvm/goal-seeker]
+reference: [cvm/predictive-mpc, cvm/predictive-sampler]

@@ -131,9 +131,11 @@ def train(
         DEFAULT_ACTION_PRIOR,
         "--action-prior",
         help="goal: mean action = the goal-seeker's command + a learned correction "
-        "(agents.prior_policy.GoalPriorPolicy); predictive-sampler: mean action = that "
-        "planner's command on the same forecasts (the observation's 'reference' entry) + a "
-        "learned correction (ReferencePriorPolicy); none: SB3's MlpPolicy.",
+        "(agents.prior_policy.GoalPriorPolicy); predictive-sampler / predictive-mpc: mean "
+        "action = that planner's command on the same forecasts (the observation's "
+        "'reference' entry) + a learned correction (ReferencePriorPolicy; the MPC plans on "
+        "the map and keeps its plan across steps, about 2.5x slower env steps); none: SB3's "
+        "MlpPolicy.",
     ),
     log_std_init: float = typer.Option(
         -1.0, "--log-std-init", help="Initial log std of the Gaussian actions (exploration)."
