@@ -7,7 +7,10 @@ seeds never used to start a training or model-selection episode), optionally eva
 scripted baselines on the same episodes, and compares every policy with the reference
 (the first forecast, default ``none``) pair by pair with
 :func:`agents.sweep.paired.compare` (paired bootstrap CI of the mean difference, exact
-McNemar test for binary metrics). Writes into ``out``::
+McNemar test for binary metrics). With three or more forecasts, each later one is also
+compared with the second (``cvm`` by default: does a *better* forecast than constant
+velocity help?), for the learned policies and for their prior planner. Writes into
+``out``::
 
     <forecast>/               the training run (model.zip, policy.json, curves.png, ...)
     episodes.jsonl            one line per evaluated episode (cell, seed, metrics)
@@ -29,7 +32,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from agents.evaluation import json_line, run_episode
-from agents.sweep.paired import compare
+from agents.sweep.paired import compare, holm
 from agents.train import TrainConfig, train_policy
 
 logger = logging.getLogger(__name__)
@@ -52,7 +55,8 @@ class CompareConfig:
 
     Attributes:
         out: output directory.
-        forecasts: predictors put in the observation (the first is the reference).
+        forecasts: predictors put in the observation (the first is the reference; with
+            three or more, the later ones are also compared with the second).
         train: the recipe (its ``out`` and ``predictor`` are set per forecast).
         eval_episodes, eval_seed: episode i of the evaluation resets with eval_seed + i.
         eval_env: EnvConfig overrides of the evaluation env (besides the predictor).
@@ -172,6 +176,10 @@ def _report(
     prior = config.train.reference
     if prior is not None:  # what learning adds to its prior, forecast by forecast
         pairs += [(f"ppo[{f}]", f"{prior}[{f}]") for f in config.forecasts]
+    if len(config.forecasts) > 2:  # better forecasts than the second (cvm by default)
+        second, later = config.forecasts[1], config.forecasts[2:]
+        policies = ["ppo"] if prior is None else ["ppo", prior]
+        pairs += [(f"{p}[{f}]", f"{p}[{second}]") for p in policies for f in later]
     comparisons = []
     for label, reference in pairs:
         for metric in ("collision", "success", "min_distance_to_human"):
@@ -187,6 +195,9 @@ def _report(
             row = {f.name: getattr(c, f.name) for f in fields(c)}
             row.update(cell=label, reference=reference)
             comparisons.append(row)
+    tested = [row for row in comparisons if row.get("p_value") is not None]
+    for row, adjusted in zip(tested, holm([row["p_value"] for row in tested]), strict=True):
+        row["p_holm"] = adjusted  # Holm over every McNemar test of the report
     return {
         "forecasts": list(config.forecasts),
         "train_config": {
@@ -216,17 +227,17 @@ def comparison_markdown(report: dict[str, Any]) -> str:
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "| cell − reference | metric | pairs | mean diff | 95% CI | McNemar p |",
-        "| --- | --- | ---: | ---: | --- | ---: |",
+        "| cell − reference | metric | pairs | mean diff | 95% CI | McNemar p | Holm |",
+        "| --- | --- | ---: | ---: | --- | ---: | ---: |",
     ]
     for row in report["paired"]:
         diff = row.get("mean_difference")
         ci = "–" if row.get("ci_low") is None else f"[{row['ci_low']:+.3f}, {row['ci_high']:+.3f}]"
-        p = row.get("p_value")
+        p, p_holm = row.get("p_value"), row.get("p_holm")
         lines.append(
             f"| {row['cell']} − {row['reference']} | {row['metric']} | {row['n_pairs']} | "
             f"{'–' if diff is None else f'{diff:+.3f}'} | {ci} | "
-            f"{'–' if p is None else f'{p:.3g}'} |"
+            f"{'–' if p is None else f'{p:.3g}'} | {'–' if p_holm is None else f'{p_holm:.3g}'} |"
         )
     return "\n".join(lines) + "\n"
 
