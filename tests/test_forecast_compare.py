@@ -69,33 +69,28 @@ def test_later_forecasts_are_also_compared_with_the_second(tmp_path):
     assert "| Holm |" in comparison_markdown(report)
 
 
-def test_two_forecasts_have_no_second_reference(tmp_path):
+def _none_vs_cvm(tmp_path, none: list[bool], cvm: list[bool]) -> dict:
+    """The report of ppo[none] and ppo[cvm] with these collisions (no prior, no baselines)."""
     config = CompareConfig(
         out=tmp_path,
         forecasts=("none", "cvm"),
         train=TrainConfig(out=Path("."), action_prior="none"),
-        eval_episodes=2,
+        eval_episodes=len(none),
         baselines=(),
     )
     cells = {"ppo[none]": ("x", "y"), "ppo[cvm]": ("x", "y")}
-    records = {k: _records([True, False]) for k in cells}
-    report = _report(config, cells, records, {})
+    return _report(config, cells, {"ppo[none]": _records(none), "ppo[cvm]": _records(cvm)}, {})
+
+
+def test_two_forecasts_have_no_second_reference(tmp_path):
+    report = _none_vs_cvm(tmp_path, [True, False], [True, False])
     assert {(r["cell"], r["reference"]) for r in report["paired"]} == {("ppo[cvm]", "ppo[none]")}
 
 
 def test_holm_adjusts_over_the_reports_tests(tmp_path):
     """12 discordant pairs out of 12: McNemar p = 2 · 0.5^12 for collision and for
     success; Holm over the two tests doubles the smaller (equal) one: 2^-10."""
-    config = CompareConfig(
-        out=tmp_path,
-        forecasts=("none", "cvm"),
-        train=TrainConfig(out=Path("."), action_prior="none"),
-        eval_episodes=12,
-        baselines=(),
-    )
-    cells = {"ppo[none]": ("x", "y"), "ppo[cvm]": ("x", "y")}
-    records = {"ppo[none]": _records([True] * 12), "ppo[cvm]": _records([False] * 12)}
-    report = _report(config, cells, records, {})
+    report = _none_vs_cvm(tmp_path, [True] * 12, [False] * 12)
     tested = {r["metric"]: r for r in report["paired"] if r["p_value"] is not None}
     assert set(tested) == {"collision", "success"}
     for row in tested.values():
