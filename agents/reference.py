@@ -59,10 +59,11 @@ def with_reference_space(dict_space: spaces.Dict) -> spaces.Dict:
     return spaces.Dict({**dict_space.spaces, REFERENCE_ENTRY: reference_space()})
 
 
-def reference_planner(name: str, env_config: EnvConfig) -> Any:
+def reference_planner(name: str, env_config: EnvConfig, layout: Any = None) -> Any:
     """A new scripted planner ``name`` (:data:`REFERENCE_PLANNERS`) for ``env_config``,
-    with its default parameters (``get_policy(name, env_config=env_config)``; the MPC
-    plans on the env's layout)."""
+    with its default parameters (``get_policy(name, env_config=env_config)``). The MPC
+    plans on ``layout`` (an env's own, e.g. a programmatic scene's), by default the one
+    ``env_config`` names."""
     from agents.mpc import PredictiveMPC
     from agents.policy_base import RobotLimits
     from agents.sampler import PredictiveSampler
@@ -70,7 +71,9 @@ def reference_planner(name: str, env_config: EnvConfig) -> Any:
 
     limits = RobotLimits.from_env_config(env_config)
     if check_reference_planner(name) == "predictive-mpc":
-        return PredictiveMPC(limits=limits, layout=get_layout(env_config.layout, env_config.data))
+        if layout is None:
+            layout = get_layout(env_config.layout, env_config.data)
+        return PredictiveMPC(limits=limits, layout=layout)
     return PredictiveSampler(limits=limits, ray_range=env_config.ray_range)
 
 
@@ -113,7 +116,8 @@ class ReferenceActionWrapper(gym.ObservationWrapper):
     def __init__(self, env: gym.Env, planner: str) -> None:
         super().__init__(env)
         self.planner_name = check_reference_planner(planner)
-        self.planner = reference_planner(planner, env.unwrapped.config)  # type: ignore[attr-defined]
+        base = env.unwrapped  # the planner plans on the layout the env replays in
+        self.planner = reference_planner(planner, base.config, base.layout)  # type: ignore[attr-defined]
         self.stateful = planner in STATEFUL_REFERENCE_PLANNERS
         self.observation_space = with_reference_space(env.observation_space)  # type: ignore[arg-type]
 

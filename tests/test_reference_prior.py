@@ -200,6 +200,15 @@ def test_mpc_reference_restarts_at_every_reset():
         np.testing.assert_array_equal(a[REFERENCE_ENTRY], b[REFERENCE_ENTRY])
 
 
+def test_mpc_reference_plans_on_the_envs_own_layout():
+    """A programmatic scene's layout, not the one the config names (the built-in lab)."""
+    from conftest import build_env
+
+    env = ReferenceActionWrapper(build_env(), "predictive-mpc")
+    assert env.planner.layout is env.unwrapped.layout
+    assert env.planner.layout.name == "room"
+
+
 def test_trained_mpc_reference_policy_restarts_the_planner_per_episode(tmp_path):
     """A loaded residual-over-MPC policy recomputes the entry with its own MPC, restarted
     at ``episode_start``: the actions of SB3's model on the wrapper's observations."""
