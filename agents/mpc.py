@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from agents.mpc_cost import T_STEPS, SequenceCost
+from agents.mpc_kernels import PARAMS, decide
 from agents.mpc_memory import TrackMemory
 from agents.policy_base import RobotLimits, check_non_negative, check_positive
 from thor_sim.world.fields import PlanningFields, planning_fields
@@ -76,6 +77,32 @@ class _State:
     plan: np.ndarray | None = None  # (T, 2) the last executed command sequence
     warm_started: bool = False  # the last decision started from the previous solution
     steps: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class DecisionInputs:
+    """What one decision of :class:`PredictiveMPC` plans from.
+
+    Attributes:
+        fields: the layout's fields for the current goal.
+        pose: the robot's world pose (x [m], y [m], heading [rad]).
+        u0: (2,) the current command (speed [m/s], turn rate [rad/s]; holonomic:
+            robot-frame velocity [m/s]).
+        guess: (T, 2) the previous plan shifted by one step (None: no warm start).
+        guide: the constant command along the cost-to-go descent.
+        noises: (T, 2, iterations · n_samples) the rounds' smoothed sampling noise.
+        now, future: (M,) and (M, T) complex robot-frame positions [m] of the people
+            (present and remembered) now and at the end of each step.
+    """
+
+    fields: PlanningFields
+    pose: tuple[float, float, float]
+    u0: np.ndarray
+    guess: np.ndarray | None
+    guide: tuple[float, float]
+    noises: np.ndarray
+    now: np.ndarray
+    future: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,7 +221,6 @@ class PredictiveMPC:
             "_lo": lo.reshape(2, 1),
             "_hi": hi.reshape(2, 1),
             "_du": du.reshape(2, 1),
-            "_neg_du": -du.reshape(2, 1),
             # the smoothing and the noise scales as one (2T, 2T) matrix on (step, axis)
             # rows: noise (T, 2, N) = this @ white (2T, N)
             "_noise": np.kron(m, np.diag(sigma)),
@@ -209,6 +235,17 @@ class PredictiveMPC:
             **{name: getattr(self, name) for name in _COST_PARAMETERS},
         )
         object.__setattr__(self, "_cost", cost)
+        scalars = {
+            "dt": dt,
+            "goal_radius": lim.goal_radius,
+            "inv_temperature": 1.0 / self.temperature,
+            "static_short": cost.static_short,
+            "static_contact": cost.static_contact_radius,
+            "lo_0": lo[0], "lo_1": lo[1], "hi_0": hi[0], "hi_1": hi[1],
+            "du_0": du[0], "du_1": du[1],
+        }  # fmt: skip
+        object.__setattr__(self, "_params", np.array([scalars[k] for k in PARAMS]))
+        object.__setattr__(self, "_no_guess", np.zeros((T_STEPS, 2)))
 
     # ------------------------------------------------------------------ public state
     @property
@@ -269,6 +306,22 @@ class PredictiveMPC:
 
     def act(self, observation: Any) -> np.ndarray:
         """Normalised action (2,) for one observation (flat or structured entries)."""
+        st = self._state
+        inputs = self.decision_inputs(observation)
+        plan, path = self.plan(inputs)
+        # (T,) complex x + iy viewed as (T, 2) float64 (x, y)
+        pose = inputs.pose
+        world = complex(pose[0], pose[1]) + complex(math.cos(pose[2]), math.sin(pose[2])) * path
+        st.planned_path = world.view(np.float64).reshape(T_STEPS, 2)
+        st.plan = plan
+        st.guess = np.concatenate([plan[1:], plan[-1:]])
+        st.warm_started = inputs.guess is not None
+        st.steps += 1
+        return self._normalised(plan[0])
+
+    def decision_inputs(self, observation: Any) -> DecisionInputs:
+        """What one decision plans from (see :class:`DecisionInputs`). Advances the episode
+        state: the sampling generator, the track memory and the fields (a new goal)."""
         st, lim, n = self._state, self.limits, self.n_samples
         # plain floats (the same float64 arithmetic as numpy scalars, less overhead)
         rx, ry, rvx, rvy, rw = np.asarray(observation["robot"], dtype=np.float64).ravel().tolist()
@@ -296,47 +349,42 @@ class PredictiveMPC:
                 back = rot.conjugate()
                 now = np.concatenate([now, (ghost_now - origin) * back])
                 future = np.concatenate([future, (ghost_future - origin) * back])
-        ctx = self._cost.decision(st.fields, (px, py, heading), u0, *self._relevant(now, future))
-        # (T, 2, 3 + n): the warm start, braking, along the cost-to-go, then the samples
-        samples = np.empty((T_STEPS, 2, 3 + n))
-        st.warm_started = st.guess is not None
-        if st.guess is not None:
-            self._project(_increments(st.guess, u0)[:, :, None], u0, out=samples[:, :, :1])
-        else:
-            self._project(np.zeros((T_STEPS, 2, 1)), u0, out=samples[:, :, :1])
-        self._approach(self._guide(px, py, c, s), u0, out=samples[:, :, 1:3])
-        guess = samples[:, :, 0].copy()
-        best_u, best_path, best_j = guess, None, math.inf
-        cost = np.empty(3 + n)
-        paths = np.empty((T_STEPS, 3 + n), dtype=np.complex128)
         # every round's noise at once (the same random numbers as one draw per round)
         white = st.rng.standard_normal((self.iterations * n, T_STEPS, 2))
         noises = (self._noise @ white.reshape(-1, 2 * T_STEPS).T).reshape(T_STEPS, 2, -1)
-        inv_temperature = 1.0 / self.temperature
-        for i in range(self.iterations):
-            noise = noises[:, :, i * n : (i + 1) * n]
-            noise += _increments(guess, u0)[:, :, None]
-            self._project(noise, u0, out=samples[:, :, 3:])
-            # the deterministic sequences are the same in every round: costed once
-            first = 0 if i == 0 else 3
-            cost[first:], paths[:, first:] = self._cost(samples[:, :, first:], ctx)
-            k = int(cost.argmin())
-            if cost[k] < best_j:
-                best_u, best_path = samples[:, :, k].copy(), paths[:, k].copy()
-                best_j = float(cost[k])
-            w = np.subtract(cost[k], cost)
-            w *= inv_temperature
-            np.exp(w, out=w)
-            guess = samples @ w
-            guess *= 1.0 / np.add.reduce(w)  # = w.sum()
-        final, final_path = self._cost(guess[:, :, None], ctx)
-        plan, path = (guess, final_path[:, 0]) if final[0] <= best_j else (best_u, best_path)
-        # (T,) complex x + iy viewed as (T, 2) float64 (x, y)
-        st.planned_path = (ctx.origin + ctx.rot * path).view(np.float64).reshape(T_STEPS, 2)
-        st.plan = plan
-        st.guess = np.concatenate([plan[1:], plan[-1:]])
-        st.steps += 1
-        return self._normalised(plan[0])
+        guide = self._guide(px, py, c, s)
+        return DecisionInputs(st.fields, (px, py, heading), u0, st.guess, guide, noises, now, future)
+
+    def plan(self, inputs: DecisionInputs) -> tuple[np.ndarray, np.ndarray]:
+        """The executed plan (T, 2) and its robot-frame positions (T,) complex [m] of one
+        decision (:func:`agents.mpc_kernels.decide`; ``inputs.noises`` is overwritten)."""
+        grid = inputs.fields.field
+        inv = 1.0 / grid.resolution
+        px, py, heading = inputs.pose
+        cost = self._cost
+        return decide(
+            inputs.u0,
+            inputs.guess if inputs.guess is not None else self._no_guess,
+            inputs.guess is not None,
+            inputs.noises,
+            self.n_samples,
+            self.iterations,
+            inputs.guide[0],
+            inputs.guide[1],
+            self.limits.robot_model == "holonomic",
+            self._params,
+            cost.weights,
+            cost.radius,
+            cost.people_reach,
+            grid.coefficients,
+            *grid.cells,
+            grid.outside_per_cell,
+            complex(math.cos(heading), math.sin(heading)) * inv,
+            complex(px - float(grid.origin[0]), py - float(grid.origin[1])) * inv,
+            inputs.now,
+            inputs.future,
+            cost.reach,
+        )
 
     # ------------------------------------------------------------------ pieces
     def _people(self, observation: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -356,57 +404,6 @@ class PredictiveMPC:
         if held.any():
             future[held] = now[held, None]
         return now, future
-
-    def _relevant(self, now: np.ndarray, future: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The people (now (M,), at each step (M, T), robot frame) the robot could reach
-        within the horizon: only they can add to a sequence's cost."""
-        if not len(now):
-            return now, future
-        reach = self._cost.reach
-        near = np.logical_or.reduce(np.abs(future) < reach, axis=1)
-        near |= np.abs(now) < reach[0]
-        if near.all():
-            return now, future
-        return now[near], future[near]
-
-    def _project(self, increments: np.ndarray, u0: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Feasible commands (T, 2, N), written to ``out``, from raw per-step increments
-        (T, 2, N): each step's change within the acceleration limits, commands inside the
-        command box (projections onto convex sets: the clipped commands keep the
-        increment bound). ``increments`` is overwritten."""
-        lo, hi, du = self._lo, self._hi, self._du
-        if self.limits.robot_model == "holonomic":
-            x, y = increments[:, 0], increments[:, 1]
-            norm = np.sqrt(x * x + y * y)
-            np.maximum(norm, 1e-12, out=norm)
-            increments *= np.minimum(1.0, du[0] / norm)[:, None]
-            cmd = np.add.accumulate(increments, axis=0, out=out)
-            cmd += u0[:, None]
-            x, y = cmd[:, 0], cmd[:, 1]
-            speed = np.sqrt(x * x + y * y)
-            np.maximum(speed, 1e-12, out=speed)
-            cmd *= np.minimum(1.0, hi[0] / speed)[:, None]
-            return cmd
-        np.maximum(increments, self._neg_du, out=increments)
-        np.minimum(increments, du, out=increments)
-        cmd = np.add.accumulate(increments, axis=0, out=out)
-        cmd += u0[:, None]
-        np.maximum(cmd, lo, out=cmd)
-        return np.minimum(cmd, hi, out=cmd)
-
-    def _approach(self, guide: tuple[float, float], u0: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """(T, 2, 2) commands, written to ``out``, approaching as fast as allowed a stop
-        and the constant command ``guide`` (inside the command box)."""
-        v, w = float(u0[0]), float(u0[1])
-        delta = np.array([[-v, guide[0] - v], [-w, guide[1] - w]])  # (2 axes, 2 targets)
-        reach = self._reach
-        if self.limits.robot_model == "holonomic":
-            norm = np.maximum(np.sqrt(delta[0] * delta[0] + delta[1] * delta[1]), 1e-12)
-            np.multiply(np.minimum(1.0, reach[:, :1] / norm), delta, out=out)
-        else:
-            np.minimum(np.maximum(delta, -reach, out=out), reach, out=out)
-        out += u0[:, None]
-        return out
 
     def _guide(self, x: float, y: float, c: float, s: float) -> tuple[float, float]:
         """Command (2,) along the cost-to-go descent at the robot at (x, y) [m] (heading
@@ -439,10 +436,3 @@ class PredictiveMPC:
             a1 = w / max(lim.max_turn_rate, 1e-9)
         return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)])
 
-
-def _increments(commands: np.ndarray, u0: np.ndarray) -> np.ndarray:
-    """(T, 2) per-step changes of commands (T, 2) from the current command u0 (2,)."""
-    out = np.empty_like(commands)
-    np.subtract(commands[0], u0, out=out[0])
-    np.subtract(commands[1:], commands[:-1], out=out[1:])
-    return out

@@ -147,6 +147,31 @@ class SequenceCost:
         object.__setattr__(self, "_buffers", {})
 
     @property
+    def weights(self) -> np.ndarray:
+        """(rows,) the weight of every feature row (see :meth:`__call__`; with people)."""
+        return self._pre["weights"]
+
+    @property
+    def radius(self) -> np.ndarray:
+        """(T,) [m] robot + person radius, inflated with the horizon (a contact below it)."""
+        return self._pre["radius"][:, 0]
+
+    @property
+    def people_reach(self) -> np.ndarray:
+        """(T,) [m] the centre distance below which a person adds a shortfall."""
+        return self._pre["people_reach"][:, 0]
+
+    @property
+    def static_short(self) -> float:
+        """[m] static clearance (to the robot's centre) below which a step adds a shortfall."""
+        return self._pre["static_short"]
+
+    @property
+    def static_contact_radius(self) -> float:
+        """[m] static clearance (to the robot's centre) below which a step is a contact."""
+        return self._pre["static_contact"]
+
+    @property
     def reach(self) -> np.ndarray:
         """(T,) [m] the farthest a person at step t can be from the robot and still matter."""
         return self._pre["reach"]

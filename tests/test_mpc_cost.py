@@ -10,6 +10,7 @@ import pytest
 from conftest import build_box_room
 
 from agents.mpc import PredictiveMPC
+from agents.mpc_numpy import project
 from agents.policy_base import RobotLimits
 from envs.robot import holonomic_sequence_rollout, unicycle_sequence_rollout
 from thor_sim.world.fields import planning_fields
@@ -24,7 +25,7 @@ def _policy(model: str) -> PredictiveMPC:
 def _feasible(policy: PredictiveMPC, u0: np.ndarray, n: int, seed: int) -> np.ndarray:
     """(T, 2, n) command sequences within the policy's box and acceleration limits."""
     raw = np.random.default_rng(seed).normal(0.0, 0.3, (T, 2, n))
-    return policy._project(raw, u0, out=np.empty((T, 2, n)))
+    return project(policy, raw, u0, out=np.empty((T, 2, n)))
 
 
 def _reference_cost(policy: PredictiveMPC, seq: np.ndarray, u0, pose, now, future, fields):

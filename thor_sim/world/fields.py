@@ -81,6 +81,22 @@ class GridField:
         outside = np.asarray(self.outside, dtype=np.float64) * self.resolution
         object.__setattr__(self, "_outside_per_cell", outside[:, None])
 
+    @property
+    def coefficients(self) -> np.ndarray:
+        """(cells, 4, C) per cell (flat index ix · cells_y + iy) and channel the bilinear
+        coefficients a, b, c, d of value = a + b fx + c fy + d fx fy."""
+        return self._coeffs
+
+    @property
+    def cells(self) -> tuple[int, int]:
+        """(cells_x, cells_y): cells between the centres (centres − 1, at least 1)."""
+        return self._cells
+
+    @property
+    def outside_per_cell(self) -> np.ndarray:
+        """(C,) value change per cell length beyond the outermost centres."""
+        return self._outside_per_cell[:, 0]
+
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """(N, C) interpolated values at points (N, 2) [m]."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
