@@ -37,9 +37,13 @@ fields (:mod:`thor_sim.world.fields`): the robot knows its map and its world pos
 Why MPPI rather than CEM: with a warm start one weighted update per step is already close
 to converged, and the soft-min average gives smooth commands without sorting elites; two
 rounds of 32 samples (the three deterministic sequences are costed once: 68 rolled-out
-sequences) were sized for a 2 ms decision budget (``benchmarks/bench_mpc.py``). A batch is
-costed by :class:`agents.mpc_cost.SequenceCost` in a few dozen numpy calls: at these sizes
-most of the time is the calls' overhead (about 250 per decision), not arithmetic.
+sequences) were sized for a 2 ms decision budget (``benchmarks/bench_mpc.py``). A whole
+decision runs in one compiled call (:func:`agents.mpc_kernels.decide`, about 0.1 ms);
+its numpy formulation (:func:`agents.mpc_numpy.plan_numpy` with the batch cost of
+:class:`agents.mpc_cost.SequenceCost`) is the reference it is tested against, and is
+about eight times slower (numpy's per-call overhead on small arrays). The planner runs at
+every env step of the default training recipe (:mod:`agents.reference`), so its cost is
+training throughput.
 """
 
 from __future__ import annotations
@@ -51,7 +55,8 @@ from typing import Any
 import numpy as np
 
 from agents.mpc_cost import T_STEPS, SequenceCost
-from agents.mpc_kernels import PARAMS, decide
+from agents.mpc_kernels import PARAMS, decide, observed_people
+from agents.mpc_kernels import guide as guide_command
 from agents.mpc_memory import TrackMemory
 from agents.policy_base import RobotLimits, check_non_negative, check_positive
 from thor_sim.world.fields import PlanningFields, planning_fields
@@ -341,19 +346,27 @@ class PredictiveMPC:
         else:
             # signed forward speed (the observed velocity is at the mid-step heading)
             u0 = np.array([math.copysign(math.hypot(rvx, rvy), rvx), rw])
-        now, future = self._people(observation)
+        now, future = observed_people(
+            np.asarray(observation["people_mask"]).ravel(),
+            np.asarray(observation["people_position"]).ravel(),
+            np.asarray(observation["forecast"]).ravel(),
+            np.asarray(observation["forecast_mask"]).ravel(),
+            T_STEPS,
+        )
         if self.memory_steps:  # people who vanished: along their last forecast
-            origin, rot = complex(px, py), complex(c, s)
-            ghost_now, ghost_future = st.memory.update(origin + rot * now, origin + rot * future)
-            if len(ghost_now):
-                back = rot.conjugate()
-                now = np.concatenate([now, (ghost_now - origin) * back])
-                future = np.concatenate([future, (ghost_future - origin) * back])
+            now, future = st.memory.update_in_frame(now, future, complex(px, py), complex(c, s))
         # every round's noise at once (the same random numbers as one draw per round)
         white = st.rng.standard_normal((self.iterations * n, T_STEPS, 2))
         noises = (self._noise @ white.reshape(-1, 2 * T_STEPS).T).reshape(T_STEPS, 2, -1)
-        guide = self._guide(px, py, c, s)
-        return DecisionInputs(st.fields, (px, py, heading), u0, st.guess, guide, noises, now, future)
+        grid = st.fields.field
+        guide = guide_command(
+            grid.coefficients, *grid.cells, float(grid.origin[0]), float(grid.origin[1]),
+            grid.resolution, float(grid.outside[1]), px, py, c, s, lim.max_speed,
+            lim.max_turn_rate, lim.robot_model == "holonomic",
+        )  # fmt: skip
+        return DecisionInputs(
+            st.fields, (px, py, heading), u0, st.guess, guide, noises, now, future
+        )
 
     def plan(self, inputs: DecisionInputs) -> tuple[np.ndarray, np.ndarray]:
         """The executed plan (T, 2) and its robot-frame positions (T,) complex [m] of one
@@ -387,43 +400,6 @@ class PredictiveMPC:
         )
 
     # ------------------------------------------------------------------ pieces
-    def _people(self, observation: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Robot-frame positions (complex [m]) of the present people now (M,) and at each
-        step (M, T): the forecast where one exists, else held at the current position."""
-        mask = np.asarray(observation["people_mask"]).ravel()
-        present = (mask > 0.5).nonzero()[0]
-        if not len(present):
-            return np.zeros(0, dtype=np.complex128), np.zeros((0, T_STEPS), dtype=np.complex128)
-        k = mask.size
-        # (x, y) float64 pairs viewed as complex x + iy
-        pos = np.asarray(observation["people_position"], dtype=np.float64).reshape(k, 1, 2)
-        fc = np.asarray(observation["forecast"], dtype=np.float64).reshape(k, -1, 2)
-        now = pos.view(np.complex128)[present, 0, 0]
-        future = fc.view(np.complex128)[present, :T_STEPS, 0]
-        held = np.asarray(observation["forecast_mask"]).ravel()[present] <= 0.5
-        if held.any():
-            future[held] = now[held, None]
-        return now, future
-
-    def _guide(self, x: float, y: float, c: float, s: float) -> tuple[float, float]:
-        """Command (2,) along the cost-to-go descent at the robot at (x, y) [m] (heading
-        cos c, sin s)."""
-        fields, lim = self._state.fields, self.limits
-        assert fields is not None
-        h = 0.15
-        at = fields.field.channel_at
-        gx = at(x + h, y, 1) - at(x - h, y, 1)  # world-frame gradient (× 2h)
-        gy = at(x, y + h, 1) - at(x, y - h, 1)
-        dx, dy = -(gx * c + gy * s), -(gy * c - gx * s)  # descent, robot frame
-        norm = math.hypot(dx, dy)
-        if norm < 1e-9:
-            return 0.0, 0.0
-        if lim.robot_model == "holonomic":
-            return dx * (lim.max_speed / norm), dy * (lim.max_speed / norm)
-        bearing = math.atan2(dy, dx)
-        turn = min(max(2.0 * bearing, -lim.max_turn_rate), lim.max_turn_rate)
-        return lim.max_speed * max(0.0, math.cos(bearing)), turn
-
     def _normalised(self, command: np.ndarray) -> np.ndarray:
         """Command (2,) [m/s, rad/s] → the env's normalised action in [-1, 1]²."""
         lim = self.limits
@@ -435,4 +411,3 @@ class PredictiveMPC:
             a0 = v / lim.max_speed if v >= 0 else v / max(lim.max_reverse_speed, 1e-9)
             a1 = w / max(lim.max_turn_rate, 1e-9)
         return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)])
-

@@ -354,3 +354,81 @@ def _relevant_people(
             step[r, t] = (future[k, t] - previous) - 1e-12
             previous = future[k, t]
     return people, step
+
+
+@njit(cache=True)
+def observed_people(
+    mask: np.ndarray, positions: np.ndarray, forecast: np.ndarray, forecast_mask: np.ndarray,
+    t_steps: int,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Robot-frame positions (complex [m]) of the present people (``mask`` > 0.5) now (M,)
+    and at each step (M, T): the forecast where one exists (``forecast_mask`` > 0.5), else
+    held at the current position. ``positions`` (K·2,), ``forecast`` (K·H·2,) flat, H ≥ T."""
+    k_slots = mask.size
+    horizon = forecast.size // (2 * k_slots)
+    m = 0
+    for k in range(k_slots):
+        m += mask[k] > 0.5
+    now = np.empty(m, dtype=np.complex128)
+    future = np.empty((m, t_steps), dtype=np.complex128)
+    r = 0
+    for k in range(k_slots):
+        if not mask[k] > 0.5:
+            continue
+        q = complex(np.float64(positions[2 * k]), np.float64(positions[2 * k + 1]))
+        now[r] = q
+        held = forecast_mask[k] <= 0.5
+        for t in range(t_steps):
+            if held:
+                future[r, t] = q
+            else:
+                at = 2 * (k * horizon + t)
+                future[r, t] = complex(np.float64(forecast[at]), np.float64(forecast[at + 1]))
+        r += 1
+    return now, future
+
+
+@njit(cache=True)
+def _channel_at(
+    coeffs: np.ndarray, cx: int, cy: int, ox: float, oy: float, inv: float, resolution: float,
+    outside: float, x: float, y: float, ch: int,
+) -> float:  # fmt: skip
+    """``GridField.channel_at`` (world point (x, y) [m]), the same operations."""
+    gx, gy = (x - ox) * inv, (y - oy) * inv
+    ux, uy = min(max(gx, 0.0), float(cx)), min(max(gy, 0.0), float(cy))
+    ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
+    fx, fy = ux - ix, uy - iy
+    k = ix * cy + iy
+    value = ((coeffs[k, 3, ch] * fx + coeffs[k, 2, ch]) * fy + coeffs[k, 0, ch]) + (
+        coeffs[k, 1, ch] * fx
+    )
+    if ux != gx or uy != gy:
+        beyond = math.sqrt((gx - ux) * (gx - ux) + (gy - uy) * (gy - uy)) * resolution
+        value = value + beyond * outside
+    return value
+
+
+@njit(cache=True)
+def guide(
+    coeffs: np.ndarray, cx: int, cy: int, ox: float, oy: float, resolution: float,
+    outside: float, x: float, y: float, c: float, s: float, max_speed: float,
+    max_turn_rate: float, holonomic: bool,
+) -> tuple[float, float]:  # fmt: skip
+    """Command along the cost-to-go descent (channel 1, ``outside`` its change per metre)
+    at the robot at (x, y) [m], heading cos c, sin s: central differences 0.15 m apart;
+    unicycle: full speed scaled by cos(bearing) ≥ 0, turn rate 2 · bearing (clipped);
+    holonomic: full speed along the descent; (0, 0) on a flat field."""
+    h = 0.15
+    inv = 1.0 / resolution
+    args = (coeffs, cx, cy, ox, oy, inv, resolution, outside)
+    gx = _channel_at(*args, x + h, y, 1) - _channel_at(*args, x - h, y, 1)
+    gy = _channel_at(*args, x, y + h, 1) - _channel_at(*args, x, y - h, 1)
+    dx, dy = -(gx * c + gy * s), -(gy * c - gx * s)  # descent, robot frame
+    norm = math.hypot(dx, dy)
+    if norm < 1e-9:
+        return 0.0, 0.0
+    if holonomic:
+        return dx * (max_speed / norm), dy * (max_speed / norm)
+    bearing = math.atan2(dy, dx)
+    turn = min(max(2.0 * bearing, -max_turn_rate), max_turn_rate)
+    return max_speed * max(0.0, math.cos(bearing)), turn

@@ -24,7 +24,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -41,6 +41,26 @@ DEFAULT_FIELD_CONFIG = PlannerConfig(
 _MAX_GOAL_FIELDS = 256
 
 
+def _two_rows(v: np.ndarray) -> np.ndarray:
+    """A grid of one row or column duplicated, so every point has a cell."""
+    if v.shape[0] == 1:
+        v = np.concatenate([v, v])
+    if v.shape[1] == 1:
+        v = np.concatenate([v, v], axis=1)
+    return v
+
+
+def bilinear_coefficients(values: np.ndarray) -> np.ndarray:
+    """(cells, 4, C) per cell (flat index ix · cells_y + iy) and channel: a, b, c, d of
+    value = a + b fx + c fy + d fx fy, from cell-centre values (NX, NY, C) (NX, NY >= 2).
+    Channels are independent: the coefficients of a stack of channels are the stack of
+    each channel's."""
+    v = values
+    v00, v10, v01, v11 = v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]
+    coeffs = np.stack([v00, v10 - v00, v01 - v00, v11 - v10 - v01 + v00], axis=2)
+    return coeffs.reshape(-1, 4, v.shape[2])
+
+
 @dataclass(frozen=True, eq=False)
 class GridField:
     """Values on a regular grid of cell centres, read by bilinear interpolation.
@@ -51,24 +71,23 @@ class GridField:
         values: (NX, NY, C) C channels per cell.
         outside: (C,) value change per metre beyond the outermost centres (e.g. -1 for a
             clearance, +1 for a cost-to-go).
+        coefficients_hint: (cells, 4, C) the :func:`bilinear_coefficients` of ``values``
+            when the caller already has them (they are not recomputed).
     """
 
     origin: np.ndarray
     resolution: float
     values: np.ndarray
     outside: np.ndarray
+    coefficients_hint: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        v = np.asarray(self.values, dtype=np.float64)
-        # a grid of one row or column: duplicate it so every point has a cell
-        if v.shape[0] == 1:
-            v = np.concatenate([v, v])
-        if v.shape[1] == 1:
-            v = np.concatenate([v, v], axis=1)
-        v00, v10, v01, v11 = v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]
-        # per cell: value = a + b fx + c fy + d fx fy, (cells, 4, C)
-        coeffs = np.stack([v00, v10 - v00, v01 - v00, v11 - v10 - v01 + v00], axis=2)
-        object.__setattr__(self, "_coeffs", coeffs.reshape(-1, 4, v.shape[2]))
+        v = _two_rows(np.asarray(self.values, dtype=np.float64))
+        hint = self.coefficients_hint
+        expected = ((v.shape[0] - 1) * (v.shape[1] - 1), 4, v.shape[2])
+        if hint is not None and hint.shape != expected:
+            raise ValueError(f"coefficients_hint has shape {hint.shape}, expected {expected}")
+        object.__setattr__(self, "_coeffs", bilinear_coefficients(v) if hint is None else hint)
         object.__setattr__(self, "_cells", (v.shape[0] - 1, v.shape[1] - 1))
         origin = np.asarray(self.origin, dtype=np.float64).reshape(2)
         object.__setattr__(self, "_ox", float(origin[0]))
@@ -218,10 +237,13 @@ def _remember(cache: OrderedDict, key: object, value: object, size: int) -> None
 
 def field_planner(layout: Layout, config: PlannerConfig = DEFAULT_FIELD_CONFIG) -> Planner:
     """The grid planner the fields are built on (cached per layout content and config)."""
-    key = (layout_key(layout), config)
+    return _planner_for((layout_key(layout), config), layout)
+
+
+def _planner_for(key: tuple[str, PlannerConfig], layout: Layout) -> Planner:
     planner = _PLANNERS.get(key)
     if planner is None:
-        planner = Planner(layout, config)
+        planner = Planner(layout, key[1])
         _remember(_PLANNERS, key, planner, 16)
     return planner
 
@@ -245,15 +267,48 @@ def goal_cell(
     return field_planner(layout, config)._free_cell(np.asarray(goal, dtype=np.float64))
 
 
-def _cost_to_go(planner: Planner, cell: int, outside_slope: float) -> np.ndarray:
-    """(NX, NY) cost-to-go [m] to flat cell ``cell``; see the module docstring."""
+def _cost_to_go(
+    planner: Planner, cell: int, outside_slope: float, key: tuple[str, PlannerConfig] | None = None
+) -> np.ndarray:
+    """(NX, NY) cost-to-go [m] to flat cell ``cell``; see the module docstring. ``key``:
+    the planner's cache key (layout content, config), to reuse its distance transforms."""
     dist = dijkstra(planner._graph, indices=cell).reshape(planner.nx, planner.ny)
     reached = np.isfinite(dist)
     if reached.all():
         return dist
-    # nearest reached cell of every other cell (exact Euclidean distance transform)
-    gap, (jx, jy) = ndimage.distance_transform_edt(~reached, return_indices=True)
+    if key is None:
+        gap, (jx, jy) = ndimage.distance_transform_edt(~reached, return_indices=True)
+    else:
+        gap, jx, jy = _nearest_reached(key, reached)
     return np.where(reached, dist, dist[jx, jy] + outside_slope * gap * planner.config.resolution)
+
+
+_NEAREST: OrderedDict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+_STATIC_COEFFS: OrderedDict[tuple[str, PlannerConfig], np.ndarray] = OrderedDict()
+
+
+def _nearest_reached(
+    key: tuple[str, PlannerConfig], reached: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance [cells] from every cell to the nearest reached one and that cell's indices
+    (exact Euclidean distance transform), cached per planner and reached set: every goal in
+    one connected part of the free space reaches the same cells."""
+    full = (*key, reached.shape, np.packbits(reached).tobytes())
+    found = _NEAREST.get(full)
+    if found is None:
+        gap, (jx, jy) = ndimage.distance_transform_edt(~reached, return_indices=True)
+        found = (gap, jx, jy)
+        _remember(_NEAREST, full, found, 16)
+    return found
+
+
+def _static_coefficients(key: tuple[str, PlannerConfig], planner: Planner) -> np.ndarray:
+    """(cells, 4, 1) the bilinear coefficients of the planner's clearance grid (cached)."""
+    found = _STATIC_COEFFS.get(key)
+    if found is None:
+        found = bilinear_coefficients(_two_rows(planner.clearance_grid[..., None]))
+        _remember(_STATIC_COEFFS, key, found, 16)
+    return found
 
 
 def planning_fields(
@@ -264,17 +319,27 @@ def planning_fields(
 ) -> PlanningFields:
     """Clearance and cost-to-go to ``goal`` (2,) [m] of ``layout``, cached per layout
     content, config, goal cell and ``outside_slope`` (the cost-to-go leads to the goal cell's centre)."""
-    planner = field_planner(layout, config)
-    cell = goal_cell(layout, goal, config)
-    key = (layout_key(layout), config, cell, outside_slope)
+    planner_key = (layout_key(layout), config)
+    planner = _planner_for(planner_key, layout)
+    cell = planner._free_cell(np.asarray(goal, dtype=np.float64))
+    key = (*planner_key, cell, outside_slope)
     found = _GOALS.get(key)
     if found is not None:
         _GOALS.move_to_end(key)
         return found
-    ctg = _cost_to_go(planner, cell, outside_slope)
+    ctg = _cost_to_go(planner, cell, outside_slope, planner_key)
     values = np.stack([planner.clearance_grid, ctg], axis=-1)
+    # the channels' coefficients are independent: the clearance's are the planner's
+    static = _static_coefficients(planner_key, planner)
+    coeffs = np.empty(static.shape[:2] + (2,))
+    coeffs[:, :, :1] = static
+    coeffs[:, :, 1:] = bilinear_coefficients(_two_rows(ctg[..., None]))
     centre = planner.cell_centre(cell // planner.ny, cell % planner.ny)
-    fields = PlanningFields(_grid(planner, values, (-1.0, outside_slope)), centre)
+    res = planner.config.resolution
+    grid = GridField(
+        planner.origin + 0.5 * res, res, values, np.array([-1.0, outside_slope]), coeffs
+    )
+    fields = PlanningFields(grid, centre)
     _remember(_GOALS, key, fields, _MAX_GOAL_FIELDS)
     return fields
 
