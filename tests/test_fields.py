@@ -84,3 +84,34 @@ def test_fields_are_cached_by_content_not_identity() -> None:
     )
     assert layout_key(moved) != layout_key(a)
     assert planning_fields(moved, np.array([9.0, 9.0])) is not fa
+
+
+def test_fields_with_shared_parts_equal_the_direct_construction() -> None:
+    """The cost-to-go reuses the planner's clearance coefficients and the distance
+    transform of a reached set (cached across goals): the field equals, bit for bit, one
+    built from scratch (joint coefficients, a fresh transform) for several goals, including
+    two in a walled-off pocket (another reached set) and one inside the box."""
+    from scipy import ndimage
+    from scipy.sparse.csgraph import dijkstra
+
+    from thor_sim.world.fields import GridField, field_planner
+
+    pocket = Obstacle("wall", "shelf", np.array([[8.0, 0.0], [8.2, 0.0], [8.2, 2.0], [8.0, 2.0]]))
+    lid = Obstacle("lid", "shelf", np.array([[8.0, 2.0], [10.0, 2.0], [10.0, 2.2], [8.0, 2.2]]))
+    room = Layout("pocket", (0.0, 0.0, 10.0, 10.0), (pocket, lid), ())
+    planner = field_planner(room)
+    for goal in ([2.0, 8.0], [9.0, 1.0], [5.0, 5.0], [9.1, 0.9], [3.0, 8.0]):
+        fields = planning_fields(room, np.array(goal))
+        cell = planner._free_cell(np.array(goal))
+        dist = dijkstra(planner._graph, indices=cell).reshape(planner.nx, planner.ny)
+        reached = np.isfinite(dist)
+        gap, (jx, jy) = ndimage.distance_transform_edt(~reached, return_indices=True)
+        ctg = np.where(reached, dist, dist[jx, jy] + 2.0 * gap * planner.config.resolution)
+        direct = GridField(
+            fields.field.origin, 0.1, np.stack([planner.clearance_grid, ctg], axis=-1),
+            np.array([-1.0, 2.0]),
+        )  # fmt: skip
+        assert np.array_equal(fields.field.values, direct.values)
+        assert np.array_equal(fields.field.coefficients, direct.coefficients)
+    inside = planning_fields(room, np.array([9.0, 1.0])).cost_to_go(np.array([[5.0, 5.0]]))
+    assert inside[0] > 4.0  # the pocket's field: the room beyond the wall is far
