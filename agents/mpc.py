@@ -279,6 +279,13 @@ class PredictiveMPC:
         restarts at ``seed``."""
         object.__setattr__(self, "_state", self._new_state())
 
+    def prepare(self, goal: np.ndarray) -> None:
+        """Build ahead the fields of an episode to ``goal`` (2,) [m], e.g. while a
+        vectorised env waits for actions: :func:`~thor_sim.world.fields.planning_fields` is
+        cached per goal cell, so that episode's first decision finds them. Changes no
+        decision."""
+        planning_fields(self.layout, np.asarray(goal, dtype=np.float64))
+
     def _new_state(self) -> _State:
         memory = TrackMemory(self.memory_steps, self.memory_gate)
         return _State(np.random.default_rng(self.seed), memory)

@@ -120,6 +120,17 @@ class ReferenceActionWrapper(gym.ObservationWrapper):
         self.planner = reference_planner(planner, base.config, base.layout)  # type: ignore[attr-defined]
         self.stateful = planner in STATEFUL_REFERENCE_PLANNERS
         self.observation_space = with_reference_space(env.observation_space)  # type: ignore[arg-type]
+        self._prepared_goal: np.ndarray | None = None  # the goal last passed to prepare
+
+    def prepare(self, goal: np.ndarray | None) -> None:
+        """Let the planner build ahead what it needs for an episode to ``goal`` (2,) [m]
+        (its ``prepare(goal)``, if it has one; once per goal): called by
+        :meth:`agents.vec.BatchedForecastVecEnv.prepare_resets`. Changes no decision."""
+        prepare = getattr(self.planner, "prepare", None)
+        if goal is None or prepare is None or goal is self._prepared_goal:
+            return
+        prepare(goal)
+        self._prepared_goal = goal
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         if self.stateful:

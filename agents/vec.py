@@ -160,15 +160,22 @@ class BatchedForecastVecEnv(DummyVecEnv):
 
     def prepare_resets(self, stop: Callable[[], bool]) -> int:
         """Draw ahead the next episode of each env (:meth:`WarehouseNavEnv.prepare_reset`)
-        until ``stop()`` is true (e.g. the next command has arrived); the number drawn.
-        Without effect on any result; a fixed episode schedule (seeded resets) draws none."""
+        and let its reference planner build what it needs for it
+        (:meth:`ReferenceActionWrapper.prepare`: the MPC's fields to the new goal) until
+        ``stop()`` is true (e.g. the next command has arrived); the number drawn. Without
+        effect on any result; a fixed episode schedule (seeded resets) draws none."""
         if self._schedule is not None:
             return 0
         drawn = 0
-        for base in self._bases:
+        for base, chain in zip(self._bases, self._wrappers, strict=True):
             if stop():
                 break
             drawn += base.prepare_reset()
+            for wrapper in chain:
+                if type(wrapper) is ReferenceActionWrapper:
+                    if stop():
+                        return drawn
+                    wrapper.prepare(base.prepared_goal)
         return drawn
 
     def _wrapped(self, observations: list[Any]) -> list[Any]:

@@ -188,6 +188,14 @@ class WarehouseNavEnv(gym.Env):
             self._world_for(self._prepared.outcome.recording).prepare_space()
         return True
 
+    @property
+    def prepared_goal(self) -> np.ndarray | None:
+        """(2,) [m] the goal of the episode :meth:`prepare_reset` drew ahead (what the next
+        unseeded ``reset()`` starts), or None when no episode is waiting."""
+        if self._prepared is None or not isinstance(self._prepared.outcome, Episode):
+            return None
+        return self._prepared.outcome.goal
+
     # ------------------------------------------------------------------ gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

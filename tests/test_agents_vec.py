@@ -211,3 +211,46 @@ def test_vec_env_prepares_resets_until_told_to_stop():
     scheduled = make_vec_env(TINY, 1, episode_seeds=[3])
     scheduled.reset()
     assert scheduled.prepare_resets(stop=lambda: False) == 0  # seeded resets: nothing ahead
+
+
+def test_prepare_resets_builds_the_mpc_fields_of_the_next_episodes():
+    """With the MPC as reference planner, prepare_resets also builds the planning fields
+    to each prepared goal (cached: the episode's first decision finds them), stopping
+    between the draw and the fields when told to; stepping with prepares in between gives
+    the same observations and rewards as without."""
+    from thor_sim.world import fields
+
+    venv = make_vec_env(TINY, 2, seed=1, reference="predictive-mpc")
+    venv.reset()
+    fields._GOALS.clear()  # noqa: SLF001 - the cache under test
+    polls = iter([False, True])
+    assert venv.prepare_resets(stop=lambda: next(polls)) == 1  # env 0 drawn, fields not yet
+    assert len(fields._GOALS) == 0  # noqa: SLF001
+    assert venv.prepare_resets(stop=lambda: False) == 1  # env 0's fields, env 1 drawn + fields
+    goals = [base.prepared_goal for base in venv._bases]  # noqa: SLF001
+    assert all(g is not None and g.shape == (2,) for g in goals)
+    cached = dict(fields._GOALS)  # noqa: SLF001
+    assert 1 <= len(cached) <= 2
+    layout = venv._bases[0].layout  # noqa: SLF001
+    for goal in goals:
+        assert any(fields.planning_fields(layout, goal) is f for f in cached.values())
+    assert venv.prepare_resets(stop=lambda: False) == 0
+    assert len(fields._GOALS) == len(cached)  # noqa: SLF001 - nothing built twice
+
+    plain = make_vec_env(TINY, 2, seed=3, reference="predictive-mpc")
+    ahead = make_vec_env(TINY, 2, seed=3, reference="predictive-mpc")
+    obs_p, obs_a = plain.reset(), ahead.reset()
+    rng = np.random.default_rng(0)
+    resets = 0
+    for _ in range(40):
+        actions = rng.uniform(-1, 1, size=(2, 2)).astype(np.float32)
+        fields._GOALS.clear()  # noqa: SLF001 - each env builds its own, or finds them ahead
+        ahead.prepare_resets(stop=lambda: False)
+        plain.step_async(actions)
+        ahead.step_async(actions)
+        (obs_p, rew_p, done_p, _), (obs_a, rew_a, done_a, _) = plain.step_wait(), ahead.step_wait()
+        np.testing.assert_array_equal(obs_p, obs_a)
+        np.testing.assert_array_equal(rew_p, rew_a)
+        np.testing.assert_array_equal(done_p, done_a)
+        resets += int(done_p.sum())
+    assert resets >= 2  # the comparison crossed episode boundaries
