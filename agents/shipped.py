@@ -37,7 +37,7 @@ evaluation episode set of the project."""
 
 DEFAULT_TIMESTEPS: Final[int] = 400_000
 """The full default budget of ``policy train`` and the shipped recipe (residual over
-``predictive-mpc``: about 12 min on this project's 2-core machines, evaluation callbacks
+``predictive-mpc``: about 5 min on this project's 2-core machines, evaluation callbacks
 included: ``thor-sim policy defaults``)."""
 DEFAULT_LR_SCHEDULE: Final[str] = "linear"
 """Default learning-rate schedule (:data:`agents.recipe.LR_SCHEDULES`) of the recipe."""

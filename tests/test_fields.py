@@ -9,6 +9,8 @@ import pytest
 from conftest import build_box_room
 
 from thor_sim.world.fields import (
+    GridField,
+    bilinear_coefficients,
     cost_to_go_field,
     distance_field,
     layout_key,
@@ -94,7 +96,7 @@ def test_fields_with_shared_parts_equal_the_direct_construction() -> None:
     from scipy import ndimage
     from scipy.sparse.csgraph import dijkstra
 
-    from thor_sim.world.fields import GridField, field_planner
+    from thor_sim.world.fields import field_planner
 
     pocket = Obstacle("wall", "shelf", np.array([[8.0, 0.0], [8.2, 0.0], [8.2, 2.0], [8.0, 2.0]]))
     lid = Obstacle("lid", "shelf", np.array([[8.0, 2.0], [10.0, 2.0], [10.0, 2.2], [8.0, 2.2]]))
@@ -115,3 +117,14 @@ def test_fields_with_shared_parts_equal_the_direct_construction() -> None:
         assert np.array_equal(fields.field.coefficients, direct.coefficients)
     inside = planning_fields(room, np.array([9.0, 1.0])).cost_to_go(np.array([[5.0, 5.0]]))
     assert inside[0] > 4.0  # the pocket's field: the room beyond the wall is far
+
+
+def test_grid_field_refuses_coefficients_of_another_grid() -> None:
+    values = np.arange(9.0).reshape(3, 3, 1)
+    with pytest.raises(
+        ValueError, match=r"coefficients_hint has shape \(5, 4, 1\), expected \(4, 4, 1\)"
+    ):
+        GridField(np.zeros(2), 0.1, values, np.array([-1.0]), np.zeros((5, 4, 1)))
+    hinted = GridField(np.zeros(2), 0.1, values, np.array([-1.0]), bilinear_coefficients(values))
+    plain = GridField(np.zeros(2), 0.1, values, np.array([-1.0]))
+    np.testing.assert_array_equal(hinted.coefficients, plain.coefficients)

@@ -82,13 +82,13 @@ def _reference_cost(policy: PredictiveMPC, seq: np.ndarray, u0, pose, now, futur
     return j, p
 
 
-@pytest.mark.filterwarnings("error")  # no 0/0 for a robot and a person at rest
-@pytest.mark.parametrize("model", ["unicycle", "holonomic"])
-def test_fused_cost_equals_the_formula_term_by_term(model: str) -> None:
+def _scene(model: str):
+    """(policy, fields, pose, u0, now, future, seqs (T, 2, 24)) near the wall at x = 0
+    and the box (6..7, 4..6): static terms and points beyond the grid are exercised;
+    people: two forecast walkers and one held in place; sequence 0 stands still next to
+    the held person (no relative motion)."""
     policy = _policy(model)
     fields = planning_fields(policy.layout, np.array([8.0, 8.0]))
-    # near the wall at x = 0 and the box (6..7, 4..6): static terms and points beyond
-    # the grid are exercised; people: two forecast walkers and one held in place
     pose = np.array([1.0, 5.0, 0.4])
     u0 = np.array([0.6, 0.3]) if model == "unicycle" else np.array([0.5, -0.2])
     now = np.array([1.5 + 0.3j, 0.8 - 0.6j, 2.0 + 0.0j])
@@ -96,9 +96,16 @@ def test_fused_cost_equals_the_formula_term_by_term(model: str) -> None:
     future = np.stack(
         [now[0] + (-0.3 + 0.1j) * steps, now[1] + (0.2 + 0.25j) * steps, np.full(T, now[2])]
     )
-    ctx = policy._cost.decision(fields, pose, u0, now, future)
     seqs = _feasible(policy, u0, 24, seed=3)
-    seqs[:, :, 0] = 0.0  # standing still next to the held person: no relative motion
+    seqs[:, :, 0] = 0.0
+    return policy, fields, pose, u0, now, future, seqs
+
+
+@pytest.mark.filterwarnings("error")  # no 0/0 for a robot and a person at rest
+@pytest.mark.parametrize("model", ["unicycle", "holonomic"])
+def test_fused_cost_equals_the_formula_term_by_term(model: str) -> None:
+    policy, fields, pose, u0, now, future, seqs = _scene(model)
+    ctx = policy._cost.decision(fields, pose, u0, now, future)
     cost, paths = policy._cost(seqs, ctx)
     for i in range(seqs.shape[2]):
         ref, ref_path = _reference_cost(policy, seqs[:, :, i], u0, pose, now, future, fields)

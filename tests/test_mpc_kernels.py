@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 from conftest import build_box_room
-from test_mpc_cost import _feasible, _policy, _reference_cost
+from test_mpc_cost import _policy, _reference_cost, _scene
 
 from agents import mpc_kernels as kernels
 from agents.evaluation import make_env
@@ -43,17 +43,7 @@ def _kernel_cost(policy: PredictiveMPC, seq: np.ndarray, u0, pose, now, future, 
 def test_kernel_cost_equals_the_formula_term_by_term(model: str) -> None:
     """The scene of test_mpc_cost (a wall, points beyond the grid, two walkers and a person
     held in place; some sequences stand still beside that person)."""
-    policy = _policy(model)
-    fields = planning_fields(policy.layout, np.array([8.0, 8.0]))
-    pose = np.array([1.0, 5.0, 0.4])
-    u0 = np.array([0.6, 0.3]) if model == "unicycle" else np.array([0.5, -0.2])
-    now = np.array([1.5 + 0.3j, 0.8 - 0.6j, 2.0 + 0.0j])
-    steps = np.arange(1, T + 1)
-    future = np.stack(
-        [now[0] + (-0.3 + 0.1j) * steps, now[1] + (0.2 + 0.25j) * steps, np.full(T, now[2])]
-    )
-    seqs = _feasible(policy, u0, 24, seed=3)
-    seqs[:, :, 0] = 0.0
+    policy, fields, pose, u0, now, future, seqs = _scene(model)
     costs = []
     for i in range(seqs.shape[2]):
         ref, ref_path = _reference_cost(policy, seqs[:, :, i], u0, pose, now, future, fields)

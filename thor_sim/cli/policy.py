@@ -134,7 +134,7 @@ def train(
         "(agents.prior_policy.GoalPriorPolicy); predictive-sampler / predictive-mpc: mean "
         "action = that planner's command on the same forecasts (the observation's "
         "'reference' entry) + a learned correction (ReferencePriorPolicy; the MPC plans on "
-        "the map and keeps its plan across steps, about 2.5x slower env steps); none: SB3's "
+        "the map and keeps its plan across steps, about 1.5x longer rollouts); none: SB3's "
         "MlpPolicy.",
     ),
     log_std_init: float = typer.Option(

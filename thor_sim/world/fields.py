@@ -248,15 +248,26 @@ def _planner_for(key: tuple[str, PlannerConfig], layout: Layout) -> Planner:
     return planner
 
 
-def _grid(planner: Planner, values: np.ndarray, outside: tuple[float, ...]) -> GridField:
+def _grid(
+    planner: Planner,
+    values: np.ndarray,
+    outside: tuple[float, ...],
+    coefficients: np.ndarray | None = None,
+) -> GridField:
+    """The field of ``values`` (NX, NY, C) on the planner's cell centres; ``coefficients``:
+    their bilinear coefficients when already known (:attr:`GridField.coefficients_hint`)."""
     res = planner.config.resolution
-    return GridField(planner.origin + 0.5 * res, res, values, np.asarray(outside, dtype=np.float64))
+    return GridField(
+        planner.origin + 0.5 * res, res, values, np.asarray(outside, dtype=np.float64), coefficients
+    )
 
 
 def distance_field(layout: Layout, config: PlannerConfig = DEFAULT_FIELD_CONFIG) -> GridField:
     """Signed clearance [m] to walls and obstacles (one channel)."""
-    planner = field_planner(layout, config)
-    return _grid(planner, planner.clearance_grid[..., None], (-1.0,))
+    key = (layout_key(layout), config)
+    planner = _planner_for(key, layout)
+    clearance = planner.clearance_grid[..., None]
+    return _grid(planner, clearance, (-1.0,), _static_coefficients(key, planner))
 
 
 def goal_cell(
@@ -268,7 +279,7 @@ def goal_cell(
 
 
 def _cost_to_go(
-    planner: Planner, cell: int, outside_slope: float, key: tuple[str, PlannerConfig] | None = None
+    planner: Planner, cell: int, outside_slope: float, key: tuple[str, PlannerConfig]
 ) -> np.ndarray:
     """(NX, NY) cost-to-go [m] to flat cell ``cell``; see the module docstring. ``key``:
     the planner's cache key (layout content, config), to reuse its distance transforms."""
@@ -276,10 +287,7 @@ def _cost_to_go(
     reached = np.isfinite(dist)
     if reached.all():
         return dist
-    if key is None:
-        gap, (jx, jy) = ndimage.distance_transform_edt(~reached, return_indices=True)
-    else:
-        gap, jx, jy = _nearest_reached(key, reached)
+    gap, jx, jy = _nearest_reached(key, reached)
     return np.where(reached, dist, dist[jx, jy] + outside_slope * gap * planner.config.resolution)
 
 
@@ -307,6 +315,7 @@ def _static_coefficients(key: tuple[str, PlannerConfig], planner: Planner) -> np
     found = _STATIC_COEFFS.get(key)
     if found is None:
         found = bilinear_coefficients(_two_rows(planner.clearance_grid[..., None]))
+        found.flags.writeable = False  # shared by every field of this planner
         _remember(_STATIC_COEFFS, key, found, 16)
     return found
 
@@ -335,11 +344,7 @@ def planning_fields(
     coeffs[:, :, :1] = static
     coeffs[:, :, 1:] = bilinear_coefficients(_two_rows(ctg[..., None]))
     centre = planner.cell_centre(cell // planner.ny, cell % planner.ny)
-    res = planner.config.resolution
-    grid = GridField(
-        planner.origin + 0.5 * res, res, values, np.array([-1.0, outside_slope]), coeffs
-    )
-    fields = PlanningFields(grid, centre)
+    fields = PlanningFields(_grid(planner, values, (-1.0, outside_slope), coeffs), centre)
     _remember(_GOALS, key, fields, _MAX_GOAL_FIELDS)
     return fields
 
