@@ -11,6 +11,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from envs.config import REWARD_TERMS
 from thor_sim.cli.main import app
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "episodes"
@@ -88,6 +89,46 @@ GOLDEN: dict[str, dict[str, object]] = {
 }
 
 
+# The return of each shipped example: the undiscounted total reward, the steps taken and,
+# per reward term, the sum over the steps of its weighted value (regenerate like GOLDEN,
+# from `envs.spec.run_spec` and `info["rewards"]`).
+GOLDEN_RETURNS: dict[str, dict[str, object]] = {
+    "crossing_goal_seeker": {
+        "total_reward": 14.959045686526412,
+        "n_steps": 14,
+        "weighted": {
+            "progress": 6.3022701073298055,
+            "goal": 10.0,
+            "collision": 0.0,
+            "discomfort": -0.6432244208033915,
+            "predicted_collision": -0.7,
+        },
+    },
+    "crossing_predictive_oracle": {
+        "total_reward": 15.688349456286339,
+        "n_steps": 21,
+        "weighted": {
+            "progress": 6.11994050932036,
+            "goal": 10.0,
+            "collision": 0.0,
+            "discomfort": -0.4315910530340216,
+            "predicted_collision": 0.0,
+        },
+    },
+    "scripted_actions": {
+        "total_reward": -7.826700843795558,
+        "n_steps": 7,
+        "weighted": {
+            "progress": 3.0957525314354424,
+            "goal": 0.0,
+            "collision": -10.0,
+            "discomfort": -0.42245337523100074,
+            "predicted_collision": -0.5,
+        },
+    },
+}
+
+
 def run_json(spec: Path) -> tuple[str, dict]:
     result = runner.invoke(app, ["episode", "run", str(spec), "--json"])
     assert result.exit_code == 0, result.output
@@ -107,6 +148,58 @@ def test_example_matches_golden(name: str) -> None:
 
 def test_examples_all_pinned() -> None:
     assert sorted(p.stem for p in EXAMPLES.glob("*.yaml")) == sorted(GOLDEN)
+
+
+def run_with_terms(name: str) -> tuple[float, int, dict[str, float]]:
+    """The example's return and steps as ``envs.spec.run_spec`` reports them (with the
+    policy resolved as ``thor-sim episode run`` does), and the per-term weighted sums of
+    the same episode replayed with a step hook."""
+    from agents.policies import get_policy
+    from envs.rollout import action_list_actor, policy_actor, rollout
+    from envs.spec import load_spec, run_spec
+    from envs.warehouse_nav import WarehouseNavEnv
+
+    spec = load_spec(EXAMPLES / f"{name}.yaml")
+
+    def policy() -> object:
+        if spec.policy is None:
+            return None
+        return get_policy(spec.policy, env_config=spec.env_config(), **spec.policy_params)
+
+    result = run_spec(spec, policy=policy())
+    sums = dict.fromkeys(REWARD_TERMS, 0.0)
+
+    def on_step(step: int, obs: dict, reward: float, end: bool, cut: bool, info: dict) -> None:
+        for term, value in info["rewards"]["weighted"].items():
+            sums[term] += value
+
+    env = WarehouseNavEnv(config=spec.env_config())
+    try:
+        obs, _ = env.reset(seed=spec.seed)
+        if spec.actions is not None:
+            act, n_max = action_list_actor(spec.actions), len(spec.actions)
+        else:
+            act, n_max = policy_actor(policy()), env.config.max_steps
+        hooked = rollout(env, act, max_steps=n_max, on_step=on_step, reset_obs=obs)
+    finally:
+        env.close()
+    assert (hooked.total_reward, hooked.n_steps) == (result.total_reward, result.n_steps)
+    return result.total_reward, result.n_steps, sums
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN_RETURNS))
+def test_example_return_matches_golden(name: str) -> None:
+    golden = GOLDEN_RETURNS[name]
+    total, n_steps, sums = run_with_terms(name)
+    assert n_steps == golden["n_steps"]
+    assert total == pytest.approx(golden["total_reward"], rel=1e-9, abs=1e-12)
+    assert sums == pytest.approx(golden["weighted"], rel=1e-9, abs=1e-12)
+    assert sum(sums.values()) == pytest.approx(total, rel=1e-12)
+    assert run_with_terms(name) == (total, n_steps, sums)  # run again: bit-identical
+
+
+def test_returns_all_pinned() -> None:
+    assert sorted(GOLDEN_RETURNS) == sorted(GOLDEN)
 
 
 def test_same_spec_twice_gives_identical_bytes() -> None:
