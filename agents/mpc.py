@@ -59,6 +59,7 @@ from agents.mpc_kernels import PARAMS, decide, observed_people
 from agents.mpc_kernels import guide as guide_command
 from agents.mpc_memory import TrackMemory
 from agents.policy_base import RobotLimits, check_non_negative, check_positive
+from thor_sim import limits
 from thor_sim.world.fields import PlanningFields, planning_fields
 from thor_sim.world.layout import Layout
 
@@ -172,10 +173,20 @@ class PredictiveMPC:
                 "predictive-mpc needs the layout the robot drives in (get_policy(..., "
                 f"env_config=...) or layout=Layout), got {type(self.layout).__name__}"
             )
-        for name, low in (("n_samples", 1), ("iterations", 1), ("memory_steps", 0)):
+        for name, low, high in (
+            ("n_samples", 1, "MAX_PLANNER_SAMPLES"),
+            ("iterations", 1, "MAX_PLANNER_ITERATIONS"),
+            ("memory_steps", 0, None),
+            ("seed", 0, None),
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < low:
                 raise ValueError(f"PredictiveMPC.{name} must be an integer >= {low}, got {v!r}")
+            if high is not None and v > getattr(limits, high):
+                raise ValueError(
+                    f"PredictiveMPC.{name} must be at most {getattr(limits, high)} "
+                    f"(thor_sim.limits.{high}), got {v}"
+                )
         check_positive(
             self,
             (
@@ -199,8 +210,6 @@ class PredictiveMPC:
         for name in ("noise_smoothing", "discount", "collision_discount"):
             if getattr(self, name) > 1:
                 raise ValueError(f"PredictiveMPC.{name} must be <= 1, got {getattr(self, name)}")
-        if not isinstance(self.seed, int):
-            raise ValueError(f"PredictiveMPC.seed must be an integer, got {self.seed!r}")
         # AR(1) smoothing of white noise as one (T, T) matrix, rows scaled to unit variance
         a = self.noise_smoothing
         k = np.arange(T_STEPS)

@@ -25,6 +25,7 @@ from agents.sampler_kernels import (
 )
 from envs.observation import PER_PERSON_SHAPES
 from envs.robot import PREDICTION_LENGTH, holonomic_rollout, unicycle_rollout
+from thor_sim.limits import MAX_PLANNER_SAMPLES
 
 # --------------------------------------------------------------------------- predictive-sampler
 OBSTACLE_SUBDIVISIONS = 3  # interpolated points between neighbouring hits
@@ -134,8 +135,18 @@ class PredictiveSampler(ScriptedPolicy):
                 raise ValueError(
                     f"{name} must be non-empty values in [-1, 1], got {levels.tolist()}"
                 )
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
         if not isinstance(self.n_random, int) or self.n_random < 0:
             raise ValueError(f"n_random must be an integer >= 0, got {self.n_random!r}")
+        per_speed = len(self.turn_levels) if self.limits.robot_model == "unicycle" else 16
+        grid = len(self.speed_levels) * per_speed
+        if grid + self.n_random > MAX_PLANNER_SAMPLES:
+            raise ValueError(
+                f"speed_levels, turn_levels and n_random give {grid + self.n_random} candidate "
+                f"commands; at most {MAX_PLANNER_SAMPLES} are allowed "
+                "(thor_sim.limits.MAX_PLANNER_SAMPLES)"
+            )
         check_non_negative(
             self,
             ("progress_weight", "static_weight", "people_weight", "collision_penalty"),

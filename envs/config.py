@@ -10,6 +10,8 @@ from typing import Any, Final
 
 import numpy as np
 
+from thor_sim.limits import MAX_N_PEOPLE, MAX_N_RAYS
+
 REWARD_TERMS: Final[tuple[str, ...]] = (
     "progress",
     "goal",
@@ -324,6 +326,15 @@ class EnvConfig:
             v = getattr(self, name)
             if v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        for name, most, limit in (
+            ("n_people", MAX_N_PEOPLE, "MAX_N_PEOPLE"),
+            ("n_rays", MAX_N_RAYS, "MAX_N_RAYS"),
+        ):
+            if getattr(self, name) > most:
+                raise ValueError(
+                    f"{name} must be at most {most} (thor_sim.limits.{limit}), "
+                    f"got {getattr(self, name)}"
+                )
         if self.start_time is not None and not math.isfinite(self.start_time):
             raise ValueError(f"start_time must be finite, got {self.start_time}")
         if self.substeps > MAX_SUBSTEPS:

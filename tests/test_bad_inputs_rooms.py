@@ -46,7 +46,7 @@ CASES: dict[str, tuple[Callable[[Path], Path], str]] = {
     ),
     "resolution_negative": (
         lambda t: _ros(t, BASE.replace("0.5", "-0.5")),
-        "'resolution' must be > 0 metres per pixel",
+        "'resolution' must be >= 0.001 metres per pixel",
     ),
     "resolution_text": (
         lambda t: _ros(t, BASE.replace("0.5", "fine")),

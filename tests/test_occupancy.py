@@ -165,7 +165,7 @@ def test_magni_map_real_offsets_put_the_origin_on_pixel_860_1050(tmp_path: Path)
     [
         ({"origin": [0, 0, 0.5]}, "yaw 0.5 rad is not supported"),
         ({"origin": [0, 0]}, "'origin' must be a list of 3 finite numbers"),
-        ({"resolution": 0}, "'resolution' must be > 0"),
+        ({"resolution": 0}, "'resolution' must be >= 0.001"),
         ({"negate": 2}, "'negate' must be 0 or 1"),
         ({"free_thresh": 0.9}, "0 <= free_thresh <= occupied_thresh <= 1"),
         ({"mode": "raw"}, "'mode' 'raw' is not supported"),

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import re
+from typing import Any, Final
 
 
 def fmt_num(value: float) -> str:
@@ -15,6 +17,29 @@ def fmt_num(value: float) -> str:
     if math.isfinite(number) and number == int(number) and abs(number) < 1e15:
         return str(int(number))
     return repr(number)
+
+
+MAX_VALUE_CHARS: Final[int] = 80
+"""Longest value quoted in a message; longer ones are cut (:func:`fmt_value`)."""
+_LONG_TOKEN: Final[re.Pattern[str]] = re.compile(r"\S{200,}")
+
+
+def fmt_value(value: Any, limit: int = MAX_VALUE_CHARS) -> str:
+    """``repr(value)`` for a message, cut to about ``limit`` characters: a 5 MB cell gives
+    ``'HHHH…' (5000000 characters)``, not a 5 MB line."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    size = f" ({len(value)} characters)" if isinstance(value, str) else ""
+    return f"{text[: max(limit - 1, 8)]}…{size}"
+
+
+def shorten_long_values(message: str) -> str:
+    """``message`` with every run of 200 or more non-space characters (a huge value pasted
+    into it) cut to :data:`MAX_VALUE_CHARS` characters plus its length."""
+    return _LONG_TOKEN.sub(
+        lambda m: f"{m.group()[:MAX_VALUE_CHARS]}… ({len(m.group())} characters)", message
+    )
 
 
 class DataError(ValueError):
@@ -38,6 +63,7 @@ class DataError(ValueError):
         self.file = file
         self.line = line
         self.column = column
+        message = shorten_long_values(message)
         self.reason = message
         where = []
         if file is not None:

@@ -22,16 +22,14 @@ raises :class:`~thor_sim.data.errors.DataError` naming the file and the element.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
-import yaml
 
-from thor_sim.data.errors import DataError
+from thor_sim.data.errors import DataError, fmt_value
 from thor_sim.world.geometry import (
     distance_to_segments,
     points_in_polygon,
@@ -41,6 +39,15 @@ from thor_sim.world.geometry import (
     self_intersection,
     signed_area,
 )
+from thor_sim.world.layout_checks import (
+    check_bounds,
+    check_counts,
+    check_extent,
+    check_name,
+    fmt_point,
+    vertex_array,
+)
+from thor_sim.yaml_io import YamlError, parse_json, read_text, read_yaml
 
 STATION_KINDS: Final[frozenset[str]] = frozenset(
     {
@@ -73,46 +80,6 @@ _TOP_KEYS: Final[frozenset[str]] = frozenset(
 _UNIT_SCALE: Final[dict[str, float]] = {"m": 1.0, "mm": 0.001}
 
 
-def _fmt(point: np.ndarray) -> str:
-    return f"({point[0]:.3f}, {point[1]:.3f})"
-
-
-def _vertex_array(value: Any, what: str, shape: tuple[int | None, ...]) -> np.ndarray:
-    """``value`` as a finite float array of ``shape`` (None = any length)."""
-    text = "(" + ", ".join("V" if n is None else str(n) for n in shape) + ")"
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise DataError(f"{what} must be numbers of shape {text}, got {value!r}") from None
-    if arr.ndim != len(shape) or any(
-        n is not None and m != n for m, n in zip(arr.shape, shape, strict=True)
-    ):
-        raise DataError(f"{what} must have shape {text}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise DataError(f"{what} holds non-finite values")
-    return arr
-
-
-def _check_name(name: Any, what: str) -> None:
-    if not isinstance(name, str) or not name.strip():
-        raise DataError(f"{what} needs a non-empty string name, got {name!r}")
-
-
-def _check_bounds(bounds: Any, what: str) -> tuple[float, float, float, float]:
-    try:
-        arr = np.array(bounds, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise DataError(
-            f"{what} must be 4 numbers (xmin, ymin, xmax, ymax), got {bounds!r}"
-        ) from None
-    if arr.shape != (4,) or not np.all(np.isfinite(arr)):
-        raise DataError(f"{what} must be 4 finite numbers (xmin, ymin, xmax, ymax), got {bounds!r}")
-    x0, y0, x1, y1 = (float(v) for v in arr)
-    if not (x0 < x1 and y0 < y1):
-        raise DataError(f"{what} must satisfy xmin < xmax and ymin < ymax, got {bounds!r}")
-    return x0, y0, x1, y1
-
-
 @dataclass(frozen=True, eq=False)
 class Obstacle:
     """A static obstacle polygon.
@@ -129,9 +96,9 @@ class Obstacle:
     polygon: np.ndarray
 
     def __post_init__(self) -> None:
-        _check_name(self.name, "obstacle")
+        check_name(self.name, "obstacle")
         what = f"obstacle {self.name!r}"
-        poly = _vertex_array(self.polygon, f"{what}: polygon", (None, 2))
+        poly = vertex_array(self.polygon, f"{what}: polygon", (None, 2))
         if len(poly) > 1 and np.array_equal(poly[0], poly[-1]):
             poly = poly[:-1]
         if len(poly) < 3:
@@ -145,7 +112,7 @@ class Obstacle:
             )
         area = signed_area(poly)
         if abs(area) < 1e-9:
-            raise DataError(f"{what}: polygon has zero area")
+            raise DataError(f"{what}: polygon has zero area (|area| < 1e-9 m²)")
         if area < 0:
             poly = poly[::-1].copy()
         poly.setflags(write=False)
@@ -173,13 +140,13 @@ class Station:
     position: np.ndarray
 
     def __post_init__(self) -> None:
-        _check_name(self.name, "station")
+        check_name(self.name, "station")
         what = f"station {self.name!r}"
         if self.kind not in STATION_KINDS:
             raise DataError(
                 f"{what}: unknown kind {self.kind!r}; expected one of {sorted(STATION_KINDS)}"
             )
-        pos = _vertex_array(self.position, f"{what}: position", (2,))
+        pos = vertex_array(self.position, f"{what}: position", (2,))
         pos.setflags(write=False)
         object.__setattr__(self, "position", pos)
 
@@ -193,13 +160,13 @@ class Area:
     bounds: tuple[float, float, float, float]
 
     def __post_init__(self) -> None:
-        _check_name(self.name, "area")
+        check_name(self.name, "area")
         what = f"area {self.name!r}"
         if self.kind not in AREA_KINDS:
             raise DataError(
                 f"{what}: unknown kind {self.kind!r}; expected one of {sorted(AREA_KINDS)}"
             )
-        object.__setattr__(self, "bounds", _check_bounds(self.bounds, f"{what}: bounds"))
+        object.__setattr__(self, "bounds", check_bounds(self.bounds, f"{what}: bounds"))
 
     @property
     def center(self) -> np.ndarray:
@@ -227,10 +194,12 @@ class Layout:
     areas: tuple[Area, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "bounds", _check_bounds(self.bounds, "walls"))
+        object.__setattr__(self, "bounds", check_bounds(self.bounds, "walls"))
+        check_extent(*self.size, "walls")
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         object.__setattr__(self, "stations", tuple(self.stations))
         object.__setattr__(self, "areas", tuple(self.areas))
+        check_counts(len(self.obstacles), len(self.stations) + len(self.areas))
         seen: dict[str, str] = {}
         for kind, items in (
             ("obstacle", self.obstacles),
@@ -253,19 +222,22 @@ class Layout:
                 k = int(np.argmax(outside))
                 raise DataError(
                     f"obstacle {obs.name!r} lies outside the walls: vertex {k} "
-                    f"{_fmt(obs.polygon[k])} is not within x {x0}..{x1}, y {y0}..{y1}"
+                    f"{fmt_point(obs.polygon[k])} is not within x {x0}..{x1}, y {y0}..{y1}"
                 )
-        for st in self.stations:
-            if not self.contains_point(st.position)[0]:
+        positions = np.array([st.position for st in self.stations]).reshape(-1, 2)
+        for st, inside in zip(self.stations, self.contains_point(positions), strict=True):
+            if not inside:
                 raise DataError(
-                    f"station {st.name!r} at {_fmt(st.position)} lies outside the walls "
+                    f"station {st.name!r} at {fmt_point(st.position)} lies outside the walls "
                     f"(x {x0}..{x1}, y {y0}..{y1})"
                 )
-            for obs in self.obstacles:
-                if obs.contains(st.position)[0]:
-                    raise DataError(
-                        f"station {st.name!r} at {_fmt(st.position)} lies inside obstacle {obs.name!r}"
-                    )
+        for obs in self.obstacles if len(positions) else ():
+            hit = obs.contains(positions)
+            if hit.any():
+                st = self.stations[int(np.argmax(hit))]
+                raise DataError(
+                    f"station {st.name!r} at {fmt_point(st.position)} lies inside obstacle {obs.name!r}"
+                )
         for area in self.areas:
             a0, b0, a1, b1 = area.bounds
             if a0 < x0 or b0 < y0 or a1 > x1 or b1 > y1:
@@ -353,7 +325,7 @@ def _expect_list(doc: dict[str, Any], key: str) -> list[Any]:
 def _element(item: Any, index: int, section: str, keys: tuple[str, ...]) -> dict[str, Any]:
     label = f"{section}[{index}]"
     if not isinstance(item, dict):
-        raise DataError(f"{label} must be a mapping with keys {list(keys)}, got {item!r}")
+        raise DataError(f"{label} must be a mapping with keys {list(keys)}, got {fmt_value(item)}")
     name = item.get("name", f"#{index}")
     missing = [k for k in keys if k not in item]
     if missing:
@@ -375,23 +347,28 @@ def layout_from_dict(doc: Any) -> Layout:
         raise DataError("missing 'walls' (xmin, ymin, xmax, ymax)")
     units = doc.get("units", "m")
     if units not in _UNIT_SCALE:
-        raise DataError(f"'units' must be one of {sorted(_UNIT_SCALE)}, got {units!r}")
+        raise DataError(f"'units' must be one of {sorted(_UNIT_SCALE)}, got {fmt_value(units)}")
     scale = _UNIT_SCALE[units]
-    walls = _check_bounds(doc["walls"], "walls")
+    walls = check_bounds(doc["walls"], "walls")
+    check_extent((walls[2] - walls[0]) * scale, (walls[3] - walls[1]) * scale, "walls")
+    check_counts(
+        len(_expect_list(doc, "obstacles")),
+        len(_expect_list(doc, "stations")) + len(_expect_list(doc, "areas")),
+    )
     obstacles = []
     for i, item in enumerate(_expect_list(doc, "obstacles")):
         item = _element(item, i, "obstacles", ("name", "kind", "polygon"))
-        poly = _vertex_array(item["polygon"], f"obstacle {item['name']!r}: polygon", (None, 2))
+        poly = vertex_array(item["polygon"], f"obstacle {item['name']!r}: polygon", (None, 2))
         obstacles.append(Obstacle(name=item["name"], kind=str(item["kind"]), polygon=poly * scale))
     stations = []
     for i, item in enumerate(_expect_list(doc, "stations")):
         item = _element(item, i, "stations", ("name", "kind", "position"))
-        pos = _vertex_array(item["position"], f"station {item['name']!r}: position", (2,))
+        pos = vertex_array(item["position"], f"station {item['name']!r}: position", (2,))
         stations.append(Station(name=item["name"], kind=str(item["kind"]), position=pos * scale))
     areas = []
     for i, item in enumerate(_expect_list(doc, "areas")):
         item = _element(item, i, "areas", ("name", "kind", "bounds"))
-        bounds = _check_bounds(item["bounds"], f"area {item['name']!r}: bounds")
+        bounds = check_bounds(item["bounds"], f"area {item['name']!r}: bounds")
         areas.append(
             Area(name=item["name"], kind=str(item["kind"]), bounds=tuple(b * scale for b in bounds))
         )
@@ -410,11 +387,13 @@ def read_layout_document(path: str | Path) -> Any:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"layout file not found: {path}")
-    text = path.read_text(encoding="utf-8")
     try:
-        return json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        raise DataError(f"cannot parse layout: {exc}", file=str(path)) from None
+        if path.suffix.lower() == ".json":
+            return parse_json(read_text(path), str(path))
+        return read_yaml(path)
+    except YamlError as exc:
+        what = "cannot read layout" if exc.not_text else "cannot parse layout"
+        raise DataError(f"{what}: {exc.reason}", file=str(path)) from None
 
 
 def layout_path(name: str = DEFAULT_LAYOUT_NAME) -> Path:

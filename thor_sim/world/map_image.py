@@ -3,11 +3,13 @@ thresholding it into blocked cells (occupied or unknown)."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from thor_sim.data.errors import DataError, fmt_num
+from thor_sim.limits import MAX_MAP_PIXELS
 
 
 def _pgm_tokens(data: bytes, count: int, file: str) -> tuple[list[int], int]:
@@ -32,6 +34,52 @@ def _pgm_tokens(data: bytes, count: int, file: str) -> tuple[list[int], int]:
             )
         values.append(int(token))
     return values, i + 1
+
+
+def _pgm_size(data: bytes, file: str) -> tuple[int, int]:
+    (width, height), _ = _pgm_tokens(data, 2, file)
+    return width, height
+
+
+def image_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) [pixels] of a map image, read from its header (nothing decoded).
+
+    Raises :class:`DataError` naming the file when the image has more than
+    :data:`~thor_sim.limits.MAX_MAP_PIXELS` pixels (or so many that Pillow refuses even to
+    open it).
+    """
+    path = Path(path)
+    file = str(path)
+    with path.open("rb") as fh:
+        head = fh.read(2)
+    if head in (b"P5", b"P2"):
+        width, height = _pgm_size(path.read_bytes(), file)
+    else:
+        try:
+            from PIL import Image, UnidentifiedImageError
+        except ImportError:  # pragma: no cover - Pillow ships with matplotlib
+            raise DataError("reading a non-PGM map image needs Pillow", file=file) from None
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                with Image.open(path) as image:
+                    width, height = image.size
+        except Image.DecompressionBombError:
+            raise DataError(
+                f"map image has more than {2 * (Image.MAX_IMAGE_PIXELS or 0)} pixels; at most "
+                f"{MAX_MAP_PIXELS} are allowed (thor_sim.limits.MAX_MAP_PIXELS)",
+                file=file,
+            ) from None
+        except (UnidentifiedImageError, OSError) as exc:
+            raise DataError(f"cannot read map image: {exc}", file=file) from None
+    if width * height > MAX_MAP_PIXELS:
+        raise DataError(
+            f"map image is {width} x {height} = {width * height} pixels; at most "
+            f"{MAX_MAP_PIXELS} are allowed (thor_sim.limits.MAX_MAP_PIXELS): crop it or "
+            "lower its resolution",
+            file=file,
+        )
+    return width, height
 
 
 def read_pgm(path: str | Path) -> np.ndarray:
@@ -87,6 +135,7 @@ def read_map_image(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise FileNotFoundError(f"map image not found: {path}")
     with path.open("rb") as fh:
         magic = fh.read(2)
+    image_size(path)  # the pixel limit, before anything is decoded
     if magic in (b"P5", b"P2"):
         grey = read_pgm(path)
         return grey, np.zeros(grey.shape, dtype=bool)
@@ -105,10 +154,12 @@ def read_map_image(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                 elif mode == "1":
                     arr = arr * 255.0
                 return arr, np.zeros(arr.shape, dtype=bool)
-            rgba = np.asarray(image.convert("RGBA"), dtype=np.float64)
+            rgba = np.asarray(image.convert("RGBA"))
     except (UnidentifiedImageError, OSError) as exc:
         raise DataError(f"cannot read map image: {exc}", file=str(path)) from None
-    return rgba[..., :3].mean(axis=2), rgba[..., 3] == 0
+    # the mean of the colour channels: their exact integer sum / 3 (as float64's mean gives)
+    grey = rgba[..., :3].sum(axis=2, dtype=np.int64) / 3.0
+    return grey, rgba[..., 3] == 0
 
 
 def blocked_cells(

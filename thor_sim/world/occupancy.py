@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from thor_sim.data.errors import DataError, fmt_num
+from thor_sim.limits import MIN_MAP_RESOLUTION
 from thor_sim.world.from_data import (
     AUTO_LAYOUT,
     AUTO_MARGIN,
@@ -65,8 +66,10 @@ from thor_sim.world.from_data import (
     obstacle_overlap,
     warn_obstacle_overlap,
 )
-from thor_sim.world.map_image import blocked_cells, read_map_image, read_pgm
+from thor_sim.world.layout_checks import check_extent
+from thor_sim.world.map_image import blocked_cells, image_size, read_map_image, read_pgm
 from thor_sim.world.occupancy_grid import GridFrame, GridLayout, cell_rectangles, grid_layout
+from thor_sim.yaml_io import read_yaml
 
 __all__ = [
     "AUTO_LAYOUT",
@@ -170,8 +173,11 @@ def map_layout(doc: dict[str, Any], path: str | Path) -> GridLayout:
     if not isinstance(image, str) or not image.strip():
         raise DataError(f"'image' must be a file name, got {image!r}")
     resolution = _number(doc, "resolution")
-    if resolution <= 0:
-        raise DataError(f"'resolution' must be > 0 metres per pixel, got {fmt_num(resolution)}")
+    if not resolution >= MIN_MAP_RESOLUTION:
+        raise DataError(
+            f"'resolution' must be >= {fmt_num(MIN_MAP_RESOLUTION)} metres per pixel "
+            f"(thor_sim.limits.MIN_MAP_RESOLUTION), got {fmt_num(resolution)}"
+        )
     negate, occupied, free = _thresholds(doc)
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
     if kind == "ros":
@@ -191,6 +197,12 @@ def map_layout(doc: dict[str, Any], path: str | Path) -> GridLayout:
         offset = _numbers(doc, "offset", 2, "(x, y) in pixels")
     if not image_path.is_file():
         raise FileNotFoundError(f"{path}: map image {image!r} not found (looked for {image_path})")
+    width, height = image_size(image_path)  # the limits, before any pixel is decoded
+    check_extent(
+        width * resolution,
+        height * resolution,
+        f"map image {image!r} ({width} x {height} pixels at 'resolution' {fmt_num(resolution)})",
+    )
     grey, transparent = read_map_image(image_path)
     blocked = blocked_cells(
         grey, transparent, negate=negate, occupied_thresh=occupied, free_thresh=free
@@ -212,13 +224,11 @@ def map_layout(doc: dict[str, Any], path: str | Path) -> GridLayout:
 def layout_files(path: str | Path) -> list[Path]:
     """The files a layout file reads: the file itself, plus the image of a map YAML
     (for fingerprints: a changed image changes the layout)."""
-    import yaml
-
     path = Path(path)
     files = [path]
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError):
+        doc = read_yaml(path)
+    except DataError:
         return files
     if map_kind(doc) is not None and isinstance(doc.get("image"), str):
         image = Path(doc["image"])

@@ -14,6 +14,7 @@ from typing import Final
 import numpy as np
 
 from thor_sim.data.errors import DataError, fmt_num
+from thor_sim.limits import MAX_OBSTACLES
 from thor_sim.world.layout import Layout, Obstacle
 
 logger = logging.getLogger(__name__)
@@ -46,6 +47,28 @@ def cell_rectangles(blocked: np.ndarray) -> list[tuple[int, int, int, int]]:
             open_runs.setdefault(run, r)
     done.extend((r0, c0, height, c1) for (c0, c1), r0 in open_runs.items())
     return sorted(done)
+
+
+def count_rectangles(blocked: np.ndarray) -> int:
+    """How many rectangles :func:`cell_rectangles` gives for ``blocked`` (H, W), counted
+    without building them (vectorised, O(H·W)): a row's run starts a new rectangle unless
+    the row above holds the same run, i.e. the two rows agree from the cell before the
+    run to the cell after it."""
+    blocked = np.asarray(blocked, dtype=bool)
+    height, width = blocked.shape
+    if height == 0 or width == 0:
+        return 0
+    padded = np.zeros((height, width + 2), dtype=np.int8)
+    padded[:, 1:-1] = blocked
+    change = np.diff(padded, axis=1)
+    rows, c0 = np.nonzero(change == 1)  # run r covers padded columns c0+1..c1
+    _, c1 = np.nonzero(change == -1)
+    differs = np.zeros((height, width + 3), dtype=np.int32)
+    np.cumsum(padded[1:] != padded[:-1], axis=1, out=differs[1:, 1:])
+    later = rows > 0
+    r, a, b = rows[later], c0[later], c1[later]
+    same_above = differs[r, b + 2] == differs[r, a]  # padded columns a..b+1 agree
+    return int(len(rows) - np.count_nonzero(same_above))
 
 
 # --------------------------------------------------------------------------- grid layout
@@ -154,7 +177,17 @@ class GridLayout(Layout):
 
 def grid_layout(name: str, frame: GridFrame) -> GridLayout:
     """The layout of an occupancy grid: walls = the map's bounding box, one rectangle
-    obstacle ``occupied_<k>`` per merged block of blocked cells."""
+    obstacle ``occupied_<k>`` per merged block of blocked cells (at most
+    :data:`~thor_sim.limits.MAX_OBSTACLES`, counted before they are built)."""
+    n_rects = count_rectangles(frame.blocked)
+    if n_rects > MAX_OBSTACLES:
+        h, w = frame.blocked.shape
+        raise DataError(
+            f"map {name!r}: its {w} x {h} cells ({int(frame.blocked.sum())} blocked) make "
+            f"{n_rects} obstacle rectangles; at most {MAX_OBSTACLES} are allowed "
+            "(thor_sim.limits.MAX_OBSTACLES): clean the map (isolated or noisy cells) or lower "
+            "its resolution"
+        )
     rects = cell_rectangles(frame.blocked)
     obstacles = []
     for k, (r0, c0, r1, c1) in enumerate(rects):
