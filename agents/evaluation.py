@@ -26,6 +26,7 @@ from envs.rollout import policy_actor
 from envs.rollout import rollout as run_rollout
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Predictor, get_predictor
+from thor_sim.errors import UserError
 
 logger = logging.getLogger(__name__)
 
@@ -110,20 +111,103 @@ def resolve_policy(
     return get_policy(policy_spec, env_config=env_config, **dict(params or {}))
 
 
+class PolicyOutputError(UserError):
+    """A policy's ``predict`` returned something other than ``(action, state)`` with an
+    action of shape (2,); the message says what it returned."""
+
+
+def _describe(value: Any) -> str:
+    """What a value is, for an error message (``an array of shape (2,) (float32)``)."""
+    if value is None:
+        return "None"
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape} ({value.dtype})"
+    if isinstance(value, tuple | list):
+        return f"a {type(value).__name__} of {len(value)} item(s)"
+    if isinstance(value, bool | int | float | np.number):
+        return f"a number ({value!r})"
+    return f"a {type(value).__name__}"
+
+
+def check_policy_output(output: Any, name: str) -> tuple[np.ndarray, Any]:
+    """``(action (2,) float32, state)`` of what ``predict`` returned, checked.
+
+    Raises:
+        PolicyOutputError: not a pair ``(action, state)``, or an action that is not a
+            finite numeric array of shape (2,); naming the policy and what it returned.
+    """
+    expected = (
+        "expected a tuple (action, state): action an array of shape (2,) (speed and turn "
+        "commands in [-1, 1]), state None or the policy's recurrent state "
+        "(stable-baselines3's convention)"
+    )
+    if not isinstance(output, tuple | list) or len(output) != 2:
+        raise PolicyOutputError(
+            f"policy {name!r}: predict returned {_describe(output)}; {expected}"
+        )
+    action, state = output
+    try:
+        array = np.asarray(action)
+    except (ValueError, TypeError):
+        array = np.asarray(None, dtype=object)
+    if array.dtype.kind not in "iuf" or array.shape != (2,):
+        raise PolicyOutputError(
+            f"policy {name!r}: predict returned an action that is {_describe(action)}; {expected}"
+        )
+    if not np.all(np.isfinite(array)):
+        raise PolicyOutputError(
+            f"policy {name!r}: predict returned a non-finite action {array.tolist()}; {expected}"
+        )
+    return array.astype(np.float32), state
+
+
+class CheckedPolicy:
+    """``policy`` whose every ``predict`` output goes through :func:`check_policy_output`
+    (other attributes, such as ``planned_path``, are the policy's)."""
+
+    def __init__(self, policy: Policy, name: str) -> None:
+        self._policy = policy
+        self._name = name
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        """The policy's ``predict``, checked."""
+        output = self._policy.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        return check_policy_output(output, self._name)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._policy, name)
+
+
 def rollout(
     env: WarehouseNavEnv,
     policy: Policy,
     seed: int,
     episode_options: Mapping[str, Any] | None = None,
     on_frame: Callable[[np.ndarray], None] | None = None,
+    *,
+    name: str | None = None,
 ) -> dict[str, Any]:
     """Run one episode to its end with ``policy.predict(obs, deterministic=True)``.
+
+    Every ``predict`` output is checked (:func:`check_policy_output`; ``name`` names the
+    policy in its errors, default its ``name`` attribute or class).
+
 
     Returns the episode metrics plus ``episode_return`` (sum of rewards) and
     ``episode_steps``. ``on_frame`` receives every rendered frame (needs
     ``render_mode="rgb_array"``); the frames then show the policy's ``planned_path``.
     """
-    actor = policy_actor(policy, show_plan_on=env if on_frame is not None else None)
+    label = name or getattr(policy, "name", None) or type(policy).__name__
+    checked = CheckedPolicy(policy, str(label))
+    actor = policy_actor(checked, show_plan_on=env if on_frame is not None else None)
     result = run_rollout(env, actor, seed=seed, options=episode_options, on_frame=on_frame)
     assert result.metrics is not None  # no step bound: the episode ran to its end
     metrics = dict(result.metrics)
@@ -155,7 +239,8 @@ def run_episode(
     env = make_env(env_config)
     try:
         policy = resolve_policy(policy_spec, env.config, policy_params)
-        return rollout(env, policy, seed, episode_options)
+        name = str(policy_spec) if isinstance(policy_spec, str | Path) else None
+        return rollout(env, policy, seed, episode_options, name=name)
     finally:
         env.close()
 

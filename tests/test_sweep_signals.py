@@ -4,6 +4,7 @@ parent the workers get SIGTERM from the kernel (PR_SET_PDEATHSIG)."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -132,3 +133,113 @@ def test_pool_workers_die_when_the_parent_is_killed(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+# ----------------------------------------------------------------- --workers 1 (issue 27)
+SLOW_POLICY = """
+import time
+import numpy as np
+
+
+class Slow:
+    '''Turn towards the goal and drive; 20 ms per decision (so a signal lands inside an
+    episode). Deterministic: the sleep changes no result.'''
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        time.sleep(0.02)
+        goal = observation["robot"][:2]
+        turn = float(np.clip(2.0 * np.arctan2(goal[1], goal[0]), -1.0, 1.0))
+        return np.array([1.0, turn], dtype=np.float32), state
+"""
+
+N_SERIAL = 6
+
+
+def serial_sweep(tmp_path: Path) -> Path:
+    (tmp_path / "slow_policy.py").write_text(SLOW_POLICY)
+    path = tmp_path / "sweep.yaml"
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "predictors": ["cvm"],
+                "policies": ["slow_policy:Slow"],
+                "n_episodes": N_SERIAL,
+                "env": {"time_limit": 8.0, "n_people": 4, "terminate_on_collision": False},
+                "gif": False,
+            }
+        )
+    )
+    return path
+
+
+def serial_cmd(tmp_path: Path, out: str) -> list[str]:
+    cmd = [sys.executable, "-m", "thor_sim.cli.main", "evaluate", str(serial_sweep(tmp_path))]
+    return [*cmd, "--out", str(tmp_path / out), "--workers", "1", "--json", "--no-report"]
+
+
+def run_serial(tmp_path: Path, out: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        serial_cmd(tmp_path, out),
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def metrics_by_episode(path: Path) -> dict[int, dict]:
+    recs = [json.loads(line) for line in path.read_text().splitlines()]
+    assert len({r["episode"] for r in recs}) == len(recs), "an episode recorded twice"
+    return {r["episode"]: r for r in recs}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> dict[int, dict]:
+    tmp_path = tmp_path_factory.mktemp("uninterrupted")
+    proc = run_serial(tmp_path, "out")
+    assert proc.returncode == 0, proc.stderr
+    return metrics_by_episode(tmp_path / "out" / "episodes.jsonl")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_a_one_worker_sweep_and_a_rerun_matches(tmp_path, signum, uninterrupted):
+    episodes = tmp_path / "out" / "episodes.jsonl"
+    proc = subprocess.Popen(
+        serial_cmd(tmp_path, "out"),
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stderr.read()
+            if episodes.is_file() and len(episodes.read_text().splitlines()) >= 1:
+                break
+            time.sleep(0.02)
+        time.sleep(0.15)  # inside the next episode (each takes > 0.4 s)
+        proc.send_signal(signum)
+        assert proc.wait(timeout=60) == 128 + signum
+        stderr = proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert f"interrupted by {signal.Signals(signum).name}" in stderr, stderr
+    kept = metrics_by_episode(episodes)
+    assert 1 <= len(kept) < N_SERIAL
+    assert all(r["status"] == "ok" for r in kept.values()), kept
+    for episode, rec in kept.items():
+        assert rec["metrics"] == uninterrupted[episode]["metrics"]
+
+    rerun = run_serial(tmp_path, "out")
+    assert rerun.returncode == 0, rerun.stderr
+    assert json.loads(rerun.stdout)["n_skipped"] == len(kept)
+    resumed = metrics_by_episode(episodes)
+    assert sorted(resumed) == list(range(N_SERIAL))
+    assert {e: r["metrics"] for e, r in resumed.items()} == {
+        e: r["metrics"] for e, r in uninterrupted.items()
+    }

@@ -6,6 +6,13 @@ with their parent: they ignore SIGINT (the parent handles it), and on Linux ask 
 for SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``), so even a SIGKILLed
 sweep leaves no workers behind. :func:`run_task` is a pure function of its task.
 
+In process (``--workers 1``) the episode runs in the main thread, where the sweep's
+SIGINT/SIGTERM handler raises :class:`thor_sim.interrupt.Interrupted`: a
+``BaseException`` that :func:`run_task` lets through (and raises itself when plugin code
+caught it: the handler's flag decides, not the exception type), so an interrupted episode
+is never recorded as failed and the sweep stops as a pool sweep does. ``SystemExit`` and
+``KeyboardInterrupt`` raised by plugin code without a signal fail their episode.
+
 Plugins (``module:Class`` predictors and policies, :mod:`thor_sim.plugins`) import in the
 workers too: every worker first puts the directories the parent found plugin modules in
 (and the parent's current directory) on its ``sys.path`` and imports the modules of the
@@ -24,6 +31,8 @@ from collections.abc import Iterable, Iterator
 from typing import Any, Final
 
 from agents.sweep.config import EpisodeTask
+from thor_sim.errors import describe_exit
+from thor_sim.interrupt import Interrupted, raise_if_interrupted
 from thor_sim.plugins import add_search_roots, import_modules, metric_modules, search_roots
 
 logger = logging.getLogger(__name__)
@@ -42,8 +51,26 @@ def run_episode(*args: Any, **kwargs: Any) -> dict[str, Any]:
     return run(*args, **kwargs)
 
 
-def run_task(task: EpisodeTask) -> dict[str, Any]:
-    """Run one task; never raises: failures give ``status="error"`` with the traceback."""
+def _error_record(record: dict[str, Any], exc: BaseException) -> dict[str, Any]:
+    """``record`` as a failed episode: the error in one line and the traceback."""
+    if isinstance(exc, SystemExit | KeyboardInterrupt):
+        # Plugin code exited or raised KeyboardInterrupt itself (a real Ctrl-C is
+        # Interrupted): the episode fails, the sweep goes on.
+        error = (
+            f"{describe_exit(exc)}: a predictor or policy must not exit or interrupt the "
+            "process; raise an exception instead"
+        )
+    else:
+        error = f"{type(exc).__name__}: {exc}"
+    logger.warning("episode %s/%s/%s failed: %s", *(record[k] for k in KEY_FIELDS), error)
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return {**record, "status": "error", "error": error, "traceback": tb}
+
+
+KEY_FIELDS: Final[tuple[str, ...]] = ("predictor", "policy", "episode")
+
+
+def _task_record(task: EpisodeTask) -> dict[str, Any]:
     record: dict[str, Any] = {
         "predictor": task.predictor,
         "policy": task.policy,
@@ -52,17 +79,30 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
     }
     if task.variant:
         record["variant"] = task.variant
+    return record
+
+
+def run_task(task: EpisodeTask) -> dict[str, Any]:
+    """Run one task; failures give ``status="error"`` with the traceback, whatever the
+    episode raised (``SystemExit`` and ``KeyboardInterrupt`` from plugin code included).
+
+    Raises:
+        Interrupted: this process received SIGINT/SIGTERM (:mod:`thor_sim.interrupt`)
+            during the episode, whatever the episode's code made of it: the episode is not
+            recorded (a rerun runs it).
+    """
+    record = _task_record(task)
     env_config = {**dict(task.env), "predictor": task.predictor}
     try:
         metrics = run_episode(
             env_config, task.policy_spec, task.seed, policy_params=dict(task.policy_params)
         )
-    except Exception as exc:  # noqa: BLE001 - a crashing episode is recorded, the sweep goes on
-        logger.warning("episode %s failed: %s: %s", task.key, type(exc).__name__, exc)
-        record.update(
-            status="error", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc()
-        )
-        return record
+    except Interrupted:
+        raise
+    except BaseException as exc:  # noqa: BLE001 - a crashing episode is recorded, the sweep goes on
+        raise_if_interrupted()  # plugin code caught or replaced the sweep's interruption
+        return _error_record(record, exc)
+    raise_if_interrupted()  # plugin code swallowed the interruption: not a finished episode
     record.update(status="ok", metrics=metrics)
     return record
 
@@ -101,17 +141,11 @@ def run_task_in(
     error record, like a crashing episode."""
     try:
         prepare_worker(context)
-    except Exception as exc:  # noqa: BLE001 - recorded like a failing episode
-        return {
-            "predictor": task.predictor,
-            "policy": task.policy,
-            "episode": task.episode,
-            "seed": task.seed,
-            **({"variant": task.variant} if task.variant else {}),
-            "status": "error",
-            "error": f"{type(exc).__name__}: {exc}",
-            "traceback": traceback.format_exc(),
-        }
+    except Interrupted:
+        raise
+    except BaseException as exc:  # noqa: BLE001 - recorded like a failing episode
+        raise_if_interrupted()
+        return _error_record(_task_record(task), exc)
     return run_task(task)
 
 

@@ -22,11 +22,50 @@ from agents.sweep.identity import (
     source_sha256,
     tree_sha256,
 )
+from thor_sim.errors import (
+    UserError,
+    describe_exit,
+    is_user_error,
+    raised_in_user_code,
+    raised_where,
+)
+from thor_sim.interrupt import Interrupted, received
 
 logger = logging.getLogger(__name__)
 
 _USER_ERRORS = (ValueError, LookupError, TypeError, OSError)
-"""What a bad name, parameter or file raises while being resolved."""
+"""What a bad name, parameter or file can raise while being resolved; whether it is the
+user's is decided by :func:`_refused` (never catch these and raise a SweepError directly:
+a bug's ValueError would become exit code 2)."""
+_CAUGHT = (Exception, SystemExit, KeyboardInterrupt)
+"""What a preflight step catches and hands to :func:`_refused` (the sweep's own
+interruption, :class:`thor_sim.interrupt.Interrupted`, is not among them)."""
+
+
+def _refused(where: str, exc: BaseException) -> BaseException:
+    """What to raise when the preflight step ``where`` raised ``exc``.
+
+    * SIGINT/SIGTERM arrived (the signal handler's flag, whatever plugin code made of
+      it): the sweep's interruption;
+    * ``SystemExit``/``KeyboardInterrupt`` raised by code (plugin code exiting on import or
+      when called): a :class:`SweepError` naming ``where`` and the line;
+    * a user error by the rule of :mod:`thor_sim.errors` (including anything raised in
+      the user's own plugin source): a :class:`SweepError` naming ``where``;
+    * anything else is a bug: ``exc`` itself (exit code 70 with its traceback).
+    """
+    signum = received()
+    if signum is not None:
+        return Interrupted(signum)
+    if isinstance(exc, SystemExit | KeyboardInterrupt):
+        return SweepError(
+            f"{where}: {describe_exit(exc)}: a plugin must raise an exception, not exit or "
+            "interrupt the process"
+        )
+    if not is_user_error(exc, lookup_and_type=True, plugin=True):
+        return exc
+    if raised_in_user_code(exc) and not isinstance(exc, UserError):
+        return SweepError(f"{where}: {type(exc).__name__}: {exc} (raised at {raised_where(exc)})")
+    return SweepError(f"{where}: {exc}")
 
 
 @dataclass(frozen=True)
@@ -155,21 +194,21 @@ def _data_has_action_labels(config: Any, src: str) -> bool:
 
     try:
         return has_action_labels(get_recordings(config.data))
-    except _USER_ERRORS as exc:
-        raise SweepError(f"{src}: env.data {config.data!r}: {exc}") from None
+    except _CAUGHT as exc:
+        raise _refused(f"{src}: env.data {config.data!r}", exc) from None
 
 
 def preflight(sweep: SweepConfig) -> SweepIdentity:
     """Resolve and try everything the sweep names; raises :class:`SweepError` on the
     first problem (naming the sweep key), else returns the sweep's identity."""
-    from agents.evaluation import _cached_predictor, make_env, resolve_policy
+    from agents.evaluation import _cached_predictor, check_policy_output, make_env, resolve_policy
     from envs.config import EnvConfig
 
     src = sweep.source
     try:
         config = EnvConfig.from_kwargs(**sweep.env_overrides, predictor="none")
-    except _USER_ERRORS as exc:
-        raise SweepError(f"{src}: env: {exc}") from None
+    except _CAUGHT as exc:
+        raise _refused(f"{src}: env", exc) from None
     env_desc = config.to_dict()
     env_desc.pop("predictor", None)
     data_desc, layout_desc = _data_description(config, src)
@@ -189,8 +228,8 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
     for name, _ in sweep.variants:
         try:
             vconfig = EnvConfig.from_kwargs(**dict(sweep.env_for(name)), predictor="none")
-        except _USER_ERRORS as exc:
-            raise SweepError(f"{src}: variants.{name}: {exc}") from None
+        except _CAUGHT as exc:
+            raise _refused(f"{src}: variants.{name}", exc) from None
         vdesc = vconfig.to_dict()
         vdesc.pop("predictor", None)
         variants[name] = digest(vdesc)
@@ -205,8 +244,8 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
             desc = {"spec": spec, "checkpoint_sha256": file_sha256(ckpt) if ckpt else None}
             if _is_predictor_plugin(spec):
                 desc["plugin"] = plugin_description(spec, "predictor")
-        except _USER_ERRORS as exc:
-            raise SweepError(f"{src}: predictors[{i}] {spec!r}: {exc}") from None
+        except _CAUGHT as exc:
+            raise _refused(f"{src}: predictors[{i}] {spec!r}", exc) from None
         if predictor.needs_actions:
             if labelled is None:
                 labelled = _data_has_action_labels(config, src)
@@ -228,8 +267,8 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
             resolved.append(resolve_policy(entry.spec, config, dict(entry.params)))
             files = {p.name: file_sha256(p) for p in _policy_files(entry)}
             plugin = _policy_plugin(entry.spec)
-        except _USER_ERRORS as exc:
-            raise SweepError(f"{where}: {exc}") from None
+        except _CAUGHT as exc:
+            raise _refused(where, exc) from None
         desc = {"spec": entry.spec, "params": dict(entry.params), "files_sha256": files}
         if plugin is not None:
             desc["plugin"] = plugin
@@ -240,35 +279,35 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         where = f"{src}: env with predictors[{i}] {spec!r} (reset seed {sweep.seed})"
         try:
             env = make_env({**sweep.env_overrides, "predictor": spec})
-        except _USER_ERRORS as exc:
-            raise SweepError(f"{where}: {exc}") from None
+        except _CAUGHT as exc:
+            raise _refused(where, exc) from None
         try:
             try:
                 obs, _ = env.reset(seed=sweep.seed)
-            except _USER_ERRORS as exc:
-                raise SweepError(f"{where}: {exc}") from None
+            except _CAUGHT as exc:
+                raise _refused(where, exc) from None
             if i == 0:
                 for j, policy in enumerate(resolved):
+                    label = sweep.policies[j].label
                     try:
-                        policy.predict(obs, deterministic=True)
-                    except _USER_ERRORS as exc:
-                        label = sweep.policies[j].label
-                        raise SweepError(
-                            f"{src}: policies[{j}] {label!r} cannot act on the env's "
-                            f"observation: {exc}"
-                        ) from None
+                        check_policy_output(policy.predict(obs, deterministic=True), label)
+                    except _CAUGHT as exc:
+                        where_j = (
+                            f"{src}: policies[{j}] {label!r} cannot act on the env's observation"
+                        )
+                        raise _refused(where_j, exc) from None
         finally:
             env.close()
     for name, _ in sweep.variants:
         where = f"{src}: env of variants.{name} (reset seed {sweep.seed})"
         try:
             env = make_env({**dict(sweep.env_for(name)), "predictor": sweep.predictors[0]})
-        except _USER_ERRORS as exc:
-            raise SweepError(f"{where}: {exc}") from None
+        except _CAUGHT as exc:
+            raise _refused(where, exc) from None
         try:
             env.reset(seed=sweep.seed)
-        except _USER_ERRORS as exc:
-            raise SweepError(f"{where}: {exc}") from None
+        except _CAUGHT as exc:
+            raise _refused(where, exc) from None
         finally:
             env.close()
     logger.info("preflight ok: %d predictors x %d policies", len(predictors), len(policies))

@@ -9,12 +9,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import signal
-import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from agents.sweep.backends import BACKENDS, stream
@@ -29,23 +26,22 @@ from agents.sweep.store import (
     OutputLock,
     check_out_dir,
     check_records,
+    make_out_dir,
     move_to_previous,
     record_key,
     repair_torn_tail,
     save_manifest,
 )
 from agents.sweep.summary import summarise_records
+from thor_sim.interrupt import Interrupted, signals_raise
 
 logger = logging.getLogger(__name__)
 
 
-class SweepInterrupted(Exception):
-    """SIGINT or SIGTERM arrived while episodes ran; the workers are already gone."""
-
-    def __init__(self, signum: int, n_done: int = 0) -> None:
-        self.signum = signum
-        self.n_done = n_done
-        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+SweepInterrupted = Interrupted
+"""SIGINT or SIGTERM arrived while the sweep ran (preflight included); the workers are
+already gone and every finished episode is on disk (:mod:`thor_sim.interrupt`: a
+``BaseException``, so no episode handler records it as a failure)."""
 
 
 @dataclass(frozen=True)
@@ -101,29 +97,6 @@ class SweepResult:
             ],
             "summary": self.summary,
         }
-
-
-@contextlib.contextmanager
-def signals_raise() -> Iterator[None]:
-    """While active (main thread only), SIGINT and SIGTERM raise
-    :class:`SweepInterrupted` once; repeats during the cleanup are ignored."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    fired = False
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        nonlocal fired
-        if not fired:
-            fired = True
-            raise SweepInterrupted(signum)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
 
 
 def _validate_backend(backend: str, workers: int) -> None:
@@ -186,10 +159,38 @@ def run_sweep(
         SweepInterrupted: SIGINT/SIGTERM; the records so far are on disk.
     """
     _validate_backend(backend, workers)
-    out = Path(out)
+    with signals_raise():  # before the preflight: it runs plugin code
+        return _run(
+            sweep,
+            Path(out),
+            backend=backend,
+            workers=workers,
+            ray_address=ray_address,
+            retry_errors=retry_errors,
+            fresh=fresh,
+            progress=progress,
+            on_record=on_record,
+            command=command,
+        )
+
+
+def _run(
+    sweep: SweepConfig,
+    out: Path,
+    *,
+    backend: str,
+    workers: int,
+    ray_address: str | None,
+    retry_errors: bool,
+    fresh: bool,
+    progress: bool,
+    on_record: Callable[[dict[str, Any]], None] | None,
+    command: str | None,
+) -> SweepResult:
+    """:func:`run_sweep` once its signal handler is installed."""
     check_out_dir(out)
     identity = preflight(sweep)
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
     with OutputLock(out):
         moved = move_to_previous(out, OUTPUT_FILES) if fresh else None
         episodes_path = out / EPISODES_FILE
@@ -212,7 +213,6 @@ def run_sweep(
         appender = Appender(episodes_path)
         try:
             with (
-                signals_raise(),
                 progress_bar(n_todo, progress) as advance,
                 contextlib.closing(
                     stream(
@@ -286,7 +286,8 @@ def check_sweep(
     done: dict[Key, dict[str, Any]] = {}
     if out is not None:
         check_out_dir(Path(out))
-    identity = preflight(sweep)
+    with signals_raise():  # the preflight runs plugin code
+        identity = preflight(sweep)
     if out is not None and not fresh and (Path(out) / EPISODES_FILE).is_file():
         done = check_records(sweep, identity, Path(out))
     skip = _skip(done, retry_errors)

@@ -13,6 +13,7 @@ import json
 import logging
 import os
 import shutil
+import tempfile
 import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -66,15 +67,57 @@ def record_key(record: Mapping[str, Any]) -> Key:
     return key
 
 
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def out_error(out: Path, what: str, exc: OSError) -> SweepError:
+    """The user error of an ``--out`` that cannot be written (read-only, full, no
+    permission): one line naming the path."""
+    return SweepError(f"--out {out}: cannot {what} ({_reason(exc)})")
+
+
 def check_out_dir(out: Path) -> None:
-    """Refuse an ``--out`` that exists and is not a directory."""
+    """Refuse, before any work, an ``--out`` that is not a directory or cannot be written:
+    a file, under a file, on a read-only file system, without permission (probed by
+    creating and removing a temporary file in it, or the first missing directory on its
+    path), or on a full file system."""
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a directory")
+    existing = out
     for parent in out.parents:
         if parent.exists():
             if not parent.is_dir():
                 raise SweepError(f"--out {out}: {parent} is not a directory")
+            existing = parent
             break
+    try:
+        if out.is_dir():
+            existing = out
+            with tempfile.TemporaryFile(dir=out):
+                pass
+            what = "write into it"
+        else:
+            first_missing = out
+            while first_missing.parent != existing and first_missing.parent != first_missing:
+                first_missing = first_missing.parent
+            what = f"create {first_missing}"
+            first_missing.mkdir()
+            first_missing.rmdir()
+        what = f"read the free space of {existing}"
+        free = os.statvfs(existing).f_bavail
+    except OSError as exc:
+        raise out_error(out, what, exc) from None
+    if free == 0:
+        raise SweepError(f"--out {out}: no space left on the file system of {existing}")
+
+
+def make_out_dir(out: Path) -> None:
+    """Create ``--out`` (and its parents); a failure is a user error naming it."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise out_error(out, "create the directory", exc) from None
 
 
 def repair_torn_tail(path: Path) -> int:
@@ -154,7 +197,10 @@ class OutputLock:
         import fcntl
 
         self.path = out / LOCK_FILE
-        self._fh: IO[str] | None = self.path.open("a+", encoding="utf-8")
+        try:
+            self._fh: IO[str] | None = self.path.open("a+", encoding="utf-8")
+        except OSError as exc:
+            raise out_error(out, f"open {self.path}", exc) from None
         try:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
@@ -198,9 +244,12 @@ def move_to_previous(out: Path, names: tuple[str, ...]) -> Path | None:
     while dest.exists():
         k += 1
         dest = out / PREVIOUS_DIR / f"{stamp}-{k}"
-    dest.mkdir(parents=True)
-    for p in present:
-        shutil.move(str(p), dest / p.name)
+    try:
+        dest.mkdir(parents=True)
+        for p in present:
+            shutil.move(str(p), dest / p.name)
+    except OSError as exc:
+        raise out_error(out, f"move the previous outputs to {dest}", exc) from None
     logger.info("moved the previous outputs of %s to %s", out, dest)
     return dest
 
@@ -225,12 +274,16 @@ def save_manifest(out: Path, identity: SweepIdentity, extra: Mapping[str, Any]) 
         components.setdefault(comp, {}).update(table)
     path = out / MANIFEST_FILE
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(
+    text = (
         json.dumps({**extra, "components": components}, sort_keys=True, indent=1, default=str)
-        + "\n",
-        encoding="utf-8",
+        + "\n"
     )
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise out_error(out, f"write {path}", exc) from None
 
 
 def check_records(
@@ -305,16 +358,32 @@ class Appender:
         from agents.evaluation import json_line
 
         self._json_line = json_line
-        self._fh = path.open("a", encoding="utf-8")
+        self.path = path
+        try:
+            self._fh = path.open("a", encoding="utf-8")
+        except OSError as exc:
+            raise out_error(path.parent, f"open {path}", exc) from None
 
     def write(self, record: Mapping[str, Any]) -> dict[str, Any]:
-        """Append one record; returns it as read back from disk (JSON round trip)."""
+        """Append one record; returns it as read back from disk (JSON round trip).
+
+        Raises:
+            SweepError: the file cannot be written (a full disk, a read-only file
+                system); the records before it are on disk.
+        """
         line = self._json_line(record)
-        self._fh.write(line + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        try:
+            self._fh.write(line + "\n")
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            raise out_error(self.path.parent, f"write {self.path}", exc) from None
         return json.loads(line)
 
     def close(self) -> None:
-        """Close the file."""
-        self._fh.close()
+        """Close the file (what a failed write left in its buffer is dropped: the torn
+        line is cut on the next run)."""
+        try:
+            self._fh.close()
+        except OSError as exc:
+            logger.warning("%s: %s", self.path, _reason(exc))

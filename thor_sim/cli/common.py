@@ -15,11 +15,20 @@ code  meaning
 130   interrupted by SIGINT (143: SIGTERM); what finished is on disk, rerun to resume
 ====  ==============================================================================
 
-User errors are the exception types in :data:`USER_ERRORS`: library code raises
-``ValueError`` (and its subclasses ``thor_sim.data.errors.DataError``,
-``agents.sweep.SweepError``, ``envs.spec.SpecError``) or ``FileNotFoundError`` /
-``NotADirectoryError`` / ``IsADirectoryError`` / ``PermissionError`` for bad input, with a
-message naming the file, key or field and what was expected. Anything else is internal.
+Which exceptions are user errors is one rule (:mod:`thor_sim.errors`, applied by
+:func:`user_errors` to everything a command lets escape):
+
+* :class:`thor_sim.errors.UserError` and its subclasses (``SweepError``, ...), raised for
+  bad input with a message naming the file, key or field and what was expected;
+* a ``ValueError`` raised by a ``raise`` statement in thor-sim's code or a plugin's (the
+  validators: ``DataError``, ``SpecError`` and plain ``ValueError`` messages). A
+  ``ValueError`` or ``TypeError`` that Python itself, numpy or another library raised —
+  even inside thor-sim's code — is a bug, never exit code 2;
+* an ``OSError`` about a path: missing, not a directory, a directory, permission denied,
+  a read-only file system, a full disk.
+
+Anything else is internal (exit code 70, traceback in a file). SIGINT / SIGTERM while a
+sweep runs are :class:`thor_sim.interrupt.Interrupted` (exit code 130 / 143).
 """
 
 from __future__ import annotations
@@ -42,19 +51,26 @@ import numpy as np
 import typer
 from typer.core import TyperGroup
 
+from thor_sim.errors import UserError, is_user_error
+from thor_sim.interrupt import Interrupted
+
 EXIT_OK: Final[int] = 0
 EXIT_FAILURES: Final[int] = 1
 EXIT_USER_ERROR: Final[int] = 2
 EXIT_INTERNAL_ERROR: Final[int] = 70
 
 USER_ERRORS: Final[tuple[type[BaseException], ...]] = (
+    UserError,
     ValueError,
     FileNotFoundError,
     NotADirectoryError,
     IsADirectoryError,
     PermissionError,
+    OSError,
 )
-"""Exception types that mean bad user input (exit code 2, message only)."""
+"""Exception types that can mean bad user input (exit code 2, message only); which
+instances do is decided by :func:`thor_sim.errors.is_user_error` (see the module
+docstring): a ``ValueError`` out of numpy or a generic ``OSError`` is internal."""
 
 
 def _click_flow() -> tuple[type[BaseException], ...]:
@@ -141,18 +157,23 @@ def user_error(message: str) -> NoReturn:
 
 @contextmanager
 def user_errors(*types: type[BaseException]) -> Iterator[None]:
-    """Inside: user errors (:data:`USER_ERRORS` and ``types``) → one-line message and exit
-    code 2; any other exception → :func:`internal_error` (exit code 70)."""
-    catch = (*USER_ERRORS, *types)
+    """Inside: user errors (:func:`thor_sim.errors.is_user_error`; ``types`` adds
+    exception classes that are user errors here — a generic ``ValueError`` still follows
+    the rule) → one-line message and exit code 2; SIGINT / SIGTERM
+    (:class:`~thor_sim.interrupt.Interrupted`) → exit code 128 + signal; any other
+    exception → :func:`internal_error` (exit code 70)."""
     try:
         yield
     except _CLICK_FLOW:
         raise
-    except catch as exc:  # noqa: B030 - tuple built above
-        user_error(str(exc))
     except BrokenPipeError:
         raise  # stdout's reader went away (``| head``): typer stops quietly with exit 1
+    except Interrupted as exc:
+        typer.echo(f"{exc}", err=True)
+        raise typer.Exit(code=128 + exc.signum) from None
     except Exception as exc:  # noqa: BLE001 - the exit-code contract: everything else is internal
+        if is_user_error(exc, also=types):
+            user_error(str(exc))
         internal_error(exc)
 
 
