@@ -14,7 +14,7 @@ from typing import Any, Final
 import numpy as np
 
 from envs.config import EnvConfig
-from envs.sources import find_recording
+from envs.sources import find_recording, report_empty_window, report_snapped_start
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
 from thor_sim.world.geometry import segment_distances, segments_near_points
 from thor_sim.world.layout import Layout
@@ -75,6 +75,7 @@ class EpisodeSampler:
                     f"start_time {start_time} s is outside recording {rec.name!r} "
                     f"({rec.times[0]:.1f}–{rec.times[-1]:.1f} s) or off its {rec.dt:.3g} s grid"
                 )
+            report_snapped_start(rec, float(start_time), start_index)
         start_pose = options.get("robot_start", c.robot_start)
         goal = options.get("goal", c.goal)
         clearance = c.robot_radius + 0.05
@@ -103,6 +104,7 @@ class EpisodeSampler:
             start_pose, goal = self._sample_route(
                 rng, rec, start_index, start_pose, goal, clearance
             )
+        report_empty_window(rec, start_index, c.max_steps)
         return Episode(rec, start_index, start_pose[:2].copy(), float(start_pose[2]), goal)
 
     def _sample_route(

@@ -13,7 +13,7 @@ import numpy as np
 from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import OBSERVATION_LENGTH, TIME_STEP, Recording
 from thor_sim.data.vocab import NO_ACTION
-from thor_sim.world.layout import Layout, default_layout
+from thor_sim.world.layout import DEFAULT_LAYOUT_NAME, Layout, default_layout
 from thor_sim.world.layout_io import load_layout
 from thor_sim.world.occupancy import AUTO_LAYOUT, auto_layout, warn_obstacle_overlap
 
@@ -36,8 +36,10 @@ def get_layout(
 
     ``path`` is a layout file, a map YAML (ROS ``map_server`` or THÖR-MAGNI, see
     :mod:`thor_sim.world.occupancy`) or ``"auto"`` (a walled box around the recordings).
-    Without a layout, the built-in data (``data`` None) uses the shipped THÖR-MAGNI lab
-    layout and external data ``auto``, with a logged warning saying so. For file data, a
+    A bare name (``thor_magni``) is a shipped layout. Without a layout, the built-in data
+    (``data`` None) uses the shipped THÖR-MAGNI lab layout, a data set directory (``data
+    generate --out D``, its ``recordings/``) the layout of its manifest, and other external
+    data ``auto``, with a logged warning saying so. For file data, a
     warning counts the logged samples that fall inside the layout's obstacles.
     ``scene_recordings`` (recordings built in code) take the place of ``data`` for ``auto``.
     """
@@ -52,10 +54,39 @@ MIN_STEPS: Final[int] = OBSERVATION_LENGTH + 1
 """Fewest grid samples a replayed recording needs (the first episode step is the 8th)."""
 
 
+def _data_set_layout(data: str | None) -> str | None:
+    """The layout named by the manifest of the data set ``data`` (None without one)."""
+    if data is None:
+        return None
+    from thor_sim.data.dataset import data_set_layout
+
+    return data_set_layout(data)
+
+
+def layout_file(path: str | None, data: str | None) -> Path | None:
+    """The layout file :func:`get_layout` reads for ``env.layout`` ``path`` and ``env.data``
+    ``data`` (a shipped name resolved to its file; the data set's manifest layout when
+    ``path`` is None), or None for ``auto``."""
+    from thor_sim.world.layout import layout_path
+    from thor_sim.world.layout_io import resolve_layout_path
+
+    if path is None:
+        path = _data_set_layout(data) if data is not None else None
+        if path is None:
+            return None if data is not None else layout_path()
+    return None if path == AUTO_LAYOUT else resolve_layout_path(path)
+
+
 @functools.lru_cache(maxsize=8)
 def _file_layout(path: str | None, data: str | None) -> Layout:
     if path is None and data is None:
         return default_layout()
+    if path is None and _data_set_layout(data) is not None:
+        named = _data_set_layout(data)
+        logger.info("%s: replaying in the data set's layout %r (its manifest)", data, named)
+        layout = default_layout() if named == DEFAULT_LAYOUT_NAME else load_layout(str(named))
+        warn_obstacle_overlap(get_recordings(data), layout)
+        return layout
     if path is None:
         layout = auto_layout(get_recordings(data))
         x0, y0, x1, y1 = layout.bounds
@@ -80,9 +111,11 @@ def _file_layout(path: str | None, data: str | None) -> Layout:
 
 def layout_source(path: str | None, data: str | None) -> str:
     """What :func:`get_layout` uses: ``"default"`` (the shipped layout), ``"auto"`` or
-    ``"file"``."""
+    ``"file"`` (a layout file or shipped name, or the data set's manifest layout)."""
     if path is None:
-        return "default" if data is None else AUTO_LAYOUT
+        if data is None:
+            return "default"
+        return "file" if _data_set_layout(data) is not None else AUTO_LAYOUT
     return AUTO_LAYOUT if path == AUTO_LAYOUT else "file"
 
 
@@ -209,6 +242,49 @@ def find_recording(recordings: tuple[Recording, ...], name: str) -> Recording:
     names = [r.name for r in recordings]
     shown = names[:20] + (["..."] if len(names) > 20 else [])
     raise DataError(f"unknown recording {name!r}; available: {shown}")
+
+
+_SNAPPED: set[tuple[str, str, float]] = set()
+
+
+def report_snapped_start(rec: Recording, start_time: float, index: int) -> None:
+    """Warn (once per recording and value) when a pinned ``start_time`` [s] is not one of
+    the recording's samples and the episode starts at the nearest one, ``rec.times[index]``."""
+    snapped = float(rec.times[index])
+    key = (rec.source, rec.name, float(start_time))
+    if abs(snapped - float(start_time)) <= GRID_TOLERANCE or key in _SNAPPED:
+        return
+    _SNAPPED.add(key)
+    logger.warning(
+        "start_time %s s is not a sample of recording %r (every %s s from %s s): the "
+        "episode starts at the nearest sample, %s s",
+        fmt_num(float(start_time)),
+        rec.name,
+        fmt_num(round(rec.dt, 6)),
+        fmt_num(float(rec.times[0])),
+        fmt_num(snapped),
+    )
+
+
+_EMPTY: set[tuple[str, str, int]] = set()
+
+
+def report_empty_window(rec: Recording, start_index: int, max_steps: int) -> None:
+    """Warn (once per recording and start) when nobody is tracked during an episode's window
+    (samples ``start_index .. start_index + max_steps``): its safety figures describe an
+    empty room; its record shows it as ``min_distance_to_human: null``."""
+    stop = min(rec.n_steps, start_index + max_steps + 1)
+    key = (rec.source, rec.name, start_index)
+    if bool(rec.valid[:, start_index:stop].any()) or key in _EMPTY:
+        return
+    _EMPTY.add(key)
+    logger.warning(
+        "episode on recording %r from t = %s s: nobody is tracked in its %s s; it has no "
+        "person to meet (its record shows min_distance_to_human null)",
+        rec.name,
+        fmt_num(float(rec.times[start_index])),
+        fmt_num(round(float(rec.times[stop - 1] - rec.times[start_index]), 3)),
+    )
 
 
 GRID_TOLERANCE: Final[float] = 1e-4

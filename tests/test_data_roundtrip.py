@@ -16,14 +16,20 @@ from thor_sim.data.loaders import load_tracklets
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
 
 LENGTH = 20
-NAMES = st.text(alphabet="abcXYZ_-. 0123456789äö", min_size=0, max_size=8)
+# Ids and run names are never blank (an empty ag_id or file_name is refused).
+NAMES = st.text(alphabet="abcXYZ_-. 0123456789äö", min_size=1, max_size=8).filter(str.strip)
 
 
 @st.composite
 def tracklet_sets(draw: st.DrawFn) -> TrackletSet:
     n = draw(st.integers(1, 4))
-    coordinate = st.floats(-99.0, 99.0, allow_nan=False, allow_infinity=False, width=64)
-    positions = draw(arrays(np.float64, (n, LENGTH, 2), elements=coordinate))
+    # Walks: a start within +-60 m and steps of at most 1 m per axis per 0.4 s (people
+    # faster than 12 m/s are refused), so every position stays within the 100 m bound.
+    start = st.floats(-60.0, 60.0, allow_nan=False, allow_infinity=False, width=64)
+    step = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False, width=64)
+    origin = draw(arrays(np.float64, (n, 1, 2), elements=start))
+    moves = draw(arrays(np.float64, (n, LENGTH - 1, 2), elements=step))
+    positions = np.concatenate([origin, origin + np.cumsum(moves, axis=1)], axis=1)
     # Format A is sampled every 0.4 s (the loader refuses other steps); starts on the grid.
     starts = np.array(draw(st.lists(st.integers(0, 25_000), min_size=n, max_size=n)))
     times = np.round(0.4 * (starts[:, None] + np.arange(LENGTH)), 6)

@@ -19,13 +19,16 @@ def _round(value: float, digits: int = 3) -> float:
 
 
 def recording_summary(rec: Any, layout: Any) -> dict[str, Any]:
-    """One recording as a JSON-able dict: duration [s], agents, people at once, bounds [m],
+    """One recording as a JSON-able dict: duration [s], agents, people at once, the tracked
+    share (person-time tracked between each person's first and last sample), bounds [m],
     actions present and the share of valid samples inside the layout's obstacles."""
+    from thor_sim.data.coverage import coverage
     from thor_sim.data.vocab import ACTIONS
     from thor_sim.world.occupancy import data_extent, obstacle_overlap
 
     valid = rec.valid & np.isfinite(rec.positions).all(axis=2)
     at_once = valid.sum(axis=0)  # (T,) people tracked at each sample
+    share = coverage([rec]).tracked_share
     present = np.unique(rec.actions[valid & (rec.actions >= 0)])
     extent = data_extent([rec])
     overlap = obstacle_overlap([rec], layout)
@@ -39,12 +42,26 @@ def recording_summary(rec: Any, layout: Any) -> dict[str, Any]:
         "n_agents": rec.n_agents,
         "people_at_once_max": int(at_once.max()) if len(at_once) else 0,
         "people_at_once_mean": _round(at_once.mean()) if len(at_once) else 0.0,
+        "tracked_share": None if share is None else _round(share, 4),
         "bounds": None if extent is None else [_round(v) for v in extent],
         "labelled": bool(len(present)),
         "actions": [ACTIONS[int(a)] for a in present],
         "n_samples": overlap.n_samples,
         "n_inside_obstacles": overlap.n_inside,
         "share_inside_obstacles": None if overlap.share is None else _round(overlap.share, 4),
+    }
+
+
+def _total(recs: list[Any]) -> dict[str, Any]:
+    """People at once (mean over every sample, max) and tracked share of all recordings."""
+    from thor_sim.data.coverage import coverage
+
+    cover = coverage(recs)
+    share = cover.tracked_share
+    return {
+        "people_at_once_mean": _round(cover.people_at_once_mean),
+        "people_at_once_max": cover.people_at_once_max,
+        "tracked_share": None if share is None else _round(share, 4),
     }
 
 
@@ -61,7 +78,14 @@ def _print_table(summary: dict[str, Any]) -> None:
         f"{lay['n_obstacles']} obstacles)"
     )
     table = Table()
-    headers = ("recording", "duration s", "agents", "at once max/mean", "bounds m", "actions")
+    headers = (
+        "recording",
+        "duration s",
+        "agents",
+        "at once max/mean, tracked",
+        "bounds m",
+        "actions",
+    )
     for header in (*headers, "in obstacles"):
         table.add_column(
             header,
@@ -76,12 +100,19 @@ def _print_table(summary: dict[str, Any]) -> None:
             row["name"],
             f"{row['duration_s']:.1f}",
             str(row["n_agents"]),
-            f"{row['people_at_once_max']} / {row['people_at_once_mean']:.1f}",
+            f"{row['people_at_once_max']} / {row['people_at_once_mean']:.1f}, "
+            + ("-" if row["tracked_share"] is None else f"{100 * row['tracked_share']:.0f} %"),
             bounds,
             str(len(row["actions"])) if row["labelled"] else "unknown",
             "-" if share is None else f"{100 * share:.1f} %",
         )
     console.print(table)
+    total = summary["total"]
+    shown = "-" if total["tracked_share"] is None else f"{100 * total['tracked_share']:.1f} %"
+    console.print(
+        f"people at once: {total['people_at_once_mean']:.2f} on average, at most "
+        f"{total['people_at_once_max']}; tracked share {shown}"
+    )
     labelled = sorted({a for row in summary["recordings"] for a in row["actions"]})
     console.print(
         f"actions present: {', '.join(labelled)}"
@@ -99,14 +130,17 @@ def recordings(
         str | None,
         typer.Option(
             "--layout",
-            help="Layout YAML, map YAML (ROS map_server / THÖR-MAGNI) or 'auto' (default: "
-            "the shipped layout for the built-in data, 'auto' for files).",
+            help="Layout YAML, map YAML (ROS map_server / THÖR-MAGNI), a shipped layout's "
+            "name or 'auto' (default: the shipped layout for the built-in data, the "
+            "manifest's layout for a data set directory, 'auto' for other files).",
         ),
     ] = None,
     json_output: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
-    """Every recording: duration, agents, people at once, bounds, actions, share in obstacles."""
+    """Every recording: duration, agents, people at once, tracked share, bounds, actions,
+    share in obstacles."""
     with user_errors():
+        from thor_sim.data.dataset import data_set_layout
         from thor_sim.world.layout import default_layout
         from thor_sim.world.layout_io import load_layout
 
@@ -120,7 +154,11 @@ def recordings(
 
             recs = load_recordings(path)
             shown = str(path)
-        if layout is None:
+        named = None if path is None or layout is not None else data_set_layout(path)
+        if named is not None:  # a data set directory: the room of its manifest
+            source, layout = "manifest", named
+            world = load_layout(named, recordings=recs)
+        elif layout is None:
             source = "default" if path is None else "auto"
             world = default_layout() if path is None else load_layout("auto", recordings=recs)
         else:
@@ -136,6 +174,7 @@ def recordings(
                 "n_obstacles": len(world.obstacles),
             },
             "recordings": [recording_summary(rec, world) for rec in recs],
+            "total": _total(recs),
         }
         if json_output:
             print_json(summary)

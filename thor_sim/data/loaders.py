@@ -18,6 +18,9 @@ from typing import Final
 
 import numpy as np
 
+from thor_sim.data.archive import load_recording_npz, load_recordings_npz
+from thor_sim.data.coverage import coverage
+from thor_sim.data.dataset import archive_dir, is_archive
 from thor_sim.data.errors import DataError
 from thor_sim.data.formats import act, lhmp, runs
 from thor_sim.data.formats._csv import read_header
@@ -238,17 +241,66 @@ def load_tracklets(
     return load(path, format=format, unknown_class=unknown_class).tracklets
 
 
+def load_archives(path: str | Path) -> list[Recording]:
+    """The ``.npz`` recordings of a data set directory, its ``recordings/``, a directory of
+    ``.npz`` files or one ``.npz`` file (manifest order when the set has a manifest)."""
+    path = Path(path)
+    _check_path(path)
+    if path.is_file():
+        return [load_recording_npz(path)]
+    directory = archive_dir(path)
+    if directory is None:
+        raise DataError("no .npz recordings in this directory", file=str(path))
+    if directory != path:
+        logger.info(
+            "%s: a data set directory: replaying its continuous recordings %s (its "
+            "tracklets are for predictor training)",
+            path,
+            directory,
+        )
+    return load_recordings_npz(directory)
+
+
+def warn_tracklet_replay(recordings: list[Recording], fmt: str, path: str | Path) -> None:
+    """Warn when recordings rebuilt from tracklets (formats A and B) miss person-time:
+    the share missing between each agent's first and last sample, and what to pass."""
+    cover = coverage(recordings)
+    missing = cover.missing_share
+    if missing is None or missing <= 0.0:
+        return
+    label = _ADAPTERS[fmt].LABEL
+    logger.warning(
+        "%s: %s holds tracklets (8 s windows), not continuous tracks: %.1f %% of the "
+        "person-time between each agent's first and last sample is missing (more is lost "
+        "after the last window), so people vanish and reappear in the replay; pass the "
+        "continuous recordings instead (a data set directory or its recordings/*.npz, or "
+        "format C per-run files)",
+        path,
+        label,
+        100.0 * missing,
+    )
+
+
 def load_recordings(
     path: str | Path, *, format: str = "auto", unknown_class: str | None = None
 ) -> list[Recording]:
     """Recordings of a file or directory, validated exactly as :func:`load` validates.
 
-    A: rebuilt per ``file_name`` (agents by ``ag_id``) on a 0.4 s grid, gaps invalid.
+    A data set directory (``data generate --out D``), its ``recordings/`` or ``.npz``
+    files: the continuous recordings stored there (:func:`load_archives`).
+    A: rebuilt per ``file_name`` (agents by ``ag_id``) on a 0.4 s grid, gaps invalid,
+    with a warning giving the share of person-time the tracklets miss.
     B: likewise per run ``<map_name>#<k>`` (runs concatenated in one file are split where
-    time starts again), without actions. C: each run file at its raw rate, with actions
-    from ``QTM_frames_actions.csv`` in the same directory when present.
+    time starts again, in tracklet-id order), without actions. C: each run file at its raw
+    rate, with actions from ``QTM_frames_actions.csv`` in the same directory when present.
+    Every format: spans of more than :data:`~thor_sim.data.formats._recordings.MAX_GAP`
+    with nobody tracked split a recording.
     """
+    if format == "auto" and is_archive(path):
+        return load_archives(path)
     files, fmt = _resolve(path, format)
     if fmt == "runs":
         return _read_runs(files, unknown_class)[0]
-    return _read_tracklet_files(files, fmt, unknown_class)[1]
+    recordings = _read_tracklet_files(files, fmt, unknown_class)[1]
+    warn_tracklet_replay(recordings, fmt, path)
+    return recordings

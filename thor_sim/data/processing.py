@@ -6,13 +6,43 @@ centred moving average and resampled to 0.4 s (2.5 Hz).
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
-from thor_sim.data.errors import DataError
+from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import TIME_STEP, Recording
+
+logger = logging.getLogger(__name__)
 
 SMOOTHING_WINDOW: float = 0.8
 """Moving-average window of the published pipeline [s]."""
+DIVIDES_TOLERANCE: float = 1e-6
+"""Relative tolerance on the output step being a whole multiple of the input step; at other
+rates (e.g. 3 Hz or 7 Hz into 0.4 s) positions are interpolated, not taken from the nearest
+sample (which would replay a steady walker at alternating speeds)."""
+
+
+def _interpolated(
+    times: np.ndarray,
+    out_times: np.ndarray,
+    win_pos: np.ndarray,
+    win_val: np.ndarray,
+    full: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed positions (P, T', 2) at ``out_times`` (T',), linear between the two input
+    samples around each output time (times (T,)); valid (P, T') where both are full windows."""
+    upper = np.clip(np.searchsorted(times, out_times, side="right"), 1, len(times) - 1)
+    lower = upper - 1  # the last sample at or before each output time
+    weight = np.clip((out_times - times[lower]) / (times[upper] - times[lower]), 0.0, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = win_pos / win_val[..., None]
+        w = weight[None, :, None]
+        between = mean[:, lower] * (1.0 - w) + mean[:, upper] * w
+    exact = weight == 0.0  # on a sample: that sample alone (no neighbour needed)
+    smoothed = np.where(exact[None, :, None], mean[:, lower], between)
+    valid = np.where(exact[None, :], full[:, lower], full[:, lower] & full[:, upper])
+    return valid, smoothed
 
 
 def resample_recording(
@@ -59,9 +89,21 @@ def resample_recording(
     n_out = int(np.floor((times[-1] - times[0]) / dt + 1e-9)) + 1
     out_times = times[0] + dt * np.arange(n_out)
     src_index = np.clip(np.searchsorted(times, out_times - src_dt / 2), 0, len(times) - 1)
-    out_valid = full[:, src_index]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        smoothed = win_pos[:, src_index] / win_val[:, src_index][..., None]
+    ratio = dt / src_dt
+    if abs(ratio - round(ratio)) <= DIVIDES_TOLERANCE * ratio:
+        out_valid = full[:, src_index]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            smoothed = win_pos[:, src_index] / win_val[:, src_index][..., None]
+    else:
+        out_valid, smoothed = _interpolated(times, out_times, win_pos, win_val, full)
+        logger.warning(
+            "%s: recording %r is sampled every %s s, which does not divide the %s s step: "
+            "its smoothed positions are interpolated linearly between the two nearest samples",
+            recording.source,
+            recording.name,
+            fmt_num(round(src_dt, 6)),
+            fmt_num(dt),
+        )
     out_pos = np.where(out_valid[..., None], smoothed, np.nan)
     return Recording(
         name=recording.name,

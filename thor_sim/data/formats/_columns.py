@@ -24,6 +24,18 @@ def text_column(frame: pd.DataFrame, column: str) -> np.ndarray:
     return frame[column].astype(str).to_numpy(dtype=object)
 
 
+def check_nonempty(values: np.ndarray, *, file: str, lines: np.ndarray, column: str) -> None:
+    """Raise at the first empty (or all-blank) cell of a text column (n,), e.g. ``ag_id``."""
+    blank = np.flatnonzero(pd.Series(values, dtype=object).str.strip().eq("").to_numpy())
+    if len(blank):
+        raise DataError(
+            f"empty {column}; every row needs one",
+            file=file,
+            line=int(lines[blank[0]]),
+            column=column,
+        )
+
+
 def map_labels(
     values: np.ndarray,
     mapper: Callable[[str], int],

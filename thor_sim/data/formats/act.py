@@ -14,7 +14,13 @@ import numpy as np
 import pandas as pd
 
 from thor_sim.data.errors import DataError
-from thor_sim.data.formats._columns import class_indices, integer_column, map_labels, text_column
+from thor_sim.data.formats._columns import (
+    check_nonempty,
+    class_indices,
+    integer_column,
+    map_labels,
+    text_column,
+)
 from thor_sim.data.formats._csv import read_table
 from thor_sim.data.formats._recordings import tracklets_and_recordings
 from thor_sim.data.formats._rows import TrackRows, first_appearance_codes
@@ -83,14 +89,17 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
     frame, lines = table.frame, table.lines
     scenario = text_column(frame, "dataset_name")
     tracklet_id = integer_column(frame, "tracklet_id", file=file, lines=lines)
+    ag_id, recording = text_column(frame, "ag_id"), text_column(frame, "file_name")
+    check_nonempty(ag_id, file=file, lines=lines, column="ag_id")
+    check_nonempty(recording, file=file, lines=lines, column="file_name")
     return TrackRows(
         source=file,
         n_rows=len(frame),
         line=lines,
         time=frame["Time"].to_numpy(dtype=np.float64),
         position=frame[["x", "y"]].to_numpy(dtype=np.float64),
-        ag_id=text_column(frame, "ag_id"),
-        recording=text_column(frame, "file_name"),
+        ag_id=ag_id,
+        recording=recording,
         scenario=scenario,
         agent_class=class_indices(
             text_column(frame, "agent_type"),

@@ -24,6 +24,7 @@ from thor_sim.data.errors import DataError
 from thor_sim.data.formats._columns import (
     check_finite,
     check_metres,
+    check_nonempty,
     class_indices,
     map_labels,
     text_column,
@@ -139,6 +140,7 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
     )
     frame = table.frame
     ag_id = text_column(frame, "ag_id")
+    check_nonempty(ag_id, file=file, lines=table.lines, column="ag_id")
     person = pd.Series(ag_id).str.startswith(PERSON_PREFIX).to_numpy(dtype=bool)
     if not person.any():
         raise DataError(
@@ -180,20 +182,24 @@ def read_rows(path: Path, *, unknown_class: str | None = None) -> TrackRows:
     )
 
 
-def _frames_by_step(rows: TrackRows, n_steps: int) -> np.ndarray:
-    """Motion-capture frame (T,) of each grid step, interpolated over steps without rows."""
+def _frames_by_step(rows: TrackRows, recording: Recording) -> np.ndarray:
+    """Motion-capture frame (T,) of each grid step of ``recording`` (the whole run or one
+    piece of it), interpolated over steps without rows."""
     assert rows.frame_id is not None
-    start, step = float(rows.time.min()), inferred_step(rows.time, file=rows.source)
-    k = snap_to_grid(rows.time, start=start, step=step, file=rows.source, lines=rows.line)
+    step = inferred_step(rows.time, file=rows.source)
+    start, stop = float(recording.times[0]), float(recording.times[-1])
+    mine = (rows.time >= start - step / 4) & (rows.time <= stop + step / 4)
+    time, lines = rows.time[mine], rows.line[mine]
+    k = snap_to_grid(time, start=start, step=step, file=rows.source, lines=lines, report=False)
     known, first = np.unique(k, return_index=True)
-    frames = rows.frame_id[first]
+    frames = rows.frame_id[mine][first]
     if not np.isfinite(frames).all() or np.any(np.diff(frames) <= 0):
         raise DataError(
             "frame_id must be present and increase with Time to align action events",
             file=rows.source,
             column="frame_id",
         )
-    return np.interp(np.arange(n_steps), known, frames)
+    return np.interp(np.arange(recording.n_steps), known, frames)
 
 
 def _nearest(sorted_values: np.ndarray, queries: np.ndarray) -> np.ndarray:
@@ -206,9 +212,12 @@ def _nearest(sorted_values: np.ndarray, queries: np.ndarray) -> np.ndarray:
     return np.where(take_upper, upper, lower).astype(np.int64)
 
 
-def label_actions(recording: Recording, rows: TrackRows, events: ActionEvents) -> Recording:
-    """The recording with per-step actions from the events of its run (``file_name``)."""
-    of_run = events.file_name == recording.name
+def label_actions(
+    recording: Recording, rows: TrackRows, events: ActionEvents, run: str | None = None
+) -> Recording:
+    """The recording with per-step actions from the events of its run (``file_name``:
+    ``run``, default the recording's name)."""
+    of_run = events.file_name == (recording.name if run is None else run)
     if not of_run.any():
         return recording
     if rows.frame_id is None:
@@ -216,7 +225,7 @@ def label_actions(recording: Recording, rows: TrackRows, events: ActionEvents) -
             f"column 'frame_id' is needed to align the actions of {events.source}",
             file=rows.source,
         )
-    frames = _frames_by_step(rows, recording.n_steps)
+    frames = _frames_by_step(rows, recording)
     actions = np.full((recording.n_agents, recording.n_steps), NO_ACTION, dtype=np.int64)
     steps = np.arange(recording.n_steps)
     for a, ag_id in enumerate(recording.ag_ids):
@@ -255,5 +264,5 @@ def read_recordings(
     rows = read_rows(path, unknown_class=unknown_class)
     recordings = recordings_from_rows(rows, step=None)
     if events is not None:
-        recordings = [label_actions(rec, rows, events) for rec in recordings]
+        recordings = [label_actions(rec, rows, events, Path(path).name) for rec in recordings]
     return recordings, rows.n_rows
