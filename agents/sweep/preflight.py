@@ -160,7 +160,7 @@ def _policy_files(entry: PolicyEntry) -> list[Path]:
 
 def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """(data, layout) descriptions: path and content SHA-256."""
-    from envs.sources import layout_source
+    from envs.sources import layout_file, layout_source
     from thor_sim.world.layout import layout_path
     from thor_sim.world.occupancy import AUTO_MARGIN, AUTO_MIN_SIZE, layout_files
 
@@ -177,8 +177,8 @@ def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, 
     source = layout_source(config.layout, config.data)
     if source == "auto":  # built from the data, whose digest is part of the identity
         return data, {"path": "auto", "margin": AUTO_MARGIN, "min_size": AUTO_MIN_SIZE}
-    layout = Path(config.layout) if config.layout is not None else layout_path()
     try:
+        layout = layout_file(config.layout, config.data) or layout_path()
         files = layout_files(layout)
         lay = {"path": config.layout, "sha256": file_sha256(layout)}
         if len(files) > 1:
