@@ -19,6 +19,9 @@ logger = logging.getLogger(__name__)
 
 
 def _bounds(agg: dict[str, Any]) -> tuple[float, float, float] | None:
+    """(mean, error below, error above) of an aggregate; the errors are never negative
+    (matplotlib refuses a negative error bar; an interval that does not bracket its mean
+    by rounding gives 0)."""
     mean = agg.get("mean") if agg else None
     if mean is None:
         return None
@@ -26,8 +29,8 @@ def _bounds(agg: dict[str, Any]) -> tuple[float, float, float] | None:
     hi = agg.get("ci_high")
     return (
         float(mean),
-        float(mean - (lo if lo is not None else mean)),
-        float((hi if hi is not None else mean) - mean),
+        max(0.0, float(mean - (lo if lo is not None else mean))),
+        max(0.0, float((hi if hi is not None else mean) - mean)),
     )
 
 
@@ -108,7 +111,10 @@ def plot_forest(comparisons: list[Comparison], path: Path) -> None:
             ax.errorbar(
                 c.mean_difference,
                 yi,
-                xerr=[[c.mean_difference - c.ci_low], [c.ci_high - c.mean_difference]],
+                xerr=[
+                    [max(0.0, c.mean_difference - c.ci_low)],
+                    [max(0.0, c.ci_high - c.mean_difference)],
+                ],
                 fmt="o",
                 ms=4,
                 color="tab:red" if significant else "tab:blue",

@@ -11,13 +11,22 @@ from scipy import stats
 
 
 def wilson_interval(successes: int, n: int, *, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion ``successes / n`` (n >= 1)."""
+    """Wilson score interval for a binomial proportion ``successes / n`` (n >= 1).
+
+    The bounds lie in [0, 1] and bracket the rate: the lower bound is exactly 0 at 0
+    successes and the upper bound exactly 1 at ``n`` (where the formula gives them only to
+    rounding, e.g. 3.5e-18 at 0 of 100).
+    """
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must lie in [0, n={n}], got {successes}")
     z = float(stats.norm.ppf(0.5 + confidence / 2.0))
     p = successes / n
     denominator = 1.0 + z * z / n
     centre = (p + z * z / (2.0 * n)) / denominator
     half = z / denominator * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    low = 0.0 if successes == 0 else min(max(0.0, centre - half), p)
+    high = 1.0 if successes == n else max(min(1.0, centre + half), p)
+    return low, high
 
 
 def t_interval(values: np.ndarray, *, confidence: float = 0.95) -> tuple[float, float] | None:
