@@ -209,3 +209,21 @@ def test_manifest_layout_key_names_a_file(tmp_path, builtin_dir: Path) -> None:
     envs.sources._file_layout.cache_clear()
     assert layout_file(None, str(copy)) == (copy / "room.yaml").resolve()
     assert same_layout(get_layout(None, str(copy)), default_layout())
+
+
+def test_a_generated_directory_replays_its_recordings(tmp_path) -> None:
+    """``data generate --out D`` then ``env.data: D``: the recordings of D/recordings in the
+    shipped layout (before: merged_data.csv's windows in an empty ``auto`` box)."""
+    from thor_sim.data.archive import load_recordings_npz
+
+    out = tmp_path / "gen"
+    result = runner.invoke(
+        app, ["data", "generate", "--out", str(out), "--runs", "1", "--seed", "2", "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["layout"] == "thor_magni"
+    (rec,) = get_recordings(str(out))
+    (stored,) = load_recordings_npz(out / "recordings")
+    assert rec.name == stored.name
+    np.testing.assert_array_equal(rec.positions, stored.positions)
+    assert same_layout(get_layout(None, str(out)), default_layout())

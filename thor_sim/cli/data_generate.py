@@ -21,6 +21,11 @@ def _print_summary(summary: dict[str, Any], calibration: list[dict[str, Any]] | 
         f"{summary['n_recordings']} runs, scenario {summary['scenario']}, seed {summary['seed']}, "
         f"in {summary['seconds']:.1f} s"
     )
+    console.print(
+        f"replay it with env.data {summary['out']} (its continuous recordings/*.npz, in layout "
+        f"{summary['layout']!r}); {summary['out']}/merged_data.csv holds the tracklets for "
+        "training predictors"
+    )
     if calibration is None:
         return
     print_calibration(calibration)
@@ -110,9 +115,11 @@ def generate(
 ) -> None:
     """Generate a synthetic warehouse data set: merged_data.csv, recordings/*.npz, manifest.json.
 
+    As env.data the directory replays its continuous recordings in the shipped layout.
     Deterministic: the same --scenario/--runs/--seed give byte-identical files.
     """
     with user_errors(ValueError):
+        from thor_sim.data.dataset import data_set_layout
         from thor_sim.synthetic.calibration import calibration_table, predictability_report
         from thor_sim.synthetic.generator import GeneratorConfig, generate_dataset, write_dataset
 
@@ -131,6 +138,7 @@ def generate(
             "tracklets_per_scenario": manifest["tracklets_per_scenario"],
             "extraction": manifest["extraction"],
             "timeouts": manifest["timeouts"],
+            "layout": data_set_layout(out),
             "seconds": seconds,
         }
         table = calibration_table(dataset.tracklets) if calibration else None

@@ -119,7 +119,13 @@ def track_files(path: str | Path) -> list[Path]:
         if skipped:
             logger.info("%s: skipped entries that are not files: %s", path, skipped)
         if not files:
-            raise DataError("no CSV track files in this directory", file=str(path))
+            hint = (
+                "; its .npz recordings replay as env.data (and in `data recordings`), "
+                "tracklets come from CSV files (a data set's merged_data.csv)"
+                if archive_dir(path) is not None
+                else ""
+            )
+            raise DataError(f"no CSV track files in this directory{hint}", file=str(path))
         _check_distinct_content(files)
         return files
     if runs.is_action_file(path):
