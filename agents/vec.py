@@ -4,7 +4,8 @@
 ``forecast_inputs``, ``finish_step``). :class:`BatchedForecastVecEnv` runs phase 1 in every
 env, concatenates their observed batches into one :class:`~predictors.protocol.ObservedBatch`,
 calls the (shared) predictor once, splits the :class:`~predictors.protocol.Forecast` back, and
-runs phase 3 in every env. Observation wrappers (e.g. ``FlattenObservation``) are applied
+runs phase 3 in every env, which checks its slice of the forecast against the predictor's
+contract (:class:`envs.forecast_inputs.ForecastGuard`). Observation wrappers (e.g. ``FlattenObservation``) are applied
 on top of the inner env's observation, outermost last.
 """
 
@@ -74,6 +75,7 @@ def concat_batches(batches: Sequence[ObservedBatch]) -> tuple[ObservedBatch, np.
         dt=batches[0].dt,
         future_positions=np.concatenate([b.future_positions for b in batches]) if future else None,
         future_actions=np.concatenate([b.future_actions for b in batches]) if future else None,
+        observed=np.concatenate([b.observed for b in batches]),
     )
     return batch, offsets
 
@@ -219,9 +221,11 @@ class BatchedForecastVecEnv(DummyVecEnv):
         if present:
             batch, offsets = concat_batches([inputs[i][0] for i in present])  # type: ignore[misc]
             self.n_predictor_calls += 1
-            for i, fc in zip(
-                present, split_forecast(self.predictor.predict(batch), offsets), strict=True
-            ):
+            # Rows checked on the whole output so it splits safely; each env's
+            # finish_step then checks its slice against the whole contract.
+            guard = self._bases[0].forecast_guard
+            output = guard.contract.check_rows(guard.predict(self.predictor, batch), len(batch))
+            for i, fc in zip(present, split_forecast(output, offsets), strict=True):
                 forecasts[i] = fc
         steps = [
             self._bases[idx].finish_step(forecasts[idx], inputs[idx][1])

@@ -45,6 +45,8 @@ class EpisodeRecorder:
         self._forecast_people: list[np.ndarray] = []
         self._forecast_positions: list[np.ndarray] = []
         self._forecast_probs: list[np.ndarray] = []
+        self.n_forecasts_expected = 0  # forecasts asked of the predictor (ForecastGuard)
+        self.n_forecasts_implausible = 0  # of them, implausible ones (ForecastGuard)
 
     def record_state(self, position: np.ndarray, velocity: np.ndarray) -> None:
         """The robot state after a step (copied)."""
@@ -165,4 +167,6 @@ class EpisodeRecorder:
             forecasts=forecasts,
             people_min_distances=np.array(self.min_distances),
             people_logged_positions=logged,
+            n_forecasts_expected=self.n_forecasts_expected,
+            n_forecasts_implausible=self.n_forecasts_implausible,
         )

@@ -1,20 +1,49 @@
-"""What the predictor sees each step: the observed batch of the people with enough history.
+"""What the predictor sees each step (the observed batch of the people with enough
+history) and the check of what it returns (:class:`ForecastGuard`).
 
 This is the env's one import point of :mod:`predictors` (``ObservedBatch``, ``Forecast``,
-``get_predictor``); other env modules import those names from here.
+``get_predictor`` and the forecast contract of :mod:`predictors.contract`); other env
+modules import those names from here.
 """
 
 from __future__ import annotations
 
+import logging
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from predictors import Forecast, ObservedBatch, get_predictor
-from thor_sim.data.model import PREDICTION_LENGTH, Recording
+from predictors.contract import (
+    MAX_PLAUSIBLE_SPEED,
+    ROOM_MARGIN,
+    ForecastContract,
+    ForecastContractError,
+    count_implausible,
+)
+from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import NO_ACTION
 from thor_sim.world.index import RecordingIndex
 from thor_sim.world.reactive import ReactiveCrowd
 
-__all__ = ["Forecast", "ObservedBatch", "forecast_inputs", "get_predictor"]
+if TYPE_CHECKING:
+    from envs.episode_log import EpisodeRecorder
+
+__all__ = [
+    "MAX_PLAUSIBLE_SPEED",
+    "ROOM_MARGIN",
+    "Forecast",
+    "ForecastContract",
+    "ForecastContractError",
+    "ForecastGuard",
+    "ObservedBatch",
+    "count_implausible",
+    "forecast_inputs",
+    "get_predictor",
+    "predict_error",
+]
+
+logger = logging.getLogger(__name__)
 
 
 def forecast_inputs(
@@ -31,7 +60,8 @@ def forecast_inputs(
     A person tracked for fewer than the 8 observed steps (just appeared, or back from a
     tracking gap) has the missing early steps padded with their first tracked position
     (velocity 0) and first tracked action (the index's precomputed history windows, shared
-    and read-only: predictors must not write into their inputs). With
+    and read-only: predictors must not write into their inputs); the batch's ``observed``
+    mask (M, 8) is False on those padded steps. With
     ``needs_future`` (the oracle) the batch also holds the logged 12-step future, holding
     the last tracked position where the person is not tracked.
 
@@ -62,7 +92,11 @@ def forecast_inputs(
     future_positions = future_actions = None
     if needs_future:
         future_positions, future_actions = _logged_future(rec, rows, g, inputs.positions[:, -1])
+    first = OBSERVATION_LENGTH - index.grid.run[g, rows]  # (M,) first tracked window step
+    observed = np.arange(OBSERVATION_LENGTH)[None, :] >= first[:, None]  # (M, 8)
+    observed.flags.writeable = False
     batch = ObservedBatch(
+        observed=observed,
         positions=inputs.positions,
         velocities=inputs.velocities,
         actions=inputs.actions,
@@ -90,3 +124,96 @@ def _logged_future(
     tracked = ~np.isnan(filled[..., 0])
     last = np.maximum.accumulate(np.where(tracked, np.arange(h + 1), 0), axis=1)
     return np.take_along_axis(filled, last[..., None], axis=1)[:, 1:], fut_a
+
+
+def predict_error(name: str, exc: Exception) -> ForecastContractError:
+    """The one-line error of predictor ``name`` whose ``predict`` raised ``exc``."""
+    if isinstance(exc, ForecastContractError):  # e.g. a Forecast built with a list
+        return ForecastContractError(f"predictor {name!r}: {exc}")
+    return ForecastContractError(f"predictor {name!r}: predict raised {type(exc).__name__}: {exc}")
+
+
+_WARNED: set[str] = set()
+"""Predictors already warned about implausible forecasts in this process."""
+
+
+class ForecastGuard:
+    """Where a forecast meets an env: the contract of one env's predictor
+    (:class:`predictors.contract.ForecastContract`).
+
+    Built with the env (a ``pred_len`` other than the env's 12 steps is refused then), it
+    remembers the batch the env last asked a forecast for (:meth:`inputs`) and checks
+    every forecast the env observes (:meth:`check`): the env's ``reset`` and ``step`` and
+    :class:`agents.vec.BatchedForecastVecEnv` (one env's slice at a time) all pass
+    through it. A broken contract raises ``ForecastContractError`` naming the predictor;
+    implausible forecasts are counted per episode (``n_forecasts_implausible``) and
+    warned about once per predictor and process, never changed.
+
+    Args:
+        predictor: the env's predictor (its ``pred_len`` must be the env's horizon).
+        room: the layout's walls (xmin, ymin, xmax, ymax) [m], for the plausibility count.
+        dt: the env's step [s] (forecast steps are this far apart).
+    """
+
+    def __init__(self, predictor: Any, room: tuple[float, float, float, float], dt: float) -> None:
+        self.contract = ForecastContract.of(predictor, PREDICTION_LENGTH)
+        self.room = room
+        self.dt = dt
+        self._batch: ObservedBatch | None = None
+
+    def inputs(self, *args: Any, **kwargs: Any) -> tuple[ObservedBatch | None, np.ndarray]:
+        """:func:`forecast_inputs` of these arguments, remembered as the env's next
+        forecast request."""
+        found = forecast_inputs(*args, **kwargs)
+        self._batch = found[0]
+        return found
+
+    def predict(self, predictor: Any, batch: ObservedBatch | None) -> Any:
+        """``predictor.predict(batch)`` (None without a batch). An exception raised by a
+        predictor from outside thor-sim (a plugin) becomes a ``ForecastContractError``
+        naming it; thor-sim's own predictors' exceptions pass unchanged (bugs stay bugs)."""
+        if batch is None:
+            return None
+        try:
+            return predictor.predict(batch)
+        except Exception as exc:
+            if type(predictor).__module__.split(".")[0] == "predictors":
+                raise
+            raise predict_error(self.contract.name, exc) from exc
+
+    def check(self, forecast: Any, rows: np.ndarray, recorder: EpisodeRecorder) -> Forecast | None:
+        """``forecast`` for recording ``rows`` (M,) checked (float64 arrays), or None when
+        nobody was to be forecast; counts the expected and implausible forecasts in
+        ``recorder``. Raises :class:`~predictors.protocol.ForecastContractError`."""
+        n = len(rows)
+        if n == 0 and forecast is None:
+            return None
+        checked = self.contract.check(forecast, n)
+        recorder.n_forecasts_expected += n
+        if not self.contract.predicts_trajectory or n == 0:
+            return checked
+        batch = self._batch
+        # The first step is measured from the last observed position (the batch the env
+        # asked about); without it, from the forecast's own first position.
+        last = batch.positions[:, -1] if batch is not None and len(batch) == n else None
+        positions = checked.positions
+        start = positions[:, 0] if last is None else last
+        k = count_implausible(positions, start, self.dt, self.room)
+        if k:
+            recorder.n_forecasts_implausible += k
+            name = self.contract.name
+            if name not in _WARNED:
+                _WARNED.add(name)
+                logger.warning(
+                    "predictor %r: %d of %d forecasts imply a step faster than %g m/s or "
+                    "leave the room by more than %g m; they are used as given and counted "
+                    "in the episode metric n_forecasts_implausible (the observation clips "
+                    "forecast positions to +-50 m around the robot; metrics use them "
+                    "unclipped); warned once per predictor",
+                    name,
+                    k,
+                    n,
+                    MAX_PLAUSIBLE_SPEED,
+                    ROOM_MARGIN,
+                )
+        return checked

@@ -227,6 +227,40 @@ def _fill(
     return d2, finite
 
 
+def _check_kernel_inputs(
+    positions: np.ndarray,
+    probs: np.ndarray | None,
+    rows: np.ndarray,
+    people: np.ndarray,
+    ranges: np.ndarray,
+    n_rays: int,
+) -> None:
+    """Refuse inputs :func:`_fill` would read or write out of bounds with (it strides the
+    forecast slots by the horizon of ``positions``): forecast positions (F, 12, 2)
+    float64, action probabilities None or (F, 12, 14) float64, rows (F,), people (M, 7),
+    ranges (R,). Raises ValueError naming the array."""
+    f = len(rows)
+    problems = []
+    if positions.shape != (f, PREDICTION_LENGTH, 2) or positions.dtype != np.float64:
+        problems.append(f"forecast positions {positions.dtype} {positions.shape}")
+    if probs is not None and (
+        probs.shape != (f, PREDICTION_LENGTH, N_ACTIONS) or probs.dtype != np.float64
+    ):
+        problems.append(f"forecast action_probs {probs.dtype} {probs.shape}")
+    if rows.ndim != 1:
+        problems.append(f"forecast rows {rows.shape}")
+    if people.ndim != 2 or people.shape[1] != 7:
+        problems.append(f"people {people.shape}")
+    if ranges.shape != (n_rays,):
+        problems.append(f"ranges {ranges.shape}")
+    if problems:
+        raise ValueError(
+            "observation builder: expected forecast positions float64 "
+            f"({f}, {PREDICTION_LENGTH}, 2), action_probs float64 ({f}, {PREDICTION_LENGTH}, "
+            f"{N_ACTIONS}) or none, people (M, 7), ranges ({n_rays},); got " + ", ".join(problems)
+        )
+
+
 class RobotObservation:
     """Owns the observation space and builds each observation into a fresh float32 buffer
     (one compiled pass, :func:`_fill`)."""
@@ -308,6 +342,7 @@ class RobotObservation:
             rows = np.asarray(forecast_rows, dtype=np.int64)
         else:
             positions, probs, rows = self._no_positions, None, self._no_rows
+        _check_kernel_inputs(positions, probs, rows, people, ranges, self.schema.n_rays)
         px, py = pos.tolist()
         (gx, gy), (vx, vy) = goal.tolist(), velocity.tolist()
         wrapped = (heading + math.pi) % (2 * math.pi) - math.pi

@@ -19,7 +19,7 @@ import numpy as np
 
 from envs.config import EnvConfig
 from envs.episode_log import EpisodeRecorder
-from envs.forecast_inputs import Forecast, ObservedBatch, forecast_inputs, get_predictor
+from envs.forecast_inputs import Forecast, ForecastGuard, ObservedBatch, get_predictor
 from envs.observation import ObservationSchema, Observed, RobotObservation
 from envs.reward import reward_terms, weigh
 from envs.robot import RobotState, make_robot_model
@@ -133,6 +133,7 @@ class WarehouseNavEnv(gym.Env):
             import_pygame()  # fail now, naming the extra, not at the first frame
         self.recordings, self.layout = resolve_scene(config, scene_layout, scene_recordings)
         self.predictor = get_predictor(config.predictor)
+        self.forecast_guard = ForecastGuard(self.predictor, self.layout.bounds, config.dt)
         check_action_labels(
             self.predictor.name, self.predictor.needs_actions, self.recordings, config.data
         )
@@ -231,7 +232,7 @@ class WarehouseNavEnv(gym.Env):
         self.recorder.record_contacts(world.pop_contacts(), world.pop_min_distances(), step=0)
         self._done = False
         batch, rows = self.forecast_inputs()
-        forecast = self.predictor.predict(batch) if batch is not None else None
+        forecast = self.forecast_guard.predict(self.predictor, batch)
         obs = self._observe(forecast, rows)
         self.planned_path = None
         if self.render_mode == "human":
@@ -249,7 +250,7 @@ class WarehouseNavEnv(gym.Env):
         terminated/truncated → info."""
         self.advance(action)
         batch, rows = self.forecast_inputs()
-        forecast = self.predictor.predict(batch) if batch is not None else None
+        forecast = self.forecast_guard.predict(self.predictor, batch)
         return self.finish_step(forecast, rows)
 
     # The three phases of step(), public so that a vectorised env can batch the forecasts
@@ -284,7 +285,7 @@ class WarehouseNavEnv(gym.Env):
     def forecast_inputs(self) -> tuple[ObservedBatch | None, np.ndarray]:
         """Phase 2 input: see :func:`envs.forecast_inputs.forecast_inputs`."""
         assert self._world is not None
-        return forecast_inputs(
+        return self.forecast_guard.inputs(
             self.index,
             self.grid_index,
             self.config.min_history,
@@ -347,6 +348,7 @@ class WarehouseNavEnv(gym.Env):
         g = min(self.grid_index, self.recording.n_steps - 1)
         # = self._world.ray_distances(position, ray_angles + heading, ray_range)
         ranges = self._rays.cast(np.asarray(robot.position, dtype=np.float64), robot.heading)
+        forecast = self.forecast_guard.check(forecast, rows, self.recorder)
         obs, observed = self.observation.observe(
             self.index.grid,
             self.index.actions,

@@ -21,9 +21,21 @@ from thor_sim.data.vocab import ACTIONS, NO_ACTION
 N_GLOBAL_ACTIONS: Final[int] = len(ACTIONS)
 
 
+class ForecastContractError(ValueError):
+    """A predictor's output breaks the forecast contract (:mod:`predictors.contract`); a
+    user error (exit code 2, or a failed episode in a sweep) whose message names the
+    predictor where it is known."""
+
+
 @dataclass(frozen=True)
 class ObservedBatch:
     """B observed tracklets, the input of every predictor.
+
+    In the env T_obs is always 8 and nothing is NaN: a person tracked for fewer than 8
+    consecutive steps (just appeared, or back from a tracking gap) has the steps before
+    the first tracked one padded with that first position, velocity 0 and its action;
+    ``observed`` tells the real steps from the padding. The arrays may be read-only:
+    predictors must not write into them.
 
     Attributes:
         positions: (B, T_obs, 2) [m].
@@ -34,6 +46,9 @@ class ObservedBatch:
         future_positions: (B, T_pred, 2) logged future [m]; only the ``oracle`` reads it.
         future_actions: (B, T_pred) logged future actions (global index or ``NO_ACTION``);
             only the ``oracle`` reads it.
+        observed: (B, T_obs) bool, True where the step is a real observation, False where
+            it is padding (always a run of False before a run of True; the last step is
+            always real). Omitted (None): every step is real; it is then filled in.
     """
 
     positions: np.ndarray
@@ -43,6 +58,7 @@ class ObservedBatch:
     dt: float = TIME_STEP
     future_positions: np.ndarray | None = None
     future_actions: np.ndarray | None = None
+    observed: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pos = self.positions
@@ -75,6 +91,13 @@ class ObservedBatch:
         ):
             raise ValueError(
                 f"ObservedBatch.future_actions must be (B, T_pred), got {self.future_actions.shape}"
+            )
+        if self.observed is None:
+            object.__setattr__(self, "observed", np.ones((b, t), dtype=bool))
+        elif self.observed.shape != (b, t) or self.observed.dtype != np.bool_:
+            raise ValueError(
+                f"ObservedBatch.observed must be a bool array {(b, t)}, got "
+                f"{self.observed.dtype} {self.observed.shape}"
             )
 
     def __len__(self) -> int:
@@ -115,26 +138,37 @@ class ObservedBatch:
 class Forecast:
     """A predictor's output for B agents.
 
+    Where a forecast meets an env it must satisfy the contract of
+    :mod:`predictors.contract` (T_pred = 12, float32/float64, finite exactly when the
+    predictor claims a trajectory, action rows summing to 1 or all zero).
+
     Attributes:
         positions: (B, T_pred, 2) future positions [m]; NaN when the predictor makes no
             trajectory forecast (``none``, ``act``).
         action_probs: (B, T_pred, 14) probabilities over the global ``ACTIONS`` (zeros
-            for actions outside the model's vocabulary), or None when the predictor
-            forecasts no actions.
+            for actions outside the model's vocabulary; an all-zero row: no label), or
+            None when the predictor forecasts no actions.
     """
 
     positions: np.ndarray
     action_probs: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        for field, value in (("positions", self.positions), ("action_probs", self.action_probs)):
+            if not isinstance(value, np.ndarray) and not (
+                field == "action_probs" and value is None
+            ):
+                raise ForecastContractError(
+                    f"Forecast.{field} must be a numpy array, got {type(value).__name__}"
+                )
         if self.positions.ndim != 3 or self.positions.shape[2] != 2:
-            raise ValueError(
+            raise ForecastContractError(
                 f"Forecast.positions must be (B, T_pred, 2), got {self.positions.shape}"
             )
         if self.action_probs is not None:
             expected = (*self.positions.shape[:2], N_GLOBAL_ACTIONS)
             if self.action_probs.shape != expected:
-                raise ValueError(
+                raise ForecastContractError(
                     f"Forecast.action_probs has shape {self.action_probs.shape}, expected {expected}"
                 )
 

@@ -198,6 +198,42 @@ def _data_has_action_labels(config: Any, src: str) -> bool:
         raise _refused(f"{src}: env.data {config.data!r}", exc) from None
 
 
+def _probe(predictor: Any, config: Any, sweep: SweepConfig, where: str) -> None:
+    """Run ``predictor`` once on a probe batch of the sweep's data and check its forecast
+    (:func:`envs.forecast_probe.probe_predictor`); log its per-call time and the projected
+    predictor time of the sweep (a warning above ``SLOW_CALL_SECONDS`` per call)."""
+    from envs.forecast_probe import SLOW_CALL_SECONDS, probe_batch, probe_predictor
+
+    try:
+        batch = probe_batch(config, bool(predictor.needs_future))
+    except _USER_ERRORS:
+        return  # the data's own problem: the env built below reports it, naming env.data
+    try:
+        probe = probe_predictor(predictor, config, batch)
+    except _CAUGHT as exc:
+        raise _refused(where, exc) from None
+    calls = (config.max_steps + 1) * sweep.n_episodes * len(sweep.policies)
+    calls *= len(sweep.variant_names)
+    projected = probe.seconds * calls
+    message = (
+        f"{where}: {probe.seconds * 1e3:.3g} ms per call on a probe batch of "
+        f"{probe.n_people} people; at most {calls} calls, about {projected:.3g} s of "
+        "predictor time for this sweep"
+    )
+    if probe.slow:
+        logger.warning("%s (slow: more than %g ms per call)", message, SLOW_CALL_SECONDS * 1e3)
+    else:
+        logger.info("%s", message)
+    if probe.n_implausible:
+        logger.warning(
+            "%s: %d of %d probe forecasts are implausible (counted per episode in "
+            "n_forecasts_implausible, used as given)",
+            where,
+            probe.n_implausible,
+            probe.n_people,
+        )
+
+
 def preflight(sweep: SweepConfig) -> SweepIdentity:
     """Resolve and try everything the sweep names; raises :class:`SweepError` on the
     first problem (naming the sweep key), else returns the sweep's identity."""
@@ -256,6 +292,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
                     "none; their actions are unknown): drop the predictor or use one that "
                     "does not need actions (e.g. cvm, tf, tf-agent, mtl-agent)"
                 )
+        _probe(predictor, config, sweep, f"{src}: predictors[{i}] {spec!r}")
         predictors[spec] = digest(desc)
         descriptions["predictor"][predictors[spec]] = desc
 

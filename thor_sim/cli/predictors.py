@@ -1,4 +1,4 @@
-"""`thor-sim predictors` commands: list, train, eval, cv."""
+"""`thor-sim predictors` commands: list, train, eval, cv, defaults, check."""
 
 from __future__ import annotations
 
@@ -220,3 +220,51 @@ def defaults(
                 typer.echo(f"{name:<18} {path} ({out[name]['seconds']:.1f} s)")
         if json_out:
             print_json({"checkpoints": out})
+
+
+@app.command()
+def check(
+    spec: Annotated[
+        str, typer.Argument(help="Predictor: registry name, checkpoint path or module:Class.")
+    ],
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="Recordings to probe with (default: the built-in warehouse)."),
+    ] = None,
+    json_out: JsonOption = False,
+) -> None:
+    """Run the forecast contract on a probe batch (for plugin authors): the busiest step of
+    the data, exactly as the env asks; a broken rule is an error naming the predictor."""
+    with user_errors(ValueError):
+        from envs.config import EnvConfig
+        from envs.forecast_probe import SLOW_CALL_SECONDS, probe_predictor
+        from predictors.contract import MAX_PLAUSIBLE_SPEED, ROOM_MARGIN
+        from predictors.registry import get_predictor
+
+        predictor = get_predictor(spec)
+        config = EnvConfig.from_kwargs(predictor="none", data=None if data is None else str(data))
+        probe = probe_predictor(predictor, config)
+        report = {"spec": spec, "ok": True, **probe.to_dict()}
+        if json_out:
+            print_json(report)
+            return
+        typer.echo(
+            f"{spec} ({probe.name}): forecast contract ok on {probe.n_people} people "
+            f"(recording {probe.recording!r}, step {probe.step}); "
+            f"{probe.seconds * 1e3:.3g} ms per call; "
+            f"{probe.n_implausible} implausible forecasts"
+        )
+        if probe.slow:
+            typer.echo(
+                f"warning: slower than {SLOW_CALL_SECONDS * 1e3:g} ms per call: the "
+                "predictor will dominate an evaluation's time",
+                err=True,
+            )
+        if probe.n_implausible:
+            typer.echo(
+                f"warning: {probe.n_implausible} of {probe.n_people} forecasts imply a step "
+                f"faster than {MAX_PLAUSIBLE_SPEED:g} m/s or leave the room by more than "
+                f"{ROOM_MARGIN:g} m (used as given, counted per episode in "
+                "n_forecasts_implausible)",
+                err=True,
+            )

@@ -226,6 +226,10 @@ class EpisodeLog:
             they were simulated (``human_model: reactive``; then ``people_positions`` are
             the simulated ones), NaN exactly where ``people_positions`` is. None: the
             people followed the log (``people_positions`` are the logged ones).
+        n_forecasts_expected: forecasts asked of the predictor (one per person with
+            enough history per state), or None when unknown (a log built without the env).
+        n_forecasts_implausible: of them, forecasts implying a step speed or a position
+            no person reaches (``predictors.contract``), or None when unknown.
     """
 
     dt: float
@@ -246,6 +250,8 @@ class EpisodeLog:
     forecasts: ForecastLog | None = None
     people_min_distances: np.ndarray | None = None
     people_logged_positions: np.ndarray | None = None
+    n_forecasts_expected: int | None = None
+    n_forecasts_implausible: int | None = None
 
     def __post_init__(self) -> None:
         dt = float(self.dt)

@@ -54,8 +54,13 @@ def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
     realised = inside.all(axis=1) & np.isfinite(truth[..., 0]).all(axis=1)
     diff = fc.positions - truth
     # ‖diff‖ over the last axis, as np.linalg.norm computes it (sqrt of x² + y²), without
-    # its slow reduction over an axis of length 2.
-    error = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])  # (F, H)
+    # its slow reduction over an axis of length 2; where x² + y² overflows (an absurd
+    # forecast, e.g. 1e200 m) np.hypot gives the finite error instead of inf.
+    with np.errstate(over="ignore"):
+        error = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])  # (F, H)
+    overflow = np.isinf(error) & np.isfinite(diff).all(axis=-1)
+    if overflow.any():
+        error[overflow] = np.hypot(diff[..., 0], diff[..., 1])[overflow]
     true_actions = np.where(inside, log.people_actions.reshape(-1).take(flat), -1)
     predicted = None
     if fc.action_probs is not None:  # argmax over a 2-D view is ~2x faster than over axis 2
@@ -86,6 +91,32 @@ def _action_pairs(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray] | None:
 def n_forecasts_total(log: EpisodeLog) -> int:
     """Number of forecasts made (one per person per forecasting state)."""
     return 0 if log.forecasts is None else log.forecasts.n_forecasts
+
+
+@register_metric("n_forecasts_expected")
+def n_forecasts_expected(log: EpisodeLog) -> int | None:
+    """Number of forecasts asked of the predictor (one per person with enough history per
+    forecasting state); None when the log does not say (built without the env)."""
+    return log.n_forecasts_expected
+
+
+@register_metric("forecast_coverage")
+def forecast_coverage(log: EpisodeLog) -> float | None:
+    """Delivered / expected forecasts: ``n_forecasts_total / n_forecasts_expected`` (1 for
+    a trajectory predictor, which must forecast everyone it is asked about; 0 for
+    ``none``); None when nothing was expected or the log does not say."""
+    expected = log.n_forecasts_expected
+    if not expected:
+        return None
+    return n_forecasts_total(log) / expected
+
+
+@register_metric("n_forecasts_implausible")
+def n_forecasts_implausible(log: EpisodeLog) -> int | None:
+    """Number of forecasts implying a step faster than ``predictors.contract.MAX_PLAUSIBLE_SPEED``
+    or a position far outside the room (used as given; see ``docs/plugins.md``); None
+    when the log does not say."""
+    return log.n_forecasts_implausible
 
 
 @register_metric("n_forecasts")
