@@ -46,12 +46,20 @@ def _worker(
             cmd, data = remote.recv()
             if cmd == "step":
                 venv.step_async(data)
-                remote.send(venv.step_wait())
+                try:
+                    remote.send(venv.step_wait())
+                except ValueError as exc:  # e.g. a forecast breaking the contract
+                    remote.send(exc)  # the parent raises it: training stops with it
+                    continue
                 # idle until the next actions: draw the next episodes ahead
                 venv.prepare_resets(stop=remote.poll)
             elif cmd == "reset":
                 venv._seeds = list(data)  # noqa: SLF001 - the seeds of the next reset
-                obs = venv.reset()
+                try:
+                    obs = venv.reset()
+                except ValueError as exc:
+                    remote.send(exc)
+                    continue
                 remote.send((obs, list(venv.reset_infos)))
             elif cmd == "get_attr":
                 remote.send(venv.get_attr(*data))
@@ -64,6 +72,14 @@ def _worker(
     finally:
         venv.close()
         remote.close()
+
+
+def _received(message: Any) -> Any:
+    """A shard's answer; an error the shard sent back (a user error in one of its envs)
+    is raised here with its one-line message."""
+    if isinstance(message, BaseException):
+        raise message
+    return message
 
 
 class ShardedVecEnv(VecEnv):
@@ -126,7 +142,7 @@ class ShardedVecEnv(VecEnv):
         parts = [self.local.reset()]
         infos = list(self.local.reset_infos)
         for remote in self.remotes:
-            obs, shard_infos = remote.recv()
+            obs, shard_infos = _received(remote.recv())
             parts.append(obs)
             infos.extend(shard_infos)
         self.reset_infos = infos
@@ -147,7 +163,7 @@ class ShardedVecEnv(VecEnv):
         results = [self.local.step_wait()]
         # while the other shards finish: draw this shard's next episodes ahead
         self.local.prepare_resets(stop=lambda: all(r.poll() for r in self.remotes))
-        results.extend(remote.recv() for remote in self.remotes)
+        results.extend(_received(remote.recv()) for remote in self.remotes)
         obs, rews, dones, infos = zip(*results, strict=True)
         return (
             np.concatenate(obs),

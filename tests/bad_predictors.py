@@ -229,6 +229,16 @@ class Raises(_Base):
         raise RuntimeError("model exploded")
 
 
+class NaNInWorkers(_Base):
+    def predict(self, batch):
+        import multiprocessing
+
+        out = self.positions(batch)
+        if multiprocessing.parent_process() is not None:  # only in a training shard
+            out[:] = np.nan
+        return Forecast(positions=out)
+
+
 class FastNaN(_Base):
     calls = 0
 

@@ -203,3 +203,20 @@ def test_probe_names_the_predictor_of_a_raising_or_wrong_predict():
         probe_predictor(Wrong(lambda b, p: (_ for _ in ()).throw(RuntimeError("x"))), config)
     with pytest.raises(ForecastContractError, match="got float16"):
         probe_predictor(Wrong(lambda b, p: Forecast(p.astype(np.float16))), config)
+
+
+def test_a_bad_slice_in_a_training_shard_stops_training_with_its_message(tmp_path, monkeypatch):
+    """A ShardedVecEnv worker whose env gets a contract-breaking forecast sends the error
+    back: the parent raises it (before: the worker died and the parent saw EOFError)."""
+    from agents.vec import make_vec_env
+
+    monkeypatch.syspath_prepend(str(_plugin_dir(tmp_path)))
+    monkeypatch.chdir(tmp_path)
+    config = {"time_limit": 4.0, "n_people": 4, "n_rays": 8, "predictor": "bad_plugin:NaNInWorkers"}
+    with pytest.raises(ForecastContractError, match="^predictor 'plugin-bad': positions of person"):
+        venv = make_vec_env(config, 2, seed=0, n_workers=2)
+        try:
+            venv.reset()
+            venv.step(np.zeros((2, 2)))
+        finally:
+            venv.close()
