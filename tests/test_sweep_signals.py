@@ -243,3 +243,62 @@ def test_a_signal_stops_a_one_worker_sweep_and_a_rerun_matches(tmp_path, signum,
     assert {e: r["metrics"] for e, r in resumed.items()} == {
         e: r["metrics"] for e, r in uninterrupted.items()
     }
+
+
+SLOW_IMPORT = """
+import pathlib
+import time
+
+pathlib.Path("importing").touch()
+try:
+    time.sleep(120)
+except BaseException as exc:  # a plugin that turns the interruption into its own error
+    if {swallow}:
+        raise RuntimeError("plugin cleanup failed") from exc
+    raise
+"""
+
+
+@pytest.mark.parametrize("swallow", [False, True])
+@pytest.mark.parametrize("check", [False, True])
+def test_a_signal_during_the_preflight_is_the_sweeps_interruption(tmp_path, swallow, check):
+    """The handler is installed before the preflight, and the flag (not the exception
+    type) decides: SIGTERM while a plugin imports exits 143, even when the plugin turns the
+    interruption into another exception; nothing is written."""
+    (tmp_path / "slow_import.py").write_text(SLOW_IMPORT.format(swallow=swallow))
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(
+        yaml.safe_dump(
+            {
+                "predictors": ["slow_import:P"],
+                "policies": ["goal-seeker"],
+                "n_episodes": 2,
+                "gif": False,
+            }
+        )
+    )
+    cmd = [sys.executable, "-m", "thor_sim.cli.main", "evaluate", str(sweep)]
+    cmd += ["--out", str(tmp_path / "out"), *(["--check"] if check else [])]
+    proc = subprocess.Popen(
+        cmd,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "importing").exists() and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        stderr = proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert "interrupted by SIGTERM" in stderr, stderr
+    assert "error:" not in stderr and "Traceback" not in stderr, stderr
+    assert not (tmp_path / "out").exists()

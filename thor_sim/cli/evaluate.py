@@ -9,7 +9,8 @@ from typing import Annotated, Any
 
 import typer
 
-from thor_sim.cli.common import EXIT_FAILURES, print_json, user_errors
+from thor_sim.cli.common import EXIT_FAILURES, print_json, user_error, user_errors
+from thor_sim.errors import is_path_error
 
 MAX_LISTED_FAILURES = 10
 """Failed episodes listed on stderr (all of them are in report.md and episodes.jsonl)."""
@@ -101,7 +102,13 @@ def evaluate(
                 err=True,
             )
             raise typer.Exit(code=128 + exc.signum) from None
-        write_report(result, full=not no_report)
+        try:
+            write_report(result, full=not no_report)
+        except OSError as exc:
+            if not is_path_error(exc):
+                raise
+            name = f" {exc.filename}" if exc.filename else ""
+            user_error(f"--out {out}: cannot write the report{name} ({exc.strerror or exc})")
     if json_out:
         print_json(result.as_dict())
     else:
