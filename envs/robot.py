@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from envs.config import EnvConfig
+from thor_sim.data.errors import fmt_value
 from thor_sim.data.model import PREDICTION_LENGTH
 
 
@@ -54,7 +55,13 @@ class RobotState:
 
 def check_action(action: np.ndarray) -> tuple[float, float]:
     """Validate an action: shape (2,), finite; returns it clipped to [-1, 1] as two floats."""
-    a = np.asarray(action, dtype=np.float64)
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"action must be two numbers (an array of shape (2,)), got "
+            f"{type(action).__name__} {fmt_value(action)}"
+        ) from None
     if a.shape != (2,):
         raise ValueError(f"action must have shape (2,), got {a.shape}")
     a0, a1 = a.tolist()

@@ -22,7 +22,6 @@ Spec fields (YAML or JSON mapping):
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from dataclasses import dataclass, field
@@ -30,7 +29,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from envs.config import (
     EnvConfig,
@@ -41,6 +39,8 @@ from envs.config import (
     strict_str,
 )
 from envs.rollout import action_list_actor, policy_actor, rollout
+from thor_sim.config_paths import resolve_beside
+from thor_sim.yaml_io import YamlError, parse_json, parse_yaml, read_text
 
 REQUIRED = ("recording", "start_time", "time_limit", "robot_start", "goal")
 ALIASES = {"duration": "time_limit"}
@@ -228,15 +228,24 @@ def _parse_fields(raw: dict[str, Any], source: str) -> EpisodeSpec:
 
 
 def load_spec(path: str | Path) -> EpisodeSpec:
-    """Read an episode spec file (``.yaml``/``.yml``/``.json``)."""
+    """Read an episode spec file (``.yaml``/``.yml``/``.json``; duplicate keys refused).
+
+    ``data`` and ``layout`` are relative to the spec file
+    (:func:`thor_sim.config_paths.resolve_beside`).
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"episode spec {path} not found")
-    text = path.read_text()
     try:
-        raw = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        raise SpecError(f"{path}: not valid {path.suffix.lstrip('.') or 'YAML'}: {exc}") from None
+        text = read_text(path)
+        raw = parse_json(text, str(path)) if path.suffix == ".json" else parse_yaml(text, str(path))
+    except YamlError as exc:
+        what = "" if exc.not_text else f"not valid {'JSON' if path.suffix == '.json' else 'YAML'}: "
+        raise SpecError(f"{path}: {what}{exc.reason}") from None
+    if isinstance(raw, dict):
+        for key in ("data", "layout"):
+            if isinstance(raw.get(key), str):
+                raw[key] = resolve_beside(raw[key], path, key)
     return parse_spec(raw, source=str(path))
 
 
@@ -272,6 +281,8 @@ def run_spec(
             for an ``actions`` spec.
         render: collect ``rgb_array`` frames.
     """
+    from envs.episode_checks import check_window
+    from envs.sources import find_recording
     from envs.warehouse_nav import WarehouseNavEnv
     from thor_sim.data.errors import DataError
 
@@ -279,6 +290,10 @@ def run_spec(
         raise SpecError(f"{spec.source}: policy {spec.policy!r} was not resolved")
     try:
         env = WarehouseNavEnv(config=spec.env_config(), render_mode="rgb_array" if render else None)
+        rec = find_recording(env.recordings, spec.recording)
+        start = int(round((spec.start_time - rec.times[0]) / rec.dt))
+        if 0 <= start < rec.n_steps and abs(rec.times[start] - spec.start_time) <= rec.dt / 4:
+            check_window(rec, start, env.config, refuse=True)  # the whole episode must fit
         obs, _ = env.reset(seed=spec.seed)
     except (KeyError, DataError, ValueError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc

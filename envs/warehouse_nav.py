@@ -18,6 +18,8 @@ import gymnasium as gym
 import numpy as np
 
 from envs.config import EnvConfig
+from envs.env_render import RenderMixin
+from envs.episode_checks import ResetNeeded, check_reachable, check_reset_arguments, check_window
 from envs.episode_log import EpisodeRecorder
 from envs.forecast_inputs import Forecast, ForecastGuard, ObservedBatch, get_predictor
 from envs.observation import ObservationSchema, Observed, RobotObservation
@@ -36,7 +38,7 @@ from thor_sim.world.static_map import static_map
 RESET_OPTIONS = frozenset({"recording", "start_time", "robot_start", "goal"})
 
 
-class WarehouseNavEnv(gym.Env):
+class WarehouseNavEnv(RenderMixin, gym.Env):
     """A mobile robot crosses the THÖR-MAGNI warehouse among replayed people.
 
     ## Description
@@ -156,6 +158,9 @@ class WarehouseNavEnv(gym.Env):
         ``success``, ``timeout`` and ``collision`` (the training envs, which read nothing
         else, skip the ~1 ms report per episode)."""
         self._world: ReplayWorld | None = None
+        self._done = True  # no episode yet: step() needs reset() first
+        if config.robot_start is not None and config.goal is not None:
+            check_reachable(self.layout, config.robot_start, config.goal, config.robot_radius)
         self._worlds: dict[int, ReplayWorld] = {}
         self._prepared: AheadDraw | None = None  # drawn ahead by prepare_reset
         # Per recording index: grid step → the log-only forecast inputs (immutable).
@@ -202,6 +207,7 @@ class WarehouseNavEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         prepared, self._prepared = self._prepared, None
+        check_reset_arguments(seed, options, RESET_OPTIONS)
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - RESET_OPTIONS
@@ -214,6 +220,8 @@ class WarehouseNavEnv(gym.Env):
             episode = self.sampler.sample(self.np_random, options)
         rec, position, heading = episode.recording, episode.position, episode.heading
         c = self.config
+        if options.get("start_time", c.start_time) is not None:
+            check_window(rec, episode.start_index, c, refuse=False)
         world = self._world = self._world_for(rec)
         self.index: RecordingIndex = world.index
         self._t0 = float(rec.times[episode.start_index])
@@ -257,11 +265,13 @@ class WarehouseNavEnv(gym.Env):
     # of many envs into one predictor call (see agents.vec).
     def advance(self, action: np.ndarray) -> None:
         """Phase 1: apply the action and run the physics substeps with people replayed."""
+        if self._world is None:
+            raise ResetNeeded("step() called before reset(): call reset() first")
         if self._done:
-            raise RuntimeError("step() called after the episode ended; call reset()")
+            raise ResetNeeded("step() called after the episode ended; call reset()")
         world = self._world
         assert world is not None
-        velocity, turn, speed = self.robot_model.command(np.asarray(action), self.robot)
+        velocity, turn, speed = self.robot_model.command(action, self.robot)
         world.set_robot_velocity(velocity, turn)
         world.advance(self.config.dt)
         self.steps += 1
@@ -395,17 +405,6 @@ class WarehouseNavEnv(gym.Env):
         """The per-episode report (see :func:`thor_sim.metrics.compute_episode_metrics`)."""
         return compute_episode_metrics(self.episode_log(success=success, timeout=timeout))
 
-    def set_planned_path(self, path: np.ndarray | None) -> None:
-        """The path the policy plans, (T, 2) world-frame [m] or None, drawn in the next
-        frames (render loops pass a policy's ``planned_path`` after each ``predict``)."""
-        if path is None:
-            self.planned_path = None
-            return
-        arr = np.asarray(path, dtype=float)
-        if arr.ndim != 2 or arr.shape[1] != 2:
-            raise ValueError(f"planned_path must be a (T, 2) array [m], got shape {arr.shape}")
-        self.planned_path = arr.copy()
-
     def end_episode(self, *, timeout: bool = True) -> dict[str, Any]:
         """End the episode from outside (a wrapper's truncation, e.g. gymnasium's
         ``TimeLimit``) and return its report; later ``step`` calls need a ``reset``.
@@ -418,29 +417,6 @@ class WarehouseNavEnv(gym.Env):
             raise RuntimeError("end_episode() needs a running episode; call reset()")
         self._done = True
         return self.episode_metrics(success=False, timeout=timeout)
-
-    def render(self) -> np.ndarray | None:
-        """``rgb_array``: the frame (H, W, 3) uint8; ``human``: show it in a pygame window
-        paced to ``metadata["render_fps"]`` (also done by every reset and step) and return
-        None. The frame shows the people coloured by action, each forecast from its person
-        in that colour with the logged future dashed beside it, the robot with its trail,
-        goal and :attr:`planned_path`, and the contacts so far."""
-        if self.render_mode is None:
-            return None
-        frame = self._render_frame()
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._window is None:
-            from thor_sim.world.render_window import FrameWindow
-
-            self._window = FrameWindow(self.metadata["render_fps"], "thor-sim WarehouseNav-v1")
-        self._window.show(frame)
-        return None
-
-    def _render_frame(self) -> np.ndarray:
-        from envs.frame import env_frame
-
-        return env_frame(self)
 
     def close(self) -> None:
         if self._window is not None:

@@ -38,8 +38,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
-import yaml
-
 from agents.sweep.cells import (
     Cell,
     EpisodeTask,
@@ -50,6 +48,8 @@ from agents.sweep.cells import (
     SweepError,
     _parse_reference,
 )
+from thor_sim.config_paths import resolve_beside
+from thor_sim.yaml_io import YamlError, read_yaml
 
 SWEEP_KEYS: Final[frozenset[str]] = frozenset(
     {"predictors", "policies", "n_episodes", "seed", "env", "gif", "variants", "reference"}
@@ -176,6 +176,24 @@ class SweepConfig:
         """The cells that ``cell`` is compared with pair by pair, one per ``reference``
         (see the module docstring), without ``cell`` itself and without repeats."""
         return [r for r in dict.fromkeys(self._reference_cells(cell)) if r != cell]
+
+    def comparison_pairs(self) -> list[tuple[Cell, Cell]]:
+        """Every (cell, reference) pair compared, in sweep order, each unordered pair once:
+        when two cells are each other's reference (``reference: [none, cvm]`` makes
+        ``none`` the reference of ``cvm`` and ``cvm`` that of ``none``), the pair whose
+        reference comes from the earlier ``reference`` entry is kept (cvm vs none), its
+        mirror dropped; sweep order breaks a tie."""
+        cells = self.cells()
+        best: dict[frozenset[Cell], tuple[tuple[int, int], tuple[Cell, Cell]]] = {}
+        for order, cell in enumerate(cells):
+            for k, ref in enumerate(self._reference_cells(cell)):
+                if ref == cell:
+                    continue
+                key, rank = frozenset((cell, ref)), (k, order)
+                if key not in best or rank < best[key][0]:
+                    best[key] = (rank, (cell, ref))
+        kept = {pair for _, pair in best.values()}
+        return [(c, r) for c in cells for r in self.references_of(c) if (c, r) in kept]
 
     def reference_of(self, cell: Cell) -> Cell:
         """The cell of the first ``reference`` (or the default) for ``cell``."""
@@ -349,18 +367,23 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
 
 
 def load_sweep(path: str | Path) -> SweepConfig:
-    """Read and validate a sweep YAML file."""
+    """Read and validate a sweep YAML file (duplicate keys refused, errors on one line).
+
+    ``env.data`` and ``env.layout`` are relative to the sweep file
+    (:func:`thor_sim.config_paths.resolve_beside`).
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"sweep file {path} does not exist or is not a file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise SweepError(
-            f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})"
-        ) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SweepError(f"{path}: invalid YAML ({exc})") from None
+        data = read_yaml(path)
+    except YamlError as exc:
+        what = "" if exc.not_text else "invalid YAML: "
+        raise SweepError(f"{path}: {what}{exc.reason}") from None
+    if isinstance(data, Mapping) and isinstance(data.get("env"), Mapping):
+        env = dict(data["env"])
+        for key in ("data", "layout"):
+            if isinstance(env.get(key), str):
+                env[key] = resolve_beside(env[key], path, f"env.{key}")
+        data = {**data, "env": env}
     return parse_sweep(data, source=str(path))

@@ -13,7 +13,8 @@ only where both episodes reached the goal). For each comparison:
 - binary metrics: ``n01`` (reference false, cell true), ``n10`` (reference true, cell
   false) and the exact McNemar p-value, a two-sided binomial test of n01 against
   n01 + n10 at 1/2 (1 when there is no discordant pair); ``p_holm`` is that p-value
-  Holm-adjusted over every McNemar test of the sweep; ``pairs_needed`` the paired
+  Holm-adjusted over every McNemar test reported (each unordered pair of cells is
+  compared once); ``pairs_needed`` the paired
   episodes a significant result would need at the observed discordant rates
   (:func:`mcnemar_pairs_needed`; empty when the rates are equal).
 """
@@ -285,16 +286,16 @@ def paired_comparisons(
     records: Sequence[Mapping[str, Any]],
     metrics: Sequence[str] = PAIRED_METRICS,
 ) -> list[Comparison]:
-    """Every cell of the sweep against each of its references
-    (:meth:`SweepConfig.references_of`; a cell is never compared with itself) on each
-    metric, in sweep order, with Holm-adjusted McNemar p-values over all the binary
-    comparisons."""
+    """Every cell of the sweep against each of its references on each metric, in sweep
+    order: each unordered pair of cells once (:meth:`SweepConfig.comparison_pairs`; a cell
+    is never compared with itself, a pair's mirror is dropped), with McNemar p-values
+    Holm-adjusted over the binary comparisons returned (the rows of ``paired.csv``)."""
     by_cell: dict[Cell, dict[int, Mapping[str, Any]]] = {}
     for r in records:
         cell = (r["predictor"], r["policy"], r.get("variant", ""))
         by_cell.setdefault(cell, {})[int(r["episode"])] = r
     out: list[Comparison] = []
-    for cell, ref in ((c, r) for c in sweep.cells() for r in sweep.references_of(c)):
+    for cell, ref in sweep.comparison_pairs():
         for metric in metrics:
             out.append(
                 compare(

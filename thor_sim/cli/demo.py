@@ -47,7 +47,6 @@ def demo(
     import logging
     import time
 
-    import yaml
     from rich.console import Console
 
     from agents.report import write_report
@@ -57,6 +56,7 @@ def demo(
     from thor_sim.cli.evaluate import command_line, exit_on_failures
     from thor_sim.data.builtin import default_data_dir, default_tracklets
     from thor_sim.synthetic.calibration import calibration_table
+    from thor_sim.yaml_io import read_yaml
 
     console = Console(stderr=True)
     logging.basicConfig(level=logging.WARNING)
@@ -77,7 +77,7 @@ def demo(
             checkpoints[name] = str(default_checkpoint(name, config=TrainConfig(progress=True)))
             console.print(f"    {name}: {checkpoints[name]}")
         console.print(f"[bold]3/3[/] evaluation sweep → {out}")
-        raw = yaml.safe_load(demo_sweep_path().read_text())
+        raw = read_yaml(demo_sweep_path())
         if episodes is not None:
             raw["n_episodes"] = episodes
         sweep = parse_sweep(raw, source=str(demo_sweep_path()))

@@ -39,9 +39,8 @@ def parse_env_overrides(items: list[str] | None) -> dict[str, Any]:
     (``goal=12``, ``terminate_on_collision=maybe``) and bad YAML are a ValueError naming
     the item and the expected type.
     """
-    import yaml
-
     from envs.config import EnvConfig
+    from thor_sim.yaml_io import YamlError, parse_yaml
 
     overrides: dict[str, Any] = {}
     for item in items or []:
@@ -50,10 +49,9 @@ def parse_env_overrides(items: list[str] | None) -> dict[str, Any]:
         if not sep or not key:
             raise ValueError(f"--env expects KEY=VALUE, got {item!r}")
         try:
-            parsed = yaml.safe_load(value)
-        except yaml.YAMLError as exc:
-            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-            raise ValueError(f"--env {item}: VALUE is not a YAML value ({problem})") from None
+            parsed = parse_yaml(value, "--env")
+        except YamlError as exc:
+            raise ValueError(f"--env {item}: VALUE is not a YAML value ({exc.reason})") from None
         try:
             overrides[key] = EnvConfig.check_override(key, parsed)
         except (TypeError, ValueError) as exc:
@@ -64,7 +62,7 @@ def parse_env_overrides(items: list[str] | None) -> dict[str, Any]:
 def parse_imitation(steps: int, items: list[str] | None) -> dict[str, Any] | None:
     """``--imitation-steps`` and ``--imitation KEY=VALUE`` items → ``TrainConfig.imitation``
     (None when ``steps`` is 0); VALUEs are YAML scalars, checked by ImitationConfig."""
-    import yaml
+    from thor_sim.yaml_io import YamlError, parse_yaml
 
     if not steps:
         if items:
@@ -79,9 +77,11 @@ def parse_imitation(steps: int, items: list[str] | None) -> dict[str, Any] | Non
         if key == "demo_steps":
             raise ValueError("set the demonstration steps with --imitation-steps")
         try:
-            settings[key] = yaml.safe_load(value)
-        except yaml.YAMLError:
-            raise ValueError(f"--imitation {item}: VALUE is not a YAML value") from None
+            settings[key] = parse_yaml(value, "--imitation")
+        except YamlError as exc:
+            raise ValueError(
+                f"--imitation {item}: VALUE is not a YAML value ({exc.reason})"
+            ) from None
     return settings
 
 

@@ -102,7 +102,8 @@ def obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> Obstacl
 
 
 def warn_obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> ObstacleOverlap:
-    """:func:`obstacle_overlap`, logging a warning with the count when any sample is inside."""
+    """:func:`obstacle_overlap`, logging a warning with the count when any sample is inside
+    (and :func:`warn_outside_walls`)."""
     overlap = obstacle_overlap(recordings, layout)
     if overlap.n_inside and overlap.first is not None:
         name, agent, t, x, y = overlap.first
@@ -119,4 +120,39 @@ def warn_obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> Ob
             fmt_num(round(x, 3)),
             fmt_num(round(y, 3)),
         )
+    warn_outside_walls(recordings, layout)
     return overlap
+
+
+def warn_outside_walls(recordings: Sequence[Recording], layout: Layout) -> int:
+    """Log a warning, like the in-obstacle one, counting the valid logged samples outside
+    the layout's walls (people replayed there cannot meet the robot); returns the count."""
+    n_outside = n_samples = 0
+    first = None
+    for rec in recordings:
+        valid = rec.valid & np.isfinite(rec.positions).all(axis=2)
+        n_samples += int(valid.sum())
+        agents, steps = np.nonzero(valid)
+        outside = ~layout.contains_point(rec.positions[agents, steps])
+        n_outside += int(outside.sum())
+        if first is None and outside.any():
+            k = int(np.argmax(outside))
+            a, s = int(agents[k]), int(steps[k])
+            x, y = rec.positions[a, s]
+            first = (rec.name, rec.ag_ids[a], float(rec.times[s]), float(x), float(y))
+    if first is not None:
+        name, agent, t, x, y = first
+        logger.warning(
+            "%d of %d logged samples (%.1f %%) lie outside the walls of layout %r; first: "
+            "recording %r, agent %r at t = %s s, (%s, %s) m",
+            n_outside,
+            n_samples,
+            100.0 * n_outside / n_samples,
+            layout.name,
+            name,
+            agent,
+            fmt_num(t),
+            fmt_num(round(x, 3)),
+            fmt_num(round(y, 3)),
+        )
+    return n_outside
