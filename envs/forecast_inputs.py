@@ -19,6 +19,7 @@ from predictors.contract import (
     ROOM_MARGIN,
     ForecastContract,
     ForecastContractError,
+    Plausibility,
     count_implausible,
 )
 from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
@@ -37,6 +38,7 @@ __all__ = [
     "ForecastContractError",
     "ForecastGuard",
     "ObservedBatch",
+    "Plausibility",
     "count_implausible",
     "forecast_inputs",
     "get_predictor",
@@ -157,8 +159,7 @@ class ForecastGuard:
 
     def __init__(self, predictor: Any, room: tuple[float, float, float, float], dt: float) -> None:
         self.contract = ForecastContract.of(predictor, PREDICTION_LENGTH)
-        self.room = room
-        self.dt = dt
+        self.plausibility = Plausibility(room, dt)
         self._batch: ObservedBatch | None = None
 
     def inputs(self, *args: Any, **kwargs: Any) -> tuple[ObservedBatch | None, np.ndarray]:
@@ -195,10 +196,9 @@ class ForecastGuard:
         batch = self._batch
         # The first step is measured from the last observed position (the batch the env
         # asked about); without it, from the forecast's own first position.
-        last = batch.positions[:, -1] if batch is not None and len(batch) == n else None
         positions = checked.positions
-        start = positions[:, 0] if last is None else last
-        k = count_implausible(positions, start, self.dt, self.room)
+        history = batch.positions if batch is not None and len(batch) == n else positions[:, :1]
+        k = self.plausibility.count(positions, history)
         if k:
             recorder.n_forecasts_implausible += k
             name = self.contract.name

@@ -50,6 +50,7 @@ __all__ = [
     "ROOM_MARGIN",
     "ForecastContract",
     "ForecastContractError",
+    "Plausibility",
     "check_forecast",
     "count_implausible",
 ]
@@ -88,13 +89,15 @@ def _scan_positions(positions: np.ndarray) -> tuple[int, int]:
 
 @njit(cache=True)
 def _count_implausible(
-    positions: np.ndarray, last: np.ndarray, max_step: float, bounds: np.ndarray
+    positions: np.ndarray, observed: np.ndarray, max_step: float, bounds: np.ndarray
 ) -> int:
     """Rows of ``positions`` (B, H, 2) with a step longer than ``max_step`` [m] (the first
-    from ``last`` (B, 2)) or a position outside ``bounds`` (xmin, ymin, xmax, ymax)."""
+    from the last of ``observed`` (B, T, 2)) or a position outside ``bounds`` (xmin, ymin,
+    xmax, ymax)."""
     n = 0
+    last = observed.shape[1] - 1
     for i in range(positions.shape[0]):
-        px, py = last[i, 0], last[i, 1]
+        px, py = observed[i, last, 0], observed[i, last, 1]
         for t in range(positions.shape[1]):
             x, y = positions[i, t, 0], positions[i, t, 1]
             dx, dy = abs(x - px), abs(y - py)
@@ -104,6 +107,28 @@ def _count_implausible(
                 break
             px, py = x, y
     return n
+
+
+@dataclass(frozen=True)
+class Plausibility:
+    """The implausibility test of forecasts ``dt`` [s] apart in a ``room`` (xmin, ymin,
+    xmax, ymax) [m]: a step faster than :data:`MAX_PLAUSIBLE_SPEED` or a position more
+    than :data:`ROOM_MARGIN` outside the room."""
+
+    room: tuple[float, float, float, float]
+    dt: float
+
+    def __post_init__(self) -> None:
+        x0, y0, x1, y1 = self.room
+        m = ROOM_MARGIN
+        object.__setattr__(self, "_bounds", np.array((x0 - m, y0 - m, x1 + m, y1 + m)))
+        object.__setattr__(self, "_max_step", MAX_PLAUSIBLE_SPEED * self.dt)
+
+    def count(self, positions: np.ndarray, observed: np.ndarray) -> int:
+        """Implausible rows of float64 forecasts ``positions`` (B, H, 2) [m]; the first
+        step is measured from the last step of ``observed`` (B, T, 2) [m] (the observed
+        history, or the forecast's own first position as ``positions[:, :1]``)."""
+        return int(_count_implausible(positions, observed, self._max_step, self._bounds))
 
 
 def count_implausible(
@@ -116,12 +141,9 @@ def count_implausible(
     :data:`MAX_PLAUSIBLE_SPEED` at some step (the first from the last observed position
     ``last`` (B, 2) [m], steps ``dt`` [s] apart) or leave the ``room`` (xmin, ymin, xmax,
     ymax) [m] by more than :data:`ROOM_MARGIN`."""
-    x0, y0, x1, y1 = room
-    m = ROOM_MARGIN
-    bounds = np.array((x0 - m, y0 - m, x1 + m, y1 + m))
     pos = np.asarray(positions, dtype=np.float64)
-    last = np.asarray(last, dtype=np.float64)
-    return int(_count_implausible(pos, last, MAX_PLAUSIBLE_SPEED * dt, bounds))
+    observed = np.asarray(last, dtype=np.float64)[:, None]
+    return Plausibility(room, dt).count(pos, observed)
 
 
 @dataclass(frozen=True)
