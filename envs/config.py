@@ -174,9 +174,12 @@ class EnvConfig:
     Errors name the key, the value and the expected type.
 
     Data and episode sampling:
-        layout: layout file; None = the shipped THÖR-MAGNI lab layout.
+        layout: layout or map file, a shipped layout's name (``thor_magni``) or ``auto``;
+            None = the shipped THÖR-MAGNI lab layout for the built-in data, the manifest's
+            layout for a data set directory, ``auto`` for other data.
         data: recordings path (any format :func:`thor_sim.data.loaders.load_recordings`
-            reads); None = the built-in synthetic warehouse.
+            reads; a data set directory or ``.npz`` recordings replay their continuous
+            recordings); None = the built-in synthetic warehouse.
         recording: recording name to use; None = sampled per episode.
         start_time: episode start on the recording clock [s]; None = sampled.
         robot_start: (x [m], y [m], heading [rad]); None = sampled on free space.
