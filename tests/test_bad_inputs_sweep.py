@@ -111,7 +111,7 @@ def test_unreplayable_data_file_is_refused_in_preflight(tmp_path, calls):
     data = tmp_path / "slow.csv"
     data.write_text("\n".join(rows) + "\n")
     result = evaluate(write(tmp_path, env={"data": str(data)}), "--out", tmp_path / "out")
-    expect(result, 2, "env with predictors[0] 'none'", "slow.csv")
+    expect(result, 2, "env.data '", "slow.csv")  # blamed on the key holding it
     assert calls == []
 
 

@@ -24,6 +24,7 @@ from envs.warehouse_nav import WarehouseNavEnv
 from thor_sim.cli.main import app
 from thor_sim.cli.policy import parse_env_overrides
 from thor_sim.data.errors import DataError
+from thor_sim.data.loaders import load_recordings
 from thor_sim.data.model import Recording
 from thor_sim.world.layout import Layout, Obstacle, default_layout
 from thor_sim.world.layout_io import load_layout
@@ -272,6 +273,23 @@ def test_spec_paths_are_relative_to_the_spec_file(
     assert load_spec(spec).layout == "thor_magni"
 
 
+def test_data_errors_are_blamed_on_env_data(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("Time,x,y\n0,1,2\n")
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(
+        "predictors: [none]\npolicies: [predictive-mpc]\nn_episodes: 1\nenv: {data: bad.csv}\n"
+    )
+    result = runner.invoke(app, ["evaluate", str(sweep), "--out", str(tmp_path / "o"), "--check"])
+    assert result.exit_code == 2
+    # was "policies[0] 'predictive-mpc': bad.csv, ...": the policy read the data first
+    assert result.stderr.startswith(
+        f"error: {sweep}: env.data '{bad}': {bad}: cannot tell the format from the header "
+        "['Time', 'x', 'y']"
+    ), result.stderr
+    assert result.stderr.count("\n") == 1
+
+
 # --------------------------------------------------------------------------- paired
 def _rec(pred: str, episode: int, collision: bool) -> dict:
     return {
@@ -326,6 +344,22 @@ def test_huge_value_gives_a_short_error_line(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert result.stderr.count("\n") == 1 and len(result.stderr) < 500, len(result.stderr)
     assert "(5000003 characters)" in result.stderr and str(bad) in result.stderr
+
+
+def test_far_metre_data_is_not_called_millimetres(tmp_path: Path) -> None:
+    # a walker 1 km from the origin, in metres (the message said "looks like millimetres")
+    rows = ["Time,frame_id,x,y,z,ag_id,data_label"]
+    rows += [f"{0.4 * k:.1f},{40 * k},{1000 + 0.4 * k:.1f},2.0,1.7,Helmet_1,Visitors-Alone"
+             for k in range(12)]  # fmt: skip
+    path = tmp_path / "THOR-Magni_120522_SC3A_R1.csv"
+    path.write_text("\n".join(rows) + "\n")
+    with pytest.raises(DataError) as info:
+        load_recordings(path)
+    assert str(info.value) == (
+        f"{path}, line 2, column 'x': coordinate 1000 is beyond ±100 m: positions must be "
+        "metres with |x|, |y| <= 100 (a file in millimetres: divide x, y, z by 1000; a larger "
+        "site: move its origin into the recorded area)"
+    )
 
 
 def test_mpc_seed_error_names_seed() -> None:

@@ -188,6 +188,28 @@ def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, 
     return data, lay
 
 
+def _load_scene(config: Any, src: str) -> None:
+    """Load and check the recordings and the layout before any predictor or policy uses
+    them (all cached), so that their errors are blamed on ``env.data`` / ``env.layout``
+    (not on the first predictor or policy that happens to read them)."""
+    from envs.sources import get_layout, get_recordings, resolve_scene
+
+    try:
+        get_recordings(config.data)
+    except _CAUGHT as exc:
+        raise _refused(f"{src}: env.data {config.data!r}", exc) from None
+    try:
+        get_layout(config.layout, config.data)
+    except _CAUGHT as exc:
+        raise _refused(f"{src}: env.layout {config.layout!r}", exc) from None
+    try:
+        resolve_scene(config)
+    except _CAUGHT as exc:
+        raise _refused(
+            f"{src}: env (data {config.data!r}, layout {config.layout!r})", exc
+        ) from None
+
+
 def _data_has_action_labels(config: Any, src: str) -> bool:
     """Whether the sweep's recordings carry any action label (loads them, cached)."""
     from envs.sources import get_recordings, has_action_labels
@@ -248,6 +270,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
     env_desc = config.to_dict()
     env_desc.pop("predictor", None)
     data_desc, layout_desc = _data_description(config, src)
+    _load_scene(config, src)
     descriptions: dict[str, dict[str, Any]] = {c: {} for c in ("code", "env", "data", "layout")}
     descriptions.update(predictor={}, policy={})
     shared: dict[str, str] = {}

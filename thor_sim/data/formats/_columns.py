@@ -16,7 +16,7 @@ from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.vocab import AGENT_CLASS_INDEX, canonical_agent_class
 
 MAX_ABS_METRES: Final[float] = 100.0
-"""|x| or |y| above this [m] means the file is in millimetres (the lab is about 20 m x 8 m)."""
+"""Largest |x| or |y| [m] (the lab is about 20 m x 8 m; a file in millimetres exceeds it)."""
 
 
 def text_column(frame: pd.DataFrame, column: str) -> np.ndarray:
@@ -92,15 +92,17 @@ def integer_column(frame: pd.DataFrame, column: str, *, file: str, lines: np.nda
 
 
 def check_metres(positions: np.ndarray, *, file: str, lines: np.ndarray) -> None:
-    """Raise when a finite coordinate (n, 2) exceeds :data:`MAX_ABS_METRES` (millimetres)."""
+    """Raise when a finite coordinate (n, 2) exceeds :data:`MAX_ABS_METRES` (millimetres, or
+    a site whose origin lies far outside it); the message does not guess which."""
     with np.errstate(invalid="ignore"):
         too_big = np.isfinite(positions) & (np.abs(positions) > MAX_ABS_METRES)
     if too_big.any():
         row, axis = np.argwhere(too_big)[0]
         raise DataError(
-            f"coordinate {fmt_num(positions[row, axis])} looks like millimetres (positions "
-            f"must be metres, |x|, |y| <= {fmt_num(MAX_ABS_METRES)}); convert the file to "
-            "metres (divide x, y, z by 1000)",
+            f"coordinate {fmt_num(positions[row, axis])} is beyond ±{fmt_num(MAX_ABS_METRES)} "
+            f"m: positions must be metres with |x|, |y| <= {fmt_num(MAX_ABS_METRES)} (a file in "
+            "millimetres: divide x, y, z by 1000; a larger site: move its origin into the "
+            "recorded area)",
             file=file,
             line=int(lines[row]),
             column="xy"[axis],
