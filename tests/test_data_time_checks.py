@@ -291,3 +291,24 @@ def test_an_empty_ag_id_is_an_error_naming_the_row(tmp_path, fmt: str) -> None:
     assert (
         str(info.value) == f"{path}, line {line}, column 'ag_id': empty ag_id; every row needs one"
     )
+
+
+def test_a_format_c_run_split_at_a_gap_keeps_its_actions(tmp_path) -> None:
+    """Both pieces of a split run take their actions from the run's event file."""
+    run = "THOR-Magni_120522_SC2_R1.csv"
+    lines = ["Time,frame_id,x,y,z,ag_id,data_label"]
+    for start in (0.0, 100.0):
+        for k in range(100):  # 10 s at 10 Hz, then nobody for 90 s
+            t = start + k / 10
+            lines.append(
+                f"{t!r},{int(round(t * 100)) + 1},{-5 + 0.1 * k!r},0.5,1.7,Helmet_1,Carrier-Box"
+            )
+    (tmp_path / run).write_text("\n".join(lines) + "\n")
+    (tmp_path / "QTM_frames_actions.csv").write_text(
+        f"file_name,ag_id,qtm_frame_act,action\n{run},Helmet_1,1,WalkBox\n"
+        f"{run},Helmet_1,10001,DeliverBox\n"
+    )
+    first, second = load_recordings(tmp_path)
+    assert (first.name, second.name) == (f"{run}~1", f"{run}~2")
+    assert (first.n_steps, second.n_steps) == (100, 100)
+    assert set(first.actions[0]) == {2} and set(second.actions[0]) == {3}  # WalkBox, DeliverBox

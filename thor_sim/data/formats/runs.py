@@ -228,8 +228,12 @@ def label_actions(
     frames = _frames_by_step(rows, recording)
     actions = np.full((recording.n_agents, recording.n_steps), NO_ACTION, dtype=np.int64)
     steps = np.arange(recording.n_steps)
+    # Events after the recording's last frame (half a step's frames of slack) belong to a
+    # later piece of a run split at a gap, not to its last step.
+    slack = (frames[-1] - frames[-2]) / 2 if len(frames) > 1 else 0.0
+    within = events.frame <= frames[-1] + slack
     for a, ag_id in enumerate(recording.ag_ids):
-        mine = np.flatnonzero(of_run & (events.ag_id == ag_id))
+        mine = np.flatnonzero(of_run & within & (events.ag_id == ag_id))
         if not len(mine):
             continue
         mine = mine[np.argsort(events.frame[mine], kind="stable")]
