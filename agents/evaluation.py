@@ -256,7 +256,8 @@ def render_episode(
 ) -> dict[str, Any]:
     """Run one episode like :func:`run_episode` and write its animation (GIF/MP4) to
     ``path`` at the env's ``metadata["render_fps"]`` (1 / dt: real time). Frames show
-    the policy's ``planned_path`` when it has one."""
+    the policy's ``planned_path`` when it has one; their title names the predictor, the
+    policy, the seed, the time and the outcome so far."""
     from thor_sim.world.render import write_animation
 
     env = make_env(env_config, render_mode="rgb_array")
@@ -264,6 +265,8 @@ def render_episode(
     fps = float(env.metadata["render_fps"])
     try:
         policy = resolve_policy(policy_spec, env.config, policy_params)
+        name = policy_spec if isinstance(policy_spec, str | Path) else type(policy_spec).__name__
+        env.render_labels = {"policy": str(name), "seed": str(seed)}
         metrics = rollout(env, policy, seed, episode_options, on_frame=frames.append)
     finally:
         env.close()

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any, Final
 from agents.sweep.config import SweepConfig
 from agents.sweep.paired import Comparison
 from agents.sweep.store import GIF_FILE, GIF_ID_FILE
+from thor_sim.world.render_style import wrap_label
 
 if TYPE_CHECKING:
     from agents.sweep.run import SweepResult
@@ -124,7 +125,7 @@ def plot_forest(comparisons: list[Comparison], path: Path) -> None:
         ax.set_title(label, fontsize=9)
         ax.tick_params(axis="x", labelsize=7)
         ax.grid(axis="x", alpha=0.3)
-    axes[0][0].set_yticks(y, [_pair_label(*p) for p in pairs], fontsize=8)
+    axes[0][0].set_yticks(y, [wrap_label(_pair_label(*p), 40) for p in pairs], fontsize=8)
     axes[0][0].set_ylim(-0.7, n - 0.3)
     fig.supxlabel("paired difference (cell − reference), 95% bootstrap CI", fontsize=9)
     fig.suptitle("Paired differences to the reference (red: CI excludes 0)", fontsize=10)
@@ -134,7 +135,17 @@ def plot_forest(comparisons: list[Comparison], path: Path) -> None:
 
 def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -> None:
     """Bar chart per predictor: collision rate and personal-space intrusion per policy,
-    95% CI error bars."""
+    95% CI error bars (:func:`safety_figure`)."""
+    import matplotlib.pyplot as plt
+
+    fig = safety_figure(sweep, summary)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def safety_figure(sweep: SweepConfig, summary: list[dict[str, Any]]) -> Any:
+    """The figure of :func:`plot_safety`; long predictor and policy names wrapped
+    (:func:`~thor_sim.world.render_style.wrap_label`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -149,7 +160,7 @@ def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -
         axes,
         (
             ("collision", "collision rate"),
-            ("intrusion_ratio_personal", "personal-space intrusion (fraction of time)"),
+            ("intrusion_ratio_personal", "personal-space intrusion\n(fraction of time)"),
         ),
         strict=True,
     ):
@@ -167,9 +178,9 @@ def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -
                 width,
                 yerr=errs,
                 capsize=3,
-                label=pol,
+                label=wrap_label(pol),
             )
-        ax.set_xticks(x, sweep.predictors, rotation=20)
+        ax.set_xticks(x, [wrap_label(p, 24) for p in sweep.predictors], rotation=20)
         ax.set_ylabel(label)
         ax.set_xlabel("predictor")
         ax.set_ylim(bottom=0)
@@ -177,8 +188,7 @@ def plot_safety(sweep: SweepConfig, summary: list[dict[str, Any]], path: Path) -
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, title="policy", fontsize=8, loc="outside right upper")
     fig.suptitle(f"Safety per predictor ({sweep.n_episodes} paired episodes, 95% CI)")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig
 
 
 PREDICTOR_COLORS: Final[tuple[str, ...]] = (
@@ -222,7 +232,7 @@ def error_vs_collision_figure(sweep: SweepConfig, summary: list[dict[str, Any]])
         # Figure legends placed "outside": the layout engine makes room for them.
         fig.legend(
             [Line2D([], [], color=c, lw=2.5) for c in shown_preds.values()],
-            list(shown_preds), title="predictor (colour)", fontsize=8, title_fontsize=8,
+            [wrap_label(p) for p in shown_preds], title="predictor (colour)", fontsize=8, title_fontsize=8,
             loc="outside right upper",
         )  # fmt: skip
         fig.legend(
@@ -231,7 +241,7 @@ def error_vs_collision_figure(sweep: SweepConfig, summary: list[dict[str, Any]])
                        markeredgecolor="black", markersize=7, linestyle="none")
                 for m in shown_pols.values()
             ],
-            list(shown_pols), title="policy (marker)", fontsize=8, title_fontsize=8,
+            [wrap_label(p) for p in shown_pols], title="policy (marker)", fontsize=8, title_fontsize=8,
             loc="outside right lower",
         )  # fmt: skip
     ax.set_xlabel("closed-loop ADE [m]")

@@ -305,6 +305,7 @@ def run_spec(
         # rendered frames show the plan of a policy that exposes one
         act = policy_actor(policy, show_plan_on=env if render else None)
         n_max = env.config.max_steps
+    env.render_labels = {"policy": spec.policy or "scripted actions", "seed": str(spec.seed)}
     try:
         result = rollout(
             env,

@@ -128,6 +128,9 @@ class WarehouseNavEnv(RenderMixin, gym.Env):
         self.render_mode = render_mode
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / config.dt}
         self.planned_path: np.ndarray | None = None
+        self.render_labels: dict[str, str] = {}
+        """Named in the frames' title beside the predictor (``policy``, ``seed``); render
+        loops set them."""
         self._window: Any = None
         if render_mode == "human":
             from thor_sim.world.render_window import import_pygame

@@ -27,6 +27,7 @@ from thor_sim.world.render import (
     replay_frames,
     write_animation,
 )
+from thor_sim.world.render_style import ACTION_MARKERS, person_color
 from thor_sim.world.replay import PeopleState
 
 FIXTURE = Path(__file__).parent / "fixtures" / "act_tiny.csv"
@@ -86,22 +87,36 @@ def test_render_frame_shape_dtype_and_motion(box_room) -> None:
     assert not np.array_equal(empty, a)
 
 
-def test_people_are_coloured_by_action(box_room) -> None:
+def test_people_are_coloured_by_person_and_marked_by_action(box_room) -> None:
+    """A person's colour is their recording row's, whatever they do; their action is the
+    marker drawn on them (none without a label)."""
     renderer = Renderer(box_room(extras=True), (480, 480), legend_actions=[])
     walking = renderer.render(people(3.0, WALK))
+    walk_markers = [len(m.get_xdata()) for m in renderer.people.markers]
     drawing = renderer.render(people(3.0, DRAW))
+    draw_markers = [len(m.get_xdata()) for m in renderer.people.markers]
     unlabelled = renderer.render(people(3.0, NO_ACTION))
-    assert count_color(walking, ACTION_COLORS[WALK]) > 20
-    assert count_color(drawing, ACTION_COLORS[WALK]) == 0
-    assert count_color(drawing, ACTION_COLORS[DRAW]) > 20
-    assert count_color(unlabelled, NO_ACTION_COLOR) > count_color(walking, NO_ACTION_COLOR)
+    assert walk_markers == [int(a == WALK) for a in range(len(ACTION_MARKERS))]
+    assert draw_markers == [int(a == DRAW) for a in range(len(ACTION_MARKERS))]
+    assert [len(m.get_xdata()) for m in renderer.people.markers] == [0] * len(ACTION_MARKERS)
+    for frame in (walking, drawing, unlabelled):
+        assert count_color(frame, person_color(0)) > 100
+        assert count_color(frame, ACTION_COLORS[DRAW]) == 0
+    assert count_color(unlabelled, person_color(0)) > count_color(walking, person_color(0))
 
 
-def test_legend_lists_actions(box_room) -> None:
-    with_legend = Renderer(box_room(extras=True), (480, 480), legend_actions=[WALK]).render(None)
-    without = Renderer(box_room(extras=True), (480, 480), legend_actions=[]).render(None)
-    assert count_color(with_legend, ACTION_COLORS[WALK]) > 10
-    assert count_color(without, ACTION_COLORS[WALK]) == 0
+def test_legend_lists_the_actions_of_the_people_shown(box_room) -> None:
+    renderer = Renderer(box_room(extras=True), (480, 480), legend_actions=[WALK, DRAW, -1])
+    scene = ["box_source", "box_target", "goal", "robot", "robot goal", "robot trail"]
+    scene += ["planned path", "forecast", "logged future", "contact"]
+    renderer.render(None)
+    assert [t.get_text() for t in renderer.legend.get_texts()] == scene
+    renderer.render(people(3.0, DRAW))
+    assert [t.get_text() for t in renderer.legend.get_texts()] == ["DrawCard", *scene]
+    renderer.render(people(3.0, NO_ACTION))
+    assert [t.get_text() for t in renderer.legend.get_texts()] == ["(no label)", *scene]
+    renderer.render(people(3.0, ACTION_INDEX["HRI"]))  # not one the legend has room for
+    assert [t.get_text() for t in renderer.legend.get_texts()] == scene
 
 
 def test_robot_forecasts_and_time_change_the_frame(box_room) -> None:
@@ -147,10 +162,11 @@ def test_action_color_and_frame_size(box_room) -> None:
     assert action_color(WALK) == ACTION_COLORS[WALK]
     assert action_color(NO_ACTION) == NO_ACTION_COLOR
     assert action_color(99) == NO_ACTION_COLOR
-    assert frame_size_for(box_room(extras=True), 960) == (960, 1024)  # square map + 20-row legend
+    # square map + a legend of 24 rows: 14 actions, "(no label)", 3 station kinds, 7 more
+    assert frame_size_for(box_room(extras=True), 960) == (960, 1024)
     wide = Layout("hall", (-9.5, -4.0, 9.5, 4.0), (), ())
-    assert frame_size_for(wide, 960) == (960, 496)
-    assert frame_size_for(wide, 950, legend_actions=[]) == (944, 464)
+    assert frame_size_for(wide, 960) == (960, 528)
+    assert frame_size_for(wide, 950, legend_actions=[]) == (944, 480)
 
 
 # ---------------------------------------------------------------------- replay frames

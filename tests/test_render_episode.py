@@ -22,7 +22,7 @@ from thor_sim.world.render import Renderer, write_animation
 from thor_sim.world.render_style import (
     CONTACT_COLOR,
     PLAN_COLOR,
-    action_color,
+    person_color,
 )
 from thor_sim.world.replay import PeopleState
 
@@ -101,7 +101,7 @@ def test_rgb_array_frames_shape_and_dtype() -> None:
     env.reset(seed=0)
     frame = env.render()
     assert isinstance(frame, np.ndarray) and frame.dtype == np.uint8
-    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.shape[:2] == (1024, 960)
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.shape[:2] == (1008, 960)
     env.step(np.zeros(2, np.float32))
     assert env.render().shape == frame.shape
     assert build_env().render() is None  # no render mode: nothing drawn
@@ -114,7 +114,7 @@ def test_human_mode_opens_a_window_and_steps(monkeypatch: pytest.MonkeyPatch) ->
     assert env.metadata["render_modes"] == ["human", "rgb_array"]
     env.reset(seed=0)
     window = env._window
-    assert window is not None and pygame.display.get_surface().get_size() == (960, 1024)
+    assert window is not None and pygame.display.get_surface().get_size() == (960, 1008)
     for _ in range(3):
         env.step(np.array([0.5, 0.0], np.float32))
     assert env.render() is None
@@ -166,18 +166,18 @@ def line_colors(
 
 def test_each_forecast_starts_at_its_person_in_its_colour() -> None:
     """Forecasts come nearest-first (row 1, then row 0); each must take its own person's
-    colour (the colour at the person's centre), not the colour of the person at the same
-    list position."""
+    colour (the colour of the person's disc, left of the action marker at its centre), not
+    the colour of the person at the same list position."""
     renderer = Renderer(room_layout(), SIZE, legend_actions=[])
     xs = np.linspace(-2.6, 2.0, 12)
     forecasts = np.stack([np.column_stack([xs, np.full(12, y)]) for y in (-3.0, 3.0)])
     frame = renderer.render(two_people(), forecasts=forecasts, forecast_rows=[1, 0])
     for row, y in ((0, 3.0), (1, -3.0)):
-        centre = frame[to_px(renderer, (-3.0, y))]
-        np.testing.assert_array_equal(centre, rgb(action_color([DRAW, WALKBOX][row])))
+        centre = frame[to_px(renderer, (-3.18, y))]
+        np.testing.assert_array_equal(centre, rgb(person_color(row)))
         colors = line_colors(frame, renderer, y)
         assert tuple(int(v) for v in centre) in colors
-        other = rgb(action_color([WALKBOX, DRAW][row]))
+        other = rgb(person_color(1 - row))
         assert tuple(int(v) for v in other) not in colors
     # A forecast of a person who is not visible is grey and starts nowhere in particular.
     alone = renderer.render(two_people(), forecasts=forecasts[:1], forecast_rows=[7])
@@ -193,11 +193,12 @@ def test_logged_future_is_dashed_beside_the_forecast() -> None:
         two_people(), forecasts=forecast, forecast_rows=[0], logged_futures=logged
     )
     darker = "#" + "".join(
-        f"{int(int(action_color(DRAW)[i : i + 2], 16) * 0.55):02x}" for i in (1, 3, 5)
+        f"{int(int(person_color(0)[i : i + 2], 16) * 0.55):02x}" for i in (1, 3, 5)
     )
     r, c0 = to_px(renderer, (-1.5, 2.0))
     _, c1 = to_px(renderer, (1.5, 2.0))
-    on = np.all(frame[r - 1 : r + 2, c0:c1] == rgb(darker), axis=-1).any(axis=0)
+    band = frame[r - 1 : r + 2, c0:c1].astype(int)
+    on = (np.abs(band - rgb(darker).astype(int)).max(axis=-1) <= 45).any(axis=0)  # antialiased
     assert 0.2 < on.mean() < 0.9  # dashes: drawn on part of the line only
     with pytest.raises(ValueError, match="1 logged futures for 2 forecasts"):
         renderer.render(two_people(), forecasts=np.repeat(forecast, 2, 0), logged_futures=logged)
@@ -217,8 +218,8 @@ def test_env_frames_pair_forecasts_with_their_people() -> None:
     (renderer,) = [r for lay, r in render_module._RENDERERS.values() if lay is env.layout]
     walker = people.positions[list(people.index).index(1)]
     colors = line_colors(frame, renderer, walker[1], walker[0] + 0.4, walker[0] + 1.0)
-    assert tuple(rgb(action_color(WALKBOX))) in colors
-    assert tuple(rgb(action_color(DRAW))) not in colors
+    assert tuple(rgb(person_color(1))) in colors
+    assert tuple(rgb(person_color(0))) not in colors
 
 
 def test_trail_plan_and_contacts_are_drawn() -> None:

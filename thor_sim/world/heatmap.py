@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -95,13 +96,41 @@ def occupancy(
     )
 
 
+def colorbar_ticks(vmin: float, vmax: float) -> list[float]:
+    """Ticks of the log colour bar: the 1-2-5 values in [``vmin``, ``vmax``] (plain
+    numbers such as 0.4, 1, 2, 5, 10, not 6×10⁰), or the two ends when none falls
+    between them."""
+    ticks = [
+        m * 10.0**e
+        for e in range(int(np.floor(np.log10(vmin))), int(np.ceil(np.log10(vmax))) + 1)
+        for m in (1.0, 2.0, 5.0)
+        if vmin * (1 - 1e-9) <= m * 10.0**e <= vmax * (1 + 1e-9)
+    ]
+    return [float(f"{t:.3g}") for t in ticks] if len(ticks) >= 2 else [vmin, vmax]
+
+
 def plot_occupancy(
     layout: Layout, recording: Recording, occ: Occupancy, path: str | Path, *, width: int = 960
 ) -> tuple[int, int]:
     """Write the heatmap PNG (``width`` px wide) of ``occ`` over ``layout``; returns (W, H)."""
+    fig = occupancy_figure(layout, recording, occ, width=width)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    w, h = fig.canvas.get_width_height()
+    logger.info("wrote %s", path)
+    return int(w), int(h)
+
+
+def occupancy_figure(
+    layout: Layout, recording: Recording, occ: Occupancy, *, width: int = 960
+) -> Any:
+    """The matplotlib figure of :func:`plot_occupancy`: axes in metres, the colour bar's
+    ticks :func:`colorbar_ticks` (no minor tick labels)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import LogNorm
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     from thor_sim.world.render_layout import draw_layout
 
@@ -123,6 +152,9 @@ def plot_occupancy(
         bar = fig.colorbar(image, cax=fig.add_axes((0.86, 0.1, 0.025, 0.8)))
         bar.set_label(f"person-seconds per {occ.cell:g} m cell (log scale)", fontsize=8)
         bar.ax.tick_params(labelsize=7, which="both")
+        ticks = colorbar_ticks(float(image.norm.vmin), float(image.norm.vmax))
+        bar.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
+        bar.ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_title(
         f"{recording.name}: occupancy {occ.start:.1f}–{occ.end:.1f} s "
         f"({occ.n_samples} samples every {recording.dt:g} s)",
@@ -130,9 +162,4 @@ def plot_occupancy(
     )
     ax.set_xlabel("x [m]", fontsize=8)
     ax.set_ylabel("y [m]", fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    w, h = fig.canvas.get_width_height()
-    logger.info("wrote %s", path)
-    return int(w), int(h)
+    return fig
