@@ -227,3 +227,15 @@ def test_a_generated_directory_replays_its_recordings(tmp_path) -> None:
     assert rec.name == stored.name
     np.testing.assert_array_equal(rec.positions, stored.positions)
     assert same_layout(get_layout(None, str(out)), default_layout())
+
+
+def test_tracklets_of_npz_recordings_are_the_data_sets_tracklets(builtin_dir: Path) -> None:
+    """``data stats D/recordings`` cuts the same tracklets D's merged_data.csv holds (before:
+    'no CSV track files in this directory')."""
+    from thor_sim.data.loaders import load
+
+    from_npz, from_csv = load(builtin_dir / "recordings"), load(builtin_dir)
+    assert (from_npz.format, from_csv.format) == ("npz", "act")
+    assert len(from_npz.tracklets) == len(from_csv.tracklets)
+    np.testing.assert_array_equal(from_npz.tracklets.positions, from_csv.tracklets.positions)
+    np.testing.assert_array_equal(from_npz.tracklets.actions, from_csv.tracklets.actions)

@@ -33,6 +33,8 @@ logger = logging.getLogger(__name__)
 FORMATS: Final[tuple[str, ...]] = ("act", "lhmp", "runs")
 """Format names accepted by ``format=`` (besides ``"auto"``)."""
 _ADAPTERS: Final = {"act": act, "lhmp": lhmp, "runs": runs}
+ARCHIVE_FORMAT: Final[str] = "npz"
+"""``LoadResult.format`` of tracklets cut from ``.npz`` recordings (read by ``"auto"``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,11 +43,11 @@ class LoadResult:
 
     Attributes:
         tracklets: the tracklets.
-        format: the format read (one of :data:`FORMATS`).
+        format: the format read (one of :data:`FORMATS`, or :data:`ARCHIVE_FORMAT`).
         files: track files read, in order.
         n_rows: data rows in those files.
-        extraction: the extraction counts for format C (tracklets cut from recordings),
-            else None.
+        extraction: the extraction counts for format C and ``.npz`` recordings (tracklets
+            cut from recordings), else None.
     """
 
     tracklets: TrackletSet
@@ -229,8 +231,15 @@ def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = 
     from them validated too, so what loads here also replays in the environment).
     Format C: recordings → :func:`~thor_sim.data.processing.resample_recording` (0.4 s) →
     :func:`~thor_sim.data.tracklets.extract_tracklets`.
+    ``.npz`` recordings (a directory of them or one file; a data set directory reads its
+    CSV tracklets): :func:`~thor_sim.data.tracklets.extract_tracklets`, format ``"npz"``.
     ``unknown_class`` maps unknown agent labels onto that canonical class instead of raising.
     """
+    if format == "auto" and _only_archives(path):
+        recordings = load_archives(path)
+        tracklets, report = extract_tracklets(recordings)
+        sources = tuple(r.source for r in recordings)
+        return LoadResult(tracklets, ARCHIVE_FORMAT, sources, 0, report)
     files, fmt = _resolve(path, format)
     if fmt == "runs":
         recordings, n_rows = _read_runs(files, unknown_class)
@@ -238,6 +247,12 @@ def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = 
         return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report)
     tracklets, _, n_rows = _read_tracklet_files(files, fmt, unknown_class)
     return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows)
+
+
+def _only_archives(path: str | Path) -> bool:
+    """True for one ``.npz`` file or a directory holding ``.npz`` recordings and no CSV."""
+    path = Path(path)
+    return is_archive(path) and (path.is_file() or archive_dir(path) == path)
 
 
 def load_tracklets(
