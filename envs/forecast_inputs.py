@@ -9,7 +9,7 @@ modules import those names from here.
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -26,9 +26,6 @@ from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import NO_ACTION
 from thor_sim.world.index import RecordingIndex
 from thor_sim.world.reactive import ReactiveCrowd
-
-if TYPE_CHECKING:
-    from envs.episode_log import EpisodeRecorder
 
 __all__ = [
     "MAX_PLAUSIBLE_SPEED",
@@ -135,6 +132,13 @@ def predict_error(name: str, exc: Exception) -> ForecastContractError:
     return ForecastContractError(f"predictor {name!r}: predict raised {type(exc).__name__}: {exc}")
 
 
+class ForecastCounts(Protocol):
+    """Per-episode forecast counters (:class:`envs.episode_log.EpisodeRecorder`)."""
+
+    n_forecasts_expected: int
+    n_forecasts_implausible: int
+
+
 _WARNED: set[str] = set()
 """Predictors already warned about implausible forecasts in this process."""
 
@@ -182,7 +186,7 @@ class ForecastGuard:
                 raise
             raise predict_error(self.contract.name, exc) from exc
 
-    def check(self, forecast: Any, rows: np.ndarray, recorder: EpisodeRecorder) -> Forecast | None:
+    def check(self, forecast: Any, rows: np.ndarray, recorder: ForecastCounts) -> Forecast | None:
         """``forecast`` for recording ``rows`` (M,) checked (float64 arrays), or None when
         nobody was to be forecast; counts the expected and implausible forecasts in
         ``recorder``. Raises :class:`~predictors.protocol.ForecastContractError`."""
