@@ -27,6 +27,7 @@ from envs.rollout import rollout as run_rollout
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Predictor, get_predictor
 from thor_sim.errors import UserError
+from thor_sim.plugins import check_file_params
 
 logger = logging.getLogger(__name__)
 
@@ -97,7 +98,11 @@ def make_env(
 def resolve_policy(
     policy_spec: str | Path | Policy, env_config: EnvConfig, params: Mapping[str, Any] | None = None
 ) -> Policy:
-    """A policy object: instances as is, names via the registry, trained paths cached."""
+    """A policy object: instances as is, names via the registry, trained paths cached.
+
+    ``params`` come from a file (a sweep's ``params:``): the loader's own options
+    (``trust_pickle``) are refused (:func:`thor_sim.plugins.check_file_params`)."""
+    check_file_params(params or {})
     if not isinstance(policy_spec, str | Path):
         if params:
             raise ValueError("policy parameters need a policy name, not an instance")

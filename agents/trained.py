@@ -287,15 +287,32 @@ def _reference_planner(meta: PolicyMetadata, meta_path: Path, config: EnvConfig)
         raise PolicyFileError(f"{meta_path}: {REFERENCE_METADATA_KEY}: {exc}") from None
 
 
-def trained_env_overrides(spec: str | Path) -> dict[str, Any]:
+def trained_env_overrides(spec: str | Path, *, predictor: str | None = None) -> dict[str, Any]:
     """The env config overrides recorded in ``policy.json`` beside the model (errors name
-    the file); ``{}`` for a plain SB3 zip without one."""
+    the file); ``{}`` for a plain SB3 zip without one.
+
+    ``predictor`` (the one given on the command line, if any) replaces the recorded one. A
+    file never chooses code to run: without it, a recorded predictor that is a plugin
+    (``module:attribute`` or an entry-point name) is a :class:`PolicyFileError` naming
+    the key."""
     _, meta_path = policy_files(spec)
     if not meta_path.is_file():
-        return {}
+        return {} if predictor is None else {"predictor": predictor}
     meta = read_metadata(meta_path)
     training_env_config(meta, meta_path)  # a bad policy.json is named as such
-    return dict(meta.env_config)
+    overrides = dict(meta.env_config)
+    if predictor is not None:
+        return {**overrides, "predictor": predictor}
+    recorded = overrides.get("predictor")
+    from predictors.registry import is_predictor_plugin
+
+    if is_predictor_plugin(recorded):
+        raise PolicyFileError(
+            f"{meta_path}: env_config.predictor {recorded!r} names a plugin, and a file may "
+            f"not choose code to run; pass it yourself (--predictor {recorded}) or choose "
+            "another predictor"
+        )
+    return overrides
 
 
 def _load_plain_zip(path: Path, env_config: EnvConfig | None, trust: bool) -> TrainedPolicy:

@@ -40,6 +40,7 @@ from envs.config import (
 )
 from envs.rollout import action_list_actor, policy_actor, rollout
 from thor_sim.config_paths import resolve_beside
+from thor_sim.plugins import check_file_params
 from thor_sim.yaml_io import YamlError, parse_json, parse_yaml, read_text
 
 REQUIRED = ("recording", "start_time", "time_limit", "robot_start", "goal")
@@ -175,6 +176,10 @@ def _parse_fields(raw: dict[str, Any], source: str) -> EpisodeSpec:
                 f"({type(raw_params).__name__})"
             )
         params = dict(raw_params)
+        try:
+            check_file_params(params)
+        except ValueError as exc:
+            raise SpecError(f"{source}: policy.{exc}") from None
         policy = strict_str(policy["name"], "policy.name")
     elif policy is not None:
         policy = strict_str(policy, "policy")

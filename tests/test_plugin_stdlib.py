@@ -24,7 +24,9 @@ def test_a_stdlib_function_re_exported_by_a_user_module_is_refused(tmp_path, mon
 
 
 def test_the_users_own_class_loads(tmp_path, monkeypatch):
-    (tmp_path / "own_plugin.py").write_text("class Mine:\n    pass\n")
+    (tmp_path / "own_plugin.py").write_text(
+        "class Mine:\n    def predict(self, batch):\n        raise AssertionError\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     plugin = load_plugin("own_plugin:Mine", "predictor")
     assert plugin.source == "own_plugin:Mine" and plugin.target.__name__ == "Mine"

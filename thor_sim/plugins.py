@@ -4,14 +4,18 @@ Wherever a predictor or policy name is accepted (command line, sweep YAML, episo
 ``gymnasium.make(..., predictor=...)``), two more forms resolve here:
 
 * ``module:attribute`` (``my_lab.forecast:KalmanPredictor``, ``plugins:make_policy``): the
-  module is imported from the user's path (``sys.path``; the current directory is added
-  at the end, as ``python -m`` would have it first) and the attribute (dots allowed for
-  nested names) is a class or a factory function;
+  module is imported from ``sys.path`` (the current directory is added at the end, as
+  ``python -m`` would have it first; a sweep file's directory is not added) and the
+  attribute (dots allowed for nested names) is a class or a factory function;
 * a name an installed package declares in the entry-point group ``thor_sim.predictors``
   or ``thor_sim.policies`` (``[project.entry-points."thor_sim.predictors"]`` in its
   ``pyproject.toml``).
 
-Naming a module is the user's explicit choice to run its code. The sweep fingerprint
+Naming a module imports it (its top-level code runs). Its attribute is called only when it
+is a plugin by the rule of :mod:`thor_sim.plugin_rule` (an entry point, marked with
+:func:`plugin`, or a class / function of the user's own source), so a file cannot call a
+library function such as ``yaml:unsafe_load`` with its ``params``; and ``params`` from a
+file never set a loader's own options (:func:`check_file_params`). The sweep fingerprint
 includes the plugin's source (:func:`plugin_source_sha256`), so editing a plugin makes
 resumed records stale. Every problem is a :class:`PluginError` (a ``ValueError``: a user
 error, exit code 2) naming the spec. The registries (``predictors.registry``,
@@ -23,13 +27,46 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import inspect
 import os
 import re
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Final
+
+from thor_sim.plugin_rule import (
+    STDLIB,
+    THOR_SIM,
+    defining_file,
+    how_to_qualify,
+    is_marked,
+    name_problem,
+    origin,
+    plugin,
+)
+
+__all__ = [
+    "ENTRY_POINT_GROUPS",
+    "Plugin",
+    "PluginError",
+    "add_search_roots",
+    "call_factory",
+    "check_file_params",
+    "ensure_cwd_on_path",
+    "entry_point_names",
+    "import_modules",
+    "is_marked",
+    "is_module_spec",
+    "is_plugin_spec",
+    "load_plugin",
+    "metric_modules",
+    "plugin",
+    "plugin_source_sha256",
+    "search_roots",
+]
 
 ENTRY_POINT_GROUPS: Final[dict[str, str]] = {
     "predictor": "thor_sim.predictors",
@@ -47,6 +84,22 @@ _SEARCH_ROOTS: list[str] = []
 
 class PluginError(ValueError):
     """A plugin spec that cannot be resolved; the message names the spec."""
+
+
+FILE_RESERVED_PARAMS: Final[dict[str, str]] = {
+    "trust_pickle": "unpickling a model runs code from it: only the command line "
+    "(--trust-pickle) or THOR_SIM_TRUST_PICKLE=1 can allow it",
+    "env_config": "thor-sim passes the env's own config to a factory that takes it",
+}
+"""Policy parameters a file (sweep, episode spec) may not set, and why."""
+
+
+def check_file_params(params: Mapping[str, Any]) -> None:
+    """Refuse policy ``params`` read from a file that would set a loader's own options
+    (:data:`FILE_RESERVED_PARAMS`); a :class:`PluginError` naming the key."""
+    for key, why in FILE_RESERVED_PARAMS.items():
+        if key in params:
+            raise PluginError(f"params.{key} cannot come from a file: {why}")
 
 
 @dataclass(frozen=True)
@@ -138,15 +191,20 @@ def import_modules(names: tuple[str, ...] | list[str]) -> None:
 
 
 def load_plugin(spec: str, kind: str) -> Plugin:
-    """Import the plugin ``spec`` of ``kind`` (``predictor`` or ``policy``).
+    """Import the plugin ``spec`` of ``kind`` (``predictor`` or ``policy``) and check that
+    its target is a plugin by the rule of :mod:`thor_sim.plugin_rule`.
 
     Raises:
-        PluginError: the module cannot be imported, the attribute is missing, the object is
-            not a class or function, or the entry-point name is unknown.
+        PluginError: the name can never be a plugin (a private segment, the standard
+            library, thor-sim), the module cannot be imported, the attribute is missing,
+            the object is not a class or function, it is not a plugin (an installed
+            package's object without the mark or an entry point), a class has no
+            ``predict``, or the entry-point name is unknown.
     """
     label = f"{kind} plugin {spec!r}"
     distribution = None
     match = _SPEC.match(spec)
+    entry_point = match is None
     if match is not None:
         module_name, attr = match.group("module"), match.group("attr")
     else:
@@ -171,7 +229,9 @@ def load_plugin(spec: str, kind: str) -> Plugin:
         module_name, attr = found.group("module"), found.group("attr")
         if ep.dist is not None:
             distribution = f"{ep.dist.name}=={ep.dist.version}"
-    _refuse_stdlib(module_name, label)
+    problem = name_problem(module_name, attr)
+    if problem is not None:  # refused before anything is imported
+        raise PluginError(f"{label}: {problem} (see docs/plugins.md)")
     module = _import(module_name, label)
     target: Any = module
     for part in attr.split("."):
@@ -187,7 +247,7 @@ def load_plugin(spec: str, kind: str) -> Plugin:
             f"{label}: {module_name}:{attr} is a {type(target).__name__}, expected a class or "
             f"a factory function returning a {kind}"
         )
-    _refuse_stdlib(getattr(target, "__module__", None) or module_name, label)
+    _check_target(target, module, f"{module_name}:{attr}", kind, label, entry_point)
     return Plugin(
         spec=spec,
         target=target,
@@ -197,16 +257,36 @@ def load_plugin(spec: str, kind: str) -> Plugin:
     )
 
 
-def _refuse_stdlib(module_name: str, label: str) -> None:
-    """A plugin is the user's own class or function: a target from the standard library
-    (``os:system``, ``subprocess:run``, a builtin re-exported by a user module) is refused,
-    so a sweep file or episode spec cannot turn the plugin mechanism into a way of running
-    arbitrary library functions with its ``params``."""
-    top = module_name.split(".", 1)[0]
-    if top in sys.stdlib_module_names or top == "builtins":
+def _check_target(
+    target: Any, module: Any, source: str, kind: str, label: str, entry_point: bool
+) -> None:
+    """Refuse ``target`` (named ``source``) unless it is a plugin: an entry point's target,
+    marked, or a class / function of the user's own source; and,
+    whatever the form, when it is defined in the standard library or in thor-sim, or is a
+    class without ``predict``."""
+    defined_in = getattr(target, "__module__", None) or module.__name__
+    where = origin(defined_in, defining_file(target))
+    if where in (STDLIB, THOR_SIM):
         raise PluginError(
-            f"{label}: {module_name!r} is part of Python's standard library; a plugin must be "
-            "a class or factory function of your own module (see docs/plugins.md)"
+            f"{label}: {source} is not yours: {defined_in!r} is part of {where}; a plugin "
+            "is a class or function of yours (see docs/plugins.md)"
+        )
+    if not entry_point and not is_marked(target):
+        how = how_to_qualify(kind, ENTRY_POINT_GROUPS[kind])
+        if not (inspect.isclass(target) or inspect.isfunction(target)):
+            raise PluginError(
+                f"{label}: {source} is a {type(target).__name__}, not a class or function "
+                f"defined in your own source; {how}"
+            )
+        where = origin(module.__name__, getattr(module, "__file__", None)) or where
+        if where is not None:
+            raise PluginError(
+                f"{label}: {source} comes from {where}, and a name only calls plugins; {how}"
+            )
+    if inspect.isclass(target) and not callable(getattr(target, "predict", None)):
+        raise PluginError(
+            f"{label}: {source} does not satisfy the {kind.title()} protocol (see "
+            "docs/plugins.md): the class has no method predict"
         )
 
 

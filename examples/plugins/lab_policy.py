@@ -5,6 +5,11 @@ A policy is anything with stable-baselines3's
 (``agents.policy_base.Policy``). The plugin target is a class or a factory function; it is
 called with the policy's ``params`` from the sweep YAML or episode spec, plus
 ``env_config=`` (the env's :class:`envs.config.EnvConfig`) when it takes that keyword.
+
+A class or function defined in a file of your own (this one, run from its directory) is a
+plugin as it is. ``make_cautious`` also carries thor-sim's mark, ``@plugin``: that is what
+qualifies it once the module is part of an installed package (or declare an entry point;
+see docs/plugins.md). A file cannot make thor-sim call anything else.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from envs.config import EnvConfig
+from thor_sim.plugins import plugin
 
 
 class CautiousSeeker:
@@ -56,6 +62,7 @@ class CautiousSeeker:
         return self._act(observation), state
 
 
+@plugin
 def make_cautious(
     env_config: EnvConfig, caution_distance: float = 2.0, turn_gain: float = 1.5
 ) -> CautiousSeeker:

@@ -9,6 +9,10 @@ this directory (or with it on ``PYTHONPATH``)::
 The module also registers the metric ``final_goal_distance``: importing the plugin (which
 every sweep worker does) adds it to every episode report, ``summary.csv`` and
 ``report.md``.
+
+``DampedVelocity`` is a plugin because it is defined in your own file (not an installed
+package) and has ``predict``. Naming a module imports it, so its top-level code (here the
+metric registration) runs; only a plugin is then called.
 """
 
 from __future__ import annotations

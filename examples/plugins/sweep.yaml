@@ -2,7 +2,8 @@
 # directory, or from PYTHONPATH):
 #   cd examples/plugins && thor-sim evaluate sweep.yaml --out /tmp/plugin-sweep --workers 2
 # The plugin modules' source is part of each record's fingerprint: edit a plugin and a
-# resumed sweep refuses the stale records.
+# resumed sweep refuses the stale records. A name here calls only a plugin (a class or
+# function of your own files, a marked one or an entry point: docs/plugins.md).
 predictors:
   - cvm
   - lab_predictor:DampedVelocity

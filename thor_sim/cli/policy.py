@@ -275,7 +275,9 @@ def evaluate_policy(
             from agents.trained import load_trained_policy, trained_env_overrides
             from envs.config import EnvConfig
 
-            overrides = trained_env_overrides(policy)  # {} for a plain SB3 zip
+            # {} for a plain SB3 zip; a plugin predictor recorded in policy.json is refused
+            # unless --predictor names it
+            overrides = trained_env_overrides(policy, predictor=predictor)
         overrides.update(parse_env_overrides(env))
         if predictor is not None:
             overrides["predictor"] = predictor
