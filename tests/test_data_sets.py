@@ -239,3 +239,12 @@ def test_tracklets_of_npz_recordings_are_the_data_sets_tracklets(builtin_dir: Pa
     assert len(from_npz.tracklets) == len(from_csv.tracklets)
     np.testing.assert_array_equal(from_npz.tracklets.positions, from_csv.tracklets.positions)
     np.testing.assert_array_equal(from_npz.tracklets.actions, from_csv.tracklets.actions)
+
+
+def test_data_render_of_a_data_set_uses_its_layout(builtin_dir: Path, tmp_path, caplog) -> None:
+    with caplog.at_level(logging.WARNING):
+        result = runner.invoke(
+            app, ["data", "render", str(builtin_dir), "--out", str(tmp_path / "r.png")]
+        )
+    assert result.exit_code == 0, result.output
+    assert "using layout 'auto'" not in caplog.text

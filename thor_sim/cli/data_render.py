@@ -108,6 +108,10 @@ def render(
             recordings = load_recordings(data)
         chosen = select_recording(recordings, recording)
         if layout is None and data is not None:
+            from thor_sim.data.dataset import data_set_layout
+
+            layout = data_set_layout(data)  # a data set directory: its manifest's room
+        if layout is None and data is not None:
             logger.warning(
                 "%s: no --layout given for external data: using layout 'auto' (a walled box "
                 "around the logged positions, no obstacles)",
