@@ -21,7 +21,9 @@ Scripted policies (registry names):
 
 Plugins: ``module:attribute`` (a class or factory in the user's code) or a name an
 installed package declares in the entry-point group ``thor_sim.policies``
-(:mod:`thor_sim.plugins`). The target is called with the policy parameters, plus
+(:mod:`thor_sim.plugins`); only a plugin by the rule of :mod:`thor_sim.plugin_rule` is
+called (an installed package's class, such as ``stable_baselines3:PPO``, needs the mark or
+an entry point). The target is called with the policy parameters, plus
 ``env_config=`` when its signature takes that keyword, and the result must have SB3's
 ``predict`` (:func:`check_policy`).
 

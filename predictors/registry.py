@@ -11,7 +11,8 @@
   error names the command that creates it.
 * ``module:attribute`` (a class or factory in the user's code) or a name installed
   packages declare in the entry-point group ``thor_sim.predictors`` is a plugin
-  (:mod:`thor_sim.plugins`), called with the keyword arguments and checked against the
+  (:mod:`thor_sim.plugins`; only a plugin by the rule of :mod:`thor_sim.plugin_rule` is
+  called), called with the keyword arguments and checked against the
   :class:`~predictors.protocol.Predictor` protocol (:func:`check_predictor`).
 * Anything else is a checkpoint path (:func:`predictors.checkpoint.load_predictor`).
 """
