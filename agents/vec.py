@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from agents.policy_base import flatten_observation
 from agents.reference import ReferenceActionWrapper, check_reference_planner, with_reference_batch
+from agents.torch_threads import warn_if_slow_torch_threads
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Forecast, ObservedBatch, get_predictor
@@ -213,6 +214,7 @@ class BatchedForecastVecEnv(DummyVecEnv):
         return wrapper.observation(obs)
 
     def step_wait(self) -> VecEnvStepReturn:
+        warn_if_slow_torch_threads()  # once per process: a plain SB3 user's torch threads
         for base, action in zip(self._bases, self.actions, strict=True):
             base.advance(action)
         inputs = [base.forecast_inputs() for base in self._bases]
