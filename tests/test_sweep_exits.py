@@ -92,9 +92,9 @@ def sweep_file(tmp_path: Path, predictor: str = "cvm", policy: str = "goal-seeke
     return path
 
 
-def evaluate(tmp_path: Path, sweep: Path) -> subprocess.CompletedProcess[str]:
+def evaluate(tmp_path: Path, sweep: Path, *extra: str) -> subprocess.CompletedProcess[str]:
     cmd = [sys.executable, "-m", "thor_sim.cli.main", "evaluate", str(sweep)]
-    cmd += ["--out", str(tmp_path / "out"), "--json"]
+    cmd += ["--out", str(tmp_path / "out"), "--json", *extra]
     return subprocess.run(
         cmd,
         cwd=tmp_path,  # plugin modules are found in the current directory
@@ -179,11 +179,21 @@ def test_a_policy_returning_a_bare_array_says_what_it_returned(tmp_path):
 
 # --------------------------------------------------------------------------- episodes
 @pytest.mark.parametrize(
-    ("mode", "what"), [("exit0", "SystemExit(0)"), ("kbd", "KeyboardInterrupt")]
+    ("mode", "what", "workers"),
+    [("exit0", "SystemExit(0)", 1), ("kbd", "KeyboardInterrupt", 1), ("exit0", "SystemExit(0)", 2)],
 )
-def test_a_predictor_exiting_during_episodes_fails_them_and_the_sweep_goes_on(tmp_path, mode, what):
-    (tmp_path / "exiting.py").write_text(PREDICTOR.format(mode=mode, after=5))
-    proc = evaluate(tmp_path, sweep_file(tmp_path, predictor="exiting:P"))
+def test_a_predictor_exiting_during_episodes_fails_them_and_the_sweep_goes_on(
+    tmp_path, mode, what, workers
+):
+    source = PREDICTOR.format(mode=mode, after=5)
+    if workers > 1:  # pool workers import the plugin afresh: exit there from the first call
+        source = source.replace("if CALLS[0] > AFTER:", "if CALLS[0] > AFTER or IN_WORKER:")
+        source += (
+            "\nimport multiprocessing\n\nIN_WORKER = multiprocessing.parent_process() is not None\n"
+        )
+    (tmp_path / "exiting.py").write_text(source)
+    sweep = sweep_file(tmp_path, predictor="exiting:P")
+    proc = evaluate(tmp_path, sweep, "--workers", str(workers))
     assert proc.returncode == 1, proc.stderr
     recs = records(tmp_path)
     assert [(r["episode"], r["status"]) for r in recs] == [(0, "error"), (1, "error")]
