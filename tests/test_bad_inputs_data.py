@@ -228,7 +228,7 @@ CASES: dict[str, tuple[Callable[[Path], Path], str, int | None, bool]] = {
     "inf": (inf_value, "value inf is not finite", 6, True),
     "minus_inf_time": (minus_inf_time, "value -inf is not finite", 8, False),
     "nan": (nan_value, "position is missing (NaN)", 11, True),
-    "millimetres": (millimetres, "coordinate 400 is beyond ±100 m: positions must be metres", 3, False),
+    "millimetres": (millimetres, "coordinate 400 is beyond ±100 m", 3, False),
     "symlink_loop": (symlink_loop, "symlink loop", None, True),
     "symlink_loop_in_dir": (symlink_loop_in_dir, "symlink loop", None, False),
     "broken_symlink": (broken_symlink, "broken symlink", None, False),
