@@ -305,3 +305,54 @@ def test_forecast_coverage_is_an_episode_metric():
         assert metrics["n_forecasts_total"] == coverage * metrics["n_forecasts_expected"]
         assert metrics["n_forecasts_implausible"] == 0
     assert room_layout().bounds == (-5.0, -5.0, 5.0, 5.0)
+
+
+def _log(forecast_x: float, n_forecasts: int, expected: int | None):
+    """13 states, one person standing at the origin, ``n_forecasts`` forecasts made at
+    state 0 of that person at (forecast_x, 0) for all 12 steps."""
+    from thor_sim.metrics import EpisodeLog, ForecastLog
+
+    n = 13
+    return EpisodeLog(
+        dt=0.4,
+        times=0.4 * np.arange(n),
+        robot_positions=np.full((n, 2), 3.0),
+        robot_velocities=np.zeros((n, 2)),
+        robot_radius=0.3,
+        goal=np.array([4.0, 3.0]),
+        goal_radius=0.2,
+        people_positions=np.zeros((n, 1, 2)),
+        people_velocities=np.zeros((n, 1, 2)),
+        people_radius=0.25,
+        people_actions=np.zeros((n, 1), dtype=np.int64),
+        people_agent_class=np.zeros(1, dtype=np.int64),
+        collisions=(),
+        success=False,
+        timeout=True,
+        forecasts=ForecastLog(
+            step=np.zeros(n_forecasts, dtype=np.int64),
+            person=np.zeros(n_forecasts, dtype=np.int64),
+            positions=np.tile([forecast_x, 0.0], (n_forecasts, 12, 1)),
+        ),
+        n_forecasts_expected=expected,
+        n_forecasts_implausible=None if expected is None else 0,
+    )
+
+
+def test_ade_of_an_overflowing_forecast_is_the_huge_error_not_missing():
+    """1e200 m: x² overflows, ADE was inf → reported as None ('-'); now 1e200 exactly."""
+    from thor_sim.metrics import compute_episode_metrics
+
+    metrics = compute_episode_metrics(_log(1e200, 1, 1))
+    assert metrics["ade"] == pytest.approx(1e200, rel=1e-12) and metrics["fde"] == 1e200
+    assert compute_episode_metrics(_log(3.0, 1, 1))["ade"] == 3.0  # the plain path
+
+
+def test_coverage_metrics_by_hand():
+    from thor_sim.metrics import compute_episode_metrics
+
+    metrics = compute_episode_metrics(_log(1.0, 3, 4))
+    assert metrics["n_forecasts_expected"] == 4 and metrics["forecast_coverage"] == 0.75
+    assert metrics["n_forecasts_implausible"] == 0
+    unknown = compute_episode_metrics(_log(1.0, 3, None))
+    assert unknown["forecast_coverage"] is None and unknown["n_forecasts_expected"] is None

@@ -54,6 +54,7 @@ METRIC_RANGES: Final[Mapping[str, tuple[float, float]]] = {
             "action_acc",
             "action_f1",
             "path_efficiency",
+            "forecast_coverage",
         )
     },
     **{
@@ -69,6 +70,8 @@ METRIC_RANGES: Final[Mapping[str, tuple[float, float]]] = {
             "min_ttc",
             "n_forecasts",
             "n_forecasts_total",
+            "n_forecasts_expected",
+            "n_forecasts_implausible",
             "n_collisions_human",
             "n_collisions_static",
             "n_collisions_robot_stationary",
