@@ -105,10 +105,10 @@ def check_out_dir(out: Path) -> None:
             first_missing.mkdir()
             first_missing.rmdir()
         what = f"read the free space of {existing}"
-        free = os.statvfs(existing).f_bavail
+        fs = os.statvfs(existing)
     except OSError as exc:
         raise out_error(out, what, exc) from None
-    if free == 0:
+    if fs.f_blocks > 0 and fs.f_bavail == 0:  # pseudo file systems report no blocks
         raise SweepError(f"--out {out}: no space left on the file system of {existing}")
 
 

@@ -11,6 +11,7 @@ import typer
 
 from thor_sim.cli.common import EXIT_FAILURES, print_json, user_error, user_errors
 from thor_sim.errors import is_path_error
+from thor_sim.interrupt import signals_raise
 
 MAX_LISTED_FAILURES = 10
 """Failed episodes listed on stderr (all of them are in report.md and episodes.jsonl)."""
@@ -60,7 +61,8 @@ def evaluate(
     from agents.report import write_report
     from agents.sweep import SweepInterrupted, check_sweep, load_sweep, run_sweep
 
-    with user_errors():
+    # SIGINT / SIGTERM stop the whole command (the report too) with 130 / 143.
+    with user_errors(), signals_raise():
         config = load_sweep(sweep)
         if n_episodes is not None:
             config = config.with_n_episodes(n_episodes)
