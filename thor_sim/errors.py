@@ -26,8 +26,11 @@ is :class:`thor_sim.interrupt.Interrupted`.
 
 from __future__ import annotations
 
+import contextlib
 import dis
 import errno
+import site
+import sys
 import sysconfig
 from pathlib import Path
 from types import TracebackType
@@ -43,15 +46,21 @@ _PACKAGES: Final[tuple[str, ...]] = ("thor_sim", "envs", "predictors", "agents")
 _ROOT: Final[Path] = Path(__file__).resolve().parents[1]
 OWN_DIRS: Final[tuple[str, ...]] = tuple(str(_ROOT / name) for name in _PACKAGES)
 """Source directories of thor-sim's own packages."""
-_LIBRARY_DIRS: Final[tuple[str, ...]] = tuple(
-    sorted(
-        {
-            str(Path(p).resolve())
-            for key in ("stdlib", "platstdlib", "purelib", "platlib")
-            if (p := sysconfig.get_paths().get(key))
-        }
-    )
-)
+
+
+def _library_dirs() -> tuple[str, ...]:
+    """The standard library and every installed-packages directory of this interpreter
+    (the environment's, the system's and the user's ``site-packages``/``dist-packages``)."""
+    paths = sysconfig.get_paths()
+    dirs = {paths[key] for key in ("stdlib", "platstdlib", "purelib", "platlib") if key in paths}
+    with contextlib.suppress(AttributeError):  # virtualenv's old site.py lacks these
+        dirs.update(site.getsitepackages())
+        dirs.add(site.getusersitepackages())
+    dirs.update(p for p in sys.path if Path(p).name in ("site-packages", "dist-packages"))
+    return tuple(sorted({str(Path(d).resolve()) for d in dirs if d}))
+
+
+_LIBRARY_DIRS: Final[tuple[str, ...]] = _library_dirs()
 _RAISE: Final[int] = dis.opmap["RAISE_VARARGS"]
 _PATH_ERRNOS: Final[frozenset[int]] = frozenset(
     {
