@@ -17,6 +17,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - tools/griffe_sphinx_roles.py:SphinxRoles
             docstring_style: google
             show_source: false
             show_root_heading: true

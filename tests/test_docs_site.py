@@ -30,6 +30,16 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
     assert (site / "results" / "compare_forecasts_300k_mpc.html").is_file()
     reference = (site / "reference.html").read_text(encoding="utf-8")
     assert "ObservedBatch" in reference and "WarehouseNavEnv" in reference
+    assert ":class:" not in reference and ":func:" not in reference  # roles rendered
+
+
+def test_sphinx_roles_become_code_spans() -> None:
+    sys.path.insert(0, str(ROOT / "tools"))
+    from griffe_sphinx_roles import plain_roles
+
+    text = ":class:`ObservedBatch` in, :func:`~thor_sim.world.render_style.person_color`"
+    assert plain_roles(text) == "`ObservedBatch` in, `person_color`"
+    assert plain_roles(":mod:`agents.vec` and ``x``") == "`agents.vec` and ``x``"
 
 
 def test_site_config_uses_no_network() -> None:
