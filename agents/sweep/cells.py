@@ -10,6 +10,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from thor_sim.errors import UserError
+
 Key = tuple[str, str, int] | tuple[str, str, int, str]
 """(predictor, policy label, episode index), plus the variant name in sweeps with
 ``variants``."""
@@ -17,7 +19,7 @@ Cell = tuple[str, str, str]
 """(predictor, policy label, variant name); the variant is ``""`` without ``variants``."""
 
 
-class SweepError(ValueError):
+class SweepError(UserError):
     """A user error in a sweep (bad file, name, parameter, data, lock or --out).
 
     Raised before any episode runs; the CLI prints the message and exits with code 2.
