@@ -76,6 +76,27 @@ class Pol:
 """
 
 
+INIT_EXIT = """
+import sys
+
+
+class P:
+    name = "init-exit"
+    pred_len = 12
+    predicts_trajectory = True
+    predicts_actions = False
+    needs_actions = False
+    needs_agent_class = False
+    needs_future = False
+
+    def __init__(self):
+        sys.exit(4)
+
+    def predict(self, *args, **kwargs):
+        raise AssertionError("never called")
+"""
+
+
 def sweep_file(tmp_path: Path, predictor: str = "cvm", policy: str = "goal-seeker") -> Path:
     path = tmp_path / "sweep.yaml"
     path.write_text(
@@ -126,9 +147,13 @@ def records(tmp_path: Path) -> list[dict]:
         ("kbdimp", "raise KeyboardInterrupt\n", "predictor", "predictors[0]", "KeyboardInterrupt"),
         ("exitpol", "import sys\nsys.exit(3)\n", "policy", "policies[0]", "SystemExit(3)"),
         ("kbdpol", "raise KeyboardInterrupt\n", "policy", "policies[0]", "KeyboardInterrupt"),
+        ("initpol", INIT_EXIT, "policy", "policies[0]", "SystemExit(4)"),
+        ("initpred", INIT_EXIT, "predictor", "predictors[0]", "SystemExit(4)"),
     ],
 )
-def test_a_plugin_exiting_on_import_is_a_user_error(tmp_path, module, source, spec, key, what):
+def test_a_plugin_exiting_on_import_or_instantiation_is_a_user_error(
+    tmp_path, module, source, spec, key, what
+):
     (tmp_path / f"{module}.py").write_text(source)
     target = f"{module}:P"
     sweep = sweep_file(tmp_path, **{spec: target})

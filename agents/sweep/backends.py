@@ -53,7 +53,7 @@ def run_episode(*args: Any, **kwargs: Any) -> dict[str, Any]:
 
 def _error_record(record: dict[str, Any], exc: BaseException) -> dict[str, Any]:
     """``record`` as a failed episode: the error in one line and the traceback."""
-    if isinstance(exc, SystemExit | KeyboardInterrupt):
+    if isinstance(exc, SystemExit | KeyboardInterrupt | Interrupted):
         # Plugin code exited or raised KeyboardInterrupt itself (a real Ctrl-C is
         # Interrupted): the episode fails, the sweep goes on.
         error = (
@@ -97,10 +97,10 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
         metrics = run_episode(
             env_config, task.policy_spec, task.seed, policy_params=dict(task.policy_params)
         )
-    except Interrupted:
-        raise
     except BaseException as exc:  # noqa: BLE001 - a crashing episode is recorded, the sweep goes on
-        raise_if_interrupted()  # plugin code caught or replaced the sweep's interruption
+        # The handler's flag, not the exception's type, says whether a signal arrived
+        # (plugin code may have caught or replaced the interruption).
+        raise_if_interrupted()
         return _error_record(record, exc)
     raise_if_interrupted()  # plugin code swallowed the interruption: not a finished episode
     record.update(status="ok", metrics=metrics)
@@ -141,8 +141,6 @@ def run_task_in(
     error record, like a crashing episode."""
     try:
         prepare_worker(context)
-    except Interrupted:
-        raise
     except BaseException as exc:  # noqa: BLE001 - recorded like a failing episode
         raise_if_interrupted()
         return _error_record(_task_record(task), exc)

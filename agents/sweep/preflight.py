@@ -37,9 +37,9 @@ _USER_ERRORS = (ValueError, LookupError, TypeError, OSError)
 """What a bad name, parameter or file can raise while being resolved; whether it is the
 user's is decided by :func:`_refused` (never catch these and raise a SweepError directly:
 a bug's ValueError would become exit code 2)."""
-_CAUGHT = (Exception, SystemExit, KeyboardInterrupt)
-"""What a preflight step catches and hands to :func:`_refused` (the sweep's own
-interruption, :class:`thor_sim.interrupt.Interrupted`, is not among them)."""
+_CAUGHT = (Exception, SystemExit, KeyboardInterrupt, Interrupted)
+"""What a preflight step catches and hands to :func:`_refused` (which tells the sweep's
+own interruption by the signal handler's flag, not by the exception's type)."""
 
 
 def _refused(where: str, exc: BaseException) -> BaseException:
@@ -56,7 +56,7 @@ def _refused(where: str, exc: BaseException) -> BaseException:
     signum = received()
     if signum is not None:
         return Interrupted(signum)
-    if isinstance(exc, SystemExit | KeyboardInterrupt):
+    if isinstance(exc, SystemExit | KeyboardInterrupt | Interrupted):  # no signal: code's
         return SweepError(
             f"{where}: {describe_exit(exc)}: a plugin must raise an exception, not exit or "
             "interrupt the process"
