@@ -137,7 +137,7 @@ def test_decompression_bomb_png_refused_from_its_header(tmp_path: Path) -> None:
     assert out["type"] == "DataError"
     assert out["message"] == (
         f"{path}: {tmp_path / 'bomb.png'}: map image has more than "
-        f"{2 * Image.MAX_IMAGE_PIXELS} pixels; at most 25000000 are allowed "
+        f"{2 * Image.MAX_IMAGE_PIXELS} pixels; at most 16000000 are allowed "
         "(thor_sim.limits.MAX_MAP_PIXELS)"
     )
 
@@ -148,7 +148,7 @@ def test_image_over_the_pixel_limit_refused_from_its_header(tmp_path: Path) -> N
     path = _ros_map(tmp_path, "wide.png", 0.01)
     assert load(path)["message"] == (
         f"{path}: {tmp_path / 'wide.png'}: map image is 6000 x 5000 = 30000000 pixels; at most "
-        "25000000 are allowed (thor_sim.limits.MAX_MAP_PIXELS): crop it or lower its resolution"
+        "16000000 are allowed (thor_sim.limits.MAX_MAP_PIXELS): crop it or lower its resolution"
     )
     # a PGM header claiming 100,000 x 100,000 pixels, and nothing else
     (tmp_path / "huge.pgm").write_bytes(b"P5\n100000 100000\n255\n")
@@ -166,6 +166,22 @@ def test_checkerboard_map_refused_in_seconds(tmp_path: Path) -> None:
         "rectangles; at most 5000 are allowed (thor_sim.limits.MAX_OBSTACLES): clean the map "
         "(isolated or noisy cells) or lower its resolution"
     )
+
+
+def test_rectangles_counted_block_by_block_match_the_built_ones(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import thor_sim.world.occupancy_grid as grid
+
+    monkeypatch.setattr(grid, "_CHUNK", 30)  # blocks of a few rows: every boundary case
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        height, width = rng.integers(1, 14, 2)
+        blocked = rng.random((height, width)) < rng.random()
+        assert grid.count_rectangles(blocked) == (len(grid.cell_rectangles(blocked)), True)
+    checker = np.indices((40, 8)).sum(axis=0) % 2 == 1  # 4 cells per row, 3 rows per block
+    assert grid.count_rectangles(checker) == (160, True)
+    assert grid.count_rectangles(checker, stop_above=10) == (12, False)
 
 
 def test_tiny_resolution_names_the_key_and_bound(tmp_path: Path) -> None:

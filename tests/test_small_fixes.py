@@ -96,13 +96,15 @@ def test_yaml_syntax_errors_are_one_line(tmp_path: Path) -> None:
     with pytest.raises(SweepError) as info:
         load_sweep(path)  # seven lines before
     assert str(info.value) == (
-        f"{path}: invalid YAML: expected ',' or ']', but got '<scalar>' (while parsing a flow "
+        f"{path}: invalid YAML: did not find expected ',' or ']' (while parsing a flow "
         "sequence) at line 3, column 1"
     )
     path.write_text("a: b: c\n")
     with pytest.raises(YamlError) as err:
         parse_yaml(path.read_text(), str(path))
-    assert str(err.value) == f"{path}: mapping values are not allowed here at line 1, column 5"
+    assert str(err.value) == (
+        f"{path}: mapping values are not allowed in this context at line 1, column 5"
+    )
 
 
 def test_non_utf8_yaml_names_the_file(tmp_path: Path) -> None:

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from typing import Final
 
-MAX_MAP_PIXELS: Final[int] = 25_000_000
-"""Largest map image, width x height pixels (e.g. 5000 x 5000), read from the image's
+MAX_MAP_PIXELS: Final[int] = 16_000_000
+"""Largest map image, width x height pixels (e.g. 4000 x 4000), read from the image's
 header before its pixels are decoded (this also stops decompression bombs: a small PNG
 of a huge image)."""
 

@@ -2,7 +2,7 @@
 YAMLs, command-line values).
 
 It is :class:`yaml.SafeLoader` (plain data only: no tags that build objects, so a file
-cannot run code) with three refusals, each a one-line :class:`YamlError` naming the file,
+cannot run code; libyaml's ``CSafeLoader`` when PyYAML has it) with three refusals, each a one-line :class:`YamlError` naming the file,
 the line and the key:
 
 - a key given twice in one mapping (YAML itself keeps the last one silently; a duplicated
@@ -80,7 +80,10 @@ def _expanded_size(node: Node, memo: dict[int, int], limit: int) -> int:
     return total
 
 
-class UniqueKeyLoader(yaml.SafeLoader):
+_SafeLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml: ~5x faster
+
+
+class UniqueKeyLoader(_SafeLoader):  # type: ignore[misc,valid-type]
     """``yaml.SafeLoader`` refusing duplicate keys and alias-expanded documents larger than
     :data:`~thor_sim.limits.MAX_YAML_NODES` values."""
 

@@ -49,26 +49,37 @@ def cell_rectangles(blocked: np.ndarray) -> list[tuple[int, int, int, int]]:
     return sorted(done)
 
 
-def count_rectangles(blocked: np.ndarray) -> int:
+def count_rectangles(blocked: np.ndarray, stop_above: int | None = None) -> tuple[int, bool]:
     """How many rectangles :func:`cell_rectangles` gives for ``blocked`` (H, W), counted
-    without building them (vectorised, O(H·W)): a row's run starts a new rectangle unless
-    the row above holds the same run, i.e. the two rows agree from the cell before the
-    run to the cell after it."""
+    without building them (vectorised, O(H·W), a block of rows at a time): a row's run
+    starts a new rectangle unless the row above holds the same run, i.e. the two rows
+    agree from the cell before the run to the cell after it.
+
+    Returns ``(count, complete)``; with ``stop_above`` the count stops after the first
+    block of rows that takes it past that number (``complete`` False: a lower bound).
+    """
     blocked = np.asarray(blocked, dtype=bool)
     height, width = blocked.shape
-    if height == 0 or width == 0:
-        return 0
-    padded = np.zeros((height, width + 2), dtype=np.int8)
-    padded[:, 1:-1] = blocked
-    change = np.diff(padded, axis=1)
-    rows, c0 = np.nonzero(change == 1)  # run r covers padded columns c0+1..c1
-    _, c1 = np.nonzero(change == -1)
-    differs = np.zeros((height, width + 3), dtype=np.int32)
-    np.cumsum(padded[1:] != padded[:-1], axis=1, out=differs[1:, 1:])
-    later = rows > 0
-    r, a, b = rows[later], c0[later], c1[later]
-    same_above = differs[r, b + 2] == differs[r, a]  # padded columns a..b+1 agree
-    return int(len(rows) - np.count_nonzero(same_above))
+    total = 0
+    step = max(1, _CHUNK // (width + 2))
+    for a in range(0, height, step):
+        b = min(height, a + step)
+        first = max(a - 1, 0)  # the row above the block, when there is one
+        padded = np.zeros((b - first, width + 2), dtype=np.int8)
+        padded[:, 1:-1] = blocked[first:b]
+        change = np.diff(padded, axis=1)
+        rows, c0 = np.nonzero(change == 1)  # run of row r covers padded columns c0+1..c1
+        _, c1 = np.nonzero(change == -1)
+        differs = np.zeros((len(padded), width + 3), dtype=np.int32)
+        np.cumsum(padded[1:] != padded[:-1], axis=1, out=differs[1:, 1:])
+        own = rows >= a - first  # the block's rows (not the row above it)
+        later = own & (rows > 0)
+        r, lo, hi = rows[later], c0[later], c1[later]
+        same_above = differs[r, hi + 2] == differs[r, lo]  # padded columns lo..hi+1 agree
+        total += int(np.count_nonzero(own) - np.count_nonzero(same_above))
+        if stop_above is not None and total > stop_above and b < height:
+            return total, False
+    return total, True
 
 
 # --------------------------------------------------------------------------- grid layout
@@ -179,12 +190,13 @@ def grid_layout(name: str, frame: GridFrame) -> GridLayout:
     """The layout of an occupancy grid: walls = the map's bounding box, one rectangle
     obstacle ``occupied_<k>`` per merged block of blocked cells (at most
     :data:`~thor_sim.limits.MAX_OBSTACLES`, counted before they are built)."""
-    n_rects = count_rectangles(frame.blocked)
+    n_rects, complete = count_rectangles(frame.blocked, stop_above=MAX_OBSTACLES)
     if n_rects > MAX_OBSTACLES:
         h, w = frame.blocked.shape
         raise DataError(
             f"map {name!r}: its {w} x {h} cells ({int(frame.blocked.sum())} blocked) make "
-            f"{n_rects} obstacle rectangles; at most {MAX_OBSTACLES} are allowed "
+            f"{'' if complete else 'more than '}{n_rects if complete else MAX_OBSTACLES} "
+            f"obstacle rectangles; at most {MAX_OBSTACLES} are allowed "
             "(thor_sim.limits.MAX_OBSTACLES): clean the map (isolated or noisy cells) or lower "
             "its resolution"
         )
