@@ -180,3 +180,12 @@ def test_a_disk_full_while_writing_the_report_is_a_user_error(tmp_path, faked):
     assert line.endswith(f"({os.strerror(errno.ENOSPC)})"), line
     records = (out / "episodes.jsonl").read_text().splitlines()
     assert [json.loads(r)["status"] for r in records] == ["ok"] * 3  # the episodes are kept
+
+
+def test_ctrl_c_outside_a_sweep_exits_130(capsys):
+    import typer
+
+    with pytest.raises(typer.Exit) as stopped, common_mod.user_errors():
+        raise KeyboardInterrupt
+    assert stopped.value.exit_code == 130
+    assert capsys.readouterr().err == "interrupted by SIGINT\n"

@@ -37,6 +37,7 @@ import json
 import math
 import os
 import re
+import signal
 import sys
 import tempfile
 import time
@@ -160,7 +161,8 @@ def user_errors(*types: type[BaseException]) -> Iterator[None]:
     """Inside: user errors (:func:`thor_sim.errors.is_user_error`; ``types`` adds
     exception classes that are user errors here — a generic ``ValueError`` still follows
     the rule) → one-line message and exit code 2; SIGINT / SIGTERM
-    (:class:`~thor_sim.interrupt.Interrupted`) → exit code 128 + signal; any other
+    (:class:`~thor_sim.interrupt.Interrupted`, or a ``KeyboardInterrupt`` outside a sweep)
+    → exit code 128 + signal; any other
     exception → :func:`internal_error` (exit code 70)."""
     try:
         yield
@@ -171,6 +173,9 @@ def user_errors(*types: type[BaseException]) -> Iterator[None]:
     except Interrupted as exc:
         typer.echo(f"{exc}", err=True)
         raise typer.Exit(code=128 + exc.signum) from None
+    except KeyboardInterrupt:  # Ctrl-C in a command without a sweep's signal handler
+        typer.echo("interrupted by SIGINT", err=True)
+        raise typer.Exit(code=128 + int(signal.SIGINT)) from None
     except Exception as exc:  # noqa: BLE001 - the exit-code contract: everything else is internal
         if is_user_error(exc, also=types):
             user_error(str(exc))
