@@ -17,11 +17,12 @@ import numpy as np
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import OBSERVATION_LENGTH, TIME_STEP, TrackletSet
 from thor_sim.data.vocab import ACTIONS, NO_ACTION
+from thor_sim.errors import UserError
 
 N_GLOBAL_ACTIONS: Final[int] = len(ACTIONS)
 
 
-class ForecastContractError(ValueError):
+class ForecastContractError(UserError):
     """A predictor's output breaks the forecast contract (:mod:`predictors.contract`); a
     user error (exit code 2, or a failed episode in a sweep) whose message names the
     predictor where it is known."""
