@@ -177,7 +177,7 @@ def test_replay_frames_count_and_motion(box_room) -> None:
         replay_frames(box_room(extras=True), walker(), start=0.4, duration=1.0, fps=5.0, width=320)
     )
     assert len(frames) == 6  # 0.4 … 1.4 s every 0.2 s
-    assert all(f.shape == (416, 320, 3) for f in frames)
+    assert all(f.shape == (368, 320, 3) for f in frames)
     assert not np.array_equal(frames[0], frames[-1])
     clipped = list(
         replay_frames(box_room(extras=True), walker(), start=3.0, duration=10.0, fps=2.5, width=320)
@@ -268,10 +268,10 @@ def test_cli_render_gif_json(tmp_path: Path) -> None:
         "frames": 3,
         "out": str(out),
         "recording": "THOR-Magni_120522_SC3A_R1.csv",
-        "size": [320, 336],
+        "size": [320, 288],
         "start_s": 0.0,
     }
-    assert iio.imread(out).shape == (3, 336, 320, 3)
+    assert iio.imread(out).shape == (3, 288, 320, 3)
 
 
 def test_cli_render_png_with_layout_file(tmp_path: Path) -> None:
@@ -294,7 +294,7 @@ def test_cli_render_png_with_layout_file(tmp_path: Path) -> None:
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     assert "wrote" in result.stdout
-    assert iio.imread(out).shape[:2] == (416, 320)
+    assert iio.imread(out).shape[:2] == (368, 320)
 
 
 @pytest.mark.parametrize(

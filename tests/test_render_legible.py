@@ -15,7 +15,7 @@ from agents.report_plots import safety_figure
 from agents.sweep import parse_sweep
 from thor_sim.data.vocab import ACTION_INDEX
 from thor_sim.world.heatmap import colorbar_ticks, occupancy, occupancy_figure
-from thor_sim.world.render import Renderer
+from thor_sim.world.render import Renderer, frame_size_for, replay_frames
 from thor_sim.world.render_style import (
     PERSON_COLORS,
     legend_actions_of,
@@ -176,3 +176,29 @@ def test_heatmap_colour_bar_labels_have_no_powers_of_ten() -> None:
     labels = [t.get_text() for t in bar.get_yticklabels(which="both") if t.get_text()]
     assert labels and all("×" not in s and "^" not in s and "$" not in s for s in labels)
     assert [float(s) for s in labels] == colorbar_ticks(*bar.get_ylim())
+
+
+def test_replay_frames_title_the_recording_and_list_no_robot_entries() -> None:
+    rec = two_people_recording()
+    renderer = Renderer(room_layout(), SIZE, legend_actions=[ACTION_INDEX["DrawCard"]], scene=False)
+    renderer.render(walkers(1))
+    assert texts(renderer) == ["goal"]  # nobody draws a card; no robot, goal, plan entries
+    frames = list(replay_frames(room_layout(), rec, start=4.0, duration=0.0, width=480))
+    assert len(frames) == 1
+    assert (
+        frame_size_for(room_layout(), 480, legend_actions=[8, 2], scene=False)[1]
+        < (frame_size_for(room_layout(), 480, legend_actions=[8, 2])[1])
+    )
+
+
+def test_replay_title_names_recording_and_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    titles: list[str | None] = []
+    original = Renderer.render
+
+    def spy(self: Renderer, *args: object, **kwargs: object) -> np.ndarray:
+        titles.append(kwargs.get("title"))  # type: ignore[arg-type]
+        return original(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Renderer, "render", spy)
+    list(replay_frames(room_layout(), two_people_recording(), start=4.0, duration=0.4, fps=2.5))
+    assert titles == ["room_run · t = 4.0 s", "room_run · t = 4.4 s"]

@@ -110,6 +110,8 @@ class Renderer:
             (default: all of ``ACTIONS`` and -1; callers pass the actions that can occur,
             :func:`~thor_sim.world.render_style.legend_actions_of`). Each frame's legend
             lists those of them its people do, in this order.
+        scene: list the robot's entries (robot, goal, trail, plan, forecast, logged
+            future, contact); False for a replay without a robot.
     """
 
     def __init__(
@@ -119,6 +121,7 @@ class Renderer:
         *,
         person_radius: float = 0.27,
         legend_actions: Sequence[int] | None = None,
+        scene: bool = True,
     ) -> None:
         width, height = int(size[0]), int(size[1])
         if width < 64 or height < 64:
@@ -131,7 +134,8 @@ class Renderer:
         self._canvas = FigureCanvasAgg(self._figure)
         actions = list(_ALL_ACTIONS if legend_actions is None else legend_actions)
         self.legend_actions = tuple(int(a) for a in actions)
-        n_columns, legend_px = legend_shape(legend_entries(layout, actions), width)
+        self.scene = bool(scene)
+        n_columns, legend_px = legend_shape(legend_entries(layout, actions, scene), width)
         map_px = height - TOP_PX - TICKS_PX - legend_px
         if map_px < 32:
             raise ValueError(f"frame height {height} px leaves no room for the map and legend")
@@ -148,7 +152,7 @@ class Renderer:
         ax.set_xlabel("x [m]", fontsize=7, labelpad=1)
         ax.set_ylabel("y [m]", fontsize=7, labelpad=1)
         self._n_columns = n_columns
-        self.legend = draw_legend(self._figure, layout, [], n_columns)
+        self.legend = draw_legend(self._figure, layout, [], n_columns, self.scene)
         self._legend_shown: tuple[int, ...] = ()
         self.people = PeopleArtists(ax, self.person_radius)
         (self._trail,) = ax.plot([], [], color=ROBOT_COLOR, linewidth=1.0, alpha=0.6, zorder=3)
@@ -300,7 +304,7 @@ class Renderer:
         shown = tuple(a for a in self.legend_actions if a in present or (a < 0 and present - known))
         if shown != self._legend_shown:
             self.legend.remove()
-            self.legend = draw_legend(self._figure, self.layout, shown, self._n_columns)
+            self.legend = draw_legend(self._figure, self.layout, shown, self._n_columns, self.scene)
             self._legend_shown = shown
 
     def _draw_robot(self, robot: RobotDrawing | None, in_contact: bool) -> None:
@@ -391,7 +395,7 @@ def replay_frames(
     from ``start`` [s after the first sample] for ``duration`` [s], stopping at the end of
     the recording; ``duration == 0`` gives one frame. The legend has room for the actions
     that occur in the recording ("(no label)" if a sample has none) and lists those of
-    each frame's people; the frame height follows from ``width`` [px] by
+    each frame's people (no robot entries); the frame height follows from ``width`` [px] by
     :func:`frame_size_for`.
     """
     if not fps > 0:
@@ -406,11 +410,12 @@ def replay_frames(
     duration = min(duration, recording.duration - start)
     n_frames = int(np.floor(duration * fps + 1e-9)) + 1
     legend = legend_actions_of(np.unique(recording.actions[recording.valid]))
-    size = frame_size_for(layout, width, legend_actions=legend)
-    renderer = Renderer(layout, size, legend_actions=legend)
+    size = frame_size_for(layout, width, legend_actions=legend, scene=False)
+    renderer = Renderer(layout, size, legend_actions=legend, scene=False)
     world = ReplayWorld(layout, recording, physics_dt=physics_dt)
     world.reset(t_first)
     for i in range(n_frames):
         if i:
             world.advance(1.0 / fps)
-        yield renderer.render(world.people_state(), time=world.time - float(recording.times[0]))
+        t = world.time - float(recording.times[0])
+        yield renderer.render(world.people_state(), title=f"{recording.name} · t = {t:.1f} s")

@@ -33,10 +33,10 @@ ENTRY_COLOR: Final[str] = "#555555"
 person's colour)."""
 
 
-def legend_handles(layout: Layout, actions: Sequence[int]) -> list[Line2D]:
+def legend_handles(layout: Layout, actions: Sequence[int], scene: bool = True) -> list[Line2D]:
     """Legend handles (each with its label): ``actions`` (global indices, -1 for "(no
-    label)") as their markers on a grey person, the layout's station kinds, then robot,
-    goal, trail, planned path, forecast, logged future and contact."""
+    label)") as their markers on a grey person, the layout's station kinds, then
+    (``scene``) robot, goal, trail, planned path, forecast, logged future and contact."""
     handles: list[Line2D] = []
     for a in actions:
         marker = action_marker(int(a))
@@ -68,6 +68,8 @@ def legend_handles(layout: Layout, actions: Sequence[int]) -> list[Line2D]:
                 label=kind,
             )
         )
+    if not scene:
+        return handles
     handles += [
         Line2D(
             [], [], marker="o", color=ROBOT_COLOR, linestyle="none", markersize=8, label="robot"
@@ -108,10 +110,12 @@ def legend_handles(layout: Layout, actions: Sequence[int]) -> list[Line2D]:
     return handles
 
 
-def draw_legend(figure: Any, layout: Layout, actions: Sequence[int], n_columns: int) -> Any:
+def draw_legend(
+    figure: Any, layout: Layout, actions: Sequence[int], n_columns: int, scene: bool = True
+) -> Any:
     """The legend of :func:`legend_handles` below the map, ``n_columns`` wide."""
     return figure.legend(
-        handles=legend_handles(layout, actions),
+        handles=legend_handles(layout, actions, scene),
         loc="lower center",
         bbox_to_anchor=(0.5, 0.0),
         ncol=n_columns,

@@ -118,9 +118,10 @@ def legend_actions_of(actions: Sequence[int]) -> list[int]:
     return known + ([-1] if present - set(known) else [])
 
 
-def legend_entries(layout: Layout, actions: Sequence[int]) -> int:
-    """Legend rows: the actions (-1: "(no label)"), each station kind and the scene entries."""
-    return len(actions) + len({s.kind for s in layout.stations}) + N_SCENE_ENTRIES
+def legend_entries(layout: Layout, actions: Sequence[int], scene: bool = True) -> int:
+    """Legend rows: the actions (-1: "(no label)"), each station kind and (``scene``) the
+    robot's entries."""
+    return len(actions) + len({s.kind for s in layout.stations}) + (N_SCENE_ENTRIES if scene else 0)
 
 
 def wrap_label(text: str, width: int = 22, max_lines: int = 3) -> str:
@@ -169,15 +170,19 @@ def legend_shape(n_entries: int, width: int) -> tuple[int, int]:
 
 
 def frame_size_for(
-    layout: Layout, width: int = 960, legend_actions: Sequence[int] | None = None
+    layout: Layout,
+    width: int = 960,
+    legend_actions: Sequence[int] | None = None,
+    *,
+    scene: bool = True,
 ) -> tuple[int, int]:
     """A (W, H) [px] frame size, both multiples of 16, that fits ``layout``'s aspect ratio
     and the legend (all actions and "(no label)" unless ``legend_actions`` is given; -1
-    is "(no label)") below the map."""
+    is "(no label)"; ``scene``: the robot's entries) below the map."""
     width = 16 * max(4, round(width / 16))
     xmin, ymin, xmax, ymax = layout.bounds
     aspect = (xmax - xmin + 0.6) / (ymax - ymin + 0.6)
     actions = [*range(len(ACTIONS)), -1] if legend_actions is None else legend_actions
-    _, legend_px = legend_shape(legend_entries(layout, list(actions)), width)
+    _, legend_px = legend_shape(legend_entries(layout, list(actions), scene), width)
     height = (width - LEFT_PX - RIGHT_PX) / aspect + TOP_PX + TICKS_PX + legend_px
     return width, 16 * max(4, -(-int(np.ceil(height)) // 16))
