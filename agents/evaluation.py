@@ -205,7 +205,6 @@ def rollout(
     Every ``predict`` output is checked (:func:`check_policy_output`; ``name`` names the
     policy in its errors, default its ``name`` attribute or class).
 
-
     Returns the episode metrics plus ``episode_return`` (sum of rewards) and
     ``episode_steps``. ``on_frame`` receives every rendered frame (needs
     ``render_mode="rgb_array"``); the frames then show the policy's ``planned_path``.
