@@ -127,6 +127,8 @@ def test_the_classifier():
     for code in (errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.ENOENT):
         assert is_path_error(OSError(code, os.strerror(code), "/x"))
     assert not is_path_error(OSError(errno.ECONNRESET, "reset"))
+    assert is_user_error(caught(lambda: b"\xff".decode("utf-8")))  # a file's bytes
+    assert is_user_error(caught(lambda: json.loads("{")))
     assert not is_user_error(RuntimeError("x")) and not is_user_error(SystemExit(0))
 
 

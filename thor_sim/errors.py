@@ -13,7 +13,9 @@ sweep's preflight (:mod:`agents.sweep.preflight`) through :func:`is_user_error`:
    a bug. :func:`is_user_error` with ``lookup_and_type=True`` (the preflight) applies the
    same test to ``TypeError`` and ``LookupError``.
 3. An ``OSError`` about a path the user gave is a user error: missing, not a directory, a
-   directory, permission denied, a read-only file system, a full disk or quota.
+   directory, permission denied, a read-only file system, a full disk or quota; so are
+   bytes that are not text (``UnicodeError``) and text that is not JSON
+   (``json.JSONDecodeError``): what they decode is a file's content.
 4. Inside plugin code (``plugin=True``: a boundary that knows it called a plugin), any
    ``Exception`` raised in the user's own source (a file outside thor-sim, the standard
    library and installed packages) is the user's; :func:`raised_where` names the line.
@@ -29,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import dis
 import errno
+import json
 import site
 import sys
 import sysconfig
@@ -180,7 +183,7 @@ def is_user_error(
     specific = tuple(t for t in also if t not in _GENERIC)
     if specific and isinstance(exc, specific):
         return True
-    if is_path_error(exc):
+    if is_path_error(exc) or isinstance(exc, UnicodeError | json.JSONDecodeError):
         return True
     if plugin and raised_in_user_code(exc):
         return True

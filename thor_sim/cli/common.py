@@ -25,7 +25,7 @@ Which exceptions are user errors is one rule (:mod:`thor_sim.errors`, applied by
   ``ValueError`` or ``TypeError`` that Python itself, numpy or another library raised —
   even inside thor-sim's code — is a bug, never exit code 2;
 * an ``OSError`` about a path: missing, not a directory, a directory, permission denied,
-  a read-only file system, a full disk.
+  a read-only file system, a full disk; a file's bytes that are not text or not JSON.
 
 Anything else is internal (exit code 70, traceback in a file). SIGINT / SIGTERM while a
 sweep runs are :class:`thor_sim.interrupt.Interrupted` (exit code 130 / 143).
