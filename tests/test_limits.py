@@ -184,6 +184,27 @@ def test_rectangles_counted_block_by_block_match_the_built_ones(
     assert grid.count_rectangles(checker, stop_above=10) == (12, False)
 
 
+def test_auto_layout_around_far_apart_data_names_the_data() -> None:
+    from thor_sim.data.errors import DataError
+    from thor_sim.data.model import Recording
+    from thor_sim.world.from_data import auto_layout
+
+    n = 3  # two people 250 m apart: the box around them would be 254 m wide
+    positions = np.array([[[0.0, 0.0]] * n, [[250.0, 1.0]] * n])
+    rec = Recording(
+        name="r", scenario="s", source="<test>", times=np.round(0.4 * np.arange(n), 6),
+        ag_ids=("a", "b"), agent_class=np.zeros(2, dtype=np.int64), positions=positions,
+        valid=np.ones((2, n), dtype=bool), actions=np.zeros((2, n), dtype=np.int64),
+    )  # fmt: skip
+    with pytest.raises(DataError) as info:
+        auto_layout([rec])
+    assert str(info.value) == (
+        "layout 'auto' around the recordings: walls span 254 m x 8 m; a layout may be at most "
+        "200 m on a side and 10000 m² in area (thor_sim.limits.MAX_LAYOUT_SIDE, "
+        "MAX_LAYOUT_AREA) (the logged positions span x 0..250 m, y 0..1 m, plus 2 m margins)"
+    )
+
+
 def test_tiny_resolution_names_the_key_and_bound(tmp_path: Path) -> None:
     Image.fromarray(np.full((4, 6), 255, dtype=np.uint8)).save(tmp_path / "m.png")
     path = _ros_map(tmp_path, "m.png", "0.000001")  # gave "polygon has zero area" before

@@ -13,6 +13,7 @@ import numpy as np
 from thor_sim.data.errors import DataError, fmt_num
 from thor_sim.data.model import Recording
 from thor_sim.world.layout import Layout
+from thor_sim.world.layout_checks import check_extent
 
 logger = logging.getLogger(__name__)
 
@@ -58,6 +59,15 @@ def auto_layout(
             lo, hi = mid - min_size / 2, mid + min_size / 2
         bounds.append((round(lo, 3), round(hi, 3)))
     (x0, x1), (y0, y1) = bounds
+    try:
+        check_extent(x1 - x0, y1 - y0, "walls")
+    except DataError as exc:
+        raise DataError(
+            f"layout 'auto' around the recordings: {exc} (the logged positions span x "
+            f"{fmt_num(round(extent[0], 3))}..{fmt_num(round(extent[2], 3))} m, y "
+            f"{fmt_num(round(extent[1], 3))}..{fmt_num(round(extent[3], 3))} m, plus "
+            f"{fmt_num(margin)} m margins)"
+        ) from None
     return Layout(name=AUTO_LAYOUT, bounds=(x0, y0, x1, y1), obstacles=(), stations=())
 
 
