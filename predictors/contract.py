@@ -88,6 +88,26 @@ def _scan_positions(positions: np.ndarray) -> tuple[int, int]:
 
 
 @njit(cache=True)
+def _scan_probs(probs: np.ndarray, tolerance: float) -> tuple[int, int, int, float]:
+    """The first broken rule of action probabilities ``probs`` (B, H, A): (0 none, 1 a
+    non-finite value, 2 a negative value, 3 a row summing to neither 1 within
+    ``tolerance`` nor 0), its person, step and value (the row's sum for 3)."""
+    for i in range(probs.shape[0]):
+        for t in range(probs.shape[1]):
+            total = 0.0
+            for a in range(probs.shape[2]):
+                v = float(probs[i, t, a])
+                if not np.isfinite(v):
+                    return 1, i, t, v
+                if v < 0.0:
+                    return 2, i, t, v
+                total += v
+            if total != 0.0 and abs(total - 1.0) > tolerance:
+                return 3, i, t, total
+    return 0, -1, -1, 0.0
+
+
+@njit(cache=True)
 def _count_implausible(
     positions: np.ndarray, observed: np.ndarray, max_step: float, bounds: np.ndarray
 ) -> int:
@@ -255,17 +275,14 @@ class ForecastContract:
             raise self._fail(f"Forecast.action_probs must be float32 or float64, got {probs.dtype}")
         if not n_people:
             return probs.astype(np.float64, copy=False)
-        if not np.isfinite(probs).all():
-            raise self._fail("action_probs hold NaN or inf")
-        low = probs.min()
-        if low < 0:
-            raise self._fail(f"action_probs must be >= 0, got {float(low):g}")
-        sums = probs.sum(axis=2)
-        wrong = (np.abs(sums - 1.0) > ACTION_PROB_TOLERANCE) & (sums != 0.0)
-        if wrong.any():
-            b, t = np.argwhere(wrong)[0]
+        code, b, t, value = _scan_probs(probs, ACTION_PROB_TOLERANCE)
+        if code == 1:
+            raise self._fail(f"action_probs of person {b} at step {t + 1} are {value} (NaN or inf)")
+        if code == 2:
+            raise self._fail(f"action_probs must be >= 0, got {value:g} (person {b}, step {t + 1})")
+        if code == 3:
             raise self._fail(
-                f"action_probs of person {b} at step {t + 1} sum to {float(sums[b, t]):.6g}: "
+                f"action_probs of person {b} at step {t + 1} sum to {value:.6g}: "
                 f"each row must sum to 1 (within {ACTION_PROB_TOLERANCE:g}) or be all zero "
                 "(no label)"
             )
