@@ -5,6 +5,12 @@ policy parameter, builds an env per predictor, resets it once and lets every pol
 the first observation. Any problem raises :class:`~agents.sweep.config.SweepError` naming
 the sweep key (``predictors[1] 'cvmm': ...``). On success it returns the
 :class:`SweepIdentity`: the fingerprint components of every cell.
+
+Each step hands what it raised to :func:`_refused`: a user error by the rule of
+:mod:`thor_sim.errors` (anything raised in the user's own plugin source included) becomes
+the SweepError, and so does plugin code calling ``sys.exit`` or raising
+``KeyboardInterrupt``; a real SIGINT/SIGTERM (the handler's flag) is the sweep's
+interruption; anything else is a bug and propagates (exit code 70, never 2).
 """
 
 from __future__ import annotations
