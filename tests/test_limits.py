@@ -278,6 +278,24 @@ def test_planner_sample_limits() -> None:
     )
 
 
+def test_generator_run_count_and_length_limits() -> None:
+    out = refused(
+        "GeneratorConfig(runs=10_000_000)",
+        "from thor_sim.synthetic.generator import GeneratorConfig",
+    )
+    assert out["message"] == (
+        "GeneratorConfig.runs must be at most 1000 (thor_sim.limits.MAX_GENERATED_RUNS), got 10000000"
+    )
+    out = refused(
+        "GeneratorConfig(duration=(10.0, 1e9))",
+        "from thor_sim.synthetic.generator import GeneratorConfig",
+    )
+    assert out["message"] == (
+        "GeneratorConfig.duration must be at most 3600 s "
+        "(thor_sim.limits.MAX_GENERATED_DURATION), got 1e+09"
+    )
+
+
 def test_limits_leave_room_for_real_use() -> None:
     # the THÖR-MAGNI lab at 1 cm per pixel, its layout, and the defaults all fit
     assert limits.MAX_MAP_PIXELS >= 2000 * 800

@@ -51,6 +51,12 @@ candidate commands of ``predictive-sampler`` (grid plus ``n_random``)."""
 MAX_PLANNER_ITERATIONS: Final[int] = 100
 """Largest ``iterations`` (``predictive-mpc``: MPPI rounds per decision)."""
 
+MAX_GENERATED_RUNS: Final[int] = 1_000
+"""Most recording runs ``data generate --runs`` simulates (the default set has 9)."""
+
+MAX_GENERATED_DURATION: Final[float] = 3_600.0
+"""Longest simulated run [s] of the generator (the default runs are about 4 minutes)."""
+
 MAX_YAML_NODES: Final[int] = 1_000_000
 """Most values a YAML file may hold once its aliases are expanded (``*name`` repeats the
 anchored value: nested aliases could make a small file describe an enormous document)."""

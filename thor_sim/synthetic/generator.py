@@ -29,6 +29,7 @@ from thor_sim.data.formats import write_act
 from thor_sim.data.model import Recording, TrackletSet
 from thor_sim.data.processing import resample_recording
 from thor_sim.data.tracklets import ExtractionReport, extract_tracklets
+from thor_sim.limits import MAX_GENERATED_DURATION, MAX_GENERATED_RUNS
 from thor_sim.synthetic.scenarios import PRESETS, RunSpec, preset
 from thor_sim.synthetic.simulation import SimulationConfig, simulate_runs
 from thor_sim.world.layout import Layout, default_layout
@@ -64,9 +65,19 @@ class GeneratorConfig:
         preset(self.scenario)  # raises for an unknown name
         if self.runs is not None and self.runs < 1:
             raise ValueError(f"GeneratorConfig.runs must be >= 1, got {self.runs}")
+        if self.runs is not None and self.runs > MAX_GENERATED_RUNS:
+            raise ValueError(
+                f"GeneratorConfig.runs must be at most {MAX_GENERATED_RUNS} "
+                f"(thor_sim.limits.MAX_GENERATED_RUNS), got {self.runs}"
+            )
         if not 0 < self.duration[0] <= self.duration[1]:
             raise ValueError(
                 f"GeneratorConfig.duration must be 0 < min <= max, got {self.duration}"
+            )
+        if self.duration[1] > MAX_GENERATED_DURATION:
+            raise ValueError(
+                f"GeneratorConfig.duration must be at most {MAX_GENERATED_DURATION:g} s "
+                f"(thor_sim.limits.MAX_GENERATED_DURATION), got {self.duration[1]:g}"
             )
         if self.seed < 0:
             raise ValueError(f"GeneratorConfig.seed must be >= 0, got {self.seed}")
