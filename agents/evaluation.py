@@ -31,6 +31,12 @@ from thor_sim.plugins import check_file_params
 
 logger = logging.getLogger(__name__)
 
+PolicyStepHook = Callable[[WarehouseNavEnv, Any, int, np.ndarray], None]
+"""``hook(env, policy, step, action)`` before each policy step: ``env`` holds state
+``step`` (0-based; state 0 is the reset state), ``policy`` the checked policy that just
+chose ``action`` (2,) on it (its ``planned_path``, when it has one, is for this state).
+Observing only: the episode is the same with or without a hook."""
+
 RETURN_KEY: Final[str] = "episode_return"
 STEPS_KEY: Final[str] = "episode_steps"
 """Keys :func:`run_episode` adds to the episode metrics."""
@@ -199,6 +205,7 @@ def rollout(
     on_frame: Callable[[np.ndarray], None] | None = None,
     *,
     name: str | None = None,
+    on_step: PolicyStepHook | None = None,
 ) -> dict[str, Any]:
     """Run one episode to its end with ``policy.predict(obs, deterministic=True)``.
 
@@ -208,10 +215,13 @@ def rollout(
     Returns the episode metrics plus ``episode_return`` (sum of rewards) and
     ``episode_steps``. ``on_frame`` receives every rendered frame (needs
     ``render_mode="rgb_array"``); the frames then show the policy's ``planned_path``.
+    ``on_step`` (:data:`PolicyStepHook`) sees every state and the action chosen on it.
     """
     label = name or getattr(policy, "name", None) or type(policy).__name__
     checked = CheckedPolicy(policy, str(label))
     actor = policy_actor(checked, show_plan_on=env if on_frame is not None else None)
+    if on_step is not None:
+        actor = _observed_actor(actor, env, checked, on_step)
     result = run_rollout(env, actor, seed=seed, options=episode_options, on_frame=on_frame)
     assert result.metrics is not None  # no step bound: the episode ran to its end
     metrics = dict(result.metrics)
@@ -223,6 +233,22 @@ def rollout(
     return metrics
 
 
+def _observed_actor(
+    actor: Callable[[dict[str, np.ndarray], int], np.ndarray],
+    env: WarehouseNavEnv,
+    policy: CheckedPolicy,
+    hook: PolicyStepHook,
+) -> Callable[[dict[str, np.ndarray], int], np.ndarray]:
+    """``actor`` that hands the env, the policy, the step and its action to ``hook``."""
+
+    def act(obs: dict[str, np.ndarray], step: int) -> np.ndarray:
+        action = actor(obs, step)
+        hook(env, policy, step, action)
+        return action
+
+    return act
+
+
 def run_episode(
     env_config: Mapping[str, Any] | EnvConfig,
     policy_spec: str | Path | Policy,
@@ -230,6 +256,7 @@ def run_episode(
     episode_options: Mapping[str, Any] | None = None,
     *,
     policy_params: Mapping[str, Any] | None = None,
+    on_step: PolicyStepHook | None = None,
 ) -> dict[str, Any]:
     """One episode: ``info["episode_metrics"]`` plus ``episode_return`` and ``episode_steps``.
 
@@ -239,12 +266,14 @@ def run_episode(
         seed: the reset seed.
         episode_options: ``reset(options=...)`` (recording, start_time, robot_start, goal).
         policy_params: scripted-policy parameters.
+        on_step: observes every state and action (:data:`PolicyStepHook`; the episode
+            trace of :mod:`agents.episode_trace`).
     """
     env = make_env(env_config)
     try:
         policy = resolve_policy(policy_spec, env.config, policy_params)
         name = str(policy_spec) if isinstance(policy_spec, str | Path) else None
-        return rollout(env, policy, seed, episode_options, name=name)
+        return rollout(env, policy, seed, episode_options, name=name, on_step=on_step)
     finally:
         env.close()
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import typer
 
-from thor_sim.cli import bench, data, demo, env, evaluate, policy, predictors
+from thor_sim.cli import bench, data, demo, env, episode, evaluate, policy, predictors
 from thor_sim.cli.common import ExitCodeGroup
 
 app = typer.Typer(
@@ -24,6 +24,9 @@ app = typer.Typer(
 )
 app.add_typer(data.app, name="data", help="Load, validate, generate and render recordings.")
 app.add_typer(predictors.app, name="predictors", help="Trajectory and action predictors.")
+env.app.command(name="replay", help="Re-simulate one episode of a sweep's run directory.")(
+    episode.replay
+)
 app.add_typer(env.app, name="episode", help="Run scripted episodes in the warehouse.")
 app.add_typer(policy.app, name="policy", help="Train and evaluate robot policies.")
 app.add_typer(bench.app, name="bench", help="Speed benchmarks (JSON with --json).")
