@@ -287,6 +287,11 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
             for r in errors
         ]
     (out / REPORT_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    if sweep.html:  # report.html: agents.report_html (its traces are a progress phase)
+        from agents.report_html import write_html_report
+
+        html = write_html_report(out, records=result.records, check=False)
+        files["html"] = str(html.path)
     result.files.update(files)
     return files
 

@@ -13,6 +13,7 @@ A sweep file (YAML)::
     gif: {predictor: cvm, policy: predictive-sampler, episode: 0}   # or false
     variants: {replay: {}, fast: {max_speed: 1.5}}   # optional: named env overrides
     reference: none/goal-seeker            # optional: the paired-comparison reference
+    html: true                             # report.html beside report.md (default true)
 
 ``variants`` (optional) adds a third axis: every predictor × policy runs once per named
 set of EnvConfig overrides (applied on top of ``env``; not ``predictor``, ``data`` or
@@ -52,7 +53,7 @@ from thor_sim.config_paths import resolve_beside
 from thor_sim.yaml_io import YamlError, read_yaml
 
 SWEEP_KEYS: Final[frozenset[str]] = frozenset(
-    {"predictors", "policies", "n_episodes", "seed", "env", "gif", "variants", "reference"}
+    {"predictors", "policies", "n_episodes", "seed", "env", "gif", "variants", "reference", "html"}
 )
 """Top-level keys of a sweep file."""
 
@@ -78,6 +79,7 @@ class SweepConfig:
     gif: GifSpec | None = None
     variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     reference: tuple[ReferenceSpec, ...] = ()
+    html: bool = True
     source: str = field(default="<sweep>", compare=False)
 
     def __post_init__(self) -> None:
@@ -351,6 +353,9 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
                 f"got {type(overrides).__name__}"
             )
         variants.append((name, _freeze(overrides)))
+    html = data.get("html", True)
+    if not isinstance(html, bool):
+        raise SweepError(f"{source}: 'html' must be true or false, got {html!r}")
     return SweepConfig(
         predictors=tuple(predictors),
         policies=tuple(policies),
@@ -362,6 +367,7 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
         reference=_parse_reference(
             data.get("reference"), predictors, labels, list(variants_raw), source
         ),
+        html=html,
         source=source,
     )
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import typer
 
-from thor_sim.cli import bench, data, demo, env, episode, evaluate, policy, predictors
+from thor_sim.cli import bench, data, demo, env, episode, evaluate, policy, predictors, report
 from thor_sim.cli.common import ExitCodeGroup
 
 app = typer.Typer(
@@ -34,6 +34,7 @@ app.command(name="evaluate", help="Run a predictors x policies evaluation sweep.
     evaluate.evaluate
 )
 app.command(name="demo", help="The main job on the built-in warehouse.")(demo.demo)
+app.command(name="report", help="Write report.html for a sweep's run directory.")(report.report)
 
 
 def main() -> None:
