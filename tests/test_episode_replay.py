@@ -159,3 +159,14 @@ def test_cli_replay_of_a_directory_without_a_sweep(tmp_path: Path) -> None:
     assert f"{tmp_path}: no episodes.jsonl; expected the --out directory of a sweep" in (
         result.output.replace("\n", "")
     )
+
+
+def test_cli_replay_renders_a_gif_whose_run_has_the_same_metrics(
+    run_dir: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "episode.gif"
+    args = ["episode", "replay", str(run_dir), "--predictor", "none", "--episode", "0"]
+    result = CliRunner().invoke(app, [*args, "--out", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["metrics_identical"] is True
+    assert out.read_bytes()[:6] == b"GIF89a"

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -64,7 +64,11 @@ def replay(
         trace = trace_task(task)
         differences = metric_differences(trace.metrics, record)
         if out is not None:
-            _write(out, task, trace)
+            rendered = _write(out, task, trace)
+            if rendered is not None:  # the animation's run is checked too
+                differences += [
+                    f"{d} (in the animation's run)" for d in metric_differences(rendered, record)
+                ]
     summary = {
         "cell": cell_label(chosen),
         "episode": episode,
@@ -91,16 +95,17 @@ def replay(
         raise typer.Exit(code=EXIT_FAILURES)
 
 
-def _write(out: Path, task: EpisodeTask, trace: EpisodeTrace) -> None:
-    """The trace as JSON, or the episode rendered again as an animation."""
+def _write(out: Path, task: EpisodeTask, trace: EpisodeTrace) -> dict[str, Any] | None:
+    """The trace as JSON (None), or the episode rendered again as an animation (its
+    metrics)."""
     from agents.episode_trace import trace_json
     from agents.evaluation import render_episode
 
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".json":
         out.write_text(json.dumps(trace_json(trace), allow_nan=False) + "\n", encoding="utf-8")
-        return
-    render_episode(
+        return None
+    return render_episode(
         {**dict(task.env), "predictor": task.predictor},
         task.policy_spec,
         task.seed,
