@@ -28,6 +28,7 @@ from agents.sweep.store import (
     SUMMARY_FILE,
 )
 from agents.sweep.summary import write_summary_csv
+from agents.sweep.verdict import Verdict, verdict_columns, verdicts
 
 if TYPE_CHECKING:
     from agents.sweep.run import SweepResult
@@ -143,6 +144,28 @@ def paired_table(comparisons: list[Comparison]) -> str:
     return "\n".join(lines)
 
 
+VERDICT_RULE: Final[str] = (
+    "Verdicts (collision decides; success and min distance beside it): **safer** / "
+    "**worse** when the Holm-adjusted McNemar p < 0.05 (direction from the mean "
+    "difference); **nominally safer / worse, not after Holm** when only the unadjusted "
+    "p < 0.05; otherwise **inconclusive**, with the unadjusted p and the paired episodes a "
+    "McNemar test would need for p < 0.05 (unadjusted α) at 80 % power if the discordant "
+    "rates stayed as observed."
+)
+
+
+def verdict_lines(found: list[Verdict]) -> list[str]:
+    """The verdicts of report.md's paired section: the rule, then one bullet per
+    comparison (empty without comparisons)."""
+    if not found:
+        return []
+    bullets = [
+        f"- {v.name}: **{v.label}** — {v.reason}" + (f" ({v.beside})" if v.beside else "")
+        for v in found
+    ]
+    return [VERDICT_RULE, "", *bullets, ""]
+
+
 def by_action_table(rows: list[dict[str, Any]]) -> str:
     """Markdown table of the action rows of ``by_action.csv``."""
     with_variant = any(r.get("variant") for r in rows)
@@ -191,7 +214,8 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
     }
     write_summary_csv(summary, out / SUMMARY_FILE)
     comparisons = paired_comparisons(sweep, result.records)
-    write_paired_csv(comparisons, out / PAIRED_FILE)
+    found = verdicts(comparisons)
+    write_paired_csv(comparisons, out / PAIRED_FILE, verdict_columns(found))
     action_rows = by_action(sweep, result.records)
     write_by_action_csv(action_rows, out / BY_ACTION_FILE)
     if not full:
@@ -260,6 +284,7 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
         "/ n10 and the exact McNemar p-value, Holm-adjusted over the sweep's "
         f"{sum(c.p_value is not None for c in comparisons)} tests. All metrics: `{PAIRED_FILE}`.",
         "",
+        *verdict_lines(found),
         paired_table(comparisons) if comparisons else "No cell has a reference to compare with.",
         "",
         f"![paired differences]({FOREST_PLOT})",

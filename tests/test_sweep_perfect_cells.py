@@ -111,7 +111,7 @@ def test_all_zero_and_all_one_cells_through_every_report_path(tmp_path, sweep):
     again = CliRunner().invoke(app, ["evaluate", str(sweep), "--out", str(out)])
     assert again.exit_code == 0, again.output
     assert f"0 run, {2 * N} resumed, 0 failed" in again.stdout
-    table = [line for line in again.stdout.splitlines() if "goal-seeker" in line]
+    table = [line for line in again.stdout.splitlines() if line.startswith("│ ")]
     assert len(table) == 2
     assert any("0.00 [0.00, 0.04]" in line for line in table)
     assert any("1.00 [0.96, 1.00]" in line for line in table)

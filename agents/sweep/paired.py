@@ -17,6 +17,10 @@ only where both episodes reached the goal). For each comparison:
   compared once); ``pairs_needed`` the paired
   episodes a significant result would need at the observed discordant rates
   (:func:`mcnemar_pairs_needed`; empty when the rates are equal).
+
+Each cell × reference pair has a plain verdict decided by collision
+(:mod:`agents.sweep.verdict`): ``verdict`` (its label) and ``verdict_text`` (the sentence)
+on every row of that pair in ``paired.csv``.
 """
 
 from __future__ import annotations
@@ -70,6 +74,8 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
     "p_value",
     "p_holm",
     "pairs_needed",
+    "verdict",
+    "verdict_text",
 )
 
 
@@ -318,11 +324,19 @@ def paired_comparisons(
     return out
 
 
-def write_paired_csv(comparisons: Sequence[Comparison], path: Path) -> None:
-    """``paired.csv``: one row per comparison (:data:`CSV_COLUMNS`); floats as ``repr``."""
+def write_paired_csv(
+    comparisons: Sequence[Comparison],
+    path: Path,
+    verdicts: Mapping[tuple[Cell, Cell], tuple[str, str]],
+) -> None:
+    """``paired.csv``: one row per comparison (:data:`CSV_COLUMNS`); floats as ``repr``;
+    ``verdict`` / ``verdict_text``: the (label, sentence) of ``verdicts`` for the row's
+    (cell, reference) (:func:`agents.sweep.verdict.verdict_columns`; empty for a pair
+    without one)."""
     with Path(path).open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS))
         writer.writeheader()
         for c in comparisons:
             row = c.row()
+            row["verdict"], row["verdict_text"] = verdicts.get((c.cell, c.reference), ("", ""))
             writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})

@@ -60,6 +60,7 @@ def evaluate(
     """
     from agents.report import write_report
     from agents.sweep import SweepInterrupted, check_sweep, load_sweep, run_sweep
+    from thor_sim.cli.sweep_console import written_lines
 
     # SIGINT / SIGTERM stop the whole command (the report too) with 130 / 143.
     with user_errors(), signals_raise():
@@ -112,7 +113,11 @@ def evaluate(
             name = f" {exc.filename}" if exc.filename else ""
             user_error(f"--out {out}: cannot write the report{name} ({exc.strerror or exc})")
     if json_out:
-        print_json(result.as_dict())
+        from agents.sweep.verdict import read_verdicts
+
+        paired = result.files.get("paired")
+        found = read_verdicts(Path(paired)) if paired and Path(paired).is_file() else []
+        print_json({**result.as_dict(), "verdicts": found})
     else:
         if result.moved_to is not None:
             typer.echo(f"moved the previous outputs to {result.moved_to}", err=True)
@@ -121,7 +126,8 @@ def evaluate(
             title=f"{sweep.name}: {result.n_run} run, {result.n_skipped} resumed, "
             f"{result.n_errors} failed (mean [95% CI]; all metrics in summary.csv)",
         )
-        typer.echo(f"wrote {result.out}")
+        for line in written_lines(result):
+            typer.echo(line)
     exit_on_failures(result)
 
 
@@ -146,37 +152,9 @@ def exit_on_failures(result: Any) -> None:
     raise typer.Exit(code=EXIT_FAILURES)
 
 
-SHOWN: tuple[tuple[str, str], ...] = (
-    ("collision", "collision rate"),
-    ("avoidable_collision", "avoidable"),
-    ("min_distance_to_human", "min dist [m]"),
-    ("intrusion_ratio_personal", "personal intr."),
-    ("success", "success"),
-    ("ade", "ADE [m]"),
-)
-"""(metric, column label) of the summary table printed after a sweep."""
-
-
 def print_summary(result: Any, *, title: str) -> None:
-    """Print a sweep's per predictor x policy means with 95% CIs as a table on stdout."""
-    from rich.console import Console
-    from rich.table import Table
+    """Print a sweep's summary table (the layout that fits the terminal) and its verdicts
+    on stdout (:func:`thor_sim.cli.sweep_console.print_summary`)."""
+    from thor_sim.cli.sweep_console import print_summary as show
 
-    from agents.report import format_ci
-
-    table = Table(title=title)
-    with_variant = any("variant" in row for row in result.summary)
-    cols = ("predictor", "policy", *(["variant"] if with_variant else []), "n", "failed")
-    for col in (*cols, *(label for _, label in SHOWN)):
-        table.add_column(col, no_wrap=True)
-    for row in result.summary:
-        table.add_row(
-            row["predictor"],
-            row["policy"],
-            *([row["variant"]] if with_variant else []),
-            str(row["n_episodes"]),
-            str(row["n_errors"]),
-            *(format_ci(row["metrics"].get(name)) for name, _ in SHOWN),
-        )
-    # Off a terminal (logs, make) rich would squeeze the table into 80 columns.
-    Console(width=None if sys.stdout.isatty() else 160).print(table)
+    show(result, title=title)
