@@ -123,6 +123,8 @@ def test_an_episode_with_nobody_in_it_is_reported(tmp_path, caplog) -> None:
         _, _, terminated, truncated, info = env.step(np.array([0.0, 0.0], np.float32))
         done = terminated or truncated
     assert info["episode_metrics"]["min_distance_to_human"] is None
+    assert info["episode_metrics"]["n_people_present"] == 0
+    assert info["episode_metrics"]["empty_episode"] is True
     env.close()
 
 

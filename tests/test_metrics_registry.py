@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -138,6 +139,8 @@ def test_single_state_episode_without_people_or_forecasts() -> None:
         "n_collisions_person_into_robot": 0,
         "n_collisions_unattributed": 0,
         "avoidable_collision": False,
+        "n_people_present": 0,
+        "empty_episode": True,
         "human_deviation": 0.0,
         "max_human_deviation": 0.0,
         "n_people_disturbed": 0,
@@ -306,3 +309,43 @@ def test_aggregate_clips_intervals_of_bounded_metrics() -> None:
     assert out["intrusion_ratio_personal"]["ci_low"] == 0.0
     assert out["intrusion_ratio_personal"]["ci_high"] == pytest.approx(raw[1])
     assert out["mean_min_distance"]["ci_low"] == pytest.approx(raw[0])  # unbounded: unclipped
+
+
+def test_people_present_and_empty_episode_by_hand() -> None:
+    """Three people over three states: person 0 visible at state 1 only, person 1 never,
+    person 2 at every state -> 2 present, not empty; all NaN -> 0 present, empty."""
+    nan = np.nan
+    positions = np.array(
+        [
+            [[nan, nan], [nan, nan], [1.0, 1.0]],
+            [[2.0, 0.0], [nan, nan], [1.0, 1.4]],
+            [[nan, nan], [nan, nan], [1.0, 1.8]],
+        ]
+    )
+    log = EpisodeLog(
+        dt=0.4,
+        times=[0.0, 0.4, 0.8],
+        robot_positions=[[0.0, 0.0]] * 3,
+        robot_velocities=[[0.0, 0.0]] * 3,
+        robot_radius=0.3,
+        goal=[5.0, 5.0],
+        goal_radius=0.2,
+        people_positions=positions,
+        people_velocities=np.zeros((3, 3, 2)),
+        people_radius=0.25,
+        people_actions=np.zeros((3, 3), int),
+        people_agent_class=np.zeros(3, int),
+        collisions=(),
+        success=False,
+        timeout=True,
+    )
+    names = ["n_people_present", "empty_episode"]
+    assert compute_episode_metrics(log, names=names) == {
+        "n_people_present": 2,
+        "empty_episode": False,
+    }
+    hidden = dataclasses.replace(log, people_positions=np.full((3, 3, 2), np.nan))
+    assert compute_episode_metrics(hidden, names=names) == {
+        "n_people_present": 0,
+        "empty_episode": True,
+    }

@@ -200,3 +200,31 @@ def test_report_written(tmp_path, fake):
     assert "RuntimeError: boom" in report
     for key in ("safety_plot", "error_plot"):
         assert (tmp_path / "out").joinpath(result.files[key].split("/")[-1]).stat().st_size > 1000
+
+
+def test_summary_counts_and_warns_about_empty_episodes(caplog):
+    """Two of three episodes of cvm / goal-seeker had nobody in them: the cell's
+    empty_episode mean is 2/3 and a warning names the cell and the count."""
+    import logging
+
+    from agents.sweep.summary import summarise_records
+
+    sweep = parse_sweep({**SWEEP, "predictors": ["cvm"], "policies": ["goal-seeker"]})
+    records = [
+        {
+            "predictor": "cvm",
+            "policy": "goal-seeker",
+            "episode": i,
+            "status": "ok",
+            "metrics": {"collision": False, "empty_episode": empty},
+        }
+        for i, empty in enumerate([True, False, True])
+    ]
+    with caplog.at_level(logging.WARNING, logger="agents.sweep.summary"):
+        (row,) = summarise_records(sweep, records)
+    assert row["metrics"]["empty_episode"]["mean"] == pytest.approx(2 / 3, abs=0, rel=1e-15)
+    assert "cvm / goal-seeker: 2 of 3 episodes had nobody in them" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="agents.sweep.summary"):
+        summarise_records(sweep, [{**r, "metrics": {"empty_episode": False}} for r in records])
+    assert "nobody" not in caplog.text

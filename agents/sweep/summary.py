@@ -4,10 +4,13 @@
 from __future__ import annotations
 
 import csv
+import logging
 from pathlib import Path
 from typing import Any
 
 from agents.sweep.config import SweepConfig
+
+logger = logging.getLogger(__name__)
 
 
 def summarise_records(sweep: SweepConfig, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -16,7 +19,9 @@ def summarise_records(sweep: SweepConfig, records: list[dict[str, Any]]) -> list
     Each row: ``predictor``, ``policy``, ``variant`` (only in sweeps with ``variants``),
     ``n_episodes`` (finished without error), ``n_errors``, and ``metrics``:
     ``thor_sim.metrics.aggregate`` of the scalar episode metrics (name → {mean, ci_low,
-    ci_high, n}; n counts the episodes where the metric is defined).
+    ci_high, n}; n counts the episodes where the metric is defined). A cell with episodes
+    in which nobody was visible (``empty_episode``) is warned about; their share is the
+    ``empty_episode`` mean.
     """
     from thor_sim.metrics import aggregate
 
@@ -33,6 +38,16 @@ def summarise_records(sweep: SweepConfig, records: list[dict[str, Any]]) -> list
         row.update(
             n_episodes=len(ok), n_errors=len(group) - len(ok), metrics=aggregate(ok) if ok else {}
         )
+        n_empty = sum(1 for m in ok if m.get("empty_episode") is True)
+        if n_empty:
+            logger.warning(
+                "%s / %s: %d of %d episodes had nobody in them (empty_episode); their "
+                "collision-free outcomes say nothing about people",
+                cell[0],
+                cell[1],
+                n_empty,
+                len(ok),
+            )
         rows.append(row)
     return rows
 

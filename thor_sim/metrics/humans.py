@@ -32,6 +32,21 @@ def deviations(log: EpisodeLog) -> np.ndarray:
     return np.hypot(diff[..., 0], diff[..., 1])
 
 
+@register_metric("n_people_present")
+def n_people_present(log: EpisodeLog) -> int:
+    """People visible at one or more recorded states of the episode (0: nobody was there,
+    so the safety metrics say nothing about people; see ``empty_episode``)."""
+    return int(np.isfinite(log.people_positions[..., 0]).any(axis=0).sum())
+
+
+@register_metric("empty_episode")
+def empty_episode(log: EpisodeLog) -> bool:
+    """True when nobody was visible at any recorded state: a collision-free, successful
+    empty episode is no evidence about a predictor or policy around people. Sweeps report
+    how many episodes of each cell were empty."""
+    return n_people_present(log) == 0
+
+
 @register_metric("human_deviation")
 def human_deviation(log: EpisodeLog) -> float:
     """Mean over the visible (person, state) samples of ‖simulated − logged‖ [m]; 0 without
