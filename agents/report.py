@@ -159,10 +159,7 @@ def verdict_lines(found: list[Verdict]) -> list[str]:
     comparison (empty without comparisons)."""
     if not found:
         return []
-    bullets = [
-        f"- {v.name}: **{v.label}** — {v.reason}" + (f" ({v.beside})" if v.beside else "")
-        for v in found
-    ]
+    bullets = [f"- {v.name}: **{v.label}** — {v.detail}" for v in found]
     return [VERDICT_RULE, "", *bullets, ""]
 
 

@@ -74,13 +74,13 @@ def test_worse_and_the_interval_that_does_not_exclude_zero():
     # McNemar (Holm) below 0.05 while the percentile bootstrap interval reaches 0: the label
     # stays (the rule's test decides) and the sentence says the two methods disagree.
     v = decide(comp(diff=0.05, low=0.0, high=0.10, n01=9, n10=1, p=0.02, holm=0.04))
-    assert (v.label, v.reason) == (
+    assert (v.label, v.detail) == (
         "worse",
         "collision +0.05 [0.00, +0.10], Holm p = 0.04; its bootstrap interval does not "
         "exclude 0 (the two methods disagree at the margin)",
     )
     v = decide(comp(diff=-0.05, low=-0.10, high=0.001, n01=1, n10=9, p=0.02, holm=0.04))
-    assert v.label == "safer" and "does not exclude 0" in v.reason
+    assert v.label == "safer" and v.note.startswith("its bootstrap interval does not exclude 0")
 
 
 def test_nominally_safer_and_worse_not_after_holm():
@@ -118,14 +118,14 @@ def test_no_discordant_pairs_balanced_pairs_and_too_few_pairs_cannot_be_estimate
         "cannot be estimated"
     )
     balanced = comp(n=50, low=-0.08, high=0.08, n01=3, n10=3, p=1.0, holm=1.0)
-    assert decide(balanced).reason == (
+    assert decide(balanced).detail == (
         "collision 0.00 [−0.08, +0.08], p = 1; the discordant pairs are balanced (3 and 3), "
         "so the pairs needed cannot be estimated"
     )
     # 4 of 4 pairs discordant one way: exact p = 0.125, the normal approximation says 4.
     few = comp(n=4, diff=1.0, low=1.0, high=1.0, n01=4, n10=0, p=0.125, holm=0.125)
     assert few.pairs_needed == 4
-    assert decide(few).reason == (
+    assert decide(few).detail == (
         "collision +1.00 [+1.00, +1.00], p = 0.12; the pairs needed cannot be estimated: 4 "
         "discordant pairs are too few for the normal approximation behind it"
     )
@@ -134,7 +134,7 @@ def test_no_discordant_pairs_balanced_pairs_and_too_few_pairs_cannot_be_estimate
 def test_failed_episodes_no_pairs_and_refusals():
     v = decide(comp(n=95, excluded=5, diff=-0.2, low=-0.3, high=-0.1, n01=1, n10=20,
                     p=2e-5, holm=1e-4))  # fmt: skip
-    assert v.reason == (
+    assert v.detail == (
         "collision −0.20 [−0.30, −0.10], Holm p = 1e-4; 95 pairs, 5 left out (a failed episode)"
     )
     empty = decide(comp(n=0, excluded=10))
@@ -179,9 +179,9 @@ def test_verdicts_from_records_use_holm_over_the_sweep():
     assert [v.text for v in verdicts(out)] == [
         "cvm vs none, goal-seeker: safer — collision −1.00 [−1.00, −1.00], Holm p = 0.0078 "
         "(success +1.00 [+1.00, +1.00])",
-        "oracle vs none, goal-seeker: inconclusive — collision 0.00 [0.00, 0.00], p = 1; no "
-        "discordant pairs (in every pair both collided or neither did), so the pairs needed "
-        "cannot be estimated (success 0.00 [0.00, 0.00])",
+        "oracle vs none, goal-seeker: inconclusive — collision 0.00 [0.00, 0.00], p = 1 "
+        "(success 0.00 [0.00, 0.00]); no discordant pairs (in every pair both collided or "
+        "neither did), so the pairs needed cannot be estimated",
     ]
 
 
@@ -192,9 +192,9 @@ SAFER = (
     "(success +1.00 [+1.00, +1.00]; min distance +1.00 [+1.00, +1.00] m)"
 )
 INCONCLUSIVE = (
-    "oracle vs none, goal-seeker: inconclusive — collision 0.00 [0.00, 0.00], p = 1; no "
-    "discordant pairs (in every pair both collided or neither did), so the pairs needed "
-    "cannot be estimated (success 0.00 [0.00, 0.00]; min distance 0.00 [0.00, 0.00] m)"
+    "oracle vs none, goal-seeker: inconclusive — collision 0.00 [0.00, 0.00], p = 1 "
+    "(success 0.00 [0.00, 0.00]; min distance 0.00 [0.00, 0.00] m); no discordant pairs (in "
+    "every pair both collided or neither did), so the pairs needed cannot be estimated"
 )
 
 

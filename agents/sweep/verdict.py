@@ -110,7 +110,9 @@ class Verdict:
     """The verdict of one cell against its reference.
 
     ``label`` is one of :data:`LABELS`; ``reason`` the collision figures behind it;
-    ``beside`` success and minimum distance (empty when neither has pairs).
+    ``beside`` success and minimum distance (empty when neither has pairs); ``note`` what
+    else the reader needs (the pairs needed, a failed episode's pairs left out, an interval
+    that disagrees with the test; may be empty).
     """
 
     cell: Cell
@@ -118,16 +120,23 @@ class Verdict:
     label: str
     reason: str
     beside: str = ""
+    note: str = ""
 
     @property
     def name(self) -> str:
         return comparison_name(self.cell, self.reference)
 
     @property
-    def text(self) -> str:
-        """``<name>: <label> — <reason> (<beside>)``: one line for the console and CSV."""
+    def detail(self) -> str:
+        """``<reason> (<beside>); <note>``: everything after the label."""
         beside = f" ({self.beside})" if self.beside else ""
-        return f"{self.name}: {self.label} — {self.reason}{beside}"
+        note = f"; {self.note}" if self.note else ""
+        return f"{self.reason}{beside}{note}"
+
+    @property
+    def text(self) -> str:
+        """``<name>: <label> — <detail>``: one line for the console and CSV."""
+        return f"{self.name}: {self.label} — {self.detail}"
 
 
 def _inconclusive_clause(c: Comparison) -> str:
@@ -175,23 +184,24 @@ def decide(collision: Comparison, beside: Sequence[Comparison] = ()) -> Verdict:
     assert c.ci_low is not None and c.ci_high is not None
     diff = interval(c.mean_difference, c.ci_low, c.ci_high)
     better = c.mean_difference < 0
+    notes = []
     if c.p_holm < ALPHA:
         label = SAFER if better else WORSE
         reason = f"collision {diff}, {p_text('Holm p', c.p_holm)}"
         if (c.ci_high >= 0) if better else (c.ci_low <= 0):
-            reason += (
-                "; its bootstrap interval does not exclude 0 (the two methods disagree at "
-                "the margin)"
+            notes.append(
+                "its bootstrap interval does not exclude 0 (the two methods disagree at the margin)"
             )
     elif c.p_value < ALPHA:
         label = NOMINALLY_SAFER if better else NOMINALLY_WORSE
         reason = f"collision {diff}, {p_text('p', c.p_value)}, {p_text('Holm p', c.p_holm)}"
     else:
         label = INCONCLUSIVE
-        reason = f"collision {diff}, {p_text('p', c.p_value)}; {_inconclusive_clause(c)}"
+        reason = f"collision {diff}, {p_text('p', c.p_value)}"
+        notes.append(_inconclusive_clause(c))
     if c.n_excluded:
-        reason += f"; {c.n_pairs} pairs, {c.n_excluded} left out (a failed episode)"
-    return Verdict(label=label, reason=reason, **extra)
+        notes.append(f"{c.n_pairs} pairs, {c.n_excluded} left out (a failed episode)")
+    return Verdict(label=label, reason=reason, note="; ".join(notes), **extra)
 
 
 def _beside(c: Comparison, others: Sequence[Comparison]) -> str:
