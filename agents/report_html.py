@@ -40,6 +40,7 @@ from agents.report_html_data import (
     summary_rows,
 )
 from agents.report_plots import PAIRED_SHOWN
+from agents.sweep.cells import SweepError
 from agents.sweep.identity import digest
 from agents.sweep.progress import phase
 from agents.sweep.rundir import (
@@ -185,6 +186,11 @@ def write_html_report(
             to the cells and episodes of ``summary.csv``, the last report's sweep).
     """
     run = load_run(out)
+    if not (run.out / SUMMARY_FILE).is_file():
+        raise SweepError(
+            f"{run.out}: no {SUMMARY_FILE}; the sweep has not written its report yet (rerun "
+            "thor-sim evaluate with the same --out to finish it)"
+        )
     if records is not None:
         run = dataclasses.replace(run, records=tuple(records))
     else:

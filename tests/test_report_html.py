@@ -172,3 +172,16 @@ def test_a_directory_that_is_no_run_is_a_one_line_error(tmp_path: Path) -> None:
     result = CliRunner().invoke(app, ["report", str(tmp_path)])
     assert result.exit_code == 2
     assert "no episodes.jsonl; expected the --out directory of a sweep" in result.output
+
+
+def test_a_run_without_its_summary_is_refused_naming_the_file(small: Path, tmp_path) -> None:
+    import shutil
+
+    copy = tmp_path / "run"
+    shutil.copytree(small, copy)
+    (copy / "summary.csv").unlink()
+    result = CliRunner().invoke(app, ["report", str(copy)])
+    assert result.exit_code == 2
+    assert f"{copy}: no summary.csv; the sweep has not written its report yet" in (
+        result.output.replace("\n", "")
+    )
