@@ -314,11 +314,16 @@ def evaluate_policy_on_set(
     *,
     policy_params: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """:func:`run_episode` for every episode of the set, in episode order."""
-    return [
-        run_episode(env_config, policy_spec, seed, policy_params=policy_params)
-        for seed in episodes.seeds
-    ]
+    """:func:`run_episode` for every episode of the set, in episode order (an
+    ``episodes`` progress phase, :mod:`agents.sweep.progress`)."""
+    from agents.sweep.progress import phase
+
+    results = []
+    with phase("episodes", total=len(episodes.seeds)) as progress:
+        for seed in episodes.seeds:
+            results.append(run_episode(env_config, policy_spec, seed, policy_params=policy_params))
+            progress.advance()
+    return results
 
 
 def summarise(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:

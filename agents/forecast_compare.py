@@ -33,6 +33,7 @@ from typing import Any, Final
 
 from agents.evaluation import json_line, run_episode
 from agents.sweep.paired import compare, holm
+from agents.sweep.progress import phase
 from agents.train import TrainConfig, train_policy
 
 logger = logging.getLogger(__name__)
@@ -146,10 +147,12 @@ def compare_forecasts(
             pool = ProcessPoolExecutor(config.workers, mp_context=get_context("forkserver"))
             results = pool.map(_episode, tasks, chunksize=4)
         try:
-            for label, seed, metrics in results:
-                i = seed - config.eval_seed
-                records[label][i] = {"status": "ok", "metrics": metrics}
-                f.write(json_line({"cell": label, "seed": seed, "metrics": metrics}) + "\n")
+            with phase("episodes", total=len(tasks)) as episodes:
+                for label, seed, metrics in results:
+                    i = seed - config.eval_seed
+                    records[label][i] = {"status": "ok", "metrics": metrics}
+                    f.write(json_line({"cell": label, "seed": seed, "metrics": metrics}) + "\n")
+                    episodes.advance()
         finally:
             if pool is not None:
                 pool.shutdown()

@@ -17,6 +17,7 @@ from agents.report_plots import (
 )
 from agents.sweep.by_action import by_action, write_by_action_csv
 from agents.sweep.paired import Comparison, paired_comparisons, write_paired_csv
+from agents.sweep.progress import phase
 from agents.sweep.store import (
     BY_ACTION_FILE,
     ERROR_PLOT,
@@ -209,19 +210,29 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
         "paired": str(out / PAIRED_FILE),
         "by_action": str(out / BY_ACTION_FILE),
     }
+    statistics = phase("statistics", total=3)  # progress: agents.sweep.progress
     write_summary_csv(summary, out / SUMMARY_FILE)
+    statistics.advance()
     comparisons = paired_comparisons(sweep, result.records)
     found = verdicts(comparisons)
     write_paired_csv(comparisons, out / PAIRED_FILE, verdict_columns(found))
+    statistics.advance()
     action_rows = by_action(sweep, result.records)
     write_by_action_csv(action_rows, out / BY_ACTION_FILE)
+    statistics.advance()
+    statistics.done()
     if not full:
         result.files.update(files)
         return files
     files["report"] = str(out / REPORT_FILE)
+    plots = phase("plots", total=3)
     plot_safety(sweep, summary, out / SAFETY_PLOT)
+    plots.advance()
     plot_error_vs_collision(sweep, summary, out / ERROR_PLOT)
+    plots.advance()
     plot_forest(comparisons, out / FOREST_PLOT)
+    plots.advance()
+    plots.done()
     files.update(
         safety_plot=str(out / SAFETY_PLOT),
         error_plot=str(out / ERROR_PLOT),
@@ -229,7 +240,8 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
     )
     gif_line = "No episode animation was requested (`gif: false`)."
     if sweep.gif is not None:
-        gif_line = _write_gif(result)
+        with phase("gif"):
+            gif_line = _write_gif(result)
         if (out / GIF_FILE).is_file():
             files["gif"] = str(out / GIF_FILE)
     errors = result.failures

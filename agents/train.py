@@ -44,6 +44,7 @@ from agents.reference import (
     with_reference_space,
 )
 from agents.shipped import DEFAULT_ACTION_PRIOR, DEFAULT_LR_SCHEDULE, DEFAULT_TRAIN_SEED
+from agents.sweep.progress import phase
 from agents.trained import METADATA_FILE, METADATA_FORMAT, MODEL_FILE, policy_metadata
 from envs.config import EnvConfig
 
@@ -297,10 +298,11 @@ def _warm_start(model: Any, config: TrainConfig, keys: list[str]) -> dict[str, A
     def snapshot(path: Path) -> None:
         save_trained_policy(model, path, run_metadata(model, config, keys))
 
-    record = warm_start(
-        model, config.env_config, keys, config.imitation, seed=config.seed,
-        gamma=config.gamma, snapshot=snapshot, snapshot_dir=warm,
-    )  # fmt: skip
+    with phase("warm start"):
+        record = warm_start(
+            model, config.env_config, keys, config.imitation, seed=config.seed,
+            gamma=config.gamma, snapshot=snapshot, snapshot_dir=warm,
+        )  # fmt: skip
     record["wall_time_s"] = time.perf_counter() - t0
     _write_json(config.out / "imitation.json", record)
     snapshot(warm)  # the clone before any RL, loadable by path (DIR/warm_start)
@@ -317,14 +319,16 @@ def _tensorboard_available() -> bool:
 
 def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     """Train, checkpoint, evaluate and save ``config.out/model.zip`` (+ ``policy.json``)."""
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from agents.train_curves import EpisodeCurves, write_curves
+    from agents.train_progress import ProgressEvalCallback, TrainingProgress, training_plan
 
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
+    setup = phase("setup")  # env workers, predictor, model (agents.sweep.progress)
     base = training_vec_env(
         config,
         seed=config.seed,
@@ -336,6 +340,7 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     if config.normalize_reward:
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.gamma)
     model = build_model(config, venv, observation_keys)
+    setup.done()
     imitation = _warm_start(model, config, observation_keys)
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     model.set_logger(configure(str(out / "logs"), formats))
@@ -350,7 +355,7 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
         )
     evaluator = None
     if config.eval_freq:
-        evaluator = EvalCallback(
+        evaluator = ProgressEvalCallback(
             eval_env(config),
             n_eval_episodes=config.eval_episodes,
             eval_freq=max(1, config.eval_freq // config.n_envs),
@@ -363,6 +368,11 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
     callbacks.append(UpdateThreads(config.torch_threads, config.update_threads))
     curves = EpisodeCurves(config.n_envs)
     callbacks.append(curves)
+    plan = training_plan(config.timesteps, config.n_envs, config.n_steps, config.eval_freq)
+    progress = TrainingProgress(plan, curves)  # rollouts, updates, evaluations, ETA
+    callbacks.append(progress)
+    if evaluator is not None:
+        evaluator.progress = progress
     if callback is not None:
         callbacks.append(callback)
     t0 = time.perf_counter()
@@ -370,6 +380,7 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
         logger.info("PPO after the warm start of %.1f s", imitation["wall_time_s"])
     model.learn(total_timesteps=config.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - t0
+    saving = phase("saving")  # the model, curves.csv and curves.png
     metadata = {
         **run_metadata(model, config, observation_keys),
         "timesteps": int(model.num_timesteps),
@@ -388,6 +399,7 @@ def train_policy(config: TrainConfig, *, callback: Any = None) -> TrainResult:
             np.asarray([float(np.mean(r)) for r in evaluator.evaluations_results]),
         )
     write_curves(curves.rows, out, evaluations=evaluations)
+    saving.done()
     best = last = None
     if evaluator is not None and evaluator.evaluations_results:
         means = [float(np.mean(r)) for r in evaluator.evaluations_results]

@@ -18,7 +18,7 @@ from agents.sweep.backends import BACKENDS, stream
 from agents.sweep.config import Key, SweepConfig, SweepError
 from agents.sweep.identity import git_revision, versions
 from agents.sweep.preflight import SweepIdentity, preflight
-from agents.sweep.progress import progress_bar
+from agents.sweep.progress import phase, reporting
 from agents.sweep.store import (
     EPISODES_FILE,
     OUTPUT_FILES,
@@ -149,7 +149,9 @@ def run_sweep(
         retry_errors: re-run keys whose record is an error.
         fresh: move the outputs already in ``out`` to ``out/previous/<time>/`` first
             (instead of refusing records of another configuration).
-        progress: show a progress bar with ETA on stderr.
+        progress: report the phases (preflight, episodes with errors and ETA) to the
+            sink installed with :func:`agents.sweep.progress.reporting` (the CLI's rich
+            bars on stderr); False: report nothing even when one is installed.
         on_record: called with each new record (after it is on disk).
         command: the command line, for the provenance.
 
@@ -159,7 +161,9 @@ def run_sweep(
         SweepInterrupted: SIGINT/SIGTERM; the records so far are on disk.
     """
     _validate_backend(backend, workers)
-    with signals_raise():  # before the preflight: it runs plugin code
+    with signals_raise(), contextlib.ExitStack() as stack:  # before the preflight: plugin code
+        if not progress:
+            stack.enter_context(reporting(None))
         return _run(
             sweep,
             Path(out),
@@ -168,7 +172,6 @@ def run_sweep(
             ray_address=ray_address,
             retry_errors=retry_errors,
             fresh=fresh,
-            progress=progress,
             on_record=on_record,
             command=command,
         )
@@ -183,13 +186,13 @@ def _run(
     ray_address: str | None,
     retry_errors: bool,
     fresh: bool,
-    progress: bool,
     on_record: Callable[[dict[str, Any]], None] | None,
     command: str | None,
 ) -> SweepResult:
     """:func:`run_sweep` once its signal handler is installed."""
     check_out_dir(out)
-    identity = preflight(sweep)
+    with phase("preflight"):
+        identity = preflight(sweep)
     make_out_dir(out)
     with OutputLock(out):
         moved = move_to_previous(out, OUTPUT_FILES) if fresh else None
@@ -209,11 +212,11 @@ def _run(
             logger.info(
                 "resuming: %d of %d episodes already in %s", n_skipped, sweep.n_tasks, episodes_path
             )
-        n_run = 0
+        n_run = n_errors = 0
         appender = Appender(episodes_path)
         try:
             with (
-                progress_bar(n_todo, progress) as advance,
+                phase("episodes", total=n_todo, errors=0) as episodes,
                 contextlib.closing(
                     stream(
                         sweep.iter_tasks(skip), backend if n_todo else "local", workers, ray_address
@@ -228,7 +231,8 @@ def _run(
                         done[record_key(record)] = record
                         if on_record is not None:
                             on_record(record)
-                        advance(record)
+                        n_errors += record.get("status") != "ok"
+                        episodes.advance(errors=n_errors)
                 except SweepInterrupted as exc:
                     exc.n_done = n_run
                     raise
@@ -286,7 +290,7 @@ def check_sweep(
     done: dict[Key, dict[str, Any]] = {}
     if out is not None:
         check_out_dir(Path(out))
-    with signals_raise():  # the preflight runs plugin code
+    with signals_raise(), phase("preflight"):  # the preflight runs plugin code
         identity = preflight(sweep)
     if out is not None and not fresh and (Path(out) / EPISODES_FILE).is_file():
         done = check_records(sweep, identity, Path(out))

@@ -51,6 +51,7 @@ def demo(
 
     from agents.report import write_report
     from agents.sweep import SweepInterrupted, parse_sweep, run_sweep
+    from agents.sweep.progress import RichProgress, reporting
     from predictors.defaults import default_checkpoint
     from predictors.training import TrainConfig
     from thor_sim.cli.evaluate import command_line, exit_on_failures
@@ -81,19 +82,20 @@ def demo(
         if episodes is not None:
             raw["n_episodes"] = episodes
         sweep = parse_sweep(raw, source=str(demo_sweep_path()))
-        try:
-            result = run_sweep(
-                sweep,
-                out,
-                workers=workers,
-                fresh=fresh,
-                progress=not json_out,
-                command=command_line(),
-            )
-        except SweepInterrupted as exc:
-            console.print(f"{exc}; rerun the same command to resume")
-            raise typer.Exit(code=128 + exc.signum) from None
-        write_report(result)
+        with reporting(None if json_out else RichProgress(console)):  # a bar per phase
+            try:
+                result = run_sweep(
+                    sweep,
+                    out,
+                    workers=workers,
+                    fresh=fresh,
+                    progress=not json_out,
+                    command=command_line(),
+                )
+            except SweepInterrupted as exc:
+                console.print(f"{exc}; rerun the same command to resume")
+                raise typer.Exit(code=128 + exc.signum) from None
+            write_report(result)
     elapsed = time.perf_counter() - started
     if json_out:
         print_json(

@@ -60,10 +60,12 @@ def evaluate(
     """
     from agents.report import write_report
     from agents.sweep import SweepInterrupted, check_sweep, load_sweep, run_sweep
+    from agents.sweep.progress import RichProgress, reporting
     from thor_sim.cli.sweep_console import written_lines
 
     # SIGINT / SIGTERM stop the whole command (the report too) with 130 / 143.
-    with user_errors(), signals_raise():
+    # Every phase (preflight, episodes, statistics, plots, GIF) shows a bar on stderr.
+    with user_errors(), signals_raise(), reporting(None if json_out else RichProgress()):
         config = load_sweep(sweep)
         if n_episodes is not None:
             config = config.with_n_episodes(n_episodes)

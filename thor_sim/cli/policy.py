@@ -159,6 +159,7 @@ def train(
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a policy with stable-baselines3; DIR/model.zip then loads by path as a policy."""
+    from agents.sweep.progress import RichProgress, reporting
     from agents.train import TrainConfig, train_policy
 
     with user_errors(ValueError):
@@ -183,7 +184,10 @@ def train(
             action_prior=action_prior,
             log_std_init=log_std_init,
         )
-        result = train_policy(config, callback=None if json_out else _progress_callback(timesteps))
+        # setup, rollouts, updates, evaluation: bars with the ETA and rolling return,
+        # success and collision rate on stderr (agents.train_progress)
+        with reporting(None if json_out else RichProgress()):
+            result = train_policy(config)
     figures = {
         "out": str(result.out),
         "model": str(result.model_path),
@@ -205,41 +209,6 @@ def train(
         typer.echo(
             f"eval reward: last {result.last_eval_reward:.3f}, best {result.best_eval_reward:.3f}"
         )
-
-
-def _progress_callback(total: int) -> Any:
-    """An SB3 callback driving a rich progress bar (with ETA) on stderr."""
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class RichProgress(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.bar = Progress(
-                TextColumn("[bold]training"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("ETA"),
-                TimeRemainingColumn(),
-                console=Console(stderr=True),
-            )
-            self.bar.start()
-            self.task = self.bar.add_task("train", total=total)
-
-        def _on_step(self) -> bool:
-            self.bar.update(self.task, completed=min(self.num_timesteps, total))
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.stop()
-
-    return RichProgress()
 
 
 @app.command("eval")
@@ -265,6 +234,7 @@ def evaluate_policy(
     """Evaluate one policy on a fixed seeded episode set: mean and 95% CI per metric."""
     from agents.evaluation import EpisodeSet, evaluate_policy_on_set, summarise
     from agents.policies import Policy, get_policy, is_policy_path
+    from agents.sweep.progress import RichProgress, reporting
 
     with user_errors(ValueError):
         overrides: dict[str, Any] = {}
@@ -289,7 +259,8 @@ def evaluate_policy(
                 env_config=EnvConfig.from_kwargs(**overrides),
                 trust_pickle=True if trust_pickle else None,
             )
-        results = evaluate_policy_on_set(overrides, policy_obj, EpisodeSet(episodes, seed))
+        with reporting(None if json_out else RichProgress()):  # an episodes bar on stderr
+            results = evaluate_policy_on_set(overrides, policy_obj, EpisodeSet(episodes, seed))
         summary = summarise(results)
     if json_out:
         print_json(
@@ -359,6 +330,7 @@ def compare_forecasts_cmd(
         comparison_markdown,
         parse_forecasts,
     )
+    from agents.sweep.progress import RichProgress, reporting
     from agents.train import TrainConfig
 
     with user_errors(ValueError):
@@ -389,9 +361,10 @@ def compare_forecasts_cmd(
             eval_seed=eval_seed,
             workers=workers,
         )
-        report = compare_forecasts(
-            config, on_event=None if json_out else lambda m: typer.echo(m, err=True)
-        )
+        with reporting(None if json_out else RichProgress()):  # training and evaluation bars
+            report = compare_forecasts(
+                config, on_event=None if json_out else lambda m: typer.echo(m, err=True)
+            )
     if json_out:
         print_json(report)
         return
