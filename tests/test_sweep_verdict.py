@@ -296,3 +296,52 @@ def test_console_fits_the_terminal_and_never_cuts_a_number(tmp_path, sweep_file,
     assert " ".join(ln.strip() for ln in lines[-2:]).endswith(
         "no report.md (--no-report); the figures are in summary.csv and paired.csv"
     )
+
+
+# ------------------------------------------------------------ layouts without a sweep
+def _result(names, metrics=("collision", "success", "min_distance_to_human"), variant=None):
+    """A finished sweep's summary as print_summary reads it (synthetic rows)."""
+    from types import SimpleNamespace
+
+    agg = {"mean": 0.57, "ci_low": 0.39, "ci_high": 0.74, "n": 100}
+    rows = []
+    for pred in names:
+        row = {"predictor": pred, "policy": "predictive-mpc", "n_episodes": 100,
+               "n_errors": 0, "metrics": {m: agg for m in metrics}}  # fmt: skip
+        if variant:
+            row["variant"] = variant
+        rows.append(row)
+    return SimpleNamespace(summary=rows, files={}, out="out")
+
+
+@pytest.mark.parametrize(
+    ("width", "layout"), [(250, "wide"), (190, "stacked"), (100, "compact"), (60, "list")]
+)
+def test_long_plugin_names_and_variants_never_cut_a_number(capsys, width, layout):
+    from thor_sim.cli.sweep_console import choose_layout, print_summary
+
+    names = ["cvm", "lab_predictor:DampedVelocityWithAVeryLongName"]
+    result = _result(names, metrics=("collision", "success", "min_distance_to_human", "ade"),
+                     variant="reactive")  # fmt: skip
+    assert choose_layout(result, "t", width) == layout
+    print_summary(result, title="t", width=width)
+    text = capsys.readouterr().out
+    _intervals_whole(text)
+    assert max(len(line) for line in text.splitlines()) <= width
+    whole = text.count("0.57 [0.39, 0.74]")
+    stacked = text.count("[0.39, 0.74]")
+    shown = 3 if layout == "compact" else 4  # compact: collision, success, min distance
+    assert stacked == 2 * shown and whole == (2 * shown if layout in ("wide", "list") else 0)
+    if layout == "compact":  # the long name wraps inside its column; numbers stay whole
+        assert "lab_predictor:DampedVelocityWithAVeryLongName" not in text
+        assert "reactive" in text
+
+
+def test_verdict_lines_wrap_between_words_only():
+    from thor_sim.cli.sweep_console import wrap_keeping_intervals
+
+    lines = wrap_keeping_intervals(SAFER, 40)
+    assert all(len(line) <= 40 or "[" in line for line in lines)
+    assert "collision −1.00 [−1.00, −1.00]," in [ln.strip() for ln in lines]  # one word
+    assert " ".join(line.strip() for line in lines) == SAFER
+    assert any("Holm p = 0.0078" in line for line in lines)

@@ -127,9 +127,13 @@ def list_lines(result: Any, title: str, width: int) -> list[str]:
     lines = textwrap.wrap(title, width=max(width, 20))
     for row in result.summary:
         parts = [row["predictor"], row["policy"], row.get("variant", "")]
-        lines.append(
+        lines += textwrap.wrap(
             f"{' / '.join(p for p in parts if p)}: {row['n_episodes']} episodes, "
-            f"{row['n_errors']} failed"
+            f"{row['n_errors']} failed",
+            width=max(width, 20),
+            subsequent_indent="    ",
+            break_long_words=False,
+            break_on_hyphens=False,
         )
         lines += [
             f"  {label:<{label_width}}  {_ci(row['metrics'].get(m), False)}" for m, label in SHOWN
