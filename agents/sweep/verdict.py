@@ -219,11 +219,14 @@ def _beside(c: Comparison, others: Sequence[Comparison]) -> str:
 def verdicts(comparisons: Sequence[Comparison]) -> list[Verdict]:
     """One verdict per cell × reference pair with a collision comparison, in the order of
     ``comparisons``."""
-    out = []
+    by_pair: dict[tuple[Cell, Cell], list[Comparison]] = {}
     for c in comparisons:
-        if c.metric == DECIDING_METRIC:
-            out.append(decide(c, [o for o in comparisons if o.metric != DECIDING_METRIC]))
-    return out
+        by_pair.setdefault((c.cell, c.reference), []).append(c)
+    return [
+        decide(c, by_pair[(c.cell, c.reference)])
+        for c in comparisons
+        if c.metric == DECIDING_METRIC
+    ]
 
 
 def verdict_columns(found: Sequence[Verdict]) -> dict[tuple[Cell, Cell], tuple[str, str]]:
