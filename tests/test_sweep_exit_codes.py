@@ -87,6 +87,22 @@ def test_a_numpy_value_error_in_the_preflight_is_internal_not_a_user_error(
     assert "Traceback" in text and "warehouse_nav.py" in text and "broadcast" in text
 
 
+def test_a_bug_building_the_probe_batch_is_internal_not_skipped(tmp_path, faked, monkeypatch):
+    """The preflight's predictor probe skipped itself on any ValueError, so a bug building
+    the probe batch (numpy raising) went unnoticed; it is exit 70 with a traceback file."""
+    import envs.forecast_probe as probe_mod
+
+    def probe_batch(config, needs_future):
+        return np.zeros(3) + np.zeros(4)  # a bug: numpy raises, no raise statement
+
+    monkeypatch.setattr(probe_mod, "probe_batch", probe_batch)
+    monkeypatch.setattr(common_mod, "error_dir", lambda: tmp_path / "errors")
+    result = evaluate(write(tmp_path, predictors=["cvm"]), "--out", tmp_path / "out")
+    assert result.exit_code == 70, result.output
+    assert "internal error: ValueError: operands could not be broadcast" in result.output
+    assert len(list((tmp_path / "errors").iterdir())) == 1
+
+
 def test_a_numpy_value_error_after_the_episodes_is_internal(tmp_path, faked, monkeypatch):
     def summarise(sweep, records):
         return np.zeros(3) + np.zeros(4)  # a bug: numpy raises, no raise statement

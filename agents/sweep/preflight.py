@@ -234,7 +234,9 @@ def _probe(predictor: Any, config: Any, sweep: SweepConfig, where: str) -> None:
 
     try:
         batch = probe_batch(config, bool(predictor.needs_future))
-    except _USER_ERRORS:
+    except _USER_ERRORS as exc:
+        if not is_user_error(exc, lookup_and_type=True):
+            raise  # a bug building the probe batch is not skipped silently
         return  # the data's own problem: the env built below reports it, naming env.data
     try:
         probe = probe_predictor(predictor, config, batch)
