@@ -13,6 +13,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Final
 
+import numpy as np
+
 from envs.config import EnvConfig
 from envs.forecast_inputs import (
     ForecastContract,
@@ -24,6 +26,10 @@ from envs.forecast_inputs import (
 from envs.sources import resolve_scene
 from thor_sim.world.index import recording_index
 
+TIMED_CALLS: Final[int] = 5
+"""Calls after the first that the probe times (their median is the per-call time)."""
+PROBE_BUDGET_SECONDS: Final[float] = 1.0
+"""No further timed call starts once the probe has taken this long [s]."""
 SLOW_CALL_SECONDS: Final[float] = 0.05
 """A predictor call slower than this (50 ms) on the probe batch is warned about: the
 predictor, not the simulation (about 1 ms per env step), then sets the sweep's time."""
@@ -100,8 +106,10 @@ def probe_predictor(
     probe: tuple[ObservedBatch, str, int, tuple[float, float, float, float]] | None = None,
 ) -> Probe:
     """Call ``predictor`` on ``probe`` (default :func:`probe_batch` of ``config``) and
-    check the forecast against its contract; the call again when it was slow (to time it
-    without first-call costs).
+    check the forecast against its contract. The first call pays first-use costs (imports,
+    compilation, caches), so the per-call time is the median of up to
+    :data:`TIMED_CALLS` further calls, made while the probe has taken less than
+    :data:`PROBE_BUDGET_SECONDS` (the first call's time when there is no budget left).
 
     Raises:
         ForecastContractError: the declared ``pred_len`` is not the env's horizon, the
@@ -112,18 +120,20 @@ def probe_predictor(
     if probe is None:
         probe = probe_batch(config, bool(predictor.needs_future))
     batch, rec, g, room = probe
-    seconds = 0.0
-    for attempt in range(2):
+    times: list[float] = []
+    began = time.perf_counter()
+    while len(times) <= TIMED_CALLS:
         start = time.perf_counter()
         try:
             forecast = predictor.predict(batch)
         except Exception as exc:  # noqa: BLE001 - the predictor's error, named, one line
             raise predict_error(contract.name, exc) from exc
-        seconds = time.perf_counter() - start
-        if attempt == 0:
+        times.append(time.perf_counter() - start)
+        if len(times) == 1:
             checked = contract.check(forecast, len(batch))
-        if seconds <= SLOW_CALL_SECONDS:
+        if time.perf_counter() - began > PROBE_BUDGET_SECONDS:
             break
+    seconds = float(np.median(times[1:])) if len(times) > 1 else times[0]
     n_implausible = 0
     if contract.predicts_trajectory:
         n_implausible = count_implausible(checked.positions, batch.positions[:, -1], batch.dt, room)

@@ -245,7 +245,7 @@ class FastNaN(_Base):
     def predict(self, batch):
         out = self.positions(batch)
         type(self).calls += 1
-        if type(self).calls > 3:  # passes the probe and the first steps, then fails
+        if type(self).calls > 8:  # passes the probe (up to 6 calls) and the first steps
             out[0] = np.nan
         return Forecast(positions=out)
 """

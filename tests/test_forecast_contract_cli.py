@@ -220,3 +220,23 @@ def test_a_bad_slice_in_a_training_shard_stops_training_with_its_message(tmp_pat
             venv.step(np.zeros((2, 2)))
         finally:
             venv.close()
+
+
+def test_probe_time_leaves_out_the_first_calls_costs():
+    """A predictor whose first call pays a 0.2 s first-use cost and then answers at once:
+    the per-call time is the median of the later calls, so it is not called slow and the
+    projected sweep time is not 0.2 s per call."""
+    import time
+
+    calls: list[int] = []
+
+    def make(batch, positions):
+        calls.append(1)
+        if len(calls) == 1:
+            time.sleep(0.2)
+        return Forecast(positions=positions)
+
+    config = EnvConfig.from_kwargs(predictor="none", time_limit=2.0)
+    probe = probe_predictor(Wrong(make), config)
+    assert len(calls) == 6  # the checked first call and 5 timed ones
+    assert not probe.slow and probe.seconds < 0.05
