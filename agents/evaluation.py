@@ -291,19 +291,30 @@ def render_episode(
     ``path`` at the env's ``metadata["render_fps"]`` (1 / dt: real time). Frames show
     the policy's ``planned_path`` when it has one; their title names the predictor, the
     policy, the seed, the time and the outcome so far."""
+    from agents.sweep.progress import phase
     from thor_sim.world.render import write_animation
 
     env = make_env(env_config, render_mode="rgb_array")
     frames: list[np.ndarray] = []
     fps = float(env.metadata["render_fps"])
+    # progress: frames rendered (at most one per step and the first), then the encoding
+    drawn = phase("frames", total=env.config.max_steps + 1)
+
+    def on_frame(frame: np.ndarray) -> None:
+        frames.append(frame)
+        drawn.advance()
+
     try:
         policy = resolve_policy(policy_spec, env.config, policy_params)
         name = policy_spec if isinstance(policy_spec, str | Path) else type(policy_spec).__name__
         env.render_labels = {"policy": str(name), "seed": str(seed)}
-        metrics = rollout(env, policy, seed, episode_options, on_frame=frames.append)
+        metrics = rollout(env, policy, seed, episode_options, on_frame=on_frame)
     finally:
         env.close()
-    write_animation(frames, Path(path), fps=fps)
+        drawn.update(total=len(frames))  # the episode may end before its time limit
+        drawn.done()
+    with phase("encoding", frames=len(frames)):
+        write_animation(frames, Path(path), fps=fps)
     return metrics
 
 

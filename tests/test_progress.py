@@ -120,6 +120,9 @@ def test_rich_progress_prints_each_phase_with_its_fields_and_eta():
         training.update(completed=40, eta=83.0, eta_floor=True, success=0.25)
         # not finished: the (non-terminal) console shows it at the end of the phase
         training.done()
+        with phase("frames", total=76) as frames:
+            frames.advance(32)
+            frames.update(total=32)  # the work turned out smaller
     text = stream.getvalue()
     lines = [line for line in text.splitlines() if line.strip()]
     assert lines[0] == "preflight ..."
@@ -128,6 +131,7 @@ def test_rich_progress_prints_each_phase_with_its_fields_and_eta():
     assert re.match(r"episodes .* 4/4 0:00:00 +errors 1$", lines[3])
     assert lines[4] == "training (100 to do) ..."
     assert re.match(r"training .* 40/100 0:00:00 +success 0.25$", lines[5]), lines[5]
+    assert re.match(r"frames .* 32/32 0:00:00 *$", lines[7]), lines[7]
 
 
 def test_rich_progress_on_a_terminal_shows_the_eta_field_and_its_floor():
@@ -415,3 +419,19 @@ def test_policy_eval_shows_its_episodes_on_stderr_and_json_stays_one_object():
     quiet = CliRunner().invoke(app, [*args, "--json"])
     assert quiet.exit_code == 0, quiet.output
     assert json.loads(quiet.stdout)["n_episodes"] == 2 and bar_names(quiet.stderr) == []
+
+
+def test_rendering_an_episode_reports_its_frames_then_the_encoding(tmp_path):
+    """The GIF phase's work: one frame after the reset and one per step, then the file."""
+    from agents.evaluation import render_episode
+
+    sink = RecordingSink()
+    env = {"time_limit": 2.0, "n_people": 1, "n_rays": 8}
+    with reporting(sink):
+        metrics = render_episode(env, "goal-seeker", 3, tmp_path / "e.gif")
+    assert sink.started() == ["frames", "encoding"]
+    assert sink.events[0] == ("start", "frames", 6, {})  # 2 s / 0.4 s = 5 steps, + the reset
+    n_frames = metrics["episode_steps"] + 1
+    assert sink.last("frames") == (n_frames, {"total": n_frames})  # ended before 6
+    assert sink.last("encoding")[1] == {"frames": n_frames}
+    assert (tmp_path / "e.gif").is_file()

@@ -18,7 +18,8 @@ without one, a phase shows nothing and costs a few attribute look-ups)::
 A phase without ``total`` shows a pulsing bar and its elapsed time. Keyword fields are
 shown beside the bar (``errors 0``, ``return 12.30``); the field ``eta`` (seconds, or
 None when unknown) replaces rich's speed-based estimate, and ``eta_floor`` true marks it
-as a lower bound (shown as ``>0:01:23``). Starting a phase whose name is already shown
+as a lower bound (shown as ``>0:01:23``); the field ``total`` changes the phase's total
+(work that turned out smaller, e.g. an episode that ended early). Starting a phase whose name is already shown
 replaces that line. Reporting never touches a random generator or the order of work.
 
 Python callers get the bars with::
@@ -93,7 +94,7 @@ class Phase:
         self.update(completed=self.completed + n, **fields)
 
     def update(self, *, completed: float | None = None, **fields: Any) -> None:
-        """Set the units done and/or fields."""
+        """Set the units done and/or fields (``total=n``: the phase's total is now n)."""
         if completed is not None:
             self.completed = completed
         if self._sink is not None and self._open:
@@ -125,11 +126,11 @@ def format_seconds(seconds: float, *, up: bool = True) -> str:
 
 
 def format_fields(fields: Mapping[str, Any]) -> str:
-    """``name value`` pairs of the known fields (not ``eta``/``eta_floor``, not None);
+    """``name value`` pairs of the known fields (not ``eta``/``eta_floor``/``total``, not None);
     ``_`` in a name shown as a space, floats with two decimals."""
     parts = []
     for key, value in fields.items():
-        if key in ("eta", "eta_floor") or value is None:
+        if key in ("eta", "eta_floor", "total") or value is None:
             continue
         text = f"{value:.2f}" if isinstance(value, float) else str(value)
         parts.append(f"{key.replace('_', ' ')} {text}")
@@ -215,6 +216,8 @@ class RichProgress:
             return
         shown = self._fields[name]
         shown.update(fields)
+        if "total" in fields:  # rich's own total (a keyword of Progress.update)
+            self._progress.update(self._tasks[name], _counted=fields["total"] is not None)
         self._progress.update(
             self._tasks[name], completed=completed, _text=format_fields(shown), **fields
         )
