@@ -96,3 +96,28 @@ def test_every_key_is_documented(keys) -> None:
 def test_the_check_can_fail() -> None:
     assert "no_such_key" not in documented()
     assert "walls" in documented() and "qtm_frame_act" in documented()
+
+
+def _spec_section() -> str:
+    text = DOC.read_text(encoding="utf-8")
+    return text.split("## Episode specs", 1)[1].split("\n## ", 1)[0]
+
+
+def test_spec_table_names_the_required_keys_the_parser_requires() -> None:
+    from envs.spec import REQUIRED
+
+    rows = re.findall(r"^\| `(\w+)` \|[^|]*\|([^\n]*)$", _spec_section(), flags=re.M)
+    required = {key for key, meaning in rows if re.search(r"(?<!`name` )\(required", meaning)}
+    assert required == set(REQUIRED)  # time_limit, not its old name duration
+
+
+def test_spec_example_parses_without_the_old_name_warning(caplog) -> None:
+    import yaml
+
+    from envs.spec import parse_spec
+
+    (example,) = re.findall(r"```yaml\n(.*?)```", _spec_section(), flags=re.S)
+    with caplog.at_level("WARNING", logger="envs.spec"):
+        spec = parse_spec(yaml.safe_load(example), "docs/formats.md")
+    assert spec.time_limit == 20.0
+    assert "old name" not in caplog.text
