@@ -55,6 +55,9 @@ def evaluate(
 ) -> None:
     """Run (or resume) a sweep; writes episodes.jsonl, summary.csv, report.md, plots, a GIF.
 
+    Each phase (preflight, episodes, statistics, plots, GIF, report) shows a progress bar
+    on stderr; --json shows none and prints one JSON object on stdout.
+
     Exit codes: 0 all episodes finished, 1 some failed (listed), 2 bad sweep/--out/lock/
     records of another configuration (nothing ran), 70 internal error, 130/143 interrupted.
     """

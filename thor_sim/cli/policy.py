@@ -392,6 +392,7 @@ def defaults(
 
     from agents.shipped import SHIPPED_POLICIES, shipped_names
     from agents.shipped_train import train_shipped
+    from agents.sweep.progress import RichProgress, reporting
 
     with user_errors(ValueError):
         wanted = [n.strip() for n in names.split(",") if n.strip()] if names else shipped_names()
@@ -403,7 +404,8 @@ def defaults(
         out: dict[str, Any] = {}
         for name in wanted:
             tick = time.perf_counter()
-            path = train_shipped(name, ship=ship, timesteps=timesteps, n_workers=n_workers)
+            with reporting(None if json_out else RichProgress()):  # the training's bars
+                path = train_shipped(name, ship=ship, timesteps=timesteps, n_workers=n_workers)
             out[name] = {"path": str(path), "seconds": time.perf_counter() - tick}
             if not json_out:
                 typer.echo(f"{name:<10} {path} ({out[name]['seconds']:.0f} s)")
