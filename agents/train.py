@@ -100,9 +100,10 @@ class TrainConfig:
         normalize_reward: scale rewards by a running estimate of the discounted return's
             standard deviation (SB3 ``VecNormalize(norm_obs=False)``); training only, so
             nothing needs saving with the policy.
-        action_prior: ``predictive-sampler`` (default: mean action = the sampler's
+        action_prior: ``predictive-mpc`` (default: mean action = the MPC planner's
             command on the observation + learned correction,
-            :class:`agents.prior_policy.ReferencePriorPolicy`), ``goal`` (mean action =
+            :class:`agents.prior_policy.ReferencePriorPolicy`), ``predictive-sampler``
+            (the same with the stateless sampler's command), ``goal`` (mean action =
             goal-seeking command + learned correction,
             :class:`agents.prior_policy.GoalPriorPolicy`) or ``none`` (SB3's
             ``MlpPolicy``) (:data:`ACTION_PRIORS`).

@@ -267,3 +267,14 @@ def test_exit_code_table_matches_the_cli() -> None:
     for cell in re.findall(r"^\| ([\d /]+) \|", section("Exit codes"), flags=re.M):
         shown.update(int(c) for c in cell.split("/"))
     assert shown == codes
+
+
+def test_train_config_docstring_names_the_default_action_prior() -> None:
+    """The recipe's reference planner is the MPC; the docstring says so (it once named the
+    sampler, the previous default)."""
+    from agents.shipped import DEFAULT_ACTION_PRIOR
+    from agents.train import TrainConfig
+
+    assert DEFAULT_ACTION_PRIOR == "predictive-mpc" == TrainConfig.action_prior
+    doc = " ".join((TrainConfig.__doc__ or "").split())
+    assert f"action_prior: ``{DEFAULT_ACTION_PRIOR}`` (default" in doc
