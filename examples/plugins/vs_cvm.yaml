@@ -14,3 +14,4 @@ env:
   time_limit: 30.0        # [s]
   terminate_on_collision: true
 reference: cvm            # compare every predictor with constant velocity
+gif: false                # no animation (faster); see docs/formats.md
