@@ -94,9 +94,27 @@ def test_no_history_test_counts_or_timings() -> None:
     assert not re.search(r"\b\d+ min\b|\btook\b|\bin about \d", body)  # a machine timing
 
 
+TEST_COUNT = re.compile(r"(?<!'s )\b\d[\d,]* (?:tests|passed)\b")
+"""A test-suite count ("1077 tests", "12 passed"); "the sweep's 36 tests" (Holm over a
+sweep's statistical tests) is a result, not a count of the suite."""
+
+
+def test_no_test_count_in_readme_or_docs() -> None:
+    pages = [README, ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    hits = [
+        f"{p.relative_to(ROOT)}:{i}"
+        for p in pages
+        for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+        if TEST_COUNT.search(line)
+    ]
+    assert hits == []
+
+
 def test_the_history_check_can_fail() -> None:
     assert re.search(r"\b(this|last|previous) round\b", "as measured last round", flags=re.I)
     assert re.search(r"\b\d[\d,]* tests\b", "make test  # 1077 tests in about 3 min")
+    assert TEST_COUNT.search("the suite: 1,077 tests") and TEST_COUNT.search("12 passed")
+    assert not TEST_COUNT.search("Holm over the sweep's 36 tests")
 
 
 def test_links_resolve() -> None:
