@@ -1,4 +1,4 @@
-"""Every sweep file under examples/sweeps (the README's commands) parses and names
+"""Every sweep file under examples/sweeps (the commands of docs/results) parses and names
 policies, predictors and references that exist."""
 
 from __future__ import annotations

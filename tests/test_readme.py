@@ -166,6 +166,15 @@ def test_predictor_quickstart_shows_the_example_file() -> None:
     assert shipped["reference"] == "cvm"
 
 
+def test_docs_quickstart_shows_the_same_commands() -> None:
+    """docs/own-predictor.md's quickstart runs the commands tested below."""
+    page = (ROOT / "docs" / "own-predictor.md").read_text(encoding="utf-8")
+    quickstart = page.split("## Quickstart", 1)[1].split("\n## ", 1)[0]
+    (shown,) = blocks(quickstart, "")
+    (readme,) = blocks(section("Quickstart: evaluate your own predictor"), "")
+    assert commands(shown) == commands(readme)
+
+
 def test_predictor_quickstart_commands_run(plugins_dir: Path, tmp_path: Path) -> None:
     body = section("Quickstart: evaluate your own predictor")
     (block,) = blocks(body, "")
