@@ -39,6 +39,7 @@ from thor_sim.world.social_force import (
     nearest_boundary,
     social_force_update,
 )
+from thor_sim.world.social_force_kernels import kernel_constants, social_force_update_compiled
 from thor_sim.world.static_map import StaticMap
 
 HUMAN_MODELS: Final[tuple[str, ...]] = ("replay", "reactive")
@@ -60,7 +61,13 @@ class ReactiveCrowd:
         changed: (P, T) bool, True where the simulated position differs from the log.
         deviating: (P,) bool, the people currently moved by the social-force model.
         planned: the last sample whose simulated positions are decided.
+        compiled: the social-force update runs compiled
+            (:func:`~thor_sim.world.social_force_kernels.social_force_update_compiled`,
+            the default) or as the Python-float reference (False); the results are the
+            same bit for bit.
     """
+
+    compiled: bool = True
 
     def __init__(
         self,
@@ -71,6 +78,7 @@ class ReactiveCrowd:
     ) -> None:
         self.index = index
         self.params = params if params is not None else SocialForceParams()
+        self._constants = kernel_constants(self.params)
         self.person_radius = float(person_radius)
         self.boundary = BoundaryGrid(static_map.edge_starts, static_map.edge_ends)
         # Boundary distance and away-vector of every logged sample (NaN where untracked).
@@ -157,7 +165,14 @@ class ReactiveCrowd:
         duration, people, log_k1 = self._people(rows, active, k, others, engaged, near)
         robot = None if robot_x is None else (*robot_x, *robot_v)
         env = Surroundings(others, robot, float(robot_radius) - self.person_radius, self.boundary)
-        moved = social_force_update(people, duration, idx.dts_list[k], env, self.person_radius, p)
+        if self.compiled:
+            moved = social_force_update_compiled(
+                people, duration, idx.dts_list[k], env, self.person_radius, p, self._constants
+            )
+        else:
+            moved = social_force_update(
+                people, duration, idx.dts_list[k], env, self.person_radius, p
+            )
         # Back on the log: close to it in position and velocity, and not reacting any more.
         log_v1 = idx.segment_velocities_py[k + 1]
         written = []

@@ -156,6 +156,8 @@ class BoundaryGrid:
     nearest one for some point of the cell (those within the cell centre's nearest distance
     plus the cell diagonal), so a query scans a handful of segments and returns the same
     segment as a scan of all of them (ties: the first). Points outside the grid scan all.
+    :attr:`arrays` holds the same grid for the compiled kernel
+    (:mod:`thor_sim.world.social_force_kernels`).
     """
 
     def __init__(
@@ -171,6 +173,7 @@ class BoundaryGrid:
             self._x0 = self._y0 = 0.0
             self._nx = self._ny = 0
             self._cells: list[list[tuple[float, float, float, float, float]]] = []
+            self.arrays = self._flatten([])
             return
         pts = np.concatenate([starts, ends])
         self._x0, self._y0 = (float(v) for v in pts.min(axis=0) - margin)
@@ -189,6 +192,20 @@ class BoundaryGrid:
         # Any point of a cell is within half a diagonal of its centre; 1e-6 m of slack.
         keep = d <= d.min(axis=1, keepdims=True) + cell * math.sqrt(2.0) + 1e-6
         self._cells = [[segs[j] for j in np.flatnonzero(row)] for row in keep]
+        self.arrays = self._flatten([np.flatnonzero(row) for row in keep])
+
+    def _flatten(
+        self, cells: list[np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The grid as arrays for the compiled kernel: segments (E, 5) ``(sx, sy, dx, dy,
+        length2)`` (the same floats), cell offsets (C + 1,) and the cells' segment
+        indices, in order, and ``(x0, y0, cell, nx, ny)`` (5,)."""
+        segs = np.array(self._all, dtype=np.float64).reshape(-1, 5)
+        sizes = np.array([len(c) for c in cells], dtype=np.int64)
+        cell_start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        cell_segs = np.concatenate(cells).astype(np.int64) if cells else np.zeros(0, dtype=np.int64)
+        grid = np.array([self._x0, self._y0, self.cell, self._nx, self._ny], dtype=np.float64)
+        return segs, cell_start, cell_segs, grid
 
     def nearest(self, x: float, y: float) -> tuple[float, float, float]:
         """Distance [m] from (x, y) to the nearest segment and the unit vector (ax, ay) from
