@@ -16,11 +16,12 @@ without one, a phase shows nothing and costs a few attribute look-ups)::
     step.done()
 
 A phase without ``total`` shows a pulsing bar and its elapsed time. Keyword fields are
-shown beside the bar (``errors 0``, ``return 12.30``); the field ``eta`` (seconds, or
-None when unknown) replaces rich's speed-based estimate, and ``eta_floor`` true marks it
-as a lower bound (shown as ``>0:01:23``); the field ``total`` changes the phase's total
-(work that turned out smaller, e.g. an episode that ended early). Starting a phase whose name is already shown
-replaces that line. Reporting never touches a random generator or the order of work.
+shown beside the bar (``errors 0``, ``return 12.30``; None ones are left out); the field
+``eta`` (seconds, or None when unknown) replaces rich's speed-based estimate, and
+``eta_floor`` true marks it as a lower bound (shown as ``>0:01:23``); the field
+``total`` changes the phase's total (work that turned out smaller, e.g. an episode that
+ended early). Starting a phase whose name is already shown replaces that line.
+Reporting never touches a random generator or the order of work.
 
 Python callers get the bars with::
 
