@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from predictors import forward_kernels as kernels
 from predictors.specs import ModelConfig
 
 if TYPE_CHECKING:
@@ -43,24 +44,6 @@ class EncoderLayerWeights:
     norm2: Linear  # gain (d,), bias (d,)
     eps1: np.float32
     eps2: np.float32
-
-
-def _layer_norm(x: np.ndarray, norm: Linear, eps: np.float32) -> np.ndarray:
-    """LayerNorm over the last axis of (..., d) float32 (biased variance, as torch)."""
-    d = x.shape[-1]
-    centred = x - np.add.reduce(x, axis=-1, keepdims=True) / d
-    var = np.add.reduce(centred * centred, axis=-1, keepdims=True) / d
-    centred /= np.sqrt(var + eps)
-    centred *= norm[0]
-    centred += norm[1]
-    return centred
-
-
-def _softmax_inplace(x: np.ndarray) -> np.ndarray:
-    x -= x.max(axis=-1, keepdims=True)
-    np.exp(x, out=x)
-    x /= np.add.reduce(x, axis=-1, keepdims=True)
-    return x
 
 
 @dataclass(frozen=True)
@@ -174,11 +157,7 @@ class NumpyTransformer:
     def _decode(self, dec: Decoder, pooled: np.ndarray, classes: np.ndarray) -> np.ndarray:
         """(B, 1, d_model) pooled → (B, 1, out)."""
         hidden = pooled @ dec.first
-        if len(dec.class_table) > 1:
-            hidden += dec.class_table[classes][:, None]
-        else:
-            hidden += dec.class_table
-        np.maximum(hidden, 0.0, out=hidden)
+        kernels.embed_relu_rows(hidden, dec.class_table, classes)
         out = hidden @ dec.second[0]
         out += dec.second[1]
         return out
@@ -192,41 +171,39 @@ class NumpyTransformer:
 
         Every product is taken per tracklet ((T, ·) @ (·, ·) matrices stacked over B), so a
         tracklet's forecast does not depend on the other tracklets of the batch, and BLAS
-        stays single-threaded (its matrices are below OpenBLAS's threading threshold).
+        stays single-threaded (its matrices are below OpenBLAS's threading threshold). The
+        steps between the products are compiled (:mod:`predictors.forward_kernels`) and
+        round as the numpy operations they replace.
         """
         cfg = self.config
         b, t = state.shape[:2]
         d, heads = cfg.d_model, cfg.n_heads
         dh = d // heads
         h = state.astype(np.float32, copy=False) @ self.state_in  # (B, T, hidden)
-        h += self.action_table[actions] if len(self.action_table) > 1 else self.action_table
-        np.maximum(h, 0.0, out=h)
+        kernels.embed_relu(h, self.action_table, actions)
         h = h @ self.input_out[0]
-        h += self.input_out[1]  # bias + positional encoding
+        kernels.add_bias(h, self.input_out[1])  # bias + positional encoding
         for w in self.layers:
             qkv = h @ w.in_proj[0]
-            qkv += w.in_proj[1]
+            kernels.add_bias(qkv, w.in_proj[1][None])
             qkv = qkv.reshape(b, t, 3, heads, dh).transpose(2, 0, 3, 1, 4)  # (3, B, H, T, dh)
-            # keys on axis -2: the softmax reduces along a non-contiguous axis, which numpy
-            # vectorises (reductions along a short last axis are slow)
+            # keys on axis -2: the softmax reduces along a non-contiguous axis
             weights = qkv[1] @ qkv[0].transpose(0, 1, 3, 2)  # (B, H, T_key, T_query)
-            weights -= weights.max(axis=-2, keepdims=True)
+            kernels.subtract_max_keys(weights)
             np.exp(weights, out=weights)
-            weights /= np.add.reduce(weights, axis=-2, keepdims=True)
-            context = (weights.transpose(0, 1, 3, 2) @ qkv[2]).transpose(0, 2, 1, 3)
-            context = context.reshape(b, t, d)
-            attn = context @ w.out_proj[0]
-            attn += w.out_proj[1]
-            attn += h
-            h = _layer_norm(attn, w.norm1, w.eps1)
-            ff = h @ w.linear1[0]
-            ff += w.linear1[1]
-            np.maximum(ff, 0.0, out=ff)
+            kernels.normalise_keys(weights)
+            context = np.empty((b, t, heads, dh), np.float32)
+            np.matmul(weights.transpose(0, 1, 3, 2), qkv[2], out=context.transpose(0, 2, 1, 3))
+            attn = context.reshape(b, t, d) @ w.out_proj[0]
+            h1 = np.empty_like(attn)
+            kernels.residual_norm(attn, w.out_proj[1], h, w.norm1[0], w.norm1[1], w.eps1, h1)
+            ff = h1 @ w.linear1[0]
+            kernels.add_bias_relu(ff, w.linear1[1])
             out = ff @ w.linear2[0]
-            out += w.linear2[1]
-            out += h
-            h = _layer_norm(out, w.norm2, w.eps2)
-        pooled = np.add.reduce(h, axis=1, keepdims=True) / np.float32(t)  # (B, 1, d)
+            h = np.empty_like(out)
+            kernels.residual_norm(out, w.linear2[1], h1, w.norm2[0], w.norm2[1], w.eps2, h)
+        pooled = np.empty((b, 1, d), np.float32)
+        kernels.mean_over_time(h, pooled)
         p = cfg.pred_len
         velocities = (
             None
@@ -243,4 +220,8 @@ class NumpyTransformer:
     @staticmethod
     def softmax(logits: np.ndarray) -> np.ndarray:
         """Softmax over the last axis (float32 in, float32 out; ``logits`` is kept)."""
-        return _softmax_inplace(np.array(logits, dtype=np.float32))
+        x = np.array(logits, dtype=np.float32)
+        kernels.subtract_max_last(x)
+        np.exp(x, out=x)
+        kernels.normalise_last(x)
+        return x

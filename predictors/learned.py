@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from predictors import forward_kernels as kernels
 from predictors.inference import NumpyTransformer
 from predictors.protocol import N_GLOBAL_ACTIONS, Forecast, ObservedBatch
 from predictors.specs import ModelConfig, check_model_data
@@ -213,8 +214,16 @@ class TransformerPredictor:
         """Scaled velocities (B, P, 2) → positions [m]; local probs → global (B, P, 14)."""
         b = len(batch)
         if velocities is not None:
-            vel = velocities.astype(np.float64) * self._vel_std + self._vel_mean
-            positions = batch.positions[:, -1, None, :] + np.cumsum(vel, axis=1) * self.dt
+            # last[:, None] + cumsum(v * std + mean, axis=1) * dt, compiled
+            positions = np.empty((b, self.pred_len, 2))
+            kernels.integrate_velocities(
+                velocities,
+                self._vel_std,
+                self._vel_mean,
+                batch.positions[:, -1],
+                self.dt,
+                positions,
+            )
         else:
             positions = np.full((b, self.pred_len, 2), np.nan)
         action_probs = None
@@ -226,12 +235,38 @@ class TransformerPredictor:
     def predict(self, batch: ObservedBatch) -> Forecast:
         """Forecast (B, P, 2) positions [m] (NaN for ``act``) and (B, P, 14) action
         probabilities for the action models, through the numpy forward."""
-        self._check(batch)
-        velocities, logits = self._forward.forward(
-            *self.encode(batch.positions, batch.velocities, batch.actions, batch.agent_class)
-        )
+        velocities, logits = self._forward.forward(*self._encode_checked(batch))
         probs = None if logits is None else NumpyTransformer.softmax(logits)
         return self._decode(batch, velocities, probs)
+
+    def _encode_checked(self, batch: ObservedBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_check`, then :meth:`encode`: one compiled pass when the batch needs no
+        error message (bit-identical to the numpy code, which runs otherwise)."""
+        if batch.obs_len == self.obs_len and abs(batch.dt - self.dt) <= 1e-6:
+            b, t = batch.actions.shape
+            state = np.empty((b, t, 4), np.float32)
+            actions = np.empty((b, t), np.int64)
+            classes = np.empty(b, np.int64)
+            complete = kernels.encode_batch(
+                batch.positions,
+                batch.velocities,
+                batch.actions,
+                batch.agent_class,
+                self._state_mean,
+                self._state_inv_std,
+                self._action_lookup,
+                self._class_lookup,
+                NO_ACTION,
+                self.needs_actions,
+                self.needs_agent_class,
+                state,
+                actions,
+                classes,
+            )
+            if complete:
+                return state, actions, classes
+        self._check(batch)
+        return self.encode(batch.positions, batch.velocities, batch.actions, batch.agent_class)
 
     def predict_torch(self, batch: ObservedBatch) -> Forecast:
         """The same forecast through the torch module: the reference :meth:`predict` is
