@@ -28,7 +28,7 @@ from predictors.protocol import Forecast
 
 CALLS = [0]
 MODE = {mode!r}
-AFTER = {after}  # calls made normally first (the preflight makes at most 3)
+AFTER = {after}  # calls made normally first (the preflight makes at most 8)
 
 
 class P:
@@ -210,7 +210,7 @@ def test_a_policy_returning_a_bare_array_says_what_it_returned(tmp_path):
 def test_a_predictor_exiting_during_episodes_fails_them_and_the_sweep_goes_on(
     tmp_path, mode, what, workers
 ):
-    source = PREDICTOR.format(mode=mode, after=5)
+    source = PREDICTOR.format(mode=mode, after=9)
     if workers > 1:  # pool workers import the plugin afresh: exit there from the first call
         source = source.replace("if CALLS[0] > AFTER:", "if CALLS[0] > AFTER or IN_WORKER:")
         source += (
