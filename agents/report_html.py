@@ -136,7 +136,8 @@ def _traces(
             differences = metric_differences(trace.metrics, record)
             if differences:
                 mismatched += 1
-                logger.warning(
+                log = logger.warning if mismatched <= 3 else logger.debug  # a few in full
+                log(
                     "%s episode %d re-ran with other metrics: %s",
                     cell_label(cell),
                     episode,

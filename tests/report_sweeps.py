@@ -101,7 +101,7 @@ def check_in_browser(path: Path, screenshot: Path) -> dict[str, Any]:
     traces = data["traces"]
     seen: dict[str, Any] = {}
     with browser_page() as (page, errors):
-        page.goto(path.as_uri())
+        page.goto(path.resolve().as_uri())
         page.wait_for_selector("#summary tr")
         seen["summary_rows"] = page.locator("#summary tr").count() - 1  # minus the header
         assert seen["summary_rows"] == len(data["cells"])

@@ -170,3 +170,25 @@ def test_cli_replay_renders_a_gif_whose_run_has_the_same_metrics(
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["metrics_identical"] is True
     assert out.read_bytes()[:6] == b"GIF89a"
+
+
+def _tamper(run_dir: Path, copy: Path, episode: int) -> float:
+    """A copy of the run whose none/predictive-mpc record of ``episode`` claims another
+    minimum distance; returns the true one."""
+    shutil.copytree(run_dir, copy)
+    lines = (copy / "episodes.jsonl").read_text().splitlines()
+    records = [json.loads(line) for line in lines]
+    for rec in records:
+        if rec["predictor"] == "none" and rec["episode"] == episode:
+            true = rec["metrics"]["min_distance_to_human"]
+            rec["metrics"]["min_distance_to_human"] = 99.0
+    (copy / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    return true
+
+
+def test_cli_replay_lists_metrics_that_differ_from_the_record(run_dir: Path, tmp_path) -> None:
+    true = _tamper(run_dir, tmp_path / "run", 1)
+    args = ["episode", "replay", str(tmp_path / "run"), "--predictor", "none", "--episode", "1"]
+    result = CliRunner().invoke(app, [*args, "--json"])
+    assert result.exit_code == 1
+    assert json.loads(result.stdout)["differences"] == [f"min_distance_to_human: 99.0 → {true!r}"]

@@ -185,3 +185,21 @@ def test_a_run_without_its_summary_is_refused_naming_the_file(small: Path, tmp_p
     assert f"{copy}: no summary.csv; the sweep has not written its report yet" in (
         result.output.replace("\n", "")
     )
+
+
+def test_a_re_run_that_differs_from_its_record_is_flagged(small: Path, tmp_path) -> None:
+    import shutil
+
+    copy = tmp_path / "run"
+    shutil.copytree(small, copy)
+    lines = (copy / "episodes.jsonl").read_text().splitlines()
+    records = [json.loads(line) for line in lines]
+    records[0]["metrics"]["min_distance_to_human"] = 99.0
+    (copy / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    written = report_html_mod.write_html_report(copy)
+    assert written.note == (
+        "1 re-simulated episode(s) gave metrics different from their records (marked in the "
+        "viewer; see the log)"
+    )
+    traces = page_data(copy / "report.html")["traces"]
+    assert [k for k, t in traces.items() if not t["identical"]] == ["0:0"]

@@ -321,7 +321,7 @@
       body.append(btn);
     }
     if (!d.episodes.length) body.append("none: in every pair both collided or neither did");
-    $("discordant").append(el("details", { open: "" }, el("summary", {},
+    $("discordant").append(el("details", d.episodes.length <= 20 ? { open: "" } : {}, el("summary", {},
       `${d.cell} vs ${d.reference}: ${d.episodes.length} discordant (n01 ${n01} / n10 ${d.episodes.length - n01})`), body));
   }
   if (!D.discordant.length) $("discordant").append("No comparisons.");
