@@ -105,6 +105,17 @@ def check_in_browser(path: Path, screenshot: Path) -> dict[str, Any]:
         page.wait_for_selector("#summary tr")
         seen["summary_rows"] = page.locator("#summary tr").count() - 1  # minus the header
         assert seen["summary_rows"] == len(data["cells"])
+        # The forest plot's hover names the pairs, n01 / n10 and p of each comparison.
+        forest = page.evaluate(
+            "(() => { const t = document.getElementById('forest').data[0];"
+            " return [t.hovertemplate, t.customdata, t.y]; })()"
+        )
+        rows = [r for r in data["paired"] if r["metric"] == "collision"]
+        assert "n01 / n10 = %{customdata[1]}" in forest[0] and "McNemar p" in forest[0]
+        assert forest[2] == [f"{r['cell']} vs {r['reference']}" for r in rows]
+        assert [c[:2] for c in forest[1]] == [
+            [r["n_pairs"], f"{r['n01']:.0f} / {r['n10']:.0f}"] for r in rows
+        ]
         key = max(traces, key=lambda k: traces[k]["n"])  # the longest embedded episode
         cell, episode = (int(x) for x in key.split(":"))
         page.select_option("#cell-a", str(cell))

@@ -114,11 +114,12 @@
     }], { title: { text: title }, margin: { b: 140 }, xaxis: { automargin: true } }, plotConfig);
   }
   bars("safety", "collision", "safety: collision rate per cell (95% CI)");
+  bars("distance", "min_distance_to_human", "safety: minimum distance to people per cell [m] (95% CI)");
   {
     const rows = D.summary.filter((r) => r.values.ade && r.values.ade[0] !== null && r.values.collision && r.values.collision[0] !== null);
     Plotly.newPlot("error", [{
       type: "scatter", mode: "markers+text", x: rows.map((r) => r.values.ade[0]), y: rows.map((r) => r.values.collision[0]),
-      text: rows.map((r) => r.cell), textposition: "top center",
+      text: rows.map((r) => r.cell), textposition: "top center", cliponaxis: false,
       hovertemplate: "%{text}<br>ADE %{x:.3f} m<br>collision rate %{y:.3f}<extra></extra>",
     }], { title: { text: "forecast error vs collision rate" }, xaxis: { title: { text: "closed-loop ADE [m]" } },
       yaxis: { title: { text: "collision rate" } } }, plotConfig);
