@@ -1,5 +1,8 @@
 """Predictor speed: forecasts per second at several batch sizes on 1 thread (JSON).
 
+Every row is the median call time of a timed loop (after one untimed call that loads the
+compiled kernels); the machine's load moves all rows together, so compare rows of one run.
+
 ``tf-agent-action`` is the forecast every call site uses (the numpy forward);
 ``tf-agent-action (torch)`` is the same model through the torch module, timed in the same
 run for comparison.
@@ -27,7 +30,8 @@ from predictors.transformer import TrackletTransformer
 from thor_sim.data.model import TrackletSet, velocities_from_positions
 from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, PAPER_AGENT_CLASSES, Vocabulary
 
-BATCH_SIZES = (1, 8, 16, 64, 1024)
+BATCH_SIZES = (1, 8, 16, 40, 80, 1024)
+"""1: one person; 8-80: one env's visible people up to the vector env's batch of 8 envs."""
 
 
 def random_batch(b: int, rng: np.random.Generator) -> ObservedBatch:

@@ -1,11 +1,13 @@
 """The numpy forward of :class:`~predictors.transformer.TrackletTransformer` (eval mode).
 
 It computes what the torch module computes in eval mode (dropout off), in float32, from a
-snapshot of the module's weights, without torch's per-call overhead: a forecast for a
-batch of ≤ 16 people costs a few tens of microseconds instead of ~0.3 ms or more. The
-test suite checks it against the torch forward to 1e-5 for every model kind. It is the
-forward used for every forecast (:class:`~predictors.learned.TransformerPredictor`), so
-the env, offline evaluation and cross-validation share one implementation.
+snapshot of the module's weights, without torch's per-call overhead. The matrix products
+are numpy/BLAS calls, one per tracklet; the steps between them are compiled
+(:mod:`predictors.forward_kernels`, rounding exactly as the numpy operations they
+replaced). The test suite checks it against the torch forward to 1e-5 for every model
+kind. It is the forward used for every forecast
+(:class:`~predictors.learned.TransformerPredictor`), so the env, offline evaluation and
+cross-validation share one implementation.
 
 Encoder layers are post-norm (``norm_first=False``) with ReLU feed-forward, as built by
 ``nn.TransformerEncoderLayer``'s defaults; :meth:`NumpyTransformer.from_module` refuses a
