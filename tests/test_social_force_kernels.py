@@ -1,6 +1,7 @@
-"""The compiled social-force update (thor_sim.world.social_force_kernels) equals the
-Python-float reference (thor_sim.world.social_force) bit for bit: on hand-built scenes,
-on thousands of random ones, and on whole reactive episodes."""
+"""The compiled social-force update (thor_sim.world.social_force_kernels) and reactive
+step (thor_sim.world.reactive_kernels) equal the Python-float reference
+(thor_sim.world.social_force, ReactiveCrowd.compiled = False) bit for bit: on hand-built
+scenes, on thousands of random ones, and on whole reactive episodes."""
 
 from __future__ import annotations
 
@@ -149,9 +150,11 @@ def test_constants_follow_the_params() -> None:
 
 def _trace(compiled: bool, recording: str, seed: int, n: int = 400) -> tuple[str, int]:
     """Hash of every observation and the simulated tables over ``n`` random-action steps of
-    reactive episodes, and the number of social-force updates."""
+    reactive episodes, and the number of compiled plan steps / reference social-force
+    updates."""
     calls = 0
-    impl = reactive.social_force_update_compiled if compiled else reactive.social_force_update
+    name = "plan_kernel" if compiled else "social_force_update"
+    impl = getattr(reactive, name)
 
     def counted(*args, **kwargs):
         nonlocal calls
@@ -160,9 +163,7 @@ def _trace(compiled: bool, recording: str, seed: int, n: int = 400) -> tuple[str
 
     mp = pytest.MonkeyPatch()
     mp.setattr(reactive.ReactiveCrowd, "compiled", compiled)
-    mp.setattr(
-        reactive, "social_force_update_compiled" if compiled else "social_force_update", counted
-    )
+    mp.setattr(reactive, name, counted)
     try:
         env = WarehouseNavEnv(
             config=EnvConfig.from_kwargs(
@@ -205,7 +206,7 @@ def test_whole_reactive_episodes_are_bit_identical(seed: int) -> None:
     recording, _ = busiest_recording(WarehouseNavEnv(config=EnvConfig(predictor="none")))
     got, n_compiled = _trace(True, recording, seed)
     ref, n_reference = _trace(False, recording, seed)
-    assert n_compiled == n_reference > 100
+    assert n_compiled > 300 and n_reference > 100
     assert got == ref
 
 

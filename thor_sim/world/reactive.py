@@ -31,6 +31,7 @@ from typing import Final
 import numpy as np
 
 from thor_sim.world.index import GridTables, HistoryBatch, RecordingIndex
+from thor_sim.world.reactive_kernels import NO_ROBOT, plan_constants, plan_kernel
 from thor_sim.world.social_force import (
     BoundaryGrid,
     Reacting,
@@ -39,7 +40,7 @@ from thor_sim.world.social_force import (
     nearest_boundary,
     social_force_update,
 )
-from thor_sim.world.social_force_kernels import kernel_constants, social_force_update_compiled
+from thor_sim.world.social_force_kernels import kernel_constants
 from thor_sim.world.static_map import StaticMap
 
 HUMAN_MODELS: Final[tuple[str, ...]] = ("replay", "reactive")
@@ -61,9 +62,9 @@ class ReactiveCrowd:
         changed: (P, T) bool, True where the simulated position differs from the log.
         deviating: (P,) bool, the people currently moved by the social-force model.
         planned: the last sample whose simulated positions are decided.
-        compiled: the social-force update runs compiled
-            (:func:`~thor_sim.world.social_force_kernels.social_force_update_compiled`,
-            the default) or as the Python-float reference (False); the results are the
+        compiled: (read at :meth:`reset`) the engagement test and the social-force
+            update run compiled (:func:`~thor_sim.world.reactive_kernels.plan_kernel`,
+            the default) or in Python floats (False, the reference); the results are the
             same bit for bit.
     """
 
@@ -79,6 +80,8 @@ class ReactiveCrowd:
         self.index = index
         self.params = params if params is not None else SocialForceParams()
         self._constants = kernel_constants(self.params)
+        self._plan_constants = plan_constants(self.params)
+        self._rows_arrays: dict[int, np.ndarray] = {}  # k -> visible rows on segment k
         self.person_radius = float(person_radius)
         self.boundary = BoundaryGrid(static_map.edge_starts, static_map.edge_ends)
         # Boundary distance and away-vector of every logged sample (NaN where untracked).
@@ -90,16 +93,19 @@ class ReactiveCrowd:
         for chunk in np.array_split(ok, max(1, len(ok) // 2048)):
             dist[chunk], away[chunk] = nearest_boundary(flat[chunk], starts, ends)
         # [k][row] -> distance, (ax, ay) (the per-step path reads Python floats).
-        self._ref_dist = dist.reshape(index.valid.shape).T.tolist()
+        self._ref_dist_arr = dist.reshape(index.valid.shape)
+        self._ref_away_arr = away.reshape(*index.valid.shape, 2)
+        self._ref_dist = self._ref_dist_arr.T.tolist()
         self._ref_away = [
             [tuple(a) for a in step]
             for step in away.reshape(*index.valid.shape, 2).transpose(1, 0, 2).tolist()
         ]
         self._valid = index.valid.tolist()  # [row][k] bool
-        self._stopped = (
+        self._stopped_arr = (
             np.hypot(index.segment_velocities[..., 0], index.segment_velocities[..., 1])
             < self.params.stopped_speed
-        ).T.tolist()  # [k][row]: stopped in the log on segment k
+        )  # (P, T)
+        self._stopped = self._stopped_arr.T.tolist()  # [k][row]: stopped in the log on segment k
         self.reset(0)
 
     def reset(self, k0: int) -> None:
@@ -119,6 +125,8 @@ class ReactiveCrowd:
         self.deviating = np.zeros(n_agents, dtype=bool)
         # Model state of the deviating people: row -> (vx, vy, wall dist, away x, away y).
         self._state: dict[int, tuple[float, float, float, float, float]] = {}
+        self._state_arr = np.zeros((n_agents, 5))  # the same, for the compiled path
+        self._compiled = self.compiled
         self.planned = int(k0)
 
     # ------------------------------------------------------------------ the model
@@ -147,6 +155,8 @@ class ReactiveCrowd:
         rows = idx.visible_rows[2 * k + 1]
         if not rows:
             return False
+        if self._compiled:
+            return self._plan_compiled(k, rows, robot_x, robot_v, robot_radius)
         pos_k = self.pos_py[k]
         log_v = idx.segment_velocities_py[k]
         if state:
@@ -165,14 +175,7 @@ class ReactiveCrowd:
         duration, people, log_k1 = self._people(rows, active, k, others, engaged, near)
         robot = None if robot_x is None else (*robot_x, *robot_v)
         env = Surroundings(others, robot, float(robot_radius) - self.person_radius, self.boundary)
-        if self.compiled:
-            moved = social_force_update_compiled(
-                people, duration, idx.dts_list[k], env, self.person_radius, p, self._constants
-            )
-        else:
-            moved = social_force_update(
-                people, duration, idx.dts_list[k], env, self.person_radius, p
-            )
+        moved = social_force_update(people, duration, idx.dts_list[k], env, self.person_radius, p)
         # Back on the log: close to it in position and velocity, and not reacting any more.
         log_v1 = idx.segment_velocities_py[k + 1]
         written = []
@@ -192,6 +195,54 @@ class ReactiveCrowd:
                 state[row] = (vx, vy, dist, ax, ay)
                 self.deviating[row] = True
                 written.append((row, x, y))
+        self._write(written, k)
+        return True
+
+    def _plan_compiled(
+        self,
+        k: int,
+        rows: tuple[int, ...],
+        robot_x: tuple[float, float] | None,
+        robot_v: tuple[float, float],
+        robot_radius: float,
+    ) -> bool:
+        """The rest of :meth:`plan` in one call (:func:`.reactive_kernels.plan_kernel`)."""
+        idx = self.index
+        rows_arr = self._rows_arrays.get(k)
+        if rows_arr is None:
+            rows_arr = self._rows_arrays[k] = np.array(rows, dtype=np.int64)
+        robot = NO_ROBOT if robot_x is None else np.array((robot_radius, *robot_x, *robot_v))
+        out = plan_kernel(
+            k,
+            rows_arr,
+            self.pos,
+            idx.positions,
+            idx.segment_velocities,
+            idx.valid,
+            self._stopped_arr,
+            idx.times,
+            self._ref_dist_arr,
+            self._ref_away_arr,
+            self._state_arr,
+            self.deviating,
+            robot,
+            idx.dts_list[k],
+            self.person_radius,
+            self._plan_constants,
+            self._constants,
+            *self.boundary.arrays,
+        )
+        if not len(out):
+            return False
+        state, state_arr = self._state, self._state_arr
+        written = []
+        for row, x, y, back in out.tolist():
+            r = int(row)
+            if back:
+                state.pop(r, None)
+            else:
+                state[r] = tuple(state_arr[r].tolist())  # type: ignore[assignment]
+            written.append((r, x, y))
         self._write(written, k)
         return True
 

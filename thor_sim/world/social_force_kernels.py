@@ -183,11 +183,43 @@ def social_force_kernel(
     :func:`kernel_constants`; the rest: :attr:`BoundaryGrid.arrays`. Returns (N, 7)
     ``(x, y, vx, vy, dist, ax, ay)``."""
     n_people, n_others = int(scene[0]), int(scene[1])
-    target_time, duration, robot_offset, person_radius = scene[2], scene[3], scene[4], scene[5]
-    has_robot = scene[6] != 0.0
-    robot = scene[7:HEAD]
     people = scene[HEAD : HEAD + 13 * n_people].reshape(n_people, 13)
     others = scene[HEAD + 13 * n_people : HEAD + 13 * n_people + 4 * n_others].reshape(n_others, 4)
+    return advance_people(
+        people,
+        scene[2],
+        scene[3],
+        others,
+        scene[6] != 0.0,
+        scene[7:HEAD],
+        scene[4],
+        scene[5],
+        c,
+        segs,
+        cell_start,
+        cell_segs,
+        grid,
+    )
+
+
+@njit(cache=True)
+def advance_people(
+    people: np.ndarray,
+    target_time: float,
+    duration: float,
+    others: np.ndarray,
+    has_robot: bool,
+    robot: np.ndarray,
+    robot_offset: float,
+    person_radius: float,
+    c: np.ndarray,
+    segs: np.ndarray,
+    cell_start: np.ndarray,
+    cell_segs: np.ndarray,
+    grid: np.ndarray,
+) -> np.ndarray:
+    """The update itself: ``people`` (N, 13) :class:`Reacting` rows, ``others`` (M, 4),
+    ``robot`` (4,) ``(x, y, vx, vy)`` (read when ``has_robot``). Returns (N, 7)."""
     n_sub = int(c[_N_SUB])
     h = duration / n_sub
     reach, strength, tau, max_speed = c[_REACH], c[_STRENGTH], c[_TAU], c[_MAX_SPEED]

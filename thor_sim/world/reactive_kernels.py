@@ -1,0 +1,205 @@
+"""One reactive-people step compiled: :meth:`ReactiveCrowd.plan`'s arithmetic in one call.
+
+:func:`plan_kernel` does, on the crowd's and the recording index's arrays, what the
+Python-float path of :meth:`thor_sim.world.reactive.ReactiveCrowd.plan` does between
+finding the visible people and writing the tables: who engages with the robot
+(``_engaged``), the reacting people's lookahead targets and speed caps (``_people``),
+the social-force update (:func:`thor_sim.world.social_force_kernels.advance_people`) and
+the back-on-the-log test; with the same IEEE double operations in the same order (see
+:mod:`thor_sim.world.social_force_kernels` for what that takes), so the tables are
+bit-identical (``tests/test_social_force_kernels.py``, whole episodes).
+
+Units: positions [m], velocities [m/s], times [s].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from thor_sim.world.pyfloat import py_hypot
+from thor_sim.world.social_force import SocialForceParams
+from thor_sim.world.social_force_kernels import _max, _min, advance_people
+
+# Layout of plan_constants.
+_NEAR, _HORIZON, _STOP_HORIZON, _ENGAGE, _STOP_ENGAGE, _MARGIN = 0, 1, 2, 3, 4, 5
+_LOOKAHEAD, _CATCH_UP, _CATCH_UP_EXTRA, _REJOIN_D, _REJOIN_V, _WALL_A, _WALL_R = range(6, 13)
+
+NO_ROBOT = np.zeros(0)
+"""The ``robot`` argument of :func:`plan_kernel` without a robot."""
+
+
+def plan_constants(p: SocialForceParams) -> np.ndarray:
+    """The engagement, target and rejoin parameters :func:`plan_kernel` reads (13,)."""
+    return np.array(
+        [
+            p.interaction_range,
+            p.anticipation_time,
+            p.stopped_anticipation,
+            p.engage_distance,
+            p.stopped_engage_distance,
+            p.course_margin,
+            int(p.lookahead),
+            p.catch_up,
+            p.catch_up_extra,
+            p.rejoin_distance,
+            p.rejoin_speed,
+            p.wall_strength / p.wall_range,
+            p.wall_range,
+        ],
+        dtype=np.float64,
+    )
+
+
+@njit(cache=True)
+def plan_kernel(
+    k: int,
+    rows: np.ndarray,
+    pos: np.ndarray,
+    log_pos: np.ndarray,
+    log_vel: np.ndarray,
+    valid: np.ndarray,
+    stopped: np.ndarray,
+    times: np.ndarray,
+    ref_dist: np.ndarray,
+    ref_away: np.ndarray,
+    state: np.ndarray,
+    deviating: np.ndarray,
+    robot: np.ndarray,
+    dt: float,
+    person_radius: float,
+    pc: np.ndarray,
+    c: np.ndarray,
+    segs: np.ndarray,
+    cell_start: np.ndarray,
+    cell_segs: np.ndarray,
+    grid: np.ndarray,
+) -> np.ndarray:
+    """Sample ``k + 1`` of the reacting people among ``rows`` (the people visible on
+    segment ``k``). Tables (P, T[, 2]): ``pos`` the simulated positions, ``log_pos`` /
+    ``log_vel`` the logged positions and segment velocities, ``valid``, ``stopped`` (in
+    the log), ``ref_dist`` / ``ref_away`` the logged samples' boundary distance and
+    away-vector; ``state`` (P, 5) ``(vx, vy, dist, ax, ay)`` of the ``deviating`` (P,)
+    people (both updated in place); ``robot`` (5,) ``(radius, x, y, vx, vy)`` or (0,)
+    without a robot; ``dt`` the segment's duration [s]; ``pc`` :func:`plan_constants`,
+    ``c`` the social-force constants, then the boundary grid's arrays.
+
+    Returns (A, 4) ``(row, x, y, back on the log)`` of the A reacting people, in the
+    order of ``rows`` (A = 0: nobody reacts)."""
+    n = len(rows)
+    others = np.empty((n, 4))
+    for i in range(n):
+        r = rows[i]
+        others[i, 0], others[i, 1] = pos[r, k, 0], pos[r, k, 1]
+        if deviating[r]:
+            others[i, 2], others[i, 3] = state[r, 0], state[r, 1]
+        else:
+            others[i, 2], others[i, 3] = log_vel[r, k, 0], log_vel[r, k, 1]
+    engaged = np.zeros(n, dtype=np.bool_)
+    near = np.zeros(n, dtype=np.bool_)
+    has_robot = len(robot) == 5
+    if has_robot:
+        robot_radius, rx, ry, rvx, rvy = robot[0], robot[1], robot[2], robot[3], robot[4]
+        reach = robot_radius + person_radius
+        near_range = pc[_NEAR] + robot_radius
+        for i in range(n):
+            x, y, vx, vy = others[i, 0], others[i, 1], others[i, 2], others[i, 3]
+            ex, ey = x - rx, y - ry
+            dist = py_hypot(ex, ey)
+            close = dist < near_range
+            near[i] = close
+            still = stopped[rows[i], k]
+            if not (close or still):
+                continue
+            surface = dist - reach
+            wx, wy = vx - rvx, vy - rvy
+            w2 = wx * wx + wy * wy
+            t = -(ex * wx + ey * wy) / w2 if w2 > 1e-12 else 0.0
+            t = _min(_max(t, 0.0), pc[_STOP_HORIZON] if still else pc[_HORIZON])
+            gap = py_hypot(ex + t * wx, ey + t * wy) - reach
+            if still:
+                engaged[i] = surface < pc[_STOP_ENGAGE] or gap < 0.0
+            else:
+                engaged[i] = surface < pc[_ENGAGE] or gap < pc[_MARGIN]
+    n_active = 0
+    for i in range(n):
+        if engaged[i] or deviating[rows[i]]:
+            n_active += 1
+    out = np.empty((n_active, 4))
+    if n_active == 0:
+        return out
+    # The reacting people (ReactiveCrowd._people).
+    n_steps = times.shape[0]
+    steps = int(_min(pc[_LOOKAHEAD], float(n_steps - 1 - k)))
+    duration = times[k + steps] - times[k]
+    wall_a, wall_r = pc[_WALL_A], pc[_WALL_R]
+    people = np.empty((n_active, 13))
+    active = np.empty(n_active, dtype=np.int64)
+    a = 0
+    for i in range(n):
+        r = rows[i]
+        if not (engaged[i] or deviating[r]):
+            continue
+        active[a] = i
+        run = 1
+        while run < steps and valid[r, k + 1 + run]:
+            run += 1
+        tx, ty = log_pos[r, k + run, 0], log_pos[r, k + run, 1]
+        lx, ly = log_pos[r, k, 0], log_pos[r, k, 1]
+        span = times[k + run] - times[k]
+        px, py = tx - lx, ty - ly
+        logged_speed = py_hypot(px, py) / span
+        scale = duration / span
+        q = people[a]
+        q[0], q[1], q[2], q[3] = others[i, 0], others[i, 1], others[i, 2], others[i, 3]
+        q[4], q[5] = lx + px * scale, ly + py * scale
+        q[6] = logged_speed if engaged[i] else pc[_CATCH_UP] * logged_speed + pc[_CATCH_UP_EXTRA]
+        q[7] = i
+        q[8] = 1.0 if near[i] else 0.0
+        ref_k = ref_dist[r, k]
+        q[9] = wall_a * math.exp(-_min(ref_k, ref_dist[r, k + 1]) / wall_r)
+        if deviating[r]:
+            q[10], q[11], q[12] = state[r, 2], state[r, 3], state[r, 4]
+        else:
+            q[10], q[11], q[12] = ref_k, ref_away[r, k, 0], ref_away[r, k, 1]
+        a += 1
+    robot4 = robot[1:5] if has_robot else robot
+    offset = robot[0] - person_radius if has_robot else 0.0
+    moved = advance_people(
+        people,
+        duration,
+        dt,
+        others,
+        has_robot,
+        robot4,
+        offset,
+        person_radius,
+        c,
+        segs,
+        cell_start,
+        cell_segs,
+        grid,
+    )
+    # Back on the log: close to it in position and velocity, and not reacting any more.
+    for a in range(n_active):
+        i = active[a]
+        r = rows[i]
+        x, y, vx, vy = moved[a, 0], moved[a, 1], moved[a, 2], moved[a, 3]
+        lx, ly = log_pos[r, k + 1, 0], log_pos[r, k + 1, 1]
+        lvx, lvy = log_vel[r, k + 1, 0], log_vel[r, k + 1, 1]
+        out[a, 0] = r
+        if (
+            not engaged[i]
+            and py_hypot(x - lx, y - ly) < pc[_REJOIN_D]
+            and py_hypot(vx - lvx, vy - lvy) < pc[_REJOIN_V]
+        ):
+            deviating[r] = False
+            out[a, 1], out[a, 2], out[a, 3] = lx, ly, 1.0
+        else:
+            for m in range(5):
+                state[r, m] = moved[a, 2 + m]
+            deviating[r] = True
+            out[a, 1], out[a, 2], out[a, 3] = x, y, 0.0
+    return out
