@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from envs.config import EnvConfig
 from envs.rollout import rollout
 from envs.warehouse_nav import WarehouseNavEnv
 from thor_sim.world import reactive
+from thor_sim.world.reactive_kernels import history_rows, history_rows_compiled
 from thor_sim.world.social_force import (
     BoundaryGrid,
     Reacting,
@@ -218,3 +220,27 @@ def test_py_square_is_pythons_power_not_the_product() -> None:
     assert len(differ) > 3  # about 0.1 % of doubles
     assert [py_square(v, 2.0) for v in differ] == [v**2 for v in differ]
     assert [py_square(v, 2.0) for v in values] == [v**2 for v in values]
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_history_rows_compiled_equals_the_python_windows(dtype) -> None:
+    """Full windows, windows cut by a tracking start (run < 8), the first grid steps
+    (g < 8) and a missing backward difference: the same values bit for bit."""
+    rng = np.random.default_rng(5)
+    n_people, n_steps = 6, 30
+    pos = rng.uniform(0.0, 10.0, size=(n_people, n_steps, 2))
+    run = rng.integers(1, 9, size=(n_steps, n_people))
+    run[:, 0] = 8
+    back_valid = rng.random((n_steps, n_people)) < 0.8
+    grid = SimpleNamespace(run=run, back_valid=back_valid)
+    pos_py = [[tuple(p) for p in step] for step in pos.transpose(1, 0, 2).tolist()]
+    rows = [0, 2, 3, 5]
+    for g in (0, 3, 7, 8, 12, 29):
+        out = [np.full((len(rows), 8, 2), -1.0, dtype=dtype) for _ in range(4)]
+        history_rows(pos_py, pos, [0, 1, 3], rows, g, 0.4, grid, out[0], out[1])
+        history_rows_compiled(
+            pos, np.array([0, 1, 3]), np.array(rows), g, 0.4, run, back_valid, out[2], out[3]
+        )
+        np.testing.assert_array_equal(out[2], out[0])
+        np.testing.assert_array_equal(out[3], out[1])
+        assert (out[0][2] == -1.0).all()  # entry 2 not selected: untouched

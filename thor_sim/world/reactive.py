@@ -31,7 +31,14 @@ from typing import Final
 import numpy as np
 
 from thor_sim.world.index import GridTables, HistoryBatch, RecordingIndex
-from thor_sim.world.reactive_kernels import NO_ROBOT, plan_constants, plan_kernel
+from thor_sim.world.reactive_kernels import (
+    NO_ROBOT,
+    OBS,
+    history_rows,
+    history_rows_compiled,
+    plan_constants,
+    plan_kernel,
+)
 from thor_sim.world.social_force import (
     BoundaryGrid,
     Reacting,
@@ -45,9 +52,6 @@ from thor_sim.world.static_map import StaticMap
 
 HUMAN_MODELS: Final[tuple[str, ...]] = ("replay", "reactive")
 """``replay``: people follow the log exactly; ``reactive``: they make room for the robot."""
-
-OBS: Final[int] = 8
-"""Observed history steps (the forecast input window)."""
 
 
 class ReactiveCrowd:
@@ -400,30 +404,20 @@ class ReactiveCrowd:
             return batch
         positions = batch.positions.copy()
         velocities = batch.velocities.copy()
-        pos_py, top = self.pos_py, self.index.n_steps - 1
-        for i in sel:
-            r = rows[i]
-            first = OBS - int(grid.run[g, r])  # window index of the first tracked step
-            if first == 0 and g >= OBS:  # tracked all through the window: one slice
-                span = self.pos[r, g - OBS : g + 1]  # (OBS + 1, 2), the first one before
-                positions[i] = span[1:]
-                velocities[i] = (span[1:] - span[:-1]) / dt
-                if not grid.back_valid[g - OBS + 1, r]:
-                    velocities[i, 0] = 0.0
-                continue
-            back_valid = grid.back_valid[:, r]
-            window, speeds = [], []
-            for step in range(OBS):
-                src = min(max(g - (OBS - 1) + max(step, first), 0), top)
-                x, y = pos_py[src][r]
-                window.append((x, y))
-                if step >= first and back_valid[src]:
-                    px, py = pos_py[max(src - 1, 0)][r]
-                    speeds.append(((x - px) / dt, (y - py) / dt))
-                else:
-                    speeds.append((0.0, 0.0))
-            positions[i] = window
-            velocities[i] = speeds
+        if self._compiled:
+            history_rows_compiled(
+                self.pos,
+                np.array(sel),
+                batch.rows,
+                g,
+                dt,
+                grid.run,
+                grid.back_valid,
+                positions,
+                velocities,
+            )
+        else:
+            history_rows(self.pos_py, self.pos, sel, rows, g, dt, grid, positions, velocities)
         return HistoryBatch(batch.rows, positions, velocities, batch.actions, batch.agent_class)
 
     def observed_people(

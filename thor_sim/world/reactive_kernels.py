@@ -15,10 +15,12 @@ Units: positions [m], velocities [m/s], times [s].
 from __future__ import annotations
 
 import math
+from typing import Final
 
 import numpy as np
 from numba import njit
 
+from thor_sim.world.index import GridTables
 from thor_sim.world.pyfloat import py_hypot
 from thor_sim.world.social_force import SocialForceParams
 from thor_sim.world.social_force_kernels import _max, _min, advance_people
@@ -26,6 +28,9 @@ from thor_sim.world.social_force_kernels import _max, _min, advance_people
 # Layout of plan_constants.
 _NEAR, _HORIZON, _STOP_HORIZON, _ENGAGE, _STOP_ENGAGE, _MARGIN = 0, 1, 2, 3, 4, 5
 _LOOKAHEAD, _CATCH_UP, _CATCH_UP_EXTRA, _REJOIN_D, _REJOIN_V, _WALL_A, _WALL_R = range(6, 13)
+
+OBS: Final[int] = 8
+"""Observed history steps (the forecast input window)."""
 
 NO_ROBOT = np.zeros(0)
 """The ``robot`` argument of :func:`plan_kernel` without a robot."""
@@ -203,3 +208,81 @@ def plan_kernel(
             deviating[r] = True
             out[a, 1], out[a, 2], out[a, 3] = x, y, 0.0
     return out
+
+
+def history_rows(
+    pos_py: list[list[tuple[float, float]]],
+    pos: np.ndarray,
+    sel: list[int],
+    rows: list[int],
+    g: int,
+    dt: float,
+    grid: GridTables,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+) -> None:
+    """Write the simulated history windows at grid step ``g`` of the batch entries ``sel``
+    (recording rows ``rows[i]``) into ``positions`` / ``velocities`` (M, OBS, 2): Python
+    floats (the reference of :func:`history_rows_compiled`); ``pos`` (P, T, 2) and
+    ``pos_py`` (``[k][row] -> (x, y)``) the same simulated positions [m]."""
+    top = len(pos_py) - 1
+    for i in sel:
+        r = rows[i]
+        first = OBS - int(grid.run[g, r])  # window index of the first tracked step
+        if first == 0 and g >= OBS:  # tracked all through the window: one slice
+            span = pos[r, g - OBS : g + 1]  # (OBS + 1, 2), the first one before
+            positions[i] = span[1:]
+            velocities[i] = (span[1:] - span[:-1]) / dt
+            if not grid.back_valid[g - OBS + 1, r]:
+                velocities[i, 0] = 0.0
+            continue
+        back_valid = grid.back_valid[:, r]
+        window, speeds = [], []
+        for step in range(OBS):
+            src = min(max(g - (OBS - 1) + max(step, first), 0), top)
+            x, y = pos_py[src][r]
+            window.append((x, y))
+            if step >= first and back_valid[src]:
+                px, py = pos_py[max(src - 1, 0)][r]
+                speeds.append(((x - px) / dt, (y - py) / dt))
+            else:
+                speeds.append((0.0, 0.0))
+        positions[i] = window
+        velocities[i] = speeds
+
+
+@njit(cache=True)
+def history_rows_compiled(
+    pos: np.ndarray,
+    sel: np.ndarray,
+    rows: np.ndarray,
+    g: int,
+    dt: float,
+    run: np.ndarray,
+    back_valid: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+) -> None:
+    """:func:`history_rows` compiled, bit for bit (``run`` / ``back_valid`` (T, P): the
+    grid tables')."""
+    top = pos.shape[1] - 1
+    for i in sel:
+        r = rows[i]
+        first = OBS - int(run[g, r])
+        full = first == 0 and g >= OBS
+        for step in range(OBS):
+            src = (
+                min(max(g - (OBS - 1) + max(step, first), 0), top)
+                if not full
+                else g - (OBS - 1) + step
+            )
+            x, y = pos[r, src, 0], pos[r, src, 1]
+            positions[i, step, 0], positions[i, step, 1] = x, y
+            if full or (step >= first and back_valid[src, r]):
+                prev = max(src - 1, 0)
+                velocities[i, step, 0] = (x - pos[r, prev, 0]) / dt
+                velocities[i, step, 1] = (y - pos[r, prev, 1]) / dt
+            else:
+                velocities[i, step, 0], velocities[i, step, 1] = 0.0, 0.0
+        if full and not back_valid[g - OBS + 1, r]:
+            velocities[i, 0, 0], velocities[i, 0, 1] = 0.0, 0.0
