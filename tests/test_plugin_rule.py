@@ -157,8 +157,10 @@ def write_sweep(path: Path, policies: list[Any], predictors: list[str] | None = 
 
 def one_line_error(proc: subprocess.CompletedProcess, *phrases: str) -> str:
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    # progress lines of the phases that ran may come first; the error is one line, the last
+    lines = [line for line in proc.stderr.strip().splitlines() if line.startswith("error: ")]
+    assert len(lines) == 1 and proc.stderr.strip().endswith(lines[0]), proc.stderr
     for phrase in phrases:
         assert phrase in lines[0], lines[0]
     return lines[0]

@@ -134,6 +134,16 @@ def test_rich_progress_prints_each_phase_with_its_fields_and_eta():
     assert re.match(r"frames .* 32/32 0:00:00 *$", lines[7]), lines[7]
 
 
+def test_a_phase_ended_by_an_error_is_not_drawn_as_finished():
+    """A preflight that raises used to end with a full bar; it prints only its start line
+    (off a terminal) and its bar is gone, so the error line that follows is the last."""
+    rich, stream = captured_rich()
+    with reporting(rich), pytest.raises(ValueError), phase("preflight"):
+        raise ValueError("bad sweep")
+    assert [line for line in stream.getvalue().splitlines() if line.strip()] == ["preflight ..."]
+    assert rich._progress.tasks == []
+
+
 def test_rich_progress_on_a_terminal_shows_the_eta_field_and_its_floor():
     stream = io.StringIO()
     rich = RichProgress(Console(file=stream, width=160, force_terminal=True))

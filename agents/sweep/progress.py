@@ -107,11 +107,21 @@ class Phase:
             self._sink.finish(self.name)
         self._open = False
 
+    def fail(self) -> None:
+        """End the phase by an error: a sink with a ``fail(name)`` method is told so (a
+        failed phase is never drawn as a full bar); other sinks see :meth:`done`."""
+        if self._open and self._sink is not None:
+            getattr(self._sink, "fail", self._sink.finish)(self.name)
+        self._open = False
+
     def __enter__(self) -> Phase:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        self.done()
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        if exc_type is None:
+            self.done()
+        else:
+            self.fail()
 
 
 def phase(name: str, total: float | None = None, **fields: Any) -> Phase:
@@ -234,6 +244,14 @@ class RichProgress:
         self._progress.stop_task(task_id)
         if not self._live:
             self.console.print(self._progress.make_tasks_table([task]))
+
+    def fail(self, name: str) -> None:
+        """Phase ``name`` ended by an error: its bar is removed (the error says the rest);
+        off a terminal nothing more is printed."""
+        task_id = self._tasks.pop(name, None)
+        if task_id is not None:
+            self._progress.remove_task(task_id)
+            self._fields.pop(name, None)
 
     def close(self) -> None:
         """Stop the live display (the lines stay on a terminal)."""
