@@ -53,6 +53,8 @@ from agents.sweep.rundir import (
 )
 from agents.sweep.store import SUMMARY_FILE
 from thor_sim.data.vocab import ACTIONS
+from thor_sim.errors import describe_exit, is_user_error
+from thor_sim.interrupt import raise_if_interrupted
 
 logger = logging.getLogger(__name__)
 
@@ -128,11 +130,26 @@ def _traces(
     index = {c: i for i, c in enumerate(cells)}
     traces: dict[str, Any] = {}
     layouts: dict[str, Any] = {}
-    total, notes, mismatched = 0, [], 0
+    total, notes, mismatched, failed = 0, [], 0, 0
     with phase("traces", total=len(chosen)) as progress:
         for cell, episode in chosen:
             record = run.record(cell, episode)
-            trace = trace_task(task_of(run, record))
+            try:
+                trace = trace_task(task_of(run, record))
+            except (Exception, SystemExit, KeyboardInterrupt) as exc:
+                raise_if_interrupted()  # a real SIGINT / SIGTERM stops the report
+                if isinstance(exc, Exception) and not is_user_error(exc, plugin=True):
+                    raise  # a bug
+                # Plugin code that raised or exited this time: the page is written without it.
+                failed += 1
+                logger.warning(
+                    "%s episode %d could not be re-simulated: %s",
+                    cell_label(cell),
+                    episode,
+                    describe_exit(exc) if not isinstance(exc, Exception) else exc,
+                )
+                progress.advance()
+                continue
             differences = metric_differences(trace.metrics, record)
             if differences:
                 mismatched += 1
@@ -157,6 +174,8 @@ def _traces(
             total += size
             traces[f"{index[cell]}:{episode}"] = encoded
             progress.advance()
+    if failed:
+        notes.append(f"{failed} chosen episode(s) could not be re-simulated (see the log)")
     if mismatched:
         notes.append(
             f"{mismatched} re-simulated episode(s) gave metrics different from their "

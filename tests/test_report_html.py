@@ -203,3 +203,31 @@ def test_a_re_run_that_differs_from_its_record_is_flagged(small: Path, tmp_path)
     )
     traces = page_data(copy / "report.html")["traces"]
     assert [k for k, t in traces.items() if not t["identical"]] == ["0:0"]
+
+
+def test_plugin_code_failing_on_the_re_run_leaves_that_episode_out(
+    small: Path, monkeypatch
+) -> None:
+    real = report_html_mod.trace_task
+
+    def flaky(task):  # user code (a plugin's) that exits on one re-run
+        if task.predictor == "cvm" and task.episode == 1:
+            raise SystemExit(3)
+        return real(task)
+
+    monkeypatch.setattr(report_html_mod, "trace_task", flaky)
+    written = report_html_mod.write_html_report(small)
+    assert written.n_traces == 3
+    assert written.note == "1 chosen episode(s) could not be re-simulated (see the log)"
+    assert sorted(page_data(small / "report.html")["traces"]) == ["0:0", "0:1", "1:0"]
+
+
+def test_a_bug_while_re_simulating_is_not_hidden(small: Path, monkeypatch) -> None:
+    from agents.sweep.rundir import cell_label
+
+    def buggy(task):
+        return cell_label(None)  # a TypeError raised inside thor-sim's own code
+
+    monkeypatch.setattr(report_html_mod, "trace_task", buggy)
+    with pytest.raises(TypeError):
+        report_html_mod.write_html_report(small)
