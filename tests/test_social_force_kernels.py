@@ -244,3 +244,37 @@ def test_history_rows_compiled_equals_the_python_windows(dtype) -> None:
         np.testing.assert_array_equal(out[2], out[0])
         np.testing.assert_array_equal(out[3], out[1])
         assert (out[0][2] == -1.0).all()  # entry 2 not selected: untouched
+
+
+def test_plan_with_and_without_a_robot_equals_the_reference() -> None:
+    """Two crowds on one recording, driven by hand: a robot walks into the busiest group,
+    then leaves the world (``robot_x`` None) while people are still deviating; the
+    compiled and the reference plan write the same tables and keep the same state."""
+    env = WarehouseNavEnv(config=EnvConfig(predictor="none", human_model="reactive"))
+    recording, start = busiest_recording(env)
+    env = WarehouseNavEnv(
+        config=EnvConfig(predictor="none", human_model="reactive", recording=recording)
+    )
+    env.reset(seed=0)
+    world = env._world
+    index = world.crowd.index
+    crowds = []
+    for compiled in (True, False):
+        crowd = reactive.ReactiveCrowd(index, world.static_map, world.person_radius)
+        crowd.compiled = compiled
+        crowd.reset(0)
+        crowds.append(crowd)
+    k0 = int(np.searchsorted(index.times, start))
+    row = index.visible_rows[2 * k0 + 1][0]
+    reacted = 0
+    for k in range(k0, k0 + 30):
+        x, y = index.positions[row, k0]
+        robot = (float(x) + 1.5 - 0.1 * (k - k0), float(y)) if k < k0 + 12 else None
+        results = [c.plan(k, robot, (-0.25, 0.0), 0.3) for c in crowds]
+        assert results[0] == results[1]
+        reacted += results[0]
+        np.testing.assert_array_equal(crowds[0].pos, crowds[1].pos)
+        np.testing.assert_array_equal(crowds[0].seg_vel, crowds[1].seg_vel)
+        assert crowds[0]._state == crowds[1]._state
+        assert (crowds[0].deviating == crowds[1].deviating).all()
+    assert reacted > 10 and crowds[0].changed[:, k0 + 13 :].any()

@@ -32,7 +32,6 @@ import numpy as np
 
 from thor_sim.world.index import GridTables, HistoryBatch, RecordingIndex
 from thor_sim.world.reactive_kernels import (
-    NO_ROBOT,
     OBS,
     history_rows,
     history_rows_compiled,
@@ -215,7 +214,7 @@ class ReactiveCrowd:
         rows_arr = self._rows_arrays.get(k)
         if rows_arr is None:
             rows_arr = self._rows_arrays[k] = np.array(rows, dtype=np.int64)
-        robot = NO_ROBOT if robot_x is None else np.array((robot_radius, *robot_x, *robot_v))
+        (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
         out = plan_kernel(
             k,
             rows_arr,
@@ -229,7 +228,12 @@ class ReactiveCrowd:
             self._ref_away_arr,
             self._state_arr,
             self.deviating,
-            robot,
+            robot_x is not None,
+            robot_radius,
+            rx,
+            ry,
+            rvx,
+            rvy,
             idx.dts_list[k],
             self.person_radius,
             self._plan_constants,

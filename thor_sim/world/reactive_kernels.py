@@ -32,9 +32,6 @@ _LOOKAHEAD, _CATCH_UP, _CATCH_UP_EXTRA, _REJOIN_D, _REJOIN_V, _WALL_A, _WALL_R =
 OBS: Final[int] = 8
 """Observed history steps (the forecast input window)."""
 
-NO_ROBOT = np.zeros(0)
-"""The ``robot`` argument of :func:`plan_kernel` without a robot."""
-
 
 def plan_constants(p: SocialForceParams) -> np.ndarray:
     """The engagement, target and rejoin parameters :func:`plan_kernel` reads (13,)."""
@@ -72,7 +69,12 @@ def plan_kernel(
     ref_away: np.ndarray,
     state: np.ndarray,
     deviating: np.ndarray,
-    robot: np.ndarray,
+    has_robot: bool,
+    robot_radius: float,
+    rx: float,
+    ry: float,
+    rvx: float,
+    rvy: float,
     dt: float,
     person_radius: float,
     pc: np.ndarray,
@@ -87,8 +89,8 @@ def plan_kernel(
     ``log_vel`` the logged positions and segment velocities, ``valid``, ``stopped`` (in
     the log), ``ref_dist`` / ``ref_away`` the logged samples' boundary distance and
     away-vector; ``state`` (P, 5) ``(vx, vy, dist, ax, ay)`` of the ``deviating`` (P,)
-    people (both updated in place); ``robot`` (5,) ``(radius, x, y, vx, vy)`` or (0,)
-    without a robot; ``dt`` the segment's duration [s]; ``pc`` :func:`plan_constants`,
+    people (both updated in place); the robot's radius [m], centre and velocity (read
+    when ``has_robot``); ``dt`` the segment's duration [s]; ``pc`` :func:`plan_constants`,
     ``c`` the social-force constants, then the boundary grid's arrays.
 
     Returns (A, 4) ``(row, x, y, back on the log)`` of the A reacting people, in the
@@ -104,9 +106,7 @@ def plan_kernel(
             others[i, 2], others[i, 3] = log_vel[r, k, 0], log_vel[r, k, 1]
     engaged = np.zeros(n, dtype=np.bool_)
     near = np.zeros(n, dtype=np.bool_)
-    has_robot = len(robot) == 5
     if has_robot:
-        robot_radius, rx, ry, rvx, rvy = robot[0], robot[1], robot[2], robot[3], robot[4]
         reach = robot_radius + person_radius
         near_range = pc[_NEAR] + robot_radius
         for i in range(n):
@@ -170,8 +170,8 @@ def plan_kernel(
         else:
             q[10], q[11], q[12] = ref_k, ref_away[r, k, 0], ref_away[r, k, 1]
         a += 1
-    robot4 = robot[1:5] if has_robot else robot
-    offset = robot[0] - person_radius if has_robot else 0.0
+    robot4 = np.array([rx, ry, rvx, rvy])
+    offset = robot_radius - person_radius
     moved = advance_people(
         people,
         duration,
