@@ -98,9 +98,15 @@ def demo(
             write_report(result)
     elapsed = time.perf_counter() - started
     if json_out:
+        from agents.sweep.verdict import read_verdicts
+
+        paired = result.files.get("paired")
         print_json(
             {
                 **result.as_dict(),
+                "verdicts": read_verdicts(Path(paired))
+                if paired and Path(paired).is_file()
+                else [],
                 "seconds": elapsed,
                 "checkpoints": checkpoints,
                 "calibration": table,
