@@ -114,6 +114,13 @@ def no_training(monkeypatch, tmp_path: Path):
     def forbidden(*args, **kwargs):
         raise AssertionError("resolving a predictor trained a model or generated data")
 
+    # the hash of the built-in data the shipped checkpoints are checked against is computed
+    # once per process (from the real cache): warm it, so the test does not depend on
+    # whether an earlier test did
+    import predictors.registry
+
+    predictors.registry._builtin_data_hash()
+
     monkeypatch.setenv("THOR_SIM_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(predictors.training, "train_predictor", forbidden)
     monkeypatch.setattr(thor_sim.data.builtin, "default_tracklets", forbidden)
