@@ -126,7 +126,6 @@ def check_in_browser(path: Path, screenshot: Path) -> dict[str, Any]:
         end = _canvas(page, "pane-a")
         assert start != end, "the canvas did not change between the first and last time"
         assert page.locator("#pane-b").is_hidden()
-        buttons = page.locator("#discordant button")
         pair = next(
             (
                 (d["cell"], d["reference"], ep)
@@ -137,8 +136,13 @@ def check_in_browser(path: Path, screenshot: Path) -> dict[str, Any]:
             ),
             None,
         )
-        if pair is not None:
-            buttons.filter(has_text=f"episode {pair[2]}:").first.click()
+        if pair is not None:  # the pair's comparison, unfolded, then its episode's button
+            block = page.locator("#discordant details").filter(
+                has=page.get_by_text(f"{pair[0]} vs {pair[1]}:", exact=False)
+            )
+            if block.get_attribute("open") is None:
+                block.locator("summary").click()
+            block.locator("button").filter(has_text=f"episode {pair[2]}:").first.click()
         else:  # pick the second pane by hand
             pair = (data["cells"][0]["label"], data["cells"][1]["label"], episode)
             page.select_option("#cell-a", "0")
