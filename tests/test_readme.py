@@ -221,7 +221,7 @@ def test_recordings_quickstart_commands_run(tmp_path: Path) -> None:
     pixels[10:14, 18:22] = 0  # a 2 m × 2 m obstacle near the middle
     (tmp_path / room["image"]).write_bytes(b"P5\n%d %d\n255\n" % (width, height) + pixels.tobytes())
     (tmp_path / "my_map.yaml").write_text(map_yaml, encoding="utf-8")
-    sweep_name = re.search(r"in `(\w+\.yaml)`:", body).group(1)  # type: ignore[union-attr]
+    sweep_name = re.search(r"in `(\w+\.yaml)`", body).group(1)  # type: ignore[union-attr]
     (tmp_path / sweep_name).write_text(sweep_yaml, encoding="utf-8")
     sweep = yaml.safe_load(sweep_yaml)
     assert sweep["env"]["data"] == "my_tracks.csv" and sweep["env"]["layout"] == "my_map.yaml"

@@ -285,11 +285,13 @@ def test_data_errors_are_blamed_on_env_data(tmp_path: Path) -> None:
     result = runner.invoke(app, ["evaluate", str(sweep), "--out", str(tmp_path / "o"), "--check"])
     assert result.exit_code == 2
     # was "policies[0] 'predictive-mpc': bad.csv, ...": the policy read the data first
-    assert result.stderr.startswith(
+    # the preflight's progress line may come first; the error is one line, the last
+    (error,) = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert result.stderr.strip().endswith(error)
+    assert error.startswith(
         f"error: {sweep}: env.data '{bad}': {bad}: cannot tell the format from the header "
         "['Time', 'x', 'y']"
     ), result.stderr
-    assert result.stderr.count("\n") == 1
 
 
 # --------------------------------------------------------------------------- paired
