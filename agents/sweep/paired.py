@@ -54,13 +54,17 @@ BINARY_METRICS: Final[frozenset[str]] = frozenset({"collision", "avoidable_colli
 """Paired metrics with a McNemar test."""
 N_RESAMPLES: Final[int] = 10_000
 CONFIDENCE: Final[float] = 0.95
-CSV_COLUMNS: Final[tuple[str, ...]] = (
+PAIR_COLUMNS: Final[tuple[str, ...]] = (
     "predictor",
     "policy",
     "variant",
     "reference_predictor",
     "reference_policy",
     "reference_variant",
+)
+"""The columns of paired.csv that name a comparison's cell and reference."""
+CSV_COLUMNS: Final[tuple[str, ...]] = (
+    *PAIR_COLUMNS,
     "metric",
     "n_pairs",
     "n_excluded",

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Final
 
 from agents.sweep.config import Cell
-from agents.sweep.paired import Comparison
+from agents.sweep.paired import PAIR_COLUMNS, Comparison
 
 ALPHA: Final[float] = 0.05
 """Significance level of the verdicts (Holm-adjusted and unadjusted)."""
@@ -54,15 +54,6 @@ LABELS: Final[tuple[str, ...]] = (
     NO_VERDICT,
 )
 """Every verdict label (the ``verdict`` column of paired.csv)."""
-PAIR_COLUMNS: Final[tuple[str, ...]] = (
-    "predictor",
-    "policy",
-    "variant",
-    "reference_predictor",
-    "reference_policy",
-    "reference_variant",
-)
-"""The paired.csv columns naming a cell and its reference."""
 
 
 def signed(value: float, digits: int = 2) -> str:
