@@ -15,8 +15,9 @@ $(STAMP): pyproject.toml
 demo: install
 	$(VENV)/bin/thor-sim demo
 
+# One worker per core, whole files per worker (a file's tests share fixtures and caches).
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 test-slow: install
 	$(PY) -m pytest -q -m slow

@@ -108,7 +108,10 @@ def test_all_zero_and_all_one_cells_through_every_report_path(tmp_path, sweep):
     assert "1.00 [0.96, 1.00]" in report
 
     # The console table (a rerun resumes every episode and writes the report again).
-    again = CliRunner().invoke(app, ["evaluate", str(sweep), "--out", str(out)])
+    # a wide terminal, whatever runs the tests (the table's layout follows COLUMNS)
+    again = CliRunner().invoke(
+        app, ["evaluate", str(sweep), "--out", str(out)], env={"COLUMNS": "250"}
+    )
     assert again.exit_code == 0, again.output
     assert f"0 run, {2 * N} resumed, 0 failed" in again.stdout
     table = [line for line in again.stdout.splitlines() if line.startswith("│ ")]
