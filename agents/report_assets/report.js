@@ -34,8 +34,8 @@
   const verdicts = new Map();
   for (const r of D.paired) if (r.verdict && !verdicts.has(pairKey(r))) verdicts.set(pairKey(r), r);
   for (const [key, r] of verdicts) {
-    $("verdicts").append(el("li", {}, el("span", { class: "verdict" }, `[${r.verdict}] `),
-      r.verdict_text || `${key}: ${r.verdict}`));
+    // the sentence names its label ("... : safer — ..."); the bare label only without one
+    $("verdicts").append(el("li", {}, r.verdict_text || `${key}: ${r.verdict}`));
   }
   if (!D.paired.length) $("verdicts").append(el("li", {}, "No cell has a reference to compare with."));
   {
