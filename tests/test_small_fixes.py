@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from conftest import build_standing_person
 from typer.testing import CliRunner
 
 from agents.mpc import PredictiveMPC
@@ -137,17 +138,7 @@ def test_no_yaml_safe_load_left_in_the_library() -> None:
 # --------------------------------------------------------------------------- scenes
 def _person(at: tuple[float, float], n: int = 130) -> Recording:
     """One person standing at ``at`` for ``n`` 0.4 s samples (recording ``run``)."""
-    return Recording(
-        name="run",
-        scenario="s",
-        source="<test>",
-        times=np.round(0.4 * np.arange(n), 10),
-        ag_ids=("Helmet_1",),
-        agent_class=np.array([0]),
-        positions=np.broadcast_to(np.array(at, dtype=float), (1, n, 2)).copy(),
-        valid=np.ones((1, n), dtype=bool),
-        actions=np.zeros((1, n), dtype=np.int64),
-    )
+    return build_standing_person(at, n, name="run")
 
 
 def test_samples_outside_the_walls_are_warned(caplog: pytest.LogCaptureFixture) -> None:
