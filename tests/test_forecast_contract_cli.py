@@ -46,17 +46,22 @@ def _sweep(directory: Path, predictor: str, name: str = "sweep.yaml") -> Path:
     return path
 
 
-def test_the_segfaulting_horizon_is_a_one_line_error_from_thor_sim_evaluate(tmp_path):
-    """(B, 5000, 2) forecasts crashed the process with SIGSEGV (rc 139)."""
-    d = _plugin_dir(tmp_path)
-    _sweep(d, "bad_plugin:Horizon5000")
-    run = subprocess.run(
+def _evaluate(d: Path) -> subprocess.CompletedProcess:
+    """``thor-sim evaluate sweep.yaml --out out --no-report`` in ``d``, in a subprocess."""
+    return subprocess.run(
         [str(THOR_SIM), "evaluate", "sweep.yaml", "--out", "out", "--no-report"],
         cwd=d,
         capture_output=True,
         text=True,
         timeout=600,
     )
+
+
+def test_the_segfaulting_horizon_is_a_one_line_error_from_thor_sim_evaluate(tmp_path):
+    """(B, 5000, 2) forecasts crashed the process with SIGSEGV (rc 139)."""
+    d = _plugin_dir(tmp_path)
+    _sweep(d, "bad_plugin:Horizon5000")
+    run = _evaluate(d)
     assert run.returncode == 2, run.stderr
     assert "Traceback" not in run.stderr + run.stdout
     (line,) = [ln for ln in run.stderr.splitlines() if ln.startswith("error:")]
@@ -139,13 +144,7 @@ def test_a_slice_that_breaks_the_contract_fails_only_its_episode(tmp_path):
     exits 1 and the episode record names the predictor and the rule."""
     d = _plugin_dir(tmp_path)
     _sweep(d, "bad_plugin:FastNaN")
-    run = subprocess.run(
-        [str(THOR_SIM), "evaluate", "sweep.yaml", "--out", "out", "--no-report"],
-        cwd=d,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    run = _evaluate(d)
     assert run.returncode == 1, run.stderr
     (record,) = [json.loads(x) for x in (d / "out" / "episodes.jsonl").read_text().splitlines()]
     assert record["status"] == "error" and record["predictor"] == "bad_plugin:FastNaN"
