@@ -4,7 +4,7 @@ around the data) and the count of logged samples inside a layout's obstacles."""
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -91,45 +91,60 @@ class ObstacleOverlap:
         return self.n_inside / self.n_samples if self.n_samples else None
 
 
-def obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> ObstacleOverlap:
-    """Count the valid logged samples of ``recordings`` that lie inside obstacles."""
-    n_inside = n_samples = 0
+def _count_samples(
+    recordings: Sequence[Recording], hits: Callable[[np.ndarray], np.ndarray] | None
+) -> ObstacleOverlap:
+    """Count the valid logged samples of ``recordings`` for which ``hits`` ((N, 2)
+    positions [m] → (N,) bool) is true, and the first of them (``hits`` None: none are)."""
+    n_hit = n_samples = 0
     first = None
     for rec in recordings:
         valid = rec.valid & np.isfinite(rec.positions).all(axis=2)
         n_samples += int(valid.sum())
-        if not layout.obstacles or not valid.any():
+        if hits is None or not valid.any():
             continue
         agents, steps = np.nonzero(valid)
-        inside = layout.inside_obstacle(rec.positions[agents, steps])
-        n_inside += int(inside.sum())
-        if first is None and inside.any():
-            k = int(np.argmax(inside))
+        hit = hits(rec.positions[agents, steps])
+        n_hit += int(hit.sum())
+        if first is None and hit.any():
+            k = int(np.argmax(hit))
             a, s = int(agents[k]), int(steps[k])
             x, y = rec.positions[a, s]
             first = (rec.name, rec.ag_ids[a], float(rec.times[s]), float(x), float(y))
-    return ObstacleOverlap(n_inside, n_samples, first)
+    return ObstacleOverlap(n_hit, n_samples, first)
+
+
+def _warn_samples(count: ObstacleOverlap, where: str, layout: Layout) -> None:
+    """Log how many logged samples lie ``where`` (e.g. "inside obstacles") and the first."""
+    if not count.n_inside or count.first is None:
+        return
+    name, agent, t, x, y = count.first
+    logger.warning(
+        "%d of %d logged samples (%.1f %%) lie %s of layout %r; first: "
+        "recording %r, agent %r at t = %s s, (%s, %s) m",
+        count.n_inside,
+        count.n_samples,
+        100.0 * (count.share or 0.0),
+        where,
+        layout.name,
+        name,
+        agent,
+        fmt_num(t),
+        fmt_num(round(x, 3)),
+        fmt_num(round(y, 3)),
+    )
+
+
+def obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> ObstacleOverlap:
+    """Count the valid logged samples of ``recordings`` that lie inside obstacles."""
+    return _count_samples(recordings, layout.inside_obstacle if layout.obstacles else None)
 
 
 def warn_obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> ObstacleOverlap:
     """:func:`obstacle_overlap`, logging a warning with the count when any sample is inside
     (and :func:`warn_outside_walls`)."""
     overlap = obstacle_overlap(recordings, layout)
-    if overlap.n_inside and overlap.first is not None:
-        name, agent, t, x, y = overlap.first
-        logger.warning(
-            "%d of %d logged samples (%.1f %%) lie inside obstacles of layout %r; first: "
-            "recording %r, agent %r at t = %s s, (%s, %s) m",
-            overlap.n_inside,
-            overlap.n_samples,
-            100.0 * (overlap.share or 0.0),
-            layout.name,
-            name,
-            agent,
-            fmt_num(t),
-            fmt_num(round(x, 3)),
-            fmt_num(round(y, 3)),
-        )
+    _warn_samples(overlap, "inside obstacles", layout)
     warn_outside_walls(recordings, layout)
     return overlap
 
@@ -137,32 +152,6 @@ def warn_obstacle_overlap(recordings: Sequence[Recording], layout: Layout) -> Ob
 def warn_outside_walls(recordings: Sequence[Recording], layout: Layout) -> int:
     """Log a warning, like the in-obstacle one, counting the valid logged samples outside
     the layout's walls (people replayed there cannot meet the robot); returns the count."""
-    n_outside = n_samples = 0
-    first = None
-    for rec in recordings:
-        valid = rec.valid & np.isfinite(rec.positions).all(axis=2)
-        n_samples += int(valid.sum())
-        agents, steps = np.nonzero(valid)
-        outside = ~layout.contains_point(rec.positions[agents, steps])
-        n_outside += int(outside.sum())
-        if first is None and outside.any():
-            k = int(np.argmax(outside))
-            a, s = int(agents[k]), int(steps[k])
-            x, y = rec.positions[a, s]
-            first = (rec.name, rec.ag_ids[a], float(rec.times[s]), float(x), float(y))
-    if first is not None:
-        name, agent, t, x, y = first
-        logger.warning(
-            "%d of %d logged samples (%.1f %%) lie outside the walls of layout %r; first: "
-            "recording %r, agent %r at t = %s s, (%s, %s) m",
-            n_outside,
-            n_samples,
-            100.0 * n_outside / n_samples,
-            layout.name,
-            name,
-            agent,
-            fmt_num(t),
-            fmt_num(round(x, 3)),
-            fmt_num(round(y, 3)),
-        )
-    return n_outside
+    outside = _count_samples(recordings, lambda positions: ~layout.contains_point(positions))
+    _warn_samples(outside, "outside the walls", layout)
+    return outside.n_inside
