@@ -96,9 +96,14 @@ def discounted(rewards: Sequence[float], gamma: float) -> np.ndarray:
 
 
 def _collect_env(
-    config: EnvConfig, keys: tuple[str, ...], expert: str, seed: int, quota: int,
-    gamma: float, learner: str | None,
-) -> dict[str, Any]:  # fmt: skip
+    config: EnvConfig,
+    keys: tuple[str, ...],
+    expert: str,
+    seed: int,
+    quota: int,
+    gamma: float,
+    learner: str | None,
+) -> dict[str, Any]:
     """One env's episodes from ``seed`` until >= ``quota`` steps."""
     from agents.evaluation import make_env
     from agents.policies import get_policy
@@ -176,8 +181,11 @@ def collect_demonstrations(
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver")) as pool:
             parts = list(pool.map(_collect_env, *zip(*jobs, strict=True)))
-    episodes = [(o, a, r) for p in parts for o, a, r in zip(
-        p["observations"], p["actions"], p["returns"], strict=True)]  # fmt: skip
+    episodes = [
+        (o, a, r)
+        for p in parts
+        for o, a, r in zip(p["observations"], p["actions"], p["returns"], strict=True)
+    ]
     demos = Demonstrations(
         observations=np.concatenate([e[0] for e in episodes]).astype(np.float32),
         actions=np.concatenate([e[1] for e in episodes]).astype(np.float32),
@@ -191,7 +199,12 @@ def collect_demonstrations(
     s = demos.summary()
     logger.info(
         "%s labels, %s driving: %d steps of %d episodes (collision %.2f, success %.2f) in %.1f s",
-        expert, drive or "expert", s["steps"], s["episodes"], s["collision_rate"],
-        s["success_rate"], s["wall_time_s"],
-    )  # fmt: skip
+        expert,
+        drive or "expert",
+        s["steps"],
+        s["episodes"],
+        s["collision_rate"],
+        s["success_rate"],
+        s["wall_time_s"],
+    )
     return demos

@@ -93,8 +93,13 @@ class ImitationConfig:
                 f"imitation.expert must be one of {available_policies()}, got {self.expert!r}"
             )
         for name in (
-            "demo_steps", "demo_envs", "demo_workers", "epochs", "batch_size", "dagger_steps",
-        ):  # fmt: skip
+            "demo_steps",
+            "demo_envs",
+            "demo_workers",
+            "epochs",
+            "batch_size",
+            "dagger_steps",
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"imitation.{name} must be a positive integer, got {v!r}")
@@ -241,16 +246,29 @@ def behaviour_clone(
     mse1, nll1, v1 = _measure(policy, demos, fit)
     val1 = _measure(policy, demos, held)[0]
     result = CloneResult(
-        train_steps=len(fit), validation_steps=len(held),
-        action_mse_before=mse0, action_mse_after=mse1,
-        validation_mse_before=val0, validation_mse_after=val1,
-        nll_before=nll0, nll_after=nll1, value_mse_before=v0, value_mse_after=v1,
+        train_steps=len(fit),
+        validation_steps=len(held),
+        action_mse_before=mse0,
+        action_mse_after=mse1,
+        validation_mse_before=val0,
+        validation_mse_after=val1,
+        nll_before=nll0,
+        nll_after=nll1,
+        value_mse_before=v0,
+        value_mse_after=v1,
         wall_time=time.perf_counter() - t0,
-    )  # fmt: skip
+    )
     logger.info(
         "behaviour cloning: action MSE %.4f -> %.4f (held out %.4f -> %.4f), value MSE "
-        "%.2f -> %.2f, %.1f s", mse0, mse1, val0, val1, v0, v1, result.wall_time,
-    )  # fmt: skip
+        "%.2f -> %.2f, %.1f s",
+        mse0,
+        mse1,
+        val0,
+        val1,
+        v0,
+        v1,
+        result.wall_time,
+    )
     return result
 
 
@@ -285,8 +303,12 @@ def warm_start(
     if config.dagger_rounds and (snapshot is None or snapshot_dir is None):
         raise ValueError("DAgger rounds need snapshot and snapshot_dir to hand the clone over")
     base = seed if config.demo_seed is None else config.demo_seed
-    collect = {"expert": config.expert, "n_envs": config.demo_envs, "gamma": gamma,
-               "workers": config.demo_workers}  # fmt: skip
+    collect = {
+        "expert": config.expert,
+        "n_envs": config.demo_envs,
+        "gamma": gamma,
+        "workers": config.demo_workers,
+    }
     data = collect_demonstrations(env_config, keys, steps=config.demo_steps, seed=base, **collect)
     rounds = [{"demonstrations": data.summary()}]
     clone = behaviour_clone(model.policy, data, config, seed=seed)
@@ -295,9 +317,13 @@ def warm_start(
         assert snapshot is not None and snapshot_dir is not None
         snapshot(snapshot_dir)
         more = collect_demonstrations(
-            env_config, keys, steps=config.dagger_steps, seed=base + r * config.demo_envs,
-            learner=snapshot_dir, **collect,
-        )  # fmt: skip
+            env_config,
+            keys,
+            steps=config.dagger_steps,
+            seed=base + r * config.demo_envs,
+            learner=snapshot_dir,
+            **collect,
+        )
         data = concat([data, more])
         clone = behaviour_clone(model.policy, data, config, seed=seed + r)
         rounds.append({"demonstrations": more.summary(), "cloning": asdict(clone)})

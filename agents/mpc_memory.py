@@ -58,18 +58,29 @@ class TrackMemory:
             return now, future
         tracks = self.tracks if len(self.tracks) else self.tracks.reshape(0, future.shape[1])
         all_now, all_future, self.tracks, self.ages = _remember(
-            tracks, self.ages, self.steps, self.gate,
+            tracks,
+            self.ages,
+            self.steps,
+            self.gate,
             np.ascontiguousarray(now, dtype=np.complex128),
-            np.ascontiguousarray(future, dtype=np.complex128), complex(origin), complex(rot),
-        )  # fmt: skip
+            np.ascontiguousarray(future, dtype=np.complex128),
+            complex(origin),
+            complex(rot),
+        )
         return all_now, all_future
 
 
 @njit(cache=True)
 def _remember(
-    tracks: np.ndarray, ages: np.ndarray, steps: int, gate: float, now: np.ndarray,
-    future: np.ndarray, origin: complex, rot: complex,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    tracks: np.ndarray,
+    ages: np.ndarray,
+    steps: int,
+    gate: float,
+    now: np.ndarray,
+    future: np.ndarray,
+    origin: complex,
+    rot: complex,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(people and ghosts now, and at each step, in the given frame; the new tracks (world)
     and their ages) of :meth:`TrackMemory.update_in_frame`."""
     m, t_steps = future.shape

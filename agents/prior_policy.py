@@ -295,9 +295,12 @@ class ReferencePriorPolicy(GoalPriorPolicy):
 
     def check_prior(self, obs_dim: int) -> None:
         check_keys_and_index(
-            self.prior_kwargs, REFERENCE_PRIOR_KEYS, "reference_index", "the reference action",
+            self.prior_kwargs,
+            REFERENCE_PRIOR_KEYS,
+            "reference_index",
+            "the reference action",
             obs_dim,
-        )  # fmt: skip
+        )
 
     def prior(self, obs: torch.Tensor) -> torch.Tensor:
         i = int(self.prior_kwargs["reference_index"])

@@ -129,8 +129,16 @@ def _p(value: float | None) -> str:
 def paired_table(comparisons: list[Comparison]) -> str:
     """Markdown table of the paired comparisons of :data:`PAIRED_SHOWN`."""
     shown = dict(PAIRED_SHOWN)
-    header = ["cell", "reference", "metric", "pairs", "mean difference [95% CI]", "n01 / n10",
-              "McNemar p", "Holm p"]  # fmt: skip
+    header = [
+        "cell",
+        "reference",
+        "metric",
+        "pairs",
+        "mean difference [95% CI]",
+        "n01 / n10",
+        "McNemar p",
+        "Holm p",
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for c in comparisons:
         if c.metric not in shown:
@@ -139,8 +147,16 @@ def paired_table(comparisons: list[Comparison]) -> str:
         if c.mean_difference is not None:
             diff = f"{c.mean_difference:+.3f} [{c.ci_low:+.3f}, {c.ci_high:+.3f}]"
         disc = f"{c.n01} / {c.n10}" if c.n01 is not None else "–"
-        cells = [_cell_name(c.cell), _cell_name(c.reference), shown[c.metric], str(c.n_pairs),
-                 diff, disc, _p(c.p_value), _p(c.p_holm)]  # fmt: skip
+        cells = [
+            _cell_name(c.cell),
+            _cell_name(c.reference),
+            shown[c.metric],
+            str(c.n_pairs),
+            diff,
+            disc,
+            _p(c.p_value),
+            _p(c.p_holm),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -168,16 +184,31 @@ def by_action_table(rows: list[dict[str, Any]]) -> str:
     """Markdown table of the action rows of ``by_action.csv``."""
     with_variant = any(r.get("variant") for r in rows)
     header = ["predictor", "policy"] + (["variant"] if with_variant else [])
-    header += ["action", "forecasts", "ADE [m]", "FDE [m]", "collisions", "near misses",
-               "min distance [m]", "episodes"]  # fmt: skip
+    header += [
+        "action",
+        "forecasts",
+        "ADE [m]",
+        "FDE [m]",
+        "collisions",
+        "near misses",
+        "min distance [m]",
+        "episodes",
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         if r["group"] != "action":
             continue
         cells = [r["predictor"], r["policy"]] + ([r["variant"]] if with_variant else [])
-        cells += [r["label"], str(r["n_forecasts"]), _fmt(r["ade"]), _fmt(r["fde"]),
-                  str(r["n_collisions"]), str(r["n_near_misses"]), _fmt(r["min_distance"]),
-                  str(r["n_episodes"])]  # fmt: skip
+        cells += [
+            r["label"],
+            str(r["n_forecasts"]),
+            _fmt(r["ade"]),
+            _fmt(r["fde"]),
+            str(r["n_collisions"]),
+            str(r["n_near_misses"]),
+            _fmt(r["min_distance"]),
+            str(r["n_episodes"]),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -192,9 +192,17 @@ def safety_figure(sweep: SweepConfig, summary: list[dict[str, Any]]) -> Any:
 
 
 PREDICTOR_COLORS: Final[tuple[str, ...]] = (
-    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-    "#bcbd22", "#17becf",
-)  # fmt: skip
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
+)
 """Colour of the i-th predictor of a sweep (cycling) in forecast_error_vs_collision.png."""
 POLICY_MARKERS: Final[str] = "osD^vP*Xhp"
 """Marker of the i-th policy series (cycling)."""
@@ -223,27 +231,49 @@ def error_vs_collision_figure(sweep: SweepConfig, summary: list[dict[str, Any]])
             if ade is None or col is None:
                 continue
             ax.errorbar(
-                ade[0], col[0], xerr=[[ade[1]], [ade[2]]], yerr=[[col[1]], [col[2]]],
-                fmt=marker, color=color, markeredgecolor="black", markeredgewidth=0.5,
-                ecolor=color, capsize=3, alpha=0.9,
-            )  # fmt: skip
+                ade[0],
+                col[0],
+                xerr=[[ade[1]], [ade[2]]],
+                yerr=[[col[1]], [col[2]]],
+                fmt=marker,
+                color=color,
+                markeredgecolor="black",
+                markeredgewidth=0.5,
+                ecolor=color,
+                capsize=3,
+                alpha=0.9,
+            )
             shown_preds[pred], shown_pols[pol] = color, marker
     if shown_preds:
         # Figure legends placed "outside": the layout engine makes room for them.
         fig.legend(
             [Line2D([], [], color=c, lw=2.5) for c in shown_preds.values()],
-            [wrap_label(p) for p in shown_preds], title="predictor (colour)", fontsize=8, title_fontsize=8,
+            [wrap_label(p) for p in shown_preds],
+            title="predictor (colour)",
+            fontsize=8,
+            title_fontsize=8,
             loc="outside right upper",
-        )  # fmt: skip
+        )
         fig.legend(
             [
-                Line2D([], [], marker=m, color="white", markerfacecolor="#bbbbbb",
-                       markeredgecolor="black", markersize=7, linestyle="none")
+                Line2D(
+                    [],
+                    [],
+                    marker=m,
+                    color="white",
+                    markerfacecolor="#bbbbbb",
+                    markeredgecolor="black",
+                    markersize=7,
+                    linestyle="none",
+                )
                 for m in shown_pols.values()
             ],
-            [wrap_label(p) for p in shown_pols], title="policy (marker)", fontsize=8, title_fontsize=8,
+            [wrap_label(p) for p in shown_pols],
+            title="policy (marker)",
+            fontsize=8,
+            title_fontsize=8,
             loc="outside right lower",
-        )  # fmt: skip
+        )
     ax.set_xlabel("closed-loop ADE [m]")
     ax.set_ylabel("collision rate")
     ax.set_title("Forecast error vs collisions (95% CI)")

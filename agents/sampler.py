@@ -57,8 +57,13 @@ def obstacle_points(
 
 
 DECISION_ENTRIES: tuple[str, ...] = (
-    "robot", "ranges", "people_position", "forecast", "forecast_mask", "people_mask",
-)  # fmt: skip
+    "robot",
+    "ranges",
+    "people_position",
+    "forecast",
+    "forecast_mask",
+    "people_mask",
+)
 """The observation entries :func:`agents.sampler_kernels.grid_decisions` reads, in order
 (and all that :meth:`PredictiveSampler.scores` reads)."""
 
@@ -221,9 +226,15 @@ class PredictiveSampler(ScriptedPolicy):
         else:
             speed, turn = self.unicycle_commands(actions)
             paths = unicycle_paths(
-                speed, turn, float(robot[2]), float(robot[4]),
-                lim.dt, lim.max_acceleration, lim.max_angular_acceleration, t_steps,
-            )  # fmt: skip
+                speed,
+                turn,
+                float(robot[2]),
+                float(robot[4]),
+                lim.dt,
+                lim.max_acceleration,
+                lim.max_angular_acceleration,
+                t_steps,
+            )
         goal = obs["robot"][:2]
         d0 = float(np.hypot(goal[0], goal[1]))
         scale = lim.max_speed * lim.dt * t_steps
@@ -239,10 +250,13 @@ class PredictiveSampler(ScriptedPolicy):
             has_fc = (obs["forecast_mask"] > 0.5)[:, None, None]
             future = np.where(has_fc, obs["forecast"][:, :t_steps], held)[mask]  # (M, T, 2)
             people_cost, people_hit = people_terms(
-                paths, np.ascontiguousarray(future, dtype=np.float64),
-                lim.robot_radius + lim.person_radius, self.people_margin,
-                self._discount_pow, self._collision_pow,
-            )  # fmt: skip
+                paths,
+                np.ascontiguousarray(future, dtype=np.float64),
+                lim.robot_radius + lim.person_radius,
+                self.people_margin,
+                self._discount_pow,
+                self._collision_pow,
+            )
         else:
             people_cost = people_hit = np.zeros(len(actions))
         return (
@@ -344,9 +358,15 @@ class PredictiveSampler(ScriptedPolicy):
         )
         speed, turn = self._grid_commands
         best = grid_decisions(
-            speed, turn, *inputs, geometry, weights,
-            self._discount_pow, self._collision_pow, OBSTACLE_SUBDIVISIONS,
-        )  # fmt: skip
+            speed,
+            turn,
+            *inputs,
+            geometry,
+            weights,
+            self._discount_pow,
+            self._collision_pow,
+            OBSTACLE_SUBDIVISIONS,
+        )
         actions = self._grid[best].astype(np.float32)
         return (actions if batched else actions[0]), state
 

@@ -301,9 +301,15 @@ def _warm_start(model: Any, config: TrainConfig, keys: list[str]) -> dict[str, A
 
     with phase("warm start"):
         record = warm_start(
-            model, config.env_config, keys, config.imitation, seed=config.seed,
-            gamma=config.gamma, snapshot=snapshot, snapshot_dir=warm,
-        )  # fmt: skip
+            model,
+            config.env_config,
+            keys,
+            config.imitation,
+            seed=config.seed,
+            gamma=config.gamma,
+            snapshot=snapshot,
+            snapshot_dir=warm,
+        )
     record["wall_time_s"] = time.perf_counter() - t0
     _write_json(config.out / "imitation.json", record)
     snapshot(warm)  # the clone before any RL, loadable by path (DIR/warm_start)

@@ -285,10 +285,18 @@ class RobotObservation:
         self.ray_angles = 2 * np.pi * np.arange(schema.n_rays) / schema.n_rays
         # The compiled builder (_fill) writes the entries at these offsets, in this order.
         order = (
-            "robot", "people_position", "people_velocity", "people_class", "people_action",
-            "people_mask", "forecast", "forecast_mask", "forecast_action_probs", "ranges",
+            "robot",
+            "people_position",
+            "people_velocity",
+            "people_class",
+            "people_action",
+            "people_mask",
+            "forecast",
+            "forecast_mask",
+            "forecast_action_probs",
+            "ranges",
             "pose",
-        )  # fmt: skip
+        )
         assert tuple(entries) == order
         self._offsets = np.array([self._slices[n][0] for n in order], dtype=np.int64)
         self._no_positions = np.zeros((0, PREDICTION_LENGTH, 2))

@@ -33,9 +33,16 @@ from thor_sim.data.vocab import Vocabulary
 FORMAT: Final[str] = "thor-sim-predictor"
 VERSION: Final[int] = 1
 REQUIRED_KEYS: Final[tuple[str, ...]] = (
-    "model", "state_dict", "state_scaler", "velocity_scaler", "vocabulary", "obs_len",
-    "pred_len", "dt", "metrics",
-)  # fmt: skip
+    "model",
+    "state_dict",
+    "state_scaler",
+    "velocity_scaler",
+    "vocabulary",
+    "obs_len",
+    "pred_len",
+    "dt",
+    "metrics",
+)
 """Keys every checkpoint holds besides ``format`` and ``version`` (``extra`` is optional)."""
 
 

@@ -37,12 +37,25 @@ PAPER_RESULTS: Final[dict[str, dict[str, tuple[float, float]]]] = {
     "tf-action": {"ade": (0.69, 0.03), "fde": (1.31, 0.07)},
     "tf-agent-action": {"ade": (0.67, 0.03), "fde": (1.28, 0.07)},
     "act": {"acc": (0.85, 0.01), "f1": (0.85, 0.01)},
-    "mtl-agent": {"ade": (0.68, 0.04), "fde": (1.29, 0.08), "acc": (0.62, 0.02), "f1": (0.61, 0.02)},
-    "mtl-action": {"ade": (0.70, 0.03), "fde": (1.33, 0.07), "acc": (0.83, 0.01), "f1": (0.83, 0.01)},
-    "mtl-agent-action": {
-        "ade": (0.70, 0.04), "fde": (1.32, 0.08), "acc": (0.85, 0.01), "f1": (0.85, 0.01),
+    "mtl-agent": {
+        "ade": (0.68, 0.04),
+        "fde": (1.29, 0.08),
+        "acc": (0.62, 0.02),
+        "f1": (0.61, 0.02),
     },
-}  # fmt: skip
+    "mtl-action": {
+        "ade": (0.70, 0.03),
+        "fde": (1.33, 0.07),
+        "acc": (0.83, 0.01),
+        "f1": (0.83, 0.01),
+    },
+    "mtl-agent-action": {
+        "ade": (0.70, 0.04),
+        "fde": (1.32, 0.08),
+        "acc": (0.85, 0.01),
+        "f1": (0.85, 0.01),
+    },
+}
 """The paper's Tables I/II: metric → (mean, std) over 5 folds."""
 
 
@@ -121,8 +134,11 @@ def cross_validate(
     results: dict[str, Any] = {}
     for m in models:
         per_fold = [o for (name, _), o in zip(jobs, outcomes, strict=True) if name == m]
-        entry: dict[str, Any] = {"params": per_fold[0]["params"], "per_fold": per_fold,
-                                 "seconds": sum(o["seconds"] for o in per_fold)}  # fmt: skip
+        entry: dict[str, Any] = {
+            "params": per_fold[0]["params"],
+            "per_fold": per_fold,
+            "seconds": sum(o["seconds"] for o in per_fold),
+        }
         for metric in METRICS:
             values = [o[metric] for o in per_fold if metric in o]
             if values:

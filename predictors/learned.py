@@ -58,8 +58,9 @@ class Scaler:
 
     @staticmethod
     def from_dict(d: dict[str, list[float]]) -> Scaler:
-        return Scaler(mean=np.asarray(d["mean"], dtype=np.float64),
-                      std=np.asarray(d["std"], dtype=np.float64))  # fmt: skip
+        return Scaler(
+            mean=np.asarray(d["mean"], dtype=np.float64), std=np.asarray(d["std"], dtype=np.float64)
+        )
 
 
 def future_velocities(positions: np.ndarray, obs_len: int, dt: float) -> np.ndarray:
@@ -156,9 +157,12 @@ class TransformerPredictor:
         return count_parameters(self.network)
 
     def encode(
-        self, positions: np.ndarray, velocities: np.ndarray, actions: np.ndarray,
+        self,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+        actions: np.ndarray,
         agent_class: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Scaled state (B, T, 4) float32, local actions (B, T) int64, local classes (B,) int64.
 
         The first step's velocity is replaced by the second's (tracklets hold 0 there).

@@ -97,9 +97,11 @@ def predict_tracklets(
 
 
 def _scores(
-    positions: np.ndarray | None, true_pos: np.ndarray, actions: np.ndarray | None,
+    positions: np.ndarray | None,
+    true_pos: np.ndarray,
+    actions: np.ndarray | None,
     true_actions: np.ndarray,
-) -> dict[str, float]:  # fmt: skip
+) -> dict[str, float]:
     out: dict[str, float] = {"n": len(true_pos)}
     if positions is not None:
         out["ade"], out["fde"] = ade(positions, true_pos), fde(positions, true_pos)
@@ -146,9 +148,11 @@ def evaluate(
     for c in np.unique(ts.agent_class):
         m = ts.agent_class == c
         per_class[AGENT_CLASSES[c]] = _scores(
-            None if positions is None else positions[m], true_pos[m],
-            None if actions is None else actions[m], true_act[m],
-        )  # fmt: skip
+            None if positions is None else positions[m],
+            true_pos[m],
+            None if actions is None else actions[m],
+            true_act[m],
+        )
     result["per_class"] = per_class
 
     per_action: dict[str, dict[str, float]] = {}
@@ -161,8 +165,9 @@ def evaluate(
             m = last_observed == a
             entry = per_action.setdefault(ACTIONS[a], {})
             entry.update(
-                n_tracklets=int(m.sum()), ade=ade(positions[m], true_pos[m]),
+                n_tracklets=int(m.sum()),
+                ade=ade(positions[m], true_pos[m]),
                 fde=fde(positions[m], true_pos[m]),
-            )  # fmt: skip
+            )
     result["per_action"] = per_action
     return result

@@ -84,9 +84,20 @@ class ModelConfig:
     def __post_init__(self) -> None:
         if self.name not in MODEL_SPECS:
             raise ValueError(f"unknown model {self.name!r}; expected one of {list(MODEL_SPECS)}")
-        for f in ("n_actions", "n_agent_classes", "obs_len", "pred_len", "d_model", "n_heads",
-                  "ff_dim", "n_layers", "input_hidden", "decoder_hidden", "action_embed_dim",
-                  "agent_embed_dim"):  # fmt: skip
+        for f in (
+            "n_actions",
+            "n_agent_classes",
+            "obs_len",
+            "pred_len",
+            "d_model",
+            "n_heads",
+            "ff_dim",
+            "n_layers",
+            "input_hidden",
+            "decoder_hidden",
+            "action_embed_dim",
+            "agent_embed_dim",
+        ):
             if getattr(self, f) < 1:
                 raise ValueError(f"ModelConfig.{f} must be >= 1, got {getattr(self, f)}")
         if self.obs_len < 2:

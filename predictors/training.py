@@ -295,8 +295,14 @@ def train_predictor(
             network, vocabulary, state_scaler, velocity_scaler, dt=round(dt, 6)
         )
     seconds = time.perf_counter() - started
-    log.info("%s: trained %d epochs in %.1f s, best val loss %.4f at epoch %d",
-             name, len(history), seconds, best_loss, best_epoch)  # fmt: skip
+    log.info(
+        "%s: trained %d epochs in %.1f s, best val loss %.4f at epoch %d",
+        name,
+        len(history),
+        seconds,
+        best_loss,
+        best_epoch,
+    )
     if log_path is not None:
         write_history(history, log_path)
     result = TrainResult(

@@ -21,9 +21,14 @@ def test_training_improves_reward_on_fixed_episode_set(tmp_path):
     # A plain MLP policy (no goal prior: an untrained prior policy already drives like the
     # goal-seeker, near the best this tiny task allows; tests/test_prior_policy.py).
     cfg = tiny_train_config(
-        tmp_path / "run", timesteps=4096, checkpoint_freq=2048, eval_freq=2048, eval_episodes=5,
-        action_prior="none", log_std_init=0.0,
-    )  # fmt: skip
+        tmp_path / "run",
+        timesteps=4096,
+        checkpoint_freq=2048,
+        eval_freq=2048,
+        eval_episodes=5,
+        action_prior="none",
+        log_std_init=0.0,
+    )
     untrained = mean_reward_on_set(build_model(cfg, training_vec_env(cfg, seed=0)), cfg)
     result = train_policy(cfg)
     assert result.timesteps == 4096
@@ -189,9 +194,13 @@ def test_set_extractor_improves_on_untrained_policy(tmp_path):
     # The plain MLP policy: the default goal prior starts at the goal-seeker, which this
     # tiny task's 20k steps do not improve on (measured 7.01 untrained, 5.59 trained).
     cfg = tiny_train_config(
-        tmp_path / "run", predictor="cvm", timesteps=20_480, n_workers=2,
-        action_prior="none", log_std_init=0.0,
-    )  # fmt: skip
+        tmp_path / "run",
+        predictor="cvm",
+        timesteps=20_480,
+        n_workers=2,
+        action_prior="none",
+        log_std_init=0.0,
+    )
     untrained = mean_reward_on_set(build_model(cfg, training_vec_env(cfg, seed=0)), cfg)
     train_policy(cfg)
     trained = mean_reward_on_set(get_policy(tmp_path / "run"), cfg)

@@ -299,8 +299,15 @@ def test_policy_reading_fewer_entries_than_the_env_loads_and_acts_the_same(tmp_p
         return gym.wrappers.FlattenObservation(env)
 
     venv = DummyVecEnv([make])
-    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
-                policy_kwargs={"net_arch": [8, 8]})  # fmt: skip
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=16,
+        batch_size=16,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [8, 8]},
+    )
     cfg = TrainConfig(
         out=tmp_path, predictor="none", env=TINY_ENV, extractor="flat", action_prior="none"
     )

@@ -95,41 +95,62 @@ def _inf(payload: dict) -> dict:
 
 CASES = {
     # name: (how to build the file from (good path, payload, tmp dir), message phrase)
-    "nan_weights": (lambda g, p, d: torch.save(_nan(p), d / "x.pt"),
-                    "tensor 'input_mlp.0.weight' holds NaN weights (1 NaN, 0 inf of 64 values)"),
-    "inf_weights": (lambda g, p, d: torch.save(_inf(p), d / "x.pt"),
-                    "tensor 'trajectory_decoder.2.bias' holds inf weights (0 NaN, 1 inf"),
-    "random_bytes": (lambda g, p, d: (d / "x.pt").write_bytes(
-                         np.random.default_rng(0).bytes(4096)),
-                     "not a thor-sim-predictor checkpoint: torch.load(weights_only=True) "
-                     "cannot read it"),
-    "truncated": (lambda g, p, d: (d / "x.pt").write_bytes(g.read_bytes()[:20_000]),
-                  "cannot read it (a corrupt, truncated or unsafe file"),
-    "wrong_format": (lambda g, p, d: torch.save({**p, "format": "other-tool"}, d / "x.pt"),
-                     "not a thor-sim-predictor checkpoint (format 'other-tool')"),
-    "not_a_dict": (lambda g, p, d: torch.save([1, 2, 3], d / "x.pt"),
-                   "not a thor-sim-predictor checkpoint (format 'list')"),
-    "wrong_version": (lambda g, p, d: torch.save({**p, "version": 2}, d / "x.pt"),
-                      "checkpoint version 2 is not supported (expected 1)"),
-    "missing_keys": (lambda g, p, d: torch.save(_variant(p, state_dict=_DROP, dt=_DROP),
-                                                d / "x.pt"),
-                     "checkpoint lacks keys ['state_dict', 'dt']"),
-    "wrong_shape": (lambda g, p, d: torch.save(_with_tensor(p, _FIRST, torch.zeros(16, 5)),
-                                               d / "x.pt"),
-                    "weight 'input_mlp.0.weight' has shape (16, 5), model 'tf' expects (16, 4)"),
-    "missing_tensor": (lambda g, p, d: torch.save(_with_tensor(p, _FIRST, None), d / "x.pt"),
-                       "missing tensors ['input_mlp.0.weight'], unexpected tensors []"),
-    "nan_scaler": (lambda g, p, d: torch.save(
-                       {**p, "velocity_scaler": {"mean": [0.0, float("nan")], "std": [1.0, 1.0]}},
-                       d / "x.pt"),
-                   "'velocity_scaler' holds non-finite (NaN or inf) statistics"),
-    "unknown_model": (lambda g, p, d: torch.save({**p, "model": {**p["model"], "name": "tf-x"}},
-                                                 d / "x.pt"),
-                      "malformed checkpoint: unknown model 'tf-x'"),
-    "bad_dt": (lambda g, p, d: torch.save({**p, "dt": float("inf")}, d / "x.pt"),
-               "'dt' must be a finite time step > 0 s, got inf"),
+    "nan_weights": (
+        lambda g, p, d: torch.save(_nan(p), d / "x.pt"),
+        "tensor 'input_mlp.0.weight' holds NaN weights (1 NaN, 0 inf of 64 values)",
+    ),
+    "inf_weights": (
+        lambda g, p, d: torch.save(_inf(p), d / "x.pt"),
+        "tensor 'trajectory_decoder.2.bias' holds inf weights (0 NaN, 1 inf",
+    ),
+    "random_bytes": (
+        lambda g, p, d: (d / "x.pt").write_bytes(np.random.default_rng(0).bytes(4096)),
+        "not a thor-sim-predictor checkpoint: torch.load(weights_only=True) cannot read it",
+    ),
+    "truncated": (
+        lambda g, p, d: (d / "x.pt").write_bytes(g.read_bytes()[:20_000]),
+        "cannot read it (a corrupt, truncated or unsafe file",
+    ),
+    "wrong_format": (
+        lambda g, p, d: torch.save({**p, "format": "other-tool"}, d / "x.pt"),
+        "not a thor-sim-predictor checkpoint (format 'other-tool')",
+    ),
+    "not_a_dict": (
+        lambda g, p, d: torch.save([1, 2, 3], d / "x.pt"),
+        "not a thor-sim-predictor checkpoint (format 'list')",
+    ),
+    "wrong_version": (
+        lambda g, p, d: torch.save({**p, "version": 2}, d / "x.pt"),
+        "checkpoint version 2 is not supported (expected 1)",
+    ),
+    "missing_keys": (
+        lambda g, p, d: torch.save(_variant(p, state_dict=_DROP, dt=_DROP), d / "x.pt"),
+        "checkpoint lacks keys ['state_dict', 'dt']",
+    ),
+    "wrong_shape": (
+        lambda g, p, d: torch.save(_with_tensor(p, _FIRST, torch.zeros(16, 5)), d / "x.pt"),
+        "weight 'input_mlp.0.weight' has shape (16, 5), model 'tf' expects (16, 4)",
+    ),
+    "missing_tensor": (
+        lambda g, p, d: torch.save(_with_tensor(p, _FIRST, None), d / "x.pt"),
+        "missing tensors ['input_mlp.0.weight'], unexpected tensors []",
+    ),
+    "nan_scaler": (
+        lambda g, p, d: torch.save(
+            {**p, "velocity_scaler": {"mean": [0.0, float("nan")], "std": [1.0, 1.0]}}, d / "x.pt"
+        ),
+        "'velocity_scaler' holds non-finite (NaN or inf) statistics",
+    ),
+    "unknown_model": (
+        lambda g, p, d: torch.save({**p, "model": {**p["model"], "name": "tf-x"}}, d / "x.pt"),
+        "malformed checkpoint: unknown model 'tf-x'",
+    ),
+    "bad_dt": (
+        lambda g, p, d: torch.save({**p, "dt": float("inf")}, d / "x.pt"),
+        "'dt' must be a finite time step > 0 s, got inf",
+    ),
     "directory": (lambda g, p, d: (d / "x.pt").mkdir(), "is a directory, not a checkpoint file"),
-}  # fmt: skip
+}
 
 
 @pytest.mark.parametrize("case", list(CASES))

@@ -26,9 +26,16 @@ def documented() -> set[str]:
 def layout_keys() -> set[str]:
     from thor_sim.world import layout
 
-    return set(layout._TOP_KEYS) | set(layout.STATION_KINDS) | set(layout.AREA_KINDS) | {
-        "polygon", "position", "bounds",
-    }  # fmt: skip
+    return (
+        set(layout._TOP_KEYS)
+        | set(layout.STATION_KINDS)
+        | set(layout.AREA_KINDS)
+        | {
+            "polygon",
+            "position",
+            "bounds",
+        }
+    )
 
 
 def map_keys() -> set[str]:
@@ -76,18 +83,32 @@ def data_keys() -> set[str]:
     from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
 
     return (
-        set(act.COLUMNS) | set(act.REQUIRED_COLUMNS) | set(lhmp.REQUIRED_COLUMNS)
-        | {"map_name", "frame_id"} | set(runs.REQUIRED_COLUMNS) | set(runs.ACTION_COLUMNS)
-        | {runs.ACTIONS_FILE} | set(ACTIONS) | set(AGENT_CLASSES)
-    )  # fmt: skip
+        set(act.COLUMNS)
+        | set(act.REQUIRED_COLUMNS)
+        | set(lhmp.REQUIRED_COLUMNS)
+        | {"map_name", "frame_id"}
+        | set(runs.REQUIRED_COLUMNS)
+        | set(runs.ACTION_COLUMNS)
+        | {runs.ACTIONS_FILE}
+        | set(ACTIONS)
+        | set(AGENT_CLASSES)
+    )
 
 
 @pytest.mark.parametrize(
     "keys",
-    [layout_keys, map_keys, spec_keys, sweep_keys, env_keys, policy_json_keys, checkpoint_keys,
-     data_keys],
+    [
+        layout_keys,
+        map_keys,
+        spec_keys,
+        sweep_keys,
+        env_keys,
+        policy_json_keys,
+        checkpoint_keys,
+        data_keys,
+    ],
     ids=lambda f: f.__name__,
-)  # fmt: skip
+)
 def test_every_key_is_documented(keys) -> None:
     missing = sorted(keys() - documented())
     assert not missing, f"docs/formats.md does not mention {missing}"

@@ -24,14 +24,14 @@ def test_stats_json_format_a() -> None:
     assert summary["agent_classes"] == {"Carrier-Box": 1, "Visitors-Group": 1}
     assert summary["distance_mean"] == pytest.approx(4.8)
     assert summary["actions"]["Walk"]["n_tracklets"] == 2
-    for key in ("speed_mean", "speed_std", "acceleration_mean", "acceleration_std",
-                "distance_std"):  # fmt: skip
+    for key in ("speed_mean", "speed_std", "acceleration_mean", "acceleration_std", "distance_std"):
         assert isinstance(summary[key], float)
 
 
 def test_stats_json_format_c_reports_extraction() -> None:
-    result = runner.invoke(app, ["data", "stats", str(FIXTURES / "runs"), "--format", "runs",
-                                 "--json"])  # fmt: skip
+    result = runner.invoke(
+        app, ["data", "stats", str(FIXTURES / "runs"), "--format", "runs", "--json"]
+    )
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary["format"] == "runs" and summary["n_rows"] == 12

@@ -109,8 +109,14 @@ def test_split_rule() -> None:
     # A new run starts where an agent's time is before its previous time in the run;
     # an agent seen only in an earlier run does not start one.
     assert _split([0, 1, 0, 1, 0, 1, 0], ["a", "a", "b", "b", "a", "a", "b"]) == [
-        "m#1", "m#1", "m#1", "m#1", "m#2", "m#2", "m#2"
-    ]  # fmt: skip
+        "m#1",
+        "m#1",
+        "m#1",
+        "m#1",
+        "m#2",
+        "m#2",
+        "m#2",
+    ]
     assert _split([5, 6, 1, 2], ["a", "a", "a", "a"]) == ["m#1", "m#1", "m#2", "m#2"]
     # Two maps are split independently.
     names = split_runs(

@@ -395,12 +395,28 @@ def test_write_act_reads_back_and_is_deterministic(tmp_path: Path) -> None:
     assert load_tracklets(first).equals(t)
     header = first.read_text().splitlines()[0].split(",")
     assert header[:11] == [
-        "Time", "frame_id", "x", "y", "z", "ag_id", "agent_type", "action",
-        "file_name", "dataset_name", "tracklet_id",
-    ]  # fmt: skip
+        "Time",
+        "frame_id",
+        "x",
+        "y",
+        "z",
+        "ag_id",
+        "agent_type",
+        "action",
+        "file_name",
+        "dataset_name",
+        "tracklet_id",
+    ]
     assert header[11:] == [
-        "x_delta", "y_delta", "x_speed", "y_speed", "2D_speed", "x_acc", "y_acc", "2D_acc"
-    ]  # fmt: skip
+        "x_delta",
+        "y_delta",
+        "x_speed",
+        "y_speed",
+        "2D_speed",
+        "x_acc",
+        "y_acc",
+        "2D_acc",
+    ]
     written = pd.read_csv(first)
     assert written["x_delta"].isna().to_numpy()[[0, 20]].all()
     assert written["2D_acc"].isna().to_numpy()[[0, 1, 20, 21]].all()
@@ -424,6 +440,15 @@ def test_write_act_errors(tmp_path: Path) -> None:
 
 
 def _fields(t: TrackletSet) -> dict[str, np.ndarray]:
-    names = ("positions", "velocities", "times", "actions", "agent_class", "ag_id",
-             "recording", "tracklet_id", "scenario")  # fmt: skip
+    names = (
+        "positions",
+        "velocities",
+        "times",
+        "actions",
+        "agent_class",
+        "ag_id",
+        "recording",
+        "tracklet_id",
+        "scenario",
+    )
     return {n: np.array(getattr(t, n)) for n in names}

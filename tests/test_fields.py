@@ -110,9 +110,11 @@ def test_fields_with_shared_parts_equal_the_direct_construction() -> None:
         gap, (jx, jy) = ndimage.distance_transform_edt(~reached, return_indices=True)
         ctg = np.where(reached, dist, dist[jx, jy] + 2.0 * gap * planner.config.resolution)
         direct = GridField(
-            fields.field.origin, 0.1, np.stack([planner.clearance_grid, ctg], axis=-1),
+            fields.field.origin,
+            0.1,
+            np.stack([planner.clearance_grid, ctg], axis=-1),
             np.array([-1.0, 2.0]),
-        )  # fmt: skip
+        )
         assert np.array_equal(fields.field.values, direct.values)
         assert np.array_equal(fields.field.coefficients, direct.coefficients)
     inside = planning_fields(room, np.array([9.0, 1.0])).cost_to_go(np.array([[5.0, 5.0]]))

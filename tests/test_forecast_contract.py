@@ -277,9 +277,12 @@ def test_observed_mask_marks_padding_and_batches_concatenate_it():
     assert plain.observed.shape == (2, 8) and plain.observed.all()
     with pytest.raises(ValueError, match=r"observed must be a bool array \(2, 8\)"):
         ObservedBatch(
-            batch.positions, batch.velocities, batch.actions, batch.agent_class,
+            batch.positions,
+            batch.velocities,
+            batch.actions,
+            batch.agent_class,
             observed=np.ones((2, 7), bool),
-        )  # fmt: skip
+        )
     from agents.vec import concat_batches
 
     joined, _ = concat_batches([batch, plain])

@@ -14,14 +14,25 @@ from agents.imitation import ImitationConfig, behaviour_clone, warm_start
 from agents.train import TrainConfig, build_model, training_vec_env
 
 TINY_IMITATION = {
-    "demo_steps": 160, "demo_envs": 2, "demo_workers": 1, "epochs": 30, "dagger_rounds": 0,
-}  # fmt: skip
+    "demo_steps": 160,
+    "demo_envs": 2,
+    "demo_workers": 1,
+    "epochs": 30,
+    "dagger_rounds": 0,
+}
 
 
 def _collect(cfg, keys, **kw):
     imi = cfg.imitation
-    args = {"expert": imi.expert, "steps": imi.demo_steps, "n_envs": imi.demo_envs,
-            "seed": 0, "gamma": cfg.gamma, "workers": imi.demo_workers, **kw}  # fmt: skip
+    args = {
+        "expert": imi.expert,
+        "steps": imi.demo_steps,
+        "n_envs": imi.demo_envs,
+        "seed": 0,
+        "gamma": cfg.gamma,
+        "workers": imi.demo_workers,
+        **kw,
+    }
     return collect_demonstrations(cfg.env_config, keys, **args)
 
 
@@ -63,8 +74,13 @@ def test_cloning_fits_the_expert_better_than_untrained(tmp_path):
         mean = model.policy.get_distribution(torch.as_tensor(demos.observations))
         err = (mean.distribution.mean.clamp(-1, 1).numpy() - demos.actions) ** 2
     assert float(err.mean()) == pytest.approx(
-        (result.action_mse_after * result.train_steps + result.validation_mse_after
-         * result.validation_steps) / len(demos.actions), rel=1e-4)  # fmt: skip
+        (
+            result.action_mse_after * result.train_steps
+            + result.validation_mse_after * result.validation_steps
+        )
+        / len(demos.actions),
+        rel=1e-4,
+    )
 
 
 def test_same_seed_same_demonstrations_and_weights(tmp_path):
@@ -144,8 +160,13 @@ def test_warm_started_training_run(tmp_path):
     two = _collect(cfg, keys, workers=2)
     assert np.array_equal(one.actions, two.actions)
     untrained = mean_reward_on_set(model, cfg)
-    run = tiny_train_config(tmp_path / "full", timesteps=512, env=EASY_ENV, **PLAIN,
-                      imitation={**TINY_IMITATION, "demo_steps": 400, "epochs": 20})  # fmt: skip
+    run = tiny_train_config(
+        tmp_path / "full",
+        timesteps=512,
+        env=EASY_ENV,
+        **PLAIN,
+        imitation={**TINY_IMITATION, "demo_steps": 400, "epochs": 20},
+    )
     result = train_policy(run)
     record = json.loads((run.out / "imitation.json").read_text())
     assert record["rounds"][0]["demonstrations"]["steps"] >= 400
@@ -164,8 +185,16 @@ def test_dagger_round_labels_the_clones_states(tmp_path):
     def snapshot(path):
         save_trained_policy(model, path, run_metadata(model, cfg, keys))
 
-    record = warm_start(model, cfg.env_config, keys, cfg.imitation, seed=0, gamma=0.99,
-                        snapshot=snapshot, snapshot_dir=tmp_path / "snap")  # fmt: skip
+    record = warm_start(
+        model,
+        cfg.env_config,
+        keys,
+        cfg.imitation,
+        seed=0,
+        gamma=0.99,
+        snapshot=snapshot,
+        snapshot_dir=tmp_path / "snap",
+    )
     first, second = (r["demonstrations"]["steps"] for r in record["rounds"])
     assert first >= 80 and second >= 80 and record["steps"] == first + second
     assert (tmp_path / "snap" / "model.zip").is_file()

@@ -192,10 +192,16 @@ def test_auto_layout_around_far_apart_data_names_the_data() -> None:
     n = 3  # two people 250 m apart: the box around them would be 254 m wide
     positions = np.array([[[0.0, 0.0]] * n, [[250.0, 1.0]] * n])
     rec = Recording(
-        name="r", scenario="s", source="<test>", times=np.round(0.4 * np.arange(n), 6),
-        ag_ids=("a", "b"), agent_class=np.zeros(2, dtype=np.int64), positions=positions,
-        valid=np.ones((2, n), dtype=bool), actions=np.zeros((2, n), dtype=np.int64),
-    )  # fmt: skip
+        name="r",
+        scenario="s",
+        source="<test>",
+        times=np.round(0.4 * np.arange(n), 6),
+        ag_ids=("a", "b"),
+        agent_class=np.zeros(2, dtype=np.int64),
+        positions=positions,
+        valid=np.ones((2, n), dtype=bool),
+        actions=np.zeros((2, n), dtype=np.int64),
+    )
     with pytest.raises(DataError) as info:
         auto_layout([rec])
     assert str(info.value) == (

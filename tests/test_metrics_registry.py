@@ -22,14 +22,35 @@ from thor_sim.metrics import (
 )
 
 REQUIRED = {
-    "ade", "fde", "action_acc", "action_f1", "n_forecasts", "n_forecasts_total",
-    "prediction_by_agent_class", "prediction_by_action", "success", "collision",
-    "n_collisions_human", "n_collisions_static", "time_to_first_collision", "timeout",
-    "time_to_goal", "path_length", "path_efficiency", "min_distance_to_human",
-    "mean_min_distance", "intrusion_ratio_intimate", "intrusion_ratio_personal",
-    "n_near_misses", "min_ttc", "mean_speed", "jerk", "min_distance_by_action",
-    "min_distance_by_agent_class", "n_collisions_robot_stationary",
-}  # fmt: skip
+    "ade",
+    "fde",
+    "action_acc",
+    "action_f1",
+    "n_forecasts",
+    "n_forecasts_total",
+    "prediction_by_agent_class",
+    "prediction_by_action",
+    "success",
+    "collision",
+    "n_collisions_human",
+    "n_collisions_static",
+    "time_to_first_collision",
+    "timeout",
+    "time_to_goal",
+    "path_length",
+    "path_efficiency",
+    "min_distance_to_human",
+    "mean_min_distance",
+    "intrusion_ratio_intimate",
+    "intrusion_ratio_personal",
+    "n_near_misses",
+    "min_ttc",
+    "mean_speed",
+    "jerk",
+    "min_distance_by_action",
+    "min_distance_by_agent_class",
+    "n_collisions_robot_stationary",
+}
 
 
 def random_log(seed: int, *, n_steps: int = 30, n_people: int = 4, n_forecasts: int = 60):

@@ -105,8 +105,12 @@ def test_shelf_between_start_and_goal_it_goes_around() -> None:
         time_limit=30.0,
     )
     policy = get_policy("predictive-mpc", env_config=env.config, layout=env.layout)
-    options = {"recording": "corner", "start_time": 3.2, "robot_start": (2.0, 5.0, 0.0),
-               "goal": (8.0, 5.0)}  # fmt: skip
+    options = {
+        "recording": "corner",
+        "start_time": 3.2,
+        "robot_start": (2.0, 5.0, 0.0),
+        "goal": (8.0, 5.0),
+    }
     metrics, positions, _ = run(env, policy, options)
     assert metrics["success"] and metrics["n_collisions_static"] == 0
     # it went round an end of the shelf (y < 2 or y > 8 while between x 4.5 and 5.5)
@@ -124,8 +128,11 @@ def test_same_seed_same_actions_other_seed_other_actions() -> None:
     assert len(a[2]) == len(b[2])
     for x, y in zip(a[2], b[2], strict=True):
         np.testing.assert_array_equal(x, y)
-    c = run(env, get_policy("predictive-mpc", env_config=env.config, layout=env.layout, seed=7),
-            CROSSING)  # fmt: skip
+    c = run(
+        env,
+        get_policy("predictive-mpc", env_config=env.config, layout=env.layout, seed=7),
+        CROSSING,
+    )
     assert any(not np.array_equal(x, y) for x, y in zip(a[2], c[2], strict=False))
     # the generator restarts at each episode start: a reused policy repeats itself
     reused = get_policy("predictive-mpc", env_config=env.config, layout=env.layout)

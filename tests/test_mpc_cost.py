@@ -56,9 +56,11 @@ def _reference_cost(policy: PredictiveMPC, seq: np.ndarray, u0, pose, now, futur
         )
         j += policy.w_collision * (st < policy.static_contact)
         radius = (
-            lim.robot_radius + lim.person_radius + policy.people_inflation
+            lim.robot_radius
+            + lim.person_radius
+            + policy.people_inflation
             + policy.people_growth * (t + 1) * dt
-        )  # fmt: skip
+        )
         d_min = math.inf
         for q_now, q in zip(now, future, strict=True):
             a = prev[t] - (q_now if t == 0 else q[t - 1])  # robot − person at the step start

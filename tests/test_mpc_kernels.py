@@ -31,11 +31,22 @@ def _kernel_cost(policy: PredictiveMPC, seq: np.ndarray, u0, pose, now, future, 
     people, step = kernels._relevant_people(now, future, np.full(T, np.inf))
     path = np.empty(T, dtype=np.complex128)
     j = kernels._cost(
-        np.ascontiguousarray(seq), u0, policy.limits.robot_model == "holonomic", policy._params,
-        cost.weights, cost.radius, cost.people_reach, grid.coefficients, *grid.cells,
-        grid.outside_per_cell, complex(math.cos(pose[2]), math.sin(pose[2])) * inv,
-        complex(pose[0] - grid.origin[0], pose[1] - grid.origin[1]) * inv, people, step, path,
-    )  # fmt: skip
+        np.ascontiguousarray(seq),
+        u0,
+        policy.limits.robot_model == "holonomic",
+        policy._params,
+        cost.weights,
+        cost.radius,
+        cost.people_reach,
+        grid.coefficients,
+        *grid.cells,
+        grid.outside_per_cell,
+        complex(math.cos(pose[2]), math.sin(pose[2])) * inv,
+        complex(pose[0] - grid.origin[0], pose[1] - grid.origin[1]) * inv,
+        people,
+        step,
+        path,
+    )
     return j, path
 
 
@@ -95,9 +106,16 @@ def test_compiled_decisions_match_the_numpy_formulation(model: str) -> None:
             noise = inputs.noises.copy()
             plan, path = mpc.plan(inputs)
             ref_plan, ref_path = plan_numpy(
-                mpc, inputs.fields, inputs.pose, inputs.u0, inputs.guess, inputs.guide,
-                noise, inputs.now, inputs.future,
-            )  # fmt: skip
+                mpc,
+                inputs.fields,
+                inputs.pose,
+                inputs.u0,
+                inputs.guess,
+                inputs.guide,
+                noise,
+                inputs.now,
+                inputs.future,
+            )
             worst = max(worst, float(np.abs(plan - ref_plan).max()))
             worst = max(worst, float(np.abs(path - ref_path).max()))
             decisions += 1
@@ -138,17 +156,40 @@ def test_guide_is_the_channel_at_descent(holonomic: bool) -> None:
     for x, y, heading in zip(*rng.uniform([-1, -1, -3], [11, 11, 3], (300, 3)).T, strict=True):
         c, s = math.cos(heading), math.sin(heading)
         got = kernels.guide(
-            field.coefficients, *field.cells, float(field.origin[0]), float(field.origin[1]),
-            field.resolution, float(field.outside[1]), x, y, c, s, lim.max_speed,
-            lim.max_turn_rate, holonomic,
-        )  # fmt: skip
+            field.coefficients,
+            *field.cells,
+            float(field.origin[0]),
+            float(field.origin[1]),
+            field.resolution,
+            float(field.outside[1]),
+            x,
+            y,
+            c,
+            s,
+            lim.max_speed,
+            lim.max_turn_rate,
+            holonomic,
+        )
         assert got == pytest.approx(_guide_reference(field, x, y, c, s, lim, holonomic), rel=1e-14)
     # (5, 5) is 4.2 m from the goal: it moves
-    assert kernels.guide(
-        field.coefficients, *field.cells, float(field.origin[0]), float(field.origin[1]),
-        field.resolution, float(field.outside[1]), 5.0, 5.0, 1.0, 0.0, lim.max_speed,
-        lim.max_turn_rate, holonomic,
-    )[0] > 0  # fmt: skip
+    assert (
+        kernels.guide(
+            field.coefficients,
+            *field.cells,
+            float(field.origin[0]),
+            float(field.origin[1]),
+            field.resolution,
+            float(field.outside[1]),
+            5.0,
+            5.0,
+            1.0,
+            0.0,
+            lim.max_speed,
+            lim.max_turn_rate,
+            holonomic,
+        )[0]
+        > 0
+    )
 
 
 def test_observed_people_reads_present_slots_and_holds_the_unforecast() -> None:

@@ -27,8 +27,13 @@ def _reference(schema, low, high, robot, goal, people, forecast, forecast_rows, 
     px, py = pos.tolist()
     gx, gy = goal[0] - px, goal[1] - py
     vx, vy = velocity.tolist()
-    view["robot"][:] = [gx * c + gy * s, gx * -s + gy * c, vx * c + vy * s, vx * -s + vy * c,
-                        turn_rate]  # fmt: skip
+    view["robot"][:] = [
+        gx * c + gy * s,
+        gx * -s + gy * c,
+        vx * c + vy * s,
+        vx * -s + vy * c,
+        turn_rate,
+    ]
     d2 = [(x - px) * (x - px) + (y - py) * (y - py) for _, x, y, _, _, _, _ in people]
     order = sorted(range(len(people)), key=d2.__getitem__)[:K]
     rows = []
@@ -63,11 +68,15 @@ def _reference(schema, low, high, robot, goal, people, forecast, forecast_rows, 
 
 def _scene(rng, n_people, n_forecasts, probs, nan_rows, far):
     people = [
-        (int(r), *map(float, rng.uniform(-6, 6, 2) * (20 if far and r == 0 else 1)),
-         *map(float, rng.uniform(-2, 2, 2)), int(rng.integers(N_CLASSES)),
-         int(rng.integers(-1, N_ACTIONS)))
+        (
+            int(r),
+            *map(float, rng.uniform(-6, 6, 2) * (20 if far and r == 0 else 1)),
+            *map(float, rng.uniform(-2, 2, 2)),
+            int(rng.integers(N_CLASSES)),
+            int(rng.integers(-1, N_ACTIONS)),
+        )
         for r in rng.permutation(30)[:n_people]
-    ]  # fmt: skip
+    ]
     rows = np.array([p[0] for p in people[:n_forecasts]], dtype=np.int64)
     positions = rng.uniform(-8, 8, (len(rows), H, 2))
     positions[nan_rows[: len(rows)], 3] = np.nan
@@ -83,9 +92,13 @@ def test_compiled_builder_equals_the_reference(seed: int) -> None:
     builder = RobotObservation(schema)
     n_people = int(rng.integers(0, 9))
     people, robot, forecast, rows = _scene(
-        rng, n_people, int(rng.integers(0, n_people + 1)), bool(seed % 2),
-        rng.random(9) < 0.3, far=seed % 3 == 0,
-    )  # fmt: skip
+        rng,
+        n_people,
+        int(rng.integers(0, n_people + 1)),
+        bool(seed % 2),
+        rng.random(9) < 0.3,
+        far=seed % 3 == 0,
+    )
     if seed % 7 == 0:  # two people at the same distance: the earlier one comes first
         people.append((40, *people[0][1:]) if people else (40, 1.0, 1.0, 0.0, 0.0, 0, -1))
     ranges = rng.uniform(0, 6, R)  # above the 5 m bound: clipped
@@ -93,8 +106,12 @@ def test_compiled_builder_equals_the_reference(seed: int) -> None:
     use = forecast if len(rows) or seed % 5 else None
     obs, observed = builder.observe(None, None, 0, robot, goal, use, rows, ranges, people)
     flat = np.concatenate([obs[name] for name in schema.entries()])
-    low = np.concatenate([np.full(math.prod(sh), lo, np.float32) for lo, _, sh in schema.entries().values()])  # fmt: skip
-    high = np.concatenate([np.full(math.prod(sh), hi, np.float32) for _, hi, sh in schema.entries().values()])  # fmt: skip
+    low = np.concatenate(
+        [np.full(math.prod(sh), lo, np.float32) for lo, _, sh in schema.entries().values()]
+    )
+    high = np.concatenate(
+        [np.full(math.prod(sh), hi, np.float32) for _, hi, sh in schema.entries().values()]
+    )
     expected, d2, finite = _reference(schema, low, high, robot, goal, people, use, rows, ranges)
     assert flat.dtype == np.float32 and np.array_equal(flat, expected)
     assert np.array_equal(observed.people_d2, d2)

@@ -35,9 +35,14 @@ def test_list_json() -> None:
     assert models["tf-agent-action"]["params"] == 38530
     assert models["mtl-agent-action"]["predicts_actions"] is True
     assert models["cvm"] == {
-        "params": 0, "trainable": False, "predicts_trajectory": True, "predicts_actions": False,
-        "needs_actions": False, "needs_agent_class": False, "needs_future": False,
-    }  # fmt: skip
+        "params": 0,
+        "trainable": False,
+        "predicts_trajectory": True,
+        "predicts_actions": False,
+        "needs_actions": False,
+        "needs_agent_class": False,
+        "needs_future": False,
+    }
     assert len(models) == 13
 
 
@@ -50,9 +55,19 @@ def test_train_then_eval(csv_paths, tmp_path: Path) -> None:
     ckpt = tmp_path / "m.pt"
     log = tmp_path / "log.csv"
     out = run_json(
-        "train", "--model", "mtl-agent-action", "--data", str(csv_paths["labelled"]),
-        "--out", str(ckpt), "--epochs", "2", "--log", str(log), "--no-progress",
-    )  # fmt: skip
+        "train",
+        "--model",
+        "mtl-agent-action",
+        "--data",
+        str(csv_paths["labelled"]),
+        "--out",
+        str(ckpt),
+        "--epochs",
+        "2",
+        "--log",
+        str(log),
+        "--no-progress",
+    )
     assert out["model"] == "mtl-agent-action" and out["epochs_run"] == 2 and out["params"] == 45484
     assert ckpt.is_file() and len(log.read_text().splitlines()) == 3
     ev = run_json("eval", "--predictor", str(ckpt), "--data", str(csv_paths["labelled"]))
@@ -79,14 +94,19 @@ def test_cv_json_and_table(csv_paths) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["train", "--model", "tf-action", "--out", "x.pt", "--data", "unlabelled"], "action labels"),
+        (
+            ["train", "--model", "tf-action", "--out", "x.pt", "--data", "unlabelled"],
+            "action labels",
+        ),
         (["cv", "--models", "cvm", "--folds", "50", "--data", "unlabelled"], "too few"),
         (["eval", "--predictor", "nope", "--data", "unlabelled"], "unknown predictor"),
         (["eval", "--predictor", "missing.pt", "--data", "unlabelled"], "does not exist"),
-        (["train", "--model", "tf", "--out", "x.pt", "--epochs", "0", "--data", "unlabelled"],
-         "epochs"),
+        (
+            ["train", "--model", "tf", "--out", "x.pt", "--epochs", "0", "--data", "unlabelled"],
+            "epochs",
+        ),
     ],
-)  # fmt: skip
+)
 def test_errors_exit_2(csv_paths, tmp_path: Path, args: list[str], message: str) -> None:
     args = [str(csv_paths["unlabelled"]) if a == "unlabelled" else a for a in args]
     args = [str(tmp_path / a) if a.endswith(".pt") else a for a in args]

@@ -29,8 +29,12 @@ def test_accuracy_and_weighted_f1_hand_computed() -> None:
     # label 0: P 1/2 R 1/2 F1 .5; label 1: P 2/3 R 1 F1 .8; label 2: F1 0; supports 2, 2, 1
     assert weighted_f1(predicted, true) == pytest.approx((2 * 0.5 + 2 * 0.8) / 5)
     scores = per_label_scores(predicted, true)
-    assert scores[1] == {"precision": pytest.approx(2 / 3), "recall": 1.0, "f1": pytest.approx(0.8),
-                         "support": 2}  # fmt: skip
+    assert scores[1] == {
+        "precision": pytest.approx(2 / 3),
+        "recall": 1.0,
+        "f1": pytest.approx(0.8),
+        "support": 2,
+    }
     assert scores[2]["support"] == 1 and scores[2]["f1"] == 0.0
 
 

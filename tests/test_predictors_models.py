@@ -34,9 +34,15 @@ def test_parameter_counts_within_5_percent_of_paper(name: str) -> None:
 def test_parameter_counts_exact() -> None:
     counts = {name: parameter_count(name) for name in MODEL_SPECS}
     assert counts == {
-        "tf": 37690, "tf-agent": 38314, "tf-action": 37906, "tf-agent-action": 38530,
-        "act": 41890, "mtl-agent": 45268, "mtl-action": 44316, "mtl-agent-action": 45484,
-    }  # fmt: skip
+        "tf": 37690,
+        "tf-agent": 38314,
+        "tf-action": 37906,
+        "tf-agent-action": 38530,
+        "act": 41890,
+        "mtl-agent": 45268,
+        "mtl-action": 44316,
+        "mtl-agent-action": 45484,
+    }
 
 
 def test_registry_names() -> None:

@@ -166,8 +166,16 @@ def test_cross_validation_small(data) -> None:
     assert cvm["ade_mean"] == pytest.approx(0.0, abs=1e-12) and cvm["params"] == 0
     mtl = result["models"]["mtl-agent-action"]
     assert mtl["params"] == 45484 and len(mtl["per_fold"]) == 3
-    assert {"ade_mean", "ade_std", "fde_mean", "fde_std", "acc_mean", "acc_std", "f1_mean",
-            "f1_std"} <= set(mtl)  # fmt: skip
+    assert {
+        "ade_mean",
+        "ade_std",
+        "fde_mean",
+        "fde_std",
+        "acc_mean",
+        "acc_std",
+        "f1_mean",
+        "f1_std",
+    } <= set(mtl)
     again = cross_validate(data, ["mtl-agent-action"], cfg)["models"]["mtl-agent-action"]
     assert again["ade_mean"] == mtl["ade_mean"] and again["f1_mean"] == mtl["f1_mean"]
     table = format_table(result)

@@ -290,8 +290,14 @@ def test_human_model_is_validated(value: Any, phrase: str) -> None:
 
 
 def record(pred: str, episode: int, variant: str, **metrics: Any) -> dict[str, Any]:
-    return {"predictor": pred, "policy": "goal-seeker", "episode": episode, "status": "ok",
-            "variant": variant, "metrics": metrics}  # fmt: skip
+    return {
+        "predictor": pred,
+        "policy": "goal-seeker",
+        "episode": episode,
+        "status": "ok",
+        "variant": variant,
+        "metrics": metrics,
+    }
 
 
 def test_report_pairs_replay_and_reactive_collisions() -> None:
@@ -305,22 +311,33 @@ def test_report_pairs_replay_and_reactive_collisions() -> None:
             "policies": ["goal-seeker"],
             "n_episodes": 4,
             "variants": {"logged": {}, "react": {"human_model": "reactive"}},
-        }  # fmt: skip
+        }
     )
     replay = [(True, 1), (True, 0), (False, 0), (True, 0)]  # (collision, person→robot)
     reactive = [False, True, True, False]
     records = [
-        record("none", i, "logged", collision=c, n_collisions_person_into_robot=f,
-               human_deviation=0.0)  # fmt: skip
+        record(
+            "none", i, "logged", collision=c, n_collisions_person_into_robot=f, human_deviation=0.0
+        )
         for i, (c, f) in enumerate(replay)
-    ] + [record("none", i, "react", collision=c, human_deviation=0.1 * i)
-         for i, c in enumerate(reactive)]  # fmt: skip
+    ] + [
+        record("none", i, "react", collision=c, human_deviation=0.1 * i)
+        for i, c in enumerate(reactive)
+    ]
     (row,) = replay_vs_reactive(cfg, records)
     assert row == {
-        "predictor": "none", "policy": "goal-seeker", "replay": "logged", "reactive": "react",
-        "n_pairs": 4, "collisions_replay": 3, "collisions_reactive": 2, "n01": 1, "n10": 2,
-        "p_value": 1.0, "person_into_robot_replay": 1,
-    }  # fmt: skip
+        "predictor": "none",
+        "policy": "goal-seeker",
+        "replay": "logged",
+        "reactive": "react",
+        "n_pairs": 4,
+        "collisions_replay": 3,
+        "collisions_reactive": 2,
+        "n01": 1,
+        "n10": 2,
+        "p_value": 1.0,
+        "person_into_robot_replay": 1,
+    }
     lines = people_lines(cfg, summarise_records(cfg, records), records)
     assert "## People" in lines
     assert "| none | goal-seeker | 4 | 3 | 2 | 1 / 2 | 1 | 1 |" in lines
@@ -345,8 +362,13 @@ def test_bad_human_model_in_a_sweep_is_a_user_error(tmp_path) -> None:
 
     from thor_sim.cli.main import app
 
-    sweep = {"predictors": ["none"], "policies": ["goal-seeker"], "n_episodes": 1,
-             "gif": False, "variants": {"replay": {}, "people": {"human_model": "reactiv"}}}  # fmt: skip
+    sweep = {
+        "predictors": ["none"],
+        "policies": ["goal-seeker"],
+        "n_episodes": 1,
+        "gif": False,
+        "variants": {"replay": {}, "people": {"human_model": "reactiv"}},
+    }
     path = tmp_path / "sweep.yaml"
     path.write_text(yaml.safe_dump(sweep))
     out = tmp_path / "out"

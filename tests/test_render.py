@@ -257,9 +257,25 @@ def test_cli_render_gif_json(tmp_path: Path) -> None:
     out = tmp_path / "replay.gif"
     result = CliRunner().invoke(
         app,
-        ["data", "render", str(FIXTURE), "--out", str(out), "--recording", "0", "--duration", "1",
-         "--fps", "2", "--width", "320", "--layout", str(layout_path()), "--json"],
-    )  # fmt: skip
+        [
+            "data",
+            "render",
+            str(FIXTURE),
+            "--out",
+            str(out),
+            "--recording",
+            "0",
+            "--duration",
+            "1",
+            "--fps",
+            "2",
+            "--width",
+            "320",
+            "--layout",
+            str(layout_path()),
+            "--json",
+        ],
+    )
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary == {
@@ -289,9 +305,20 @@ def test_cli_render_png_with_layout_file(tmp_path: Path) -> None:
     out = tmp_path / "still.png"
     result = CliRunner().invoke(
         app,
-        ["data", "render", str(FIXTURE), "--out", str(out), "--layout", str(layout),
-         "--start", "2", "--width", "320"],
-    )  # fmt: skip
+        [
+            "data",
+            "render",
+            str(FIXTURE),
+            "--out",
+            str(out),
+            "--layout",
+            str(layout),
+            "--start",
+            "2",
+            "--width",
+            "320",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "wrote" in result.stdout
     assert iio.imread(out).shape[:2] == (368, 320)

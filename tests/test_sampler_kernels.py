@@ -83,7 +83,7 @@ def test_compiled_rollout_and_points_equal_numpy():
             lim.max_acceleration,
             lim.max_angular_acceleration,
             12,
-        ),  # fmt: skip
+        ),
         unicycle_rollout(speed, turn, 0.7, -0.4, lim),
     )
     for ranges in (rng.uniform(0.3, 5.0, 16), np.full(16, 5.0), np.array([1.0, 1.1, 5.0, 0.4])):

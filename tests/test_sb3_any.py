@@ -114,25 +114,42 @@ def test_plain_dict_zip_evaluates_from_the_command_line(models):
     result = runner.invoke(
         app,
         [
-            "policy", "eval", "--policy", str(out), "--episodes", "1", "--predictor", "none",
-            "--env", "time_limit=2.0", "--json",
+            "policy",
+            "eval",
+            "--policy",
+            str(out),
+            "--episodes",
+            "1",
+            "--predictor",
+            "none",
+            "--env",
+            "time_limit=2.0",
+            "--json",
         ],
-    )  # fmt: skip
+    )
     assert result.exit_code == 0, result.output + result.stderr
     assert json.loads(result.stdout)["n_episodes"] == 1
 
 
 def test_mismatched_dict_entry_is_named(models):
     out, _ = models("ppo", False)
-    with pytest.raises(PolicyFileError, match=r"observation entry 'ranges' has shape \(8,\) in the model but \(16,\) in this env"):  # fmt: skip
+    with pytest.raises(
+        PolicyFileError,
+        match=r"observation entry 'ranges' has shape \(8,\) in the model but \(16,\) in this env",
+    ):
         get_policy(out, env_config=_env(n_rays=16).config)
-    with pytest.raises(PolicyFileError, match=r"observation entry 'ranges' high is 5.0 in the model but 7.0"):  # fmt: skip
+    with pytest.raises(
+        PolicyFileError, match=r"observation entry 'ranges' high is 5.0 in the model but 7.0"
+    ):
         get_policy(out, env_config=_env(ray_range=7.0).config)
 
 
 def test_mismatched_flat_model_names_the_entry(models):
     out, _ = models("td3", True)
-    with pytest.raises(PolicyFileError, match=r"high\[\d+\] is 5.0 in the model but 7.0 in this env \(observation entry 'ranges'"):  # fmt: skip
+    with pytest.raises(
+        PolicyFileError,
+        match=r"high\[\d+\] is 5.0 in the model but 7.0 in this env \(observation entry 'ranges'",
+    ):
         get_policy(out / "model.zip", env_config=_env(ray_range=7.0).config)
     with pytest.raises(PolicyFileError, match=r"flat Box of shape \(454,\).*\(892,\).*n_people=4"):
         get_policy(out / "model.zip", env_config=_env(n_people=4).config)
@@ -161,7 +178,9 @@ def test_dqn_is_refused_with_a_clear_message(tmp_path):
     model.learn(16)
     (tmp_path / "dqn").mkdir()
     model.save(tmp_path / "dqn" / "model.zip")
-    with pytest.raises(PolicyFileError, match=r"action_space is Discrete\(3\).*no discretising wrapper"):  # fmt: skip
+    with pytest.raises(
+        PolicyFileError, match=r"action_space is Discrete\(3\).*no discretising wrapper"
+    ):
         get_policy(tmp_path / "dqn", env_config=_env().config)
 
 

@@ -344,8 +344,10 @@ def test_huge_value_gives_a_short_error_line(tmp_path: Path) -> None:
 def test_far_metre_data_is_not_called_millimetres(tmp_path: Path) -> None:
     # a walker 1 km from the origin, in metres (the message said "looks like millimetres")
     rows = ["Time,frame_id,x,y,z,ag_id,data_label"]
-    rows += [f"{0.4 * k:.1f},{40 * k},{1000 + 0.4 * k:.1f},2.0,1.7,Helmet_1,Visitors-Alone"
-             for k in range(12)]  # fmt: skip
+    rows += [
+        f"{0.4 * k:.1f},{40 * k},{1000 + 0.4 * k:.1f},2.0,1.7,Helmet_1,Visitors-Alone"
+        for k in range(12)
+    ]
     path = tmp_path / "THOR-Magni_120522_SC3A_R1.csv"
     path.write_text("\n".join(rows) + "\n")
     with pytest.raises(DataError) as info:
@@ -388,8 +390,15 @@ def test_documented_limits_are_the_module_values() -> None:
     from thor_sim import limits
 
     doc = (REPO / "docs" / "formats-maps.md").read_text().replace(",", "")
-    for name in ("MAX_MAP_PIXELS", "MIN_MAP_RESOLUTION", "MAX_LAYOUT_SIDE", "MAX_LAYOUT_AREA",
-                 "MAX_OBSTACLES", "MAX_POLYGON_VERTICES", "MAX_STATIONS"):  # fmt: skip
+    for name in (
+        "MAX_MAP_PIXELS",
+        "MIN_MAP_RESOLUTION",
+        "MAX_LAYOUT_SIDE",
+        "MAX_LAYOUT_AREA",
+        "MAX_OBSTACLES",
+        "MAX_POLYGON_VERTICES",
+        "MAX_STATIONS",
+    ):
         value = getattr(limits, name)
         text = str(value) if isinstance(value, int) else f"{value:g}"
         assert f"| `{name}` | {text} |" in doc, name

@@ -56,8 +56,9 @@ def test_ray_caster_matches_the_vectorised_reference() -> None:
         # numpy's matrix products may round differently (fused multiply-adds): 1e-12 m.
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
         assert np.array_equal(got == 5.0, expected == 5.0)  # the same rays hit
-        assert np.array_equal(cast_rays(origin, angles + heading, walls.edge_starts,
-                                        walls.ray_terms, 5.0), got)  # fmt: skip
+        assert np.array_equal(
+            cast_rays(origin, angles + heading, walls.edge_starts, walls.ray_terms, 5.0), got
+        )
 
 
 def test_ray_distances_in_a_box_by_hand() -> None:

@@ -72,8 +72,15 @@ def test_six_paired_episodes_known_outcomes():
     cell_col = [True, False, False, False, True, False]
     ref_records = {i: rec("none", i, collision=c, time_to_goal=None) for i, c in enumerate(ref_col)}
     cell_records = {i: rec("oracle", i, collision=c) for i, c in enumerate(cell_col)}
-    c = compare(cell_records, ref_records, cell=("oracle", "g", ""), reference=("none", "g", ""),
-                metric="collision", n_episodes=6, sweep_seed=0)  # fmt: skip
+    c = compare(
+        cell_records,
+        ref_records,
+        cell=("oracle", "g", ""),
+        reference=("none", "g", ""),
+        metric="collision",
+        n_episodes=6,
+        sweep_seed=0,
+    )
     assert (c.n_pairs, c.n_excluded, c.n01, c.n10) == (6, 0, 1, 3)
     assert c.mean_difference == pytest.approx(-2 / 6)
     assert c.mean_cell == pytest.approx(2 / 6) and c.mean_reference == pytest.approx(4 / 6)
@@ -81,19 +88,34 @@ def test_six_paired_episodes_known_outcomes():
     # (1.95996·√(2/3) + 0.84162·√(2/3 − 1/9))² / (1/9) = 44.66 → 45 pairs
     assert c.pairs_needed == 45 and c.row()["pairs_needed"] == 45
     assert -1.0 <= c.ci_low <= c.mean_difference <= c.ci_high <= 0.5
-    again = compare(cell_records, ref_records, cell=("oracle", "g", ""),
-                    reference=("none", "g", ""), metric="collision", n_episodes=6, sweep_seed=0)  # fmt: skip
+    again = compare(
+        cell_records,
+        ref_records,
+        cell=("oracle", "g", ""),
+        reference=("none", "g", ""),
+        metric="collision",
+        n_episodes=6,
+        sweep_seed=0,
+    )
     assert (again.ci_low, again.ci_high) == (c.ci_low, c.ci_high)  # seeded
 
 
 def test_identical_cells_give_zero_and_p_one_without_warnings():
-    records = {i: rec("none", i, collision=bool(i % 2), min_distance_to_human=0.1 * i)
-               for i in range(6)}  # fmt: skip
+    records = {
+        i: rec("none", i, collision=bool(i % 2), min_distance_to_human=0.1 * i) for i in range(6)
+    }
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         for metric in ("collision", "min_distance_to_human"):
-            c = compare(records, records, cell=("a", "g", ""), reference=("b", "g", ""),
-                        metric=metric, n_episodes=6, sweep_seed=0)  # fmt: skip
+            c = compare(
+                records,
+                records,
+                cell=("a", "g", ""),
+                reference=("b", "g", ""),
+                metric=metric,
+                n_episodes=6,
+                sweep_seed=0,
+            )
             assert (c.mean_difference, c.ci_low, c.ci_high) == (0.0, 0.0, 0.0)
             if metric == "collision":
                 assert (c.n01, c.n10, c.p_value) == (0, 0, 1.0)
@@ -103,17 +125,39 @@ def test_identical_cells_give_zero_and_p_one_without_warnings():
 
 
 def test_excluded_pairs_and_undefined_metrics():
-    ref = {0: rec("none", 0, time_to_goal=10.0), 1: rec("none", 1, time_to_goal=None),
-           2: rec("none", 2, status="error"), 3: rec("none", 3, time_to_goal=12.0)}  # fmt: skip
-    cell = {0: rec("oracle", 0, time_to_goal=8.0), 1: rec("oracle", 1, time_to_goal=7.0),
-            2: rec("oracle", 2, time_to_goal=7.0), 3: rec("oracle", 3, time_to_goal=11.0)}  # fmt: skip
-    c = compare(cell, ref, cell=("oracle", "g", ""), reference=("none", "g", ""),
-                metric="time_to_goal", n_episodes=5, sweep_seed=1)  # fmt: skip
+    ref = {
+        0: rec("none", 0, time_to_goal=10.0),
+        1: rec("none", 1, time_to_goal=None),
+        2: rec("none", 2, status="error"),
+        3: rec("none", 3, time_to_goal=12.0),
+    }
+    cell = {
+        0: rec("oracle", 0, time_to_goal=8.0),
+        1: rec("oracle", 1, time_to_goal=7.0),
+        2: rec("oracle", 2, time_to_goal=7.0),
+        3: rec("oracle", 3, time_to_goal=11.0),
+    }
+    c = compare(
+        cell,
+        ref,
+        cell=("oracle", "g", ""),
+        reference=("none", "g", ""),
+        metric="time_to_goal",
+        n_episodes=5,
+        sweep_seed=1,
+    )
     assert (c.n_pairs, c.n_excluded) == (2, 3)  # episode 4 missing on both sides
     assert c.mean_difference == pytest.approx(-1.5)
     assert (c.ci_low, c.ci_high) == (-2.0, -1.0)  # 2 pairs: resample means in {-2, -1.5, -1}
-    empty = compare({}, {}, cell=("oracle", "g", ""), reference=("none", "g", ""),
-                    metric="collision", n_episodes=3, sweep_seed=1)  # fmt: skip
+    empty = compare(
+        {},
+        {},
+        cell=("oracle", "g", ""),
+        reference=("none", "g", ""),
+        metric="collision",
+        n_episodes=3,
+        sweep_seed=1,
+    )
     assert (empty.n_pairs, empty.mean_difference, empty.p_value) == (0, None, None)
     assert empty.row()["mean_difference"] == ""
 
@@ -138,8 +182,13 @@ def test_paired_comparisons_default_and_named_reference_with_holm():
 def test_reference_parsing_and_errors():
     cfg = parse_sweep({**BASE, "reference": "oracle/goal-seeker"})
     assert cfg.reference_of(("none", "goal-seeker", "")) == ("oracle", "goal-seeker", "")
-    cfg = parse_sweep({**BASE, "variants": {"replay": {}, "fast": {"max_speed": 1.5}},
-                       "reference": "none/goal-seeker/replay"})  # fmt: skip
+    cfg = parse_sweep(
+        {
+            **BASE,
+            "variants": {"replay": {}, "fast": {"max_speed": 1.5}},
+            "reference": "none/goal-seeker/replay",
+        }
+    )
     assert cfg.reference_of(("oracle", "goal-seeker", "fast")) == ("none", "goal-seeker", "replay")
     cfg = parse_sweep({**BASE, "reference": {"predictor": "oracle"}})
     assert cfg.reference_of(("none", "goal-seeker", "")) == ("oracle", "goal-seeker", "")
@@ -160,9 +209,14 @@ def test_reference_parsing_and_errors():
 def test_list_of_references_and_variant_only_reference():
     """``reference: [none, {variant: replay}]``: every cell against the none predictor of
     its policy and variant, and against its own predictor and policy under replay."""
-    cfg = parse_sweep({**BASE, "predictors": ["none", "cvm"],
-                       "variants": {"replay": {}, "reactive": {"human_model": "reactive"}},
-                       "reference": ["none", {"variant": "replay"}]})  # fmt: skip
+    cfg = parse_sweep(
+        {
+            **BASE,
+            "predictors": ["none", "cvm"],
+            "variants": {"replay": {}, "reactive": {"human_model": "reactive"}},
+            "reference": ["none", {"variant": "replay"}],
+        }
+    )
     assert cfg.references_of(("cvm", "goal-seeker", "reactive")) == [
         ("none", "goal-seeker", "reactive"),
         ("cvm", "goal-seeker", "replay"),
@@ -189,8 +243,14 @@ def test_list_of_references_and_variant_only_reference():
 
 
 def test_variants_axis_tasks_and_validation():
-    cfg = parse_sweep({**BASE, "n_episodes": 2, "env": {"time_limit": 8.0},
-                       "variants": {"replay": {}, "fast": {"max_speed": 1.5}}})  # fmt: skip
+    cfg = parse_sweep(
+        {
+            **BASE,
+            "n_episodes": 2,
+            "env": {"time_limit": 8.0},
+            "variants": {"replay": {}, "fast": {"max_speed": 1.5}},
+        }
+    )
     tasks = cfg.tasks()
     assert cfg.n_tasks == len(tasks) == 8
     assert [t.key for t in tasks[:4]] == [
@@ -232,31 +292,55 @@ def test_variant_fingerprints():
 
 
 def test_variant_summary_rows_and_paired_across_variants():
-    cfg = parse_sweep({**BASE, "predictors": ["none"], "n_episodes": 2,
-                       "variants": {"replay": {}, "fast": {"max_speed": 1.5}},
-                       "reference": "none/goal-seeker/replay"})  # fmt: skip
-    records = [rec("none", i, variant=v, collision=(v == "fast")) for v in ("replay", "fast")
-               for i in range(2)]  # fmt: skip
+    cfg = parse_sweep(
+        {
+            **BASE,
+            "predictors": ["none"],
+            "n_episodes": 2,
+            "variants": {"replay": {}, "fast": {"max_speed": 1.5}},
+            "reference": "none/goal-seeker/replay",
+        }
+    )
+    records = [
+        rec("none", i, variant=v, collision=(v == "fast"))
+        for v in ("replay", "fast")
+        for i in range(2)
+    ]
     rows = summarise_records(cfg, records)
     assert [(r["variant"], r["metrics"]["collision"]["mean"]) for r in rows] == [
-        ("replay", 0.0), ("fast", 1.0)]  # fmt: skip
+        ("replay", 0.0),
+        ("fast", 1.0),
+    ]
     (c,) = paired_comparisons(cfg, records, metrics=("collision",))
     assert (c.cell, c.reference, c.n01, c.n10) == (
-        ("none", "goal-seeker", "fast"), ("none", "goal-seeker", "replay"), 2, 0)  # fmt: skip
+        ("none", "goal-seeker", "fast"),
+        ("none", "goal-seeker", "replay"),
+        2,
+        0,
+    )
     assert "variant" not in summarise_records(parse_sweep(BASE), [])[0]
 
 
 def test_by_action_is_weighted_by_forecasts():
     eps = [
-        {"prediction_by_action": {"Walk": {"ade": 1.0, "fde": 2.0, "n": 1}},
-         "min_distance_by_action": {"Walk": 0.5}, "collisions_by_action": {"Walk": 1},
-         "near_misses_by_action": {}, "prediction_by_agent_class": {},
-         "min_distance_by_agent_class": {"Carrier-Box": 0.5}},
-        {"prediction_by_action": {"Walk": {"ade": 0.2, "fde": 0.5, "n": 3},
-                                  "WalkBox": {"ade": 0.4, "fde": 0.8, "n": 2}},
-         "min_distance_by_action": {"Walk": 0.1, "WalkBox": 0.3},
-         "collisions_by_action": {}, "near_misses_by_action": {"Walk": 2, "unlabelled": 1}},
-    ]  # fmt: skip
+        {
+            "prediction_by_action": {"Walk": {"ade": 1.0, "fde": 2.0, "n": 1}},
+            "min_distance_by_action": {"Walk": 0.5},
+            "collisions_by_action": {"Walk": 1},
+            "near_misses_by_action": {},
+            "prediction_by_agent_class": {},
+            "min_distance_by_agent_class": {"Carrier-Box": 0.5},
+        },
+        {
+            "prediction_by_action": {
+                "Walk": {"ade": 0.2, "fde": 0.5, "n": 3},
+                "WalkBox": {"ade": 0.4, "fde": 0.8, "n": 2},
+            },
+            "min_distance_by_action": {"Walk": 0.1, "WalkBox": 0.3},
+            "collisions_by_action": {},
+            "near_misses_by_action": {"Walk": 2, "unlabelled": 1},
+        },
+    ]
     rows = {(r["group"], r["label"]): r for r in cell_by_label(eps)}
     walk = rows[("action", "Walk")]
     assert walk["n_forecasts"] == 4
@@ -301,7 +385,11 @@ def test_report_writes_paired_by_action_and_n_columns(tmp_path, monkeypatch):
         paired = {r["metric"]: r for r in csv.DictReader(fh)}
     col = paired["collision"]
     assert (col["predictor"], col["reference_predictor"], col["n01"], col["n10"]) == (
-        "oracle", "none", "0", "3")  # fmt: skip
+        "oracle",
+        "none",
+        "0",
+        "3",
+    )
     assert float(col["p_value"]) == pytest.approx(0.25) and col["variant"] == ""
     assert paired["time_to_goal"]["n_pairs"] == "4" and paired["time_to_goal"]["n_excluded"] == "2"
     with (tmp_path / "by_action.csv").open() as fh:

@@ -29,8 +29,21 @@ MPC = ("cvm", "predictive-mpc", "")
 NONE = ("none", "predictive-mpc", "")
 
 
-def comp(metric="collision", *, cell=MPC, reference=NONE, n=100, excluded=0, diff=0.0,
-         low=0.0, high=0.0, n01=None, n10=None, p=None, holm=None) -> Comparison:  # fmt: skip
+def comp(
+    metric="collision",
+    *,
+    cell=MPC,
+    reference=NONE,
+    n=100,
+    excluded=0,
+    diff=0.0,
+    low=0.0,
+    high=0.0,
+    n01=None,
+    n10=None,
+    p=None,
+    holm=None,
+) -> Comparison:
     """A comparison as paired_comparisons returns it, with hand-chosen figures."""
     return Comparison(
         cell=cell,
@@ -99,8 +112,17 @@ def test_nominally_safer_and_worse_not_after_holm():
 def test_inconclusive_names_the_pairs_needed():
     # p01 = 0.09, p10 = 0.16: (1.95996·0.5 + 0.84162·√(0.25 − 0.0049))² / 0.0049 = 398.1
     # → 399 (paired.csv's pairs_needed); exact McNemar 2·P(Bin(25, ½) ≤ 9) = 0.2295.
-    c = comp(cell=("tf-agent-action", "predictive-mpc", ""), reference=MPC, diff=-0.07,
-             low=-0.15, high=0.01, n01=9, n10=16, p=0.2295229434967041, holm=1.0)  # fmt: skip
+    c = comp(
+        cell=("tf-agent-action", "predictive-mpc", ""),
+        reference=MPC,
+        diff=-0.07,
+        low=-0.15,
+        high=0.01,
+        n01=9,
+        n10=16,
+        p=0.2295229434967041,
+        holm=1.0,
+    )
     assert c.pairs_needed == 399
     assert decide(c).text == (
         "tf-agent-action vs cvm, predictive-mpc: inconclusive — collision −0.07 [−0.15, +0.01], "
@@ -132,8 +154,9 @@ def test_no_discordant_pairs_balanced_pairs_and_too_few_pairs_cannot_be_estimate
 
 
 def test_failed_episodes_no_pairs_and_refusals():
-    v = decide(comp(n=95, excluded=5, diff=-0.2, low=-0.3, high=-0.1, n01=1, n10=20,
-                    p=2e-5, holm=1e-4))  # fmt: skip
+    v = decide(
+        comp(n=95, excluded=5, diff=-0.2, low=-0.3, high=-0.1, n01=1, n10=20, p=2e-5, holm=1e-4)
+    )
     assert v.detail == (
         "collision −0.20 [−0.30, −0.10], Holm p = 1e-4; 95 pairs, 5 left out (a failed episode)"
     )
@@ -159,21 +182,37 @@ def test_names_numbers_and_p_values():
     assert interval(-0.004, -0.011, 0.003) == "0.00 [−0.01, 0.00]"  # never "−0.00"
     assert interval(0.08, 0.01, 0.15, " m") == "+0.08 [+0.01, +0.15] m"
     got = [p_text("p", p) for p in (1.0, 0.14, 0.0498, 0.0501, 0.001, 9.54e-5, 2e-4, 0.0)]
-    assert got == ["p = 1", "p = 0.14", "p = 0.0498", "p = 0.05", "p = 0.001", "p = 9.5e-5",
-                   "p = 2e-4", "p < 1e-300"]  # fmt: skip
+    assert got == [
+        "p = 1",
+        "p = 0.14",
+        "p = 0.0498",
+        "p = 0.05",
+        "p = 0.001",
+        "p = 9.5e-5",
+        "p = 2e-4",
+        "p < 1e-300",
+    ]
 
 
 def test_verdicts_from_records_use_holm_over_the_sweep():
     """Hand-built records through paired_comparisons: 10 episodes; cvm never collides where
     none always does (n10 = 10, p = 2·½¹⁰); oracle collides with none (no discordant pair).
     Holm over 4 tests (collision and success of each): 4 · 0.001953 = 0.0078."""
-    cfg = parse_sweep({"predictors": ["none", "cvm", "oracle"], "policies": ["goal-seeker"],
-                       "n_episodes": 10})  # fmt: skip
+    cfg = parse_sweep(
+        {"predictors": ["none", "cvm", "oracle"], "policies": ["goal-seeker"], "n_episodes": 10}
+    )
     records = []
     for i in range(10):
         for pred, hit in (("none", True), ("cvm", False), ("oracle", True)):
-            records.append({"predictor": pred, "policy": "goal-seeker", "episode": i,
-                            "status": "ok", "metrics": {"collision": hit, "success": not hit}})  # fmt: skip
+            records.append(
+                {
+                    "predictor": pred,
+                    "policy": "goal-seeker",
+                    "episode": i,
+                    "status": "ok",
+                    "metrics": {"collision": hit, "success": not hit},
+                }
+            )
     out = paired_comparisons(cfg, records, metrics=("collision", "success"))
     assert [c.p_holm for c in out] == pytest.approx([0.0078125, 0.0078125, 1.0, 1.0])
     assert [v.text for v in verdicts(out)] == [
@@ -208,9 +247,17 @@ def fake_episode(env_config, policy_spec, seed, episode_options=None, *, policy_
 def sweep_file(tmp_path, monkeypatch):
     monkeypatch.setattr(backends_mod, "run_episode", fake_episode)
     path = tmp_path / "sweep.yaml"
-    path.write_text(yaml.safe_dump({"predictors": ["none", "cvm", "oracle"],
-                                    "policies": ["goal-seeker"], "n_episodes": N,
-                                    "env": {"time_limit": 8.0}, "gif": False}))  # fmt: skip
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "predictors": ["none", "cvm", "oracle"],
+                "policies": ["goal-seeker"],
+                "n_episodes": N,
+                "env": {"time_limit": 8.0},
+                "gif": False,
+            }
+        )
+    )
     return path
 
 
@@ -306,8 +353,13 @@ def _result(names, metrics=("collision", "success", "min_distance_to_human"), va
     agg = {"mean": 0.57, "ci_low": 0.39, "ci_high": 0.74, "n": 100}
     rows = []
     for pred in names:
-        row = {"predictor": pred, "policy": "predictive-mpc", "n_episodes": 100,
-               "n_errors": 0, "metrics": {m: agg for m in metrics}}  # fmt: skip
+        row = {
+            "predictor": pred,
+            "policy": "predictive-mpc",
+            "n_episodes": 100,
+            "n_errors": 0,
+            "metrics": {m: agg for m in metrics},
+        }
         if variant:
             row["variant"] = variant
         rows.append(row)
@@ -321,8 +373,9 @@ def test_long_plugin_names_and_variants_never_cut_a_number(capsys, width, layout
     from thor_sim.cli.sweep_console import choose_layout, print_summary
 
     names = ["cvm", "lab_predictor:DampedVelocityWithAVeryLongName"]
-    result = _result(names, metrics=("collision", "success", "min_distance_to_human", "ade"),
-                     variant="reactive")  # fmt: skip
+    result = _result(
+        names, metrics=("collision", "success", "min_distance_to_human", "ade"), variant="reactive"
+    )
     assert choose_layout(result, "t", width) == layout
     print_summary(result, title="t", width=width)
     text = capsys.readouterr().out

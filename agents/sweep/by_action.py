@@ -66,9 +66,18 @@ def cell_by_label(metric_dicts: Sequence[Mapping[str, Any]]) -> list[dict[str, A
         def entry(label: str, acc: dict[str, dict[str, Any]] = acc) -> dict[str, Any]:
             return acc.setdefault(
                 label,
-                {"n": 0, "ade_sum": 0.0, "fde_sum": 0.0, "mins": [], "collisions": 0,
-                 "near_misses": 0, "dev_n": 0, "dev_sum": 0.0, "disturbed": 0},
-            )  # fmt: skip
+                {
+                    "n": 0,
+                    "ade_sum": 0.0,
+                    "fde_sum": 0.0,
+                    "mins": [],
+                    "collisions": 0,
+                    "near_misses": 0,
+                    "dev_n": 0,
+                    "dev_sum": 0.0,
+                    "disturbed": 0,
+                },
+            )
 
         for m in metric_dicts:
             for label, v in _dict(m, pred_key).items():

@@ -269,9 +269,13 @@ def compare(
     )
     if n == 0:
         return Comparison(
-            **base, mean_cell=None, mean_reference=None, mean_difference=None,
-            ci_low=None, ci_high=None,
-        )  # fmt: skip
+            **base,
+            mean_cell=None,
+            mean_reference=None,
+            mean_difference=None,
+            ci_low=None,
+            ci_high=None,
+        )
     arr = np.array(pairs)
     diff = arr[:, 0] - arr[:, 1]
     low, high = paired_bootstrap_ci(diff, seed=comparison_seed(sweep_seed, cell, reference, metric))

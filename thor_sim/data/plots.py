@@ -44,16 +44,25 @@ def stats_figure(tracklets: TrackletSet, *, title: str = "", dt: float | None = 
     names = list(speeds)
     if names:
         boxes = ax_speed.boxplot(
-            [speeds[n] for n in names], whis=(5, 95), showfliers=False, patch_artist=True,
-            medianprops={"color": "black"}, widths=0.6,
-        )  # fmt: skip
+            [speeds[n] for n in names],
+            whis=(5, 95),
+            showfliers=False,
+            patch_artist=True,
+            medianprops={"color": "black"},
+            widths=0.6,
+        )
         for patch, name in zip(boxes["boxes"], names, strict=True):
             patch.set_facecolor(_action_color(name))
         means = [float(np.mean(speeds[n])) for n in names]
         ax_speed.plot(
-            np.arange(1, len(names) + 1), means, "o", color="white", markeredgecolor="black",
-            markersize=5, label="mean",
-        )  # fmt: skip
+            np.arange(1, len(names) + 1),
+            means,
+            "o",
+            color="white",
+            markeredgecolor="black",
+            markersize=5,
+            label="mean",
+        )
         labels = [f"{n}\n(n={speeds[n].size})" for n in names]
         ax_speed.set_xticks(np.arange(1, len(names) + 1), labels, fontsize=8)
         ax_speed.legend(loc="upper right", fontsize=8)

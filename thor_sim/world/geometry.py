@@ -296,6 +296,15 @@ class RayCaster:
     def cast_into(self, x: float, y: float, heading: float, out: np.ndarray) -> None:
         """:meth:`cast` from ``(x, y)`` [m] into ``out`` (R,) (float64 or float32)."""
         cast_fan(
-            x, y, self.angles, heading, self._nx, self._ny, self._offset, self._sx, self._sy,
-            self.max_range, out,
-        )  # fmt: skip
+            x,
+            y,
+            self.angles,
+            heading,
+            self._nx,
+            self._ny,
+            self._offset,
+            self._sx,
+            self._sy,
+            self.max_range,
+            out,
+        )

@@ -80,8 +80,10 @@ def occupancy(
     if (~inside).any():
         logger.warning(
             "%s: %d tracked samples lie outside layout %r and are not counted",
-            recording.name, int((~inside).sum()), layout.name,
-        )  # fmt: skip
+            recording.name,
+            int((~inside).sum()),
+            layout.name,
+        )
     counts = np.zeros((ny, nx), dtype=np.int64)
     np.add.at(counts, (iy[inside], ix[inside]), 1)
     return Occupancy(
@@ -145,10 +147,18 @@ def occupancy_figure(
     positive = occ.seconds[occ.seconds > 0]
     if positive.size:
         image = ax.imshow(
-            data, origin="lower", extent=occ.extent, interpolation="nearest", zorder=1.5,
-            norm=LogNorm(vmin=float(positive.min()), vmax=max(float(positive.max()), float(positive.min()) * 1.01)),
-            cmap="viridis", alpha=0.9,
-        )  # fmt: skip
+            data,
+            origin="lower",
+            extent=occ.extent,
+            interpolation="nearest",
+            zorder=1.5,
+            norm=LogNorm(
+                vmin=float(positive.min()),
+                vmax=max(float(positive.max()), float(positive.min()) * 1.01),
+            ),
+            cmap="viridis",
+            alpha=0.9,
+        )
         bar = fig.colorbar(image, cax=fig.add_axes((0.86, 0.1, 0.025, 0.8)))
         bar.set_label(f"person-seconds per {occ.cell:g} m cell (log scale)", fontsize=8)
         bar.ax.tick_params(labelsize=7, which="both")

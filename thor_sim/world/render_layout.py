@@ -31,22 +31,38 @@ def draw_layout(ax: Any, layout: Layout) -> None:
         x0, y0, x1, y1 = area.bounds
         ax.add_patch(
             Rectangle(
-                (x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="#777777", linestyle="--",
+                (x0, y0),
+                x1 - x0,
+                y1 - y0,
+                fill=False,
+                edgecolor="#777777",
+                linestyle="--",
                 linewidth=1.0,
             )
-        )  # fmt: skip
+        )
         ax.text(x0, y1, area.name, fontsize=6, color="#555555", ha="left", va="bottom")
     for obstacle in layout.obstacles:
         ax.add_patch(
             Polygon(
-                np.asarray(obstacle.polygon), closed=True, facecolor="#8d8d8d",
-                edgecolor="#3a3a3a", linewidth=1.0, zorder=2,
+                np.asarray(obstacle.polygon),
+                closed=True,
+                facecolor="#8d8d8d",
+                edgecolor="#3a3a3a",
+                linewidth=1.0,
+                zorder=2,
             )
-        )  # fmt: skip
+        )
     for station in layout.stations:
         marker, color = station_style(station.kind)
         x, y = np.asarray(station.position, dtype=float)
         ax.plot(
-            [x], [y], marker=marker, color=color, markersize=9, markeredgecolor="black",
-            markeredgewidth=0.5, linestyle="none", zorder=3,
-        )  # fmt: skip
+            [x],
+            [y],
+            marker=marker,
+            color=color,
+            markersize=9,
+            markeredgecolor="black",
+            markeredgewidth=0.5,
+            linestyle="none",
+            zorder=3,
+        )

@@ -16,22 +16,55 @@ from thor_sim.data.vocab import ACTIONS
 from thor_sim.world.layout import Layout
 
 _TAB20: Final[tuple[str, ...]] = (
-    "#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#d62728",
-    "#ff9896", "#9467bd", "#c5b0d5", "#8c564b", "#c49c94", "#e377c2", "#f7b6d2",
-)  # fmt: skip
+    "#1f77b4",
+    "#aec7e8",
+    "#ff7f0e",
+    "#ffbb78",
+    "#2ca02c",
+    "#98df8a",
+    "#d62728",
+    "#ff9896",
+    "#9467bd",
+    "#c5b0d5",
+    "#8c564b",
+    "#c49c94",
+    "#e377c2",
+    "#f7b6d2",
+)
 ACTION_COLORS: Final[tuple[str, ...]] = _TAB20[: len(ACTIONS)]
 """A colour per action index (``ACTIONS`` order), for plots that colour by action."""
 NO_ACTION_COLOR: Final[str] = "#9e9e9e"
 """The colour of "no action label" in those plots."""
 PERSON_COLORS: Final[tuple[str, ...]] = (
-    "#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#bcbd22", "#393b79", "#e7ba52",
-    "#637939", "#7b4173",
-)  # fmt: skip
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#9467bd",
+    "#8c564b",
+    "#bcbd22",
+    "#393b79",
+    "#e7ba52",
+    "#637939",
+    "#7b4173",
+)
 """Face colour of a person in frames, by recording row (cycling): who it is. Chosen apart
 from the robot (near black), goal (red), plan (teal) and contact (magenta) colours."""
 ACTION_MARKERS: Final[tuple[str, ...]] = (
-    "o", "^", "s", "v", "<", "D", ">", "p", "*", "h", "P", "X", "d", "8",
-)  # fmt: skip
+    "o",
+    "^",
+    "s",
+    "v",
+    "<",
+    "D",
+    ">",
+    "p",
+    "*",
+    "h",
+    "P",
+    "X",
+    "d",
+    "8",
+)
 """Marker drawn on a person per action index (``ACTIONS`` order): what they do."""
 MARKER_COLOR: Final[str] = "#ffffff"
 """Face colour of the action marker on a person."""

@@ -292,9 +292,17 @@ class RobotMixin:
         code, reach = self._code, self._robot_reach
         k = code >> 1
         n = _measure_people(
-            self._pos, k, bool(code & 1), self._alpha, self._present_rows, x, y, reach,
-            self._min_surface, self._touch_rows,
-        )  # fmt: skip
+            self._pos,
+            k,
+            bool(code & 1),
+            self._alpha,
+            self._present_rows,
+            x,
+            y,
+            reach,
+            self._min_surface,
+            self._touch_rows,
+        )
         if n == 0 and not previous:
             return
         touching = set(self._touch_rows[:n].tolist())

@@ -164,9 +164,15 @@ class BoundaryGrid:
         self, starts: np.ndarray, ends: np.ndarray, cell: float = 0.5, margin: float = 2.0
     ) -> None:
         segs = [
-            (float(sx), float(sy), float(ex - sx), float(ey - sy), max(float((ex - sx) ** 2 + (ey - sy) ** 2), 1e-18))
+            (
+                float(sx),
+                float(sy),
+                float(ex - sx),
+                float(ey - sy),
+                max(float((ex - sx) ** 2 + (ey - sy) ** 2), 1e-18),
+            )
             for (sx, sy), (ex, ey) in zip(starts.tolist(), ends.tolist(), strict=True)
-        ]  # fmt: skip
+        ]
         self._all = segs
         self.cell = float(cell)
         if not segs:
@@ -284,10 +290,19 @@ class Surroundings:
 
 
 def _pair_force(
-    x: float, y: float, vx: float, vy: float,
-    ox: float, oy: float, ovx: float, ovy: float,
-    dist: float, offset: float, strength: float, p: SocialForceParams,
-) -> tuple[float, float]:  # fmt: skip
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    ox: float,
+    oy: float,
+    ovx: float,
+    ovy: float,
+    dist: float,
+    offset: float,
+    strength: float,
+    p: SocialForceParams,
+) -> tuple[float, float]:
     """Moussaïd et al. 2009 force [m/s²] on a person at (x, y) moving at (vx, vy) from one
     at (ox, oy) moving at (ovx, ovy), ``dist`` apart (centres) [m]."""
     inv = 1.0 / max(dist, 1e-9)
@@ -376,9 +391,17 @@ def social_force_update(
 
 
 def _constrained_move(
-    x: float, y: float, vx: float, vy: float, h: float,
-    dist: float, ax: float, ay: float, boundary: BoundaryGrid, radius: float,
-) -> tuple[float, float, float, float, float, float, float]:  # fmt: skip
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    h: float,
+    dist: float,
+    ax: float,
+    ay: float,
+    boundary: BoundaryGrid,
+    radius: float,
+) -> tuple[float, float, float, float, float, float, float]:
     """Move (x, y) by ``v h`` unless that brings the centre closer than ``radius`` to the
     static boundary (or closer than it already was): slide along the boundary, else stay.
     Returns the new position, velocity, boundary distance and away-vector."""
