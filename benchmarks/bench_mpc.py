@@ -34,8 +34,8 @@ def _reference_us(n: int = 2000) -> float:
 
 
 def main() -> None:
-    from agents.evaluation import make_env
-    from agents.policies import get_policy
+    from agents.episodes import make_env
+    from agents.registry import get_policy
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300)

@@ -1,5 +1,5 @@
 """Plain SB3 on the env: ``PPO("MultiInputPolicy", gym.make("ThorSim/WarehouseNav-v1"))``
-with torch's default intra-op threads vs one thread (:mod:`agents.torch_threads`).
+with torch's default intra-op threads vs one thread (:mod:`agents.training.torch_threads`).
 
 Each setting runs in its own process (torch's thread count is process-wide): one warm-up
 ``learn`` of ``--n-steps`` (compiles and loads the env's kernels), then ``--rounds`` timed

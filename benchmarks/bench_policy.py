@@ -1,11 +1,11 @@
 """PPO training throughput on ThorSim/WarehouseNav-v1 vs SB3 PPO on CartPole-v1 (one run).
 
-Both use the same PPO hyper-parameters (the defaults of ``agents.train.TrainConfig``),
+Both use the same PPO hyper-parameters (the defaults of ``agents.training.train.TrainConfig``),
 n_envs and torch threads (the recipe's: ``torch_threads`` while collecting rollouts,
-``update_threads`` in the update, :class:`agents.recipe.UpdateThreads`). Ours is the
+``update_threads`` in the update, :class:`agents.training.recipe.UpdateThreads`). Ours is the
 default training recipe (``--action-prior`` overrides its prior): the people-as-a-set
-features extractor (:mod:`agents.extractor`) on ``--n-workers`` shards of
-:class:`agents.vec.BatchedForecastVecEnv` (one predictor call per step per shard; with
+features extractor (:mod:`agents.models.extractor`) on ``--n-workers`` shards of
+:class:`agents.training.vec.BatchedForecastVecEnv` (one predictor call per step per shard; with
 a planner prior each env step also runs that planner for the observation's ``reference``
 entry: ``predictive-mpc`` by default, ``--action-prior predictive-sampler`` the previous
 default). CartPole runs SB3's MlpPolicy [64, 64] on its in-process
@@ -48,8 +48,8 @@ class _TimedPPO:
     ) -> None:
         from stable_baselines3 import PPO
 
-        from agents.recipe import UpdateThreads
-        from agents.train import TrainConfig
+        from agents.training.recipe import UpdateThreads
+        from agents.training.train import TrainConfig
 
         defaults = TrainConfig(out=Path("."))
         self.threads = UpdateThreads(defaults.torch_threads, defaults.update_threads)
@@ -101,8 +101,8 @@ def _vec_env_steps_per_s(venv: Any, n_steps: int) -> float:
 
 
 def _sampler_decision_us(env_config: dict[str, Any], n: int = 500) -> float:
-    from agents.evaluation import make_env
-    from agents.policies import get_policy
+    from agents.episodes import make_env
+    from agents.registry import get_policy
 
     env = make_env(env_config)
     policy = get_policy("predictive-sampler", env_config=env.config)
@@ -125,7 +125,7 @@ def main() -> None:
     import torch
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.vec import make_vec_env
+    from agents.training.vec import make_vec_env
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--timesteps", type=int, default=16384)
@@ -144,7 +144,12 @@ def main() -> None:
         parser.error("--rounds and --timesteps must be at least 1")
     torch.set_num_threads(1)
     env_config = {"predictor": args.predictor}
-    from agents.train import TrainConfig, policy_class_for, policy_kwargs_for, training_vec_env
+    from agents.training.train import (
+        TrainConfig,
+        policy_class_for,
+        policy_kwargs_for,
+        training_vec_env,
+    )
 
     prior = {} if args.action_prior is None else {"action_prior": args.action_prior}
     try:
@@ -161,7 +166,7 @@ def main() -> None:
 
     cartpole_env = sb3_make_vec_env("CartPole-v1", n_envs=args.n_envs, seed=args.seed)
     cartpole = _TimedPPO(cartpole_env, args.n_steps, args.seed)
-    ours = VecMonitor(  # as agents.train builds it: episode outcomes only (no report)
+    ours = VecMonitor(  # as agents.training.train builds it: episode outcomes only (no report)
         training_vec_env(
             recipe_config,
             args.n_envs,

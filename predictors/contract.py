@@ -1,6 +1,6 @@
 """The forecast contract: what a predictor's output must be wherever it meets an env.
 
-Every forecast the env, :class:`agents.vec.BatchedForecastVecEnv`, preflight and
+Every forecast the env, :class:`agents.training.vec.BatchedForecastVecEnv`, preflight and
 ``thor-sim predictors check`` use goes through :meth:`ForecastContract.check` (one env's
 slice of the output at a time). The rules, each refused with a one-line
 :class:`ForecastContractError` naming the predictor:

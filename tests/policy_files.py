@@ -31,9 +31,9 @@ EASY_ENV: dict[str, Any] = {
 
 
 def tiny_train_config(out: Path, **kw: Any) -> Any:
-    """A :class:`agents.train.TrainConfig` small enough for tests (4 in-process envs,
+    """A :class:`agents.training.train.TrainConfig` small enough for tests (4 in-process envs,
     64-step rollouts, :data:`EASY_ENV`, no checkpoints or evaluations); ``kw`` overrides."""
-    from agents.train import TrainConfig
+    from agents.training.train import TrainConfig
 
     base: dict[str, Any] = dict(
         out=out,
@@ -57,7 +57,7 @@ def tiny_train_config(out: Path, **kw: Any) -> Any:
 def build_policy_dir(out: Path, *, algo: str = "ppo", policy_kwargs: dict | None = None) -> Path:
     """An untrained (randomly initialised, seeded) SB3 model saved as `thor-sim policy train`
     saves it: ``out/model.zip`` + ``out/policy.json``. Returns ``out``."""
-    from agents.train import TrainConfig, build_model, run_metadata, save_trained_policy
+    from agents.training.train import TrainConfig, build_model, run_metadata, save_trained_policy
 
     cfg = TrainConfig(
         out=out,
@@ -74,7 +74,7 @@ def build_policy_dir(out: Path, *, algo: str = "ppo", policy_kwargs: dict | None
         checkpoint_freq=0,
         eval_freq=0,
     )
-    from agents.train import training_vec_env
+    from agents.training.train import training_vec_env
 
     venv = training_vec_env(cfg, 1, seed=0)
     model = build_model(cfg, venv)

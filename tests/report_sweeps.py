@@ -31,8 +31,8 @@ CHROMIUM_ARGS = [
 
 def run_small_sweep(out: Path, **changes: Any) -> Any:
     """Run :data:`SMALL_SWEEP` (with ``changes``) into ``out`` and write its report."""
-    from agents.report import write_report
-    from agents.sweep import parse_sweep, run_sweep
+    from agents.experiments.report import write_report
+    from agents.experiments.sweep import parse_sweep, run_sweep
 
     sweep = parse_sweep({**SMALL_SWEEP, **changes}, source=str(out.parent / "small.yaml"))
     result = run_sweep(sweep, out, progress=False)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.policies import (
+from agents.registry import (
     GoalSeeker,
     PredictiveSampler,
     ReactiveStop,
@@ -292,8 +292,8 @@ def test_get_policy_errors(tmp_path):
 
 
 def test_trained_policy_names_are_re_exported():
-    import agents.policies as policies
-    import agents.trained as trained
+    import agents.policy_files.trained as trained
+    import agents.registry as policies
 
     for name in ("TrainedPolicy", "load_trained_policy", "PolicyFileError", "MODEL_FILE"):
         assert getattr(policies, name) is getattr(trained, name)

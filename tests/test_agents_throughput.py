@@ -9,7 +9,12 @@ import pytest
 import torch
 from policy_files import TINY_ENV, tiny_train_config
 
-from agents.train import PPO_OPTIMIZER_KWARGS, build_model, policy_kwargs_for, training_vec_env
+from agents.training.train import (
+    PPO_OPTIMIZER_KWARGS,
+    build_model,
+    policy_kwargs_for,
+    training_vec_env,
+)
 
 
 def _config(tmp_path, **kw):
@@ -52,8 +57,8 @@ def test_fused_adam_makes_the_default_adam_update():
 
 @pytest.mark.parametrize("extractor", ["set", "flat"])
 def test_policy_json_with_the_fused_adam_loads_safely(tmp_path, extractor):
-    from agents.policies import get_policy
-    from agents.train import run_metadata, save_trained_policy
+    from agents.registry import get_policy
+    from agents.training.train import run_metadata, save_trained_policy
 
     cfg = _config(tmp_path, extractor=extractor)
     venv = training_vec_env(cfg, 1, seed=0)

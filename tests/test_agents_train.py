@@ -11,10 +11,10 @@ import pytest
 import torch
 from policy_files import EASY_ENV, tiny_train_config
 
-from agents.evaluation import run_episode
-from agents.policies import TrainedPolicy, get_policy
-from agents.train import build_model, mean_reward_on_set, train_policy, training_vec_env
-from agents.vec import make_vec_env
+from agents.episodes import run_episode
+from agents.registry import TrainedPolicy, get_policy
+from agents.training.train import build_model, mean_reward_on_set, train_policy, training_vec_env
+from agents.training.vec import make_vec_env
 
 
 def test_training_improves_reward_on_fixed_episode_set(tmp_path):
@@ -102,7 +102,7 @@ def test_same_seed_gives_identical_weights_and_eval(tmp_path):
 def test_update_threads_switch_around_the_update(tmp_path):
     """torch runs update_threads in the update and torch_threads while collecting; the
     weights are the same bit for bit either way (a small model on this machine)."""
-    from agents.recipe import UpdateThreads
+    from agents.training.recipe import UpdateThreads
 
     seen = []
     callback = UpdateThreads(1, 2)
@@ -216,7 +216,7 @@ def _shipped_dir(tmp_path, key):
 
 
 def test_shipped_policy_refuses_other_data_and_names_the_command(tmp_path, monkeypatch):
-    from agents import shipped
+    from agents.policy_files import shipped
 
     monkeypatch.setattr(shipped, "SHIPPED_DIR", tmp_path)
     monkeypatch.setattr(shipped, "cache_dir", lambda name, key: tmp_path / "cache" / key / name)
@@ -242,8 +242,8 @@ def test_shipped_policy_refuses_other_data_and_names_the_command(tmp_path, monke
 
 
 def test_packaged_ppo_cvm_loads_by_name_for_the_builtin_data():
-    from agents.policies import available_policies, is_policy_path
-    from agents.shipped import SHIPPED_DIR, builtin_data_key, recorded_key
+    from agents.policy_files.shipped import SHIPPED_DIR, builtin_data_key, recorded_key
+    from agents.registry import available_policies, is_policy_path
 
     assert "ppo-cvm" in available_policies() and not is_policy_path("ppo-cvm")
     assert recorded_key(SHIPPED_DIR / "ppo-cvm") == builtin_data_key()
@@ -277,7 +277,7 @@ def test_policy_cli_user_errors_exit_2(tmp_path, monkeypatch, args, phrase):
 
 
 def test_linear_learning_rate_schedule(tmp_path):
-    from agents.recipe import LinearSchedule
+    from agents.training.recipe import LinearSchedule
 
     assert LinearSchedule(3e-4)(1.0) == 3e-4 and LinearSchedule(3e-4)(0.25) == 3e-4 * 0.25
     cfg = tiny_train_config(tmp_path / "run", lr_schedule="linear", learning_rate=2e-3)

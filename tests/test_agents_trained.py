@@ -22,8 +22,7 @@ from policy_files import (
 )
 from typer.testing import CliRunner
 
-from agents.policies import get_policy
-from agents.trained import (
+from agents.policy_files.trained import (
     PolicyFileError,
     TrainedPolicy,
     action_space,
@@ -32,6 +31,7 @@ from agents.trained import (
     pickled_global,
     trust_pickle_from_env,
 )
+from agents.registry import get_policy
 from envs.config import EnvConfig
 from envs.warehouse_nav import WarehouseNavEnv
 from thor_sim.cli.main import app
@@ -290,7 +290,7 @@ def test_policy_reading_fewer_entries_than_the_env_loads_and_acts_the_same(tmp_p
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.train import TrainConfig, run_metadata, save_trained_policy
+    from agents.training.train import TrainConfig, run_metadata, save_trained_policy
 
     keys = [k for k in WarehouseNavEnv(**TINY_ENV).observation_space.spaces if k != "pose"]
 

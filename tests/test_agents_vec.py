@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gymnasium.wrappers import FlattenObservation
 
-from agents.vec import BatchedForecastVecEnv, concat_batches, make_vec_env, split_forecast
+from agents.training.vec import BatchedForecastVecEnv, concat_batches, make_vec_env, split_forecast
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import Forecast, ObservedBatch
 

@@ -14,12 +14,12 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-import agents.sweep.backends as backends_mod
-import agents.sweep.preflight as preflight_mod
-import agents.sweep.run as run_mod
+import agents.experiments.sweep.backends as backends_mod
+import agents.experiments.sweep.preflight as preflight_mod
+import agents.experiments.sweep.run as run_mod
 import thor_sim.cli.common as common_mod
-from agents.sweep import parse_sweep, run_sweep
-from agents.sweep.store import OutputLock
+from agents.experiments.sweep import parse_sweep, run_sweep
+from agents.experiments.sweep.store import OutputLock
 from thor_sim.cli.main import app
 
 SWEEP = {

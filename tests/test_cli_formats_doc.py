@@ -51,7 +51,7 @@ def spec_keys() -> set[str]:
 
 
 def sweep_keys() -> set[str]:
-    from agents.sweep.config import SWEEP_KEYS, VARIANT_FORBIDDEN
+    from agents.experiments.sweep.config import SWEEP_KEYS, VARIANT_FORBIDDEN
 
     return set(SWEEP_KEYS) | set(VARIANT_FORBIDDEN) | {"name", "label", "params", "episode"}
 
@@ -63,8 +63,8 @@ def env_keys() -> set[str]:
 
 
 def policy_json_keys() -> set[str]:
-    from agents.policy_json import PolicyMetadata
-    from agents.trained_files import LOADABLE_ALGOS
+    from agents.policy_files.files import LOADABLE_ALGOS
+    from agents.policy_files.metadata import PolicyMetadata
 
     fields = {f.name for f in dataclasses.fields(PolicyMetadata)} - {"raw"}
     return fields | {"format", "train_config", "env_config"} | set(LOADABLE_ALGOS)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import yaml
 
-from agents.sweep import parse_sweep
-from agents.sweep.preflight import preflight
+from agents.experiments.sweep import parse_sweep
+from agents.experiments.sweep.preflight import preflight
 from thor_sim.cli.demo import demo_sweep_path
 
 

@@ -39,7 +39,7 @@ def test_sphinx_roles_become_code_spans() -> None:
 
     text = ":class:`ObservedBatch` in, :func:`~thor_sim.world.render_style.person_color`"
     assert plain_roles(text) == "`ObservedBatch` in, `person_color`"
-    assert plain_roles(":mod:`agents.vec` and ``x``") == "`agents.vec` and ``x``"
+    assert plain_roles(":mod:`agents.training.vec` and ``x``") == "`agents.training.vec` and ``x``"
 
 
 def test_site_config_uses_no_network() -> None:

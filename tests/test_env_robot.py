@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.policies import RobotLimits
-from agents.policies import holonomic_rollout as agents_holonomic_rollout
-from agents.policies import unicycle_rollout as agents_unicycle_rollout
+from agents.registry import RobotLimits
+from agents.registry import holonomic_rollout as agents_holonomic_rollout
+from agents.registry import unicycle_rollout as agents_unicycle_rollout
 from envs.robot import holonomic_rollout, unicycle_rollout
 from envs.warehouse_nav import WarehouseNavEnv
 from thor_sim.data.model import Recording

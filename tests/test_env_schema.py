@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from agents.policies import structure_observation
+from agents.registry import structure_observation
 from envs.observation import PER_PERSON_SHAPES, ObservationSchema, structured_observation
 
 

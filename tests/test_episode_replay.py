@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-import agents.sweep.preflight as preflight_mod
-from agents.episode_trace import encode_trace, metric_differences, trace_task, unpack
-from agents.sweep import SweepError, parse_sweep, run_sweep
-from agents.sweep.rundir import check_unchanged, find_cell, load_run, task_of
+import agents.experiments.sweep.preflight as preflight_mod
+from agents.experiments.episode_trace import encode_trace, metric_differences, trace_task, unpack
+from agents.experiments.sweep import SweepError, parse_sweep, run_sweep
+from agents.experiments.sweep.rundir import check_unchanged, find_cell, load_run, task_of
 from thor_sim.cli.main import app
 
 LAYOUT = Path(__file__).parents[1] / "thor_sim" / "assets" / "layouts" / "thor_magni.yaml"

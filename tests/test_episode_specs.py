@@ -154,7 +154,7 @@ def run_with_terms(name: str) -> tuple[float, int, dict[str, float]]:
     """The example's return and steps as ``envs.spec.run_spec`` reports them (with the
     policy resolved as ``thor-sim episode run`` does), and the per-term weighted sums of
     the same episode replayed with a step hook."""
-    from agents.policies import get_policy
+    from agents.registry import get_policy
     from envs.rollout import action_list_actor, policy_actor, rollout
     from envs.spec import load_spec, run_spec
     from envs.warehouse_nav import WarehouseNavEnv

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.sweep.config import load_sweep
-from agents.sweep.preflight import preflight
+from agents.experiments.sweep.config import load_sweep
+from agents.experiments.sweep.preflight import preflight
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "sweeps"
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from agents.extractor import PeopleSetExtractor, default_policy_kwargs, extractor_kwargs
-from agents.sb3_spaces import flat_observation_space, observation_dict_space
+from agents.models.extractor import PeopleSetExtractor, default_policy_kwargs, extractor_kwargs
+from agents.policy_files.spaces import flat_observation_space, observation_dict_space
 from envs.config import EnvConfig
 from envs.observation import PER_PERSON_SHAPES, ObservationSchema
 
@@ -119,10 +119,10 @@ def test_plain_sb3_ppo_with_policy_kwargs_and_safe_loading(tmp_path):
     unpickling (PeopleSetExtractor is on the allow-list) and predicts the same."""
     from stable_baselines3 import PPO
 
-    from agents.policies import get_policy
-    from agents.sb3_allowlist import allowed_class_names
-    from agents.train import TrainConfig, run_metadata, save_trained_policy
-    from agents.vec import make_vec_env
+    from agents.policy_files.allowlist import allowed_class_names
+    from agents.registry import get_policy
+    from agents.training.train import TrainConfig, run_metadata, save_trained_policy
+    from agents.training.vec import make_vec_env
 
     assert "PeopleSetExtractor" in allowed_class_names("features_extractor")
     env = {"n_people": K, "n_rays": R, "time_limit": 4.0}

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.forecast_compare import CompareConfig, _report, comparison_markdown
-from agents.train import TrainConfig
+from agents.experiments.forecast_compare import CompareConfig, _report, comparison_markdown
+from agents.training.train import TrainConfig
 
 
 def _records(collisions: list[bool]) -> dict[int, dict]:

@@ -12,7 +12,7 @@ import pytest
 from bad_predictors import BAD, IMPLAUSIBLE, Wrong
 from conftest import build_env, room_layout, two_people_recording
 
-from agents.vec import make_vec_env
+from agents.training.vec import make_vec_env
 from envs.forecast_inputs import forecast_inputs
 from envs.observation import ObservationSchema, RobotObservation
 from envs.warehouse_nav import WarehouseNavEnv
@@ -283,7 +283,7 @@ def test_observed_mask_marks_padding_and_batches_concatenate_it():
             batch.agent_class,
             observed=np.ones((2, 7), bool),
         )
-    from agents.vec import concat_batches
+    from agents.training.vec import concat_batches
 
     joined, _ = concat_batches([batch, plain])
     assert joined.observed[:, :4].tolist() == [

@@ -17,7 +17,7 @@ import yaml
 from bad_predictors import PLUGIN_SOURCE, SLOW, Wrong
 from typer.testing import CliRunner
 
-from agents.sweep import parse_sweep
+from agents.experiments.sweep import parse_sweep
 from envs.config import EnvConfig
 from envs.forecast_probe import SLOW_CALL_SECONDS, probe_predictor
 from predictors import Forecast
@@ -176,14 +176,14 @@ def test_predictors_check_refuses_an_unknown_name_in_one_line():
 def test_probe_times_a_slow_predictor_and_preflight_warns(caplog):
     """Per-call time on the sweep's own data and the projected predictor time, a warning
     above SLOW_CALL_SECONDS (no timeout)."""
-    from agents.sweep.preflight import _probe
+    from agents.experiments.sweep.preflight import _probe
 
     slow = SLOW["slow"]()
     config = EnvConfig.from_kwargs(predictor="none", time_limit=2.0)
     probe = probe_predictor(slow, config)
     assert probe.slow and probe.seconds > SLOW_CALL_SECONDS and probe.n_people == 10
     sweep = parse_sweep({**SWEEP, "predictors": ["cvm"], "n_episodes": 3})
-    with caplog.at_level(logging.INFO, logger="agents.sweep.preflight"):
+    with caplog.at_level(logging.INFO, logger="agents.experiments.sweep.preflight"):
         _probe(slow, config, sweep, "s.yaml: predictors[0] 'slow'")
     (warning,) = [r for r in caplog.records if r.levelno == logging.WARNING]
     message = warning.getMessage()
@@ -191,7 +191,7 @@ def test_probe_times_a_slow_predictor_and_preflight_warns(caplog):
     assert "s.yaml: predictors[0] 'slow': " in message and "at most 18 calls" in message
     assert "slow: more than 50 ms per call" in message
     caplog.clear()
-    with caplog.at_level(logging.INFO, logger="agents.sweep.preflight"):
+    with caplog.at_level(logging.INFO, logger="agents.experiments.sweep.preflight"):
         _probe(Wrong(lambda b, p: Forecast(positions=p)), config, sweep, "w")
     assert [r.levelno for r in caplog.records] == [logging.INFO]
 
@@ -207,7 +207,7 @@ def test_probe_names_the_predictor_of_a_raising_or_wrong_predict():
 def test_a_bad_slice_in_a_training_shard_stops_training_with_its_message(tmp_path, monkeypatch):
     """A ShardedVecEnv worker whose env gets a contract-breaking forecast sends the error
     back: the parent raises it (before: the worker died and the parent saw EOFError)."""
-    from agents.vec import make_vec_env
+    from agents.training.vec import make_vec_env
 
     monkeypatch.syspath_prepend(str(_plugin_dir(tmp_path)))
     monkeypatch.chdir(tmp_path)

@@ -1,4 +1,4 @@
-"""Imitation warm start (agents/imitation.py): demonstrations, behaviour cloning, hooks."""
+"""Imitation warm start (agents/training/imitation.py): demonstrations, behaviour cloning, hooks."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 import torch
 from policy_files import EASY_ENV, tiny_train_config
 
-from agents.demonstrations import collect_demonstrations, discounted
-from agents.imitation import ImitationConfig, behaviour_clone, warm_start
-from agents.train import TrainConfig, build_model, training_vec_env
+from agents.training.demonstrations import collect_demonstrations, discounted
+from agents.training.imitation import ImitationConfig, behaviour_clone, warm_start
+from agents.training.train import TrainConfig, build_model, training_vec_env
 
 TINY_IMITATION = {
     "demo_steps": 160,
@@ -152,8 +152,8 @@ def test_policy_train_imitation_user_errors_exit_2(tmp_path, monkeypatch, args, 
 def test_warm_started_training_run(tmp_path):
     """The whole pipeline: demonstrations in 2 worker processes (same as in-process),
     cloning, PPO; the cloned policy scores better than an untrained one."""
-    from agents.policies import get_policy
-    from agents.train import mean_reward_on_set, train_policy
+    from agents.registry import get_policy
+    from agents.training.train import mean_reward_on_set, train_policy
 
     cfg, keys, model = _setup(tmp_path, demo_steps=400, epochs=20)
     one = _collect(cfg, keys)
@@ -180,7 +180,7 @@ def test_warm_started_training_run(tmp_path):
 def test_dagger_round_labels_the_clones_states(tmp_path):
     """A DAgger round: the clone drives, the expert labels; the set grows by that round."""
     cfg, keys, model = _setup(tmp_path, demo_steps=80, dagger_rounds=1, dagger_steps=80, epochs=5)
-    from agents.train import run_metadata, save_trained_policy
+    from agents.training.train import run_metadata, save_trained_policy
 
     def snapshot(path):
         save_trained_policy(model, path, run_metadata(model, cfg, keys))

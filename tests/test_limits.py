@@ -266,8 +266,8 @@ def test_env_people_and_rays_limits(key: str, value: int, message: str) -> None:
 
 def test_planner_sample_limits() -> None:
     setup = (
-        "from agents.mpc import PredictiveMPC\n"
-        "from agents.sampler import PredictiveSampler\n"
+        "from agents.planners.mpc.planner import PredictiveMPC\n"
+        "from agents.planners.sampler.planner import PredictiveSampler\n"
         "from thor_sim.world.layout import default_layout"
     )
     out = refused("PredictiveMPC(layout=default_layout(), n_samples=100_000_000)", setup)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import build_box_room, build_standing_person
 
-from agents.evaluation import rollout
-from agents.mpc import PredictiveMPC
-from agents.policies import available_policies, get_policy
+from agents.episodes import rollout
+from agents.planners.mpc.planner import PredictiveMPC
+from agents.registry import available_policies, get_policy
 from envs.warehouse_nav import WarehouseNavEnv
 from thor_sim.data.model import Recording
 from thor_sim.world.layout import Obstacle
@@ -227,7 +227,7 @@ def test_a_person_in_a_tracking_dropout_is_remembered_along_the_forecast() -> No
 
 
 def test_track_memory_keeps_vanished_people_along_their_forecast() -> None:
-    from agents.mpc_memory import TrackMemory
+    from agents.planners.mpc.memory import TrackMemory
 
     memory = TrackMemory(steps=2, gate=0.5)
     steps = np.arange(1, 13)

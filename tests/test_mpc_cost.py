@@ -1,5 +1,5 @@
 """predictive-mpc's fused cost and rollout against a plain, term-by-term implementation of
-the formula in agents/mpc.py's docstring, and the fields' fast lookups against __call__."""
+the formula in agents/planners/mpc/planner.py's docstring, and the fields' fast lookups against __call__."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from conftest import build_box_room
 
-from agents.mpc import PredictiveMPC
-from agents.mpc_numpy import project
-from agents.policy_base import RobotLimits
+from agents.planners.mpc.numpy_reference import project
+from agents.planners.mpc.planner import PredictiveMPC
+from agents.protocol import RobotLimits
 from envs.robot import holonomic_sequence_rollout, unicycle_sequence_rollout
 from thor_sim.world.fields import planning_fields
 

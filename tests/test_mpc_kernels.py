@@ -1,7 +1,7 @@
 """predictive-mpc's compiled decision against its numpy formulation and the cost formula.
 
-The kernel (agents/mpc_kernels.py) sums in another order than the numpy reference
-(agents/mpc_numpy.py: BLAS and pairwise sums), so they agree to rounding; the field
+The kernel (agents/planners/mpc/kernels.py) sums in another order than the numpy reference
+(agents/planners/mpc/numpy_reference.py: BLAS and pairwise sums), so they agree to rounding; the field
 lookup does the same operations per point and agrees bit for bit.
 """
 
@@ -14,11 +14,11 @@ import pytest
 from conftest import build_box_room
 from test_mpc_cost import _policy, _reference_cost, _scene
 
-from agents import mpc_kernels as kernels
-from agents.evaluation import make_env
-from agents.mpc import PredictiveMPC
-from agents.mpc_numpy import plan_numpy, relevant
-from agents.policies import get_policy
+from agents.episodes import make_env
+from agents.planners.mpc import kernels
+from agents.planners.mpc.numpy_reference import plan_numpy, relevant
+from agents.planners.mpc.planner import PredictiveMPC
+from agents.registry import get_policy
 from thor_sim.world.fields import planning_fields
 
 T = 12

@@ -179,17 +179,17 @@ BYPASSES: dict[str, tuple[Any, tuple[str, ...]]] = {
     ),
     "thor-sim-loader-trust-pickle": (
         {
-            "name": "agents.trained:load_trained_policy",
+            "name": "agents.policy_files.trained:load_trained_policy",
             "params": {"spec": "evil", "trust_pickle": True},
         },
         ("params.trust_pickle cannot come from a file", "--trust-pickle"),
     ),
     "thor-sim-function-reaching-trust-pickle": (
         {
-            "name": "agents.evaluation:resolve_policy",
+            "name": "agents.episodes:resolve_policy",
             "params": {"policy_spec": "evil", "params": {"trust_pickle": True}},
         },
-        ("'agents.evaluation' is part of thor-sim itself", "registry names"),
+        ("'agents.episodes' is part of thor-sim itself", "registry names"),
     ),
     "trained-path-trust-pickle": (
         {"name": "evil", "params": {"trust_pickle": True}},
@@ -316,8 +316,8 @@ def own(tmp_path, monkeypatch):
     (tmp_path / "own_policy.py").write_text(OWN_POLICY)
     (tmp_path / "reexports.py").write_text(
         "from yaml import unsafe_load\nfrom numpy import load\n"
-        "from stable_baselines3 import PPO\nfrom agents.scripted import GoalSeeker\n"
-        "from agents.trained import load_trained_policy\n"
+        "from stable_baselines3 import PPO\nfrom agents.planners.scripted import GoalSeeker\n"
+        "from agents.policy_files.trained import load_trained_policy\n"
         "class Shaped:\n    pred_len = 12\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -346,10 +346,16 @@ def test_a_users_class_that_sets_pred_len_in_init_still_loads(own):
         ),
         ("reexports:load", "reexports:load comes from the installed package 'numpy'"),
         ("reexports:PPO", "reexports:PPO comes from the installed package 'stable_baselines3'"),
-        ("reexports:GoalSeeker", "'agents.scripted' is part of thor-sim itself"),
-        ("reexports:load_trained_policy", "'agents.trained' is part of thor-sim itself"),
+        ("reexports:GoalSeeker", "'agents.planners.scripted' is part of thor-sim itself"),
+        (
+            "reexports:load_trained_policy",
+            "'agents.policy_files.trained' is part of thor-sim itself",
+        ),
         ("reexports:Shaped", "the class has no method predict"),
-        ("agents.trained:load_trained_policy", "'agents.trained' is part of thor-sim itself"),
+        (
+            "agents.policy_files.trained:load_trained_policy",
+            "'agents.policy_files.trained' is part of thor-sim itself",
+        ),
         ("own_policy:Straight.predict", None),  # a function of the user's own class: allowed
     ],
 )
@@ -402,7 +408,7 @@ def test_an_episode_spec_cannot_set_trust_pickle():
 
 
 def test_trained_env_overrides_refuse_a_recorded_plugin(tmp_path, policy_dirs, monkeypatch):
-    from agents.trained import PolicyFileError, trained_env_overrides
+    from agents.policy_files.trained import PolicyFileError, trained_env_overrides
 
     policy = shutil.copytree(policy_dirs["clean"], tmp_path / "p")
     assert trained_env_overrides(policy)["predictor"] == "none"

@@ -19,8 +19,8 @@ from typer.testing import CliRunner
 
 import envs
 import thor_sim.plugins as plugins_mod
-from agents.evaluation import _cached_predictor
-from agents.policies import get_policy, is_policy_path
+from agents.episodes import _cached_predictor
+from agents.registry import get_policy, is_policy_path
 from envs.config import EnvConfig
 from predictors.registry import get_predictor
 from thor_sim.cli.main import app

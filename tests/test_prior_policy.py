@@ -1,4 +1,4 @@
-"""The residual goal prior (agents.prior_policy): an untrained policy drives like the
+"""The residual goal prior (agents.models.prior_policy): an untrained policy drives like the
 goal-seeker, plain SB3 code can use it, and the safe loader rebuilds it by name."""
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ import pytest
 import torch
 from policy_files import EASY_ENV, tiny_train_config
 
-from agents.policies import TrainedPolicy, get_policy
-from agents.policy_base import RobotLimits, flatten_observation, goal_command
-from agents.prior_policy import GoalPriorPolicy, goal_prior, goal_prior_kwargs
-from agents.train import build_model, train_policy, training_vec_env
-from agents.vec import make_vec_env
+from agents.models.prior_policy import GoalPriorPolicy, goal_prior, goal_prior_kwargs
+from agents.protocol import RobotLimits, flatten_observation, goal_command
+from agents.registry import TrainedPolicy, get_policy
+from agents.training.train import build_model, train_policy, training_vec_env
+from agents.training.vec import make_vec_env
 from envs.config import EnvConfig
 
 
@@ -34,7 +34,7 @@ def test_goal_prior_is_the_goal_seekers_command(robot_model):
 
 
 def env_space(env: EnvConfig):
-    from agents.sb3_spaces import observation_dict_space
+    from agents.policy_files.spaces import observation_dict_space
 
     return observation_dict_space(env).spaces
 
@@ -124,7 +124,7 @@ def test_prior_config_errors(tmp_path, kw, message):
     ],
 )
 def test_bad_prior_kwargs_are_refused(change, message):
-    from agents.prior_policy import check_prior_kwargs
+    from agents.models.prior_policy import check_prior_kwargs
 
     env = EnvConfig(**EASY_ENV)
     prior = {**goal_prior_kwargs(env), **change}
@@ -139,7 +139,7 @@ def test_a_zip_with_tampered_prior_kwargs_is_refused_on_loading(tmp_path):
     meta = json.loads(path.read_text())
     meta["policy_kwargs"]["prior_kwargs"]["robot_model"] = "holonomc"
     path.write_text(json.dumps(meta))
-    from agents.trained_files import PolicyFileError
+    from agents.policy_files.files import PolicyFileError
 
     with pytest.raises(PolicyFileError, match="differ from"):  # zip and policy.json disagree
         get_policy(result.out)

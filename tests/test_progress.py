@@ -12,9 +12,10 @@ import yaml
 from rich.console import Console
 from typer.testing import CliRunner
 
-import agents.report as report_mod
-import agents.sweep.backends as backends_mod
-from agents.sweep.progress import (
+import agents.experiments.report as report_mod
+import agents.experiments.sweep.backends as backends_mod
+from agents.training.progress import TrainingEta, TrainingProgress, rolling_means, training_plan
+from thor_sim.progress import (
     Phase,
     RichProgress,
     current_sink,
@@ -23,10 +24,9 @@ from agents.sweep.progress import (
     phase,
     reporting,
 )
-from agents.train_progress import TrainingEta, TrainingProgress, rolling_means, training_plan
 
 SWEEP_PHASES = ("preflight", "episodes", "statistics", "plots", "gif")
-"""A sweep's phases in order; the report's HTML phases (agents.report_html) follow."""
+"""A sweep's phases in order; the report's HTML phases (agents.experiments.report_html) follow."""
 
 
 class RecordingSink:
@@ -196,8 +196,8 @@ def fake_sweep(tmp_path, monkeypatch):
 
 
 def test_a_sweep_shows_every_phase_in_order_on_a_captured_stream(tmp_path, fake_sweep):
-    from agents.report import write_report
-    from agents.sweep import load_sweep, run_sweep
+    from agents.experiments.report import write_report
+    from agents.experiments.sweep import load_sweep, run_sweep
 
     rich, stream = captured_rich()
     sink = RecordingSink()
@@ -367,8 +367,8 @@ def test_a_tiny_training_shows_its_phases_and_rolling_fields_and_keeps_its_weigh
     import torch
     from policy_files import tiny_train_config
 
-    from agents.policies import get_policy
-    from agents.train import train_policy
+    from agents.registry import get_policy
+    from agents.training.train import train_policy
 
     rich, stream = captured_rich()
     sink = RecordingSink()
@@ -433,7 +433,7 @@ def test_policy_eval_shows_its_episodes_on_stderr_and_json_stays_one_object():
 
 def test_rendering_an_episode_reports_its_frames_then_the_encoding(tmp_path):
     """The GIF phase's work: one frame after the reset and one per step, then the file."""
-    from agents.evaluation import render_episode
+    from agents.episodes import render_episode
 
     sink = RecordingSink()
     env = {"time_limit": 2.0, "n_people": 1, "n_rays": 8}

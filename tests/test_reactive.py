@@ -301,9 +301,9 @@ def record(pred: str, episode: int, variant: str, **metrics: Any) -> dict[str, A
 
 
 def test_report_pairs_replay_and_reactive_collisions() -> None:
-    from agents.report_people import people_lines, replay_vs_reactive
-    from agents.sweep import parse_sweep
-    from agents.sweep.summary import summarise_records
+    from agents.experiments.report_people import people_lines, replay_vs_reactive
+    from agents.experiments.sweep import parse_sweep
+    from agents.experiments.sweep.summary import summarise_records
 
     cfg = parse_sweep(
         {
@@ -347,7 +347,7 @@ def test_report_pairs_replay_and_reactive_collisions() -> None:
 
 
 def test_by_action_carries_human_deviation() -> None:
-    from agents.sweep.by_action import cell_by_label
+    from agents.experiments.sweep.by_action import cell_by_label
 
     m1 = {"human_deviation_by_action": {"Walk": {"n": 3, "deviation": 0.2, "disturbed": 1}}}
     m2 = {"human_deviation_by_action": {"Walk": {"n": 1, "deviation": 0.6, "disturbed": 0}}}

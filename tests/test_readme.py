@@ -199,7 +199,7 @@ def test_predictor_quickstart_commands_run(plugins_dir: Path, tmp_path: Path) ->
     paired = pd.read_csv(out / "paired.csv")
     assert set(paired["reference_predictor"]) == {"cvm"}
     assert set(paired["predictor"]) == {"lab_predictor:DampedVelocity"}
-    from agents.sweep.verdict import LABELS
+    from agents.experiments.sweep.verdict import LABELS
 
     (verdict,) = set(paired["verdict"])  # one verdict per comparison, on each of its rows
     assert verdict in LABELS
@@ -299,8 +299,8 @@ def test_exit_code_table_matches_the_cli() -> None:
 def test_train_config_docstring_names_the_default_action_prior() -> None:
     """The recipe's reference planner is the MPC; the docstring says so (it once named the
     sampler, the previous default)."""
-    from agents.shipped import DEFAULT_ACTION_PRIOR
-    from agents.train import TrainConfig
+    from agents.policy_files.shipped import DEFAULT_ACTION_PRIOR
+    from agents.training.train import TrainConfig
 
     assert DEFAULT_ACTION_PRIOR == "predictive-mpc" == TrainConfig.action_prior
     doc = " ".join((TrainConfig.__doc__ or "").split())

@@ -1,4 +1,4 @@
-"""Residual learning over a scripted planner (agents.reference, ReferencePriorPolicy): the
+"""Residual learning over a scripted planner (agents.models.planner_entry, ReferencePriorPolicy): the
 observation carries the planner's action, an untrained policy drives exactly like the
 planner, and a trained one loads by name and computes the entry itself at evaluation."""
 
@@ -11,17 +11,17 @@ import pytest
 import torch
 from policy_files import EASY_ENV, tiny_train_config
 
-from agents.policies import TrainedPolicy, get_policy
-from agents.policy_base import flatten_observation
-from agents.prior_policy import ReferencePriorPolicy, reference_prior_kwargs
-from agents.reference import (
+from agents.models.planner_entry import (
     REFERENCE_ENTRY,
     ReferenceActionWrapper,
     with_reference,
     with_reference_space,
 )
-from agents.train import build_model, train_policy, training_vec_env
-from agents.vec import make_vec_env
+from agents.models.prior_policy import ReferencePriorPolicy, reference_prior_kwargs
+from agents.protocol import flatten_observation
+from agents.registry import TrainedPolicy, get_policy
+from agents.training.train import build_model, train_policy, training_vec_env
+from agents.training.vec import make_vec_env
 from envs.warehouse_nav import WarehouseNavEnv
 
 
@@ -158,7 +158,7 @@ def test_trained_reference_policy_loads_and_adds_the_entry(tmp_path):
     # a policy.json naming a planner that is not a reference planner is refused
     meta["reference_planner"] = "goal-seeker"
     (result.out / "policy.json").write_text(json.dumps(meta))
-    from agents.trained_files import PolicyFileError
+    from agents.policy_files.files import PolicyFileError
 
     with pytest.raises(PolicyFileError, match="reference_planner"):
         get_policy(result.out)
@@ -250,7 +250,7 @@ def test_reference_prior_refuses_the_imitation_warm_start(tmp_path):
 
 
 def test_reference_planner_is_the_registry_sampler():
-    from agents.reference import reference_planner
+    from agents.models.planner_entry import reference_planner
     from envs.config import EnvConfig
 
     config = EnvConfig(max_speed=0.9, ray_range=4.0, robot_model="holonomic")

@@ -14,7 +14,7 @@ import pytest
 from conftest import build_env, room_layout, two_people_recording
 from PIL import Image
 
-import agents.evaluation as evaluation
+import agents.episodes as evaluation
 import envs
 import thor_sim.world.render as render_module
 from thor_sim.data.vocab import ACTION_INDEX

@@ -11,8 +11,8 @@ from conftest import build_env, room_layout, two_people_recording
 from matplotlib.figure import Figure
 
 import thor_sim.world.render as render_module
-from agents.report_plots import safety_figure
-from agents.sweep import parse_sweep
+from agents.experiments.report_plots import safety_figure
+from agents.experiments.sweep import parse_sweep
 from thor_sim.data.vocab import ACTION_INDEX
 from thor_sim.world.heatmap import colorbar_ticks, occupancy, occupancy_figure
 from thor_sim.world.render import Renderer, frame_size_for, replay_frames

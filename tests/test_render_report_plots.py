@@ -7,13 +7,13 @@ from pathlib import Path
 import matplotlib.colors as mcolors
 from PIL import Image
 
-from agents.report_plots import (
+from agents.experiments.report_plots import (
     POLICY_MARKERS,
     PREDICTOR_COLORS,
     error_vs_collision_figure,
     plot_error_vs_collision,
 )
-from agents.sweep import parse_sweep
+from agents.experiments.sweep import parse_sweep
 
 SWEEP = {
     "predictors": ["cvm", "oracle", "none"],

@@ -32,8 +32,8 @@ def test_the_small_sweep_report_works_in_chromium(tmp_path: Path) -> None:
 def test_the_demo_sized_report_works_in_chromium(tmp_path: Path) -> None:
     """The demo's sweep (5 predictors x 3 policies x 100 episodes) and its report: at most
     25 MB, the same checks in the browser."""
-    from agents.report import write_report
-    from agents.sweep import parse_sweep, run_sweep
+    from agents.experiments.report import write_report
+    from agents.experiments.sweep import parse_sweep, run_sweep
     from thor_sim.cli.demo import demo_sweep_path
     from thor_sim.yaml_io import read_yaml
 

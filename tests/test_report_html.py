@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-import agents.report_html as report_html_mod
-import agents.sweep.preflight as preflight_mod
-from agents.episode_trace import unpack
-from agents.report_html_data import choose_traces, discordant_pairs
-from agents.sweep import SweepError, parse_sweep
-from agents.sweep.rundir import RunDir
+import agents.experiments.report_html as report_html_mod
+import agents.experiments.sweep.preflight as preflight_mod
+from agents.experiments.episode_trace import unpack
+from agents.experiments.report_html_data import choose_traces, discordant_pairs
+from agents.experiments.sweep import SweepError, parse_sweep
+from agents.experiments.sweep.rundir import RunDir
 from tests.report_sweeps import SMALL_SWEEP, page_data, run_small_sweep
 from thor_sim.cli.main import app
 
@@ -81,8 +81,8 @@ def test_the_episode_table_has_outcomes_and_metrics(small: Path) -> None:
 
 
 def test_an_embedded_trace_decodes_to_the_re_run(small: Path) -> None:
-    from agents.episode_trace import trace_task
-    from agents.sweep.rundir import load_run, task_of
+    from agents.experiments.episode_trace import trace_task
+    from agents.experiments.sweep.rundir import load_run, task_of
 
     data = page_data(small / "report.html")
     run = load_run(small)
@@ -223,7 +223,7 @@ def test_plugin_code_failing_on_the_re_run_leaves_that_episode_out(
 
 
 def test_a_bug_while_re_simulating_is_not_hidden(small: Path, monkeypatch) -> None:
-    from agents.sweep.rundir import cell_label
+    from agents.experiments.sweep.rundir import cell_label
 
     def buggy(task):
         return cell_label(None)  # a TypeError raised inside thor-sim's own code

@@ -1,4 +1,4 @@
-"""The compiled predictive-sampler (agents.sampler_kernels) scores bit for bit like its
+"""The compiled predictive-sampler (agents.planners.sampler.kernels) scores bit for bit like its
 direct numpy formulation, on hand-built scenes and on observations of real episodes."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from policy_files import TINY_ENV
 
-from agents.policies import get_policy
-from agents.policy_base import RobotLimits, structure_observation
-from agents.sampler import PredictiveSampler, obstacle_points
-from agents.sampler_kernels import obstacle_points_compiled, unicycle_paths
+from agents.planners.sampler.kernels import obstacle_points_compiled, unicycle_paths
+from agents.planners.sampler.planner import PredictiveSampler, obstacle_points
+from agents.protocol import RobotLimits, structure_observation
+from agents.registry import get_policy
 from envs.robot import unicycle_rollout
 from envs.warehouse_nav import WarehouseNavEnv
 
@@ -95,7 +95,7 @@ def test_compiled_rollout_and_points_equal_numpy():
 def test_hand_computed_people_contact_weight():
     """A person standing 1 m ahead of a robot driving at it: contact at the first step
     whose clearance is negative, weighted by κ^t₀."""
-    from agents.sampler_kernels import people_terms
+    from agents.planners.sampler.kernels import people_terms
 
     paths = np.zeros((1, 4, 2))
     paths[0, :, 0] = [0.2, 0.4, 0.6, 0.8]  # robot centre along +x
@@ -111,7 +111,7 @@ def test_hand_computed_people_contact_weight():
 
 def _per_observation(sampler, observation):
     """The reference path: :meth:`act` (scores + argmax) on each observation."""
-    from agents.policy_base import ScriptedPolicy
+    from agents.protocol import ScriptedPolicy
 
     return ScriptedPolicy.predict(sampler, observation)[0]
 
@@ -160,7 +160,7 @@ def test_random_candidates_and_holonomic_go_through_act():
 
 
 def test_decision_inputs_name_what_is_wrong():
-    from agents.sampler import decision_inputs
+    from agents.planners.sampler.planner import decision_inputs
 
     scene = _scene()
     with pytest.raises(ValueError, match=r"lacks the entries \['forecast'\]"):

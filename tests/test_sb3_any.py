@@ -14,9 +14,9 @@ import pytest
 from conftest import build_env
 from typer.testing import CliRunner
 
-from agents.evaluation import rollout
-from agents.policies import get_policy
-from agents.trained import PolicyFileError, TrainedPolicy
+from agents.episodes import rollout
+from agents.policy_files.trained import PolicyFileError, TrainedPolicy
+from agents.registry import get_policy
 from thor_sim.cli.main import app
 
 sb3 = pytest.importorskip("stable_baselines3")
@@ -199,7 +199,7 @@ def test_trust_pickle_loads_a_plain_zip_with_sb3(models):
 def test_sweeps_check_a_plain_zip_against_their_env(models):
     """resolve_policy (sweeps, run_episode) loads a plain zip for the env it will drive,
     not for the default env (n_people=8, n_rays=16), and caches it per observation shape."""
-    from agents.evaluation import resolve_policy
+    from agents.episodes import resolve_policy
     from envs.config import EnvConfig
 
     out, _ = models("ppo", False)

@@ -16,9 +16,9 @@ import yaml
 from conftest import build_standing_person
 from typer.testing import CliRunner
 
-from agents.mpc import PredictiveMPC
-from agents.sweep import SweepError, load_sweep, parse_sweep
-from agents.sweep.paired import holm, mcnemar_exact, paired_comparisons
+from agents.experiments.sweep import SweepError, load_sweep, parse_sweep
+from agents.experiments.sweep.paired import holm, mcnemar_exact, paired_comparisons
+from agents.planners.mpc.planner import PredictiveMPC
 from envs.episode_checks import ResetNeeded
 from envs.spec import SpecError, load_spec, run_spec
 from envs.warehouse_nav import WarehouseNavEnv

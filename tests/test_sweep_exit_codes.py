@@ -23,8 +23,8 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-import agents.sweep.backends as backends_mod
-import agents.sweep.run as run_mod
+import agents.experiments.sweep.backends as backends_mod
+import agents.experiments.sweep.run as run_mod
 import envs.sampling as sampling_mod
 import thor_sim.cli.common as common_mod
 from thor_sim.cli.main import app

@@ -9,9 +9,9 @@ import json
 import pytest
 import yaml
 
-import agents.sweep.backends as backends_mod
-from agents.report import write_report
-from agents.sweep import SweepError, load_sweep, parse_sweep, read_records, run_sweep
+import agents.experiments.sweep.backends as backends_mod
+from agents.experiments.report import write_report
+from agents.experiments.sweep import SweepError, load_sweep, parse_sweep, read_records, run_sweep
 
 SWEEP = {
     "predictors": ["none", "cvm"],
@@ -207,7 +207,7 @@ def test_summary_counts_and_warns_about_empty_episodes(caplog):
     empty_episode mean is 2/3 and a warning names the cell and the count."""
     import logging
 
-    from agents.sweep.summary import summarise_records
+    from agents.experiments.sweep.summary import summarise_records
 
     sweep = parse_sweep({**SWEEP, "predictors": ["cvm"], "policies": ["goal-seeker"]})
     records = [
@@ -220,11 +220,11 @@ def test_summary_counts_and_warns_about_empty_episodes(caplog):
         }
         for i, empty in enumerate([True, False, True])
     ]
-    with caplog.at_level(logging.WARNING, logger="agents.sweep.summary"):
+    with caplog.at_level(logging.WARNING, logger="agents.experiments.sweep.summary"):
         (row,) = summarise_records(sweep, records)
     assert row["metrics"]["empty_episode"]["mean"] == pytest.approx(2 / 3, abs=0, rel=1e-15)
     assert "cvm / goal-seeker: 2 of 3 episodes had nobody in them" in caplog.text
     caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="agents.sweep.summary"):
+    with caplog.at_level(logging.WARNING, logger="agents.experiments.sweep.summary"):
         summarise_records(sweep, [{**r, "metrics": {"empty_episode": False}} for r in records])
     assert "nobody" not in caplog.text

@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from agents.sweep import SweepError, parse_sweep
-from agents.sweep.by_action import by_action, cell_by_label
-from agents.sweep.paired import (
+from agents.experiments.sweep import SweepError, parse_sweep
+from agents.experiments.sweep.by_action import by_action, cell_by_label
+from agents.experiments.sweep.paired import (
     compare,
     holm,
     mcnemar_exact,
     paired_bootstrap_ci,
     paired_comparisons,
 )
-from agents.sweep.preflight import SweepIdentity
-from agents.sweep.summary import summarise_records
+from agents.experiments.sweep.preflight import SweepIdentity
+from agents.experiments.sweep.summary import summarise_records
 
 BASE = {"predictors": ["none", "oracle"], "policies": ["goal-seeker"], "n_episodes": 6}
 
@@ -360,9 +360,9 @@ def test_by_action_is_weighted_by_forecasts():
 def test_report_writes_paired_by_action_and_n_columns(tmp_path, monkeypatch):
     import csv
 
-    import agents.sweep.backends as backends_mod
-    from agents.report import write_report
-    from agents.sweep import run_sweep
+    import agents.experiments.sweep.backends as backends_mod
+    from agents.experiments.report import write_report
+    from agents.experiments.sweep import run_sweep
 
     def fake(env_config, policy_spec, seed, episode_options=None, *, policy_params=None):
         success = seed % 3 != 0
@@ -398,7 +398,7 @@ def test_report_writes_paired_by_action_and_n_columns(tmp_path, monkeypatch):
 
 
 def test_mcnemar_pairs_needed() -> None:
-    from agents.sweep.paired import mcnemar_pairs_needed
+    from agents.experiments.sweep.paired import mcnemar_pairs_needed
 
     # p01 = 0.10, p10 = 0.05: (1.95996·√0.15 + 0.84162·√0.1475)² / 0.05² = 468.57
     assert mcnemar_pairs_needed(10, 5, 100) == 469

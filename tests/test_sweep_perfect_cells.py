@@ -4,7 +4,7 @@ summary.csv, paired.csv, by_action.csv, report.md, the three plots and the conso
 are all written (a lower bound of 3.5e-18 made a negative error bar, matplotlib refused it
 and no report.md was written).
 
-Episodes are faked (``agents.sweep.backends.run_episode``); the preflight is real.
+Episodes are faked (``agents.experiments.sweep.backends.run_episode``); the preflight is real.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-import agents.sweep.backends as backends_mod
+import agents.experiments.sweep.backends as backends_mod
 from thor_sim.cli.main import app
 from thor_sim.metrics.aggregate import aggregate, wilson_interval
 

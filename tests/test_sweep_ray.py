@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from agents.report import write_report
-from agents.sweep import parse_sweep, read_records, run_sweep
+from agents.experiments.report import write_report
+from agents.experiments.sweep import parse_sweep, read_records, run_sweep
 
 SWEEP = {
     "predictors": ["none", "cvm"],

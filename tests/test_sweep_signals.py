@@ -96,7 +96,7 @@ def test_sigterm_stops_a_two_worker_sweep_and_its_workers(tmp_path):
 POOL_SCRIPT = """
 import multiprocessing, os, sys, time
 from concurrent.futures import ProcessPoolExecutor
-from agents.sweep.backends import die_with_parent
+from agents.experiments.sweep.backends import die_with_parent
 
 if __name__ == "__main__":
     ctx = multiprocessing.get_context("spawn")

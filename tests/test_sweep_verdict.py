@@ -12,10 +12,10 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-import agents.sweep.backends as backends_mod
-from agents.sweep import parse_sweep
-from agents.sweep.paired import Comparison, paired_comparisons
-from agents.sweep.verdict import (
+import agents.experiments.sweep.backends as backends_mod
+from agents.experiments.sweep import parse_sweep
+from agents.experiments.sweep.paired import Comparison, paired_comparisons
+from agents.experiments.sweep.verdict import (
     LABELS,
     comparison_name,
     decide,

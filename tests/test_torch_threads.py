@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-import agents.torch_threads as torch_threads
-from agents.vec import make_vec_env
+import agents.training.torch_threads as torch_threads
+from agents.training.vec import make_vec_env
 
 
 @pytest.fixture(name="threads")
@@ -30,7 +30,7 @@ def test_recommended_threads_are_set_on_request(threads) -> None:
 
 
 def test_one_warning_with_more_threads_none_with_one(threads, caplog) -> None:
-    caplog.set_level(logging.WARNING, logger="agents.torch_threads")
+    caplog.set_level(logging.WARNING, logger="agents.training.torch_threads")
     torch.set_num_threads(1)
     assert torch_threads.warn_if_slow_torch_threads() is False
     torch.set_num_threads(2)
@@ -42,7 +42,7 @@ def test_one_warning_with_more_threads_none_with_one(threads, caplog) -> None:
 
 
 def test_stepping_the_vec_env_warns_once(threads, caplog) -> None:
-    caplog.set_level(logging.WARNING, logger="agents.torch_threads")
+    caplog.set_level(logging.WARNING, logger="agents.training.torch_threads")
     torch.set_num_threads(2)
     venv = make_vec_env({"predictor": "none", "time_limit": 4.0}, 1, seed=0)
     try:
@@ -51,4 +51,4 @@ def test_stepping_the_vec_env_warns_once(threads, caplog) -> None:
             venv.step(np.zeros((1, 2), np.float32))
     finally:
         venv.close()
-    assert [r.name for r in caplog.records] == ["agents.torch_threads"]
+    assert [r.name for r in caplog.records] == ["agents.training.torch_threads"]

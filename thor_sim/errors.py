@@ -1,7 +1,7 @@
 """Which exceptions are the user's (exit code 2) and which are bugs (exit code 70).
 
 The rule, applied by the command line (:func:`thor_sim.cli.common.user_errors`) and by a
-sweep's preflight (:mod:`agents.sweep.preflight`) through :func:`is_user_error`:
+sweep's preflight (:mod:`agents.experiments.sweep.preflight`) through :func:`is_user_error`:
 
 1. :class:`UserError` and its subclasses are user errors wherever they come from: raise
    one (or a subclass: ``SweepError``, ``ForecastContractError``, ...) for bad input, with
@@ -22,7 +22,7 @@ sweep's preflight (:mod:`agents.sweep.preflight`) through :func:`is_user_error`:
 
 Everything else is a bug: the command line writes the traceback to a file and exits 70.
 ``SystemExit`` and ``KeyboardInterrupt`` raised by plugin code are handled by the sweep
-(:mod:`agents.sweep.preflight`, :mod:`agents.sweep.backends`); a real Ctrl-C or SIGTERM
+(:mod:`agents.experiments.sweep.preflight`, :mod:`agents.experiments.sweep.backends`); a real Ctrl-C or SIGTERM
 is :class:`thor_sim.interrupt.Interrupted`.
 """
 

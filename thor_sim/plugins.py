@@ -19,7 +19,7 @@ file never set a loader's own options (:func:`check_file_params`). The sweep fin
 includes the plugin's source (:func:`plugin_source_sha256`), so editing a plugin makes
 resumed records stale. Every problem is a :class:`PluginError` (a ``ValueError``: a user
 error, exit code 2) naming the spec. The registries (``predictors.registry``,
-``agents.policies``) check the object against their protocol; this module imports none
+``agents.registry``) check the object against their protocol; this module imports none
 of ``predictors``, ``envs`` or ``agents``.
 """
 

@@ -2,7 +2,7 @@
 
 A policy is anything with stable-baselines3's
 ``predict(observation, state=None, episode_start=None, deterministic=False) -> (action, state)``
-(``agents.policy_base.Policy``). The plugin target is a class or a factory function; it is
+(``agents.protocol.Policy``). The plugin target is a class or a factory function; it is
 called with the policy's ``params`` from the sweep YAML or episode spec, plus
 ``env_config=`` (the env's :class:`envs.config.EnvConfig`) when it takes that keyword.
 

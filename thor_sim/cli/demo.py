@@ -49,13 +49,13 @@ def demo(
 
     from rich.console import Console
 
-    from agents.report import write_report
-    from agents.sweep import SweepInterrupted, parse_sweep, run_sweep
-    from agents.sweep.progress import RichProgress, reporting
+    from agents.experiments.report import write_report
+    from agents.experiments.sweep import SweepInterrupted, parse_sweep, run_sweep
     from predictors.defaults import default_checkpoint
     from predictors.training import TrainConfig
     from thor_sim.cli.evaluate import command_line, exit_on_failures
     from thor_sim.data.builtin import default_data_dir, default_tracklets
+    from thor_sim.progress import RichProgress, reporting
     from thor_sim.synthetic.calibration import calibration_table
     from thor_sim.yaml_io import read_yaml
 
@@ -98,7 +98,7 @@ def demo(
             write_report(result)
     elapsed = time.perf_counter() - started
     if json_out:
-        from agents.sweep.verdict import read_verdicts
+        from agents.experiments.sweep.verdict import read_verdicts
 
         paired = result.files.get("paired")
         print_json(

@@ -42,7 +42,7 @@ def run(
         episode = load_spec(spec)
         policy = None
         if episode.policy is not None:
-            from agents.policies import get_policy
+            from agents.registry import get_policy
 
             try:
                 policy = get_policy(

@@ -12,8 +12,8 @@ import typer
 from thor_sim.cli.common import EXIT_FAILURES, print_json, user_error, user_errors
 
 if TYPE_CHECKING:
-    from agents.episode_trace import EpisodeTrace
-    from agents.sweep.cells import EpisodeTask
+    from agents.experiments.episode_trace import EpisodeTrace
+    from agents.experiments.sweep.cells import EpisodeTask
 
 _SUFFIXES = (".json", ".gif", ".mp4")
 
@@ -43,8 +43,14 @@ def replay(
     Exit codes: 0 identical, 1 the re-run's metrics differ (listed), 2 bad input or a
     changed configuration.
     """
-    from agents.episode_trace import metric_differences, outcome_of, trace_task
-    from agents.sweep.rundir import cell_label, check_unchanged, find_cell, load_run, task_of
+    from agents.experiments.episode_trace import metric_differences, outcome_of, trace_task
+    from agents.experiments.sweep.rundir import (
+        cell_label,
+        check_unchanged,
+        find_cell,
+        load_run,
+        task_of,
+    )
 
     with user_errors():
         if out is not None and out.suffix.lower() not in _SUFFIXES:
@@ -98,8 +104,8 @@ def replay(
 def _write(out: Path, task: EpisodeTask, trace: EpisodeTrace) -> dict[str, Any] | None:
     """The trace as JSON (None), or the episode rendered again as an animation (its
     metrics)."""
-    from agents.episode_trace import trace_json
-    from agents.evaluation import render_episode
+    from agents.episodes import render_episode
+    from agents.experiments.episode_trace import trace_json
 
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".json":

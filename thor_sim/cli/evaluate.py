@@ -61,10 +61,10 @@ def evaluate(
     Exit codes: 0 all episodes finished, 1 some failed (listed), 2 bad sweep/--out/lock/
     records of another configuration (nothing ran), 70 internal error, 130/143 interrupted.
     """
-    from agents.report import write_report
-    from agents.sweep import SweepInterrupted, check_sweep, load_sweep, run_sweep
-    from agents.sweep.progress import RichProgress, reporting
+    from agents.experiments.report import write_report
+    from agents.experiments.sweep import SweepInterrupted, check_sweep, load_sweep, run_sweep
     from thor_sim.cli.sweep_console import written_lines
+    from thor_sim.progress import RichProgress, reporting
 
     # SIGINT / SIGTERM stop the whole command (the report too) with 130 / 143.
     # Every phase (preflight, episodes, statistics, plots, GIF) shows a bar on stderr.
@@ -118,7 +118,7 @@ def evaluate(
             name = f" {exc.filename}" if exc.filename else ""
             user_error(f"--out {out}: cannot write the report{name} ({exc.strerror or exc})")
     if json_out:
-        from agents.sweep.verdict import read_verdicts
+        from agents.experiments.sweep.verdict import read_verdicts
 
         paired = result.files.get("paired")
         found = read_verdicts(Path(paired)) if paired and Path(paired).is_file() else []

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 
 import typer
 
-from agents.shipped import (
+from agents.policy_files.shipped import (
     DEFAULT_ACTION_PRIOR,
     DEFAULT_LR_SCHEDULE,
     DEFAULT_TIMESTEPS,
@@ -131,7 +131,7 @@ def train(
         DEFAULT_ACTION_PRIOR,
         "--action-prior",
         help="goal: mean action = the goal-seeker's command + a learned correction "
-        "(agents.prior_policy.GoalPriorPolicy); predictive-sampler / predictive-mpc: mean "
+        "(agents.models.prior_policy.GoalPriorPolicy); predictive-sampler / predictive-mpc: mean "
         "action = that planner's command on the same forecasts (the observation's "
         "'reference' entry) + a learned correction (ReferencePriorPolicy; the MPC plans on "
         "the map and keeps its plan across steps, about 1.5x longer rollouts); none: SB3's "
@@ -152,15 +152,15 @@ def train(
         list[str] | None,
         typer.Option(
             "--imitation",
-            help="Warm-start setting KEY=VALUE (repeat; keys of agents.imitation."
+            help="Warm-start setting KEY=VALUE (repeat; keys of agents.training.imitation."
             "ImitationConfig: expert, demo_envs, demo_seed, epochs, log_std, ...).",
         ),
     ] = None,
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a policy with stable-baselines3; DIR/model.zip then loads by path as a policy."""
-    from agents.sweep.progress import RichProgress, reporting
-    from agents.train import TrainConfig, train_policy
+    from agents.training.train import TrainConfig, train_policy
+    from thor_sim.progress import RichProgress, reporting
 
     with user_errors(ValueError):
         config = TrainConfig(
@@ -185,7 +185,7 @@ def train(
             log_std_init=log_std_init,
         )
         # setup, rollouts, updates, evaluation: bars with the ETA and rolling return,
-        # success and collision rate on stderr (agents.train_progress)
+        # success and collision rate on stderr (agents.training.progress)
         with reporting(None if json_out else RichProgress()):
             result = train_policy(config)
     figures = {
@@ -232,9 +232,9 @@ def evaluate_policy(
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Evaluate one policy on a fixed seeded episode set: mean and 95% CI per metric."""
-    from agents.evaluation import EpisodeSet, evaluate_policy_on_set, summarise
-    from agents.policies import Policy, get_policy, is_policy_path
-    from agents.sweep.progress import RichProgress, reporting
+    from agents.episodes import EpisodeSet, evaluate_policy_on_set, summarise
+    from agents.registry import Policy, get_policy, is_policy_path
+    from thor_sim.progress import RichProgress, reporting
 
     with user_errors(ValueError):
         overrides: dict[str, Any] = {}
@@ -242,7 +242,7 @@ def evaluate_policy(
         if is_policy_path(policy):
             if not Path(policy).exists():
                 get_policy(policy)  # raises the unknown-policy error naming the valid names
-            from agents.trained import load_trained_policy, trained_env_overrides
+            from agents.policy_files.trained import load_trained_policy, trained_env_overrides
             from envs.config import EnvConfig
 
             # {} for a plain SB3 zip; a plugin predictor recorded in policy.json is refused
@@ -324,14 +324,14 @@ def compare_forecasts_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     """Train the default recipe once per forecast source and compare them pair by pair."""
-    from agents.forecast_compare import (
+    from agents.experiments.forecast_compare import (
         CompareConfig,
         compare_forecasts,
         comparison_markdown,
         parse_forecasts,
     )
-    from agents.sweep.progress import RichProgress, reporting
-    from agents.train import TrainConfig
+    from agents.training.train import TrainConfig
+    from thor_sim.progress import RichProgress, reporting
 
     with user_errors(ValueError):
         names = parse_forecasts(forecasts)
@@ -377,7 +377,9 @@ def defaults(
         None, "--names", help="Comma-separated shipped policies (default: all, e.g. ppo-cvm)."
     ),
     ship: bool = typer.Option(
-        False, "--ship", help="Also copy them into agents/policies_shipped/ (shipped files)."
+        False,
+        "--ship",
+        help="Also copy them into agents/policy_files/policies_shipped/ (shipped files).",
     ),
     timesteps: int | None = typer.Option(
         None, "--timesteps", min=1, help="Override the recipe's env steps."
@@ -390,9 +392,9 @@ def defaults(
     """Train the shipped policies for the built-in data (cached; --ship packages them)."""
     import time
 
-    from agents.shipped import SHIPPED_POLICIES, shipped_names
-    from agents.shipped_train import train_shipped
-    from agents.sweep.progress import RichProgress, reporting
+    from agents.policy_files.shipped import SHIPPED_POLICIES, shipped_names
+    from agents.training.shipped import train_shipped
+    from thor_sim.progress import RichProgress, reporting
 
     with user_errors(ValueError):
         wanted = [n.strip() for n in names.split(",") if n.strip()] if names else shipped_names()

@@ -25,8 +25,8 @@ def report(
     recorded configuration; when the code, data or checkpoints changed since the sweep
     ran, the page is written without them and says why.
     """
-    from agents.report_html import write_html_report
-    from agents.sweep.progress import RichProgress, reporting
+    from agents.experiments.report_html import write_html_report
+    from thor_sim.progress import RichProgress, reporting
 
     with user_errors(), reporting(None if json_out else RichProgress()):
         written = write_html_report(

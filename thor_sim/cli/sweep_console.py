@@ -58,7 +58,7 @@ def console_width() -> int:
 
 
 def _ci(agg: dict[str, Any] | None, stacked: bool) -> str:
-    from agents.report import format_ci
+    from agents.experiments.report import format_ci
 
     text = format_ci(agg)
     return text.replace(" [", "\n[", 1) if stacked else text
@@ -158,7 +158,7 @@ def wrap_keeping_intervals(text: str, width: int, indent: str = "  ") -> list[st
 
 def verdict_lines(result: Any, width: int) -> list[str]:
     """The verdicts of the sweep's ``paired.csv`` (written by the report), wrapped."""
-    from agents.sweep.verdict import read_verdicts
+    from agents.experiments.sweep.verdict import read_verdicts
 
     path = result.files.get("paired")
     if not path or not Path(path).is_file():

@@ -1,0 +1,2 @@
+"""Scripted planners: policies that compute the robot's command from the observation
+(and the forecasts in it) without learned weights."""

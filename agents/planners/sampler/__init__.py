@@ -1,0 +1,2 @@
+"""``predictive-sampler``: sampled (speed, turn) commands scored against the forecasts, and
+its compiled kernels."""
