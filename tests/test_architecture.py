@@ -13,6 +13,22 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("thor_sim", "predictors", "envs", "agents")
 LAYER = {"thor_sim": 0, "predictors": 1, "envs": 2, "agents": 3}
 MAX_LINES = 450
+# The rooms of agents/, in import order: a room imports nothing from a room after it.
+AGENTS_ROOMS = (
+    "agents.protocol",
+    "agents.planners",
+    "agents.models",
+    "agents.policy_files",
+    "agents.registry",
+    "agents.episodes",
+    "agents.training",
+    "agents.experiments",
+)
+# Modules kept importable at their former location so that policy files pickled by earlier
+# versions load with --trust-pickle; each only re-exports, and nothing of ours imports it.
+AGENTS_SHIMS = ("agents.prior_policy", "agents.extractor")
+MAX_AGENTS_TOP_LEVEL = 6
+MAX_FMT_SKIP = 5
 
 
 def _modules() -> dict[str, Path]:
@@ -124,3 +140,71 @@ def test_no_source_file_over_the_limit() -> None:
         if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_LINES
     }
     assert long == {}
+
+
+def _room(module: str) -> int | None:
+    """Index of ``module``'s room in :data:`AGENTS_ROOMS` (None: not in a room)."""
+    for i, room in enumerate(AGENTS_ROOMS):
+        if module == room or module.startswith(room + "."):
+            return i
+    return None
+
+
+def test_agents_rooms_import_in_order() -> None:
+    """Inside agents/: protocol < planners < models < policy files < registry < episodes <
+    training < experiments."""
+    graph = import_graph()
+    unplaced = [
+        m for m in graph if m.startswith("agents.") and _room(m) is None and m not in AGENTS_SHIMS
+    ]
+    assert unplaced == []
+    wrong = [
+        (module, target)
+        for module, targets in graph.items()
+        if (mine := _room(module)) is not None
+        for target in targets
+        if (theirs := _room(target)) is not None and theirs > mine
+    ]
+    assert wrong == []
+
+
+def test_agents_shims_only_reexport_and_nothing_imports_them() -> None:
+    graph = import_graph()
+    assert [m for m, targets in graph.items() if targets & set(AGENTS_SHIMS)] == []
+    for shim in AGENTS_SHIMS:
+        path = _modules()[shim]
+        body = [n for n in ast.parse(path.read_text(encoding="utf-8")).body]
+        kinds = {type(n).__name__ for n in body}
+        assert kinds <= {"Expr", "ImportFrom", "Assign"}, (shim, kinds)
+
+
+def test_agents_top_level_is_small() -> None:
+    """agents/ holds a few modules at its top level; everything else lives in a room."""
+    top = sorted(
+        p.name for p in (ROOT / "agents").glob("*.py") if f"agents.{p.stem}" not in AGENTS_SHIMS
+    )
+    assert len(top) <= MAX_AGENTS_TOP_LEVEL, top
+
+
+def test_every_package_states_its_idea() -> None:
+    """Each package's ``__init__`` opens with a docstring."""
+    missing = [
+        str(path.relative_to(ROOT))
+        for path in _modules().values()
+        if path.name == "__init__.py" and ast.get_docstring(ast.parse(path.read_text())) is None
+    ]
+    assert missing == []
+
+
+def test_no_line_packing() -> None:
+    """ruff formats everything: at most a handful of skip markers in the whole tree."""
+    skips = {
+        str(path.relative_to(ROOT)): n
+        for path in sorted(ROOT.rglob("*.py"))
+        if not any(
+            part.startswith(".") or part in ("build", "site")
+            for part in path.relative_to(ROOT).parts
+        )
+        and (n := path.read_text(encoding="utf-8").count("# fmt: " + "skip"))
+    }
+    assert sum(skips.values()) <= MAX_FMT_SKIP, skips
