@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Final
 
 import numpy as np
 
 from thor_sim.limits import MAX_N_PEOPLE, MAX_N_RAYS
+from thor_sim.world.people import HUMAN_MODELS
 
 REWARD_TERMS: Final[tuple[str, ...]] = (
     "progress",
@@ -22,8 +23,7 @@ REWARD_TERMS: Final[tuple[str, ...]] = (
 """Named reward terms; each is weighted by the config weight of the same name."""
 
 ROBOT_MODELS: Final[tuple[str, ...]] = ("unicycle", "holonomic")
-HUMAN_MODELS: Final[tuple[str, ...]] = ("replay", "reactive")
-"""How people move: exactly as logged, or making room for the robot (thor_sim.world.reactive)."""
+"""How the robot's action is read: (forward speed, turn rate) or (forward, left) velocity."""
 
 
 def _describe(value: Any) -> str:
@@ -380,8 +380,19 @@ class EnvConfig:
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvConfig:
         """Build from keyword config; unknown keys are an error naming the valid ones."""
-        valid = {f.name for f in fields(cls)}
-        unknown = set(kwargs) - valid
-        if unknown:
-            raise ValueError(f"unknown env config key(s) {sorted(unknown)}; valid: {sorted(valid)}")
+        _check_keys(kwargs)
         return cls(**kwargs)
+
+    def with_overrides(self, **overrides: Any) -> EnvConfig:
+        """This config with ``overrides`` (``dataclasses.replace``: checked as in the
+        constructor); unknown keys are an error naming the valid ones."""
+        _check_keys(overrides)
+        return replace(self, **overrides)
+
+
+def _check_keys(kwargs: dict[str, Any]) -> None:
+    """Refuse keys that are not :class:`EnvConfig` fields, naming the valid ones."""
+    valid = {f.name for f in fields(EnvConfig)}
+    unknown = set(kwargs) - valid
+    if unknown:
+        raise ValueError(f"unknown env config key(s) {sorted(unknown)}; valid: {sorted(valid)}")

@@ -1,9 +1,11 @@
 """Episode recording: the robot's states, contacts and forecasts of one episode, turned
 into the :class:`thor_sim.metrics.EpisodeLog` the metrics read (t = 0 at reset).
 
-Under ``human_model: reactive`` the people's positions and velocities in the log are the
-simulated ones (what happened: the prediction metrics score forecasts against them) and
-the logged positions are kept alongside for the human-deviation metrics."""
+The people's states come from the episode's people source
+(:meth:`thor_sim.world.people.PeopleSource.record`): under ``human_model: reactive`` the
+positions and velocities in the log are the simulated ones (what happened: the prediction
+metrics score forecasts against them) and the logged positions are kept alongside for the
+human-deviation metrics."""
 
 from __future__ import annotations
 
@@ -12,28 +14,20 @@ import numpy as np
 from envs.forecast_inputs import Forecast
 from thor_sim.data.vocab import NO_ACTION
 from thor_sim.metrics import CollisionEvent, EpisodeLog, ForecastLog
-from thor_sim.world.index import RecordingIndex
-from thor_sim.world.reactive import ReactiveCrowd
+from thor_sim.world.people import PeopleSource
 from thor_sim.world.replay import ContactEvent
 
 
 class EpisodeRecorder:
-    """Collects one episode, started at grid step ``start_index`` of ``index``'s recording
-    (recording time ``t0`` [s]) with the robot at ``position`` (2,) [m]; ``crowd`` holds
-    the simulated people under ``human_model: reactive`` (None: people follow the log)."""
+    """Collects one episode of ``people`` (the world's people source, just reset), started
+    at grid step ``start_index`` of their recording (recording time ``t0`` [s]) with the
+    robot at ``position`` (2,) [m]."""
 
     def __init__(
-        self,
-        index: RecordingIndex,
-        start_index: int,
-        t0: float,
-        position: np.ndarray,
-        crowd: ReactiveCrowd | None = None,
+        self, people: PeopleSource, start_index: int, t0: float, position: np.ndarray
     ) -> None:
-        self.index = index
-        self.crowd = crowd
-        # The crowd's tables of this episode (a later reset replaces, not rewrites, them).
-        self._simulated = crowd.pos if crowd is not None else None
+        self.index = people.index
+        self._people = people.record()  # this episode's people (valid after a later reset)
         self.start_index = start_index
         self.t0 = t0
         self.positions = [position.copy()]
@@ -111,33 +105,14 @@ class EpisodeRecorder:
     ) -> EpisodeLog:
         """Everything recorded so far as an :class:`EpisodeLog`."""
         rec = self.index.recording
-        tables = self.index.grid
         n = len(self.positions)
         g0 = self.start_index
         m = min(n, rec.n_steps - g0)
-        positions = np.full((n, rec.n_agents, 2), np.nan)
-        velocities = np.full_like(positions, np.nan)
+        # Positions, backward-difference velocities (from before the episode at its first
+        # step) and, for simulated people, the logged positions alongside.
+        positions, velocities, logged = self._people.states(g0, n)
         actions = np.full((n, rec.n_agents), NO_ACTION, dtype=np.int64)
-        valid = rec.valid[:, g0 : g0 + m].T  # (m, P)
-        positions[:m][valid] = tables.positions[g0 : g0 + m][valid]
         actions[:m] = rec.actions[:, g0 : g0 + m].T
-        # Backward differences where both samples are valid (from before the episode at
-        # its first step).
-        back = valid & tables.back_valid[g0 : g0 + m]
-        velocities[:m][back] = tables.velocities[g0 : g0 + m][back]
-        logged = None
-        if self._simulated is not None:
-            logged = positions
-            positions = np.full_like(logged, np.nan)
-            simulated = self._simulated[:, g0 : g0 + m].transpose(1, 0, 2)  # (m, P, 2)
-            positions[:m][valid] = simulated[valid]
-            # Backward differences of the simulated positions (the first state's previous
-            # sample may lie before the episode: the tables hold it).
-            previous = self._simulated[:, max(g0 - 1, 0) : g0 - 1 + m].transpose(1, 0, 2)
-            if g0 == 0:
-                previous = np.concatenate([simulated[:1], previous], axis=0)
-            velocities = np.full_like(logged, np.nan)
-            velocities[:m][back] = ((simulated - previous) / rec.dt)[back]
         forecasts = None
         if self._forecast_steps:
             forecasts = ForecastLog(

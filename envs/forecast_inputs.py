@@ -24,8 +24,8 @@ from predictors.contract import (
 )
 from thor_sim.data.model import OBSERVATION_LENGTH, PREDICTION_LENGTH, Recording
 from thor_sim.data.vocab import NO_ACTION
-from thor_sim.world.index import RecordingIndex
-from thor_sim.world.reactive import ReactiveCrowd
+from thor_sim.world.index import HistoryBatch, RecordingIndex
+from thor_sim.world.people import PeopleSource
 
 __all__ = [
     "MAX_PLAUSIBLE_SPEED",
@@ -46,15 +46,14 @@ logger = logging.getLogger(__name__)
 
 
 def forecast_inputs(
-    index: RecordingIndex,
+    people: PeopleSource,
     g: int,
     min_history: int,
     needs_future: bool,
-    crowd: ReactiveCrowd | None = None,
     cache: dict[int, tuple[ObservedBatch | None, np.ndarray]] | None = None,
 ) -> tuple[ObservedBatch | None, np.ndarray]:
     """The observed batch at grid step ``g`` of every visible person tracked for at least
-    ``min_history`` consecutive steps up to then.
+    ``min_history`` consecutive steps up to then (on ``people``'s recording).
 
     A person tracked for fewer than the 8 observed steps (just appeared, or back from a
     tracking gap) has the missing early steps padded with their first tracked position
@@ -64,27 +63,35 @@ def forecast_inputs(
     ``needs_future`` (the oracle) the batch also holds the logged 12-step future, holding
     the last tracked position where the person is not tracked.
 
-    With ``crowd`` (``human_model: reactive``) the history windows hold the simulated
-    positions and velocities; the oracle's future is still the logged one (what the person
-    would have done without the robot, so the oracle is no longer exact).
+    The history windows are ``people``'s (:meth:`PeopleSource.history`): under
+    ``human_model: reactive`` the simulated positions and velocities; the oracle's future
+    is still the logged one (what the person would have done without the robot, so the
+    oracle is no longer exact).
 
     ``cache`` (grid step → result, for this index and ``min_history``) keeps the results
-    that depend on the log only (no ``crowd``, no ``needs_future``): they are immutable
-    (read-only arrays) and the same at every visit of a step.
+    that depend on the log only (the logged windows, no ``needs_future``): they are
+    immutable (read-only arrays) and the same at every visit of a step.
 
     Returns ``(batch or None when nobody qualifies, person rows (M,))``.
     """
-    if cache is not None and crowd is None and not needs_future:
-        found = cache.get(g)
-        if found is None:
-            found = cache[g] = forecast_inputs(index, g, min_history, False)
-        return found
-    rec = index.recording
-    if g >= rec.n_steps:
+    index = people.index
+    if g >= index.n_steps:
         return None, np.zeros(0, dtype=np.int64)
-    inputs = index.grid.history_batches(min_history)[g]
-    if crowd is not None:
-        inputs = crowd.history(inputs, g, index.grid, rec.dt)
+    logged = index.grid.history_batches(min_history)[g]
+    inputs = people.history(logged, g)
+    if cache is None or needs_future or inputs is not logged:
+        return _observed_batch(index, g, inputs, needs_future)
+    found = cache.get(g)
+    if found is None:
+        found = cache[g] = _observed_batch(index, g, logged, False)
+    return found
+
+
+def _observed_batch(
+    index: RecordingIndex, g: int, inputs: HistoryBatch, needs_future: bool
+) -> tuple[ObservedBatch | None, np.ndarray]:
+    """The :class:`ObservedBatch` of history windows ``inputs`` at grid step ``g``."""
+    rec = index.recording
     rows = inputs.rows
     if len(rows) == 0:
         return None, rows
@@ -150,7 +157,7 @@ class ForecastGuard:
     Built with the env (a ``pred_len`` other than the env's 12 steps is refused then), it
     remembers the batch the env last asked a forecast for (:meth:`inputs`) and checks
     every forecast the env observes (:meth:`check`): the env's ``reset`` and ``step`` and
-    :class:`agents.vec.BatchedForecastVecEnv` (one env's slice at a time) all pass
+    :class:`agents.training.vec.BatchedForecastVecEnv` (one env's slice at a time) all pass
     through it. A broken contract raises ``ForecastContractError`` naming the predictor;
     implausible forecasts are counted per episode (``n_forecasts_implausible``) and
     warned about once per predictor and process, never changed.

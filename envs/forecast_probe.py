@@ -25,6 +25,7 @@ from envs.forecast_inputs import (
 )
 from envs.sources import resolve_scene
 from thor_sim.world.index import recording_index
+from thor_sim.world.people import LogPeople
 
 TIMED_CALLS: Final[int] = 5
 """Calls after the first that the probe times (their median is the per-call time)."""
@@ -95,7 +96,8 @@ def probe_batch(
             "nothing to probe the predictor with"
         )
     r, g = -best[2], -best[3]
-    batch, _ = forecast_inputs(recording_index(recordings[r]), g, config.min_history, needs_future)
+    people = LogPeople(recording_index(recordings[r]))  # the probe reads the log
+    batch, _ = forecast_inputs(people, g, config.min_history, needs_future)
     assert batch is not None
     return batch, recordings[r].name, g, layout.bounds
 

@@ -21,14 +21,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Final
 
 import numpy as np
 from numba import njit
 
 from envs.config import REWARD_TERMS, RewardWeights
-
-PERSONAL_DISTANCE: Final[float] = 1.2  # [m] discomfort starts inside this surface distance
+from thor_sim.metrics.episode import PERSONAL_DISTANCE  # [m] discomfort starts inside it
 
 
 @njit(cache=True)

@@ -1,7 +1,8 @@
 """``ThorSim/WarehouseNav-v1``: a mobile robot among replayed people, with a predictor in the loop.
 
-A thin env with a fixed template: ``reset`` samples an episode (:mod:`envs.sampling`) and
-places the robot in the recording's :class:`~thor_sim.world.replay.ReplayWorld`; ``step``
+A thin env with a fixed template: ``reset`` samples an episode (:mod:`envs.sampling`),
+places the robot in the recording's :class:`~thor_sim.world.replay.ReplayWorld` and
+creates the episode's :class:`~envs.episode_state.EpisodeState`; ``step`` updates it:
 is ``advance`` (robot command, :mod:`envs.robot`, and physics substeps) →
 ``forecast_inputs`` (:mod:`envs.forecast_inputs`) → predictor → ``finish_step``
 (observation, :mod:`envs.observation`; reward, :mod:`envs.reward`; episode end; episode
@@ -21,8 +22,9 @@ from envs.config import EnvConfig
 from envs.env_render import RenderMixin
 from envs.episode_checks import ResetNeeded, check_reachable, check_reset_arguments, check_window
 from envs.episode_log import EpisodeRecorder
+from envs.episode_state import EpisodeState, EpisodeViews
 from envs.forecast_inputs import Forecast, ForecastGuard, ObservedBatch, get_predictor
-from envs.observation import ObservationSchema, Observed, RobotObservation
+from envs.observation import ObservationSchema, RobotObservation
 from envs.reward import reward_terms, weigh
 from envs.robot import RobotState, make_robot_model
 from envs.sampling import AheadDraw, Episode, EpisodeSampler
@@ -30,7 +32,6 @@ from envs.sources import check_action_labels, resolve_scene
 from thor_sim.data.model import PREDICTION_LENGTH, Recording
 from thor_sim.metrics import EpisodeLog, compute_episode_metrics
 from thor_sim.world.geometry import RayCaster
-from thor_sim.world.index import RecordingIndex, people_array
 from thor_sim.world.layout import Layout
 from thor_sim.world.replay import ReplayWorld
 from thor_sim.world.static_map import static_map
@@ -38,7 +39,7 @@ from thor_sim.world.static_map import static_map
 RESET_OPTIONS = frozenset({"recording", "start_time", "robot_start", "goal"})
 
 
-class WarehouseNavEnv(RenderMixin, gym.Env):
+class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
     """A mobile robot crosses the THÖR-MAGNI warehouse among replayed people.
 
     ## Description
@@ -155,13 +156,13 @@ class WarehouseNavEnv(RenderMixin, gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._horizon_times = np.arange(1, PREDICTION_LENGTH + 1) * config.dt  # (12,) [s]
         self._reach = config.robot_radius + config.person_radius  # [m]
-        self._observed: Observed | None = None
         self.full_episode_report = True
         """False: ``info["episode_metrics"]`` at episode end holds only the report's
         ``success``, ``timeout`` and ``collision`` (the training envs, which read nothing
         else, skip the ~1 ms report per episode)."""
-        self._world: ReplayWorld | None = None
-        self._done = True  # no episode yet: step() needs reset() first
+        self.state: EpisodeState | None = None
+        """The running episode (:class:`envs.episode_state.EpisodeState`; None before the
+        first reset); ``env.robot``, ``env.goal``, ``env.steps``, ... read it."""
         if config.robot_start is not None and config.goal is not None:
             check_reachable(self.layout, config.robot_start, config.goal, config.robot_radius)
         self._worlds: dict[int, ReplayWorld] = {}
@@ -225,23 +226,24 @@ class WarehouseNavEnv(RenderMixin, gym.Env):
         c = self.config
         if options.get("start_time", c.start_time) is not None:
             check_window(rec, episode.start_index, c, refuse=False)
-        world = self._world = self._world_for(rec)
-        self.index: RecordingIndex = world.index
-        self._t0 = float(rec.times[episode.start_index])
-        world.reset(self._t0)
+        world = self._world_for(rec)
+        t0 = float(rec.times[episode.start_index])
+        world.reset(t0)
         world.add_robot(c.robot_radius, position, heading)
-        self.recording = rec
-        self.start_index = episode.start_index
-        self.goal = episode.goal
-        self.robot = RobotState(position=position.copy(), heading=heading, velocity=np.zeros(2))
-        self.steps = 0
-        self.n_contacts = 0
-        self._prev_goal_distance = float(np.hypot(*(self.goal - position)))
-        self.recorder = EpisodeRecorder(
-            self.index, self.start_index, self._t0, position, crowd=world.crowd
+        people = world.people
+        state = self.state = EpisodeState(
+            world=world,
+            people=people,
+            index=world.index,
+            recording=rec,
+            start_index=episode.start_index,
+            t0=t0,
+            goal=episode.goal,
+            robot=RobotState(position=position.copy(), heading=heading, velocity=np.zeros(2)),
+            recorder=EpisodeRecorder(people, episode.start_index, t0, position),
+            prev_goal_distance=float(np.hypot(*(episode.goal - position))),
         )
-        self.recorder.record_contacts(world.pop_contacts(), world.pop_min_distances(), step=0)
-        self._done = False
+        state.recorder.record_contacts(world.pop_contacts(), world.pop_min_distances(), step=0)
         batch, rows = self.forecast_inputs()
         forecast = self.forecast_guard.predict(self.predictor, batch)
         obs = self._observe(forecast, rows)
@@ -250,7 +252,7 @@ class WarehouseNavEnv(RenderMixin, gym.Env):
             self.render()
         return obs, {
             "recording": rec.name,
-            "start_time": self._t0,
+            "start_time": t0,
             "robot_pose": (float(position[0]), float(position[1]), float(heading)),
         }
 
@@ -265,130 +267,117 @@ class WarehouseNavEnv(RenderMixin, gym.Env):
         return self.finish_step(forecast, rows)
 
     # The three phases of step(), public so that a vectorised env can batch the forecasts
-    # of many envs into one predictor call (see agents.vec).
+    # of many envs into one predictor call (see agents.training.vec).
     def advance(self, action: np.ndarray) -> None:
-        """Phase 1: apply the action and run the physics substeps with people replayed."""
-        if self._world is None:
+        """Phase 1: apply the action and run the physics substeps (people from the
+        episode's people source)."""
+        state = self.state
+        if state is None:
             raise ResetNeeded("step() called before reset(): call reset() first")
-        if self._done:
+        if state.done:
             raise ResetNeeded("step() called after the episode ended; call reset()")
-        world = self._world
-        assert world is not None
-        velocity, turn, speed = self.robot_model.command(action, self.robot)
+        world = state.world
+        velocity, turn, speed = self.robot_model.command(action, state.robot)
         world.set_robot_velocity(velocity, turn)
         world.advance(self.config.dt)
-        self.steps += 1
+        state.steps += 1
         position, heading = world.robot_pose()
-        self.robot = RobotState(
+        state.robot = RobotState(
             position=position,
             heading=heading,
             velocity=world.robot_velocity(),
             speed=speed,
             turn_rate=turn,
         )
-        self.recorder.record_state(position, self.robot.velocity)
-        self._new_contacts = world.pop_contacts()
-        self.recorder.record_contacts(self._new_contacts, world.pop_min_distances(), self.steps)
-
-    @property
-    def grid_index(self) -> int:
-        """Index of the current time on the recording's 0.4 s grid."""
-        return self.start_index + self.steps
+        state.recorder.record_state(position, state.robot.velocity)
+        state.new_contacts = world.pop_contacts()
+        state.recorder.record_contacts(state.new_contacts, world.pop_min_distances(), state.steps)
 
     def forecast_inputs(self) -> tuple[ObservedBatch | None, np.ndarray]:
         """Phase 2 input: see :func:`envs.forecast_inputs.forecast_inputs`."""
-        assert self._world is not None
+        state = self.state
+        assert state is not None
         return self.forecast_guard.inputs(
-            self.index,
-            self.grid_index,
+            state.people,
+            state.start_index + state.steps,
             self.config.min_history,
             self.predictor.needs_future,
-            crowd=self._world.crowd,
-            cache=self._batches.setdefault(id(self.index), {}),
+            cache=self._batches.setdefault(id(state.index), {}),
         )
 
     def finish_step(
         self, forecast: Forecast | None, index: np.ndarray
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Phase 3: observe, reward, terminated/truncated, info."""
-        c = self.config
+        c, state = self.config, self.state
+        assert state is not None
         obs = self._observe(forecast, index)
-        observed = self._observed
+        observed, robot = state.observed, state.robot
         assert observed is not None
-        (gx, gy), (x, y) = self.goal.tolist(), self.robot.position.tolist()
+        (gx, gy), (x, y) = state.goal.tolist(), robot.position.tolist()
         goal_distance = math.hypot(gx - x, gy - y)
         reached = goal_distance <= c.goal_radius
-        n_new = len(self._new_contacts)
-        self.n_contacts += n_new
+        n_new = len(state.new_contacts)
+        state.n_contacts += n_new
         terms = reward_terms(
-            progress=self._prev_goal_distance - goal_distance,
+            progress=state.prev_goal_distance - goal_distance,
             reached=reached,
             n_new_contacts=n_new,
             people_d2=observed.people_d2,
             forecast_world=observed.forecast_world,
-            position=self.robot.position,
-            velocity=self.robot.velocity,
+            position=robot.position,
+            velocity=robot.velocity,
             horizon_times=self._horizon_times,
             reach=self._reach,
         )
-        self._prev_goal_distance = goal_distance
+        state.prev_goal_distance = goal_distance
         reward, weighted = weigh(terms, c.reward)
         collided = n_new > 0 and c.terminate_on_collision
         terminated = reached or collided
-        out_of_log = self.grid_index >= self.recording.n_steps - 1
-        truncated = not terminated and (self.steps >= c.max_steps or out_of_log)
+        out_of_log = state.grid_index >= state.recording.n_steps - 1
+        truncated = not terminated and (state.steps >= c.max_steps or out_of_log)
         info: dict[str, Any] = {
             "rewards": {"terms": terms, "weighted": weighted},
             "goal_distance": goal_distance,
-            "n_collisions": self.n_contacts,
-            "robot_pose": (x, y, float(self.robot.heading)),
+            "n_collisions": state.n_contacts,
+            "robot_pose": (x, y, float(robot.heading)),
         }
         if terminated or truncated:
-            self._done = True
+            state.done = True
             info["episode_metrics"] = (
                 self.episode_metrics(success=reached, timeout=truncated)
                 if self.full_episode_report
-                else {"success": reached, "timeout": truncated, "collision": self.n_contacts > 0}
+                else {"success": reached, "timeout": truncated, "collision": state.n_contacts > 0}
             )
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
 
     def _observe(self, forecast: Forecast | None, rows: np.ndarray) -> dict[str, np.ndarray]:
-        """The observation now; logs the finite forecasts."""
-        assert self._world is not None
-        robot = self.robot
-        g = min(self.grid_index, self.recording.n_steps - 1)
-        # = self._world.ray_distances(position, ray_angles + heading, ray_range)
+        """The observation now (the people as the episode's people source has them);
+        logs the finite forecasts."""
+        state = self.state
+        assert state is not None
+        robot, index = state.robot, state.index
+        g = min(state.grid_index, state.recording.n_steps - 1)
+        # = world.ray_distances(position, ray_angles + heading, ray_range)
         ranges = self._rays.cast(np.asarray(robot.position, dtype=np.float64), robot.heading)
-        forecast = self.forecast_guard.check(forecast, rows, self.recorder)
+        forecast = self.forecast_guard.check(forecast, rows, state.recorder)
         obs, observed = self.observation.observe(
-            self.index.grid,
-            self.index.actions,
+            index.grid,
+            index.actions,
             g,
             (robot.position, robot.heading, robot.velocity, robot.turn_rate),
-            self.goal,
+            state.goal,
             forecast,
             rows,
             ranges,
-            people=self._people(g),
+            people=state.people.visible(g),
         )
         if forecast is not None and observed.finite is not None:
-            self.recorder.record_forecast(self.steps, forecast, rows, observed.finite)
-        self._observed = observed
+            state.recorder.record_forecast(state.steps, forecast, rows, observed.finite)
+        state.observed = observed
         return obs
-
-    def _people(self, g: int) -> np.ndarray:
-        """The visible people at grid step ``g`` (M, 7): row, x, y, vx, vy, class, action;
-        logged, or simulated under ``reactive``."""
-        assert self._world is not None
-        grid = self.index.grid
-        crowd = self._world.crowd
-        if crowd is None:
-            return grid.visible_arrays[g]
-        logged = grid.visible_py[g]
-        people = crowd.observed_people(g, logged, self.recording.dt)
-        return grid.visible_arrays[g] if people is logged else people_array(people)
 
     # ------------------------------------------------------------------ metrics, render
     def episode_log(self, *, success: bool, timeout: bool) -> EpisodeLog:
@@ -416,9 +405,9 @@ class WarehouseNavEnv(RenderMixin, gym.Env):
             RuntimeError: the env already ended the episode (its last ``info`` holds the
                 report) or was never reset.
         """
-        if self._world is None or self._done:
+        if self.state is None or self.state.done:
             raise RuntimeError("end_episode() needs a running episode; call reset()")
-        self._done = True
+        self.state.done = True
         return self.episode_metrics(success=False, timeout=timeout)
 
     def close(self) -> None:

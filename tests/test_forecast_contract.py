@@ -26,6 +26,7 @@ from predictors.contract import (
 from thor_sim.data.model import Recording
 from thor_sim.world.index import recording_index
 from thor_sim.world.layout import default_layout
+from thor_sim.world.people import LogPeople
 
 TINY = {"time_limit": 4.0, "n_people": 4, "n_rays": 8}
 AT_BUILD = {"declared_8", "declared_20"}
@@ -153,7 +154,7 @@ def test_builtin_predictors_pass_on_every_step_of_the_builtin_data():
         contract = ForecastContract.of(predictor)
         n = implausible = 0
         for rec in get_recordings(None):
-            index = recording_index(rec)
+            index = LogPeople(recording_index(rec))
             for g in range(rec.n_steps):
                 batch, _ = forecast_inputs(index, g, 1, predictor.needs_future)
                 if batch is None:
@@ -188,7 +189,7 @@ def test_cvm_and_oracle_pass_a_50_m_tracking_jump_and_it_is_counted():
     """Never refused; cvm extrapolates the 50.4 m step once (g = 20), the oracle's future
     holds the jump at the 12 steps g = 8..19: exactly those are counted."""
     rec = _jump_recording()
-    index = recording_index(rec)
+    index = LogPeople(recording_index(rec))
     room = (-1.0, -5.0, 70.0, 5.0)
     for spec, expected in (("cvm", [20]), ("oracle", list(range(8, 20)))):
         predictor = get_predictor(spec)
@@ -264,7 +265,7 @@ def test_observation_builder_refuses_shapes_it_would_write_out_of_bounds_with():
 def test_observed_mask_marks_padding_and_batches_concatenate_it():
     """At grid step 5 person 0 (tracked from step 0) has 6 real steps, person 1 (tracked
     from step 2) 4 real steps after 4 padded copies of its first position."""
-    index = recording_index(two_people_recording())
+    index = LogPeople(recording_index(two_people_recording()))
     batch, rows = forecast_inputs(index, 5, 1, False)
     assert rows.tolist() == [0, 1]
     assert batch.observed[0].tolist() == [False] * 2 + [True] * 6

@@ -14,6 +14,7 @@ from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTION_INDEX, ACTIONS
 from thor_sim.metrics import EpisodeLog, compute_episode_metrics
 from thor_sim.world.layout import Layout, Obstacle
+from thor_sim.world.people import LogPeople
 from thor_sim.world.social_force import SocialForceParams
 
 DT = 0.4
@@ -87,7 +88,7 @@ def test_head_on_person_goes_around_a_stopped_robot_and_returns_to_the_log() -> 
     assert metrics["collision"] is False
     assert env.n_contacts == 0
     assert metrics["min_distance_to_human"] > 0.0
-    crowd = env._world.crowd
+    crowd = env._world.people
     logged = env.index.positions
     off = np.hypot(*(crowd.pos[0, :55] - logged[0, :55]).T)
     assert off.max() > 0.3  # really went around
@@ -113,7 +114,7 @@ def test_head_on_person_goes_around_a_stopped_robot_and_returns_to_the_log() -> 
 def test_forecast_history_and_observation_use_the_simulated_positions() -> None:
     env = make(head_on_scene(), human_model="reactive", **STOPPED_ROBOT)
     env.reset(seed=0)
-    crowd = env._world.crowd
+    crowd = env._world.people
     for _ in range(16):
         env.step(np.zeros(2, dtype=np.float32))
         g = env.grid_index
@@ -140,7 +141,7 @@ def test_replay_is_unchanged_and_has_zero_deviation() -> None:
     env = build_env(goal=(4.0, -3.0), robot_start=(-4.0, -4.0, 0.0))
     assert env.config.human_model == "replay"
     metrics, log, _ = run(env, action=(1.0, 0.0))
-    assert env._world.crowd is None
+    assert isinstance(env._world.people, LogPeople)
     assert log.people_logged_positions is None
     assert metrics["human_deviation"] == 0.0
     assert metrics["max_human_deviation"] == 0.0
@@ -164,7 +165,7 @@ def test_person_in_a_doorway_does_not_pass_through_a_shelf() -> None:
     rec = walkers([np.vstack([walk, np.repeat(walk[-1:], 20, axis=0)])], "door")
     env = make(rec, layout, human_model="reactive", robot_start=(5.35, 6.3, 0.0))
     metrics, _, _ = run(env)
-    crowd = env._world.crowd
+    crowd = env._world.people
     assert metrics["max_human_deviation"] > 0.05  # the robot made the person deviate
     clearance = layout.clearance(crowd.pos[0, : env.grid_index + 1])
     assert clearance.min() >= PERSON_RADIUS - 1e-9
@@ -176,7 +177,7 @@ def test_stopped_person_stays_unless_the_robot_forces_them() -> None:
     env = make(still, human_model="reactive", robot_start=(1.0, 6.2, 0.0), goal=(9.5, 6.2))
     metrics, _, _ = run(env, action=(1.0, 0.0))
     assert metrics["human_deviation"] == 0.0
-    np.testing.assert_array_equal(env._world.crowd.pos, env.index.positions)
+    np.testing.assert_array_equal(env._world.people.pos, env.index.positions)
     # A robot driving straight at them: they step aside.
     env = make(still, human_model="reactive", robot_start=(1.0, 5.0, 0.0), goal=(9.5, 5.0))
     metrics, _, _ = run(env, action=(1.0, 0.0))

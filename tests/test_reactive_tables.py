@@ -68,7 +68,7 @@ def test_pair_force_hand_computed() -> None:
 def test_reactive_episode_keeps_the_index_and_its_own_tables_consistent() -> None:
     env = make(head_on_scene(), human_model="reactive", **STOPPED_ROBOT)
     run(env)
-    idx, crowd = env.index, env._world.crowd
+    idx, crowd = env.index, env._world.people
     assert crowd.changed.any()  # someone was moved
     # The recording index's shared Python tables are never written.
     np.testing.assert_array_equal(np.array(idx.positions_py).transpose(1, 0, 2), idx.positions)
@@ -85,7 +85,7 @@ def test_reactive_episode_keeps_the_index_and_its_own_tables_consistent() -> Non
     )
     # A reset puts everyone back on the log.
     env.reset(seed=0)
-    crowd = env._world.crowd
+    crowd = env._world.people
     np.testing.assert_array_equal(crowd.pos, idx.positions)
     assert crowd.pos_py == list(idx.positions_py)
     assert crowd.seg_vel_py == list(idx.segment_velocities_py)
@@ -98,7 +98,7 @@ def test_history_of_a_person_tracked_for_fewer_than_8_steps_is_simulated() -> No
     rec = type(rec)(**{**rec.__dict__, "valid": np.arange(30)[None] >= 3})
     env = make(rec, human_model="reactive", **STOPPED_ROBOT)
     env.reset(seed=0)
-    crowd = env._world.crowd
+    crowd = env._world.people
     for _ in range(7):
         env.step(np.zeros(2, dtype=np.float32))
     g = env.grid_index  # 7: tracked at 3..7 (5 steps)

@@ -192,7 +192,7 @@ def _trace(compiled: bool, recording: str, seed: int, n: int = 400) -> tuple[str
                 max_steps=n - done,
                 on_step=on_step,
             )
-            crowd = env._world.crowd
+            crowd = env._world.people
             h.update(crowd.pos.tobytes())
             h.update(crowd.seg_vel.tobytes())
             assert crowd.changed.any()  # people did react
@@ -257,7 +257,7 @@ def test_plan_with_and_without_a_robot_equals_the_reference() -> None:
     )
     env.reset(seed=0)
     world = env._world
-    index = world.crowd.index
+    index = world.people.index
     crowds = []
     for compiled in (True, False):
         crowd = reactive.ReactiveCrowd(index, world.static_map, world.person_radius)

@@ -7,9 +7,12 @@ rows per location on the time grid); the env reads the time-major :class:`GridTa
 (observation lookups and padded 8-step history windows), built on first use because they
 only make sense on a regular grid.
 
-Velocities from position differences are computed here only: per log segment with the
-segment's own duration (``segment_velocities``, any grid), and on a regular grid with the
-recording's step ``dt`` (``GridTables.velocities``, what the env observes and logs).
+Velocities from position differences are computed here only, by one rule
+(:func:`differenced_velocities`): per log segment with the segment's own duration
+(``segment_velocities``, any grid) and on each sample the backward difference, falling back
+to the forward one (``RecordingIndex.sample_velocities``, what the replay reports) or to 0
+(``GridTables.velocities``, on a regular grid with the recording's step ``dt``: what the
+env observes and logs). Positions between two samples are blended by :func:`lerp` only.
 
 Units: positions [m], velocities [m/s], times [s] on the recording clock.
 """
@@ -32,9 +35,57 @@ OUTSIDE: Final[int] = -1
 """Location code of a time outside the recording."""
 
 
+NO_PREVIOUS: Final[tuple[str, ...]] = ("zero", "forward")
+"""What :func:`differenced_velocities` gives on a sample whose previous one is missing."""
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
+
+
+def lerp(p0: np.ndarray, p1: np.ndarray, alpha: float | np.ndarray) -> np.ndarray:
+    """The one interpolation between two log samples: ``(1 - alpha) * p0 + alpha * p1``
+    (positions [m] of any shape; ``alpha`` in [0, 1] broadcasts against them)."""
+    return (1.0 - alpha) * p0 + alpha * p1
+
+
+def differenced_velocities(
+    positions: np.ndarray, valid: np.ndarray, step: float | np.ndarray, *, no_previous: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The one velocity rule: differences of consecutive tracked samples.
+
+    Arguments:
+        positions: (P, T, 2) [m]; read only where ``valid`` (P, T) is True.
+        step: the time between samples [s]: one number, or (T-1,) per segment.
+        no_previous: on a sample whose previous sample is missing, ``"zero"`` gives 0 and
+            ``"forward"`` the forward difference (0 when the next sample is missing too).
+
+    Returns ``(segment, sample)`` velocities (P, T, 2) [m/s]: ``segment[:, k]`` is
+    ``(positions[:, k + 1] - positions[:, k]) / step[k]`` where both samples are tracked
+    (0 elsewhere and at the last sample); ``sample[:, k]`` is the backward difference
+    ``segment[:, k - 1]`` where samples k - 1 and k are tracked, else per ``no_previous``.
+    """
+    if no_previous not in NO_PREVIOUS:
+        raise ValueError(f"no_previous must be one of {list(NO_PREVIOUS)}, got {no_previous!r}")
+    step = np.asarray(step, dtype=np.float64) if np.ndim(step) else step
+    if np.ndim(step):
+        step = step[None, :, None]
+    both = valid[:, :-1] & valid[:, 1:]
+    with np.errstate(invalid="ignore"):
+        diff = np.where(both[..., None], np.diff(positions, axis=1) / step, 0.0)
+    segment = np.zeros(positions.shape, dtype=diff.dtype)
+    segment[:, :-1] = diff
+    backward = np.zeros_like(segment)
+    backward[:, 1:] = diff
+    back_ok = np.zeros(valid.shape, dtype=bool)
+    back_ok[:, 1:] = both
+    if no_previous == "zero":
+        return segment, np.where(back_ok[..., None], backward, 0.0)
+    fwd_ok = np.zeros(valid.shape, dtype=bool)
+    fwd_ok[:, :-1] = both
+    fallback = np.where(fwd_ok[..., None], segment, 0.0)
+    return segment, np.where(back_ok[..., None], backward, fallback)
 
 
 def people_array(people: Sequence[tuple[int, float, float, float, float, int, int]]) -> np.ndarray:
@@ -124,11 +175,11 @@ class GridTables:
     def build(rec: Recording) -> GridTables:
         n_obs = OBSERVATION_LENGTH
         positions = np.ascontiguousarray(rec.positions.transpose(1, 0, 2))  # (T, P, 2)
-        velocities = np.zeros_like(positions)
+        valid = np.asarray(rec.valid, dtype=bool)
         back_valid = np.zeros((rec.n_steps, rec.n_agents), dtype=bool)
-        back_valid[1:] = (rec.valid[:, 1:] & rec.valid[:, :-1]).T  # (T-1, P)
-        diff = np.diff(positions, axis=0) / rec.dt
-        velocities[1:][back_valid[1:]] = diff[back_valid[1:]]
+        back_valid[1:] = (valid[:, 1:] & valid[:, :-1]).T  # (T-1, P)
+        _, sample = differenced_velocities(rec.positions, valid, rec.dt, no_previous="zero")
+        velocities = np.ascontiguousarray(sample.transpose(1, 0, 2))  # (T, P, 2)
         visible = tuple(np.flatnonzero(rec.valid[:, g]) for g in range(rec.n_steps))
         run = np.zeros((rec.n_steps, rec.n_agents), dtype=np.int64)
         count = np.zeros(rec.n_agents, dtype=np.int64)
@@ -241,18 +292,7 @@ class RecordingIndex:
         n_agents, n_steps = valid.shape
         dts = np.diff(times)
         both = valid[:, :-1] & valid[:, 1:]
-        seg_vel = np.zeros((n_agents, n_steps, 2))
-        with np.errstate(invalid="ignore"):
-            seg_vel[:, :-1] = np.where(
-                both[..., None], np.diff(pos, axis=1) / dts[None, :, None], 0.0
-            )
-        back = np.zeros_like(seg_vel)
-        back[:, 1:] = seg_vel[:, :-1]
-        back_ok = np.zeros((n_agents, n_steps), dtype=bool)
-        back_ok[:, 1:] = both
-        fwd_ok = np.zeros((n_agents, n_steps), dtype=bool)
-        fwd_ok[:, :-1] = both
-        sample_vel = np.where(back_ok[..., None], back, np.where(fwd_ok[..., None], seg_vel, 0.0))
+        seg_vel, sample_vel = differenced_velocities(pos, valid, dts, no_previous="forward")
         # Visibility per location code: 2k = exactly on sample k, 2k+1 = inside segment k.
         vis = np.zeros((2 * n_steps - 1, n_agents), dtype=bool)
         vis[0::2] = valid.T
@@ -285,6 +325,27 @@ class RecordingIndex:
             self._grid.append(GridTables.build(self.recording))
         return self._grid[0]
 
+    def logged_states(
+        self, g0: int, n: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The log at grid steps ``g0 .. g0 + n - 1`` (an episode's states), time-major.
+
+        Returns positions (n, P, 2) [m] and backward-difference velocities (n, P, 2) [m/s]
+        (``GridTables.velocities``: the first step's previous sample may lie before
+        ``g0``), NaN where untracked, where the previous sample is untracked (velocities)
+        and past the recording's end; and, for the m steps inside the recording, the
+        tracked mask (m, P) and the mask (m, P) of the velocities that are differences.
+        """
+        rec, tables = self.recording, self.grid
+        m = min(n, rec.n_steps - g0)
+        positions = np.full((n, rec.n_agents, 2), np.nan)
+        velocities = np.full_like(positions, np.nan)
+        valid = rec.valid[:, g0 : g0 + m].T  # (m, P)
+        positions[:m][valid] = tables.positions[g0 : g0 + m][valid]
+        back = valid & tables.back_valid[g0 : g0 + m]
+        velocities[:m][back] = tables.velocities[g0 : g0 + m][back]
+        return positions, velocities, valid, back
+
     def interpolate(
         self, rows: np.ndarray, times: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -303,7 +364,7 @@ class RecordingIndex:
         alpha = np.where(on, 0.0, (ts - grid[kc]) / span)[None, :, None]
         p0 = self.positions[rows[:, None], kc[None, :]]
         p1 = self.positions[rows[:, None], k1[None, :]]
-        positions = np.where(on[None, :, None], p0, (1.0 - alpha) * p0 + alpha * p1)
+        positions = np.where(on[None, :, None], p0, lerp(p0, p1, alpha))
         valid = inside[None, :] & self.valid[rows[:, None], kc[None, :]]
         valid &= on[None, :] | self.valid[rows[:, None], k1[None, :]]
         positions[~valid] = np.nan

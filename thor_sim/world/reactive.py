@@ -12,8 +12,9 @@ until they are back on the log, where they snap onto it exactly and follow it ag
 People who are stopped in the log react only when the robot is about to touch them.
 
 Only people who react are computed; everyone else's simulated position is their logged
-one, bit for bit. The simulated tables are the single source of people positions for the
-physics, the observation, the forecast history and the episode log.
+one, bit for bit. :class:`~thor_sim.world.people_simulated.SimulatedPeople` (the
+``reactive`` people source) makes these tables the single source of people positions for
+the physics, the observation, the forecast history and the episode log.
 
 Cost: once per env step a Python-float engagement test over the visible people, then the
 social-force update of the reacting ones only; only their entries of the tables are
@@ -26,18 +27,11 @@ Units: positions [m], velocities [m/s], times [s].
 from __future__ import annotations
 
 import math
-from typing import Final
 
 import numpy as np
 
-from thor_sim.world.index import GridTables, HistoryBatch, RecordingIndex
-from thor_sim.world.reactive_kernels import (
-    OBS,
-    history_rows,
-    history_rows_compiled,
-    plan_constants,
-    plan_kernel,
-)
+from thor_sim.world.index import RecordingIndex
+from thor_sim.world.reactive_kernels import plan_constants, plan_kernel
 from thor_sim.world.social_force import (
     BoundaryGrid,
     Reacting,
@@ -49,8 +43,8 @@ from thor_sim.world.social_force import (
 from thor_sim.world.social_force_kernels import kernel_constants
 from thor_sim.world.static_map import StaticMap
 
-HUMAN_MODELS: Final[tuple[str, ...]] = ("replay", "reactive")
-"""``replay``: people follow the log exactly; ``reactive``: they make room for the robot."""
+RobotNow = tuple[tuple[float, float], tuple[float, float], float]
+"""The robot as people see it: centre (x, y) [m], velocity (vx, vy) [m/s], radius [m]."""
 
 
 class ReactiveCrowd:
@@ -393,55 +387,3 @@ class ReactiveCrowd:
             table[k] = list(table[k])
             owned.add(k)
         return table[k]
-
-    # ------------------------------------------------------------------ env views
-    def history(self, batch: HistoryBatch, g: int, grid: GridTables, dt: float) -> HistoryBatch:
-        """``batch`` (the logged history windows at grid step ``g``) with the simulated
-        positions and velocities of the people whose window holds a simulated sample."""
-        lo = g - OBS  # the velocity of the window's first step needs one more
-        if self._any_changed < lo:
-            return batch
-        last = self._last_changed
-        rows = batch.rows.tolist()
-        sel = [i for i, r in enumerate(rows) if last[r] >= lo]
-        if not sel:
-            return batch
-        positions = batch.positions.copy()
-        velocities = batch.velocities.copy()
-        if self._compiled:
-            history_rows_compiled(
-                self.pos,
-                np.array(sel),
-                batch.rows,
-                g,
-                dt,
-                grid.run,
-                grid.back_valid,
-                positions,
-                velocities,
-            )
-        else:
-            history_rows(self.pos_py, self.pos, sel, rows, g, dt, grid, positions, velocities)
-        return HistoryBatch(batch.rows, positions, velocities, batch.actions, batch.agent_class)
-
-    def observed_people(
-        self, g: int, people: list[tuple[int, float, float, float, float, int, int]], dt: float
-    ) -> list[tuple[int, float, float, float, float, int, int]]:
-        """``people`` (the grid tables' visible people at step ``g``) with simulated
-        positions and backward-difference velocities where they differ from the log."""
-        if self._any_changed < g:
-            return people
-        back_valid = self.index.grid.back_valid[g]
-        last, now, before = self._last_changed, self.pos_py[g], self.pos_py[g - 1]
-        out = []
-        for entry in people:
-            row = entry[0]
-            if last[row] >= g:
-                x, y = now[row]
-                vx = vy = 0.0
-                if back_valid[row]:
-                    px, py = before[row]
-                    vx, vy = (x - px) / dt, (y - py) / dt
-                entry = (row, x, y, vx, vy, entry[5], entry[6])
-            out.append(entry)
-        return out

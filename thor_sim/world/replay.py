@@ -1,7 +1,8 @@
 """Replay a :class:`~thor_sim.data.model.Recording` in a pymunk space built from a layout.
 
-People are KINEMATIC circles that follow their logged positions, linearly interpolated
-between the log samples at the physics rate. A person is visible at time ``t`` when ``t``
+People are KINEMATIC circles that follow the positions of the world's people source
+(:mod:`thor_sim.world.people`: the log, or simulated people who react), linearly
+interpolated between the samples at the physics rate. A person is visible at time ``t`` when ``t``
 falls on a valid sample, or strictly between two valid samples; bodies are added to the
 space when a person becomes visible and removed when they disappear. An optional DYNAMIC
 robot (a circle) is velocity-commanded and collides with people and static geometry.
@@ -30,9 +31,10 @@ import numpy as np
 import pymunk
 
 from thor_sim.data.model import Recording
-from thor_sim.world.index import OUTSIDE, TIME_EPS, recording_index
+from thor_sim.world.index import OUTSIDE, TIME_EPS, lerp, recording_index
 from thor_sim.world.layout import Layout
-from thor_sim.world.reactive import HUMAN_MODELS, ReactiveCrowd
+from thor_sim.world.people import PeopleSource, people_source
+from thor_sim.world.reactive import RobotNow
 from thor_sim.world.replay_robot import ContactEvent, RobotMixin
 from thor_sim.world.space import (
     CAT_HUMAN,
@@ -117,9 +119,10 @@ class ReplayWorld(RobotMixin):
         physics_dt: longest physics substep [s]; ``advance(d)`` takes ``ceil(d / physics_dt)``
             equal substeps.
         person_radius: radius of each person's circle [m].
-        human_model: ``replay`` (people follow the log exactly) or ``reactive`` (people
-            make room for the robot, :mod:`thor_sim.world.reactive`; their simulated
-            positions are :attr:`crowd`'s tables, read by the physics and the env).
+        human_model: the people source's name (:data:`thor_sim.world.people.HUMAN_MODELS`):
+            ``replay`` (people follow the log exactly) or ``reactive`` (people make room
+            for the robot); the source (:attr:`people`) holds the tables the physics and
+            the env read.
 
     The world starts at the recording's first sample. :meth:`reset` builds a fresh space
     (so a replay after a reset is bit-identical to one in a new world) and removes the
@@ -144,10 +147,6 @@ class ReplayWorld(RobotMixin):
             raise ValueError(
                 f"recording {recording.name!r} has {recording.n_steps} samples; replay needs at least 2"
             )
-        if human_model not in HUMAN_MODELS:
-            raise ValueError(
-                f"human_model must be one of {list(HUMAN_MODELS)}, got {human_model!r}"
-            )
         self.layout = layout
         self.recording = recording
         self.physics_dt = float(physics_dt)
@@ -165,10 +164,10 @@ class ReplayWorld(RobotMixin):
         self._visible_rows = index.visible_rows
         self._sample_vel = index.sample_velocities
         self._seg_vel = index.segment_velocities
-        self.crowd: ReactiveCrowd | None = None
-        """The simulated people under ``reactive`` (None under ``replay``)."""
-        if human_model == "reactive":
-            self.crowd = ReactiveCrowd(index, self.static_map, self.person_radius)
+        self.people: PeopleSource = people_source(
+            human_model, index, self.static_map, self.person_radius
+        )
+        """Where the people are: the log or the simulated people (chosen by name)."""
         self.space: pymunk.Space
         self.time = float(recording.times[0])
         self._code = 0
@@ -210,7 +209,7 @@ class ReplayWorld(RobotMixin):
         k = code // 2
         if code % 2 == 0:
             return self._pos[:, k]
-        return (1.0 - alpha) * self._pos[:, k] + alpha * self._pos[:, k + 1]
+        return lerp(self._pos[:, k], self._pos[:, k + 1], alpha)
 
     def _visible(self, code: int) -> tuple[int, ...]:
         return () if code == OUTSIDE else self._visible_rows[code]
@@ -290,8 +289,7 @@ class ReplayWorld(RobotMixin):
         self._body_segment: int | None = None
         self.time = float(time)
         self._code, self._alpha = self._locate(self.time)
-        if self.crowd is not None:
-            self._reset_crowd()
+        self._reset_people()
         self._sync_bodies(self._visible(self._code), self._positions_at(self._code, self._alpha))
 
     def advance(self, duration: float) -> None:
@@ -309,44 +307,38 @@ class ReplayWorld(RobotMixin):
         for i in range(1, n_sub + 1):
             self._substep(start + duration * i / n_sub)
 
-    def _reset_crowd(self) -> None:
-        """Everyone back on the log; the physics reads the crowd's fresh tables."""
-        crowd = self.crowd
-        assert crowd is not None
-        crowd.reset(max(self._code, 0) // 2)
-        self._pos, self._pos_py, self._seg_vel_py = crowd.pos, crowd.pos_py, crowd.seg_vel_py
-        self._sample_vel, self._seg_vel = crowd.sample_vel, crowd.seg_vel
+    def _reset_people(self) -> None:
+        """Everyone back on the log; the physics reads the people source's fresh tables."""
+        people = self.people
+        people.reset(max(self._code, 0) // 2)
+        self._pos, self._pos_py, self._seg_vel_py = people.pos, people.pos_py, people.seg_vel_py
+        self._sample_vel, self._seg_vel = people.sample_vel, people.seg_vel
         self._state_cache.clear()
 
-    def _plan_people(self, code_a: int, code_b: int) -> None:
-        """Reactive people: decide every sample up to the end of the segment(s) this
-        substep plays (once per segment), from the robot's state now."""
-        crowd = self.crowd
-        assert crowd is not None
-        last = code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1
-        if crowd.planned >= last:
-            return
-        handle = self._robot_handle if self._robot is not None else None
-        changed = False
-        while crowd.planned < last:
-            if handle is None:
-                changed |= crowd.plan(crowd.planned, None, (0.0, 0.0), 0.0)
-            else:
-                x, v = get_position(handle), get_velocity(handle)
-                changed |= crowd.plan(
-                    crowd.planned, (x.x, x.y), (v.x, v.y), self._robot_reach - self.person_radius
-                )
-        if changed:
-            self._pos_py, self._seg_vel_py = crowd.pos_py, crowd.seg_vel_py
-            self._body_segment = None
-            self._state_cache.clear()
+    def _robot_now(self) -> RobotNow | None:
+        """The robot's centre [m], velocity [m/s] and radius as the people see it [m]
+        (None without a robot)."""
+        if self._robot is None:
+            return None
+        x, v = get_position(self._robot_handle), get_velocity(self._robot_handle)
+        return (x.x, x.y), (v.x, v.y), self._robot_reach - self.person_radius
+
+    def _people_changed(self) -> None:
+        """The people source rewrote its tables: re-read them, set velocities again."""
+        self._pos_py, self._seg_vel_py = self.people.pos_py, self.people.seg_vel_py
+        self._body_segment = None
+        self._state_cache.clear()
 
     def _substep(self, t_end: float) -> None:
         h = t_end - self.time
         code_a = self._code
         code_b, alpha_b = self._locate(t_end)
-        if self.crowd is not None and code_a != OUTSIDE:
-            self._plan_people(code_a, code_b)
+        # The people source decides every sample up to the end of the segment(s) this
+        # substep plays (the log has nothing to decide), from the robot's state now.
+        if code_a != OUTSIDE and self.people.plan_until(
+            code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1, self._robot_now
+        ):
+            self._people_changed()
         handles = self._handles
         present = self._present
         if code_a != OUTSIDE and code_b in (code_a | 1, (code_a | 1) + 1):
@@ -422,7 +414,7 @@ class ReplayWorld(RobotMixin):
             self._state_cache[code] = cached
         index, ag_ids, p0, p1, vel, actions, agent_class = cached
         alpha = self._alpha
-        positions = p0.copy() if alpha == 0.0 else (1.0 - alpha) * p0 + alpha * p1
+        positions = p0.copy() if alpha == 0.0 else lerp(p0, p1, alpha)
         return PeopleState(index, ag_ids, positions, vel, actions, agent_class)
 
     # ------------------------------------------------------------------ geometry queries
