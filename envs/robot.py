@@ -1,11 +1,12 @@
-"""Robot dynamics: action models and their vectorised rollouts (one implementation).
+"""Robot action models and their free-space rollouts (the step itself: :mod:`envs.dynamics`).
 
 One class per action type (chosen by ``EnvConfig.robot_model``) maps a normalised action
 in [-1, 1]² to a velocity command. Out-of-range actions are clipped to [-1, 1]; NaN or
 infinite actions are an error. Commands respect speed, turn-rate and acceleration limits.
 
 :func:`unicycle_rollout` and :func:`holonomic_rollout` predict, for many constant
-commands at once (their ``*_sequence_rollout`` variants for one command per step), the positions the env's robot reaches in free space (no contacts):
+commands at once (their ``*_sequence_rollout`` variants for one command per step), the
+positions the env's robot reaches in free space (no contacts), by repeating the env's step:
 planners score candidate actions with them, and ``tests/test_env_robot.py`` checks that
 they agree with the env's physics.
 """
@@ -19,6 +20,15 @@ from typing import Protocol
 import numpy as np
 
 from envs.config import EnvConfig
+from envs.dynamics import (
+    holonomic_command,
+    holonomic_paths,
+    holonomic_targets,
+    unicycle_command,
+    unicycle_constant_paths,
+    unicycle_paths,
+    unicycle_targets,
+)
 from thor_sim.data.errors import fmt_value
 from thor_sim.data.model import PREDICTION_LENGTH
 
@@ -70,8 +80,8 @@ def check_action(action: np.ndarray) -> tuple[float, float]:
     return min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
 
 
-def _approach(current: float, target: float, max_change: float) -> float:
-    return current + min(max(target - current, -max_change), max_change)
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def unicycle_rollout(
@@ -86,36 +96,20 @@ def unicycle_rollout(
 
     The robot starts at the origin, heading +x, with forward speed ``speed0`` [m/s] and
     turn rate ``turn0`` [rad/s]; commands ``speed_cmd`` (C,) [m/s], ``turn_cmd`` (C,)
-    [rad/s] are approached under the acceleration limits, and each step integrates at the
-    mid-step heading (as :meth:`UnicycleModel.command`).
+    [rad/s] are approached under the acceleration limits step by step, and each step
+    integrates at the mid-step heading (the env's step, :mod:`envs.dynamics`).
     """
     dt = limits.dt
-    k = np.arange(1, n_steps + 1)[None, :]  # (1, T)
-    dv = limits.max_acceleration * dt * k
-    dw = limits.max_angular_acceleration * dt * k
-    speed = np.clip(speed_cmd[:, None], speed0 - dv, speed0 + dv)  # (C, T)
-    turn = np.clip(turn_cmd[:, None], turn0 - dw, turn0 + dw)
-    heading_end = np.cumsum(turn * dt, axis=1)
-    heading_mid = heading_end - 0.5 * turn * dt
-    step = speed * dt
-    return np.stack(
-        [
-            np.cumsum(step * np.cos(heading_mid), axis=1),
-            np.cumsum(step * np.sin(heading_mid), axis=1),
-        ],
-        axis=-1,
+    return unicycle_constant_paths(
+        _f64(speed_cmd).reshape(-1),
+        _f64(turn_cmd).reshape(-1),
+        float(speed0),
+        float(turn0),
+        limits.max_acceleration * dt,
+        limits.max_angular_acceleration * dt,
+        dt,
+        n_steps,
     )
-
-
-def _rate_limited(cmd: np.ndarray, x0: float, max_change: float) -> np.ndarray:
-    """(C, T) values reached when approaching commands ``cmd`` (C, T) step by step from
-    ``x0`` by at most ``max_change`` per step (as :func:`_approach`)."""
-    out = np.empty_like(cmd)
-    x = np.full(len(cmd), float(x0))
-    for k in range(cmd.shape[1]):
-        x = x + np.clip(cmd[:, k] - x, -max_change, max_change)
-        out[:, k] = x
-    return out
 
 
 def unicycle_sequence_rollout(
@@ -129,27 +123,21 @@ def unicycle_sequence_rollout(
     """Robot-frame positions (C, T, 2) [m] and headings (C, T) [rad] of C command
     *sequences* ``speed_cmd``, ``turn_cmd`` (C, T) [m/s, rad/s], one command per step,
     each approached under the acceleration limits from the previous step's speed and turn
-    rate (as :meth:`UnicycleModel.command`); start at the origin heading +x with
+    rate (the env's step, :mod:`envs.dynamics`); start at the origin heading +x with
     ``speed0``, ``turn0``. Constant rows give :func:`unicycle_rollout`'s positions.
     ``reachable``: the caller guarantees every step's change is within the limits (the
-    commands are then reached exactly and the step-by-step approach is skipped)."""
+    commands are then used as they are)."""
     dt = limits.dt
-    speed = np.asarray(speed_cmd, dtype=np.float64)
-    turn = np.asarray(turn_cmd, dtype=np.float64)
-    if not reachable:
-        speed = _rate_limited(speed, speed0, limits.max_acceleration * dt)
-        turn = _rate_limited(turn, turn0, limits.max_angular_acceleration * dt)
-    heading_end = np.cumsum(turn * dt, axis=1)
-    heading_mid = heading_end - 0.5 * turn * dt
-    step = speed * dt
-    positions = np.stack(
-        [
-            np.cumsum(step * np.cos(heading_mid), axis=1),
-            np.cumsum(step * np.sin(heading_mid), axis=1),
-        ],
-        axis=-1,
+    return unicycle_paths(
+        _f64(speed_cmd),
+        _f64(turn_cmd),
+        float(speed0),
+        float(turn0),
+        limits.max_acceleration * dt,
+        limits.max_angular_acceleration * dt,
+        dt,
+        reachable,
     )
-    return positions, heading_end
 
 
 def holonomic_sequence_rollout(
@@ -159,19 +147,11 @@ def holonomic_sequence_rollout(
     [m/s] from velocity ``velocity0`` (2,), each step's command approached by at most
     ``max_acceleration · dt`` (as :meth:`HolonomicModel.command`); ``reachable`` as in
     :func:`unicycle_sequence_rollout`."""
-    cmd = np.asarray(velocity_cmd, dtype=np.float64)
-    if reachable:
-        return np.cumsum(cmd * limits.dt, axis=1)
-    max_change = limits.max_acceleration * limits.dt
-    velocity = np.empty_like(cmd)
-    v = np.broadcast_to(np.asarray(velocity0, dtype=np.float64), (len(cmd), 2))
-    for k in range(cmd.shape[1]):
-        delta = cmd[:, k] - v
-        norm = np.hypot(delta[:, 0], delta[:, 1])
-        scale = np.where(norm > max_change, max_change / np.maximum(norm, 1e-12), 1.0)
-        v = v + delta * scale[:, None]
-        velocity[:, k] = v
-    return np.cumsum(velocity * limits.dt, axis=1)
+    v0x, v0y = np.asarray(velocity0, dtype=np.float64).reshape(2).tolist()
+    dt = limits.dt
+    return holonomic_paths(
+        _f64(velocity_cmd), v0x, v0y, limits.max_acceleration * dt, dt, reachable
+    )
 
 
 def holonomic_rollout(
@@ -181,15 +161,10 @@ def holonomic_rollout(
     n_steps: int = PREDICTION_LENGTH,
 ) -> np.ndarray:
     """Robot-frame positions (C, n_steps, 2) [m] of C constant velocity commands (C, 2)
-    [m/s] from velocity ``velocity0`` (2,), approached at ``max_acceleration`` (as
-    :meth:`HolonomicModel.command`)."""
-    dt = limits.dt
-    delta = velocity_cmd - velocity0  # (C, 2)
-    norm = np.hypot(delta[:, 0], delta[:, 1])[:, None]  # (C, 1)
-    reach = limits.max_acceleration * dt * np.arange(1, n_steps + 1)[None, :]  # (1, T)
-    frac = np.where(norm > 0, np.minimum(1.0, reach / np.maximum(norm, 1e-12)), 1.0)  # (C, T)
-    velocity = velocity0 + frac[..., None] * delta[:, None, :]  # (C, T, 2)
-    return np.cumsum(velocity * dt, axis=1)
+    [m/s] from velocity ``velocity0`` (2,), approached at ``max_acceleration`` step by
+    step (as :meth:`HolonomicModel.command`)."""
+    cmd = np.repeat(_f64(velocity_cmd).reshape(-1, 1, 2), n_steps, axis=1)
+    return holonomic_sequence_rollout(cmd, velocity0, limits)
 
 
 def _to_world(local: np.ndarray, state: RobotState) -> np.ndarray:
@@ -213,23 +188,28 @@ class UnicycleModel:
         """
         c = self.config
         a0, a1 = check_action(action)
-        target_speed = a0 * (c.max_speed if a0 >= 0 else c.max_reverse_speed)
-        target_turn = a1 * c.max_turn_rate
-        speed = _approach(state.speed, target_speed, c.max_acceleration * c.dt)
-        turn = _approach(state.turn_rate, target_turn, c.max_angular_acceleration * c.dt)
-        heading = state.heading + 0.5 * turn * c.dt  # mid-step heading
-        velocity = np.array([speed * math.cos(heading), speed * math.sin(heading)])
-        return velocity, turn, speed
+        vx, vy, turn, speed = unicycle_command(
+            a0,
+            a1,
+            state.speed,
+            state.turn_rate,
+            state.heading,
+            c.max_speed,
+            c.max_reverse_speed,
+            c.max_turn_rate,
+            c.max_acceleration * c.dt,
+            c.max_angular_acceleration * c.dt,
+            c.dt,
+        )
+        return np.array([vx, vy]), turn, speed
 
     def rollout(self, actions: np.ndarray, state: RobotState, n_steps: int) -> np.ndarray:
         """World-frame positions (C, n_steps, 2) [m] after holding each normalised action
         (C, 2) (clipped to [-1, 1]) for ``n_steps`` steps from ``state``, in free space."""
         c = self.config
-        a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-        speed = np.where(a[:, 0] >= 0, a[:, 0] * c.max_speed, a[:, 0] * c.max_reverse_speed)
-        local = unicycle_rollout(
-            speed, a[:, 1] * c.max_turn_rate, state.speed, state.turn_rate, c, n_steps
-        )
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(-1, 2), -1.0, 1.0)
+        speed, turn = unicycle_targets(a, c.max_speed, c.max_reverse_speed, c.max_turn_rate)
+        local = unicycle_rollout(speed, turn, state.speed, state.turn_rate, c, n_steps)
         return _to_world(local, state)
 
 
@@ -243,29 +223,23 @@ class HolonomicModel:
     def command(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, float, float]:
         """See :meth:`UnicycleModel.command` (turn rate is always 0)."""
         c = self.config
-        a = np.array(check_action(action))
-        cos_h, sin_h = math.cos(state.heading), math.sin(state.heading)
-        local = a * c.max_speed
-        norm = float(np.hypot(*local))
-        if norm > c.max_speed:
-            local = local * (c.max_speed / norm)
-        target = np.array(
-            [cos_h * local[0] - sin_h * local[1], sin_h * local[0] + cos_h * local[1]]
+        a0, a1 = check_action(action)
+        vx, vy, speed = holonomic_command(
+            a0,
+            a1,
+            state.heading,
+            float(state.velocity[0]),
+            float(state.velocity[1]),
+            c.max_speed,
+            c.max_acceleration * c.dt,
         )
-        delta = target - state.velocity
-        max_change = c.max_acceleration * c.dt
-        dn = float(np.hypot(*delta))
-        if dn > max_change:
-            delta = delta * (max_change / dn)
-        velocity = state.velocity + delta
-        return velocity, 0.0, float(np.hypot(*velocity))
+        return np.array([vx, vy]), 0.0, speed
 
     def rollout(self, actions: np.ndarray, state: RobotState, n_steps: int) -> np.ndarray:
         """See :meth:`UnicycleModel.rollout`."""
         c = self.config
-        local = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0) * c.max_speed
-        norm = np.hypot(local[:, 0], local[:, 1])[:, None]
-        local = np.where(norm > c.max_speed, local * (c.max_speed / np.maximum(norm, 1e-12)), local)
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(-1, 2), -1.0, 1.0)
+        local = holonomic_targets(a, c.max_speed)
         ch, sh = math.cos(state.heading), math.sin(state.heading)
         to_local = np.array([[ch, -sh], [sh, ch]])  # world → robot frame (row vectors)
         rel = holonomic_rollout(local, state.velocity @ to_local, c, n_steps)

@@ -2,7 +2,7 @@
 
 The kernel (agents/planners/mpc/kernels.py) sums in another order than the numpy reference
 (agents/planners/mpc/numpy_reference.py: BLAS and pairwise sums), so they agree to rounding; the field
-lookup does the same operations per point and agrees bit for bit.
+lookup is one kernel (thor_sim/world/fields.py, tests/test_field_kernel.py).
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest import build_box_room
 from test_mpc_cost import _policy, _reference_cost, _scene
 
 from agents.episodes import make_env
@@ -28,19 +27,16 @@ def _kernel_cost(policy: PredictiveMPC, seq: np.ndarray, u0, pose, now, future, 
     """The kernel's J and robot-frame path (T,) complex of one sequence (T, 2)."""
     grid, cost = fields.field, policy._cost
     inv = 1.0 / grid.resolution
-    people, step = kernels._relevant_people(now, future, np.full(T, np.inf))
+    steps = cost.steps.copy()
+    steps["people_far"] = np.inf
+    people, step = kernels._relevant_people(now, future, steps)
     path = np.empty(T, dtype=np.complex128)
     j = kernels._cost(
         np.ascontiguousarray(seq),
         u0,
-        policy.limits.robot_model == "holonomic",
-        policy._params,
-        cost.weights,
-        cost.radius,
-        cost.people_reach,
-        grid.coefficients,
-        *grid.cells,
-        grid.outside_per_cell,
+        policy._config,
+        cost.steps,
+        grid.kernel,
         complex(math.cos(pose[2]), math.sin(pose[2])) * inv,
         complex(pose[0] - grid.origin[0], pose[1] - grid.origin[1]) * inv,
         people,
@@ -66,24 +62,12 @@ def test_kernel_cost_equals_the_formula_term_by_term(model: str) -> None:
     assert np.ptp(costs) > policy.w_collision  # contacts somewhere: a real test
 
 
-def test_kernel_field_value_is_lookup_cells_bit_for_bit() -> None:
-    field = planning_fields(build_box_room(), np.array([9.0, 9.0])).field
-    pts = np.random.default_rng(0).uniform(-2.0, 12.0, (400, 2))  # a third beyond the grid
-    grid = (pts - field.origin) / field.resolution
-    expected = field.lookup_cells(grid[:, 0] + 1j * grid[:, 1])
-    args = field.coefficients, *field.cells, field.outside_per_cell
-    for i, (gx, gy) in enumerate(grid):
-        assert kernels.field_value(*args, gx, gy, 0) == expected[0, i]
-        assert kernels.field_value(*args, gx, gy, 1) == expected[1, i]
-        assert kernels._field_both(*args, gx, gy) == (expected[0, i], expected[1, i])
-
-
 def test_kernel_keeps_the_people_the_numpy_filter_keeps() -> None:
     policy = _policy("unicycle")
     rng = np.random.default_rng(2)
     now = rng.uniform(-12, 12, 40) + 1j * rng.uniform(-12, 12, 40)
     future = now[:, None] + np.cumsum(rng.normal(0, 0.4, (40, T)) * (1 + 1j), axis=1)
-    people, step = kernels._relevant_people(now, future, policy._cost.reach)
+    people, step = kernels._relevant_people(now, future, policy._cost.steps)
     want_now, want_future = relevant(policy, now, future)
     assert 0 < len(want_now) < 40  # some near, some far
     np.testing.assert_array_equal(people, want_future)
@@ -156,12 +140,7 @@ def test_guide_is_the_channel_at_descent(holonomic: bool) -> None:
     for x, y, heading in zip(*rng.uniform([-1, -1, -3], [11, 11, 3], (300, 3)).T, strict=True):
         c, s = math.cos(heading), math.sin(heading)
         got = kernels.guide(
-            field.coefficients,
-            *field.cells,
-            float(field.origin[0]),
-            float(field.origin[1]),
-            field.resolution,
-            float(field.outside[1]),
+            field.kernel,
             x,
             y,
             c,
@@ -174,12 +153,7 @@ def test_guide_is_the_channel_at_descent(holonomic: bool) -> None:
     # (5, 5) is 4.2 m from the goal: it moves
     assert (
         kernels.guide(
-            field.coefficients,
-            *field.cells,
-            float(field.origin[0]),
-            float(field.origin[1]),
-            field.resolution,
-            float(field.outside[1]),
+            field.kernel,
             5.0,
             5.0,
             1.0,

@@ -7,11 +7,10 @@ import numpy as np
 import pytest
 from policy_files import TINY_ENV
 
-from agents.planners.sampler.kernels import obstacle_points_compiled, unicycle_paths
+from agents.planners.sampler.kernels import obstacle_points_compiled
 from agents.planners.sampler.planner import PredictiveSampler, obstacle_points
 from agents.protocol import RobotLimits, structure_observation
 from agents.registry import get_policy
-from envs.robot import unicycle_rollout
 from envs.warehouse_nav import WarehouseNavEnv
 
 
@@ -69,23 +68,8 @@ def test_compiled_scores_on_episode_observations():
     assert checked == 120
 
 
-def test_compiled_rollout_and_points_equal_numpy():
-    lim = RobotLimits()
+def test_compiled_obstacle_points_equal_numpy():
     rng = np.random.default_rng(1)
-    speed, turn = rng.uniform(-0.3, 1.2, 20), rng.uniform(-1.5, 1.5, 20)
-    np.testing.assert_array_equal(
-        unicycle_paths(
-            speed,
-            turn,
-            0.7,
-            -0.4,
-            lim.dt,
-            lim.max_acceleration,
-            lim.max_angular_acceleration,
-            12,
-        ),
-        unicycle_rollout(speed, turn, 0.7, -0.4, lim),
-    )
     for ranges in (rng.uniform(0.3, 5.0, 16), np.full(16, 5.0), np.array([1.0, 1.1, 5.0, 0.4])):
         np.testing.assert_array_equal(
             obstacle_points_compiled(ranges, 5.0, 3, 1.5), obstacle_points(ranges, 5.0)

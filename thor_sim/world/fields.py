@@ -1,8 +1,9 @@
 """Precomputed fields of a layout for planners: static clearance and cost-to-go to a goal.
 
 Both live on the grid of :class:`thor_sim.world.planner.Planner` (cell centres every
-``resolution`` metres) and are read with vectorised bilinear interpolation of (N, 2)
-world points:
+``resolution`` metres) and are read with bilinear interpolation by one compiled kernel
+(:func:`locate` and :func:`cell_value`; :meth:`GridField.lookup_cells` over many points,
+the planners' kernels per point):
 
 - the **distance field**: the exact signed clearance [m] of each cell centre to the walls
   and obstacles (``Layout.clearance``: negative inside an obstacle or outside the walls);
@@ -25,8 +26,10 @@ import hashlib
 import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.sparse.csgraph import dijkstra
 
@@ -61,6 +64,74 @@ def bilinear_coefficients(values: np.ndarray) -> np.ndarray:
     return coeffs.reshape(-1, 4, v.shape[2])
 
 
+class CellField(NamedTuple):
+    """A :class:`GridField` as the compiled field kernel reads it (:attr:`GridField.kernel`).
+
+    Attributes:
+        coefficients: (cells, 4, C) the bilinear coefficients (:attr:`GridField.coefficients`).
+        cells_x, cells_y: cells between the centres (:attr:`GridField.cells`).
+        outside: (C,) value change per cell length beyond the outermost centres.
+        origin_x, origin_y: [m] the centre of cell (0, 0).
+        inverse_resolution: [1/m] cells per metre.
+    """
+
+    coefficients: np.ndarray
+    cells_x: int
+    cells_y: int
+    outside: np.ndarray
+    origin_x: float
+    origin_y: float
+    inverse_resolution: float
+
+
+@njit(cache=True)
+def locate(field: CellField, gx: float, gy: float) -> tuple[int, float, float, float]:
+    """The cell (flat index ix · cells_y + iy) of the cell coordinates (gx, gy), the
+    fractions (fx, fy) inside it and the distance [cells] beyond the outermost centres
+    (0 inside them: the point is clamped onto the grid)."""
+    cx, cy = field.cells_x, field.cells_y
+    ux = min(max(gx, 0.0), float(cx))
+    uy = min(max(gy, 0.0), float(cy))
+    ix = min(int(ux), cx - 1)
+    iy = min(int(uy), cy - 1)
+    beyond = 0.0
+    if ux != gx or uy != gy:
+        beyond = math.hypot(gx - ux, gy - uy)
+    return ix * cy + iy, ux - ix, uy - iy, beyond
+
+
+@njit(cache=True)
+def cell_value(
+    field: CellField, k: int, fx: float, fy: float, beyond: float, channel: int
+) -> float:
+    """Channel ``channel`` at a point :func:`locate` found: a + b fx + fy (c + d fx),
+    plus ``outside`` times the distance beyond the grid."""
+    c = field.coefficients
+    value = ((c[k, 3, channel] * fx + c[k, 2, channel]) * fy + c[k, 0, channel]) + (
+        c[k, 1, channel] * fx
+    )
+    if beyond > 0.0:
+        value += beyond * field.outside[channel]
+    return value
+
+
+@njit(cache=True)
+def field_at(field: CellField, x: float, y: float, channel: int) -> float:
+    """Channel ``channel`` at the world point (x, y) [m]."""
+    inv = field.inverse_resolution
+    k, fx, fy, beyond = locate(field, (x - field.origin_x) * inv, (y - field.origin_y) * inv)
+    return cell_value(field, k, fx, fy, beyond, channel)
+
+
+@njit(cache=True)
+def lookup_kernel(field: CellField, gx: np.ndarray, gy: np.ndarray, out: np.ndarray) -> None:
+    """Every channel at P points in cell coordinates gx, gy (P,) into ``out`` (C, P)."""
+    for p in range(gx.shape[0]):
+        k, fx, fy, beyond = locate(field, gx[p], gy[p])
+        for ch in range(out.shape[0]):
+            out[ch, p] = cell_value(field, k, fx, fy, beyond, ch)
+
+
 @dataclass(frozen=True, eq=False)
 class GridField:
     """Values on a regular grid of cell centres, read by bilinear interpolation.
@@ -93,12 +164,18 @@ class GridField:
         object.__setattr__(self, "_ox", float(origin[0]))
         object.__setattr__(self, "_oy", float(origin[1]))
         object.__setattr__(self, "_inverse_resolution", 1.0 / self.resolution)
-        cx, cy = v.shape[0] - 1, v.shape[1] - 1
-        # (2, 1) clamps of planar (x, y) cell coordinates: the last centre, the last cell
-        object.__setattr__(self, "_upper_xy", np.array([[float(cx)], [float(cy)]]))
-        object.__setattr__(self, "_last_xy", np.array([[cx - 1], [cy - 1]], dtype=np.intp))
         outside = np.asarray(self.outside, dtype=np.float64) * self.resolution
-        object.__setattr__(self, "_outside_per_cell", outside[:, None])
+        object.__setattr__(self, "_outside_per_cell", outside)
+        kernel = CellField(
+            self._coeffs,
+            v.shape[0] - 1,
+            v.shape[1] - 1,
+            outside,
+            self._ox,
+            self._oy,
+            self._inverse_resolution,
+        )
+        object.__setattr__(self, "_kernel", kernel)
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -114,7 +191,12 @@ class GridField:
     @property
     def outside_per_cell(self) -> np.ndarray:
         """(C,) value change per cell length beyond the outermost centres."""
-        return self._outside_per_cell[:, 0]
+        return self._outside_per_cell
+
+    @property
+    def kernel(self) -> CellField:
+        """This field as the compiled kernels read it (:func:`field_at`, :func:`locate`)."""
+        return self._kernel
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """(N, C) interpolated values at points (N, 2) [m]."""
@@ -131,66 +213,27 @@ class GridField:
         return self.lookup_cells(z)
 
     def value_at(self, x: float, y: float) -> list[float]:
-        """The C interpolated values at one point (x, y) [m], in plain Python (for a few
-        points this beats the vectorised :meth:`lookup`; the same arithmetic)."""
+        """The C interpolated values at one point (x, y) [m] (for a few points this beats
+        the vectorised :meth:`lookup`; the same arithmetic)."""
         return [self.channel_at(x, y, k) for k in range(len(self.outside))]
 
     def channel_at(self, x: float, y: float, channel: int) -> float:
         """Channel ``channel`` of :meth:`value_at` at (x, y) [m] (only that one computed)."""
-        cx, cy = self._cells
-        inv = self._inverse_resolution
-        gx, gy = (x - self._ox) * inv, (y - self._oy) * inv
-        ux, uy = min(max(gx, 0.0), float(cx)), min(max(gy, 0.0), float(cy))
-        ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
-        fx, fy = ux - ix, uy - iy
-        a, b, c, d = self._coeffs[ix * cy + iy, :, channel].tolist()
-        value = ((d * fx + c) * fy + a) + b * fx
-        if ux != gx or uy != gy:  # beyond the outermost centres
-            beyond = math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2) * self.resolution
-            value = value + beyond * float(self.outside[channel])
-        return value
+        return field_at(self._kernel, float(x), float(y), int(channel))
 
     def lookup_cells(self, points: np.ndarray) -> np.ndarray:
         """(C, *S) interpolated values at complex points (*S) in cell coordinates,
-        ``(x − origin_x) / resolution + i (y − origin_y) / resolution``.
-
-        The coordinates are copied once into planar (x, y) rows, the cells'
-        bilinear coefficients are gathered at once (``take`` on the flattened grid: much
-        cheaper than fancy indexing for small batches), then a + b fx + fy (c + d fx).
-        Points beyond the outermost centres (rare for a planner inside the map) take a
-        slower path: clamped onto the grid, plus ``outside`` times the distance beyond.
+        ``(x − origin_x) / resolution + i (y − origin_y) / resolution``: bilinear inside
+        the outermost cell centres, else the value at the nearest point on the grid plus
+        ``outside`` times the distance beyond (the compiled :func:`lookup_kernel`).
         """
-        cx, cy = self._cells
         z = np.asarray(points, dtype=np.complex128)
-        shape = z.shape
-        # (2, P) planar x and y (one transposing copy: every later step is contiguous)
-        xy = z.reshape(-1, 1).view(np.float64).T.copy()
-        high = xy.max(axis=1).tolist()
-        inside = xy.min() >= 0.0 and high[0] < cx and high[1] < cy
-        if inside:
-            u = xy
-            cell = u.astype(np.intp)  # floor: u >= 0
-        else:
-            u = np.maximum(xy, 0.0)
-            np.minimum(u, self._upper_xy, out=u)
-            cell = u.astype(np.intp)
-            np.minimum(cell, self._last_xy, out=cell)
-        frac = u - cell
-        fx, fy = frac[0], frac[1]
-        flat = cell[0] * cy
-        flat += cell[1]
-        # (4, C, P) contiguous: the arithmetic below then runs along the points
-        g = self._coeffs.take(flat, axis=0).transpose(1, 2, 0).copy()
-        out = g[3] * fx
-        out += g[2]
-        out *= fy
-        out += g[0]
-        g[1] *= fx
-        out += g[1]
-        if not inside:  # beyond the outermost centres
-            off = np.subtract(xy, u, out=xy)
-            out += np.hypot(off[0], off[1]) * self._outside_per_cell
-        return out.reshape(out.shape[:1] + shape)
+        flat = z.reshape(-1)
+        out = np.empty((len(self.outside), flat.size))
+        lookup_kernel(
+            self._kernel, np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag), out
+        )
+        return out.reshape(out.shape[:1] + z.shape)
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,8 +13,9 @@ dozen numpy calls on small arrays in one time-major layout:
 
 The rollout is the env's (:func:`envs.robot.unicycle_sequence_rollout` /
 :func:`~envs.robot.holonomic_sequence_rollout` with ``reachable=True``: the sampler only
-produces sequences within the acceleration limits), written out here so its per-step
-displacements are reused for the closest approach to every person within each step.
+produces sequences within the acceleration limits): its per-step displacements
+(:func:`envs.dynamics.unicycle_displacements`) are reused for the closest approach to
+every person within each step.
 The cost terms are the ones of the :mod:`agents.planners.mpc.planner` docstring.
 """
 
@@ -25,7 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from agents.planners.mpc.records import step_record
 from agents.protocol import RobotLimits
+from envs.dynamics import unicycle_displacements
 from thor_sim.data.model import PREDICTION_LENGTH
 from thor_sim.world.fields import PlanningFields
 
@@ -110,36 +113,41 @@ class SequenceCost:
         reach = lim.robot_radius + lim.person_radius + self.people_inflation
         radius = reach + self.people_growth * dt * (k + 1.0)  # subtracted in d_jt [m]
         inv_du = 1.0 / np.asarray(self.du, dtype=np.float64).reshape(2)
+        unicycle = lim.robot_model == "unicycle"
+        smooth = inv_du**2 * (self.w_smooth / t)  # (Δu_tk / du_k)² · w_smooth / T
+        terms = {
+            "goal": np.full(t, self.w_goal / max(lim.max_speed * dt, 1e-9) / t),
+            "static_short": np.full(t, self.w_static / self.static_margin**2 / t),
+            "static_contact": np.full(t, self.w_collision),
+            "smooth_0": np.full(t, smooth[0]),
+            "smooth_1": np.full(t, smooth[1]),
+            "turn": np.full(t, self.w_turn / max(lim.max_turn_rate, 1e-9) ** 2 / t),
+            "reverse": np.full(t, self.w_reverse / max(lim.max_reverse_speed, 1e-9) / t),
+            "people_near": self.w_people / self.people_margin**2 * self.discount**k,
+            "people_contact": self.w_collision * self.collision_discount**k,
+        }
+        if not unicycle:  # no turn and reverse terms
+            terms["turn"] = terms["reverse"] = np.zeros(t)
         # one weight per row of the feature matrix, see __call__ (rows of T steps each)
-        weights = [
-            np.full(t, self.w_goal / max(lim.max_speed * dt, 1e-9) / t),  # cost-to-go
-            np.full(t, self.w_static / self.static_margin**2 / t),  # static shortfall²
-            np.full(t, self.w_collision),  # static contact
-            # smoothness, (T, 2) rows: (Δu_tk / du_k)² · w_smooth / T
-            np.tile(inv_du**2 * (self.w_smooth / t), t),
-        ]
-        if lim.robot_model == "unicycle":
-            weights += [
-                np.full(t, self.w_turn / max(lim.max_turn_rate, 1e-9) ** 2 / t),  # turn²
-                np.full(t, self.w_reverse / max(lim.max_reverse_speed, 1e-9) / t),  # reverse
-            ]
-        weights += [
-            self.w_people / self.people_margin**2 * self.discount**k,  # people shortfall²
-            self.w_collision * self.collision_discount**k,  # people contact
-        ]
-        w = np.concatenate(weights)
+        smooth_rows = np.stack([terms["smooth_0"], terms["smooth_1"]], axis=1).ravel()
+        rows = [terms["goal"], terms["static_short"], terms["static_contact"], smooth_rows]
+        if unicycle:
+            rows += [terms["turn"], terms["reverse"]]
+        w = np.concatenate(rows + [terms["people_near"], terms["people_contact"]])
+        far = (
+            radius + self.people_margin + lim.max_speed * dt * (k + 1.0) + 0.5 * lim.max_speed * dt
+        )
+        steps = step_record(
+            t, radius=radius, people_reach=radius + self.people_margin, people_far=far, **terms
+        )
         pre = {
             "weights": w,
             "rows": len(w) - 2 * t,  # rows without the people's
             "radius": radius.reshape(-1, 1),  # (T, 1)
             "people_reach": (radius + self.people_margin).reshape(-1, 1),
             # farthest a person at step t can be and still matter [m], (T,)
-            "reach": radius
-            + self.people_margin
-            + lim.max_speed * dt * (k + 1.0)
-            + 0.5 * lim.max_speed * dt,
-            # mid-step headings from turn rates: cumsum(ω dt) − ω dt / 2 as one (T, T) matrix
-            "heading": dt * (np.tril(np.ones((t, t))) - 0.5 * np.eye(t)),
+            "reach": far,
+            "steps": steps,
             "static_short": self.static_margin + lim.robot_radius,
             "static_contact": self.static_contact + lim.robot_radius,
         }
@@ -150,6 +158,12 @@ class SequenceCost:
     def weights(self) -> np.ndarray:
         """(rows,) the weight of every feature row (see :meth:`__call__`; with people)."""
         return self._pre["weights"]
+
+    @property
+    def steps(self) -> np.ndarray:
+        """(T,) :data:`agents.planners.mpc.records.STEP`: every term's weight and the radii
+        per step, as the compiled decision reads them."""
+        return self._pre["steps"]
 
     @property
     def radius(self) -> np.ndarray:
@@ -215,12 +229,9 @@ class SequenceCost:
         if self.limits.robot_model == "holonomic":
             step = commands[:, 1] * (1j * dt)
             step += commands[:, 0] * dt
-        else:
-            heading = self._pre["heading"] @ commands[:, 1]
-            step = np.empty(heading.shape, dtype=np.complex128)
-            np.cos(heading, out=step.real)
-            np.sin(heading, out=step.imag)
-            step *= commands[:, 0] * dt
+        else:  # the env's step (envs.dynamics), (N, T, 2) → (T, N) complex
+            moves = unicycle_displacements(commands[:, 0].T, commands[:, 1].T, dt)
+            step = np.ascontiguousarray(moves.transpose(1, 0, 2)).view(np.complex128)[..., 0]
         if out is not None:
             np.add.accumulate(step, axis=0, out=out[:T_STEPS])  # = cumsum, less overhead
         return step

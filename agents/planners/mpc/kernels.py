@@ -3,19 +3,24 @@
 One call runs a whole decision: the three deterministic sequences (warm start, braking,
 along the cost-to-go), ``iterations`` MPPI rounds over the pre-drawn noise, the final
 average and the choice between it and the best single sample. Each sequence is rolled
-out and costed in one pass over its steps and the relevant people, with the layout's
-fields read by the bilinear interpolation of :meth:`thor_sim.world.fields.GridField.lookup_cells`.
+out with the env's step (:mod:`envs.dynamics`) and costed in one pass over its steps
+and the relevant people, the layout's fields read by the field kernel of
+:mod:`thor_sim.world.fields` (:func:`~thor_sim.world.fields.locate`,
+:func:`~thor_sim.world.fields.cell_value`).
 
-The numpy formulation of the same decision (:func:`agents.planners.mpc.numpy_reference.plan_numpy`, with the
-cost of :class:`agents.planners.mpc.cost.SequenceCost`) is the reference this is tested against
-(``tests/test_mpc_kernels.py``): the same operations per element, summed in a different
-order (plain loops here, BLAS and numpy's pairwise sums there), so the two agree to
-rounding, not bit for bit. A decision is about 30-60 µs here against about 0.9 ms for the
-numpy formulation, whose time is mostly numpy's per-call overhead on small arrays.
+The numpy formulation of the same decision (:func:`agents.planners.mpc.numpy_reference.plan_numpy`,
+with the cost of :class:`agents.planners.mpc.cost.SequenceCost`) is the reference this is
+tested against (``tests/test_mpc_kernels.py``): the same operations per element, summed
+in a different order (plain loops here, BLAS and numpy's pairwise sums there), so the
+two agree to rounding, not bit for bit. A decision is about 30-60 µs here against about
+0.9 ms for the numpy formulation, whose time is mostly numpy's per-call overhead on
+small arrays.
 
 Layouts: commands (N, T, 2) (sequence, step, axis: speed [m/s] and turn rate [rad/s],
 holonomic robot-frame velocity [m/s]); robot-frame positions (N, T) complex x + iy [m];
-people (M, T) complex. ``params`` packs the scalars, see :data:`PARAMS`.
+people (M, T) complex. The structured arguments (the decision's scalars, the per-step
+weights, the start, the samples, the frame, the people) are those of
+:mod:`agents.planners.mpc.records`.
 """
 
 from __future__ import annotations
@@ -25,63 +30,17 @@ import math
 import numpy as np
 from numba import njit
 
-PARAMS = (
-    "dt", "goal_radius", "inv_temperature", "static_short", "static_contact",
-    "lo_0", "lo_1", "hi_0", "hi_1", "du_0", "du_1",
-)  # fmt: skip
-"""Order of the scalars in the ``params`` array of :func:`decide`."""
+from envs.dynamics import unicycle_displacement
+from thor_sim.world.fields import CellField, cell_value, field_at, locate
 
 
 @njit(cache=True)
-def field_value(
-    coeffs: np.ndarray, cx: int, cy: int, outside: np.ndarray, gx: float, gy: float, ch: int
-) -> float:
-    """Channel ``ch`` at the cell coordinates (gx, gy): bilinear inside the outermost cell
-    centres, else the value at the nearest point on the grid plus ``outside[ch]`` (per cell)
-    times the distance beyond (``GridField.lookup_cells``, one point)."""
-    ux = min(max(gx, 0.0), float(cx))
-    uy = min(max(gy, 0.0), float(cy))
-    ix = min(int(ux), cx - 1)
-    iy = min(int(uy), cy - 1)
-    fx = ux - ix
-    fy = uy - iy
-    k = ix * cy + iy
-    value = ((coeffs[k, 3, ch] * fx + coeffs[k, 2, ch]) * fy + coeffs[k, 0, ch]) + (
-        coeffs[k, 1, ch] * fx
-    )
-    if ux != gx or uy != gy:
-        value += math.hypot(gx - ux, gy - uy) * outside[ch]
-    return value
-
-
-@njit(cache=True)
-def _field_both(
-    coeffs: np.ndarray, cx: int, cy: int, outside: np.ndarray, gx: float, gy: float
-) -> tuple[float, float]:
-    """Channels 0 and 1 of :func:`field_value` at (gx, gy), the cell found once."""
-    ux = min(max(gx, 0.0), float(cx))
-    uy = min(max(gy, 0.0), float(cy))
-    ix = min(int(ux), cx - 1)
-    iy = min(int(uy), cy - 1)
-    fx = ux - ix
-    fy = uy - iy
-    k = ix * cy + iy
-    v0 = ((coeffs[k, 3, 0] * fx + coeffs[k, 2, 0]) * fy + coeffs[k, 0, 0]) + coeffs[k, 1, 0] * fx
-    v1 = ((coeffs[k, 3, 1] * fx + coeffs[k, 2, 1]) * fy + coeffs[k, 0, 1]) + coeffs[k, 1, 1] * fx
-    if ux != gx or uy != gy:
-        beyond = math.hypot(gx - ux, gy - uy)
-        v0 += beyond * outside[0]
-        v1 += beyond * outside[1]
-    return v0, v1
-
-
-@njit(cache=True)
-def _project(
-    increments: np.ndarray, u0: np.ndarray, holonomic: bool, params: np.ndarray, out: np.ndarray
-) -> None:
+def _project(increments: np.ndarray, u0: np.ndarray, config: np.ndarray, out: np.ndarray) -> None:
     """Feasible commands (T, 2) into ``out`` from per-step increments (T, 2): each change
     within the acceleration limits, commands inside the command box."""
-    lo0, lo1, hi0, hi1, du0, du1 = params[5], params[6], params[7], params[8], params[9], params[10]
+    cfg = config[0]
+    holonomic = cfg.holonomic
+    lo0, lo1, hi0, hi1, du0, du1 = cfg.lo_0, cfg.lo_1, cfg.hi_0, cfg.hi_1, cfg.du_0, cfg.du_1
     a0 = 0.0
     a1 = 0.0
     for t in range(increments.shape[0]):
@@ -107,12 +66,13 @@ def _project(
 
 @njit(cache=True)
 def _approach(
-    u0: np.ndarray, target0: float, target1: float, holonomic: bool, params: np.ndarray,
-    out: np.ndarray,
-) -> None:  # fmt: skip
+    u0: np.ndarray, target0: float, target1: float, config: np.ndarray, out: np.ndarray
+) -> None:
     """(T, 2) commands into ``out`` approaching the constant command (target0, target1) as
     fast as the acceleration limits allow."""
-    du0, du1 = params[9], params[10]
+    cfg = config[0]
+    holonomic = cfg.holonomic
+    du0, du1 = cfg.du_0, cfg.du_1
     d0 = target0 - u0[0]
     d1 = target1 - u0[1]
     norm = max(math.sqrt(d0 * d0 + d1 * d1), 1e-12)
@@ -132,132 +92,118 @@ def _approach(
 def _cost(
     cmd: np.ndarray,
     u0: np.ndarray,
-    holonomic: bool,
-    params: np.ndarray,
-    weights: np.ndarray,
-    radius: np.ndarray,
-    people_reach: np.ndarray,
-    coeffs: np.ndarray,
-    cx: int,
-    cy: int,
-    outside: np.ndarray,
-    grid_rot: complex,
-    grid_origin: complex,
+    config: np.ndarray,
+    steps: np.ndarray,
+    field: CellField,
+    rot: complex,
+    origin: complex,
     people: np.ndarray,
     people_step: np.ndarray,
     path: np.ndarray,
 ) -> float:
     """J of one feasible command sequence (T, 2); its robot-frame positions into ``path``
-    (T,) complex. Feature rows and weights as in ``SequenceCost`` (cost-to-go, static
-    shortfall², static contact, smoothness (T, 2), [turn², reverse], people shortfall²,
-    people contact)."""
+    (T,) complex. ``config`` (1,) and ``steps`` (T,): the records of
+    :mod:`agents.planners.mpc.records`; robot frame → cell coordinates ``origin + rot · p``;
+    ``people`` (R, T) and ``people_step`` as :func:`_relevant_people` returns them."""
     t_steps = cmd.shape[0]
-    dt, goal_radius = params[0], params[1]
-    static_short, static_contact = params[3], params[4]
+    cfg = config[0]
+    dt, goal_radius = cfg.dt, cfg.goal_radius
+    static_short, static_contact = cfg.static_short, cfg.static_contact
+    holonomic = cfg.holonomic
     m = people.shape[0]
-    unicycle = not holonomic
-    people_rows = 5 * t_steps + (2 * t_steps if unicycle else 0)
     j = 0.0
     pos = 0j
-    heading_sum = 0.0
+    heading = 0.0
     ctg_run = math.inf
     prev0, prev1 = u0[0], u0[1]
     for t in range(t_steps):
+        st = steps[t]
         v, w = cmd[t, 0], cmd[t, 1]
         if holonomic:
             step = complex(v * dt, w * dt)
         else:
-            h = dt * heading_sum + 0.5 * dt * w
-            heading_sum += w
-            vdt = v * dt
-            step = complex(math.cos(h) * vdt, math.sin(h) * vdt)
+            dx, dy, heading = unicycle_displacement(heading, v, w, dt)
+            step = complex(dx, dy)
         pos += step
         path[t] = pos
         mid = pos - 0.5 * step
-        g_end = pos * grid_rot + grid_origin
-        g_mid = mid * grid_rot + grid_origin
-        clear_end, ctg = _field_both(coeffs, cx, cy, outside, g_end.real, g_end.imag)
-        clear_mid = field_value(coeffs, cx, cy, outside, g_mid.real, g_mid.imag, 0)
+        g_end = pos * rot + origin
+        g_mid = mid * rot + origin
+        k, fx, fy, beyond = locate(field, g_end.real, g_end.imag)
+        clear_end = cell_value(field, k, fx, fy, beyond, 0)
+        ctg = cell_value(field, k, fx, fy, beyond, 1)
+        k, fx, fy, beyond = locate(field, g_mid.real, g_mid.imag)
+        clear_mid = cell_value(field, k, fx, fy, beyond, 0)
         ctg_run = min(ctg_run, ctg)
         if ctg_run >= goal_radius:
-            j += weights[t] * ctg_run
+            j += st.goal * ctg_run
         static = min(clear_end, clear_mid)
         short = max(static_short - static, 0.0)
-        j += weights[t_steps + t] * (short * short)
+        j += st.static_short * (short * short)
         if static < static_contact:
-            j += weights[2 * t_steps + t]
+            j += st.static_contact
         c0 = v - prev0
         c1 = w - prev1
-        j += weights[3 * t_steps + 2 * t] * (c0 * c0) + weights[3 * t_steps + 2 * t + 1] * (c1 * c1)
+        j += st.smooth_0 * (c0 * c0) + st.smooth_1 * (c1 * c1)
         prev0, prev1 = v, w
-        if unicycle:
-            j += weights[5 * t_steps + t] * (w * w)
+        if not holonomic:
+            j += st.turn * (w * w)
             if v < 0.0:
-                j += weights[6 * t_steps + t] * (-v)
+                j += st.reverse * (-v)
         if m:
             near_sum = 0.0
             closest = math.inf
-            reach = people_reach[t]
-            for k in range(m):
-                seg = step - people_step[k, t]
-                rel = pos - people[k, t]
+            reach = st.people_reach
+            for p in range(m):
+                seg = step - people_step[p, t]
+                rel = pos - people[p, t]
                 # closest approach within the step (both move linearly over it): at
                 # rel − σ seg, σ = clip(Re(rel / seg), 0, 1) (σ = 1: the step's start)
                 sx, sy = seg.real, seg.imag
                 rx, ry = rel.real, rel.imag
                 sigma = (rx * sx + ry * sy) / (sx * sx + sy * sy)
                 sigma = min(max(sigma, 0.0), 1.0)
-                dx = rx - sigma * sx
-                dy = ry - sigma * sy
-                d = math.sqrt(dx * dx + dy * dy)
+                ddx = rx - sigma * sx
+                ddy = ry - sigma * sy
+                d = math.sqrt(ddx * ddx + ddy * ddy)
                 near = max(reach - d, 0.0)
                 near_sum += near * near
                 closest = min(closest, d)
-            j += weights[people_rows + t] * near_sum
-            if closest < radius[t]:
-                j += weights[people_rows + t_steps + t]
+            j += st.people_near * near_sum
+            if closest < st.radius:
+                j += st.people_contact
     return j
 
 
 @njit(cache=True)
 def decide(
-    u0: np.ndarray,
-    guess: np.ndarray,
-    warm: bool,
-    noises: np.ndarray,
-    n: int,
-    iterations: int,
-    guide0: float,
-    guide1: float,
-    holonomic: bool,
-    params: np.ndarray,
-    weights: np.ndarray,
-    radius: np.ndarray,
-    people_reach: np.ndarray,
-    coeffs: np.ndarray,
-    cx: int,
-    cy: int,
-    outside: np.ndarray,
-    grid_rot: complex,
-    grid_origin: complex,
-    now: np.ndarray,
-    future: np.ndarray,
-    people_far: np.ndarray,
+    start: tuple,
+    samples_in: tuple,
+    config: np.ndarray,
+    steps: np.ndarray,
+    field: CellField,
+    frame: tuple,
+    people_in: tuple,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One decision: the executed plan (T, 2) and its robot-frame positions (T,) complex.
 
     Args:
-        u0: (2,) current command; guess: (T, 2) the previous plan shifted by one step
-            (used when ``warm``); noises: (T, 2, iterations · n) smoothed noise, round i's
-            samples in columns i·n .. (i+1)·n; guide0, guide1: the constant command along
-            the cost-to-go descent; now (M,), future (M, T): the people's complex
-            robot-frame positions now and at the step ends; people_far (T,) [m]: a person
-            farther than this at every step t (and at step 0 now) cannot add to any cost
-            and is left out; the rest as in ``SequenceCost`` and :func:`field_value`.
+        start: :class:`~agents.planners.mpc.records.Start` (current command, shifted
+            previous plan, whether it is used, the guide command).
+        samples_in: :class:`~agents.planners.mpc.records.Samples` (noise, overwritten).
+        config: (1,) :data:`~agents.planners.mpc.records.CONFIG`; steps: (T,)
+            :data:`~agents.planners.mpc.records.STEP` (a person farther than
+            ``people_far`` at every step t, and at step 0 now, cannot add to any cost and
+            is left out).
+        field: the layout's fields; frame: :class:`~agents.planners.mpc.records.Frame`.
+        people_in: :class:`~agents.planners.mpc.records.People`.
     """
+    u0, guess, warm, guide = start
+    noises, n, iterations = samples_in
+    rot, origin = frame
     t_steps = guess.shape[0]
-    people, people_step = _relevant_people(now, future, people_far)
-    inv_temperature = params[2]
+    people, people_step = _relevant_people(people_in[0], people_in[1], steps)
+    inv_temperature = config[0].inv_temperature
     total = 3 + n
     samples = np.empty((total, t_steps, 2))
     paths = np.empty((total, t_steps), dtype=np.complex128)
@@ -267,9 +213,9 @@ def decide(
         _increments(guess, u0, inc)
     else:
         inc[:] = 0.0
-    _project(inc, u0, holonomic, params, samples[0])
-    _approach(u0, 0.0, 0.0, holonomic, params, samples[1])
-    _approach(u0, guide0, guide1, holonomic, params, samples[2])
+    _project(inc, u0, config, samples[0])
+    _approach(u0, 0.0, 0.0, config, samples[1])
+    _approach(u0, guide[0], guide[1], config, samples[2])
     current = samples[0].copy()
     best_u = current.copy()
     best_path = np.zeros(t_steps, dtype=np.complex128)
@@ -282,13 +228,12 @@ def decide(
             for t in range(t_steps):
                 noises[t, 0, col] += inc[t, 0]
                 noises[t, 1, col] += inc[t, 1]
-            _project(noises[:, :, col], u0, holonomic, params, samples[3 + s])
+            _project(noises[:, :, col], u0, config, samples[3 + s])
         first = 0 if it == 0 else 3
         for s in range(first, total):
             cost[s] = _cost(
-                samples[s], u0, holonomic, params, weights, radius, people_reach, coeffs,
-                cx, cy, outside, grid_rot, grid_origin, people, people_step, paths[s],
-            )  # fmt: skip
+                samples[s], u0, config, steps, field, rot, origin, people, people_step, paths[s]
+            )
         k = 0
         for s in range(1, total):
             if cost[s] < cost[k]:
@@ -311,10 +256,7 @@ def decide(
             current[t, 0] *= scale
             current[t, 1] *= scale
     final_path = np.empty(t_steps, dtype=np.complex128)
-    final = _cost(
-        current, u0, holonomic, params, weights, radius, people_reach, coeffs,
-        cx, cy, outside, grid_rot, grid_origin, people, people_step, final_path,
-    )  # fmt: skip
+    final = _cost(current, u0, config, steps, field, rot, origin, people, people_step, final_path)
     if final <= best_j:
         return current, final_path
     return best_u, best_path
@@ -332,10 +274,11 @@ def _increments(commands: np.ndarray, u0: np.ndarray, out: np.ndarray) -> None:
 
 @njit(cache=True)
 def _relevant_people(
-    now: np.ndarray, future: np.ndarray, far: np.ndarray
+    now: np.ndarray, future: np.ndarray, steps: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The people who could matter (see :func:`decide`): positions (R, T) complex and their
     displacement over each step less 1e-12 m (so a robot step minus it is never 0)."""
+    far = steps.people_far
     m, t_steps = future.shape
     keep = np.zeros(m, dtype=np.bool_)
     for k in range(m):
@@ -358,9 +301,12 @@ def _relevant_people(
 
 @njit(cache=True)
 def observed_people(
-    mask: np.ndarray, positions: np.ndarray, forecast: np.ndarray, forecast_mask: np.ndarray,
+    mask: np.ndarray,
+    positions: np.ndarray,
+    forecast: np.ndarray,
+    forecast_mask: np.ndarray,
     t_steps: int,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+) -> tuple[np.ndarray, np.ndarray]:
     """Robot-frame positions (complex [m]) of the present people (``mask`` > 0.5) now (M,)
     and at each step (M, T): the forecast where one exists (``forecast_mask`` > 0.5), else
     held at the current position. ``positions`` (K·2,), ``forecast`` (K·H·2,) flat, H ≥ T."""
@@ -389,40 +335,23 @@ def observed_people(
 
 
 @njit(cache=True)
-def _channel_at(
-    coeffs: np.ndarray, cx: int, cy: int, ox: float, oy: float, inv: float, resolution: float,
-    outside: float, x: float, y: float, ch: int,
-) -> float:  # fmt: skip
-    """``GridField.channel_at`` (world point (x, y) [m]), the same operations."""
-    gx, gy = (x - ox) * inv, (y - oy) * inv
-    ux, uy = min(max(gx, 0.0), float(cx)), min(max(gy, 0.0), float(cy))
-    ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
-    fx, fy = ux - ix, uy - iy
-    k = ix * cy + iy
-    value = ((coeffs[k, 3, ch] * fx + coeffs[k, 2, ch]) * fy + coeffs[k, 0, ch]) + (
-        coeffs[k, 1, ch] * fx
-    )
-    if ux != gx or uy != gy:
-        beyond = math.sqrt((gx - ux) * (gx - ux) + (gy - uy) * (gy - uy)) * resolution
-        value = value + beyond * outside
-    return value
-
-
-@njit(cache=True)
 def guide(
-    coeffs: np.ndarray, cx: int, cy: int, ox: float, oy: float, resolution: float,
-    outside: float, x: float, y: float, c: float, s: float, max_speed: float,
-    max_turn_rate: float, holonomic: bool,
-) -> tuple[float, float]:  # fmt: skip
-    """Command along the cost-to-go descent (channel 1, ``outside`` its change per metre)
-    at the robot at (x, y) [m], heading cos c, sin s: central differences 0.15 m apart;
-    unicycle: full speed scaled by cos(bearing) ≥ 0, turn rate 2 · bearing (clipped);
-    holonomic: full speed along the descent; (0, 0) on a flat field."""
+    field: CellField,
+    x: float,
+    y: float,
+    c: float,
+    s: float,
+    max_speed: float,
+    max_turn_rate: float,
+    holonomic: bool,
+) -> tuple[float, float]:
+    """Command along the cost-to-go descent (channel 1) at the robot at (x, y) [m],
+    heading cos c, sin s: central differences 0.15 m apart; unicycle: full speed scaled
+    by cos(bearing) ≥ 0, turn rate 2 · bearing (clipped); holonomic: full speed along
+    the descent; (0, 0) on a flat field."""
     h = 0.15
-    inv = 1.0 / resolution
-    args = (coeffs, cx, cy, ox, oy, inv, resolution, outside)
-    gx = _channel_at(*args, x + h, y, 1) - _channel_at(*args, x - h, y, 1)
-    gy = _channel_at(*args, x, y + h, 1) - _channel_at(*args, x, y - h, 1)
+    gx = field_at(field, x + h, y, 1) - field_at(field, x - h, y, 1)
+    gy = field_at(field, x, y + h, 1) - field_at(field, x, y - h, 1)
     dx, dy = -(gx * c + gy * s), -(gy * c - gx * s)  # descent, robot frame
     norm = math.hypot(dx, dy)
     if norm < 1e-9:

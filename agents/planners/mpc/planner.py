@@ -54,20 +54,33 @@ from typing import Any
 
 import numpy as np
 
+from agents.planners.mpc import records
 from agents.planners.mpc.cost import T_STEPS, SequenceCost
-from agents.planners.mpc.kernels import PARAMS, decide, observed_people
+from agents.planners.mpc.kernels import decide, observed_people
 from agents.planners.mpc.kernels import guide as guide_command
 from agents.planners.mpc.memory import TrackMemory
+from agents.planners.mpc.records import DecisionInputs
 from agents.protocol import RobotLimits, check_non_negative, check_positive
 from thor_sim import limits
 from thor_sim.world.fields import PlanningFields, planning_fields
 from thor_sim.world.layout import Layout
 
 _COST_PARAMETERS = (
-    "w_goal", "w_static", "w_people", "w_collision", "w_turn", "w_reverse", "w_smooth",
-    "static_margin", "static_contact", "people_margin", "people_inflation", "people_growth",
-    "discount", "collision_discount",
-)  # fmt: skip
+    "w_goal",
+    "w_static",
+    "w_people",
+    "w_collision",
+    "w_turn",
+    "w_reverse",
+    "w_smooth",
+    "static_margin",
+    "static_contact",
+    "people_margin",
+    "people_inflation",
+    "people_growth",
+    "discount",
+    "collision_discount",
+)
 
 
 @dataclass
@@ -83,32 +96,6 @@ class _State:
     plan: np.ndarray | None = None  # (T, 2) the last executed command sequence
     warm_started: bool = False  # the last decision started from the previous solution
     steps: int = 0
-
-
-@dataclass(frozen=True, eq=False)
-class DecisionInputs:
-    """What one decision of :class:`PredictiveMPC` plans from.
-
-    Attributes:
-        fields: the layout's fields for the current goal.
-        pose: the robot's world pose (x [m], y [m], heading [rad]).
-        u0: (2,) the current command (speed [m/s], turn rate [rad/s]; holonomic:
-            robot-frame velocity [m/s]).
-        guess: (T, 2) the previous plan shifted by one step (None: no warm start).
-        guide: the constant command along the cost-to-go descent.
-        noises: (T, 2, iterations · n_samples) the rounds' smoothed sampling noise.
-        now, future: (M,) and (M, T) complex robot-frame positions [m] of the people
-            (present and remembered) now and at the end of each step.
-    """
-
-    fields: PlanningFields
-    pose: tuple[float, float, float]
-    u0: np.ndarray
-    guess: np.ndarray | None
-    guide: tuple[float, float]
-    noises: np.ndarray
-    now: np.ndarray
-    future: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,11 +189,20 @@ class PredictiveMPC:
         check_non_negative(
             self,
             (
-                "noise_speed", "noise_turn", "noise_smoothing", "w_goal", "w_static",
-                "w_people", "w_collision", "w_turn", "w_reverse", "w_smooth",
-                "people_inflation", "people_growth",
+                "noise_speed",
+                "noise_turn",
+                "noise_smoothing",
+                "w_goal",
+                "w_static",
+                "w_people",
+                "w_collision",
+                "w_turn",
+                "w_reverse",
+                "w_smooth",
+                "people_inflation",
+                "people_growth",
             ),
-        )  # fmt: skip
+        )
         for name in ("noise_smoothing", "discount", "collision_discount"):
             if getattr(self, name) > 1:
                 raise ValueError(f"PredictiveMPC.{name} must be <= 1, got {getattr(self, name)}")
@@ -249,16 +245,21 @@ class PredictiveMPC:
             **{name: getattr(self, name) for name in _COST_PARAMETERS},
         )
         object.__setattr__(self, "_cost", cost)
-        scalars = {
-            "dt": dt,
-            "goal_radius": lim.goal_radius,
-            "inv_temperature": 1.0 / self.temperature,
-            "static_short": cost.static_short,
-            "static_contact": cost.static_contact_radius,
-            "lo_0": lo[0], "lo_1": lo[1], "hi_0": hi[0], "hi_1": hi[1],
-            "du_0": du[0], "du_1": du[1],
-        }  # fmt: skip
-        object.__setattr__(self, "_params", np.array([scalars[k] for k in PARAMS]))
+        config = records.config_record(
+            dt=dt,
+            goal_radius=lim.goal_radius,
+            inv_temperature=1.0 / self.temperature,
+            static_short=cost.static_short,
+            static_contact=cost.static_contact_radius,
+            lo_0=lo[0],
+            lo_1=lo[1],
+            hi_0=hi[0],
+            hi_1=hi[1],
+            du_0=du[0],
+            du_1=du[1],
+            holonomic=lim.robot_model == "holonomic",
+        )
+        object.__setattr__(self, "_config", config)
         object.__setattr__(self, "_no_guess", np.zeros((T_STEPS, 2)))
 
     # ------------------------------------------------------------------ public state
@@ -374,12 +375,16 @@ class PredictiveMPC:
         # every round's noise at once (the same random numbers as one draw per round)
         white = st.rng.standard_normal((self.iterations * n, T_STEPS, 2))
         noises = (self._noise @ white.reshape(-1, 2 * T_STEPS).T).reshape(T_STEPS, 2, -1)
-        grid = st.fields.field
         guide = guide_command(
-            grid.coefficients, *grid.cells, float(grid.origin[0]), float(grid.origin[1]),
-            grid.resolution, float(grid.outside[1]), px, py, c, s, lim.max_speed,
-            lim.max_turn_rate, lim.robot_model == "holonomic",
-        )  # fmt: skip
+            st.fields.field.kernel,
+            px,
+            py,
+            c,
+            s,
+            lim.max_speed,
+            lim.max_turn_rate,
+            lim.robot_model == "holonomic",
+        )
         return DecisionInputs(
             st.fields, (px, py, heading), u0, st.guess, guide, noises, now, future
         )
@@ -390,29 +395,23 @@ class PredictiveMPC:
         grid = inputs.fields.field
         inv = 1.0 / grid.resolution
         px, py, heading = inputs.pose
-        cost = self._cost
+        guess = inputs.guess
         return decide(
-            inputs.u0,
-            inputs.guess if inputs.guess is not None else self._no_guess,
-            inputs.guess is not None,
-            inputs.noises,
-            self.n_samples,
-            self.iterations,
-            inputs.guide[0],
-            inputs.guide[1],
-            self.limits.robot_model == "holonomic",
-            self._params,
-            cost.weights,
-            cost.radius,
-            cost.people_reach,
-            grid.coefficients,
-            *grid.cells,
-            grid.outside_per_cell,
-            complex(math.cos(heading), math.sin(heading)) * inv,
-            complex(px - float(grid.origin[0]), py - float(grid.origin[1])) * inv,
-            inputs.now,
-            inputs.future,
-            cost.reach,
+            records.Start(
+                inputs.u0,
+                self._no_guess if guess is None else guess,
+                guess is not None,
+                inputs.guide,
+            ),
+            records.Samples(inputs.noises, self.n_samples, self.iterations),
+            self._config,
+            self._cost.steps,
+            grid.kernel,
+            records.Frame(
+                complex(math.cos(heading), math.sin(heading)) * inv,
+                complex(px - float(grid.origin[0]), py - float(grid.origin[1])) * inv,
+            ),
+            records.People(inputs.now, inputs.future),
         )
 
     # ------------------------------------------------------------------ pieces

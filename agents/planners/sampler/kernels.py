@@ -3,9 +3,10 @@
 Each kernel performs the floating-point operations of the direct numpy formulation in
 the same order (``tests/test_sampler_kernels.py`` checks the scores bit for bit against
 :meth:`PredictiveSampler.scores_numpy`), in one pass without the (C, T, P) and
-(C, T, M, 2) temporaries. The sampler is the reference planner of the residual training
-recipe (:mod:`agents.models.planner_entry`), called once per env step, so its cost is training
-throughput.
+(C, T, M, 2) temporaries; the candidates' paths are the env's step repeated
+(:func:`envs.dynamics.unicycle_constant_paths`). The sampler is the reference planner of
+the residual training recipe (:mod:`agents.models.planner_entry`), called once per env
+step, so its cost is training throughput.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from envs.dynamics import unicycle_constant_paths
 
 
 @njit(cache=True)
@@ -56,42 +59,6 @@ def obstacle_points_compiled(
                 out[at, 0] = xs[i] + t * (xs[j] - xs[i])
                 out[at, 1] = ys[i] + t * (ys[j] - ys[i])
                 at += 1
-    return out
-
-
-@njit(cache=True)
-def unicycle_paths(
-    speed_cmd: np.ndarray,
-    turn_cmd: np.ndarray,
-    speed0: float,
-    turn0: float,
-    dt: float,
-    max_acceleration: float,
-    max_angular_acceleration: float,
-    n_steps: int,
-) -> np.ndarray:
-    """:func:`envs.robot.unicycle_rollout`: robot-frame positions (C, n_steps, 2) [m] of
-    C constant commands (speed [m/s], turn rate [rad/s]) from (``speed0``, ``turn0``)."""
-    n_c = len(speed_cmd)
-    out = np.empty((n_c, n_steps, 2))
-    acc = max_acceleration * dt
-    ang = max_angular_acceleration * dt
-    for c in range(n_c):
-        heading = 0.0
-        x = 0.0
-        y = 0.0
-        for t in range(n_steps):
-            dv = acc * (t + 1)
-            dw = ang * (t + 1)
-            speed = min(max(speed_cmd[c], speed0 - dv), speed0 + dv)
-            turn = min(max(turn_cmd[c], turn0 - dw), turn0 + dw)
-            heading += turn * dt
-            mid = heading - 0.5 * turn * dt
-            step = speed * dt
-            x += step * math.cos(mid)
-            y += step * math.sin(mid)
-            out[c, t, 0] = x
-            out[c, t, 1] = y
     return out
 
 
@@ -218,7 +185,9 @@ def grid_decisions(
     radius_sum, people_margin = geometry[8], geometry[9]
     best = np.empty(n, dtype=np.int64)
     for i in range(n):
-        paths = unicycle_paths(speed_cmd, turn_cmd, robot[i, 2], robot[i, 4], dt, acc, ang, n_t)
+        paths = unicycle_constant_paths(
+            speed_cmd, turn_cmd, robot[i, 2], robot[i, 4], acc * dt, ang * dt, dt, n_t
+        )
         gx, gy = robot[i, 0], robot[i, 1]
         d0 = np.hypot(gx, gy)
         progress = goal_progress(paths, gx, gy, d0, scale)

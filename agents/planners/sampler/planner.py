@@ -13,7 +13,6 @@ from agents.planners.sampler.kernels import (
     obstacle_points_compiled,
     people_terms,
     static_terms,
-    unicycle_paths,
 )
 from agents.protocol import (
     Observation,
@@ -23,6 +22,7 @@ from agents.protocol import (
     check_positive,
     is_batched,
 )
+from envs.dynamics import unicycle_targets
 from envs.observation import PER_PERSON_SHAPES
 from envs.robot import PREDICTION_LENGTH, holonomic_rollout, unicycle_rollout
 from thor_sim.limits import MAX_PLANNER_SAMPLES
@@ -207,10 +207,8 @@ class PredictiveSampler(ScriptedPolicy):
         """Normalised unicycle actions (C, 2) → forward speed (C,) [m/s] and turn rate
         (C,) [rad/s] (reverse speed scaled by ``max_reverse_speed``)."""
         lim = self.limits
-        speed = np.where(
-            actions[:, 0] >= 0, actions[:, 0] * lim.max_speed, actions[:, 0] * lim.max_reverse_speed
-        )
-        return speed, actions[:, 1] * lim.max_turn_rate
+        a = np.ascontiguousarray(actions, dtype=np.float64)
+        return unicycle_targets(a, lim.max_speed, lim.max_reverse_speed, lim.max_turn_rate)
 
     def scores(self, actions: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
         """(C,) score of each candidate action (C, 2); see the class docstring.
@@ -219,22 +217,8 @@ class PredictiveSampler(ScriptedPolicy):
         :meth:`scores_numpy` (the direct formulation, kept for the equivalence tests).
         """
         lim = self.limits
-        robot = obs["robot"]
         t_steps = PREDICTION_LENGTH
-        if lim.robot_model == "holonomic":
-            paths = self.rollout(actions, obs)
-        else:
-            speed, turn = self.unicycle_commands(actions)
-            paths = unicycle_paths(
-                speed,
-                turn,
-                float(robot[2]),
-                float(robot[4]),
-                lim.dt,
-                lim.max_acceleration,
-                lim.max_angular_acceleration,
-                t_steps,
-            )
+        paths = self.rollout(actions, obs)  # the env's step (envs.dynamics), compiled
         goal = obs["robot"][:2]
         d0 = float(np.hypot(goal[0], goal[1]))
         scale = lim.max_speed * lim.dt * t_steps
