@@ -26,7 +26,7 @@ AGENTS_ROOMS = (
 )
 # Modules kept importable at their former location so that policy files pickled by earlier
 # versions load with --trust-pickle; each only re-exports, and nothing of ours imports it.
-AGENTS_SHIMS = ("agents.prior_policy", "agents.extractor")
+AGENTS_SHIMS = ("agents.prior_policy", "agents.extractor", "agents.recipe")
 MAX_AGENTS_TOP_LEVEL = 6
 MAX_FMT_SKIP = 5
 
