@@ -16,6 +16,7 @@ the episode log.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -69,6 +70,15 @@ class EpisodeState:
         return self.start_index + self.steps
 
 
+def _view(name: str, doc: str) -> Any:
+    """A read-only env attribute: field ``name`` of the env's current episode state."""
+
+    def get(env: EpisodeViews) -> Any:
+        return getattr(env._state(), name)
+
+    return property(get, doc=doc)
+
+
 class EpisodeViews:
     """Read-only views of the env's current :class:`EpisodeState` (``state``; None before
     the first reset, when reading a view raises AttributeError)."""
@@ -81,65 +91,26 @@ class EpisodeViews:
             raise AttributeError("no episode yet: call reset() first")
         return state
 
-    @property
-    def robot(self) -> RobotState:
-        """The robot's state after the last step."""
-        return self._state().robot
-
-    @property
-    def goal(self) -> np.ndarray:
-        """(2,) [m] the episode's goal."""
-        return self._state().goal
-
-    @property
-    def steps(self) -> int:
-        """Policy steps taken in the episode."""
-        return self._state().steps
-
-    @property
-    def n_contacts(self) -> int:
-        """Contacts so far in the episode."""
-        return self._state().n_contacts
-
-    @property
-    def recording(self) -> Recording:
-        """The episode's recording."""
-        return self._state().recording
-
-    @property
-    def index(self) -> RecordingIndex:
-        """The episode's recording index."""
-        return self._state().index
-
-    @property
-    def start_index(self) -> int:
-        """Grid step of the episode's start."""
-        return self._state().start_index
-
-    @property
-    def grid_index(self) -> int:
-        """Index of the current time on the recording's grid."""
-        return self._state().grid_index
-
-    @property
-    def recorder(self) -> EpisodeRecorder:
-        """The episode's log so far."""
-        return self._state().recorder
-
-    @property
-    def _t0(self) -> float:
-        """The episode's start on the recording clock [s]."""
-        return self._state().t0
+    robot = _view(
+        "robot", "The robot's state (:class:`envs.robot.RobotState`) after the last step."
+    )
+    goal = _view("goal", "(2,) [m] the episode's goal.")
+    steps = _view("steps", "Policy steps taken in the episode.")
+    n_contacts = _view("n_contacts", "Contacts so far in the episode.")
+    recording = _view("recording", "The episode's recording.")
+    index = _view("index", "The episode's recording index.")
+    start_index = _view("start_index", "Grid step of the episode's start.")
+    grid_index = _view("grid_index", "Index of the current time on the recording's grid.")
+    recorder = _view(
+        "recorder", "The episode's log so far (:class:`envs.episode_log.EpisodeRecorder`)."
+    )
+    _t0 = _view("t0", "The episode's start on the recording clock [s].")
+    _observed = _view("observed", "What the last observation found.")
 
     @property
     def _world(self) -> ReplayWorld | None:
         """The episode's replay world (None before the first reset)."""
         return None if self.state is None else self.state.world
-
-    @property
-    def _observed(self) -> Observed | None:
-        """What the last observation found."""
-        return self._state().observed
 
     @property
     def _done(self) -> bool:

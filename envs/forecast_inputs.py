@@ -68,23 +68,38 @@ def forecast_inputs(
     is still the logged one (what the person would have done without the robot, so the
     oracle is no longer exact).
 
-    ``cache`` (grid step → result, for this index and ``min_history``) keeps the results
-    that depend on the log only (the logged windows, no ``needs_future``): they are
-    immutable (read-only arrays) and the same at every visit of a step.
+    ``cache`` (grid step → logged windows and their result, for this index and
+    ``min_history``) keeps the results that depend on the log only (no ``needs_future``;
+    used where ``people`` keeps the logged windows): they are immutable (read-only
+    arrays) and the same at every visit of a step.
 
     Returns ``(batch or None when nobody qualifies, person rows (M,))``.
     """
     index = people.index
+    if cache is not None and not needs_future:
+        found = cache.get(g)
+        if found is None:
+            found = cache[g] = _logged_inputs(index, g, min_history)
+        logged, result = found
+        if logged is None:
+            return result
+        inputs = people.history(logged, g)
+        return result if inputs is logged else _observed_batch(index, g, inputs, False)
+    logged, result = _logged_inputs(index, g, min_history)
+    if logged is None:
+        return result
+    return _observed_batch(index, g, people.history(logged, g), needs_future)
+
+
+def _logged_inputs(
+    index: RecordingIndex, g: int, min_history: int
+) -> tuple[HistoryBatch | None, tuple[ObservedBatch | None, np.ndarray]]:
+    """The logged history windows at grid step ``g`` and their observed batch (``None``
+    and no batch past the recording's end)."""
     if g >= index.n_steps:
-        return None, np.zeros(0, dtype=np.int64)
+        return None, (None, np.zeros(0, dtype=np.int64))
     logged = index.grid.history_batches(min_history)[g]
-    inputs = people.history(logged, g)
-    if cache is None or needs_future or inputs is not logged:
-        return _observed_batch(index, g, inputs, needs_future)
-    found = cache.get(g)
-    if found is None:
-        found = cache[g] = _observed_batch(index, g, logged, False)
-    return found
+    return logged, _observed_batch(index, g, logged, False)
 
 
 def _observed_batch(

@@ -167,8 +167,8 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
             check_reachable(self.layout, config.robot_start, config.goal, config.robot_radius)
         self._worlds: dict[int, ReplayWorld] = {}
         self._prepared: AheadDraw | None = None  # drawn ahead by prepare_reset
-        # Per recording index: grid step → the log-only forecast inputs (immutable).
-        self._batches: dict[int, dict[int, tuple[ObservedBatch | None, np.ndarray]]] = {}
+        # Per recording index: grid step → the logged forecast inputs (immutable).
+        self._batches: dict[int, dict[int, Any]] = {}
 
     def _world_for(self, rec: Recording) -> ReplayWorld:
         """The replay world of ``rec`` (one per recording and env; its tables come from

@@ -21,9 +21,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
+from numba.extending import register_jitable
 
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
@@ -44,9 +45,11 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def lerp(p0: np.ndarray, p1: np.ndarray, alpha: float | np.ndarray) -> np.ndarray:
+@register_jitable
+def lerp(p0: Any, p1: Any, alpha: Any) -> Any:
     """The one interpolation between two log samples: ``(1 - alpha) * p0 + alpha * p1``
-    (positions [m] of any shape; ``alpha`` in [0, 1] broadcasts against them)."""
+    (positions [m]: numbers or arrays; ``alpha`` in [0, 1] broadcasts against them);
+    callable from compiled (numba) code too."""
     return (1.0 - alpha) * p0 + alpha * p1
 
 

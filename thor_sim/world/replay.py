@@ -168,6 +168,8 @@ class ReplayWorld(RobotMixin):
             human_model, index, self.static_map, self.person_radius
         )
         """Where the people are: the log or the simulated people (chosen by name)."""
+        self._plan_until = self.people.plan_until  # bound once: called every substep
+        self._robot_probe = self._robot_now
         self.space: pymunk.Space
         self.time = float(recording.times[0])
         self._code = 0
@@ -335,8 +337,9 @@ class ReplayWorld(RobotMixin):
         code_b, alpha_b = self._locate(t_end)
         # The people source decides every sample up to the end of the segment(s) this
         # substep plays (the log has nothing to decide), from the robot's state now.
-        if code_a != OUTSIDE and self.people.plan_until(
-            code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1, self._robot_now
+        if code_a != OUTSIDE and self._plan_until(
+            code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1,
+            self._robot_probe,
         ):
             self._people_changed()
         handles = self._handles

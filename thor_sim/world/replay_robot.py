@@ -17,6 +17,7 @@ import numpy as np
 import pymunk
 from numba import njit
 
+from thor_sim.world.index import lerp
 from thor_sim.world.layout import Layout
 from thor_sim.world.pyfloat import py_hypot
 from thor_sim.world.space import (
@@ -81,13 +82,12 @@ def _measure_people(
     ``mins`` (P,) where closer and writes the rows in contact (distance < 0) into
     ``touching`` (M,); returns how many. Distances as the plain-Python loop computed
     them (CPython's hypot)."""
-    b = 1.0 - alpha
     n = 0
     for i in range(rows.shape[0]):
         row = rows[i]
         if inside:
-            px = b * pos[row, k, 0] + alpha * pos[row, k + 1, 0]
-            py = b * pos[row, k, 1] + alpha * pos[row, k + 1, 1]
+            px = lerp(pos[row, k, 0], pos[row, k + 1, 0], alpha)
+            py = lerp(pos[row, k, 1], pos[row, k + 1, 1], alpha)
         else:
             px, py = pos[row, k, 0], pos[row, k, 1]
         d = py_hypot(px - x, py - y) - reach
