@@ -18,6 +18,7 @@ class DataFormat(StrEnum):
     act = "act"
     lhmp = "lhmp"
     runs = "runs"
+    tracks = "tracks"
 
 
 def _fmt(value: float | None, digits: int = 2) -> str:

@@ -2,7 +2,7 @@
 
 Formats (DESIGN.md §4): ``"act"`` (A, THÖR-MAGNI Act tracklets), ``"lhmp"`` (B,
 LHMP-challenge tracklets), ``"runs"`` (C, per-run 100 Hz tracks with an optional
-``QTM_frames_actions.csv``). ``format="auto"`` detects the format from the CSV header.
+``QTM_frames_actions.csv``), ``"tracks"`` (D, plain continuous tracks ``time, id, x, y``). ``format="auto"`` detects the format from the CSV header.
 A path is a file or a directory of CSV files (not searched recursively).
 """
 
@@ -22,7 +22,7 @@ from thor_sim.data.archive import load_recording_npz, load_recordings_npz
 from thor_sim.data.coverage import coverage
 from thor_sim.data.dataset import archive_dir, is_archive
 from thor_sim.data.errors import DataError
-from thor_sim.data.formats import act, lhmp, runs
+from thor_sim.data.formats import act, lhmp, runs, tracks
 from thor_sim.data.formats._csv import read_header
 from thor_sim.data.model import Recording, TrackletSet
 from thor_sim.data.processing import resample_recording
@@ -30,9 +30,9 @@ from thor_sim.data.tracklets import ExtractionReport, extract_tracklets
 
 logger = logging.getLogger(__name__)
 
-FORMATS: Final[tuple[str, ...]] = ("act", "lhmp", "runs")
+FORMATS: Final[tuple[str, ...]] = ("act", "lhmp", "runs", "tracks")
 """Format names accepted by ``format=`` (besides ``"auto"``)."""
-_ADAPTERS: Final = {"act": act, "lhmp": lhmp, "runs": runs}
+_ADAPTERS: Final = {"act": act, "lhmp": lhmp, "runs": runs, "tracks": tracks}
 ARCHIVE_FORMAT: Final[str] = "npz"
 """``LoadResult.format`` of tracklets cut from ``.npz`` recordings (read by ``"auto"``)."""
 
@@ -46,8 +46,8 @@ class LoadResult:
         format: the format read (one of :data:`FORMATS`, or :data:`ARCHIVE_FORMAT`).
         files: track files read, in order.
         n_rows: data rows in those files.
-        extraction: the extraction counts for format C and ``.npz`` recordings (tracklets
-            cut from recordings), else None.
+        extraction: the extraction counts for formats C, D and ``.npz`` recordings
+            (tracklets cut from recordings), else None.
     """
 
     tracklets: TrackletSet
@@ -151,7 +151,7 @@ def _detect_file(path: Path) -> str:
 
 
 def detect_format(path: str | Path) -> str:
-    """``"act"``, ``"lhmp"`` or ``"runs"`` from the CSV header of a file (or of every track
+    """``"act"``, ``"lhmp"``, ``"runs"`` or ``"tracks"`` from the CSV header of a file (or of every track
     file in a directory, which must agree)."""
     found = {str(f): _detect_file(f) for f in track_files(path)}
     distinct = sorted(set(found.values()))
@@ -183,6 +183,18 @@ def _read_runs(files: list[Path], unknown_class: str | None) -> tuple[list[Recor
         found, n = runs.read_recordings(file, unknown_class=unknown_class, events=events[folder])
         recordings.extend(found)
         n_rows += n
+    return recordings, n_rows
+
+
+def _read_tracks(files: list[Path], unknown_class: str | None) -> tuple[list[Recording], int]:
+    """Format-D recordings of ``files`` on the 0.4 s grid (names checked unique)."""
+    recordings: list[Recording] = []
+    n_rows = 0
+    for file in files:
+        found, n = tracks.read_recordings(file, unknown_class=unknown_class)
+        recordings.extend(found)
+        n_rows += n
+    _check_unique_names(recordings)
     return recordings, n_rows
 
 
@@ -230,7 +242,8 @@ def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = 
     Formats A and B: the tracklets in the file(s), validated (and the recordings rebuilt
     from them validated too, so what loads here also replays in the environment).
     Format C: recordings → :func:`~thor_sim.data.processing.resample_recording` (0.4 s) →
-    :func:`~thor_sim.data.tracklets.extract_tracklets`.
+    :func:`~thor_sim.data.tracklets.extract_tracklets`. Format D: its recordings (0.4 s,
+    not smoothed) → :func:`~thor_sim.data.tracklets.extract_tracklets`.
     ``.npz`` recordings (a directory of them or one file; a data set directory reads its
     CSV tracklets): :func:`~thor_sim.data.tracklets.extract_tracklets`, format ``"npz"``.
     ``unknown_class`` maps unknown agent labels onto that canonical class instead of raising.
@@ -244,6 +257,10 @@ def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = 
     if fmt == "runs":
         recordings, n_rows = _read_runs(files, unknown_class)
         tracklets, report = extract_tracklets([resample_recording(r) for r in recordings])
+        return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report)
+    if fmt == "tracks":
+        recordings, n_rows = _read_tracks(files, unknown_class)
+        tracklets, report = extract_tracklets(recordings)
         return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report)
     tracklets, _, n_rows = _read_tracklet_files(files, fmt, unknown_class)
     return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows)
@@ -314,6 +331,7 @@ def load_recordings(
     B: likewise per run ``<map_name>#<k>`` (runs concatenated in one file are split where
     time starts again, in tracklet-id order), without actions. C: each run file at its raw
     rate, with actions from ``QTM_frames_actions.csv`` in the same directory when present.
+    D: each file one recording on the 0.4 s grid, with its rows' actions.
     Every format: spans of more than :data:`~thor_sim.data.formats._recordings.MAX_GAP`
     with nobody tracked split a recording.
     """
@@ -322,6 +340,8 @@ def load_recordings(
     files, fmt = _resolve(path, format)
     if fmt == "runs":
         return _read_runs(files, unknown_class)[0]
+    if fmt == "tracks":
+        return _read_tracks(files, unknown_class)[0]
     recordings = _read_tracklet_files(files, fmt, unknown_class)[1]
     warn_tracklet_replay(recordings, fmt, path)
     return recordings

@@ -39,9 +39,11 @@ def snap_to_grid(
     file: str,
     lines: np.ndarray,
     report: bool = True,
+    column: str = "Time",
 ) -> np.ndarray:
     """Grid index (n,) int64 of each time on ``start + step * k``; off by > step/4 is an
-    error, off by more than :data:`OFF_GRID_REPORT` a warning (when ``report``)."""
+    error naming the time ``column``, off by more than :data:`OFF_GRID_REPORT` a warning
+    (when ``report``)."""
     k = np.rint((time - start) / step).astype(np.int64)
     off = np.abs(time - (start + k * step))
     bad = np.flatnonzero(off > step / 4)
@@ -52,7 +54,7 @@ def snap_to_grid(
             f"starting at {fmt_num(start)} s (tolerance {fmt_num(step / 4)} s)",
             file=file,
             line=int(lines[i]),
-            column="Time",
+            column=column,
         )
     shifted = np.flatnonzero(off > OFF_GRID_REPORT)
     if report and len(shifted):
@@ -147,7 +149,7 @@ def _recording(rows: TrackRows, sel: np.ndarray, name: str, step: float) -> Reco
     file = rows.source
     time, lines = rows.time[sel], rows.line[sel]
     start = float(time.min())
-    k = snap_to_grid(time, start=start, step=step, file=file, lines=lines)
+    k = snap_to_grid(time, start=start, step=step, file=file, lines=lines, column=rows.time_column)
     n_steps = int(k.max()) + 1
     agent_codes, agent_names = pd.factorize(rows.ag_id[sel])
     if len(agent_names) * n_steps > MAX_GRID_CELLS:
@@ -168,7 +170,7 @@ def _recording(rows: TrackRows, sel: np.ndarray, name: str, step: float) -> Reco
             f"recording {name!r}",
             file=file,
             line=int(lines[second]),
-            column="Time",
+            column=rows.time_column,
         )
     classes = rows.agent_class[sel]
     first_of_agent = np.unique(agent_codes, return_index=True)[1]

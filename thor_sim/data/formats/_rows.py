@@ -25,6 +25,7 @@ class TrackRows:
         tracklet_key: (n,) int64 tracklet number (order of first appearance), or None.
         tracklet_id: (n,) int64 tracklet id as written in the file, or None.
         frame_id: (n,) float64 motion-capture frame, or None when the file has none.
+        time_column: the file's name of the time column (for error messages).
     """
 
     source: str
@@ -40,6 +41,7 @@ class TrackRows:
     tracklet_key: np.ndarray | None = None
     tracklet_id: np.ndarray | None = None
     frame_id: np.ndarray | None = None
+    time_column: str = "Time"
 
 
 def first_appearance_codes(*keys: np.ndarray) -> np.ndarray:
