@@ -39,6 +39,7 @@ nav:
       - Policies: policies.md
       - Training: training.md
   - Sweeps and statistics: sweeps.md
+  - Metrics: metrics.md
   - Results:
       - results/index.md
       - compare-forecasts, MPC prior: results/compare_forecasts_300k_mpc.md

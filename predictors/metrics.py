@@ -1,9 +1,10 @@
-"""Prediction metrics: ADE/FDE [m], action accuracy and weighted F1, with breakdowns.
+"""Offline prediction metrics: ADE/FDE [m], action accuracy and weighted F1, with breakdowns.
 
-Action metrics run over all predicted future steps whose true label is known
-(``!= NO_ACTION``). Weighted F1 follows scikit-learn's ``average="weighted"``: per-label
-F1 over the labels present in the truth or the prediction, weighted by true support
-(a label with no predictions has precision 0 and F1 0).
+The errors and scores are those of :mod:`thor_sim.metrics.forecast_error` (the closed-loop
+episode metrics use the same functions). Action metrics run over all predicted future steps
+whose true label is known (``!= NO_ACTION``). Weighted F1 follows scikit-learn's
+``average="weighted"``: per-label F1 over the labels present in the truth or the
+prediction, weighted by true support (a label with no predictions has precision 0 and F1 0).
 """
 
 from __future__ import annotations
@@ -16,29 +17,34 @@ from predictors.protocol import Forecast, ObservedBatch, Predictor
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import OBSERVATION_LENGTH, TrackletSet
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION
+from thor_sim.metrics import forecast_error
 
 
 def displacement_errors(predicted: np.ndarray, true: np.ndarray) -> np.ndarray:
     """(N, P) Euclidean errors [m] between (N, P, 2) predicted and true positions."""
-    if predicted.shape != true.shape:
-        raise ValueError(f"predicted {predicted.shape} and true {true.shape} shapes differ")
-    return np.linalg.norm(predicted - true, axis=-1)
+    return forecast_error.displacement_errors(predicted, true)
 
 
 def ade(predicted: np.ndarray, true: np.ndarray) -> float:
     """Average displacement error [m] over all tracklets and steps."""
-    return float(displacement_errors(predicted, true).mean())
+    return forecast_error.ade(displacement_errors(predicted, true))
 
 
 def fde(predicted: np.ndarray, true: np.ndarray) -> float:
     """Final displacement error [m]: mean error at the last predicted step."""
-    return float(displacement_errors(predicted, true)[:, -1].mean())
+    return forecast_error.fde(displacement_errors(predicted, true))
+
+
+def _labelled(predicted: np.ndarray, true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(true, predicted) labels of the labelled steps (true != NO_ACTION), each (N,)."""
+    mask = true != NO_ACTION
+    return true[mask].astype(np.int64), predicted[mask].astype(np.int64)
 
 
 def accuracy(predicted: np.ndarray, true: np.ndarray) -> float:
     """Fraction of labelled steps (true != NO_ACTION) predicted right; NaN when none."""
-    mask = true != NO_ACTION
-    return float(np.mean(predicted[mask] == true[mask])) if mask.any() else float("nan")
+    value = forecast_error.accuracy(*_labelled(predicted, true))
+    return float("nan") if value is None else value
 
 
 def per_label_scores(predicted: np.ndarray, true: np.ndarray) -> dict[int, dict[str, float]]:
@@ -46,19 +52,17 @@ def per_label_scores(predicted: np.ndarray, true: np.ndarray) -> dict[int, dict[
 
     Labels are those present in the (labelled) truth or prediction.
     """
-    mask = true != NO_ACTION
-    t, p = true[mask].astype(np.int64), predicted[mask].astype(np.int64)
+    t, p = _labelled(predicted, true)
     labels = np.union1d(t, p)
     if not len(labels):
         return {}
-    size = int(labels.max()) + 1
-    tp = np.bincount(t[t == p], minlength=size).astype(np.float64)
-    support = np.bincount(t, minlength=size).astype(np.float64)
-    n_pred = np.bincount(p, minlength=size).astype(np.float64)
+    tp, support, n_pred = forecast_error.label_counts(
+        t, p, max(len(ACTIONS), int(labels.max()) + 1)
+    )
+    f1 = forecast_error.f1_scores(tp, support, n_pred)
     with np.errstate(invalid="ignore", divide="ignore"):
         precision = np.where(n_pred > 0, tp / n_pred, 0.0)
         recall = np.where(support > 0, tp / support, 0.0)
-        f1 = np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), 0.0)
     return {
         int(k): {
             "precision": float(precision[k]),
@@ -72,11 +76,10 @@ def per_label_scores(predicted: np.ndarray, true: np.ndarray) -> dict[int, dict[
 
 def weighted_f1(predicted: np.ndarray, true: np.ndarray) -> float:
     """Support-weighted mean F1 over labelled steps; NaN when none is labelled."""
-    scores = per_label_scores(predicted, true)
-    total = sum(s["support"] for s in scores.values())
-    if not total:
-        return float("nan")
-    return float(sum(s["f1"] * s["support"] for s in scores.values()) / total)
+    t, p = _labelled(predicted, true)
+    n_labels = max(len(ACTIONS), int(max(t.max(initial=0), p.max(initial=0))) + 1)
+    value = forecast_error.weighted_f1(t, p, n_labels)
+    return float("nan") if value is None else value
 
 
 def predict_tracklets(

@@ -32,8 +32,9 @@ from pathlib import Path
 from typing import Any, Final
 
 from agents.episodes import json_line, run_episode
-from agents.experiments.sweep.paired import compare, holm
+from agents.experiments.sweep.paired import compare
 from agents.training.train import TrainConfig, train_policy
+from thor_sim.metrics.paired_stats import holm
 from thor_sim.progress import phase
 
 logger = logging.getLogger(__name__)

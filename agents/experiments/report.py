@@ -6,9 +6,9 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any, Final
 
+from agents.experiments.report_metrics import is_builtin_metric, main_metrics, paired_shown
 from agents.experiments.report_people import people_lines
 from agents.experiments.report_plots import (
-    PAIRED_SHOWN,
     _cell_name,
     _write_gif,
     plot_error_vs_collision,
@@ -34,20 +34,6 @@ from thor_sim.progress import phase
 if TYPE_CHECKING:
     from agents.experiments.sweep.run import SweepResult
 
-MAIN_METRICS: Final[tuple[tuple[str, str], ...]] = (
-    ("collision", "collision rate"),
-    ("avoidable_collision", "avoidable collision rate"),
-    ("min_distance_to_human", "min distance [m]"),
-    ("intrusion_ratio_intimate", "intimate intrusion"),
-    ("intrusion_ratio_personal", "personal intrusion"),
-    ("success", "success rate"),
-    ("time_to_goal", "time to goal [s]"),
-    ("ade", "ADE [m]"),
-    ("fde", "FDE [m]"),
-    ("action_f1", "action F1"),
-)
-"""(metric, label) shown in report.md."""
-
 
 def _fmt(value: Any, digits: int = 2) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
@@ -68,12 +54,13 @@ def summary_table(summary: list[dict[str, Any]]) -> str:
     """Markdown table: one row per predictor × policy, the main metrics with 95% CIs."""
     with_variant = any("variant" in row for row in summary)
     header = ["predictor", "policy"] + (["variant"] if with_variant else []) + ["n"]
-    header += [label for _, label in MAIN_METRICS]
+    main = main_metrics()
+    header += [label for _, label in main]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in summary:
         cells = [row["predictor"], row["policy"]] + ([row["variant"]] if with_variant else [])
         cells.append(str(row["n_episodes"]))
-        cells += [format_ci(row["metrics"].get(name)) for name, _ in MAIN_METRICS]
+        cells += [format_ci(row["metrics"].get(name)) for name, _ in main]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -84,16 +71,14 @@ _RUN_KEYS: Final[frozenset[str]] = frozenset({"episode_return", "episode_steps"}
 
 def registered_metric_names(summary: list[dict[str, Any]]) -> list[str]:
     """Scalar metrics of the summary registered outside thor-sim (``register_metric`` in
-    the user's code or a plugin module), in first-seen order."""
+    the user's code or a plugin module) and not headline ones (those are in the main
+    table), in first-seen order."""
     from agents.experiments.sweep.summary import metric_names
-    from thor_sim.metrics.registry import METRICS
+    from thor_sim.metrics.registry import METRICS, headline_metrics
 
-    builtin = {
-        name
-        for name, fn in METRICS.items()
-        if str(getattr(fn, "__module__", "")).startswith("thor_sim.")
-    }
-    return [n for n in metric_names(summary) if n not in builtin and n not in _RUN_KEYS]
+    builtin = {name for name, fn in METRICS.items() if is_builtin_metric(fn)}
+    skip = builtin | set(headline_metrics()) | _RUN_KEYS
+    return [n for n in metric_names(summary) if n not in skip]
 
 
 def registered_metrics_lines(summary: list[dict[str, Any]]) -> list[str]:
@@ -127,8 +112,8 @@ def _p(value: float | None) -> str:
 
 
 def paired_table(comparisons: list[Comparison]) -> str:
-    """Markdown table of the paired comparisons of :data:`PAIRED_SHOWN`."""
-    shown = dict(PAIRED_SHOWN)
+    """Markdown table of the paired comparisons of :func:`paired_shown`."""
+    shown = dict(paired_shown())
     header = [
         "cell",
         "reference",

@@ -39,7 +39,7 @@ from agents.experiments.report_html_data import (
     read_csv,
     summary_rows,
 )
-from agents.experiments.report_plots import PAIRED_SHOWN
+from agents.experiments.report_metrics import main_metrics, paired_shown
 from agents.experiments.sweep.cells import SweepError
 from agents.experiments.sweep.identity import digest
 from agents.experiments.sweep.rundir import (
@@ -61,17 +61,6 @@ logger = logging.getLogger(__name__)
 HTML_FILE: Final[str] = "report.html"
 ASSETS: Final[str] = "report_assets"
 """Package data directory of the page's template, script and style."""
-SUMMARY_METRICS: Final[tuple[tuple[str, str], ...]] = (
-    ("collision", "collision rate"),
-    ("avoidable_collision", "avoidable collision rate"),
-    ("min_distance_to_human", "min distance [m]"),
-    ("intrusion_ratio_personal", "personal intrusion"),
-    ("success", "success rate"),
-    ("time_to_goal", "time to goal [s]"),
-    ("ade", "ADE [m]"),
-    ("fde", "FDE [m]"),
-)
-"""(metric, label) of the summary table and the charts."""
 
 
 @dataclass(frozen=True)
@@ -215,7 +204,8 @@ def write_html_report(
         run = dataclasses.replace(run, records=tuple(records))
     else:
         run = _of_summary(run)
-    summary = summary_rows(run, SUMMARY_METRICS)
+    summary_metrics = main_metrics()  # as report.md's main table
+    summary = summary_rows(run, summary_metrics)
     cells = _ordered_cells(run, summary)
     paired = paired_rows(run)
     pairs = comparison_pairs(paired, cells)
@@ -241,8 +231,8 @@ def write_html_report(
             {"label": cell_label(c), "predictor": c[0], "policy": c[1], "variant": c[2]}
             for c in cells
         ],
-        "summary_metrics": [list(m) for m in SUMMARY_METRICS],
-        "paired_metrics": [list(m) for m in PAIRED_SHOWN],
+        "summary_metrics": [list(m) for m in summary_metrics],
+        "paired_metrics": [list(m) for m in paired_shown()],
         "summary": summary,
         "paired": paired,
         "discordant": discordant,

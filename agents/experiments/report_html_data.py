@@ -18,6 +18,7 @@ from agents.experiments.episode_trace import outcome_of
 from agents.experiments.sweep.cells import Cell
 from agents.experiments.sweep.rundir import RunDir, cell_label, cell_of
 from agents.experiments.sweep.store import PAIRED_FILE, SUMMARY_FILE
+from thor_sim.metrics.registry import METRIC_INFO
 
 MAX_TRACES: Final[int] = 200
 """At most this many episodes are re-simulated and embedded in one report."""
@@ -25,15 +26,20 @@ MAX_TRACE_BYTES: Final[int] = 18_000_000
 """...and their encoded traces take at most this many bytes (the rest of the page:
 Plotly's ~4.6 MB and the tables)."""
 EPISODE_COLUMNS: Final[tuple[tuple[str, str], ...]] = (
-    ("collision", "collision"),
-    ("success", "success"),
-    ("min_distance_to_human", "min distance [m]"),
-    ("time_to_goal", "time to goal [s]"),
-    ("intrusion_ratio_personal", "personal intrusion"),
-    ("ade", "ADE [m]"),
+    *(
+        (name, METRIC_INFO[name].short_label)
+        for name in (
+            "collision",
+            "success",
+            "min_distance_to_human",
+            "time_to_goal",
+            "intrusion_ratio_personal",
+            "ade",
+        )
+    ),
     ("episode_steps", "steps"),
 )
-"""(metric, label) of the episode table."""
+"""(metric, label) of the episode table (labels from the metric registry)."""
 
 
 def _number(text: str) -> Any:

@@ -8,6 +8,7 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
+from agents.experiments.report_metrics import paired_shown
 from agents.experiments.sweep.config import SweepConfig
 from agents.experiments.sweep.paired import Comparison
 from agents.experiments.sweep.store import GIF_FILE, GIF_ID_FILE
@@ -58,17 +59,6 @@ def _cell_name(cell: tuple[str, str, str]) -> str:
     return "/".join(x for x in cell if x)
 
 
-PAIRED_SHOWN: Final[tuple[tuple[str, str], ...]] = (
-    ("collision", "collision"),
-    ("avoidable_collision", "avoidable collision"),
-    ("success", "success"),
-    ("min_distance_to_human", "min distance [m]"),
-    ("time_to_goal", "time to goal [s]"),
-    ("ade", "ADE [m]"),
-)
-"""(metric, label) of the paired table and forest plot (paired.csv has all)."""
-
-
 def _pair_label(cell: tuple[str, str, str], reference: tuple[str, str, str]) -> str:
     """``cell − reference`` with the reference's parts that equal the cell's left out."""
     ref = [r for r, c in zip(reference, cell, strict=True) if r != c] or list(reference)
@@ -76,7 +66,7 @@ def _pair_label(cell: tuple[str, str, str], reference: tuple[str, str, str]) -> 
 
 
 def plot_forest(comparisons: list[Comparison], path: Path) -> None:
-    """Forest plot: one panel per metric of :data:`PAIRED_SHOWN` (shared rows, one per
+    """Forest plot: one panel per metric of :func:`paired_shown` (shared rows, one per
     cell − reference pair) with the mean paired difference, its 95% bootstrap interval
     (red when it excludes 0) and a line at 0."""
     import matplotlib
@@ -87,7 +77,7 @@ def plot_forest(comparisons: list[Comparison], path: Path) -> None:
     pairs = list(dict.fromkeys((c.cell, c.reference) for c in comparisons))
     panels = [
         (label, {(c.cell, c.reference): c for c in comparisons if c.metric == m})
-        for m, label in PAIRED_SHOWN
+        for m, label in paired_shown()
     ]
     panels = [p for p in panels if any(c.mean_difference is not None for c in p[1].values())]
     if not panels:

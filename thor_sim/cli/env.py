@@ -10,24 +10,6 @@ from thor_sim.cli.common import print_json, user_errors
 
 app = typer.Typer(no_args_is_help=True)
 
-_HEADLINE = (
-    "success",
-    "collision",
-    "n_collisions_human",
-    "n_collisions_static",
-    "time_to_goal",
-    "min_distance_to_human",
-    "intrusion_ratio_intimate",
-    "intrusion_ratio_personal",
-    "min_ttc",
-    "path_length",
-    "ade",
-    "fde",
-    "action_acc",
-    "action_f1",
-    "n_forecasts",
-)
-
 
 @app.command("run")
 def run(
@@ -63,12 +45,14 @@ def run(
     from rich.console import Console
     from rich.table import Table
 
+    from thor_sim.metrics.registry import headline_metrics
+
     table = Table(
         title=f"episode {spec.name}: {result.n_steps} steps, return {result.total_reward:.3f}"
     )
     table.add_column("metric")
     table.add_column("value", justify="right")
-    for name in _HEADLINE:
+    for name in headline_metrics():  # every metric: --json
         value = result.metrics.get(name)
         table.add_row(name, f"{value:.3f}" if isinstance(value, float) else str(value))
     Console().print(table)

@@ -17,18 +17,12 @@ from thor_sim.cli.common import print_json, user_errors
 
 app = typer.Typer(no_args_is_help=True)
 
-_HEADLINE = (
-    "episode_return",
-    "success",
-    "collision",
-    "time_to_goal",
-    "min_distance_to_human",
-    "intrusion_ratio_intimate",
-    "intrusion_ratio_personal",
-    "ade",
-    "fde",
-    "action_f1",
-)
+
+def _headline() -> tuple[str, ...]:
+    """Rows of the ``policy eval`` table: the return, then the registered headline metrics."""
+    from thor_sim.metrics.registry import headline_metrics
+
+    return ("episode_return", *headline_metrics())
 
 
 def parse_env_overrides(items: list[str] | None) -> dict[str, Any]:
@@ -281,7 +275,7 @@ def evaluate_policy(
     )
     for col in ("metric", "mean", "95% CI"):
         table.add_column(col, justify="left" if col == "metric" else "right")
-    for name in _HEADLINE:
+    for name in _headline():
         agg = summary.get(name)
         if not agg or agg["mean"] is None:
             table.add_row(name, "–", "–")

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
 from scipy import stats
+
+from thor_sim.metrics.registry import metric_bounds
 
 
 def wilson_interval(successes: int, n: int, *, confidence: float = 0.95) -> tuple[float, float]:
@@ -45,51 +47,6 @@ def _is_bool(value: Any) -> bool:
     return isinstance(value, bool | np.bool_)
 
 
-METRIC_RANGES: Final[Mapping[str, tuple[float, float]]] = {
-    **{
-        name: (0.0, 1.0)
-        for name in (
-            "intrusion_ratio_intimate",
-            "intrusion_ratio_personal",
-            "action_acc",
-            "action_f1",
-            "path_efficiency",
-            "forecast_coverage",
-        )
-    },
-    **{
-        name: (0.0, math.inf)
-        for name in (
-            "ade",
-            "fde",
-            "path_length",
-            "mean_speed",
-            "jerk",
-            "time_to_goal",
-            "time_to_first_collision",
-            "min_ttc",
-            "n_forecasts",
-            "n_forecasts_total",
-            "n_forecasts_expected",
-            "n_forecasts_implausible",
-            "n_collisions_human",
-            "n_collisions_static",
-            "n_collisions_robot_stationary",
-            "n_collisions_robot_into_person",
-            "n_collisions_person_into_robot",
-            "n_collisions_unattributed",
-            "n_near_misses",
-            "human_deviation",
-            "max_human_deviation",
-            "n_people_disturbed",
-            "human_slowdown",
-        )
-    },
-}
-"""Value ranges of bounded metrics: their Student-t intervals are clipped to these (a
-fraction's interval never reaches below 0 or above 1)."""
-
-
 def aggregate(
     metric_dicts: Sequence[Mapping[str, Any]], *, confidence: float = 0.95
 ) -> dict[str, dict[str, float | int | None]]:
@@ -99,7 +56,8 @@ def aggregate(
     not NaN are pooled (n of them). Boolean metrics (e.g. ``success``, ``collision``) give
     the rate with a Wilson score interval; numeric metrics (ints and floats, including
     per-episode fractions such as ``intrusion_ratio_*``) give the mean with a Student-t
-    interval (None when n < 2), clipped to the metric's range in :data:`METRIC_RANGES`.
+    interval (None when n < 2), clipped to the metric's registered ``bounds``
+    (:func:`thor_sim.metrics.registry.metric_bounds`).
     Breakdown metrics (dict values) are skipped.
 
     Returns:
@@ -144,7 +102,7 @@ def aggregate(
             entry["mean"] = float(array.mean())
             interval = t_interval(array, confidence=confidence)
             if interval is not None:
-                low, high = METRIC_RANGES.get(key, (-math.inf, math.inf))
+                low, high = metric_bounds(key)
                 entry["ci_low"] = max(interval[0], low)
                 entry["ci_high"] = min(interval[1], high)
         result[key] = entry

@@ -18,6 +18,7 @@ Every contact gets one of four kinds (:data:`ATTRIBUTIONS`):
 
 from __future__ import annotations
 
+import math
 from typing import Final, Literal
 
 import numpy as np
@@ -101,25 +102,47 @@ def attribution_counts(log: EpisodeLog) -> dict[str, int]:
     return dict(zip(ATTRIBUTIONS, _counts(log), strict=True))
 
 
-@register_metric("n_collisions_robot_into_person")
+@register_metric(
+    "n_collisions_robot_into_person",
+    kind="continuous",
+    label="robot-into-person contacts",
+    bounds=(0.0, math.inf),
+)
 def n_collisions_robot_into_person(log: EpisodeLog) -> int:
     """Person contacts the robot drove into (see :func:`classify_contact`)."""
     return attribution_counts(log)["robot_into_person"]
 
 
-@register_metric("n_collisions_person_into_robot")
+@register_metric(
+    "n_collisions_person_into_robot",
+    kind="continuous",
+    label="person-into-robot contacts",
+    bounds=(0.0, math.inf),
+)
 def n_collisions_person_into_robot(log: EpisodeLog) -> int:
     """Person contacts the robot did not drive into (unavoidable under replay)."""
     return attribution_counts(log)["person_into_robot"]
 
 
-@register_metric("n_collisions_unattributed")
+@register_metric(
+    "n_collisions_unattributed",
+    kind="continuous",
+    label="unattributed contacts",
+    bounds=(0.0, math.inf),
+)
 def n_collisions_unattributed(log: EpisodeLog) -> int:
     """Person contacts recorded without the data to attribute them."""
     return attribution_counts(log)["unknown"]
 
 
-@register_metric("avoidable_collision")
+@register_metric(
+    "avoidable_collision",
+    kind="binary",
+    label="avoidable collision",
+    bounds=(0.0, 1.0),
+    headline=2,
+    paired=2,
+)
 def avoidable_collision(log: EpisodeLog) -> bool | None:
     """True when the episode has a static or a robot-into-person contact; None when it has
     none of those but an unattributed person contact (undecidable); else False."""

@@ -9,6 +9,7 @@ visible.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Final
 
 import numpy as np
@@ -32,14 +33,14 @@ def deviations(log: EpisodeLog) -> np.ndarray:
     return np.hypot(diff[..., 0], diff[..., 1])
 
 
-@register_metric("n_people_present")
+@register_metric("n_people_present", kind="continuous", label="people present")
 def n_people_present(log: EpisodeLog) -> int:
     """People visible at one or more recorded states of the episode (0: nobody was there,
     so the safety metrics say nothing about people; see ``empty_episode``)."""
     return int(np.isfinite(log.people_positions[..., 0]).any(axis=0).sum())
 
 
-@register_metric("empty_episode")
+@register_metric("empty_episode", kind="binary", label="empty episode", bounds=(0.0, 1.0))
 def empty_episode(log: EpisodeLog) -> bool:
     """True when nobody was visible at any recorded state: a collision-free, successful
     empty episode is no evidence about a predictor or policy around people. Sweeps report
@@ -47,7 +48,9 @@ def empty_episode(log: EpisodeLog) -> bool:
     return n_people_present(log) == 0
 
 
-@register_metric("human_deviation")
+@register_metric(
+    "human_deviation", kind="continuous", unit="m", label="human deviation", bounds=(0.0, math.inf)
+)
 def human_deviation(log: EpisodeLog) -> float:
     """Mean over the visible (person, state) samples of ‖simulated − logged‖ [m]; 0 without
     samples and under ``replay``."""
@@ -55,21 +58,31 @@ def human_deviation(log: EpisodeLog) -> float:
     return float(np.nanmean(d)) if np.isfinite(d).any() else 0.0
 
 
-@register_metric("max_human_deviation")
+@register_metric(
+    "max_human_deviation",
+    kind="continuous",
+    unit="m",
+    label="max human deviation",
+    bounds=(0.0, math.inf),
+)
 def max_human_deviation(log: EpisodeLog) -> float:
     """Largest ‖simulated − logged‖ of any person at any state [m] (0 without samples)."""
     d = deviations(log)
     return float(np.nanmax(d)) if np.isfinite(d).any() else 0.0
 
 
-@register_metric("n_people_disturbed")
+@register_metric(
+    "n_people_disturbed", kind="continuous", label="people disturbed", bounds=(0.0, math.inf)
+)
 def n_people_disturbed(log: EpisodeLog) -> int:
     """People whose deviation exceeded :data:`DISTURBED_DISTANCE` at some state."""
     d = np.nan_to_num(deviations(log), nan=0.0)
     return int(np.sum(d.max(axis=0, initial=0.0) > DISTURBED_DISTANCE))
 
 
-@register_metric("human_slowdown")
+@register_metric(
+    "human_slowdown", kind="continuous", unit="m/s", label="human slowdown", bounds=(0.0, math.inf)
+)
 def human_slowdown(log: EpisodeLog) -> float | None:
     """Mean drop [m/s] of a deviating person's speed below their logged speed.
 
@@ -92,7 +105,9 @@ def human_slowdown(log: EpisodeLog) -> float | None:
     return float(np.maximum(drop[use], 0.0).mean())
 
 
-@register_metric("human_deviation_by_action")
+@register_metric(
+    "human_deviation_by_action", kind="breakdown", unit="m", label="human deviation by action"
+)
 def human_deviation_by_action(log: EpisodeLog) -> dict[str, Any]:
     """Per action label of the person at the sample: ``{"n": samples, "deviation": mean
     deviation [m], "disturbed": people disturbed whose largest deviation happened under

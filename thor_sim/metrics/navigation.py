@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from thor_sim.metrics.episode import EpisodeLog, per_log_cache
@@ -23,19 +25,27 @@ def goal_step(log: EpisodeLog) -> int | None:
     return int(np.argmax(log.inside_goal()))  # EpisodeLog ensures one state is inside
 
 
-@register_metric("success")
+@register_metric("success", kind="binary", label="success", bounds=(0.0, 1.0), headline=6, paired=3)
 def success(log: EpisodeLog) -> bool:
     """True when the episode ended with the robot centre within ``goal_radius`` of the goal."""
     return log.success
 
 
-@register_metric("timeout")
+@register_metric("timeout", kind="binary", label="timeout", bounds=(0.0, 1.0))
 def timeout(log: EpisodeLog) -> bool:
     """True when the episode ended at its time limit."""
     return log.timeout
 
 
-@register_metric("time_to_goal")
+@register_metric(
+    "time_to_goal",
+    kind="continuous",
+    unit="s",
+    label="time to goal",
+    bounds=(0.0, math.inf),
+    headline=7,
+    paired=7,
+)
 def time_to_goal(log: EpisodeLog) -> float | None:
     """Episode time [s] of the first recorded state within ``goal_radius`` of the goal;
     None unless the episode succeeded."""
@@ -43,14 +53,16 @@ def time_to_goal(log: EpisodeLog) -> float | None:
     return None if k is None else float(log.times[k])
 
 
-@register_metric("path_length")
+@register_metric(
+    "path_length", kind="continuous", unit="m", label="path length", bounds=(0.0, math.inf)
+)
 def path_length(log: EpisodeLog) -> float:
     """Length [m] of the robot's recorded trajectory: sum over consecutive states of
     ``‖p[t+1] - p[t]‖`` (0 for a single state)."""
     return float(step_lengths(log).sum())
 
 
-@register_metric("path_efficiency")
+@register_metric("path_efficiency", kind="continuous", label="path efficiency", bounds=(0.0, 1.0))
 def path_efficiency(log: EpisodeLog) -> float | None:
     """Shortest possible path over path driven, in [0, 1]; None unless success.
 
@@ -69,13 +81,15 @@ def path_efficiency(log: EpisodeLog) -> float | None:
     return min(1.0, shortest / driven)
 
 
-@register_metric("mean_speed")
+@register_metric(
+    "mean_speed", kind="continuous", unit="m/s", label="mean speed", bounds=(0.0, math.inf)
+)
 def mean_speed(log: EpisodeLog) -> float:
     """Mean over all T recorded states of the robot speed ``‖robot_velocities[t]‖`` [m/s]."""
     return float(np.linalg.norm(log.robot_velocities, axis=1).mean())
 
 
-@register_metric("jerk")
+@register_metric("jerk", kind="continuous", unit="m/s³", label="jerk", bounds=(0.0, math.inf))
 def jerk(log: EpisodeLog) -> float | None:
     """Mean absolute jerk [m/s³]: mean over t of ``‖Δ³p[t]‖ / dt³``, the third forward
     difference of the robot positions; None with fewer than 4 recorded states."""

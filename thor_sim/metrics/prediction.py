@@ -3,17 +3,20 @@
 A forecast made at state ``s`` for person ``p`` with horizon H is *realised* when states
 ``s+1 .. s+H`` lie within the episode and ``p`` is visible at all of them; only realised
 forecasts are scored (positions and actions alike). Ground truth is the log itself:
-``people_positions[s+1 .. s+H, p]`` and ``people_actions[s+1 .. s+H, p]``.
+``people_positions[s+1 .. s+H, p]`` and ``people_actions[s+1 .. s+H, p]``. The errors and
+the F1 are those of :mod:`thor_sim.metrics.forecast_error`, as in the offline evaluation.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
 from thor_sim.metrics.episode import EpisodeLog, per_log_cache
+from thor_sim.metrics.forecast_error import accuracy, displacement_errors, weighted_f1
 from thor_sim.metrics.registry import register_metric
 
 
@@ -52,21 +55,13 @@ def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
     flat = target * log.people_positions.shape[1] + fc.person[:, None]  # (F, H)
     truth = log.people_positions.reshape(-1, 2).take(flat, axis=0)  # (F, H, 2)
     realised = inside.all(axis=1) & np.isfinite(truth[..., 0]).all(axis=1)
-    diff = fc.positions - truth
-    # ‖diff‖ over the last axis, as np.linalg.norm computes it (sqrt of x² + y²), without
-    # its slow reduction over an axis of length 2; where x² + y² overflows (an absurd
-    # forecast, e.g. 1e200 m) np.hypot gives the finite error instead of inf.
-    with np.errstate(over="ignore"):
-        error = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])  # (F, H)
-    overflow = np.isinf(error) & np.isfinite(diff).all(axis=-1)
-    if overflow.any():
-        error[overflow] = np.hypot(diff[..., 0], diff[..., 1])[overflow]
+    error = displacement_errors(fc.positions, truth)  # (F, H)
     true_actions = np.where(inside, log.people_actions.reshape(-1).take(flat), -1)
     predicted = None
     if fc.action_probs is not None:  # argmax over a 2-D view is ~2x faster than over axis 2
         probs = fc.action_probs.reshape(-1, fc.action_probs.shape[2])
         predicted = np.argmax(probs, axis=1).reshape(fc.n_forecasts, fc.horizon)
-    return ForecastScores(
+    return ForecastScores(  # per forecast first: the breakdowns weigh forecasts, not steps
         realised=realised,
         ade=error.mean(axis=1),
         fde=error[:, -1],
@@ -87,20 +82,26 @@ def _action_pairs(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray] | None:
     return scores.true_actions[scored], scores.predicted_actions[scored]
 
 
-@register_metric("n_forecasts_total")
+@register_metric(
+    "n_forecasts_total", kind="continuous", label="forecasts made", bounds=(0.0, math.inf)
+)
 def n_forecasts_total(log: EpisodeLog) -> int:
     """Number of forecasts made (one per person per forecasting state)."""
     return 0 if log.forecasts is None else log.forecasts.n_forecasts
 
 
-@register_metric("n_forecasts_expected")
+@register_metric(
+    "n_forecasts_expected", kind="continuous", label="forecasts expected", bounds=(0.0, math.inf)
+)
 def n_forecasts_expected(log: EpisodeLog) -> int | None:
     """Number of forecasts asked of the predictor (one per person with enough history per
     forecasting state); None when the log does not say (built without the env)."""
     return log.n_forecasts_expected
 
 
-@register_metric("forecast_coverage")
+@register_metric(
+    "forecast_coverage", kind="continuous", label="forecast coverage", bounds=(0.0, 1.0)
+)
 def forecast_coverage(log: EpisodeLog) -> float | None:
     """Delivered / expected forecasts: ``n_forecasts_total / n_forecasts_expected`` (1 for
     a trajectory predictor, which must forecast everyone it is asked about; 0 for
@@ -111,7 +112,12 @@ def forecast_coverage(log: EpisodeLog) -> float | None:
     return n_forecasts_total(log) / expected
 
 
-@register_metric("n_forecasts_implausible")
+@register_metric(
+    "n_forecasts_implausible",
+    kind="continuous",
+    label="implausible forecasts",
+    bounds=(0.0, math.inf),
+)
 def n_forecasts_implausible(log: EpisodeLog) -> int | None:
     """Number of forecasts implying a step faster than ``predictors.contract.MAX_PLAUSIBLE_SPEED``
     or a position far outside the room (used as given; see ``docs/plugins.md``); None
@@ -119,14 +125,18 @@ def n_forecasts_implausible(log: EpisodeLog) -> int | None:
     return log.n_forecasts_implausible
 
 
-@register_metric("n_forecasts")
+@register_metric(
+    "n_forecasts", kind="continuous", label="realised forecasts", bounds=(0.0, math.inf)
+)
 def n_forecasts(log: EpisodeLog) -> int:
     """Number of realised (scored) forecasts."""
     scores = forecast_scores(log)
     return 0 if scores is None else int(np.count_nonzero(scores.realised))
 
 
-@register_metric("ade")
+@register_metric(
+    "ade", kind="continuous", unit="m", label="ADE", bounds=(0.0, math.inf), headline=8, paired=8
+)
 def ade(log: EpisodeLog) -> float | None:
     """Average displacement error [m]: mean over realised forecasts of the mean over the
     horizon of ``‖predicted - true position‖``; None without realised forecasts."""
@@ -136,7 +146,9 @@ def ade(log: EpisodeLog) -> float | None:
     return float(scores.ade[scores.realised].mean())
 
 
-@register_metric("fde")
+@register_metric(
+    "fde", kind="continuous", unit="m", label="FDE", bounds=(0.0, math.inf), headline=9, paired=9
+)
 def fde(log: EpisodeLog) -> float | None:
     """Final displacement error [m]: mean over realised forecasts of ``‖predicted - true
     position‖`` at the last horizon step; None without realised forecasts."""
@@ -146,36 +158,25 @@ def fde(log: EpisodeLog) -> float | None:
     return float(scores.fde[scores.realised].mean())
 
 
-@register_metric("action_acc")
+@register_metric("action_acc", kind="continuous", label="action accuracy", bounds=(0.0, 1.0))
 def action_acc(log: EpisodeLog) -> float | None:
     """Action accuracy: fraction of (realised forecast, horizon step) pairs with a true
     action label whose most probable forecast action equals it; None when the predictor
     forecasts no actions or nothing is labelled."""
     pairs = _action_pairs(log)
-    if pairs is None:
-        return None
-    true, predicted = pairs
-    return float(np.count_nonzero(true == predicted) / len(true))
+    return None if pairs is None else accuracy(*pairs)
 
 
-@register_metric("action_f1")
+@register_metric(
+    "action_f1", kind="continuous", label="action F1", bounds=(0.0, 1.0), headline=10, paired=10
+)
 def action_f1(log: EpisodeLog) -> float | None:
     """Support-weighted F1 over the same pairs as :func:`action_acc`: per true class c,
     ``F1_c = 2·TP_c / (2·TP_c + FP_c + FN_c)``, averaged with weights = number of true
     labels c (classes only ever predicted weigh 0, as in sklearn's ``average='weighted'``);
     None when undefined like action_acc."""
     pairs = _action_pairs(log)
-    if pairs is None:
-        return None
-    true, predicted = pairs
-    n = len(ACTIONS)
-    confusion = np.bincount(true * n + predicted, minlength=n * n).reshape(n, n)
-    tp = np.diag(confusion)
-    support = confusion.sum(axis=1)
-    predicted_count = confusion.sum(axis=0)
-    has = support > 0
-    f1 = 2.0 * tp[has] / (support[has] + predicted_count[has])
-    return float(np.sum(f1 * support[has]) / support.sum())
+    return None if pairs is None else weighted_f1(*pairs, len(ACTIONS))
 
 
 def _breakdown(log: EpisodeLog, labels: np.ndarray, names: tuple[str, ...]) -> dict[str, dict]:
@@ -199,7 +200,9 @@ def _breakdown(log: EpisodeLog, labels: np.ndarray, names: tuple[str, ...]) -> d
     }
 
 
-@register_metric("prediction_by_agent_class")
+@register_metric(
+    "prediction_by_agent_class", kind="breakdown", unit="m", label="prediction by agent class"
+)
 def prediction_by_agent_class(log: EpisodeLog) -> dict[str, dict]:
     """Agent class name → {ade, fde, n} over the realised forecasts of people of that class."""
     if log.forecasts is None:
@@ -207,7 +210,7 @@ def prediction_by_agent_class(log: EpisodeLog) -> dict[str, dict]:
     return _breakdown(log, log.people_agent_class[log.forecasts.person], AGENT_CLASSES)
 
 
-@register_metric("prediction_by_action")
+@register_metric("prediction_by_action", kind="breakdown", unit="m", label="prediction by action")
 def prediction_by_action(log: EpisodeLog) -> dict[str, dict]:
     """Action name → {ade, fde, n} over the realised forecasts grouped by the person's
     action at the forecasting state ``s``; forecasts made at an unlabelled state skipped."""

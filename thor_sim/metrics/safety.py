@@ -12,6 +12,8 @@ recorded states.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
@@ -67,25 +69,36 @@ def _human_events(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-@register_metric("collision")
+@register_metric(
+    "collision", kind="binary", label="collision", bounds=(0.0, 1.0), headline=1, paired=1
+)
 def collision(log: EpisodeLog) -> bool:
     """True when the robot touched a person or a static obstacle at least once."""
     return len(log.collisions) > 0
 
 
-@register_metric("n_collisions_human")
+@register_metric(
+    "n_collisions_human", kind="continuous", label="person contacts", bounds=(0.0, math.inf)
+)
 def n_collisions_human(log: EpisodeLog) -> int:
     """Number of robot–person collision events."""
     return sum(e.kind == "human" for e in log.collisions)
 
 
-@register_metric("n_collisions_static")
+@register_metric(
+    "n_collisions_static", kind="continuous", label="static contacts", bounds=(0.0, math.inf)
+)
 def n_collisions_static(log: EpisodeLog) -> int:
     """Number of robot–static-obstacle collision events."""
     return sum(e.kind == "static" for e in log.collisions)
 
 
-@register_metric("n_collisions_robot_stationary")
+@register_metric(
+    "n_collisions_robot_stationary",
+    kind="continuous",
+    label="contacts with the robot standing",
+    bounds=(0.0, math.inf),
+)
 def n_collisions_robot_stationary(
     log: EpisodeLog, *, stationary_speed: float = STATIONARY_SPEED
 ) -> int:
@@ -95,13 +108,21 @@ def n_collisions_robot_stationary(
     return int(np.count_nonzero(speeds < stationary_speed))
 
 
-@register_metric("time_to_first_collision")
+@register_metric(
+    "time_to_first_collision",
+    kind="continuous",
+    unit="s",
+    label="time to first collision",
+    bounds=(0.0, math.inf),
+)
 def time_to_first_collision(log: EpisodeLog) -> float | None:
     """Earliest collision time [s] (human or static); None without collisions."""
     return min((e.time for e in log.collisions), default=None)
 
 
-@register_metric("min_distance_to_human")
+@register_metric(
+    "min_distance_to_human", kind="continuous", unit="m", label="min distance", headline=3, paired=4
+)
 def min_distance_to_human(log: EpisodeLog) -> float | None:
     """Minimum surface distance [m] to any visible person over all physics substeps (see
     :func:`substep_min_distances`); None when no person is ever visible."""
@@ -109,7 +130,7 @@ def min_distance_to_human(log: EpisodeLog) -> float | None:
     return float(np.nanmin(mins)) if np.isfinite(mins).any() else None
 
 
-@register_metric("mean_min_distance")
+@register_metric("mean_min_distance", kind="continuous", unit="m", label="mean min distance")
 def mean_min_distance(log: EpisodeLog) -> float | None:
     """Mean over the states with someone visible of the per-state minimum surface
     distance [m]; None when no person is ever visible."""
@@ -123,21 +144,35 @@ def _intrusion_ratio(log: EpisodeLog, threshold: float) -> float:
     return float(np.count_nonzero(np.isfinite(mins) & (mins < threshold)) / log.n_steps)
 
 
-@register_metric("intrusion_ratio_intimate")
+@register_metric(
+    "intrusion_ratio_intimate",
+    kind="continuous",
+    label="intimate intrusion",
+    bounds=(0.0, 1.0),
+    headline=4,
+    paired=5,
+)
 def intrusion_ratio_intimate(log: EpisodeLog) -> float:
     """Fraction of ALL T recorded states whose minimum surface distance to a visible person
     is below ``INTIMATE_DISTANCE`` (0.45 m); states with nobody visible count as clear."""
     return _intrusion_ratio(log, INTIMATE_DISTANCE)
 
 
-@register_metric("intrusion_ratio_personal")
+@register_metric(
+    "intrusion_ratio_personal",
+    kind="continuous",
+    label="personal intrusion",
+    bounds=(0.0, 1.0),
+    headline=5,
+    paired=6,
+)
 def intrusion_ratio_personal(log: EpisodeLog) -> float:
     """Fraction of ALL T recorded states whose minimum surface distance to a visible person
     is below ``PERSONAL_DISTANCE`` (1.2 m); states with nobody visible count as clear."""
     return _intrusion_ratio(log, PERSONAL_DISTANCE)
 
 
-@register_metric("n_near_misses")
+@register_metric("n_near_misses", kind="continuous", label="near misses", bounds=(0.0, math.inf))
 def n_near_misses(log: EpisodeLog, *, near_miss_distance: float = NEAR_MISS_DISTANCE) -> int:
     """Number of close approaches that did not end in contact.
 
@@ -186,7 +221,7 @@ def _count_by_action(log: EpisodeLog, steps: np.ndarray, persons: np.ndarray) ->
     return counts
 
 
-@register_metric("collisions_by_action")
+@register_metric("collisions_by_action", kind="breakdown", label="contacts by action")
 def collisions_by_action(log: EpisodeLog) -> dict[str, int]:
     """Action name → robot–person contacts, by the person's action at the state ending the
     policy step in which the contact began."""
@@ -194,7 +229,7 @@ def collisions_by_action(log: EpisodeLog) -> dict[str, int]:
     return _count_by_action(log, steps, persons)
 
 
-@register_metric("near_misses_by_action")
+@register_metric("near_misses_by_action", kind="breakdown", label="near misses by action")
 def near_misses_by_action(
     log: EpisodeLog, *, near_miss_distance: float = NEAR_MISS_DISTANCE
 ) -> dict[str, int]:
@@ -209,7 +244,7 @@ def near_misses_by_action(
     return _count_by_action(log, closest, persons)
 
 
-@register_metric("min_ttc")
+@register_metric("min_ttc", kind="continuous", unit="s", label="min TTC", bounds=(0.0, math.inf))
 def min_ttc(log: EpisodeLog) -> float | None:
     """Minimum constant-velocity time to collision [s] over states and visible people
     whose velocity is known (NaN velocities are skipped).
@@ -252,7 +287,9 @@ def _min_by_label(log: EpisodeLog, labels: np.ndarray, names: tuple[str, ...]) -
     return {names[i]: float(mins[i]) for i in np.flatnonzero(present)}
 
 
-@register_metric("min_distance_by_action")
+@register_metric(
+    "min_distance_by_action", kind="breakdown", unit="m", label="min distance by action"
+)
 def min_distance_by_action(log: EpisodeLog) -> dict[str, float]:
     """Action name → minimum surface distance [m] to visible people performing that action
     (label at the state ending each policy step, distance over the step's substeps); only
@@ -260,7 +297,9 @@ def min_distance_by_action(log: EpisodeLog) -> dict[str, float]:
     return _min_by_label(log, log.people_actions, ACTIONS)
 
 
-@register_metric("min_distance_by_agent_class")
+@register_metric(
+    "min_distance_by_agent_class", kind="breakdown", unit="m", label="min distance by agent class"
+)
 def min_distance_by_agent_class(log: EpisodeLog) -> dict[str, float]:
     """Agent class name → minimum surface distance [m] to visible people of that class;
     only classes of people who were visible at least once."""

@@ -2,7 +2,8 @@
 seeded episodes, and ``paired.csv``.
 
 Episode i of every cell resets with the same seed, so cells are compared pair by pair:
-for each metric of :data:`PAIRED_METRICS` the pairs are the episodes where both sides
+for each metric registered with ``paired=True``
+(:func:`thor_sim.metrics.registry.paired_metrics`) the pairs are the episodes where both sides
 finished (``status == "ok"``) and the metric is defined on both (e.g. ``time_to_goal``
 only where both episodes reached the goal). For each comparison:
 
@@ -10,7 +11,7 @@ only where both episodes reached the goal). For each comparison:
 - ``ci_low``, ``ci_high``: 95 % percentile paired-bootstrap interval of that mean
   (:data:`N_RESAMPLES` resamples of the pairs; the generator is seeded from the sweep seed
   and the comparison's names, so adding a cell changes no other interval);
-- binary metrics: ``n01`` (reference false, cell true), ``n10`` (reference true, cell
+- binary metrics (``kind="binary"``): ``n01`` (reference false, cell true), ``n10`` (reference true, cell
   false) and the exact McNemar p-value, a two-sided binomial test of n01 against
   n01 + n10 at 1/2 (1 when there is no discordant pair); ``p_holm`` is that p-value
   Holm-adjusted over every McNemar test reported (each unordered pair of cells is
@@ -18,7 +19,8 @@ only where both episodes reached the goal). For each comparison:
   episodes a significant result would need at the observed discordant rates
   (:func:`mcnemar_pairs_needed`; empty when the rates are equal).
 
-Each cell × reference pair has a plain verdict decided by collision
+The statistics themselves are :mod:`thor_sim.metrics.paired_stats`. Each cell × reference
+pair has a plain verdict decided by collision
 (:mod:`agents.experiments.sweep.verdict`): ``verdict`` (its label) and ``verdict_text`` (the sentence)
 on every row of that pair in ``paired.csv``.
 """
@@ -36,24 +38,32 @@ from typing import Any, Final
 import numpy as np
 
 from agents.experiments.sweep.config import Cell, SweepConfig
-
-PAIRED_METRICS: Final[tuple[str, ...]] = (
-    "collision",
-    "avoidable_collision",
-    "success",
-    "min_distance_to_human",
-    "intrusion_ratio_intimate",
-    "intrusion_ratio_personal",
-    "time_to_goal",
-    "ade",
-    "fde",
-    "action_f1",
+from thor_sim.metrics.paired_stats import (
+    CONFIDENCE,
+    N_RESAMPLES,
+    holm,
+    mcnemar_exact,
+    mcnemar_pairs_needed,
+    paired_bootstrap_ci,
 )
-"""Metrics compared pair by pair (the report's main metrics plus the avoidable share)."""
-BINARY_METRICS: Final[frozenset[str]] = frozenset({"collision", "avoidable_collision", "success"})
-"""Paired metrics with a McNemar test."""
-N_RESAMPLES: Final[int] = 10_000
-CONFIDENCE: Final[float] = 0.95
+from thor_sim.metrics.registry import binary_metrics, paired_metrics
+
+__all__ = [
+    "CONFIDENCE",
+    "CSV_COLUMNS",
+    "N_RESAMPLES",
+    "PAIR_COLUMNS",
+    "Comparison",
+    "compare",
+    "comparison_seed",
+    "holm",
+    "mcnemar_exact",
+    "mcnemar_pairs_needed",
+    "paired_bootstrap_ci",
+    "paired_comparisons",
+    "write_paired_csv",
+]
+
 PAIR_COLUMNS: Final[tuple[str, ...]] = (
     "predictor",
     "policy",
@@ -109,7 +119,7 @@ class Comparison:
 
     @property
     def binary(self) -> bool:
-        return self.metric in BINARY_METRICS
+        return self.metric in binary_metrics()
 
     @property
     def pairs_needed(self) -> int | None:
@@ -145,89 +155,6 @@ class Comparison:
             "pairs_needed": self.pairs_needed,
         }
         return {k: "" if v is None else v for k, v in values.items()}
-
-
-def holm(pvalues: Sequence[float]) -> list[float]:
-    """Holm step-down adjusted p-values (same order as ``pvalues``).
-
-    With the m p-values sorted ascending, p_(k) (k = 1..m) becomes
-    ``max_{j <= k} min(1, (m - j + 1) * p_(j))``.
-    """
-    p = np.asarray(pvalues, dtype=np.float64)
-    if p.ndim != 1 or np.any(~np.isfinite(p)) or np.any((p < 0) | (p > 1)):
-        raise ValueError(f"holm needs p-values in [0, 1], got {list(pvalues)}")
-    m = len(p)
-    order = np.argsort(p, kind="stable")
-    scaled = np.minimum(1.0, (m - np.arange(m)) * p[order])
-    adjusted = np.empty(m)
-    adjusted[order] = np.maximum.accumulate(scaled)
-    return [float(x) for x in adjusted]
-
-
-def mcnemar_exact(n01: int, n10: int) -> float:
-    """Two-sided exact McNemar p-value of the discordant counts (1 when both are 0)."""
-    from scipy.stats import binomtest
-
-    if n01 < 0 or n10 < 0:
-        raise ValueError(f"discordant counts must be >= 0, got n01={n01}, n10={n10}")
-    if n01 + n10 == 0:
-        return 1.0
-    return min(1.0, float(binomtest(n01, n01 + n10, 0.5).pvalue))
-
-
-def mcnemar_pairs_needed(
-    n01: int, n10: int, n_pairs: int, alpha: float = 0.05, power: float = 0.8
-) -> int | None:
-    """Paired episodes a McNemar test would need to reach ``alpha`` (two-sided) with
-    ``power`` if the discordant rates stayed at the observed ``n01 / n_pairs`` and
-    ``n10 / n_pairs`` (normal approximation, Connor 1987)::
-
-        n = (z_{1-α/2} √p_d + z_{power} √(p_d − δ²))² / δ²,  p_d = p01 + p10, δ = p01 − p10
-
-    None when the observed rates are equal (no difference to detect).
-    """
-    from scipy.stats import norm
-
-    if n01 < 0 or n10 < 0 or n_pairs < n01 + n10 or n_pairs <= 0:
-        raise ValueError(
-            f"need 0 <= n01 + n10 <= n_pairs, n_pairs > 0; got n01={n01}, n10={n10}, "
-            f"n_pairs={n_pairs}"
-        )
-    if not (0 < alpha < 1 and 0 < power < 1):
-        raise ValueError(f"alpha and power must be in (0, 1), got {alpha}, {power}")
-    p01, p10 = n01 / n_pairs, n10 / n_pairs
-    delta, p_d = p01 - p10, p01 + p10
-    if delta == 0:
-        return None
-    z_a, z_b = norm.ppf(1 - alpha / 2), norm.ppf(power)
-    n = (z_a * math.sqrt(p_d) + z_b * math.sqrt(p_d - delta * delta)) ** 2 / (delta * delta)
-    return int(math.ceil(n - 1e-9))
-
-
-def paired_bootstrap_ci(
-    differences: np.ndarray,
-    *,
-    seed: int | Sequence[int] | np.random.SeedSequence,
-    n_resamples: int = N_RESAMPLES,
-    confidence: float = CONFIDENCE,
-) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean of the paired ``differences`` (N,).
-
-    The same numbers as ``scipy.stats.bootstrap((cell, reference), mean(a - b),
-    paired=True, method='percentile', vectorized=True, random_state=default_rng(seed))``
-    (the pairs are resampled with ``rng.integers(0, N, (n_resamples, N))``), about four
-    times faster. All-equal differences give the degenerate interval [d, d].
-    """
-    d = np.asarray(differences, dtype=np.float64)
-    if d.ndim != 1 or len(d) == 0:
-        raise ValueError("paired_bootstrap_ci needs a non-empty 1-d array of differences")
-    if np.all(d == d[0]):
-        return float(d[0]), float(d[0])
-    rng = np.random.default_rng(seed)
-    means = d[rng.integers(0, len(d), (n_resamples, len(d)))].mean(axis=-1)
-    alpha = (1.0 - confidence) / 2.0
-    low, high = np.percentile(means, [100 * alpha, 100 * (1 - alpha)])
-    return float(low), float(high)
 
 
 def comparison_seed(sweep_seed: int, cell: Cell, reference: Cell, metric: str) -> list[int]:
@@ -280,7 +207,7 @@ def compare(
     diff = arr[:, 0] - arr[:, 1]
     low, high = paired_bootstrap_ci(diff, seed=comparison_seed(sweep_seed, cell, reference, metric))
     extra: dict[str, Any] = {}
-    if metric in BINARY_METRICS:
+    if metric in binary_metrics():
         n01 = int(np.count_nonzero((arr[:, 1] == 0) & (arr[:, 0] == 1)))
         n10 = int(np.count_nonzero((arr[:, 1] == 1) & (arr[:, 0] == 0)))
         extra = {"n01": n01, "n10": n10, "p_value": mcnemar_exact(n01, n10)}
@@ -298,16 +225,18 @@ def compare(
 def paired_comparisons(
     sweep: SweepConfig,
     records: Sequence[Mapping[str, Any]],
-    metrics: Sequence[str] = PAIRED_METRICS,
+    metrics: Sequence[str] | None = None,
 ) -> list[Comparison]:
-    """Every cell of the sweep against each of its references on each metric, in sweep
-    order: each unordered pair of cells once (:meth:`SweepConfig.comparison_pairs`; a cell
+    """Every cell of the sweep against each of its references on each metric (default:
+    :func:`thor_sim.metrics.registry.paired_metrics`, read when called), in sweep order: each unordered pair of cells once (:meth:`SweepConfig.comparison_pairs`; a cell
     is never compared with itself, a pair's mirror is dropped), with McNemar p-values
     Holm-adjusted over the binary comparisons returned (the rows of ``paired.csv``)."""
     by_cell: dict[Cell, dict[int, Mapping[str, Any]]] = {}
     for r in records:
         cell = (r["predictor"], r["policy"], r.get("variant", ""))
         by_cell.setdefault(cell, {})[int(r["episode"])] = r
+    if metrics is None:
+        metrics = paired_metrics()
     out: list[Comparison] = []
     for cell, ref in sweep.comparison_pairs():
         for metric in metrics:

@@ -30,17 +30,18 @@ from typing import Final
 
 from agents.experiments.sweep.config import Cell
 from agents.experiments.sweep.paired import PAIR_COLUMNS, Comparison
+from thor_sim.metrics.registry import METRIC_INFO
 
 ALPHA: Final[float] = 0.05
 """Significance level of the verdicts (Holm-adjusted and unadjusted)."""
 POWER: Final[float] = 0.8
 """Power behind the pairs-needed figure (as ``pairs_needed`` in paired.csv)."""
 DECIDING_METRIC: Final[str] = "collision"
-BESIDE: Final[tuple[tuple[str, str, str], ...]] = (
-    ("success", "success", ""),
-    ("min_distance_to_human", "min distance", " m"),
+BESIDE: Final[tuple[tuple[str, str, str], ...]] = tuple(
+    (name, METRIC_INFO[name].label, f" {METRIC_INFO[name].unit}" if METRIC_INFO[name].unit else "")
+    for name in ("success", "min_distance_to_human")
 )
-"""(metric, label, unit) reported beside the verdict."""
+"""(metric, label, unit) reported beside the verdict (label and unit from the registry)."""
 SAFER, WORSE = "safer", "worse"
 NOMINALLY_SAFER: Final[str] = "nominally safer, not after Holm"
 NOMINALLY_WORSE: Final[str] = "nominally worse, not after Holm"
