@@ -10,6 +10,11 @@ the key or tensor) when it cannot be read, carries another format tag or version
 key, holds a tensor of the wrong name or shape for its model config, or holds NaN or
 infinite weights or scaler statistics (such a model forecasts NaN, which the env would
 silently treat like the ``none`` predictor).
+
+The optional key ``training_recordings`` lists the recordings the model was trained on
+(``{"name", "hash"}`` each, :mod:`thor_sim.data.provenance`); a checkpoint without it
+(saved before it existed) loads with its training recordings unknown, a malformed one is
+refused.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from predictors.specs import ModelConfig
 from predictors.transformer import TrackletTransformer
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import TrackletSet
+from thor_sim.data.provenance import RecordingRef, describe_refs, parse_refs
 from thor_sim.data.vocab import Vocabulary
 
 FORMAT: Final[str] = "thor-sim-predictor"
@@ -43,7 +49,10 @@ REQUIRED_KEYS: Final[tuple[str, ...]] = (
     "dt",
     "metrics",
 )
-"""Keys every checkpoint holds besides ``format`` and ``version`` (``extra`` is optional)."""
+"""Keys every checkpoint holds besides ``format`` and ``version`` (``extra`` and
+``training_recordings`` are optional)."""
+TRAINING_RECORDINGS: Final[str] = "training_recordings"
+"""Optional key: the recordings the model was trained on (absent: unknown)."""
 
 
 def data_hash(ts: TrackletSet) -> str:
@@ -83,6 +92,8 @@ def save_predictor(
         "metrics": dict(predictor.metrics),
         "extra": dict(extra or {}),
     }
+    if predictor.training_recordings is not None:
+        payload[TRAINING_RECORDINGS] = [ref.to_dict() for ref in predictor.training_recordings]
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     torch.save(payload, tmp)
     os.replace(tmp, path)
@@ -165,6 +176,38 @@ def _scaler(payload: dict[str, Any], key: str, file: str) -> Scaler:
     return Scaler.from_dict(d)
 
 
+def _training_recordings(payload: dict[str, Any], file: str) -> tuple[RecordingRef, ...] | None:
+    """The checkpoint's training recordings, None when it predates them."""
+    if TRAINING_RECORDINGS not in payload:
+        return None
+    return parse_refs(payload[TRAINING_RECORDINGS], file=file, key=TRAINING_RECORDINGS)
+
+
+def training_recordings(path: str | Path) -> tuple[RecordingRef, ...] | None:
+    """The recordings the checkpoint at ``path`` was trained on; None when unknown."""
+    return _training_recordings(read_checkpoint(path), str(path))
+
+
+def describe_checkpoint(path: str | Path) -> dict[str, Any]:
+    """What a checkpoint holds, as plain data: model name, vocabulary, lengths, step,
+    training metrics and training recordings (None when unknown), with a one-line
+    ``provenance`` sentence."""
+    payload = read_checkpoint(path)
+    refs = _training_recordings(payload, str(path))
+    model = payload["model"]
+    return {
+        "path": str(path),
+        "model": model.get("name") if isinstance(model, dict) else None,
+        "vocabulary": payload["vocabulary"],
+        "obs_len": payload["obs_len"],
+        "pred_len": payload["pred_len"],
+        "dt": payload["dt"],
+        "metrics": payload["metrics"],
+        "training_recordings": None if refs is None else [r.to_dict() for r in refs],
+        "provenance": describe_refs(refs),
+    }
+
+
 def load_predictor(path: str | Path) -> TransformerPredictor:
     """Rebuild the predictor saved at ``path`` (eval mode); refuses malformed checkpoints."""
     payload = read_checkpoint(path)
@@ -189,6 +232,7 @@ def load_predictor(path: str | Path) -> TransformerPredictor:
             velocity_scaler=_scaler(payload, "velocity_scaler", file),
             dt=float(dt),
             metrics=dict(payload["metrics"]),
+            training_recordings=_training_recordings(payload, file),
         )
     except DataError as exc:
         if exc.file is None:

@@ -2,7 +2,9 @@
 
 Every trainable model is trained on each fold's training part (its validation split
 carved from it) and evaluated on the held-out fold; untrained baselines (``cvm`` ...)
-are just evaluated. Results are mean ± std (population std, ddof 0) over folds.
+are just evaluated. ``split="tracklets"`` folds tracklets at random (tracklets of one run
+on both sides); ``split="recordings"`` keeps each recording run inside one test fold
+(leave-one-recording-out when the folds equal the runs). Results are mean ± std (population std, ddof 0) over folds.
 Folds run in ``jobs`` worker processes when ``jobs > 1``; results do not depend on it.
 """
 
@@ -30,6 +32,8 @@ log = logging.getLogger(__name__)
 
 PAPER_MODELS: Final[tuple[str, ...]] = tuple(MODEL_SPECS)
 METRICS: Final[tuple[str, ...]] = ("ade", "fde", "acc", "f1")
+SPLITS: Final[tuple[str, ...]] = ("tracklets", "recordings")
+"""What a fold holds: random tracklets, or whole recording runs."""
 
 PAPER_RESULTS: Final[dict[str, dict[str, tuple[float, float]]]] = {
     "tf": {"ade": (0.71, 0.03), "fde": (1.37, 0.05)},
@@ -61,15 +65,24 @@ PAPER_RESULTS: Final[dict[str, dict[str, tuple[float, float]]]] = {
 
 @dataclass(frozen=True)
 class CVConfig:
-    """Cross-validation settings; ``train`` holds the per-fold training config."""
+    """Cross-validation settings; ``train`` holds the per-fold training config.
+
+    ``split``: one of :data:`SPLITS`; ``group_by_recording=True`` is the older spelling of
+    ``split="recordings"``.
+    """
 
     folds: int = 5
     seed: int = 42
     group_by_recording: bool = False
     jobs: int = 1
     train: TrainConfig = TrainConfig()
+    split: str = "tracklets"
 
     def __post_init__(self) -> None:
+        if self.split not in SPLITS:
+            raise ValueError(f"CVConfig.split must be one of {list(SPLITS)}, got {self.split!r}")
+        if self.group_by_recording and self.split != "recordings":
+            object.__setattr__(self, "split", "recordings")
         if self.folds < 2:
             raise ValueError(f"CVConfig.folds must be >= 2, got {self.folds}")
         if self.jobs < 1:
@@ -100,7 +113,8 @@ def cross_validate(
 ) -> dict[str, Any]:
     """K-fold CV of ``models`` on ``ts``.
 
-    Returns ``{"folds", "n", "seconds", "models": {name: {"<m>_mean", "<m>_std" for m in
+    Returns ``{"folds", "n", "split", "test_recordings" (per fold, the recordings of its
+    test tracklets), "seed", "seconds", "models": {name: {"<m>_mean", "<m>_std" for m in
     ade/fde/acc/f1 where defined, "params", "per_fold": [...], "seconds"}}}``.
     """
     unknown = [m for m in models if m not in MODEL_SPECS and m not in BUILTIN_PREDICTORS]
@@ -110,7 +124,8 @@ def cross_validate(
         )
     if "oracle" in models:
         raise DataError("the oracle needs no cross-validation (its errors are 0)")
-    splits = ts.kfold(config.folds, seed=config.seed, group_by_recording=config.group_by_recording)
+    grouped = config.split == "recordings"
+    splits = ts.kfold(config.folds, seed=config.seed, group_by_recording=grouped)
     vocab = infer_vocabulary(ts)
     obs_len = config.train.obs_len
     for m in models:  # fail before any training
@@ -148,6 +163,8 @@ def cross_validate(
     return {
         "folds": config.folds,
         "n": len(ts),
+        "split": config.split,
+        "test_recordings": [sorted(set(map(str, ts.recording[test]))) for _, test in splits],
         "seed": config.seed,
         "seconds": time.perf_counter() - started,
         "models": results,
@@ -168,7 +185,9 @@ def format_table(result: dict[str, Any]) -> str:
 
     header = f"{'model':<18}" + "".join(f"{m.upper():<28}" for m in METRICS) + "params"
     lines = [
-        f"{result['folds']}-fold CV on {result['n']} tracklets (paper's figures in brackets)",
+        f"{result['folds']}-fold CV on {result['n']} tracklets"
+        + (" grouped by recording" if result.get("split") == "recordings" else "")
+        + " (paper's figures in brackets)",
         header,
     ]
     for name, entry in result["models"].items():

@@ -22,6 +22,7 @@ from predictors.specs import ModelConfig, check_model_data
 from predictors.transformer import TrackletTransformer, count_parameters
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import TIME_STEP, TrackletSet
+from thor_sim.data.provenance import RecordingRef
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES, NO_ACTION, Vocabulary
 
 
@@ -83,6 +84,8 @@ class TransformerPredictor:
         velocity_scaler: scaler of (ẋ, ẏ) future-velocity outputs.
         dt: sampling period the model was trained at [s].
         metrics: training metrics carried by the checkpoint.
+        training_recordings: the recordings it was trained on (names + content hashes),
+            or None when unknown (a checkpoint saved before they were recorded).
     """
 
     network: TrackletTransformer
@@ -91,6 +94,7 @@ class TransformerPredictor:
     velocity_scaler: Scaler
     dt: float = TIME_STEP
     metrics: dict[str, Any] = field(default_factory=dict)
+    training_recordings: tuple[RecordingRef, ...] | None = None
 
     def __post_init__(self) -> None:
         self.network.eval()

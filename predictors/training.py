@@ -16,7 +16,7 @@ import csv
 import json
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from predictors.specs import MODEL_SPECS, ModelConfig, check_model_data, infer_v
 from predictors.transformer import TrackletTransformer
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import OBSERVATION_LENGTH, TIME_STEP, TrackletSet
+from thor_sim.data.provenance import RecordingRef
 from thor_sim.data.vocab import (
     NO_ACTION,
     Vocabulary,
@@ -198,6 +199,7 @@ def train_predictor(
     vocabulary: Vocabulary | None = None,
     model_config: ModelConfig | None = None,
     log_path: str | Path | None = None,
+    training_recordings: Sequence[RecordingRef] | None = None,
 ) -> TrainResult:
     """Train model ``name`` (a key of :data:`MODEL_SPECS`) on ``ts``.
 
@@ -206,6 +208,9 @@ def train_predictor(
         vocabulary: model vocabulary; default :func:`infer_vocabulary`.
         model_config: sizes; default the paper's for ``name`` and the vocabulary.
         log_path: optional ``.csv``/``.json`` per-epoch log.
+        training_recordings: the recordings ``ts`` was cut from (names + content hashes,
+            :func:`thor_sim.data.provenance.recording_refs`), kept on the predictor and
+            in its checkpoint; None leaves them unknown.
     """
     if name not in MODEL_SPECS:
         raise DataError(f"unknown trainable model {name!r}; expected one of {list(MODEL_SPECS)}")
@@ -315,6 +320,8 @@ def train_predictor(
         seconds=seconds,
     )
     predictor.metrics = result.metrics()
+    if training_recordings is not None:
+        predictor.training_recordings = tuple(training_recordings)
     return result
 
 

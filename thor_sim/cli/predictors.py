@@ -1,7 +1,8 @@
-"""`thor-sim predictors` commands: list, train, eval, cv, defaults, check."""
+"""`thor-sim predictors` commands: list, train, info, eval, cv, defaults, check."""
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -11,6 +12,7 @@ from thor_sim.cli.common import print_json, user_errors
 
 if TYPE_CHECKING:
     from thor_sim.data.model import TrackletSet
+    from thor_sim.data.provenance import RecordingRef
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -19,6 +21,13 @@ DataOption = Annotated[
     typer.Option("--data", help="Tracklet file or directory (default: the built-in warehouse)."),
 ]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object.")]
+
+
+class CVSplit(StrEnum):
+    """Values of ``predictors cv --split``."""
+
+    tracklets = "tracklets"
+    recordings = "recordings"
 
 
 def _load(data: Path | None) -> TrackletSet:
@@ -34,6 +43,22 @@ def _load(data: Path | None) -> TrackletSet:
 
         raise DataError("the built-in data is not available; pass --data PATH") from None
     return default_tracklets()
+
+
+def _load_with_refs(data: Path | None) -> tuple[TrackletSet, tuple[RecordingRef, ...]]:
+    """Tracklets of ``--data`` (or the built-in ones) and the recordings they come from
+    (names + content hashes)."""
+    from thor_sim.data.provenance import recording_refs
+
+    if data is not None:
+        from thor_sim.data.loaders import load
+
+        result = load(data)
+        return result.tracklets, recording_refs(result.recordings)
+    ts = _load(None)
+    from thor_sim.data.builtin import default_recordings
+
+    return ts, recording_refs(default_recordings())
 
 
 def _fmt(value: Any) -> str:
@@ -96,20 +121,22 @@ def train(
     progress: Annotated[bool, typer.Option(help="Progress bar on stderr.")] = True,
     json_out: JsonOption = False,
 ) -> None:
-    """Train one transformer model and write its checkpoint."""
+    """Train one transformer model and write its checkpoint (which records the names and
+    content hashes of the recordings it was trained on; `predictors info` shows them)."""
     with user_errors(ValueError):
         from predictors.checkpoint import save_predictor
         from predictors.training import TrainConfig, train_predictor
 
-        ts = _load(data)
+        ts, refs = _load_with_refs(data)
         config = TrainConfig(epochs=epochs, patience=patience, seed=seed, progress=progress)
-        result = train_predictor(model, ts, config, log_path=log)
+        result = train_predictor(model, ts, config, log_path=log, training_recordings=refs)
         save_predictor(result.predictor, out)
         summary = {
             "model": model,
             "out": str(out),
             "params": result.predictor.n_params,
             "n_tracklets": len(ts),
+            "training_recordings": [ref.to_dict() for ref in refs],
             **result.metrics(),
         }
         if json_out:
@@ -120,6 +147,31 @@ def train(
                 f"{summary['best_val_loss']:.4f} (epoch {summary['best_epoch']}), "
                 f"{summary['train_seconds']:.1f} s → {out}"
             )
+
+
+@app.command()
+def info(
+    checkpoint: Annotated[Path, typer.Argument(help="Predictor checkpoint (.pt).")],
+    json_out: JsonOption = False,
+) -> None:
+    """What a checkpoint holds: model, vocabulary, training metrics and the recordings it
+    was trained on (names + content hashes; "unknown" for checkpoints saved before)."""
+    with user_errors(ValueError):
+        from predictors.checkpoint import describe_checkpoint
+
+        report = describe_checkpoint(checkpoint)
+        if json_out:
+            print_json(report)
+            return
+        vocab = report["vocabulary"]
+        typer.echo(
+            f"{checkpoint}: model {report['model']}, {len(vocab['actions'])} actions, "
+            f"{len(vocab['agent_classes'])} agent classes, {report['obs_len']} observed + "
+            f"{report['pred_len']} predicted steps of {report['dt']:g} s"
+        )
+        typer.echo(report["provenance"])
+        for ref in report["training_recordings"] or []:
+            typer.echo(f"  {ref['hash']}  {ref['name']}")
 
 
 @app.command(name="eval")
@@ -162,8 +214,16 @@ def cv(
     epochs: Annotated[int, typer.Option(help="Maximum epochs per fold.")] = 250,
     patience: Annotated[int, typer.Option(help="Early-stopping patience [epochs].")] = 20,
     jobs: Annotated[int, typer.Option(help="Worker processes (folds in parallel).")] = 1,
+    split: Annotated[
+        CVSplit | None,
+        typer.Option(
+            "--split",
+            help="What a fold holds: random tracklets (default), or whole recording runs "
+            "(never a run in train and test; folds = recordings is leave-one-recording-out).",
+        ),
+    ] = None,
     group_by_recording: Annotated[
-        bool, typer.Option(help="Keep each recording run inside one fold.")
+        bool, typer.Option(help="The older spelling of --split recordings.", hidden=True)
     ] = False,
     json_out: JsonOption = False,
 ) -> None:
@@ -171,14 +231,18 @@ def cv(
     with user_errors(ValueError):
         from predictors.cv import PAPER_MODELS, CVConfig, cross_validate, format_table
         from predictors.training import TrainConfig
+        from thor_sim.data.errors import DataError
 
+        if group_by_recording and split is CVSplit.tracklets:
+            raise DataError("--group-by-recording contradicts --split tracklets; pass one")
+        chosen = CVSplit.recordings if group_by_recording else (split or CVSplit.tracklets)
         names = [m.strip() for m in models.split(",") if m.strip()] if models else PAPER_MODELS
         ts = _load(data)
         config = CVConfig(
             folds=folds,
             seed=seed,
             jobs=jobs,
-            group_by_recording=group_by_recording,
+            split=chosen.value,
             train=TrainConfig(epochs=epochs, patience=patience, seed=seed),
         )
         result = cross_validate(ts, names, config)

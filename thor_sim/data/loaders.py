@@ -48,6 +48,8 @@ class LoadResult:
         n_rows: data rows in those files.
         extraction: the extraction counts for formats C, D and ``.npz`` recordings
             (tracklets cut from recordings), else None.
+        recordings: the recordings the tracklets come from, on the 0.4 s grid (format C
+            resampled; A and B rebuilt from their tracklets).
     """
 
     tracklets: TrackletSet
@@ -55,6 +57,7 @@ class LoadResult:
     files: tuple[str, ...]
     n_rows: int
     extraction: ExtractionReport | None = None
+    recordings: tuple[Recording, ...] = ()
 
 
 def _check_path(path: Path) -> None:
@@ -252,18 +255,19 @@ def load(path: str | Path, *, format: str = "auto", unknown_class: str | None = 
         recordings = load_archives(path)
         tracklets, report = extract_tracklets(recordings)
         sources = tuple(r.source for r in recordings)
-        return LoadResult(tracklets, ARCHIVE_FORMAT, sources, 0, report)
+        return LoadResult(tracklets, ARCHIVE_FORMAT, sources, 0, report, tuple(recordings))
     files, fmt = _resolve(path, format)
     if fmt == "runs":
         recordings, n_rows = _read_runs(files, unknown_class)
-        tracklets, report = extract_tracklets([resample_recording(r) for r in recordings])
-        return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report)
+        resampled = tuple(resample_recording(r) for r in recordings)
+        tracklets, report = extract_tracklets(resampled)
+        return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report, resampled)
     if fmt == "tracks":
         recordings, n_rows = _read_tracks(files, unknown_class)
         tracklets, report = extract_tracklets(recordings)
-        return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report)
-    tracklets, _, n_rows = _read_tracklet_files(files, fmt, unknown_class)
-    return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows)
+        return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, report, tuple(recordings))
+    tracklets, rebuilt, n_rows = _read_tracklet_files(files, fmt, unknown_class)
+    return LoadResult(tracklets, fmt, tuple(map(str, files)), n_rows, None, tuple(rebuilt))
 
 
 def _only_archives(path: str | Path) -> bool:

@@ -8,6 +8,7 @@ marks a step without a label.
 from __future__ import annotations
 
 import functools
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Final
@@ -27,6 +28,14 @@ TIME_STEP: Final[float] = 0.4
 """Processed sampling period [s]."""
 MAX_SPEED: Final[float] = 2.5
 """Tracklets with any 2D speed above this [m/s] are dropped."""
+_PIECE: Final[re.Pattern[str]] = re.compile(r"~\d+$")
+"""Suffix of the pieces ``<run>~1``, ``<run>~2`` of a run split where nobody is tracked."""
+
+
+def run_of(recording: str) -> str:
+    """The run a recording belongs to: its name without a ``~k`` piece suffix (the pieces
+    of one run split at a long untracked span are one run)."""
+    return _PIECE.sub("", recording)
 
 
 @dataclass(frozen=True, eq=False)
@@ -251,15 +260,15 @@ class TrackletSet:
     ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Deterministic k-fold split: a list of (train_indices, test_indices).
 
-        With ``group_by_recording`` every recording run falls into exactly one test fold,
-        so no run leaks between training and test. Raises :class:`DataError` when there
-        are fewer tracklets (or recordings) than folds.
+        With ``group_by_recording`` every recording run (the pieces ``<run>~k`` of a run
+        split at a long untracked span together, :func:`run_of`) falls into exactly one
+        test fold, so no run is on both sides; with as many folds as runs this is
+        leave-one-recording-out. Raises :class:`DataError` when there are fewer tracklets
+        (or runs) than folds.
         """
+        runs = np.array([run_of(str(r)) for r in self.recording], dtype=object)
         return kfold_indices(
-            len(self),
-            n_folds,
-            seed=seed,
-            groups=self.recording if group_by_recording else None,
+            len(self), n_folds, seed=seed, groups=runs if group_by_recording else None
         )
 
 
@@ -296,8 +305,12 @@ def kfold_indices(
     else:
         names, inverse = np.unique(np.asarray(groups, dtype=str), return_inverse=True)
         if len(names) < n_folds:
+            shown = ", ".join(repr(str(name)) for name in names[:10])
+            more = f" and {len(names) - 10} more" if len(names) > 10 else ""
             raise DataError(
-                f"{len(names)} recordings are too few for {n_folds} folds grouped by recording"
+                f"{n_folds} folds grouped by recording need at least {n_folds} recordings; "
+                f"the data has {len(names)} ({shown}{more}): use at most {len(names)} folds "
+                f"({len(names)} folds = leave-one-recording-out)"
             )
         # Greedy balancing: largest groups first, each to the currently smallest fold.
         sizes = np.bincount(inverse)
