@@ -71,15 +71,20 @@ def policy_json_keys() -> set[str]:
 
 
 def checkpoint_keys() -> set[str]:
-    from predictors.checkpoint import FORMAT, REQUIRED_KEYS
+    from predictors.checkpoint import FORMAT, REQUIRED_KEYS, TRAINING_RECORDINGS
     from predictors.specs import MODEL_SPECS, ModelConfig
 
     model = {f.name for f in dataclasses.fields(ModelConfig)}
-    return set(REQUIRED_KEYS) | {"format", "version", "extra", FORMAT} | model | set(MODEL_SPECS)
+    return (
+        set(REQUIRED_KEYS)
+        | {"format", "version", "extra", TRAINING_RECORDINGS, FORMAT}
+        | model
+        | set(MODEL_SPECS)
+    )
 
 
 def data_keys() -> set[str]:
-    from thor_sim.data.formats import act, lhmp, runs
+    from thor_sim.data.formats import act, lhmp, runs, tracks
     from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
 
     return (
@@ -90,6 +95,9 @@ def data_keys() -> set[str]:
         | set(runs.REQUIRED_COLUMNS)
         | set(runs.ACTION_COLUMNS)
         | {runs.ACTIONS_FILE}
+        | set(tracks.REQUIRED_COLUMNS)
+        | set(tracks.OPTIONAL_COLUMNS)
+        | {tracks.DEFAULT_CLASS}
         | set(ACTIONS)
         | set(AGENT_CLASSES)
     )

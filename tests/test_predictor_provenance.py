@@ -56,6 +56,28 @@ def test_recording_hash_is_content_only_and_pinned() -> None:
     assert recording_hash(replace(base, ag_ids=("p1", "p3"))) != digest
 
 
+def test_a_raw_rate_run_hashes_as_replayed() -> None:
+    """A 0.1 s recording and its 0.4 s resampling (what the environment replays) share a hash."""
+    from thor_sim.data.processing import resample_recording
+
+    t = np.round(0.1 * np.arange(41), 6)
+    positions = np.stack([0.9 * t, 0.1 * t], axis=-1)[None]
+    raw = Recording(
+        name="raw.csv",
+        scenario="",
+        source="raw.csv",
+        times=t,
+        ag_ids=("Helmet_1",),
+        agent_class=np.array([0]),
+        positions=positions,
+        valid=np.ones((1, 41), dtype=bool),
+        actions=np.zeros((1, 41), dtype=np.int64),
+    )
+    resampled = resample_recording(raw)
+    assert resampled.n_steps == 11
+    assert recording_hash(raw) == recording_hash(resampled)
+
+
 def _runs(root: Path) -> Path:
     """Three plain track files, two walkers each (40 samples: two tracklets a walker)."""
     for r in range(3):

@@ -21,8 +21,10 @@ def _round(value: float, digits: int = 3) -> float:
 def recording_summary(rec: Any, layout: Any) -> dict[str, Any]:
     """One recording as a JSON-able dict: duration [s], agents, people at once, the tracked
     share (person-time tracked between each person's first and last sample), bounds [m],
-    actions present and the share of valid samples inside the layout's obstacles."""
+    actions present, the share of valid samples inside the layout's obstacles and the
+    content hash (the one a checkpoint's training recordings carry)."""
     from thor_sim.data.coverage import coverage
+    from thor_sim.data.provenance import recording_hash
     from thor_sim.data.vocab import ACTIONS
     from thor_sim.world.occupancy import data_extent, obstacle_overlap
 
@@ -49,6 +51,7 @@ def recording_summary(rec: Any, layout: Any) -> dict[str, Any]:
         "n_samples": overlap.n_samples,
         "n_inside_obstacles": overlap.n_inside,
         "share_inside_obstacles": None if overlap.share is None else _round(overlap.share, 4),
+        "content_hash": recording_hash(rec),
     }
 
 

@@ -3,7 +3,9 @@
 The content hash covers what is replayed and cut into tracklets (the time grid, agent ids,
 agent classes, positions where tracked, the tracked mask and the actions), not the file
 it was read from: the same recording read from another path, or as a data set's ``.npz``,
-has the same hash.
+has the same hash. A recording finer than 0.4 s (a 100 Hz format-C run) is hashed as the
+environment replays it, resampled with the published pipeline, so its raw and resampled
+forms have one hash.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ from typing import Any, Final
 import numpy as np
 
 from thor_sim.data.errors import DataError
-from thor_sim.data.model import Recording
+from thor_sim.data.model import TIME_STEP, Recording
+from thor_sim.data.processing import resample_recording
 
 HASH_LENGTH: Final[int] = 16
 """Hex digits of a recording's content hash (64 bits)."""
@@ -26,8 +29,10 @@ _TAG: Final[bytes] = b"thor-sim recording content v1\x00"
 
 
 def recording_hash(recording: Recording) -> str:
-    """16-hex-digit SHA-256 of a recording's track content (deterministic, little-endian;
-    untracked positions hashed as NaN whatever the array holds there)."""
+    """16-hex-digit SHA-256 of a recording's track content on the 0.4 s grid (deterministic,
+    little-endian; untracked positions hashed as NaN whatever the array holds there)."""
+    if recording.n_steps > 1 and recording.dt < TIME_STEP * 0.99:
+        recording = resample_recording(recording)  # as the environment replays it
     h = hashlib.sha256(_TAG)
     h.update("\x00".join(recording.ag_ids).encode("utf-8") + b"\x00")
     valid = np.asarray(recording.valid, dtype=bool)
