@@ -147,7 +147,7 @@ def test_a_non_dividing_step_is_interpolated_with_a_warning(
     path = _write(tmp_path / "odd.csv", HEADER, rows)
     with caplog.at_level(logging.WARNING):
         (rec,) = load_recordings(path)
-    assert "does not divide" in caplog.text
+    assert "does not divide the 0.4 s step: its positions are interpolated" in caplog.text
     np.testing.assert_allclose(rec.times, [0.0, 0.4, 0.8, 1.2, 1.6, 2.0, 2.4])
     # x = t² sampled at 0.3 s: at 0.4 s, between 0.3 (0.09) and 0.6 (0.36), one third of the way
     assert rec.positions[0, 1, 0] == pytest.approx(0.09 + (0.36 - 0.09) / 3, abs=1e-12)
@@ -287,3 +287,18 @@ def test_two_files_are_two_recordings_and_a_copy_is_refused(tmp_path: Path) -> N
     _write(tmp_path / "set" / "r3.csv", HEADER, _walker(10))
     with pytest.raises(DataError, match="same content as"):
         load_recordings(tmp_path / "set")
+
+
+def test_data_stats_reads_format_d(tmp_path: Path) -> None:
+    import json
+
+    from typer.testing import CliRunner
+
+    from thor_sim.cli.main import app
+
+    path = _write(tmp_path / "walk.csv", HEADER, _walker(41))
+    out = CliRunner().invoke(app, ["data", "stats", str(path), "--format", "tracks", "--json"])
+    assert out.exit_code == 0, out.output
+    summary = json.loads(out.stdout)
+    assert (summary["format"], summary["n_tracklets"], summary["n_rows"]) == ("tracks", 2, 41)
+    assert summary["speed_mean"] == pytest.approx(1.0, abs=1e-9)

@@ -98,11 +98,12 @@ def resample_recording(
         out_valid, smoothed = _interpolated(times, out_times, win_pos, win_val, full)
         logger.warning(
             "%s: recording %r is sampled every %s s, which does not divide the %s s step: "
-            "its smoothed positions are interpolated linearly between the two nearest samples",
+            "its %spositions are interpolated linearly between the two nearest samples",
             recording.source,
             recording.name,
             fmt_num(round(src_dt, 6)),
             fmt_num(dt),
+            "smoothed " if half > 0 else "",
         )
     out_pos = np.where(out_valid[..., None], smoothed, np.nan)
     return Recording(
