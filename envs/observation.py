@@ -331,7 +331,7 @@ class RobotObservation:
             ranges: (R,) [m] range readings.
             people: the visible people ``(row, x, y, vx, vy, class, action)`` at ``g``, as
                 an (M, 7) array or tuples; None = ``tables.visible_arrays[g]`` (the log;
-                the env passes the simulated people under ``human_model: reactive``).
+                the env passes its people source's, ``PeopleSource.visible(g)``).
 
         Returns fresh arrays (entries clipped into their boxes; world positions far
         outside the lab are clipped).

@@ -122,13 +122,15 @@ class LogPeople:
 
 
 def _log_people(index: RecordingIndex, static_map: StaticMap, person_radius: float) -> LogPeople:
+    """``replay``: the log (needs neither the layout nor the radius)."""
     return LogPeople(index)
 
 
 def _simulated_people(
     index: RecordingIndex, static_map: StaticMap, person_radius: float
 ) -> PeopleSource:
-    from thor_sim.world.people_simulated import SimulatedPeople  # compiled model: on demand
+    """``reactive``: the social-force crowd (its compiled model imported on demand)."""
+    from thor_sim.world.people_simulated import SimulatedPeople
 
     return SimulatedPeople(index, static_map, person_radius)
 
