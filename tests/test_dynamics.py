@@ -178,3 +178,38 @@ def test_mpc_cost_path_is_the_sequence_rollout_bit_for_bit() -> None:
     want, _ = unicycle_sequence_rollout(cmd[None, :, 0], cmd[None, :, 1], 0.0, 0.0, config, True)
     np.testing.assert_array_equal(path.real, want[0, :, 0])
     np.testing.assert_array_equal(path.imag, want[0, :, 1])
+
+
+@pytest.mark.parametrize("holonomic", [False, True])
+def test_mpc_braking_and_guide_sequences_are_the_env_approach(holonomic: bool) -> None:
+    """The MPC's deterministic sequences approach their target by the env's step
+    (before: a closed form equal only to rounding)."""
+    du = (0.2, 0.3)
+    cfg = config_record(
+        dt=0.1,
+        goal_radius=0.0,
+        inv_temperature=1.0,
+        static_short=0.0,
+        static_contact=0.0,
+        lo_0=-1.0,
+        lo_1=-1.0,
+        hi_0=1.0,
+        hi_1=1.0,
+        du_0=du[0],
+        du_1=du[1],
+        holonomic=holonomic,
+    )
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        u0 = rng.uniform(-1.0, 1.0, 2)
+        target = rng.uniform(-1.0, 1.0, 2)
+        out = np.empty((12, 2))
+        mpc_kernels._approach(u0, target[0], target[1], cfg, out)
+        c0, c1 = u0
+        for t in range(12):
+            if holonomic:
+                d0, d1 = cap_norm(target[0] - c0, target[1] - c1, du[0])
+                c0, c1 = c0 + d0, c1 + d1
+            else:
+                c0, c1 = approach(c0, target[0], du[0]), approach(c1, target[1], du[1])
+            assert (out[t, 0], out[t, 1]) == (c0, c1)

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from envs.dynamics import unicycle_displacement
+from envs.dynamics import approach, cap_norm, unicycle_displacement
 from thor_sim.world.fields import CellField, cell_value, field_at, locate
 
 
@@ -69,23 +69,18 @@ def _approach(
     u0: np.ndarray, target0: float, target1: float, config: np.ndarray, out: np.ndarray
 ) -> None:
     """(T, 2) commands into ``out`` approaching the constant command (target0, target1) as
-    fast as the acceleration limits allow."""
+    fast as the acceleration limits allow (the env's step, :mod:`envs.dynamics`)."""
     cfg = config[0]
-    holonomic = cfg.holonomic
-    du0, du1 = cfg.du_0, cfg.du_1
-    d0 = target0 - u0[0]
-    d1 = target1 - u0[1]
-    norm = max(math.sqrt(d0 * d0 + d1 * d1), 1e-12)
+    c0, c1 = u0[0], u0[1]
     for t in range(out.shape[0]):
-        r0 = du0 * (t + 1)
-        if holonomic:
-            f = min(1.0, r0 / norm)
-            out[t, 0] = f * d0 + u0[0]
-            out[t, 1] = f * d1 + u0[1]
+        if cfg.holonomic:
+            d0, d1 = cap_norm(target0 - c0, target1 - c1, cfg.du_0)
+            c0, c1 = c0 + d0, c1 + d1
         else:
-            r1 = du1 * (t + 1)
-            out[t, 0] = min(max(d0, -r0), r0) + u0[0]
-            out[t, 1] = min(max(d1, -r1), r1) + u0[1]
+            c0 = approach(c0, target0, cfg.du_0)
+            c1 = approach(c1, target1, cfg.du_1)
+        out[t, 0] = c0
+        out[t, 1] = c1
 
 
 @njit(cache=True)
