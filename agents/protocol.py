@@ -7,7 +7,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, Final
+from typing import Any, ClassVar, Final
 
 import numpy as np
 
@@ -121,9 +121,17 @@ def clip_speed(speed: np.ndarray, limits: RobotLimits) -> np.ndarray:
 
 
 class ScriptedPolicy:
-    """Batches :meth:`act` (one observation → action (2,)) under ``predict``."""
+    """Batches :meth:`act` (one observation → action (2,)) under ``predict``; builds
+    itself from the env config (:meth:`from_env`)."""
 
+    ENV_FIELDS: ClassVar[frozenset[str]] = frozenset({"limits"})
+    """Fields :meth:`from_env` takes from the env config (not policy parameters)."""
     limits: RobotLimits
+
+    @classmethod
+    def from_env(cls, config: EnvConfig, **params: Any) -> Any:
+        """The policy for the env ``config`` (its :class:`RobotLimits`) with ``params``."""
+        return cls(limits=RobotLimits.from_env_config(config), **params)  # type: ignore[call-arg]
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Action (2,) in [-1, 1] for one un-batched observation."""

@@ -182,17 +182,13 @@ def get_policy(
         )
     if not is_policy_path(spec):
         cls = _POLICIES[str(spec)]
-        config = env_config if env_config is not None else EnvConfig()
-        valid = {f.name for f in fields(cls) if f.init and f.name not in ("limits", "ray_range")}
+        valid = {f.name for f in fields(cls) if f.init and f.name not in cls.ENV_FIELDS}
         unknown = set(params) - valid
         if unknown:
             raise ValueError(
                 f"unknown parameter(s) {sorted(unknown)} for policy {spec!r}; valid: {sorted(valid)}"
             )
-        extra: dict[str, Any] = {"ray_range": config.ray_range} if cls is PredictiveSampler else {}
-        if cls is PredictiveMPC:
-            extra["layout"] = _mpc_layout(params.pop("layout", None), config)
-        return cls(limits=RobotLimits.from_env_config(config), **extra, **params)
+        return cls.from_env(env_config if env_config is not None else EnvConfig(), **params)
     if params:
         raise ValueError(f"trained policy {spec} takes no parameters, got {sorted(params)}")
     path = Path(spec)
@@ -204,18 +200,6 @@ def get_policy(
     from agents.policy_files.trained import load_trained_policy
 
     return load_trained_policy(path, env_config=env_config, trust_pickle=trust_pickle)
-
-
-def _mpc_layout(layout: Any, config: EnvConfig) -> Any:
-    """The layout ``predictive-mpc`` plans on: a Layout given directly, a layout file path,
-    or (None) the env's own layout for ``config`` (as the env builds it)."""
-    from envs.sources import get_layout
-
-    if layout is None:
-        return get_layout(config.layout, config.data)
-    if isinstance(layout, str | Path):
-        return get_layout(str(layout), config.data)
-    return layout
 
 
 _TRAINED_NAMES: Final[tuple[str, ...]] = (

@@ -6,9 +6,9 @@ Spec fields (YAML or JSON mapping):
 - ``layout``: layout file, or null for the shipped THÖR-MAGNI lab layout.
 - ``recording``: recording name (required).
 - ``start_time``: episode start on the recording clock [s] (required, on the 0.4 s grid).
-- ``time_limit``: episode time limit [s] (required; the :class:`EnvConfig` name, so it is
-  refused inside ``env:``). ``duration`` is its old name, still read: giving both with
-  different values is an error.
+- ``time_limit``: episode time limit [s] (required; the :class:`EnvConfig` field, checked
+  there, so it is refused inside ``env:``). ``duration`` is its old name, still read:
+  giving both with different values is an error.
 - ``robot_start``: [x, y, heading] [m, m, rad] (required).
 - ``goal``: [x, y] [m] (required).
 - ``predictor``: predictor registry name or checkpoint path (default ``cvm``).
@@ -18,6 +18,9 @@ Spec fields (YAML or JSON mapping):
   episode also ends (truncated) when the list runs out.
 - ``seed``: integer seed (default 0).
 - ``env``: further :class:`envs.config.EnvConfig` keys (e.g. ``robot_model``, ``reward``).
+
+:func:`parse_spec` turns the env fields (``data`` … ``goal``, ``predictor`` and ``env``) into
+one :class:`EnvConfig`, :attr:`EpisodeSpec.config`: every range is checked there, once.
 """
 
 from __future__ import annotations
@@ -35,7 +38,6 @@ from envs.config import (
     is_number,
     strict_float,
     strict_int,
-    strict_numbers,
     strict_str,
 )
 from envs.rollout import action_list_actor, policy_actor, rollout
@@ -44,6 +46,7 @@ from thor_sim.plugins import check_file_params
 from thor_sim.yaml_io import YamlError, parse_json, parse_yaml, read_text
 
 REQUIRED = ("recording", "start_time", "time_limit", "robot_start", "goal")
+"""Required fields (all :class:`EnvConfig` fields: the episode's config pins them)."""
 ALIASES = {"duration": "time_limit"}
 """Old field name → its name now (both given must agree)."""
 KNOWN = (*REQUIRED, "data", "layout", "predictor", "policy", "actions", "seed", "env")
@@ -59,50 +62,39 @@ class SpecError(ValueError):
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """One scripted episode (see the module docstring for the fields)."""
+    """One scripted episode (see the module docstring for the fields).
 
-    recording: str
-    start_time: float  # [s]
-    time_limit: float  # [s]
-    robot_start: tuple[float, float, float]  # [m, m, rad]
-    goal: tuple[float, float]  # [m]
-    data: str | None = None
-    layout: str | None = None
-    predictor: str = "cvm"
+    Attributes:
+        config: the env config the spec pins (recording, start time, robot start, goal,
+            time limit, predictor, data, layout and the ``env`` keys).
+        policy, policy_params: the policy's name and parameters (None with ``actions``).
+        actions: normalised actions, one per step (None with ``policy``).
+        seed: the reset seed.
+        source: the spec file, for messages.
+    """
+
+    config: EnvConfig
     policy: str | None = None
     policy_params: dict[str, Any] = field(default_factory=dict)
     actions: tuple[tuple[float, float], ...] | None = None
     seed: int = 0
-    env: dict[str, Any] = field(default_factory=dict)
     source: str = "<spec>"
 
     def __post_init__(self) -> None:
         if (self.policy is None) == (self.actions is None):
             raise SpecError(f"{self.source}: give exactly one of 'policy' and 'actions'")
-        if not math.isfinite(self.time_limit) or self.time_limit <= 0:
-            raise SpecError(f"{self.source}: time_limit must be a positive number of seconds")
+        unpinned = [k for k in REQUIRED if getattr(self.config, k) is None]
+        if unpinned:
+            raise SpecError(f"{self.source}: the episode's config must pin {unpinned}")
+
+    @property
+    def time_limit(self) -> float:
+        """The episode's time limit [s] (its config's)."""
+        return self.config.time_limit
 
     def env_config(self) -> EnvConfig:
-        """The environment configuration this spec pins."""
-        overlap = set(self.env) & set(KNOWN)
-        if overlap:
-            raise SpecError(f"{self.source}: env: keys {sorted(overlap)} belong at the top level")
-        try:
-            return EnvConfig.from_kwargs(
-                **{
-                    **self.env,
-                    "data": self.data,
-                    "layout": self.layout,
-                    "recording": self.recording,
-                    "start_time": self.start_time,
-                    "robot_start": self.robot_start,
-                    "goal": self.goal,
-                    "time_limit": self.time_limit,
-                    "predictor": self.predictor,
-                }
-            )
-        except (TypeError, ValueError) as exc:
-            raise SpecError(f"{self.source}: env: {exc}") from None
+        """The environment configuration this spec pins (:attr:`config`)."""
+        return self.config
 
 
 def parse_spec(raw: Any, source: str = "<spec>") -> EpisodeSpec:
@@ -135,13 +127,11 @@ def _aliases_of(name: str) -> list[str]:
 
 
 def _time_limit(raw: dict[str, Any], source: str) -> float:
-    """``time_limit`` [s], or its old name ``duration``; both must agree when both are given."""
+    """``time_limit`` [s], or its old name ``duration``; both must agree when both are given
+    (the value is checked by :class:`EnvConfig`)."""
     given = {
         k: strict_float(raw[k], k) for k in ("time_limit", *_aliases_of("time_limit")) if k in raw
     }
-    for key, value in given.items():
-        if not math.isfinite(value) or value <= 0:
-            raise SpecError(f"{source}: {key} must be a positive number of seconds, got {value}")
     values = set(given.values())
     if len(values) > 1:
         raise SpecError(
@@ -196,38 +186,39 @@ def _parse_fields(raw: dict[str, Any], source: str) -> EpisodeSpec:
                 raise SpecError(f"{source}: actions[{i}] must be finite, got {list(pair)}")
             parsed.append(pair)
         actions = tuple(parsed)
-    start_time = strict_float(raw["start_time"], "start_time")
     time_limit = _time_limit(raw, source)
     seed = strict_int(raw.get("seed", 0), "seed")
     if seed < 0:
         raise SpecError(f"{source}: seed must be an integer >= 0, got {seed}")
-    if not math.isfinite(start_time):
-        raise SpecError(f"{source}: start_time must be finite")
     env = raw.get("env") or {}
     if not isinstance(env, dict):
         raise SpecError(f"{source}: env must be a mapping of EnvConfig keys")
+    not_names = [k for k in env if not isinstance(k, str)]
+    if not_names:
+        raise SpecError(f"{source}: env: keys must be EnvConfig field names, got {not_names}")
     overlap = sorted(set(env) & set(_ACCEPTED))
     if overlap:
         raise SpecError(
             f"{source}: env: keys {overlap} belong at the top level of the spec (one place "
             "per setting: the top-level value would override them)"
         )
-    return EpisodeSpec(
-        recording=strict_str(raw["recording"], "recording"),
-        start_time=start_time,
-        time_limit=time_limit,
-        robot_start=strict_numbers(  # type: ignore[arg-type]
-            raw["robot_start"], 3, "robot_start", "[x (m), y (m), heading (rad)]"
-        ),
-        goal=strict_numbers(raw["goal"], 2, "goal", "[x (m), y (m)]"),  # type: ignore[arg-type]
+    config = EnvConfig.from_kwargs(
+        **env,
         data=_optional_str(raw, "data"),
         layout=_optional_str(raw, "layout"),
+        recording=strict_str(raw["recording"], "recording"),
+        start_time=strict_float(raw["start_time"], "start_time"),
+        robot_start=raw["robot_start"],
+        goal=raw["goal"],
+        time_limit=time_limit,
         predictor=strict_str(raw.get("predictor", "cvm"), "predictor"),
+    )
+    return EpisodeSpec(
+        config=config,
         policy=policy,
         policy_params=params,
         actions=actions,
         seed=seed,
-        env=dict(env),
         source=source,
     )
 
@@ -294,10 +285,11 @@ def run_spec(
     if spec.policy is not None and policy is None:
         raise SpecError(f"{spec.source}: policy {spec.policy!r} was not resolved")
     try:
-        env = WarehouseNavEnv(config=spec.env_config(), render_mode="rgb_array" if render else None)
-        rec = find_recording(env.recordings, spec.recording)
-        start = int(round((spec.start_time - rec.times[0]) / rec.dt))
-        if 0 <= start < rec.n_steps and abs(rec.times[start] - spec.start_time) <= rec.dt / 4:
+        env = WarehouseNavEnv(config=spec.config, render_mode="rgb_array" if render else None)
+        rec = find_recording(env.recordings, str(spec.config.recording))
+        t0 = float(spec.config.start_time)  # type: ignore[arg-type] # pinned
+        start = int(round((t0 - rec.times[0]) / rec.dt))
+        if 0 <= start < rec.n_steps and abs(rec.times[start] - t0) <= rec.dt / 4:
             check_window(rec, start, env.config, refuse=True)  # the whole episode must fit
         obs, _ = env.reset(seed=spec.seed)
     except (KeyError, DataError, ValueError) as exc:

@@ -37,7 +37,7 @@ SWEEP = {
 
 def fake_episode(env_config, policy_spec, seed, episode_options=None, *, policy_params=None):
     """A pure function of its inputs; cvm + ps + seed 11 crashes."""
-    if env_config["predictor"] == "cvm" and seed == 11 and policy_spec == "predictive-sampler":
+    if env_config.predictor == "cvm" and seed == 11 and policy_spec == "predictive-sampler":
         raise RuntimeError("boom")
     return {"collision": seed % 2 == 0, "min_distance_to_human": seed / 10}
 
@@ -47,7 +47,7 @@ def calls(monkeypatch):
     made = []
 
     def spy(*args, **kwargs):
-        made.append((args[0]["predictor"], args[1], args[2]))
+        made.append((args[0].predictor, args[1], args[2]))
         return fake_episode(*args, **kwargs)
 
     monkeypatch.setattr(backends_mod, "run_episode", spy)

@@ -235,7 +235,7 @@ NO_ACTIONS = {k: v for k, v in BASE.items() if k != "actions"}
         ({"actions": [[float("nan"), 0.0]]}, r"actions\[0\] must be finite"),
         ({"actions": [[1.0]]}, r"actions\[0\] must be two numbers"),
         ({"policy": "goal-seeker"}, "exactly one of 'policy' and 'actions'"),
-        ({"duration": -1}, "duration must be a positive"),
+        ({"duration": -1}, r"duration \(-1.0 s\) and time_limit \(20.0 s\) disagree"),
         ({"speed": 3}, "unknown field"),
         ({"env": {"robot_model": "tank"}}, "robot_model must be one of"),
     ],

@@ -179,7 +179,7 @@ def fake_episode(env_config, policy_spec, seed, episode_options=None, *, policy_
         "collision": seed % 2 == 0,
         "success": seed % 2 == 1,
         "min_distance_to_human": seed / 10,
-        "ade": None if env_config["predictor"] == "none" else 0.5,
+        "ade": None if env_config.predictor == "none" else 0.5,
         "episode_return": 1.0,
     }
 

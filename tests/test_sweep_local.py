@@ -28,16 +28,16 @@ SWEEP = {
 
 def fake_episode(env_config, policy_spec, seed, episode_options=None, *, policy_params=None):
     """A pure function of its inputs; predictor cvm + seed 11 with the sampler crashes."""
-    if env_config["predictor"] == "cvm" and seed == 11 and policy_spec == "predictive-sampler":
+    if env_config.predictor == "cvm" and seed == 11 and policy_spec == "predictive-sampler":
         raise RuntimeError("boom")
     collided = (seed + len(policy_spec)) % 2 == 0
     return {
         "collision": collided,
         "min_distance_to_human": float(seed) / 10,
-        "ade": None if env_config["predictor"] == "none" else 0.5,
+        "ade": None if env_config.predictor == "none" else 0.5,
         "episode_return": 1.0,
         "min_distance_by_action": {"Walk": 1.0},
-        "env_time_limit": env_config["time_limit"],
+        "env_time_limit": env_config.time_limit,
         "discount": (policy_params or {}).get("discount"),
     }
 
@@ -47,7 +47,7 @@ def fake(monkeypatch):
     calls = []
 
     def spy(*args, **kwargs):
-        calls.append((args[0]["predictor"], args[1], args[2]))
+        calls.append((args[0].predictor, args[1], args[2]))
         return fake_episode(*args, **kwargs)
 
     monkeypatch.setattr(backends_mod, "run_episode", spy)

@@ -12,6 +12,7 @@ from agents.experiments.sweep.by_action import by_action, cell_by_label
 from agents.experiments.sweep.paired import compare, paired_comparisons
 from agents.experiments.sweep.preflight import SweepIdentity
 from agents.experiments.sweep.summary import summarise_records
+from envs.config import EnvConfig
 
 BASE = {"predictors": ["none", "oracle"], "policies": ["goal-seeker"], "n_episodes": 6}
 
@@ -218,8 +219,8 @@ def test_variants_axis_tasks_and_validation():
         ("none", "goal-seeker", 0, "fast"),
         ("none", "goal-seeker", 1, "fast"),
     ]
-    assert dict(tasks[2].env) == {"time_limit": 8.0, "max_speed": 1.5}
-    assert dict(tasks[0].env) == {"time_limit": 8.0}
+    assert tasks[2].env == EnvConfig(time_limit=8.0, max_speed=1.5, predictor="none")
+    assert tasks[0].env == EnvConfig(time_limit=8.0, predictor="none")
     assert cfg.order(("none", "goal-seeker", 1, "fast")) == (0, 0, 1, 1)
     assert cfg.order(("none", "goal-seeker", 1)) is None  # not a cell of this sweep
     plain = parse_sweep(BASE)
@@ -326,7 +327,7 @@ def test_report_writes_paired_by_action_and_n_columns(tmp_path, monkeypatch):
     def fake(env_config, policy_spec, seed, episode_options=None, *, policy_params=None):
         success = seed % 3 != 0
         return {
-            "collision": env_config["predictor"] == "none" and seed % 2 == 0,
+            "collision": env_config.predictor == "none" and seed % 2 == 0,
             "success": success,
             "time_to_goal": 5.0 if success else None,
             "prediction_by_action": {"Walk": {"ade": 0.5, "fde": 1.0, "n": 2}},

@@ -25,7 +25,7 @@ N = 100
 
 def fake_episode(env_config, policy_spec, seed, episode_options=None, *, policy_params=None):
     """``none``: a collision in every episode, never a success; ``cvm``: the opposite."""
-    hit = env_config["predictor"] == "none"
+    hit = env_config.predictor == "none"
     return {
         "collision": hit,
         "avoidable_collision": hit,

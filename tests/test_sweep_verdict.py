@@ -239,7 +239,7 @@ INCONCLUSIVE = (
 
 def fake_episode(env_config, policy_spec, seed, episode_options=None, *, policy_params=None):
     """``none`` and ``oracle``: a collision in every episode; ``cvm``: never."""
-    hit = env_config["predictor"] != "cvm"
+    hit = env_config.predictor != "cvm"
     return {"collision": hit, "success": not hit, "min_distance_to_human": 0.0 if hit else 1.0}
 
 

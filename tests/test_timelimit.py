@@ -116,7 +116,7 @@ def test_spec_duration_is_an_alias(caplog: pytest.LogCaptureFixture) -> None:
         ({"duration": 5.0}, r"duration \(5.0 s\) and time_limit \(20.0 s\) disagree"),
         ({"env": {"time_limit": 5.0}}, r"env: keys \['time_limit'\] belong at the top level"),
         ({"env": {"duration": 5.0}}, r"env: keys \['duration'\] belong at the top level"),
-        ({"time_limit": 0}, "time_limit must be a positive number"),
+        ({"time_limit": 0}, "time_limit must be a positive finite number, got 0.0"),
     ],
 )
 def test_conflicting_episode_lengths_are_refused(

@@ -180,9 +180,8 @@ def trace_task(task: EpisodeTask) -> EpisodeTrace:
     from agents.episodes import run_episode
 
     recorder = _StepRecorder()
-    env_config = {**dict(task.env), "predictor": task.predictor}
     metrics = run_episode(
-        env_config,
+        task.env,
         task.policy_spec,
         task.seed,
         policy_params=dict(task.policy_params),

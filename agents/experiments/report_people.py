@@ -29,8 +29,8 @@ def _fmt(agg: Mapping[str, Any] | None) -> str:
 
 
 def human_model_of(sweep: SweepConfig, variant: str) -> str:
-    """The ``human_model`` of a variant's cells (``replay`` unless overridden)."""
-    return str(dict(sweep.env_for(variant)).get("human_model", "replay"))
+    """The ``human_model`` of a variant's cells (their resolved env config's)."""
+    return sweep.env_for(variant).human_model
 
 
 def people_table(summary: Sequence[Mapping[str, Any]]) -> str:

@@ -299,7 +299,7 @@ def _write_gif(result: SweepResult) -> str:
     id_path.unlink(missing_ok=True)
     try:
         render_episode(
-            {**sweep.env_overrides, "predictor": g.predictor},
+            sweep.cell_env(g.predictor),
             entry.spec,
             sweep.seed + g.episode,
             path,

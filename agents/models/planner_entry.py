@@ -66,15 +66,10 @@ def reference_planner(name: str, env_config: EnvConfig, layout: Any = None) -> A
     ``env_config`` names."""
     from agents.planners.mpc.planner import PredictiveMPC
     from agents.planners.sampler.planner import PredictiveSampler
-    from agents.protocol import RobotLimits
-    from envs.sources import get_layout
 
-    limits = RobotLimits.from_env_config(env_config)
     if check_reference_planner(name) == "predictive-mpc":
-        if layout is None:
-            layout = get_layout(env_config.layout, env_config.data)
-        return PredictiveMPC(limits=limits, layout=layout)
-    return PredictiveSampler(limits=limits, ray_range=env_config.ray_range)
+        return PredictiveMPC.from_env(env_config, layout)
+    return PredictiveSampler.from_env(env_config)
 
 
 def with_reference(

@@ -14,6 +14,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.models.planner_entry import REFERENCE_ENTRY
+from agents.training.config import LR_SCHEDULES  # noqa: F401 - re-exported
 from agents.training.vec import make_vec_env
 
 TrainConfig = Any
@@ -114,11 +115,6 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
             policy_class_for(config), venv, batch_size=batch, n_epochs=config.n_epochs, **common
         )
     return A2C(policy_class_for(config), venv, **common)
-
-
-LR_SCHEDULES: Final[tuple[str, ...]] = ("constant", "linear")
-"""``constant``: Adam's step size stays ``learning_rate``; ``linear``: it falls linearly
-from ``learning_rate`` to 0 over the run (:class:`LinearSchedule`)."""
 
 
 @dataclass(frozen=True)

@@ -112,7 +112,7 @@ def _write(out: Path, task: EpisodeTask, trace: EpisodeTrace) -> dict[str, Any] 
         out.write_text(json.dumps(trace_json(trace), allow_nan=False) + "\n", encoding="utf-8")
         return None
     return render_episode(
-        {**dict(task.env), "predictor": task.predictor},
+        task.env,
         task.policy_spec,
         task.seed,
         out,

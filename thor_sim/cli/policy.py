@@ -7,15 +7,16 @@ from typing import Annotated, Any
 
 import typer
 
-from agents.policy_files.shipped import (
-    DEFAULT_ACTION_PRIOR,
-    DEFAULT_LR_SCHEDULE,
-    DEFAULT_TIMESTEPS,
-    DEFAULT_TRAIN_SEED,
-)
+from agents.training.config import TrainConfig
 from thor_sim.cli.common import print_json, user_errors
 
 app = typer.Typer(no_args_is_help=True)
+
+
+def _train_default(name: str) -> Any:
+    """The default of ``TrainConfig.<name>``: the commands that train (``policy train``,
+    ``compare-forecasts``, ``policy defaults``) take their defaults from the dataclass."""
+    return TrainConfig.__dataclass_fields__[name].default
 
 
 def _headline() -> tuple[str, ...]:
@@ -84,20 +85,29 @@ def train(
     out: Annotated[
         Path, typer.Option("--out", help="Output directory (model.zip, logs, checkpoints).")
     ],
-    algo: str = typer.Option("ppo", "--algo", help="ppo or a2c."),
-    predictor: str = typer.Option("cvm", "--predictor", help="Predictor in the loop."),
-    timesteps: int = typer.Option(
-        DEFAULT_TIMESTEPS, "--timesteps", min=1, help="Total env steps (the full budget)."
+    algo: str = typer.Option(_train_default("algo"), "--algo", help="ppo or a2c."),
+    predictor: str = typer.Option(
+        _train_default("predictor"), "--predictor", help="Predictor in the loop."
     ),
-    n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised envs (one predictor call)."),
+    timesteps: int = typer.Option(
+        _train_default("timesteps"), "--timesteps", min=1, help="Total env steps (the full budget)."
+    ),
+    n_envs: int = typer.Option(
+        _train_default("n_envs"), "--n-envs", min=1, help="Vectorised envs (one predictor call)."
+    ),
     n_workers: int = typer.Option(
-        2, "--n-workers", min=1, help="Processes stepping the envs (1 = all in-process)."
+        _train_default("n_workers"),
+        "--n-workers",
+        min=1,
+        help="Processes stepping the envs (1 = all in-process).",
     ),
     extractor: str = typer.Option(
-        "set", "--extractor", help="set (people as a set, default) or flat (SB3 MLP)."
+        _train_default("extractor"),
+        "--extractor",
+        help="set (people as a set, default) or flat (SB3 MLP).",
     ),
     seed: int = typer.Option(
-        DEFAULT_TRAIN_SEED,
+        _train_default("seed"),
         "--seed",
         min=0,
         help="Seeds torch, numpy, the actions and env i's first reset (seed + i); the "
@@ -106,23 +116,34 @@ def train(
     env: Annotated[
         list[str] | None, typer.Option("--env", help="EnvConfig override KEY=VALUE (repeat).")
     ] = None,
-    n_steps: int = typer.Option(256, "--n-steps", min=1, help="Rollout steps per env per update."),
-    n_epochs: int = typer.Option(5, "--n-epochs", min=1, help="PPO passes per update."),
-    learning_rate: float = typer.Option(3e-4, "--learning-rate", min=0.0, help="Adam step size."),
+    n_steps: int = typer.Option(
+        _train_default("n_steps"), "--n-steps", min=1, help="Rollout steps per env per update."
+    ),
+    n_epochs: int = typer.Option(
+        _train_default("n_epochs"), "--n-epochs", min=1, help="PPO passes per update."
+    ),
+    learning_rate: float = typer.Option(
+        _train_default("learning_rate"), "--learning-rate", min=0.0, help="Adam step size."
+    ),
     lr_schedule: str = typer.Option(
-        DEFAULT_LR_SCHEDULE,
+        _train_default("lr_schedule"),
         "--lr-schedule",
         help="linear: the step size falls linearly to 0 over the run; or constant.",
     ),
     checkpoint_freq: int = typer.Option(
-        50_000, "--checkpoint-freq", min=0, help="Env steps; 0 = off."
+        _train_default("checkpoint_freq"), "--checkpoint-freq", min=0, help="Env steps; 0 = off."
     ),
-    eval_freq: int = typer.Option(20_000, "--eval-freq", min=0, help="Env steps; 0 = off."),
+    eval_freq: int = typer.Option(
+        _train_default("eval_freq"), "--eval-freq", min=0, help="Env steps; 0 = off."
+    ),
     eval_episodes: int = typer.Option(
-        10, "--eval-episodes", min=1, help="Episodes of the fixed evaluation set."
+        _train_default("eval_episodes"),
+        "--eval-episodes",
+        min=1,
+        help="Episodes of the fixed evaluation set.",
     ),
     action_prior: str = typer.Option(
-        DEFAULT_ACTION_PRIOR,
+        _train_default("action_prior"),
         "--action-prior",
         help="goal: mean action = the goal-seeker's command + a learned correction "
         "(agents.models.prior_policy.GoalPriorPolicy); predictive-sampler / predictive-mpc: mean "
@@ -132,7 +153,9 @@ def train(
         "MlpPolicy.",
     ),
     log_std_init: float = typer.Option(
-        -1.0, "--log-std-init", help="Initial log std of the Gaussian actions (exploration)."
+        _train_default("log_std_init"),
+        "--log-std-init",
+        help="Initial log std of the Gaussian actions (exploration).",
     ),
     imitation_steps: int = typer.Option(
         0,
@@ -295,17 +318,22 @@ def compare_forecasts_cmd(
     ),
     timesteps: int = typer.Option(300_000, "--timesteps", min=1, help="Env steps per run."),
     seed: int = typer.Option(
-        DEFAULT_TRAIN_SEED, "--seed", min=0, help="Training seed (the same for every run)."
+        _train_default("seed"), "--seed", min=0, help="Training seed (the same for every run)."
     ),
-    n_envs: int = typer.Option(8, "--n-envs", min=1, help="Vectorised training envs per run."),
+    n_envs: int = typer.Option(
+        _train_default("n_envs"), "--n-envs", min=1, help="Vectorised training envs per run."
+    ),
     n_workers: int = typer.Option(
-        2, "--n-workers", min=1, help="Processes stepping the training envs."
+        _train_default("n_workers"),
+        "--n-workers",
+        min=1,
+        help="Processes stepping the training envs.",
     ),
     episodes: int = typer.Option(100, "--episodes", min=1, help="Evaluation episodes."),
     eval_seed: int = typer.Option(20_000, "--eval-seed", min=0, help="Episode i: eval_seed + i."),
     workers: int = typer.Option(2, "--workers", min=1, help="Parallel evaluation processes."),
     action_prior: str = typer.Option(
-        DEFAULT_ACTION_PRIOR,
+        _train_default("action_prior"),
         "--action-prior",
         help="The recipe's action prior (as policy train); with a planner prior the "
         "planner alone is evaluated with each forecast too.",
@@ -379,7 +407,10 @@ def defaults(
         None, "--timesteps", min=1, help="Override the recipe's env steps."
     ),
     n_workers: int = typer.Option(
-        2, "--n-workers", min=1, help="Processes stepping the training envs."
+        _train_default("n_workers"),
+        "--n-workers",
+        min=1,
+        help="Processes stepping the training envs.",
     ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:

@@ -92,10 +92,9 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
             recorded (a rerun runs it).
     """
     record = _task_record(task)
-    env_config = {**dict(task.env), "predictor": task.predictor}
     try:
         metrics = run_episode(
-            env_config, task.policy_spec, task.seed, policy_params=dict(task.policy_params)
+            task.env, task.policy_spec, task.seed, policy_params=dict(task.policy_params)
         )
     except BaseException as exc:  # noqa: BLE001 - a crashing episode is recorded, the sweep goes on
         # The handler's flag, not the exception's type, says whether a signal arrived

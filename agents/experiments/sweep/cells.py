@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from envs.config import EnvConfig
 from thor_sim.errors import UserError
 
 Key = tuple[str, str, int] | tuple[str, str, int, str]
@@ -71,7 +72,15 @@ class GifSpec:
 @dataclass(frozen=True)
 class EpisodeTask:
     """One episode of a sweep; :func:`agents.experiments.sweep.backends.run_task` is a pure function
-    of it."""
+    of it (frozen and picklable: it travels to pool and Ray workers as it is).
+
+    Attributes:
+        predictor: the predictor spec (the config's ``predictor``).
+        policy, policy_spec, policy_params: the policy's label, name or path, parameters.
+        episode, seed: the episode index and its reset seed.
+        env: the episode's env config (its cell's, with ``predictor``).
+        variant: the variant name (``""`` without ``variants``).
+    """
 
     predictor: str
     policy: str
@@ -79,7 +88,7 @@ class EpisodeTask:
     policy_params: tuple[tuple[str, Any], ...]
     episode: int
     seed: int
-    env: tuple[tuple[str, Any], ...]
+    env: EnvConfig
     variant: str = ""
 
     @property

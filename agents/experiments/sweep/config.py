@@ -25,6 +25,11 @@ every cell with the ``none`` predictor of its policy and variant, and with its o
 predictor and policy under ``replay``). Default: the ``none`` predictor (the first
 predictor when ``none`` is not in the sweep) with the same policy and variant.
 
+The ``env`` mapping becomes one :class:`~envs.config.EnvConfig` here (``SweepConfig.env``),
+each variant's config is that one with its overrides (``dataclasses.replace``), and every
+task carries the config of its cell with its predictor: nothing after :func:`parse_sweep`
+reads the raw mapping again.
+
 Every (predictor, policy label, episode[, variant]) key is one :class:`EpisodeTask`, a pure function
 of the key and the sweep. Tasks are generated lazily (:meth:`SweepConfig.iter_tasks`), so a
 sweep of millions of episodes costs no memory before it runs.
@@ -49,7 +54,9 @@ from agents.experiments.sweep.cells import (
     SweepError,
     _parse_reference,
 )
+from envs.config import EnvConfig
 from thor_sim.config_paths import resolve_beside
+from thor_sim.errors import is_user_error
 from thor_sim.yaml_io import YamlError, read_yaml
 
 SWEEP_KEYS: Final[frozenset[str]] = frozenset(
@@ -61,6 +68,21 @@ VARIANT_FORBIDDEN: Final[frozenset[str]] = frozenset({"predictor", "data", "layo
 """EnvConfig fields a variant may not override (the predictor is an axis; data and layout
 are shared by every cell)."""
 _NAME_RE: Final[re.Pattern[str]] = re.compile(r"[A-Za-z0-9_.+-]+")
+NO_PREDICTOR: Final[str] = "none"
+"""The predictor of :attr:`SweepConfig.env` and the variants' configs: a placeholder (the
+predictor is an axis: each task's config names its own)."""
+
+
+def env_config(overrides: Mapping[str, Any], where: str) -> EnvConfig:
+    """The :class:`EnvConfig` of a sweep's ``env`` overrides (its predictor
+    :data:`NO_PREDICTOR`); a bad key or value is a :class:`SweepError` naming ``where``."""
+    try:
+        keys = {str(k): v for k, v in overrides.items()}  # YAML keys may be numbers
+        return EnvConfig.from_kwargs(**{**keys, "predictor": NO_PREDICTOR})
+    except (ValueError, TypeError, LookupError) as exc:
+        if not is_user_error(exc, lookup_and_type=True):
+            raise
+        raise SweepError(f"{where}: {exc}") from None
 
 
 def _is_int(value: Any) -> bool:
@@ -69,18 +91,31 @@ def _is_int(value: Any) -> bool:
 
 @dataclass(frozen=True)
 class SweepConfig:
-    """A parsed sweep file (see the module docstring)."""
+    """A parsed sweep file (see the module docstring).
+
+    Attributes:
+        env: the env config every cell shares (its predictor is a placeholder,
+            :data:`NO_PREDICTOR`: each task's config names the task's predictor).
+        variants: (name, overrides as written) per variant; the variant's config is
+            :meth:`env_for` (``env`` with the overrides, checked when the sweep is made).
+    """
 
     predictors: tuple[str, ...]
     policies: tuple[PolicyEntry, ...]
     n_episodes: int
     seed: int = 0
-    env: tuple[tuple[str, Any], ...] = ()
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(predictor=NO_PREDICTOR))
     gif: GifSpec | None = None
     variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     reference: tuple[ReferenceSpec, ...] = ()
     html: bool = True
     source: str = field(default="<sweep>", compare=False)
+    _variant_envs: dict[str, EnvConfig] = field(
+        init=False, default_factory=dict, repr=False, compare=False
+    )
+    _cell_envs: dict[tuple[str, str], EnvConfig] = field(
+        init=False, default_factory=dict, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         src = self.source
@@ -101,10 +136,8 @@ class SweepConfig:
             )
         if not _is_int(self.seed) or self.seed < 0:
             raise SweepError(f"{src}: 'seed' must be an integer >= 0, got {self.seed!r}")
-        if "predictor" in dict(self.env):
-            raise SweepError(
-                f"{src}: 'env' must not set 'predictor'; list predictors under 'predictors'"
-            )
+        if not isinstance(self.env, EnvConfig):
+            raise TypeError(f"SweepConfig.env must be an EnvConfig, got {type(self.env).__name__}")
         if self.gif is not None:
             g = self.gif
             if g.predictor not in self.predictors:
@@ -145,17 +178,35 @@ class SweepConfig:
                     f"{src}: reference variant {r.variant!r} is not in 'variants' "
                     f"({sorted(names) or 'none defined'})"
                 )
+        for name, overrides in self.variants:
+            self._variant_envs[name] = self._with_overrides(overrides, f"{src}: variants.{name}")
+
+    def _with_overrides(self, overrides: tuple[tuple[str, Any], ...], where: str) -> EnvConfig:
+        """``env`` with a variant's ``overrides`` (a :class:`SweepError` naming ``where``)."""
+        try:
+            return self.env.with_overrides(**dict(overrides))
+        except (ValueError, TypeError, LookupError) as exc:
+            if not is_user_error(exc, lookup_and_type=True):
+                raise
+            raise SweepError(f"{where}: {exc}") from None
 
     @property
     def variant_names(self) -> tuple[str, ...]:
         """The variant names, or ``("",)`` for a sweep without ``variants``."""
         return tuple(name for name, _ in self.variants) or ("",)
 
-    def env_for(self, variant: str) -> tuple[tuple[str, Any], ...]:
-        """The env overrides of one variant's cells (``env`` plus the variant's own)."""
-        if not variant:
-            return self.env
-        return _freeze({**dict(self.env), **dict(dict(self.variants)[variant])})
+    def env_for(self, variant: str) -> EnvConfig:
+        """The env config of one variant's cells (``env`` with the variant's overrides;
+        ``env`` itself for ``""``); its predictor is :data:`NO_PREDICTOR`."""
+        return self._variant_envs[variant] if variant else self.env
+
+    def cell_env(self, predictor: str, variant: str = "") -> EnvConfig:
+        """The env config of a cell's episodes: its variant's with ``predictor`` (made once
+        per cell)."""
+        key = (predictor, variant)
+        if key not in self._cell_envs:
+            self._cell_envs[key] = dataclasses.replace(self.env_for(variant), predictor=predictor)
+        return self._cell_envs[key]
 
     def cells(self) -> list[Cell]:
         """Every (predictor, policy label, variant) cell in sweep order."""
@@ -202,11 +253,6 @@ class SweepConfig:
         return self._reference_cells(cell)[0]
 
     @property
-    def env_overrides(self) -> dict[str, Any]:
-        """EnvConfig keyword overrides shared by every episode."""
-        return dict(self.env)
-
-    @property
     def n_tasks(self) -> int:
         """Number of (predictor, policy, episode) tasks."""
         return len(self.predictors) * len(self.policies) * len(self.variant_names) * self.n_episodes
@@ -230,7 +276,7 @@ class SweepConfig:
             policy_params=policy.params,
             episode=episode,
             seed=self.seed + episode,
-            env=self.env_for(variant),
+            env=self.cell_env(predictor, variant),
             variant=variant,
         )
 
@@ -318,6 +364,10 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
     env = data.get("env") or {}
     if not isinstance(env, Mapping):
         raise SweepError(f"{source}: 'env' must be a mapping of EnvConfig fields")
+    if "predictor" in env:
+        raise SweepError(
+            f"{source}: 'env' must not set 'predictor'; list predictors under 'predictors'"
+        )
     labels = [p.label for p in policies]
     first_pred = predictors[0] if predictors else ""
     first_pol = labels[0] if labels else ""
@@ -356,17 +406,18 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
     html = data.get("html", True)
     if not isinstance(html, bool):
         raise SweepError(f"{source}: 'html' must be true or false, got {html!r}")
+    reference = _parse_reference(
+        data.get("reference"), predictors, labels, list(variants_raw), source
+    )
     return SweepConfig(
         predictors=tuple(predictors),
         policies=tuple(policies),
         n_episodes=data["n_episodes"],
         seed=data.get("seed", 0),
-        env=_freeze(env),
+        env=env_config(env, f"{source}: env"),
         gif=gif,
         variants=tuple(variants),
-        reference=_parse_reference(
-            data.get("reference"), predictors, labels, list(variants_raw), source
-        ),
+        reference=reference,
         html=html,
         source=source,
     )

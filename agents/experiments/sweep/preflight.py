@@ -1,6 +1,7 @@
 """Preflight: resolve everything a sweep names before any episode runs.
 
-:func:`preflight` resolves the env config, data and layout, every predictor, policy and
+:func:`preflight` takes the sweep's env configs as :func:`~agents.experiments.sweep.config.parse_sweep`
+made them (checked there), resolves their data and layout, every predictor, policy and
 policy parameter, builds an env per predictor, resets it once and lets every policy act on
 the first observation. Any problem raises :class:`~agents.experiments.sweep.config.SweepError` naming
 the sweep key (``predictors[1] 'cvmm': ...``). On success it returns the
@@ -28,6 +29,7 @@ from agents.experiments.sweep.identity import (
     source_sha256,
     tree_sha256,
 )
+from envs.config import EnvConfig
 from thor_sim.errors import (
     UserError,
     describe_exit,
@@ -164,7 +166,7 @@ def _policy_files(entry: PolicyEntry) -> list[Path]:
     return [p for p in (path, meta) if p.is_file()]
 
 
-def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, Any]]:
+def _data_description(config: EnvConfig, src: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """(data, layout) descriptions: path and content SHA-256."""
     from envs.sources import layout_file, layout_source
     from thor_sim.world.layout import layout_path
@@ -194,7 +196,7 @@ def _data_description(config: Any, src: str) -> tuple[dict[str, Any], dict[str, 
     return data, lay
 
 
-def _load_scene(config: Any, src: str) -> None:
+def _load_scene(config: EnvConfig, src: str) -> None:
     """Load and check the recordings and the layout before any predictor or policy uses
     them (all cached), so that their errors are blamed on ``env.data`` / ``env.layout``
     (not on the first predictor or policy that happens to read them)."""
@@ -216,7 +218,7 @@ def _load_scene(config: Any, src: str) -> None:
         ) from None
 
 
-def _data_has_action_labels(config: Any, src: str) -> bool:
+def _data_has_action_labels(config: EnvConfig, src: str) -> bool:
     """Whether the sweep's recordings carry any action label (loads them, cached)."""
     from envs.sources import get_recordings, has_action_labels
 
@@ -226,7 +228,7 @@ def _data_has_action_labels(config: Any, src: str) -> bool:
         raise _refused(f"{src}: env.data {config.data!r}", exc) from None
 
 
-def _probe(predictor: Any, config: Any, sweep: SweepConfig, where: str) -> None:
+def _probe(predictor: Any, config: EnvConfig, sweep: SweepConfig, where: str) -> None:
     """Run ``predictor`` once on a probe batch of the sweep's data and check its forecast
     (:func:`envs.forecast_probe.probe_predictor`); log its per-call time and the projected
     predictor time of the sweep (a warning above ``SLOW_CALL_SECONDS`` per call)."""
@@ -268,13 +270,9 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
     """Resolve and try everything the sweep names; raises :class:`SweepError` on the
     first problem (naming the sweep key), else returns the sweep's identity."""
     from agents.episodes import _cached_predictor, check_policy_output, make_env, resolve_policy
-    from envs.config import EnvConfig
 
     src = sweep.source
-    try:
-        config = EnvConfig.from_kwargs(**sweep.env_overrides, predictor="none")
-    except _CAUGHT as exc:
-        raise _refused(f"{src}: env", exc) from None
+    config = sweep.env  # checked when the sweep was made (its predictor a placeholder)
     env_desc = config.to_dict()
     env_desc.pop("predictor", None)
     data_desc, layout_desc = _data_description(config, src)
@@ -293,11 +291,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
 
     variants: dict[str, str] = {}
     for name, _ in sweep.variants:
-        try:
-            vconfig = EnvConfig.from_kwargs(**dict(sweep.env_for(name)), predictor="none")
-        except _CAUGHT as exc:
-            raise _refused(f"{src}: variants.{name}", exc) from None
-        vdesc = vconfig.to_dict()
+        vdesc = sweep.env_for(name).to_dict()
         vdesc.pop("predictor", None)
         variants[name] = digest(vdesc)
         descriptions["env"][variants[name]] = vdesc
@@ -346,7 +340,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
     for i, spec in enumerate(sweep.predictors):
         where = f"{src}: env with predictors[{i}] {spec!r} (reset seed {sweep.seed})"
         try:
-            env = make_env({**sweep.env_overrides, "predictor": spec})
+            env = make_env(sweep.cell_env(spec))
         except _CAUGHT as exc:
             raise _refused(where, exc) from None
         try:
@@ -369,7 +363,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
     for name, _ in sweep.variants:
         where = f"{src}: env of variants.{name} (reset seed {sweep.seed})"
         try:
-            env = make_env({**dict(sweep.env_for(name)), "predictor": sweep.predictors[0]})
+            env = make_env(sweep.cell_env(sweep.predictors[0], name))
         except _CAUGHT as exc:
             raise _refused(where, exc) from None
         try:

@@ -12,6 +12,7 @@ digest moved since the sweep ran.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from collections.abc import Iterable, Mapping
@@ -20,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.experiments.sweep.cells import Cell, EpisodeTask, Key, PolicyEntry, SweepError
-from agents.experiments.sweep.config import SweepConfig, _freeze
+from agents.experiments.sweep.config import NO_PREDICTOR, SweepConfig, _freeze, env_config
 from agents.experiments.sweep.identity import COMPONENTS, SHARED, describe_differences
 from agents.experiments.sweep.store import EPISODES_FILE, MANIFEST_FILE, iter_records, record_key
 
@@ -159,6 +160,7 @@ def task_of(run: RunDir, record: Mapping[str, Any]) -> EpisodeTask:
     env.pop("predictor", None)
     pol = _description(run, record, "policy")
     fp = record["fingerprint"]
+    config = env_config(env, f"{run.out / MANIFEST_FILE}: env {fp['env']!r}")
     return EpisodeTask(
         predictor=str(record["predictor"]),
         policy=str(record["policy"]),
@@ -166,7 +168,7 @@ def task_of(run: RunDir, record: Mapping[str, Any]) -> EpisodeTask:
         policy_params=_freeze(dict(pol.get("params") or {})),
         episode=int(record["episode"]),
         seed=int(fp["seed"]),
-        env=_freeze(env),
+        env=dataclasses.replace(config, predictor=str(record["predictor"])),
         variant=str(record.get("variant") or ""),
     )
 
@@ -203,7 +205,7 @@ def check_unchanged(run: RunDir, records: Iterable[Mapping[str, Any]]) -> None:
             policies=tuple(entries.values()),
             n_episodes=1,
             seed=first.seed,
-            env=first.env,
+            env=dataclasses.replace(first.env, predictor=NO_PREDICTOR),
             gif=None,
             source=str(run.out / MANIFEST_FILE),
         )

@@ -50,7 +50,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -61,6 +62,7 @@ from agents.planners.mpc.kernels import guide as guide_command
 from agents.planners.mpc.memory import TrackMemory
 from agents.planners.mpc.records import DecisionInputs
 from agents.protocol import RobotLimits, check_non_negative, check_positive
+from envs.config import EnvConfig
 from thor_sim import limits
 from thor_sim.world.fields import PlanningFields, planning_fields
 from thor_sim.world.layout import Layout
@@ -153,6 +155,22 @@ class PredictiveMPC:
     _state: _State = field(init=False, repr=False)
     _smoother: np.ndarray = field(init=False, repr=False)
     _cost: SequenceCost = field(init=False, repr=False)
+    ENV_FIELDS: ClassVar[frozenset[str]] = frozenset({"limits"})
+    """Fields :meth:`from_env` takes from the env config (not policy parameters)."""
+
+    @classmethod
+    def from_env(
+        cls, config: EnvConfig, layout: Layout | str | Path | None = None, **params: Any
+    ) -> PredictiveMPC:
+        """The MPC for the env ``config``: its robot limits, and ``layout`` (a Layout, a
+        layout file, or None: the env's own layout for ``config``, as the env builds it)."""
+        from envs.sources import get_layout
+
+        if layout is None:
+            layout = get_layout(config.layout, config.data)
+        elif isinstance(layout, str | Path):
+            layout = get_layout(str(layout), config.data)
+        return cls(limits=RobotLimits.from_env_config(config), layout=layout, **params)
 
     def __post_init__(self) -> None:
         if not isinstance(self.layout, Layout):

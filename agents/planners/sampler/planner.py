@@ -22,6 +22,7 @@ from agents.protocol import (
     check_positive,
     is_batched,
 )
+from envs.config import EnvConfig
 from envs.dynamics import unicycle_targets
 from envs.observation import PER_PERSON_SHAPES
 from envs.robot import PREDICTION_LENGTH, holonomic_rollout, unicycle_rollout
@@ -110,6 +111,8 @@ class PredictiveSampler(ScriptedPolicy):
 
     reads: ClassVar[tuple[str, ...]] = DECISION_ENTRIES
     """The observation entries it decides from (a batching caller stacks only these)."""
+    ENV_FIELDS: ClassVar[frozenset[str]] = frozenset({"limits", "ray_range"})
+    """Fields :meth:`from_env` takes from the env config (not policy parameters)."""
     limits: RobotLimits = field(default_factory=RobotLimits)
     speed_levels: tuple[float, ...] = (-0.5, 0.0, 0.25, 0.5, 0.75, 1.0)
     turn_levels: tuple[float, ...] = (-1.0, -0.6, -0.3, -0.1, 0.0, 0.1, 0.3, 0.6, 1.0)
@@ -130,6 +133,12 @@ class PredictiveSampler(ScriptedPolicy):
     _collision_pow: np.ndarray = field(init=False, repr=False, compare=False)  # κ^t (T,)
     # the grid's unicycle commands: speed (C,) [m/s], turn rate (C,) [rad/s]
     _grid_commands: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+
+    @classmethod
+    def from_env(cls, config: EnvConfig, **params: Any) -> PredictiveSampler:
+        """The sampler for the env ``config``: its robot limits and ray range."""
+        limits = RobotLimits.from_env_config(config)
+        return cls(limits=limits, ray_range=config.ray_range, **params)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
