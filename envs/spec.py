@@ -132,7 +132,7 @@ def _time_limit(raw: dict[str, Any], source: str) -> float:
     given = {
         k: strict_float(raw[k], k) for k in ("time_limit", *_aliases_of("time_limit")) if k in raw
     }
-    values = set(given.values())
+    values = {repr(v): v for v in given.values()}  # by repr: NaN agrees with NaN
     if len(values) > 1:
         raise SpecError(
             f"{source}: duration ({given['duration']} s) and time_limit "
@@ -141,7 +141,7 @@ def _time_limit(raw: dict[str, Any], source: str) -> float:
         )
     if "time_limit" not in given:
         logger.warning("%s: 'duration' is the old name of 'time_limit'; rename it", source)
-    return values.pop()
+    return next(iter(values.values()))
 
 
 def _optional_str(raw: dict[str, Any], key: str) -> str | None:

@@ -163,6 +163,10 @@ def test_an_episode_spec_pins_one_config() -> None:
         ({"env": {"robot_model": "tank"}}, "e.yaml: robot_model must be one of"),
         ({"env": {1: 2}}, "e.yaml: env: keys must be EnvConfig field names, got [1]"),
         ({"start_time": float("inf")}, "e.yaml: start_time must be finite, got inf"),
+        (
+            {"time_limit": float("nan"), "duration": float("nan")},
+            "e.yaml: time_limit must be a positive finite number, got nan",
+        ),
     ],
 )
 def test_a_bad_spec_config_is_refused_once_when_parsed(change, message) -> None:
