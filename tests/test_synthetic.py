@@ -245,8 +245,10 @@ def test_cli_generate_json_and_errors(tmp_path: Path) -> None:
 def test_default_data_dir_caches(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(builtin.CACHE_ENV, str(tmp_path))
     monkeypatch.setitem(PRESETS, "sc23", replace(PRESETS["sc23"], default_runs=1))
-    # sets of three older generators, used 30, 20 and 10 s ago: the oldest is pruned
-    for age, name in ((30, "a"), (20, "b"), (10, "c")):
+    # sets of four older generators: the two least recently used are beyond the three kept,
+    # and only the one unused for longer than IN_USE_SECONDS is removed
+    day = builtin.IN_USE_SECONDS
+    for age, name in ((day + 30, "a"), (day - 60, "d"), (20, "b"), (10, "c")):
         old = tmp_path / f"sc23-seed0-{name * 16}"
         old.mkdir()
         os.utime(old, (time.time() - age, time.time() - age))
@@ -257,7 +259,7 @@ def test_default_data_dir_caches(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     assert (first / "merged_data.csv").stat().st_mtime_ns == stamp
     assert builtin.KEEP_DATA_SETS == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(  # no partial directories
-        [first.name, "sc23-seed0-" + "b" * 16, "sc23-seed0-" + "c" * 16]
+        [first.name, *("sc23-seed0-" + n * 16 for n in "bcd")]
     )
     assert len(builtin.cache_key()) == 16
     assert builtin.cache_key(seed=1) != builtin.cache_key()

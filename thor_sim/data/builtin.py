@@ -21,6 +21,7 @@ import logging
 import os
 import shutil
 import tempfile
+import time
 from importlib import resources
 from pathlib import Path
 from typing import Final
@@ -134,6 +135,10 @@ KEEP_DATA_SETS = 3
 used ones, so checkouts of different versions sharing a cache do not regenerate each
 other's data on every switch."""
 
+IN_USE_SECONDS = 86_400.0
+"""A set used within this time [s] is never removed, however many versions share the cache:
+another checkout's run may still be reading it (its workers load recordings lazily)."""
+
 
 def _touch(directory: Path) -> None:
     """Mark ``directory`` as used now (its mtime orders :func:`_prune`)."""
@@ -142,12 +147,16 @@ def _touch(directory: Path) -> None:
 
 
 def _prune(root: Path, *, keep: Path) -> None:
-    """Remove all but the :data:`KEEP_DATA_SETS` most recently used built-in sets."""
+    """Remove the built-in sets beyond the :data:`KEEP_DATA_SETS` most recently used ones
+    that nobody used within :data:`IN_USE_SECONDS`."""
     others = [
         p for p in root.glob(f"{DEFAULT_SCENARIO}-seed{DEFAULT_SEED}-*") if p.is_dir() and p != keep
     ]
     others.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+    now = time.time()
     for stale in others[KEEP_DATA_SETS - 1 :]:
+        if now - stale.stat().st_mtime < IN_USE_SECONDS:
+            continue
         logger.info("removing least recently used built-in data set %s", stale)
         shutil.rmtree(stale, ignore_errors=True)
 
