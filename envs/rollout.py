@@ -1,7 +1,7 @@
 """The one episode loop: reset, then act and step until the episode ends.
 
 Every caller that runs episodes uses :func:`rollout`: episode specs (:mod:`envs.spec`),
-policy evaluation and rendering (:mod:`agents.evaluation`) and the speed benchmark
+policy evaluation and rendering (:mod:`agents.episodes`) and the speed benchmark
 (:mod:`envs.benchmark`). Hooks see every rendered frame (``on_frame``) and every step's
 outcome (``on_step``, e.g. to count or time steps); neither changes the episode.
 """
@@ -35,7 +35,7 @@ class Env(Protocol):
 
 @runtime_checkable
 class PredictingPolicy(Protocol):
-    """SB3's ``predict`` protocol (every policy of :mod:`agents.policies`; that package's
+    """SB3's ``predict`` protocol (every policy of :mod:`agents.registry`; that package's
     ``Policy`` is this protocol)."""
 
     def predict(

@@ -4,6 +4,8 @@ rule, on hand-built scenes with hand-computed values."""
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,6 +130,22 @@ def test_each_constant_exists_once() -> None:
     assert HUMAN_MODELS == ("replay", "reactive")
     assert envs.config.HUMAN_MODELS is HUMAN_MODELS
     assert envs.reward.PERSONAL_DISTANCE is PERSONAL_DISTANCE
+    # and nowhere in the source is one of them defined a second time
+    root = Path(__file__).resolve().parents[1]
+    defined = {
+        name: sorted(
+            str(path.relative_to(root))
+            for package in ("thor_sim", "predictors", "envs", "agents")
+            for path in (root / package).rglob("*.py")
+            if re.search(rf"^{name}\b[^=]*=", path.read_text(encoding="utf-8"), re.MULTILINE)
+        )
+        for name in ("HUMAN_MODELS", "ROBOT_MODELS", "PERSONAL_DISTANCE")
+    }
+    assert {name: len(files) for name, files in defined.items()} == {
+        "HUMAN_MODELS": 1,
+        "ROBOT_MODELS": 1,
+        "PERSONAL_DISTANCE": 1,
+    }, defined
 
 
 def test_lerp_is_the_interpolation_of_the_index_and_the_replay() -> None:

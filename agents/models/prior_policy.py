@@ -31,7 +31,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 from torch.nn import functional as F
 
-from envs.config import EnvConfig
+from envs.config import ROBOT_MODELS, EnvConfig
 from envs.observation import ObservationSchema
 
 GOAL_TURN_GAIN: Final[float] = 2.0  # [1/s] the goal-seeker's turn gain
@@ -71,7 +71,6 @@ PRIOR_KEYS: Final[tuple[str, ...]] = (
     "turn_scale",
     "slowdown_distance",
 )
-ROBOT_MODELS: Final[tuple[str, ...]] = ("unicycle", "holonomic")
 
 
 def check_keys_and_index(
