@@ -208,3 +208,19 @@ def test_no_line_packing() -> None:
         and (n := path.read_text(encoding="utf-8").count("# fmt: " + "skip"))
     }
     assert sum(skips.values()) <= MAX_FMT_SKIP, skips
+
+
+def test_every_module_has_its_line_in_the_architecture_page() -> None:
+    """docs/architecture.md names every source module (by its path inside its package)."""
+    doc = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    missing = [
+        str(path.relative_to(ROOT))
+        for module, path in sorted(_modules().items())
+        if path.name != "__init__.py"
+        and module not in AGENTS_SHIMS
+        and path.relative_to(ROOT / module.split(".")[0]).as_posix() not in doc
+        and f"`{path.name}`" not in doc
+        and f", {path.name}" not in doc
+        and f"{path.name}`" not in doc
+    ]
+    assert missing == []
