@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.experiments.forecast_compare import CompareConfig, _report, comparison_markdown
+from agents.experiments.forecast_compare import CompareConfig
+from agents.experiments.forecast_compare_report import seed_markdown, seed_report
 from agents.training.train import TrainConfig
 
 
@@ -40,8 +41,7 @@ def test_later_forecasts_are_also_compared_with_the_second(tmp_path):
         "predictive-mpc[cvm]": [True, False, False, False],
         "predictive-mpc[oracle]": [True, False, False, False],
     }
-    cells = {label: ("x", "y") for label in collided}
-    report = _report(config, cells, {k: _records(v) for k, v in collided.items()}, {})
+    report = seed_report(config, {k: _records(v) for k, v in collided.items()})
     rows = {(r["cell"], r["reference"]): r for r in report["paired"] if r["metric"] == "collision"}
     assert list(rows) == [
         ("ppo[cvm]", "ppo[none]"),
@@ -66,7 +66,7 @@ def test_later_forecasts_are_also_compared_with_the_second(tmp_path):
     tested = [r for r in report["paired"] if r["p_value"] is not None]
     assert len(tested) == 20
     assert all(r["p_holm"] == 1.0 for r in tested)
-    assert "| Holm |" in comparison_markdown(report)
+    assert "| Holm |" in "\n".join(seed_markdown(report))
 
 
 def _none_vs_cvm(tmp_path, none: list[bool], cvm: list[bool]) -> dict:
@@ -78,8 +78,7 @@ def _none_vs_cvm(tmp_path, none: list[bool], cvm: list[bool]) -> dict:
         eval_episodes=len(none),
         baselines=(),
     )
-    cells = {"ppo[none]": ("x", "y"), "ppo[cvm]": ("x", "y")}
-    return _report(config, cells, {"ppo[none]": _records(none), "ppo[cvm]": _records(cvm)}, {})
+    return seed_report(config, {"ppo[none]": _records(none), "ppo[cvm]": _records(cvm)})
 
 
 def test_two_forecasts_have_no_second_reference(tmp_path):
@@ -96,4 +95,4 @@ def test_holm_adjusts_over_the_reports_tests(tmp_path):
     for row in tested.values():
         assert row["p_value"] == pytest.approx(2.0**-11)
         assert row["p_holm"] == pytest.approx(2.0**-10)
-    assert "| 0.000488 | 0.000977 |" in comparison_markdown(report)
+    assert "| 0.000488 | 0.000977 |" in "\n".join(seed_markdown(report))

@@ -76,3 +76,16 @@ def test_seed_summary_t_interval_below_five_seeds_iqm_from_five():
     assert five.iqm_low is not None and five.iqm_low <= five.iqm <= five.iqm_high
     one = seed_summary([0.4])
     assert (one.mean, one.t_low, one.t_high) == (0.4, None, None)
+
+
+def test_welch_interval_by_hand():
+    """x = 1, 2, 3 and y = 2, 4, 6: difference −2, se² = 1/3 + 4/3, Welch's df = 50/17."""
+    from scipy import stats
+
+    from thor_sim.metrics.seeds import welch_interval
+
+    low, high = welch_interval([1, 2, 3], [2, 4, 6])
+    half = stats.t.ppf(0.975, 50 / 17) * math.sqrt(5 / 3)
+    assert (low, high) == (pytest.approx(-2 - half), pytest.approx(-2 + half))
+    assert welch_interval([0.2, 0.2], [0.1, 0.1]) == (pytest.approx(0.1), pytest.approx(0.1))
+    assert welch_interval([0.2], [0.1, 0.3]) is None

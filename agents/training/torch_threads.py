@@ -67,3 +67,17 @@ def warn_if_slow_torch_threads() -> bool:
         RECOMMENDED_TORCH_THREADS,
     )
     return True
+
+
+def pin_torch_threads(threads: int) -> int:
+    """``torch.set_num_threads(threads)`` whatever the process's environment says (a Ray
+    task's ``OMP_NUM_THREADS`` is its declared CPUs, a local run's is the user's); returns
+    the previous number. Training jobs call it first, so a job's threads never depend on
+    where it runs."""
+    import torch
+
+    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+        raise ValueError(f"threads must be a positive integer, got {threads!r}")
+    previous = int(torch.get_num_threads())
+    torch.set_num_threads(threads)
+    return previous

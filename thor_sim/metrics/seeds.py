@@ -168,3 +168,23 @@ def seed_summary(
         return summary
     iqm_low, iqm_high = stratified_bootstrap_ci(array)
     return replace(summary, iqm=iqm(array), iqm_low=iqm_low, iqm_high=iqm_high)
+
+
+def welch_interval(
+    x: Sequence[float] | np.ndarray,
+    y: Sequence[float] | np.ndarray,
+    *,
+    confidence: float = CONFIDENCE,
+) -> tuple[float, float] | None:
+    """Welch's t interval of mean(x) − mean(y) (unequal variances; None when either has
+    fewer than 2 values). With no spread in either sample it is the difference itself."""
+    a, b = _scores(x, "x")[:, 0], _scores(y, "y")[:, 0]
+    if len(a) < 2 or len(b) < 2:
+        return None
+    diff = float(a.mean() - b.mean())
+    va, vb = float(a.var(ddof=1)) / len(a), float(b.var(ddof=1)) / len(b)
+    if va + vb == 0.0:
+        return diff, diff
+    df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+    half = float(stats.t.ppf(0.5 + confidence / 2.0, df)) * float(np.sqrt(va + vb))
+    return diff - half, diff + half
