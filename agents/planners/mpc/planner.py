@@ -67,7 +67,7 @@ from thor_sim import limits
 from thor_sim.world.fields import PlanningFields, planning_fields
 from thor_sim.world.layout import Layout
 
-_COST_PARAMETERS = (
+_WEIGHTS = (
     "w_goal",
     "w_static",
     "w_people",
@@ -75,6 +75,9 @@ _COST_PARAMETERS = (
     "w_turn",
     "w_reverse",
     "w_smooth",
+)
+_COST_PARAMETERS = (
+    *_WEIGHTS,
     "static_margin",
     "static_contact",
     "people_margin",
@@ -210,13 +213,7 @@ class PredictiveMPC:
                 "noise_speed",
                 "noise_turn",
                 "noise_smoothing",
-                "w_goal",
-                "w_static",
-                "w_people",
-                "w_collision",
-                "w_turn",
-                "w_reverse",
-                "w_smooth",
+                *_WEIGHTS,
                 "people_inflation",
                 "people_growth",
             ),
