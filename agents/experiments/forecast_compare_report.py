@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import asdict, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 
@@ -31,9 +31,6 @@ from thor_sim.metrics.seeds import (
     welch_interval,
 )
 
-if TYPE_CHECKING:
-    from agents.experiments.forecast_compare import CompareConfig
-
 TABLE_METRICS: Final[tuple[str, ...]] = (
     "collision",
     "success",
@@ -45,6 +42,8 @@ SEED_METRICS: Final[dict[str, bool]] = {"collision": False, "success": True}
 """Rates summarised over training seeds → whether higher is better."""
 
 Records = dict[int, dict[str, Any]]
+"""One cell's records: episode index → record. ``config`` arguments below are a
+:class:`agents.experiments.forecast_compare.CompareConfig` (which imports this module)."""
 
 
 def _mean(records: Records, metric: str) -> float | None:
@@ -53,7 +52,7 @@ def _mean(records: Records, metric: str) -> float | None:
     return sum(values) / len(values) if values else None
 
 
-def seed_pairs(config: CompareConfig, labels: list[str]) -> list[tuple[str, str]]:
+def seed_pairs(config: Any, labels: list[str]) -> list[tuple[str, str]]:
     """(cell, reference) pairs of one seed's table: every cell against ``ppo[first]``,
     each learned policy against its planner prior, later forecasts against the second."""
     first = f"ppo[{config.forecasts[0]}]"
@@ -68,7 +67,7 @@ def seed_pairs(config: CompareConfig, labels: list[str]) -> list[tuple[str, str]
     return pairs
 
 
-def seed_report(config: CompareConfig, records: Mapping[str, Records]) -> dict[str, Any]:
+def seed_report(config: Any, records: Mapping[str, Records]) -> dict[str, Any]:
     """One training seed's table: per-cell means and the episode-level paired tests
     (Holm over every McNemar test of the table). ``records``: cell label → episode
     index → record."""
@@ -116,9 +115,7 @@ def _difference(
     return row
 
 
-def aggregate_report(
-    config: CompareConfig, per_seed: Mapping[int, Mapping[str, Any]]
-) -> dict[str, Any]:
+def aggregate_report(config: Any, per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
     """Per-seed rates, their summaries, and the differences over seeds (see the module)."""
     seeds = list(per_seed)
     labels = list(next(iter(per_seed.values()))["means"])
@@ -155,7 +152,7 @@ def aggregate_report(
 
 
 def build_report(
-    config: CompareConfig,
+    config: Any,
     per_seed_records: Mapping[int, Mapping[str, Records]],
     training: dict[str, dict[str, Any]],
 ) -> dict[str, Any]:

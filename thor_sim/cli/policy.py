@@ -7,16 +7,11 @@ from typing import Annotated, Any
 
 import typer
 
-from agents.training.config import TrainConfig
 from thor_sim.cli.common import print_json, user_errors
+from thor_sim.cli.policy_seeds import compare_forecasts_cmd
+from thor_sim.cli.policy_seeds import train_default as _train_default
 
 app = typer.Typer(no_args_is_help=True)
-
-
-def _train_default(name: str) -> Any:
-    """The default of ``TrainConfig.<name>``: the commands that train (``policy train``,
-    ``compare-forecasts``, ``policy defaults``) take their defaults from the dataclass."""
-    return TrainConfig.__dataclass_fields__[name].default
 
 
 def _headline() -> tuple[str, ...]:
@@ -173,6 +168,27 @@ def train(
             "ImitationConfig: expert, demo_envs, demo_seed, epochs, log_std, ...).",
         ),
     ] = None,
+    train_seeds: int | None = typer.Option(
+        None,
+        "--train-seeds",
+        min=1,
+        help="Train seeds SEED, SEED+1, ... (N runs), one model per seed in DIR/seed-<s>/.",
+    ),
+    seeds: str | None = typer.Option(
+        None,
+        "--seeds",
+        help="Comma-separated training seeds (e.g. 1000,1001,1002): one model per seed in "
+        "DIR/seed-<s>/, each loadable by path, and DIR/curves.png over the seeds.",
+    ),
+    backend: str = typer.Option(
+        "local",
+        "--backend",
+        help="With several seeds: local (one after another here) or ray (as Ray tasks, "
+        "identical results).",
+    ),
+    ray_address: str | None = typer.Option(
+        None, "--ray-address", help="Ray cluster address (default: RAY_ADDRESS, else a local Ray)."
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a policy with stable-baselines3; DIR/model.zip then loads by path as a policy."""
@@ -201,6 +217,16 @@ def train(
             action_prior=action_prior,
             log_std_init=log_std_init,
         )
+        if seeds is not None or train_seeds is not None:
+            from thor_sim.cli.policy_seeds import train_seeds_cmd
+
+            train_seeds_cmd(config, train_seeds, seeds, backend, ray_address, json_out=json_out)
+            return
+        from agents.experiments.training_jobs import check_backend
+
+        check_backend(backend, ray_address)
+        if backend != "local":
+            raise ValueError("--backend ray trains several seeds: give --seeds or --train-seeds")
         # setup, rollouts, updates, evaluation: bars with the ETA and rolling return,
         # success and collision rate on stderr (agents.training.progress)
         with reporting(None if json_out else RichProgress()):
@@ -308,89 +334,7 @@ def evaluate_policy(
     Console().print(table)
 
 
-@app.command("compare-forecasts")
-def compare_forecasts_cmd(
-    out: Annotated[Path, typer.Option("--out", help="Output directory (one run per forecast).")],
-    forecasts: str = typer.Option(
-        "none,cvm,tf-agent-action,oracle",
-        "--forecasts",
-        help="Comma-separated predictors in the observation; the first is the reference.",
-    ),
-    timesteps: int = typer.Option(300_000, "--timesteps", min=1, help="Env steps per run."),
-    seed: int = typer.Option(
-        _train_default("seed"), "--seed", min=0, help="Training seed (the same for every run)."
-    ),
-    n_envs: int = typer.Option(
-        _train_default("n_envs"), "--n-envs", min=1, help="Vectorised training envs per run."
-    ),
-    n_workers: int = typer.Option(
-        _train_default("n_workers"),
-        "--n-workers",
-        min=1,
-        help="Processes stepping the training envs.",
-    ),
-    episodes: int = typer.Option(100, "--episodes", min=1, help="Evaluation episodes."),
-    eval_seed: int = typer.Option(20_000, "--eval-seed", min=0, help="Episode i: eval_seed + i."),
-    workers: int = typer.Option(2, "--workers", min=1, help="Parallel evaluation processes."),
-    action_prior: str = typer.Option(
-        _train_default("action_prior"),
-        "--action-prior",
-        help="The recipe's action prior (as policy train); with a planner prior the "
-        "planner alone is evaluated with each forecast too.",
-    ),
-    lr_schedule: str = typer.Option(
-        "constant",
-        "--lr-schedule",
-        help="constant (the 300k-step setting) or linear (the full budget's).",
-    ),
-    json_out: bool = typer.Option(False, "--json", help="Print the report as JSON."),
-) -> None:
-    """Train the default recipe once per forecast source and compare them pair by pair."""
-    from agents.experiments.forecast_compare import (
-        CompareConfig,
-        compare_forecasts,
-        comparison_markdown,
-        parse_forecasts,
-    )
-    from agents.training.train import TrainConfig
-    from thor_sim.progress import RichProgress, reporting
-
-    with user_errors(ValueError):
-        names = parse_forecasts(forecasts)
-        from predictors import available_predictors
-
-        unknown = [n for n in names if n not in available_predictors() and not Path(n).exists()]
-        if unknown:
-            raise ValueError(
-                f"--forecasts: unknown predictor(s) {unknown}; expected names among "
-                f"{available_predictors()} or checkpoint paths"
-            )
-        config = CompareConfig(
-            out=out,
-            forecasts=names,
-            train=TrainConfig(
-                out=out,
-                timesteps=timesteps,
-                seed=seed,
-                n_envs=n_envs,
-                n_workers=min(n_workers, n_envs),
-                eval_freq=0,
-                checkpoint_freq=0,
-                action_prior=action_prior,
-                lr_schedule=lr_schedule,
-            ),
-            eval_episodes=episodes,
-            eval_seed=eval_seed,
-            workers=workers,
-        )
-        with reporting(None if json_out else RichProgress()):  # training and evaluation bars
-            report = compare_forecasts(
-                config, on_event=None if json_out else lambda m: typer.echo(m, err=True)
-            )
-    if json_out:
-        print_json(report)
-        return
-    typer.echo(comparison_markdown(report))
+app.command("compare-forecasts")(compare_forecasts_cmd)
 
 
 @app.command("defaults")
