@@ -1,12 +1,10 @@
-"""A stable-baselines3 VecEnv that forecasts for all its envs in ONE predictor call per step.
+"""The stable-baselines3 VecEnv of training: a thin adapter over the batched core.
 
-``WarehouseNavEnv.step`` is split into three public phases (``advance``,
-``forecast_inputs``, ``finish_step``). :class:`BatchedForecastVecEnv` runs phase 1 in every
-env, concatenates their observed batches into one :class:`~predictors.protocol.ObservedBatch`,
-calls the (shared) predictor once, splits the :class:`~predictors.protocol.Forecast` back, and
-runs phase 3 in every env, which checks its slice of the forecast against the predictor's
-contract (:class:`envs.forecast_inputs.ForecastGuard`). Observation wrappers (e.g. ``FlattenObservation``) are applied
-on top of the inner env's observation, outermost last.
+:class:`BatchedForecastVecEnv` steps its envs with :class:`envs.vector.BatchedCore` (one
+predictor call for all envs per step, each env's slice checked against the predictor's
+contract) and adds SB3's conventions: same-step auto-reset, ``terminal_observation``,
+``TimeLimit.truncated``, seeds ``s + i``. Observation wrappers (e.g. ``FlattenObservation``,
+the ``reference`` entry) are applied on top of the inner env's observation, outermost last.
 """
 
 from __future__ import annotations
@@ -31,8 +29,11 @@ from agents.models.planner_entry import (
 from agents.protocol import flatten_observation
 from agents.training.torch_threads import warn_if_slow_torch_threads
 from envs.config import EnvConfig
+from envs.vector import BatchedCore, concat_batches, observation_wrappers, split_forecast
 from envs.warehouse_nav import WarehouseNavEnv
-from predictors import Forecast, ObservedBatch, get_predictor
+from predictors import get_predictor
+
+__all__ = ["BatchedForecastVecEnv", "concat_batches", "make_vec_env", "split_forecast"]
 
 AUTO_RESET_TRIES: Final[int] = 5
 """Unseeded auto-resets retried this many times when the env cannot sample an episode."""
@@ -54,66 +55,9 @@ def unseeded_reset(env: Any, who: str) -> tuple[Any, dict[str, Any]]:
     raise AssertionError("unreachable")
 
 
-_TRANSPARENT_WRAPPERS: tuple[type, ...] = (
-    gym.wrappers.OrderEnforcing,
-    gym.wrappers.PassiveEnvChecker,
-)
-
-
-def concat_batches(batches: Sequence[ObservedBatch]) -> tuple[ObservedBatch, np.ndarray]:
-    """One batch of all rows, and offsets (len + 1,) delimiting each input batch."""
-    if not batches:
-        raise ValueError("concat_batches needs at least one batch")
-    dts = {b.dt for b in batches}
-    if len(dts) != 1:
-        raise ValueError(f"cannot batch observations with different dt {sorted(dts)}")
-    has_future = [b.future_positions is not None for b in batches]
-    if any(has_future) and not all(has_future):
-        raise ValueError("either every batch or none carries the logged future")
-    offsets = np.concatenate([[0], np.cumsum([len(b) for b in batches])])
-    future = all(has_future)
-    batch = ObservedBatch(
-        positions=np.concatenate([b.positions for b in batches]),
-        velocities=np.concatenate([b.velocities for b in batches]),
-        actions=np.concatenate([b.actions for b in batches]),
-        agent_class=np.concatenate([b.agent_class for b in batches]),
-        dt=batches[0].dt,
-        future_positions=np.concatenate([b.future_positions for b in batches]) if future else None,
-        future_actions=np.concatenate([b.future_actions for b in batches]) if future else None,
-        observed=np.concatenate([b.observed for b in batches]),
-    )
-    return batch, offsets
-
-
-def split_forecast(forecast: Forecast, offsets: np.ndarray) -> list[Forecast]:
-    """Inverse of :func:`concat_batches` on the predictor's output."""
-    probs = forecast.action_probs
-    return [
-        Forecast(
-            positions=forecast.positions[lo:hi],
-            action_probs=None if probs is None else probs[lo:hi],
-        )
-        for lo, hi in zip(offsets[:-1], offsets[1:], strict=True)
-    ]
-
-
 def _observation_wrappers(env: gym.Env) -> list[gym.ObservationWrapper]:
     """Observation wrappers between ``env`` and its WarehouseNavEnv, outermost first."""
-    chain: list[gym.ObservationWrapper] = []
-    current: gym.Env = env
-    while isinstance(current, gym.Wrapper):
-        if isinstance(current, gym.ObservationWrapper):
-            chain.append(current)
-        elif not isinstance(current, _TRANSPARENT_WRAPPERS):
-            raise ValueError(
-                f"BatchedForecastVecEnv supports only observation wrappers, got {type(current).__name__}"
-            )
-        current = current.env
-    if not isinstance(current, WarehouseNavEnv):
-        raise ValueError(
-            f"BatchedForecastVecEnv needs WarehouseNavEnv envs, got {type(current).__name__}"
-        )
-    return chain
+    return observation_wrappers(env, "BatchedForecastVecEnv")
 
 
 class BatchedForecastVecEnv(DummyVecEnv):
@@ -131,7 +75,8 @@ class BatchedForecastVecEnv(DummyVecEnv):
         super().__init__(env_fns)
         self._wrappers = [_observation_wrappers(env) for env in self.envs]
         self._bases: list[WarehouseNavEnv] = [env.unwrapped for env in self.envs]  # type: ignore[misc]
-        self.predictor = self._bases[0].predictor
+        self._core = BatchedCore(self._bases)
+        self.predictor = self._core.predictor
         # FlattenObservation's layout, per wrapper of a Dict of Boxes: the keys it flattens
         # in order (other spaces, e.g. Discrete one-hots, go through gymnasium's flatten)
         self._flat_keys = {
@@ -142,11 +87,15 @@ class BatchedForecastVecEnv(DummyVecEnv):
             and isinstance(w.env.observation_space, gym.spaces.Dict)
             and all(isinstance(b, gym.spaces.Box) for b in w.env.observation_space.spaces.values())
         }
-        self.n_predictor_calls = 0
         if episode_seeds is not None and (self.num_envs != 1 or len(episode_seeds) == 0):
             raise ValueError("episode_seeds needs exactly one env and at least one seed")
         self._schedule = None if episode_seeds is None else [int(s) for s in episode_seeds]
         self._next_episode = 0
+
+    @property
+    def n_predictor_calls(self) -> int:
+        """Batched predictor calls made by :meth:`step_wait` (one per step with people)."""
+        return self._core.n_predictor_calls
 
     def reset(self) -> Any:
         """Reset every env; with ``episode_seeds`` the schedule restarts at its first seed."""
@@ -219,24 +168,7 @@ class BatchedForecastVecEnv(DummyVecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         warn_if_slow_torch_threads()  # once per process: a plain SB3 user's torch threads
-        for base, action in zip(self._bases, self.actions, strict=True):
-            base.advance(action)
-        inputs = [base.forecast_inputs() for base in self._bases]
-        present = [i for i, (batch, _) in enumerate(inputs) if batch is not None]
-        forecasts: list[Forecast | None] = [None] * self.num_envs
-        if present:
-            batch, offsets = concat_batches([inputs[i][0] for i in present])  # type: ignore[misc]
-            self.n_predictor_calls += 1
-            # Rows checked on the whole output so it splits safely; each env's
-            # finish_step then checks its slice against the whole contract.
-            guard = self._bases[0].forecast_guard
-            output = guard.contract.check_rows(guard.predict(self.predictor, batch), len(batch))
-            for i, fc in zip(present, split_forecast(output, offsets), strict=True):
-                forecasts[i] = fc
-        steps = [
-            self._bases[idx].finish_step(forecasts[idx], inputs[idx][1])
-            for idx in range(self.num_envs)
-        ]
+        steps = self._core.step(self.actions)
         observations = self._wrapped([step[0] for step in steps])
         for idx, (obs, (_, reward, terminated, truncated, info)) in enumerate(
             zip(observations, steps, strict=True)

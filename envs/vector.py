@@ -1,0 +1,197 @@
+"""The batched core: N ``WarehouseNavEnv`` stepped together with ONE predictor call per step.
+
+``WarehouseNavEnv.step`` is three public phases (``advance``, ``forecast_inputs``,
+``finish_step``). :class:`BatchedCore` runs phase 1 in every stepped env, concatenates their
+observed batches into one :class:`~predictors.protocol.ObservedBatch`, calls the shared
+predictor once, splits the :class:`~predictors.protocol.Forecast` back and runs phase 3 in
+every env, which checks its slice against the predictor's contract
+(:class:`envs.forecast_inputs.ForecastGuard`). With a predictor whose forecast of a person
+does not depend on the other rows of the batch (every built-in one), each env's step is
+exactly the step it takes alone.
+
+The core is what the Gymnasium vector env (:mod:`envs.vector_env`), the training VecEnv
+(``agents.training.vec``) and batched sweep episodes (``agents.episodes``) step.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from envs.warehouse_nav import WarehouseNavEnv
+from predictors import Forecast, ObservedBatch
+
+logger = logging.getLogger(__name__)
+
+StepResult = tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]
+"""``(observation, reward, terminated, truncated, info)`` of one env's step (inner obs)."""
+
+_TRANSPARENT_WRAPPERS: tuple[type, ...] = (
+    gym.wrappers.OrderEnforcing,
+    gym.wrappers.PassiveEnvChecker,
+)
+
+
+def concat_batches(batches: Sequence[ObservedBatch]) -> tuple[ObservedBatch, np.ndarray]:
+    """One batch of all rows, and offsets (len + 1,) delimiting each input batch."""
+    if not batches:
+        raise ValueError("concat_batches needs at least one batch")
+    dts = {b.dt for b in batches}
+    if len(dts) != 1:
+        raise ValueError(f"cannot batch observations with different dt {sorted(dts)}")
+    has_future = [b.future_positions is not None for b in batches]
+    if any(has_future) and not all(has_future):
+        raise ValueError("either every batch or none carries the logged future")
+    offsets = np.concatenate([[0], np.cumsum([len(b) for b in batches])])
+    future = all(has_future)
+    batch = ObservedBatch(
+        positions=np.concatenate([b.positions for b in batches]),
+        velocities=np.concatenate([b.velocities for b in batches]),
+        actions=np.concatenate([b.actions for b in batches]),
+        agent_class=np.concatenate([b.agent_class for b in batches]),
+        dt=batches[0].dt,
+        future_positions=np.concatenate([b.future_positions for b in batches]) if future else None,
+        future_actions=np.concatenate([b.future_actions for b in batches]) if future else None,
+        observed=np.concatenate([b.observed for b in batches]),
+    )
+    return batch, offsets
+
+
+def split_forecast(forecast: Forecast, offsets: np.ndarray) -> list[Forecast]:
+    """Inverse of :func:`concat_batches` on the predictor's output."""
+    probs = forecast.action_probs
+    return [
+        Forecast(
+            positions=forecast.positions[lo:hi],
+            action_probs=None if probs is None else probs[lo:hi],
+        )
+        for lo, hi in zip(offsets[:-1], offsets[1:], strict=True)
+    ]
+
+
+def observation_wrappers(
+    env: gym.Env, who: str = "the batched core"
+) -> list[gym.ObservationWrapper]:
+    """Observation wrappers between ``env`` and its WarehouseNavEnv, outermost first.
+
+    Raises:
+        ValueError: a wrapper that is not an observation wrapper (it could change the
+            step), or an env that is not a WarehouseNavEnv; ``who`` names the caller.
+    """
+    chain: list[gym.ObservationWrapper] = []
+    current: gym.Env = env
+    while isinstance(current, gym.Wrapper):
+        if isinstance(current, gym.ObservationWrapper):
+            chain.append(current)
+        elif not isinstance(current, _TRANSPARENT_WRAPPERS):
+            raise ValueError(
+                f"{who} supports only observation wrappers, got {type(current).__name__}"
+            )
+        current = current.env
+    if not isinstance(current, WarehouseNavEnv):
+        raise ValueError(f"{who} needs WarehouseNavEnv envs, got {type(current).__name__}")
+    return chain
+
+
+class BatchedCore:
+    """The steps of N WarehouseNavEnvs with one predictor call for all of them.
+
+    Args:
+        bases: the envs (unwrapped); the predictor and forecast guard of ``bases[0]``
+            forecast for all of them, so they should share one predictor instance.
+
+    ``n_predictor_calls`` counts the batched calls (not the per-env reset calls).
+    """
+
+    def __init__(self, bases: Sequence[WarehouseNavEnv]) -> None:
+        if not bases:
+            raise ValueError("BatchedCore needs at least one env")
+        self.bases: list[WarehouseNavEnv] = list(bases)
+        self.n_predictor_calls = 0
+
+    @property
+    def predictor(self) -> Any:
+        """The shared predictor (that of env 0)."""
+        return self.bases[0].predictor
+
+    def replace(self, index: int, base: WarehouseNavEnv) -> None:
+        """Put ``base`` in slot ``index`` (a fresh env for the slot's next episode)."""
+        self.bases[index] = base
+
+    def step(self, actions: Sequence[np.ndarray] | np.ndarray) -> list[StepResult]:
+        """Step every env with its action (row i for env i); errors propagate."""
+        out = self.step_slots(dict(enumerate(actions)), isolate=False)
+        return [out[i] for i in range(len(self.bases))]  # type: ignore[misc]
+
+    def step_slots(
+        self, actions: Mapping[int, np.ndarray], *, isolate: bool
+    ) -> dict[int, StepResult | BaseException]:
+        """Step the envs named by ``actions`` (slot → action) with one predictor call.
+
+        With ``isolate`` an exception (any ``BaseException``: plugin code may exit) of one env (its action, its slice of the forecast)
+        is that env's result instead of being raised, and a batched predictor call that
+        raises is retried env by env, so only the env whose input fails gets the error;
+        the other envs' steps are those they take alone.
+        """
+        results: dict[int, StepResult | BaseException] = {}
+        inputs: dict[int, tuple[ObservedBatch | None, np.ndarray]] = {}
+        for i, action in actions.items():
+            try:
+                self.bases[i].advance(action)
+                inputs[i] = self.bases[i].forecast_inputs()
+            except BaseException as exc:  # noqa: BLE001 - the env's result (isolate)
+                if not isolate:
+                    raise
+                results[i] = exc
+        present = [i for i, (batch, _) in inputs.items() if batch is not None]
+        forecasts: dict[int, Forecast | BaseException | None] = dict.fromkeys(inputs)
+        if present:
+            forecasts.update(self._forecast(present, inputs, isolate=isolate))
+        for i, (_, rows) in inputs.items():
+            forecast = forecasts[i]
+            if isinstance(forecast, BaseException):
+                results[i] = forecast
+                continue
+            try:
+                results[i] = self.bases[i].finish_step(forecast, rows)
+            except BaseException as exc:  # noqa: BLE001 - the env's result (isolate)
+                if not isolate:
+                    raise
+                results[i] = exc
+        return results
+
+    def _forecast(
+        self,
+        present: list[int],
+        inputs: Mapping[int, tuple[ObservedBatch | None, np.ndarray]],
+        *,
+        isolate: bool,
+    ) -> dict[int, Forecast | BaseException]:
+        """One predictor call for the envs ``present``; env by env when it fails and
+        ``isolate``."""
+        guard = self.bases[0].forecast_guard
+        batches = [inputs[i][0] for i in present]
+        batch, offsets = concat_batches(batches)  # type: ignore[arg-type]
+        self.n_predictor_calls += 1
+        try:
+            # Rows checked on the whole output so it splits safely; each env's
+            # finish_step then checks its slice against the whole contract.
+            output = guard.contract.check_rows(guard.predict(self.predictor, batch), len(batch))
+        except BaseException as exc:  # noqa: BLE001 - retried env by env (isolate)
+            if not isolate:
+                raise
+            logger.warning("batched forecast failed (%s); forecasting env by env", exc)
+            return {i: self._forecast_one(i, inputs[i][0]) for i in present}  # type: ignore[arg-type]
+        return dict(zip(present, split_forecast(output, offsets), strict=True))
+
+    def _forecast_one(self, index: int, batch: ObservedBatch) -> Forecast | BaseException:
+        """The forecast of one env's batch alone, or the exception it raised."""
+        guard = self.bases[0].forecast_guard
+        try:
+            return guard.contract.check_rows(guard.predict(self.predictor, batch), len(batch))
+        except BaseException as exc:  # noqa: BLE001 - the env's result (isolate)
+            return exc

@@ -1,0 +1,244 @@
+"""``ThorSim/WarehouseNav-v1`` as a Gymnasium ``VectorEnv`` over the batched core.
+
+:class:`WarehouseNavVectorEnv` holds ``num_envs`` WarehouseNavEnvs sharing one predictor
+and steps them with :class:`envs.vector.BatchedCore` (one predictor call per step for all
+envs). Each env's observation, reward, flags and info are exactly those of the env stepped
+alone (``SyncVectorEnv`` over the same envs gives the same arrays). All three of
+Gymnasium's autoreset modes (:class:`gymnasium.vector.AutoresetMode`):
+
+- ``NEXT_STEP`` (Gymnasium's default): the step after an episode ended resets that env
+  (its action is ignored; reward 0, flags false).
+- ``SAME_STEP`` (what stable-baselines3 expects): the ending step resets the env at once;
+  ``infos["final_obs"]`` / ``infos["final_info"]`` hold the last observation and info.
+- ``DISABLED`` (sweeps): an ended env is reset only by ``reset(options={"reset_mask": m})``;
+  stepping it before raises.
+
+``max_episode_steps`` truncates every episode after that many steps, with
+``info["episode_metrics"]`` as the env's own time limit gives it. Infos are Gymnasium's
+batched dicts (``infos[key][i]``, mask ``infos["_" + key]``), except that
+``infos["episode_metrics"][i]`` is env i's whole metrics dict; :func:`info_row` gives back
+one env's info.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
+
+from envs.config import EnvConfig
+from envs.vector import BatchedCore
+from envs.warehouse_nav import WarehouseNavEnv
+from predictors import Predictor, get_predictor
+
+METRICS_KEY = "episode_metrics"
+
+
+def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        names = [m.value for m in AutoresetMode]
+        raise ValueError(f"autoreset_mode must be one of {names}, got {value!r}") from None
+
+
+class WarehouseNavVectorEnv(VectorEnv):
+    """``num_envs`` WarehouseNavEnvs stepped as one batch (one predictor call per step).
+
+    Args:
+        num_envs: number of envs (>= 1).
+        config: an :class:`EnvConfig` (or keyword config, as ``gym.make`` passes it); a
+            predictor named by a string is built once and shared by every env.
+        autoreset_mode: a :class:`gymnasium.vector.AutoresetMode` or its value.
+        max_episode_steps: truncate episodes after this many steps (None: the env's own
+            ``time_limit`` only).
+        render_mode: passed to every env.
+        scene_layout, scene_recordings: a programmatic scene (as ``WarehouseNavEnv``).
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: EnvConfig | None = None,
+        *,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        scene_layout: Any = None,
+        scene_recordings: Any = None,
+        **kwargs: Any,
+    ) -> None:
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            not isinstance(max_episode_steps, int)
+            or isinstance(max_episode_steps, bool)
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}"
+            )
+        if config is None:
+            config = EnvConfig.from_kwargs(**kwargs)
+        elif kwargs:
+            raise ValueError("pass either config= or keyword config, not both")
+        if not isinstance(config.predictor, Predictor):
+            config = dataclasses.replace(config, predictor=get_predictor(config.predictor))
+        scene = {"scene_layout": scene_layout, "scene_recordings": scene_recordings}
+        self.envs = [
+            WarehouseNavEnv(config, render_mode=render_mode, **scene) for _ in range(num_envs)
+        ]
+        self.core = BatchedCore(self.envs)
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.max_episode_steps = max_episode_steps
+        self.metadata = {**self.envs[0].metadata, "autoreset_mode": self.autoreset_mode}
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._obs: list[Any] = [None] * num_envs
+        self._buffer = create_empty_array(self.single_observation_space, n=num_envs)
+        self._ended = np.zeros(num_envs, dtype=np.bool_)
+        self._steps = np.zeros(num_envs, dtype=np.int64)
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset every env (or those of ``options["reset_mask"]`` (num_envs,) bool).
+
+        ``seed``: None, an int (env i gets ``seed + i``) or one seed per env.
+        """
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)  # type: ignore[arg-type]
+            if len(seeds) != self.num_envs:
+                raise ValueError(
+                    f"reset: {len(seeds)} seeds for num_envs={self.num_envs}; "
+                    "give one seed per env, an int or None"
+                )
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=np.bool_)
+        elif not (
+            isinstance(mask, np.ndarray)
+            and mask.dtype == np.bool_
+            and mask.shape == (self.num_envs,)
+            and mask.any()
+        ):
+            raise ValueError(
+                f"reset: options['reset_mask'] must be a bool array of shape ({self.num_envs},) "
+                f"with at least one True, got {mask!r}"
+            )
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            self._obs[i], info = self.envs[i].reset(seed=seeds[i], options=options or None)
+            self._ended[i], self._steps[i] = False, 0
+            infos = self._add_info(infos, info, int(i))
+        return self._batched(), infos
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One step of every env (one predictor call for all envs that step)."""
+        rows = list(iterate(self.action_space, actions))
+        if len(rows) != self.num_envs:
+            raise ValueError(f"step: {len(rows)} actions for num_envs={self.num_envs}")
+        rewards = np.zeros(self.num_envs, dtype=np.float64)
+        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+        truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        infos: dict[str, Any] = {}
+        next_step = self.autoreset_mode is AutoresetMode.NEXT_STEP
+        resetting = [i for i in range(self.num_envs) if next_step and self._ended[i]]
+        stepping = {i: rows[i] for i in range(self.num_envs) if i not in resetting}
+        results = self.core.step_slots(stepping, isolate=False)
+        for i in range(self.num_envs):
+            if i in resetting:
+                self._obs[i], info = self.envs[i].reset()
+                self._ended[i], self._steps[i] = False, 0
+                infos = self._add_info(infos, info, i)
+                continue
+            obs, reward, term, trunc, info = results[i]  # type: ignore[misc]
+            self._steps[i] += 1
+            limit = self.max_episode_steps
+            if limit is not None and self._steps[i] >= limit and not (term or trunc):
+                trunc = True
+                info = {**info, METRICS_KEY: self.envs[i].end_episode(timeout=True)}
+            rewards[i], terminated[i], truncated[i] = reward, term, trunc
+            self._obs[i] = obs
+            self._ended[i] = term or trunc
+            if self._ended[i] and self.autoreset_mode is AutoresetMode.SAME_STEP:
+                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                self._obs[i], info = self.envs[i].reset()
+                self._ended[i], self._steps[i] = False, 0
+            infos = self._add_info(infos, info, i)
+        return self._batched(), rewards, terminated, truncated, infos
+
+    def render(self) -> tuple[Any, ...] | None:
+        """Every env's frame (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            return None
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _add_info(
+        self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int
+    ) -> dict[str, Any]:
+        """Gymnasium's batched info, except that ``episode_metrics`` stays one dict per env
+        (an object array): merged per metric, a metric that is None in one env and a
+        number in another would come back as NaN."""
+        whole = env_info.get(METRICS_KEY)
+        if whole is None:
+            return super()._add_info(vector_infos, env_info, env_num)
+        rest = {k: v for k, v in env_info.items() if k != METRICS_KEY}
+        vector_infos = super()._add_info(vector_infos, rest, env_num)
+        array = vector_infos.get(METRICS_KEY)
+        if array is None:
+            array = np.full(self.num_envs, fill_value=None, dtype=object)
+        mask = vector_infos.get(f"_{METRICS_KEY}", np.zeros(self.num_envs, dtype=np.bool_))
+        array[env_num], mask[env_num] = whole, True
+        vector_infos[METRICS_KEY], vector_infos[f"_{METRICS_KEY}"] = array, mask
+        return vector_infos
+
+    @property
+    def n_predictor_calls(self) -> int:
+        """Batched predictor calls made by :meth:`step`."""
+        return self.core.n_predictor_calls
+
+    def _batched(self) -> Any:
+        """The envs' observations as one batch (a fresh copy each call)."""
+        batch = concatenate(self.single_observation_space, self._obs, self._buffer)
+        return {k: v.copy() for k, v in batch.items()} if isinstance(batch, dict) else batch.copy()
+
+
+def info_row(infos: dict[str, Any], index: int) -> dict[str, Any]:
+    """Env ``index``'s info out of a vector env's batched ``infos`` (Gymnasium's layout:
+    ``infos[key]`` an array over envs, ``infos["_" + key]`` the envs that have the key;
+    nested dicts likewise); numpy scalars as Python numbers."""
+    row: dict[str, Any] = {}
+    for key, value in infos.items():
+        if key.startswith("_") or not infos.get(f"_{key}", np.zeros(index + 1, bool))[index]:
+            continue
+        item = info_row(value, index) if isinstance(value, dict) else value[index]
+        row[key] = item.item() if isinstance(item, np.generic) else item
+    return row
+
+
+def make_vector_env(num_envs: int = 1, **kwargs: Any) -> WarehouseNavVectorEnv:
+    """The ``vector_entry_point`` of ``ThorSim/WarehouseNav-v1`` (``gym.make_vec``): keyword
+    config plus :class:`WarehouseNavVectorEnv`'s own arguments."""
+    return WarehouseNavVectorEnv(num_envs, **kwargs)
