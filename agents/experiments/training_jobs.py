@@ -15,6 +15,7 @@ plugin directories and metric modules as the sweep's Ray workers do
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import os
 from collections.abc import Iterator, Sequence
@@ -74,11 +75,14 @@ def _result(index: int, raw: dict[str, Any]) -> JobResult:
 
 
 def check_backend(backend: str, ray_address: str | None) -> None:
-    """A ValueError naming the option for an unknown backend or an address without Ray."""
+    """A ValueError naming the option: an unknown backend, an address without Ray, Ray
+    not installed."""
     if backend not in TRAIN_BACKENDS:
         raise ValueError(f"--backend must be one of {list(TRAIN_BACKENDS)}, got {backend!r}")
     if ray_address is not None and backend != "ray":
         raise ValueError("--ray-address needs --backend ray")
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise ValueError("--backend ray needs Ray installed (pip install 'thor-sim[ray]')")
 
 
 def run_jobs(
