@@ -207,7 +207,7 @@ def aggregate_markdown(report: dict[str, Any]) -> list[str]:
     lines = [_seeds_note(len(seeds)), "", "| " + " | ".join(head) + " |"]
     lines.append("| --- |" + " ---: |" * (len(head) - 1))
     for label, entry in report["aggregate"]["policies"].items():
-        row = [label if entry["trained"] else f"{label} (planner, no training)"]
+        row = [label if entry["trained"] else f"{label} (scripted, no training)"]
         for m in SEED_METRICS:
             s = entry[m]
             if s is None:
