@@ -53,3 +53,19 @@ def test_ray_backend_without_ray_is_a_user_error(monkeypatch):
     with pytest.raises(ValueError, match=r"--backend ray needs Ray installed"):
         check_backend("ray", None)
     check_backend("local", None)
+
+
+def test_pin_torch_threads_sets_and_returns_the_previous_count():
+    import torch
+
+    from agents.training.torch_threads import pin_torch_threads
+
+    before = torch.get_num_threads()
+    try:
+        assert pin_torch_threads(1) == before
+        assert torch.get_num_threads() == 1
+        assert pin_torch_threads(2) == 1 and torch.get_num_threads() == 2
+        with pytest.raises(ValueError, match="threads must be a positive integer, got 0"):
+            pin_torch_threads(0)
+    finally:
+        torch.set_num_threads(before)
