@@ -18,6 +18,11 @@ workers too: every worker first puts the directories the parent found plugin mod
 (and the parent's current directory) on its ``sys.path`` and imports the modules of the
 parent's registered metrics (:func:`thor_sim.plugins.metric_modules`), so every record
 has the same metrics whatever the backend.
+
+With ``slots`` > 1 (or ``THOR_SIM_EPISODE_SLOTS``) a worker runs up to that many
+consecutive episodes of one cell together (:func:`run_tasks`, the batched core of
+:mod:`agents.experiments.sweep.batched`: one predictor call per step for all of them);
+every record is the one the episode gives alone, a failing episode fails alone.
 """
 
 from __future__ import annotations
@@ -27,17 +32,19 @@ import os
 import signal
 import sys
 import traceback
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from typing import Any, Final
 
 from agents.experiments.sweep.config import EpisodeTask
-from thor_sim.errors import describe_exit
+from thor_sim.errors import UserError, describe_exit
 from thor_sim.interrupt import Interrupted, raise_if_interrupted
 from thor_sim.plugins import add_search_roots, import_modules, metric_modules, search_roots
 
 logger = logging.getLogger(__name__)
 
 BACKENDS: Final[tuple[str, ...]] = ("local", "ray")
+SLOTS_VARIABLE: Final[str] = "THOR_SIM_EPISODE_SLOTS"
+"""Environment variable: episodes of one cell a worker runs together (default 1)."""
 IN_FLIGHT_PER_WORKER: Final[int] = 2
 """Tasks submitted ahead per worker."""
 _PR_SET_PDEATHSIG: Final[int] = 1
@@ -106,6 +113,86 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
     return record
 
 
+def _cell(task: EpisodeTask) -> tuple[Any, ...]:
+    """What the episodes run together share (everything but the episode and seed)."""
+    return (
+        task.predictor,
+        task.policy,
+        task.policy_spec,
+        task.policy_params,
+        task.env,
+        task.variant,
+    )
+
+
+def run_tasks(tasks: Sequence[EpisodeTask]) -> list[dict[str, Any]]:
+    """Records of ``tasks`` (episodes of one cell), in task order, the episodes stepped
+    together by the batched core; each record is :func:`run_task`'s for that task.
+
+    Raises:
+        Interrupted: as :func:`run_task`.
+    """
+    if len(tasks) == 1:
+        return [run_task(tasks[0])]
+    from agents.experiments.sweep.batched import run_batched
+
+    first = tasks[0]
+    if any(_cell(t) != _cell(first) for t in tasks):
+        raise ValueError("run_tasks needs tasks of one cell")
+    records = [_task_record(task) for task in tasks]
+    try:
+        results = run_batched(
+            first.env,
+            first.policy_spec,
+            [t.seed for t in tasks],
+            policy_params=dict(first.policy_params),
+            slots=len(tasks),
+        )
+    except BaseException as exc:  # noqa: BLE001 - recorded like a crashing episode
+        raise_if_interrupted()
+        return [_error_record(record, exc) for record in records]
+    out = []
+    for record, result in zip(records, results, strict=True):
+        if isinstance(result, BaseException):
+            out.append(_error_record(record, result))
+        else:
+            out.append({**record, "status": "ok", "metrics": result})
+    return out
+
+
+def chunks(tasks: Iterable[EpisodeTask], slots: int) -> Iterator[list[EpisodeTask]]:
+    """Consecutive tasks of one cell, at most ``slots`` per chunk (lazily)."""
+    chunk: list[EpisodeTask] = []
+    for task in tasks:
+        if chunk and (len(chunk) == slots or _cell(task) != _cell(chunk[0])):
+            yield chunk
+            chunk = []
+        chunk.append(task)
+    if chunk:
+        yield chunk
+
+
+def episode_slots(slots: int | None = None) -> int:
+    """``slots``, else ``THOR_SIM_EPISODE_SLOTS``, else 1.
+
+    Raises:
+        UserError: not a positive integer (naming the variable or the argument).
+    """
+    source = "slots"
+    if slots is None:
+        raw = os.environ.get(SLOTS_VARIABLE, "").strip()
+        if not raw:
+            return 1
+        source = SLOTS_VARIABLE
+        try:
+            slots = int(raw)
+        except ValueError:
+            raise UserError(f"{SLOTS_VARIABLE} must be a positive integer, got {raw!r}") from None
+    if not isinstance(slots, int) or isinstance(slots, bool) or slots < 1:
+        raise UserError(f"{source} must be a positive integer, got {slots!r}")
+    return slots
+
+
 def die_with_parent(parent_pid: int) -> None:
     """Pool-worker initializer: ignore SIGINT and, on Linux, receive SIGTERM when the
     parent process dies (exits at once if it is already gone)."""
@@ -146,14 +233,33 @@ def run_task_in(
     return run_task(task)
 
 
-def run_serial(tasks: Iterable[EpisodeTask]) -> Iterator[dict[str, Any]]:
-    """Run the tasks one by one in this process."""
-    for task in tasks:
-        yield run_task(task)
+def run_tasks_in(
+    context: tuple[tuple[str, ...], tuple[str, ...]], tasks: Sequence[EpisodeTask]
+) -> list[dict[str, Any]]:
+    """:func:`run_tasks` after :func:`prepare_worker` (as :func:`run_task_in`)."""
+    try:
+        prepare_worker(context)
+    except BaseException as exc:  # noqa: BLE001 - recorded like a failing episode
+        raise_if_interrupted()
+        return [_error_record(_task_record(task), exc) for task in tasks]
+    return run_tasks(tasks)
 
 
-def run_pool(tasks: Iterable[EpisodeTask], workers: int) -> Iterator[dict[str, Any]]:
-    """Run the tasks in a spawn process pool of ``workers``; records in completion order.
+def run_serial(tasks: Iterable[EpisodeTask], slots: int = 1) -> Iterator[dict[str, Any]]:
+    """Run the tasks in this process: one by one, or ``slots`` episodes of a cell at once."""
+    if slots == 1:
+        for task in tasks:
+            yield run_task(task)
+        return
+    for chunk in chunks(tasks, slots):
+        yield from run_tasks(chunk)
+
+
+def run_pool(
+    tasks: Iterable[EpisodeTask], workers: int, slots: int = 1
+) -> Iterator[dict[str, Any]]:
+    """Run the tasks in a spawn process pool of ``workers``; records in completion order
+    (``slots`` > 1: chunks of that many episodes of a cell per submission).
 
     On any exit (an exception, a signal turned into one, the consumer closing the
     generator) the workers are terminated before this returns.
@@ -168,8 +274,9 @@ def run_pool(tasks: Iterable[EpisodeTask], workers: int) -> Iterator[dict[str, A
         initializer=die_with_parent,
         initargs=(os.getpid(),),
     )
-    pending: set[Future[dict[str, Any]]] = set()
-    source = iter(tasks)
+    pending: set[Future[Any]] = set()
+    source: Iterator[Any] = iter(tasks) if slots == 1 else chunks(tasks, slots)
+    run = run_task_in if slots == 1 else run_tasks_in
     limit = workers * IN_FLIGHT_PER_WORKER
     context = worker_context()
     finished = False
@@ -181,12 +288,15 @@ def run_pool(tasks: Iterable[EpisodeTask], workers: int) -> Iterator[dict[str, A
                 if task is None:
                     exhausted = True
                     break
-                pending.add(pool.submit(run_task_in, context, task))
+                pending.add(pool.submit(run, context, task))
             if not pending:
                 break
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                yield future.result()
+                if slots == 1:
+                    yield future.result()
+                else:
+                    yield from future.result()
         finished = True
     finally:
         if finished:
@@ -210,7 +320,7 @@ def terminate_pool(pool: Any) -> None:
 
 
 def run_ray(
-    tasks: Iterable[EpisodeTask], workers: int, address: str | None
+    tasks: Iterable[EpisodeTask], workers: int, address: str | None, slots: int = 1
 ) -> Iterator[dict[str, Any]]:
     """Run the tasks as Ray tasks (``address``, else ``RAY_ADDRESS``, else a local Ray
     with ``workers`` CPUs); at most ``workers * 2`` in flight. A Ray started here is shut
@@ -227,9 +337,9 @@ def run_ray(
         started = True
     pending: list[Any] = []
     try:
-        remote = ray.remote(num_cpus=1)(run_task_in)
+        remote = ray.remote(num_cpus=1)(run_task_in if slots == 1 else run_tasks_in)
         context = worker_context()
-        source = iter(tasks)
+        source: Iterator[Any] = iter(tasks) if slots == 1 else chunks(tasks, slots)
         limit = workers * IN_FLIGHT_PER_WORKER
         exhausted = False
         while True:
@@ -243,7 +353,10 @@ def run_ray(
                 break
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
-                yield ray.get(ref)
+                if slots == 1:
+                    yield ray.get(ref)
+                else:
+                    yield from ray.get(ref)
     finally:
         for ref in pending:
             ray.cancel(ref, force=True)
@@ -252,11 +365,17 @@ def run_ray(
 
 
 def stream(
-    tasks: Iterable[EpisodeTask], backend: str, workers: int, ray_address: str | None
+    tasks: Iterable[EpisodeTask],
+    backend: str,
+    workers: int,
+    ray_address: str | None,
+    slots: int | None = None,
 ) -> Iterator[dict[str, Any]]:
-    """Records of ``tasks`` from the chosen backend."""
+    """Records of ``tasks`` from the chosen backend; ``slots`` (:func:`episode_slots`)
+    episodes of a cell run together in a worker (the records are the same)."""
+    n = episode_slots(slots)
     if backend == "ray":
-        return run_ray(tasks, workers, ray_address)
+        return run_ray(tasks, workers, ray_address, n)
     if workers == 1:
-        return run_serial(tasks)
-    return run_pool(tasks, workers)
+        return run_serial(tasks, n)
+    return run_pool(tasks, workers, n)
