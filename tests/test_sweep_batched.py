@@ -65,9 +65,9 @@ class _RaisesOn:
         self._pose = pose
 
     def predict(self, observation: Any, **kwargs: Any) -> Any:
-        if kwargs.get("episode_start") is not None and kwargs["episode_start"][0]:
-            if np.array_equal(observation["pose"], self._pose):
-                raise RuntimeError("this episode's policy fails")
+        start = kwargs.get("episode_start")
+        if start is not None and start[0] and np.array_equal(observation["pose"], self._pose):
+            raise RuntimeError("this episode's policy fails")
         return self._inner.predict(observation, **kwargs)
 
 
