@@ -15,6 +15,7 @@ plugin directories and metric modules as the sweep's Ray workers do
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import logging
 import os
@@ -108,12 +109,11 @@ def run_jobs(
     yield from _run_ray(configs, context, ray_address, ray_cpus)
 
 
-def _run_ray(
-    configs: Sequence[TrainConfig],
-    context: tuple[tuple[str, ...], tuple[str, ...]],
-    address: str | None,
-    cpus: int | None,
-) -> Iterator[JobResult]:
+@contextlib.contextmanager
+def ray_session(address: str | None, cpus: int | None) -> Iterator[Any]:
+    """The ``ray`` module, connected: to ``address`` (else ``RAY_ADDRESS``), to the Ray
+    this process already joined, or to a local Ray of ``cpus`` CPUs (default: this
+    machine's) started here and shut down on exit."""
     import ray
 
     address = address or os.environ.get("RAY_ADDRESS") or None
@@ -124,20 +124,32 @@ def _run_ray(
         else:
             ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, log_to_driver=False)
         started = True
-    pending: dict[Any, int] = {}
     try:
-        for i, config in enumerate(configs):
-            remote = ray.remote(num_cpus=config.n_workers, max_retries=0)(train_job)
-            pending[remote.remote(context, config)] = i
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                yield _result(pending.pop(ref), ray.get(ref))
+        yield ray
     finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
+
+
+def _run_ray(
+    configs: Sequence[TrainConfig],
+    context: tuple[tuple[str, ...], tuple[str, ...]],
+    address: str | None,
+    cpus: int | None,
+) -> Iterator[JobResult]:
+    with ray_session(address, cpus) as ray:
+        pending: dict[Any, int] = {}
+        try:
+            for i, config in enumerate(configs):
+                remote = ray.remote(num_cpus=config.n_workers, max_retries=0)(train_job)
+                pending[remote.remote(context, config)] = i
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    yield _result(pending.pop(ref), ray.get(ref))
+        finally:
+            for ref in pending:  # interrupted or failed: the other jobs stop too
+                ray.cancel(ref, force=True)
 
 
 def seed_configs(config: TrainConfig, seeds: Sequence[int]) -> list[TrainConfig]:
