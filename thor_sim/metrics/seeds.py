@@ -10,6 +10,9 @@ statistical precipice" (the ``rliable`` library's definitions, implemented here 
 - :func:`probability_of_improvement`: ``P(X > Y) + ½ P(X = Y)`` over all pairs of a run of X
   and a run of Y (the Mann-Whitney U statistic / (n_x n_y)), averaged over tasks.
 
+Besides them :func:`welch_interval` (the difference of two settings' seed means) and
+:func:`seed_summary` (one setting's seeds).
+
 Scores are arrays of shape (n_runs,) (one task) or (n_runs, n_tasks). With fewer than
 :data:`MIN_SEEDS_FOR_AGGREGATES` runs only the Student-t interval of the seed mean is
 reported (:func:`seed_summary`): with 2-4 seeds it is wide, and a bootstrap over so few
