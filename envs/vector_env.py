@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
+from gymnasium.vector.utils import batch_space, iterate
 
 from envs.config import EnvConfig
 from envs.vector import BatchedCore
@@ -103,7 +103,7 @@ class WarehouseNavVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._obs: list[Any] = [None] * num_envs
-        self._buffer = create_empty_array(self.single_observation_space, n=num_envs)
+        self._keys = tuple(self.single_observation_space.spaces)
         self._ended = np.zeros(num_envs, dtype=np.bool_)
         self._steps = np.zeros(num_envs, dtype=np.int64)
 
@@ -143,12 +143,11 @@ class WarehouseNavVectorEnv(VectorEnv):
                 f"reset: options['reset_mask'] must be a bool array of shape ({self.num_envs},) "
                 f"with at least one True, got {mask!r}"
             )
-        infos: dict[str, Any] = {}
+        rows: list[dict[str, Any] | None] = [None] * self.num_envs
         for i in np.flatnonzero(mask):
-            self._obs[i], info = self.envs[i].reset(seed=seeds[i], options=options or None)
+            self._obs[i], rows[i] = self.envs[i].reset(seed=seeds[i], options=options or None)
             self._ended[i], self._steps[i] = False, 0
-            infos = self._add_info(infos, info, int(i))
-        return self._batched(), infos
+        return self._batched(), stack_infos(rows)
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One step of every env (one predictor call for all envs that step)."""
@@ -158,16 +157,15 @@ class WarehouseNavVectorEnv(VectorEnv):
         rewards = np.zeros(self.num_envs, dtype=np.float64)
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         truncated = np.zeros(self.num_envs, dtype=np.bool_)
-        infos: dict[str, Any] = {}
+        infos: list[dict[str, Any] | None] = [None] * self.num_envs
         next_step = self.autoreset_mode is AutoresetMode.NEXT_STEP
         resetting = [i for i in range(self.num_envs) if next_step and self._ended[i]]
         stepping = {i: rows[i] for i in range(self.num_envs) if i not in resetting}
         results = self.core.step_slots(stepping, isolate=False)
         for i in range(self.num_envs):
             if i in resetting:
-                self._obs[i], info = self.envs[i].reset()
+                self._obs[i], infos[i] = self.envs[i].reset()
                 self._ended[i], self._steps[i] = False, 0
-                infos = self._add_info(infos, info, i)
                 continue
             obs, reward, term, trunc, info = results[i]  # type: ignore[misc]
             self._steps[i] += 1
@@ -179,11 +177,12 @@ class WarehouseNavVectorEnv(VectorEnv):
             self._obs[i] = obs
             self._ended[i] = term or trunc
             if self._ended[i] and self.autoreset_mode is AutoresetMode.SAME_STEP:
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                final = {"final_obs": obs, "final_info": info}
                 self._obs[i], info = self.envs[i].reset()
+                info = {**final, **info}
                 self._ended[i], self._steps[i] = False, 0
-            infos = self._add_info(infos, info, i)
-        return self._batched(), rewards, terminated, truncated, infos
+            infos[i] = info
+        return self._batched(), rewards, terminated, truncated, stack_infos(infos)
 
     def render(self) -> tuple[Any, ...] | None:
         """Every env's frame (``render_mode="rgb_array"``)."""
@@ -195,34 +194,46 @@ class WarehouseNavVectorEnv(VectorEnv):
         for env in self.envs:
             env.close()
 
-    def _add_info(
-        self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int
-    ) -> dict[str, Any]:
-        """Gymnasium's batched info, except that ``episode_metrics`` stays one dict per env
-        (an object array): merged per metric, a metric that is None in one env and a
-        number in another would come back as NaN."""
-        whole = env_info.get(METRICS_KEY)
-        if whole is None:
-            return super()._add_info(vector_infos, env_info, env_num)
-        rest = {k: v for k, v in env_info.items() if k != METRICS_KEY}
-        vector_infos = super()._add_info(vector_infos, rest, env_num)
-        array = vector_infos.get(METRICS_KEY)
-        if array is None:
-            array = np.full(self.num_envs, fill_value=None, dtype=object)
-        mask = vector_infos.get(f"_{METRICS_KEY}", np.zeros(self.num_envs, dtype=np.bool_))
-        array[env_num], mask[env_num] = whole, True
-        vector_infos[METRICS_KEY], vector_infos[f"_{METRICS_KEY}"] = array, mask
-        return vector_infos
-
     @property
     def n_predictor_calls(self) -> int:
         """Batched predictor calls made by :meth:`step`."""
         return self.core.n_predictor_calls
 
-    def _batched(self) -> Any:
-        """The envs' observations as one batch (a fresh copy each call)."""
-        batch = concatenate(self.single_observation_space, self._obs, self._buffer)
-        return {k: v.copy() for k, v in batch.items()} if isinstance(batch, dict) else batch.copy()
+    def _batched(self) -> dict[str, np.ndarray]:
+        """The envs' observations as one batch (fresh arrays each call)."""
+        return {k: np.stack([obs[k] for obs in self._obs]) for k in self._keys}
+
+
+def _column(values: list[Any], present: np.ndarray, key: str) -> Any:
+    """One info key over the envs: Gymnasium's layout (numbers and arrays stacked, nested
+    dicts recursed, anything else in an object array); ``episode_metrics`` whole."""
+    first = next(v for v, p in zip(values, present, strict=True) if p)
+    if isinstance(first, dict) and key != METRICS_KEY:
+        return stack_infos([v if p else None for v, p in zip(values, present, strict=True)])
+    if type(first) in (int, float, bool) or isinstance(first, np.number):
+        column = np.zeros(len(values), dtype=type(first))
+    elif isinstance(first, np.ndarray):
+        column = np.zeros((len(values), *first.shape), dtype=first.dtype)
+    else:
+        column = np.full(len(values), fill_value=None, dtype=object)
+    for i in np.flatnonzero(present):
+        column[i] = values[i]
+    return column
+
+
+def stack_infos(rows: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
+    """The envs' infos (None: no info) as one vector info: ``infos[key]`` over envs,
+    ``infos["_" + key]`` (bool) the envs that have it; ``episode_metrics`` an object array
+    of whole dicts (merged per metric, a metric None in one env and a number in another
+    would come back as NaN)."""
+    out: dict[str, Any] = {}
+    keys = dict.fromkeys(k for row in rows if row for k in row)
+    for key in keys:
+        present = np.array([row is not None and key in row for row in rows], dtype=np.bool_)
+        values = [row.get(key) if row is not None else None for row in rows]
+        out[key] = _column(values, present, key)
+        out[f"_{key}"] = present
+    return out
 
 
 def info_row(infos: dict[str, Any], index: int) -> dict[str, Any]:
