@@ -117,3 +117,35 @@ def test_episode_slots_come_from_the_argument_or_the_variable(
         backends.episode_slots()
     with pytest.raises(UserError, match="slots must be a positive integer"):
         backends.episode_slots(0)
+
+
+def _records(out: Any) -> list[dict[str, Any]]:
+    from agents.experiments.sweep import read_records
+
+    drop = ("fingerprint", "traceback")
+    records = read_records(out / "episodes.jsonl").values()
+    rows = [{k: v for k, v in r.items() if k not in drop and "time" not in k} for r in records]
+    return sorted(rows, key=lambda r: (r["predictor"], r["policy"], r["episode"]))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_sweep_with_slots_writes_the_records_of_one_at_a_time(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch, workers: int
+) -> None:
+    from agents.experiments.sweep import parse_sweep, run_sweep
+
+    raw = {
+        "predictors": ["cvm", "tf-agent-action"],
+        "policies": ["goal-seeker"],
+        "n_episodes": 3,
+        "seed": 4,
+        "env": {"time_limit": 6.0},
+        "gif": False,
+    }
+    monkeypatch.delenv(backends.SLOTS_VARIABLE, raising=False)
+    run_sweep(parse_sweep(raw), tmp_path / "one", progress=False)
+    monkeypatch.setenv(backends.SLOTS_VARIABLE, "2")
+    run_sweep(parse_sweep(raw), tmp_path / "two", progress=False, workers=workers)
+    one, two = _records(tmp_path / "one"), _records(tmp_path / "two")
+    assert len(one) == 6 and {r["status"] for r in one} == {"ok"}
+    assert two == one
