@@ -140,7 +140,49 @@ class RewardWeights:
 MAX_SUBSTEPS: Final[int] = 1000
 """Most physics substeps per policy step a config may need (a guard against absurd speeds)."""
 
-_OPTIONAL_STR: Final[tuple[str, ...]] = ("layout", "data", "recording")
+_OPTIONAL_STR: Final[tuple[str, ...]] = ("layout", "data")
+RECORDING_WILDCARDS: Final[str] = "*?["
+"""Characters that make a ``recording`` entry a glob pattern (:func:`fnmatch.fnmatchcase`)."""
+
+
+def strict_recording(value: Any, key: str = "recording") -> str | tuple[str, ...] | None:
+    """``value`` as a recording selection: None (every recording), one name or glob
+    pattern (a str, kept as it is), or a non-empty list of names and patterns (a tuple,
+    in the order given). Empty names and an entry listed twice are refused; whether the
+    names exist is checked against the data (:func:`envs.sources.select_recordings`)."""
+    if value is None:
+        return None
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, list | tuple):
+        if not value:
+            raise ValueError(
+                f"{key}: expected a recording name, a pattern or a non-empty list of them, "
+                "got an empty list (leave it out to sample every recording)"
+            )
+        entries = tuple(
+            _recording_entry(v, f"{key}[{i}]", " or pattern") for i, v in enumerate(value)
+        )
+        twice = sorted({e for e in entries if entries.count(e) > 1})
+        if twice:
+            raise ValueError(f"{key}: {twice[0]!r} is listed twice in {list(entries)!r}")
+        return entries
+    return _recording_entry(value, key, ", a pattern or a list of them")
+
+
+def _recording_entry(value: Any, key: str, expected: str) -> str:
+    """One recording name or pattern: a non-empty string (a path is taken as its string)."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str):
+        raise ValueError(
+            f"{key}: expected a string, got {_describe(value)}: a recording name{expected}"
+        )
+    if not value.strip():
+        raise ValueError(f"{key}: expected a recording name or pattern, got {value!r}")
+    return value
+
+
 _FLOATS: Final[tuple[str, ...]] = (
     "min_route_length",
     "safe_start_time",
@@ -180,7 +222,12 @@ class EnvConfig:
         data: recordings path (any format :func:`thor_sim.data.loaders.load_recordings`
             reads; a data set directory or ``.npz`` recordings replay their continuous
             recordings); None = the built-in synthetic warehouse.
-        recording: recording name to use; None = sampled per episode.
+        recording: which recordings episodes are drawn from: None = every recording;
+            a name (``"Scenario_5#4"``) = that recording only; a glob pattern
+            (``"Scenario_5#*"``, ``"sc23-*"``; ``*``, ``?``, ``[...]``) or a list of names
+            and patterns = the recordings matching any entry, one drawn per episode from
+            the seeded generator (in the data's order). Each name must exist and each
+            pattern match (checked when the env loads its data).
         start_time: episode start on the recording clock [s]; None = sampled.
         robot_start: (x [m], y [m], heading [rad]); None = sampled on free space.
         goal: (x [m], y [m]); None = sampled on free space so the route crosses people.
@@ -225,7 +272,7 @@ class EnvConfig:
 
     layout: str | None = None
     data: str | None = None
-    recording: str | None = None
+    recording: str | tuple[str, ...] | None = None
     start_time: float | None = None
     robot_start: tuple[float, float, float] | None = None
     goal: tuple[float, float] | None = None
@@ -263,6 +310,7 @@ class EnvConfig:
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, strict_str(v, name))
+        object.__setattr__(self, "recording", strict_recording(self.recording))
         for name in _FLOATS:
             object.__setattr__(self, name, strict_float(getattr(self, name), name))
         for name in _INTS:

@@ -14,7 +14,7 @@ from typing import Any, Final
 import numpy as np
 
 from envs.config import EnvConfig
-from envs.sources import find_recording, report_empty_window, report_snapped_start
+from envs.sources import report_empty_window, report_snapped_start, select_recordings
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
 from thor_sim.world.geometry import segment_distances, segments_near_points
 from thor_sim.world.layout import Layout
@@ -42,6 +42,8 @@ class EpisodeSampler:
         self.config = config
         self.layout = layout
         self.recordings = tuple(recordings)
+        self.candidates = select_recordings(self.recordings, config.recording)
+        """The recordings ``config.recording`` selects (all for None), in data order."""
 
     def free(self, point: np.ndarray, clearance: float) -> bool:
         """True when a disc of ``clearance`` [m] at ``point`` (2,) is inside the walls and
@@ -52,13 +54,21 @@ class EpisodeSampler:
 
     def sample(self, rng: np.random.Generator, options: dict[str, Any]) -> Episode:
         """Choose recording, start grid index, robot start pose and goal (from ``rng``);
-        ``options`` may pin ``recording``, ``start_time``, ``robot_start``, ``goal``."""
+        ``options`` may pin ``recording`` (a selection as ``config.recording``),
+        ``start_time``, ``robot_start``, ``goal``.
+
+        The recording is drawn uniformly among the selected ones (one ``rng.integers``
+        draw); a selection of one recording draws nothing (a name pins it)."""
         c = self.config
-        name = options.get("recording", c.recording)
+        candidates = (
+            select_recordings(self.recordings, options["recording"])
+            if "recording" in options
+            else self.candidates
+        )
         rec = (
-            find_recording(self.recordings, name)
-            if name is not None
-            else self.recordings[int(rng.integers(len(self.recordings)))]
+            candidates[0]
+            if len(candidates) == 1
+            else candidates[int(rng.integers(len(candidates)))]
         )
         first = OBSERVATION_LENGTH - 1
         start_time = options.get("start_time", c.start_time)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fnmatch
 import functools
 import logging
 from collections.abc import Sequence
@@ -234,14 +235,54 @@ def check_inside_layout(
     logger.warning("%s", error)
 
 
-def find_recording(recordings: tuple[Recording, ...], name: str) -> Recording:
-    """The recording called ``name``; the error lists the available names."""
+def _available(recordings: Sequence[Recording]) -> str:
+    """The recordings' names for an error message (the first 20, then a count)."""
+    names = [r.name for r in recordings]
+    shown = names[:20] + (["..."] if len(names) > 20 else [])
+    return f"available: {shown}" + (f" ({len(names)} in all)" if len(names) > 20 else "")
+
+
+def find_recording(recordings: Sequence[Recording], name: str, key: str = "recording") -> Recording:
+    """The recording called ``name``; the error names ``key`` and lists the available names."""
     for rec in recordings:
         if rec.name == name:
             return rec
-    names = [r.name for r in recordings]
-    shown = names[:20] + (["..."] if len(names) > 20 else [])
-    raise DataError(f"unknown recording {name!r}; available: {shown}")
+    hint = " (a list is written [a, b])" if "," in name else ""
+    raise DataError(f"{key}: unknown recording {name!r}{hint}; {_available(recordings)}")
+
+
+def select_recordings(
+    recordings: Sequence[Recording],
+    selection: str | Sequence[str] | None,
+    key: str = "recording",
+) -> tuple[Recording, ...]:
+    """The recordings a ``recording`` selection names, in ``recordings``' order.
+
+    ``selection``: None (all of them), a name, a glob pattern (an entry with one of
+    :data:`envs.config.RECORDING_WILDCARDS`, matched case-sensitively; a name equal to it
+    matches too) or a list of names and patterns (their union). A name not present or a
+    pattern matching nothing is a :class:`DataError` naming ``key`` (``recording[i]`` in a
+    list), the entry and the available recordings.
+    """
+    from envs.config import RECORDING_WILDCARDS, strict_recording
+
+    selection = strict_recording(selection, key)
+    if selection is None:
+        return tuple(recordings)
+    entries = (selection,) if isinstance(selection, str) else selection
+    chosen: set[int] = set()
+    for i, entry in enumerate(entries):
+        where = key if isinstance(selection, str) else f"{key}[{i}]"
+        if not any(ch in entry for ch in RECORDING_WILDCARDS):
+            chosen.add(id(find_recording(recordings, entry, where)))
+            continue
+        hits = [r for r in recordings if r.name == entry or fnmatch.fnmatchcase(r.name, entry)]
+        if not hits:
+            raise DataError(
+                f"{where}: pattern {entry!r} matches no recording; {_available(recordings)}"
+            )
+        chosen.update(id(r) for r in hits)
+    return tuple(r for r in recordings if id(r) in chosen)
 
 
 _SNAPPED: set[tuple[str, str, float]] = set()
@@ -322,7 +363,7 @@ def resolve_scene(
     """The recordings and layout of an env: ``config.data`` / ``config.layout``, or the
     programmatic scene (tests, notebooks) given instead of the files; each recording
     checked on the ``config.dt`` grid and inside the layout, a pinned
-    ``config.recording`` looked up."""
+    ``config.recording`` selection looked up (:func:`select_recordings`)."""
     recordings = (
         tuple(scene_recordings) if scene_recordings is not None else get_recordings(config.data)
     )
@@ -336,6 +377,5 @@ def resolve_scene(
     for rec in recordings:
         check_time_grid(rec, config.dt)
     check_inside_layout(recordings, layout, refuse=scene_recordings is None)
-    if config.recording is not None:
-        find_recording(recordings, config.recording)
+    select_recordings(recordings, config.recording)
     return recordings, layout

@@ -4,7 +4,8 @@ Spec fields (YAML or JSON mapping):
 
 - ``data``: recordings path, or null for the built-in synthetic warehouse.
 - ``layout``: layout file, or null for the shipped THÖR-MAGNI lab layout.
-- ``recording``: recording name (required).
+- ``recording``: recording name (required); a pattern or list (as ``EnvConfig.recording``)
+  must select exactly one recording.
 - ``start_time``: episode start on the recording clock [s] (required, on the 0.4 s grid).
 - ``time_limit``: episode time limit [s] (required; the :class:`EnvConfig` field, checked
   there, so it is refused inside ``env:``). ``duration`` is its old name, still read:
@@ -206,7 +207,7 @@ def _parse_fields(raw: dict[str, Any], source: str) -> EpisodeSpec:
         **env,
         data=_optional_str(raw, "data"),
         layout=_optional_str(raw, "layout"),
-        recording=strict_str(raw["recording"], "recording"),
+        recording=raw["recording"],
         start_time=strict_float(raw["start_time"], "start_time"),
         robot_start=raw["robot_start"],
         goal=raw["goal"],
@@ -278,7 +279,7 @@ def run_spec(
         render: collect ``rgb_array`` frames.
     """
     from envs.episode_checks import check_window
-    from envs.sources import find_recording
+    from envs.sources import select_recordings
     from envs.warehouse_nav import WarehouseNavEnv
     from thor_sim.data.errors import DataError
 
@@ -286,7 +287,14 @@ def run_spec(
         raise SpecError(f"{spec.source}: policy {spec.policy!r} was not resolved")
     try:
         env = WarehouseNavEnv(config=spec.config, render_mode="rgb_array" if render else None)
-        rec = find_recording(env.recordings, str(spec.config.recording))
+        selected = select_recordings(env.recordings, spec.config.recording)
+        if len(selected) != 1:
+            names = [r.name for r in selected]
+            raise ValueError(
+                f"recording: an episode spec pins one recording; "
+                f"{spec.config.recording!r} selects {len(names)}: {names[:20]}"
+            )
+        rec = selected[0]
         t0 = float(spec.config.start_time)  # type: ignore[arg-type] # pinned
         start = int(round((t0 - rec.times[0]) / rec.dt))
         if 0 <= start < rec.n_steps and abs(rec.times[start] - t0) <= rec.dt / 4:

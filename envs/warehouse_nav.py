@@ -72,8 +72,9 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
     Terminated when the robot reaches the goal (centre within ``goal_radius``) or, with
     ``terminate_on_collision``, at the first contact. Truncated at ``time_limit`` or when
     the recording runs out. At episode end ``info["episode_metrics"]`` holds the
-    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics` (only the
-    outcome when :attr:`full_episode_report` is False, as in training), also when
+    per-episode report of :func:`thor_sim.metrics.compute_episode_metrics` and the
+    episode's ``recording`` name (only the outcome when :attr:`full_episode_report` is
+    False, as in training), also when
     ``gymnasium.make(..., max_episode_steps=N)`` truncates first (:mod:`envs.episode_end`).
 
     ## Arguments
@@ -394,8 +395,12 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         )
 
     def episode_metrics(self, *, success: bool, timeout: bool) -> dict[str, Any]:
-        """The per-episode report (see :func:`thor_sim.metrics.compute_episode_metrics`)."""
-        return compute_episode_metrics(self.episode_log(success=success, timeout=timeout))
+        """The per-episode report (see :func:`thor_sim.metrics.compute_episode_metrics`)
+        and ``recording``: the name of the episode's recording (an episode label, not a
+        metric: :data:`thor_sim.metrics.registry.EPISODE_LABELS`)."""
+        metrics = compute_episode_metrics(self.episode_log(success=success, timeout=timeout))
+        metrics["recording"] = self.recording.name
+        return metrics
 
     def end_episode(self, *, timeout: bool = True) -> dict[str, Any]:
         """End the episode from outside (a wrapper's truncation, e.g. gymnasium's

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from thor_sim.metrics.registry import metric_bounds
+from thor_sim.metrics.registry import EPISODE_LABELS, metric_bounds
 
 
 def wilson_interval(successes: int, n: int, *, confidence: float = 0.95) -> tuple[float, float]:
@@ -58,7 +58,8 @@ def aggregate(
     per-episode fractions such as ``intrusion_ratio_*``) give the mean with a Student-t
     interval (None when n < 2), clipped to the metric's registered ``bounds``
     (:func:`thor_sim.metrics.registry.metric_bounds`).
-    Breakdown metrics (dict values) are skipped.
+    Breakdown metrics (dict values) and the episode labels
+    (:data:`thor_sim.metrics.registry.EPISODE_LABELS`, e.g. ``recording``) are skipped.
 
     Returns:
         name → {"mean", "ci_low", "ci_high", "n"}; mean and bounds are None when n == 0.
@@ -72,6 +73,8 @@ def aggregate(
         keys.update(dict.fromkeys(metrics))
     result: dict[str, dict[str, float | int | None]] = {}
     for key in keys:
+        if key in EPISODE_LABELS:
+            continue
         values = [m.get(key) for m in metric_dicts]
         if any(isinstance(v, Mapping) for v in values):
             if not all(v is None or isinstance(v, Mapping) for v in values):

@@ -28,6 +28,10 @@ from thor_sim.metrics.episode import NEAR_MISS_DISTANCE, STATIONARY_SPEED, Episo
 
 MetricFn = Callable[..., Any]
 
+EPISODE_LABELS: Final[frozenset[str]] = frozenset({"recording"})
+"""Keys of an episode report that name the episode instead of measuring it (strings:
+``recording``, the name of the episode's recording, added by the env); never metric
+names, skipped by :func:`thor_sim.metrics.aggregate.aggregate`."""
 KINDS: Final[tuple[str, ...]] = ("binary", "continuous", "breakdown")
 """Declared kinds: ``binary`` (bool per episode: a rate with a Wilson interval, McNemar when
 paired), ``continuous`` (a number: a mean with a Student-t interval), ``breakdown`` (a dict,
@@ -178,6 +182,10 @@ def register_metric(
     """
     if not name or not isinstance(name, str):
         raise ValueError(f"metric name must be a non-empty string, got {name!r}")
+    if name in EPISODE_LABELS:
+        raise ValueError(
+            f"metric name {name!r} is taken by an episode label ({sorted(EPISODE_LABELS)})"
+        )
     if name in _METRICS and not overwrite:
         raise ValueError(f"metric {name!r} is already registered (pass overwrite=True)")
     info = _info(name, kind, unit, label, bounds, headline, paired)
