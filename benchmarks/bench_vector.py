@@ -4,7 +4,8 @@ stepped one after another, per predictor, in one run. Prints JSON.
 Both sides step the same seeded episodes (env i resets with ``seed + i``; later episodes
 continue each env's random stream) with the same random actions, on the busiest recording
 window, collisions not ending episodes, ``time_limit`` 120 s, resets inside the timed loop
-(next-step autoreset on both sides), 1 torch thread; each figure is the best of 3 passes.
+(next-step autoreset on both sides), 1 torch thread; each figure is the best of 3 passes,
+the two sides' passes alternating.
 ``tf_over_cvm_vector`` is tf-agent-action's rate over cvm's in the vector env.
 
 Usage: python benchmarks/bench_vector.py [--steps N] [--envs N]
@@ -16,6 +17,7 @@ import argparse
 import json
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -38,25 +40,26 @@ def _config(predictor: str, recording: str) -> EnvConfig:
     )
 
 
-def vector_rate(config: EnvConfig, actions: np.ndarray, seed: int, repeats: int) -> float:
-    """Env-steps/s of one :class:`WarehouseNavVectorEnv` (best of ``repeats`` passes)."""
+def _vector_pass(config: EnvConfig, actions: np.ndarray, seed: int) -> Callable[[], float]:
+    """A timed pass of one :class:`WarehouseNavVectorEnv` (built and warmed up here)."""
     n_steps, n_envs, _ = actions.shape
     venv = WarehouseNavVectorEnv(n_envs, config)
     venv.reset(seed=seed)
     for t in range(10):  # warm-up
         venv.step(actions[t])
-    best = math.inf
-    for _ in range(repeats):
+
+    def timed() -> float:
         start = time.perf_counter()
         venv.reset(seed=seed)
         for t in range(n_steps):
             venv.step(actions[t])
-        best = min(best, time.perf_counter() - start)
-    return n_steps * n_envs / best
+        return time.perf_counter() - start
+
+    return timed
 
 
-def per_env_rate(config: EnvConfig, actions: np.ndarray, seed: int, repeats: int) -> float:
-    """Env-steps/s of ``n_envs`` WarehouseNavEnvs stepped one after another (the same
+def _per_env_pass(config: EnvConfig, actions: np.ndarray, seed: int) -> Callable[[], float]:
+    """A timed pass of ``n_envs`` WarehouseNavEnvs stepped one after another (the same
     next-step resets as the vector env)."""
     n_steps, n_envs, _ = actions.shape
     envs = [WarehouseNavEnv(config) for _ in range(n_envs)]
@@ -64,8 +67,8 @@ def per_env_rate(config: EnvConfig, actions: np.ndarray, seed: int, repeats: int
         env.reset(seed=seed + i)
         for t in range(10):
             env.step(actions[t, i])
-    best = math.inf
-    for _ in range(repeats):
+
+    def timed() -> float:
         ended = [False] * n_envs
         start = time.perf_counter()
         for i, env in enumerate(envs):
@@ -78,8 +81,21 @@ def per_env_rate(config: EnvConfig, actions: np.ndarray, seed: int, repeats: int
                 else:
                     _, _, terminated, truncated, _ = env.step(actions[t, i])
                     ended[i] = terminated or truncated
-        best = min(best, time.perf_counter() - start)
-    return n_steps * n_envs / best
+        return time.perf_counter() - start
+
+    return timed
+
+
+def rates(config: EnvConfig, actions: np.ndarray, seed: int, repeats: int) -> tuple[float, float]:
+    """(vector, per-env) env-steps/s, the best of ``repeats`` passes each; the two sides'
+    passes alternate, so a change of load affects both alike."""
+    n_steps, n_envs, _ = actions.shape
+    vector, alone = _vector_pass(config, actions, seed), _per_env_pass(config, actions, seed)
+    best_vector = best_alone = math.inf
+    for _ in range(repeats):
+        best_vector = min(best_vector, vector())
+        best_alone = min(best_alone, alone())
+    return n_steps * n_envs / best_vector, n_steps * n_envs / best_alone
 
 
 def run(n_steps: int = 400, n_envs: int = 8, seed: int = 0, repeats: int = 3) -> dict[str, Any]:
@@ -94,8 +110,7 @@ def run(n_steps: int = 400, n_envs: int = 8, seed: int = 0, repeats: int = 3) ->
     rows = []
     for name in PREDICTORS:
         config = _config(name, recording)
-        vector = vector_rate(config, actions, seed, repeats)
-        alone = per_env_rate(config, actions, seed, repeats)
+        vector, alone = rates(config, actions, seed, repeats)
         rows.append(
             {
                 "predictor": name,

@@ -207,11 +207,17 @@ class WarehouseNavVectorEnv(VectorEnv):
 def _column(values: list[Any], present: np.ndarray, key: str) -> Any:
     """One info key over the envs: Gymnasium's layout (numbers and arrays stacked, nested
     dicts recursed, anything else in an object array); ``episode_metrics`` whole."""
-    first = next(v for v, p in zip(values, present, strict=True) if p)
+    every = bool(present.all())
+    first = values[0] if every else next(v for v, p in zip(values, present, strict=True) if p)
     if isinstance(first, dict) and key != METRICS_KEY:
-        return stack_infos([v if p else None for v, p in zip(values, present, strict=True)])
-    if type(first) in (int, float, bool) or isinstance(first, np.number):
-        column = np.zeros(len(values), dtype=type(first))
+        return stack_infos(
+            values if every else [v if p else None for v, p in zip(values, present, strict=True)]
+        )
+    kind = type(first)
+    if kind in (int, float, bool) or isinstance(first, np.number):
+        if every and all(type(v) is kind for v in values):
+            return np.array(values, dtype=kind)
+        column = np.zeros(len(values), dtype=kind)
     elif isinstance(first, np.ndarray):
         column = np.zeros((len(values), *first.shape), dtype=first.dtype)
     else:
@@ -227,6 +233,12 @@ def stack_infos(rows: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
     of whole dicts (merged per metric, a metric None in one env and a number in another
     would come back as NaN)."""
     out: dict[str, Any] = {}
+    if all(row is not None for row in rows) and len({tuple(row) for row in rows}) == 1:  # type: ignore[arg-type]
+        for key in rows[0]:  # type: ignore[union-attr]
+            values = [row[key] for row in rows]  # type: ignore[index]
+            out[key] = _column(values, np.ones(len(rows), dtype=np.bool_), key)
+            out[f"_{key}"] = np.ones(len(rows), dtype=np.bool_)
+        return out
     keys = dict.fromkeys(k for row in rows if row for k in row)
     for key in keys:
         present = np.array([row is not None and key in row for row in rows], dtype=np.bool_)

@@ -208,3 +208,26 @@ def test_isolated_step_fails_only_the_env_whose_forecast_fails() -> None:
     obs0 = out[0][0]  # type: ignore[index]
     assert all(np.array_equal(obs0[k], expected0[0][k]) for k in obs0)
     assert out[0][1] == expected0[1]  # type: ignore[index]
+
+
+def test_stack_infos_is_gymnasiums_layout_with_whole_metrics() -> None:
+    from envs.vector_env import stack_infos
+
+    rows = [
+        {"d": 1.5, "n": 2, "r": {"a": 0.5}, "episode_metrics": {"min_ttc": None}},
+        None,
+        {"d": 2.5, "n": 3, "r": {"a": -1.0}, "pose": (1.0, 2.0, 0.0)},
+    ]
+    infos = stack_infos(rows)
+    assert infos["d"].tolist() == [1.5, 0.0, 2.5] and infos["d"].dtype == np.float64
+    assert infos["_d"].tolist() == [True, False, True]
+    assert infos["n"].tolist() == [2, 0, 3] and infos["n"].dtype == np.int64
+    assert infos["r"]["a"].tolist() == [0.5, 0.0, -1.0]
+    assert infos["_r"].tolist() == [True, False, True]
+    assert infos["episode_metrics"].tolist() == [{"min_ttc": None}, None, None]
+    assert infos["_episode_metrics"].tolist() == [True, False, False]
+    assert infos["pose"].tolist() == [None, None, (1.0, 2.0, 0.0)]
+    assert info_row(infos, 0) == rows[0]
+    assert info_row(infos, 1) == {}
+    same = stack_infos([{"d": 1.0, "n": 1}, {"d": 2.0, "n": 5}])  # the fast path
+    assert same["d"].tolist() == [1.0, 2.0] and same["_n"].tolist() == [True, True]
