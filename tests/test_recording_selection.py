@@ -232,7 +232,8 @@ def test_a_sweep_on_two_runs_records_only_those_runs(tmp_path: Path) -> None:
     sweep_file.write_text(
         "predictors: [cvm]\npolicies: [goal-seeker]\nn_episodes: 10\ngif: false\nhtml: false\n"
         "env: {data: runs, layout: auto, time_limit: 6.0, min_route_length: 3.0,\n"
-        "      recording: [run_2.csv, run_4.csv]}\n",
+        "      recording: [run_2.csv, run_4.csv]}\n"
+        "variants: {two: {}, three: {recording: 'run_3*'}}\n",
         encoding="utf-8",
     )
     sweep = load_sweep(sweep_file)
@@ -240,10 +241,14 @@ def test_a_sweep_on_two_runs_records_only_those_runs(tmp_path: Path) -> None:
     result = run_sweep(sweep, tmp_path / "out", progress=False)
     lines = (tmp_path / "out" / "episodes.jsonl").read_text(encoding="utf-8").splitlines()
     records = [json.loads(line) for line in lines]
-    assert len(records) == 10 and {r["status"] for r in records} == {"ok"}
-    assert {r["metrics"]["recording"] for r in records} == {"run_2.csv", "run_4.csv"}
-    assert "recording" not in result.summary[0]["metrics"]
-    assert result.summary[0]["n_episodes"] == 10
+    assert len(records) == 20 and {r["status"] for r in records} == {"ok"}
+    drawn = {
+        v: {r["metrics"]["recording"] for r in records if r["variant"] == v}
+        for v in ("two", "three")
+    }
+    assert drawn == {"two": {"run_2.csv", "run_4.csv"}, "three": {"run_3.csv"}}
+    assert all("recording" not in row["metrics"] for row in result.summary)
+    assert [row["n_episodes"] for row in result.summary] == [10, 10]
 
 
 def test_a_sweep_naming_a_missing_run_is_refused(tmp_path: Path) -> None:
@@ -263,6 +268,26 @@ def test_a_sweep_naming_a_missing_run_is_refused(tmp_path: Path) -> None:
     text = str(caught.value)
     assert "\n" not in text
     assert "recording[1]: pattern 'run_9*' matches no recording; available: ['run_1.csv'" in text
+
+
+def test_a_variant_naming_a_missing_run_is_refused(tmp_path: Path) -> None:
+    from agents.experiments.sweep.cells import SweepError
+    from agents.experiments.sweep.config import load_sweep
+    from agents.experiments.sweep.run import check_sweep
+
+    _write_runs(tmp_path / "runs")
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(
+        "predictors: [cvm]\npolicies: [goal-seeker]\nn_episodes: 2\ngif: false\nhtml: false\n"
+        "env: {data: runs, layout: auto}\nvariants: {all: {}, nine: {recording: run_9.csv}}\n",
+        encoding="utf-8",
+    )
+    with pytest.raises(SweepError) as caught:
+        check_sweep(load_sweep(sweep_file))
+    assert str(caught.value) == (
+        f"{sweep_file}: variants.nine: recording: unknown recording 'run_9.csv'; available: "
+        "['run_1.csv', 'run_2.csv', 'run_3.csv', 'run_4.csv']"
+    )
 
 
 def test_an_episode_spec_takes_a_pattern_selecting_one_recording(tmp_path: Path) -> None:

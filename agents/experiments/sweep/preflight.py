@@ -218,6 +218,16 @@ def _load_scene(config: EnvConfig, src: str) -> None:
         ) from None
 
 
+def _check_recording(config: EnvConfig, where: str) -> None:
+    """A variant's ``recording`` selection looked up in the sweep's recordings (loaded)."""
+    from envs.sources import get_recordings, select_recordings
+
+    try:
+        select_recordings(get_recordings(config.data), config.recording)
+    except _CAUGHT as exc:
+        raise _refused(where, exc) from None
+
+
 def _data_has_action_labels(config: EnvConfig, src: str) -> bool:
     """Whether the sweep's recordings carry any action label (loads them, cached)."""
     from envs.sources import get_recordings, has_action_labels
@@ -291,6 +301,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
 
     variants: dict[str, str] = {}
     for name, _ in sweep.variants:
+        _check_recording(sweep.env_for(name), f"{src}: variants.{name}")
         vdesc = sweep.env_for(name).to_dict()
         vdesc.pop("predictor", None)
         variants[name] = digest(vdesc)
