@@ -313,3 +313,14 @@ def test_an_episode_spec_takes_a_pattern_selecting_one_recording(tmp_path: Path)
         "spec.yaml: recording: an episode spec pins one recording; 'run_*' selects 4: "
         "['run_1.csv', 'run_2.csv', 'run_3.csv', 'run_4.csv']"
     )
+
+
+def test_replaying_a_record_written_before_the_label_is_no_difference() -> None:
+    from agents.experiments.episode_trace import metric_differences
+
+    now = {"success": True, "recording": "run_2.csv"}
+    assert metric_differences(now, {"metrics": {"success": True}}) == []
+    assert metric_differences(now, {"metrics": {"success": True, "recording": "run_4.csv"}}) == [
+        "recording: 'run_4.csv' → 'run_2.csv'"
+    ]
+    assert metric_differences(now, {"metrics": {"success": False}}) == ["success: False → True"]

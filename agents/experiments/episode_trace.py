@@ -313,15 +313,18 @@ def encode_trace(trace: EpisodeTrace, layout_id: str) -> dict[str, Any]:
 
 def metric_differences(metrics: dict[str, Any], record: dict[str, Any]) -> list[str]:
     """``name: recorded → re-run`` for every metric whose JSON value (what
-    episodes.jsonl holds) differs from the record's; empty when they are identical."""
+    episodes.jsonl holds) differs from the record's; empty when they are identical. An
+    episode label (``recording``) that a record written before labels existed lacks is
+    not a difference."""
     import json
 
     from agents.episodes import json_line
+    from thor_sim.metrics.registry import EPISODE_LABELS
 
     now = json.loads(json_line(metrics))
     was = record.get("metrics") or {}
     return [
         f"{k}: {was.get(k)!r} → {now.get(k)!r}"
         for k in sorted(set(now) | set(was))
-        if now.get(k) != was.get(k)
+        if now.get(k) != was.get(k) and (k in was or k not in EPISODE_LABELS)
     ]
