@@ -324,3 +324,18 @@ def test_replaying_a_record_written_before_the_label_is_no_difference() -> None:
         "recording: 'run_4.csv' → 'run_2.csv'"
     ]
     assert metric_differences(now, {"metrics": {"success": False}}) == ["success: False → True"]
+
+
+def test_gym_make_takes_a_list_of_built_in_recordings() -> None:
+    import gymnasium as gym
+
+    import envs  # noqa: F401 - registers the env
+    from envs.sources import get_recordings
+
+    first, second = (r.name for r in get_recordings(None)[:2])
+    env = gym.make("ThorSim/WarehouseNav-v1", predictor="none", recording=[second, first])
+    try:
+        drawn = {env.reset(seed=s)[1]["recording"] for s in range(40)}
+    finally:
+        env.close()
+    assert drawn == {first, second}
