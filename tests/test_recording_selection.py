@@ -249,6 +249,8 @@ def test_a_sweep_on_two_runs_records_only_those_runs(tmp_path: Path) -> None:
     assert drawn == {"two": {"run_2.csv", "run_4.csv"}, "three": {"run_3.csv"}}
     assert all("recording" not in row["metrics"] for row in result.summary)
     assert [row["n_episodes"] for row in result.summary] == [10, 10]
+    again = run_sweep(load_sweep(sweep_file), tmp_path / "out", progress=False)  # resumes
+    assert (again.n_run, again.n_skipped) == (0, 20)
 
 
 def test_a_sweep_naming_a_missing_run_is_refused(tmp_path: Path) -> None:
