@@ -233,7 +233,7 @@ def test_sweep_paths_are_relative_to_the_sweep_file(
     path_before = list(sys.path)
     with caplog.at_level(logging.WARNING):
         cfg = load_sweep(sweep)
-    assert cfg.env_overrides == {"data": str(data), "layout": "auto"}
+    assert (cfg.env.data, cfg.env.layout) == (str(data), "auto")
     assert caplog.records == []
     assert sys.path == path_before and str(sweep.parent) not in sys.path
     # the old behaviour: a path that exists only relative to the current directory
@@ -242,7 +242,7 @@ def test_sweep_paths_are_relative_to_the_sweep_file(
     moved.write_text(sweep.read_text())
     with caplog.at_level(logging.WARNING):
         cfg = load_sweep(moved)
-    assert cfg.env_overrides["data"] == "recordings"
+    assert cfg.env.data == "recordings"
     assert [r.getMessage() for r in caplog.records] == [
         f"{moved}: env.data 'recordings' is resolved against the current directory; paths in "
         f"a config file are relative to the file (looked for {tmp_path / 'recordings'}). "
@@ -261,9 +261,9 @@ def test_spec_paths_are_relative_to_the_spec_file(
     spec = tmp_path / "maps" / "spec.yaml"
     spec.write_text(yaml.safe_dump({**base, "layout": "lab.yaml"}))
     monkeypatch.chdir(REPO)
-    assert load_spec(spec).layout == str(lab)
+    assert load_spec(spec).config.layout == str(lab)
     spec.write_text(yaml.safe_dump({**base, "layout": "thor_magni"}))  # a name stays a name
-    assert load_spec(spec).layout == "thor_magni"
+    assert load_spec(spec).config.layout == "thor_magni"
 
 
 def test_data_errors_are_blamed_on_env_data(tmp_path: Path) -> None:
