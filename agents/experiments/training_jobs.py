@@ -15,16 +15,14 @@ plugin directories and metric modules as the sweep's Ray workers do
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import logging
-import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Final
 
-from agents.experiments.sweep.backends import prepare_worker, worker_context
+from agents.experiments.sweep.backends import prepare_worker, ray_session, worker_context
 from agents.training.config import TrainConfig
 
 logger = logging.getLogger(__name__)
@@ -107,28 +105,6 @@ def run_jobs(
             yield _result(i, train_job(context, config))
         return
     yield from _run_ray(configs, context, ray_address, ray_cpus)
-
-
-@contextlib.contextmanager
-def ray_session(address: str | None, cpus: int | None) -> Iterator[Any]:
-    """The ``ray`` module, connected: to ``address`` (else ``RAY_ADDRESS``), to the Ray
-    this process already joined, or to a local Ray of ``cpus`` CPUs (default: this
-    machine's) started here and shut down on exit."""
-    import ray
-
-    address = address or os.environ.get("RAY_ADDRESS") or None
-    started = False
-    if not ray.is_initialized():
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, log_to_driver=False)
-        started = True
-    try:
-        yield ray
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def _run_ray(

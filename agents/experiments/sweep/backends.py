@@ -27,6 +27,7 @@ every record is the one the episode gives alone, a failing episode fails alone.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -319,12 +320,11 @@ def terminate_pool(pool: Any) -> None:
             proc.join(timeout=5)
 
 
-def run_ray(
-    tasks: Iterable[EpisodeTask], workers: int, address: str | None, slots: int = 1
-) -> Iterator[dict[str, Any]]:
-    """Run the tasks as Ray tasks (``address``, else ``RAY_ADDRESS``, else a local Ray
-    with ``workers`` CPUs); at most ``workers * 2`` in flight. A Ray started here is shut
-    down on exit; an interrupted run cancels its pending tasks."""
+@contextlib.contextmanager
+def ray_session(address: str | None, cpus: int | None) -> Iterator[Any]:
+    """The ``ray`` module, connected: to ``address`` (else ``RAY_ADDRESS``), to the Ray
+    this process already joined, or to a local Ray of ``cpus`` CPUs (default: this
+    machine's) started here and shut down on exit."""
     import ray
 
     address = address or os.environ.get("RAY_ADDRESS") or None
@@ -333,35 +333,47 @@ def run_ray(
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, log_to_driver=False)
         started = True
-    pending: list[Any] = []
     try:
-        remote = ray.remote(num_cpus=1)(run_task_in if slots == 1 else run_tasks_in)
-        context = worker_context()
-        source: Iterator[Any] = iter(tasks) if slots == 1 else chunks(tasks, slots)
-        limit = workers * IN_FLIGHT_PER_WORKER
-        exhausted = False
-        while True:
-            while not exhausted and len(pending) < limit:
-                task = next(source, None)
-                if task is None:
-                    exhausted = True
-                    break
-                pending.append(remote.remote(context, task))
-            if not pending:
-                break
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                if slots == 1:
-                    yield ray.get(ref)
-                else:
-                    yield from ray.get(ref)
+        yield ray
     finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
+
+
+def run_ray(
+    tasks: Iterable[EpisodeTask], workers: int, address: str | None, slots: int = 1
+) -> Iterator[dict[str, Any]]:
+    """Run the tasks as Ray tasks (``address``, else ``RAY_ADDRESS``, else a local Ray
+    with ``workers`` CPUs); at most ``workers * 2`` in flight. A Ray started here is shut
+    down on exit; an interrupted run cancels its pending tasks."""
+    with ray_session(address, workers) as ray:
+        pending: list[Any] = []
+        try:
+            remote = ray.remote(num_cpus=1)(run_task_in if slots == 1 else run_tasks_in)
+            context = worker_context()
+            source: Iterator[Any] = iter(tasks) if slots == 1 else chunks(tasks, slots)
+            limit = workers * IN_FLIGHT_PER_WORKER
+            exhausted = False
+            while True:
+                while not exhausted and len(pending) < limit:
+                    task = next(source, None)
+                    if task is None:
+                        exhausted = True
+                        break
+                    pending.append(remote.remote(context, task))
+                if not pending:
+                    break
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    if slots == 1:
+                        yield ray.get(ref)
+                    else:
+                        yield from ray.get(ref)
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
 
 
 def stream(
