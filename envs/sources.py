@@ -43,16 +43,27 @@ def get_layout(
     data ``auto``, with a logged warning saying so. For file data, a
     warning counts the logged samples that fall inside the layout's obstacles.
     ``scene_recordings`` (recordings built in code) take the place of ``data`` for ``auto``.
+    Both built-in splits (``builtin:train``, ``builtin:eval``) are the built-in data here.
     """
     if scene_recordings is not None:
         if path == AUTO_LAYOUT:
             return auto_layout(scene_recordings)
         return _file_layout(path, None)
-    return _file_layout(path, data)
+    if path == AUTO_LAYOUT:  # a box around the data's own recordings (a split's, too)
+        return _file_layout(path, data)
+    return _file_layout(path, _external(data))
 
 
 MIN_STEPS: Final[int] = OBSERVATION_LENGTH + 1
 """Fewest grid samples a replayed recording needs (the first episode step is the 8th)."""
+
+
+def _external(data: str | None) -> str | None:
+    """``data``, or None when it names the built-in data (a split's name; None itself):
+    every built-in split replays in the shipped layout."""
+    from thor_sim.data.builtin import builtin_split
+
+    return None if builtin_split(data, default="eval") is not None else data
 
 
 def _data_set_layout(data: str | None) -> str | None:
@@ -71,6 +82,7 @@ def layout_file(path: str | None, data: str | None) -> Path | None:
     from thor_sim.world.layout import layout_path
     from thor_sim.world.layout_io import resolve_layout_path
 
+    data = _external(data)
     if path is None:
         path = _data_set_layout(data) if data is not None else None
         if path is None:
@@ -113,6 +125,7 @@ def _file_layout(path: str | None, data: str | None) -> Layout:
 def layout_source(path: str | None, data: str | None) -> str:
     """What :func:`get_layout` uses: ``"default"`` (the shipped layout), ``"auto"`` or
     ``"file"`` (a layout file or shipped name, or the data set's manifest layout)."""
+    data = _external(data)
     if path is None:
         if data is None:
             return "default"
@@ -145,15 +158,18 @@ def check_action_labels(
 
 @functools.lru_cache(maxsize=8)
 def get_recordings(path: str | None) -> tuple[Recording, ...]:
-    """Recordings on the 0.4 s grid from ``path`` (None = the built-in synthetic warehouse).
+    """Recordings on the 0.4 s grid from ``path``: a split of the built-in synthetic
+    warehouse by name (``builtin:train``, ``builtin:eval``; None = ``builtin:eval``) or a path.
 
     Recordings at a higher rate (e.g. 100 Hz format C runs) are resampled with the
-    published pipeline. Raises :class:`DataError` when none are found.
+    published pipeline. Raises :class:`DataError` when none are found or for an unknown
+    ``builtin:`` name.
     """
-    if path is None:
-        from thor_sim.data.builtin import default_recordings
+    from thor_sim.data.builtin import builtin_split, default_recordings
 
-        recordings = list(default_recordings())
+    split = builtin_split(path, default="eval")
+    if split is not None:
+        recordings = list(default_recordings(split))
     else:
         from thor_sim.data.loaders import load_recordings
         from thor_sim.data.processing import resample_recording

@@ -2,7 +2,8 @@
 
 Spec fields (YAML or JSON mapping):
 
-- ``data``: recordings path, or null for the built-in synthetic warehouse.
+- ``data``: recordings path, or a built-in split (``builtin:eval``, ``builtin:train``); null
+  means ``builtin:eval``.
 - ``layout``: layout file, or null for the shipped THÖR-MAGNI lab layout.
 - ``recording``: recording name (required); a pattern or list (as ``EnvConfig.recording``)
   must select exactly one recording.

@@ -1,4 +1,5 @@
-"""Creating the default checkpoints for the built-in data: train once, cache, reuse.
+"""Creating the default checkpoints, trained on the built-in training split
+(``builtin:train``): train once, cache, reuse.
 
 Only ``thor-sim predictors defaults`` and ``thor-sim demo`` call :func:`default_checkpoint`;
 the registry (:mod:`predictors.registry`) merely looks the result up and never trains.
@@ -8,7 +9,9 @@ data hash equals the hash of the data, else the cached
 ``$THOR_SIM_CACHE/checkpoints/<key>/<name>.pt`` (``<key>`` =
 ``builtin-<generator key>`` for the built-in data, the data hash for other data) when its
 recorded hash matches, else the model is trained with the project's trainer
-(:func:`predictors.training.train_predictor`, default config) and cached there.
+(:func:`predictors.training.train_predictor`, default config) and cached there. A default
+checkpoint trained on the built-in data records the training split's recordings (names and
+content hashes, ``predictors info``).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from predictors.specs import MODEL_SPECS
 from predictors.training import TrainConfig, train_predictor
 from thor_sim.data.errors import DataError
 from thor_sim.data.model import TrackletSet
+from thor_sim.data.provenance import RecordingRef, recording_refs
 
 log = logging.getLogger(__name__)
 
@@ -42,20 +46,22 @@ def default_checkpoint(
     name: str, *, data: TrackletSet | None = None, config: TrainConfig | None = None
 ) -> Path:
     """Path of the default checkpoint of model ``name`` for ``data`` (default: the
-    built-in tracklets), training it with ``config`` (default :class:`TrainConfig`) and
-    caching it when missing."""
+    tracklets of the built-in training split), training it with ``config`` (default
+    :class:`TrainConfig`) and caching it when missing."""
     if name not in MODEL_SPECS:
         raise DataError(f"no default checkpoint for {name!r}; expected one of {list(MODEL_SPECS)}")
     directory: Path | None = None
+    refs: tuple[RecordingRef, ...] | None = None
     if data is None:
         try:
-            from thor_sim.data.builtin import default_tracklets
+            from thor_sim.data.builtin import default_recordings, default_tracklets
         except ModuleNotFoundError:
             raise DataError(
                 f"no built-in data to train the default {name} checkpoint on; "
                 "pass a checkpoint path instead"
             ) from None
-        data = default_tracklets()
+        data = default_tracklets("train")
+        refs = recording_refs(default_recordings("train"))
         directory = registry.builtin_cache_dir()
     digest = data_hash(data)
     shipped = registry.SHIPPED_DIR / f"{name}.pt"
@@ -67,7 +73,7 @@ def default_checkpoint(
     log.info(
         "training default %s checkpoint on %d built-in tracklets → %s", name, len(data), cached
     )
-    result = train_predictor(name, data, config or TrainConfig())
+    result = train_predictor(name, data, config or TrainConfig(), training_recordings=refs)
     save_predictor(result.predictor, cached, extra={"data_hash": digest})
     log.info("default %s: %s", name, result.metrics())
     return cached

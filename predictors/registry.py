@@ -121,7 +121,7 @@ def _builtin_data_hash() -> str:
     from predictors.checkpoint import data_hash
     from thor_sim.data.builtin import default_tracklets
 
-    return data_hash(default_tracklets())
+    return data_hash(default_tracklets("train"))  # the default checkpoints' training data
 
 
 def _shipped_data_hashes(path: Path) -> tuple[str | None, str]:

@@ -31,7 +31,7 @@ def resolve_beside(value: str, file: str | Path, key: str) -> str:
     deprecation warning.
     """
     path = Path(value)
-    if path.is_absolute() or not value:
+    if path.is_absolute() or not value or value.startswith("builtin:"):  # a built-in split
         return value
     beside = Path(file).parent / path
     if beside.exists():

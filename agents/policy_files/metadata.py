@@ -1,13 +1,16 @@
 """``policy.json``: the metadata written beside a trained ``model.zip`` and read back.
 
-Holds the algo, the observation key order, the env config overrides and, from format 2,
-the policy class and its keyword arguments by allow-list name.
+Holds the algo, the observation key order, the env config overrides, from format 2 the
+policy class and its keyword arguments by allow-list name and, for policies trained since
+recordings were recorded, ``training_recordings``: the recordings the training env drew
+episodes from, a list of ``{"name", "hash"}`` as in predictor checkpoints
+(:mod:`thor_sim.data.provenance`). A file without the key is "training recordings unknown".
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,12 +18,19 @@ from typing import Any
 from agents.policy_files.allowlist import class_name
 from agents.policy_files.files import (
     LOADABLE_ALGOS,
+    METADATA_FILE,
     METADATA_FORMAT,
     PolicyFileError,
     PolicyFileNotFoundError,
+    policy_files,
 )
 from agents.policy_files.kwargs import describe_policy_kwargs
 from envs.config import EnvConfig
+from thor_sim.data.errors import DataError
+from thor_sim.data.provenance import RecordingRef, parse_refs
+
+TRAINING_RECORDINGS_KEY = "training_recordings"
+"""The ``policy.json`` key of the recordings a policy was trained on."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +46,8 @@ class PolicyMetadata:
             format-1 files).
         use_sde: gSDE exploration (None in format-1 files).
         raw: the whole JSON object.
+        training_recordings: the recordings the training env drew episodes from (names +
+            content hashes); None = unknown (saved before they were recorded).
     """
 
     algo: str
@@ -45,6 +57,7 @@ class PolicyMetadata:
     policy_kwargs: dict[str, Any] | None
     use_sde: bool | None
     raw: dict[str, Any]
+    training_recordings: tuple[RecordingRef, ...] | None = None
 
 
 def read_metadata(path: Path) -> PolicyMetadata:
@@ -95,6 +108,14 @@ def read_metadata(path: Path) -> PolicyMetadata:
     use_sde = raw.get("use_sde")
     if use_sde is not None and not isinstance(use_sde, bool):
         raise PolicyFileError(f"{path}: 'use_sde' must be true or false, got {use_sde!r}")
+    refs = None
+    if TRAINING_RECORDINGS_KEY in raw:
+        try:
+            refs = parse_refs(
+                raw[TRAINING_RECORDINGS_KEY], file=str(path), key=TRAINING_RECORDINGS_KEY
+            )
+        except DataError as exc:
+            raise PolicyFileError(str(exc)) from None
     return PolicyMetadata(
         algo=algo,
         observation_keys=tuple(keys),
@@ -103,18 +124,29 @@ def read_metadata(path: Path) -> PolicyMetadata:
         policy_kwargs=policy_kwargs,
         use_sde=use_sde,
         raw=raw,
+        training_recordings=refs,
     )
 
 
 def policy_metadata(
-    model: Any, algo: str, observation_keys: list[str], env_config: Mapping[str, Any]
+    model: Any,
+    algo: str,
+    observation_keys: list[str],
+    env_config: Mapping[str, Any],
+    training_recordings: Sequence[RecordingRef] | None = None,
 ) -> dict[str, Any]:
-    """The loader's part of ``policy.json`` for an SB3 ``model`` (classes by allow-list name).
+    """The loader's part of ``policy.json`` for an SB3 ``model`` (classes by allow-list name),
+    with ``training_recordings`` (the recordings the training env drew from) when given.
 
     Raises ValueError when the model uses a class the safe loader could not rebuild.
     """
     if algo not in LOADABLE_ALGOS:
         raise ValueError(f"algo must be one of {list(LOADABLE_ALGOS)}, got {algo!r}")
+    refs = (
+        {}
+        if training_recordings is None
+        else {TRAINING_RECORDINGS_KEY: [ref.to_dict() for ref in training_recordings]}
+    )
     return {
         "format": METADATA_FORMAT,
         "algo": algo,
@@ -123,7 +155,19 @@ def policy_metadata(
         "policy_class": class_name(type(model.policy), "policy"),
         "policy_kwargs": describe_policy_kwargs(model.policy_kwargs),
         "use_sde": bool(model.use_sde),
+        **refs,
     }
+
+
+def policy_training_recordings(path: str | Path) -> tuple[RecordingRef, ...] | None:
+    """The recordings trained policy ``path`` (its directory, ``model.zip`` or
+    ``policy.json``) was trained on; None = unknown (no ``policy.json``, or one saved before
+    they were recorded). A malformed value is a :class:`PolicyFileError` naming the file."""
+    path = Path(path)
+    meta_path = path if path.name == METADATA_FILE else policy_files(path)[1]
+    if not meta_path.is_file():
+        return None
+    return read_metadata(meta_path).training_recordings
 
 
 def training_env_config(meta: PolicyMetadata, meta_path: Path) -> EnvConfig:

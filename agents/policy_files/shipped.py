@@ -74,11 +74,12 @@ def shipped_names() -> list[str]:
 
 
 def builtin_data_key() -> str:
-    """Content hash of the built-in data (16 hex digits), as the predictor checkpoints use."""
+    """Content hash of the built-in training split (16 hex digits; the shipped policies
+    train on ``builtin:train``), as the predictor checkpoints use."""
     from predictors.defaults import data_hash
     from thor_sim.data.builtin import default_tracklets
 
-    return data_hash(default_tracklets())
+    return data_hash(default_tracklets("train"))
 
 
 def cache_dir(name: str, key: str) -> Path:

@@ -19,6 +19,7 @@ from agents.policy_files.shipped import (
     DEFAULT_TRAIN_SEED,
 )
 from envs.config import EnvConfig
+from thor_sim.data.builtin import BUILTIN_TRAIN
 
 if TYPE_CHECKING:
     from agents.training.imitation import ImitationConfig
@@ -55,7 +56,8 @@ class TrainConfig:
             the default :data:`agents.policy_files.shipped.DEFAULT_TRAIN_SEED` keeps those first episodes out of the
             demo's (0-99), the held-out (5000-5099), the model-selection (10 000+) and
             compare-forecasts' (20 000+) episode sets.
-        env: EnvConfig overrides (not ``predictor``).
+        env: EnvConfig overrides (not ``predictor``); without ``data`` (or with ``data``
+            None) the training env replays the built-in training split ``builtin:train``.
         n_steps: rollout length per env between updates.
         batch_size, n_epochs, learning_rate, gamma: algorithm hyper-parameters
             (``batch_size``/``n_epochs`` are PPO only).
@@ -189,8 +191,15 @@ class TrainConfig:
 
     @property
     def env_config(self) -> EnvConfig:
-        """The training env's config."""
-        return EnvConfig.from_kwargs(**{**self.env, "predictor": self.predictor})
+        """The training env's config (data: ``env['data']``, default ``builtin:train``)."""
+        data = self.env.get("data")
+        return EnvConfig.from_kwargs(
+            **{
+                **self.env,
+                "data": BUILTIN_TRAIN if data is None else data,
+                "predictor": self.predictor,
+            }
+        )
 
     @property
     def reference(self) -> str | None:

@@ -45,6 +45,7 @@ from agents.training.recipe import (  # noqa: F401 - re-exported: the recipe of 
     policy_kwargs_for,
     training_vec_env,
 )
+from thor_sim.data.provenance import RecordingRef, recording_refs
 from thor_sim.progress import phase
 
 logger = logging.getLogger(__name__)
@@ -85,12 +86,26 @@ def mean_reward_on_set(model: Any, config: TrainConfig) -> float:
     return float(mean)
 
 
+def training_recordings(config: TrainConfig) -> tuple[RecordingRef, ...]:
+    """Names and content hashes of the recordings the training env of ``config`` draws
+    episodes from (its data, default ``builtin:train``, and its ``recording`` selection)."""
+    from envs.sources import get_recordings, select_recordings
+
+    env = config.env_config
+    return recording_refs(select_recordings(get_recordings(env.data), env.recording))
+
+
 def run_metadata(model: Any, config: TrainConfig, observation_keys: list[str]) -> dict[str, Any]:
-    """``policy.json`` of a run: what the safe loader needs, plus the training config."""
+    """``policy.json`` of a run: what the safe loader needs, the recordings the training env
+    draws episodes from (``training_recordings``), plus the training config."""
     reference = {} if config.reference is None else {REFERENCE_METADATA_KEY: config.reference}
     return {
         **policy_metadata(
-            model, config.algo, observation_keys, {**config.env, "predictor": config.predictor}
+            model,
+            config.algo,
+            observation_keys,
+            {**config.env, "predictor": config.predictor},
+            training_recordings=training_recordings(config),
         ),
         **reference,
         "train_config": {

@@ -1,8 +1,8 @@
 # The same crossing as crossing_goal_seeker.yaml, with the predictive sampler planning
 # against the logged future of every person (the oracle predictor: an upper bound).
-data: null
+data: builtin:eval
 layout: null
-recording: THOR-Magni_SYN_SC3A_R1.csv
+recording: THOR-Magni_SYN_SC3A_R4.csv
 start_time: 38.0
 time_limit: 30.0
 robot_start: [5.48, -1.57, -2.932]

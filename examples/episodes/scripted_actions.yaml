@@ -1,9 +1,9 @@
 # A fixed list of normalised robot actions (unicycle: [speed, turn rate] in [-1, 1]),
 # one per 0.4 s step; values outside [-1, 1] are clipped by the environment. The episode
 # ends when the list runs out (truncated) unless the goal or a collision ends it first.
-data: null
+data: builtin:eval
 layout: null
-recording: THOR-Magni_SYN_SC3A_R1.csv
+recording: THOR-Magni_SYN_SC3A_R4.csv
 start_time: 138.0
 time_limit: 20.0
 robot_start: [4.25, 2.47, -3.071]

@@ -127,7 +127,10 @@ def _print_table(summary: dict[str, Any]) -> None:
 def recordings(
     path: Annotated[
         Path | None,
-        typer.Argument(help="Recording file or directory (default: the built-in data)."),
+        typer.Argument(
+            help="Recording file or directory, or builtin:train / builtin:eval (default: "
+            "builtin:eval, the runs episodes replay)."
+        ),
     ] = None,
     layout: Annotated[
         str | None,
@@ -143,15 +146,16 @@ def recordings(
     """Every recording: duration, agents, people at once, tracked share, bounds, actions,
     share in obstacles."""
     with user_errors():
+        from thor_sim.data.builtin import builtin_split, default_data_dir, default_recordings
         from thor_sim.data.dataset import data_set_layout
         from thor_sim.world.layout import default_layout
         from thor_sim.world.layout_io import load_layout
 
-        if path is None:
-            from thor_sim.data.builtin import default_data_dir, default_recordings
-
-            recs = list(default_recordings())
-            shown = str(default_data_dir())
+        split = builtin_split(path, default="eval")
+        if split is not None:
+            path = None  # the built-in data: the shipped layout
+            recs = list(default_recordings(split))
+            shown = str(default_data_dir(split))
         else:
             from thor_sim.data.loaders import load_recordings
 

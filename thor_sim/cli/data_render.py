@@ -46,7 +46,10 @@ def render(
     ],
     data: Annotated[
         Path | None,
-        typer.Argument(help="Tracklet/track CSV file or directory (default: the built-in data)."),
+        typer.Argument(
+            help="Tracklet/track CSV file or directory, or builtin:train / builtin:eval "
+            "(default: builtin:eval, the runs episodes replay)."
+        ),
     ] = None,
     recording: Annotated[
         str | None,
@@ -98,10 +101,12 @@ def render(
             what = "--out of --heatmap" if heatmap else "--out"
             ends = allowed[0] if len(allowed) == 1 else f"one of {', '.join(allowed)}"
             raise ValueError(f"{what} must end in {ends}, got {out.name!r}")
-        if data is None:
-            from thor_sim.data.builtin import default_recordings
+        from thor_sim.data.builtin import builtin_split, default_recordings
 
-            recordings = default_recordings()
+        split = builtin_split(data, default="eval")
+        if split is not None:
+            data = None  # the built-in data: the shipped layout
+            recordings = default_recordings(split)
         else:
             from thor_sim.data.loaders import load_recordings
 

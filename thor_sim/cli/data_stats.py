@@ -68,7 +68,10 @@ def _print_table(summary: dict[str, Any]) -> None:
 def stats(
     path: Annotated[
         Path | None,
-        typer.Argument(help="Tracklet/track CSV file or directory (default: the built-in data)."),
+        typer.Argument(
+            help="Tracklet/track CSV file or directory, or builtin:train / builtin:eval "
+            "(default: builtin:train, the data the default checkpoints learn from)."
+        ),
     ] = None,
     format: Annotated[
         DataFormat, typer.Option("--format", help="File format; auto detects it from the header.")
@@ -95,14 +98,14 @@ def stats(
     with user_errors():
         if plot is not None and plot.suffix.lower() != ".png":
             raise ValueError(f"--plot must end in .png, got {plot.name!r}")
+        from thor_sim.data.builtin import builtin_split, default_data_dir
         from thor_sim.data.loaders import load
         from thor_sim.data.stats import compute_stats
 
-        title = "built-in data" if path is None else path.name
-        if path is None:
-            from thor_sim.data.builtin import default_data_dir
-
-            path = default_data_dir()
+        split = builtin_split(path, default="train")
+        title = f"built-in data ({split} split)" if split is not None else path.name  # type: ignore[union-attr]
+        if split is not None:
+            path = default_data_dir(split)
         result = load(path, format=format.value)
         summary: dict[str, Any] = {
             "path": str(path),

@@ -54,7 +54,7 @@ def demo(
     from predictors.defaults import default_checkpoint
     from predictors.training import TrainConfig
     from thor_sim.cli.evaluate import command_line, exit_on_failures
-    from thor_sim.data.builtin import default_data_dir, default_tracklets
+    from thor_sim.data.builtin import default_data_dir, default_recordings, default_tracklets
     from thor_sim.progress import RichProgress, reporting
     from thor_sim.synthetic.calibration import calibration_table
     from thor_sim.yaml_io import read_yaml
@@ -64,13 +64,17 @@ def demo(
     started = time.perf_counter()
     with user_errors():
         console.print("[bold]1/3[/] built-in warehouse data")
-        data_dir = default_data_dir()
-        tracklets = default_tracklets()
+        tracklets = default_tracklets("train")
         table = calibration_table(tracklets)
         within = sum(bool(row["within"]) for row in table)
         console.print(
-            f"    {len(tracklets)} tracklets in {data_dir}; mean speed within tolerance of the "
+            f"    builtin:train: {len(tracklets)} tracklets in {default_data_dir('train')} "
+            f"(the checkpoints learn from them); mean speed within tolerance of the "
             f"published value for {within}/{len(table)} rows (global + per action)"
+        )
+        console.print(
+            f"    builtin:eval: {len(default_recordings('eval'))} held-out runs in "
+            f"{default_data_dir('eval')} (the sweep replays them)"
         )
         console.print("[bold]2/3[/] default predictor checkpoints")
         checkpoints = {}

@@ -291,6 +291,7 @@ def evaluate_policy(
             # {} for a plain SB3 zip; a plugin predictor recorded in policy.json is refused
             # unless --predictor names it
             overrides = trained_env_overrides(policy, predictor=predictor)
+            _evaluation_data(overrides)
         overrides.update(parse_env_overrides(env))
         if predictor is not None:
             overrides["predictor"] = predictor
@@ -332,6 +333,56 @@ def evaluate_policy(
         ci = "–" if agg["ci_low"] is None else f"[{agg['ci_low']:.3f}, {agg['ci_high']:.3f}]"
         table.add_row(name, f"{agg['mean']:.3f}", ci)
     Console().print(table)
+
+
+def _evaluation_data(overrides: dict[str, Any]) -> None:
+    """Drop a trained policy's recorded built-in training data (``data`` and its
+    ``recording`` selection) from ``overrides``: ``policy eval`` replays ``builtin:eval``
+    unless ``--env data=...`` says otherwise. A policy's own data path is kept."""
+    from thor_sim.data.builtin import builtin_split
+
+    if builtin_split(overrides.get("data"), default="train") is not None:
+        overrides.pop("data", None)
+        overrides.pop("recording", None)
+
+
+@app.command("info")
+def info(
+    policy: str = typer.Argument(..., help="Trained-policy DIR, its model.zip or policy.json."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """What a trained policy holds: algo, predictor, observation keys and the recordings its
+    training env drew from (names + content hashes; "unknown" for policies saved before)."""
+    with user_errors(ValueError):
+        from agents.policy_files.files import METADATA_FILE, policy_files
+        from agents.policy_files.metadata import read_metadata
+        from thor_sim.data.provenance import describe_refs
+
+        path = Path(policy)
+        meta_path = path if path.name == METADATA_FILE else policy_files(path)[1]
+        if not meta_path.is_file():
+            raise ValueError(f"{meta_path}: missing; `policy info` reads a policy's policy.json")
+        meta = read_metadata(meta_path)
+        refs = meta.training_recordings
+        report = {
+            "policy": policy,
+            "algo": meta.algo,
+            "predictor": meta.env_config.get("predictor"),
+            "observation_keys": list(meta.observation_keys),
+            "env_config": meta.env_config,
+            "training_recordings": None if refs is None else [r.to_dict() for r in refs],
+            "provenance": describe_refs(refs),
+        }
+    if json_out:
+        print_json(report)
+        return
+    typer.echo(
+        f"{policy}: {meta.algo}, predictor {report['predictor']}, "
+        f"{len(meta.observation_keys)} observation keys"
+    )
+    typer.echo(report["provenance"])
+    for ref in refs or ():
+        typer.echo(f"  {ref.hash}  {ref.name}")
 
 
 app.command("compare-forecasts")(compare_forecasts_cmd)

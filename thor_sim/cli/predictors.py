@@ -18,7 +18,11 @@ app = typer.Typer(no_args_is_help=True)
 
 DataOption = Annotated[
     Path | None,
-    typer.Option("--data", help="Tracklet file or directory (default: the built-in warehouse)."),
+    typer.Option(
+        "--data",
+        help="Tracklet file or directory, or builtin:train / builtin:eval (default: "
+        "builtin:train for train, cv and defaults; builtin:eval for eval).",
+    ),
 ]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object.")]
 
@@ -30,35 +34,47 @@ class CVSplit(StrEnum):
     recordings = "recordings"
 
 
-def _load(data: Path | None) -> TrackletSet:
-    """Tracklets of ``--data``, or the built-in ones."""
-    if data is not None:
-        from thor_sim.data.loaders import load_tracklets
-
-        return load_tracklets(data)
+def _split(data: Path | None, default: str) -> str | None:
+    """The built-in split ``--data`` names (``default`` without ``--data``), None for a path."""
     try:
-        from thor_sim.data.builtin import default_tracklets
+        from thor_sim.data.builtin import builtin_split
     except ModuleNotFoundError:
         from thor_sim.data.errors import DataError
 
-        raise DataError("the built-in data is not available; pass --data PATH") from None
-    return default_tracklets()
+        if data is None:
+            raise DataError("the built-in data is not available; pass --data PATH") from None
+        return None
+    return builtin_split(data, default=default)
 
 
-def _load_with_refs(data: Path | None) -> tuple[TrackletSet, tuple[RecordingRef, ...]]:
-    """Tracklets of ``--data`` (or the built-in ones) and the recordings they come from
-    (names + content hashes)."""
+def _load(data: Path | None, default: str) -> TrackletSet:
+    """Tracklets of ``--data``, or of the built-in split ``default`` (``train`` | ``eval``)."""
+    split = _split(data, default)
+    if split is None:
+        from thor_sim.data.loaders import load_tracklets
+
+        return load_tracklets(data)  # type: ignore[arg-type]
+    from thor_sim.data.builtin import default_tracklets
+
+    return default_tracklets(split)
+
+
+def _load_with_refs(
+    data: Path | None, default: str
+) -> tuple[TrackletSet, tuple[RecordingRef, ...]]:
+    """Tracklets of ``--data`` (or of the built-in split ``default``) and the recordings
+    they come from (names + content hashes)."""
     from thor_sim.data.provenance import recording_refs
 
-    if data is not None:
+    split = _split(data, default)
+    if split is None:
         from thor_sim.data.loaders import load
 
-        result = load(data)
+        result = load(data)  # type: ignore[arg-type]
         return result.tracklets, recording_refs(result.recordings)
-    ts = _load(None)
-    from thor_sim.data.builtin import default_recordings
+    from thor_sim.data.builtin import default_recordings, default_tracklets
 
-    return ts, recording_refs(default_recordings())
+    return default_tracklets(split), recording_refs(default_recordings(split))
 
 
 def _fmt(value: Any) -> str:
@@ -127,7 +143,7 @@ def train(
         from predictors.checkpoint import save_predictor
         from predictors.training import TrainConfig, train_predictor
 
-        ts, refs = _load_with_refs(data)
+        ts, refs = _load_with_refs(data, "train")
         config = TrainConfig(epochs=epochs, patience=patience, seed=seed, progress=progress)
         result = train_predictor(model, ts, config, log_path=log, training_recordings=refs)
         save_predictor(result.predictor, out)
@@ -188,7 +204,7 @@ def eval_predictor(
         from predictors.registry import get_predictor
 
         model = get_predictor(predictor)  # refuse a bad name or checkpoint before loading data
-        result = evaluate(model, _load(data))
+        result = evaluate(model, _load(data, "eval"))
         if json_out:
             print_json(result)
             return
@@ -237,7 +253,7 @@ def cv(
             raise DataError("--group-by-recording contradicts --split tracklets; pass one")
         chosen = CVSplit.recordings if group_by_recording else (split or CVSplit.tracklets)
         names = [m.strip() for m in models.split(",") if m.strip()] if models else PAPER_MODELS
-        ts = _load(data)
+        ts = _load(data, "train")
         config = CVConfig(
             folds=folds,
             seed=seed,
@@ -262,7 +278,7 @@ def defaults(
     ] = False,
     json_out: JsonOption = False,
 ) -> None:
-    """Make sure the default checkpoints for the built-in data exist (train missing ones)."""
+    """Make sure the default checkpoints exist (trained on builtin:train; train missing ones)."""
     with user_errors(ValueError):
         import shutil
         import time
@@ -293,7 +309,9 @@ def check(
     ],
     data: Annotated[
         Path | None,
-        typer.Option("--data", help="Recordings to probe with (default: the built-in warehouse)."),
+        typer.Option(
+            "--data", help="Recordings to probe with, or builtin:train (default: builtin:eval)."
+        ),
     ] = None,
     json_out: JsonOption = False,
 ) -> None:

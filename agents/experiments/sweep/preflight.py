@@ -169,15 +169,15 @@ def _policy_files(entry: PolicyEntry) -> list[Path]:
 def _data_description(config: EnvConfig, src: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """(data, layout) descriptions: path and content SHA-256."""
     from envs.sources import layout_file, layout_source
+    from thor_sim.data.builtin import builtin_split, default_data_dir
     from thor_sim.world.layout import layout_path
     from thor_sim.world.occupancy import AUTO_MARGIN, AUTO_MIN_SIZE, layout_files
 
-    if config.data is None:
-        from thor_sim.data.builtin import default_data_dir
-
-        data_path, data_name = Path(default_data_dir()), None
+    split = builtin_split(config.data, default="eval")  # which split joins the identity
+    if split is not None:
+        data_path, data_name = Path(default_data_dir(split)), f"builtin:{split}"
     else:
-        data_path, data_name = Path(config.data), str(config.data)
+        data_path, data_name = Path(str(config.data)), str(config.data)
     try:
         data = {"path": data_name, "sha256": tree_sha256(data_path)}
     except OSError as exc:
