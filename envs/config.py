@@ -11,7 +11,6 @@ from typing import Any, Final
 import numpy as np
 
 from thor_sim.data.builtin import builtin_split
-from thor_sim.data.errors import DataError
 from thor_sim.limits import MAX_N_PEOPLE, MAX_N_RAYS
 from thor_sim.world.people import HUMAN_MODELS
 
@@ -223,9 +222,8 @@ class EnvConfig:
             layout for a data set directory, ``auto`` for other data.
         data: recordings path (any format :func:`thor_sim.data.loaders.load_recordings`
             reads; a data set directory or ``.npz`` recordings replay their continuous
-            recordings), or a split of the built-in synthetic warehouse by name:
-            ``builtin:eval`` (its evaluation runs) or ``builtin:train`` (its training runs);
-            None = ``builtin:eval``.
+            recordings), or a split of the built-in warehouse: ``builtin:eval`` (its
+            evaluation runs, also None) or ``builtin:train``.
         recording: which recordings episodes are drawn from: None = every recording;
             a name (``"Scenario_5#4"``) = that recording only; a glob pattern
             (``"Scenario_5#*"``, ``"sc23-*"``; ``*``, ``?``, ``[...]``) or a list of names
@@ -314,11 +312,7 @@ class EnvConfig:
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, strict_str(v, name))
-        if self.data is not None:
-            try:
-                builtin_split(self.data, default="eval")
-            except DataError as exc:
-                raise ValueError(f"data: {exc}") from None
+        builtin_split(self.data, default="eval", key="data")  # refuses builtin:<other>
         object.__setattr__(self, "recording", strict_recording(self.recording))
         for name in _FLOATS:
             object.__setattr__(self, name, strict_float(getattr(self, name), name))

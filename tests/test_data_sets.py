@@ -74,15 +74,20 @@ def builtin_dir() -> Path:
     return default_data_dir()
 
 
-def test_builtin_data_by_path_gives_bit_identical_episodes(builtin_dir: Path, tmp_path) -> None:
-    """The built-in set's own directory, a copy of it (what ``data generate --out D``
-    writes), its ``recordings/`` and the default give the same episodes, bit for bit (before:
-    the directory replayed merged_data.csv's tracklets in an empty ``auto`` box)."""
-    reference, ref_metrics = episodes_digest(None)
+@pytest.mark.parametrize("split", ["eval", "train"])
+def test_builtin_data_by_path_gives_bit_identical_episodes(split: str, tmp_path) -> None:
+    """Each built-in split's own directory, a copy of it (what ``data generate --out D``
+    writes), its ``recordings/`` and its name (``builtin:<split>``; no data = ``eval``) give
+    the same episodes, bit for bit (before: the directory replayed merged_data.csv's
+    tracklets in an empty ``auto`` box)."""
+    split_dir = default_data_dir(split)
+    reference, ref_metrics = episodes_digest(f"builtin:{split}")
     copy = tmp_path / "generated"
-    shutil.copytree(builtin_dir, copy)
-    for data in (builtin_dir, copy, copy / "recordings"):
-        digest, metrics = episodes_digest(str(data))
+    shutil.copytree(split_dir, copy)
+    others = [split_dir, copy, copy / "recordings", *([None] if split == "eval" else [])]
+    for data in others:
+        data = None if data is None else str(data)
+        digest, metrics = episodes_digest(data)
         assert digest == reference, data
         assert json.dumps(metrics, sort_keys=True) == json.dumps(ref_metrics, sort_keys=True)
 

@@ -31,6 +31,7 @@ ENV = {
     "time_limit": 8.0,
     "n_people": 2,
     "n_rays": 8,
+    "data": "builtin:train",  # run 1 is a training run (builtin:eval holds runs 4-6)
     "recording": "THOR-Magni_SYN_SC2_R1.csv",
     "min_route_length": 4.0,
     "predictor": "none",

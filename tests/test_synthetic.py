@@ -242,9 +242,19 @@ def test_cli_generate_json_and_errors(tmp_path: Path) -> None:
     assert "unknown scenario 'nope'" in bad.output
 
 
+def _small_builtin(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A built-in set of 6 short runs (two per run tag: one per split)."""
+    monkeypatch.setattr(builtin, "BUILTIN_RUNS", 6)
+
+    def small(scenario: str = "sc23", seed: int = 0) -> GeneratorConfig:
+        return GeneratorConfig(scenario=scenario, runs=6, seed=seed, duration=(20.0, 25.0))
+
+    monkeypatch.setattr(builtin, "_generator_config", small)
+
+
 def test_default_data_dir_caches(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(builtin.CACHE_ENV, str(tmp_path))
-    monkeypatch.setitem(PRESETS, "sc23", replace(PRESETS["sc23"], default_runs=1))
+    _small_builtin(monkeypatch)
     # sets of four older generators: the two least recently used are beyond the three kept,
     # and only the one unused for longer than IN_USE_SECONDS is removed
     day = builtin.IN_USE_SECONDS
@@ -252,11 +262,13 @@ def test_default_data_dir_caches(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
         old = tmp_path / f"sc23-seed0-{name * 16}"
         old.mkdir()
         os.utime(old, (time.time() - age, time.time() - age))
-    first = builtin.default_data_dir()
+    first = builtin.default_data_dir().parent  # the set; its splits are eval/ and train/
     assert first.parent == tmp_path and first.name.startswith("sc23-seed0-")
-    stamp = (first / "merged_data.csv").stat().st_mtime_ns
-    assert builtin.default_data_dir() == first
-    assert (first / "merged_data.csv").stat().st_mtime_ns == stamp
+    assert sorted(p.name for p in first.iterdir()) == ["eval", "train"]
+    stamp = (first / "eval" / "merged_data.csv").stat().st_mtime_ns
+    assert builtin.default_data_dir() == first / "eval"
+    assert builtin.default_data_dir("train") == first / "train"
+    assert (first / "eval" / "merged_data.csv").stat().st_mtime_ns == stamp
     assert builtin.KEEP_DATA_SETS == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(  # no partial directories
         [first.name, *("sc23-seed0-" + n * 16 for n in "bcd")]
@@ -270,10 +282,10 @@ def test_default_data_dir_regenerates_incomplete_sets(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv(builtin.CACHE_ENV, str(tmp_path))
-    monkeypatch.setitem(PRESETS, "sc23", replace(PRESETS["sc23"], default_runs=1))
-    first = builtin.default_data_dir()
+    _small_builtin(monkeypatch)
+    first = builtin.default_data_dir("train")
     (first / "manifest.json").unlink()
-    assert builtin.default_data_dir() == first and (first / "manifest.json").is_file()
+    assert builtin.default_data_dir("train") == first and (first / "manifest.json").is_file()
 
 
 @pytest.mark.slow

@@ -151,7 +151,7 @@ def recordings(
         from thor_sim.world.layout import default_layout
         from thor_sim.world.layout_io import load_layout
 
-        split = builtin_split(path, default="eval")
+        split = builtin_split(path, default="eval", key="PATH")
         if split is not None:
             path = None  # the built-in data: the shipped layout
             recs = list(default_recordings(split))

@@ -103,7 +103,7 @@ def render(
             raise ValueError(f"{what} must end in {ends}, got {out.name!r}")
         from thor_sim.data.builtin import builtin_split, default_recordings
 
-        split = builtin_split(data, default="eval")
+        split = builtin_split(data, default="eval", key="DATA")
         if split is not None:
             data = None  # the built-in data: the shipped layout
             recordings = default_recordings(split)

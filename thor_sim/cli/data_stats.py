@@ -102,7 +102,7 @@ def stats(
         from thor_sim.data.loaders import load
         from thor_sim.data.stats import compute_stats
 
-        split = builtin_split(path, default="train")
+        split = builtin_split(path, default="train", key="PATH")
         title = f"built-in data ({split} split)" if split is not None else path.name  # type: ignore[union-attr]
         if split is not None:
             path = default_data_dir(split)

@@ -44,7 +44,7 @@ def _split(data: Path | None, default: str) -> str | None:
         if data is None:
             raise DataError("the built-in data is not available; pass --data PATH") from None
         return None
-    return builtin_split(data, default=default)
+    return builtin_split(data, default=default, key="--data")
 
 
 def _load(data: Path | None, default: str) -> TrackletSet:

@@ -104,7 +104,9 @@ def _key_sources() -> list[str]:
 
 
 # ---------------------------------------------------------------------- split names
-def builtin_split(data: str | os.PathLike[str] | None, *, default: str) -> str | None:
+def builtin_split(
+    data: str | os.PathLike[str] | None, *, default: str, key: str | None = None
+) -> str | None:
     """The split (``"train"`` / ``"eval"``) a data argument names, or None for a path.
 
     ``data`` None (no data given) means the split ``default`` (``"train"`` for training
@@ -112,7 +114,8 @@ def builtin_split(data: str | os.PathLike[str] | None, *, default: str) -> str |
     name a split. Any other ``builtin:`` name is refused.
 
     Raises:
-        DataError: for an unknown ``builtin:`` name, listing the two names.
+        DataError: for an unknown ``builtin:`` name, listing the two names (after ``key:``,
+            the config key or option that gave it, when given).
     """
     if default not in SPLITS:
         raise ValueError(f"default split must be one of {list(SPLITS)}, got {default!r}")
@@ -124,7 +127,7 @@ def builtin_split(data: str | os.PathLike[str] | None, *, default: str) -> str |
     split = text[len(BUILTIN_PREFIX) :]
     if split not in SPLITS:
         raise DataError(
-            f"unknown built-in data {text!r}: the built-in splits are "
+            f"{key + ': ' if key else ''}unknown built-in data {text!r}: the built-in splits are "
             f"{BUILTIN_TRAIN!r} and {BUILTIN_EVAL!r}"
         )
     return split
