@@ -111,7 +111,7 @@ def cv_tracklets(n: int = 1227) -> tuple[TrackletSet, str]:
         from thor_sim.data.builtin import default_tracklets
     except ModuleNotFoundError:
         return synthetic_set(n), "synthetic walkers"
-    ts = default_tracklets()
+    ts = default_tracklets("train")
     idx = np.random.default_rng(0).permutation(len(ts))[:n]
     return ts[np.sort(idx)], "built-in"
 

@@ -64,7 +64,7 @@ def test_every_shipped_checkpoint_is_for_the_current_builtin_data():
     from predictors.defaults import data_hash as tracklets_hash
     from thor_sim.data.builtin import default_tracklets
 
-    current = tracklets_hash(default_tracklets())
+    current = tracklets_hash(default_tracklets("train"))  # what the defaults train on
     recorded = {
         path.name: read_checkpoint(path).get("extra", {}).get("data_hash")
         for path in sorted(registry.SHIPPED_DIR.glob("*.pt"))
