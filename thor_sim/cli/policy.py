@@ -409,7 +409,7 @@ def defaults(
     ),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """Train the shipped policies for the built-in data (cached; --ship packages them)."""
+    """Train the shipped policies on builtin:train (cached; --ship packages them)."""
     import time
 
     from agents.policy_files.shipped import SHIPPED_POLICIES, shipped_names
