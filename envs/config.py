@@ -197,6 +197,7 @@ _FLOATS: Final[tuple[str, ...]] = (
     "goal_radius",
     "ray_range",
     "person_radius",
+    "gap_fill",
 )
 _INTS: Final[tuple[str, ...]] = (
     "sampling_tries",
@@ -265,6 +266,8 @@ class EnvConfig:
             the log; see ``docs/reactive.md``). Under ``reactive`` the observation, the
             forecast history and the episode metrics use the simulated positions; the
             oracle still sees the logged future.
+        gap_fill: tracking gaps of at most this span [s] (missing steps x dt) are filled by
+            linear interpolation and flagged; 0 = none (``docs/environment.md``).
     Episode end and reward:
         terminate_on_collision: end the episode at the first contact.
         reward: weights of the named reward terms.
@@ -300,6 +303,7 @@ class EnvConfig:
     ray_range: float = 5.0  # [m]
     person_radius: float = 0.27  # [m]
     human_model: str = "replay"
+    gap_fill: float = 2.0  # [s]
 
     terminate_on_collision: bool = True
     reward: RewardWeights = field(default_factory=RewardWeights)
@@ -367,7 +371,7 @@ class EnvConfig:
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-        for name in ("max_reverse_speed", "safe_start_time", "min_route_length"):
+        for name in ("max_reverse_speed", "safe_start_time", "min_route_length", "gap_fill"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")

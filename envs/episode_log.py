@@ -111,6 +111,10 @@ class EpisodeRecorder:
         # Positions, backward-difference velocities (from before the episode at its first
         # step) and, for simulated people, the logged positions alongside.
         positions, velocities, logged = self._people.states(g0, n)
+        filled = None  # samples filled in a tracking gap: no ground truth there
+        if self.index.interpolated.any():
+            filled = np.zeros((n, rec.n_agents), dtype=bool)
+            filled[:m] = self.index.interpolated[:, g0 : g0 + m].T
         actions = np.full((n, rec.n_agents), NO_ACTION, dtype=np.int64)
         actions[:m] = rec.actions[:, g0 : g0 + m].T
         forecasts = None
@@ -144,4 +148,5 @@ class EpisodeRecorder:
             people_logged_positions=logged,
             n_forecasts_expected=self.n_forecasts_expected,
             n_forecasts_implausible=self.n_forecasts_implausible,
+            people_interpolated=filled,
         )

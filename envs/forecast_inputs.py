@@ -59,7 +59,9 @@ def forecast_inputs(
     tracking gap) has the missing early steps padded with their first tracked position
     (velocity 0) and first tracked action (the index's precomputed history windows, shared
     and read-only: predictors must not write into their inputs); the batch's ``observed``
-    mask (M, 8) is False on those padded steps. With
+    mask (M, 8) is False on those padded steps and on steps filled in a tracking gap
+    (``gap_fill``: the window holds their interpolated positions, and the action of the
+    tracked sample before them, but they are not observations). With
     ``needs_future`` (the oracle) the batch also holds the logged 12-step future, holding
     the last tracked position where the person is not tracked.
 
@@ -115,6 +117,7 @@ def _observed_batch(
         future_positions, future_actions = _logged_future(rec, rows, g, inputs.positions[:, -1])
     first = OBSERVATION_LENGTH - index.grid.run[g, rows]  # (M,) first tracked window step
     observed = np.arange(OBSERVATION_LENGTH)[None, :] >= first[:, None]  # (M, 8)
+    observed &= ~index.grid.history_interpolated[g, rows]  # filled steps: not observed
     observed.flags.writeable = False
     batch = ObservedBatch(
         observed=observed,

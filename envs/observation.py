@@ -9,7 +9,9 @@ as images and warns on 2-D ones). Robot frame: x forward, y left.
 - ``robot`` (5,): goal (x, y) [m], robot velocity (x, y) [m/s], turn rate [rad/s].
 - ``people_position`` (K, 2) [m], ``people_velocity`` (K, 2) [m/s] of the K nearest
   visible people, nearest first; ``people_class`` (K, 7) and ``people_action`` (K, 14)
-  one-hot (all zeros when unlabelled); ``people_mask`` (K,) 1 where a person is present.
+  one-hot (all zeros when unlabelled); ``people_mask`` (K,) 1 where a person is present;
+  ``people_interpolated`` (K,) 1 where that person's position is filled in a short tracking
+  gap (``gap_fill``: interpolated, not recorded; no action label there).
 - ``forecast`` (K, 12, 2) [m] forecast positions; ``forecast_mask`` (K,) 1 where a
   forecast exists; ``forecast_action_probs`` (K, 12, 14) over the 14 actions, zeros when
   the predictor forecasts no actions.
@@ -17,6 +19,9 @@ as images and warns on 2-D ones). Robot frame: x forward, y left.
 - ``pose`` (3,): the robot's *world-frame* pose: x [m], y [m], heading [rad] wrapped to
   [-π, π) (the only world-frame entry: a robot knows where it is on its map, so planners
   given the layout can use it). The box is ±``POSE_BOUND`` for all three.
+
+Entries added after policies were trained on the schema (:data:`ADDITIVE_ENTRIES`) may be
+missing from a loaded policy's observation: the policy reads its own entries.
 """
 
 from __future__ import annotations
@@ -50,8 +55,13 @@ PER_PERSON_SHAPES: Final[dict[str, tuple[int, ...]]] = {
     "forecast": (PREDICTION_LENGTH, 2),
     "forecast_mask": (),
     "forecast_action_probs": (PREDICTION_LENGTH, N_ACTIONS),
+    "people_interpolated": (),
 }
 """Trailing shape per person of every per-person entry (logical shape (K, *shape))."""
+
+ADDITIVE_ENTRIES: Final[tuple[str, ...]] = ("people_interpolated",)
+"""Entries added to the schema after policies were trained without them: a policy file
+whose observation lacks them still loads (it is given its own entries only)."""
 
 
 @dataclass(frozen=True)
@@ -76,11 +86,14 @@ class ObservationSchema:
             "forecast_mask": (0.0, 1.0),
             "forecast_action_probs": (0.0, 1.0),
         }
+        tail = {"people_interpolated": (0.0, 1.0)}  # after pose: the older offsets stay
         out: dict[str, tuple[float, float, tuple[int, ...]]] = {"robot": (-pb, pb, (5,))}
         for name, (low, high) in bounds.items():
             out[name] = (low, high, (k, *PER_PERSON_SHAPES[name]))
         out["ranges"] = (0.0, self.ray_range, (self.n_rays,))
         out["pose"] = (-POSE_BOUND, POSE_BOUND, (3,))
+        for name, (low, high) in tail.items():
+            out[name] = (low, high, (k, *PER_PERSON_SHAPES[name]))
         return out
 
     def space(self) -> spaces.Dict:
@@ -136,6 +149,7 @@ def _fill(
     forecast_positions: np.ndarray,
     forecast_probs: np.ndarray,
     ranges: np.ndarray,
+    interpolated: np.ndarray,
     low: np.ndarray,
     high: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +158,8 @@ def _fill(
 
     ``offsets``: buffer offsets of robot, people_position, people_velocity, people_class,
     people_action, people_mask, forecast, forecast_mask, forecast_action_probs, ranges,
-    pose. ``people`` (M, 7): row, x, y, vx, vy, class, action. ``robot`` (11,): x, y,
+    pose, people_interpolated. ``people`` (M, 7): row, x, y, vx, vy, class, action;
+    ``interpolated`` (M,) 1.0 where that person's position is filled in a gap. ``robot`` (11,): x, y,
     cos, sin of the heading, goal x, y, velocity x, y, turn rate, wrapped heading, and
     1.0 when ``forecast_probs`` (F, 12, 14) holds action probabilities (else it is
     unused). Returns the squared centre distances (M,) [m²] and, per forecast row (F,),
@@ -181,6 +196,7 @@ def _fill(
         if act >= 0:  # NO_ACTION: all zeros
             out[o_act + N_ACTIONS * i + act] = 1.0
         out[o_mask + i] = 1.0
+        out[offsets[11] + i] = interpolated[j]
     n_f, horizon = forecast_positions.shape[0], forecast_positions.shape[1]
     finite = np.ones(n_f, dtype=np.bool_)
     o_f, o_fmask, o_fprob = offsets[6], offsets[7], offsets[8]
@@ -296,6 +312,7 @@ class RobotObservation:
             "forecast_action_probs",
             "ranges",
             "pose",
+            "people_interpolated",
         )
         assert tuple(entries) == order
         self._offsets = np.array([self._slices[n][0] for n in order], dtype=np.int64)
@@ -309,7 +326,7 @@ class RobotObservation:
 
     def observe(
         self,
-        tables: GridTables,
+        tables: GridTables | None,
         actions: np.ndarray,
         g: int,
         robot: tuple[np.ndarray, float, np.ndarray, float],
@@ -324,7 +341,8 @@ class RobotObservation:
         """The observation at grid step ``g`` and what it found.
 
         Arguments:
-            tables: the recording's grid tables; ``actions`` its (P, T) action indices.
+            tables: the recording's grid tables (their ``interpolated`` flags; None with
+                ``people`` given: nobody interpolated); ``actions`` its (P, T) action indices.
             robot: position (2,) [m], heading [rad], velocity (2,) [m/s], turn rate [rad/s].
             goal: (2,) [m] world frame.
             forecast, forecast_rows: the predictor's output for recording rows (F,).
@@ -339,6 +357,7 @@ class RobotObservation:
         pos, heading, velocity, turn_rate = robot
         c, s = math.cos(heading), math.sin(heading)
         if people is None:
+            assert tables is not None
             people = tables.visible_arrays[g]
         elif not isinstance(people, np.ndarray):
             people = people_array(people)
@@ -351,6 +370,10 @@ class RobotObservation:
         else:
             positions, probs, rows = self._no_positions, None, self._no_rows
         _check_kernel_inputs(positions, probs, rows, people, ranges, self.schema.n_rays)
+        if tables is None:  # people given without their recording's tables
+            flags = np.zeros(len(people))
+        else:
+            flags = tables.interpolated[g][people[:, 0].astype(np.int64)].astype(np.float64)
         px, py = pos.tolist()
         (gx, gy), (vx, vy) = goal.tolist(), velocity.tolist()
         wrapped = (heading + math.pi) % (2 * math.pi) - math.pi
@@ -368,6 +391,7 @@ class RobotObservation:
             positions,
             self._no_probs if probs is None else probs,
             ranges,
+            flags,
             self._low,
             self._high,
         )

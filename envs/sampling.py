@@ -16,6 +16,7 @@ import numpy as np
 from envs.config import EnvConfig
 from envs.sources import report_empty_window, report_snapped_start, select_recordings
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
+from thor_sim.world.gap_fill import gap_filled_index
 from thor_sim.world.geometry import segment_distances, segments_near_points
 from thor_sim.world.layout import Layout
 from thor_sim.world.static_map import static_map
@@ -97,7 +98,8 @@ class EpisodeSampler:
                 raise ValueError(
                     f"robot start {start_pose[:2].tolist()} is in collision with the layout"
                 )
-            people = rec.positions[rec.valid[:, start_index], start_index]
+            tracks = gap_filled_index(rec, c.gap_fill).recording  # people in short gaps too
+            people = tracks.positions[tracks.valid[:, start_index], start_index]
             gap = np.hypot(*(people - start_pose[:2]).T) - c.robot_radius - c.person_radius
             if len(gap) and gap.min() < 0:
                 raise ValueError(
@@ -141,12 +143,13 @@ class EpisodeSampler:
         xmin, ymin, xmax, ymax = self.layout.bounds
         low, high = np.array([xmin, ymin]), np.array([xmax, ymax])
         horizon = slice(start_index, min(rec.n_steps, start_index + c.max_steps))
-        logged = rec.positions[:, horizon][rec.valid[:, horizon]]  # (Q, 2)
+        tracks = gap_filled_index(rec, c.gap_fill).recording  # people in short gaps too
+        logged = tracks.positions[:, horizon][tracks.valid[:, horizon]]  # (Q, 2)
         # Everyone logged during the first safe_start_time seconds must stay 1 m away.
         early = slice(
             start_index, min(rec.n_steps, start_index + 1 + int(round(c.safe_start_time / rec.dt)))
         )
-        present = rec.positions[:, early][rec.valid[:, early]]  # (M, 2)
+        present = tracks.positions[:, early][tracks.valid[:, early]]  # (M, 2)
         start_gap = 1.0 + c.robot_radius + c.person_radius
         batch = 256  # candidates per draw (the checks cost per call, not per point)
         statics = static_map(self.layout)

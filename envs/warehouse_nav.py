@@ -182,6 +182,7 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
                 physics_dt=self.config.dt / self.config.substeps,
                 person_radius=self.config.person_radius,
                 human_model=self.config.human_model,
+                gap_fill=self.config.gap_fill,
             )
         return world
 

@@ -151,7 +151,7 @@ def test_mismatched_flat_model_names_the_entry(models):
         match=r"high\[\d+\] is 5.0 in the model but 7.0 in this env \(observation entry 'ranges'",
     ):
         get_policy(out / "model.zip", env_config=_env(ray_range=7.0).config)
-    with pytest.raises(PolicyFileError, match=r"flat Box of shape \(454,\).*\(892,\).*n_people=4"):
+    with pytest.raises(PolicyFileError, match=r"flat Box of shape \(456,\).*\(896,\).*n_people=4"):
         get_policy(out / "model.zip", env_config=_env(n_people=4).config)
 
 

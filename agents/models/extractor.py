@@ -39,7 +39,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.nn import functional as F
 
-from envs.observation import PER_PERSON_SHAPES, ObservationSchema
+from envs.observation import ADDITIVE_ENTRIES, PER_PERSON_SHAPES, ObservationSchema
 
 MASK_ENTRY: Final[str] = "people_mask"
 SPARSE_ENTRY: Final[str] = "forecast_action_probs"
@@ -129,7 +129,9 @@ class PeopleSetExtractor(BaseFeaturesExtractor):
                 )
             entries[str(name)] = size
         keys = [str(k) for k in keys]
-        if sorted(keys) != sorted(entries) or len(set(keys)) != len(keys):
+        # A policy trained before an additive entry existed reads the entries it had.
+        needed = sorted(set(entries) - (set(ADDITIVE_ENTRIES) - set(keys)))
+        if sorted(keys) != needed or len(set(keys)) != len(keys):
             raise ValueError(
                 f"keys {keys} must name every observation entry {sorted(entries)} once"
             )

@@ -11,6 +11,9 @@ module reads only those (never the pickles) and checks them against the env's sp
   ``_shape``, ``dtype`` and the ``low``/``high`` printouts must equal the env's Dict
   flattened in its key order (gymnasium's ``flatten``); a differing bound names the entry.
 
+Either may lack the entries the schema added later (``ADDITIVE_ENTRIES`` of
+:mod:`envs.observation`, e.g. ``people_interpolated``): the model is given its own entries.
+
 The action space must be the env's ``Box(-1, 1, (2,), float32)``: a ``Discrete`` action
 space (DQN) is refused, thor-sim has no discretising wrapper. :func:`infer_algo` names the
 algorithm from the hyper-parameter fields SB3 writes (only for messages and the
@@ -131,6 +134,8 @@ def check_dict_observation(
     entry: Mapping[str, Any], dict_space: Any, path: Path, hint: str
 ) -> ObservationLayout:
     """The model's Dict entries against the env's, naming the first entry that differs."""
+    from envs.observation import ADDITIVE_ENTRIES
+
     model = dict_entries(entry, path)
     env = dict_space.spaces
     for key in model:
@@ -140,7 +145,7 @@ def check_dict_observation(
                 f"observation (entries {list(env)})"
             )
     for key in env:
-        if key not in model:
+        if key not in model and key not in ADDITIVE_ENTRIES:
             raise PolicyFileError(
                 f"{path}: this env's observation entry {key!r} is not in the model's observation "
                 f"space (the model has {list(model)}): it was trained on another observation"
@@ -164,7 +169,7 @@ def check_dict_observation(
                     f"{path}: observation entry {key!r} {bound} is {value} in the model but "
                     f"{env_value if env_value is not None else 'per-element'} in this env{hint}"
                 )
-    if list(model) != list(env):
+    if list(model) != [k for k in env if k in model]:
         raise PolicyFileError(
             f"{path}: observation entries are in the order {list(model)} in the model but "
             f"{list(env)} in this env"
@@ -178,11 +183,15 @@ def check_flat_observation(
     """A flat Box model against the env's Dict flattened in key order; a differing bound
     names the entry it falls in."""
     from agents.policy_files.spaces import flat_observation_space
+    from envs.observation import ADDITIVE_ENTRIES
 
     keys = tuple(dict_space.spaces)
-    flat = flat_observation_space(dict_space, keys)
     entry = data["observation_space"]
     shape = entry.get("_shape", entry.get("shape"))
+    older = tuple(k for k in keys if k not in ADDITIVE_ENTRIES)  # before the additive entries
+    if isinstance(shape, list) and tuple(shape) == flat_observation_space(dict_space, older).shape:
+        keys = older
+    flat = flat_observation_space(dict_space, keys)
     sizes = [int(np.prod(dict_space.spaces[k].shape)) for k in keys]
     if isinstance(shape, list) and tuple(shape) != flat.shape:
         layout = ", ".join(f"{k} {n}" for k, n in zip(keys, sizes, strict=True))

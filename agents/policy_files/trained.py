@@ -333,7 +333,9 @@ def _load_plain_zip(path: Path, env_config: EnvConfig | None, trust: bool) -> Tr
     if algo not in PLAIN_ALGOS:
         raise PolicyFileError(f"{path}: {algo.upper()} models cannot drive this env")
     obs_space = (
-        dict_space if layout.kind == "dict" else flat_observation_space(dict_space, layout.keys)
+        type(dict_space)({k: dict_space.spaces[k] for k in layout.keys})
+        if layout.kind == "dict"
+        else flat_observation_space(dict_space, layout.keys)
     )
     raw = {
         "source": "sb3-zip",

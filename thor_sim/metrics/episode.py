@@ -228,6 +228,9 @@ class EpisodeLog:
             people followed the log (``people_positions`` are the logged ones).
         n_forecasts_expected: forecasts asked of the predictor (one per person with
             enough history per state), or None when unknown (a log built without the env).
+        people_interpolated: (T, P) bool or None: True where ``people_positions`` is filled
+            in a short tracking gap (interpolated, not recorded: no ground truth for the
+            prediction metrics); None: nothing was filled.
         n_forecasts_implausible: of them, forecasts implying a step speed or a position
             no person reaches (``predictors.contract``), or None when unknown.
     """
@@ -252,6 +255,7 @@ class EpisodeLog:
     people_logged_positions: np.ndarray | None = None
     n_forecasts_expected: int | None = None
     n_forecasts_implausible: int | None = None
+    people_interpolated: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         dt = float(self.dt)
@@ -340,6 +344,14 @@ class EpisodeLog:
                     "people_positions is (NaN elsewhere)"
                 )
             object.__setattr__(self, "people_logged_positions", logged)
+        if self.people_interpolated is not None:
+            filled = _array(
+                self.people_interpolated,
+                "EpisodeLog.people_interpolated",
+                (n_steps, n_people),
+                np.bool_,
+            )
+            object.__setattr__(self, "people_interpolated", filled)
 
         collisions = tuple(self.collisions)
         for i, event in enumerate(collisions):

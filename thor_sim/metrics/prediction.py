@@ -3,7 +3,9 @@
 A forecast made at state ``s`` for person ``p`` with horizon H is *realised* when states
 ``s+1 .. s+H`` lie within the episode and ``p`` is visible at all of them; only realised
 forecasts are scored (positions and actions alike). Ground truth is the log itself:
-``people_positions[s+1 .. s+H, p]`` and ``people_actions[s+1 .. s+H, p]``. The errors and
+``people_positions[s+1 .. s+H, p]`` and ``people_actions[s+1 .. s+H, p]``. Positions filled
+in a tracking gap (``people_interpolated``) are not ground truth: a forecast with such a
+target state is not realised (as when the person was absent there). The errors and
 the F1 are those of :mod:`thor_sim.metrics.forecast_error`, as in the offline evaluation.
 """
 
@@ -55,6 +57,8 @@ def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
     flat = target * log.people_positions.shape[1] + fc.person[:, None]  # (F, H)
     truth = log.people_positions.reshape(-1, 2).take(flat, axis=0)  # (F, H, 2)
     realised = inside.all(axis=1) & np.isfinite(truth[..., 0]).all(axis=1)
+    if log.people_interpolated is not None:  # filled positions are not ground truth
+        realised &= ~log.people_interpolated.reshape(-1).take(flat).any(axis=1)
     error = displacement_errors(fc.positions, truth)  # (F, H)
     true_actions = np.where(inside, log.people_actions.reshape(-1).take(flat), -1)
     predicted = None

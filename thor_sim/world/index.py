@@ -135,6 +135,10 @@ class GridTables:
         visible_py: per grid step, ``(row, x, y, vx, vy, class, action)`` of every visible
             person as Python numbers; ``visible_arrays`` the same as (M, 7) float64
             arrays (what the compiled observation builder reads).
+        interpolated: (T, P) bool, True on samples filled in a tracking gap
+            (:mod:`thor_sim.world.gap_fill`); ``history_interpolated`` (T, P, 8) the same
+            per history window step. A window's filled steps hold the action of the
+            tracked sample before them (an action holds until the next sample).
 
     History windows are only meaningful where ``run >= 1``.
     """
@@ -152,6 +156,8 @@ class GridTables:
     agent_class: np.ndarray
     visible_py: tuple[list[tuple[int, float, float, float, float, int, int]], ...]
     visible_arrays: tuple[np.ndarray, ...]
+    interpolated: np.ndarray
+    history_interpolated: np.ndarray
     _batches: dict[int, tuple[HistoryBatch, ...]] = field(default_factory=dict, repr=False)
 
     def history_batches(self, min_history: int) -> tuple[HistoryBatch, ...]:
@@ -175,8 +181,11 @@ class GridTables:
         return found
 
     @staticmethod
-    def build(rec: Recording) -> GridTables:
+    def build(rec: Recording, interpolated: np.ndarray | None = None) -> GridTables:
+        """The tables of ``rec``; ``interpolated`` (P, T) marks its filled samples."""
         n_obs = OBSERVATION_LENGTH
+        if interpolated is None:
+            interpolated = np.zeros(rec.valid.shape, dtype=bool)
         positions = np.ascontiguousarray(rec.positions.transpose(1, 0, 2))  # (T, P, 2)
         valid = np.asarray(rec.valid, dtype=bool)
         back_valid = np.zeros((rec.n_steps, rec.n_agents), dtype=bool)
@@ -200,7 +209,12 @@ class GridTables:
         history_positions = positions[source, people]
         history_velocities = velocities[source, people]
         history_velocities[steps[None, None, :] < first[..., None]] = 0.0
-        history_actions = np.asarray(rec.actions, dtype=np.int64)[people, source]
+        # Filled samples hold the action of the tracked sample before them.
+        steps_p = np.arange(rec.n_steps)[None, :]
+        held = np.maximum.accumulate(np.where(interpolated, 0, steps_p), axis=1)  # (P, T)
+        actions = np.take_along_axis(np.asarray(rec.actions, dtype=np.int64), held, axis=1)
+        history_actions = actions[people, source]
+        history_interpolated = np.ascontiguousarray(interpolated.T)[source, people]
         class_onehot = np.eye(len(AGENT_CLASSES), dtype=np.float32)[rec.agent_class]
         # Index len(ACTIONS) (reached by NO_ACTION = -1) is an all-zero row.
         n_actions = len(ACTIONS)
@@ -244,6 +258,8 @@ class GridTables:
             _readonly(np.array(rec.agent_class)),
             visible_py,
             tuple(_readonly(people_array(people)) for people in visible_py),
+            _readonly(np.ascontiguousarray(interpolated.T)),
+            _readonly(history_interpolated),
         )
 
 
@@ -262,6 +278,8 @@ class RecordingIndex:
         sample_velocities: (P, T, 2) [m/s] on a sample: the backward difference, the
             forward one if the previous sample is invalid, 0 if both neighbours are.
         actions: (P, T) int action indices; ``agent_class`` (P,) int.
+        interpolated: (P, T) bool, True on samples filled in a tracking gap (the
+            recording is then the filled one, :func:`thor_sim.world.gap_fill.gap_filled_index`).
         visible_rows: per location code (2k on sample k, 2k+1 inside segment k), the
             ascending rows visible there.
         positions_py, segment_velocities_py: ``[k][row] -> (x, y)`` Python floats for the
@@ -278,6 +296,7 @@ class RecordingIndex:
     sample_velocities: np.ndarray
     actions: np.ndarray
     agent_class: np.ndarray
+    interpolated: np.ndarray
     visible_rows: list[tuple[int, ...]]
     positions_py: list[list[tuple[float, float]]]
     segment_velocities_py: list[list[tuple[float, float]]]
@@ -288,7 +307,10 @@ class RecordingIndex:
         return len(self.times)
 
     @staticmethod
-    def build(rec: Recording) -> RecordingIndex:
+    def build(rec: Recording, interpolated: np.ndarray | None = None) -> RecordingIndex:
+        """The index of ``rec``; ``interpolated`` (P, T): its filled samples (none)."""
+        if interpolated is None:
+            interpolated = np.zeros(rec.valid.shape, dtype=bool)
         times = np.asarray(rec.times, dtype=np.float64)
         valid = np.asarray(rec.valid, dtype=bool)
         pos = np.where(valid[..., None], np.asarray(rec.positions, dtype=np.float64), np.nan)
@@ -316,6 +338,7 @@ class RecordingIndex:
             sample_velocities=_readonly(sample_vel),
             actions=_readonly(np.asarray(rec.actions, dtype=np.int64)),
             agent_class=_readonly(np.asarray(rec.agent_class, dtype=np.int64)),
+            interpolated=_readonly(np.array(interpolated, dtype=bool)),
             visible_rows=visible_rows,
             positions_py=positions_py,  # type: ignore[arg-type]
             segment_velocities_py=seg_vel_py,  # type: ignore[arg-type]
@@ -325,7 +348,7 @@ class RecordingIndex:
     def grid(self) -> GridTables:
         """The time-major :class:`GridTables` (built on first use)."""
         if not self._grid:
-            self._grid.append(GridTables.build(self.recording))
+            self._grid.append(GridTables.build(self.recording, self.interpolated))
         return self._grid[0]
 
     def logged_states(

@@ -31,7 +31,8 @@ import numpy as np
 import pymunk
 
 from thor_sim.data.model import Recording
-from thor_sim.world.index import OUTSIDE, TIME_EPS, lerp, recording_index
+from thor_sim.world.gap_fill import gap_filled_index
+from thor_sim.world.index import OUTSIDE, TIME_EPS, lerp
 from thor_sim.world.layout import Layout
 from thor_sim.world.people import PeopleSource, people_source
 from thor_sim.world.reactive import RobotNow
@@ -123,6 +124,8 @@ class ReplayWorld(RobotMixin):
             ``replay`` (people follow the log exactly) or ``reactive`` (people make room
             for the robot); the source (:attr:`people`) holds the tables the physics and
             the env read.
+        gap_fill: tracking gaps up to this span [s] filled by linear interpolation
+            (:mod:`thor_sim.world.gap_fill`; 0 = none); :attr:`index` is then the filled one.
 
     The world starts at the recording's first sample. :meth:`reset` builds a fresh space
     (so a replay after a reset is bit-identical to one in a new world) and removes the
@@ -138,6 +141,7 @@ class ReplayWorld(RobotMixin):
         physics_dt: float = 0.1,
         person_radius: float = 0.27,
         human_model: str = "replay",
+        gap_fill: float = 0.0,
     ) -> None:
         if not (physics_dt > 0 and math.isfinite(physics_dt)):
             raise ValueError(f"physics_dt must be a positive number of seconds, got {physics_dt}")
@@ -153,7 +157,7 @@ class ReplayWorld(RobotMixin):
         self.person_radius = float(person_radius)
         self._static_parts = static_parts(layout)
         self.static_map = static_map(layout)
-        self.index = index = recording_index(recording)
+        self.index = index = gap_filled_index(recording, float(gap_fill))
         # Aliases of the per-recording index read on every substep.
         self._times_list = index.times_list
         self._dts_list = index.dts_list
