@@ -30,7 +30,7 @@ from thor_sim.data.model import Recording
 from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, NO_ACTION
 from thor_sim.metrics import EpisodeLog, ForecastLog
 from thor_sim.metrics.prediction import forecast_scores
-from thor_sim.world.gap_fill import fill_gaps, gap_filled_index, gaps
+from thor_sim.world.gap_fill import fill_gaps, gap_filled_index, gaps, interpolation_errors
 from thor_sim.world.index import recording_index
 
 N = 20
@@ -349,3 +349,27 @@ def test_a_plain_sb3_zip_trained_without_the_entry_loads_and_acts(
     ours, _ = policy.predict(obs, deterministic=True)
     np.testing.assert_array_equal(ours, theirs)
     current.close()
+
+
+def test_interpolation_errors_of_removed_spans() -> None:
+    """A corner: (0, 0), (1, 1), (2, 0); removing the middle sample and interpolating
+    gives (1, 0), 1 m off; a straight walk interpolates exactly."""
+    rec = recording()
+    corner = Recording(
+        name="corner",
+        scenario="Scenario_test",
+        source="<test>",
+        times=np.array([0.0, 0.4, 0.8]),
+        ag_ids=("a", "b"),
+        agent_class=np.zeros(2, dtype=np.int64),
+        positions=np.array([[[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]], [[0, 0], [0.5, 0], [1, 0]]]),
+        valid=np.ones((2, 3), dtype=bool),
+        actions=np.zeros((2, 3), dtype=np.int64),
+    )
+    np.testing.assert_allclose(interpolation_errors(corner, 1), [1.0, 0.0], atol=1e-12)
+    assert interpolation_errors(corner, 2).size == 0  # no span of 2 with both ends inside
+    # 4-step spans one sample apart (a stretch of s samples holds 1 + (s - 6) // 5):
+    # gap4 0..5 and 10..19, gap5 0..5 and 11..19 one each, edges 3..15 two; all straight.
+    errors = interpolation_errors(rec, 4)
+    assert errors.size == 6 * 4
+    np.testing.assert_allclose(errors, 0.0, atol=1e-12)

@@ -1,0 +1,48 @@
+"""The figures behind the ``gap_fill`` default, on the built-in recordings.
+
+For k = 1..8: the error [m] of linear interpolation over artificially removed k-step spans
+inside fully tracked stretches (median, 90th percentile); the real gaps of the recordings
+(count per number of missing steps) and the share of gaps (and of their missing steps) a
+bound of k steps (k x dt seconds) covers.
+
+Prints one JSON object: {"dt", "recordings", "k": {k: {"median", "p90", "samples",
+"gaps_covered", "gap_steps_covered"}}, "gap_lengths": {n: count}}.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+import numpy as np
+
+from thor_sim.data.builtin import default_recordings
+from thor_sim.world.gap_fill import gaps, interpolation_errors
+
+
+def main() -> None:
+    recordings = default_recordings()
+    lengths = Counter(b - a - 1 for rec in recordings for _, a, b in gaps(rec.valid))
+    n_gaps, n_steps = sum(lengths.values()), sum(n * c for n, c in lengths.items())
+    table = {}
+    for k in range(1, 9):
+        errors = np.concatenate([interpolation_errors(rec, k) for rec in recordings])
+        covered = [(n, c) for n, c in lengths.items() if n <= k]
+        table[k] = {
+            "median": round(float(np.median(errors)), 3),
+            "p90": round(float(np.percentile(errors, 90)), 3),
+            "samples": int(errors.size),
+            "gaps_covered": round(sum(c for _, c in covered) / n_gaps, 3),
+            "gap_steps_covered": round(sum(n * c for n, c in covered) / n_steps, 3),
+        }
+    out = {
+        "dt": round(recordings[0].dt, 6),
+        "recordings": len(recordings),
+        "k": table,
+        "gap_lengths": dict(sorted(lengths.items())),
+    }
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
