@@ -160,7 +160,8 @@ def test_flatten_wrapper_for_mlp_policies(make_env) -> None:
     env = FlattenObservation(make_env())
     obs, _ = env.reset(seed=0, options=OPTIONS)
     k, r = 8, 16
-    assert obs.shape == (5 + k * (2 + 2 + 7 + 14 + 1 + 24 + 1 + 12 * 14) + r + 3,)  # + pose
+    # + pose; the last 1 per person: people_interpolated
+    assert obs.shape == (5 + k * (2 + 2 + 7 + 14 + 1 + 24 + 1 + 12 * 14 + 1) + r + 3,)
 
 
 def test_short_history_is_padded_and_forecast(make_env) -> None:
