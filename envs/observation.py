@@ -159,9 +159,9 @@ def _fill(
     ``offsets``: buffer offsets of robot, people_position, people_velocity, people_class,
     people_action, people_mask, forecast, forecast_mask, forecast_action_probs, ranges,
     pose, people_interpolated. ``people`` (M, 7): row, x, y, vx, vy, class, action;
-    ``interpolated`` (M,) 1.0 where that person's position is filled in a gap. ``robot`` (11,): x, y,
-    cos, sin of the heading, goal x, y, velocity x, y, turn rate, wrapped heading, and
-    1.0 when ``forecast_probs`` (F, 12, 14) holds action probabilities (else it is
+    ``interpolated`` (M,) 1.0 where that person's position is filled in a gap. ``robot``
+    (11,): x, y, cos, sin of the heading, goal x, y, velocity x, y, turn rate, wrapped
+    heading, and 1.0 when ``forecast_probs`` (F, 12, 14) holds action probabilities (else it is
     unused). Returns the squared centre distances (M,) [m²] and, per forecast row (F,),
     whether its forecast is all finite.
     """

@@ -150,7 +150,8 @@ def test_env_config_mismatch_names_the_entry(ppo_dir):
         load_trained_policy(ppo_dir, env_config=config)
     # Keys irrelevant to the observation (predictor, time limit) are fine.
     config = EnvConfig.from_kwargs(**{**TINY_ENV, "time_limit": 20.0, "predictor": "cvm"})
-    assert load_trained_policy(ppo_dir, env_config=config).obs_dim == 454  # with pose (3,)
+    # with pose (3,) and people_interpolated (2,)
+    assert load_trained_policy(ppo_dir, env_config=config).obs_dim == 456
 
 
 def test_pickled_global_reads_references_only(tmp_path):

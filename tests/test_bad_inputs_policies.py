@@ -144,7 +144,7 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     (
         "nan-weights",
         _set_tensor(FIRST, lambda t: t.index_fill(0, torch.tensor([1]), float("nan"))),
-        f"tensor '{FIRST}' has 454 non-finite value(s) (NaN/inf)",
+        f"tensor '{FIRST}' has 456 non-finite value(s) (NaN/inf)",
     ),
     (
         "inf-weights",
@@ -153,8 +153,8 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ),
     (
         "wrong-shape",
-        _set_tensor(FIRST, lambda t: torch.zeros(4, 454)),
-        f"tensor '{FIRST}' has shape (4, 454), the policy for this env expects (8, 454)",
+        _set_tensor(FIRST, lambda t: torch.zeros(4, 456)),
+        f"tensor '{FIRST}' has shape (4, 456), the policy for this env expects (8, 456)",
     ),
     (
         "missing-tensor",
@@ -169,7 +169,7 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     (
         "wrong-obs-shape",
         _data(_space_field("observation_space", "_shape", [100])),
-        "observation_space shape (100,) differs from the env's (454,)",
+        "observation_space shape (100,) differs from the env's (456,)",
     ),
     (
         "wrong-obs-dtype",

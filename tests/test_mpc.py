@@ -212,6 +212,7 @@ def test_a_person_in_a_tracking_dropout_is_remembered_along_the_forecast() -> No
         scene_recordings=[dropout_person()],
         predictor="oracle",
         time_limit=20.0,
+        gap_fill=0.0,  # the replayed person vanishes in the dropout
     )
     options = {**CROSSING, "recording": "dropout"}
     remembering = get_policy("predictive-mpc", env_config=env.config, layout=env.layout)
@@ -224,6 +225,23 @@ def test_a_person_in_a_tracking_dropout_is_remembered_along_the_forecast() -> No
     )
     metrics, _, _ = run(env, forgetting, options)
     assert metrics["collision"]
+
+
+def test_a_person_in_a_filled_dropout_is_seen_without_memory() -> None:
+    """With ``gap_fill`` (default 2.0 s) the 4-step dropout is filled: the person stays
+    observed, and the MPC without a track memory avoids them too."""
+    env = WarehouseNavEnv(
+        scene_layout=build_box_room(obstacles=()),
+        scene_recordings=[dropout_person()],
+        predictor="oracle",
+        time_limit=20.0,
+    )
+    options = {**CROSSING, "recording": "dropout"}
+    forgetting = get_policy(
+        "predictive-mpc", env_config=env.config, layout=env.layout, memory_steps=0
+    )
+    metrics, _, _ = run(env, forgetting, options)
+    assert not metrics["collision"] and metrics["success"]
 
 
 def test_track_memory_keeps_vanished_people_along_their_forecast() -> None:
