@@ -275,12 +275,12 @@ def select_recordings(
     """The recordings a ``recording`` selection names, in ``recordings``' order.
 
     ``selection``: None (all of them), a name, a glob pattern (an entry with one of
-    :data:`envs.config.RECORDING_WILDCARDS`, matched case-sensitively; a name equal to it
+    :data:`envs.selection.RECORDING_WILDCARDS`, matched case-sensitively; a name equal to it
     matches too) or a list of names and patterns (their union). A name not present or a
     pattern matching nothing is a :class:`DataError` naming ``key`` (``recording[i]`` in a
     list), the entry and the available recordings.
     """
-    from envs.config import RECORDING_WILDCARDS, strict_recording
+    from envs.selection import RECORDING_WILDCARDS, strict_recording
 
     selection = strict_recording(selection, key)
     if selection is None:
