@@ -24,6 +24,7 @@ from envs.episode_checks import ResetNeeded, check_reachable, check_reset_argume
 from envs.episode_log import EpisodeRecorder
 from envs.episode_state import EpisodeState, EpisodeViews
 from envs.forecast_inputs import Forecast, ForecastGuard, ObservedBatch, get_predictor
+from envs.in_sample import warn_if_in_sample
 from envs.observation import ObservationSchema, RobotObservation
 from envs.reward import reward_terms, weigh
 from envs.robot import RobotState, make_robot_model
@@ -146,6 +147,7 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         )
         self.robot_model = make_robot_model(config)
         self.sampler = EpisodeSampler(config, self.layout, self.recordings)
+        warn_if_in_sample(self.predictor, self.sampler.candidates)
         self.observation = RobotObservation(
             ObservationSchema(config.n_people, config.n_rays, config.ray_range)
         )

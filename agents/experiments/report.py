@@ -17,6 +17,7 @@ from agents.experiments.report_plots import (
 )
 from agents.experiments.sweep.by_action import by_action, write_by_action_csv
 from agents.experiments.sweep.paired import Comparison, paired_comparisons, write_paired_csv
+from agents.experiments.sweep.provenance_check import IN_SAMPLE_LEGEND, any_in_sample, marked
 from agents.experiments.sweep.store import (
     BY_ACTION_FILE,
     ERROR_PLOT,
@@ -51,7 +52,8 @@ def format_ci(agg: dict[str, Any] | None, digits: int = 2) -> str:
 
 
 def summary_table(summary: list[dict[str, Any]]) -> str:
-    """Markdown table: one row per predictor × policy, the main metrics with 95% CIs."""
+    """Markdown table: one row per predictor × policy, the main metrics with 95% CIs (an
+    in-sample cell marked, with the legend under the table)."""
     with_variant = any("variant" in row for row in summary)
     header = ["predictor", "policy"] + (["variant"] if with_variant else []) + ["n"]
     main = main_metrics()
@@ -59,9 +61,12 @@ def summary_table(summary: list[dict[str, Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in summary:
         cells = [row["predictor"], row["policy"]] + ([row["variant"]] if with_variant else [])
+        cells[-1] = marked(row, cells[-1])
         cells.append(str(row["n_episodes"]))
         cells += [format_ci(row["metrics"].get(name)) for name, _ in main]
         lines.append("| " + " | ".join(cells) + " |")
+    if any_in_sample(summary):
+        lines += ["", IN_SAMPLE_LEGEND + "."]
     return "\n".join(lines)
 
 
@@ -231,7 +236,8 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
     statistics.advance()
     comparisons = paired_comparisons(sweep, result.records)
     found = verdicts(comparisons)
-    write_paired_csv(comparisons, out / PAIRED_FILE, verdict_columns(found))
+    samples = result.identity.samples
+    write_paired_csv(comparisons, out / PAIRED_FILE, verdict_columns(found), samples)
     statistics.advance()
     action_rows = by_action(sweep, result.records)
     write_by_action_csv(action_rows, out / BY_ACTION_FILE)

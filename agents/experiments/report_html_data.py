@@ -66,8 +66,9 @@ def _text(value: Any) -> str:
 
 
 def summary_rows(run: RunDir, metrics: tuple[tuple[str, str], ...]) -> list[dict[str, Any]]:
-    """One row per cell of ``summary.csv``: ``cell`` (its label), ``n``, ``failed`` and
-    per metric ``[mean, ci_low, ci_high]`` (None where undefined)."""
+    """One row per cell of ``summary.csv``: ``cell`` (its label), ``n``, ``failed``, per
+    metric ``[mean, ci_low, ci_high]`` (None where undefined) and, when the file marks
+    cells, ``sample`` and ``in_sample_recordings``."""
     rows = []
     for row in read_csv(run.out / SUMMARY_FILE):
         cell = (_text(row["predictor"]), _text(row["policy"]), _text(row.get("variant")))
@@ -75,12 +76,14 @@ def summary_rows(run: RunDir, metrics: tuple[tuple[str, str], ...]) -> list[dict
             name: [row.get(f"{name}_{part}") for part in ("mean", "ci_low", "ci_high")]
             for name, _ in metrics
         }
+        marks = {k: _text(row[k]) for k in ("sample", "in_sample_recordings") if k in row}
         rows.append(
             {
                 "cell": cell_label(cell),
                 "n": row["n_episodes"],
                 "failed": row["n_errors"],
                 "values": values,
+                **marks,
             }
         )
     return rows

@@ -65,6 +65,8 @@ def _ci(agg: dict[str, Any] | None, stacked: bool) -> str:
 
 
 def _table(result: Any, title: str, layout: str) -> Table:
+    from agents.experiments.sweep.provenance_check import marked
+
     with_variant = any("variant" in row for row in result.summary)
     shown = SHOWN if layout != "compact" else tuple(s for s in SHOWN if s[0] in COMPACT)
     table = Table(title=Text(title))
@@ -78,6 +80,7 @@ def _table(result: Any, title: str, layout: str) -> Table:
         table.add_column(Text(label), no_wrap=True)
     for row in result.summary:
         parts = [row["predictor"], row["policy"], *([row["variant"]] if with_variant else [])]
+        parts[-1] = marked(row, parts[-1])
         cells = [" / ".join(p for p in parts if p)] if layout == "compact" else parts
         table.add_row(
             *(Text(c) for c in cells),
@@ -123,12 +126,14 @@ def choose_layout(result: Any, title: str, width: int) -> str:
 def list_lines(result: Any, title: str, width: int) -> list[str]:
     """The ``list`` layout: the title, then per cell a line of names and counts and one
     line per metric."""
+    from agents.experiments.sweep.provenance_check import marked
+
     label_width = max(len(label) for _, label in SHOWN)
     lines = textwrap.wrap(title, width=max(width, 20))
     for row in result.summary:
         parts = [row["predictor"], row["policy"], row.get("variant", "")]
         lines += textwrap.wrap(
-            f"{' / '.join(p for p in parts if p)}: {row['n_episodes']} episodes, "
+            f"{marked(row, ' / '.join(p for p in parts if p))}: {row['n_episodes']} episodes, "
             f"{row['n_errors']} failed",
             width=max(width, 20),
             subsequent_indent="    ",
@@ -180,7 +185,9 @@ def verdict_lines(result: Any, width: int) -> list[str]:
 
 def print_summary(result: Any, *, title: str, width: int | None = None) -> None:
     """Print the summary table (the layout that fits, :func:`choose_layout`) and the
-    verdicts on stdout."""
+    verdicts on stdout (and the in-sample legend when a cell is marked)."""
+    from agents.experiments.sweep.provenance_check import IN_SAMPLE_LEGEND, any_in_sample
+
     width = console_width() if width is None else width
     layout = choose_layout(result, title, width)
     if layout == "list":
@@ -191,6 +198,8 @@ def print_summary(result: Any, *, title: str, width: int | None = None) -> None:
         if layout == "compact":
             hidden = ", ".join(label for m, label in SHOWN if m not in COMPACT)
             sys.stdout.write(f"({hidden}: not shown at this width; all in summary.csv)\n")
+    if any_in_sample(result.summary):
+        sys.stdout.write("\n".join(textwrap.wrap(IN_SAMPLE_LEGEND, width=max(width, 20))) + "\n")
     verdicts = verdict_lines(result, width)
     if verdicts:
         sys.stdout.write("\n" + "\n".join(verdicts) + "\n")

@@ -113,3 +113,83 @@ def describe_refs(refs: Sequence[RecordingRef] | None) -> str:
     names = ", ".join(ref.name for ref in refs[:5])
     more = f", … ({len(refs) - 5} more)" if len(refs) > 5 else ""
     return f"trained on {len(refs)} recordings: {names}{more}"
+
+
+OUT_OF_SAMPLE: Final[str] = "out-of-sample"
+"""A model evaluated on none of the recordings it was trained on."""
+IN_SAMPLE: Final[str] = "in-sample"
+"""A model evaluated on (a copy of) a recording it was trained on."""
+UNKNOWN: Final[str] = "unknown"
+"""A model saved before its training recordings were recorded."""
+NOT_APPLICABLE: Final[str] = "n/a"
+"""Nothing trained on recordings (a baseline, a scripted policy, a plugin)."""
+SAMPLE_STATES: Final[tuple[str, ...]] = (OUT_OF_SAMPLE, IN_SAMPLE, UNKNOWN, NOT_APPLICABLE)
+
+
+@dataclass(frozen=True)
+class SampleCheck:
+    """Whether a model is evaluated on recordings it was trained on.
+
+    Attributes:
+        status: one of :data:`SAMPLE_STATES`.
+        overlap: the evaluation recordings whose content the model was trained on (their
+            evaluation names, in evaluation order; empty unless ``in-sample``).
+        renamed: (evaluation name, training name) of the overlapping recordings trained
+            under another name (a renamed copy).
+    """
+
+    status: str
+    overlap: tuple[str, ...] = ()
+    renamed: tuple[tuple[str, str], ...] = ()
+
+    def names(self, limit: int = 5) -> str:
+        """The overlapping recordings for people: ``a, b (trained as c), … (3 more)``."""
+        as_trained = dict(self.renamed)
+        names = [
+            f"{n} (trained as {as_trained[n]})" if n in as_trained else n
+            for n in self.overlap[:limit]
+        ]
+        more = f", … ({len(self.overlap) - limit} more)" if len(self.overlap) > limit else ""
+        return ", ".join(names) + more
+
+    def describe(self, limit: int = 5) -> str:
+        """``in-sample (a, b, … (3 more))``, or the bare status."""
+        return f"{IN_SAMPLE} ({self.names(limit)})" if self.status == IN_SAMPLE else self.status
+
+
+NOT_APPLICABLE_CHECK: Final[SampleCheck] = SampleCheck(NOT_APPLICABLE)
+
+
+def check_sample(
+    evaluation: Sequence[RecordingRef], training: Sequence[RecordingRef] | None
+) -> SampleCheck:
+    """Compare the recordings a model is evaluated on with those it was trained on BY
+    CONTENT HASH (a renamed copy of a training recording is in-sample; a recording of the
+    same name but other content is not). ``training`` None: ``unknown``."""
+    if training is None:
+        return SampleCheck(UNKNOWN)
+    trained = {ref.hash: ref.name for ref in training}
+    overlap = tuple(ref.name for ref in evaluation if ref.hash in trained)
+    if not overlap:
+        return SampleCheck(OUT_OF_SAMPLE)
+    renamed = tuple(
+        (ref.name, trained[ref.hash])
+        for ref in evaluation
+        if ref.hash in trained and trained[ref.hash] != ref.name
+    )
+    return SampleCheck(IN_SAMPLE, overlap, renamed)
+
+
+def combine_samples(*checks: SampleCheck) -> SampleCheck:
+    """One mark for several models evaluated together (a cell's predictor and policy, a
+    pair's two cells): ``in-sample`` when any is (overlaps merged, first-seen order), else
+    ``unknown`` when any is, else ``out-of-sample`` when any is, else ``n/a``."""
+    inside = [c for c in checks if c.status == IN_SAMPLE]
+    if inside:
+        overlap = tuple(dict.fromkeys(n for c in inside for n in c.overlap))
+        renamed = tuple(dict.fromkeys(r for c in inside for r in c.renamed))
+        return SampleCheck(IN_SAMPLE, overlap, renamed)
+    for status in (UNKNOWN, OUT_OF_SAMPLE):
+        if any(c.status == status for c in checks):
+            return SampleCheck(status)
+    return NOT_APPLICABLE_CHECK

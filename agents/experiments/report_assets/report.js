@@ -28,6 +28,13 @@
     `${Object.keys(D.traces).length} episode traces embedded (at most ${D.max_traces}) · run directory ${D.out}`;
   if (D.note) { $("note").hidden = false; $("note").textContent = D.note; }
 
+  // ---------------------------------------------------------------- in-sample marks
+  // a cell (or pair) whose predictor or policy was trained on the recordings it replays
+  const inSample = (r) => (r.sample === "in-sample" ?
+    { class: "in-sample", title: `in-sample: trained on ${String(r.in_sample_recordings || "").split(";").join(", ")}` } : {});
+  const marked = (r, name = r.cell) => (r.sample === "in-sample" ? `${name} [in-sample]` : name);
+  if (D.summary.some((r) => r.sample === "in-sample")) $("in-sample-legend").hidden = false;
+
   // ---------------------------------------------------------------- paired comparisons
   const shown = new Map(D.paired_metrics);
   const pairKey = (r) => `${r.cell} vs ${r.reference}`;
@@ -50,7 +57,8 @@
       const cells = [r.cell, r.reference, shown.get(r.metric), fmt(r.n_pairs, 0), diff,
         r.n01 === null ? "–" : `${r.n01} / ${r.n10}`, fmtP(r.p_value), fmtP(r.p_holm)];
       if (head.length > 8) cells.push(r.verdict || "");
-      t.append(el("tr", {}, ...cells.map((c, i) => el("td", { class: i < 3 || i === 8 ? "text" : "" }, c))));
+      cells[0] = marked(r, r.cell);
+      t.append(el("tr", inSample(r), ...cells.map((c, i) => el("td", { class: i < 3 || i === 8 ? "text" : "" }, c))));
     }
   }
 
@@ -79,7 +87,7 @@
     const header = [{ label: "cell", text: true, value: (r) => r.cell }, { label: "n", value: (r) => r.n },
       { label: "failed", value: (r) => r.failed }];
     for (const [m, label] of D.summary_metrics) header.push({ label, value: (r) => (r.values[m] ? r.values[m][0] : null) });
-    sortable($("summary"), header, D.summary, (r) => el("tr", {}, el("td", { class: "text" }, r.cell),
+    sortable($("summary"), header, D.summary, (r) => el("tr", inSample(r), el("td", { class: "text" }, marked(r)),
       el("td", {}, fmt(r.n, 0)), el("td", {}, fmt(r.failed, 0)),
       ...D.summary_metrics.map(([m]) => el("td", {}, ci(r.values[m])))));
   }

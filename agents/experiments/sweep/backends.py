@@ -214,7 +214,11 @@ def worker_context() -> tuple[tuple[str, ...], tuple[str, ...]]:
 
 
 def prepare_worker(context: tuple[tuple[str, ...], tuple[str, ...]]) -> None:
-    """Put the parent's plugin directories on ``sys.path`` and import its metric modules."""
+    """Put the parent's plugin directories on ``sys.path`` and import its metric modules;
+    its envs do not warn about in-sample recordings (the sweep's preflight did)."""
+    from envs.in_sample import silence_env_warnings
+
+    silence_env_warnings()
     roots, modules = context
     add_search_roots(roots)
     import_modules(modules)

@@ -158,3 +158,11 @@ def _parse_one_reference(
             "use the mapping form {predictor: ..., policy: ..., variant: ...}"
         )
     return matches.pop()
+
+
+def _parse_flag(data: Mapping[str, Any], key: str, default: bool, source: str) -> bool:
+    """A true/false key of a sweep file (``html``, ``allow_in_sample``)."""
+    value = data.get(key, default)
+    if not isinstance(value, bool):
+        raise SweepError(f"{source}: {key!r} must be true or false, got {value!r}")
+    return value

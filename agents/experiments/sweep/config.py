@@ -52,6 +52,7 @@ from agents.experiments.sweep.cells import (
     PolicyEntry,
     ReferenceSpec,
     SweepError,
+    _parse_flag,
     _parse_reference,
 )
 from envs.config import EnvConfig
@@ -60,7 +61,8 @@ from thor_sim.errors import is_user_error
 from thor_sim.yaml_io import YamlError, read_yaml
 
 SWEEP_KEYS: Final[frozenset[str]] = frozenset(
-    {"predictors", "policies", "n_episodes", "seed", "env", "gif", "variants", "reference", "html"}
+    {"predictors", "policies", "n_episodes", "seed", "env", "gif", "variants", "reference"}
+    | {"html", "allow_in_sample"}
 )
 """Top-level keys of a sweep file."""
 
@@ -98,6 +100,7 @@ class SweepConfig:
             :data:`NO_PREDICTOR`: each task's config names the task's predictor).
         variants: (name, overrides as written) per variant; the variant's config is
             :meth:`env_for` (``env`` with the overrides, checked when the sweep is made).
+        allow_in_sample: in-sample cells accepted: no warning (still marked in-sample).
     """
 
     predictors: tuple[str, ...]
@@ -109,6 +112,7 @@ class SweepConfig:
     variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     reference: tuple[ReferenceSpec, ...] = ()
     html: bool = True
+    allow_in_sample: bool = False
     source: str = field(default="<sweep>", compare=False)
     _variant_envs: dict[str, EnvConfig] = field(
         init=False, default_factory=dict, repr=False, compare=False
@@ -403,9 +407,7 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
                 f"got {type(overrides).__name__}"
             )
         variants.append((name, _freeze(overrides)))
-    html = data.get("html", True)
-    if not isinstance(html, bool):
-        raise SweepError(f"{source}: 'html' must be true or false, got {html!r}")
+    html = _parse_flag(data, "html", True, source)
     reference = _parse_reference(
         data.get("reference"), predictors, labels, list(variants_raw), source
     )
@@ -419,6 +421,7 @@ def parse_sweep(data: Any, source: str = "<sweep>") -> SweepConfig:
         variants=tuple(variants),
         reference=reference,
         html=html,
+        allow_in_sample=_parse_flag(data, "allow_in_sample", False, source),
         source=source,
     )
 

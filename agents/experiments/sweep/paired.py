@@ -38,6 +38,7 @@ from typing import Any, Final
 import numpy as np
 
 from agents.experiments.sweep.config import Cell, SweepConfig
+from agents.experiments.sweep.provenance_check import CellSample, pair_columns
 from thor_sim.metrics.paired_stats import (
     CONFIDENCE,
     N_RESAMPLES,
@@ -90,6 +91,8 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
     "pairs_needed",
     "verdict",
     "verdict_text",
+    "sample",
+    "in_sample_recordings",
 )
 
 
@@ -265,15 +268,19 @@ def write_paired_csv(
     comparisons: Sequence[Comparison],
     path: Path,
     verdicts: Mapping[tuple[Cell, Cell], tuple[str, str]],
+    samples: Mapping[Cell, CellSample] | None = None,
 ) -> None:
     """``paired.csv``: one row per comparison (:data:`CSV_COLUMNS`); floats as ``repr``;
     ``verdict`` / ``verdict_text``: the (label, sentence) of ``verdicts`` for the row's
     (cell, reference) (:func:`agents.experiments.sweep.verdict.verdict_columns`; empty for a pair
-    without one)."""
+    without one); ``sample`` / ``in_sample_recordings``: the pair's in-sample mark from
+    the cells' ``samples`` (in-sample when either cell is; empty without ``samples``)."""
     with Path(path).open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS))
         writer.writeheader()
         for c in comparisons:
             row = c.row()
             row["verdict"], row["verdict_text"] = verdicts.get((c.cell, c.reference), ("", ""))
+            if samples is not None:
+                row.update(pair_columns(samples.get(c.cell), samples.get(c.reference)))
             writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})

@@ -21,13 +21,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.experiments.sweep.config import Key, PolicyEntry, SweepConfig, SweepError
+from agents.experiments.sweep.config import Cell, Key, PolicyEntry, SweepConfig, SweepError
 from agents.experiments.sweep.identity import (
     digest,
     file_sha256,
     plugin_description,
     source_sha256,
     tree_sha256,
+)
+from agents.experiments.sweep.provenance_check import (
+    CellSample,
+    cell_samples,
+    policy_training,
+    warn_in_sample,
 )
 from envs.config import EnvConfig
 from thor_sim.errors import (
@@ -88,6 +94,9 @@ class SweepIdentity:
         seed: the sweep's base seed (episode i has seed + i).
         variants: variant name → digest of its resolved env config (the ``env``
             component of its cells); empty without ``variants``.
+        samples: cell → whether its predictor and policy were trained on the cell's
+            recordings (:mod:`agents.experiments.sweep.provenance_check`; no part of
+            any fingerprint).
     """
 
     shared: dict[str, str]
@@ -96,6 +105,7 @@ class SweepIdentity:
     descriptions: dict[str, dict[str, Any]]
     seed: int
     variants: dict[str, str] = field(default_factory=dict)
+    samples: dict[Cell, CellSample] = field(default_factory=dict, compare=False)
 
     def fingerprint(self, key: Key) -> dict[str, Any]:
         """The record fingerprint of ``key``: component digests, ``seed`` and ``id``
@@ -228,6 +238,22 @@ def _check_recording(config: EnvConfig, where: str) -> None:
         raise _refused(where, exc) from None
 
 
+def _samples(
+    sweep: SweepConfig, loaded: dict[str, Any], trained: dict[str, Any]
+) -> dict[Cell, CellSample]:
+    """Every cell's in-sample marks (:func:`~agents.experiments.sweep.provenance_check.cell_samples`),
+    warned about unless ``allow_in_sample``."""
+    from envs.sources import get_recordings, select_recordings
+
+    recs = get_recordings(sweep.env.data)  # loaded and checked by _load_scene
+    by_variant = {
+        v: select_recordings(recs, sweep.env_for(v).recording) for v in sweep.variant_names
+    }
+    samples = cell_samples(sweep.cells(), by_variant, loaded, trained)
+    warn_in_sample(samples, allowed=sweep.allow_in_sample, source=sweep.source)
+    return samples
+
+
 def _data_has_action_labels(config: EnvConfig, src: str) -> bool:
     """Whether the sweep's recordings carry any action label (loads them, cached)."""
     from envs.sources import get_recordings, has_action_labels
@@ -308,6 +334,8 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         descriptions["env"][variants[name]] = vdesc
 
     predictors: dict[str, str] = {}
+    loaded: dict[str, Any] = {}  # spec → predictor
+    trained: dict[str, Any] = {}  # policy label → its training recordings
     labelled: bool | None = None  # whether the data carries action labels (loaded lazily)
     for i, spec in enumerate(sweep.predictors):
         try:
@@ -329,6 +357,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
                     "does not need actions (e.g. cvm, tf, tf-agent, mtl-agent)"
                 )
         _probe(predictor, config, sweep, f"{src}: predictors[{i}] {spec!r}")
+        loaded[spec] = predictor
         predictors[spec] = digest(desc)
         descriptions["predictor"][predictors[spec]] = desc
 
@@ -338,8 +367,11 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         where = f"{src}: policies[{j}] {entry.label!r}"
         try:
             resolved.append(resolve_policy(entry.spec, config, dict(entry.params)))
-            files = {p.name: file_sha256(p) for p in _policy_files(entry)}
+            paths = _policy_files(entry)
+            files = {p.name: file_sha256(p) for p in paths}
             plugin = _policy_plugin(entry.spec)
+            meta = next((p for p in paths if p.name == "policy.json"), None)
+            trained[entry.label] = policy_training(meta)
         except _CAUGHT as exc:
             raise _refused(where, exc) from None
         desc = {"spec": entry.spec, "params": dict(entry.params), "files_sha256": files}
@@ -383,6 +415,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
             raise _refused(where, exc) from None
         finally:
             env.close()
+    samples = _samples(sweep, loaded, trained)
     logger.info("preflight ok: %d predictors x %d policies", len(predictors), len(policies))
     return SweepIdentity(
         shared=shared,
@@ -391,4 +424,5 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
         descriptions=descriptions,
         seed=sweep.seed,
         variants=variants,
+        samples=samples,
     )

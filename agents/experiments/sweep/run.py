@@ -31,7 +31,8 @@ from agents.experiments.sweep.store import (
     repair_torn_tail,
     save_manifest,
 )
-from agents.experiments.sweep.summary import summarise_records
+from agents.experiments.sweep.summary import summarise_records, with_samples
+from envs.in_sample import checked_by_caller
 from thor_sim.interrupt import Interrupted, signals_raise
 from thor_sim.progress import phase, reporting
 
@@ -162,6 +163,7 @@ def run_sweep(
     """
     _validate_backend(backend, workers)
     with signals_raise(), contextlib.ExitStack() as stack:  # before the preflight: plugin code
+        stack.enter_context(checked_by_caller())  # the preflight warns per in-sample cell
         if not progress:
             stack.enter_context(reporting(None))
         return _run(
@@ -248,7 +250,7 @@ def _run(
         n_skipped=n_skipped,
         n_errors=sum(1 for r in records if r.get("status") != "ok"),
         records=records,
-        summary=summarise_records(sweep, records),
+        summary=with_samples(summarise_records(sweep, records), identity.samples),
         identity=identity,
         provenance=provenance,
         files={"episodes": str(episodes_path)},
@@ -290,7 +292,7 @@ def check_sweep(
     done: dict[Key, dict[str, Any]] = {}
     if out is not None:
         check_out_dir(Path(out))
-    with signals_raise(), phase("preflight"):  # the preflight runs plugin code
+    with signals_raise(), phase("preflight"), checked_by_caller():  # runs plugin code
         identity = preflight(sweep)
     if out is not None and not fresh and (Path(out) / EPISODES_FILE).is_file():
         done = check_records(sweep, identity, Path(out))

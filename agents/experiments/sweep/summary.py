@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import csv
 import logging
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from agents.experiments.sweep.config import SweepConfig
+from agents.experiments.sweep.config import Cell, SweepConfig
+from agents.experiments.sweep.provenance_check import SAMPLE_COLUMNS, CellSample
 
 logger = logging.getLogger(__name__)
 
@@ -52,6 +54,21 @@ def summarise_records(sweep: SweepConfig, records: list[dict[str, Any]]) -> list
     return rows
 
 
+def with_samples(
+    summary: list[dict[str, Any]], samples: Mapping[Cell, CellSample]
+) -> list[dict[str, Any]]:
+    """The summary rows with each cell's in-sample marks (:data:`SAMPLE_COLUMNS`:
+    ``sample``, ``predictor_sample``, ``policy_sample``, ``in_sample_recordings``) after
+    ``n_errors``."""
+    out = []
+    for row in summary:
+        cell = (row["predictor"], row["policy"], row.get("variant", ""))
+        marks = samples.get(cell, CellSample()).columns()
+        head = {k: v for k, v in row.items() if k != "metrics"}
+        out.append({**head, **marks, "metrics": row["metrics"]})
+    return out
+
+
 def metric_names(summary: list[dict[str, Any]]) -> list[str]:
     """Union of the aggregated metric names, first-seen order."""
     names: dict[str, None] = {}
@@ -61,14 +78,16 @@ def metric_names(summary: list[dict[str, Any]]) -> list[str]:
 
 
 def write_summary_csv(summary: list[dict[str, Any]], path: Path) -> None:
-    """``summary.csv``: predictor, policy, (variant,) n_episodes, n_errors, then per
-    scalar metric ``<m>_mean``, ``<m>_ci_low``, ``<m>_ci_high`` (empty when undefined)
+    """``summary.csv``: predictor, policy, (variant,) n_episodes, n_errors, (the in-sample
+    marks of :func:`with_samples`,) then per scalar metric ``<m>_mean``, ``<m>_ci_low``, ``<m>_ci_high`` (empty when undefined)
     and ``<m>_n``, the number of episodes behind them (e.g. ``time_to_goal`` averages
     only the successful episodes)."""
     names = metric_names(summary)
     with_variant = any("variant" in row for row in summary)
     header = ["predictor", "policy"] + (["variant"] if with_variant else [])
     header += ["n_episodes", "n_errors"]
+    marks = [c for c in SAMPLE_COLUMNS if any(c in row for row in summary)]
+    header += marks
     for name in names:
         header += [f"{name}_mean", f"{name}_ci_low", f"{name}_ci_high", f"{name}_n"]
     with Path(path).open("w", newline="", encoding="utf-8") as fh:
@@ -78,6 +97,7 @@ def write_summary_csv(summary: list[dict[str, Any]], path: Path) -> None:
             line: list[Any] = [row["predictor"], row["policy"]]
             line += [row.get("variant", "")] if with_variant else []
             line += [row["n_episodes"], row["n_errors"]]
+            line += [row.get(c, "") for c in marks]
             for name in names:
                 agg = row["metrics"].get(name, {})
                 line += [_cell(agg.get(k)) for k in ("mean", "ci_low", "ci_high")]
