@@ -336,3 +336,95 @@ def test_the_env_warns_once_and_hashes_once(fixture, caplog, monkeypatch) -> Non
     )
     env = WarehouseNavEnv(held)
     assert predictor_sample(env.predictor, env.sampler.candidates).status == OUT_OF_SAMPLE
+
+
+def test_the_marks_in_the_console_report_md_json_and_html(fixture, tmp_path, capsys) -> None:
+    from agents.experiments.report_html import write_html_report
+    from thor_sim.cli.sweep_console import print_summary
+
+    out = tmp_path / "out"
+    result = run_sweep(_sweep(fixture, "all", {"html": True}), out, progress=False)
+    write_report(result)
+    tf = str(fixture["tf"])
+    assert [(r["predictor"], r["sample"]) for r in result.as_dict()["summary"]] == [
+        ("cvm", "n/a"),
+        (tf, "in-sample"),
+    ]
+    report = (out / "report.md").read_text()
+    assert f"| {tf} | goal-seeker [in-sample] | 2 |" in report
+    assert "| cvm | goal-seeker | 2 |" in report
+    assert "[in-sample]: the cell's predictor or policy was trained on recordings" in report
+    print_summary(result, title="t", width=250)  # the wide table
+    shown = capsys.readouterr().out
+    assert "goal-seeker [in-sample]" in shown and shown.count("[in-sample]") == 2  # + legend
+    assert "[in-sample]: the cell's predictor or policy was trained on" in shown
+    print_summary(result, title="t", width=60)  # the list layout
+    shown = " ".join(capsys.readouterr().out.split())
+    assert f"{tf} / goal-seeker [in-sample]: 2 episodes" in shown
+    assert "cvm / goal-seeker: 2 episodes" in shown
+    page = write_html_report(out, traces=False)
+    text = Path(page.path).read_text()
+    assert '"sample":"in-sample","in_sample_recordings":"run_1.csv;run_2.csv"' in text
+    assert 'id="in-sample-legend"' in text
+
+
+def test_policy_eval_marks_and_warns(fixture) -> None:
+    data = str(fixture["root"] / "all")
+    args = ["policy", "eval", "--policy", "goal-seeker", "--predictor", str(fixture["tf"])]
+    args += ["--episodes", "1", "--env", f"data={data}", "--env", "time_limit=4.0"]
+    args += ["--env", "min_route_length=4.0"]
+    result = runner.invoke(app, [*args, "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert {k: report[k] for k in MARKS[1:]} == {
+        "sample": "in-sample",
+        "predictor_sample": "in-sample",
+        "policy_sample": "n/a",
+        "in_sample_recordings": "run_1.csv;run_2.csv",
+    }
+    held = runner.invoke(app, [*args, "--env", "recording=run_3.csv", "--json"])
+    assert held.exit_code == 0, held.output
+    assert json.loads(held.stdout)["sample"] == "out-of-sample"
+
+
+def test_compare_forecasts_marks_a_policy_trained_on_the_evaluation_runs(fixture, tmp_path):
+    from agents.experiments.forecast_compare import CompareConfig, _in_sample, _in_sample_lines
+    from thor_sim.data.loaders import load_recordings
+    from thor_sim.data.provenance import recording_refs
+
+    run = tmp_path / "ppo" / "seed-0"
+    run.mkdir(parents=True)
+    refs = recording_refs(load_recordings(fixture["root"] / "all"))
+    (run / "policy.json").write_text(
+        json.dumps({"algo": "ppo", "training_recordings": [refs[2].to_dict()]})
+    )
+    (run / "model.zip").write_bytes(b"")
+    data = str(fixture["root"] / "all")
+    config = CompareConfig(out=tmp_path, forecasts=("cvm",), seeds=(0,), eval_env={"data": data})
+    cells = [("ppo[cvm]", 0, str(run), "cvm"), ("goal-seeker[cvm]", None, "goal-seeker", "cvm")]
+    samples = _in_sample(config, cells)
+    assert samples == {
+        "ppo[cvm]": {
+            "sample": "in-sample",
+            "predictor_sample": "n/a",
+            "policy_sample": "in-sample",
+            "in_sample_recordings": "run_3.csv",
+        },
+        "goal-seeker[cvm]": {
+            "sample": "n/a",
+            "predictor_sample": "n/a",
+            "policy_sample": "n/a",
+            "in_sample_recordings": "",
+        },
+    }
+    assert _in_sample_lines(samples).startswith(
+        "\n## In-sample\n\n- ppo[cvm] [in-sample]: run_3.csv\n"
+    )
+
+
+def test_the_key_leaves_the_fingerprint_alone(fixture) -> None:
+    from agents.experiments.sweep import check_sweep
+
+    plain = check_sweep(_sweep(fixture, "all")).fingerprint
+    assert check_sweep(_sweep(fixture, "all", {"allow_in_sample": True})).fingerprint == plain
+    assert check_sweep(_sweep(fixture, "all", {"allow_in_sample": False})).fingerprint == plain

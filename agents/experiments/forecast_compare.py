@@ -119,8 +119,11 @@ class CompareConfig:
 def _episode(
     task: tuple[str, int | None, dict[str, Any], str, int],
 ) -> tuple[str, int | None, int, dict[str, Any]]:
+    from envs.in_sample import checked_by_caller
+
     label, train_seed, env, policy, seed = task
-    return label, train_seed, seed, run_episode(env, policy, seed)
+    with checked_by_caller():  # compare_forecasts warned per policy (_in_sample)
+        return label, train_seed, seed, run_episode(env, policy, seed)
 
 
 def _plain(config: TrainConfig) -> dict[str, Any]:
@@ -227,6 +230,7 @@ def compare_forecasts(
         (f"ppo[{f}]", s, str(runs[f, s]), f) for s in config.seeds for f in config.forecasts
     ]
     cells += [(label, None, policy, predictor) for label, (policy, predictor) in shared.items()]
+    samples = _in_sample(config, cells)
     episodes = [config.eval_seed + i for i in range(config.eval_episodes)]
     tasks = [
         (label, train_seed, {**config.eval_env, "predictor": predictor}, policy, seed)
@@ -265,9 +269,42 @@ def compare_forecasts(
         for s in config.seeds
     }
     report = build_report(config, per_seed, training)
+    report["in_sample"] = samples
     (out / "comparison.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-    (out / "comparison.md").write_text(comparison_markdown(report))
+    (out / "comparison.md").write_text(comparison_markdown(report) + _in_sample_lines(samples))
     return report
+
+
+def _in_sample(
+    config: CompareConfig, cells: Sequence[tuple[str, int | None, str, str]]
+) -> dict[str, dict[str, str]]:
+    """Per evaluated policy label: its in-sample marks on the evaluation env (over its
+    training seeds: in-sample when any seed's run is), warned once per label."""
+    from agents.episodes import _cached_predictor
+    from agents.experiments.sweep.provenance_check import (
+        CellSample,
+        evaluation_sample,
+        warn_evaluation,
+    )
+    from envs.config import EnvConfig
+    from thor_sim.data.provenance import combine_samples
+
+    by_label: dict[str, list[CellSample]] = {}
+    predictors = {label: predictor for label, _, _, predictor in cells}
+    for label, _, policy, predictor in cells:
+        env = EnvConfig.from_kwargs(**{**config.eval_env, "predictor": predictor})
+        by_label.setdefault(label, []).append(
+            evaluation_sample(env, _cached_predictor(predictor), policy)
+        )
+    out = {}
+    for label, found in by_label.items():
+        sample = CellSample(
+            predictor=combine_samples(*(s.predictor for s in found)),
+            policy=combine_samples(*(s.policy for s in found)),
+        )
+        warn_evaluation(sample, policy=label, predictor=predictors[label], where=str(config.out))
+        out[label] = sample.columns()
+    return out
 
 
 def _write_curves(config: CompareConfig, runs: dict[tuple[str, int], Path]) -> None:
@@ -284,3 +321,16 @@ def parse_forecasts(text: str | Sequence[str]) -> tuple[str, ...]:
     """``"none,cvm"`` → ("none", "cvm")."""
     items = text.split(",") if isinstance(text, str) else list(text)
     return tuple(s.strip() for s in items if s.strip())
+
+
+def _in_sample_lines(samples: dict[str, dict[str, str]]) -> str:
+    """comparison.md's note of the in-sample policies (empty when none is)."""
+    from agents.experiments.sweep.provenance_check import IN_SAMPLE_LEGEND, IN_SAMPLE_MARK
+
+    inside = {k: v for k, v in samples.items() if v["sample"] == "in-sample"}
+    if not inside:
+        return ""
+    lines = [
+        f"- {label} {IN_SAMPLE_MARK}: {v['in_sample_recordings']}" for label, v in inside.items()
+    ]
+    return "\n## In-sample\n\n" + "\n".join([*lines, "", IN_SAMPLE_LEGEND + "."]) + "\n"

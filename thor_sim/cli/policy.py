@@ -276,7 +276,10 @@ def evaluate_policy(
 ) -> None:
     """Evaluate one policy on a fixed seeded episode set: mean and 95% CI per metric."""
     from agents.episodes import EpisodeSet, evaluate_policy_on_set, summarise
+    from agents.experiments.sweep.provenance_check import IN_SAMPLE_LEGEND, marked
     from agents.registry import Policy, get_policy, is_policy_path
+    from envs.in_sample import checked_by_caller
+    from thor_sim.data.provenance import IN_SAMPLE
     from thor_sim.progress import RichProgress, reporting
 
     with user_errors(ValueError):
@@ -302,7 +305,8 @@ def evaluate_policy(
                 env_config=EnvConfig.from_kwargs(**overrides),
                 trust_pickle=True if trust_pickle else None,
             )
-        with reporting(None if json_out else RichProgress()):  # an episodes bar on stderr
+        sample = _in_sample(policy, overrides)
+        with checked_by_caller(), reporting(None if json_out else RichProgress()):  # a bar
             results = evaluate_policy_on_set(overrides, policy_obj, EpisodeSet(episodes, seed))
         summary = summarise(results)
     if json_out:
@@ -312,6 +316,7 @@ def evaluate_policy(
                 "predictor": overrides["predictor"],
                 "n_episodes": episodes,
                 "seed": seed,
+                **sample.columns(),
                 "summary": summary,
             }
         )
@@ -320,7 +325,10 @@ def evaluate_policy(
     from rich.table import Table
 
     table = Table(
-        title=f"{policy} with {overrides['predictor']}: {episodes} episodes (seed {seed}+i)"
+        title=marked(
+            sample.columns(),
+            f"{policy} with {overrides['predictor']}: {episodes} episodes (seed {seed}+i)",
+        )
     )
     for col in ("metric", "mean", "95% CI"):
         table.add_column(col, justify="left" if col == "metric" else "right")
@@ -332,6 +340,21 @@ def evaluate_policy(
         ci = "–" if agg["ci_low"] is None else f"[{agg['ci_low']:.3f}, {agg['ci_high']:.3f}]"
         table.add_row(name, f"{agg['mean']:.3f}", ci)
     Console().print(table)
+    if sample.cell.status == IN_SAMPLE:
+        typer.echo(IN_SAMPLE_LEGEND)
+
+
+def _in_sample(policy: str, overrides: dict[str, Any]) -> Any:
+    """The policy's and its predictor's in-sample marks on the evaluation env (warned)."""
+    from agents.episodes import _cached_predictor
+    from agents.experiments.sweep.provenance_check import evaluation_sample, warn_evaluation
+    from envs.config import EnvConfig
+
+    predictor = str(overrides["predictor"])
+    config = EnvConfig.from_kwargs(**overrides)
+    sample = evaluation_sample(config, _cached_predictor(predictor), policy)
+    warn_evaluation(sample, policy=policy, predictor=predictor, where="policy eval")
+    return sample
 
 
 app.command("compare-forecasts")(compare_forecasts_cmd)

@@ -89,10 +89,10 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
     "p_value",
     "p_holm",
     "pairs_needed",
-    "verdict",
-    "verdict_text",
     "sample",
     "in_sample_recordings",
+    "verdict",
+    "verdict_text",
 )
 
 

@@ -172,3 +172,38 @@ def warn_in_sample(samples: Mapping[Cell, CellSample], *, allowed: bool, source:
         logger.warning("%s", line)
         lines.append(line)
     return lines
+
+
+def policy_json_of(spec: str) -> Path | None:
+    """The ``policy.json`` of a trained policy spec (``DIR``, ``DIR/model.zip`` or a
+    shipped policy's name); None for scripted and plugin policies."""
+    from agents.policy_files.shipped import SHIPPED_POLICIES, shipped_policy_dir
+    from agents.registry import is_policy_path
+
+    if spec in SHIPPED_POLICIES:
+        path = shipped_policy_dir(spec)
+    elif is_policy_path(spec):
+        path = Path(spec)
+    else:
+        return None
+    meta = path / "policy.json" if path.is_dir() else path.parent / "policy.json"
+    return meta if meta.is_file() else None
+
+
+def evaluation_sample(config: Any, predictor: Any, policy_spec: str | None) -> CellSample:
+    """The marks of one policy driven with ``predictor`` on ``config``'s recordings (its
+    data and ``recording`` selection); ``policy_spec`` None: the policy side is ``n/a``."""
+    from envs.sources import get_recordings, select_recordings
+
+    recordings = select_recordings(get_recordings(config.data), config.recording)
+    refs = evaluation_refs(recordings)
+    policy = NOT_TRAINED if policy_spec is None else policy_training(policy_json_of(policy_spec))
+    return CellSample(
+        predictor=sample_of(training_refs(predictor), refs), policy=sample_of(policy, refs)
+    )
+
+
+def warn_evaluation(sample: CellSample, *, policy: str, predictor: str, where: str) -> None:
+    """The warnings of :func:`warn_in_sample` for one evaluated policy (``policy eval``,
+    ``compare-forecasts``)."""
+    warn_in_sample({(predictor, policy, ""): sample}, allowed=False, source=where)
