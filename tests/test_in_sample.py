@@ -428,3 +428,18 @@ def test_the_key_leaves_the_fingerprint_alone(fixture) -> None:
     plain = check_sweep(_sweep(fixture, "all")).fingerprint
     assert check_sweep(_sweep(fixture, "all", {"allow_in_sample": True})).fingerprint == plain
     assert check_sweep(_sweep(fixture, "all", {"allow_in_sample": False})).fingerprint == plain
+
+
+def test_evaluate_check_json_lists_the_marks(fixture, tmp_path) -> None:
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(
+        f"predictors: [cvm, {fixture['tf']}]\npolicies: [goal-seeker]\nn_episodes: 1\n"
+        f"gif: false\nenv: {{data: {fixture['root'] / 'all'}, min_route_length: 4.0}}\n"
+    )
+    result = runner.invoke(
+        app, ["evaluate", str(sweep), "--out", str(tmp_path / "o")] + ["--check", "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    samples = json.loads(result.stdout)["samples"]
+    assert samples[f"{fixture['tf']}/goal-seeker"]["sample"] == "in-sample"
+    assert samples["cvm/goal-seeker"]["sample"] == "n/a"

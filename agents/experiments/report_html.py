@@ -220,7 +220,10 @@ def write_html_report(
             note = f"No episode traces: {reason}."
             chosen = []
     if chosen:
-        embedded, layouts, note = _traces(run, cells, chosen)
+        from envs.in_sample import checked_by_caller
+
+        with checked_by_caller():  # the sweep's cells carry their in-sample marks
+            embedded, layouts, note = _traces(run, cells, chosen)
     n_total = len(run.records)
     data = {
         "title": title or Path(run.sweep_source).name or str(run.out),

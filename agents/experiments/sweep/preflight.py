@@ -239,7 +239,7 @@ def _check_recording(config: EnvConfig, where: str) -> None:
 
 
 def _samples(
-    sweep: SweepConfig, loaded: dict[str, Any], trained: dict[str, Any]
+    sweep: SweepConfig, loaded: dict[str, Any], trained: dict[str, Any], warn: bool
 ) -> dict[Cell, CellSample]:
     """Every cell's in-sample marks (:func:`~agents.experiments.sweep.provenance_check.cell_samples`),
     warned about unless ``allow_in_sample``."""
@@ -250,7 +250,8 @@ def _samples(
         v: select_recordings(recs, sweep.env_for(v).recording) for v in sweep.variant_names
     }
     samples = cell_samples(sweep.cells(), by_variant, loaded, trained)
-    warn_in_sample(samples, allowed=sweep.allow_in_sample, source=sweep.source)
+    if warn:
+        warn_in_sample(samples, allowed=sweep.allow_in_sample, source=sweep.source)
     return samples
 
 
@@ -302,9 +303,18 @@ def _probe(predictor: Any, config: EnvConfig, sweep: SweepConfig, where: str) ->
         )
 
 
-def preflight(sweep: SweepConfig) -> SweepIdentity:
+def preflight(sweep: SweepConfig, *, warn: bool = True) -> SweepIdentity:
     """Resolve and try everything the sweep names; raises :class:`SweepError` on the
-    first problem (naming the sweep key), else returns the sweep's identity."""
+    first problem (naming the sweep key), else returns the sweep's identity. ``warn``
+    False: no in-sample warnings (a finished run's configuration checked again)."""
+    from envs.in_sample import checked_by_caller
+
+    with checked_by_caller():  # its envs do not warn: the cells are warned about here
+        return _preflight(sweep, warn)
+
+
+def _preflight(sweep: SweepConfig, warn: bool) -> SweepIdentity:
+    """:func:`preflight`."""
     from agents.episodes import _cached_predictor, check_policy_output, make_env, resolve_policy
 
     src = sweep.source
@@ -415,7 +425,7 @@ def preflight(sweep: SweepConfig) -> SweepIdentity:
             raise _refused(where, exc) from None
         finally:
             env.close()
-    samples = _samples(sweep, loaded, trained)
+    samples = _samples(sweep, loaded, trained, warn)
     logger.info("preflight ok: %d predictors x %d policies", len(predictors), len(policies))
     return SweepIdentity(
         shared=shared,

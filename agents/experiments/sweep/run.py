@@ -260,12 +260,14 @@ def _run(
 
 @dataclass(frozen=True)
 class CheckResult:
-    """What :func:`check_sweep` found: the sweep resolves; how much a run would do."""
+    """What :func:`check_sweep` found: the sweep resolves; how much a run would do;
+    ``samples``: each cell's in-sample marks by its label (``predictor/policy[/variant]``)."""
 
     n_tasks: int
     n_resumable: int
     n_to_run: int
     fingerprint: str
+    samples: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-able view."""
@@ -274,6 +276,7 @@ class CheckResult:
             "n_resumable": self.n_resumable,
             "n_to_run": self.n_to_run,
             "fingerprint": self.fingerprint,
+            "samples": self.samples,
         }
 
 
@@ -303,4 +306,7 @@ def check_sweep(
         n_resumable=n_resumable,
         n_to_run=sweep.n_tasks - n_resumable,
         fingerprint=identity.sweep_digest,
+        samples={
+            "/".join(x for x in cell if x): s.columns() for cell, s in identity.samples.items()
+        },
     )

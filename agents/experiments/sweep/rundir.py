@@ -209,7 +209,7 @@ def check_unchanged(run: RunDir, records: Iterable[Mapping[str, Any]]) -> None:
             gif=None,
             source=str(run.out / MANIFEST_FILE),
         )
-        identity = preflight(sweep)
+        identity = preflight(sweep, warn=False)
         for r in recs:
             fp = r["fingerprint"]
             now = {**identity.shared}
