@@ -366,6 +366,20 @@ def test_the_marks_in_the_console_report_md_json_and_html(fixture, tmp_path, cap
     text = Path(page.path).read_text()
     assert '"sample":"in-sample","in_sample_recordings":"run_1.csv;run_2.csv"' in text
     assert 'id="in-sample-legend"' in text
+    from tests.report_sweeps import browser_page, chromium_path
+
+    if chromium_path() is None:  # the page's script: Debian's chromium (.ci/run installs it)
+        return
+    with browser_page() as (browser, errors):
+        browser.goto(Path(page.path).resolve().as_uri())
+        browser.wait_for_selector("#summary tr")
+        rows = [browser.locator("#summary tr").nth(i).inner_text() for i in (1, 2)]
+        assert rows[0].startswith("cvm/goal-seeker\t")
+        assert rows[1].startswith(f"{tf}/goal-seeker [in-sample]\t")
+        assert browser.locator("#in-sample-legend").is_visible()
+        assert browser.locator("#summary tr.in-sample").count() == 1
+        assert browser.locator("#paired tr.in-sample").count() >= 1
+        assert errors == []
 
 
 def test_policy_eval_marks_and_warns(fixture) -> None:
