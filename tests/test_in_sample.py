@@ -402,7 +402,8 @@ def test_policy_eval_marks_and_warns(fixture) -> None:
 
 
 def test_compare_forecasts_marks_a_policy_trained_on_the_evaluation_runs(fixture, tmp_path):
-    from agents.experiments.forecast_compare import CompareConfig, _in_sample, _in_sample_lines
+    from agents.experiments.forecast_compare import CompareConfig, _in_sample
+    from agents.experiments.forecast_compare_report import in_sample_markdown
     from thor_sim.data.loaders import load_recordings
     from thor_sim.data.provenance import recording_refs
 
@@ -431,7 +432,7 @@ def test_compare_forecasts_marks_a_policy_trained_on_the_evaluation_runs(fixture
             "in_sample_recordings": "",
         },
     }
-    assert _in_sample_lines(samples).startswith(
+    assert in_sample_markdown(samples).startswith(
         "\n## In-sample\n\n- ppo[cvm] [in-sample]: run_3.csv\n"
     )
 

@@ -271,7 +271,7 @@ def compare_forecasts(
     report = build_report(config, per_seed, training)
     report["in_sample"] = samples
     (out / "comparison.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-    (out / "comparison.md").write_text(comparison_markdown(report) + _in_sample_lines(samples))
+    (out / "comparison.md").write_text(comparison_markdown(report))
     return report
 
 
@@ -321,16 +321,3 @@ def parse_forecasts(text: str | Sequence[str]) -> tuple[str, ...]:
     """``"none,cvm"`` → ("none", "cvm")."""
     items = text.split(",") if isinstance(text, str) else list(text)
     return tuple(s.strip() for s in items if s.strip())
-
-
-def _in_sample_lines(samples: dict[str, dict[str, str]]) -> str:
-    """comparison.md's note of the in-sample policies (empty when none is)."""
-    from agents.experiments.sweep.provenance_check import IN_SAMPLE_LEGEND, IN_SAMPLE_MARK
-
-    inside = {k: v for k, v in samples.items() if v["sample"] == "in-sample"}
-    if not inside:
-        return ""
-    lines = [
-        f"- {label} {IN_SAMPLE_MARK}: {v['in_sample_recordings']}" for label, v in inside.items()
-    ]
-    return "\n## In-sample\n\n" + "\n".join([*lines, "", IN_SAMPLE_LEGEND + "."]) + "\n"

@@ -265,7 +265,8 @@ def seed_markdown(table: dict[str, Any]) -> list[str]:
 
 
 def comparison_markdown(report: dict[str, Any]) -> str:
-    """The whole report as markdown: settings, over seeds, then one table per seed."""
+    """The whole report as markdown: settings, over seeds, then one table per seed (and
+    the in-sample policies, when ``report["in_sample"]`` marks any)."""
     n, s0, seeds = report["eval_episodes"], report["eval_seed"], report["seeds"]
     lines = [
         f"Episodes: {n} (seed {s0} + i), env {report['eval_env']}; training: "
@@ -280,4 +281,16 @@ def comparison_markdown(report: dict[str, Any]) -> str:
     ]
     for seed, table in report["per_seed"].items():
         lines += ["", f"### Training seed {seed}", "", *seed_markdown(table)]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" + in_sample_markdown(report.get("in_sample", {}))
+
+
+def in_sample_markdown(samples: dict[str, dict[str, str]]) -> str:
+    """The *In-sample* section: the evaluated policies whose policy or predictor was
+    trained on the evaluation recordings (empty when none is)."""
+    from agents.experiments.sweep.provenance_check import IN_SAMPLE_LEGEND, IN_SAMPLE_MARK
+
+    inside = {k: v for k, v in samples.items() if v["sample"] == "in-sample"}
+    if not inside:
+        return ""
+    lines = [f"- {k} {IN_SAMPLE_MARK}: {v['in_sample_recordings']}" for k, v in inside.items()]
+    return "\n## In-sample\n\n" + "\n".join([*lines, "", IN_SAMPLE_LEGEND + "."]) + "\n"
