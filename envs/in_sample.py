@@ -15,6 +15,7 @@ import logging
 from collections.abc import Iterator, Sequence
 from typing import Any, Final
 
+from thor_sim.data.errors import DataError
 from thor_sim.data.model import Recording
 from thor_sim.data.provenance import (
     IN_SAMPLE,
@@ -63,9 +64,19 @@ def evaluation_refs(recordings: Sequence[Recording]) -> tuple[RecordingRef, ...]
 
 
 def training_refs(model: Any) -> tuple[RecordingRef, ...] | None | object:
-    """A model's ``training_recordings`` (a tuple, None = unknown), or a sentinel when it
-    has no such attribute (untrained or plugin: ``n/a``)."""
-    return getattr(model, "training_recordings", NOT_TRAINED)
+    """A model's ``training_recordings`` (a tuple, None = unknown), or
+    :data:`NOT_TRAINED` when it has no such attribute (untrained or plugin: ``n/a``).
+    Anything else (a plugin's own attribute of that name) is a :class:`DataError`."""
+    found = getattr(model, "training_recordings", NOT_TRAINED)
+    if found is NOT_TRAINED or found is None:
+        return found
+    if not isinstance(found, tuple | list) or not all(isinstance(r, RecordingRef) for r in found):
+        name = getattr(model, "name", type(model).__name__)
+        raise DataError(
+            f"predictor {name!r}: 'training_recordings' must be None or a tuple of "
+            f"thor_sim.data.provenance.RecordingRef, got {type(found).__name__}"
+        )
+    return tuple(found)
 
 
 def sample_of(

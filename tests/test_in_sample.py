@@ -458,3 +458,14 @@ def test_evaluate_check_json_lists_the_marks(fixture, tmp_path) -> None:
     samples = json.loads(result.stdout)["samples"]
     assert samples[f"{fixture['tf']}/goal-seeker"]["sample"] == "in-sample"
     assert samples["cvm/goal-seeker"]["sample"] == "n/a"
+
+
+def test_a_plugin_attribute_of_another_type_is_refused() -> None:
+    class Odd:
+        name = "odd"
+        training_recordings = [{"name": "a", "hash": "1" * 16}]  # not RecordingRefs
+
+    from envs.in_sample import training_refs
+
+    with pytest.raises(DataError, match=r"predictor 'odd': 'training_recordings' must be None"):
+        training_refs(Odd())

@@ -249,7 +249,10 @@ def _samples(
     by_variant = {
         v: select_recordings(recs, sweep.env_for(v).recording) for v in sweep.variant_names
     }
-    samples = cell_samples(sweep.cells(), by_variant, loaded, trained)
+    try:
+        samples = cell_samples(sweep.cells(), by_variant, loaded, trained)
+    except _CAUGHT as exc:
+        raise _refused(f"{sweep.source}: predictors", exc) from None
     if warn:
         warn_in_sample(samples, allowed=sweep.allow_in_sample, source=sweep.source)
     return samples
