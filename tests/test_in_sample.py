@@ -90,6 +90,9 @@ def test_policy_json_training_recordings(tmp_path: Path) -> None:
     bad.write_text(json.dumps({"algo": "ppo", "training_recordings": [{"name": "a"}]}))
     with pytest.raises(DataError, match=r"bad\.json.*'training_recordings' entry 0 must have"):
         policy_training(bad)
+    bad.write_text("{not json")
+    with pytest.raises(DataError, match=r"bad\.json.*expected JSON"):
+        policy_training(bad)
 
 
 class _Recording:

@@ -21,6 +21,7 @@ from typing import Any, Final
 
 from agents.experiments.sweep.cells import Cell
 from envs.in_sample import NOT_TRAINED, evaluation_refs, sample_of, training_refs
+from thor_sim.data.errors import DataError
 from thor_sim.data.provenance import (
     IN_SAMPLE,
     NOT_APPLICABLE_CHECK,
@@ -58,7 +59,10 @@ def policy_training_recordings(path: Path) -> tuple[RecordingRef, ...] | None:
     """The recordings in ``policy.json`` (``path``) under ``training_recordings``; None
     when the key is absent (a policy trained before they were recorded). A bad list is a
     DataError naming the file and the entry."""
-    raw = json.loads(path.read_text(encoding="utf-8"))  # read_metadata checked it loads
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"expected JSON ({exc})", file=str(path)) from None
     if not isinstance(raw, dict) or TRAINING_RECORDINGS not in raw:
         return None
     return parse_refs(raw[TRAINING_RECORDINGS], file=str(path), key=TRAINING_RECORDINGS)
