@@ -356,6 +356,7 @@ def test_the_marks_in_the_console_report_md_json_and_html(fixture, tmp_path, cap
     report = (out / "report.md").read_text()
     assert f"| {tf} | goal-seeker [in-sample] | 2 |" in report
     assert "| cvm | goal-seeker | 2 |" in report
+    assert f"| {tf}/goal-seeker [in-sample] | cvm/goal-seeker | collision | 2 |" in report
     assert "[in-sample]: the cell's predictor or policy was trained on recordings" in report
     print_summary(result, title="t", width=250)  # the wide table
     shown = capsys.readouterr().out

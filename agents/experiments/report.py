@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, Final
 
 from agents.experiments.report_metrics import is_builtin_metric, main_metrics, paired_shown
@@ -16,8 +17,15 @@ from agents.experiments.report_plots import (
     plot_safety,
 )
 from agents.experiments.sweep.by_action import by_action, write_by_action_csv
+from agents.experiments.sweep.cells import Cell
 from agents.experiments.sweep.paired import Comparison, paired_comparisons, write_paired_csv
-from agents.experiments.sweep.provenance_check import IN_SAMPLE_LEGEND, any_in_sample, marked
+from agents.experiments.sweep.provenance_check import (
+    IN_SAMPLE_LEGEND,
+    CellSample,
+    any_in_sample,
+    marked,
+    pair_columns,
+)
 from agents.experiments.sweep.store import (
     BY_ACTION_FILE,
     ERROR_PLOT,
@@ -116,8 +124,11 @@ def _p(value: float | None) -> str:
     return f"{value:.2g}" if value < 0.001 else f"{value:.3f}"
 
 
-def paired_table(comparisons: list[Comparison]) -> str:
-    """Markdown table of the paired comparisons of :func:`paired_shown`."""
+def paired_table(
+    comparisons: list[Comparison], samples: Mapping[Cell, CellSample] | None = None
+) -> str:
+    """Markdown table of the paired comparisons of :func:`paired_shown` (with the cells'
+    ``samples``: an in-sample pair's cell marked)."""
     shown = dict(paired_shown())
     header = [
         "cell",
@@ -137,8 +148,9 @@ def paired_table(comparisons: list[Comparison]) -> str:
         if c.mean_difference is not None:
             diff = f"{c.mean_difference:+.3f} [{c.ci_low:+.3f}, {c.ci_high:+.3f}]"
         disc = f"{c.n01} / {c.n10}" if c.n01 is not None else "–"
+        pair = pair_columns((samples or {}).get(c.cell), (samples or {}).get(c.reference))
         cells = [
-            _cell_name(c.cell),
+            marked(pair, _cell_name(c.cell)),
             _cell_name(c.reference),
             shown[c.metric],
             str(c.n_pairs),
@@ -316,7 +328,9 @@ def write_report(result: SweepResult, *, full: bool = True) -> dict[str, str]:
         f"{sum(c.p_value is not None for c in comparisons)} tests. All metrics: `{PAIRED_FILE}`.",
         "",
         *verdict_lines(found),
-        paired_table(comparisons) if comparisons else "No cell has a reference to compare with.",
+        paired_table(comparisons, samples)
+        if comparisons
+        else "No cell has a reference to compare with.",
         "",
         f"![paired differences]({FOREST_PLOT})",
         "",
