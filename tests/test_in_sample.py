@@ -25,6 +25,7 @@ from agents.experiments.sweep.provenance_check import (
     policy_training_recordings,
     warn_in_sample,
 )
+from agents.policy_files.files import PolicyFileError
 from envs.in_sample import NOT_TRAINED, predictor_sample
 from thor_sim.cli.main import app
 from thor_sim.data.errors import DataError
@@ -79,19 +80,25 @@ def test_combine_samples_in_sample_wins_then_unknown_then_out() -> None:
 
 
 def test_policy_json_training_recordings(tmp_path: Path) -> None:
-    old = tmp_path / "old.json"
-    old.write_text(json.dumps({"algo": "ppo", "observation_keys": ["robot"]}))
+    former = Path(__file__).parent / "fixtures" / "former_policy" / "policy.json"
+    meta = json.loads(former.read_text())
+    assert "training_recordings" not in meta
+    old = tmp_path / "old" / "policy.json"
+    old.parent.mkdir()
+    old.write_text(json.dumps(meta))
     assert policy_training_recordings(old) is None  # trained before: unknown
     assert policy_training(None) is NOT_TRAINED  # scripted: n/a
-    new = tmp_path / "policy.json"
-    new.write_text(json.dumps({"algo": "ppo", "training_recordings": [A.to_dict()]}))
+    new = tmp_path / "new" / "policy.json"
+    new.parent.mkdir()
+    new.write_text(json.dumps({**meta, "training_recordings": [A.to_dict()]}))
     assert policy_training(new) == (A,)
-    bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"algo": "ppo", "training_recordings": [{"name": "a"}]}))
-    with pytest.raises(DataError, match=r"bad\.json.*'training_recordings' entry 0 must have"):
+    bad = tmp_path / "bad" / "policy.json"
+    bad.parent.mkdir()
+    bad.write_text(json.dumps({**meta, "training_recordings": [{"name": "a"}]}))
+    with pytest.raises(PolicyFileError, match=r"bad.policy\.json.*'training_recordings' entry 0"):
         policy_training(bad)
     bad.write_text("{not json")
-    with pytest.raises(DataError, match=r"bad\.json.*expected JSON"):
+    with pytest.raises(PolicyFileError, match=r"bad.policy\.json"):
         policy_training(bad)
 
 
@@ -414,8 +421,10 @@ def test_compare_forecasts_marks_a_policy_trained_on_the_evaluation_runs(fixture
     run = tmp_path / "ppo" / "seed-0"
     run.mkdir(parents=True)
     refs = recording_refs(load_recordings(fixture["root"] / "all"))
+    former = Path(__file__).parent / "fixtures" / "former_policy" / "policy.json"
+    meta = json.loads(former.read_text())
     (run / "policy.json").write_text(
-        json.dumps({"algo": "ppo", "training_recordings": [refs[2].to_dict()]})
+        json.dumps({**meta, "training_recordings": [refs[2].to_dict()]})
     )
     (run / "model.zip").write_bytes(b"")
     data = str(fixture["root"] / "all")

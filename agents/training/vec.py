@@ -29,6 +29,7 @@ from agents.models.planner_entry import (
 from agents.protocol import flatten_observation
 from agents.training.torch_threads import warn_if_slow_torch_threads
 from envs.config import EnvConfig
+from envs.in_sample import checked_by_caller
 from envs.vector import BatchedCore, concat_batches, observation_wrappers, split_forecast
 from envs.warehouse_nav import WarehouseNavEnv
 from predictors import get_predictor
@@ -247,7 +248,8 @@ def make_vec_env(
         check_reference_planner(reference)
 
     def make() -> gym.Env:
-        base = WarehouseNavEnv(shared)
+        with checked_by_caller():  # training envs replay training data: not an evaluation
+            base = WarehouseNavEnv(shared)
         base.full_episode_report = episode_report
         env: gym.Env = base if reference is None else ReferenceActionWrapper(base, reference)
         return FlattenObservation(env) if flatten else env

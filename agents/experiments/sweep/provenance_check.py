@@ -12,7 +12,6 @@ plugins); the cell's mark combines both (:func:`thor_sim.data.provenance.combine
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -20,8 +19,8 @@ from pathlib import Path
 from typing import Any, Final
 
 from agents.experiments.sweep.cells import Cell
+from agents.policy_files.metadata import policy_training_recordings
 from envs.in_sample import NOT_TRAINED, evaluation_refs, sample_of, training_refs
-from thor_sim.data.errors import DataError
 from thor_sim.data.provenance import (
     IN_SAMPLE,
     NOT_APPLICABLE_CHECK,
@@ -29,13 +28,10 @@ from thor_sim.data.provenance import (
     RecordingRef,
     SampleCheck,
     combine_samples,
-    parse_refs,
 )
 
 logger = logging.getLogger(__name__)
 
-TRAINING_RECORDINGS: Final[str] = "training_recordings"
-"""The key of ``policy.json`` listing the recordings a policy was trained on."""
 SAMPLE_COLUMNS: Final[tuple[str, ...]] = (
     "sample",
     "predictor_sample",
@@ -55,22 +51,9 @@ PAIR_SAMPLE_COLUMNS: Final[tuple[str, ...]] = ("sample", "in_sample_recordings")
 """The columns of paired.csv that mark a pair (in-sample when either cell is)."""
 
 
-def policy_training_recordings(path: Path) -> tuple[RecordingRef, ...] | None:
-    """The recordings in ``policy.json`` (``path``) under ``training_recordings``; None
-    when the key is absent (a policy trained before they were recorded). A bad list is a
-    DataError naming the file and the entry."""
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DataError(f"expected JSON ({exc})", file=str(path)) from None
-    if not isinstance(raw, dict) or TRAINING_RECORDINGS not in raw:
-        return None
-    return parse_refs(raw[TRAINING_RECORDINGS], file=str(path), key=TRAINING_RECORDINGS)
-
-
 def policy_training(policy_json: Path | None) -> tuple[RecordingRef, ...] | None | object:
     """What a policy was trained on: ``n/a`` (a sentinel) without a ``policy.json``,
-    else :func:`policy_training_recordings`."""
+    else :func:`agents.policy_files.metadata.policy_training_recordings` of it."""
     if policy_json is None:
         return NOT_TRAINED
     return policy_training_recordings(policy_json)
