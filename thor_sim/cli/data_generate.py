@@ -85,8 +85,13 @@ def print_predictability(report: dict[str, Any]) -> None:
         f"{f(report['turn_median'], 1)} / {f(report['turn_p90'], 1)}",
         "",
     )
-    table.add_row("mean per-step heading change [deg]", f(report["heading_change_mean"], 1), "")
-    table.add_row("stop steps (< 0.2 m/s)", f"{100 * report['stop_share']:.1f} %", "")
+    stop = f"{report['stop_speed']:g} m/s"
+    table.add_row(
+        f"mean per-step heading change [deg] (steps ≥ {stop})",
+        f(report["heading_change_mean"], 1),
+        "",
+    )
+    table.add_row(f"stop steps (< {stop})", f"{100 * report['stop_share']:.1f} %", "")
     table.add_row(
         "acceleration std [m/s²]",
         f(report["acceleration_std"], 3),

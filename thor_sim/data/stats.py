@@ -111,7 +111,8 @@ def compute_stats(tracklets: TrackletSet, *, dt: float | None = None) -> dict[st
 
 
 STOP_SPEED: Final[float] = 0.2
-"""Speed [m/s] below which a step counts as a stop (and has no heading)."""
+"""Speed [m/s] below which a step counts as a stop and has no heading, so the jitter of
+standing people never counts as a turn (:attr:`Predictability.stop_speed` reports it)."""
 LARGE_ERROR: Final[float] = 2.0
 """CVM ADE [m] above which a tracklet counts as badly predicted."""
 
@@ -131,6 +132,7 @@ class Predictability:
         heading_change_mean: mean per-step heading change [deg].
         stop_share: share of steps slower than :data:`STOP_SPEED`.
         acceleration_std: population std of the signed 2D acceleration [m/s²].
+        stop_speed: the stop threshold [m/s] used (:data:`STOP_SPEED`).
     """
 
     n_tracklets: int
@@ -143,6 +145,7 @@ class Predictability:
     heading_change_mean: float
     stop_share: float
     acceleration_std: float
+    stop_speed: float = STOP_SPEED
 
     def as_dict(self) -> dict[str, float | int]:
         """JSON-ready fields (NaN stays NaN)."""

@@ -19,6 +19,7 @@ from thor_sim.synthetic.behaviours import (
     Leg,
     behaviour_for,
 )
+from thor_sim.synthetic.gait import gait_offset, ou_step, stride_jitter
 from thor_sim.synthetic.scenarios import RunSpec
 from thor_sim.synthetic.sim_config import SimulationConfig
 from thor_sim.world.layout import Layout
@@ -118,11 +119,15 @@ class _Crowd:
         self.prev_until = np.full(n, -np.inf)
         self.paused_until = np.full(n, -np.inf)
         self.heading = np.zeros(n)
+        self.jitter = np.zeros(n)
         self.speed_dev = np.zeros(n)
         self.sway = np.zeros((n, 2))
         self.behaviours: dict[int, Behaviour] = {}
         self.n_timeouts = 0
         self._setup()
+        self.gait_freq = rng.uniform(*config.gait_frequency, size=n)
+        self.gait_phase = rng.uniform(0.0, 2.0 * np.pi, size=n)
+        self.gait_offset = np.zeros((n, 2))
 
     # ------------------------------------------------------------------ setup
     def _free_point(self, near: np.ndarray | None, taken: list[np.ndarray]) -> np.ndarray:
@@ -220,7 +225,7 @@ class _Crowd:
 
     # ------------------------------------------------------------------ step
     def noise(self) -> None:
-        """Advance the OU heading, speed and sway processes by one step."""
+        """Advance the OU heading, speed, sway and stride-jitter processes by one step."""
         cfg, dt, rng, n = self.config, self.dt, self.rng, self.n
         a_h = dt / cfg.heading_tau
         self.heading += -a_h * self.heading + cfg.heading_noise * np.sqrt(
@@ -232,6 +237,7 @@ class _Crowd:
         ) * rng.standard_normal(n)
         a_w = dt / cfg.sway_tau
         self.sway += -a_w * self.sway + np.sqrt(2 * a_w) * rng.standard_normal((n, 2))
+        self.jitter = ou_step(self.jitter, cfg.jitter, cfg.jitter_tau, dt, rng.standard_normal(n))
 
     def desired_velocity(
         self, t: int, hist: np.ndarray, cum: np.ndarray
@@ -315,8 +321,21 @@ class _Crowd:
             formation = self.vel[leader] + 0.8 * (spot - self.pos[followers])
             follow = np.where(abreast[:, None], formation, follow)
             v_des[followers] = _clip_norm(follow, 1.35 * self.leg_speed[leader] + 0.2)
+        standing = paused | ((self.mode == FOLLOW) & (self.mode[self.lead] == PAUSE))
+        v_des = stride_jitter(v_des, self.jitter, standing)
         v_des[~self.active] = 0.0
         return v_des, np.where(moving, remaining, np.inf)
+
+    def gait_sway(self, vel: np.ndarray) -> np.ndarray:
+        """Change (A, 2) [m] of the heads' lateral gait sway this step (``vel`` (A, 2) [m/s]:
+        the step's velocity without the sway); see :func:`~thor_sim.synthetic.gait.gait_offset`."""
+        self.gait_phase = self.gait_phase + 2.0 * np.pi * self.gait_freq * self.dt
+        cfg = self.config
+        offset = gait_offset(self.gait_phase, vel, cfg.gait_sway, cfg.gait_speed)
+        offset[~self.active] = 0.0
+        delta = offset - self.gait_offset
+        self.gait_offset = offset
+        return delta
 
     def forces(self, robot: np.ndarray) -> np.ndarray:
         """Social, robot and obstacle accelerations (A, 2) [m/s²]; robot (R, 2) positions."""

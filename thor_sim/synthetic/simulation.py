@@ -8,7 +8,8 @@ Motion model, per person and step:
 
 - desired velocity: towards the point ``lookahead`` metres ahead on the (densely resampled)
   planner polyline (pure pursuit, so corners are rounded) at the leg's preferred speed, with
-  a small, fast Ornstein–Uhlenbeck heading wobble and speed noise, decelerating into pauses
+  Ornstein–Uhlenbeck speed noise and a lateral stride jitter (an OU velocity across the
+  walking direction, also for group members), decelerating into pauses
   and, after a pause, speeding up gently from ``depart_speed`` at ``depart_accel``; while
   paused, towards the standing point plus a slow OU sway; group members walk abreast of the
   leader (a formation point beside it that turns with its low-passed heading, keeping their
@@ -17,6 +18,8 @@ Motion model, per person and step:
   sidestep to the right), from the robot and from walls/obstacles;
 - first-order relaxation to the desired velocity (time constant ``tau``) with bounded
   acceleration and speed;
+- the tracked head's lateral gait sway at each person's stride frequency, added to the
+  step as a position offset (the dynamics see the velocity without it);
 - hard constraints after integration: overlapping people are pushed apart, people are
   pushed out of the robot and out of obstacles (clearance ≥ radius).
 
@@ -106,9 +109,11 @@ def simulate_runs(
         acc = _clip_norm(acc, config.max_accel)
         vel = _clip_norm(crowd.vel + acc * dt, config.max_speed)
         old = crowd.pos
-        crowd.pos = np.where(crowd.active[:, None], old + vel * dt, old)
+        sway = crowd.gait_sway(vel)
+        step = _clip_norm(vel * dt + sway, config.max_speed * dt)
+        crowd.pos = np.where(crowd.active[:, None], old + step, old)
         crowd.constrain(robot[:, t])
-        crowd.vel = (crowd.pos - old) / dt
+        crowd.vel = (crowd.pos - old - sway) / dt
         hist[:, t] = crowd.pos
         cum[:, t] = cum[:, t - 1] + np.linalg.norm(crowd.pos - old, axis=1)
         labels[:, t] = crowd.labels(now, remaining)
