@@ -118,10 +118,8 @@ def test_train_records_its_recordings_and_info_shows_them(tmp_path: Path) -> Non
 
 
 def test_checkpoints_saved_before_load_as_unknown(tmp_path: Path) -> None:
-    shipped = sorted(
-        (Path(__file__).resolve().parents[1] / "predictors" / "checkpoints").glob("*.pt")
-    )
-    assert shipped
+    # the shipped tf checkpoint of the version before training recordings were recorded
+    shipped = [Path(__file__).parent / "fixtures" / "former_checkpoint" / "tf.pt"]
     report = describe_checkpoint(shipped[0])
     assert report["training_recordings"] is None
     assert report["provenance"].startswith("training recordings unknown")
@@ -177,3 +175,20 @@ def test_malformed_training_recordings_are_refused(
 def test_parse_refs_round_trip() -> None:
     refs = recording_refs([_recording(), _recording(name="r2.csv")])
     assert parse_refs([r.to_dict() for r in refs], file="f", key="k") == refs
+
+
+def test_info_by_model_name_reads_the_default_checkpoint() -> None:
+    from predictors.registry import default_checkpoint_path
+    from thor_sim.data.builtin import default_recordings
+    from thor_sim.data.provenance import recording_refs
+
+    info = runner.invoke(app, ["predictors", "info", "tf-agent-action", "--json"])
+    assert info.exit_code == 0, info.output
+    report = json.loads(info.stdout)
+    assert report["model"] == "tf-agent-action"
+    train = [ref.to_dict() for ref in recording_refs(default_recordings("train"))]
+    assert report["training_recordings"] == train
+    assert Path(default_checkpoint_path("tf-agent-action")).is_file()
+    unknown = runner.invoke(app, ["predictors", "info", "no-such-model"])
+    assert unknown.exit_code == 2
+    assert "no-such-model does not exist" in unknown.output

@@ -167,13 +167,21 @@ def train(
 
 @app.command()
 def info(
-    checkpoint: Annotated[Path, typer.Argument(help="Predictor checkpoint (.pt).")],
+    checkpoint: Annotated[
+        Path,
+        typer.Argument(help="Predictor checkpoint (.pt), or a trained model's name (its default)."),
+    ],
     json_out: JsonOption = False,
 ) -> None:
     """What a checkpoint holds: model, vocabulary, training metrics and the recordings it
     was trained on (names + content hashes; "unknown" for checkpoints saved before)."""
     with user_errors(ValueError):
         from predictors.checkpoint import describe_checkpoint
+        from predictors.registry import default_checkpoint_path
+        from predictors.specs import MODEL_SPECS
+
+        if not checkpoint.exists() and str(checkpoint) in MODEL_SPECS:
+            checkpoint = default_checkpoint_path(str(checkpoint))
 
         report = describe_checkpoint(checkpoint)
         if json_out:
