@@ -6,10 +6,18 @@ v0 is no longer registered: v1 changed episode outcomes (see the Version History
 gymnasium's "deprecated, use v1" error instead of silently giving v1 behaviour.
 
 The vector env (:class:`envs.vector_env.WarehouseNavVectorEnv`, one predictor call per step
-for all envs) comes from ``gym.make_vec(VECTOR_SPEC, num_envs=N)``: :data:`VECTOR_SPEC` is
-``ThorSim/WarehouseNav-v1`` with its ``vector_entry_point`` and without the registered
-spec's additional wrapper, which Gymnasium refuses in ``vector_entry_point`` mode (the
-vector env ends ``max_episode_steps`` episodes with their metrics itself).
+for all envs) is the id's ``vector_entry_point``: ``gym.make_vec(ENV_ID, num_envs=N)``
+returns it (``vectorization_mode="sync"`` / ``"async"`` still give Gymnasium's vector envs
+of ``gym.make`` envs). :data:`VECTOR_SPEC` is the same without the additional wrapper.
+
+The registered spec's additional wrapper (:class:`envs.episode_end.EpisodeMetricsAtEnd`, the
+episode report when ``max_episode_steps`` truncates) must sit outside ``gym.make``'s
+``TimeLimit``, and only ``additional_wrappers`` go there. ``gym.make_vec`` refuses
+``vector_entry_point`` mode when ``len(spec.additional_wrappers) > 0`` because it cannot apply
+single-env wrappers to a vector env; the vector env does this wrapper's work itself
+(``max_episode_steps`` truncation with ``info["episode_metrics"]``), so the spec holds its
+wrappers in :class:`_WrappersOutsideTheVectorEnv`, whose ``len`` counts the wrappers a
+vector env still needs: none.
 """
 
 from __future__ import annotations
@@ -25,6 +33,19 @@ VECTOR_SPEC = EnvSpec(id=ENV_ID, entry_point=ENTRY_POINT, vector_entry_point=VEC
 """``gym.make_vec(VECTOR_SPEC, num_envs=N, **config)`` → the batched vector env."""
 
 
+class _WrappersOutsideTheVectorEnv(tuple):
+    """The spec's ``additional_wrappers`` (iterated, sliced and compared as the tuple they are;
+    ``gym.make`` applies them all), whose ``len`` is 0: the wrappers ``gym.make_vec``'s
+    ``vector_entry_point`` check would have to apply to the vector env, which already does
+    their work. ``bool`` stays true (the tuple is not empty)."""
+
+    def __len__(self) -> int:
+        return 0
+
+    def __bool__(self) -> bool:
+        return tuple.__len__(self) > 0
+
+
 def register_envs() -> None:
     """Register the thor-sim environments with gymnasium (safe to call repeatedly)."""
     if ENV_ID not in gym.registry:
@@ -34,7 +55,8 @@ def register_envs() -> None:
         gym.register(
             id=ENV_ID,
             entry_point=ENTRY_POINT,
-            additional_wrappers=(WRAPPER_SPEC,),
+            additional_wrappers=_WrappersOutsideTheVectorEnv((WRAPPER_SPEC,)),
+            vector_entry_point=VECTOR_ENTRY_POINT,
         )
 
 
