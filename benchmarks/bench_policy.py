@@ -13,6 +13,10 @@ DummyVecEnv. The two train in ``--rounds`` paired rounds (CartPole ``--timesteps
 steps, then ours, both models continuing); ``ratio_to_cartpole`` is the median of the
 rounds' ratios (each from runs seconds apart, so a load change on this shared machine
 moves one round, not the median), with every round's figures in ``ppo_rounds``.
+``ratio_to_cartpole_best`` is the best round of each side (fastest ours over fastest
+CartPole). ``--vs-predictor NAME`` also trains the recipe with that predictor's forecasts
+in the observation, third in every round (``vs_predictor_ratio``: its rate over
+``--predictor``'s, median of the rounds; ``vs_predictor_ratio_best``: best round of each).
 ``--baseline`` also times the previous recipe (flat MLP, all envs in-process).
 ``ppo_phase_s`` splits the median round into rollout collection (env steps, policy
 forward) and the PPO update. Also reports the raw vectorised env step rates (random
@@ -20,7 +24,8 @@ actions; without and with the recipe's ``reference`` entry) and the predictive-s
 decision time. Prints one JSON object.
 
     .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--rounds 3]
-        [--n-envs 8] [--n-workers 2] [--predictor cvm] [--action-prior NAME] [--baseline]
+        [--n-envs 8] [--n-workers 2] [--predictor cvm] [--vs-predictor tf-agent-action]
+        [--action-prior NAME] [--baseline]
 """
 
 from __future__ import annotations
@@ -119,6 +124,11 @@ def _sampler_decision_us(env_config: dict[str, Any], n: int = 500) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def _best(rounds: list[dict[str, Any]], key: str) -> float:
+    """The fastest round's ``key`` [env steps/s]."""
+    return max(float(r[key]) for r in rounds)
+
+
 def main() -> None:
     import json
 
@@ -132,6 +142,9 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--n-steps", type=int, default=256)
     parser.add_argument("--predictor", default="cvm")
+    parser.add_argument(
+        "--vs-predictor", default=None, help="Also time the recipe with this predictor."
+    )
     parser.add_argument("--n-workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rounds", type=int, default=3, help="Paired CartPole/ours rounds.")
@@ -176,6 +189,29 @@ def main() -> None:
         )
     )
     recipe_ppo = _TimedPPO(ours, args.n_steps, args.seed, recipe, policy_class_for(recipe_config))
+    vs_env, vs_ppo = None, None
+    if args.vs_predictor is not None:
+        try:
+            vs_config = TrainConfig(out=Path("."), predictor=args.vs_predictor, **prior)
+        except ValueError as exc:
+            parser.error(str(exc))
+        vs_env = VecMonitor(
+            training_vec_env(
+                vs_config,
+                args.n_envs,
+                seed=args.seed,
+                n_workers=args.n_workers,
+                episode_report=False,
+            )
+        )
+        vs_keys = list(vs_config.observation_space().spaces)
+        vs_ppo = _TimedPPO(
+            vs_env,
+            args.n_steps,
+            args.seed,
+            policy_kwargs_for(vs_config, vs_keys),
+            policy_class_for(vs_config),
+        )
     rounds = []
     for _ in range(args.rounds):
         cartpole_sps, cartpole_phases = cartpole.run(args.timesteps)
@@ -188,7 +224,14 @@ def main() -> None:
                 "phase_s": {"cartpole": cartpole_phases, "warehouse_nav": ours_phases},
             }
         )
+        if vs_ppo is not None:
+            vs_sps, vs_phases = vs_ppo.run(args.timesteps)
+            rounds[-1]["vs_predictor_steps_per_s"] = vs_sps
+            rounds[-1]["vs_predictor_ratio"] = vs_sps / ours_sps
+            rounds[-1]["phase_s"]["vs_predictor"] = vs_phases
     ours.close()
+    if vs_env is not None:
+        vs_env.close()
     cartpole_env.close()
     ratios = [r["ratio"] for r in rounds]
     median_round = rounds[int(np.argsort(ratios)[len(ratios) // 2])]
@@ -217,6 +260,15 @@ def main() -> None:
         "ratio_to_cartpole": float(np.median(ratios)),
         "ratio_to_cartpole_min_max": [min(ratios), max(ratios)],
         "ratio_per_round": ratios,
+        "ratio_to_cartpole_best": _best(rounds, "warehouse_nav_steps_per_s")
+        / _best(rounds, "cartpole_steps_per_s"),
+        "vs_predictor": args.vs_predictor,
+        "vs_predictor_ratio": None
+        if vs_ppo is None
+        else float(np.median([r["vs_predictor_ratio"] for r in rounds])),
+        "vs_predictor_ratio_best": None
+        if vs_ppo is None
+        else _best(rounds, "vs_predictor_steps_per_s") / _best(rounds, "warehouse_nav_steps_per_s"),
         "ppo_steps_per_s": {
             "warehouse_nav": median_round["warehouse_nav_steps_per_s"],
             "cartpole": median_round["cartpole_steps_per_s"],
