@@ -52,9 +52,9 @@ def test_each_wrong_predictor_is_refused_in_the_env(case):
             env.step(np.zeros(2))
     message = _one_line_naming(info.value)
     expected = {
-        "horizon_8": "must have shape (10, 12, 2), got (10, 8, 2)",
-        "horizon_5000": "got (10, 5000, 2)",
-        "horizon_20_with_probs": "got (10, 20, 2)",
+        "horizon_8": "must have shape (8, 12, 2), got (8, 8, 2)",
+        "horizon_5000": "got (8, 5000, 2)",
+        "horizon_20_with_probs": "got (8, 20, 2)",
         "declared_8": "declares pred_len = 8, but the env forecasts 12 steps",
         "float16": "must be float32 or float64, got float16",
         "int_positions": "got int64",
@@ -65,10 +65,10 @@ def test_each_wrong_predictor_is_refused_in_the_env(case):
         "actions_without_probs": "declares predicts_actions = True but returned no action_probs",
         "probs_without_actions": "returned action_probs but declares predicts_actions = False",
         "returns_none": "predict returned None, expected a predictors.protocol.Forecast",
-        "bare_ndarray": "predict returned an ndarray float64 (10, 12, 2)",
+        "bare_ndarray": "predict returned an ndarray float64 (8, 12, 2)",
         "returns_list": "predict returned list",
         "list_positions": "Forecast.positions must be a numpy array, got list",
-        "one_person_short": "for a batch of 10 people, got (9, 12, 2)",
+        "one_person_short": "for a batch of 8 people, got (7, 12, 2)",
         "raises": "predict raised RuntimeError: model exploded",
     }
     if case in expected:

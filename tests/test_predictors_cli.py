@@ -121,7 +121,10 @@ def test_defaults_command_and_named_model(tmp_path: Path, monkeypatch) -> None:
     from predictors.training import TrainConfig
 
     monkeypatch.setenv("THOR_SIM_CACHE", str(tmp_path))
-    monkeypatch.setattr(thor_sim.data.builtin, "default_tracklets", lambda: walkers(20))
+    monkeypatch.setattr(
+        thor_sim.data.builtin, "default_tracklets", lambda split="eval": walkers(20)
+    )
+    monkeypatch.setattr(thor_sim.data.builtin, "default_recordings", lambda split="eval": [])
     monkeypatch.setattr(defaults, "TrainConfig", lambda: TrainConfig(epochs=1))
     monkeypatch.setattr(registry, "SHIPPED_DIR", tmp_path / "none")
     out = run_json("defaults", "--models", "tf")
