@@ -16,7 +16,7 @@ SMALL_SWEEP: dict[str, Any] = {
     "predictors": ["none", "cvm"],
     "policies": ["predictive-mpc"],
     "n_episodes": 2,
-    "seed": 9,  # episode 0 (seed 9): none collides, cvm does not
+    "seed": 6,  # episode 0 (seed 6): none collides, cvm does not; episode 1 concordant
     "env": {"time_limit": 8.0, "terminate_on_collision": True},
     "gif": False,
 }

@@ -75,7 +75,7 @@ def test_the_episode_table_has_outcomes_and_metrics(small: Path) -> None:
     data = page_data(small / "report.html")
     table = data["episodes"]
     assert table["cell"] == [0, 0, 1, 1] and table["episode"] == [0, 1, 0, 1]
-    assert table["seed"] == [9, 10, 9, 10]
+    assert table["seed"] == [6, 7, 6, 7]
     assert table["outcome"][0] == "collision" and table["collision"][0] == 1
     assert table["outcome"][2] != "collision" and table["collision"][2] == 0
 
