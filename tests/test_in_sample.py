@@ -7,7 +7,6 @@ from __future__ import annotations
 import csv
 import json
 import logging
-import math
 import shutil
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from agents.experiments.sweep.provenance_check import (
 )
 from agents.policy_files.files import PolicyFileError
 from envs.in_sample import NOT_TRAINED, predictor_sample
+from tests.walker_runs import walker_run_csv
 from thor_sim.cli.main import app
 from thor_sim.data.errors import DataError
 from thor_sim.data.provenance import (
@@ -177,16 +177,7 @@ def test_allow_in_sample_must_be_a_boolean() -> None:
 # ------------------------------------------------------------------ sweeps on a fixture
 def _run_csv(r: int) -> str:
     """One 60 s run of four walkers pacing a 10 m x 6 m room (plain tracks)."""
-    rows = []
-    for p in range(4):
-        speed = 0.8 + 0.1 * ((p + r) % 3)
-        for k in range(150):
-            t = 0.4 * k
-            phase = (speed * t + 2.0 * p + r) % 16.0
-            x = -4.0 + (phase if phase < 8 else 16 - phase)
-            y = -2.0 + 1.3 * p + 0.3 * math.sin(0.3 * t + p + r)
-            rows.append(f"{t:.6g},p{p},{x:.6g},{y:.6g}")
-    return "time,id,x,y\n" + "\n".join(rows) + "\n"
+    return walker_run_csv(r)
 
 
 @pytest.fixture(scope="module")

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from pathlib import Path
 
 from typer.testing import CliRunner
 
+from tests.walker_runs import walker_run_csv
 from thor_sim.cli.main import app
 from thor_sim.data.loaders import load_recordings
 from thor_sim.data.provenance import recording_refs
@@ -22,20 +22,9 @@ def _write_runs(root: Path) -> None:
     """Four 60 s runs of four walkers pacing a 10 m x 6 m room: runs 1-3 in ``train/``,
     run 4 in ``eval/``."""
     for r in range(1, 5):
-        rows = []
-        for p in range(4):
-            speed = 0.8 + 0.1 * ((p + r) % 3)
-            for k in range(150):
-                t = 0.4 * k
-                phase = (speed * t + 2.0 * p + r) % 16.0
-                x = -4.0 + (phase if phase < 8 else 16 - phase)
-                y = -2.0 + 1.3 * p + 0.3 * math.sin(0.3 * t + p + r)
-                action = "Walk" if (k // 20 + p) % 3 else "DrawCard"
-                rows.append(f"{t:.6g},p{p},{x:.6g},{y:.6g},{action},Visitors-Alone")
         folder = root / ("train" if r < 4 else "eval")
         folder.mkdir(parents=True, exist_ok=True)
-        text = "time,id,x,y,action,class\n" + "\n".join(rows) + "\n"
-        (folder / f"run_{r}.csv").write_text(text, encoding="utf-8")
+        (folder / f"run_{r}.csv").write_text(walker_run_csv(r, actions=True), encoding="utf-8")
 
 
 def test_train_on_runs_evaluate_on_a_held_out_run(tmp_path: Path) -> None:
