@@ -3,8 +3,9 @@
 ``tests/fixtures/former_policy`` was trained and evaluated by that version (``policy train
 --timesteps 64 --n-envs 2 --n-steps 32 --n-epochs 1 --seed 3 --extractor flat --action-prior
 goal --predictor none --env n_people=1 --env n_rays=4``; ``policy eval --episodes 3``); its
-zip pickles ``agents.prior_policy.GoalPriorPolicy``. The shipped ``ppo-cvm`` pickles the
-former names of the reference prior, the set extractor and the learning-rate schedule.
+zip pickles ``agents.prior_policy.GoalPriorPolicy``. ``tests/fixtures/former_ppo_cvm`` (the
+``ppo-cvm`` that version shipped) pickles the former names of the reference prior, the set
+extractor and the learning-rate schedule.
 """
 
 from __future__ import annotations
@@ -21,11 +22,11 @@ from agents.models.prior_policy import GoalPriorPolicy, ReferencePriorPolicy
 from agents.policy_files.allowlist import allowed_class
 from agents.policy_files.archive import pickled_global, read_model_archive
 from agents.policy_files.files import PolicyFileError
-from agents.policy_files.shipped import SHIPPED_DIR
 from agents.policy_files.trained import load_trained_policy, trained_env_overrides
 from envs.config import EnvConfig
 
 FORMER = Path(__file__).parent / "fixtures" / "former_policy"
+FORMER_PPO_CVM = Path(__file__).parent / "fixtures" / "former_ppo_cvm"
 
 
 def _pickled_policy_class(zip_path: Path) -> str | None:
@@ -36,7 +37,7 @@ def _pickled_policy_class(zip_path: Path) -> str | None:
 def test_the_fixtures_pickle_the_former_names() -> None:
     """Otherwise the tests below would not exercise the former names at all."""
     assert _pickled_policy_class(FORMER / "model.zip") == "agents.prior_policy.GoalPriorPolicy"
-    shipped = SHIPPED_DIR / "ppo-cvm" / "model.zip"
+    shipped = FORMER_PPO_CVM / "model.zip"  # the ppo-cvm shipped by the previous version
     assert _pickled_policy_class(shipped) == "agents.prior_policy.ReferencePriorPolicy"
     data = read_model_archive(shipped).data["policy_kwargs"][":serialized:"]
     assert b"agents.extractor" in base64.b64decode(data)

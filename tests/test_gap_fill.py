@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 from agents.episodes import EpisodeSet, evaluate_policy_on_set, summarise
-from agents.policy_files.shipped import SHIPPED_DIR
 from agents.policy_files.spaces import observation_dict_space
 from agents.policy_files.trained import TrainedPolicy, load_trained_policy, trained_env_overrides
 from agents.registry import get_policy
@@ -308,10 +307,11 @@ def test_a_policy_file_without_the_entry_loads_and_evaluates() -> None:
     assert summarise(results)["collision"]["n"] == 1
 
 
-def test_the_shipped_policy_without_the_entry_loads_and_acts() -> None:
-    policy = load_trained_policy(str(SHIPPED_DIR / "ppo-cvm"))
+def test_a_former_shipped_policy_without_the_entry_loads_and_acts() -> None:
+    former = str(Path(__file__).parent / "fixtures" / "former_ppo_cvm")  # shipped before
+    policy = load_trained_policy(former)
     assert "people_interpolated" not in policy.keys
-    env = WarehouseNavEnv(**trained_env_overrides(str(SHIPPED_DIR / "ppo-cvm")))
+    env = WarehouseNavEnv(**trained_env_overrides(former))
     obs, _ = env.reset(seed=2)
     assert "people_interpolated" in obs
     for _ in range(3):
