@@ -202,7 +202,7 @@ def test_recordings_command_on_a_data_set_uses_its_layout(builtin_dir: Path) -> 
     assert len(summary["recordings"]) == len(default_recordings())
     assert summary["total"]["tracked_share"] > 0.8  # continuous tracks, not 8 s windows
     named = runner.invoke(app, ["data", "recordings", str(builtin_dir), "--layout", "auto"])
-    assert named.exit_code == 0 and "layout 'auto'" in named.output.replace("\n", " ")
+    assert named.exit_code == 0 and "layout 'auto'" in " ".join(named.output.split())
 
 
 def test_manifest_layout_key_names_a_file(tmp_path, builtin_dir: Path) -> None:
