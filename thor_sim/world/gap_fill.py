@@ -22,7 +22,7 @@ Units: positions [m], times [s].
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Final
 
 import numpy as np
@@ -90,17 +90,7 @@ def fill_gaps(rec: Recording, gap_fill: float) -> FilledTracks:
         positions[row, inside] = lerp(positions[row, a], positions[row, b], alpha)
         interpolated[row, inside] = True
         actions[row, inside] = NO_ACTION
-    filled = Recording(
-        name=rec.name,
-        scenario=rec.scenario,
-        source=rec.source,
-        times=np.array(rec.times),
-        ag_ids=rec.ag_ids,
-        agent_class=np.array(rec.agent_class),
-        positions=positions,
-        valid=valid | interpolated,
-        actions=actions,
-    )
+    filled = replace(rec, positions=positions, valid=valid | interpolated, actions=actions)
     interpolated.setflags(write=False)
     return FilledTracks(filled, interpolated)
 
