@@ -84,16 +84,29 @@ def test_three_seeds_t_interval_over_seed_rates(tmp_path):
     assert welch["mean_difference"] == pytest.approx(-0.25)
     assert welch["ci_low"] == pytest.approx(-0.25 - stats.t.ppf(0.975, 4) * se)
     assert "p_improvement" not in welch
+    # seeds for 80 % power at this spread (tests/test_seed_power.py): 7, from 4 to 45
+    needed = welch["seeds_needed"]
+    assert (needed["seeds"], needed["seeds_low"], needed["seeds_high"]) == (7, 4, 45)
     # learned vs its planner: seeds' rates 0, 0.25, 0.25 minus the planner's 0.25
     prior = diffs["ppo[cvm]", "predictive-mpc[cvm]", "collision"]
     assert prior["mean_difference"] == pytest.approx(1 / 6 - 0.25)
     assert prior["ci_high"] == pytest.approx(1 / 6 - 0.25 + _t_half([-0.25, 0.0, 0.0]))
+    needed = prior["seeds_needed"]  # one-sample on −0.25, 0, 0: 26 seeds, 9 to 932
+    assert (needed["seeds"], needed["seeds_low"], needed["seeds_high"], needed["df"]) == (
+        26,
+        9,
+        932,
+        2,
+    )
     # planners do not vary with the seed: no over-seeds difference of theirs
     assert all(d["cell"].startswith("ppo[") for d in report["aggregate"]["differences"])
     text = comparison_markdown(report)
     assert "3 training seeds: the t intervals over seeds are wide" in text
     assert "| ppo[none] | 0.250, 0.500, 0.500 | 0.417 [0.058, 0.775] |" in text
     assert text.count("### Training seed") == 3
+    assert "| ppo[cvm] − ppo[none] | collision | -0.250 |" in text
+    assert "| Welch t | 7 [4, 45] |" in text
+    assert "Seeds for 80% power:" in text
 
 
 def test_five_seeds_add_iqm_and_probability_of_improvement(tmp_path):

@@ -23,6 +23,7 @@ import numpy as np
 from agents.experiments.sweep.paired import compare
 from thor_sim.metrics.aggregate import t_interval
 from thor_sim.metrics.paired_stats import holm
+from thor_sim.metrics.seed_power import MAX_SEEDS, seeds_needed_range
 from thor_sim.metrics.seeds import (
     MIN_SEEDS_FOR_AGGREGATES,
     probability_of_improvement,
@@ -40,6 +41,15 @@ TABLE_METRICS: Final[tuple[str, ...]] = (
 )
 SEED_METRICS: Final[dict[str, bool]] = {"collision": False, "success": True}
 """Rates summarised over training seeds → whether higher is better."""
+
+POWER_NOTE: Final[str] = (
+    "Seeds for 80% power: training seeds per setting a two-sided t-test at 5% would need "
+    "to detect the observed mean difference with 80% power, at the observed between-seed "
+    "standard deviation (pooled over both settings; for a policy against its planner, of "
+    "the seeds' differences) and, in brackets, at the two ends of that standard "
+    "deviation's 95% chi-square interval (few seeds estimate it poorly). "
+    f"> {MAX_SEEDS}: not within {MAX_SEEDS} seeds (a difference near zero)."
+)
 
 Records = dict[int, dict[str, Any]]
 """One cell's records: episode index → record. ``config`` arguments below are a
@@ -106,6 +116,8 @@ def _difference(
         "ci_high": None if interval is None else interval[1],
         "interval": "t (seeds − planner)" if paired_with_constant else "Welch t",
     }
+    needed = seeds_needed_range(a - b[0], None) if paired_with_constant else seeds_needed_range(a, b)
+    row["seeds_needed"] = None if needed is None else asdict(needed)
     if len(a) >= MIN_SEEDS_FOR_AGGREGATES:
         sign = 1.0 if higher_is_better else -1.0
         row["p_improvement"] = probability_of_improvement(sign * a, sign * b)
@@ -177,6 +189,23 @@ def _interval(low: float | None, high: float | None) -> str:
     return "–" if low is None or high is None else f"[{low:.3f}, {high:.3f}]"
 
 
+def _count(n: int | None) -> str:
+    return f"> {MAX_SEEDS}" if n is None else str(n)
+
+
+def _needed(needed: dict[str, Any] | None) -> str:
+    """'n [fewest, most]': seeds per setting for 80 % power at the observed spread and at
+    the ends of its 95 % interval (see :mod:`thor_sim.metrics.seed_power`)."""
+    if needed is None:
+        return "–"
+    if needed["effect"] == 0.0:
+        return "no difference"
+    return (
+        f"{_count(needed['seeds'])} [{_count(needed['seeds_low'])}, "
+        f"{_count(needed['seeds_high'])}]"
+    )
+
+
 def _seeds_note(n: int) -> str:
     if n == 1:
         return (
@@ -221,20 +250,22 @@ def aggregate_markdown(report: dict[str, Any]) -> list[str]:
         lines.append("| " + " | ".join(row) + " |")
     lines += [
         "",
-        "| cell − reference (over seeds) | metric | mean diff | 95% CI | interval |"
-        + (" P(improvement) [95% bootstrap] |" if many else ""),
-        "| --- | --- | ---: | --- | --- |" + (" --- |" if many else ""),
+        "| cell − reference (over seeds) | metric | mean diff | 95% CI | interval "
+        "| seeds for 80% power [range] |" + (" P(improvement) [95% bootstrap] |" if many else ""),
+        "| --- | --- | ---: | --- | --- | --- |" + (" --- |" if many else ""),
     ]
     for d in report["aggregate"]["differences"]:
         ci = "–" if d["ci_low"] is None else f"[{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
         line = (
             f"| {d['cell']} − {d['reference']} | {d['metric']} | {d['mean_difference']:+.3f} "
-            f"| {ci} | {d['interval']} |"
+            f"| {ci} | {d['interval']} | {_needed(d.get('seeds_needed'))} |"
         )
         if many:
             poi = _interval(d["p_improvement_low"], d["p_improvement_high"])
             line += f" {d['p_improvement']:.2f} {poi} |"
         lines.append(line)
+    if report["aggregate"]["differences"]:
+        lines += ["", POWER_NOTE]
     return lines
 
 
