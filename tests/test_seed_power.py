@@ -9,9 +9,9 @@ import pytest
 
 from thor_sim.metrics.seed_power import (
     MAX_SEEDS,
+    sd_interval,
     seeds_needed,
     seeds_needed_range,
-    sd_interval,
     t_test_power,
 )
 

@@ -116,7 +116,9 @@ def _difference(
         "ci_high": None if interval is None else interval[1],
         "interval": "t (seeds − planner)" if paired_with_constant else "Welch t",
     }
-    needed = seeds_needed_range(a - b[0], None) if paired_with_constant else seeds_needed_range(a, b)
+    needed = (
+        seeds_needed_range(a - b[0], None) if paired_with_constant else seeds_needed_range(a, b)
+    )
     row["seeds_needed"] = None if needed is None else asdict(needed)
     if len(a) >= MIN_SEEDS_FOR_AGGREGATES:
         sign = 1.0 if higher_is_better else -1.0
@@ -201,8 +203,7 @@ def _needed(needed: dict[str, Any] | None) -> str:
     if needed["effect"] == 0.0:
         return "no difference"
     return (
-        f"{_count(needed['seeds'])} [{_count(needed['seeds_low'])}, "
-        f"{_count(needed['seeds_high'])}]"
+        f"{_count(needed['seeds'])} [{_count(needed['seeds_low'])}, {_count(needed['seeds_high'])}]"
     )
 
 
