@@ -77,13 +77,19 @@ class EpisodeRecorder:
         if n == 0:
             return
         # Copies, so a predictor that reuses its output buffers cannot rewrite the log.
-        keep = slice(None) if n == len(finite) else finite
+        probs = forecast.action_probs
         self._forecast_steps.append(step)
         self._forecast_counts.append(n)
-        self._forecast_people.append(rows[keep].copy())
-        self._forecast_positions.append(forecast.positions[keep].copy())
-        if forecast.action_probs is not None:
-            self._forecast_probs.append(forecast.action_probs[keep].copy())
+        if n == len(finite):
+            self._forecast_people.append(rows.copy())
+            self._forecast_positions.append(forecast.positions.copy())
+            if probs is not None:
+                self._forecast_probs.append(probs.copy())
+            return
+        self._forecast_people.append(rows[finite])  # (boolean indexing copies)
+        self._forecast_positions.append(forecast.positions[finite])
+        if probs is not None:
+            self._forecast_probs.append(probs[finite])
 
     def forecast_at(self, step: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The finite forecasts logged at policy ``step`` as (recording rows (F,),

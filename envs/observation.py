@@ -159,7 +159,8 @@ def _fill(
     ``offsets``: buffer offsets of robot, people_position, people_velocity, people_class,
     people_action, people_mask, forecast, forecast_mask, forecast_action_probs, ranges,
     pose, people_interpolated. ``people`` (M, 7): row, x, y, vx, vy, class, action;
-    ``interpolated`` (M,) 1.0 where that person's position is filled in a gap. ``robot``
+    ``interpolated`` (P,) bool per recording row, True where that row's position is
+    filled in a gap now (empty: nobody is). ``robot``
     (11,): x, y, cos, sin of the heading, goal x, y, velocity x, y, turn rate, wrapped
     heading, and 1.0 when ``forecast_probs`` (F, 12, 14) holds action probabilities (else it is
     unused). Returns the squared centre distances (M,) [m²] and, per forecast row (F,),
@@ -196,7 +197,8 @@ def _fill(
         if act >= 0:  # NO_ACTION: all zeros
             out[o_act + N_ACTIONS * i + act] = 1.0
         out[o_mask + i] = 1.0
-        out[offsets[11] + i] = interpolated[j]
+        if interpolated.shape[0] and interpolated[slot_rows[i]]:
+            out[offsets[11] + i] = 1.0
     n_f, horizon = forecast_positions.shape[0], forecast_positions.shape[1]
     finite = np.ones(n_f, dtype=np.bool_)
     o_f, o_fmask, o_fprob = offsets[6], offsets[7], offsets[8]
@@ -319,6 +321,9 @@ class RobotObservation:
         self._no_positions = np.zeros((0, PREDICTION_LENGTH, 2))
         self._no_probs = np.zeros((0, PREDICTION_LENGTH, N_ACTIONS))
         self._no_rows = np.zeros(0, dtype=np.int64)
+        self._no_flags = np.zeros(0, dtype=np.bool_)
+        self._names = tuple(name for name, _, _ in self._entry_slices)
+        self._cuts = tuple(slice(a, b) for _, a, b in self._entry_slices)
 
     def space(self) -> spaces.Dict:
         """See :meth:`ObservationSchema.space`."""
@@ -370,10 +375,8 @@ class RobotObservation:
         else:
             positions, probs, rows = self._no_positions, None, self._no_rows
         _check_kernel_inputs(positions, probs, rows, people, ranges, self.schema.n_rays)
-        if tables is None:  # people given without their recording's tables
-            flags = np.zeros(len(people))
-        else:
-            flags = tables.interpolated[g][people[:, 0].astype(np.int64)].astype(np.float64)
+        # Per recording row (the builder reads the people's rows); none without tables.
+        flags = self._no_flags if tables is None else tables.interpolated[g]
         px, py = pos.tolist()
         (gx, gy), (vx, vy) = goal.tolist(), velocity.tolist()
         wrapped = (heading + math.pi) % (2 * math.pi) - math.pi
@@ -403,5 +406,5 @@ class RobotObservation:
                 forecast_world = forecast.positions  # (read only: no copy needed)
             elif n_finite:
                 forecast_world = forecast.positions[finite]
-        obs = {name: fresh[a:b] for name, a, b in self._entry_slices}
+        obs = dict(zip(self._names, map(fresh.__getitem__, self._cuts), strict=True))
         return obs, Observed(d2, finite if has_forecast else None, forecast_world)

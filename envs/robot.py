@@ -63,8 +63,15 @@ class RobotState:
     turn_rate: float = 0.0
 
 
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 def check_action(action: np.ndarray) -> tuple[float, float]:
     """Validate an action: shape (2,), finite; returns it clipped to [-1, 1] as two floats."""
+    if type(action) is np.ndarray and action.dtype in _FLOATS and action.shape == (2,):
+        a0, a1 = action.tolist()  # the values np.asarray(action, np.float64) holds
+        if math.isfinite(a0) and math.isfinite(a1):
+            return min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):

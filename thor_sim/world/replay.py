@@ -24,7 +24,6 @@ import logging
 import math
 from bisect import bisect_right
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -34,7 +33,8 @@ from thor_sim.data.model import Recording
 from thor_sim.world.gap_fill import gap_filled_index
 from thor_sim.world.index import OUTSIDE, TIME_EPS, lerp
 from thor_sim.world.layout import Layout
-from thor_sim.world.people import PeopleSource, people_source
+from thor_sim.world.people import LogPeople, PeopleSource, people_source
+from thor_sim.world.people_state import PeopleState, PeopleStateMixin
 from thor_sim.world.reactive import RobotNow
 from thor_sim.world.replay_robot import ContactEvent, RobotMixin
 from thor_sim.world.space import (
@@ -55,6 +55,8 @@ from thor_sim.world.space import (
     set_velocity,
     static_parts,
     static_space,
+    step_space,
+    vector_view,
 )
 from thor_sim.world.static_map import static_map
 
@@ -79,39 +81,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True, eq=False)
-class PeopleState:
-    """The people visible at one instant (M of them).
-
-    Attributes:
-        index: (M,) int rows into the recording's per-agent arrays, ascending.
-        ag_ids: (M,) agent ids.
-        positions: (M, 2) interpolated logged positions [m].
-        velocities: (M, 2) logged velocities [m/s]: the current log segment's velocity;
-            exactly on a sample, the backward difference (forward if the previous sample
-            is invalid, 0 if both neighbours are).
-        actions: (M,) int action index (into ``ACTIONS``) of the latest sample, or
-            ``NO_ACTION``.
-        agent_class: (M,) int agent class index.
-    """
-
-    index: np.ndarray
-    ag_ids: tuple[str, ...]
-    positions: np.ndarray
-    velocities: np.ndarray
-    actions: np.ndarray
-    agent_class: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.index)
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
-
-
-class ReplayWorld(RobotMixin):
+class ReplayWorld(RobotMixin, PeopleStateMixin):
     """A pymunk space from a :class:`Layout` with the people of a :class:`Recording` replayed.
 
     Arguments:
@@ -172,7 +142,18 @@ class ReplayWorld(RobotMixin):
             human_model, index, self.static_map, self.person_radius
         )
         """Where the people are: the log or the simulated people (chosen by name)."""
-        self._plan_until = self.people.plan_until  # bound once: called every substep
+        # Bound once (called every substep); None for the log, which decides nothing.
+        self._plan_until = None if isinstance(self.people, LogPeople) else self.people.plan_until
+        self._measure_now = self._plan_until is not None
+        # The log's tables never change: the setters read their vectors straight from the
+        # index's (P, T, 2) arrays (item row * T + k of each view).
+        self._vectors: tuple[Any, Any] | None = None
+        if self._plan_until is None:
+            pos, vel = vector_view(index.positions), vector_view(index.segment_velocities)
+            same = index.positions.shape == index.segment_velocities.shape
+            self._vectors = None if pos is None or vel is None or not same else (pos, vel)
+        """Measure at every substep's end (people who plan may rewrite the tables), not
+        once per :meth:`advance` (the same distances and contacts in one compiled call)."""
         self._robot_probe = self._robot_now
         self.space: pymunk.Space
         self.time = float(recording.times[0])
@@ -263,6 +244,7 @@ class ReplayWorld(RobotMixin):
         """Add/remove person bodies so exactly ``target`` rows are in the space."""
         if target == self._present:
             return
+        self._flush_measurements()  # the substeps noted so far saw the rows present now
         present, wanted = set(self._present), set(target)
         for row in sorted(present - wanted):
             self.space.remove(self._bodies[row], self._shapes[row])
@@ -312,6 +294,7 @@ class ReplayWorld(RobotMixin):
         start = self.time
         for i in range(1, n_sub + 1):
             self._substep(start + duration * i / n_sub)
+        self._flush_measurements()
 
     def _reset_people(self) -> None:
         """Everyone back on the log; the physics reads the people source's fresh tables."""
@@ -338,13 +321,28 @@ class ReplayWorld(RobotMixin):
     def _substep(self, t_end: float) -> None:
         h = t_end - self.time
         code_a = self._code
-        code_b, alpha_b = self._locate(t_end)
+        times = self._times_list  # = self._locate(t_end), inlined (every substep)
+        k = bisect_right(times, t_end + TIME_EPS) - 1
+        if k < 0:
+            code_b, alpha_b = OUTSIDE, 0.0
+        elif t_end - times[k] <= TIME_EPS:
+            code_b, alpha_b = 2 * k, 0.0
+        elif k >= self._n_steps - 1:
+            code_b, alpha_b = OUTSIDE, 0.0
+        else:
+            code_b, alpha_b = 2 * k + 1, (t_end - times[k]) / self._dts_list[k]
         # The people source decides every sample up to the end of the segment(s) this
         # substep plays (the log has nothing to decide), from the robot's state now.
-        if code_a != OUTSIDE and self._plan_until(
-            code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1,
-            self._robot_probe,
+        plan = self._plan_until
+        if (
+            plan is not None
+            and code_a != OUTSIDE
+            and plan(
+                code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1,
+                self._robot_probe,
+            )
         ):
+            self._flush_measurements()  # measured on the tables before the change
             self._people_changed()
         handles = self._handles
         present = self._present
@@ -352,7 +350,11 @@ class ReplayWorld(RobotMixin):
             # The substep stays inside one log segment: constant kinematic velocity, set
             # once per segment.
             segment = code_a // 2
-            if self._body_segment != segment:
+            if self._body_segment == segment:
+                pass
+            elif self._vectors is not None:
+                self._set_segment(segment, code_a % 2 == 0)
+            else:
                 velocities = self._seg_vel_py[segment]
                 if code_a % 2 == 0:  # starting on a sample: snap to it exactly
                     positions = self._pos_py[segment]
@@ -376,53 +378,34 @@ class ReplayWorld(RobotMixin):
         if robot is not None:
             v = get_velocity(self._robot_handle)
             self._substep_velocity = (v.x, v.y)
-        self.space.step(h)
+        step_space(self.space, h)
         self.time = t_end
         self._code, self._alpha = code_b, alpha_b
-        target = self._visible(code_b)
+        target = self._visible_rows[code_b] if code_b != OUTSIDE else ()
         if target != present:
             self._sync_bodies(target, self._positions_at(code_b, alpha_b))
             self._entered = frozenset(target).difference(present)  # appeared this substep
         elif self._entered:
             self._entered = frozenset()
         if robot is not None:
-            self._measure_robot()
+            self._robot_substep_end()
+            if self._measure_now:
+                self._flush_measurements()
 
-    # ------------------------------------------------------------------ people
-    def people_state(self) -> PeopleState:
-        """The people visible at :attr:`time`."""
-        code = self._code
-        cached = self._state_cache.get(code)
-        if cached is None:
-            rows = self._visible(code)
-            index = np.array(rows, dtype=np.int64)
-            if code == OUTSIDE:
-                k, p0, p1 = 0, np.zeros((0, 2)), np.zeros((0, 2))
-                vel, actions = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-            else:
-                k = code // 2
-                p0 = self._pos[index, k]
-                p1 = p0 if code % 2 == 0 else self._pos[index, k + 1]
-                idx = self.index
-                vel = (self._sample_vel if code % 2 == 0 else self._seg_vel)[index, k]
-                actions = idx.actions[index, k]
-            ag_ids = tuple(self.recording.ag_ids[r] for r in rows)
-            cached = (
-                _readonly(index),
-                ag_ids,
-                p0,
-                p1,
-                _readonly(vel),
-                _readonly(actions),
-                _readonly(self.index.agent_class[index]),
-            )
-            if len(self._state_cache) > 64:
-                self._state_cache.clear()
-            self._state_cache[code] = cached
-        index, ag_ids, p0, p1, vel, actions, agent_class = cached
-        alpha = self._alpha
-        positions = p0.copy() if alpha == 0.0 else lerp(p0, p1, alpha)
-        return PeopleState(index, ag_ids, positions, vel, actions, agent_class)
+    def _set_segment(self, segment: int, snap: bool) -> None:
+        """Every present body's velocity for log ``segment`` (and, with ``snap``, its
+        position at the segment's first sample), read from the index's arrays: the
+        values of the tuple path of :meth:`_substep`."""
+        handles, (pos, vel), n = self._handles, self._vectors, self._n_steps
+        if snap:
+            for row in self._present:
+                handle, i = handles[row], row * n + segment
+                set_position(handle, pos[i])
+                set_velocity(handle, vel[i])
+        else:
+            for row in self._present:
+                set_velocity(handles[row], vel[row * n + segment])
+        self._body_segment = segment
 
     # ------------------------------------------------------------------ geometry queries
     def ray_distances(

@@ -26,8 +26,10 @@ from thor_sim.world.space import (
     CAT_STATIC,
     COLLISION_ROBOT,
     body_handle,
+    get_angle,
     get_position,
     get_velocity,
+    set_angular_velocity,
     set_velocity,
 )
 
@@ -67,36 +69,44 @@ class ContactEvent:
 @njit(cache=True)
 def _measure_people(
     pos: np.ndarray,
-    k: int,
-    inside: bool,
-    alpha: float,
+    substeps: np.ndarray,
     rows: np.ndarray,
-    x: float,
-    y: float,
     reach: float,
     mins: np.ndarray,
     touching: np.ndarray,
+    counts: np.ndarray,
 ) -> int:
-    """Surface distances robot (x, y) – the people ``rows`` (M,) at location (k, alpha)
-    of ``pos`` (P, T, 2) [m] (interpolated inside segment k when ``inside``): lowers
-    ``mins`` (P,) where closer and writes the rows in contact (distance < 0) into
-    ``touching`` (M,); returns how many. Distances as the plain-Python loop computed
-    them (CPython's hypot)."""
-    n = 0
-    for i in range(rows.shape[0]):
-        row = rows[i]
-        if inside:
-            px = lerp(pos[row, k, 0], pos[row, k + 1, 0], alpha)
-            py = lerp(pos[row, k, 1], pos[row, k + 1, 1], alpha)
-        else:
-            px, py = pos[row, k, 0], pos[row, k, 1]
-        d = py_hypot(px - x, py - y) - reach
-        if d < mins[row]:
-            mins[row] = d
-        if d < 0.0:
-            touching[n] = row
-            n += 1
-    return n
+    """Surface distances robot – the people ``rows`` (M,) at the ends of S substeps
+    ``substeps`` (5 S,): per substep the location (k, inside, alpha) in ``pos`` (P, T, 2)
+    [m] (interpolated inside segment k when ``inside`` is 1) and the robot centre (x, y)
+    [m].
+    Lowers ``mins`` (P,) where closer (NaN: none yet; infinite distances never count),
+    writes the rows in contact (distance < 0) at
+    substep s into ``touching[s]`` (S, M) and their number into ``counts`` (S,); returns
+    the total. Distances as the plain-Python loop computed them (CPython's hypot)."""
+    total = 0
+    for s in range(counts.shape[0]):
+        k = int(substeps[5 * s])
+        inside = substeps[5 * s + 1] != 0.0
+        alpha, x, y = substeps[5 * s + 2], substeps[5 * s + 3], substeps[5 * s + 4]
+        n = 0
+        for i in range(rows.shape[0]):
+            row = rows[i]
+            if inside:
+                px = lerp(pos[row, k, 0], pos[row, k + 1, 0], alpha)
+                py = lerp(pos[row, k, 1], pos[row, k + 1, 1], alpha)
+            else:
+                px, py = pos[row, k, 0], pos[row, k, 1]
+            d = py_hypot(px - x, py - y) - reach
+            m = mins[row]
+            if d < m or (m != m and d < math.inf):  # NaN: no distance yet
+                mins[row] = d
+            if d < 0.0:
+                touching[s, n] = row
+                n += 1
+        counts[s] = n
+        total += n
+    return total
 
 
 class RobotMixin:
@@ -114,6 +124,7 @@ class RobotMixin:
     _code: int
     _alpha: float
     _pos_py: list[list[tuple[float, float]]]
+    _entered: frozenset[int]
     _n_agents: int
 
     def _init_robot(self, n_agents: int) -> None:
@@ -130,9 +141,11 @@ class RobotMixin:
         self._substep_velocity = (0.0, 0.0)  # robot velocity at the substep's start [m/s]
         self._robot_reach = 0.0  # robot radius + person radius [m]
         self._human_touching: set[int] = set()  # rows overlapping the robot now
-        self._no_distances = np.full(n_agents, math.inf)  # (copied, never written)
+        self._no_distances = np.full(n_agents, math.nan)  # (copied, never written)
         self._min_surface = self._no_distances.copy()  # per row since pop_min_distances [m]
-        self._touch_rows = np.zeros(n_agents, dtype=np.int64)  # _measure_people's output
+        # Substeps noted by _robot_substep_end, measured by _flush_measurements.
+        self._pending: list[tuple[Any, ...]] = []
+        self._pending_params: list[float] = []  # theirs for _measure_people, flat
 
     def add_robot(
         self,
@@ -198,6 +211,7 @@ class RobotMixin:
         self._touching = self._static_touching = 0
         self._human_touching = set()
         self._min_surface = self._no_distances.copy()
+        self._pending, self._pending_params = [], []
 
     @property
     def robot(self) -> pymunk.Body | None:
@@ -216,19 +230,20 @@ class RobotMixin:
         once; one in contact reaches it through the control joint, so it cannot be driven
         into a wall or a person.
         """
-        robot = self._require_robot()
+        self._require_robot()
         assert self._control is not None
-        command = (float(velocity[0]), float(velocity[1]))
+        vx, vy = velocity
+        command = (float(vx), float(vy))
         set_velocity(self._control_handle, command)
-        robot.angular_velocity = float(angular)
+        set_angular_velocity(self._robot_handle, float(angular))
         if self._touching == 0:
             set_velocity(self._robot_handle, command)
 
     def robot_pose(self) -> tuple[np.ndarray, float]:
         """Robot position (2,) [m] and heading [rad]."""
-        robot = self._require_robot()
+        self._require_robot()
         p = get_position(self._robot_handle)
-        return np.array((p.x, p.y)), float(robot.angle)
+        return np.array((p.x, p.y)), get_angle(self._robot_handle)
 
     def robot_velocity(self) -> np.ndarray:
         """Robot velocity (2,) [m/s] after the last substep."""
@@ -273,8 +288,16 @@ class RobotMixin:
             self._static_touching -= 1
 
     def _measure_robot(self) -> None:
-        """End-of-substep robot bookkeeping: keep the centre inside the walls, update the
-        per-person minimum surface distances and record person contacts that begin now."""
+        """End-of-substep robot bookkeeping now: see :meth:`_robot_substep_end` and
+        :meth:`_flush_measurements`."""
+        self._robot_substep_end()
+        self._flush_measurements()
+
+    def _robot_substep_end(self) -> None:
+        """End-of-substep robot bookkeeping: keep the centre inside the walls and note
+        the substep (location, robot centre, clock, velocity, who appeared) for the
+        distances and person contacts :meth:`_flush_measurements` works out, as if
+        measured now (the world flushes before its rows or tables change)."""
         p = get_position(self._robot_handle)
         x, y = p.x, p.y
         xmin, ymin, xmax, ymax = self._bounds
@@ -282,55 +305,63 @@ class RobotMixin:
             self._clamp_robot(x, y)
             p = get_position(self._robot_handle)
             x, y = p.x, p.y
-        # Positions are the interpolated log positions, computed as in _positions_at.
-        present = self._present  # the rows visible at self.time (bodies are synced)
+        code, alpha = self._code, self._alpha
+        self._pending_params.extend((code >> 1, code & 1, alpha, x, y))
+        self._pending.append(
+            (
+                (code, alpha, self._substep_end, self._substep_velocity, self._entered, x, y),
+                len(self._contacts),  # where this substep's person contacts go
+            )
+        )
+
+    def _flush_measurements(self) -> None:
+        """Per-person minimum surface distances and the person contacts that began at the
+        substep ends noted since the last flush (all with the rows present now), in one
+        compiled pass; contacts are put in order among the static ones."""
+        pending, params = self._pending, self._pending_params
+        if not pending:
+            return
+        self._pending, self._pending_params = [], []
         previous = self._human_touching
-        if not present:
+        rows = self._present_rows
+        if not len(rows):
             if previous:
                 self._human_touching = set()
             return
-        code, reach = self._code, self._robot_reach
-        k = code >> 1
-        n = _measure_people(
+        touch = np.empty((len(pending), len(rows)), dtype=np.int64)
+        counts = np.empty(len(pending), dtype=np.int64)
+        total = _measure_people(
             self._pos,
-            k,
-            bool(code & 1),
-            self._alpha,
-            self._present_rows,
-            x,
-            y,
-            reach,
+            np.array(params, dtype=np.float64),
+            rows,
+            self._robot_reach,
             self._min_surface,
-            self._touch_rows,
+            touch,
+            counts,
         )
-        if n == 0 and not previous:
+        if total == 0 and not previous:
             return
-        touching = set(self._touch_rows[:n].tolist())
-        p0 = self._pos_py[k]
-        if code & 1:
-            a = self._alpha
-            b = 1.0 - a
-        if touching:
-            for row in sorted(touching - previous):
-                if code & 1:
-                    (x0, y0), (x1, y1) = p0[row], self._pos_py[k + 1][row]
-                    other = (b * x0 + a * x1, b * y0 + a * y1)
-                else:
-                    other = (p0[row][0], p0[row][1])
-                self._contacts.append(
-                    ContactEvent(
-                        self._substep_end,
-                        "human",
-                        row,
-                        self._substep_speed,
-                        self._substep_velocity,
-                        (x, y),
-                        other,
-                        row in self._entered,
+        shift = 0  # contacts inserted so far
+        for s, ((code, a, end, velocity, entered, x, y), mark) in enumerate(pending):
+            touching = set(touch[s, : counts[s]].tolist())
+            new = sorted(touching - previous)
+            if new:
+                k = code >> 1
+                p0, b = self._pos_py[k], 1.0 - a
+                speed = math.hypot(*velocity)
+                for row in new:
+                    if code & 1:
+                        (x0, y0), (x1, y1) = p0[row], self._pos_py[k + 1][row]
+                        other = (b * x0 + a * x1, b * y0 + a * y1)
+                    else:
+                        other = (p0[row][0], p0[row][1])
+                    event = ContactEvent(
+                        end, "human", row, speed, velocity, (x, y), other, row in entered
                     )
-                )
-        if touching or previous:
-            self._human_touching = touching
+                    self._contacts.insert(mark + shift, event)
+                    shift += 1
+            previous = touching
+        self._human_touching = previous
 
     def _clamp_robot(self, x: float, y: float) -> None:
         """Put a robot whose centre crossed a wall back inside, at its radius from the walls;
@@ -361,7 +392,6 @@ class RobotMixin:
         """(P,) minimum robot-person surface distance [m] per recording row over the substep
         ends since the last call (or since :meth:`add_robot`); NaN for people not visible at
         any of them. Negative values always come with a person contact."""
-        out = self._min_surface
+        out = self._min_surface  # NaN where nobody was measured (see _measure_people)
         self._min_surface = self._no_distances.copy()
-        out[out == math.inf] = math.nan
         return out

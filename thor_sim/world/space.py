@@ -12,6 +12,7 @@ from typing import Any, Final
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk_cffi import ffi as _ffi
 from pymunk._chipmunk_cffi import lib as _chipmunk
 
 from thor_sim.world.geometry import convex_parts
@@ -111,8 +112,75 @@ get_velocity: Final[Any] = _chipmunk.cpBodyGetVelocity
 """``get_velocity(handle)`` → a struct with ``.x``, ``.y`` [m/s]: ``body.velocity``."""
 get_position: Final[Any] = _chipmunk.cpBodyGetPosition
 """``get_position(handle)`` → a struct with ``.x``, ``.y`` [m]: ``body.position``."""
+get_angle: Final[Any] = _chipmunk.cpBodyGetAngle
+"""``get_angle(handle)`` → ``body.angle`` [rad]."""
+set_angular_velocity: Final[Any] = _chipmunk.cpBodySetAngularVelocity
+"""``set_angular_velocity(handle, w)``: as ``body.angular_velocity = w`` [rad/s]."""
+
+
+def vector_view(a: np.ndarray) -> Any:
+    """A Chipmunk ``cpVect[]`` view of the float64 array ``a`` (..., 2) [m or m/s], or None
+    when ``a`` is not C-contiguous float64 (or Chipmunk's float is not a double).
+
+    Item ``i`` is the vector ``a.reshape(-1, 2)[i]`` (the same two doubles, no copy): the
+    setters above take it as they take ``(x, y)``, without converting a tuple. ``a`` must
+    not change while the view is used (the recording index's arrays are read-only).
+    """
+    if a.dtype != np.float64 or not a.flags.c_contiguous or a.shape[-1:] != (2,):
+        return None
+    if _ffi.sizeof("cpFloat") != 8:
+        return None
+    return _ffi.from_buffer("cpVect[]", a)
 
 
 def body_handle(body: pymunk.Body) -> Any:
     """The Chipmunk handle of ``body`` the direct accessors take (valid while it lives)."""
     return body._body
+
+
+_space_step: Final[Any] = _chipmunk.cpSpaceStep
+_STEP_STATE: Final[tuple[str, ...]] = (
+    "_space",
+    "_locked",
+    "_bodies_to_check",
+    "_removed_shapes",
+    "_add_later",
+    "_remove_later",
+    "_post_step_callbacks",
+    "threaded",
+)
+_DIRECT_STEP: Final[bool] = all(hasattr(pymunk.Space(), name) for name in _STEP_STATE)
+"""pymunk keeps the step state :func:`step_space` reads (else it calls ``space.step``)."""
+
+
+def step_space(space: pymunk.Space, dt: float) -> None:
+    """``space.step(dt)`` [s], without its Python bookkeeping when there is none to do.
+
+    :meth:`pymunk.Space.step` checks bodies added since the last step, locks the space
+    around ``cpSpaceStep`` (adds and removes asked for by callbacks wait for the unlock),
+    forgets the shapes removed before the step, then does the waiting adds, removes and
+    post-step callbacks. This does the same: it hands over to ``space.step`` whenever a
+    body waits for its check or the space is threaded, and runs the tail only when a
+    callback left work in it.
+    """
+    if not _DIRECT_STEP or space._bodies_to_check or space.threaded:
+        space.step(dt)
+        return
+    try:
+        space._locked = True
+        _space_step(space._space, dt)
+        space._removed_shapes.clear()
+    finally:
+        space._locked = False
+    if space._add_later or space._remove_later or space._post_step_callbacks:
+        space.add(*space._add_later)
+        space._add_later.clear()
+        removed = set()
+        while space._remove_later:
+            to_remove, _ = space._remove_later.popitem()
+            if to_remove not in removed:
+                removed.add(to_remove)
+                space._remove(to_remove)
+        for key in space._post_step_callbacks:
+            space._post_step_callbacks[key](space)
+        space._post_step_callbacks.clear()

@@ -1,0 +1,151 @@
+"""The replay world's fast paths give exactly what their plain references give: the direct
+space step, the vector views the body setters read, the substep measurements done once
+per ``advance`` and the observation's fresh buffers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+import pytest
+
+from envs.config import EnvConfig
+from envs.warehouse_nav import WarehouseNavEnv
+from thor_sim.world.replay import ReplayWorld
+from thor_sim.world.space import step_space, vector_view
+
+
+def _twin_space(on_begin: bool) -> tuple[pymunk.Space, pymunk.Body, list[str]]:
+    """A wall, a ball driven into it and, with ``on_begin``, a begin handler that asks
+    for work the step must do after Chipmunk's step: a removal, an add and a post-step
+    callback."""
+    space = pymunk.Space()
+    space.gravity = (0.0, 0.0)
+    wall = pymunk.Poly(space.static_body, [(1.0, -1.0), (2.0, -1.0), (2.0, 1.0), (1.0, 1.0)])
+    wall.collision_type = 1
+    space.add(wall)
+    ball = pymunk.Body(1.0, math.inf)
+    ball.position = (0.5, 0.0)
+    ball.velocity = (3.0, 0.25)
+    shape = pymunk.Circle(ball, 0.3)
+    shape.collision_type = 2
+    space.add(ball, shape)
+    log: list[str] = []
+    if on_begin:
+
+        def begin(arbiter: pymunk.Arbiter, sp: pymunk.Space, data: object) -> None:
+            if not log:
+                extra = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+                sp.add(extra, pymunk.Circle(extra, 0.1))
+                sp.remove(wall)
+                sp.add_post_step_callback(lambda s, key: log.append(f"post {len(s.shapes)}"), "k")
+            log.append("begin")
+
+        space.on_collision(2, 1, begin=begin)
+    return space, ball, log
+
+
+@pytest.mark.parametrize("on_begin", [False, True])
+def test_step_space_equals_space_step(on_begin: bool) -> None:
+    plain, plain_ball, plain_log = _twin_space(on_begin)
+    fast, fast_ball, fast_log = _twin_space(on_begin)
+    for _ in range(30):
+        plain.step(0.05)
+        step_space(fast, 0.05)
+        assert tuple(fast_ball.position) == tuple(plain_ball.position)
+        assert tuple(fast_ball.velocity) == tuple(plain_ball.velocity)
+        assert len(fast.shapes) == len(plain.shapes) and len(fast.bodies) == len(plain.bodies)
+        assert not fast._locked and not fast._add_later and not fast._remove_later
+    assert fast_log == plain_log
+    if on_begin:  # the deferred work happened: the wall is gone, the extra body is in
+        assert plain_log[:2] == ["begin", "post 2"]
+        assert len(fast.shapes) == 2 and len(fast.bodies) == 2
+
+
+def test_vector_views_hold_the_tuples_the_setters_took(box_room) -> None:
+    from tests.test_replay import two_people
+
+    world = ReplayWorld(box_room(), two_people())
+    assert world._vectors is not None
+    pos, vel = world._vectors
+    index = world.index
+    n_agents, n_steps = index.valid.shape
+    for row in range(n_agents):
+        for k in range(n_steps):
+            got = (pos[row * n_steps + k].x, pos[row * n_steps + k].y)
+            want = index.positions_py[k][row]
+            assert np.array(got).tobytes() == np.array(want).tobytes()  # NaN included
+            got = (vel[row * n_steps + k].x, vel[row * n_steps + k].y)
+            assert got == index.segment_velocities_py[k][row]
+    assert vector_view(np.zeros((3, 2), np.float32)) is None
+    assert vector_view(np.zeros((2, 3))[:, :2]) is None  # not contiguous
+    assert vector_view(np.zeros((3, 2))) is not None
+
+
+def _episodes(immediate: bool, seeds: range, n_steps: int = 120) -> tuple[list, list]:
+    """Every step's observation bytes, reward and contact count, and every episode's
+    collisions and per-person minimum distances, with random mostly-forward actions
+    (into people and walls); ``immediate``: each substep measured at its end (the
+    reference) instead of once per ``advance``."""
+    env = WarehouseNavEnv(config=EnvConfig(predictor="cvm", terminate_on_collision=False))
+    steps, episodes = [], []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        env.reset(seed=seed)
+        for world in env._worlds.values():
+            world._measure_now = immediate
+        for _ in range(n_steps):
+            action = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+            action[0] = abs(action[0])
+            obs, reward, terminated, truncated, info = env.step(action)
+            steps.append(
+                (b"".join(v.tobytes() for v in obs.values()), reward, info["n_collisions"])
+            )
+            if terminated or truncated:
+                break
+        recorder = env.state.recorder
+        episodes.append((tuple(recorder.collisions), np.array(recorder.min_distances).tobytes()))
+    return steps, episodes
+
+
+def test_measurements_once_per_advance_equal_per_substep_ones() -> None:
+    seeds = range(2)  # seed 1 has a step with a person and a static contact
+    deferred, immediate = _episodes(False, seeds), _episodes(True, seeds)
+    assert deferred == immediate
+    collisions = [c for episode in deferred[1] for c in episode[0]]
+    assert {c.kind for c in collisions} == {"human", "static"}
+    # Some step holds both kinds, so the order the log keeps them in is compared too.
+    kinds: dict[tuple[int, int], set[str]] = {}
+    for e, episode in enumerate(deferred[1]):
+        for c in episode[0]:
+            kinds.setdefault((e, c.step), set()).add(c.kind)
+    assert any(len(v) == 2 for v in kinds.values())
+
+
+def test_a_returned_observation_does_not_change_after_later_steps() -> None:
+    env = WarehouseNavEnv(config=EnvConfig(predictor="cvm", terminate_on_collision=False))
+    obs, _ = env.reset(seed=3)
+    kept = [(obs, {k: v.copy() for k, v in obs.items()})]
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.8, 0.2], dtype=np.float32))
+        kept.append((obs, {k: v.copy() for k, v in obs.items()}))
+    for returned, copy in kept:
+        for name, value in returned.items():
+            assert value.tobytes() == copy[name].tobytes(), name
+    assert not np.shares_memory(kept[0][0]["forecast"], kept[1][0]["forecast"])
+
+
+def test_array_actions_take_the_values_of_the_general_path() -> None:
+    from envs.robot import check_action
+
+    rng = np.random.default_rng(0)
+    for dtype in (np.float32, np.float64):
+        for a in rng.uniform(-2.0, 2.0, (200, 2)).astype(dtype):
+            fast = check_action(a)
+            general = check_action(a.tolist())  # a list: through np.asarray
+            assert fast == general and all(type(v) is float for v in fast)
+        with pytest.raises(ValueError, match=r"action must be finite, got \[nan, 0.5\]"):
+            check_action(np.array([np.nan, 0.5], dtype=dtype))
+    with pytest.raises(ValueError, match=r"shape \(2,\), got \(3,\)"):
+        check_action(np.zeros(3, dtype=np.float32))
