@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -33,10 +34,12 @@ def env_steps_per_s(
     seed: int = 0,
     config: dict[str, Any] | None = None,
     repeats: int = 3,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> tuple[float, float]:
     """Env steps per second with ``predictor`` (random actions, resets included): the
     best of ``repeats`` passes over the same seeded episodes, as the bare replay loop is
-    timed (best of its repeats), so both sides of a ratio are measured alike.
+    timed (best of its repeats), so both sides of a ratio are measured alike; ``clock``
+    [s]: wall time, or e.g. ``time.process_time`` for CPU time.
 
     Returns ``(steps_per_s, mean visible people per step)``.
     """
@@ -69,13 +72,13 @@ def env_steps_per_s(
     best = math.inf
     for _ in range(repeats):
         people, done = 0.0, 0
-        start = time.perf_counter()
+        start = clock()
         episode_seed: int | None = seed  # later episodes continue the env's random stream
         while done < n_steps:
             result = rollout(env, act, seed=episode_seed, max_steps=n_steps - done, on_step=count)
             done += result.n_steps
             episode_seed = None
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return n_steps / best, people / n_steps
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -50,8 +51,10 @@ def bare_replay_steps_per_s(
     physics_dt: float = 0.1,
     person_radius: float = 0.27,
     repeats: int = 3,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> float:
-    """Steps/s of a bare pymunk loop moving the same kinematic bodies (best of ``repeats``).
+    """Steps/s of a bare pymunk loop moving the same kinematic bodies (best of ``repeats``;
+    ``clock`` [s]: wall time, or e.g. ``time.process_time`` for CPU time).
 
     Everything is precomputed as Python lists: per substep, the rows to add/remove and
     every present body's velocity; the timed loop only adds/removes bodies, sets
@@ -89,7 +92,7 @@ def bare_replay_steps_per_s(
             body, shape = people[row]
             body.position = tuple(pos_py[0][row])
             space.add(body, shape)
-        start = time.perf_counter()
+        start = clock()
         for s, (leaving, entering, moves) in enumerate(plan):
             for row, v in moves:
                 people[row][0].velocity = v
@@ -100,5 +103,5 @@ def bare_replay_steps_per_s(
                 body, shape = people[row]
                 body.position = tuple(pos_py[s + 1][row])
                 space.add(body, shape)
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return n_steps / best
