@@ -1,7 +1,9 @@
 """Predictor speed: forecasts per second at several batch sizes on 1 thread (JSON).
 
 Every row is the median call time of a timed loop (after one untimed call that loads the
-compiled kernels); the machine's load moves all rows together, so compare rows of one run.
+compiled kernels) and the process CPU time per call (``cpu_us_per_call``: less moved by
+other processes on a shared machine than the wall time); the machine's load moves all
+rows together, so compare rows of one run.
 
 ``tf-agent-action`` is the forecast every call site uses (the numpy forward);
 ``tf-agent-action (torch)`` is the same model through the torch module, timed in the same
@@ -30,7 +32,7 @@ from predictors.transformer import TrackletTransformer
 from thor_sim.data.model import TrackletSet, velocities_from_positions
 from thor_sim.data.vocab import ACTION_INDEX, AGENT_CLASS_INDEX, PAPER_AGENT_CLASSES, Vocabulary
 
-BATCH_SIZES = (1, 8, 16, 40, 80, 1024)
+BATCH_SIZES = (1, 8, 16, 32, 40, 80, 1024)
 """1: one person; 8-80: one env's visible people up to the vector env's batch of 8 envs."""
 
 
@@ -70,13 +72,18 @@ class _TorchForward:
 def forecasts_per_second(predictor, batch: ObservedBatch, min_seconds: float = 1.0) -> dict:
     predictor.predict(batch)
     times = []
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     while time.perf_counter() - start < min_seconds or len(times) < 5:
         tick = time.perf_counter()
         predictor.predict(batch)
         times.append(time.perf_counter() - tick)
+    cpu = (time.process_time() - cpu_start) / len(times)
     median = float(np.median(times))
-    return {"forecasts_per_s": len(batch) / median, "median_call_ms": median * 1e3}
+    return {
+        "forecasts_per_s": len(batch) / median,
+        "median_call_ms": median * 1e3,
+        "cpu_us_per_call": cpu * 1e6,
+    }
 
 
 def synthetic_set(n: int, seed: int = 0) -> TrackletSet:

@@ -134,21 +134,32 @@ def add_bias_relu(x: np.ndarray, bias: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _norm_row(
-    x: np.ndarray, out: np.ndarray, gain: np.ndarray, shift: np.ndarray, eps: np.float32
-) -> None:
-    """LayerNorm of the 1-d float32 row ``x`` into ``out`` (``x`` is overwritten), with
-    the operations of ``inference._layer_norm``."""
-    d = x.shape[0]
-    fd = np.float32(d)
-    mean = pairwise_sum(x, 0, d) / fd
-    for k in range(d):
-        x[k] = x[k] - mean
-        out[k] = x[k] * x[k]
-    var = pairwise_sum(out, 0, d) / fd
-    scale = np.float32(np.sqrt(var + eps))
-    for k in range(d):
-        out[k] = (x[k] / scale) * gain[k] + shift[k]
+def _block_sum_contiguous(v: np.ndarray, n: int, acc: np.ndarray) -> np.float32:
+    """:func:`_block_sum` of ``v[:n]`` (n <= 128, ``v`` contiguous) with the eight
+    partial sums in ``acc`` (8,), so the compiler can keep them in one vector register."""
+    if n < 8:
+        res = np.float32(0.0)
+        for i in range(n):
+            res += v[i]
+        return res
+    for c in range(8):
+        acc[c] = v[c]
+    end = n - n % 8
+    for i in range(8, end, 8):
+        for c in range(8):
+            acc[c] += v[i + c]
+    res = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+    for i in range(end, n):
+        res += v[i]
+    return res
+
+
+@njit(cache=True)
+def _row_sum(v: np.ndarray, n: int, acc: np.ndarray) -> np.float32:
+    """numpy's pairwise sum of the contiguous float32 ``v[:n]``."""
+    if n <= _BLOCK:
+        return _block_sum_contiguous(v, n, acc)
+    return pairwise_sum(v, 0, n)
 
 
 @njit(cache=True)
@@ -161,15 +172,27 @@ def residual_norm(
     eps: np.float32,
     out: np.ndarray,
 ) -> None:
-    """``out = LayerNorm((x + bias) + residual)`` over the last axis; x (B, T, D) is
-    used as scratch. bias, gain, shift (D,); residual, out (B, T, D)."""
+    """``out = LayerNorm((x + bias) + residual)`` over the last axis, with the operations
+    of the numpy layer norm (mean and variance summed in numpy's pairwise order, then
+    ``(x - mean) / sqrt(var + eps) * gain + shift``). x, residual, out (B, T, D) (x is
+    only read); bias, gain, shift (D,)."""
     b, t, d = x.shape
+    fd = np.float32(d)
+    acc = np.empty(8, np.float32)
+    row = np.empty(d, np.float32)
+    sq = np.empty(d, np.float32)
     for i in range(b):
         for j in range(t):
-            row = x[i, j]
             for k in range(d):
-                row[k] = (row[k] + bias[k]) + residual[i, j, k]
-            _norm_row(row, out[i, j], gain, shift, eps)
+                row[k] = (x[i, j, k] + bias[k]) + residual[i, j, k]
+            mean = _row_sum(row, d, acc) / fd
+            for k in range(d):
+                row[k] = row[k] - mean
+                sq[k] = row[k] * row[k]
+            var = _row_sum(sq, d, acc) / fd
+            scale = np.float32(np.sqrt(var + eps))
+            for k in range(d):
+                out[i, j, k] = (row[k] / scale) * gain[k] + shift[k]
 
 
 @njit(cache=True)

@@ -263,3 +263,20 @@ def test_inputs_the_compiled_encode_refuses_get_the_numpy_errors() -> None:
     vel, _ = plain._forward.forward(*ref)
     v = vel.astype(np.float64) * plain._vel_std + plain._vel_mean
     assert_bits(got.positions, obs.positions[:, -1, None, :] + np.cumsum(v, axis=1) * plain.dt)
+
+
+@pytest.mark.parametrize("d", [3, 8, 37, 64, 128, 130, 300])
+def test_residual_norm_equals_the_numpy_layer_norm_for_any_width(d: int) -> None:
+    """Rows shorter than 8, one pairwise block, and longer than numpy's 128-element
+    block: the same bits as ``LayerNorm((x + bias) + residual)`` in numpy, x unchanged."""
+    rng = np.random.default_rng(d)
+    x = (rng.normal(size=(3, 5, d)) * 10.0 ** rng.integers(-3, 4, (3, 5, d))).astype(np.float32)
+    residual = rng.normal(size=(3, 5, d)).astype(np.float32)
+    bias, gain, shift = (rng.normal(size=d).astype(np.float32) for _ in range(3))
+    eps = np.float32(1e-5)
+    out = np.empty_like(x)
+    x_before = x.copy()
+    kernels.residual_norm(x, bias, residual, gain, shift, eps, out)
+    want = _layer_norm((x_before + bias) + residual, (gain, shift), eps)
+    assert np.array_equal(out.view(np.uint32), want.view(np.uint32))
+    assert np.array_equal(x, x_before)
