@@ -76,6 +76,9 @@ def test_range_against_a_constant_and_too_few_seeds():
     assert needed.effect == pytest.approx(-1 / 12)
     assert needed.df == 2
     assert (needed.seeds, needed.seeds_low, needed.seeds_high) == (26, 9, 932)
+    # equal values on every seed: the spread is unknown, so no number of seeds is given
+    flat = seeds_needed_range([-0.01, -0.01, -0.01], None)
+    assert flat.sd == 0.0 and (flat.seeds, flat.seeds_low, flat.seeds_high) == (None,) * 3
     assert seeds_needed_range([0.1], None) is None
     assert seeds_needed_range([0.1, 0.2], [0.3]) is None
     assert MAX_SEEDS == 1000

@@ -48,7 +48,8 @@ POWER_NOTE: Final[str] = (
     "standard deviation (pooled over both settings; for a policy against its planner, of "
     "the seeds' differences) and, in brackets, at the two ends of that standard "
     "deviation's 95% chi-square interval (few seeds estimate it poorly). "
-    f"> {MAX_SEEDS}: not within {MAX_SEEDS} seeds (a difference near zero)."
+    f"> {MAX_SEEDS}: not within {MAX_SEEDS} seeds (a difference near zero); no spread: "
+    "every seed gave the same value, which says nothing about the spread of more seeds."
 )
 
 Records = dict[int, dict[str, Any]]
@@ -202,6 +203,8 @@ def _needed(needed: dict[str, Any] | None) -> str:
         return "–"
     if needed["effect"] == 0.0:
         return "no difference"
+    if needed["sd"] == 0.0:
+        return "– (no spread between seeds)"
     return (
         f"{_count(needed['seeds'])} [{_count(needed['seeds_low'])}, {_count(needed['seeds_high'])}]"
     )

@@ -107,9 +107,10 @@ class SeedsNeeded:
         sd: the between-seed standard deviation (pooled over both settings when two
             trained settings are compared), with its 95 % interval ``sd_low``–``sd_high``.
         df: its degrees of freedom.
-        seeds: seeds per setting for 80 % power at ``sd`` (None: no effect, or more
-            than :data:`MAX_SEEDS`); ``seeds_low`` / ``seeds_high`` the same at
-            ``sd_low`` / ``sd_high`` (the fewest and the most).
+        seeds: seeds per setting for 80 % power at ``sd`` (None: no effect, no spread
+            observed — equal values on every seed say nothing about the spread of further
+            seeds —, or more than :data:`MAX_SEEDS`); ``seeds_low`` / ``seeds_high`` the
+            same at ``sd_low`` / ``sd_high`` (the fewest and the most).
     """
 
     effect: float
@@ -145,6 +146,8 @@ def seeds_needed_range(
         sd = float(math.sqrt(pooled))
         two_sample = True
     sd_low, sd_high = sd_interval(sd, df)
+    if sd == 0.0:  # every seed gave the same value: the spread is unknown, not zero
+        return SeedsNeeded(effect, sd, sd_low, sd_high, df, None, None, None)
     return SeedsNeeded(
         effect=effect,
         sd=sd,
