@@ -86,7 +86,7 @@ def forecast_inputs(
         if logged is None:
             return result
         inputs = people.history(logged, g)
-        return result if inputs is logged else _observed_batch(index, g, inputs, False)
+        return result if inputs is logged else _with_history(index, g, result, inputs)
     logged, result = _logged_inputs(index, g, min_history)
     if logged is None:
         return result
@@ -130,6 +130,29 @@ def _observed_batch(
         future_actions=future_actions,
     )
     return batch, rows
+
+
+def _with_history(
+    index: RecordingIndex,
+    g: int,
+    logged: tuple[ObservedBatch | None, np.ndarray],
+    inputs: HistoryBatch,
+) -> tuple[ObservedBatch | None, np.ndarray]:
+    """:func:`_observed_batch` of history windows ``inputs`` at grid step ``g`` (no
+    future), from ``logged``, the logged windows' result: for the same people (rows) it
+    is that batch with the positions and velocities of ``inputs`` (the ``observed`` mask
+    depends on the log only)."""
+    batch, rows = logged
+    if batch is None or inputs.rows is not rows:
+        return _observed_batch(index, g, inputs, False)
+    return ObservedBatch(
+        observed=batch.observed,
+        positions=inputs.positions,
+        velocities=inputs.velocities,
+        actions=inputs.actions,
+        agent_class=inputs.agent_class,
+        dt=batch.dt,
+    ), rows
 
 
 def _logged_future(

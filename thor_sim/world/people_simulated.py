@@ -16,8 +16,9 @@ from collections.abc import Callable
 import numpy as np
 
 from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
+from thor_sim.world.people_kernels import simulated_history, simulated_visible
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
-from thor_sim.world.reactive_kernels import OBS, history_rows, history_rows_compiled
+from thor_sim.world.reactive_kernels import OBS, history_rows
 
 
 class SimulatedRecord:
@@ -78,27 +79,29 @@ class SimulatedPeople(ReactiveCrowd):
         lo = g - OBS  # the velocity of the window's first step needs one more
         if self._any_changed < lo:
             return batch
-        last = self._last_changed
-        rows = batch.rows.tolist()
-        sel = [i for i, r in enumerate(rows) if last[r] >= lo]
-        if not sel:
-            return batch
         grid, dt = self.index.grid, self.index.recording.dt
-        positions = batch.positions.copy()
-        velocities = batch.velocities.copy()
         if self._compiled:
-            history_rows_compiled(
+            positions, velocities = simulated_history(
                 self.pos,
-                np.array(sel),
                 batch.rows,
                 g,
                 dt,
                 grid.run,
                 grid.back_valid,
-                positions,
-                velocities,
+                self._last_changed,
+                batch.positions,
+                batch.velocities,
             )
+            if not len(positions):
+                return batch
         else:
+            last = self._last_changed
+            rows = batch.rows.tolist()
+            sel = [i for i, r in enumerate(rows) if last[r] >= lo]
+            if not sel:
+                return batch
+            positions = batch.positions.copy()
+            velocities = batch.velocities.copy()
             history_rows(self.pos_py, self.pos, sel, rows, g, dt, grid, positions, velocities)
         return HistoryBatch(batch.rows, positions, velocities, batch.actions, batch.agent_class)
 
@@ -107,8 +110,25 @@ class SimulatedPeople(ReactiveCrowd):
         and backward-difference velocities where they differ from the log (the tables'
         own read-only array when nobody does)."""
         grid = self.index.grid
+        table = grid.visible_arrays[g]
         if self._any_changed < g:
-            return grid.visible_arrays[g]
+            return table
+        if self._compiled:
+            out = simulated_visible(
+                table,
+                self.pos,
+                g,
+                self.index.recording.dt,
+                grid.back_valid[g],
+                self._last_changed,
+            )
+            return out if len(out) else table
+        return self._visible_py(g)
+
+    def _visible_py(self, g: int) -> np.ndarray:
+        """:meth:`visible` in Python floats (the reference of
+        :func:`~thor_sim.world.people_kernels.simulated_visible`)."""
+        grid = self.index.grid
         back_valid = grid.back_valid[g]
         last, now, before = self._last_changed, self.pos_py[g], self.pos_py[g - 1]
         dt = self.index.recording.dt

@@ -103,6 +103,21 @@ class ReactiveCrowd:
             < self.params.stopped_speed
         )  # (P, T)
         self._stopped = self._stopped_arr.T.tolist()  # [k][row]: stopped in the log on segment k
+        self._n_steps = index.n_steps
+        self._recording_tables = (
+            index.positions,
+            index.segment_velocities,
+            index.valid,
+            self._stopped_arr,
+            index.times,
+            np.array(index.dts_list, dtype=np.float64),
+            self._ref_dist_arr,
+            self._ref_away_arr,
+            self.person_radius,
+            self._plan_constants,
+            self._constants,
+            *self.boundary.arrays,
+        )
         self.reset(0)
 
     def reset(self, k0: int) -> None:
@@ -117,14 +132,36 @@ class ReactiveCrowd:
         self._own_seg: set[int] = set()
         n_agents, n_steps = idx.valid.shape
         self.changed = np.zeros((n_agents, n_steps), dtype=bool)
-        self._last_changed = [-(10**9)] * n_agents  # last sample written off the log
+        # Last sample written off the log, per person.
+        self._last_changed = np.full(n_agents, -(10**9), dtype=np.int64)
         self._any_changed = -(10**9)
         self.deviating = np.zeros(n_agents, dtype=bool)
-        # Model state of the deviating people: row -> (vx, vy, wall dist, away x, away y).
-        self._state: dict[int, tuple[float, float, float, float, float]] = {}
-        self._state_arr = np.zeros((n_agents, 5))  # the same, for the compiled path
+        # Model state of the deviating people: row -> (vx, vy, wall dist, away x, away y)
+        # in the Python path; (P, 5) rows of the ``deviating`` people in the compiled one.
+        self._state_py: dict[int, tuple[float, float, float, float, float]] = {}
+        self._state_arr = np.zeros((n_agents, 5))
         self._compiled = self.compiled
         self.planned = int(k0)
+        # plan_kernel's arguments after the robot: this episode's tables, the recording's.
+        self._kernel_tables = (
+            self.pos,
+            self.seg_vel,
+            self.sample_vel,
+            self.changed,
+            self._last_changed,
+            self._state_arr,
+            self.deviating,
+            *self._recording_tables,
+        )
+
+    @property
+    def _state(self) -> dict[int, tuple[float, float, float, float, float]]:
+        """The model state of the deviating people: row -> (vx, vy, wall distance [m],
+        away-vector x, y) (built from the arrays in the compiled path)."""
+        if not self._compiled:
+            return self._state_py
+        rows = np.flatnonzero(self.deviating).tolist()
+        return dict(zip(rows, map(tuple, self._state_arr[rows].tolist()), strict=True))
 
     # ------------------------------------------------------------------ the model
     def plan(
@@ -137,11 +174,13 @@ class ReactiveCrowd:
         """Decide the simulated positions at sample ``k + 1`` from the state at sample ``k``
         and the robot's centre and velocity now (None: no robot). Returns True when the
         tables changed (someone reacted)."""
-        idx, p = self.index, self.params
         self.planned = k + 1
-        if k + 1 >= idx.n_steps:
+        if k + 1 >= self._n_steps:
             return False
-        state = self._state
+        if self._compiled:
+            return self._plan_compiled(k, robot_x, robot_v, robot_radius)
+        idx, p = self.index, self.params
+        state = self._state_py
         if state:  # a deviating person whose log ends disappears with it
             valid = self._valid
             for row in [r for r in state if not (valid[r][k] and valid[r][k + 1])]:
@@ -152,8 +191,6 @@ class ReactiveCrowd:
         rows = idx.visible_rows[2 * k + 1]
         if not rows:
             return False
-        if self._compiled:
-            return self._plan_compiled(k, rows, robot_x, robot_v, robot_radius)
         pos_k = self.pos_py[k]
         log_v = idx.segment_velocities_py[k]
         if state:
@@ -198,54 +235,41 @@ class ReactiveCrowd:
     def _plan_compiled(
         self,
         k: int,
-        rows: tuple[int, ...],
         robot_x: tuple[float, float] | None,
         robot_v: tuple[float, float],
         robot_radius: float,
     ) -> bool:
-        """The rest of :meth:`plan` in one call (:func:`.reactive_kernels.plan_kernel`)."""
-        idx = self.index
-        rows_arr = self._rows_arrays.get(k)
-        if rows_arr is None:
-            rows_arr = self._rows_arrays[k] = np.array(rows, dtype=np.int64)
+        """:meth:`plan` in one call (:func:`.reactive_kernels.plan_kernel`, which writes
+        the arrays); then the Python-float views of the rows it wrote."""
+        rows = self._rows_arrays.get(k)
+        if rows is None:
+            rows = self._rows_arrays[k] = np.array(self.index.visible_rows[2 * k + 1], np.int64)
         (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
         out = plan_kernel(
             k,
-            rows_arr,
-            self.pos,
-            idx.positions,
-            idx.segment_velocities,
-            idx.valid,
-            self._stopped_arr,
-            idx.times,
-            self._ref_dist_arr,
-            self._ref_away_arr,
-            self._state_arr,
-            self.deviating,
+            rows,
             robot_x is not None,
             robot_radius,
             rx,
             ry,
             rvx,
             rvy,
-            idx.dts_list[k],
-            self.person_radius,
-            self._plan_constants,
-            self._constants,
-            *self.boundary.arrays,
+            *self._kernel_tables,
         )
         if not len(out):
             return False
-        state, state_arr = self._state, self._state_arr
-        written = []
-        for row, x, y, back in out.tolist():
+        k1 = k + 1
+        pos_py = self._own(self.pos_py, self._own_pos, k1)
+        seg_py = self._own(self.seg_vel_py, self._own_seg, k)
+        seg2_py = self._own(self.seg_vel_py, self._own_seg, k1) if k + 2 < self._n_steps else None
+        for row, x, y, vx, vy, has_next, nvx, nvy, marked in out.tolist():
             r = int(row)
-            if back:
-                state.pop(r, None)
-            else:
-                state[r] = tuple(state_arr[r].tolist())  # type: ignore[assignment]
-            written.append((r, x, y))
-        self._write(written, k)
+            pos_py[r] = (x, y)
+            seg_py[r] = (vx, vy)
+            if has_next:
+                seg2_py[r] = (nvx, nvy)  # type: ignore[index]
+            if marked:
+                self._any_changed = k1
         return True
 
     def _engaged(
@@ -328,7 +352,7 @@ class ReactiveCrowd:
             desired = logged_speed if engaged[i] else p.catch_up * logged_speed + p.catch_up_extra
             ref_k = ref_now[row]
             ref_wall = wall_a * math.exp(-min(ref_k, ref_next[row]) / p.wall_range)
-            st = self._state.get(row)
+            st = self._state_py.get(row)
             if st is None:  # on the log until now: start at the logged sample's values
                 dist, (ax, ay) = ref_k, away_now[row]
             else:

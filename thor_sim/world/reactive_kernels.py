@@ -32,6 +32,12 @@ _LOOKAHEAD, _CATCH_UP, _CATCH_UP_EXTRA, _REJOIN_D, _REJOIN_V, _WALL_A, _WALL_R =
 OBS: Final[int] = 8
 """Observed history steps (the forecast input window)."""
 
+OUT: Final[int] = 9
+"""Columns of :func:`plan_kernel`'s rows: the recording row, the position at ``k + 1``
+[m], the velocity of segment ``k`` [m/s], whether segment ``k + 1``'s velocity changed
+(1.0: tracked at ``k + 2``) and the new one [m/s], ``marked`` (1.0: the velocities at
+``k + 1`` differ from the log)."""
+
 
 def plan_constants(p: SocialForceParams) -> np.ndarray:
     """The engagement, target and rejoin parameters :func:`plan_kernel` reads (13,)."""
@@ -59,23 +65,27 @@ def plan_constants(p: SocialForceParams) -> np.ndarray:
 def plan_kernel(
     k: int,
     rows: np.ndarray,
-    pos: np.ndarray,
-    log_pos: np.ndarray,
-    log_vel: np.ndarray,
-    valid: np.ndarray,
-    stopped: np.ndarray,
-    times: np.ndarray,
-    ref_dist: np.ndarray,
-    ref_away: np.ndarray,
-    state: np.ndarray,
-    deviating: np.ndarray,
     has_robot: bool,
     robot_radius: float,
     rx: float,
     ry: float,
     rvx: float,
     rvy: float,
-    dt: float,
+    pos: np.ndarray,
+    seg_vel: np.ndarray,
+    sample_vel: np.ndarray,
+    changed: np.ndarray,
+    last_changed: np.ndarray,
+    state: np.ndarray,
+    deviating: np.ndarray,
+    log_pos: np.ndarray,
+    log_vel: np.ndarray,
+    valid: np.ndarray,
+    stopped: np.ndarray,
+    times: np.ndarray,
+    dts: np.ndarray,
+    ref_dist: np.ndarray,
+    ref_away: np.ndarray,
     person_radius: float,
     pc: np.ndarray,
     c: np.ndarray,
@@ -84,18 +94,29 @@ def plan_kernel(
     cell_segs: np.ndarray,
     grid: np.ndarray,
 ) -> np.ndarray:
-    """Sample ``k + 1`` of the reacting people among ``rows`` (the people visible on
-    segment ``k``). Tables (P, T[, 2]): ``pos`` the simulated positions, ``log_pos`` /
-    ``log_vel`` the logged positions and segment velocities, ``valid``, ``stopped`` (in
-    the log), ``ref_dist`` / ``ref_away`` the logged samples' boundary distance and
-    away-vector; ``state`` (P, 5) ``(vx, vy, dist, ax, ay)`` of the ``deviating`` (P,)
-    people (both updated in place); the robot's radius [m], centre and velocity (read
-    when ``has_robot``); ``dt`` the segment's duration [s]; ``pc`` :func:`plan_constants`,
-    ``c`` the social-force constants, then the boundary grid's arrays.
+    """:meth:`ReactiveCrowd.plan` of sample ``k + 1`` on arrays: the reacting people among
+    ``rows`` (the people visible on segment ``k``), written into the simulated tables.
 
-    Returns (A, 4) ``(row, x, y, back on the log)`` of the A reacting people, in the
-    order of ``rows`` (A = 0: nobody reacts)."""
+    Per call: the robot's radius [m], centre and velocity (read when ``has_robot``). The
+    episode's tables, updated in place: ``pos`` (P, T, 2) the simulated positions,
+    ``seg_vel`` / ``sample_vel`` (P, T, 2) their velocities, ``changed`` (P, T) and
+    ``last_changed`` (P,) (written as :meth:`ReactiveCrowd._write` writes them),
+    ``state`` (P, 5) ``(vx, vy, dist, ax, ay)`` of the ``deviating`` (P,) people. The
+    recording's: ``log_pos`` / ``log_vel`` (P, T, 2) the logged positions and segment
+    velocities, ``valid``, ``stopped`` (P, T) (in the log), ``times`` (T,) and ``dts``
+    (T - 1,) [s], ``ref_dist`` / ``ref_away`` the logged samples' boundary distance and
+    away-vector; then ``pc`` :func:`plan_constants`, ``c`` the social-force constants
+    and the boundary grid's arrays.
+
+    Returns (A, :data:`OUT`) rows of the A reacting people, in the order of ``rows``
+    (A = 0: the tables did not change): what the Python-float views need."""
+    # A deviating person whose log ends disappears with it.
+    for r in range(len(deviating)):
+        if deviating[r] and not (valid[r, k] and valid[r, k + 1]):
+            deviating[r] = False
     n = len(rows)
+    if n == 0 or not (has_robot or deviating.any()):
+        return np.empty((0, OUT))
     others = np.empty((n, 4))
     for i in range(n):
         r = rows[i]
@@ -132,7 +153,7 @@ def plan_kernel(
     for i in range(n):
         if engaged[i] or deviating[rows[i]]:
             n_active += 1
-    out = np.empty((n_active, 4))
+    out = np.empty((n_active, OUT))
     if n_active == 0:
         return out
     # The reacting people (ReactiveCrowd._people).
@@ -175,7 +196,7 @@ def plan_kernel(
     moved = advance_people(
         people,
         duration,
-        dt,
+        dts[k],
         others,
         has_robot,
         robot4,
@@ -194,20 +215,61 @@ def plan_kernel(
         x, y, vx, vy = moved[a, 0], moved[a, 1], moved[a, 2], moved[a, 3]
         lx, ly = log_pos[r, k + 1, 0], log_pos[r, k + 1, 1]
         lvx, lvy = log_vel[r, k + 1, 0], log_vel[r, k + 1, 1]
-        out[a, 0] = r
         if (
             not engaged[i]
             and py_hypot(x - lx, y - ly) < pc[_REJOIN_D]
             and py_hypot(vx - lvx, vy - lvy) < pc[_REJOIN_V]
         ):
             deviating[r] = False
-            out[a, 1], out[a, 2], out[a, 3] = lx, ly, 1.0
+            x, y = lx, ly
         else:
             for m in range(5):
                 state[r, m] = moved[a, 2 + m]
             deviating[r] = True
-            out[a, 1], out[a, 2], out[a, 3] = x, y, 0.0
+        row = out[a]
+        row[0], row[1], row[2] = r, x, y
+        _write_row(r, k, x, y, lx, ly, dts, pos, valid, seg_vel, sample_vel, changed, row)
+        if row[8] != 0.0:
+            last_changed[r] = k + 1
     return out
+
+
+@njit(cache=True)
+def _write_row(
+    r: int,
+    k: int,
+    x: float,
+    y: float,
+    lx: float,
+    ly: float,
+    dts: np.ndarray,
+    pos: np.ndarray,
+    valid: np.ndarray,
+    seg_vel: np.ndarray,
+    sample_vel: np.ndarray,
+    changed: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Store sample ``k + 1`` of row ``r`` at ``(x, y)`` (logged ``(lx, ly)``) and the
+    velocities it changes, as :meth:`ReactiveCrowd._write` does; the velocities and the
+    mark go into ``out[3:]`` (one row of :func:`plan_kernel`'s result)."""
+    k1 = k + 1
+    off = x != lx or y != ly
+    changed[r, k1] = off
+    pos[r, k1, 0], pos[r, k1, 1] = x, y
+    dt = dts[k]
+    vx, vy = (x - pos[r, k, 0]) / dt, (y - pos[r, k, 1]) / dt
+    seg_vel[r, k, 0] = sample_vel[r, k1, 0] = vx
+    seg_vel[r, k, 1] = sample_vel[r, k1, 1] = vy
+    out[3], out[4], out[5], out[6], out[7] = vx, vy, 0.0, 0.0, 0.0
+    # Velocities at k + 1 differ from the log also when only sample k was off.
+    out[8] = 1.0 if off or changed[r, k] else 0.0
+    if k + 2 < pos.shape[1] and valid[r, k + 2]:
+        # The segment after k + 1 now starts elsewhere.
+        dt1 = dts[k1]
+        vx, vy = (pos[r, k + 2, 0] - x) / dt1, (pos[r, k + 2, 1] - y) / dt1
+        seg_vel[r, k1, 0], seg_vel[r, k1, 1] = vx, vy
+        out[5], out[6], out[7] = 1.0, vx, vy
 
 
 def history_rows(

@@ -1,0 +1,87 @@
+"""The simulated people as the env reads them each step, compiled (numba).
+
+:class:`~thor_sim.world.people_simulated.SimulatedPeople` hands the env two views of its
+tables every step: the history windows of the people it forecasts
+(:func:`simulated_history`) and the visible people of the observation
+(:func:`simulated_visible`). Both start from the log's precomputed, read-only tables and
+copy them only when someone in them was simulated off the log. They are bit-identical to
+the Python-float paths of ``SimulatedPeople`` (``ReactiveCrowd.compiled = False``; the
+same IEEE double operations: a difference and a division) and are tested against them
+(``tests/test_people_kernels.py``).
+
+Units: positions [m], velocities [m/s], times [s].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from thor_sim.world.reactive_kernels import history_rows_compiled
+
+
+@njit(cache=True)
+def simulated_history(
+    pos: np.ndarray,
+    rows: np.ndarray,
+    g: int,
+    dt: float,
+    run: np.ndarray,
+    back_valid: np.ndarray,
+    last_changed: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The history windows at grid step ``g`` of recording ``rows`` (M,) with the
+    simulated positions ``pos`` (P, T, 2) [m] and their differences over ``dt`` [s] for
+    every person written off the log (``last_changed`` (P,): the last such sample) at
+    ``g - 8`` or later; ``positions`` / ``velocities`` (M, 8, 2) the logged windows,
+    ``run`` / ``back_valid`` (T, P) the grid tables'.
+
+    Returns copies of ``positions`` / ``velocities`` with those people's windows, or two
+    empty (0, 8, 2) arrays when there is nobody such (the logged windows stand)."""
+    lo = g - positions.shape[1]  # the velocity of the window's first step needs one more
+    n = len(rows)
+    sel = np.empty(n, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        if last_changed[rows[i]] >= lo:
+            sel[m] = i
+            m += 1
+    if m == 0:
+        return positions[:0].copy(), velocities[:0].copy()
+    new_positions, new_velocities = positions.copy(), velocities.copy()
+    history_rows_compiled(pos, sel[:m], rows, g, dt, run, back_valid, new_positions, new_velocities)
+    return new_positions, new_velocities
+
+
+@njit(cache=True)
+def simulated_visible(
+    table: np.ndarray,
+    pos: np.ndarray,
+    g: int,
+    dt: float,
+    back_valid: np.ndarray,
+    last_changed: np.ndarray,
+) -> np.ndarray:
+    """The visible people ``table`` (M, 7) ``(row, x, y, vx, vy, class, action)`` of grid
+    step ``g`` (the log's) with the simulated position ``pos[row, g]`` (P, T, 2) [m] and
+    backward difference over ``dt`` [s] (0 where ``back_valid`` (P,), step ``g``'s row of
+    the grid table, is False) of everyone written off the log (``last_changed`` (P,)) at
+    ``g`` or later.
+
+    Returns a copy of ``table`` with those entries, or an empty (0, 7) array when there
+    is nobody such (the log's table stands)."""
+    out = table[:0].copy()
+    for i in range(table.shape[0]):
+        r = int(table[i, 0])
+        if last_changed[r] < g:
+            continue
+        if out.shape[0] == 0:
+            out = table.copy()
+        x, y = pos[r, g, 0], pos[r, g, 1]
+        vx = vy = 0.0
+        if back_valid[r]:
+            vx, vy = (x - pos[r, g - 1, 0]) / dt, (y - pos[r, g - 1, 1]) / dt
+        out[i, 1], out[i, 2], out[i, 3], out[i, 4] = x, y, vx, vy
+    return out
