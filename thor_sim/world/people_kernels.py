@@ -66,9 +66,8 @@ def simulated_visible(
 ) -> np.ndarray:
     """The visible people ``table`` (M, 7) ``(row, x, y, vx, vy, class, action)`` of grid
     step ``g`` (the log's) with the simulated position ``pos[row, g]`` (P, T, 2) [m] and
-    backward difference over ``dt`` [s] (0 where ``back_valid`` (P,), step ``g``'s row of
-    the grid table, is False) of everyone written off the log (``last_changed`` (P,)) at
-    ``g`` or later.
+    backward difference over ``dt`` [s] (0 where the grid table ``back_valid`` (T, P) is
+    False) of everyone written off the log (``last_changed`` (P,)) at ``g`` or later.
 
     Returns a copy of ``table`` with those entries, or an empty (0, 7) array when there
     is nobody such (the log's table stands)."""
@@ -81,7 +80,7 @@ def simulated_visible(
             out = table.copy()
         x, y = pos[r, g, 0], pos[r, g, 1]
         vx = vy = 0.0
-        if back_valid[r]:
+        if back_valid[g, r]:
             vx, vy = (x - pos[r, g - 1, 0]) / dt, (y - pos[r, g - 1, 1]) / dt
         out[i, 1], out[i, 2], out[i, 3], out[i, 4] = x, y, vx, vy
     return out

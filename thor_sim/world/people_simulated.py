@@ -19,6 +19,8 @@ from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
 from thor_sim.world.people_kernels import simulated_history, simulated_visible
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
 from thor_sim.world.reactive_kernels import OBS, history_rows
+from thor_sim.world.social_force import SocialForceParams
+from thor_sim.world.static_map import StaticMap
 
 
 class SimulatedRecord:
@@ -54,6 +56,16 @@ class SimulatedPeople(ReactiveCrowd):
 
     name = "reactive"
 
+    def __init__(
+        self,
+        index: RecordingIndex,
+        static_map: StaticMap,
+        person_radius: float,
+        params: SocialForceParams | None = None,
+    ) -> None:
+        super().__init__(index, static_map, person_radius, params)
+        self._grid, self._dt = index.grid, index.recording.dt  # read every step
+
     def plan_until(self, last: int, robot: Callable[[], RobotNow | None]) -> bool:
         """Decide every sample up to ``last`` (once per segment) from the robot's state
         now (``robot()``; None without a robot); True when someone reacted."""
@@ -79,7 +91,7 @@ class SimulatedPeople(ReactiveCrowd):
         lo = g - OBS  # the velocity of the window's first step needs one more
         if self._any_changed < lo:
             return batch
-        grid, dt = self.index.grid, self.index.recording.dt
+        grid, dt = self._grid, self._dt
         if self._compiled:
             positions, velocities = simulated_history(
                 self.pos,
@@ -109,18 +121,12 @@ class SimulatedPeople(ReactiveCrowd):
         """(M, 7) the grid tables' visible people at step ``g`` with simulated positions
         and backward-difference velocities where they differ from the log (the tables'
         own read-only array when nobody does)."""
-        grid = self.index.grid
-        table = grid.visible_arrays[g]
+        table = self._grid.visible_arrays[g]
         if self._any_changed < g:
             return table
         if self._compiled:
             out = simulated_visible(
-                table,
-                self.pos,
-                g,
-                self.index.recording.dt,
-                grid.back_valid[g],
-                self._last_changed,
+                table, self.pos, g, self._dt, self._grid.back_valid, self._last_changed
             )
             return out if len(out) else table
         return self._visible_py(g)

@@ -16,10 +16,12 @@ one, bit for bit. :class:`~thor_sim.world.people_simulated.SimulatedPeople` (the
 ``reactive`` people source) makes these tables the single source of people positions for
 the physics, the observation, the forecast history and the episode log.
 
-Cost: once per env step a Python-float engagement test over the visible people, then the
-social-force update of the reacting ones only; only their entries of the tables are
-written (the recording index's Python tables are shared and copied per sample on first
-write, never modified).
+Cost: once per env step one compiled call (:func:`~thor_sim.world.reactive_kernels.plan_kernel`:
+the engagement test over the visible people, the social-force update of the reacting ones
+only, and the writes of their entries of the array tables), then the Python-float views
+of the rows it wrote (the recording index's Python tables are shared and copied per
+sample on first write, never modified). ``compiled = False`` runs the same model in
+Python floats, the reference the kernel is tested against.
 
 Units: positions [m], velocities [m/s], times [s].
 """
@@ -59,10 +61,11 @@ class ReactiveCrowd:
         changed: (P, T) bool, True where the simulated position differs from the log.
         deviating: (P,) bool, the people currently moved by the social-force model.
         planned: the last sample whose simulated positions are decided.
-        compiled: (read at :meth:`reset`) the engagement test and the social-force
-            update run compiled (:func:`~thor_sim.world.reactive_kernels.plan_kernel`,
-            the default) or in Python floats (False, the reference); the results are the
-            same bit for bit.
+        compiled: (read at :meth:`reset`) the step and the table writes run compiled
+            (:func:`~thor_sim.world.reactive_kernels.plan_kernel`, the default; also
+            :class:`~thor_sim.world.people_simulated.SimulatedPeople`'s history windows
+            and visible rows, :mod:`thor_sim.world.people_kernels`) or in Python floats
+            (False, the reference); the results are the same bit for bit.
     """
 
     compiled: bool = True
