@@ -19,8 +19,6 @@ from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
 from thor_sim.world.people_kernels import simulated_history, simulated_visible
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
 from thor_sim.world.reactive_kernels import OBS, history_rows
-from thor_sim.world.social_force import SocialForceParams
-from thor_sim.world.static_map import StaticMap
 
 
 class SimulatedRecord:
@@ -55,16 +53,6 @@ class SimulatedPeople(ReactiveCrowd):
     :mod:`thor_sim.world.reactive` for the model and its tables)."""
 
     name = "reactive"
-
-    def __init__(
-        self,
-        index: RecordingIndex,
-        static_map: StaticMap,
-        person_radius: float,
-        params: SocialForceParams | None = None,
-    ) -> None:
-        super().__init__(index, static_map, person_radius, params)
-        self._grid, self._dt = index.grid, index.recording.dt  # read every step
 
     def plan_until(self, last: int, robot: Callable[[], RobotNow | None]) -> bool:
         """Decide every sample up to ``last`` (once per segment) from the robot's state

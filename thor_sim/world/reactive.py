@@ -107,6 +107,7 @@ class ReactiveCrowd:
         )  # (P, T)
         self._stopped = self._stopped_arr.T.tolist()  # [k][row]: stopped in the log on segment k
         self._n_steps = index.n_steps
+        self._grid, self._dt = index.grid, index.recording.dt  # read every step
         self._recording_tables = (
             index.positions,
             index.segment_velocities,
