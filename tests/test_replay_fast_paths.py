@@ -83,12 +83,15 @@ def test_vector_views_hold_the_tuples_the_setters_took(box_room) -> None:
     assert vector_view(np.zeros((3, 2))) is not None
 
 
-def _episodes(immediate: bool, seeds: range, n_steps: int = 120) -> tuple[list, list]:
+def _episodes(
+    immediate: bool, seeds: range, n_steps: int = 120, human_model: str = "replay"
+) -> tuple[list, list]:
     """Every step's observation bytes, reward and contact count, and every episode's
     collisions and per-person minimum distances, with random mostly-forward actions
     (into people and walls); ``immediate``: each substep measured at its end (the
-    reference) instead of once per ``advance``."""
-    env = WarehouseNavEnv(config=EnvConfig(predictor="cvm", terminate_on_collision=False))
+    reference) instead of once per ``advance`` (and before any change of the people)."""
+    config = EnvConfig(predictor="cvm", terminate_on_collision=False, human_model=human_model)
+    env = WarehouseNavEnv(config=config)
     steps, episodes = [], []
     for seed in seeds:
         rng = np.random.default_rng(seed)
@@ -121,6 +124,16 @@ def test_measurements_once_per_advance_equal_per_substep_ones() -> None:
         for c in episode[0]:
             kinds.setdefault((e, c.step), set()).add(c.kind)
     assert any(len(v) == 2 for v in kinds.values())
+
+
+def test_deferred_measurements_equal_per_substep_ones_with_reactive_people() -> None:
+    """Reactive people rewrite the tables as the robot comes near: the deferred
+    measurements are flushed before each change, so they equal the per-substep ones."""
+    seeds = range(3)
+    deferred = _episodes(False, seeds, human_model="reactive")
+    immediate = _episodes(True, seeds, human_model="reactive")
+    assert deferred == immediate
+    assert any(episode[0] for episode in deferred[1])  # some contact is compared
 
 
 def test_a_returned_observation_does_not_change_after_later_steps() -> None:

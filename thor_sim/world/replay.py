@@ -144,7 +144,10 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
         """Where the people are: the log or the simulated people (chosen by name)."""
         # Bound once (called every substep); None for the log, which decides nothing.
         self._plan_until = None if isinstance(self.people, LogPeople) else self.people.plan_until
-        self._measure_now = self._plan_until is not None
+        self._measure_now = False
+        """Measure at every substep's end instead of once per :meth:`advance` (the same
+        distances and contacts in one compiled call; flushed before the rows or tables
+        change, so also with people who plan): the reference, for tests."""
         # The log's tables never change: the setters read their vectors straight from the
         # index's (P, T, 2) arrays (item row * T + k of each view).
         self._vectors: tuple[Any, Any] | None = None
@@ -152,8 +155,6 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
             pos, vel = vector_view(index.positions), vector_view(index.segment_velocities)
             same = index.positions.shape == index.segment_velocities.shape
             self._vectors = None if pos is None or vel is None or not same else (pos, vel)
-        """Measure at every substep's end (people who plan may rewrite the tables), not
-        once per :meth:`advance` (the same distances and contacts in one compiled call)."""
         self._robot_probe = self._robot_now
         self.space: pymunk.Space
         self.time = float(recording.times[0])
