@@ -42,6 +42,8 @@ nav:
   - Metrics: metrics.md
   - Results:
       - results/index.md
+      - compare-forecasts, 3 training seeds: results/compare_forecasts_3seeds.md
+      - shipped recipe vs its prior, 3 seeds: results/shipped_recipe_3seeds.md
       - compare-forecasts, MPC prior: results/compare_forecasts_300k_mpc.md
       - compare-forecasts, numpy MPC: results/compare_forecasts_300k_mpc_numpy.md
       - compare-forecasts, sampler prior: results/compare_forecasts_300k_reference.md
