@@ -83,30 +83,49 @@ def env_steps_per_s(
 
 
 def reset_ms(
-    predictor: str = "cvm", *, n_resets: int = 50, seed: int = 0, repeats: int = 3
+    predictor: str = "cvm",
+    *,
+    n_resets: int = 50,
+    seed: int = 0,
+    repeats: int = 3,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> float:
-    """Mean wall time [ms] of ``env.reset(seed=seed + i)`` over ``n_resets`` seeded
-    episodes of the default env (every recording, as in training), best of ``repeats``
-    passes (the first pass also builds each recording's tables once)."""
+    """Mean time [ms] (``clock``: wall time by default) of ``env.reset(seed=seed + i)``
+    over ``n_resets`` seeded episodes of the default env (every recording, as in
+    training), best of ``repeats`` passes (the first pass also builds each recording's
+    tables once)."""
     env = WarehouseNavEnv(config=EnvConfig.from_kwargs(predictor=predictor))
     best = math.inf
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         for i in range(n_resets):
             env.reset(seed=seed + i)
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return best / n_resets * 1e3
 
 
-def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
+def run_env_benchmark(
+    n_steps: int = 2000,
+    seed: int = 0,
+    *,
+    predictors: tuple[str, ...] = BENCH_PREDICTORS,
+    repeats: int = 3,
+    clock: Callable[[], float] = time.perf_counter,
+) -> dict[str, Any]:
     """Env steps/s for every predictor in :data:`BENCH_PREDICTORS`, a ``reactive`` row (cvm
     with ``human_model: reactive``) and the bare replay loop, measured in one run, single
     env, 1 torch thread; every row is the best of 3 passes, like the bare loop (timed
     first and last, the faster kept: the ratios never favour the env). Also the
     mean reset time with cvm (``reset_ms_cvm``: episode sampling, a fresh space, the first
-    observation), which dominates training when episodes are short."""
+    observation), which dominates training when episodes are short.
+
+    ``predictors`` (the rows to time besides ``reactive``; cvm among them, the row the
+    reactive one is compared with), ``repeats`` and ``clock`` [s] (wall time, or ``time.process_time`` for CPU
+    time: ``benchmarks/bench_env_cpu.py``) apply to every row, the bare loop's included."""
     from thor_sim.world.benchmark import bare_replay_steps_per_s
 
+    if "cvm" not in predictors:
+        raise ValueError(f"predictors must include cvm (the reactive row's), got {predictors}")
     probe = WarehouseNavEnv(config=EnvConfig(predictor="none"))
     recording, start_time = busiest_recording(probe)
     rec = next(r for r in probe.recordings if r.name == recording)
@@ -114,17 +133,20 @@ def run_env_benchmark(n_steps: int = 2000, seed: int = 0) -> dict[str, Any]:
     physics_dt = probe.config.dt / probe.config.substeps
     # The bare loop is timed before and after the env rows and the faster figure kept, so
     # a load change during the run does not favour either side of the ratios.
-    bare_first = bare_replay_steps_per_s(rec, probe.layout, physics_dt=physics_dt)
+    timing = {"repeats": repeats, "clock": clock}
+    bare_first = bare_replay_steps_per_s(rec, probe.layout, physics_dt=physics_dt, **timing)
     steps: dict[str, float] = {}
     people: dict[str, float] = {}
-    for name in BENCH_PREDICTORS:
-        steps[name], people[name] = env_steps_per_s(name, n_steps=n_steps, seed=seed, config=config)
+    for name in predictors:
+        steps[name], people[name] = env_steps_per_s(
+            name, n_steps=n_steps, seed=seed, config=config, **timing
+        )
     # Reactive people (human_model: reactive) with cvm, on the same episodes.
     steps["reactive"], _ = env_steps_per_s(
-        "cvm", n_steps=n_steps, seed=seed, config={**config, "human_model": "reactive"}
+        "cvm", n_steps=n_steps, seed=seed, config={**config, "human_model": "reactive"}, **timing
     )
-    reset = reset_ms("cvm", seed=seed)
-    bare_last = bare_replay_steps_per_s(rec, probe.layout, physics_dt=physics_dt)
+    reset = reset_ms("cvm", seed=seed, repeats=repeats, clock=clock)
+    bare_last = bare_replay_steps_per_s(rec, probe.layout, physics_dt=physics_dt, **timing)
     bare = max(bare_first, bare_last)
     return {
         "steps_per_s": steps,
