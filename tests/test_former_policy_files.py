@@ -97,3 +97,23 @@ def test_the_former_modules_stay_importable_for_trust_pickle() -> None:
     assert agents.prior_policy.GoalPriorPolicy is GoalPriorPolicy
     assert agents.prior_policy.ReferencePriorPolicy is ReferencePriorPolicy
     assert agents.extractor.PeopleSetExtractor is PeopleSetExtractor
+
+
+def test_trust_pickle_on_a_thor_sim_policy_file_says_to_load_it_safely(tmp_path: Path) -> None:
+    """thor-sim writes model.zip without the optimizer state SB3's own load needs: with
+    trust_pickle that is a one-line PolicyFileError naming the file (it was SB3's
+    KeyError 'policy.optimizer'), and the same file loads with the safe loader."""
+    from agents.policy_files.shipped import shipped_policy_dir
+
+    shipped = shipped_policy_dir("ppo-cvm")
+    with pytest.raises(PolicyFileError) as err:
+        load_trained_policy(shipped, trust_pickle=True)
+    message = str(err.value)
+    assert message.startswith(f"{shipped / 'model.zip'}: has no optimizer state")
+    assert "loads without --trust-pickle" in message and "\n" not in message
+    assert load_trained_policy(shipped, trust_pickle=False).trusted is False
+    broken = tmp_path / "model.zip"
+    broken.write_bytes(b"not a zip")
+    (tmp_path / "policy.json").write_text((shipped / "policy.json").read_text())
+    with pytest.raises(PolicyFileError, match="not a readable zip archive"):
+        load_trained_policy(tmp_path, trust_pickle=True)

@@ -43,6 +43,7 @@ arguments) and :mod:`agents.policy_files.build` (policy construction and weight 
 """
 
 import logging
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -372,6 +373,18 @@ def _load_with_pickle(path: Path, algo: str) -> Any:
     """SB3's own ``load`` (unpickles the file: trusted files only)."""
     from stable_baselines3 import A2C, PPO, SAC, TD3
 
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = set(archive.namelist())
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError) as exc:
+        raise PolicyFileError(f"{path}: not a readable zip archive ({exc})") from None
+    if "policy.optimizer.pth" not in members:
+        # SB3's load needs the optimizer state; thor-sim writes policy files without it and
+        # reads them with the safe loader.
+        raise PolicyFileError(
+            f"{path}: has no optimizer state (policy.optimizer.pth), which SB3's unpickling "
+            "load needs; a policy file written by thor-sim loads without --trust-pickle"
+        )
     logger.warning("loading %s with SB3's unpickling load (trust_pickle): it can run code", path)
     try:
         model = {"ppo": PPO, "a2c": A2C, "sac": SAC, "td3": TD3}[algo].load(path, device="cpu")
