@@ -29,15 +29,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Final
+from operator import itemgetter
+from typing import Final, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
-from numba import njit
-
+from envs.observation_kernels import fill, observe_step
 from predictors import Forecast
 from thor_sim.data.model import PREDICTION_LENGTH
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
+from thor_sim.world.geometry import RayCaster
 from thor_sim.world.index import GridTables, people_array
 
 POSITION_BOUND: Final[float] = 50.0  # [m] observation bound on relative positions
@@ -122,127 +123,25 @@ def structured_observation(
     return ObservationSchema(n_people, n_rays, 1.0).structure(obs)
 
 
-@dataclass(frozen=True, eq=False)
-class Observed:
-    """What building one observation found out, for the reward and the episode log.
+class Observed(NamedTuple):
+    """What building one observation found out, for the reward and the episode log (an
+    immutable record).
 
     Attributes:
         people_d2: (M,) squared centre distances [m²] robot–every visible person.
         finite: (F,) bool per forecast row, True where the forecast is all finite (None
             without a forecast).
         forecast_world: (F', 2) world-frame finite forecasts (F', 12, 2) [m], or None.
+        discomfort, predicted_collision: the reward's terms of these distances and
+            forecasts (:func:`envs.reward.discomfort`, :func:`envs.reward.predicted_collision`)
+            when :meth:`RobotObservation.observe_step` worked them out, else None.
     """
 
     people_d2: np.ndarray
     finite: np.ndarray | None
     forecast_world: np.ndarray | None
-
-
-@njit(cache=True)
-def _fill(
-    out: np.ndarray,
-    offsets: np.ndarray,
-    n_people: int,
-    people: np.ndarray,
-    robot: np.ndarray,
-    forecast_rows: np.ndarray,
-    forecast_positions: np.ndarray,
-    forecast_probs: np.ndarray,
-    ranges: np.ndarray,
-    interpolated: np.ndarray,
-    low: np.ndarray,
-    high: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Compiled body of :meth:`RobotObservation.observe`: write one observation into the
-    zeroed float32 buffer ``out`` and clip it into [``low``, ``high``].
-
-    ``offsets``: buffer offsets of robot, people_position, people_velocity, people_class,
-    people_action, people_mask, forecast, forecast_mask, forecast_action_probs, ranges,
-    pose, people_interpolated. ``people`` (M, 7): row, x, y, vx, vy, class, action;
-    ``interpolated`` (P,) bool per recording row, True where that row's position is
-    filled in a gap now (empty: nobody is). ``robot``
-    (11,): x, y, cos, sin of the heading, goal x, y, velocity x, y, turn rate, wrapped
-    heading, and 1.0 when ``forecast_probs`` (F, 12, 14) holds action probabilities (else it is
-    unused). Returns the squared centre distances (M,) [m²] and, per forecast row (F,),
-    whether its forecast is all finite.
-    """
-    px, py, c, s = robot[0], robot[1], robot[2], robot[3]
-    o_pos, o_vel, o_cls, o_act, o_mask = offsets[1], offsets[2], offsets[3], offsets[4], offsets[5]
-    # World → robot frame: (x, y) -> (x c + y s, -x s + y c).
-    gx, gy, vx, vy = robot[4] - px, robot[5] - py, robot[6], robot[7]
-    out[0] = gx * c + gy * s
-    out[1] = gx * -s + gy * c
-    out[2] = vx * c + vy * s
-    out[3] = vx * -s + vy * c
-    out[4] = robot[8]
-    m = people.shape[0]
-    d2 = np.empty(m)
-    for j in range(m):
-        dx, dy = people[j, 1] - px, people[j, 2] - py
-        d2[j] = dx * dx + dy * dy
-    order = np.argsort(d2, kind="mergesort")[:n_people]  # nearest first, ties by order
-    k = order.shape[0]
-    slot_rows = np.empty(k, dtype=np.int64)
-    for i in range(k):
-        j = order[i]
-        slot_rows[i] = int(people[j, 0])
-        dx, dy = people[j, 1] - px, people[j, 2] - py
-        pvx, pvy = people[j, 3], people[j, 4]
-        out[o_pos + 2 * i] = dx * c + dy * s
-        out[o_pos + 2 * i + 1] = dx * -s + dy * c
-        out[o_vel + 2 * i] = pvx * c + pvy * s
-        out[o_vel + 2 * i + 1] = pvx * -s + pvy * c
-        out[o_cls + N_CLASSES * i + int(people[j, 5])] = 1.0
-        act = int(people[j, 6])
-        if act >= 0:  # NO_ACTION: all zeros
-            out[o_act + N_ACTIONS * i + act] = 1.0
-        out[o_mask + i] = 1.0
-        if interpolated.shape[0] and interpolated[slot_rows[i]]:
-            out[offsets[11] + i] = 1.0
-    n_f, horizon = forecast_positions.shape[0], forecast_positions.shape[1]
-    finite = np.ones(n_f, dtype=np.bool_)
-    o_f, o_fmask, o_fprob = offsets[6], offsets[7], offsets[8]
-    for j in range(n_f):
-        for t in range(horizon):
-            if not (
-                np.isfinite(forecast_positions[j, t, 0])
-                and np.isfinite(forecast_positions[j, t, 1])
-            ):
-                finite[j] = False
-                break
-        if not finite[j]:
-            continue
-        slot = -1
-        for i in range(k):
-            if slot_rows[i] == forecast_rows[j]:
-                slot = i
-                break
-        if slot < 0:
-            continue
-        base = o_f + slot * horizon * 2
-        for t in range(horizon):
-            dx = forecast_positions[j, t, 0] - px
-            dy = forecast_positions[j, t, 1] - py
-            out[base + 2 * t] = dx * c + dy * s
-            out[base + 2 * t + 1] = dx * -s + dy * c
-        out[o_fmask + slot] = 1.0
-        if robot[10] > 0.0:
-            base = o_fprob + slot * horizon * N_ACTIONS
-            for t in range(horizon):
-                for a in range(N_ACTIONS):
-                    out[base + N_ACTIONS * t + a] = forecast_probs[j, t, a]
-    o_r = offsets[9]
-    for i in range(ranges.shape[0]):
-        out[o_r + i] = ranges[i]
-    o_pose = offsets[10]
-    out[o_pose], out[o_pose + 1], out[o_pose + 2] = px, py, robot[9]
-    for i in range(out.shape[0]):  # clip; NaN stays NaN
-        v = out[i]
-        if v < low[i]:
-            out[i] = low[i]
-        elif v > high[i]:
-            out[i] = high[i]
-    return d2, finite
+    discomfort: float | None = None
+    predicted_collision: float | None = None
 
 
 def _check_kernel_inputs(
@@ -250,13 +149,13 @@ def _check_kernel_inputs(
     probs: np.ndarray | None,
     rows: np.ndarray,
     people: np.ndarray,
-    ranges: np.ndarray,
+    ranges: np.ndarray | None,
     n_rays: int,
 ) -> None:
-    """Refuse inputs :func:`_fill` would read or write out of bounds with (it strides the
+    """Refuse inputs :func:`~envs.observation_kernels.fill` would read or write out of bounds with (it strides the
     forecast slots by the horizon of ``positions``): forecast positions (F, 12, 2)
     float64, action probabilities None or (F, 12, 14) float64, rows (F,), people (M, 7),
-    ranges (R,). Raises ValueError naming the array."""
+    ranges (R,) (None: cast by the kernel). Raises ValueError naming the array."""
     f = len(rows)
     problems = []
     if positions.shape != (f, PREDICTION_LENGTH, 2) or positions.dtype != np.float64:
@@ -269,7 +168,7 @@ def _check_kernel_inputs(
         problems.append(f"forecast rows {rows.shape}")
     if people.ndim != 2 or people.shape[1] != 7:
         problems.append(f"people {people.shape}")
-    if ranges.shape != (n_rays,):
+    if ranges is not None and ranges.shape != (n_rays,):
         problems.append(f"ranges {ranges.shape}")
     if problems:
         raise ValueError(
@@ -281,7 +180,7 @@ def _check_kernel_inputs(
 
 class RobotObservation:
     """Owns the observation space and builds each observation into a fresh float32 buffer
-    (one compiled pass, :func:`_fill`)."""
+    (one compiled pass, :func:`~envs.observation_kernels.fill`)."""
 
     def __init__(self, schema: ObservationSchema) -> None:
         self.schema = schema
@@ -301,7 +200,7 @@ class RobotObservation:
         )
         self._entry_slices = tuple((name, a, b) for name, (a, b) in self._slices.items())
         self.ray_angles = 2 * np.pi * np.arange(schema.n_rays) / schema.n_rays
-        # The compiled builder (_fill) writes the entries at these offsets, in this order.
+        # The compiled builder (fill) writes the entries at these offsets, in this order.
         order = (
             "robot",
             "people_position",
@@ -324,6 +223,8 @@ class RobotObservation:
         self._no_flags = np.zeros(0, dtype=np.bool_)
         self._names = tuple(name for name, _, _ in self._entry_slices)
         self._cuts = tuple(slice(a, b) for _, a, b in self._entry_slices)
+        self._cut = itemgetter(*self._cuts)  # buffer → its entries (views), in order
+        self._bounds = np.stack([self._low, self._high])  # (2, N) for observe_step
 
     def space(self) -> spaces.Dict:
         """See :meth:`ObservationSchema.space`."""
@@ -359,32 +260,18 @@ class RobotObservation:
         Returns fresh arrays (entries clipped into their boxes; world positions far
         outside the lab are clipped).
         """
-        pos, heading, velocity, turn_rate = robot
-        c, s = math.cos(heading), math.sin(heading)
         if people is None:
             assert tables is not None
             people = tables.visible_arrays[g]
         elif not isinstance(people, np.ndarray):
             people = people_array(people)
-        has_forecast = forecast is not None and len(forecast_rows) > 0
-        if has_forecast:
-            assert forecast is not None
-            positions = forecast.positions
-            probs = forecast.action_probs
-            rows = np.asarray(forecast_rows, dtype=np.int64)
-        else:
-            positions, probs, rows = self._no_positions, None, self._no_rows
+        has_forecast, positions, probs, rows = self._forecast_inputs(forecast, forecast_rows)
         _check_kernel_inputs(positions, probs, rows, people, ranges, self.schema.n_rays)
         # Per recording row (the builder reads the people's rows); none without tables.
         flags = self._no_flags if tables is None else tables.interpolated[g]
-        px, py = pos.tolist()
-        (gx, gy), (vx, vy) = goal.tolist(), velocity.tolist()
-        wrapped = (heading + math.pi) % (2 * math.pi) - math.pi
-        state = np.array(
-            (px, py, c, s, gx, gy, vx, vy, turn_rate, wrapped, 0.0 if probs is None else 1.0)
-        )
+        state = self._robot_state(robot, goal, probs is not None)
         fresh = np.zeros(self._size, dtype=np.float32)
-        d2, finite = _fill(
+        d2, finite = fill(
             fresh,
             self._offsets,
             self.schema.n_people,
@@ -398,13 +285,99 @@ class RobotObservation:
             self._low,
             self._high,
         )
+        return self._views(fresh), self._observed(forecast, has_forecast, d2, finite)
+
+    def observe_step(
+        self,
+        people: np.ndarray,
+        flags: np.ndarray,
+        robot: tuple[np.ndarray, float, np.ndarray, float],
+        goal: np.ndarray,
+        forecast: Forecast | None,
+        forecast_rows: np.ndarray,
+        rays: RayCaster,
+        reach: float,
+        horizon_times: np.ndarray,
+    ) -> tuple[dict[str, np.ndarray], Observed]:
+        """:meth:`observe` of the visible ``people`` (M, 7) with the ``flags`` (P,) of
+        their grid step, the range readings ``rays.cast(position, heading)`` and the
+        reward's discomfort and predicted collision (:func:`envs.reward.reward_terms` of
+        the robot-person ``reach`` [m] and the forecast's ``horizon_times`` (12,) [s]),
+        all in one compiled call (:func:`~envs.observation_kernels.observe_step`): the
+        values of those calls, the terms in the returned :class:`Observed`."""
+        if rays.angles.shape != (self.schema.n_rays,):
+            raise ValueError(
+                f"observation builder: expected {self.schema.n_rays} ray angles, got "
+                f"{rays.angles.shape}"
+            )
+        has_forecast, positions, probs, rows = self._forecast_inputs(forecast, forecast_rows)
+        _check_kernel_inputs(positions, probs, rows, people, None, self.schema.n_rays)
+        state = self._robot_state(robot, goal, probs is not None)
+        fresh = np.empty(self._size, dtype=np.float32)  # zeroed by the kernel
+        d2, finite, discomfort, collision = observe_step(
+            fresh,
+            self._offsets,
+            self.schema.n_people,
+            people,
+            state,
+            rows,
+            positions,
+            self._no_probs if probs is None else probs,
+            flags,
+            self._bounds,
+            rays.angles,
+            rays.walls,
+            rays.max_range,
+            horizon_times,
+            reach,
+        )
+        observed = self._observed(forecast, has_forecast, d2, finite)
+        return self._views(fresh), observed._replace(
+            discomfort=discomfort, predicted_collision=collision
+        )
+
+    def _forecast_inputs(
+        self, forecast: Forecast | None, forecast_rows: np.ndarray
+    ) -> tuple[bool, np.ndarray, np.ndarray | None, np.ndarray]:
+        """Whether a forecast is observed, and its positions, action probabilities and
+        rows as the kernels take them (empty ones without a forecast)."""
+        if forecast is not None and len(forecast_rows) > 0:
+            rows = forecast_rows
+            if type(rows) is not np.ndarray or rows.dtype != np.int64:
+                rows = np.asarray(forecast_rows, dtype=np.int64)
+            return True, forecast.positions, forecast.action_probs, rows
+        return False, self._no_positions, None, self._no_rows
+
+    @staticmethod
+    def _robot_state(
+        robot: tuple[np.ndarray, float, np.ndarray, float], goal: np.ndarray, probs: bool
+    ) -> np.ndarray:
+        """The kernels' robot row (12,): x, y, cos, sin of the heading, goal x, y,
+        velocity x, y, turn rate, wrapped heading, 1.0 with action probabilities, heading."""
+        pos, heading, velocity, turn_rate = robot
+        c, s = math.cos(heading), math.sin(heading)
+        px, py = pos.tolist()
+        (gx, gy), (vx, vy) = goal.tolist(), velocity.tolist()
+        wrapped = (heading + math.pi) % (2 * math.pi) - math.pi
+        return np.array(
+            (px, py, c, s, gx, gy, vx, vy, turn_rate, wrapped, 1.0 if probs else 0.0, heading)
+        )
+
+    def _views(self, fresh: np.ndarray) -> dict[str, np.ndarray]:
+        """The entries of the buffer ``fresh`` by name (views)."""
+        return dict(zip(self._names, self._cut(fresh), strict=True))
+
+    @staticmethod
+    def _observed(
+        forecast: Forecast | None, has_forecast: bool, d2: np.ndarray, finite: np.ndarray
+    ) -> Observed:
+        if not has_forecast:
+            return Observed(d2, None, None)
+        assert forecast is not None
+        n_finite = np.count_nonzero(finite)
         forecast_world = None
-        if has_forecast:
-            assert forecast is not None
-            n_finite = np.count_nonzero(finite)
-            if n_finite == len(finite):
-                forecast_world = forecast.positions  # (read only: no copy needed)
-            elif n_finite:
-                forecast_world = forecast.positions[finite]
-        obs = dict(zip(self._names, map(fresh.__getitem__, self._cuts), strict=True))
-        return obs, Observed(d2, finite if has_forecast else None, forecast_world)
+        if n_finite == len(finite):
+            forecast_world = forecast.positions  # (read only: no copy needed)
+        elif n_finite:
+            forecast_world = forecast.positions[finite]
+        return Observed(d2, finite, forecast_world)

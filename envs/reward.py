@@ -96,18 +96,45 @@ def reward_terms(
 ) -> dict[str, float]:
     """The value of every term of :data:`REWARD_TERMS` for one step (see
     :class:`envs.config.RewardWeights` for their meaning)."""
+    return step_terms(
+        progress,
+        reached,
+        n_new_contacts,
+        discomfort(people_d2, reach),
+        predicted_collision(forecast_world, position, velocity, horizon_times, reach),
+    )
+
+
+def step_terms(
+    progress: float,
+    reached: bool,
+    n_new_contacts: int,
+    discomfort: float,
+    predicted_collision: float,
+) -> dict[str, float]:
+    """:func:`reward_terms` of the ``discomfort`` and ``predicted_collision`` worked out
+    already (e.g. by the observation kernel, :meth:`envs.observation.RobotObservation.observe_step`)."""
     return {
         "progress": progress,
         "goal": 1.0 if reached else 0.0,
         "collision": float(n_new_contacts),
-        "discomfort": discomfort(people_d2, reach),
-        "predicted_collision": predicted_collision(
-            forecast_world, position, velocity, horizon_times, reach
-        ),
+        "discomfort": discomfort,
+        "predicted_collision": predicted_collision,
     }
 
 
 def weigh(terms: dict[str, float], weights: RewardWeights) -> tuple[float, dict[str, float]]:
     """``(reward, weighted terms)`` of ``terms`` under ``weights``."""
-    weighted = {name: getattr(weights, name) * terms[name] for name in REWARD_TERMS}
-    return float(sum(weighted.values())), weighted
+    return Weigh(weights)(terms)
+
+
+class Weigh:
+    """:func:`weigh` under fixed ``weights`` (read once)."""
+
+    def __init__(self, weights: RewardWeights) -> None:
+        self._weights = tuple((name, getattr(weights, name)) for name in REWARD_TERMS)
+
+    def __call__(self, terms: dict[str, float]) -> tuple[float, dict[str, float]]:
+        """``(reward, weighted terms)`` of ``terms``."""
+        weighted = {name: weight * terms[name] for name, weight in self._weights}
+        return float(sum(weighted.values())), weighted

@@ -186,6 +186,15 @@ class UnicycleModel:
 
     def __init__(self, config: EnvConfig) -> None:
         self.config = config
+        c = config
+        self._limits = (
+            c.max_speed,
+            c.max_reverse_speed,
+            c.max_turn_rate,
+            c.max_acceleration * c.dt,
+            c.max_angular_acceleration * c.dt,
+            c.dt,
+        )  # unicycle_command's, after the state (the config is frozen)
 
     def command(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, float, float]:
         """Velocity command for one policy step.
@@ -193,22 +202,15 @@ class UnicycleModel:
         Returns ``(velocity (2,) [m/s] world frame at the new heading, turn_rate [rad/s],
         forward speed [m/s])`` after acceleration limits over ``dt``.
         """
-        c = self.config
-        a0, a1 = check_action(action)
-        vx, vy, turn, speed = unicycle_command(
-            a0,
-            a1,
-            state.speed,
-            state.turn_rate,
-            state.heading,
-            c.max_speed,
-            c.max_reverse_speed,
-            c.max_turn_rate,
-            c.max_acceleration * c.dt,
-            c.max_angular_acceleration * c.dt,
-            c.dt,
-        )
+        vx, vy, turn, speed = self.command_values(action, state)
         return np.array([vx, vy]), turn, speed
+
+    def command_values(
+        self, action: np.ndarray, state: RobotState
+    ) -> tuple[float, float, float, float]:
+        """:meth:`command` as four floats: velocity x, y [m/s], turn rate, forward speed."""
+        a0, a1 = check_action(action)
+        return unicycle_command(a0, a1, state.speed, state.turn_rate, state.heading, *self._limits)
 
     def rollout(self, actions: np.ndarray, state: RobotState, n_steps: int) -> np.ndarray:
         """World-frame positions (C, n_steps, 2) [m] after holding each normalised action
@@ -229,6 +231,13 @@ class HolonomicModel:
 
     def command(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, float, float]:
         """See :meth:`UnicycleModel.command` (turn rate is always 0)."""
+        vx, vy, turn, speed = self.command_values(action, state)
+        return np.array([vx, vy]), turn, speed
+
+    def command_values(
+        self, action: np.ndarray, state: RobotState
+    ) -> tuple[float, float, float, float]:
+        """:meth:`command` as four floats: velocity x, y [m/s], turn rate (0), speed."""
         c = self.config
         a0, a1 = check_action(action)
         vx, vy, speed = holonomic_command(
@@ -240,7 +249,7 @@ class HolonomicModel:
             c.max_speed,
             c.max_acceleration * c.dt,
         )
-        return np.array([vx, vy]), 0.0, speed
+        return vx, vy, 0.0, speed
 
     def rollout(self, actions: np.ndarray, state: RobotState, n_steps: int) -> np.ndarray:
         """See :meth:`UnicycleModel.rollout`."""

@@ -26,7 +26,7 @@ from envs.episode_state import EpisodeState, EpisodeViews
 from envs.forecast_inputs import Forecast, ForecastGuard, ObservedBatch, get_predictor
 from envs.in_sample import warn_if_in_sample
 from envs.observation import ObservationSchema, RobotObservation
-from envs.reward import reward_terms, weigh
+from envs.reward import Weigh, reward_terms, step_terms
 from envs.robot import RobotState, make_robot_model
 from envs.sampling import AheadDraw, Episode, EpisodeSampler
 from envs.sources import check_action_labels, resolve_scene
@@ -159,6 +159,10 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._horizon_times = np.arange(1, PREDICTION_LENGTH + 1) * config.dt  # (12,) [s]
         self._reach = config.robot_radius + config.person_radius  # [m]
+        self._weigh = Weigh(config.reward)
+        self._plain_step = False
+        """True: the observation, range readings and reward distance terms by their separate
+        calls (the reference of the one compiled call, for tests)."""
         self.full_episode_report = True
         """False: ``info["episode_metrics"]`` at episode end holds only the report's
         ``success``, ``timeout`` and ``collision`` (the training envs, which read nothing
@@ -281,19 +285,14 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         if state.done:
             raise ResetNeeded("step() called after the episode ended; call reset()")
         world = state.world
-        velocity, turn, speed = self.robot_model.command(action, state.robot)
-        world.set_robot_velocity(velocity, turn)
+        vx, vy, turn, speed = self.robot_model.command_values(action, state.robot)
+        world.set_robot_velocity((vx, vy), turn)
         world.advance(self.config.dt)
         state.steps += 1
-        position, heading = world.robot_pose()
-        state.robot = RobotState(
-            position=position,
-            heading=heading,
-            velocity=world.robot_velocity(),
-            speed=speed,
-            turn_rate=turn,
-        )
-        state.recorder.record_state(position, state.robot.velocity)
+        x, y, heading, vx, vy = world.robot_kinematics()
+        position, velocity = np.array((x, y)), np.array((vx, vy))
+        state.robot = RobotState(position, heading, velocity, speed, turn)
+        state.recorder.record_state(position, velocity)
         state.new_contacts = world.pop_contacts()
         state.recorder.record_contacts(state.new_contacts, world.pop_min_distances(), state.steps)
 
@@ -323,19 +322,25 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         reached = goal_distance <= c.goal_radius
         n_new = len(state.new_contacts)
         state.n_contacts += n_new
-        terms = reward_terms(
-            progress=state.prev_goal_distance - goal_distance,
-            reached=reached,
-            n_new_contacts=n_new,
-            people_d2=observed.people_d2,
-            forecast_world=observed.forecast_world,
-            position=robot.position,
-            velocity=robot.velocity,
-            horizon_times=self._horizon_times,
-            reach=self._reach,
-        )
+        progress = state.prev_goal_distance - goal_distance
+        if observed.discomfort is None or observed.predicted_collision is None:
+            terms = reward_terms(
+                progress=progress,
+                reached=reached,
+                n_new_contacts=n_new,
+                people_d2=observed.people_d2,
+                forecast_world=observed.forecast_world,
+                position=robot.position,
+                velocity=robot.velocity,
+                horizon_times=self._horizon_times,
+                reach=self._reach,
+            )
+        else:  # worked out with the observation
+            terms = step_terms(
+                progress, reached, n_new, observed.discomfort, observed.predicted_collision
+            )
         state.prev_goal_distance = goal_distance
-        reward, weighted = weigh(terms, c.reward)
+        reward, weighted = self._weigh(terms)
         collided = n_new > 0 and c.terminate_on_collision
         terminated = reached or collided
         out_of_log = state.grid_index >= state.recording.n_steps - 1
@@ -364,20 +369,27 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         assert state is not None
         robot, index = state.robot, state.index
         g = min(state.grid_index, state.recording.n_steps - 1)
-        # = world.ray_distances(position, ray_angles + heading, ray_range)
-        ranges = self._rays.cast(np.asarray(robot.position, dtype=np.float64), robot.heading)
         forecast = self.forecast_guard.check(forecast, rows, state.recorder)
-        obs, observed = self.observation.observe(
-            index.grid,
-            index.actions,
-            g,
-            (robot.position, robot.heading, robot.velocity, robot.turn_rate),
-            state.goal,
-            forecast,
-            rows,
-            ranges,
-            people=state.people.visible(g),
-        )
+        kinematics = (robot.position, robot.heading, robot.velocity, robot.turn_rate)
+        people = state.people.visible(g)
+        if self._plain_step:
+            # = world.ray_distances(position, ray_angles + heading, ray_range)
+            ranges = self._rays.cast(np.asarray(robot.position, dtype=np.float64), robot.heading)
+            obs, observed = self.observation.observe(
+                index.grid, index.actions, g, kinematics, state.goal, forecast, rows, ranges, people
+            )
+        else:  # the same in one compiled call, with the reward's distance terms
+            obs, observed = self.observation.observe_step(
+                people,
+                index.grid.interpolated[g],
+                kinematics,
+                state.goal,
+                forecast,
+                rows,
+                self._rays,
+                self._reach,
+                self._horizon_times,
+            )
         if forecast is not None and observed.finite is not None:
             state.recorder.record_forecast(state.steps, forecast, rows, observed.finite)
         state.observed = observed

@@ -27,8 +27,9 @@ def displacement_errors(predicted: np.ndarray, true: np.ndarray) -> np.ndarray:
     diff = predicted - true
     with np.errstate(over="ignore"):
         error = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
-    overflow = np.isinf(error) & np.isfinite(diff).all(axis=-1)
-    if overflow.any():
+    infinite = np.isinf(error)
+    if infinite.any():  # (an inf error is an overflow where both differences are finite)
+        overflow = infinite & np.isfinite(diff[..., 0]) & np.isfinite(diff[..., 1])
         error[overflow] = np.hypot(diff[..., 0], diff[..., 1])[overflow]
     return error
 

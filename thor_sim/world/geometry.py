@@ -284,6 +284,9 @@ class RayCaster:
         self._sy = np.ascontiguousarray(starts[:, 1], dtype=np.float64)
         self.angles = np.ascontiguousarray(angles, dtype=np.float64)
         self.max_range = float(max_range)
+        self.walls = np.stack([self._nx, self._ny, self._offset, self._sx, self._sy])
+        """(5, E) the segments as one array for kernels calling :func:`cast_fan`: normals
+        x, y, offsets, starts x, y."""
 
     def cast(self, origin: np.ndarray, heading: float) -> np.ndarray:
         """Distance (R,) [m] along each ray from ``origin`` (2,) [m] with the fan turned

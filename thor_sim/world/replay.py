@@ -36,6 +36,7 @@ from thor_sim.world.layout import Layout
 from thor_sim.world.people import LogPeople, PeopleSource, people_source
 from thor_sim.world.people_state import PeopleState, PeopleStateMixin
 from thor_sim.world.reactive import RobotNow
+from thor_sim.world.replay_log_advance import LogAdvanceMixin
 from thor_sim.world.replay_robot import ContactEvent, RobotMixin
 from thor_sim.world.space import (
     CAT_HUMAN,
@@ -81,7 +82,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 
-class ReplayWorld(RobotMixin, PeopleStateMixin):
+class ReplayWorld(RobotMixin, PeopleStateMixin, LogAdvanceMixin):
     """A pymunk space from a :class:`Layout` with the people of a :class:`Recording` replayed.
 
     Arguments:
@@ -155,6 +156,9 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
             pos, vel = vector_view(index.positions), vector_view(index.segment_velocities)
             same = index.positions.shape == index.segment_velocities.shape
             self._vectors = None if pos is None or vel is None or not same else (pos, vel)
+        self._inline = True
+        """Log people with a robot: substeps inline (:mod:`thor_sim.world.replay_log_advance`);
+        False: each through ``_substep`` (the reference, for tests)."""
         self._robot_probe = self._robot_now
         self.space: pymunk.Space
         self.time = float(recording.times[0])
@@ -293,8 +297,12 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
             raise ValueError(f"advance duration must be a non-negative number of s, got {duration}")
         n_sub = max(1, math.ceil(duration / self.physics_dt - 1e-9)) if duration > 0 else 0
         start = self.time
-        for i in range(1, n_sub + 1):
-            self._substep(start + duration * i / n_sub)
+        inline = self._inline and not self._measure_now and self._robot is not None
+        if inline and self._vectors is not None:
+            self._advance_log(start, duration, n_sub)  # the same substeps, inline
+        else:
+            for i in range(1, n_sub + 1):
+                self._substep(start + duration * i / n_sub)
         self._flush_measurements()
 
     def _reset_people(self) -> None:

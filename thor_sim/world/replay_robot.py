@@ -251,6 +251,13 @@ class RobotMixin:
         v = get_velocity(self._robot_handle)
         return np.array((v.x, v.y))
 
+    def robot_kinematics(self) -> tuple[float, float, float, float, float]:
+        """Robot position x, y [m], heading [rad] and velocity x, y [m/s] after the last
+        substep: the values of :meth:`robot_pose` and :meth:`robot_velocity`."""
+        self._require_robot()
+        p, v = get_position(self._robot_handle), get_velocity(self._robot_handle)
+        return p.x, p.y, get_angle(self._robot_handle), v.x, v.y
+
     def robot_in_contact(self) -> bool:
         """True while the robot touches a person or static geometry."""
         return self._touching > 0
