@@ -24,7 +24,7 @@ from envs.episode_log import EpisodeRecorder
 from envs.observation import Observed
 from envs.robot import RobotState
 from thor_sim.data.model import Recording
-from thor_sim.world.index import RecordingIndex
+from thor_sim.world.index import GridTables, RecordingIndex
 from thor_sim.world.people import PeopleSource
 from thor_sim.world.replay import ContactEvent, ReplayWorld
 
@@ -63,6 +63,14 @@ class EpisodeState:
     new_contacts: list[ContactEvent] = field(default_factory=list)
     observed: Observed | None = None
     done: bool = False
+    tables: GridTables = field(init=False)
+    """The index's grid tables (read every step)."""
+    last_grid: int = field(init=False)
+    """The recording's last grid step."""
+
+    def __post_init__(self) -> None:
+        self.tables = self.index.grid
+        self.last_grid = self.recording.n_steps - 1
 
     @property
     def grid_index(self) -> int:

@@ -34,6 +34,7 @@ from typing import Final, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
+
 from envs.observation_kernels import fill, observe_step
 from predictors import Forecast
 from thor_sim.data.model import PREDICTION_LENGTH
@@ -331,10 +332,8 @@ class RobotObservation:
             horizon_times,
             reach,
         )
-        observed = self._observed(forecast, has_forecast, d2, finite)
-        return self._views(fresh), observed._replace(
-            discomfort=discomfort, predicted_collision=collision
-        )
+        observed = self._observed(forecast, has_forecast, d2, finite, discomfort, collision)
+        return self._views(fresh), observed
 
     def _forecast_inputs(
         self, forecast: Forecast | None, forecast_rows: np.ndarray
@@ -369,10 +368,15 @@ class RobotObservation:
 
     @staticmethod
     def _observed(
-        forecast: Forecast | None, has_forecast: bool, d2: np.ndarray, finite: np.ndarray
+        forecast: Forecast | None,
+        has_forecast: bool,
+        d2: np.ndarray,
+        finite: np.ndarray,
+        discomfort: float | None = None,
+        collision: float | None = None,
     ) -> Observed:
         if not has_forecast:
-            return Observed(d2, None, None)
+            return Observed(d2, None, None, discomfort, collision)
         assert forecast is not None
         n_finite = np.count_nonzero(finite)
         forecast_world = None
@@ -380,4 +384,4 @@ class RobotObservation:
             forecast_world = forecast.positions  # (read only: no copy needed)
         elif n_finite:
             forecast_world = forecast.positions[finite]
-        return Observed(d2, finite, forecast_world)
+        return Observed(d2, finite, forecast_world, discomfort, collision)

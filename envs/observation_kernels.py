@@ -149,10 +149,11 @@ def observe_step(
     """One env step's observation, range readings and distance reward terms.
 
     ``out`` (N,) float32 (any content: zeroed here), ``offsets``, ``n_people``,
-    ``people``, ``robot`` (11,), ``forecast_*`` and ``interpolated`` as :func:`fill`
-    takes them; ``bounds`` (2, N) float32: the low and high bounds. The range readings
-    are cast from the robot's position along ``angles`` (R,) [rad] turned by its heading
-    ``heading`` = ``robot[11]`` (unwrapped) against the segments ``walls`` (5, E)
+    ``people``, ``forecast_*`` and ``interpolated`` as :func:`fill` takes them, ``robot``
+    (12,) :func:`fill`'s robot row and the heading [rad] (unwrapped); ``bounds`` (2, N)
+    float32: the low and high bounds. The range readings are cast from the robot's
+    position along ``angles`` (R,) [rad] turned by its heading against the segments
+    ``walls`` (5, E)
     (``RayCaster.walls``: normals x, y, offsets, starts x, y) up to ``max_range`` [m].
     The reward's terms take the robot-person ``reach`` [m] and the forecast's
     ``horizon_times`` (12,) [s].
@@ -165,9 +166,8 @@ def observe_step(
     out[:] = 0.0
     px, py = robot[0], robot[1]
     ranges = np.empty(angles.shape[0])
-    cast_fan(
-        px, py, angles, robot[11], walls[0], walls[1], walls[2], walls[3], walls[4], max_range, ranges
-    )
+    nx, ny, offset, sx, sy = walls[0], walls[1], walls[2], walls[3], walls[4]
+    cast_fan(px, py, angles, robot[11], nx, ny, offset, sx, sy, max_range, ranges)
     d2, finite = fill(
         out,
         offsets,

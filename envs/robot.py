@@ -44,7 +44,7 @@ class Limits(Protocol):
     def max_angular_acceleration(self) -> float: ...
 
 
-@dataclass
+@dataclass(slots=True)
 class RobotState:
     """Kinematic state of the robot.
 

@@ -343,7 +343,7 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         reward, weighted = self._weigh(terms)
         collided = n_new > 0 and c.terminate_on_collision
         terminated = reached or collided
-        out_of_log = state.grid_index >= state.recording.n_steps - 1
+        out_of_log = state.start_index + state.steps >= state.last_grid
         truncated = not terminated and (state.steps >= c.max_steps or out_of_log)
         info: dict[str, Any] = {
             "rewards": {"terms": terms, "weighted": weighted},
@@ -368,7 +368,7 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         state = self.state
         assert state is not None
         robot, index = state.robot, state.index
-        g = min(state.grid_index, state.recording.n_steps - 1)
+        g = min(state.start_index + state.steps, state.last_grid)  # the grid step now
         forecast = self.forecast_guard.check(forecast, rows, state.recorder)
         kinematics = (robot.position, robot.heading, robot.velocity, robot.turn_rate)
         people = state.people.visible(g)
@@ -381,7 +381,7 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         else:  # the same in one compiled call, with the reward's distance terms
             obs, observed = self.observation.observe_step(
                 people,
-                index.grid.interpolated[g],
+                state.tables.interpolated[g],
                 kinematics,
                 state.goal,
                 forecast,

@@ -84,12 +84,17 @@ def test_vector_views_hold_the_tuples_the_setters_took(box_room) -> None:
 
 
 def _episodes(
-    immediate: bool, seeds: range, n_steps: int = 120, human_model: str = "replay"
+    immediate: bool,
+    seeds: range,
+    n_steps: int = 120,
+    human_model: str = "replay",
+    inline: bool = True,
 ) -> tuple[list, list]:
     """Every step's observation bytes, reward and contact count, and every episode's
     collisions and per-person minimum distances, with random mostly-forward actions
     (into people and walls); ``immediate``: each substep measured at its end (the
-    reference) instead of once per ``advance`` (and before any change of the people)."""
+    reference) instead of once per ``advance`` (and before any change of the people);
+    ``inline``: log people's substeps played inline (False: each through ``_substep``)."""
     config = EnvConfig(predictor="cvm", terminate_on_collision=False, human_model=human_model)
     env = WarehouseNavEnv(config=config)
     steps, episodes = [], []
@@ -98,6 +103,7 @@ def _episodes(
         env.reset(seed=seed)
         for world in env._worlds.values():
             world._measure_now = immediate
+            world._inline = inline
         for _ in range(n_steps):
             action = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
             action[0] = abs(action[0])
@@ -124,6 +130,15 @@ def test_measurements_once_per_advance_equal_per_substep_ones() -> None:
         for c in episode[0]:
             kinds.setdefault((e, c.step), set()).add(c.kind)
     assert any(len(v) == 2 for v in kinds.values())
+
+
+def test_inline_substeps_equal_the_substep_loop() -> None:
+    """Log people's substeps played inline give the episodes of ``_substep`` one by one:
+    observations, rewards, contacts (both kinds, in order) and minimum distances."""
+    seeds = range(3)
+    inline = _episodes(False, seeds)
+    assert inline == _episodes(False, seeds, inline=False)
+    assert {c.kind for episode in inline[1] for c in episode[0]} == {"human", "static"}
 
 
 def test_deferred_measurements_equal_per_substep_ones_with_reactive_people() -> None:

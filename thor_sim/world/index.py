@@ -367,9 +367,10 @@ class RecordingIndex:
         positions = np.full((n, rec.n_agents, 2), np.nan)
         velocities = np.full_like(positions, np.nan)
         valid = rec.valid[:, g0 : g0 + m].T  # (m, P)
-        positions[:m][valid] = tables.positions[g0 : g0 + m][valid]
+        # (np.where copies the same values as a masked assignment, several times faster)
+        positions[:m] = np.where(valid[..., None], tables.positions[g0 : g0 + m], np.nan)
         back = valid & tables.back_valid[g0 : g0 + m]
-        velocities[:m][back] = tables.velocities[g0 : g0 + m][back]
+        velocities[:m] = np.where(back[..., None], tables.velocities[g0 : g0 + m], np.nan)
         return positions, velocities, valid, back
 
     def interpolate(
