@@ -141,6 +141,42 @@ def test_inline_substeps_equal_the_substep_loop() -> None:
     assert {c.kind for episode in inline[1] for c in episode[0]} == {"human", "static"}
 
 
+def _world_run(box_room, inline: bool, step: float) -> list:
+    """A robot driven through ``two_people`` (person A walks along y = 1, B appears at
+    0.8 s) with advances of ``step`` s at 0.1 s physics steps, past the log's end: every
+    advance's robot state, contacts and minimum distances."""
+    from tests.test_replay import two_people
+
+    world = ReplayWorld(box_room(), two_people(), physics_dt=0.1)
+    world._inline = inline
+    world.add_robot(0.3, (2.2, 1.0), heading=math.pi)
+    out = []
+    for i in range(int(5.0 / step)):
+        world.set_robot_velocity((-0.4 if i < 4 else 0.3, 0.35), 0.2)
+        world.advance(step)
+        out.append(
+            (
+                world.time,
+                world.robot_kinematics(),
+                world._present,
+                world.pop_contacts(),
+                world.pop_min_distances().tobytes(),
+            )
+        )
+    return out
+
+
+@pytest.mark.parametrize("step", [0.4, 0.25, 0.3])
+def test_inline_substeps_equal_the_substep_loop_across_samples(box_room, step: float) -> None:
+    """Advances whose substeps cross the log's samples (0.25 s, 0.3 s against a 0.4 s
+    grid) and run past its end: the inline loop hands those substeps to ``_substep`` and
+    gives the same robot, people, contacts and distances."""
+    inline = _world_run(box_room, True, step)
+    assert inline == _world_run(box_room, False, step)
+    assert any(contacts for *_, contacts, _ in inline)  # a contact is compared
+    assert inline[-1][2] == ()  # past the end: nobody
+
+
 def test_deferred_measurements_equal_per_substep_ones_with_reactive_people() -> None:
     """Reactive people rewrite the tables as the robot comes near: the deferred
     measurements are flushed before each change, so they equal the per-substep ones."""
