@@ -256,11 +256,15 @@ def min_ttc(log: EpisodeLog) -> float | None:
     (``r·v < 0``) on a course that reaches contact, undefined otherwise. None when no pair
     at any state reaches contact.
     """
-    seen = visible(log) & np.isfinite(log.people_velocities).all(axis=2)
+    velocities = log.people_velocities
+    seen = visible(log) & np.isfinite(velocities[..., 0]) & np.isfinite(velocities[..., 1])
     if not seen.any():
         return None
-    rel_pos = (log.people_positions - log.robot_positions[:, None, :])[seen]  # (N, 2)
-    rel_vel = (log.people_velocities - log.robot_velocities[:, None, :])[seen]
+    # The (state, person) cells in C order, as boolean indexing takes them (a flat take
+    # is several times faster).
+    cells = np.flatnonzero(seen)
+    rel_pos = (log.people_positions - log.robot_positions[:, None, :]).reshape(-1, 2).take(cells, 0)
+    rel_vel = (velocities - log.robot_velocities[:, None, :]).reshape(-1, 2).take(cells, 0)
     combined = log.robot_radius + log.people_radius
     gap = np.einsum("ij,ij->i", rel_pos, rel_pos) - combined**2  # > 0: apart
     closing = np.einsum("ij,ij->i", rel_pos, rel_vel)  # < 0: approaching
