@@ -29,11 +29,13 @@ Units: positions [m], velocities [m/s], times [s].
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from thor_sim.world.index import RecordingIndex
-from thor_sim.world.reactive_kernels import plan_constants, plan_kernel
+from thor_sim.world.people_rows import SampleRows
+from thor_sim.world.reactive_kernels import plan_kernel, recording_tables
 from thor_sim.world.social_force import (
     BoundaryGrid,
     Reacting,
@@ -42,7 +44,6 @@ from thor_sim.world.social_force import (
     nearest_boundary,
     social_force_update,
 )
-from thor_sim.world.social_force_kernels import kernel_constants
 from thor_sim.world.static_map import StaticMap
 
 RobotNow = tuple[tuple[float, float], tuple[float, float], float]
@@ -79,9 +80,6 @@ class ReactiveCrowd:
     ) -> None:
         self.index = index
         self.params = params if params is not None else SocialForceParams()
-        self._constants = kernel_constants(self.params)
-        self._plan_constants = plan_constants(self.params)
-        self._rows_arrays: dict[int, np.ndarray] = {}  # k -> visible rows on segment k
         self.person_radius = float(person_radius)
         self.boundary = BoundaryGrid(static_map.edge_starts, static_map.edge_ends)
         # Boundary distance and away-vector of every logged sample (NaN where untracked).
@@ -93,45 +91,51 @@ class ReactiveCrowd:
         for chunk in np.array_split(ok, max(1, len(ok) // 2048)):
             dist[chunk], away[chunk] = nearest_boundary(flat[chunk], starts, ends)
         # [k][row] -> distance, (ax, ay) (the per-step path reads Python floats).
-        self._ref_dist_arr = dist.reshape(index.valid.shape)
-        self._ref_away_arr = away.reshape(*index.valid.shape, 2)
-        self._ref_dist = self._ref_dist_arr.T.tolist()
+        ref_dist, ref_away = dist.reshape(index.valid.shape), away.reshape(*index.valid.shape, 2)
+        self._ref_dist = ref_dist.T.tolist()
         self._ref_away = [
             [tuple(a) for a in step]
             for step in away.reshape(*index.valid.shape, 2).transpose(1, 0, 2).tolist()
         ]
         self._valid = index.valid.tolist()  # [row][k] bool
-        self._stopped_arr = (
+        stopped = (
             np.hypot(index.segment_velocities[..., 0], index.segment_velocities[..., 1])
             < self.params.stopped_speed
         )  # (P, T)
-        self._stopped = self._stopped_arr.T.tolist()  # [k][row]: stopped in the log on segment k
+        self._stopped = stopped.T.tolist()  # [k][row]: stopped in the log on segment k
         self._n_steps = index.n_steps
         self._grid, self._dt = index.grid, index.recording.dt  # read every step
-        self._recording_tables = (
+        self._recording_tables = recording_tables(
             index.positions,
             index.segment_velocities,
             index.valid,
-            self._stopped_arr,
+            stopped,
             index.times,
-            np.array(index.dts_list, dtype=np.float64),
-            self._ref_dist_arr,
-            self._ref_away_arr,
+            ref_dist,
+            ref_away,
+            self.params,
             self.person_radius,
-            self._plan_constants,
-            self._constants,
-            *self.boundary.arrays,
+            self.boundary,
         )
         self.reset(0)
 
     def reset(self, k0: int) -> None:
         """Start an episode at sample ``k0``: everyone back on the log."""
         idx = self.index
-        self.pos = idx.positions.copy()
-        self.seg_vel = idx.segment_velocities.copy()
-        self.sample_vel = idx.sample_velocities.copy()
-        self.pos_py = list(idx.positions_py)  # rows' lists are copied when first written
-        self.seg_vel_py = list(idx.segment_velocities_py)
+        self._compiled = self.compiled
+        # The simulated positions, segment and sample velocities in one buffer.
+        self._sim = np.stack([idx.positions, idx.segment_velocities, idx.sample_velocities])
+        self.pos, self.seg_vel, self.sample_vel = self._sim
+        self.pos_py: Sequence[list[tuple[float, float]]]
+        self.seg_vel_py: Sequence[list[tuple[float, float]]]
+        if self._compiled:  # views of the arrays, built on demand
+            self.pos_py = SampleRows(self.pos, idx.positions, idx.positions_py)
+            self.seg_vel_py = SampleRows(
+                self.seg_vel, idx.segment_velocities, idx.segment_velocities_py
+            )
+        else:  # rows' lists are copied when first written
+            self.pos_py = list(idx.positions_py)
+            self.seg_vel_py = list(idx.segment_velocities_py)
         self._own_pos: set[int] = set()
         self._own_seg: set[int] = set()
         n_agents, n_steps = idx.valid.shape
@@ -144,16 +148,13 @@ class ReactiveCrowd:
         # in the Python path; (P, 5) rows of the ``deviating`` people in the compiled one.
         self._state_py: dict[int, tuple[float, float, float, float, float]] = {}
         self._state_arr = np.zeros((n_agents, 5))
-        self._compiled = self.compiled
         self.planned = int(k0)
         # plan_kernel's arguments after the robot: this episode's tables, the recording's.
         self._kernel_tables = (
-            self.pos,
-            self.seg_vel,
-            self.sample_vel,
+            self._sim,
+            self._state_arr,
             self.changed,
             self._last_changed,
-            self._state_arr,
             self.deviating,
             *self._recording_tables,
         )
@@ -244,37 +245,20 @@ class ReactiveCrowd:
         robot_radius: float,
     ) -> bool:
         """:meth:`plan` in one call (:func:`.reactive_kernels.plan_kernel`, which writes
-        the arrays); then the Python-float views of the rows it wrote."""
-        rows = self._rows_arrays.get(k)
-        if rows is None:
-            rows = self._rows_arrays[k] = np.array(self.index.visible_rows[2 * k + 1], np.int64)
+        the arrays; the Python-float views read them)."""
         (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
-        out = plan_kernel(
+        n, self._any_changed = plan_kernel(
             k,
-            rows,
             robot_x is not None,
             robot_radius,
             rx,
             ry,
             rvx,
             rvy,
+            self._any_changed,
             *self._kernel_tables,
         )
-        if not len(out):
-            return False
-        k1 = k + 1
-        pos_py = self._own(self.pos_py, self._own_pos, k1)
-        seg_py = self._own(self.seg_vel_py, self._own_seg, k)
-        seg2_py = self._own(self.seg_vel_py, self._own_seg, k1) if k + 2 < self._n_steps else None
-        for row, x, y, vx, vy, has_next, nvx, nvy, marked in out.tolist():
-            r = int(row)
-            pos_py[r] = (x, y)
-            seg_py[r] = (vx, vy)
-            if has_next:
-                seg2_py[r] = (nvx, nvy)  # type: ignore[index]
-            if marked:
-                self._any_changed = k1
-        return True
+        return n > 0
 
     def _engaged(
         self,

@@ -22,21 +22,27 @@ from numba import njit
 
 from thor_sim.world.index import GridTables
 from thor_sim.world.pyfloat import py_hypot
-from thor_sim.world.social_force import SocialForceParams
-from thor_sim.world.social_force_kernels import _max, _min, advance_people
+from thor_sim.world.social_force import BoundaryGrid, SocialForceParams
+from thor_sim.world.social_force_kernels import (
+    N_CONSTANTS,
+    _max,
+    _min,
+    advance_people,
+    kernel_constants,
+)
 
 # Layout of plan_constants.
 _NEAR, _HORIZON, _STOP_HORIZON, _ENGAGE, _STOP_ENGAGE, _MARGIN = 0, 1, 2, 3, 4, 5
 _LOOKAHEAD, _CATCH_UP, _CATCH_UP_EXTRA, _REJOIN_D, _REJOIN_V, _WALL_A, _WALL_R = range(6, 13)
+_N_PLAN = 13
 
 OBS: Final[int] = 8
 """Observed history steps (the forecast input window)."""
 
-OUT: Final[int] = 9
-"""Columns of :func:`plan_kernel`'s rows: the recording row, the position at ``k + 1``
-[m], the velocity of segment ``k`` [m/s], whether segment ``k + 1``'s velocity changed
-(1.0: tracked at ``k + 2``) and the new one [m/s], ``marked`` (1.0: the velocities at
-``k + 1`` differ from the log)."""
+RecordingTables = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]
+"""The recording's arguments of :func:`plan_kernel` (``log`` .. ``cells``)."""
 
 
 def plan_constants(p: SocialForceParams) -> np.ndarray:
@@ -61,62 +67,105 @@ def plan_constants(p: SocialForceParams) -> np.ndarray:
     )
 
 
+def recording_tables(
+    log_pos: np.ndarray,
+    log_vel: np.ndarray,
+    valid: np.ndarray,
+    stopped: np.ndarray,
+    times: np.ndarray,
+    ref_dist: np.ndarray,
+    ref_away: np.ndarray,
+    params: SocialForceParams,
+    person_radius: float,
+    boundary: BoundaryGrid,
+) -> RecordingTables:
+    """:func:`plan_kernel`'s recording arguments, packed once per crowd: the logged
+    positions and segment velocities (P, T, 2), ``valid`` / ``stopped`` (P, T), the
+    times (T,) [s], the logged samples' boundary distance (P, T) [m] and away-vector
+    (P, T, 2), the model's parameters, the person radius [m] and the boundary grid."""
+    clock = np.zeros((2, len(times)))
+    clock[0] = times
+    clock[1, :-1] = np.diff(times)
+    segs, cell_start, cell_segs, grid = boundary.arrays
+    consts = np.concatenate(
+        [plan_constants(params), kernel_constants(params), [float(person_radius)], grid]
+    )
+    return (
+        np.stack([log_pos, log_vel]),
+        np.concatenate([ref_dist[..., None], ref_away], axis=-1),
+        np.stack([valid, stopped]),
+        clock,
+        consts,
+        np.ascontiguousarray(segs, dtype=np.float64),
+        np.concatenate([cell_start, cell_segs]).astype(np.int64),
+    )
+
+
 @njit(cache=True)
 def plan_kernel(
     k: int,
-    rows: np.ndarray,
     has_robot: bool,
     robot_radius: float,
     rx: float,
     ry: float,
     rvx: float,
     rvy: float,
-    pos: np.ndarray,
-    seg_vel: np.ndarray,
-    sample_vel: np.ndarray,
+    any_changed: int,
+    sim: np.ndarray,
+    state: np.ndarray,
     changed: np.ndarray,
     last_changed: np.ndarray,
-    state: np.ndarray,
     deviating: np.ndarray,
-    log_pos: np.ndarray,
-    log_vel: np.ndarray,
-    valid: np.ndarray,
-    stopped: np.ndarray,
-    times: np.ndarray,
-    dts: np.ndarray,
-    ref_dist: np.ndarray,
-    ref_away: np.ndarray,
-    person_radius: float,
-    pc: np.ndarray,
-    c: np.ndarray,
+    log: np.ndarray,
+    ref: np.ndarray,
+    flags: np.ndarray,
+    clock: np.ndarray,
+    consts: np.ndarray,
     segs: np.ndarray,
-    cell_start: np.ndarray,
-    cell_segs: np.ndarray,
-    grid: np.ndarray,
-) -> np.ndarray:
+    cells: np.ndarray,
+) -> tuple[int, int]:
     """:meth:`ReactiveCrowd.plan` of sample ``k + 1`` on arrays: the reacting people among
-    ``rows`` (the people visible on segment ``k``), written into the simulated tables.
+    those visible on segment ``k`` (tracked at ``k`` and ``k + 1``, in row order), written
+    into the simulated tables.
 
-    Per call: the robot's radius [m], centre and velocity (read when ``has_robot``). The
-    episode's tables, updated in place: ``pos`` (P, T, 2) the simulated positions,
-    ``seg_vel`` / ``sample_vel`` (P, T, 2) their velocities, ``changed`` (P, T) and
-    ``last_changed`` (P,) (written as :meth:`ReactiveCrowd._write` writes them),
-    ``state`` (P, 5) ``(vx, vy, dist, ax, ay)`` of the ``deviating`` (P,) people. The
-    recording's: ``log_pos`` / ``log_vel`` (P, T, 2) the logged positions and segment
-    velocities, ``valid``, ``stopped`` (P, T) (in the log), ``times`` (T,) and ``dts``
-    (T - 1,) [s], ``ref_dist`` / ``ref_away`` the logged samples' boundary distance and
-    away-vector; then ``pc`` :func:`plan_constants`, ``c`` the social-force constants
-    and the boundary grid's arrays.
+    Per call: the robot's radius [m], centre and velocity (read when ``has_robot``) and
+    ``any_changed``, the last sample written off the log so far. The episode's tables
+    (:func:`episode_tables`), updated in place: ``sim`` (3, P, T, 2) the simulated
+    positions, segment and sample velocities, ``state`` (P, 5) ``(vx, vy, dist, ax, ay)``
+    of the ``deviating`` (P,) people, ``changed`` (P, T) and ``last_changed`` (P,)
+    (written as :meth:`ReactiveCrowd._write` writes them). The recording's
+    (:func:`recording_tables`): ``log`` (2, P, T, 2) the logged positions and segment
+    velocities, ``ref`` (P, T, 3) the logged samples' boundary distance and away-vector,
+    ``flags`` (2, P, T) tracked and stopped in the log, ``clock`` (2, T) the times and
+    the steps after them [s], ``consts`` :func:`plan_constants`, the social-force
+    constants, the person radius and the boundary grid's ``(x0, y0, cell, nx, ny)``,
+    ``segs`` (E, 5) and ``cells`` the grid's cell offsets followed by its cells' segments.
 
-    Returns (A, :data:`OUT`) rows of the A reacting people, in the order of ``rows``
-    (A = 0: the tables did not change): what the Python-float views need."""
+    Returns the number of people written (0: the tables did not change) and the new
+    ``any_changed``."""
+    pos, seg_vel, sample_vel = sim[0], sim[1], sim[2]
+    log_pos, log_vel = log[0], log[1]
+    valid, stopped = flags[0], flags[1]
+    times, dts = clock[0], clock[1]
+    pc, c = consts[:_N_PLAN], consts[_N_PLAN : _N_PLAN + N_CONSTANTS]
+    person_radius = consts[_N_PLAN + N_CONSTANTS]
+    grid = consts[_N_PLAN + N_CONSTANTS + 1 :]
+    n_cells = int(grid[3]) * int(grid[4])
+    cell_start, cell_segs = cells[: n_cells + 1], cells[n_cells + 1 :]
     # A deviating person whose log ends disappears with it.
     for r in range(len(deviating)):
         if deviating[r] and not (valid[r, k] and valid[r, k + 1]):
             deviating[r] = False
-    n = len(rows)
-    if n == 0 or not (has_robot or deviating.any()):
-        return np.empty((0, OUT))
+    if not (has_robot or deviating.any()):
+        return 0, any_changed
+    rows = np.empty(len(deviating), dtype=np.int64)
+    n = 0
+    for r in range(len(deviating)):
+        if valid[r, k] and valid[r, k + 1]:
+            rows[n] = r
+            n += 1
+    if n == 0:
+        return 0, any_changed
     others = np.empty((n, 4))
     for i in range(n):
         r = rows[i]
@@ -153,9 +202,8 @@ def plan_kernel(
     for i in range(n):
         if engaged[i] or deviating[rows[i]]:
             n_active += 1
-    out = np.empty((n_active, OUT))
     if n_active == 0:
-        return out
+        return 0, any_changed
     # The reacting people (ReactiveCrowd._people).
     n_steps = times.shape[0]
     steps = int(_min(pc[_LOOKAHEAD], float(n_steps - 1 - k)))
@@ -184,12 +232,12 @@ def plan_kernel(
         q[6] = logged_speed if engaged[i] else pc[_CATCH_UP] * logged_speed + pc[_CATCH_UP_EXTRA]
         q[7] = i
         q[8] = 1.0 if near[i] else 0.0
-        ref_k = ref_dist[r, k]
-        q[9] = wall_a * math.exp(-_min(ref_k, ref_dist[r, k + 1]) / wall_r)
+        ref_k = ref[r, k, 0]
+        q[9] = wall_a * math.exp(-_min(ref_k, ref[r, k + 1, 0]) / wall_r)
         if deviating[r]:
             q[10], q[11], q[12] = state[r, 2], state[r, 3], state[r, 4]
         else:
-            q[10], q[11], q[12] = ref_k, ref_away[r, k, 0], ref_away[r, k, 1]
+            q[10], q[11], q[12] = ref_k, ref[r, k, 1], ref[r, k, 2]
         a += 1
     robot4 = np.array([rx, ry, rvx, rvy])
     offset = robot_radius - person_radius
@@ -226,12 +274,9 @@ def plan_kernel(
             for m in range(5):
                 state[r, m] = moved[a, 2 + m]
             deviating[r] = True
-        row = out[a]
-        row[0], row[1], row[2] = r, x, y
-        _write_row(r, k, x, y, lx, ly, dts, pos, valid, seg_vel, sample_vel, changed, row)
-        if row[8] != 0.0:
-            last_changed[r] = k + 1
-    return out
+        if _write_row(r, k, x, y, lx, ly, dts, pos, valid, seg_vel, sample_vel, changed):
+            last_changed[r] = any_changed = k + 1
+    return n_active, any_changed
 
 
 @njit(cache=True)
@@ -248,11 +293,10 @@ def _write_row(
     seg_vel: np.ndarray,
     sample_vel: np.ndarray,
     changed: np.ndarray,
-    out: np.ndarray,
-) -> None:
+) -> bool:
     """Store sample ``k + 1`` of row ``r`` at ``(x, y)`` (logged ``(lx, ly)``) and the
-    velocities it changes, as :meth:`ReactiveCrowd._write` does; the velocities and the
-    mark go into ``out[3:]`` (one row of :func:`plan_kernel`'s result)."""
+    velocities it changes, as :meth:`ReactiveCrowd._write` does. Returns True when the
+    velocities at ``k + 1`` differ from the log (the sample or the one before is off it)."""
     k1 = k + 1
     off = x != lx or y != ly
     changed[r, k1] = off
@@ -261,15 +305,13 @@ def _write_row(
     vx, vy = (x - pos[r, k, 0]) / dt, (y - pos[r, k, 1]) / dt
     seg_vel[r, k, 0] = sample_vel[r, k1, 0] = vx
     seg_vel[r, k, 1] = sample_vel[r, k1, 1] = vy
-    out[3], out[4], out[5], out[6], out[7] = vx, vy, 0.0, 0.0, 0.0
-    # Velocities at k + 1 differ from the log also when only sample k was off.
-    out[8] = 1.0 if off or changed[r, k] else 0.0
     if k + 2 < pos.shape[1] and valid[r, k + 2]:
         # The segment after k + 1 now starts elsewhere.
         dt1 = dts[k1]
         vx, vy = (pos[r, k + 2, 0] - x) / dt1, (pos[r, k + 2, 1] - y) / dt1
         seg_vel[r, k1, 0], seg_vel[r, k1, 1] = vx, vy
-        out[5], out[6], out[7] = 1.0, vx, vy
+    # Velocities at k + 1 differ from the log also when only sample k was off.
+    return off or changed[r, k]
 
 
 def history_rows(

@@ -148,13 +148,9 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
         """Measure at every substep's end instead of once per :meth:`advance` (the same
         distances and contacts in one compiled call; flushed before the rows or tables
         change, so also with people who plan): the reference, for tests."""
-        # The log's tables never change: the setters read their vectors straight from the
-        # index's (P, T, 2) arrays (item row * T + k of each view).
+        # The setters read their vectors straight from the people source's (P, T, 2)
+        # arrays (item row * T + k of each view; made again at each reset).
         self._vectors: tuple[Any, Any] | None = None
-        if self._plan_until is None:
-            pos, vel = vector_view(index.positions), vector_view(index.segment_velocities)
-            same = index.positions.shape == index.segment_velocities.shape
-            self._vectors = None if pos is None or vel is None or not same else (pos, vel)
         self._robot_probe = self._robot_now
         self.space: pymunk.Space
         self.time = float(recording.times[0])
@@ -304,6 +300,9 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
         self._pos, self._pos_py, self._seg_vel_py = people.pos, people.pos_py, people.seg_vel_py
         self._sample_vel, self._seg_vel = people.sample_vel, people.seg_vel
         self._state_cache.clear()
+        pos, vel = vector_view(people.pos), vector_view(people.seg_vel)
+        same = people.pos.shape == people.seg_vel.shape
+        self._vectors = None if pos is None or vel is None or not same else (pos, vel)
 
     def _robot_now(self) -> RobotNow | None:
         """The robot's centre [m], velocity [m/s] and radius as the people see it [m]
