@@ -139,20 +139,24 @@ def _with_history(
     inputs: HistoryBatch,
 ) -> tuple[ObservedBatch | None, np.ndarray]:
     """:func:`_observed_batch` of history windows ``inputs`` at grid step ``g`` (no
-    future), from ``logged``, the logged windows' result: for the same people (rows) it
-    is that batch with the positions and velocities of ``inputs`` (the ``observed`` mask
-    depends on the log only)."""
+    future), from ``logged``, the logged windows' result: for the same people (rows,
+    actions, classes) it is that batch with the positions and velocities of ``inputs``
+    (the ``observed`` mask depends on the log only)."""
     batch, rows = logged
-    if batch is None or inputs.rows is not rows:
+    if (
+        batch is None
+        or inputs.rows is not rows
+        or inputs.actions is not batch.actions
+        or inputs.agent_class is not batch.agent_class
+        or inputs.positions.shape != batch.positions.shape
+        or inputs.velocities.shape != batch.velocities.shape
+    ):
         return _observed_batch(index, g, inputs, False)
-    return ObservedBatch(
-        observed=batch.observed,
-        positions=inputs.positions,
-        velocities=inputs.velocities,
-        actions=inputs.actions,
-        agent_class=inputs.agent_class,
-        dt=batch.dt,
-    ), rows
+    # The checked batch with other windows of the same shapes: its fields copied, not
+    # checked again (ObservedBatch.__post_init__ would check the same shapes).
+    shared = object.__new__(ObservedBatch)
+    vars(shared).update(vars(batch), positions=inputs.positions, velocities=inputs.velocities)
+    return shared, rows
 
 
 def _logged_future(

@@ -3,7 +3,8 @@
 :class:`~thor_sim.world.people_simulated.SimulatedPeople` hands the env two views of its
 tables every step: the history windows of the people it forecasts
 (:func:`simulated_history`) and the visible people of the observation
-(:func:`simulated_visible`). Both start from the log's precomputed, read-only tables and
+(:func:`simulated_visible`), both in one call when the env asks for the windows
+(:func:`simulated_views`). Both start from the log's precomputed, read-only tables and
 copy them only when someone in them was simulated off the log. They are bit-identical to
 the Python-float paths of ``SimulatedPeople`` (``ReactiveCrowd.compiled = False``; the
 same IEEE double operations: a difference and a division) and are tested against them
@@ -84,3 +85,27 @@ def simulated_visible(
             vx, vy = (x - pos[r, g - 1, 0]) / dt, (y - pos[r, g - 1, 1]) / dt
         out[i, 1], out[i, 2], out[i, 3], out[i, 4] = x, y, vx, vy
     return out
+
+
+@njit(cache=True)
+def simulated_views(
+    pos: np.ndarray,
+    rows: np.ndarray,
+    g: int,
+    dt: float,
+    run: np.ndarray,
+    back_valid: np.ndarray,
+    last_changed: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    table: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`simulated_history` and :func:`simulated_visible` of grid step ``g`` in one
+    call (the arguments of both; ``table`` (M', 7) the log's visible people at ``g``):
+    the new history windows (or two empty arrays) and the new visible table (or an
+    empty one)."""
+    new_positions, new_velocities = simulated_history(
+        pos, rows, g, dt, run, back_valid, last_changed, positions, velocities
+    )
+    visible = simulated_visible(table, pos, g, dt, back_valid, last_changed)
+    return new_positions, new_velocities, visible

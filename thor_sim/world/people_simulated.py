@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
-from thor_sim.world.people_kernels import simulated_history, simulated_visible
+from thor_sim.world.people_kernels import simulated_views, simulated_visible
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
 from thor_sim.world.reactive_kernels import OBS, history_rows
 
@@ -80,8 +80,9 @@ class SimulatedPeople(ReactiveCrowd):
         if self._any_changed < lo:
             return batch
         grid, dt = self._grid, self._dt
-        if self._compiled:
-            positions, velocities = simulated_history(
+        if self._compiled:  # the visible rows of g too, for the observation that follows
+            table = grid.visible_arrays[g]
+            positions, velocities, visible = simulated_views(
                 self.pos,
                 batch.rows,
                 g,
@@ -91,7 +92,9 @@ class SimulatedPeople(ReactiveCrowd):
                 self._last_changed,
                 batch.positions,
                 batch.velocities,
+                table,
             )
+            self._visible_at = (g, visible if len(visible) else table)
             if not len(positions):
                 return batch
         else:
@@ -113,6 +116,9 @@ class SimulatedPeople(ReactiveCrowd):
         if self._any_changed < g:
             return table
         if self._compiled:
+            found = self._visible_at  # made with the history windows of g
+            if found is not None and found[0] == g:
+                return found[1]
             out = simulated_visible(
                 table, self.pos, g, self._dt, self._grid.back_valid, self._last_changed
             )

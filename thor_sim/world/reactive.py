@@ -18,10 +18,13 @@ the physics, the observation, the forecast history and the episode log.
 
 Cost: once per env step one compiled call (:func:`~thor_sim.world.reactive_kernels.plan_kernel`:
 the engagement test over the visible people, the social-force update of the reacting ones
-only, and the writes of their entries of the array tables), then the Python-float views
-of the rows it wrote (the recording index's Python tables are shared and copied per
-sample on first write, never modified). ``compiled = False`` runs the same model in
-Python floats, the reference the kernel is tested against.
+only, and the writes of their entries of the array tables) on tables packed once per
+recording and per episode. The physics reads the arrays themselves; the Python-float
+views ``pos_py`` / ``seg_vel_py`` are built from them on demand
+(:class:`~thor_sim.world.people_rows.SampleRows`). ``compiled = False`` runs the same
+model in Python floats, the reference the kernel is tested against: it keeps the views
+as lists (the recording index's lists are shared and copied per sample on first write,
+never modified).
 
 Units: positions [m], velocities [m/s], times [s].
 """
@@ -58,7 +61,8 @@ class ReactiveCrowd:
         pos: (P, T, 2) simulated positions [m] (NaN where the person is not tracked).
         seg_vel: (P, T, 2) simulated segment velocities [m/s]; ``sample_vel`` (P, T, 2)
             the velocity on each sample, as in the recording index.
-        pos_py, seg_vel_py: ``[k][row] -> (x, y)`` Python-float views for the physics.
+        pos_py, seg_vel_py: ``[k][row] -> (x, y)`` Python-float views of ``pos`` and
+            ``seg_vel`` (:class:`~thor_sim.world.people_rows.SampleRows` when compiled).
         changed: (P, T) bool, True where the simulated position differs from the log.
         deviating: (P,) bool, the people currently moved by the social-force model.
         planned: the last sample whose simulated positions are decided.
@@ -149,6 +153,8 @@ class ReactiveCrowd:
         self._state_py: dict[int, tuple[float, float, float, float, float]] = {}
         self._state_arr = np.zeros((n_agents, 5))
         self.planned = int(k0)
+        # (g, visible rows at g) made with the history windows of g; void once planned on.
+        self._visible_at: tuple[int, np.ndarray] | None = None
         # plan_kernel's arguments after the robot: this episode's tables, the recording's.
         self._kernel_tables = (
             self._sim,
@@ -180,10 +186,23 @@ class ReactiveCrowd:
         and the robot's centre and velocity now (None: no robot). Returns True when the
         tables changed (someone reacted)."""
         self.planned = k + 1
+        self._visible_at = None
         if k + 1 >= self._n_steps:
             return False
-        if self._compiled:
-            return self._plan_compiled(k, robot_x, robot_v, robot_radius)
+        if self._compiled:  # one call writes the arrays (the Python-float views read them)
+            (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
+            n, self._any_changed = plan_kernel(
+                k,
+                robot_x is not None,
+                robot_radius,
+                rx,
+                ry,
+                rvx,
+                rvy,
+                self._any_changed,
+                *self._kernel_tables,
+            )
+            return n > 0
         idx, p = self.index, self.params
         state = self._state_py
         if state:  # a deviating person whose log ends disappears with it
@@ -236,29 +255,6 @@ class ReactiveCrowd:
                 written.append((row, x, y))
         self._write(written, k)
         return True
-
-    def _plan_compiled(
-        self,
-        k: int,
-        robot_x: tuple[float, float] | None,
-        robot_v: tuple[float, float],
-        robot_radius: float,
-    ) -> bool:
-        """:meth:`plan` in one call (:func:`.reactive_kernels.plan_kernel`, which writes
-        the arrays; the Python-float views read them)."""
-        (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
-        n, self._any_changed = plan_kernel(
-            k,
-            robot_x is not None,
-            robot_radius,
-            rx,
-            ry,
-            rvx,
-            rvy,
-            self._any_changed,
-            *self._kernel_tables,
-        )
-        return n > 0
 
     def _engaged(
         self,
