@@ -171,3 +171,23 @@ def test_the_simulated_batch_shares_the_checked_fields_or_is_made_afresh() -> No
     batch, _ = _with_history(index, g, result, inputs)
     assert batch.actions is other_actions and batch.observed is not result[0].observed
     np.testing.assert_array_equal(batch.observed, result[0].observed)
+
+
+def test_compiled_hypot_rounds_as_cpython_over_every_normal_exponent() -> None:
+    """py_hypot's scales from the larger input's bits: equal to CPython's hypot for
+    inputs of every binary exponent of normal numbers (the ends included, and the
+    largest doubles where libm's frexp / ldexp take over), zeros and mixed magnitudes."""
+    from thor_sim.world.pyfloat import py_hypot
+
+    rng = np.random.default_rng(7)
+    n = 40_000
+    mantissas = rng.uniform(0.5, 1.0, (n, 2)) * rng.choice([-1.0, 1.0], (n, 2))
+    exponents = rng.integers(-1021, 1025, (n, 2))
+    exponents[:, 1] = np.where(rng.random(n) < 0.5, exponents[:, 0], exponents[:, 1])
+    pairs = np.ldexp(mantissas, exponents)
+    pairs[::7, 1] = 0.0
+    edges = [2.0**-1022, 2.0**-1021, 2.0**1022, 2.0**1023, 1.7976931348623157e308, 4.5e307]
+    for x, y in [*pairs.tolist(), *((a, b) for a in edges for b in (*edges, 1.0, 0.0))]:
+        want = math.hypot(x, y)
+        assert py_hypot(x, y) == want, (x, y)
+    assert math.isinf(py_hypot(1.7976931348623157e308, 1.7976931348623157e308))

@@ -37,14 +37,15 @@ class SimulatedRecord:
         m = len(valid)
         positions = np.full_like(logged, np.nan)
         simulated = self.positions[:, g0 : g0 + m].transpose(1, 0, 2)  # (m, P, 2)
-        positions[:m][valid] = simulated[valid]
+        positions[:m] = np.where(valid[..., None], simulated, np.nan)
         # Backward differences of the simulated positions (the first state's previous
         # sample may lie before the episode: the tables hold it).
         previous = self.positions[:, max(g0 - 1, 0) : g0 - 1 + m].transpose(1, 0, 2)
         if g0 == 0:
             previous = np.concatenate([simulated[:1], previous], axis=0)
         velocities = np.full_like(logged, np.nan)
-        velocities[:m][back] = ((simulated - previous) / self.index.recording.dt)[back]
+        differences = (simulated - previous) / self.index.recording.dt
+        velocities[:m] = np.where(back[..., None], differences, np.nan)
         return positions, velocities, logged
 
 
