@@ -191,3 +191,27 @@ def test_compiled_hypot_rounds_as_cpython_over_every_normal_exponent() -> None:
         want = math.hypot(x, y)
         assert py_hypot(x, y) == want, (x, y)
     assert math.isinf(py_hypot(1.7976931348623157e308, 1.7976931348623157e308))
+
+
+def test_the_world_asks_its_people_to_plan_once_per_sample(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The world skips plan_until at substeps whose samples are already decided (once
+    per env step here: four substeps per 0.4 s sample); the episode is the same as with
+    a call at every substep."""
+    from thor_sim.world.people_simulated import SimulatedPeople
+    from thor_sim.world.replay import ReplayWorld
+
+    calls = [0]
+    plan_until = SimulatedPeople.plan_until
+
+    def counted(self, last, robot):
+        calls[0] += 1
+        return plan_until(self, last, robot)
+
+    monkeypatch.setattr(SimulatedPeople, "plan_until", counted)
+    once = _episode_hash()
+    n_once = calls[0]
+    calls[0] = 0
+    every = property(lambda self: -1, lambda self, value: None)  # never remembered
+    monkeypatch.setattr(ReplayWorld, "_planned_to", every, raising=False)
+    assert _episode_hash() == once
+    assert (n_once, calls[0]) == (30, 4 * 30)  # 30 steps of 4 substeps

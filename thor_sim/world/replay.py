@@ -297,6 +297,7 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
         """Everyone back on the log; the physics reads the people source's fresh tables."""
         people = self.people
         people.reset(max(self._code, 0) // 2)
+        self._planned_to = -1  # the last sample the world had the people source decide
         self._pos, self._pos_py, self._seg_vel_py = people.pos, people.pos_py, people.seg_vel_py
         self._sample_vel, self._seg_vel = people.sample_vel, people.seg_vel
         self._state_cache.clear()
@@ -333,17 +334,15 @@ class ReplayWorld(RobotMixin, PeopleStateMixin):
             code_b, alpha_b = 2 * k + 1, (t_end - times[k]) / self._dts_list[k]
         # The people source decides every sample up to the end of the segment(s) this
         # substep plays (the log has nothing to decide), from the robot's state now.
+        # (Once per sample: after plan_until(last) everything up to last is decided.)
         plan = self._plan_until
-        if (
-            plan is not None
-            and code_a != OUTSIDE
-            and plan(
-                code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1,
-                self._robot_probe,
-            )
-        ):
-            self._flush_measurements()  # measured on the tables before the change
-            self._people_changed()
+        if plan is not None and code_a != OUTSIDE:
+            last = code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1
+            if last > self._planned_to:
+                self._planned_to = last
+                if plan(last, self._robot_probe):
+                    self._flush_measurements()  # measured on the tables before the change
+                    self._people_changed()
         handles = self._handles
         present = self._present
         if code_a != OUTSIDE and code_b in (code_a | 1, (code_a | 1) + 1):
