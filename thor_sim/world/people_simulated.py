@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
-from thor_sim.world.people_kernels import simulated_history, simulated_visible
+from thor_sim.world.people_kernels import simulated_views, simulated_visible
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
 from thor_sim.world.reactive_kernels import OBS, history_rows
 
@@ -37,14 +37,15 @@ class SimulatedRecord:
         m = len(valid)
         positions = np.full_like(logged, np.nan)
         simulated = self.positions[:, g0 : g0 + m].transpose(1, 0, 2)  # (m, P, 2)
-        positions[:m][valid] = simulated[valid]
+        positions[:m] = np.where(valid[..., None], simulated, np.nan)
         # Backward differences of the simulated positions (the first state's previous
         # sample may lie before the episode: the tables hold it).
         previous = self.positions[:, max(g0 - 1, 0) : g0 - 1 + m].transpose(1, 0, 2)
         if g0 == 0:
             previous = np.concatenate([simulated[:1], previous], axis=0)
         velocities = np.full_like(logged, np.nan)
-        velocities[:m][back] = ((simulated - previous) / self.index.recording.dt)[back]
+        differences = (simulated - previous) / self.index.recording.dt
+        velocities[:m] = np.where(back[..., None], differences, np.nan)
         return positions, velocities, logged
 
 
@@ -80,8 +81,9 @@ class SimulatedPeople(ReactiveCrowd):
         if self._any_changed < lo:
             return batch
         grid, dt = self._grid, self._dt
-        if self._compiled:
-            positions, velocities = simulated_history(
+        if self._compiled:  # the visible rows of g too, for the observation that follows
+            table = grid.visible_arrays[g]
+            positions, velocities, visible = simulated_views(
                 self.pos,
                 batch.rows,
                 g,
@@ -91,7 +93,9 @@ class SimulatedPeople(ReactiveCrowd):
                 self._last_changed,
                 batch.positions,
                 batch.velocities,
+                table,
             )
+            self._visible_at = (g, visible if len(visible) else table)
             if not len(positions):
                 return batch
         else:
@@ -113,6 +117,9 @@ class SimulatedPeople(ReactiveCrowd):
         if self._any_changed < g:
             return table
         if self._compiled:
+            found = self._visible_at  # made with the history windows of g
+            if found is not None and found[0] == g:
+                return found[1]
             out = simulated_visible(
                 table, self.pos, g, self._dt, self._grid.back_valid, self._last_changed
             )

@@ -18,10 +18,13 @@ the physics, the observation, the forecast history and the episode log.
 
 Cost: once per env step one compiled call (:func:`~thor_sim.world.reactive_kernels.plan_kernel`:
 the engagement test over the visible people, the social-force update of the reacting ones
-only, and the writes of their entries of the array tables), then the Python-float views
-of the rows it wrote (the recording index's Python tables are shared and copied per
-sample on first write, never modified). ``compiled = False`` runs the same model in
-Python floats, the reference the kernel is tested against.
+only, and the writes of their entries of the array tables) on tables packed once per
+recording and per episode. The physics reads the arrays themselves; the Python-float
+views ``pos_py`` / ``seg_vel_py`` are built from them on demand
+(:class:`~thor_sim.world.people_rows.SampleRows`). ``compiled = False`` runs the same
+model in Python floats, the reference the kernel is tested against: it keeps the views
+as lists (the recording index's lists are shared and copied per sample on first write,
+never modified).
 
 Units: positions [m], velocities [m/s], times [s].
 """
@@ -29,11 +32,13 @@ Units: positions [m], velocities [m/s], times [s].
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from thor_sim.world.index import RecordingIndex
-from thor_sim.world.reactive_kernels import plan_constants, plan_kernel
+from thor_sim.world.people_rows import SampleRows
+from thor_sim.world.reactive_kernels import plan_kernel, recording_tables
 from thor_sim.world.social_force import (
     BoundaryGrid,
     Reacting,
@@ -42,7 +47,6 @@ from thor_sim.world.social_force import (
     nearest_boundary,
     social_force_update,
 )
-from thor_sim.world.social_force_kernels import kernel_constants
 from thor_sim.world.static_map import StaticMap
 
 RobotNow = tuple[tuple[float, float], tuple[float, float], float]
@@ -57,7 +61,8 @@ class ReactiveCrowd:
         pos: (P, T, 2) simulated positions [m] (NaN where the person is not tracked).
         seg_vel: (P, T, 2) simulated segment velocities [m/s]; ``sample_vel`` (P, T, 2)
             the velocity on each sample, as in the recording index.
-        pos_py, seg_vel_py: ``[k][row] -> (x, y)`` Python-float views for the physics.
+        pos_py, seg_vel_py: ``[k][row] -> (x, y)`` Python-float views of ``pos`` and
+            ``seg_vel`` (:class:`~thor_sim.world.people_rows.SampleRows` when compiled).
         changed: (P, T) bool, True where the simulated position differs from the log.
         deviating: (P,) bool, the people currently moved by the social-force model.
         planned: the last sample whose simulated positions are decided.
@@ -79,9 +84,6 @@ class ReactiveCrowd:
     ) -> None:
         self.index = index
         self.params = params if params is not None else SocialForceParams()
-        self._constants = kernel_constants(self.params)
-        self._plan_constants = plan_constants(self.params)
-        self._rows_arrays: dict[int, np.ndarray] = {}  # k -> visible rows on segment k
         self.person_radius = float(person_radius)
         self.boundary = BoundaryGrid(static_map.edge_starts, static_map.edge_ends)
         # Boundary distance and away-vector of every logged sample (NaN where untracked).
@@ -93,45 +95,51 @@ class ReactiveCrowd:
         for chunk in np.array_split(ok, max(1, len(ok) // 2048)):
             dist[chunk], away[chunk] = nearest_boundary(flat[chunk], starts, ends)
         # [k][row] -> distance, (ax, ay) (the per-step path reads Python floats).
-        self._ref_dist_arr = dist.reshape(index.valid.shape)
-        self._ref_away_arr = away.reshape(*index.valid.shape, 2)
-        self._ref_dist = self._ref_dist_arr.T.tolist()
+        ref_dist, ref_away = dist.reshape(index.valid.shape), away.reshape(*index.valid.shape, 2)
+        self._ref_dist = ref_dist.T.tolist()
         self._ref_away = [
             [tuple(a) for a in step]
             for step in away.reshape(*index.valid.shape, 2).transpose(1, 0, 2).tolist()
         ]
         self._valid = index.valid.tolist()  # [row][k] bool
-        self._stopped_arr = (
+        stopped = (
             np.hypot(index.segment_velocities[..., 0], index.segment_velocities[..., 1])
             < self.params.stopped_speed
         )  # (P, T)
-        self._stopped = self._stopped_arr.T.tolist()  # [k][row]: stopped in the log on segment k
+        self._stopped = stopped.T.tolist()  # [k][row]: stopped in the log on segment k
         self._n_steps = index.n_steps
         self._grid, self._dt = index.grid, index.recording.dt  # read every step
-        self._recording_tables = (
+        self._recording_tables = recording_tables(
             index.positions,
             index.segment_velocities,
             index.valid,
-            self._stopped_arr,
+            stopped,
             index.times,
-            np.array(index.dts_list, dtype=np.float64),
-            self._ref_dist_arr,
-            self._ref_away_arr,
+            ref_dist,
+            ref_away,
+            self.params,
             self.person_radius,
-            self._plan_constants,
-            self._constants,
-            *self.boundary.arrays,
+            self.boundary,
         )
         self.reset(0)
 
     def reset(self, k0: int) -> None:
         """Start an episode at sample ``k0``: everyone back on the log."""
         idx = self.index
-        self.pos = idx.positions.copy()
-        self.seg_vel = idx.segment_velocities.copy()
-        self.sample_vel = idx.sample_velocities.copy()
-        self.pos_py = list(idx.positions_py)  # rows' lists are copied when first written
-        self.seg_vel_py = list(idx.segment_velocities_py)
+        self._compiled = self.compiled
+        # The simulated positions, segment and sample velocities in one buffer.
+        self._sim = np.stack([idx.positions, idx.segment_velocities, idx.sample_velocities])
+        self.pos, self.seg_vel, self.sample_vel = self._sim
+        self.pos_py: Sequence[list[tuple[float, float]]]
+        self.seg_vel_py: Sequence[list[tuple[float, float]]]
+        if self._compiled:  # views of the arrays, built on demand
+            self.pos_py = SampleRows(self.pos, idx.positions, idx.positions_py)
+            self.seg_vel_py = SampleRows(
+                self.seg_vel, idx.segment_velocities, idx.segment_velocities_py
+            )
+        else:  # rows' lists are copied when first written
+            self.pos_py = list(idx.positions_py)
+            self.seg_vel_py = list(idx.segment_velocities_py)
         self._own_pos: set[int] = set()
         self._own_seg: set[int] = set()
         n_agents, n_steps = idx.valid.shape
@@ -144,16 +152,15 @@ class ReactiveCrowd:
         # in the Python path; (P, 5) rows of the ``deviating`` people in the compiled one.
         self._state_py: dict[int, tuple[float, float, float, float, float]] = {}
         self._state_arr = np.zeros((n_agents, 5))
-        self._compiled = self.compiled
         self.planned = int(k0)
+        # (g, visible rows at g) made with the history windows of g; void once planned on.
+        self._visible_at: tuple[int, np.ndarray] | None = None
         # plan_kernel's arguments after the robot: this episode's tables, the recording's.
         self._kernel_tables = (
-            self.pos,
-            self.seg_vel,
-            self.sample_vel,
+            self._sim,
+            self._state_arr,
             self.changed,
             self._last_changed,
-            self._state_arr,
             self.deviating,
             *self._recording_tables,
         )
@@ -179,10 +186,23 @@ class ReactiveCrowd:
         and the robot's centre and velocity now (None: no robot). Returns True when the
         tables changed (someone reacted)."""
         self.planned = k + 1
+        self._visible_at = None
         if k + 1 >= self._n_steps:
             return False
-        if self._compiled:
-            return self._plan_compiled(k, robot_x, robot_v, robot_radius)
+        if self._compiled:  # one call writes the arrays (the Python-float views read them)
+            (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
+            n, self._any_changed = plan_kernel(
+                k,
+                robot_x is not None,
+                robot_radius,
+                rx,
+                ry,
+                rvx,
+                rvy,
+                self._any_changed,
+                *self._kernel_tables,
+            )
+            return n > 0
         idx, p = self.index, self.params
         state = self._state_py
         if state:  # a deviating person whose log ends disappears with it
@@ -234,46 +254,6 @@ class ReactiveCrowd:
                 self.deviating[row] = True
                 written.append((row, x, y))
         self._write(written, k)
-        return True
-
-    def _plan_compiled(
-        self,
-        k: int,
-        robot_x: tuple[float, float] | None,
-        robot_v: tuple[float, float],
-        robot_radius: float,
-    ) -> bool:
-        """:meth:`plan` in one call (:func:`.reactive_kernels.plan_kernel`, which writes
-        the arrays); then the Python-float views of the rows it wrote."""
-        rows = self._rows_arrays.get(k)
-        if rows is None:
-            rows = self._rows_arrays[k] = np.array(self.index.visible_rows[2 * k + 1], np.int64)
-        (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
-        out = plan_kernel(
-            k,
-            rows,
-            robot_x is not None,
-            robot_radius,
-            rx,
-            ry,
-            rvx,
-            rvy,
-            *self._kernel_tables,
-        )
-        if not len(out):
-            return False
-        k1 = k + 1
-        pos_py = self._own(self.pos_py, self._own_pos, k1)
-        seg_py = self._own(self.seg_vel_py, self._own_seg, k)
-        seg2_py = self._own(self.seg_vel_py, self._own_seg, k1) if k + 2 < self._n_steps else None
-        for row, x, y, vx, vy, has_next, nvx, nvy, marked in out.tolist():
-            r = int(row)
-            pos_py[r] = (x, y)
-            seg_py[r] = (vx, vy)
-            if has_next:
-                seg2_py[r] = (nvx, nvy)  # type: ignore[index]
-            if marked:
-                self._any_changed = k1
         return True
 
     def _engaged(

@@ -149,13 +149,9 @@ class ReplayWorld(RobotMixin, PeopleStateMixin, LogAdvanceMixin):
         """Measure at every substep's end instead of once per :meth:`advance` (the same
         distances and contacts in one compiled call; flushed before the rows or tables
         change, so also with people who plan): the reference, for tests."""
-        # The log's tables never change: the setters read their vectors straight from the
-        # index's (P, T, 2) arrays (item row * T + k of each view).
+        # The setters read their vectors straight from the people source's (P, T, 2)
+        # arrays (item row * T + k of each view; made again at each reset).
         self._vectors: tuple[Any, Any] | None = None
-        if self._plan_until is None:
-            pos, vel = vector_view(index.positions), vector_view(index.segment_velocities)
-            same = index.positions.shape == index.segment_velocities.shape
-            self._vectors = None if pos is None or vel is None or not same else (pos, vel)
         self._inline = True
         """Log people with a robot: substeps inline (:mod:`thor_sim.world.replay_log_advance`);
         False: each through ``_substep`` (the reference, for tests)."""
@@ -298,7 +294,7 @@ class ReplayWorld(RobotMixin, PeopleStateMixin, LogAdvanceMixin):
         n_sub = max(1, math.ceil(duration / self.physics_dt - 1e-9)) if duration > 0 else 0
         start = self.time
         inline = self._inline and not self._measure_now and self._robot is not None
-        if inline and self._vectors is not None:
+        if inline and self._plan_until is None and self._vectors is not None:
             self._advance_log(start, duration, n_sub)  # the same substeps, inline
         else:
             for i in range(1, n_sub + 1):
@@ -309,9 +305,13 @@ class ReplayWorld(RobotMixin, PeopleStateMixin, LogAdvanceMixin):
         """Everyone back on the log; the physics reads the people source's fresh tables."""
         people = self.people
         people.reset(max(self._code, 0) // 2)
+        self._planned_to = -1  # the last sample the world had the people source decide
         self._pos, self._pos_py, self._seg_vel_py = people.pos, people.pos_py, people.seg_vel_py
         self._sample_vel, self._seg_vel = people.sample_vel, people.seg_vel
         self._state_cache.clear()
+        pos, vel = vector_view(people.pos), vector_view(people.seg_vel)
+        same = people.pos.shape == people.seg_vel.shape
+        self._vectors = None if pos is None or vel is None or not same else (pos, vel)
 
     def _robot_now(self) -> RobotNow | None:
         """The robot's centre [m], velocity [m/s] and radius as the people see it [m]
@@ -342,17 +342,15 @@ class ReplayWorld(RobotMixin, PeopleStateMixin, LogAdvanceMixin):
             code_b, alpha_b = 2 * k + 1, (t_end - times[k]) / self._dts_list[k]
         # The people source decides every sample up to the end of the segment(s) this
         # substep plays (the log has nothing to decide), from the robot's state now.
+        # (Once per sample: after plan_until(last) everything up to last is decided.)
         plan = self._plan_until
-        if (
-            plan is not None
-            and code_a != OUTSIDE
-            and plan(
-                code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1,
-                self._robot_probe,
-            )
-        ):
-            self._flush_measurements()  # measured on the tables before the change
-            self._people_changed()
+        if plan is not None and code_a != OUTSIDE:
+            last = code_b // 2 + (code_b & 1) if code_b != OUTSIDE else self._n_steps - 1
+            if last > self._planned_to:
+                self._planned_to = last
+                if plan(last, self._robot_probe):
+                    self._flush_measurements()  # measured on the tables before the change
+                    self._people_changed()
         handles = self._handles
         present = self._present
         if code_a != OUTSIDE and code_b in (code_a | 1, (code_a | 1) + 1):
