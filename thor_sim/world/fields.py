@@ -7,8 +7,9 @@ the planners' kernels per point):
 
 - the **distance field**: the exact signed clearance [m] of each cell centre to the walls
   and obstacles (``Layout.clearance``: negative inside an obstacle or outside the walls);
-- the **cost-to-go field** to a goal: grid Dijkstra on the planner's 8-connected graph of
-  free cells (cells whose centre keeps ``clearance`` from obstacles), so values grow
+- the **cost-to-go field** to a goal: grid Dijkstra (compiled:
+  :mod:`thor_sim.world.shortest_path`) on the planner's 8-connected graph of free cells
+  (cells whose centre keeps ``clearance`` from obstacles), so values grow
   around shelves, not through them. Edge costs are lengths [m] times the planner's comfort
   penalty (1 in open space). Cells that are not free, or free but not connected to the
   goal, get the value of the nearest connected cell plus ``outside_slope`` times the
@@ -31,10 +32,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 from scipy import ndimage
-from scipy.sparse.csgraph import dijkstra
 
 from thor_sim.world.layout import Layout
 from thor_sim.world.planner import Planner, PlannerConfig
+from thor_sim.world.shortest_path import dijkstra_lengths
 
 DEFAULT_FIELD_CONFIG = PlannerConfig(
     resolution=0.1, clearance=0.32, comfort=0.5, comfort_weight=0.5
@@ -326,7 +327,7 @@ def _cost_to_go(
 ) -> np.ndarray:
     """(NX, NY) cost-to-go [m] to flat cell ``cell``; see the module docstring. ``key``:
     the planner's cache key (layout content, config), to reuse its distance transforms."""
-    dist = dijkstra(planner._graph, indices=cell).reshape(planner.nx, planner.ny)
+    dist = dijkstra_lengths(planner._graph, cell).reshape(planner.nx, planner.ny)
     reached = np.isfinite(dist)
     if reached.all():
         return dist
