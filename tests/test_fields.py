@@ -130,3 +130,23 @@ def test_grid_field_refuses_coefficients_of_another_grid() -> None:
     hinted = GridField(np.zeros(2), 0.1, values, np.array([-1.0]), bilinear_coefficients(values))
     plain = GridField(np.zeros(2), 0.1, values, np.array([-1.0]))
     np.testing.assert_array_equal(hinted.coefficients, plain.coefficients)
+
+
+def test_planning_fields_keep_the_64_most_recent_goals() -> None:
+    """The goal cache is bounded at 64 goals (each field is about 1.2 MB on the built-in
+    layout; a training worker draws a new goal every episode): 70 goals in turn leave the
+    last 64, the first is built again on its next use, with the same values."""
+    from thor_sim.world import fields
+
+    room = Layout("open", (0.0, 0.0, 4.0, 4.0), (), ())
+    goals = [np.array([0.55 + 0.2 * (k % 10), 0.55 + 0.3 * (k // 10)]) for k in range(70)]
+    fields._GOALS.clear()  # noqa: SLF001 - the cache under test
+    first = planning_fields(room, goals[0])
+    for goal in goals[1:]:
+        planning_fields(room, goal)
+    assert len(fields._GOALS) == 64  # noqa: SLF001
+    assert planning_fields(room, goals[-1]) is planning_fields(room, goals[-1])
+    again = planning_fields(room, goals[0])
+    assert again is not first
+    assert np.array_equal(again.field.values, first.field.values)
+    assert np.array_equal(again.field.coefficients, first.field.coefficients)

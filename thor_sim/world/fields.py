@@ -42,7 +42,10 @@ DEFAULT_FIELD_CONFIG = PlannerConfig(
 )
 """Grid of the planning fields: 10 cm cells, free where a 0.3 m robot (+2 cm) fits."""
 
-_MAX_GOAL_FIELDS = 256
+_MAX_GOAL_FIELDS = 64
+"""Goals whose fields :func:`planning_fields` keeps (least recently used dropped; about
+1.2 MB each on the built-in layout): a bound that lets new fields reuse freed memory
+(a training worker draws a new goal every episode) instead of touching fresh pages."""
 
 
 def _two_rows(v: np.ndarray) -> np.ndarray:
