@@ -16,12 +16,13 @@ module whose layers are configured otherwise.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from predictors import forward_kernels as kernels
+from predictors import fused_forward as fused
 from predictors.specs import ModelConfig
 
 if TYPE_CHECKING:
@@ -57,6 +58,11 @@ class Decoder:
     first: np.ndarray  # (d_model, hidden)
     class_table: np.ndarray  # (n_agent_classes or 1, hidden), first bias included
     second: Linear  # (hidden, out), (out,)
+
+
+def _rows(pair: Linear) -> list[np.ndarray]:
+    """A (matrix or vector, vector) pair as 2-D arrays for :func:`fused.pack`."""
+    return [np.atleast_2d(pair[0]), pair[1][None]]
 
 
 def _tensor(t: object) -> np.ndarray:
@@ -102,6 +108,25 @@ class NumpyTransformer:
     layers: tuple[EncoderLayerWeights, ...]
     trajectory_decoder: Decoder | None
     action_decoder: Decoder | None
+    packed: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        empty = [np.zeros((0, 0), np.float32)] * 4
+        tensors = [self.state_in, self.action_table, *self.input_out]
+        for dec in (self.trajectory_decoder, self.action_decoder):
+            tensors += empty if dec is None else [dec.first, dec.class_table, *_rows(dec.second)]
+        for w in self.layers:
+            tensors += [
+                *_rows(w.in_proj),
+                *_rows(w.out_proj),
+                *_rows(w.norm1),
+                *_rows(w.linear1),
+                *_rows(w.linear2),
+                *_rows(w.norm2),
+                np.full((1, 1), w.eps1, np.float32),
+                np.full((1, 1), w.eps2, np.float32),
+            ]
+        object.__setattr__(self, "packed", fused.pack(tensors))
 
     @staticmethod
     def from_module(module: TrackletTransformer) -> NumpyTransformer:
@@ -170,6 +195,38 @@ class NumpyTransformer:
         """Scaled state (B, T, 4) float32, local actions (B, T) int (``n_actions`` =
         unknown), local classes (B,) int → scaled future velocities (B, P, 2) and action
         logits (B, P, A), float32 (None for a head the model lacks).
+
+        One compiled call (:func:`predictors.fused_forward.fused_forward`): every person
+        goes through the same loop code with fixed summation orders, so a forecast does
+        not depend on the rest of the batch and is the same bits on any x86-64 CPU. It
+        rounds differently from :meth:`forward_reference` (by about 1e-6 relative).
+        """
+        cfg = self.config
+        b, t = state.shape[:2]
+        if t != cfg.obs_len:
+            raise ValueError(f"forward: the state has {t} steps, the model observes {cfg.obs_len}")
+        p = cfg.pred_len
+        vel = np.empty((b, 2 * p if self.trajectory_decoder else 0), np.float32)
+        logits = np.empty((b, p * cfg.n_actions if self.action_decoder else 0), np.float32)
+        fused.fused_forward(
+            *self.packed,
+            cfg.n_heads,
+            np.ascontiguousarray(state, dtype=np.float32),
+            np.ascontiguousarray(actions, dtype=np.int64),
+            np.ascontiguousarray(agent_class, dtype=np.int64),
+            vel,
+            logits,
+        )
+        return (
+            None if self.trajectory_decoder is None else vel.reshape(b, p, 2),
+            None if self.action_decoder is None else logits.reshape(b, p, cfg.n_actions),
+        )
+
+    def forward_reference(
+        self, state: np.ndarray, actions: np.ndarray, agent_class: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The former forward: numpy/BLAS products, the reference :meth:`forward` is
+        checked against (same arguments and results; not used for forecasts).
 
         Every product is taken per tracklet ((T, ·) @ (·, ·) matrices stacked over B), so a
         tracklet's forecast does not depend on the other tracklets of the batch, and BLAS

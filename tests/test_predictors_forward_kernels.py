@@ -1,7 +1,8 @@
-"""The compiled forward (predictors.forward_kernels) is bit-identical to the plain numpy
-forward it replaced, for every model kind and batch size; a row's forecast is the same
-bits alone or in any batch up to 80; the compiled encode/decode equal the numpy ones and
-bad inputs still get the numpy path's errors."""
+"""The reference forward (``NumpyTransformer.forward_reference``: BLAS products, compiled
+element-wise steps from predictors.forward_kernels) is bit-identical to the plain numpy
+forward, for every model kind and batch size; a row's forecast (through the forward every
+forecast uses) is the same bits alone or in any batch up to 80; the compiled
+encode/decode equal the numpy ones and bad inputs still get the numpy path's errors."""
 
 from __future__ import annotations
 
@@ -128,12 +129,12 @@ def assert_bits(a: np.ndarray | None, b: np.ndarray | None) -> None:
 
 # ------------------------------------------------------------------------------- tests
 @pytest.mark.parametrize("name", list(MODEL_SPECS))
-def test_compiled_forward_is_bit_identical_to_the_numpy_forward(name: str) -> None:
+def test_compiled_reference_forward_is_bit_identical_to_the_numpy_forward(name: str) -> None:
     for seed, scale in ((0, 1.0), (1, 3.0)):
         nt = random_network(name, seed, scale)
         for b in (1, 2, 8, 40, 80):
             inputs = random_inputs(nt, b, seed=b + 10 * seed)
-            fast, ref = nt.forward(*inputs), reference_forward(nt, *inputs)
+            fast, ref = nt.forward_reference(*inputs), reference_forward(nt, *inputs)
             for a, r in zip(fast, ref, strict=True):
                 assert_bits(a, r)
             if fast[1] is not None:
