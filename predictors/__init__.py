@@ -7,7 +7,8 @@ Modules, dependencies pointing down:
 * :mod:`~predictors.baselines` — ``none``, ``oracle``, ``cvm``, ``cvm-mean``, ``cvm-gauss``.
 * :mod:`~predictors.specs` — the transformer family's specs and sizes (no torch).
 * :mod:`~predictors.transformer` — the torch network; :mod:`~predictors.inference` — its
-  numpy forward, used for every forecast; :mod:`~predictors.learned` — the trained model
+  forward without torch, used for every forecast (compiled: :mod:`~predictors.fused_forward`,
+  :mod:`~predictors.fused_kernels`); :mod:`~predictors.learned` — the trained model
   behind the protocol.
 * :mod:`~predictors.training`, :mod:`~predictors.checkpoint`, :mod:`~predictors.defaults`
   (creates the default checkpoints), :mod:`~predictors.metrics`, :mod:`~predictors.cv`.

@@ -1,13 +1,16 @@
-"""The numpy forward of :class:`~predictors.transformer.TrackletTransformer` (eval mode).
+"""The eval-mode forward of :class:`~predictors.transformer.TrackletTransformer` without torch.
 
 It computes what the torch module computes in eval mode (dropout off), in float32, from a
-snapshot of the module's weights, without torch's per-call overhead. The matrix products
-are numpy/BLAS calls, one per tracklet; the steps between them are compiled
-(:mod:`predictors.forward_kernels`, rounding exactly as the numpy operations they
-replaced). The test suite checks it against the torch forward to 1e-5 for every model
-kind. It is the forward used for every forecast
-(:class:`~predictors.learned.TransformerPredictor`), so the env, offline evaluation and
-cross-validation share one implementation.
+snapshot of the module's weights, without torch's per-call overhead.
+:meth:`NumpyTransformer.forward` is one compiled call over the batch
+(:mod:`predictors.fused_forward`: fixed summation orders, no FMA, the same bits on any
+x86-64 CPU and for a person whatever else is in the batch); it is the forward used for
+every forecast (:class:`~predictors.learned.TransformerPredictor`), so the env, offline
+evaluation and cross-validation share one implementation.
+:meth:`NumpyTransformer.forward_reference` is the former forward, kept as a reference:
+numpy/BLAS products one tracklet at a time with compiled steps between them
+(:mod:`predictors.forward_kernels`). The two round differently (by about 1e-6 relative);
+the test suite checks both against the torch forward to 1e-5 for every model kind.
 
 Encoder layers are post-norm (``norm_first=False``) with ReLU feed-forward, as built by
 ``nn.TransformerEncoderLayer``'s defaults; :meth:`NumpyTransformer.from_module` refuses a
@@ -142,7 +145,7 @@ class NumpyTransformer:
         scale = np.float32(1.0 / np.sqrt(cfg.d_model // cfg.n_heads))
         for layer in module.encoder.layers:
             if layer.norm_first or layer.activation_relu_or_gelu != 1:
-                raise ValueError("the numpy forward supports post-norm ReLU encoder layers only")
+                raise ValueError("the forward supports post-norm ReLU encoder layers only")
             attn = layer.self_attn
             w_in = np.ascontiguousarray(_tensor(attn.in_proj_weight).T)
             b_in = _tensor(attn.in_proj_bias)
@@ -161,7 +164,7 @@ class NumpyTransformer:
                 )
             )
         if module.encoder.norm is not None:
-            raise ValueError("the numpy forward supports encoders without a final norm only")
+            raise ValueError("the forward supports encoders without a final norm only")
         agent = None if module.agent_embedding is None else _tensor(module.agent_embedding.weight)
         return NumpyTransformer(
             config=cfg,

@@ -3,7 +3,7 @@
 :class:`TransformerPredictor` encodes an :class:`~predictors.protocol.ObservedBatch`
 (scaling, vocabulary lookups), runs the network and decodes the outputs (velocity
 integration, action probabilities over the global vocabulary). Inference runs through the
-numpy forward of :mod:`predictors.inference` — the one forward used everywhere (env,
+fused forward of :mod:`predictors.inference` — the one forward used everywhere (env,
 offline evaluation, cross-validation) — from a snapshot of the torch network's weights
 taken at construction; training (:mod:`predictors.training`) uses the torch module.
 """
@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from predictors import forward_kernels as kernels
+from predictors.fused_forward import predict_batch
 from predictors.inference import NumpyTransformer
 from predictors.protocol import N_GLOBAL_ACTIONS, Forecast, ObservedBatch
 from predictors.specs import ModelConfig, check_model_data
@@ -74,7 +75,7 @@ def future_velocities(positions: np.ndarray, obs_len: int, dt: float) -> np.ndar
 class TransformerPredictor:
     """A trained transformer behind the :class:`~predictors.protocol.Predictor` protocol.
 
-    The network's weights are copied into the numpy forward at construction: build a new
+    The network's weights are copied into the fused forward at construction: build a new
     predictor after changing them (training does).
 
     Attributes:
@@ -118,6 +119,19 @@ class TransformerPredictor:
         self._vel_mean = self.velocity_scaler.mean
         self._vel_std = self.velocity_scaler.std
         self._forward = NumpyTransformer.from_module(self.network)
+        # what predict() reads at every call, looked up once
+        spec = cfg.spec
+        self._encoding = (
+            self._state_mean,
+            self._state_inv_std,
+            self._action_lookup,
+            self._class_lookup,
+            NO_ACTION,
+            spec.uses_actions,
+            spec.uses_agent_class,
+        )
+        self._sizes = (cfg.obs_len, cfg.pred_len, cfg.n_actions, cfg.n_heads)
+        self._heads = (spec.predicts_trajectory, spec.predicts_actions)
 
     # protocol attributes
     @property
@@ -234,18 +248,54 @@ class TransformerPredictor:
             )
         else:
             positions = np.full((b, self.pred_len, 2), np.nan)
-        action_probs = None
-        if probs is not None:
-            action_probs = np.zeros((b, self.pred_len, N_GLOBAL_ACTIONS))
-            action_probs[..., self._global_actions] = probs
+        action_probs = None if probs is None else self._global_probs(probs)
         return Forecast(positions=positions, action_probs=action_probs)
 
     def predict(self, batch: ObservedBatch) -> Forecast:
         """Forecast (B, P, 2) positions [m] (NaN for ``act``) and (B, P, 14) action
-        probabilities for the action models, through the numpy forward."""
+        probabilities for the action models, through the fused forward.
+
+        A batch that needs no error message goes through one compiled call (encoding,
+        forward, velocity integration: :func:`~predictors.fused_forward.predict_batch`);
+        any other through the same steps one by one, which raise the errors. Both give
+        the same bits."""
+        obs_len, pred_len, n_actions, heads = self._sizes
+        trajectory, action_head = self._heads
+        if batch.positions.shape[1] == obs_len and abs(batch.dt - self.dt) <= 1e-6:
+            b = len(batch.agent_class)
+            future = np.empty((b, pred_len if trajectory else 0, 2))
+            logits = np.empty((b, pred_len * n_actions if action_head else 0), np.float32)
+            if predict_batch(
+                *self._forward.packed,
+                heads,
+                batch.positions,
+                batch.velocities,
+                batch.actions,
+                batch.agent_class,
+                self._encoding,
+                self._vel_std,
+                self._vel_mean,
+                self.dt,
+                future,
+                logits,
+            ):
+                if not trajectory:
+                    future = np.full((b, pred_len, 2), np.nan)
+                probs = None
+                if action_head:
+                    probs = self._global_probs(
+                        NumpyTransformer.softmax(logits.reshape(b, pred_len, n_actions))
+                    )
+                return Forecast(positions=future, action_probs=probs)
         velocities, logits = self._forward.forward(*self._encode_checked(batch))
         probs = None if logits is None else NumpyTransformer.softmax(logits)
         return self._decode(batch, velocities, probs)
+
+    def _global_probs(self, probs: np.ndarray) -> np.ndarray:
+        """Local probabilities (B, P, A) → (B, P, 14) over the global actions."""
+        action_probs = np.zeros((*probs.shape[:2], N_GLOBAL_ACTIONS))
+        action_probs[..., self._global_actions] = probs
+        return action_probs
 
     def _encode_checked(self, batch: ObservedBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`_check`, then :meth:`encode`: one compiled pass when the batch needs no

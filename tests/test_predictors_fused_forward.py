@@ -12,6 +12,7 @@ from numba import njit
 from test_predictors_forward_kernels import random_inputs, random_network
 
 from predictors import fused_forward as fused
+from predictors import fused_kernels as kernels
 from predictors.checkpoint import load_predictor
 from predictors.inference import Decoder, EncoderLayerWeights, NumpyTransformer
 from predictors.registry import SHIPPED_DIR
@@ -151,24 +152,24 @@ def test_exp32_is_float64_exp_rounded_once_and_handles_the_ends() -> None:
     with np.errstate(over="ignore"):
         want = np.exp(x.astype(np.float64)).astype(np.float32)
     rows = x.reshape(1, -1).copy()
-    fused._exp_rows(rows)
+    kernels.exp_rows(rows)
     assert np.array_equal(rows[0], want)
-    assert all(fused.exp32(v) == want[i] for i, v in enumerate(x) if i % 1001 == 0)
+    assert all(kernels.exp32(v) == want[i] for i, v in enumerate(x) if i % 1001 == 0)
     ends = _f32([[np.nan, -np.inf, np.inf, 0.0, -0.0, -104.5, 88.8]])
-    fused._exp_rows(ends)
+    kernels.exp_rows(ends)
     assert np.isnan(ends[0, 0])
     assert ends[0, 1:].tolist() == [0.0, np.inf, 1.0, 1.0, 0.0, np.inf]
-    assert np.isnan(fused.exp32(np.float32(np.nan))) and fused.exp32(np.float32(0)) == 1.0
+    assert np.isnan(kernels.exp32(np.float32(np.nan))) and kernels.exp32(np.float32(0)) == 1.0
 
 
 def test_the_compiled_kernels_use_no_fused_multiply_add_and_no_fast_math() -> None:
     """x86-64 CPUs without FMA round a product-then-sum the same as with it only if no
     contraction happens: compile the kernels' code afresh and look at the machine code."""
-    for kernel in (fused.fused_forward, fused._matmul, fused._attention, fused._exp_rows):
+    for kernel in (fused.fused_forward, kernels.matmul, kernels.attention, kernels.exp_rows):
         assert not kernel.targetoptions.get("fastmath")
     x = np.ones((4, 70), np.float32)
     w = np.ones((70, 70), np.float32)
-    fresh = njit(cache=False)(fused._matmul.py_func)
+    fresh = njit(cache=False)(kernels.matmul.py_func)
     fresh(x, w, np.empty((4, 70), np.float32))
     asm = fresh.inspect_asm(fresh.signatures[0])
     assert "mulps" in asm or "mulss" in asm  # the code is there

@@ -1,5 +1,6 @@
-"""The numpy forward equals the torch forward (1e-5) for every model kind and is the one
-used for forecasts; the registry never trains or generates data."""
+"""The fused forward (and the BLAS reference forward) equal the torch forward (1e-5) for
+every model kind; the fused one is used for forecasts; the registry never trains or
+generates data."""
 
 from __future__ import annotations
 
@@ -65,16 +66,16 @@ def test_numpy_forward_equals_torch_shipped_checkpoints(name: str) -> None:
     assert_same(predictor, batch(16, seed=11))
     # the raw network outputs too, before decoding
     state, actions, classes = predictor.encode(*_arrays(batch(7, seed=2)))
-    fast = predictor._forward.forward(state, actions, classes)
     with torch.inference_mode():
         ref = predictor.network(
             torch.from_numpy(state), torch.from_numpy(actions), torch.from_numpy(classes)
         )
-    for a, r in zip(fast, ref, strict=True):
-        assert (a is None) == (r is None)
-        if a is not None:
-            assert a.dtype == np.float32
-            np.testing.assert_allclose(a, r.numpy(), rtol=0, atol=1e-5)
+    for forward in (predictor._forward.forward, predictor._forward.forward_reference):
+        for a, r in zip(forward(state, actions, classes), ref, strict=True):
+            assert (a is None) == (r is None)
+            if a is not None:
+                assert a.dtype == np.float32
+                np.testing.assert_allclose(a, r.numpy(), rtol=0, atol=1e-5)
 
 
 def _arrays(obs: ObservedBatch) -> tuple[np.ndarray, ...]:
