@@ -5,9 +5,10 @@ compiled kernels) and the process CPU time per call (``cpu_us_per_call``: less m
 other processes on a shared machine than the wall time); the machine's load moves all
 rows together, so compare rows of one run.
 
-``tf-agent-action`` is the forecast every call site uses (the numpy forward);
-``tf-agent-action (torch)`` is the same model through the torch module, timed in the same
-run for comparison.
+``tf-agent-action`` is the forecast every call site uses (the fused forward, one
+compiled call); ``tf-agent-action (reference forward)`` is the same model through the
+former BLAS forward (``NumpyTransformer.forward_reference``) and ``tf-agent-action
+(torch)`` through the torch module, timed in the same run for comparison.
 
 Usage: ``python benchmarks/bench_predictors.py [--cv] [--jobs 2]``. With ``--cv`` also
 times the full default 5-fold CV of the paper's 8 models on 1227 tracklets (the built-in
@@ -57,6 +58,19 @@ def untrained(name: str) -> TransformerPredictor:
         Scaler(np.zeros(4), np.ones(4)),
         Scaler(np.zeros(2), np.ones(2)),
     )
+
+
+class _ReferenceForward:
+    """``predict`` through the BLAS reference forward (encode, forward, decode)."""
+
+    def __init__(self, predictor: TransformerPredictor) -> None:
+        self.predictor = predictor
+
+    def predict(self, batch: ObservedBatch):  # noqa: ANN201 - a Forecast
+        p = self.predictor
+        velocities, logits = p._forward.forward_reference(*p._encode_checked(batch))
+        probs = None if logits is None else p._forward.softmax(logits)
+        return p._decode(batch, velocities, probs)
 
 
 class _TorchForward:
@@ -135,6 +149,7 @@ def main() -> None:
     predictors = {
         "cvm": get_predictor("cvm"),
         "tf-agent-action": model,
+        "tf-agent-action (reference forward)": _ReferenceForward(model),
         "tf-agent-action (torch)": _TorchForward(model),
     }
     out["inference"] = {

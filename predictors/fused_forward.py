@@ -109,6 +109,10 @@ def _add_bias(x: np.ndarray, bias: np.ndarray, relu: bool) -> None:
 
 
 # ------------------------------------------------------------------ the forward
+CHUNK: Final = 8
+"""People per pass of :func:`_forward_chunk`: their activations stay in the cache."""
+
+
 @njit(cache=True)
 def fused_forward(
     params: np.ndarray,
@@ -124,9 +128,37 @@ def fused_forward(
     int64 → scaled future velocities (B, 2P) and action logits (B, P·A) float32, written
     into ``velocities`` / ``logits`` (zero columns for a head the model lacks).
 
-    Stage by stage over the batch: every product takes all B·T rows (or B pooled rows)
-    at once, so each slice of a weight matrix is read into the cache once per call, not
-    once per person; rows never mix (see :func:`_matmul`), attention runs per person."""
+    :data:`CHUNK` people at a time, stage by stage: every product takes the chunk's rows
+    at once, so a slice of a weight matrix is read into the cache once per chunk, not once
+    per person, and the chunk's activations stay in the cache. Rows never mix (see
+    :func:`~predictors.fused_kernels.matmul`) and attention runs per person, so the
+    chunking does not change any result."""
+    for c0 in range(0, state.shape[0], CHUNK):
+        c1 = min(c0 + CHUNK, state.shape[0])
+        _forward_chunk(
+            params,
+            table,
+            heads,
+            state[c0:c1],
+            actions[c0:c1],
+            classes[c0:c1],
+            velocities[c0:c1],
+            logits[c0:c1],
+        )
+
+
+@njit(cache=True)
+def _forward_chunk(
+    params: np.ndarray,
+    table: np.ndarray,
+    heads: int,
+    state: np.ndarray,
+    actions: np.ndarray,
+    classes: np.ndarray,
+    velocities: np.ndarray,
+    logits: np.ndarray,
+) -> None:
+    """:func:`fused_forward` of a few people, stage by stage."""
     b, t_len, _ = state.shape
     bt = b * t_len
     state_in = _view(params, table, STATE_IN)
