@@ -8,7 +8,10 @@ window, collisions not ending episodes, ``time_limit`` 120 s, resets inside the 
 the two sides' passes alternating.
 ``tf_over_cvm_vector`` is tf-agent-action's rate over cvm's in the vector env.
 
-Usage: python benchmarks/bench_vector.py [--steps N] [--envs N]
+With ``--cpu`` every pass is timed in this process's CPU time (``time.process_time``)
+instead of wall time: on a loaded machine that moves much less with the other processes.
+
+Usage: python benchmarks/bench_vector.py [--steps N] [--envs N] [--cpu]
 """
 
 from __future__ import annotations
@@ -40,7 +43,9 @@ def _config(predictor: str, recording: str) -> EnvConfig:
     )
 
 
-def _vector_pass(config: EnvConfig, actions: np.ndarray, seed: int) -> Callable[[], float]:
+def _vector_pass(
+    config: EnvConfig, actions: np.ndarray, seed: int, clock: Callable[[], float]
+) -> Callable[[], float]:
     """A timed pass of one :class:`WarehouseNavVectorEnv` (built and warmed up here)."""
     n_steps, n_envs, _ = actions.shape
     venv = WarehouseNavVectorEnv(n_envs, config)
@@ -49,16 +54,18 @@ def _vector_pass(config: EnvConfig, actions: np.ndarray, seed: int) -> Callable[
         venv.step(actions[t])
 
     def timed() -> float:
-        start = time.perf_counter()
+        start = clock()
         venv.reset(seed=seed)
         for t in range(n_steps):
             venv.step(actions[t])
-        return time.perf_counter() - start
+        return clock() - start
 
     return timed
 
 
-def _per_env_pass(config: EnvConfig, actions: np.ndarray, seed: int) -> Callable[[], float]:
+def _per_env_pass(
+    config: EnvConfig, actions: np.ndarray, seed: int, clock: Callable[[], float]
+) -> Callable[[], float]:
     """A timed pass of ``n_envs`` WarehouseNavEnvs stepped one after another (the same
     next-step resets as the vector env)."""
     n_steps, n_envs, _ = actions.shape
@@ -70,7 +77,7 @@ def _per_env_pass(config: EnvConfig, actions: np.ndarray, seed: int) -> Callable
 
     def timed() -> float:
         ended = [False] * n_envs
-        start = time.perf_counter()
+        start = clock()
         for i, env in enumerate(envs):
             env.reset(seed=seed + i)
         for t in range(n_steps):
@@ -81,16 +88,24 @@ def _per_env_pass(config: EnvConfig, actions: np.ndarray, seed: int) -> Callable
                 else:
                     _, _, terminated, truncated, _ = env.step(actions[t, i])
                     ended[i] = terminated or truncated
-        return time.perf_counter() - start
+        return clock() - start
 
     return timed
 
 
-def rates(config: EnvConfig, actions: np.ndarray, seed: int, repeats: int) -> tuple[float, float]:
+def rates(
+    config: EnvConfig,
+    actions: np.ndarray,
+    seed: int,
+    repeats: int,
+    clock: Callable[[], float] = time.perf_counter,
+) -> tuple[float, float]:
     """(vector, per-env) env-steps/s, the best of ``repeats`` passes each; the two sides'
-    passes alternate, so a change of load affects both alike."""
+    passes alternate, so a change of load affects both alike. ``clock`` [s]: wall time,
+    or ``time.process_time`` for this process's CPU time."""
     n_steps, n_envs, _ = actions.shape
-    vector, alone = _vector_pass(config, actions, seed), _per_env_pass(config, actions, seed)
+    vector = _vector_pass(config, actions, seed, clock)
+    alone = _per_env_pass(config, actions, seed, clock)
     best_vector = best_alone = math.inf
     for _ in range(repeats):
         best_vector = min(best_vector, vector())
@@ -98,7 +113,13 @@ def rates(config: EnvConfig, actions: np.ndarray, seed: int, repeats: int) -> tu
     return n_steps * n_envs / best_vector, n_steps * n_envs / best_alone
 
 
-def run(n_steps: int = 400, n_envs: int = 8, seed: int = 0, repeats: int = 3) -> dict[str, Any]:
+def run(
+    n_steps: int = 400,
+    n_envs: int = 8,
+    seed: int = 0,
+    repeats: int = 3,
+    clock: Callable[[], float] = time.perf_counter,
+) -> dict[str, Any]:
     """One row per predictor of :data:`PREDICTORS` and the tf/cvm ratio in the vector env."""
     import torch
 
@@ -110,7 +131,7 @@ def run(n_steps: int = 400, n_envs: int = 8, seed: int = 0, repeats: int = 3) ->
     rows = []
     for name in PREDICTORS:
         config = _config(name, recording)
-        vector, alone = rates(config, actions, seed, repeats)
+        vector, alone = rates(config, actions, seed, repeats, clock)
         rows.append(
             {
                 "predictor": name,
@@ -126,6 +147,7 @@ def run(n_steps: int = 400, n_envs: int = 8, seed: int = 0, repeats: int = 3) ->
         "target_tf_over_cvm_vector": 0.6,
         "n_envs": n_envs,
         "n_steps": n_steps,
+        "clock": "cpu" if clock is time.process_time else "wall",
         "recording": recording,
     }
 
@@ -135,8 +157,13 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--envs", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--cpu", action="store_true", help="time CPU time of this process, not wall time"
+    )
     args = parser.parse_args()
-    print(json.dumps(run(n_steps=args.steps, n_envs=args.envs, seed=args.seed), sort_keys=True))
+    clock = time.process_time if args.cpu else time.perf_counter
+    result = run(n_steps=args.steps, n_envs=args.envs, seed=args.seed, clock=clock)
+    print(json.dumps(result, sort_keys=True))
 
 
 if __name__ == "__main__":
