@@ -60,14 +60,14 @@ def pack(tensors: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return params, table
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _view(params: np.ndarray, table: np.ndarray, i: int) -> np.ndarray:
     """Tensor ``i`` of the packed weights, a (rows, cols) C-contiguous view."""
     o, r, c = table[i, 0], table[i, 1], table[i, 2]
     return params[o : o + r * c].reshape((r, c))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _decode(
     params: np.ndarray,
     table: np.ndarray,
@@ -98,7 +98,7 @@ def _decode(
             out[i, j] += b[j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_bias(x: np.ndarray, bias: np.ndarray, relu: bool) -> None:
     """``x += bias`` (then ReLU if ``relu``) in place: x (R, C), bias (C,)."""
     for r in range(x.shape[0]):
@@ -196,6 +196,7 @@ def _forward_chunk(
     keys = np.zeros((d, heads * t_len), np.float32)
     values = np.zeros((heads * t_len, d), np.float32)
     scores = np.empty((t_len, heads * t_len), np.float32)
+    queries = np.empty((t_len, d), np.float32)
     sq = np.empty(d, np.float32)
     for layer in range(n_layers):
         base = LAYER0 + LAYER_SIZE * layer
@@ -203,7 +204,7 @@ def _forward_chunk(
         _add_bias(qkv, _view(params, table, base + 1)[0], False)
         for i in range(b):
             rows = slice(i * t_len, (i + 1) * t_len)
-            attention(qkv[rows], heads, context[rows], keys, values, scores)
+            attention(qkv[rows], heads, context[rows], keys, values, scores, queries)
         matmul(context, _view(params, table, base + 2), tmp)
         residual_norm(
             tmp,

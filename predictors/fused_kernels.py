@@ -76,7 +76,7 @@ def stack_f32(typingctx, n):  # type: ignore[no-untyped-def]  # noqa: ANN001, AN
 _BLOCK_COLS: Final = 32
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def matmul_rows(x: np.ndarray, w: np.ndarray, out: np.ndarray, t: int, j0: int) -> None:
     """Columns ``j0:`` of :func:`matmul` for row ``t``, one output at a time in memory."""
     n, m = w.shape
@@ -224,12 +224,14 @@ def attention(
     keys: np.ndarray,
     values: np.ndarray,
     scores: np.ndarray,
+    queries: np.ndarray,
 ) -> None:
     """Softmax attention of one person: qkv (T, 3d) (queries pre-scaled) → context (T, d).
 
     Scratch: keys (d, H·T) and values (H·T, d), zero outside their head blocks (the
-    caller zeroes them once), scores (T, H·T). With the keys of head h in rows
-    ``h·dh:(h+1)·dh``, columns ``h·T:(h+1)·T`` of ``keys``, one product gives every
+    caller zeroes them once), scores (T, H·T), queries (T, d) (a contiguous copy). With
+    the keys of head h in rows ``h·dh:(h+1)·dh``, columns ``h·T:(h+1)·T`` of ``keys``,
+    one product gives every
     head's scores: the other heads' terms are exact zeros, so a score is the sum over its
     head's dims ascending, bit for bit (finite inputs). The softmax (max, :func:`exp32`,
     sum, divide) and the probability-weighted values run over keys left to right."""
@@ -242,7 +244,10 @@ def attention(
             for e in range(h * dh, (h + 1) * dh):
                 keys[e, col] = qkv[k, d + e]
                 values[col, e] = qkv[k, 2 * d + e]
-    matmul(qkv[:, :d], keys, scores)
+    for q in range(t_len):
+        for e in range(d):
+            queries[q, e] = qkv[q, e]
+    matmul(queries, keys, scores)
     for q in range(t_len):
         row = scores[q]
         for h in range(heads):
