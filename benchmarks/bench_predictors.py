@@ -74,7 +74,7 @@ class _ReferenceForward:
 
 
 class _TorchForward:
-    """``predict`` through the torch module (the reference the numpy forward matches)."""
+    """``predict`` through the torch module (the reference the fused forward matches)."""
 
     def __init__(self, predictor: TransformerPredictor) -> None:
         self.predictor = predictor
