@@ -1,13 +1,16 @@
-"""The numpy forward of :class:`~predictors.transformer.TrackletTransformer` (eval mode).
+"""The eval-mode forward of :class:`~predictors.transformer.TrackletTransformer` without torch.
 
 It computes what the torch module computes in eval mode (dropout off), in float32, from a
-snapshot of the module's weights, without torch's per-call overhead. The matrix products
-are numpy/BLAS calls, one per tracklet; the steps between them are compiled
-(:mod:`predictors.forward_kernels`, rounding exactly as the numpy operations they
-replaced). The test suite checks it against the torch forward to 1e-5 for every model
-kind. It is the forward used for every forecast
-(:class:`~predictors.learned.TransformerPredictor`), so the env, offline evaluation and
-cross-validation share one implementation.
+snapshot of the module's weights, without torch's per-call overhead.
+:meth:`NumpyTransformer.forward` is one compiled call over the batch
+(:mod:`predictors.fused_forward`: fixed summation orders, no FMA, the same bits on any
+x86-64 CPU and for a person whatever else is in the batch); it is the forward used for
+every forecast (:class:`~predictors.learned.TransformerPredictor`), so the env, offline
+evaluation and cross-validation share one implementation.
+:meth:`NumpyTransformer.forward_reference` is the former forward, kept as a reference:
+numpy/BLAS products one tracklet at a time with compiled steps between them
+(:mod:`predictors.forward_kernels`). The two round differently (by about 1e-6 relative);
+the test suite checks both against the torch forward to 1e-5 for every model kind.
 
 Encoder layers are post-norm (``norm_first=False``) with ReLU feed-forward, as built by
 ``nn.TransformerEncoderLayer``'s defaults; :meth:`NumpyTransformer.from_module` refuses a
@@ -16,12 +19,13 @@ module whose layers are configured otherwise.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from predictors import forward_kernels as kernels
+from predictors import fused_forward as fused
 from predictors.specs import ModelConfig
 
 if TYPE_CHECKING:
@@ -57,6 +61,11 @@ class Decoder:
     first: np.ndarray  # (d_model, hidden)
     class_table: np.ndarray  # (n_agent_classes or 1, hidden), first bias included
     second: Linear  # (hidden, out), (out,)
+
+
+def _rows(pair: Linear) -> list[np.ndarray]:
+    """A (matrix or vector, vector) pair as 2-D arrays for :func:`fused.pack`."""
+    return [np.atleast_2d(pair[0]), pair[1][None]]
 
 
 def _tensor(t: object) -> np.ndarray:
@@ -102,6 +111,25 @@ class NumpyTransformer:
     layers: tuple[EncoderLayerWeights, ...]
     trajectory_decoder: Decoder | None
     action_decoder: Decoder | None
+    packed: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        empty = [np.zeros((0, 0), np.float32)] * 4
+        tensors = [self.state_in, self.action_table, *self.input_out]
+        for dec in (self.trajectory_decoder, self.action_decoder):
+            tensors += empty if dec is None else [dec.first, dec.class_table, *_rows(dec.second)]
+        for w in self.layers:
+            tensors += [
+                *_rows(w.in_proj),
+                *_rows(w.out_proj),
+                *_rows(w.norm1),
+                *_rows(w.linear1),
+                *_rows(w.linear2),
+                *_rows(w.norm2),
+                np.full((1, 1), w.eps1, np.float32),
+                np.full((1, 1), w.eps2, np.float32),
+            ]
+        object.__setattr__(self, "packed", fused.pack(tensors))
 
     @staticmethod
     def from_module(module: TrackletTransformer) -> NumpyTransformer:
@@ -117,7 +145,7 @@ class NumpyTransformer:
         scale = np.float32(1.0 / np.sqrt(cfg.d_model // cfg.n_heads))
         for layer in module.encoder.layers:
             if layer.norm_first or layer.activation_relu_or_gelu != 1:
-                raise ValueError("the numpy forward supports post-norm ReLU encoder layers only")
+                raise ValueError("the forward supports post-norm ReLU encoder layers only")
             attn = layer.self_attn
             w_in = np.ascontiguousarray(_tensor(attn.in_proj_weight).T)
             b_in = _tensor(attn.in_proj_bias)
@@ -136,7 +164,7 @@ class NumpyTransformer:
                 )
             )
         if module.encoder.norm is not None:
-            raise ValueError("the numpy forward supports encoders without a final norm only")
+            raise ValueError("the forward supports encoders without a final norm only")
         agent = None if module.agent_embedding is None else _tensor(module.agent_embedding.weight)
         return NumpyTransformer(
             config=cfg,
@@ -170,6 +198,38 @@ class NumpyTransformer:
         """Scaled state (B, T, 4) float32, local actions (B, T) int (``n_actions`` =
         unknown), local classes (B,) int → scaled future velocities (B, P, 2) and action
         logits (B, P, A), float32 (None for a head the model lacks).
+
+        One compiled call (:func:`predictors.fused_forward.fused_forward`): every person
+        goes through the same loop code with fixed summation orders, so a forecast does
+        not depend on the rest of the batch and is the same bits on any x86-64 CPU. It
+        rounds differently from :meth:`forward_reference` (by about 1e-6 relative).
+        """
+        cfg = self.config
+        b, t = state.shape[:2]
+        if t != cfg.obs_len:
+            raise ValueError(f"forward: the state has {t} steps, the model observes {cfg.obs_len}")
+        p = cfg.pred_len
+        vel = np.empty((b, 2 * p if self.trajectory_decoder else 0), np.float32)
+        logits = np.empty((b, p * cfg.n_actions if self.action_decoder else 0), np.float32)
+        fused.fused_forward(
+            *self.packed,
+            cfg.n_heads,
+            np.ascontiguousarray(state, dtype=np.float32),
+            np.ascontiguousarray(actions, dtype=np.int64),
+            np.ascontiguousarray(agent_class, dtype=np.int64),
+            vel,
+            logits,
+        )
+        return (
+            None if self.trajectory_decoder is None else vel.reshape(b, p, 2),
+            None if self.action_decoder is None else logits.reshape(b, p, cfg.n_actions),
+        )
+
+    def forward_reference(
+        self, state: np.ndarray, actions: np.ndarray, agent_class: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The former forward: numpy/BLAS products, the reference :meth:`forward` is
+        checked against (same arguments and results; not used for forecasts).
 
         Every product is taken per tracklet ((T, ·) @ (·, ·) matrices stacked over B), so a
         tracklet's forecast does not depend on the other tracklets of the batch, and BLAS
