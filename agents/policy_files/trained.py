@@ -378,12 +378,12 @@ def _load_with_pickle(path: Path, algo: str) -> Any:
             members = set(archive.namelist())
     except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError) as exc:
         raise PolicyFileError(f"{path}: not a readable zip archive ({exc})") from None
-    if "policy.optimizer.pth" not in members:
-        # SB3's load needs the optimizer state; thor-sim writes policy files without it and
-        # reads them with the safe loader.
+    if not any(name.endswith("optimizer.pth") for name in members):
+        # SB3's load needs the optimizer states (policy.optimizer.pth, actor.optimizer.pth,
+        # ...); thor-sim writes policy files without them and reads them safely.
         raise PolicyFileError(
-            f"{path}: has no optimizer state (policy.optimizer.pth), which SB3's unpickling "
-            "load needs; a policy file written by thor-sim loads without --trust-pickle"
+            f"{path}: has no optimizer state (*optimizer.pth), which SB3's unpickling load "
+            "needs; a policy file written by thor-sim loads without --trust-pickle"
         )
     logger.warning("loading %s with SB3's unpickling load (trust_pickle): it can run code", path)
     try:
