@@ -8,7 +8,7 @@ env`` (:func:`envs.benchmark.run_env_benchmark` with ``clock=time.process_time``
 bare loop timed first and last, the faster kept); every row is the best of ``--repeats``
 passes. Reports microseconds per env step and the ratio to the bare loop.
 
-Usage: python benchmarks/bench_env_cpu.py [--steps N] [--repeats R]
+Usage: python benchmarks/bench_env_cpu.py [--steps N] [--repeats R] [--predictors none,cvm]
 """
 
 from __future__ import annotations
@@ -25,11 +25,16 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--predictors",
+        default="none,cvm",
+        help="comma-separated predictors (reactive people always run with cvm)",
+    )
     args = parser.parse_args()
     result = run_env_benchmark(
         n_steps=args.steps,
         seed=args.seed,
-        predictors=("none", "cvm"),
+        predictors=tuple(p for p in args.predictors.split(",") if p),
         repeats=args.repeats,
         clock=time.process_time,
     )
