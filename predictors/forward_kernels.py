@@ -134,9 +134,10 @@ def add_bias_relu(x: np.ndarray, bias: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _block_sum_contiguous(v: np.ndarray, n: int, acc: np.ndarray) -> np.float32:
-    """:func:`_block_sum` of ``v[:n]`` (n <= 128, ``v`` contiguous) with the eight
-    partial sums in ``acc`` (8,), so the compiler can keep them in one vector register."""
+def block_sum8(v: np.ndarray, n: int, acc: np.ndarray) -> np.float32:
+    """:func:`_block_sum` of ``v[:n]`` (``v`` contiguous; numpy's order for n <= 128) with
+    the eight partial sums in ``acc`` (8,), so the compiler can keep them in one vector
+    register."""
     if n < 8:
         res = np.float32(0.0)
         for i in range(n):
@@ -158,7 +159,7 @@ def _block_sum_contiguous(v: np.ndarray, n: int, acc: np.ndarray) -> np.float32:
 def _row_sum(v: np.ndarray, n: int, acc: np.ndarray) -> np.float32:
     """numpy's pairwise sum of the contiguous float32 ``v[:n]``."""
     if n <= _BLOCK:
-        return _block_sum_contiguous(v, n, acc)
+        return block_sum8(v, n, acc)
     return pairwise_sum(v, 0, n)
 
 

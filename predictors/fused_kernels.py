@@ -18,6 +18,8 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from predictors.forward_kernels import block_sum8
+
 # ---------------------------------------------------------------------- exp
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01  # fdlibm's split of ln 2: n * _LN2_HI is exact
@@ -26,22 +28,12 @@ _POW2_BIAS = 160
 _POW2 = np.array([2.0**k for k in range(-_POW2_BIAS, 141)])
 
 
-@njit(cache=True)
-def exp32(x: np.float32) -> np.float32:
-    """float32 ``exp(x)`` from float64 IEEE additions and multiplications only (range
-    reduction by ln 2, a degree-11 Taylor polynomial, an exact power of two), rounded once
-    to float32: relative error of the float64 value below 1e-14, so within one float32
-    rounding of the true value, and the same bits on every CPU. NaN → NaN,
-    below -104 → 0, above 88.8 → inf."""
-    d = np.float64(x)
-    if d != d:
-        return np.float32(d)
-    if d < -104.0:
-        return np.float32(0.0)
-    if d > 88.8:
-        return np.float32(np.inf)
-    n = np.floor(d * _LOG2E + 0.5)
-    r = (d - n * _LN2_HI) - n * _LN2_LO
+@njit(cache=True, inline="always")
+def _exp_in_range(c: float) -> float:
+    """float64 ``exp(c)`` for c in [-104, 88.8]: range reduction by ln 2, a degree-11
+    Taylor polynomial, an exact power of two (IEEE additions and multiplications only)."""
+    n = np.floor(c * _LOG2E + 0.5)
+    r = (c - n * _LN2_HI) - n * _LN2_LO
     p = 1.0 / 39916800.0
     p = p * r + 1.0 / 3628800.0
     p = p * r + 1.0 / 362880.0
@@ -54,7 +46,23 @@ def exp32(x: np.float32) -> np.float32:
     p = p * r + 0.5
     p = p * r + 1.0
     p = p * r + 1.0
-    return np.float32(p * _POW2[int(n) + _POW2_BIAS])
+    return p * _POW2[np.int64(n) + _POW2_BIAS]
+
+
+@njit(cache=True)
+def exp32(x: np.float32) -> np.float32:
+    """float32 ``exp(x)`` from float64 IEEE additions and multiplications only
+    (:func:`_exp_in_range`), rounded once to float32: relative error of the float64 value
+    below 1e-14, so within one float32 rounding of the true value, and the same bits on
+    every CPU. NaN → NaN, below -104 → 0, above 88.8 → inf."""
+    d = np.float64(x)
+    if d != d:
+        return np.float32(d)
+    if d < -104.0:
+        return np.float32(0.0)
+    if d > 88.8:
+        return np.float32(np.inf)
+    return np.float32(_exp_in_range(d))
 
 
 # ------------------------------------------------------------------ the pieces
@@ -136,28 +144,6 @@ def matmul(x: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def sum8(v: np.ndarray, n: int) -> np.float32:
-    """Sum of the contiguous float32 ``v[:n]``: eight interleaved partial sums combined
-    pairwise, then the tail left to right (numpy's pairwise order for n <= 128)."""
-    if n < 8:
-        res = np.float32(0.0)
-        for i in range(n):
-            res += v[i]
-        return res
-    acc = numba.carray(stack_f32(8), (8,))
-    for c in range(8):
-        acc[c] = v[c]
-    end = n - n % 8
-    for i in range(8, end, 8):
-        for c in range(8):
-            acc[c] += v[i + c]
-    res = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
-    for i in range(end, n):
-        res += v[i]
-    return res
-
-
-@njit(cache=True)
 def residual_norm(
     x: np.ndarray,
     bias: np.ndarray,
@@ -169,20 +155,21 @@ def residual_norm(
     sq: np.ndarray,
 ) -> None:
     """``out = LayerNorm((x + bias) + residual)`` per row, as the numpy layer norm:
-    mean and variance by :func:`sum8`, then ``(x - mean) / sqrt(var + eps) * gain +
+    mean and variance by :func:`~predictors.forward_kernels.block_sum8`, then ``(x - mean) / sqrt(var + eps) * gain +
     shift``. x, residual, out (T, d) (out distinct from both); bias, gain, shift (d,);
     sq (d,) scratch."""
     rows, d = x.shape
     fd = np.float32(d)
+    acc = numba.carray(stack_f32(8), (8,))
     for t in range(rows):
         o = out[t]
         for k in range(d):
             o[k] = (x[t, k] + bias[k]) + residual[t, k]
-        mean = sum8(o, d) / fd
+        mean = block_sum8(o, d, acc) / fd
         for k in range(d):
             o[k] = o[k] - mean
             sq[k] = o[k] * o[k]
-        var = sum8(sq, d) / fd
+        var = block_sum8(sq, d, acc) / fd
         scale = np.float32(np.sqrt(var + eps))
         for k in range(d):
             o[k] = (o[k] / scale) * gain[k] + shift[k]
@@ -198,21 +185,7 @@ def exp_rows(x: np.ndarray) -> None:
             d = np.float64(row[i])
             c = d if d > -104.0 else -104.0
             c = c if c < 88.8 else 88.8
-            n = np.floor(c * _LOG2E + 0.5)
-            t = (c - n * _LN2_HI) - n * _LN2_LO
-            p = 1.0 / 39916800.0
-            p = p * t + 1.0 / 3628800.0
-            p = p * t + 1.0 / 362880.0
-            p = p * t + 1.0 / 40320.0
-            p = p * t + 1.0 / 5040.0
-            p = p * t + 1.0 / 720.0
-            p = p * t + 1.0 / 120.0
-            p = p * t + 1.0 / 24.0
-            p = p * t + 1.0 / 6.0
-            p = p * t + 0.5
-            p = p * t + 1.0
-            p = p * t + 1.0
-            v = p * _POW2[np.int64(n) + _POW2_BIAS]
+            v = _exp_in_range(c)
             row[i] = np.float32(v if d == d else d)
 
 
