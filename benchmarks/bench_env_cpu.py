@@ -18,6 +18,7 @@ import json
 import time
 
 from envs.benchmark import run_env_benchmark
+from thor_sim.data.errors import DataError
 
 
 def main() -> None:
@@ -31,13 +32,23 @@ def main() -> None:
         help="comma-separated predictors (reactive people always run with cvm)",
     )
     args = parser.parse_args()
-    result = run_env_benchmark(
-        n_steps=args.steps,
-        seed=args.seed,
-        predictors=tuple(p for p in args.predictors.split(",") if p),
-        repeats=args.repeats,
-        clock=time.process_time,
-    )
+    names = tuple(p for p in args.predictors.split(",") if p)
+    if args.steps < 100:
+        parser.error(f"--steps must be at least 100 (as for thor-sim bench env), got {args.steps}")
+    if args.repeats < 1:
+        parser.error(f"--repeats must be at least 1, got {args.repeats}")
+    if "cvm" not in names:
+        parser.error(f"--predictors must include cvm (the reactive row's), got {args.predictors!r}")
+    try:
+        result = run_env_benchmark(
+            n_steps=args.steps,
+            seed=args.seed,
+            predictors=names,
+            repeats=args.repeats,
+            clock=time.process_time,
+        )
+    except DataError as exc:  # an unknown predictor, a checkpoint or plugin that fails
+        parser.error(f"--predictors: {exc}")
     us = {k: 1e6 / v for k, v in result["steps_per_s"].items()}
     print(
         json.dumps(
