@@ -35,13 +35,18 @@ def env_steps_per_s(
     config: dict[str, Any] | None = None,
     repeats: int = 3,
     clock: Callable[[], float] = time.perf_counter,
-) -> tuple[float, float]:
+) -> tuple[float, float, float | None]:
     """Env steps per second with ``predictor`` (random actions, resets included): the
     best of ``repeats`` passes over the same seeded episodes, as the bare replay loop is
     timed (best of its repeats), so both sides of a ratio are measured alike; ``clock``
     [s]: wall time, or e.g. ``time.process_time`` for CPU time.
 
-    Returns ``(steps_per_s, mean visible people per step)``.
+    Every pass starts with the predictor's forecast memo empty (a learned predictor's
+    :class:`~predictors.forecast_memo.ForecastMemo`), so a pass reuses forecasts of its
+    own episodes only, never those of the pass before.
+
+    Returns ``(steps_per_s, mean visible people per step, the memo's hit rate in the best
+    pass or None for a predictor without one)``.
     """
     import torch
 
@@ -69,17 +74,23 @@ def env_steps_per_s(
         nonlocal people
         people += float(obs["people_mask"].sum())
 
-    best = math.inf
+    memo = getattr(env.predictor, "memo", None)
+    best, hit_rate = math.inf, None
     for _ in range(repeats):
         people, done = 0.0, 0
+        if memo is not None:
+            memo.clear()
         start = clock()
         episode_seed: int | None = seed  # later episodes continue the env's random stream
         while done < n_steps:
             result = rollout(env, act, seed=episode_seed, max_steps=n_steps - done, on_step=count)
             done += result.n_steps
             episode_seed = None
-        best = min(best, clock() - start)
-    return n_steps / best, people / n_steps
+        elapsed = clock() - start
+        if elapsed < best:
+            best = elapsed
+            hit_rate = None if memo is None else memo.stats.hit_rate
+    return n_steps / best, people / n_steps, hit_rate
 
 
 def reset_ms(
@@ -117,7 +128,9 @@ def run_env_benchmark(
     env, 1 torch thread; every row is the best of 3 passes, like the bare loop (timed
     first and last, the faster kept: the ratios never favour the env). Also the
     mean reset time with cvm (``reset_ms_cvm``: episode sampling, a fresh space, the first
-    observation), which dominates training when episodes are short.
+    observation), which dominates training when episodes are short, and the forecast
+    memo's hit rate of each learned predictor's row (``forecast_memo_hit_rate``: the share
+    of people whose forecast the pass had already computed, in an earlier episode).
 
     ``predictors`` (the rows to time besides ``reactive``; cvm among them, the row the
     reactive one is compared with), ``repeats`` and ``clock`` [s] (wall time, or ``time.process_time`` for CPU
@@ -137,12 +150,15 @@ def run_env_benchmark(
     bare_first = bare_replay_steps_per_s(rec, probe.layout, physics_dt=physics_dt, **timing)
     steps: dict[str, float] = {}
     people: dict[str, float] = {}
+    memo_hits: dict[str, float] = {}
     for name in predictors:
-        steps[name], people[name] = env_steps_per_s(
+        steps[name], people[name], hit_rate = env_steps_per_s(
             name, n_steps=n_steps, seed=seed, config=config, **timing
         )
+        if hit_rate is not None:
+            memo_hits[name] = hit_rate
     # Reactive people (human_model: reactive) with cvm, on the same episodes.
-    steps["reactive"], _ = env_steps_per_s(
+    steps["reactive"], _, _ = env_steps_per_s(
         "cvm", n_steps=n_steps, seed=seed, config={**config, "human_model": "reactive"}, **timing
     )
     reset = reset_ms("cvm", seed=seed, repeats=repeats, clock=clock)
@@ -157,5 +173,6 @@ def run_env_benchmark(
         "recording": recording,
         "n_steps": n_steps,
         "reset_ms_cvm": reset,
+        "forecast_memo_hit_rate": memo_hits,
         "bare_replay_steps_per_s_first_last": [bare_first, bare_last],
     }

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from predictors import forward_kernels as kernels
+from predictors.forecast_memo import ForecastMemo
 from predictors.fused_forward import predict_batch
 from predictors.inference import NumpyTransformer
 from predictors.protocol import N_GLOBAL_ACTIONS, Forecast, ObservedBatch
@@ -87,6 +88,9 @@ class TransformerPredictor:
         metrics: training metrics carried by the checkpoint.
         training_recordings: the recordings it was trained on (names + content hashes),
             or None when unknown (a checkpoint saved before they were recorded).
+        memo: the exact memo of per-person outputs :meth:`predict` reuses
+            (:class:`~predictors.forecast_memo.ForecastMemo`; set to None to compute every
+            row); not a constructor argument, empty in a copy sent to another process.
     """
 
     network: TrackletTransformer
@@ -96,6 +100,7 @@ class TransformerPredictor:
     dt: float = TIME_STEP
     metrics: dict[str, Any] = field(default_factory=dict)
     training_recordings: tuple[RecordingRef, ...] | None = None
+    memo: ForecastMemo | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.network.eval()
@@ -132,6 +137,11 @@ class TransformerPredictor:
         )
         self._sizes = (cfg.obs_len, cfg.pred_len, cfg.n_actions, cfg.n_heads)
         self._heads = (spec.predicts_trajectory, spec.predicts_actions)
+        self.memo = ForecastMemo(
+            cfg.obs_len,
+            cfg.pred_len if spec.predicts_trajectory else 0,
+            cfg.pred_len * cfg.n_actions if spec.predicts_actions else 0,
+        )
 
     # protocol attributes
     @property
@@ -185,7 +195,8 @@ class TransformerPredictor:
 
         The first step's velocity is replaced by the second's (tracklets hold 0 there).
         Observed ``NO_ACTION`` steps become the "unknown" token; an action or class outside
-        the vocabulary raises :class:`DataError`.
+        the vocabulary, or an index that is no global action or class, raises
+        :class:`DataError`.
         """
         state = np.concatenate([positions, velocities], axis=-1).astype(np.float32)
         # Tracklets carry velocity 0 at their first step while a live track has a real one:
@@ -193,6 +204,19 @@ class TransformerPredictor:
         state[:, 0, 2:] = state[:, 1, 2:]
         state -= self._state_mean
         state *= self._state_inv_std
+        actions, agent_class = np.asarray(actions), np.asarray(agent_class)
+        outside = (actions < NO_ACTION) | (actions >= len(ACTIONS))
+        if np.any(outside):
+            raise DataError(
+                f"{self.name}: observed action indices {sorted(set(actions[outside].tolist()))} "
+                f"are not global action indices (0..{len(ACTIONS) - 1}, or {NO_ACTION} for none)"
+            )
+        if np.any((agent_class < 0) | (agent_class >= len(AGENT_CLASSES))):
+            bad = agent_class[(agent_class < 0) | (agent_class >= len(AGENT_CLASSES))]
+            raise DataError(
+                f"{self.name}: agent class indices {sorted(set(bad.tolist()))} are not global "
+                f"class indices (0..{len(AGENT_CLASSES) - 1})"
+            )
         local_actions = self._action_lookup[actions - NO_ACTION]
         if self.needs_actions and np.any(local_actions < 0):
             bad = sorted({ACTIONS[a] for a in np.unique(actions[local_actions < 0])})
@@ -258,16 +282,15 @@ class TransformerPredictor:
         A batch that needs no error message goes through one compiled call (encoding,
         forward, velocity integration: :func:`~predictors.fused_forward.predict_batch`);
         any other through the same steps one by one, which raise the errors. Both give
-        the same bits."""
+        the same bits. Rows whose inputs :attr:`memo` has seen bit for bit are copied
+        from it instead of computed (the same bits: a row never depends on the others)."""
         obs_len, pred_len, n_actions, heads = self._sizes
         trajectory, action_head = self._heads
         if batch.positions.shape[1] == obs_len and abs(batch.dt - self.dt) <= 1e-6:
             b = len(batch.agent_class)
             future = np.empty((b, pred_len if trajectory else 0, 2))
             logits = np.empty((b, pred_len * n_actions if action_head else 0), np.float32)
-            if predict_batch(
-                *self._forward.packed,
-                heads,
+            args = (
                 batch.positions,
                 batch.velocities,
                 batch.actions,
@@ -278,7 +301,12 @@ class TransformerPredictor:
                 self.dt,
                 future,
                 logits,
-            ):
+            )
+            memo = self.memo
+            done = None if memo is None else memo.predict(self._forward.packed, heads, *args)
+            if done is None:
+                done = predict_batch(*self._forward.packed, heads, *args)
+            if done:
                 if not trajectory:
                     future = np.full((b, pred_len, 2), np.nan)
                 probs = None

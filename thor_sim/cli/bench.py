@@ -35,3 +35,7 @@ def env(
     table.add_row("bare replay", f"{result['bare_replay_steps_per_s']:,.0f}", "1.00")
     Console().print(table)
     Console().print(f"reset (cvm, every recording): {result['reset_ms_cvm']:.1f} ms")
+    for name, rate in result["forecast_memo_hit_rate"].items():
+        Console().print(
+            f"{name}: {rate:.0%} of forecasts reused from earlier episodes (forecast memo)"
+        )
