@@ -5,7 +5,8 @@ Both sides step the same seeded episodes (env i resets with ``seed + i``; later 
 continue each env's random stream) with the same random actions, on the busiest recording
 window, collisions not ending episodes, ``time_limit`` 120 s, resets inside the timed loop
 (next-step autoreset on both sides), 1 torch thread; each figure is the best of 3 passes,
-the two sides' passes alternating.
+the two sides' passes alternating. The sides share one predictor; every pass starts with
+its forecast memo empty (a pass reuses only the forecasts of its own episodes).
 ``tf_over_cvm_vector`` is tf-agent-action's rate over cvm's in the vector env.
 
 With ``--cpu`` every pass is timed in this process's CPU time (``time.process_time``)
@@ -43,6 +44,14 @@ def _config(predictor: str, recording: str) -> EnvConfig:
     )
 
 
+def _forget_forecasts(config: EnvConfig) -> None:
+    """Empty the shared predictor's forecast memo (a learned predictor's), so a pass never
+    reuses the forecasts of the pass before or of the other side's."""
+    memo = getattr(config.predictor, "memo", None)
+    if memo is not None:
+        memo.clear()
+
+
 def _vector_pass(
     config: EnvConfig, actions: np.ndarray, seed: int, clock: Callable[[], float]
 ) -> Callable[[], float]:
@@ -54,6 +63,7 @@ def _vector_pass(
         venv.step(actions[t])
 
     def timed() -> float:
+        _forget_forecasts(config)
         start = clock()
         venv.reset(seed=seed)
         for t in range(n_steps):
@@ -77,6 +87,7 @@ def _per_env_pass(
 
     def timed() -> float:
         ended = [False] * n_envs
+        _forget_forecasts(config)
         start = clock()
         for i, env in enumerate(envs):
             env.reset(seed=seed + i)
