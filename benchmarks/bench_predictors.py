@@ -8,7 +8,10 @@ rows together, so compare rows of one run.
 ``tf-agent-action`` is the forecast every call site uses (the fused forward, one
 compiled call); ``tf-agent-action (reference forward)`` is the same model through the
 former BLAS forward (``NumpyTransformer.forward_reference``) and ``tf-agent-action
-(torch)`` through the torch module, timed in the same run for comparison.
+(torch)`` through the torch module, timed in the same run for comparison. Those rows
+run with the forecast memo off (every call computes every person); ``tf-agent-action
+(memo, every row found)`` is the same model with its memo on, where every call after the
+first finds all of its people (what a replayed person costs in a later episode).
 
 Usage: ``python benchmarks/bench_predictors.py [--cv] [--jobs 2]``. With ``--cv`` also
 times the full default 5-fold CV of the paper's 8 models on 1227 tracklets (the built-in
@@ -146,9 +149,12 @@ def main() -> None:
     rng = np.random.default_rng(0)
     out: dict = {"threads": 1, "python": platform.python_version(), "torch": torch.__version__}
     model = untrained("tf-agent-action")
+    model.memo = None  # every call computes every person
+    remembering = untrained("tf-agent-action")
     predictors = {
         "cvm": get_predictor("cvm"),
         "tf-agent-action": model,
+        "tf-agent-action (memo, every row found)": remembering,
         "tf-agent-action (reference forward)": _ReferenceForward(model),
         "tf-agent-action (torch)": _TorchForward(model),
     }
