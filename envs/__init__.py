@@ -25,6 +25,8 @@ from __future__ import annotations
 import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec
 
+import thor_sim.kernel_cache  # noqa: F401 - before any kernel: numba's cache keyed on every kernel file
+
 ENV_ID = "ThorSim/WarehouseNav-v1"
 ENTRY_POINT = "envs.warehouse_nav:WarehouseNavEnv"
 VECTOR_ENTRY_POINT = "envs.vector_env:make_vector_env"

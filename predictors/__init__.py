@@ -17,6 +17,7 @@ Modules, dependencies pointing down:
 Torch is imported only when a transformer is used.
 """
 
+import thor_sim.kernel_cache  # noqa: F401 - before any kernel: numba's cache keyed on every kernel file
 from predictors.protocol import Forecast, ObservedBatch, Predictor
 from predictors.registry import available_predictors, get_predictor
 
