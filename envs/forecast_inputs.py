@@ -217,13 +217,22 @@ class ForecastGuard:
         self.contract = ForecastContract.of(predictor, PREDICTION_LENGTH)
         self.plausibility = Plausibility(room, dt)
         self._batch: ObservedBatch | None = None
+        self._accepted: Forecast | None = None
 
     def inputs(self, *args: Any, **kwargs: Any) -> tuple[ObservedBatch | None, np.ndarray]:
         """:func:`forecast_inputs` of these arguments, remembered as the env's next
         forecast request."""
         found = forecast_inputs(*args, **kwargs)
         self._batch = found[0]
+        self._accepted = None
         return found
+
+    def accept(self, forecast: Forecast) -> None:
+        """Take ``forecast`` (float64 arrays) as checked: the next :meth:`check` of this very
+        object skips the contract's rules (its rows, a slice of a batched forecast, passed
+        them as part of the whole: :class:`envs.vector.BatchedCore`); the count of
+        expected and implausible forecasts is made as always."""
+        self._accepted = forecast
 
     def predict(self, predictor: Any, batch: ObservedBatch | None) -> Any:
         """``predictor.predict(batch)`` (None without a batch). An exception raised by a
@@ -245,7 +254,11 @@ class ForecastGuard:
         n = len(rows)
         if n == 0 and forecast is None:
             return None
-        checked = self.contract.check(forecast, n)
+        accepted, self._accepted = self._accepted, None
+        if accepted is not None and forecast is accepted and len(accepted.positions) == n:
+            checked = forecast
+        else:
+            checked = self.contract.check(forecast, n)
         recorder.n_forecasts_expected += n
         if not self.contract.predicts_trajectory or n == 0:
             return checked

@@ -3,11 +3,12 @@
 ``WarehouseNavEnv.step`` is three public phases (``advance``, ``forecast_inputs``,
 ``finish_step``). :class:`BatchedCore` runs phase 1 in every stepped env, concatenates their
 observed batches into one :class:`~predictors.protocol.ObservedBatch`, calls the shared
-predictor once, splits the :class:`~predictors.protocol.Forecast` back and runs phase 3 in
-every env, which checks its slice against the predictor's contract
-(:class:`envs.forecast_inputs.ForecastGuard`). With a predictor whose forecast of a person
-does not depend on the other rows of the batch (every built-in one), each env's step is
-exactly the step it takes alone.
+predictor once, checks the :class:`~predictors.protocol.Forecast` against the predictor's
+contract, splits it back and runs phase 3 in every env, which takes its slice of the
+checked forecast (:class:`envs.forecast_inputs.ForecastGuard`; an output that breaks the
+contract is checked env by env, so the env whose slice breaks it raises, as alone). With a
+predictor whose forecast of a person does not depend on the other rows of the batch (every
+built-in one), each env's step is exactly the step it takes alone.
 
 The core is what the Gymnasium vector env (:mod:`envs.vector_env`), the training VecEnv
 (``agents.training.vec``) and batched sweep episodes (``agents.episodes``) step.
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping, Sequence
+from itertools import accumulate
 from typing import Any
 
 import gymnasium as gym
@@ -46,19 +48,27 @@ def concat_batches(batches: Sequence[ObservedBatch]) -> tuple[ObservedBatch, np.
     has_future = [b.future_positions is not None for b in batches]
     if any(has_future) and not all(has_future):
         raise ValueError("either every batch or none carries the logged future")
-    offsets = np.concatenate([[0], np.cumsum([len(b) for b in batches])])
+    offsets = np.array([0, *accumulate(len(b.positions) for b in batches)])
     future = all(has_future)
-    batch = ObservedBatch(
-        positions=np.concatenate([b.positions for b in batches]),
-        velocities=np.concatenate([b.velocities for b in batches]),
-        actions=np.concatenate([b.actions for b in batches]),
-        agent_class=np.concatenate([b.agent_class for b in batches]),
-        dt=batches[0].dt,
-        future_positions=np.concatenate([b.future_positions for b in batches]) if future else None,
-        future_actions=np.concatenate([b.future_actions for b in batches]) if future else None,
-        observed=np.concatenate([b.observed for b in batches]),
-    )
-    return batch, offsets
+    fields = {
+        "positions": np.concatenate([b.positions for b in batches]),
+        "velocities": np.concatenate([b.velocities for b in batches]),
+        "actions": np.concatenate([b.actions for b in batches]),
+        "agent_class": np.concatenate([b.agent_class for b in batches]),
+        "dt": batches[0].dt,
+        "future_positions": (
+            np.concatenate([b.future_positions for b in batches]) if future else None
+        ),
+        "future_actions": np.concatenate([b.future_actions for b in batches]) if future else None,
+        "observed": np.concatenate([b.observed for b in batches]),
+    }
+    if all(type(b) is ObservedBatch for b in batches):
+        # Rows of checked batches joined along axis 0 (np.concatenate refused other
+        # trailing shapes): ObservedBatch.__post_init__ would check the same shapes.
+        batch = object.__new__(ObservedBatch)
+        vars(batch).update(fields)
+        return batch, offsets
+    return ObservedBatch(**fields), offsets
 
 
 def split_forecast(forecast: Forecast, offsets: np.ndarray) -> list[Forecast]:
@@ -71,6 +81,21 @@ def split_forecast(forecast: Forecast, offsets: np.ndarray) -> list[Forecast]:
         )
         for lo, hi in zip(offsets[:-1], offsets[1:], strict=True)
     ]
+
+
+def _split_checked(forecast: Forecast, offsets: list[int]) -> list[Forecast]:
+    """:func:`split_forecast` of a forecast that passed the contract: the slices of its
+    (B, 12, 2) and (B, 12, 14) arrays are valid Forecasts (the checks of
+    ``Forecast.__post_init__`` hold for them), built without checking again."""
+    positions, probs = forecast.positions, forecast.action_probs
+    parts = []
+    for lo, hi in zip(offsets[:-1], offsets[1:], strict=True):
+        part = object.__new__(Forecast)
+        vars(part).update(
+            positions=positions[lo:hi], action_probs=None if probs is None else probs[lo:hi]
+        )
+        parts.append(part)
+    return parts
 
 
 def observation_wrappers(
@@ -172,21 +197,37 @@ class BatchedCore:
         isolate: bool,
     ) -> dict[int, Forecast | BaseException]:
         """One predictor call for the envs ``present``; env by env when it fails and
-        ``isolate``."""
+        ``isolate``.
+
+        The whole output is checked against the contract once: every rule holds for a
+        batch exactly when it holds for each env's rows, so when it passes each env gets
+        its slice of the checked forecast, accepted by its guard without a second check
+        (:meth:`~envs.forecast_inputs.ForecastGuard.accept`; the same float64 arrays).
+        When it fails, each env checks its own slice as it does alone: the same error,
+        raised by the same env, as without the batch."""
         guard = self.bases[0].forecast_guard
         batches = [inputs[i][0] for i in present]
         batch, offsets = concat_batches(batches)  # type: ignore[arg-type]
         self.n_predictor_calls += 1
+        contract = guard.contract
         try:
-            # Rows checked on the whole output so it splits safely; each env's
-            # finish_step then checks its slice against the whole contract.
-            output = guard.contract.check_rows(guard.predict(self.predictor, batch), len(batch))
+            # Rows checked on the whole output so it splits safely.
+            output = contract.check_rows(guard.predict(self.predictor, batch), len(batch))
         except BaseException as exc:  # noqa: BLE001 - retried env by env (isolate)
             if not isolate:
                 raise
             logger.warning("batched forecast failed (%s); forecasting env by env", exc)
             return {i: self._forecast_one(i, inputs[i][0]) for i in present}  # type: ignore[arg-type]
-        return dict(zip(present, split_forecast(output, offsets), strict=True))
+        try:
+            checked = contract.check(output, len(batch))
+        except Exception:  # noqa: BLE001 - each env's finish_step raises its own error
+            return dict(zip(present, split_forecast(output, offsets), strict=True))
+        parts = _split_checked(checked, offsets.tolist())
+        for i, part in zip(present, parts, strict=True):
+            own = self.bases[i].forecast_guard
+            if own.contract == contract:
+                own.accept(part)
+        return dict(zip(present, parts, strict=True))
 
     def _forecast_one(self, index: int, batch: ObservedBatch) -> Forecast | BaseException:
         """The forecast of one env's batch alone, or the exception it raised."""

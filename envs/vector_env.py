@@ -24,9 +24,12 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from itertools import chain
+from operator import itemgetter
 from typing import Any
 
 import numpy as np
+from gymnasium.spaces import Box
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, iterate
 
@@ -104,6 +107,7 @@ class WarehouseNavVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._obs: list[Any] = [None] * num_envs
         self._keys = tuple(self.single_observation_space.spaces)
+        self._layout = _flat_layout(self.single_observation_space, num_envs)
         self._ended = np.zeros(num_envs, dtype=np.bool_)
         self._steps = np.zeros(num_envs, dtype=np.int64)
 
@@ -154,35 +158,41 @@ class WarehouseNavVectorEnv(VectorEnv):
         rows = list(iterate(self.action_space, actions))
         if len(rows) != self.num_envs:
             raise ValueError(f"step: {len(rows)} actions for num_envs={self.num_envs}")
-        rewards = np.zeros(self.num_envs, dtype=np.float64)
-        terminated = np.zeros(self.num_envs, dtype=np.bool_)
-        truncated = np.zeros(self.num_envs, dtype=np.bool_)
-        infos: list[dict[str, Any] | None] = [None] * self.num_envs
-        next_step = self.autoreset_mode is AutoresetMode.NEXT_STEP
-        resetting = [i for i in range(self.num_envs) if next_step and self._ended[i]]
-        stepping = {i: rows[i] for i in range(self.num_envs) if i not in resetting}
+        n = self.num_envs
+        rewards, terminated, truncated = [0.0] * n, [False] * n, [False] * n
+        infos: list[dict[str, Any] | None] = [None] * n
+        resetting: set[int] = set()
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._ended.any():
+            resetting = set(np.flatnonzero(self._ended).tolist())
+        stepping = {i: rows[i] for i in range(n) if i not in resetting}
         results = self.core.step_slots(stepping, isolate=False)
-        for i in range(self.num_envs):
+        same_step, limit = self.autoreset_mode is AutoresetMode.SAME_STEP, self.max_episode_steps
+        for i in range(n):
             if i in resetting:
                 self._obs[i], infos[i] = self.envs[i].reset()
                 self._ended[i], self._steps[i] = False, 0
                 continue
             obs, reward, term, trunc, info = results[i]  # type: ignore[misc]
-            self._steps[i] += 1
-            limit = self.max_episode_steps
-            if limit is not None and self._steps[i] >= limit and not (term or trunc):
+            steps = self._steps[i] = self._steps[i] + 1
+            if limit is not None and steps >= limit and not (term or trunc):
                 trunc = True
                 info = {**info, METRICS_KEY: self.envs[i].end_episode(timeout=True)}
             rewards[i], terminated[i], truncated[i] = reward, term, trunc
             self._obs[i] = obs
-            self._ended[i] = term or trunc
-            if self._ended[i] and self.autoreset_mode is AutoresetMode.SAME_STEP:
+            ended = self._ended[i] = term or trunc
+            if ended and same_step:
                 final = {"final_obs": obs, "final_info": info}
                 self._obs[i], info = self.envs[i].reset()
                 info = {**final, **info}
                 self._ended[i], self._steps[i] = False, 0
             infos[i] = info
-        return self._batched(), rewards, terminated, truncated, stack_infos(infos)
+        return (
+            self._batched(),
+            np.array(rewards, dtype=np.float64),
+            np.array(terminated, dtype=np.bool_),
+            np.array(truncated, dtype=np.bool_),
+            stack_infos(infos),
+        )
 
     def render(self) -> tuple[Any, ...] | None:
         """Every env's frame (``render_mode="rgb_array"``)."""
@@ -200,8 +210,33 @@ class WarehouseNavVectorEnv(VectorEnv):
         return self.core.n_predictor_calls
 
     def _batched(self) -> dict[str, np.ndarray]:
-        """The envs' observations as one batch (fresh arrays each call)."""
-        return {k: np.stack([obs[k] for obs in self._obs]) for k in self._keys}
+        """The envs' observations as one batch (fresh arrays each call): every entry
+        (num_envs, n) C-contiguous, the values of ``np.stack`` over the envs."""
+        obs = self._obs
+        if self._layout is not None:
+            # Every entry of every env in one copy, entry by entry (entry-major): each
+            # entry's (num_envs, n) block is then a contiguous slice of it.
+            flat = np.concatenate([o[k] for k in self._keys for o in obs])
+            size, blocks = self._layout
+            if flat.shape == (size,) and flat.dtype == np.float32:
+                return {k: flat[a:b].reshape(shape) for k, a, b, shape in blocks}
+        return {k: np.stack([o[k] for o in obs]) for k in self._keys}
+
+
+def _flat_layout(
+    space: Any, num_envs: int
+) -> tuple[int, tuple[tuple[str, int, int, tuple[int, int]], ...]] | None:
+    """Where each entry of a batch of ``num_envs`` observations of ``space`` lies in one
+    flat float32 buffer, entry after entry: (total size, (key, start, end, (num_envs, n))
+    per entry); None unless every entry is a 1-D float32 Box."""
+    blocks, start = [], 0
+    for key, box in space.spaces.items():
+        if not (isinstance(box, Box) and len(box.shape) == 1 and box.dtype == np.float32):
+            return None
+        end = start + num_envs * box.shape[0]
+        blocks.append((key, start, end, (num_envs, box.shape[0])))
+        start = end
+    return start, tuple(blocks)
 
 
 def _column(values: list[Any], present: np.ndarray, key: str) -> Any:
@@ -232,19 +267,63 @@ def stack_infos(rows: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
     ``infos["_" + key]`` (bool) the envs that have it; ``episode_metrics`` an object array
     of whole dicts (merged per metric, a metric None in one env and a number in another
     would come back as NaN)."""
+    if rows and None not in rows:
+        every = _stack_every(rows)  # type: ignore[arg-type]
+        if every is not None:
+            return every
+    return _stack_general(rows)
+
+
+def _stack_general(rows: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
+    """:func:`stack_infos` key by key, each with its mask of the envs that have it (the
+    reference of :func:`_stack_every`)."""
     out: dict[str, Any] = {}
-    if all(row is not None for row in rows) and len({tuple(row) for row in rows}) == 1:  # type: ignore[arg-type]
-        for key in rows[0]:  # type: ignore[union-attr]
-            values = [row[key] for row in rows]  # type: ignore[index]
-            out[key] = _column(values, np.ones(len(rows), dtype=np.bool_), key)
-            out[f"_{key}"] = np.ones(len(rows), dtype=np.bool_)
-        return out
     keys = dict.fromkeys(k for row in rows if row for k in row)
     for key in keys:
         present = np.array([row is not None and key in row for row in rows], dtype=np.bool_)
         values = [row.get(key) if row is not None else None for row in rows]
         out[key] = _column(values, present, key)
         out[f"_{key}"] = present
+    return out
+
+
+def _stack_every(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+    """:func:`stack_infos` of infos that all have the keys of the first (None when one
+    has other keys): the values of every key taken in one pass, each mask a row of one
+    all-True array, numbers of one Python type in one ``np.array`` call."""
+    keys = tuple(rows[0])
+    if not keys:
+        return None
+    if len(keys) == 1:
+        (key,) = keys
+        if not all(len(row) == 1 and key in row for row in rows):
+            return None
+        columns: list[Any] = [[row[key] for row in rows]]
+    else:
+        if set(map(len, rows)) != {len(keys)}:
+            return None
+        get = itemgetter(*keys)
+        try:
+            table = [get(row) for row in rows]
+        except KeyError:
+            return None
+        columns = list(zip(*table, strict=True))
+    out: dict[str, Any] = {}
+    masks = np.ones((len(keys), len(rows)), dtype=np.bool_)
+    kinds = set(map(type, chain.from_iterable(columns)))
+    if len(kinds) == 1 and kinds <= {float, int, bool}:  # e.g. the reward terms
+        for key, column, mask in zip(
+            keys, np.array(columns, dtype=kinds.pop()), masks, strict=True
+        ):
+            out[key], out[f"_{key}"] = column, mask
+        return out
+    for key, values, mask in zip(keys, columns, masks, strict=True):
+        kind = type(values[0])
+        if (kind is float or kind is int or kind is bool) and set(map(type, values)) == {kind}:
+            out[key] = np.array(values, dtype=kind)
+        else:
+            out[key] = _column(list(values), mask, key)
+        out[f"_{key}"] = mask
     return out
 
 
