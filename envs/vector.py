@@ -157,10 +157,12 @@ class BatchedCore:
     ) -> dict[int, StepResult | BaseException]:
         """Step the envs named by ``actions`` (slot → action) with one predictor call.
 
-        With ``isolate`` an exception (any ``BaseException``: plugin code may exit) of one env (its action, its slice of the forecast)
-        is that env's result instead of being raised, and a batched predictor call that
-        raises is retried env by env, so only the env whose input fails gets the error;
-        the other envs' steps are those they take alone.
+        With ``isolate`` an exception (any ``BaseException``: plugin code may exit) of one
+        env (its action, its slice of the forecast) is that env's result instead of being
+        raised, and a batched predictor call that raises is retried env by env, so only
+        the env whose input fails gets the error; the other envs' steps are those they
+        take alone. Without ``isolate`` the first exception is raised (phase 3 runs from
+        the last env to the first). The results are in the order of ``actions``.
         """
         results: dict[int, StepResult | BaseException] = {}
         inputs: dict[int, tuple[ObservedBatch | None, np.ndarray]] = {}
@@ -176,7 +178,10 @@ class BatchedCore:
         forecasts: dict[int, Forecast | BaseException | None] = dict.fromkeys(inputs)
         if present:
             forecasts.update(self._forecast(present, inputs, isolate=isolate))
-        for i, (_, rows) in inputs.items():
+        # Phase 3 in the reverse order of phase 1: the env that advanced last (its world
+        # still in the CPU's caches) finishes first, and the first to advance next step
+        # is the one that finished last.
+        for i, (_, rows) in reversed(inputs.items()):
             forecast = forecasts[i]
             if isinstance(forecast, BaseException):
                 results[i] = forecast
@@ -187,7 +192,7 @@ class BatchedCore:
                 if not isolate:
                     raise
                 results[i] = exc
-        return results
+        return {i: results[i] for i in actions}
 
     def _forecast(
         self,

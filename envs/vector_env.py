@@ -26,7 +26,7 @@ import dataclasses
 from collections.abc import Sequence
 from itertools import chain
 from operator import itemgetter
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from gymnasium.spaces import Box
@@ -309,22 +309,34 @@ def _stack_every(rows: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
             return None
         columns = list(zip(*table, strict=True))
     out: dict[str, Any] = {}
-    masks = np.ones((len(keys), len(rows)), dtype=np.bool_)
-    kinds = set(map(type, chain.from_iterable(columns)))
-    if len(kinds) == 1 and kinds <= {float, int, bool}:  # e.g. the reward terms
-        for key, column, mask in zip(
-            keys, np.array(columns, dtype=kinds.pop()), masks, strict=True
-        ):
-            out[key], out[f"_{key}"] = column, mask
-        return out
+    n = len(rows)
+    masks = np.ones((len(keys), n), dtype=np.bool_)
+    if type(columns[0][0]) in _NUMBERS:
+        kinds = set(map(type, chain.from_iterable(columns)))
+        if len(kinds) == 1:  # one Python number type throughout: e.g. the reward terms
+            table = np.array(columns, dtype=kinds.pop())
+            for key, column, mask in zip(keys, table, masks, strict=True):
+                out[key], out[f"_{key}"] = column, mask
+            return out
     for key, values, mask in zip(keys, columns, masks, strict=True):
         kind = type(values[0])
-        if (kind is float or kind is int or kind is bool) and set(map(type, values)) == {kind}:
+        if kind in _NUMBERS and set(map(type, values)) == {kind}:
             out[key] = np.array(values, dtype=kind)
+        elif kind is dict and key != METRICS_KEY:
+            out[key] = stack_infos(values)
+        elif kind is tuple or kind is str:
+            column = np.empty(n, dtype=object)  # = np.full(n, None, dtype=object), filled
+            for i, value in enumerate(values):
+                column[i] = value
+            out[key] = column
         else:
             out[key] = _column(list(values), mask, key)
         out[f"_{key}"] = mask
     return out
+
+
+_NUMBERS: Final[frozenset[type]] = frozenset({float, int, bool})
+"""The Python number types stacked by one ``np.array`` call of that dtype."""
 
 
 def info_row(infos: dict[str, Any], index: int) -> dict[str, Any]:
