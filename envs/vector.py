@@ -39,7 +39,12 @@ _TRANSPARENT_WRAPPERS: tuple[type, ...] = (
 
 
 def concat_batches(batches: Sequence[ObservedBatch]) -> tuple[ObservedBatch, np.ndarray]:
-    """One batch of all rows, and offsets (len + 1,) delimiting each input batch."""
+    """One batch of all rows, and offsets (len + 1,) delimiting each input batch.
+
+    Of batches that are all :class:`ObservedBatch` (checked when they were made), the
+    result is a :class:`JoinedBatch`: ``velocities``, ``actions``, ``agent_class`` and
+    ``observed`` are joined when first read (a predictor that reads only the positions,
+    e.g. ``cvm``, never pays for the others), with the same values."""
     if not batches:
         raise ValueError("concat_batches needs at least one batch")
     dts = {b.dt for b in batches}
@@ -52,23 +57,50 @@ def concat_batches(batches: Sequence[ObservedBatch]) -> tuple[ObservedBatch, np.
     future = all(has_future)
     fields = {
         "positions": np.concatenate([b.positions for b in batches]),
-        "velocities": np.concatenate([b.velocities for b in batches]),
-        "actions": np.concatenate([b.actions for b in batches]),
-        "agent_class": np.concatenate([b.agent_class for b in batches]),
         "dt": batches[0].dt,
         "future_positions": (
             np.concatenate([b.future_positions for b in batches]) if future else None
         ),
         "future_actions": np.concatenate([b.future_actions for b in batches]) if future else None,
-        "observed": np.concatenate([b.observed for b in batches]),
     }
     if all(type(b) is ObservedBatch for b in batches):
         # Rows of checked batches joined along axis 0 (np.concatenate refused other
-        # trailing shapes): ObservedBatch.__post_init__ would check the same shapes.
-        batch = object.__new__(ObservedBatch)
-        vars(batch).update(fields)
+        # trailing shapes): ObservedBatch.__post_init__ would check the same shapes, and
+        # the fields joined later have each batch's rows of its positions.
+        batch = object.__new__(JoinedBatch)
+        vars(batch).update(fields, _parts=tuple(batches))
         return batch, offsets
-    return ObservedBatch(**fields), offsets
+    rest = {name: np.concatenate([getattr(b, name) for b in batches]) for name in _JOINED}
+    return ObservedBatch(**fields, **rest), offsets
+
+
+class _Joined:
+    """A field of :class:`JoinedBatch`: its parts' arrays concatenated at the first read,
+    then kept in the instance (a non-data descriptor: the instance's value wins)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, batch: Any, owner: type | None = None) -> Any:
+        if batch is None:
+            return self
+        value = np.concatenate([getattr(part, self.name) for part in vars(batch)["_parts"]])
+        vars(batch)[self.name] = value
+        return value
+
+
+class JoinedBatch(ObservedBatch):
+    """The :class:`ObservedBatch` of :func:`concat_batches`: positions, dt and the logged
+    future joined at once, the other fields when first read (equal to joining them at
+    once; ``dataclasses.replace``, copies and pickles work as on any batch)."""
+
+    velocities = _Joined()
+    actions = _Joined()
+    agent_class = _Joined()
+    observed = _Joined()
+
+
+_JOINED: tuple[str, ...] = ("velocities", "actions", "agent_class", "observed")
 
 
 def split_forecast(forecast: Forecast, offsets: np.ndarray) -> list[Forecast]:
