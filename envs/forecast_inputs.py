@@ -202,10 +202,11 @@ class ForecastGuard:
     Built with the env (a ``pred_len`` other than the env's 12 steps is refused then), it
     remembers the batch the env last asked a forecast for (:meth:`inputs`) and checks
     every forecast the env observes (:meth:`check`): the env's ``reset`` and ``step`` and
-    :class:`agents.training.vec.BatchedForecastVecEnv` (one env's slice at a time) all pass
-    through it. A broken contract raises ``ForecastContractError`` naming the predictor;
-    implausible forecasts are counted per episode (``n_forecasts_implausible``) and
-    warned about once per predictor and process, never changed.
+    the batched core (:class:`envs.vector.BatchedCore`, which checks a batched output once
+    and hands each env its slice, :meth:`accept`) all pass through it. A broken contract
+    raises ``ForecastContractError`` naming the predictor; implausible forecasts are
+    counted per episode (``n_forecasts_implausible``) and warned about once per predictor
+    and process, never changed.
 
     Args:
         predictor: the env's predictor (its ``pred_len`` must be the env's horizon).

@@ -1,9 +1,10 @@
 """The forecast contract: what a predictor's output must be wherever it meets an env.
 
 Every forecast the env, :class:`agents.training.vec.BatchedForecastVecEnv`, preflight and
-``thor-sim predictors check`` use goes through :meth:`ForecastContract.check` (one env's
-slice of the output at a time). The rules, each refused with a one-line
-:class:`ForecastContractError` naming the predictor:
+``thor-sim predictors check`` use goes through :meth:`ForecastContract.check` (a batched
+call's output at once; every rule holds for it exactly when it holds for each env's rows).
+The rules, each refused with a one-line :class:`ForecastContractError` naming the
+predictor:
 
 1. ``pred_len`` equals the env's horizon (12 steps): refused when the env is built
    (:meth:`ForecastContract.of`).

@@ -110,13 +110,13 @@ def test_vector_observations_are_the_stack_of_the_envs_and_fresh() -> None:
     obs, _ = venv.reset(seed=1)
     rng = np.random.default_rng(2)
     for _ in range(20):
-        before = {k: v.copy() for k, v in obs.items()}
+        before = obs
         obs, *_ = venv.step(rng.uniform(-1, 1, (3, 2)).astype(np.float32))
         for key, value in obs.items():
             expected = np.stack([o[key] for o in venv._obs])
             assert value.dtype == np.float32 and value.flags.c_contiguous, key
             np.testing.assert_array_equal(value, expected)
-            assert not np.shares_memory(value, before[key])
+            assert not np.shares_memory(value, before[key])  # fresh arrays every step
         obs["forecast"][:] = -7.0  # the caller's arrays: no env reads them
         assert not any(np.any(o["forecast"] == -7.0) for o in venv._obs)
     venv.close()

@@ -1,7 +1,7 @@
 """The stable-baselines3 VecEnv of training: a thin adapter over the batched core.
 
 :class:`BatchedForecastVecEnv` steps its envs with :class:`envs.vector.BatchedCore` (one
-predictor call for all envs per step, each env's slice checked against the predictor's
+predictor call for all envs per step, its output checked against the predictor's
 contract) and adds SB3's conventions: same-step auto-reset, ``terminal_observation``,
 ``TimeLimit.truncated``, seeds ``s + i``. Observation wrappers (e.g. ``FlattenObservation``,
 the ``reference`` entry) are applied on top of the inner env's observation, outermost last.
