@@ -30,8 +30,9 @@ class EpisodeRecorder:
         self._people = people.record()  # this episode's people (valid after a later reset)
         self.start_index = start_index
         self.t0 = t0
-        self.positions = [position.copy()]
-        self.velocities = [np.zeros(2)]
+        x, y = position.tolist()
+        self._xy = [x, y]  # robot positions x, y [m] of every state, flat
+        self._vxy = [0.0, 0.0]  # robot velocities [m/s], flat
         self.min_distances: list[np.ndarray] = []
         self.collisions: list[CollisionEvent] = []
         self._forecast_steps: list[int] = []  # policy step of each logged batch
@@ -43,9 +44,25 @@ class EpisodeRecorder:
         self.n_forecasts_implausible = 0  # of them, implausible ones (ForecastGuard)
 
     def record_state(self, position: np.ndarray, velocity: np.ndarray) -> None:
-        """The robot state after a step (copied)."""
-        self.positions.append(position.copy())
-        self.velocities.append(velocity.copy())
+        """The robot state after a step: position (2,) [m], velocity (2,) [m/s] (their
+        values)."""
+        self._xy.extend(position.tolist())
+        self._vxy.extend(velocity.tolist())
+
+    def record_values(self, x: float, y: float, vx: float, vy: float) -> None:
+        """:meth:`record_state` of position (x, y) [m] and velocity (vx, vy) [m/s]."""
+        self._xy.extend((x, y))
+        self._vxy.extend((vx, vy))
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(T, 2) [m] the robot positions recorded so far (a fresh array)."""
+        return np.array(self._xy).reshape(-1, 2)
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """(T, 2) [m/s] the robot velocities recorded so far (a fresh array)."""
+        return np.array(self._vxy).reshape(-1, 2)
 
     def record_contacts(
         self, contacts: list[ContactEvent], min_distances: np.ndarray, step: int
@@ -111,7 +128,8 @@ class EpisodeRecorder:
     ) -> EpisodeLog:
         """Everything recorded so far as an :class:`EpisodeLog`."""
         rec = self.index.recording
-        n = len(self.positions)
+        robot_positions, robot_velocities = self.positions, self.velocities
+        n = len(robot_positions)
         g0 = self.start_index
         m = min(n, rec.n_steps - g0)
         # Positions, backward-difference velocities (from before the episode at its first
@@ -136,8 +154,8 @@ class EpisodeRecorder:
         return EpisodeLog(
             dt=dt,
             times=np.arange(n) * dt,
-            robot_positions=np.array(self.positions),
-            robot_velocities=np.array(self.velocities),
+            robot_positions=robot_positions,
+            robot_velocities=robot_velocities,
             robot_radius=robot_radius,
             goal=goal.copy(),
             goal_radius=goal_radius,

@@ -47,6 +47,7 @@ VELOCITY_BOUND: Final[float] = 10.0  # [m/s] observation bound on velocities
 POSE_BOUND: Final[float] = 1000.0  # [m] observation bound on the world-frame robot pose
 N_ACTIONS: Final[int] = len(ACTIONS)
 N_CLASSES: Final[int] = len(AGENT_CLASSES)
+_PI, _TAU, _cos, _sin = math.pi, 2 * math.pi, math.cos, math.sin
 
 PER_PERSON_SHAPES: Final[dict[str, tuple[int, ...]]] = {
     "people_position": (2,),
@@ -299,20 +300,27 @@ class RobotObservation:
         rays: RayCaster,
         reach: float,
         horizon_times: np.ndarray,
+        *,
+        checked: bool = False,
     ) -> tuple[dict[str, np.ndarray], Observed]:
         """:meth:`observe` of the visible ``people`` (M, 7) with the ``flags`` (P,) of
         their grid step, the range readings ``rays.cast(position, heading)`` and the
         reward's discomfort and predicted collision (:func:`envs.reward.reward_terms` of
         the robot-person ``reach`` [m] and the forecast's ``horizon_times`` (12,) [s]),
         all in one compiled call (:func:`~envs.observation_kernels.observe_step`): the
-        values of those calls, the terms in the returned :class:`Observed`."""
-        if rays.angles.shape != (self.schema.n_rays,):
-            raise ValueError(
-                f"observation builder: expected {self.schema.n_rays} ray angles, got "
-                f"{rays.angles.shape}"
-            )
+        values of those calls, the terms in the returned :class:`Observed`.
+
+        ``checked``: the caller guarantees the shapes the kernel reads (the env: a
+        forecast that passed its contract check for ``forecast_rows``, its people
+        source's rows, its own ray caster), so they are not checked again."""
         has_forecast, positions, probs, rows = self._forecast_inputs(forecast, forecast_rows)
-        _check_kernel_inputs(positions, probs, rows, people, None, self.schema.n_rays)
+        if not checked:
+            if rays.angles.shape != (self.schema.n_rays,):
+                raise ValueError(
+                    f"observation builder: expected {self.schema.n_rays} ray angles, got "
+                    f"{rays.angles.shape}"
+                )
+            _check_kernel_inputs(positions, probs, rows, people, None, self.schema.n_rays)
         state = self._robot_state(robot, goal, probs is not None)
         fresh = np.empty(self._size, dtype=np.float32)  # zeroed by the kernel
         d2, finite, discomfort, collision = observe_step(
@@ -354,12 +362,23 @@ class RobotObservation:
         """The kernels' robot row (12,): x, y, cos, sin of the heading, goal x, y,
         velocity x, y, turn rate, wrapped heading, 1.0 with action probabilities, heading."""
         pos, heading, velocity, turn_rate = robot
-        c, s = math.cos(heading), math.sin(heading)
         px, py = pos.tolist()
         (gx, gy), (vx, vy) = goal.tolist(), velocity.tolist()
-        wrapped = (heading + math.pi) % (2 * math.pi) - math.pi
         return np.array(
-            (px, py, c, s, gx, gy, vx, vy, turn_rate, wrapped, 1.0 if probs else 0.0, heading)
+            (
+                px,
+                py,
+                _cos(heading),
+                _sin(heading),
+                gx,
+                gy,
+                vx,
+                vy,
+                turn_rate,
+                (heading + _PI) % _TAU - _PI,  # wrapped to [-pi, pi)
+                1.0 if probs else 0.0,
+                heading,
+            )
         )
 
     def _views(self, fresh: np.ndarray) -> dict[str, np.ndarray]:

@@ -119,12 +119,9 @@ def fill(
         out[o_r + i] = ranges[i]
     o_pose = offsets[10]
     out[o_pose], out[o_pose + 1], out[o_pose + 2] = px, py, robot[9]
-    for i in range(out.shape[0]):  # clip; NaN stays NaN
-        v = out[i]
-        if v < low[i]:
-            out[i] = low[i]
-        elif v > high[i]:
-            out[i] = high[i]
+    for i in range(out.shape[0]):  # clip; NaN stays NaN (a select, so it vectorises)
+        v, lo, hi = out[i], low[i], high[i]
+        out[i] = lo if v < lo else (hi if v > hi else v)
     return d2, finite
 
 

@@ -292,7 +292,7 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
         x, y, heading, vx, vy = world.robot_kinematics()
         position, velocity = np.array((x, y)), np.array((vx, vy))
         state.robot = RobotState(position, heading, velocity, speed, turn)
-        state.recorder.record_state(position, velocity)
+        state.recorder.record_values(x, y, vx, vy)
         state.new_contacts = world.pop_contacts()
         state.recorder.record_contacts(state.new_contacts, world.pop_min_distances(), state.steps)
 
@@ -389,6 +389,7 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
                 self._rays,
                 self._reach,
                 self._horizon_times,
+                checked=True,  # the contract's forecast, the source's rows, our rays
             )
         if forecast is not None and observed.finite is not None:
             state.recorder.record_forecast(state.steps, forecast, rows, observed.finite)

@@ -54,6 +54,8 @@ def empty_episode(log: EpisodeLog) -> bool:
 def human_deviation(log: EpisodeLog) -> float:
     """Mean over the visible (person, state) samples of ‖simulated − logged‖ [m]; 0 without
     samples and under ``replay``."""
+    if log.people_logged_positions is None:  # the log itself: every deviation is 0.0
+        return 0.0
     d = deviations(log)
     return float(np.nanmean(d)) if np.isfinite(d).any() else 0.0
 
@@ -67,6 +69,8 @@ def human_deviation(log: EpisodeLog) -> float:
 )
 def max_human_deviation(log: EpisodeLog) -> float:
     """Largest ‖simulated − logged‖ of any person at any state [m] (0 without samples)."""
+    if log.people_logged_positions is None:  # the log itself: every deviation is 0.0
+        return 0.0
     d = deviations(log)
     return float(np.nanmax(d)) if np.isfinite(d).any() else 0.0
 
@@ -76,6 +80,8 @@ def max_human_deviation(log: EpisodeLog) -> float:
 )
 def n_people_disturbed(log: EpisodeLog) -> int:
     """People whose deviation exceeded :data:`DISTURBED_DISTANCE` at some state."""
+    if log.people_logged_positions is None:  # the log itself: every deviation is 0.0
+        return 0
     d = np.nan_to_num(deviations(log), nan=0.0)
     return int(np.sum(d.max(axis=0, initial=0.0) > DISTURBED_DISTANCE))
 
@@ -113,10 +119,18 @@ def human_deviation_by_action(log: EpisodeLog) -> dict[str, Any]:
     deviation [m], "disturbed": people disturbed whose largest deviation happened under
     that label}``; ``unlabelled`` for samples without an action. Labels never seen are left
     out."""
+    names = [*ACTIONS, "unlabelled"]
+    if log.people_logged_positions is None:  # the log itself: every deviation is 0.0
+        visible = np.isfinite(log.people_positions[..., 0])
+        actions = log.people_actions[visible]
+        counts = np.bincount(np.where(actions == NO_ACTION, len(ACTIONS), actions))
+        return {
+            names[code]: {"n": int(counts[code]), "deviation": 0.0, "disturbed": 0}
+            for code in np.flatnonzero(counts).tolist()
+        }
     d = deviations(log)
     visible = np.isfinite(d)
     actions = np.where(visible, log.people_actions, NO_ACTION - 1)
-    names = [*ACTIONS, "unlabelled"]
     codes = np.where(actions == NO_ACTION, len(ACTIONS), actions)
     out: dict[str, Any] = {}
     filled = np.nan_to_num(d, nan=-1.0)

@@ -19,6 +19,7 @@ import numpy as np
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
 from thor_sim.metrics.episode import EpisodeLog, per_log_cache
 from thor_sim.metrics.forecast_error import accuracy, displacement_errors, weighted_f1
+from thor_sim.metrics.prediction_kernels import score_forecasts
 from thor_sim.metrics.registry import register_metric
 
 
@@ -43,9 +44,55 @@ class ForecastScores:
     predicted_actions: np.ndarray | None
 
 
+_NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
+_NO_PROBS = np.zeros((0, 0, 0))
+_NO_PREDICTED = np.zeros((0, 0), dtype=np.int64)
+
+
 @per_log_cache
 def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
-    """Scores of ``log.forecasts``; None when the episode has no forecast log."""
+    """Scores of ``log.forecasts``; None when the episode has no forecast log. One
+    compiled pass (:func:`~thor_sim.metrics.prediction_kernels.score_forecasts`): the
+    values of :func:`forecast_scores_numpy`."""
+    fc = log.forecasts
+    if fc is None:
+        return None
+    n, horizon = fc.n_forecasts, fc.horizon
+    realised = np.empty(n, dtype=np.bool_)
+    error = np.empty((n, horizon))
+    true_actions = np.empty((n, horizon), dtype=np.int64)
+    probs = fc.action_probs
+    predicted = None if probs is None else np.empty((n, horizon), dtype=np.int64)
+    flags = log.people_interpolated
+    overflow = score_forecasts(
+        fc.step,
+        fc.person,
+        fc.positions,
+        log.people_positions,
+        _NO_FLAGS if flags is None else flags,
+        log.people_actions,
+        _NO_PROBS if probs is None else probs,
+        realised,
+        error,
+        true_actions,
+        _NO_PREDICTED if predicted is None else predicted,
+    )
+    if overflow:  # an absurd forecast: the errors of np.hypot where dx² + dy² overflows
+        target = np.minimum(fc.step[:, None] + np.arange(1, horizon + 1), log.n_steps - 1)
+        flat = target * log.people_positions.shape[1] + fc.person[:, None]
+        truth = log.people_positions.reshape(-1, 2).take(flat, axis=0)
+        error = displacement_errors(fc.positions, truth)
+    return ForecastScores(  # per forecast first: the breakdowns weigh forecasts, not steps
+        realised=realised,
+        ade=error.mean(axis=1),
+        fde=error[:, -1],
+        true_actions=true_actions,
+        predicted_actions=predicted,
+    )
+
+
+def forecast_scores_numpy(log: EpisodeLog) -> ForecastScores | None:
+    """:func:`forecast_scores` in numpy (the reference of the compiled pass)."""
     fc = log.forecasts
     if fc is None:
         return None
@@ -192,15 +239,12 @@ def _breakdown(log: EpisodeLog, labels: np.ndarray, names: tuple[str, ...]) -> d
     keep = scores.realised & (labels >= 0)
     group = labels[keep]
     count = np.bincount(group, minlength=len(names))
-    ade_sum = np.bincount(group, weights=scores.ade[keep], minlength=len(names))
-    fde_sum = np.bincount(group, weights=scores.fde[keep], minlength=len(names))
+    ade_sum = np.bincount(group, weights=scores.ade[keep], minlength=len(names)).tolist()
+    fde_sum = np.bincount(group, weights=scores.fde[keep], minlength=len(names)).tolist()
+    n = count.tolist()  # (float / int: the float64 division numpy does)
     return {
-        names[i]: {
-            "ade": float(ade_sum[i] / count[i]),
-            "fde": float(fde_sum[i] / count[i]),
-            "n": int(count[i]),
-        }
-        for i in np.flatnonzero(count)
+        names[i]: {"ade": ade_sum[i] / n[i], "fde": fde_sum[i] / n[i], "n": n[i]}
+        for i in np.flatnonzero(count).tolist()
     }
 
 
@@ -221,4 +265,6 @@ def prediction_by_action(log: EpisodeLog) -> dict[str, dict]:
     fc = log.forecasts
     if fc is None:
         return {}
-    return _breakdown(log, log.people_actions[fc.step, fc.person], ACTIONS)
+    # (state, person) → one flat index: the same labels as people_actions[fc.step, fc.person]
+    labels = log.people_actions.reshape(-1).take(fc.step * log.n_people + fc.person)
+    return _breakdown(log, labels, ACTIONS)

@@ -244,6 +244,15 @@ def near_misses_by_action(
     return _count_by_action(log, closest, persons)
 
 
+def _dot2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) row dot products of (N, 2) ``a`` and ``b``, summed as ``np.einsum("ij,ij->i")``
+    sums them (``a0 b0 + a1 b1``, accumulated from +0.0: a -0.0 sum is +0.0)."""
+    out = a[:, 0] * b[:, 0]
+    out += a[:, 1] * b[:, 1]
+    out += 0.0
+    return out
+
+
 @register_metric("min_ttc", kind="continuous", unit="s", label="min TTC", bounds=(0.0, math.inf))
 def min_ttc(log: EpisodeLog) -> float | None:
     """Minimum constant-velocity time to collision [s] over states and visible people
@@ -262,13 +271,17 @@ def min_ttc(log: EpisodeLog) -> float | None:
         return None
     # The (state, person) cells in C order, as boolean indexing takes them (a flat take
     # is several times faster).
+    # (The differences of the taken cells only: the same elements.)
     cells = np.flatnonzero(seen)
-    rel_pos = (log.people_positions - log.robot_positions[:, None, :]).reshape(-1, 2).take(cells, 0)
-    rel_vel = (velocities - log.robot_velocities[:, None, :]).reshape(-1, 2).take(cells, 0)
+    states = cells // log.n_people
+    rel_pos = log.people_positions.reshape(-1, 2).take(cells, 0)
+    rel_pos -= log.robot_positions.take(states, 0)
+    rel_vel = velocities.reshape(-1, 2).take(cells, 0)
+    rel_vel -= log.robot_velocities.take(states, 0)
     combined = log.robot_radius + log.people_radius
-    gap = np.einsum("ij,ij->i", rel_pos, rel_pos) - combined**2  # > 0: apart
-    closing = np.einsum("ij,ij->i", rel_pos, rel_vel)  # < 0: approaching
-    speed_sq = np.einsum("ij,ij->i", rel_vel, rel_vel)
+    gap = _dot2(rel_pos, rel_pos) - combined**2  # > 0: apart
+    closing = _dot2(rel_pos, rel_vel)  # < 0: approaching
+    speed_sq = _dot2(rel_vel, rel_vel)
     disc = closing**2 - speed_sq * gap
     hits = (gap > 0) & (closing < 0) & (disc >= 0)
     ttc = np.full(len(gap), np.inf)

@@ -17,7 +17,7 @@ import numpy as np
 import pymunk
 
 from thor_sim.world.index import OUTSIDE, TIME_EPS
-from thor_sim.world.space import get_position, get_velocity, step_space
+from thor_sim.world.space import direct_step, get_position, get_velocity, step_tail
 
 
 class LogAdvanceMixin:
@@ -54,6 +54,8 @@ class LogAdvanceMixin:
         times, dts, last = self._times_list, self._dts_list, self._n_steps - 1
         visible_rows, space, handle = self._visible_rows, self.space, self._robot_handle
         xmin, ymin, xmax, ymax = self._bounds
+        # = step_space, inlined: cpSpaceStep directly while no body waits for its check.
+        cp_step, raw, removed = direct_step(space), space._space, space._removed_shapes
         for i in range(1, n_sub + 1):
             t_end = start + duration * i / n_sub
             code_a = self._code
@@ -80,7 +82,17 @@ class LogAdvanceMixin:
             self._substep_end = t_end
             v = get_velocity(handle)
             velocity = self._substep_velocity = (v.x, v.y)
-            step_space(space, h)
+            if cp_step is None or space._bodies_to_check:
+                space.step(h)
+            else:
+                try:
+                    space._locked = True
+                    cp_step(raw, h)
+                    removed.clear()
+                finally:
+                    space._locked = False
+                if space._add_later or space._remove_later or space._post_step_callbacks:
+                    step_tail(space)
             self.time = t_end
             self._code, self._alpha = code_b, alpha_b
             present = self._present
@@ -97,6 +109,7 @@ class LogAdvanceMixin:
                 self._clamp_robot(x, y)
                 p = get_position(handle)
                 x, y = p.x, p.y
+            # (self's lists: a flush in _sync_bodies replaces them)
             self._pending_params.extend((code_b >> 1, code_b & 1, alpha_b, x, y))
             self._pending.append(
                 ((code_b, alpha_b, t_end, velocity, self._entered, x, y), len(self._contacts))

@@ -146,6 +146,9 @@ class RobotMixin:
         # Substeps noted by _robot_substep_end, measured by _flush_measurements.
         self._pending: list[tuple[Any, ...]] = []
         self._pending_params: list[float] = []  # theirs for _measure_people, flat
+        # _flush_measurements' outputs of _measure_people (grown when a flush needs more)
+        self._touch_buffer = np.empty((4, n_agents), dtype=np.int64)
+        self._count_buffer = np.empty(4, dtype=np.int64)
 
     def add_robot(
         self,
@@ -335,8 +338,12 @@ class RobotMixin:
             if previous:
                 self._human_touching = set()
             return
-        touch = np.empty((len(pending), len(rows)), dtype=np.int64)
-        counts = np.empty(len(pending), dtype=np.int64)
+        n_sub = len(pending)
+        touch = self._touch_buffer  # (S, P) rows in contact per substep (reused)
+        if touch.shape[0] < n_sub:
+            touch = self._touch_buffer = np.empty((n_sub, self._n_agents), dtype=np.int64)
+            self._count_buffer = np.empty(n_sub, dtype=np.int64)
+        counts = self._count_buffer[:n_sub]
         total = _measure_people(
             self._pos,
             np.array(params, dtype=np.float64),

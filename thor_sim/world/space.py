@@ -173,14 +173,27 @@ def step_space(space: pymunk.Space, dt: float) -> None:
     finally:
         space._locked = False
     if space._add_later or space._remove_later or space._post_step_callbacks:
-        space.add(*space._add_later)
-        space._add_later.clear()
-        removed = set()
-        while space._remove_later:
-            to_remove, _ = space._remove_later.popitem()
-            if to_remove not in removed:
-                removed.add(to_remove)
-                space._remove(to_remove)
-        for key in space._post_step_callbacks:
-            space._post_step_callbacks[key](space)
-        space._post_step_callbacks.clear()
+        step_tail(space)
+
+
+def direct_step(space: pymunk.Space) -> Any:
+    """``cpSpaceStep`` when :func:`step_space` may call it directly on ``space`` (a space
+    that is not threaded; then while no body waits for its check), else None (always
+    ``space.step``). For loops that inline :func:`step_space`."""
+    return _space_step if _DIRECT_STEP and not space.threaded else None
+
+
+def step_tail(space: pymunk.Space) -> None:
+    """The end of :meth:`pymunk.Space.step` after ``cpSpaceStep``: the adds, removes and
+    post-step callbacks the step's callbacks asked for."""
+    space.add(*space._add_later)
+    space._add_later.clear()
+    removed = set()
+    while space._remove_later:
+        to_remove, _ = space._remove_later.popitem()
+        if to_remove not in removed:
+            removed.add(to_remove)
+            space._remove(to_remove)
+    for key in space._post_step_callbacks:
+        space._post_step_callbacks[key](space)
+    space._post_step_callbacks.clear()
