@@ -267,7 +267,8 @@ class EpisodeLog:
         if n_steps < 1:
             raise ValueError("EpisodeLog.times needs at least one recorded state")
         _finite(times, "EpisodeLog.times")
-        if n_steps > 1 and not np.allclose(np.diff(times), dt, rtol=0.0, atol=1e-6):
+        # (= not np.allclose(np.diff(times), dt, rtol=0.0, atol=1e-6): the times are finite)
+        if n_steps > 1 and not np.all(np.abs(np.diff(times) - dt) <= 1e-6):
             raise ValueError(f"EpisodeLog.times must be spaced by dt = {dt} s")
         object.__setattr__(self, "times", times)
         for name in ("robot_positions", "robot_velocities"):

@@ -10,10 +10,16 @@ from thor_sim.metrics.episode import EpisodeLog, per_log_cache
 from thor_sim.metrics.registry import register_metric
 
 
+def _row_norms(a: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean norms of the rows of (N, 2) ``a``: ``sqrt(a0² + a1²)``, the values
+    ``np.linalg.norm(a, axis=1)`` gives, without its reduction over an axis of length 2."""
+    return np.sqrt(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
+
+
 @per_log_cache
 def step_lengths(log: EpisodeLog) -> np.ndarray:
     """(T-1,) distance [m] the robot centre moved between consecutive recorded states."""
-    return np.linalg.norm(np.diff(log.robot_positions, axis=0), axis=1)
+    return _row_norms(np.diff(log.robot_positions, axis=0))
 
 
 @per_log_cache
@@ -86,7 +92,7 @@ def path_efficiency(log: EpisodeLog) -> float | None:
 )
 def mean_speed(log: EpisodeLog) -> float:
     """Mean over all T recorded states of the robot speed ``‖robot_velocities[t]‖`` [m/s]."""
-    return float(np.linalg.norm(log.robot_velocities, axis=1).mean())
+    return float(_row_norms(log.robot_velocities).mean())
 
 
 @register_metric("jerk", kind="continuous", unit="m/s³", label="jerk", bounds=(0.0, math.inf))
@@ -96,4 +102,4 @@ def jerk(log: EpisodeLog) -> float | None:
     if log.n_steps < 4:
         return None
     third = np.diff(log.robot_positions, n=3, axis=0) / log.dt**3
-    return float(np.linalg.norm(third, axis=1).mean())
+    return float(_row_norms(third).mean())

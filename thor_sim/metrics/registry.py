@@ -313,6 +313,7 @@ def compute_episode_metrics(
     tuning = {"stationary_speed": stationary_speed, "near_miss_distance": near_miss_distance}
     result: dict[str, Any] = {}
     for name in selected:
-        kwargs = {k: tuning[k] for k in _PARAMETERS[name]}
-        result[name] = _check_kind(name, _jsonable(_METRICS[name](log, **kwargs), name))
+        params, fn = _PARAMETERS[name], _METRICS[name]
+        value = fn(log, **{k: tuning[k] for k in params}) if params else fn(log)
+        result[name] = _check_kind(name, _jsonable(value, name))
     return result

@@ -59,14 +59,19 @@ def substep_min_distances(log: EpisodeLog) -> np.ndarray:
     return np.where(visible(log), surface_distances(log), np.nan)
 
 
+@per_log_cache
 def _human_events(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Steps, persons and robot speeds [m/s] of the human collisions, each (E,)."""
+    """Steps, persons and robot speeds [m/s] of the human collisions, each (E,)
+    (read-only: shared by the metrics of the log)."""
     events = [e for e in log.collisions if e.kind == "human"]
-    return (
+    out = (
         np.array([e.step for e in events], dtype=np.int64),
         np.array([e.person for e in events], dtype=np.int64),
         np.array([e.robot_speed for e in events], dtype=np.float64),
     )
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 @register_metric(
