@@ -86,11 +86,17 @@ class EpisodeRecorder:
             )
 
     def record_forecast(
-        self, step: int, forecast: Forecast, rows: np.ndarray, finite: np.ndarray
+        self,
+        step: int,
+        forecast: Forecast,
+        rows: np.ndarray,
+        finite: np.ndarray,
+        n_finite: int | None = None,
     ) -> None:
         """This step's finite forecasts of recording ``rows`` (F,), for the closed-loop
-        prediction metrics."""
-        n = int(np.count_nonzero(finite))
+        prediction metrics (``n_finite``: how many ``finite`` (F,) flags are True, when
+        the caller counted them)."""
+        n = int(np.count_nonzero(finite)) if n_finite is None else n_finite
         if n == 0:
             return
         # Copies, so a predictor that reuses its output buffers cannot rewrite the log.

@@ -392,7 +392,9 @@ class WarehouseNavEnv(EpisodeViews, RenderMixin, gym.Env):
                 checked=True,  # the contract's forecast, the source's rows, our rays
             )
         if forecast is not None and observed.finite is not None:
-            state.recorder.record_forecast(state.steps, forecast, rows, observed.finite)
+            world = observed.forecast_world  # the finite forecasts (None: none)
+            n_finite = 0 if world is None else len(world)
+            state.recorder.record_forecast(state.steps, forecast, rows, observed.finite, n_finite)
         state.observed = observed
         return obs
 

@@ -233,8 +233,8 @@ class RobotMixin:
         once; one in contact reaches it through the control joint, so it cannot be driven
         into a wall or a person.
         """
-        self._require_robot()
-        assert self._control is not None
+        if self._robot is None:
+            self._require_robot()
         vx, vy = velocity
         command = (float(vx), float(vy))
         set_velocity(self._control_handle, command)
@@ -257,9 +257,11 @@ class RobotMixin:
     def robot_kinematics(self) -> tuple[float, float, float, float, float]:
         """Robot position x, y [m], heading [rad] and velocity x, y [m/s] after the last
         substep: the values of :meth:`robot_pose` and :meth:`robot_velocity`."""
-        self._require_robot()
-        p, v = get_position(self._robot_handle), get_velocity(self._robot_handle)
-        return p.x, p.y, get_angle(self._robot_handle), v.x, v.y
+        handle = self._robot_handle
+        if handle is None:
+            self._require_robot()
+        p, v = get_position(handle), get_velocity(handle)
+        return p.x, p.y, get_angle(handle), v.x, v.y
 
     def robot_in_contact(self) -> bool:
         """True while the robot touches a person or static geometry."""
