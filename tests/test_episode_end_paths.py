@@ -257,3 +257,49 @@ def test_recorded_robot_states_are_the_steps_values() -> None:
     log = env.episode_log(success=False, timeout=True)
     assert log.robot_positions.tobytes() == np.array(positions).tobytes()
     assert log.robot_velocities.tobytes() == np.array(velocities).tobytes()
+
+
+def _jsonable_before(value, name):
+    """The report's JSON conversion as it was (one isinstance chain, labels formatted
+    for every nested value): the reference of the fast paths."""
+    if value is None or isinstance(value, bool | np.bool_):
+        return None if value is None else bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    if isinstance(value, dict):
+        return {str(k): _jsonable_before(v, f"{name}[{k!r}]") for k, v in value.items()}
+    raise ValueError(
+        f"metric {name!r} returned {type(value).__name__}; expected bool, int, float, None or dict"
+    )
+
+
+def test_report_values_convert_as_before() -> None:
+    from thor_sim.metrics.registry import _jsonable
+
+    values = [
+        None,
+        True,
+        np.bool_(False),
+        3,
+        np.int64(-2),
+        2.5,
+        -0.0,
+        math.nan,
+        math.inf,
+        np.float32(0.1),
+        np.float64(math.nan),
+        {"a": {"n": np.int32(4), "x": math.inf}, 7: 1.5},
+    ]
+    for value in values:
+        got, want = _jsonable(value, "m"), _jsonable_before(value, "m")
+        assert json.dumps(got) == json.dumps(want)
+        assert type(got) is type(want)
+    for bad in ([1], {"a": {"b": "text"}}):
+        with pytest.raises(ValueError) as got_error:
+            _jsonable(bad, "m")
+        with pytest.raises(ValueError) as want_error:
+            _jsonable_before(bad, "m")
+        assert str(got_error.value) == str(want_error.value)

@@ -262,19 +262,26 @@ def _check_kind(name: str, value: Any) -> Any:
     return value
 
 
-def _jsonable(value: Any, name: str) -> Any:
-    """A metric value as JSON-safe Python (non-finite floats → None)."""
-    if value is None or isinstance(value, bool | np.bool_):
-        return None if value is None else bool(value)
+def _jsonable(value: Any, name: str, keys: tuple[Any, ...] = ()) -> Any:
+    """A metric value as JSON-safe Python (non-finite floats → None); ``keys``: where it
+    sits in metric ``name``'s breakdown (named only in the error)."""
+    kind = type(value)
+    if kind is float:  # the common cases first (the same values as below)
+        return value if math.isfinite(value) else None
+    if value is None or kind is bool or kind is int:
+        return value
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
     if isinstance(value, int | np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
         f = float(value)
         return f if math.isfinite(f) else None
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v, f"{name}[{k!r}]") for k, v in value.items()}
+        return {str(k): _jsonable(v, name, (*keys, k)) for k, v in value.items()}
+    where = name + "".join(f"[{k!r}]" for k in keys)
     raise ValueError(
-        f"metric {name!r} returned {type(value).__name__}; expected bool, int, float, None or dict"
+        f"metric {where!r} returned {type(value).__name__}; expected bool, int, float, None or dict"
     )
 
 
