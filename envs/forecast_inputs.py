@@ -245,13 +245,16 @@ class ForecastGuard:
         n = len(rows)
         if n == 0 and forecast is None:
             return None
+        checked = self.contract.check(forecast, n)
+        recorder.n_forecasts_expected += n
+        if not self.contract.predicts_trajectory or n == 0:
+            return checked
         batch = self._batch
         # The first step is measured from the last observed position (the batch the env
-        # asked about); without it (None), from the forecast's own first position.
-        history = batch.positions if batch is not None and len(batch) == n else None
-        # = contract.check, then plausibility.count (trajectories only), in one pass
-        checked, k = self.contract.check_counting(forecast, n, self.plausibility, history)
-        recorder.n_forecasts_expected += n
+        # asked about); without it, from the forecast's own first position.
+        positions = checked.positions
+        history = batch.positions if batch is not None and len(batch) == n else positions[:, :1]
+        k = self.plausibility.count(positions, history)
         if k:
             recorder.n_forecasts_implausible += k
             name = self.contract.name

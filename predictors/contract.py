@@ -129,16 +129,6 @@ def _count_implausible(
     return n
 
 
-@njit(cache=True)
-def _scan_and_count(
-    positions: np.ndarray, observed: np.ndarray, max_step: float, bounds: np.ndarray
-) -> tuple[int, int, int]:
-    """:func:`_scan_positions` and :func:`_count_implausible` of the same forecasts in
-    one call: (first non-finite row, first finite row, implausible rows)."""
-    bad, good = _scan_positions(positions)
-    return bad, good, _count_implausible(positions, observed, max_step, bounds)
-
-
 @dataclass(frozen=True)
 class Plausibility:
     """The implausibility test of forecasts ``dt`` [s] apart in a ``room`` (xmin, ymin,
@@ -250,64 +240,19 @@ class ForecastContract:
         if pos.dtype not in _FLOATS:
             raise self._fail(f"Forecast.positions must be float32 or float64, got {pos.dtype}")
         if n_people:
-            self._check_scan(*_scan_positions(pos), n_people)
-        return self._with_probs(forecast, n_people)
-
-    def check_counting(
-        self,
-        forecast: Any,
-        n_people: int,
-        plausibility: Plausibility,
-        observed: np.ndarray | None,
-    ) -> tuple[Forecast, int]:
-        """:meth:`check` and ``plausibility.count(checked.positions, observed)`` (for a
-        trajectory predictor; 0 otherwise; ``observed`` None: the checked forecast's own
-        first positions): the same errors, the same count, in one compiled pass when the
-        positions and ``observed`` (B, T, 2) are float64."""
-        forecast = self.check_rows(forecast, n_people)
-        pos = forecast.positions
-        if observed is None and pos.dtype == np.float64 and pos.ndim == 3:
-            observed = pos[:, :1]
-        if not (
-            self.predicts_trajectory
-            and n_people
-            and pos.dtype == np.float64
-            and pos.shape == (n_people, self.horizon, 2)
-            and observed is not None
-            and observed.dtype == np.float64
-            and observed.ndim == 3
-            and observed.shape[0] == n_people
-            and observed.shape[1] > 0
-            and observed.shape[2] == 2
-        ):
-            checked = self.check(forecast, n_people)
-            if not self.predicts_trajectory or not n_people:
-                return checked, 0
-            if observed is None or observed.dtype != np.float64:
-                observed = checked.positions[:, :1] if observed is None else observed
-            return checked, plausibility.count(checked.positions, observed)
-        bad, good, k = _scan_and_count(pos, observed, plausibility._max_step, plausibility._bounds)
-        self._check_scan(bad, good, n_people)
-        return self._with_probs(forecast, n_people), int(k)
-
-    def _check_scan(self, bad: int, good: int, n_people: int) -> None:
-        """Rule 4 of the first non-finite row ``bad`` and first finite row ``good``."""
-        if self.predicts_trajectory and bad >= 0:
-            raise self._fail(
-                f"positions of person {bad} of {n_people} are not finite (NaN or inf), but "
-                "the predictor declares predicts_trajectory = True: forecast every person "
-                "it is given"
-            )
-        if not self.predicts_trajectory and good >= 0:
-            raise self._fail(
-                f"positions of person {good} of {n_people} are finite, but the predictor "
-                "declares predicts_trajectory = False: return NaN positions (no "
-                "trajectory) or declare predicts_trajectory = True"
-            )
-
-    def _with_probs(self, forecast: Forecast, n_people: int) -> Forecast:
-        """Rule 5, and the forecast with float64 arrays (rules 2-4 checked)."""
-        pos = forecast.positions
+            bad, good = _scan_positions(pos)
+            if self.predicts_trajectory and bad >= 0:
+                raise self._fail(
+                    f"positions of person {bad} of {n_people} are not finite (NaN or inf), but "
+                    "the predictor declares predicts_trajectory = True: forecast every person "
+                    "it is given"
+                )
+            if not self.predicts_trajectory and good >= 0:
+                raise self._fail(
+                    f"positions of person {good} of {n_people} are finite, but the predictor "
+                    "declares predicts_trajectory = False: return NaN positions (no "
+                    "trajectory) or declare predicts_trajectory = True"
+                )
         probs = self._checked_probs(forecast.action_probs, n_people)
         if pos.dtype == np.float64 and probs is forecast.action_probs:
             return forecast
