@@ -24,7 +24,9 @@ from thor_sim.metrics.safety import _dot2, min_ttc, visible
 H = 12
 
 
-def _random_log(rng: np.random.Generator, *, probs: bool, filled: bool, ties: bool) -> EpisodeLog:
+def _random_log(
+    rng: np.random.Generator, *, probs: bool, filled: bool, ties: bool, horizon: int = H
+) -> EpisodeLog:
     """A log of T states, P people (some invisible at times), F forecasts made at any
     state (targets past the episode's end too), optionally with action probabilities
     (with ties) and gap-filled samples."""
@@ -33,11 +35,14 @@ def _random_log(rng: np.random.Generator, *, probs: bool, filled: bool, ties: bo
     people[rng.random((t, p)) < 0.2] = np.nan
     actions = rng.integers(NO_ACTION, len(ACTIONS), (t, p))
     f = int(rng.integers(0, 40))
-    positions = people.reshape(-1, 2)[rng.integers(0, t * p, (f, H))] + rng.normal(0, 1, (f, H, 2))
+    positions = people.reshape(-1, 2)[rng.integers(0, t * p, (f, horizon))]
+    positions = positions + rng.normal(0, 1, (f, horizon, 2)) * np.exp(
+        rng.uniform(-20, 5, (f, 1, 1))
+    )
     positions = np.nan_to_num(positions, nan=1.5)  # forecasts are finite
     action_probs = None
     if probs:
-        action_probs = rng.dirichlet(np.ones(len(ACTIONS)), (f, H))
+        action_probs = rng.dirichlet(np.ones(len(ACTIONS)), (f, horizon))
         if ties:  # two equal maxima: the first wins
             action_probs[..., :] = 0.0
             action_probs[..., 3] = action_probs[..., 9] = 0.5
@@ -130,6 +135,16 @@ def _hand_log(positions: np.ndarray) -> EpisodeLog:
             action_probs=probs,
         ),
     )
+
+
+@pytest.mark.parametrize("horizon", [1, 2, 7, 8, 9, 15, 16, 17, 40, 128, 131])
+def test_compiled_forecast_scores_of_any_horizon(horizon: int) -> None:
+    """Other horizons than the env's 12: the mean errors summed in numpy's order (its
+    pairwise blocks up to 128 steps; longer ones by numpy itself)."""
+    for seed in range(4):
+        rng = np.random.default_rng(1000 + seed)
+        log = _random_log(rng, probs=seed % 2 == 0, filled=seed == 1, ties=False, horizon=horizon)
+        _assert_scores_equal(log)
 
 
 def test_forecast_scores_by_hand() -> None:

@@ -19,7 +19,7 @@ import numpy as np
 from thor_sim.data.vocab import ACTIONS, AGENT_CLASSES
 from thor_sim.metrics.episode import EpisodeLog, per_log_cache
 from thor_sim.metrics.forecast_error import accuracy, displacement_errors, weighted_f1
-from thor_sim.metrics.prediction_kernels import score_forecasts
+from thor_sim.metrics.prediction_kernels import MAX_SUMMED_HORIZON, score_forecasts
 from thor_sim.metrics.registry import register_metric
 
 
@@ -60,6 +60,7 @@ def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
     n, horizon = fc.n_forecasts, fc.horizon
     realised = np.empty(n, dtype=np.bool_)
     error = np.empty((n, horizon))
+    ade = np.empty(n)
     true_actions = np.empty((n, horizon), dtype=np.int64)
     probs = fc.action_probs
     predicted = None if probs is None else np.empty((n, horizon), dtype=np.int64)
@@ -74,6 +75,7 @@ def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
         _NO_PROBS if probs is None else probs,
         realised,
         error,
+        ade,
         true_actions,
         _NO_PREDICTED if predicted is None else predicted,
     )
@@ -82,9 +84,11 @@ def forecast_scores(log: EpisodeLog) -> ForecastScores | None:
         flat = target * log.people_positions.shape[1] + fc.person[:, None]
         truth = log.people_positions.reshape(-1, 2).take(flat, axis=0)
         error = displacement_errors(fc.positions, truth)
+    if overflow or horizon > MAX_SUMMED_HORIZON:
+        ade = error.mean(axis=1)
     return ForecastScores(  # per forecast first: the breakdowns weigh forecasts, not steps
         realised=realised,
-        ade=error.mean(axis=1),
+        ade=ade,
         fde=error[:, -1],
         true_actions=true_actions,
         predicted_actions=predicted,
