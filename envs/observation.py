@@ -323,7 +323,7 @@ class RobotObservation:
             _check_kernel_inputs(positions, probs, rows, people, None, self.schema.n_rays)
         state = self._robot_state(robot, goal, probs is not None)
         fresh = np.empty(self._size, dtype=np.float32)  # zeroed by the kernel
-        d2, finite, discomfort, collision = observe_step(
+        d2, finite, discomfort, collision, n_finite = observe_step(
             fresh,
             self._offsets,
             self.schema.n_people,
@@ -340,7 +340,9 @@ class RobotObservation:
             horizon_times,
             reach,
         )
-        observed = self._observed(forecast, has_forecast, d2, finite, discomfort, collision)
+        observed = self._observed(
+            forecast, has_forecast, d2, finite, discomfort, collision, n_finite
+        )
         return self._views(fresh), observed
 
     def _forecast_inputs(
@@ -393,11 +395,14 @@ class RobotObservation:
         finite: np.ndarray,
         discomfort: float | None = None,
         collision: float | None = None,
+        n_finite: int | None = None,
     ) -> Observed:
+        """What was found (``n_finite``: the True ``finite`` flags, when counted)."""
         if not has_forecast:
             return Observed(d2, None, None, discomfort, collision)
         assert forecast is not None
-        n_finite = np.count_nonzero(finite)
+        if n_finite is None:
+            n_finite = np.count_nonzero(finite)
         forecast_world = None
         if n_finite == len(finite):
             forecast_world = forecast.positions  # (read only: no copy needed)

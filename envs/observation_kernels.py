@@ -142,7 +142,7 @@ def observe_step(
     max_range: float,
     horizon_times: np.ndarray,
     reach: float,
-) -> tuple[np.ndarray, np.ndarray, float, float]:
+) -> tuple[np.ndarray, np.ndarray, float, float, int]:
     """One env step's observation, range readings and distance reward terms.
 
     ``out`` (N,) float32 (any content: zeroed here), ``offsets``, ``n_people``,
@@ -158,7 +158,7 @@ def observe_step(
     Returns :func:`fill`'s squared distances (M,) [m²] and finite flags (F,), the
     discomfort [m] and the predicted collision (0.0 or 1.0), as
     :func:`envs.reward.discomfort` and :func:`envs.reward.predicted_collision` give them
-    (of the finite forecasts).
+    (of the finite forecasts), and how many flags are True.
     """
     out[:] = 0.0
     px, py = robot[0], robot[1]
@@ -191,4 +191,4 @@ def observe_step(
     elif n_finite > 0:
         world = forecast_positions[finite]
         collision = _predicted_collision(world, px, py, vx, vy, horizon_times, reach2)
-    return d2, finite, discomfort, collision
+    return d2, finite, discomfort, collision, n_finite
