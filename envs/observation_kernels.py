@@ -119,12 +119,9 @@ def fill(
         out[o_r + i] = ranges[i]
     o_pose = offsets[10]
     out[o_pose], out[o_pose + 1], out[o_pose + 2] = px, py, robot[9]
-    for i in range(out.shape[0]):  # clip; NaN stays NaN
-        v = out[i]
-        if v < low[i]:
-            out[i] = low[i]
-        elif v > high[i]:
-            out[i] = high[i]
+    for i in range(out.shape[0]):  # clip; NaN stays NaN (a select, so it vectorises)
+        v, lo, hi = out[i], low[i], high[i]
+        out[i] = lo if v < lo else (hi if v > hi else v)
     return d2, finite
 
 
@@ -145,7 +142,7 @@ def observe_step(
     max_range: float,
     horizon_times: np.ndarray,
     reach: float,
-) -> tuple[np.ndarray, np.ndarray, float, float]:
+) -> tuple[np.ndarray, np.ndarray, float, float, int]:
     """One env step's observation, range readings and distance reward terms.
 
     ``out`` (N,) float32 (any content: zeroed here), ``offsets``, ``n_people``,
@@ -161,7 +158,7 @@ def observe_step(
     Returns :func:`fill`'s squared distances (M,) [m²] and finite flags (F,), the
     discomfort [m] and the predicted collision (0.0 or 1.0), as
     :func:`envs.reward.discomfort` and :func:`envs.reward.predicted_collision` give them
-    (of the finite forecasts).
+    (of the finite forecasts), and how many flags are True.
     """
     out[:] = 0.0
     px, py = robot[0], robot[1]
@@ -194,4 +191,4 @@ def observe_step(
     elif n_finite > 0:
         world = forecast_positions[finite]
         collision = _predicted_collision(world, px, py, vx, vy, horizon_times, reach2)
-    return d2, finite, discomfort, collision
+    return d2, finite, discomfort, collision, n_finite

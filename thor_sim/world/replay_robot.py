@@ -146,6 +146,9 @@ class RobotMixin:
         # Substeps noted by _robot_substep_end, measured by _flush_measurements.
         self._pending: list[tuple[Any, ...]] = []
         self._pending_params: list[float] = []  # theirs for _measure_people, flat
+        # _flush_measurements' outputs of _measure_people (grown when a flush needs more)
+        self._touch_buffer = np.empty((4, n_agents), dtype=np.int64)
+        self._count_buffer = np.empty(4, dtype=np.int64)
 
     def add_robot(
         self,
@@ -230,8 +233,8 @@ class RobotMixin:
         once; one in contact reaches it through the control joint, so it cannot be driven
         into a wall or a person.
         """
-        self._require_robot()
-        assert self._control is not None
+        if self._robot is None:
+            self._require_robot()
         vx, vy = velocity
         command = (float(vx), float(vy))
         set_velocity(self._control_handle, command)
@@ -254,9 +257,11 @@ class RobotMixin:
     def robot_kinematics(self) -> tuple[float, float, float, float, float]:
         """Robot position x, y [m], heading [rad] and velocity x, y [m/s] after the last
         substep: the values of :meth:`robot_pose` and :meth:`robot_velocity`."""
-        self._require_robot()
-        p, v = get_position(self._robot_handle), get_velocity(self._robot_handle)
-        return p.x, p.y, get_angle(self._robot_handle), v.x, v.y
+        handle = self._robot_handle
+        if handle is None:
+            self._require_robot()
+        p, v = get_position(handle), get_velocity(handle)
+        return p.x, p.y, get_angle(handle), v.x, v.y
 
     def robot_in_contact(self) -> bool:
         """True while the robot touches a person or static geometry."""
@@ -335,8 +340,12 @@ class RobotMixin:
             if previous:
                 self._human_touching = set()
             return
-        touch = np.empty((len(pending), len(rows)), dtype=np.int64)
-        counts = np.empty(len(pending), dtype=np.int64)
+        n_sub = len(pending)
+        touch = self._touch_buffer  # (S, P) rows in contact per substep (reused)
+        if touch.shape[0] < n_sub:
+            touch = self._touch_buffer = np.empty((n_sub, self._n_agents), dtype=np.int64)
+            self._count_buffer = np.empty(n_sub, dtype=np.int64)
+        counts = self._count_buffer[:n_sub]
         total = _measure_people(
             self._pos,
             np.array(params, dtype=np.float64),
