@@ -185,7 +185,7 @@ def decide(
     Args:
         start: :class:`~agents.planners.mpc.records.Start` (current command, shifted
             previous plan, whether it is used, the guide command).
-        samples_in: :class:`~agents.planners.mpc.records.Samples` (noise, overwritten).
+        samples_in: :class:`~agents.planners.mpc.records.Samples` (noise, only read).
         config: (1,) :data:`~agents.planners.mpc.records.CONFIG`; steps: (T,)
             :data:`~agents.planners.mpc.records.STEP` (a person farther than
             ``people_far`` at every step t, and at step 0 now, cannot add to any cost and
@@ -196,21 +196,60 @@ def decide(
     u0, guess, warm, guide = start
     noises, n, iterations = samples_in
     rot, origin = frame
+    return decide_flat(
+        u0,
+        guess,
+        warm,
+        guide[0],
+        guide[1],
+        noises,
+        n,
+        iterations,
+        config,
+        steps,
+        field,
+        rot,
+        origin,
+        people_in[0],
+        people_in[1],
+    )
+
+
+@njit(cache=True)
+def decide_flat(
+    u0: np.ndarray,
+    guess: np.ndarray,
+    warm: bool,
+    guide0: float,
+    guide1: float,
+    noises: np.ndarray,
+    n: int,
+    iterations: int,
+    config: np.ndarray,
+    steps: np.ndarray,
+    field: CellField,
+    rot: complex,
+    origin: complex,
+    now: np.ndarray,
+    future: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`decide` with its records' fields as arguments (the one implementation)."""
     t_steps = guess.shape[0]
-    people, people_step = _relevant_people(people_in[0], people_in[1], steps)
+    people, people_step = _relevant_people(now, future, steps)
     inv_temperature = config[0].inv_temperature
     total = 3 + n
     samples = np.empty((total, t_steps, 2))
     paths = np.empty((total, t_steps), dtype=np.complex128)
     cost = np.empty(total)
     inc = np.empty((t_steps, 2))
+    noisy = np.empty((t_steps, 2))  # one sample's increments: its noise + the round's
     if warm:
         _increments(guess, u0, inc)
     else:
         inc[:] = 0.0
     _project(inc, u0, config, samples[0])
     _approach(u0, 0.0, 0.0, config, samples[1])
-    _approach(u0, guide[0], guide[1], config, samples[2])
+    _approach(u0, guide0, guide1, config, samples[2])
     current = samples[0].copy()
     best_u = current.copy()
     best_path = np.zeros(t_steps, dtype=np.complex128)
@@ -221,9 +260,9 @@ def decide(
         for s in range(n):
             col = it * n + s
             for t in range(t_steps):
-                noises[t, 0, col] += inc[t, 0]
-                noises[t, 1, col] += inc[t, 1]
-            _project(noises[:, :, col], u0, config, samples[3 + s])
+                noisy[t, 0] = noises[t, 0, col] + inc[t, 0]
+                noisy[t, 1] = noises[t, 1, col] + inc[t, 1]
+            _project(noisy, u0, config, samples[3 + s])
         first = 0 if it == 0 else 3
         for s in range(first, total):
             cost[s] = _cost(

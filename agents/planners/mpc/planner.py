@@ -38,8 +38,11 @@ Why MPPI rather than CEM: with a warm start one weighted update per step is alre
 to converged, and the soft-min average gives smooth commands without sorting elites; two
 rounds of 32 samples (the three deterministic sequences are costed once: 68 rolled-out
 sequences) were sized for a 2 ms decision budget (``benchmarks/bench_mpc.py``). A whole
-decision runs in one compiled call (:func:`agents.planners.mpc.kernels.decide`, about 0.1 ms);
-its numpy formulation (:func:`agents.planners.mpc.numpy_reference.plan_numpy` with the batch cost of
+decision, from the observation to the action, runs in one compiled call
+(:mod:`agents.planners.mpc.observed_decision`, about 0.1 ms; the sampling noise of an
+episode's decisions is drawn once per process, :mod:`agents.planners.mpc.noise`);
+:meth:`PredictiveMPC.act_reference` takes the same steps one call at a time, and the
+decision's numpy formulation (:func:`agents.planners.mpc.numpy_reference.plan_numpy` with the batch cost of
 :class:`agents.planners.mpc.cost.SequenceCost`) is the reference it is tested against, and is
 about eight times slower (numpy's per-call overhead on small arrays). The planner runs at
 every env step of the default training recipe (:mod:`agents.models.planner_entry`), so its cost is
@@ -60,40 +63,23 @@ from agents.planners.mpc.cost import T_STEPS, SequenceCost
 from agents.planners.mpc.kernels import decide, observed_people
 from agents.planners.mpc.kernels import guide as guide_command
 from agents.planners.mpc.memory import TrackMemory
+from agents.planners.mpc.noise import noise_stream
+from agents.planners.mpc.observed_decision import act as act_compiled
+from agents.planners.mpc.params import COST_PARAMETERS, check_parameters
 from agents.planners.mpc.records import DecisionInputs
-from agents.protocol import RobotLimits, check_non_negative, check_positive
+from agents.protocol import RobotLimits
 from envs.config import EnvConfig
-from thor_sim import limits
 from thor_sim.world.fields import PlanningFields, planning_fields
 from thor_sim.world.layout import Layout
-
-_WEIGHTS = (
-    "w_goal",
-    "w_static",
-    "w_people",
-    "w_collision",
-    "w_turn",
-    "w_reverse",
-    "w_smooth",
-)
-_COST_PARAMETERS = (
-    *_WEIGHTS,
-    "static_margin",
-    "static_contact",
-    "people_margin",
-    "people_inflation",
-    "people_growth",
-    "discount",
-    "collision_discount",
-)
 
 
 @dataclass
 class _State:
     """What the policy carries from one step to the next (one episode)."""
 
-    rng: np.random.Generator
     memory: TrackMemory
+    draws: int = 0  # decisions whose sampling noise was taken (agents.planners.mpc.noise)
+    noise_rng: dict[str, Any] = field(default_factory=dict)  # past the cached noise
     guess: np.ndarray | None = None  # (T, 2) command sequence
     fields: PlanningFields | None = None
     goal: np.ndarray | None = None  # (2,) world goal the fields were built for
@@ -176,51 +162,7 @@ class PredictiveMPC:
         return cls(limits=RobotLimits.from_env_config(config), layout=layout, **params)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.layout, Layout):
-            raise ValueError(
-                "predictive-mpc needs the layout the robot drives in (get_policy(..., "
-                f"env_config=...) or layout=Layout), got {type(self.layout).__name__}"
-            )
-        for name, low, high in (
-            ("n_samples", 1, "MAX_PLANNER_SAMPLES"),
-            ("iterations", 1, "MAX_PLANNER_ITERATIONS"),
-            ("memory_steps", 0, None),
-            ("seed", 0, None),
-        ):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < low:
-                raise ValueError(f"PredictiveMPC.{name} must be an integer >= {low}, got {v!r}")
-            if high is not None and v > getattr(limits, high):
-                raise ValueError(
-                    f"PredictiveMPC.{name} must be at most {getattr(limits, high)} "
-                    f"(thor_sim.limits.{high}), got {v}"
-                )
-        check_positive(
-            self,
-            (
-                "temperature",
-                "static_margin",
-                "people_margin",
-                "discount",
-                "collision_discount",
-                "memory_gate",
-            ),
-        )
-        check_non_negative(self, ("static_contact",))
-        check_non_negative(
-            self,
-            (
-                "noise_speed",
-                "noise_turn",
-                "noise_smoothing",
-                *_WEIGHTS,
-                "people_inflation",
-                "people_growth",
-            ),
-        )
-        for name in ("noise_smoothing", "discount", "collision_discount"):
-            if getattr(self, name) > 1:
-                raise ValueError(f"PredictiveMPC.{name} must be <= 1, got {getattr(self, name)}")
+        check_parameters(self)
         # AR(1) smoothing of white noise as one (T, T) matrix, rows scaled to unit variance
         a = self.noise_smoothing
         k = np.arange(T_STEPS)
@@ -257,7 +199,7 @@ class PredictiveMPC:
         cost = SequenceCost(
             limits=lim,
             du=self._du.ravel(),
-            **{name: getattr(self, name) for name in _COST_PARAMETERS},
+            **{name: getattr(self, name) for name in COST_PARAMETERS},
         )
         object.__setattr__(self, "_cost", cost)
         config = records.config_record(
@@ -276,6 +218,12 @@ class PredictiveMPC:
         )
         object.__setattr__(self, "_config", config)
         object.__setattr__(self, "_no_guess", np.zeros((T_STEPS, 2)))
+        object.__setattr__(self, "_no_tracks", np.zeros((0, T_STEPS), dtype=np.complex128))
+        scales = (float(lim.max_speed), float(lim.max_reverse_speed), float(lim.max_turn_rate))
+        object.__setattr__(self, "_scales", scales)
+        stream = noise_stream(self.seed, self.iterations * self.n_samples, self._noise)
+        object.__setattr__(self, "_stream", stream)
+        object.__setattr__(self, "_plain", False)  # True: act_reference (tests)
 
     # ------------------------------------------------------------------ public state
     @property
@@ -300,8 +248,8 @@ class PredictiveMPC:
         return self._state.guess
 
     def reset(self) -> None:
-        """Forget the episode: no warm start, no remembered people, the sampling generator
-        restarts at ``seed``."""
+        """Forget the episode: no warm start, no remembered people, the sampling noise
+        restarts at ``seed``'s first draw."""
         object.__setattr__(self, "_state", self._new_state())
 
     def prepare(self, goal: np.ndarray) -> None:
@@ -312,8 +260,14 @@ class PredictiveMPC:
         planning_fields(self.layout, np.asarray(goal, dtype=np.float64))
 
     def _new_state(self) -> _State:
-        memory = TrackMemory(self.memory_steps, self.memory_gate)
-        return _State(np.random.default_rng(self.seed), memory)
+        return _State(TrackMemory(self.memory_steps, self.memory_gate))
+
+    def _next_noise(self) -> np.ndarray:
+        """(T, 2, iterations · n_samples) read-only: the episode's next sampling noise, as
+        a generator restarted at ``seed`` gives it (:mod:`agents.planners.mpc.noise`)."""
+        st = self._state
+        st.draws += 1
+        return self._stream.noise(st.draws - 1, st.noise_rng)
 
     # ------------------------------------------------------------------ predict
     def predict(
@@ -342,7 +296,15 @@ class PredictiveMPC:
         return (action[None] if batched else action), state
 
     def act(self, observation: Any) -> np.ndarray:
-        """Normalised action (2,) for one observation (flat or structured entries)."""
+        """Normalised action (2,) for one observation (flat or structured entries): one
+        compiled call (:mod:`agents.planners.mpc.observed_decision`)."""
+        if self._plain:
+            return self.act_reference(observation)
+        return act_compiled(self, observation)
+
+    def act_reference(self, observation: Any) -> np.ndarray:
+        """:meth:`act` one step at a time (:meth:`decision_inputs`, :meth:`plan`): the
+        reference the compiled decision equals bit for bit."""
         st = self._state
         inputs = self.decision_inputs(observation)
         plan, path = self.plan(inputs)
@@ -358,8 +320,8 @@ class PredictiveMPC:
 
     def decision_inputs(self, observation: Any) -> DecisionInputs:
         """What one decision plans from (see :class:`DecisionInputs`). Advances the episode
-        state: the sampling generator, the track memory and the fields (a new goal)."""
-        st, lim, n = self._state, self.limits, self.n_samples
+        state: the sampling noise, the track memory and the fields (a new goal)."""
+        st, lim = self._state, self.limits
         # plain floats (the same float64 arithmetic as numpy scalars, less overhead)
         rx, ry, rvx, rvy, rw = np.asarray(observation["robot"], dtype=np.float64).ravel().tolist()
         px, py, heading = np.asarray(observation["pose"], dtype=np.float64).ravel().tolist()
@@ -388,8 +350,7 @@ class PredictiveMPC:
         if self.memory_steps:  # people who vanished: along their last forecast
             now, future = st.memory.update_in_frame(now, future, complex(px, py), complex(c, s))
         # every round's noise at once (the same random numbers as one draw per round)
-        white = st.rng.standard_normal((self.iterations * n, T_STEPS, 2))
-        noises = (self._noise @ white.reshape(-1, 2 * T_STEPS).T).reshape(T_STEPS, 2, -1)
+        noises = self._next_noise().copy()
         guide = guide_command(
             st.fields.field.kernel,
             px,
@@ -406,7 +367,7 @@ class PredictiveMPC:
 
     def plan(self, inputs: DecisionInputs) -> tuple[np.ndarray, np.ndarray]:
         """The executed plan (T, 2) and its robot-frame positions (T,) complex [m] of one
-        decision (:func:`agents.planners.mpc.kernels.decide`; ``inputs.noises`` is overwritten)."""
+        decision (:func:`agents.planners.mpc.kernels.decide`)."""
         grid = inputs.fields.field
         inv = 1.0 / grid.resolution
         px, py, heading = inputs.pose

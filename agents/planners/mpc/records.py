@@ -78,7 +78,7 @@ class Start(NamedTuple):
 
 class Samples(NamedTuple):
     """MPPI's sampling: ``noises`` (T, 2, iterations · n) smoothed noise, round i's samples
-    in columns i·n .. (i+1)·n (overwritten); ``n`` samples per round, ``iterations`` rounds."""
+    in columns i·n .. (i+1)·n (only read); ``n`` samples per round, ``iterations`` rounds."""
 
     noises: np.ndarray
     n: int
