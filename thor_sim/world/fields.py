@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
+from thor_sim.world.goal_field import goal_arrays
 from thor_sim.world.layout import Layout
 from thor_sim.world.planner import Planner, PlannerConfig
 from thor_sim.world.shortest_path import dijkstra_lengths
@@ -339,6 +340,8 @@ def _cost_to_go(
 
 
 _NEAREST: OrderedDict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+_NO_GAP = (np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int32), np.zeros((1, 1), dtype=np.int32))
+"""_nearest_reached's arrays when every cell is reached (not read)."""
 _STATIC_COEFFS: OrderedDict[tuple[str, PlannerConfig], np.ndarray] = OrderedDict()
 
 
@@ -383,13 +386,22 @@ def planning_fields(
     if found is not None:
         _GOALS.move_to_end(key)
         return found
-    ctg = _cost_to_go(planner, cell, outside_slope, planner_key)
-    values = np.stack([planner.clearance_grid, ctg], axis=-1)
     # the channels' coefficients are independent: the clearance's are the planner's
     static = _static_coefficients(planner_key, planner)
     coeffs = np.empty(static.shape[:2] + (2,))
-    coeffs[:, :, :1] = static
-    coeffs[:, :, 1:] = bilinear_coefficients(_two_rows(ctg[..., None]))
+    if planner.nx < 2 or planner.ny < 2:  # a grid of one row or column
+        ctg = _cost_to_go(planner, cell, outside_slope, planner_key)
+        values = np.stack([planner.clearance_grid, ctg], axis=-1)
+        coeffs[:, :, :1] = static
+        coeffs[:, :, 1:] = bilinear_coefficients(_two_rows(ctg[..., None]))
+    else:  # the same arrays in one compiled pass (thor_sim/world/goal_field.py)
+        dist = dijkstra_lengths(planner._graph, cell).reshape(planner.nx, planner.ny)
+        reached = np.isfinite(dist)
+        gap, jx, jy = _NO_GAP if reached.all() else _nearest_reached(planner_key, reached)
+        values = np.empty((planner.nx, planner.ny, 2))
+        resolution = planner.config.resolution
+        clearance = planner.clearance_grid
+        goal_arrays(dist, gap, jx, jy, outside_slope, resolution, clearance, static, values, coeffs)
     centre = planner.cell_centre(cell // planner.ny, cell % planner.ny)
     fields = PlanningFields(_grid(planner, values, (-1.0, outside_slope), coeffs), centre)
     _remember(_GOALS, key, fields, _MAX_GOAL_FIELDS)
