@@ -14,10 +14,11 @@ from typing import Any, Final
 import numpy as np
 
 from envs.config import EnvConfig
+from envs.sampling_kernels import first_valid_routes
 from envs.sources import report_empty_window, report_snapped_start, select_recordings
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
 from thor_sim.world.gap_fill import gap_filled_index
-from thor_sim.world.geometry import segment_distances, segments_near_points
+from thor_sim.world.geometry import segments_near_points
 from thor_sim.world.layout import Layout
 from thor_sim.world.static_map import static_map
 
@@ -155,6 +156,7 @@ class EpisodeSampler:
         statics = static_map(self.layout)
         grid = statics.clearance_grid
         edge_starts, edge_ends = statics.obstacle_starts, statics.obstacle_ends
+        no_people = np.zeros((0, 2))
         valid_routes: list[tuple[np.ndarray, np.ndarray]] = []
         crossing: list[int] = []
         for _ in range(50):
@@ -172,16 +174,20 @@ class EpisodeSampler:
             ok = free[:batch] & free[batch:]
             if fixed_start is None or fixed_goal is None:
                 ok &= np.hypot(*(goals - starts).T) >= c.min_route_length
-            chosen = np.flatnonzero(ok)
-            if fixed_start is None and len(present) and len(chosen):
-                # The start gap of the candidates that passed the cheap checks only (the
-                # others are out anyway): the same test, on fewer candidates.
-                diff = starts[chosen, None] - present[None]  # (C, M, 2)
-                chosen = chosen[np.hypot(diff[..., 0], diff[..., 1]).min(axis=1) >= start_gap]
-            if len(chosen) and len(edge_starts):
-                gap = segment_distances(starts[chosen], goals[chosen], edge_starts, edge_ends)
-                chosen = chosen[gap.min(axis=1) > clearance]
-            chosen = chosen[: c.sampling_tries - len(valid_routes)]
+            # The start gap and the straight line of the candidates that passed the cheap
+            # checks only (the others are out anyway), in order, until enough are valid
+            # (envs/sampling_kernels.py): the same routes as checking them all.
+            chosen = first_valid_routes(
+                starts,
+                goals,
+                np.flatnonzero(ok),
+                present if fixed_start is None else no_people,
+                start_gap,
+                edge_starts,
+                edge_ends,
+                clearance,
+                c.sampling_tries - len(valid_routes),
+            )
             if len(chosen):
                 valid_routes.extend(zip(starts[chosen], goals[chosen], strict=True))
             if len(valid_routes) >= c.sampling_tries or (

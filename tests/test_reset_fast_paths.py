@@ -98,3 +98,31 @@ def test_goal_arrays_equal_their_numpy_formulation() -> None:
         assert fields.values.tobytes() == want_values.tobytes()
         assert fields.coefficients.tobytes() == want_coefficients.tobytes()
     assert filled > 1000
+
+
+def test_route_checks_keep_the_candidates_numpy_keeps() -> None:
+    """Random candidate routes in the built-in layout against its obstacle edges and a
+    crowd at the start: the first ``need`` valid ones, for several ``need`` (all, a few,
+    none), with and without people."""
+    from envs.sampling_kernels import first_valid_routes, valid_routes_numpy
+    from thor_sim.world.static_map import static_map
+
+    layout = get_layout(None, None)
+    statics = static_map(layout)
+    e0, e1 = statics.obstacle_starts, statics.obstacle_ends
+    xmin, ymin, xmax, ymax = layout.bounds
+    rng = np.random.default_rng(4)
+    kept = 0
+    for trial in range(40):
+        starts = rng.uniform((xmin, ymin), (xmax, ymax), (256, 2))
+        goals = rng.uniform((xmin, ymin), (xmax, ymax), (256, 2))
+        chosen = np.flatnonzero(rng.random(256) < 0.6)
+        present = rng.uniform((xmin, ymin), (xmax, ymax), (int(rng.integers(0, 300)), 2))
+        if trial % 5 == 0:
+            present = np.zeros((0, 2))
+        for need in (256, 16, 3, 0):
+            got = first_valid_routes(starts, goals, chosen, present, 1.6, e0, e1, 0.35, need)
+            want = valid_routes_numpy(starts, goals, chosen, present, 1.6, e0, e1, 0.35, need)
+            assert got.tolist() == want.tolist(), (trial, need)
+            kept += len(got) if need == 256 else 0
+    assert 0 < kept < 40 * 150  # some kept, some refused
