@@ -113,8 +113,8 @@ def _clip_unit(a: float) -> float:
 
 def act(mpc: Any, observation: Any) -> np.ndarray:
     """The normalised action (2,) of the planner ``mpc`` (a :class:`PredictiveMPC`) for one
-    observation (flat or structured entries); the
-    episode state advances as in :meth:`PredictiveMPC.act_reference`."""
+    observation (flat or structured entries); the episode state advances as in
+    :meth:`PredictiveMPC.act_reference`."""
     st, lim = mpc._state, mpc.limits
     rx, ry, rvx, rvy, rw = np.asarray(observation["robot"], dtype=np.float64).ravel().tolist()
     px, py, heading = np.asarray(observation["pose"], dtype=np.float64).ravel().tolist()
