@@ -93,6 +93,22 @@ def test_noise_stream_equals_a_restarted_generator_past_its_cache(monkeypatch):
     assert len(stream._cached) == 3
 
 
+@pytest.mark.parametrize("kept", [2, 0])
+def test_noise_stream_keeps_at_most_its_bytes(monkeypatch, kept):
+    """Many samples per round: only as many decisions as fit in CACHE_BYTES are kept (none
+    when one does not fit), the rest drawn per episode; the same noise either way."""
+    smoother = np.random.default_rng(8).normal(size=(2 * T, 2 * T))
+    monkeypatch.setattr(noise_module, "CACHE_BYTES", kept * 6 * T * 2 * 8 + 7)
+    stream = NoiseStream(2, 6, smoother)
+    assert stream.limit == kept
+    want = _fresh(2, 6, smoother, 5)
+    for _ in range(2):  # two episodes
+        episode: dict = {}
+        for k in range(5):
+            assert stream.noise(k, episode).tobytes() == want[k].tobytes(), k
+    assert len(stream._cached) == kept
+
+
 def test_planner_noise_restarts_at_every_episode():
     env = make_env({"predictor": "cvm"})
     mpc = get_policy("predictive-mpc", env_config=env.config, n_samples=5, iterations=2, seed=3)

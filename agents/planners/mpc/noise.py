@@ -4,7 +4,7 @@ The planner's sampling generator restarts at its ``seed`` at every episode start
 decision draws the same amount from it (``iterations · n_samples`` sequences of T steps ×
 2 axes of standard normals, smoothed by one (2T, 2T) matrix), so decision k of every
 episode plans with the same noise. :class:`NoiseStream` keeps the smoothed noise of the
-first :data:`CACHED_DRAWS` decisions of an episode (shared by every planner of the process
+first :data:`CACHED_DRAWS` decisions of an episode (at most :data:`CACHE_BYTES`; shared by every planner of the process
 with the same seed, sample counts and smoothing: :func:`noise_stream`); a decision past
 them draws from the episode's own generator, started where the stream's ends. The noise
 is what the fresh generator would give, bit for bit.
@@ -22,6 +22,8 @@ import numpy as np
 
 CACHED_DRAWS: Final[int] = 256
 """Decisions per episode whose noise a stream keeps (12 KB each with the defaults)."""
+CACHE_BYTES: Final[int] = 16 * 2**20
+"""At most this much noise kept per stream: fewer decisions for many samples per round."""
 
 _STREAMS: OrderedDict[tuple[Any, ...], NoiseStream] = OrderedDict()
 _MAX_STREAMS: Final[int] = 8
@@ -42,7 +44,13 @@ class NoiseStream:
         self.smoother = smoother
         self._rng = np.random.default_rng(seed)
         self._cached: list[np.ndarray] = []
-        self._end_state: dict[str, Any] | None = None  # the generator after the cache
+        per_draw = 8 * int(np.prod(self.shape))  # bytes of one decision's smoothed noise
+        self.limit = min(CACHED_DRAWS, CACHE_BYTES // per_draw)
+        """Decisions whose noise is kept."""
+        # the generator after the kept decisions (set when they are all drawn)
+        self._end_state: dict[str, Any] | None = None
+        if self.limit == 0:
+            self._end_state = self._rng.bit_generator.state
 
     def smooth(self, white: np.ndarray) -> np.ndarray:
         """(T, 2, draws) the smoothed noise of white noise (draws, T, 2)."""
@@ -55,13 +63,13 @@ class NoiseStream:
         past the cached decisions (an empty dict at the episode start)."""
         if k < len(self._cached):
             return self._cached[k]
-        if k < CACHED_DRAWS:
+        if k < self.limit:
             if k != len(self._cached):
                 raise ValueError(f"noise of decision {k} asked before decision {len(self._cached)}")
             out = self.smooth(self._rng.standard_normal(self.shape))
             out.flags.writeable = False
             self._cached.append(out)
-            if len(self._cached) == CACHED_DRAWS:
+            if len(self._cached) == self.limit:
                 self._end_state = self._rng.bit_generator.state
             return out
         rng = episode.get("rng")
