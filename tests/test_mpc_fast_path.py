@@ -19,7 +19,7 @@ def _state_bytes(mpc) -> list[bytes]:
     """Everything a decision leaves in the episode state, as bytes."""
     st = mpc._state
     return [
-        st.planned_path.tobytes(),
+        mpc.planned_path.tobytes(),  # made when read after the compiled decision
         st.plan.tobytes(),
         st.guess.tobytes(),
         np.ascontiguousarray(st.memory.tracks).tobytes(),

@@ -6,8 +6,9 @@
 (:func:`~agents.planners.mpc.kernels.decide_flat`), the next warm start and the normalised
 action run in :func:`observe_and_decide`; Python keeps what must round as CPython and numpy
 do (the robot's signed speed with CPython's ``math.hypot``, the heading's cosine and sine,
-the world-frame planned path with numpy's complex product). The same decisions, bit for
-bit, as the step-by-step path :meth:`~agents.planners.mpc.planner.PredictiveMPC.act_reference`
+the world-frame planned path with numpy's complex product, made when it is read). The
+same decisions, bit for bit, as the step-by-step path
+:meth:`~agents.planners.mpc.planner.PredictiveMPC.act_reference`
 (``tests/test_mpc_fast_path.py``), without its dozen small calls and records per decision.
 """
 
@@ -111,13 +112,23 @@ def _clip_unit(a: float) -> float:
     return 1.0 if low > 1.0 else low
 
 
+def _floats(entry: Any) -> list[float]:
+    """An observation entry's values as Python floats (of their float64 values)."""
+    if type(entry) is np.ndarray and entry.dtype in _FLOATS:
+        return entry.ravel().tolist()  # float32 → Python float is exact, as via float64
+    return np.asarray(entry, dtype=np.float64).ravel().tolist()
+
+
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 def act(mpc: Any, observation: Any) -> np.ndarray:
     """The normalised action (2,) of the planner ``mpc`` (a :class:`PredictiveMPC`) for one
     observation (flat or structured entries); the episode state advances as in
     :meth:`PredictiveMPC.act_reference`."""
     st, lim = mpc._state, mpc.limits
-    rx, ry, rvx, rvy, rw = np.asarray(observation["robot"], dtype=np.float64).ravel().tolist()
-    px, py, heading = np.asarray(observation["pose"], dtype=np.float64).ravel().tolist()
+    rx, ry, rvx, rvy, rw = _floats(observation["robot"])
+    px, py, heading = _floats(observation["pose"])
     c, s = math.cos(heading), math.sin(heading)
     gx, gy = px + rx * c - ry * s, py + rx * s + ry * c
     goal = st.goal
@@ -158,9 +169,8 @@ def act(mpc: Any, observation: Any) -> np.ndarray:
     )
     if mpc.memory_steps:
         memory.tracks, memory.ages = tracks, ages
-    # (T,) complex x + iy viewed as (T, 2) float64 (x, y): numpy's complex product
-    world = complex(px, py) + complex(c, s) * path
-    st.planned_path = world.view(np.float64).reshape(-1, 2)
+    # the world-frame path (numpy's complex product) is made when read (planned_path)
+    st.planned_path, st.path_terms = None, (px, py, c, s, path)
     st.plan = plan
     st.guess = shifted
     st.warm_started = guess is not None

@@ -84,6 +84,7 @@ class _State:
     fields: PlanningFields | None = None
     goal: np.ndarray | None = None  # (2,) world goal the fields were built for
     planned_path: np.ndarray | None = None  # (T, 2) world frame
+    path_terms: tuple[Any, ...] | None = None  # (x, y, cos, sin, path): planned_path, lazily
     plan: np.ndarray | None = None  # (T, 2) the last executed command sequence
     warm_started: bool = False  # the last decision started from the previous solution
     steps: int = 0
@@ -229,7 +230,12 @@ class PredictiveMPC:
     @property
     def planned_path(self) -> np.ndarray | None:
         """(T, 2) world-frame [m] positions of the executed plan (after each predict)."""
-        return self._state.planned_path
+        st = self._state
+        if st.path_terms is not None:  # left by the compiled decision: made when read
+            px, py, c, s, path = st.path_terms
+            world = complex(px, py) + complex(c, s) * path  # numpy's complex product
+            st.planned_path, st.path_terms = world.view(np.float64).reshape(T_STEPS, 2), None
+        return st.planned_path
 
     @property
     def warm_started(self) -> bool:
@@ -279,8 +285,8 @@ class PredictiveMPC:
     ) -> tuple[np.ndarray, Any]:
         """Action (2,) for one observation ((1, ...)-batched: (1, 2)); ``state`` passes
         through. ``episode_start`` true (or the first call) resets the episode state."""
-        robot = np.asarray(observation["robot"], dtype=np.float64)
-        batched = robot.ndim == 2
+        robot = observation["robot"]
+        batched = np.ndim(robot) == 2
         if batched and len(robot) != 1:
             raise ValueError(
                 f"predictive-mpc plans for one env at a time (it keeps a warm start); got a "
@@ -311,7 +317,7 @@ class PredictiveMPC:
         # (T,) complex x + iy viewed as (T, 2) float64 (x, y)
         pose = inputs.pose
         world = complex(pose[0], pose[1]) + complex(math.cos(pose[2]), math.sin(pose[2])) * path
-        st.planned_path = world.view(np.float64).reshape(T_STEPS, 2)
+        st.planned_path, st.path_terms = world.view(np.float64).reshape(T_STEPS, 2), None
         st.plan = plan
         st.guess = np.concatenate([plan[1:], plan[-1:]])
         st.warm_started = inputs.guess is not None
