@@ -57,6 +57,7 @@ def main() -> None:
                 "bare_cpu_us_per_step": 1e6 / result["bare_replay_steps_per_s"],
                 "ratio_to_bare": result["ratio_to_bare"],
                 "reactive_over_cvm": us["reactive"] / us["cvm"],
+                "forecast_memo_hit_rate": result["forecast_memo_hit_rate"],
                 "recording": result["recording"],
                 "n_steps": args.steps,
                 "repeats": args.repeats,
