@@ -100,9 +100,12 @@ def test_every_cached_kernel_of_the_project_uses_the_project_locators() -> None:
     found = []
     for module in kernels:
         for name, obj in vars(module).items():
-            if isinstance(obj, CPUDispatcher) and obj.__module__ == module.__name__:
-                if obj._cache is not None and hasattr(obj._cache, "_impl"):
-                    locator = obj._cache._impl._locator
-                    found.append((module.__name__, name, type(locator).__name__))
+            if (
+                isinstance(obj, CPUDispatcher)
+                and obj.__module__ == module.__name__
+                and hasattr(obj._cache, "_impl")
+            ):
+                locator = obj._cache._impl._locator
+                found.append((module.__name__, name, type(locator).__name__))
     assert len(found) >= 60
     assert [f for f in found if not f[2].startswith("Project")] == []
