@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.benchmark import busiest_recording
+from envs.benchmark import busiest_recording, forget_forecasts
 from envs.config import EnvConfig
 from envs.vector_env import WarehouseNavVectorEnv
 from envs.warehouse_nav import WarehouseNavEnv
@@ -44,14 +44,6 @@ def _config(predictor: str, recording: str) -> EnvConfig:
     )
 
 
-def _forget_forecasts(config: EnvConfig) -> None:
-    """Empty the shared predictor's forecast memo (a learned predictor's), so a pass never
-    reuses the forecasts of the pass before or of the other side's."""
-    memo = getattr(config.predictor, "memo", None)
-    if memo is not None:
-        memo.clear()
-
-
 def _vector_pass(
     config: EnvConfig, actions: np.ndarray, seed: int, clock: Callable[[], float]
 ) -> Callable[[], float]:
@@ -63,7 +55,7 @@ def _vector_pass(
         venv.step(actions[t])
 
     def timed() -> float:
-        _forget_forecasts(config)
+        forget_forecasts(config.predictor)
         start = clock()
         venv.reset(seed=seed)
         for t in range(n_steps):
@@ -87,7 +79,7 @@ def _per_env_pass(
 
     def timed() -> float:
         ended = [False] * n_envs
-        _forget_forecasts(config)
+        forget_forecasts(config.predictor)
         start = clock()
         for i, env in enumerate(envs):
             env.reset(seed=seed + i)

@@ -27,6 +27,16 @@ def busiest_recording(env: WarehouseNavEnv) -> tuple[str, float]:
     return best[0], best[1]
 
 
+def forget_forecasts(predictor: Any) -> Any:
+    """Empty ``predictor``'s forecast memo (a learned predictor's
+    :class:`~predictors.forecast_memo.ForecastMemo`), so a timed pass never reuses the
+    forecasts of another; returns the memo, or None for a predictor without one."""
+    memo = getattr(predictor, "memo", None)
+    if memo is not None:
+        memo.clear()
+    return memo
+
+
 def env_steps_per_s(
     predictor: str,
     *,
@@ -74,12 +84,10 @@ def env_steps_per_s(
         nonlocal people
         people += float(obs["people_mask"].sum())
 
-    memo = getattr(env.predictor, "memo", None)
     best, hit_rate = math.inf, None
     for _ in range(repeats):
         people, done = 0.0, 0
-        if memo is not None:
-            memo.clear()
+        memo = forget_forecasts(env.predictor)
         start = clock()
         episode_seed: int | None = seed  # later episodes continue the env's random stream
         while done < n_steps:
