@@ -141,6 +141,53 @@ def test_inline_substeps_equal_the_substep_loop() -> None:
     assert {c.kind for episode in inline[1] for c in episode[0]} == {"human", "static"}
 
 
+def test_inline_substeps_equal_the_substep_loop_with_reactive_people() -> None:
+    """Reactive people decide each sample inside the inline loop (and rewrite the tables
+    the bodies read): the episodes equal those of ``_substep`` one by one, people who
+    made room included."""
+    seeds = range(3)
+    inline = _episodes(False, seeds, human_model="reactive")
+    assert inline == _episodes(False, seeds, human_model="reactive", inline=False)
+    assert any(episode[0] for episode in inline[1])  # some contact is compared
+
+
+def _reactive_world_inlines(monkeypatch: pytest.MonkeyPatch) -> tuple[int, int, int]:
+    """(env steps, inline advances, ``_substep`` calls) of one reactive episode of up to
+    30 steps."""
+    calls = {"inline": 0, "substep": 0}
+    advance_log, substep = ReplayWorld._advance_log, ReplayWorld._substep
+
+    def counted_log(self, *args):
+        calls["inline"] += 1
+        return advance_log(self, *args)
+
+    def counted_substep(self, *args):
+        calls["substep"] += 1
+        return substep(self, *args)
+
+    monkeypatch.setattr(ReplayWorld, "_advance_log", counted_log)
+    monkeypatch.setattr(ReplayWorld, "_substep", counted_substep)
+    config = EnvConfig(predictor="cvm", human_model="reactive", terminate_on_collision=False)
+    env = WarehouseNavEnv(config=config)
+    env.reset(seed=0)
+    calls["inline"] = calls["substep"] = 0  # the steps only
+    n = 0
+    while n < 30:
+        n += 1
+        *_, terminated, truncated, _ = env.step(np.array([0.5, 0.0], dtype=np.float32))
+        if terminated or truncated:
+            break
+    return n, calls["inline"], calls["substep"]
+
+
+def test_reactive_people_take_the_inline_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With reactive people every advance runs the inline loop; its substeps stay inside
+    one log segment, so none goes through ``_substep``."""
+    n, inline, substeps = _reactive_world_inlines(monkeypatch)
+    assert n > 10
+    assert (inline, substeps) == (n, 0)
+
+
 def _world_run(box_room, inline: bool, step: float) -> list:
     """A robot driven through ``two_people`` (person A walks along y = 1, B appears at
     0.8 s) with advances of ``step`` s at 0.1 s physics steps, past the log's end: every

@@ -18,7 +18,7 @@ import numpy as np
 from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
 from thor_sim.world.people_kernels import simulated_views, simulated_visible
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
-from thor_sim.world.reactive_kernels import OBS, history_rows
+from thor_sim.world.reactive_kernels import OBS, history_rows, plan_kernel
 
 
 class SimulatedRecord:
@@ -58,9 +58,18 @@ class SimulatedPeople(ReactiveCrowd):
     def plan_until(self, last: int, robot: Callable[[], RobotNow | None]) -> bool:
         """Decide every sample up to ``last`` (once per segment) from the robot's state
         now (``robot()``; None without a robot); True when someone reacted."""
-        if self.planned >= last:
+        k = self.planned
+        if k >= last:
             return False
         now = robot()
+        if last == k + 1 and now is not None and self._compiled and last < self._n_steps:
+            # = plan(k, *now), compiled, of the one sample an env step decides
+            self.planned, self._visible_at = last, None
+            (rx, ry), (rvx, rvy), radius = now
+            n, self._any_changed = plan_kernel(
+                k, True, radius, rx, ry, rvx, rvy, self._any_changed, *self._kernel_tables
+            )
+            return n > 0
         changed = False
         while self.planned < last:
             if now is None:

@@ -294,7 +294,7 @@ class ReplayWorld(RobotMixin, PeopleStateMixin, LogAdvanceMixin):
         n_sub = max(1, math.ceil(duration / self.physics_dt - 1e-9)) if duration > 0 else 0
         start = self.time
         inline = self._inline and not self._measure_now and self._robot is not None
-        if inline and self._plan_until is None and self._vectors is not None:
+        if inline and self._vectors is not None:
             self._advance_log(start, duration, n_sub)  # the same substeps, inline
         else:
             for i in range(1, n_sub + 1):

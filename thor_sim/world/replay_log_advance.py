@@ -1,8 +1,8 @@
 """The replay world's substeps when the people follow the log and a robot is in the world.
 
 :class:`LogAdvanceMixin` is :meth:`ReplayWorld.advance`'s loop for the common case (people
-source ``replay``, the log's vector views, a robot, measurements deferred to the end of
-the advance): each substep that stays inside one log segment is played inline, with the
+source ``replay`` or ``reactive`` with the tables' vector views, a robot, measurements
+deferred to the end of the advance): each substep that stays inside one log segment is played inline, with the
 operations of ``ReplayWorld._substep`` and ``RobotMixin._robot_substep_end`` in their
 order (so the results are bit-identical; ``tests/test_replay_fast_paths.py`` compares
 whole episodes); any other substep goes through ``_substep``.
@@ -11,6 +11,7 @@ whole episodes); any other substep goes through ``_substep``.
 from __future__ import annotations
 
 from bisect import bisect_right
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -41,7 +42,12 @@ class LogAdvanceMixin:
     _pending: list[tuple[Any, ...]]
     _pending_params: list[float]
     _contacts: list[Any]
+    _plan_until: Callable[[int, Callable[[], Any]], bool] | None
+    _planned_to: int
+    _robot_probe: Callable[[], Any]
 
+    def _flush_measurements(self) -> None: ...
+    def _people_changed(self) -> None: ...
     def _substep(self, t_end: float) -> None: ...
     def _set_segment(self, segment: int, snap: bool) -> None: ...
     def _sync_bodies(self, target: tuple[int, ...], positions: np.ndarray) -> None: ...
@@ -56,6 +62,7 @@ class LogAdvanceMixin:
         xmin, ymin, xmax, ymax = self._bounds
         # = step_space, inlined: cpSpaceStep directly while no body waits for its check.
         cp_step, raw, removed = direct_step(space), space._space, space._removed_shapes
+        plan, probe = self._plan_until, self._robot_probe
         for i in range(1, n_sub + 1):
             t_end = start + duration * i / n_sub
             code_a = self._code
@@ -74,7 +81,15 @@ class LogAdvanceMixin:
             if code_b != inside and code_b != inside + 1:  # leaves the segment
                 self._substep(t_end)
                 continue
-            # = _substep: one segment, constant kinematic velocities set once per segment.
+            # = _substep: the people source decides up to the segment's end (once per
+            # sample), then one segment, constant kinematic velocities set once per segment.
+            if plan is not None:
+                upto = code_b // 2 + (code_b & 1)
+                if upto > self._planned_to:
+                    self._planned_to = upto
+                    if plan(upto, probe):
+                        self._flush_measurements()  # measured on the tables before the change
+                        self._people_changed()
             h = t_end - self.time
             segment = code_a // 2
             if self._body_segment != segment:
