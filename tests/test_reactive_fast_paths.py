@@ -17,7 +17,11 @@ import thor_sim.world.replay as replay_module
 from envs.forecast_inputs import _observed_batch, _with_history
 from predictors.protocol import ObservedBatch
 from thor_sim.world.index import HistoryBatch
-from thor_sim.world.people_kernels import simulated_history, simulated_views, simulated_visible
+from thor_sim.world.people_kernels import (
+    simulated_history,
+    simulated_views_into,
+    simulated_visible,
+)
 from thor_sim.world.people_rows import SampleRows
 
 NEVER = -(10**9)
@@ -104,33 +108,39 @@ def test_reactive_physics_through_vector_views_equals_the_tuple_path(
 
 
 def test_views_of_a_step_are_the_history_windows_and_the_visible_rows() -> None:
-    """simulated_views = simulated_history and simulated_visible of the same step, on
-    tables where row 2 was written off the log at step 9 (its window and its visible entry
-    change) and at step 10."""
+    """simulated_views_into writes simulated_history and simulated_visible of the same
+    step into the caller's copies, on tables where row 2 was written off the log at step 9
+    (its window changes) and at step 10 (its visible entry too); it returns how many
+    entries of each it wrote and leaves the rest of the copies as they were."""
     n_people, n_steps, g, dt = 3, 12, 10, 0.4
     pos = np.zeros((n_people, n_steps, 2))
     pos[2, :, 0] = 0.5 * np.arange(n_steps)
     run = np.full((n_steps, n_people), 8)
     back_valid = np.ones((n_steps, n_people), dtype=bool)
     rows = np.array([0, 2])
-    logged_p, logged_v = np.zeros((2, 8, 2)), np.zeros((2, 8, 2))
+    logged_p, logged_v = np.full((2, 8, 2), 7.0), np.full((2, 8, 2), -7.0)
     table = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 2.0], [2.0, 0.0, 0.0, 0.0, 0.0, 3.0, 4.0]])
     for last, written in (
         (np.array([NEVER, NEVER, 9]), False),
         (np.array([NEVER, NEVER, 10]), True),
     ):
         args = (pos, rows, g, dt, run, back_valid, last)
-        p, v, visible = simulated_views(*args, logged_p, logged_v, table)
+        p, v, visible = logged_p.copy(), logged_v.copy(), table.copy()
+        assert simulated_views_into(*args, p, v, visible) == (1, 1 if written else 0)
         want_p, want_v = simulated_history(*args, logged_p, logged_v)
         np.testing.assert_array_equal(p, want_p)
         np.testing.assert_array_equal(v, want_v)
-        np.testing.assert_array_equal(
-            visible, simulated_visible(table, pos, g, dt, back_valid, last)
-        )
+        np.testing.assert_array_equal(p[0], logged_p[0])  # row 0 stays on the log
         np.testing.assert_array_equal(p[1, :, 0], 0.5 * np.arange(3, 11))
-        assert len(visible) == (2 if written else 0)
+        np.testing.assert_array_equal(v[1, :, 0], np.full(8, 1.25))
         if written:  # row 2 at (5, 0) moving 0.5 m per 0.4 s
+            np.testing.assert_array_equal(
+                visible, simulated_visible(table, pos, g, dt, back_valid, last)
+            )
             np.testing.assert_array_equal(visible[1], [2.0, 5.0, 0.0, 1.25, 0.0, 3.0, 4.0])
+        else:
+            np.testing.assert_array_equal(visible, table)
+            assert simulated_visible(table, pos, g, dt, back_valid, last).shape == (0, 7)
 
 
 def test_visible_rows_made_with_the_history_are_void_once_planned_on() -> None:

@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
-from thor_sim.world.people_kernels import simulated_views, simulated_visible
+from thor_sim.world.people_kernels import simulated_views_into, simulated_visible_into
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
 from thor_sim.world.reactive_kernels import OBS, history_rows, plan_kernel
 
@@ -92,7 +92,12 @@ class SimulatedPeople(ReactiveCrowd):
         grid, dt = self._grid, self._dt
         if self._compiled:  # the visible rows of g too, for the observation that follows
             table = grid.visible_arrays[g]
-            positions, velocities, visible = simulated_views(
+            positions, velocities, visible = (
+                batch.positions.copy(),
+                batch.velocities.copy(),
+                table.copy(),
+            )
+            m, n = simulated_views_into(
                 self.pos,
                 batch.rows,
                 g,
@@ -100,12 +105,12 @@ class SimulatedPeople(ReactiveCrowd):
                 grid.run,
                 grid.back_valid,
                 self._last_changed,
-                batch.positions,
-                batch.velocities,
-                table,
+                positions,
+                velocities,
+                visible,
             )
-            self._visible_at = (g, visible if len(visible) else table)
-            if not len(positions):
+            self._visible_at = (g, visible if n else table)
+            if not m:
                 return batch
         else:
             last = self._last_changed
@@ -129,10 +134,11 @@ class SimulatedPeople(ReactiveCrowd):
             found = self._visible_at  # made with the history windows of g
             if found is not None and found[0] == g:
                 return found[1]
-            out = simulated_visible(
-                table, self.pos, g, self._dt, self._grid.back_valid, self._last_changed
+            out = table.copy()
+            n = simulated_visible_into(
+                out, self.pos, g, self._dt, self._grid.back_valid, self._last_changed
             )
-            return out if len(out) else table
+            return out if n else table
         return self._visible_py(g)
 
     def _visible_py(self, g: int) -> np.ndarray:
