@@ -18,7 +18,7 @@ import numpy as np
 from thor_sim.world.index import HistoryBatch, RecordingIndex, people_array
 from thor_sim.world.people_kernels import simulated_views_into, simulated_visible_into
 from thor_sim.world.reactive import ReactiveCrowd, RobotNow
-from thor_sim.world.reactive_kernels import OBS, history_rows, plan_kernel
+from thor_sim.world.reactive_kernels import OBS, history_rows
 
 
 class SimulatedRecord:
@@ -66,10 +66,7 @@ class SimulatedPeople(ReactiveCrowd):
             # = plan(k, *now), compiled, of the one sample an env step decides
             self.planned, self._visible_at = last, None
             (rx, ry), (rvx, rvy), radius = now
-            n, self._any_changed = plan_kernel(
-                k, True, radius, rx, ry, rvx, rvy, self._any_changed, *self._kernel_tables
-            )
-            return n > 0
+            return self._plan_compiled(k, True, radius, rx, ry, rvx, rvy)
         changed = False
         while self.planned < last:
             if now is None:
