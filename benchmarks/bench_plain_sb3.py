@@ -26,6 +26,7 @@ def _child(threads: int | None, n_steps: int, rounds: int) -> dict[str, object]:
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     import envs  # noqa: F401 - registers ThorSim/WarehouseNav-v1
 
@@ -33,6 +34,7 @@ def _child(threads: int | None, n_steps: int, rounds: int) -> dict[str, object]:
         torch.set_num_threads(threads)
     env = gym.make("ThorSim/WarehouseNav-v1")
     model = PPO("MultiInputPolicy", env, n_steps=n_steps, batch_size=64, n_epochs=1, seed=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no /tmp/SB3-<time> folders
     model.learn(n_steps)  # warm-up
     times = []
     for _ in range(rounds):

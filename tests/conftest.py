@@ -24,6 +24,15 @@ N_STEPS = 120  # 48 s at 0.4 s
 BOX = np.array([[6.0, 4.0], [7.0, 4.0], [7.0, 6.0], [6.0, 6.0]])
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _sb3_logs_in_the_session_tmp(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """stable-baselines3 makes a ``/tmp/SB3-<time>`` folder at every ``learn()`` of a
+    model without a logger of its own: make it in the session's tmp folder instead."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+        yield
+
+
 def room_layout() -> Layout:
     """A 10 m x 10 m room with one 1 m x 2 m box at x 2..3, y -1..1."""
     box = np.array([[2.0, -1.0], [3.0, -1.0], [3.0, 1.0], [2.0, 1.0]])
