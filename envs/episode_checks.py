@@ -8,6 +8,7 @@ keys and values at fault.
 from __future__ import annotations
 
 import logging
+import weakref
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -38,6 +39,20 @@ def _point(values: Sequence[float]) -> str:
     return "[" + ", ".join(fmt_num(round(float(v), 3)) for v in values) + "]"
 
 
+_PLANNERS: weakref.WeakKeyDictionary[Layout, dict[float, Planner]] = weakref.WeakKeyDictionary()
+
+
+def _planner(layout: Layout, clearance: float) -> Planner:
+    """The grid planner of ``layout`` with ``clearance`` [m], built once per layout and
+    clearance (building one takes tens of ms; a reset with a pinned start and goal asks
+    again every episode)."""
+    per_clearance = _PLANNERS.setdefault(layout, {})
+    found = per_clearance.get(clearance)
+    if found is None:
+        found = per_clearance[clearance] = Planner(layout, PlannerConfig(clearance=clearance))
+    return found
+
+
 def check_reachable(
     layout: Layout, start: Sequence[float], goal: Sequence[float], robot_radius: float
 ) -> None:
@@ -47,7 +62,7 @@ def check_reachable(
     The path is the grid planner's (:class:`~thor_sim.world.planner.Planner`, 10 cm cells)
     with clearance ``robot_radius`` − :data:`REACH_SLACK`.
     """
-    planner = Planner(layout, PlannerConfig(clearance=max(0.0, robot_radius - REACH_SLACK)))
+    planner = _planner(layout, max(0.0, robot_radius - REACH_SLACK))
     try:
         planner.plan(np.asarray(start[:2], dtype=np.float64), np.asarray(goal, dtype=np.float64))
     except ValueError:

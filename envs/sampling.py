@@ -14,6 +14,7 @@ from typing import Any, Final
 import numpy as np
 
 from envs.config import EnvConfig
+from envs.episode_checks import check_reachable
 from envs.sampling_kernels import first_valid_routes
 from envs.sources import report_empty_window, report_snapped_start, select_recordings
 from thor_sim.data.model import OBSERVATION_LENGTH, Recording
@@ -113,6 +114,9 @@ class EpisodeSampler:
                 raise ValueError(f"goal must be finite (x, y), got {goal}")
             if not self.free(goal, 0.0):
                 raise ValueError(f"goal {goal.tolist()} is inside an obstacle or outside the walls")
+            if start_pose is not None and ("robot_start" in options or "goal" in options):
+                # (the config's own pair is checked when the env is made)
+                check_reachable(self.layout, start_pose, goal, c.robot_radius)
         if start_pose is None or goal is None:
             start_pose, goal = self._sample_route(
                 rng, rec, start_index, start_pose, goal, clearance
