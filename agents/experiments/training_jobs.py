@@ -24,6 +24,7 @@ from typing import Any, Final
 
 from agents.experiments.sweep.backends import prepare_worker, ray_session, worker_context
 from agents.training.config import TrainConfig
+from thor_sim.errors import UserError, is_user_error
 
 logger = logging.getLogger(__name__)
 
@@ -65,6 +66,29 @@ def train_job(context: tuple[tuple[str, ...], tuple[str, ...]], config: TrainCon
         "wall_time": result.wall_time,
         "steps_per_s": result.steps_per_s,
     }
+
+
+def train_task(context: tuple[tuple[str, ...], tuple[str, ...]], config: TrainConfig) -> dict:
+    """:func:`train_job` as a Ray task: an error that is the user's by the rule of
+    :mod:`thor_sim.errors` (judged here, where its traceback is) leaves the task as a
+    :class:`~thor_sim.errors.UserError` with the same message; any other leaves as it is
+    (a bug: the driver shows it with its remote traceback)."""
+    try:
+        return train_job(context, config)
+    except Exception as exc:
+        if is_user_error(exc):
+            raise UserError(str(exc)) from None
+        raise
+
+
+def task_error(exc: BaseException, config: TrainConfig) -> BaseException:
+    """What the driver raises for ``exc``, the error of ``config``'s Ray task: a one-line
+    :class:`~thor_sim.errors.UserError` naming the job's seed and run directory when the
+    task judged the error the user's (:func:`train_task`); ``exc`` itself otherwise."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, UserError):
+        return UserError(f"training seed {config.seed} ({config.out}): {cause}")
+    return exc
 
 
 def _result(index: int, raw: dict[str, Any]) -> JobResult:
@@ -117,12 +141,17 @@ def _run_ray(
         pending: dict[Any, int] = {}
         try:
             for i, config in enumerate(configs):
-                remote = ray.remote(num_cpus=config.n_workers, max_retries=0)(train_job)
+                remote = ray.remote(num_cpus=config.n_workers, max_retries=0)(train_task)
                 pending[remote.remote(context, config)] = i
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
                 for ref in done:
-                    yield _result(pending.pop(ref), ray.get(ref))
+                    i = pending.pop(ref)
+                    try:
+                        raw = ray.get(ref)
+                    except ray.exceptions.RayTaskError as exc:
+                        raise task_error(exc, configs[i]) from None
+                    yield _result(i, raw)
         finally:
             for ref in pending:  # interrupted or failed: the other jobs stop too
                 ray.cancel(ref, force=True)
