@@ -13,8 +13,9 @@ as images and warns on 2-D ones). Robot frame: x forward, y left.
   ``people_interpolated`` (K,) 1 where that person's position is filled in a short tracking
   gap (``gap_fill``: interpolated, not recorded; no action label there).
 - ``forecast`` (K, 12, 2) [m] forecast positions; ``forecast_mask`` (K,) 1 where a
-  forecast exists; ``forecast_action_probs`` (K, 12, 14) over the 14 actions, zeros when
-  the predictor forecasts no actions.
+  trajectory forecast exists; ``forecast_action_probs`` (K, 12, 14) over the 14 actions,
+  zeros when the predictor forecasts no actions (an action-only predictor fills them,
+  with ``forecast`` and ``forecast_mask`` 0).
 - ``ranges`` (R,) [m]: distances to static obstacles, angle ``2πi/R`` from the heading.
 - ``pose`` (3,): the robot's *world-frame* pose: x [m], y [m], heading [rad] wrapped to
   [-π, π) (the only world-frame entry: a robot knows where it is on its map, so planners

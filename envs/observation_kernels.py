@@ -46,8 +46,10 @@ def fill(
     filled in a gap now (empty: nobody is). ``robot``
     (11,): x, y, cos, sin of the heading, goal x, y, velocity x, y, turn rate, wrapped
     heading, and 1.0 when ``forecast_probs`` (F, 12, 14) holds action probabilities (else it is
-    unused). Returns the squared centre distances (M,) [m²] and, per forecast row (F,),
-    whether its forecast is all finite.
+    unused). A forecast row whose positions are not all finite (a predictor without a
+    trajectory) gets no forecast positions nor mask, only its action probabilities.
+    Returns the squared centre distances (M,) [m²] and, per forecast row (F,), whether
+    its forecast is all finite.
     """
     px, py, c, s = robot[0], robot[1], robot[2], robot[3]
     o_pos, o_vel, o_cls, o_act, o_mask = offsets[1], offsets[2], offsets[3], offsets[4], offsets[5]
@@ -93,14 +95,19 @@ def fill(
             ):
                 finite[j] = False
                 break
-        if not finite[j]:
-            continue
         slot = -1
         for i in range(k):
             if slot_rows[i] == forecast_rows[j]:
                 slot = i
                 break
         if slot < 0:
+            continue
+        if not finite[j]:  # no trajectory (an action-only predictor): its actions only
+            if robot[10] > 0.0:
+                base = o_fprob + slot * horizon * N_ACTIONS
+                for t in range(horizon):
+                    for a in range(N_ACTIONS):
+                        out[base + N_ACTIONS * t + a] = forecast_probs[j, t, a]
             continue
         base = o_f + slot * horizon * 2
         for t in range(horizon):

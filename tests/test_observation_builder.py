@@ -53,7 +53,11 @@ def _reference(schema, low, high, robot, goal, people, forecast, forecast_rows, 
         slot_of = {row: i for i, row in enumerate(rows)}
         for j, row in enumerate(forecast_rows.tolist()):
             slot = slot_of.get(row)
-            if slot is None or not finite[j]:
+            if slot is None:
+                continue
+            if not finite[j]:  # no trajectory: the row's action probabilities only
+                if forecast.action_probs is not None:
+                    view["forecast_action_probs"][slot] = forecast.action_probs[j]
                 continue
             for t in range(H):
                 dx, dy = forecast.positions[j, t] - pos

@@ -90,3 +90,55 @@ def test_each_forecast_slot_holds_its_persons_forecast(room_layout) -> None:
     assert {tuple(f.ravel()) for f in world} == {
         tuple(cvm(name).ravel()) for name in ("far", "near", "mid")
     }
+
+
+class ActionsOnly:
+    """An action-only predictor (no trajectory: NaN positions, as the contract asks): the
+    batch's person ``i`` is forecast to do action ``i + 1`` at every step, with certainty."""
+
+    name = "actions-only"
+    pred_len = 12
+    predicts_trajectory = False
+    predicts_actions = True
+    needs_actions = False
+    needs_agent_class = False
+    needs_future = False
+
+    def predict(self, batch):
+        from predictors import Forecast
+
+        n = len(batch.positions)
+        probs = np.zeros((n, 12, 14))
+        for i in range(n):
+            probs[i, :, i + 1] = 1.0
+        return Forecast(positions=np.full((n, 12, 2), np.nan), action_probs=probs)
+
+
+def test_an_action_only_predictors_probabilities_reach_the_observation(room_layout) -> None:
+    """Without a trajectory a predictor's action probabilities still fill its people's
+    slots (they were dropped with the positions): forecast and forecast_mask stay 0."""
+    env = WarehouseNavEnv(
+        scene_layout=room_layout(),
+        scene_recordings=[recording()],
+        predictor=ActionsOnly(),
+        time_limit=4.0,
+    )
+    flat, _ = env.reset(
+        seed=0,
+        options={
+            "recording": "slots",
+            "start_time": 0.4 * G,
+            "robot_start": (*ROBOT, 0.0),
+            "goal": (4.0, 4.0),
+        },
+    )
+    obs = structured_observation(flat, env.config.n_people, env.config.n_rays)
+    # The batch holds the people with a forecast in recording order: far, near, mid.
+    batch_index = {"far": 0, "near": 1, "mid": 2}
+    expected = np.zeros((8, 12, 14), dtype=np.float32)
+    for i, name in enumerate(SLOTS):
+        if name != "new":  # no forecast: too short a history
+            expected[i, :, batch_index[name] + 1] = 1.0
+    np.testing.assert_array_equal(obs["forecast_action_probs"], expected)
+    np.testing.assert_array_equal(obs["forecast"], 0.0)
+    np.testing.assert_array_equal(obs["forecast_mask"], 0.0)
