@@ -109,6 +109,7 @@ FRACTIONS = {
     "forecast_coverage",
 }
 NON_NEGATIVE = {
+    "n_people_present",
     "ade",
     "fde",
     "path_length",
@@ -140,10 +141,14 @@ def test_bounds_of_the_numeric_metrics() -> None:
     assert {n for n, b in numeric.items() if b == (0.0, 1.0)} == FRACTIONS
     assert {n for n, b in numeric.items() if b == (0.0, math.inf)} == NON_NEGATIVE
     assert {n for n, b in numeric.items() if b == (-math.inf, math.inf)} == {
-        "n_people_present",
         "min_distance_to_human",
         "mean_min_distance",
     }
+    # A count: its interval stops at 0 (it went below 0 on mostly empty cells).
+    assert (
+        aggregate([{"n_people_present": v} for v in (0, 0, 0, 3)])["n_people_present"]["ci_low"]
+        == 0.0
+    )
     # aggregate clips the Student-t interval to them: mean 0.1, t-interval below 0
     assert aggregate([{"ade": 0.0}, {"ade": 0.0}, {"ade": 0.3}])["ade"]["ci_low"] == 0.0
 

@@ -33,7 +33,9 @@ def deviations(log: EpisodeLog) -> np.ndarray:
     return np.hypot(diff[..., 0], diff[..., 1])
 
 
-@register_metric("n_people_present", kind="continuous", label="people present")
+@register_metric(
+    "n_people_present", kind="continuous", label="people present", bounds=(0.0, math.inf)
+)
 def n_people_present(log: EpisodeLog) -> int:
     """People visible at one or more recorded states of the episode (0: nobody was there,
     so the safety metrics say nothing about people; see ``empty_episode``)."""
