@@ -31,10 +31,10 @@ import numpy as np
 from numba import njit
 
 from envs.dynamics import approach, cap_norm, unicycle_displacement
-from thor_sim.world.fields import CellField, cell_value, field_at, locate
+from thor_sim.world.fields import CellField, field_at
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _project(increments: np.ndarray, u0: np.ndarray, config: np.ndarray, out: np.ndarray) -> None:
     """Feasible commands (T, 2) into ``out`` from per-step increments (T, 2): each change
     within the acceleration limits, commands inside the command box."""
@@ -64,7 +64,7 @@ def _project(increments: np.ndarray, u0: np.ndarray, config: np.ndarray, out: np
             out[t, 1] = min(max(a1 + u0[1], lo1), hi1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _approach(
     u0: np.ndarray, target0: float, target1: float, config: np.ndarray, out: np.ndarray
 ) -> None:
@@ -83,7 +83,7 @@ def _approach(
         out[t, 1] = c1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cost(
     cmd: np.ndarray,
     u0: np.ndarray,
@@ -99,13 +99,22 @@ def _cost(
     """J of one feasible command sequence (T, 2); its robot-frame positions into ``path``
     (T,) complex. ``config`` (1,) and ``steps`` (T,): the records of
     :mod:`agents.planners.mpc.records`; robot frame → cell coordinates ``origin + rot · p``;
-    ``people`` (R, T) and ``people_step`` as :func:`_relevant_people` returns them."""
+    ``people`` (R, T) and ``people_step`` as :func:`_relevant_people` returns them.
+
+    The fields are read as :func:`~thor_sim.world.fields.locate` and
+    :func:`~thor_sim.world.fields.cell_value` read them, written out here (the same
+    operations): a call that passes the field's arrays counts two references on each,
+    atomically, which was most of a step's time."""
     t_steps = cmd.shape[0]
     cfg = config[0]
     dt, goal_radius = cfg.dt, cfg.goal_radius
     static_short, static_contact = cfg.static_short, cfg.static_contact
     holonomic = cfg.holonomic
     m = people.shape[0]
+    coef = field.coefficients
+    cx, cy = field.cells_x, field.cells_y
+    top_x, top_y = float(cx), float(cy)
+    out_clear, out_ctg = field.outside[0], field.outside[1]
     j = 0.0
     pos = 0j
     heading = 0.0
@@ -124,11 +133,32 @@ def _cost(
         mid = pos - 0.5 * step
         g_end = pos * rot + origin
         g_mid = mid * rot + origin
-        k, fx, fy, beyond = locate(field, g_end.real, g_end.imag)
-        clear_end = cell_value(field, k, fx, fy, beyond, 0)
-        ctg = cell_value(field, k, fx, fy, beyond, 1)
-        k, fx, fy, beyond = locate(field, g_mid.real, g_mid.imag)
-        clear_mid = cell_value(field, k, fx, fy, beyond, 0)
+        # the step's end: clearance and cost-to-go
+        gx, gy = g_end.real, g_end.imag
+        ux, uy = min(max(gx, 0.0), top_x), min(max(gy, 0.0), top_y)
+        ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
+        k, fx, fy = ix * cy + iy, ux - ix, uy - iy
+        clear_end = ((coef[k, 3, 0] * fx + coef[k, 2, 0]) * fy + coef[k, 0, 0]) + (
+            coef[k, 1, 0] * fx
+        )
+        ctg = ((coef[k, 3, 1] * fx + coef[k, 2, 1]) * fy + coef[k, 0, 1]) + (coef[k, 1, 1] * fx)
+        if ux != gx or uy != gy:
+            beyond = math.hypot(gx - ux, gy - uy)
+            if beyond > 0.0:
+                clear_end += beyond * out_clear
+                ctg += beyond * out_ctg
+        # the step's middle: clearance
+        gx, gy = g_mid.real, g_mid.imag
+        ux, uy = min(max(gx, 0.0), top_x), min(max(gy, 0.0), top_y)
+        ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
+        k, fx, fy = ix * cy + iy, ux - ix, uy - iy
+        clear_mid = ((coef[k, 3, 0] * fx + coef[k, 2, 0]) * fy + coef[k, 0, 0]) + (
+            coef[k, 1, 0] * fx
+        )
+        if ux != gx or uy != gy:
+            beyond = math.hypot(gx - ux, gy - uy)
+            if beyond > 0.0:
+                clear_mid += beyond * out_clear
         ctg_run = min(ctg_run, ctg)
         if ctg_run >= goal_radius:
             j += st.goal * ctg_run
@@ -171,51 +201,6 @@ def _cost(
 
 
 @njit(cache=True)
-def decide(
-    start: tuple,
-    samples_in: tuple,
-    config: np.ndarray,
-    steps: np.ndarray,
-    field: CellField,
-    frame: tuple,
-    people_in: tuple,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One decision: the executed plan (T, 2) and its robot-frame positions (T,) complex.
-
-    Args:
-        start: :class:`~agents.planners.mpc.records.Start` (current command, shifted
-            previous plan, whether it is used, the guide command).
-        samples_in: :class:`~agents.planners.mpc.records.Samples` (noise, only read).
-        config: (1,) :data:`~agents.planners.mpc.records.CONFIG`; steps: (T,)
-            :data:`~agents.planners.mpc.records.STEP` (a person farther than
-            ``people_far`` at every step t, and at step 0 now, cannot add to any cost and
-            is left out).
-        field: the layout's fields; frame: :class:`~agents.planners.mpc.records.Frame`.
-        people_in: :class:`~agents.planners.mpc.records.People`.
-    """
-    u0, guess, warm, guide = start
-    noises, n, iterations = samples_in
-    rot, origin = frame
-    return decide_flat(
-        u0,
-        guess,
-        warm,
-        guide[0],
-        guide[1],
-        noises,
-        n,
-        iterations,
-        config,
-        steps,
-        field,
-        rot,
-        origin,
-        people_in[0],
-        people_in[1],
-    )
-
-
-@njit(cache=True)
 def decide_flat(
     u0: np.ndarray,
     guess: np.ndarray,
@@ -233,7 +218,22 @@ def decide_flat(
     now: np.ndarray,
     future: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`decide` with its records' fields as arguments (the one implementation)."""
+    """One decision: the executed plan (T, 2) and its robot-frame positions (T,) complex.
+
+    Args:
+        u0, guess, warm, guide0, guide1: where it starts
+            (:class:`~agents.planners.mpc.records.Start`: the current command, the shifted
+            previous plan, whether it is used, the guide command).
+        noises, n, iterations: :class:`~agents.planners.mpc.records.Samples` (the noise
+            is only read).
+        config: (1,) :data:`~agents.planners.mpc.records.CONFIG`; steps: (T,)
+            :data:`~agents.planners.mpc.records.STEP` (a person farther than
+            ``people_far`` at every step t, and at step 0 now, cannot add to any cost and
+            is left out).
+        field: the layout's fields; rot, origin: the robot frame in cell coordinates
+            (:class:`~agents.planners.mpc.records.Frame`).
+        now, future: :class:`~agents.planners.mpc.records.People`.
+    """
     t_steps = guess.shape[0]
     people, people_step = _relevant_people(now, future, steps)
     inv_temperature = config[0].inv_temperature
@@ -296,7 +296,7 @@ def decide_flat(
     return best_u, best_path
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _increments(commands: np.ndarray, u0: np.ndarray, out: np.ndarray) -> None:
     """(T, 2) per-step changes of commands (T, 2) from the current command u0 (2,)."""
     out[0, 0] = commands[0, 0] - u0[0]

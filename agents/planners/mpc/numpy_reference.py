@@ -1,5 +1,5 @@
 """The numpy formulation of one ``predictive-mpc`` decision: the reference of the compiled
-one (:func:`agents.planners.mpc.kernels.decide`, ``tests/test_mpc_kernels.py``).
+one (:func:`agents.planners.mpc.kernels.decide_flat`, ``tests/test_mpc_kernels.py``).
 
 Arrays are time-major, (T, 2, N) commands and (T, N) complex positions, with the cost of
 :class:`agents.planners.mpc.cost.SequenceCost` (a few dozen numpy calls per batch of sequences).
@@ -33,7 +33,7 @@ def plan_numpy(
     future: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The executed plan (T, 2) and its robot-frame positions (T,) complex of one decision,
-    from the arguments of :func:`agents.planners.mpc.kernels.decide` (``guess`` None: no warm start;
+    from the arguments of :func:`agents.planners.mpc.kernels_reference.decide` (``guess`` None: no warm start;
     ``noises`` (T, 2, iterations · n) is overwritten)."""
     n = mpc.n_samples
     now, future = relevant(mpc, now, future)

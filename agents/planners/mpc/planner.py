@@ -60,8 +60,9 @@ import numpy as np
 
 from agents.planners.mpc import records
 from agents.planners.mpc.cost import T_STEPS, SequenceCost
-from agents.planners.mpc.kernels import decide, observed_people
 from agents.planners.mpc.kernels import guide as guide_command
+from agents.planners.mpc.kernels import observed_people
+from agents.planners.mpc.kernels_reference import decide
 from agents.planners.mpc.memory import TrackMemory
 from agents.planners.mpc.noise import noise_stream
 from agents.planners.mpc.observed_decision import act as act_compiled
@@ -373,7 +374,8 @@ class PredictiveMPC:
 
     def plan(self, inputs: DecisionInputs) -> tuple[np.ndarray, np.ndarray]:
         """The executed plan (T, 2) and its robot-frame positions (T,) complex [m] of one
-        decision (:func:`agents.planners.mpc.kernels.decide`)."""
+        decision (:func:`agents.planners.mpc.kernels_reference.decide`, the plain form of the
+        compiled decision)."""
         grid = inputs.fields.field
         inv = 1.0 / grid.resolution
         px, py, heading = inputs.pose
