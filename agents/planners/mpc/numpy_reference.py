@@ -33,8 +33,8 @@ def plan_numpy(
     future: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The executed plan (T, 2) and its robot-frame positions (T,) complex of one decision,
-    from the arguments of :func:`agents.planners.mpc.kernels_reference.decide` (``guess`` None: no warm start;
-    ``noises`` (T, 2, iterations · n) is overwritten)."""
+    from the arguments of :func:`agents.planners.mpc.kernels_reference.decide` (``guess``
+    None: no warm start; ``noises`` (T, 2, iterations · n) is overwritten)."""
     n = mpc.n_samples
     now, future = relevant(mpc, now, future)
     ctx = mpc._cost.decision(fields, pose, u0, now, future)

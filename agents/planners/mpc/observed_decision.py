@@ -33,44 +33,49 @@ def observe_and_decide(
     forecast_mask: np.ndarray,
     tracks: np.ndarray,
     ages: np.ndarray,
-    memory: tuple,
-    pose: tuple,
-    u0: np.ndarray,
+    robot: tuple,
     guess: np.ndarray,
     warm: bool,
     noises: np.ndarray,
-    sampling: tuple,
+    constants: tuple,
     config: np.ndarray,
     steps: np.ndarray,
-    field: CellField,
+    cell: tuple,
     frame: tuple,
-    scales: tuple,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The plan (T, 2), its robot-frame positions (T,) complex, the next warm start (T, 2),
-    the memory's new tracks (P, T) and ages (P,) and the normalised action (2,).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The decision's rows (2T + 1, 2): the plan (T rows), the next warm start (T rows) and
+    the normalised action (the last row); the plan's robot-frame positions (T,) complex;
+    the memory's new tracks (P, T) and ages (P,).
 
     Args:
         mask, positions, forecast, forecast_mask: the observation's flat entries.
         tracks, ages: the track memory (:class:`~agents.planners.mpc.memory.TrackMemory`).
-        memory: (steps, gate [m]); steps 0: no memory (tracks and ages come back as given).
-        pose: (x [m], y [m], cos, sin of the heading) of the robot in the world.
-        u0, guess, warm, noises: as :func:`~agents.planners.mpc.kernels.decide_flat`.
-        sampling: (n_samples, iterations).
-        config, steps, field: the decision's records and the layout's fields.
+        robot: (x [m], y [m], cos, sin of the heading, u0_0, u0_1): the robot's pose in
+            the world and its current command (``u0`` of
+            :func:`~agents.planners.mpc.kernels.decide_flat`).
+        guess, warm, noises: as :func:`~agents.planners.mpc.kernels.decide_flat`.
+        constants: (memory steps, memory gate [m], n_samples, iterations, max speed
+            [m/s], max reverse speed, max turn rate [rad/s]): memory steps 0: no memory
+            (tracks and ages come back as given); the last three scale the action
+            (holonomic: both axes by the max speed).
+        config, steps: the decision's records.
+        cell: the fields of the layout's :class:`~thor_sim.world.fields.CellField` as a
+            plain tuple (read faster from Python than the named tuple).
         frame: (rot, origin) robot frame → cell coordinates.
-        scales: (max speed [m/s], max reverse speed, max turn rate [rad/s]) of the
-            action's normalisation (holonomic: both axes by the max speed).
     """
     t_steps = guess.shape[0]
-    x, y, c, s = pose
+    x, y, c, s, u0_0, u0_1 = robot
+    memory_steps, gate, n_samples, iterations, max_speed, max_reverse, max_turn = constants
+    field = CellField(cell[0], cell[1], cell[2], cell[3], cell[4], cell[5], cell[6])
+    u0 = np.empty(2)
+    u0[0] = u0_0
+    u0[1] = u0_1
     now, future = observed_people(mask, positions, forecast, forecast_mask, t_steps)
-    memory_steps, gate = memory
     if memory_steps:
         now, future, tracks, ages = _remember(
             tracks, ages, memory_steps, gate, now, future, complex(x, y), complex(c, s)
         )
     holonomic = config[0].holonomic
-    max_speed, max_reverse, max_turn = scales
     guide0, guide1 = guide(field, x, y, c, s, max_speed, max_turn, holonomic)
     plan, path = decide_flat(
         u0,
@@ -79,8 +84,8 @@ def observe_and_decide(
         guide0,
         guide1,
         noises,
-        sampling[0],
-        sampling[1],
+        n_samples,
+        iterations,
         config,
         steps,
         field,
@@ -89,9 +94,10 @@ def observe_and_decide(
         now,
         future,
     )
-    shifted = np.empty_like(plan)
-    shifted[:-1] = plan[1:]
-    shifted[-1] = plan[-1]
+    rows = np.empty((2 * t_steps + 1, 2))
+    rows[:t_steps] = plan
+    rows[t_steps : 2 * t_steps - 1] = plan[1:]
+    rows[2 * t_steps - 1] = plan[-1]
     v, w = plan[0, 0], plan[0, 1]
     if holonomic:
         scale = max(max_speed, 1e-9)
@@ -99,10 +105,9 @@ def observe_and_decide(
     else:
         a0 = v / max_speed if v >= 0 else v / max(max_reverse, 1e-9)
         a1 = w / max(max_turn, 1e-9)
-    action = np.empty(2)
-    action[0] = _clip_unit(a0)
-    action[1] = _clip_unit(a1)
-    return plan, path, shifted, tracks, ages, action
+    rows[2 * t_steps, 0] = _clip_unit(a0)
+    rows[2 * t_steps, 1] = _clip_unit(a1)
+    return rows, path, tracks, ages
 
 
 @njit(cache=True)
@@ -135,44 +140,50 @@ def act(mpc: Any, observation: Any) -> np.ndarray:
     if st.fields is None or goal is None or abs(gx - goal[0]) > 0.02 or abs(gy - goal[1]) > 0.02:
         st.fields = planning_fields(mpc.layout, np.array((gx, gy)))
         st.goal = (gx, gy)
+    fields = st.fields
+    terms = st.field_terms
+    if terms is None or terms[0] is not fields:  # the fields' constants, once per goal
+        grid = fields.field
+        terms = (
+            fields,
+            tuple(grid.kernel),
+            float(grid.origin[0]),
+            float(grid.origin[1]),
+            1.0 / grid.resolution,
+        )
+        st.field_terms = terms
+    _, cell, ox, oy, inv = terms
     if lim.robot_model == "holonomic":
-        u0 = np.array([rvx, rvy])
+        u0_0, u0_1 = rvx, rvy
     else:
-        u0 = np.array([math.copysign(math.hypot(rvx, rvy), rvx), rw])
-    grid = st.fields.field
+        u0_0, u0_1 = math.copysign(math.hypot(rvx, rvy), rvx), rw
     memory = st.memory
     tracks = memory.tracks if len(memory.tracks) else mpc._no_tracks
     guess = st.guess
-    inv = 1.0 / grid.resolution
-    plan, path, shifted, tracks, ages, action = observe_and_decide(
+    rows, path, tracks, ages = observe_and_decide(
         np.asarray(observation["people_mask"]).ravel(),
         np.asarray(observation["people_position"]).ravel(),
         np.asarray(observation["forecast"]).ravel(),
         np.asarray(observation["forecast_mask"]).ravel(),
         tracks,
         memory.ages,
-        (mpc.memory_steps, float(mpc.memory_gate)),
-        (px, py, c, s),
-        u0,
+        (px, py, c, s, u0_0, u0_1),
         mpc._no_guess if guess is None else guess,
         guess is not None,
         mpc._next_noise(),
-        (mpc.n_samples, mpc.iterations),
+        mpc._constants,
         mpc._config,
         mpc._cost.steps,
-        grid.kernel,
-        (
-            complex(c, s) * inv,
-            complex(px - float(grid.origin[0]), py - float(grid.origin[1])) * inv,
-        ),
-        mpc._scales,
+        cell,
+        (complex(c, s) * inv, complex(px - ox, py - oy) * inv),
     )
     if mpc.memory_steps:
         memory.tracks, memory.ages = tracks, ages
     # the world-frame path (numpy's complex product) is made when read (planned_path)
     st.planned_path, st.path_terms = None, (px, py, c, s, path)
-    st.plan = plan
-    st.guess = shifted
+    t_steps = len(path)
+    st.plan = rows[:t_steps]
+    st.guess = rows[t_steps : 2 * t_steps]
     st.warm_started = guess is not None
     st.steps += 1
-    return action
+    return rows[2 * t_steps]

@@ -83,6 +83,7 @@ class _State:
     noise_rng: dict[str, Any] = field(default_factory=dict)  # past the cached noise
     guess: np.ndarray | None = None  # (T, 2) command sequence
     fields: PlanningFields | None = None
+    field_terms: tuple[Any, ...] | None = None  # (fields, what the compiled decision reads)
     goal: np.ndarray | None = None  # (2,) world goal the fields were built for
     planned_path: np.ndarray | None = None  # (T, 2) world frame
     path_terms: tuple[Any, ...] | None = None  # (x, y, cos, sin, path): planned_path, lazily
@@ -221,8 +222,16 @@ class PredictiveMPC:
         object.__setattr__(self, "_config", config)
         object.__setattr__(self, "_no_guess", np.zeros((T_STEPS, 2)))
         object.__setattr__(self, "_no_tracks", np.zeros((0, T_STEPS), dtype=np.complex128))
-        scales = (float(lim.max_speed), float(lim.max_reverse_speed), float(lim.max_turn_rate))
-        object.__setattr__(self, "_scales", scales)
+        constants = (
+            self.memory_steps,
+            float(self.memory_gate),
+            self.n_samples,
+            self.iterations,
+            float(lim.max_speed),
+            float(lim.max_reverse_speed),
+            float(lim.max_turn_rate),
+        )
+        object.__setattr__(self, "_constants", constants)  # of the compiled decision
         stream = noise_stream(self.seed, self.iterations * self.n_samples, self._noise)
         object.__setattr__(self, "_stream", stream)
         object.__setattr__(self, "_plain", False)  # True: act_reference (tests)

@@ -1,4 +1,4 @@
-"""The structured arguments of the compiled decision (:func:`agents.planners.mpc.kernels.decide_flat`).
+"""The arguments of the compiled decision (:func:`agents.planners.mpc.kernels.decide_flat`).
 
 Numba reads named tuples and record arrays by field name, so the planner and the kernel
 agree on names, not on positions in a flat vector:
