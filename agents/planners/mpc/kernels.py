@@ -84,6 +84,32 @@ def _approach(
 
 
 @njit(cache=True, inline="always")
+def _fields_at(
+    coef: np.ndarray, cx: int, cy: int, outside: np.ndarray, gx: float, gy: float
+) -> tuple[float, float]:
+    """The clearance and the cost-to-go (channels 0 and 1) at the cell coordinates
+    (gx, gy) of a :class:`~thor_sim.world.fields.CellField` (its coefficients, cells_x,
+    cells_y, outside): :func:`~thor_sim.world.fields.locate` and
+    :func:`~thor_sim.world.fields.cell_value` written out, the same operations. Inlined
+    into the cost, whose loop then counts no references: a compiled call that passes the
+    field counts two on each of its arrays, atomically, which was most of a rolled-out
+    step's time."""
+    ux = min(max(gx, 0.0), float(cx))
+    uy = min(max(gy, 0.0), float(cy))
+    ix = min(int(ux), cx - 1)
+    iy = min(int(uy), cy - 1)
+    k, fx, fy = ix * cy + iy, ux - ix, uy - iy
+    clear = ((coef[k, 3, 0] * fx + coef[k, 2, 0]) * fy + coef[k, 0, 0]) + (coef[k, 1, 0] * fx)
+    ctg = ((coef[k, 3, 1] * fx + coef[k, 2, 1]) * fy + coef[k, 0, 1]) + (coef[k, 1, 1] * fx)
+    if ux != gx or uy != gy:
+        beyond = math.hypot(gx - ux, gy - uy)
+        if beyond > 0.0:
+            clear += beyond * outside[0]
+            ctg += beyond * outside[1]
+    return clear, ctg
+
+
+@njit(cache=True, inline="always")
 def _cost(
     cmd: np.ndarray,
     u0: np.ndarray,
@@ -99,22 +125,14 @@ def _cost(
     """J of one feasible command sequence (T, 2); its robot-frame positions into ``path``
     (T,) complex. ``config`` (1,) and ``steps`` (T,): the records of
     :mod:`agents.planners.mpc.records`; robot frame → cell coordinates ``origin + rot · p``;
-    ``people`` (R, T) and ``people_step`` as :func:`_relevant_people` returns them.
-
-    The fields are read as :func:`~thor_sim.world.fields.locate` and
-    :func:`~thor_sim.world.fields.cell_value` read them, written out here (the same
-    operations): a call that passes the field's arrays counts two references on each,
-    atomically, which was most of a step's time."""
+    ``people`` (R, T) and ``people_step`` as :func:`_relevant_people` returns them."""
     t_steps = cmd.shape[0]
     cfg = config[0]
     dt, goal_radius = cfg.dt, cfg.goal_radius
     static_short, static_contact = cfg.static_short, cfg.static_contact
     holonomic = cfg.holonomic
     m = people.shape[0]
-    coef = field.coefficients
-    cx, cy = field.cells_x, field.cells_y
-    top_x, top_y = float(cx), float(cy)
-    out_clear, out_ctg = field.outside[0], field.outside[1]
+    coef, cx, cy, outside = field.coefficients, field.cells_x, field.cells_y, field.outside
     j = 0.0
     pos = 0j
     heading = 0.0
@@ -133,32 +151,8 @@ def _cost(
         mid = pos - 0.5 * step
         g_end = pos * rot + origin
         g_mid = mid * rot + origin
-        # the step's end: clearance and cost-to-go
-        gx, gy = g_end.real, g_end.imag
-        ux, uy = min(max(gx, 0.0), top_x), min(max(gy, 0.0), top_y)
-        ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
-        k, fx, fy = ix * cy + iy, ux - ix, uy - iy
-        clear_end = ((coef[k, 3, 0] * fx + coef[k, 2, 0]) * fy + coef[k, 0, 0]) + (
-            coef[k, 1, 0] * fx
-        )
-        ctg = ((coef[k, 3, 1] * fx + coef[k, 2, 1]) * fy + coef[k, 0, 1]) + (coef[k, 1, 1] * fx)
-        if ux != gx or uy != gy:
-            beyond = math.hypot(gx - ux, gy - uy)
-            if beyond > 0.0:
-                clear_end += beyond * out_clear
-                ctg += beyond * out_ctg
-        # the step's middle: clearance
-        gx, gy = g_mid.real, g_mid.imag
-        ux, uy = min(max(gx, 0.0), top_x), min(max(gy, 0.0), top_y)
-        ix, iy = min(int(ux), cx - 1), min(int(uy), cy - 1)
-        k, fx, fy = ix * cy + iy, ux - ix, uy - iy
-        clear_mid = ((coef[k, 3, 0] * fx + coef[k, 2, 0]) * fy + coef[k, 0, 0]) + (
-            coef[k, 1, 0] * fx
-        )
-        if ux != gx or uy != gy:
-            beyond = math.hypot(gx - ux, gy - uy)
-            if beyond > 0.0:
-                clear_mid += beyond * out_clear
+        clear_end, ctg = _fields_at(coef, cx, cy, outside, g_end.real, g_end.imag)
+        clear_mid = _fields_at(coef, cx, cy, outside, g_mid.real, g_mid.imag)[0]
         ctg_run = min(ctg_run, ctg)
         if ctg_run >= goal_radius:
             j += st.goal * ctg_run
