@@ -4,17 +4,21 @@ One call runs a whole decision: the three deterministic sequences (warm start, b
 along the cost-to-go), ``iterations`` MPPI rounds over the pre-drawn noise, the final
 average and the choice between it and the best single sample. Each sequence is rolled
 out with the env's step (:mod:`envs.dynamics`) and costed in one pass over its steps
-and the relevant people, the layout's fields read by the field kernel of
-:mod:`thor_sim.world.fields` (:func:`~thor_sim.world.fields.locate`,
-:func:`~thor_sim.world.fields.cell_value`).
+and the relevant people, the layout's fields read as the field kernel of
+:mod:`thor_sim.world.fields` reads them (:func:`_fields_at`: its
+:func:`~thor_sim.world.fields.locate` and :func:`~thor_sim.world.fields.cell_value`
+written out and inlined, so the loop counts no references on the field's arrays). The
+rollouts, projections and costs are inlined into :func:`decide_flat` for the same reason.
 
-The numpy formulation of the same decision (:func:`agents.planners.mpc.numpy_reference.plan_numpy`,
-with the cost of :class:`agents.planners.mpc.cost.SequenceCost`) is the reference this is
-tested against (``tests/test_mpc_kernels.py``): the same operations per element, summed
-in a different order (plain loops here, BLAS and numpy's pairwise sums there), so the
-two agree to rounding, not bit for bit. A decision is about 30-60 µs here against about
-0.9 ms for the numpy formulation, whose time is mostly numpy's per-call overhead on
-small arrays.
+Its plain form (:mod:`agents.planners.mpc.kernels_reference`: the field kernel's calls,
+helpers called) is the reference this equals bit for bit (``tests/test_mpc_fast_kernel.py``,
+whole episodes in ``tests/test_mpc_fast_path.py``). The numpy formulation of the same
+decision (:func:`agents.planners.mpc.numpy_reference.plan_numpy`, with the cost of
+:class:`agents.planners.mpc.cost.SequenceCost`) is the reference of the formulas
+(``tests/test_mpc_kernels.py``): the same operations per element, summed in a different
+order (plain loops here, BLAS and numpy's pairwise sums there), so the two agree to
+rounding, not bit for bit. A decision is about 0.1 ms here against about 0.9 ms for the
+numpy formulation, whose time is mostly numpy's per-call overhead on small arrays.
 
 Layouts: commands (N, T, 2) (sequence, step, axis: speed [m/s] and turn rate [rad/s],
 holonomic robot-frame velocity [m/s]); robot-frame positions (N, T) complex x + iy [m];

@@ -10,6 +10,10 @@ the world-frame planned path with numpy's complex product, made when it is read)
 same decisions, bit for bit, as the step-by-step path
 :meth:`~agents.planners.mpc.planner.PredictiveMPC.act_reference`
 (``tests/test_mpc_fast_path.py``), without its dozen small calls and records per decision.
+The call's arguments are plain and few (numba's dispatcher reads a named tuple several
+times slower than a plain one): the field's constants are taken once per goal, the
+planner's once per planner, and the plan, the next warm start and the action come back
+as the rows of one array.
 """
 
 from __future__ import annotations
