@@ -4,17 +4,21 @@ One call runs a whole decision: the three deterministic sequences (warm start, b
 along the cost-to-go), ``iterations`` MPPI rounds over the pre-drawn noise, the final
 average and the choice between it and the best single sample. Each sequence is rolled
 out with the env's step (:mod:`envs.dynamics`) and costed in one pass over its steps
-and the relevant people, the layout's fields read by the field kernel of
-:mod:`thor_sim.world.fields` (:func:`~thor_sim.world.fields.locate`,
-:func:`~thor_sim.world.fields.cell_value`).
+and the relevant people, the layout's fields read as the field kernel of
+:mod:`thor_sim.world.fields` reads them (:func:`_fields_at`: its
+:func:`~thor_sim.world.fields.locate` and :func:`~thor_sim.world.fields.cell_value`
+written out and inlined, so the loop counts no references on the field's arrays). The
+rollouts, projections and costs are inlined into :func:`decide_flat` for the same reason.
 
-The numpy formulation of the same decision (:func:`agents.planners.mpc.numpy_reference.plan_numpy`,
-with the cost of :class:`agents.planners.mpc.cost.SequenceCost`) is the reference this is
-tested against (``tests/test_mpc_kernels.py``): the same operations per element, summed
-in a different order (plain loops here, BLAS and numpy's pairwise sums there), so the
-two agree to rounding, not bit for bit. A decision is about 30-60 µs here against about
-0.9 ms for the numpy formulation, whose time is mostly numpy's per-call overhead on
-small arrays.
+Its plain form (:mod:`agents.planners.mpc.kernels_reference`: the field kernel's calls,
+helpers called) is the reference this equals bit for bit (``tests/test_mpc_fast_kernel.py``,
+whole episodes in ``tests/test_mpc_fast_path.py``). The numpy formulation of the same
+decision (:func:`agents.planners.mpc.numpy_reference.plan_numpy`, with the cost of
+:class:`agents.planners.mpc.cost.SequenceCost`) is the reference of the formulas
+(``tests/test_mpc_kernels.py``): the same operations per element, summed in a different
+order (plain loops here, BLAS and numpy's pairwise sums there), so the two agree to
+rounding, not bit for bit. A decision is about 0.1 ms here against about 0.9 ms for the
+numpy formulation, whose time is mostly numpy's per-call overhead on small arrays.
 
 Layouts: commands (N, T, 2) (sequence, step, axis: speed [m/s] and turn rate [rad/s],
 holonomic robot-frame velocity [m/s]); robot-frame positions (N, T) complex x + iy [m];
@@ -31,10 +35,10 @@ import numpy as np
 from numba import njit
 
 from envs.dynamics import approach, cap_norm, unicycle_displacement
-from thor_sim.world.fields import CellField, cell_value, field_at, locate
+from thor_sim.world.fields import CellField, field_at
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _project(increments: np.ndarray, u0: np.ndarray, config: np.ndarray, out: np.ndarray) -> None:
     """Feasible commands (T, 2) into ``out`` from per-step increments (T, 2): each change
     within the acceleration limits, commands inside the command box."""
@@ -64,7 +68,7 @@ def _project(increments: np.ndarray, u0: np.ndarray, config: np.ndarray, out: np
             out[t, 1] = min(max(a1 + u0[1], lo1), hi1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _approach(
     u0: np.ndarray, target0: float, target1: float, config: np.ndarray, out: np.ndarray
 ) -> None:
@@ -83,7 +87,33 @@ def _approach(
         out[t, 1] = c1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _fields_at(
+    coef: np.ndarray, cx: int, cy: int, outside: np.ndarray, gx: float, gy: float
+) -> tuple[float, float]:
+    """The clearance and the cost-to-go (channels 0 and 1) at the cell coordinates
+    (gx, gy) of a :class:`~thor_sim.world.fields.CellField` (its coefficients, cells_x,
+    cells_y, outside): :func:`~thor_sim.world.fields.locate` and
+    :func:`~thor_sim.world.fields.cell_value` written out, the same operations. Inlined
+    into the cost, whose loop then counts no references: a compiled call that passes the
+    field counts two on each of its arrays, atomically, which was most of a rolled-out
+    step's time."""
+    ux = min(max(gx, 0.0), float(cx))
+    uy = min(max(gy, 0.0), float(cy))
+    ix = min(int(ux), cx - 1)
+    iy = min(int(uy), cy - 1)
+    k, fx, fy = ix * cy + iy, ux - ix, uy - iy
+    clear = ((coef[k, 3, 0] * fx + coef[k, 2, 0]) * fy + coef[k, 0, 0]) + (coef[k, 1, 0] * fx)
+    ctg = ((coef[k, 3, 1] * fx + coef[k, 2, 1]) * fy + coef[k, 0, 1]) + (coef[k, 1, 1] * fx)
+    if ux != gx or uy != gy:
+        beyond = math.hypot(gx - ux, gy - uy)
+        if beyond > 0.0:
+            clear += beyond * outside[0]
+            ctg += beyond * outside[1]
+    return clear, ctg
+
+
+@njit(cache=True, inline="always")
 def _cost(
     cmd: np.ndarray,
     u0: np.ndarray,
@@ -106,6 +136,7 @@ def _cost(
     static_short, static_contact = cfg.static_short, cfg.static_contact
     holonomic = cfg.holonomic
     m = people.shape[0]
+    coef, cx, cy, outside = field.coefficients, field.cells_x, field.cells_y, field.outside
     j = 0.0
     pos = 0j
     heading = 0.0
@@ -124,11 +155,8 @@ def _cost(
         mid = pos - 0.5 * step
         g_end = pos * rot + origin
         g_mid = mid * rot + origin
-        k, fx, fy, beyond = locate(field, g_end.real, g_end.imag)
-        clear_end = cell_value(field, k, fx, fy, beyond, 0)
-        ctg = cell_value(field, k, fx, fy, beyond, 1)
-        k, fx, fy, beyond = locate(field, g_mid.real, g_mid.imag)
-        clear_mid = cell_value(field, k, fx, fy, beyond, 0)
+        clear_end, ctg = _fields_at(coef, cx, cy, outside, g_end.real, g_end.imag)
+        clear_mid = _fields_at(coef, cx, cy, outside, g_mid.real, g_mid.imag)[0]
         ctg_run = min(ctg_run, ctg)
         if ctg_run >= goal_radius:
             j += st.goal * ctg_run
@@ -171,51 +199,6 @@ def _cost(
 
 
 @njit(cache=True)
-def decide(
-    start: tuple,
-    samples_in: tuple,
-    config: np.ndarray,
-    steps: np.ndarray,
-    field: CellField,
-    frame: tuple,
-    people_in: tuple,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One decision: the executed plan (T, 2) and its robot-frame positions (T,) complex.
-
-    Args:
-        start: :class:`~agents.planners.mpc.records.Start` (current command, shifted
-            previous plan, whether it is used, the guide command).
-        samples_in: :class:`~agents.planners.mpc.records.Samples` (noise, only read).
-        config: (1,) :data:`~agents.planners.mpc.records.CONFIG`; steps: (T,)
-            :data:`~agents.planners.mpc.records.STEP` (a person farther than
-            ``people_far`` at every step t, and at step 0 now, cannot add to any cost and
-            is left out).
-        field: the layout's fields; frame: :class:`~agents.planners.mpc.records.Frame`.
-        people_in: :class:`~agents.planners.mpc.records.People`.
-    """
-    u0, guess, warm, guide = start
-    noises, n, iterations = samples_in
-    rot, origin = frame
-    return decide_flat(
-        u0,
-        guess,
-        warm,
-        guide[0],
-        guide[1],
-        noises,
-        n,
-        iterations,
-        config,
-        steps,
-        field,
-        rot,
-        origin,
-        people_in[0],
-        people_in[1],
-    )
-
-
-@njit(cache=True)
 def decide_flat(
     u0: np.ndarray,
     guess: np.ndarray,
@@ -233,7 +216,22 @@ def decide_flat(
     now: np.ndarray,
     future: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`decide` with its records' fields as arguments (the one implementation)."""
+    """One decision: the executed plan (T, 2) and its robot-frame positions (T,) complex.
+
+    Args:
+        u0, guess, warm, guide0, guide1: where it starts
+            (:class:`~agents.planners.mpc.records.Start`: the current command, the shifted
+            previous plan, whether it is used, the guide command).
+        noises, n, iterations: :class:`~agents.planners.mpc.records.Samples` (the noise
+            is only read).
+        config: (1,) :data:`~agents.planners.mpc.records.CONFIG`; steps: (T,)
+            :data:`~agents.planners.mpc.records.STEP` (a person farther than
+            ``people_far`` at every step t, and at step 0 now, cannot add to any cost and
+            is left out).
+        field: the layout's fields; rot, origin: the robot frame in cell coordinates
+            (:class:`~agents.planners.mpc.records.Frame`).
+        now, future: :class:`~agents.planners.mpc.records.People`.
+    """
     t_steps = guess.shape[0]
     people, people_step = _relevant_people(now, future, steps)
     inv_temperature = config[0].inv_temperature
@@ -296,7 +294,7 @@ def decide_flat(
     return best_u, best_path
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _increments(commands: np.ndarray, u0: np.ndarray, out: np.ndarray) -> None:
     """(T, 2) per-step changes of commands (T, 2) from the current command u0 (2,)."""
     out[0, 0] = commands[0, 0] - u0[0]

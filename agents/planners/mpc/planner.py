@@ -60,8 +60,9 @@ import numpy as np
 
 from agents.planners.mpc import records
 from agents.planners.mpc.cost import T_STEPS, SequenceCost
-from agents.planners.mpc.kernels import decide, observed_people
 from agents.planners.mpc.kernels import guide as guide_command
+from agents.planners.mpc.kernels import observed_people
+from agents.planners.mpc.kernels_reference import decide
 from agents.planners.mpc.memory import TrackMemory
 from agents.planners.mpc.noise import noise_stream
 from agents.planners.mpc.observed_decision import act as act_compiled
@@ -82,6 +83,7 @@ class _State:
     noise_rng: dict[str, Any] = field(default_factory=dict)  # past the cached noise
     guess: np.ndarray | None = None  # (T, 2) command sequence
     fields: PlanningFields | None = None
+    field_terms: tuple[Any, ...] | None = None  # (fields, what the compiled decision reads)
     goal: np.ndarray | None = None  # (2,) world goal the fields were built for
     planned_path: np.ndarray | None = None  # (T, 2) world frame
     path_terms: tuple[Any, ...] | None = None  # (x, y, cos, sin, path): planned_path, lazily
@@ -220,8 +222,16 @@ class PredictiveMPC:
         object.__setattr__(self, "_config", config)
         object.__setattr__(self, "_no_guess", np.zeros((T_STEPS, 2)))
         object.__setattr__(self, "_no_tracks", np.zeros((0, T_STEPS), dtype=np.complex128))
-        scales = (float(lim.max_speed), float(lim.max_reverse_speed), float(lim.max_turn_rate))
-        object.__setattr__(self, "_scales", scales)
+        constants = (
+            self.memory_steps,
+            float(self.memory_gate),
+            self.n_samples,
+            self.iterations,
+            float(lim.max_speed),
+            float(lim.max_reverse_speed),
+            float(lim.max_turn_rate),
+        )
+        object.__setattr__(self, "_constants", constants)  # of the compiled decision
         stream = noise_stream(self.seed, self.iterations * self.n_samples, self._noise)
         object.__setattr__(self, "_stream", stream)
         object.__setattr__(self, "_plain", False)  # True: act_reference (tests)
@@ -373,7 +383,8 @@ class PredictiveMPC:
 
     def plan(self, inputs: DecisionInputs) -> tuple[np.ndarray, np.ndarray]:
         """The executed plan (T, 2) and its robot-frame positions (T,) complex [m] of one
-        decision (:func:`agents.planners.mpc.kernels.decide`)."""
+        decision (:func:`agents.planners.mpc.kernels_reference.decide`, the plain form of the
+        compiled decision)."""
         grid = inputs.fields.field
         inv = 1.0 / grid.resolution
         px, py, heading = inputs.pose
