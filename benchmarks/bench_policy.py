@@ -2,7 +2,8 @@
 
 Both use the same PPO hyper-parameters (the defaults of ``agents.training.train.TrainConfig``),
 n_envs and torch threads (the recipe's: ``torch_threads`` while collecting rollouts,
-``update_threads`` in the update, :class:`agents.training.recipe.UpdateThreads`). Ours is the
+``update_threads`` in the update, :class:`agents.training.recipe.UpdateThreads`); ours also
+the recipe's rollout buffer (``agents.training.recipe.ALGO_KWARGS``). Ours is the
 default training recipe (``--action-prior`` overrides its prior): the people-as-a-set
 features extractor (:mod:`agents.models.extractor`) on ``--n-workers`` shards of
 :class:`agents.training.vec.BatchedForecastVecEnv` (one predictor call per step per shard; with
@@ -18,6 +19,7 @@ CartPole). ``--vs-predictor NAME`` also trains the recipe with that predictor's 
 in the observation, third in every round (``vs_predictor_ratio``: its rate over
 ``--predictor``'s, median of the rounds; ``vs_predictor_ratio_best``: best round of each).
 ``--baseline`` also times the previous recipe (flat MLP, all envs in-process).
+``--all-in-workers`` steps every shard of ours in a worker process (shard 0 included).
 ``ppo_phase_s`` splits the median round into rollout collection (env steps, policy
 forward) and the PPO update. Also reports the raw vectorised env step rates (random
 actions; without and with the recipe's ``reference`` entry) and the predictive-sampler's
@@ -25,7 +27,7 @@ decision time. Prints one JSON object.
 
     .venv/bin/python benchmarks/bench_policy.py [--timesteps 16384] [--rounds 3]
         [--n-envs 8] [--n-workers 2] [--predictor cvm] [--vs-predictor tf-agent-action]
-        [--action-prior NAME] [--baseline]
+        [--action-prior NAME] [--baseline] [--all-in-workers]
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class _TimedPPO:
         seed: int,
         policy_kwargs: dict[str, Any] | None = None,
         policy: Any = "MlpPolicy",
+        algo_kwargs: dict[str, Any] | None = None,
     ) -> None:
         from stable_baselines3 import PPO
 
@@ -68,6 +71,7 @@ class _TimedPPO:
             device="cpu",
             policy_kwargs=policy_kwargs or {"net_arch": list(defaults.net_arch)},
             verbose=0,
+            **(algo_kwargs or {}),
         )
         model.learn(total_timesteps=n_steps * venv.num_envs, callback=self.threads)  # warm-up
         self.phases = {"collect": 0.0, "train": 0.0}
@@ -150,6 +154,11 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="Paired CartPole/ours rounds.")
     parser.add_argument("--baseline", action="store_true", help="Also time the flat MLP recipe.")
     parser.add_argument(
+        "--all-in-workers",
+        action="store_true",
+        help="Step every shard in a worker process (ShardedVecEnv in_process=False).",
+    )
+    parser.add_argument(
         "--action-prior", default=None, help="The recipe's action prior (default: the default)."
     )
     args = parser.parse_args()
@@ -157,6 +166,7 @@ def main() -> None:
         parser.error("--rounds and --timesteps must be at least 1")
     torch.set_num_threads(1)
     env_config = {"predictor": args.predictor}
+    from agents.training.recipe import ALGO_KWARGS
     from agents.training.train import (
         TrainConfig,
         policy_class_for,
@@ -186,9 +196,12 @@ def main() -> None:
             seed=args.seed,
             n_workers=args.n_workers,
             episode_report=False,
+            in_process=not args.all_in_workers,
         )
     )
-    recipe_ppo = _TimedPPO(ours, args.n_steps, args.seed, recipe, policy_class_for(recipe_config))
+    recipe_ppo = _TimedPPO(
+        ours, args.n_steps, args.seed, recipe, policy_class_for(recipe_config), ALGO_KWARGS
+    )
     vs_env, vs_ppo = None, None
     if args.vs_predictor is not None:
         try:
@@ -202,6 +215,7 @@ def main() -> None:
                 seed=args.seed,
                 n_workers=args.n_workers,
                 episode_report=False,
+                in_process=not args.all_in_workers,
             )
         )
         vs_keys = list(vs_config.observation_space().spaces)
@@ -211,6 +225,7 @@ def main() -> None:
             args.seed,
             policy_kwargs_for(vs_config, vs_keys),
             policy_class_for(vs_config),
+            ALGO_KWARGS,
         )
     rounds = []
     for _ in range(args.rounds):
@@ -253,6 +268,7 @@ def main() -> None:
         "predictor": args.predictor,
         "n_envs": args.n_envs,
         "n_workers": args.n_workers,
+        "in_process_shard": not args.all_in_workers,
         "timesteps": args.timesteps,
         "observation_dim": int(np.prod(ours.observation_space.shape)),
         "action_prior": recipe_config.action_prior,

@@ -155,13 +155,13 @@ def test_train_config_errors(tmp_path, kw, message):
 
 
 def test_sharded_vec_env_equals_in_process(tmp_path):
-    """Two shards (one in a subprocess) step exactly like one in-process VecEnv."""
+    """Two shards (one or both in a subprocess) step exactly like one in-process VecEnv."""
     env = {**EASY_ENV, "predictor": "cvm"}
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(40, 4, 2)).astype(np.float32)
     runs = []
-    for n_workers in (1, 2):
-        venv = make_vec_env(env, 4, seed=5, n_workers=n_workers)
+    for n_workers, in_process in ((1, True), (2, True), (2, False)):
+        venv = make_vec_env(env, 4, seed=5, n_workers=n_workers, in_process=in_process)
         steps = [venv.reset()]
         for a in actions:
             obs, rew, done, infos = venv.step(a)
@@ -169,8 +169,9 @@ def test_sharded_vec_env_equals_in_process(tmp_path):
         venv.close()
         runs.append(steps)
     assert sum(int(d.sum()) for d in runs[0][3::4]) >= 1  # episodes ended and auto-reset
-    for x, y in zip(*runs, strict=True):
-        np.testing.assert_array_equal(x, y)
+    for run in runs[1:]:  # shard 0 in this process, then every shard in a worker
+        for x, y in zip(runs[0], run, strict=True):
+            np.testing.assert_array_equal(x, y)
 
 
 def test_flat_extractor_still_available(tmp_path):

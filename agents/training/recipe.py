@@ -15,6 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.models.planner_entry import REFERENCE_ENTRY
 from agents.training.config import LR_SCHEDULES  # noqa: F401 - re-exported
+from agents.training.rollout_buffer import RecipeRolloutBuffer
 from agents.training.vec import make_vec_env
 
 TrainConfig = Any
@@ -25,6 +26,11 @@ PPO_OPTIMIZER_KWARGS: Final[dict[str, Any]] = {"eps": 1e-5, "fused": True}
 ``optimizer_kwargs`` are given) as torch's fused kernel, the same update computed in one
 pass over the parameters (several times faster per minibatch on CPU than the default
 per-parameter loop; results agree to float32 rounding)."""
+
+
+ALGO_KWARGS: Final[dict[str, Any]] = {"rollout_buffer_class": RecipeRolloutBuffer}
+"""Keyword arguments of the recipe's SB3 PPO / A2C beyond its hyper-parameters: the rollout
+buffer with SB3's samples and fewer copies (:mod:`agents.training.rollout_buffer`)."""
 
 
 def entry_sizes(config: TrainConfig) -> dict[str, int]:
@@ -101,6 +107,7 @@ def build_model(config: TrainConfig, venv: Any, keys: list[str] | None = None) -
         keys = list(sizes)
     policy_kwargs = policy_kwargs_for(config, keys)
     common = {
+        **ALGO_KWARGS,
         "learning_rate": learning_rate_for(config),
         "gamma": config.gamma,
         "n_steps": config.n_steps,

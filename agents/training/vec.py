@@ -200,6 +200,7 @@ def make_vec_env(
     n_workers: int = 1,
     episode_report: bool = True,
     reference: str | None = None,
+    in_process: bool = True,
 ) -> Any:
     """``n_envs`` WarehouseNavEnvs sharing one predictor instance, optionally flattened.
 
@@ -221,6 +222,8 @@ def make_vec_env(
         reference: add the ``reference`` entry, the action of this scripted planner
             (:class:`agents.models.planner_entry.ReferenceActionWrapper`; one per env), before
             flattening.
+        in_process: (``n_workers > 1``) shard 0 steps in this process; False: every
+            shard in a worker process (``ShardedVecEnv(in_process=False)``; same results).
     """
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
@@ -237,7 +240,9 @@ def make_vec_env(
         from agents.training.vec_shards import ShardedVecEnv
 
         build = functools.partial(make_vec_env, episode_report=episode_report, reference=reference)
-        sharded = ShardedVecEnv(config, n_envs, n_workers, build=build, flatten=flatten)
+        sharded = ShardedVecEnv(
+            config, n_envs, n_workers, build=build, flatten=flatten, in_process=in_process
+        )
         if seed is not None:
             sharded.seed(seed)
         return sharded

@@ -3,7 +3,9 @@
 :class:`ShardedVecEnv` holds ``n_envs`` envs in ``n_workers`` contiguous shards; each
 shard is a :class:`agents.training.vec.BatchedForecastVecEnv` (one predictor call per step for
 its envs). Shard 0 steps in this process while the others step in subprocesses, so on
-two cores two shards step at once. Env ``i`` of the whole VecEnv is env ``i - start`` of
+two cores two shards step at once; with ``in_process=False`` every shard steps in a
+subprocess and this process only runs the policy between steps (on two cores the
+shards' steps then overlap each other rather than the policy's forward). Env ``i`` of the whole VecEnv is env ``i - start`` of
 its shard and resets with ``seed + i`` after ``seed(seed)``, exactly as in one
 ``BatchedForecastVecEnv``: with a per-person predictor (``cvm``, ``oracle``, ``none``)
 observations, rewards and infos are bit-identical to the in-process VecEnv for any
@@ -63,6 +65,8 @@ def _worker(
                 remote.send((obs, list(venv.reset_infos)))
             elif cmd == "get_attr":
                 remote.send(venv.get_attr(*data))
+            elif cmd == "spaces":
+                remote.send((venv.observation_space, venv.action_space))
             elif cmd == "close":
                 break
             else:
@@ -93,6 +97,8 @@ class ShardedVecEnv(VecEnv):
             passed in, so this module does not import :mod:`agents.training.vec`).
         flatten: flat observations (as :func:`agents.training.vec.make_vec_env`).
         start_method: multiprocessing start method (default ``forkserver``).
+        in_process: shard 0 steps in this process (default); False: every shard in a
+            worker process, this one only waits for them (the same results).
     """
 
     def __init__(
@@ -104,16 +110,20 @@ class ShardedVecEnv(VecEnv):
         build: ShardBuilder,
         flatten: bool = True,
         start_method: str = "forkserver",
+        in_process: bool = True,
     ) -> None:
         if not isinstance(config.predictor, str):
             raise ValueError(
                 "ShardedVecEnv needs the predictor as a registry name or checkpoint path "
                 f"(each worker builds its own), got {type(config.predictor).__name__}"
             )
+        if not isinstance(in_process, bool):
+            raise ValueError(f"in_process must be true or false, got {in_process!r}")
         self.bounds = shard_bounds(n_envs, n_workers)
+        self._first_remote = 1 if in_process else 0  # the shard of self.remotes[0]
         ctx = mp.get_context(start_method)
         self.remotes, self.processes = [], []
-        for start, stop in self.bounds[1:]:
+        for start, stop in self.bounds[self._first_remote :]:
             remote, work_remote = ctx.Pipe()
             proc = ctx.Process(
                 target=_worker,
@@ -125,22 +135,32 @@ class ShardedVecEnv(VecEnv):
             self.remotes.append(remote)
             self.processes.append(proc)
         start, stop = self.bounds[0]
-        self.local = build(config, stop - start, flatten=flatten)
+        self.local = build(config, stop - start, flatten=flatten) if in_process else None
         self.closed = False
         self._actions: np.ndarray | None = None
-        super().__init__(n_envs, self.local.observation_space, self.local.action_space)
+        if self.local is not None:
+            spaces = (self.local.observation_space, self.local.action_space)
+        else:
+            self.remotes[0].send(("spaces", None))
+            spaces = _received(self.remotes[0].recv())
+        super().__init__(n_envs, *spaces)
 
     def _slices(self) -> list[slice]:
         return [slice(a, b) for a, b in self.bounds]
 
+    def _remote_slices(self) -> list[slice]:
+        """The env slices of the worker processes' shards, in the order of ``remotes``."""
+        return self._slices()[self._first_remote :]
+
     def reset(self) -> Any:
         """Reset every env (with the seeds of :meth:`seed`, used once)."""
-        slices = self._slices()
-        for remote, s in zip(self.remotes, slices[1:], strict=True):
+        for remote, s in zip(self.remotes, self._remote_slices(), strict=True):
             remote.send(("reset", self._seeds[s]))
-        self.local._seeds = list(self._seeds[slices[0]])  # noqa: SLF001
-        parts = [self.local.reset()]
-        infos = list(self.local.reset_infos)
+        parts, infos = [], []
+        if self.local is not None:
+            self.local._seeds = list(self._seeds[self._slices()[0]])  # noqa: SLF001
+            parts.append(self.local.reset())
+            infos.extend(self.local.reset_infos)
         for remote in self.remotes:
             obs, shard_infos = _received(remote.recv())
             parts.append(obs)
@@ -152,17 +172,18 @@ class ShardedVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions)
-        slices = self._slices()
-        for remote, s in zip(self.remotes, slices[1:], strict=True):
+        for remote, s in zip(self.remotes, self._remote_slices(), strict=True):
             remote.send(("step", actions[s]))
-        self._actions = actions[slices[0]]
+        self._actions = actions[self._slices()[0]]
 
     def step_wait(self) -> VecEnvStepReturn:
         assert self._actions is not None, "step_async first"
-        self.local.step_async(self._actions)
-        results = [self.local.step_wait()]
-        # while the other shards finish: draw this shard's next episodes ahead
-        self.local.prepare_resets(stop=lambda: all(r.poll() for r in self.remotes))
+        results = []
+        if self.local is not None:
+            self.local.step_async(self._actions)
+            results.append(self.local.step_wait())
+            # while the other shards finish: draw this shard's next episodes ahead
+            self.local.prepare_resets(stop=lambda: all(r.poll() for r in self.remotes))
         results.extend(_received(remote.recv()) for remote in self.remotes)
         obs, rews, dones, infos = zip(*results, strict=True)
         return (
@@ -179,7 +200,8 @@ class ShardedVecEnv(VecEnv):
             remote.send(("close", None))
         for proc in self.processes:
             proc.join(timeout=10)
-        self.local.close()
+        if self.local is not None:
+            self.local.close()
         self.closed = True
 
     def _targets(self, indices: Any) -> list[int]:
@@ -190,11 +212,12 @@ class ShardedVecEnv(VecEnv):
         for i in self._targets(indices):
             w = next(k for k, (a, b) in enumerate(self.bounds) if a <= i < b)
             local_i = i - self.bounds[w][0]
-            if w == 0:
+            if w == 0 and self.local is not None:
                 out.extend(self.local.get_attr(attr_name, [local_i]))
             else:
-                self.remotes[w - 1].send(("get_attr", (attr_name, [local_i])))
-                out.extend(self.remotes[w - 1].recv())
+                remote = self.remotes[w - self._first_remote]
+                remote.send(("get_attr", (attr_name, [local_i])))
+                out.extend(_received(remote.recv()))
         return out
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
