@@ -174,6 +174,11 @@ def test_sharded_vec_env_equals_in_process(tmp_path):
             np.testing.assert_array_equal(x, y)
 
 
+def test_sharded_in_process_must_be_a_bool():
+    with pytest.raises(ValueError, match="in_process must be true or false, got 'no'"):
+        make_vec_env({**EASY_ENV, "predictor": "cvm"}, 2, n_workers=2, in_process="no")
+
+
 def test_flat_extractor_still_available(tmp_path):
     cfg = tiny_train_config(
         tmp_path / "flat", timesteps=256, extractor="flat", action_prior="none", log_std_init=0.0

@@ -5,8 +5,9 @@ shard is a :class:`agents.training.vec.BatchedForecastVecEnv` (one predictor cal
 its envs). Shard 0 steps in this process while the others step in subprocesses, so on
 two cores two shards step at once; with ``in_process=False`` every shard steps in a
 subprocess and this process only runs the policy between steps (on two cores the
-shards' steps then overlap each other rather than the policy's forward). Env ``i`` of the whole VecEnv is env ``i - start`` of
-its shard and resets with ``seed + i`` after ``seed(seed)``, exactly as in one
+shards' steps then overlap each other rather than the policy's forward). Env ``i`` of
+the whole VecEnv is env ``i - start`` of its shard and resets with ``seed + i`` after
+``seed(seed)``, exactly as in one
 ``BatchedForecastVecEnv``: with a per-person predictor (``cvm``, ``oracle``, ``none``)
 observations, rewards and infos are bit-identical to the in-process VecEnv for any
 number of workers.
