@@ -39,6 +39,7 @@ _POLL_S = 0.2
 def _worker(row: str, n_steps: int, folder: Path) -> None:
     """The counted process: warm up with counting off, signal, wait, run, signal."""
     import numpy as np
+    from _rows import row_env
 
     from envs.benchmark import busiest_recording
     from envs.config import EnvConfig
@@ -46,15 +47,7 @@ def _worker(row: str, n_steps: int, folder: Path) -> None:
     from envs.warehouse_nav import WarehouseNavEnv
 
     recording, _ = busiest_recording(WarehouseNavEnv(config=EnvConfig(predictor="none")))
-    extra: dict[str, Any] = {"human_model": "reactive"} if row == "reactive" else {}
-    config = EnvConfig.from_kwargs(
-        predictor="cvm" if row == "reactive" else row,
-        terminate_on_collision=False,
-        time_limit=120.0,
-        recording=recording,
-        **extra,
-    )
-    env = WarehouseNavEnv(config=config)
+    env = row_env(row, recording)
     warm_up = 300
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(max(n_steps, warm_up), 2)).astype(np.float32)

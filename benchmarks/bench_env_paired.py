@@ -37,8 +37,9 @@ def _worker(n_steps: int) -> None:
     """Answer each row name on stdin with one pass's CPU µs per step on stdout."""
     import numpy as np
     import torch
+    from _rows import row_env
 
-    from envs.benchmark import busiest_recording, forget_forecasts
+    from envs.benchmark import busiest_recording
     from envs.config import EnvConfig
     from envs.rollout import action_list_actor, rollout
     from envs.warehouse_nav import WarehouseNavEnv
@@ -53,20 +54,14 @@ def _worker(n_steps: int) -> None:
     envs: dict[str, WarehouseNavEnv] = {}
 
     def make(row: str) -> WarehouseNavEnv:
-        extra: dict[str, Any] = {"human_model": "reactive"} if row == "reactive" else {}
-        config = EnvConfig.from_kwargs(
-            predictor="cvm" if row == "reactive" else row,
-            terminate_on_collision=False,
-            time_limit=120.0,
-            recording=recording,
-            **extra,
-        )
-        env = WarehouseNavEnv(config=config)
+        env = row_env(row, recording)
         rollout(env, action_list_actor(actions), seed=0, max_steps=20)  # warm-up
         return env
 
     def one_pass(env: WarehouseNavEnv) -> float:
-        forget_forecasts(env.predictor)
+        memo = getattr(env.predictor, "memo", None)  # a learned predictor's forecast memo
+        if memo is not None:
+            memo.clear()
         done, seed = 0, 0
         start = time.process_time()
         while done < n_steps:

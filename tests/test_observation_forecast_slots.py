@@ -52,13 +52,8 @@ def cvm(name: str) -> np.ndarray:
     return np.add(p, np.multiply.outer(np.arange(1.0, 13.0), d))
 
 
-def test_each_forecast_slot_holds_its_persons_forecast(room_layout) -> None:
-    env = WarehouseNavEnv(
-        scene_layout=room_layout(),
-        scene_recordings=[recording()],
-        predictor="cvm",
-        time_limit=4.0,
-    )
+def _first_observation(env: WarehouseNavEnv) -> dict[str, np.ndarray]:
+    """The structured observation of the episode starting at step G, robot at ROBOT."""
     flat, _ = env.reset(
         seed=0,
         options={
@@ -68,7 +63,17 @@ def test_each_forecast_slot_holds_its_persons_forecast(room_layout) -> None:
             "goal": (4.0, 4.0),
         },
     )
-    obs = structured_observation(flat, env.config.n_people, env.config.n_rays)
+    return structured_observation(flat, env.config.n_people, env.config.n_rays)
+
+
+def test_each_forecast_slot_holds_its_persons_forecast(room_layout) -> None:
+    env = WarehouseNavEnv(
+        scene_layout=room_layout(),
+        scene_recordings=[recording()],
+        predictor="cvm",
+        time_limit=4.0,
+    )
+    obs = _first_observation(env)
     # People slots, nearest first (the premise of the slot check).
     expected_people = np.zeros((8, 2), dtype=np.float32)
     for i, name in enumerate(SLOTS):
@@ -123,16 +128,7 @@ def test_an_action_only_predictors_probabilities_reach_the_observation(room_layo
         predictor=ActionsOnly(),
         time_limit=4.0,
     )
-    flat, _ = env.reset(
-        seed=0,
-        options={
-            "recording": "slots",
-            "start_time": 0.4 * G,
-            "robot_start": (*ROBOT, 0.0),
-            "goal": (4.0, 4.0),
-        },
-    )
-    obs = structured_observation(flat, env.config.n_people, env.config.n_rays)
+    obs = _first_observation(env)
     # The batch holds the people with a forecast in recording order: far, near, mid.
     batch_index = {"far": 0, "near": 1, "mid": 2}
     expected = np.zeros((8, 12, 14), dtype=np.float32)
