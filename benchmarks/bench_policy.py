@@ -55,6 +55,7 @@ class _TimedPPO:
         algo_kwargs: dict[str, Any] | None = None,
     ) -> None:
         from stable_baselines3 import PPO
+        from stable_baselines3.common.logger import Logger
 
         from agents.training.recipe import UpdateThreads
         from agents.training.train import TrainConfig
@@ -73,6 +74,7 @@ class _TimedPPO:
             verbose=0,
             **(algo_kwargs or {}),
         )
+        model.set_logger(Logger(folder=None, output_formats=[]))  # no /tmp/SB3-<time> folders
         model.learn(total_timesteps=n_steps * venv.num_envs, callback=self.threads)  # warm-up
         self.phases = {"collect": 0.0, "train": 0.0}
         model.collect_rollouts = self._timed("collect", model.collect_rollouts)  # type: ignore[method-assign]
