@@ -8,7 +8,6 @@ keys and values at fault.
 from __future__ import annotations
 
 import logging
-import weakref
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -18,8 +17,9 @@ import numpy as np
 from envs.config import EnvConfig
 from thor_sim.data.errors import fmt_num, fmt_value
 from thor_sim.data.model import Recording
+from thor_sim.world.fields import field_planner
 from thor_sim.world.layout import Layout
-from thor_sim.world.planner import Planner, PlannerConfig
+from thor_sim.world.planner import PlannerConfig
 
 REACH_SLACK: float = 0.1
 """[m] the reachability test uses a clearance this much below the robot's radius (the
@@ -39,20 +39,6 @@ def _point(values: Sequence[float]) -> str:
     return "[" + ", ".join(fmt_num(round(float(v), 3)) for v in values) + "]"
 
 
-_PLANNERS: weakref.WeakKeyDictionary[Layout, dict[float, Planner]] = weakref.WeakKeyDictionary()
-
-
-def _planner(layout: Layout, clearance: float) -> Planner:
-    """The grid planner of ``layout`` with ``clearance`` [m], built once per layout and
-    clearance (building one takes tens of ms; a reset with a pinned start and goal asks
-    again every episode)."""
-    per_clearance = _PLANNERS.setdefault(layout, {})
-    found = per_clearance.get(clearance)
-    if found is None:
-        found = per_clearance[clearance] = Planner(layout, PlannerConfig(clearance=clearance))
-    return found
-
-
 def check_reachable(
     layout: Layout, start: Sequence[float], goal: Sequence[float], robot_radius: float
 ) -> None:
@@ -62,7 +48,9 @@ def check_reachable(
     The path is the grid planner's (:class:`~thor_sim.world.planner.Planner`, 10 cm cells)
     with clearance ``robot_radius`` − :data:`REACH_SLACK`.
     """
-    planner = _planner(layout, max(0.0, robot_radius - REACH_SLACK))
+    # (cached per layout and clearance: a reset with a pinned start and goal asks again
+    # every episode, and building a planner takes tens of ms)
+    planner = field_planner(layout, PlannerConfig(clearance=max(0.0, robot_radius - REACH_SLACK)))
     try:
         planner.plan(np.asarray(start[:2], dtype=np.float64), np.asarray(goal, dtype=np.float64))
     except ValueError:

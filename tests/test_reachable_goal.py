@@ -89,13 +89,14 @@ def test_the_goal_alone_or_the_start_alone_is_not_checked_against_a_drawn_partne
     """With one end pinned the other is drawn among straight-line clear routes, so the
     pair is reachable by construction; a reachable pinned pair is checked once per reset
     with one planner per layout (not one per reset)."""
-    from envs import episode_checks
+    from thor_sim.world import fields
 
     env = _env(_pen(1.2))
     env.reset(seed=0, options={"goal": [-4.0, -4.0]})
     env.reset(seed=1, options={"robot_start": START})
-    layout = env.layout
-    n_before = len(episode_checks._PLANNERS.get(layout, {}))
-    for seed in range(3):
+    env.reset(seed=0, options={"robot_start": START, "goal": [3.0, 3.0]})
+    planners = dict(fields._PLANNERS)
+    for seed in range(1, 4):
         env.reset(seed=seed, options={"robot_start": START, "goal": [3.0, 3.0]})
-    assert len(episode_checks._PLANNERS[layout]) == max(n_before, 1)
+    assert len(fields._PLANNERS) == len(planners)
+    assert all(fields._PLANNERS[key] is planner for key, planner in planners.items())
