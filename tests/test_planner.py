@@ -85,3 +85,22 @@ def test_repeated_queries_are_identical() -> None:
 def test_sample_path_spacing() -> None:
     pts = sample_path(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.5)
     np.testing.assert_allclose(pts, [[0, 0], [0.5, 0], [1, 0], [1, 0.5], [1, 1]])
+
+
+def test_a_planner_keeps_at_most_max_trees_shortest_path_trees(monkeypatch) -> None:
+    """A planner cached for a process (the reachability check of pinned episodes) was
+    asked about ever new goals and kept one tree (about 1 MB) per goal cell; it keeps
+    the newest MAX_TREES, and a goal asked again after its tree went gets the same path."""
+    from thor_sim.world import planner as planner_module
+
+    monkeypatch.setattr(planner_module, "MAX_TREES", 3)
+    planner = Planner(_wall_layout(), PlannerConfig(clearance=0.3))
+    start = np.array([1.0, 1.0])
+    goals = [np.array([9.0, 0.5 + 0.5 * i]) for i in range(5)]  # behind the wall
+    first = planner.plan(start, goals[0])
+    for goal in goals[1:]:
+        planner.plan(start, goal)
+        assert len(planner._trees) <= 3
+    assert len(planner._trees) == 3
+    planner._paths.clear()  # ask again: the tree of goals[0] is built anew
+    np.testing.assert_array_equal(planner.plan(start, goals[0]), first)

@@ -19,6 +19,11 @@ from scipy.sparse.csgraph import dijkstra
 
 from thor_sim.world.layout import Layout
 
+MAX_TREES = 64
+"""Shortest-path trees a planner keeps, one per goal cell (about 1 MB each on a
+warehouse-sized grid; a planner cached for a process, e.g. the reachability check of
+pinned episodes, would otherwise keep one per goal it was ever asked about)."""
+
 _NEIGHBOURS = np.array([(1, 0), (0, 1), (1, 1), (1, -1)])  # half of the 8-neighbourhood
 
 
@@ -138,6 +143,8 @@ class Planner:
         if tree is None:
             _, tree = dijkstra(self._graph, indices=goal_cell, return_predecessors=True)
             self._trees[goal_cell] = tree
+            if len(self._trees) > MAX_TREES:  # the oldest goal's tree goes first
+                del self._trees[next(iter(self._trees))]
         return tree
 
     # ------------------------------------------------------------------ queries
