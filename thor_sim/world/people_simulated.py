@@ -58,15 +58,9 @@ class SimulatedPeople(ReactiveCrowd):
     def plan_until(self, last: int, robot: Callable[[], RobotNow | None]) -> bool:
         """Decide every sample up to ``last`` (once per segment) from the robot's state
         now (``robot()``; None without a robot); True when someone reacted."""
-        k = self.planned
-        if k >= last:
+        if self.planned >= last:
             return False
         now = robot()
-        if last == k + 1 and now is not None and self._compiled and last < self._n_steps:
-            # = plan(k, *now), compiled, of the one sample an env step decides
-            self.planned, self._visible_at = last, None
-            (rx, ry), (rvx, rvy), radius = now
-            return self._plan_compiled(k, True, radius, rx, ry, rvx, rvy)
         changed = False
         while self.planned < last:
             if now is None:

@@ -191,7 +191,18 @@ class ReactiveCrowd:
             return False
         if self._compiled:  # one call writes the arrays (the Python-float views read them)
             (rx, ry), (rvx, rvy) = (0.0, 0.0) if robot_x is None else robot_x, robot_v
-            return self._plan_compiled(k, robot_x is not None, robot_radius, rx, ry, rvx, rvy)
+            n, self._any_changed = plan_kernel(
+                k,
+                robot_x is not None,
+                robot_radius,
+                rx,
+                ry,
+                rvx,
+                rvy,
+                self._any_changed,
+                *self._kernel_tables,
+            )
+            return n > 0
         idx, p = self.index, self.params
         state = self._state_py
         if state:  # a deviating person whose log ends disappears with it
@@ -244,24 +255,6 @@ class ReactiveCrowd:
                 written.append((row, x, y))
         self._write(written, k)
         return True
-
-    def _plan_compiled(
-        self,
-        k: int,
-        has_robot: bool,
-        robot_radius: float,
-        rx: float,
-        ry: float,
-        rvx: float,
-        rvy: float,
-    ) -> bool:
-        """:meth:`plan`'s compiled step of sample ``k + 1`` (``k + 1`` inside the
-        recording; the robot's radius [m], centre [m] and velocity [m/s], read when
-        ``has_robot``). Returns True when the tables changed."""
-        n, self._any_changed = plan_kernel(
-            k, has_robot, robot_radius, rx, ry, rvx, rvy, self._any_changed, *self._kernel_tables
-        )
-        return n > 0
 
     def _engaged(
         self,
